@@ -1,0 +1,7 @@
+"""``python -m hmas``."""
+
+import sys
+
+from hmas.cli import main
+
+sys.exit(main())

@@ -1,0 +1,203 @@
+"""Benchmark harness behind ``hmas bench``.
+
+A benchmark is registered with :func:`register_benchmark` by a module listed in
+:data:`BENCH_MODULES`. Its ``setup(quick) -> callable`` prepares the work once and returns a
+zero-argument function timed with warm-up and repetitions. A benchmark may name a
+``baseline`` (another registered benchmark) measured in the same run; the ratio
+``baseline_median / median`` is reported. Targets are reported, never asserted.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import platform
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError
+
+__all__ = ["Benchmark", "register_benchmark", "run_benchmarks", "machine_facts",
+           "BENCH_MODULES", "format_table"]
+
+BENCH_MODULES = (
+    "hmas.bench.bench_rigidity",
+    "hmas.bench.bench_formation",
+    "hmas.bench.bench_localization",
+    "hmas.bench.bench_tilting",
+    "hmas.bench.bench_landing",
+    "hmas.bench.bench_campaign",
+)
+
+
+@dataclass(frozen=True)
+class Benchmark:
+    """One measured hot path.
+
+    Attributes
+    ----------
+    name : str
+        Stable name, e.g. ``iwls_batch_1000``.
+    setup : callable
+        ``setup(quick: bool) -> fn``; ``fn()`` is what is timed. ``fn`` may return a float
+        to report instead of the elapsed time (then ``unit`` says what it is).
+    unit : str
+        ``"ms"`` or ``"s"`` (elapsed time) or the unit of a returned value.
+    target : float or None
+        Target for the median (in ``unit``); ``higher_is_better`` flips the comparison.
+    baseline : str or None
+        Name of the benchmark this one is compared with.
+    repeat, quick_repeat, warmup : int
+        Timed repetitions (full / quick) and untimed warm-up calls.
+    """
+
+    name: str
+    setup: Callable[[bool], Callable[[], float | None]]
+    unit: str = "ms"
+    target: float | None = None
+    baseline: str | None = None
+    higher_is_better: bool = False
+    repeat: int = 20
+    quick_repeat: int = 3
+    warmup: int = 1
+    description: str = ""
+
+
+_BENCH: dict[str, Benchmark] = {}
+_ERRORS: dict[str, str] = {}
+
+
+def register_benchmark(b: Benchmark) -> Benchmark:
+    """Add a benchmark to the registry."""
+    _BENCH[b.name] = b
+    return b
+
+
+def _load_all() -> None:
+    for mod in BENCH_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as err:
+            if err.name != mod:
+                _ERRORS[mod] = str(err)
+
+
+def machine_facts() -> dict:
+    """CPU, cores, Python and library versions, BLAS."""
+    cpu = platform.processor() or ""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    facts = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+             "platform": platform.platform(), "numpy": np.__version__}
+    for mod in ("scipy", "casadi", "acados_template", "distributed"):
+        try:
+            facts[mod] = importlib.import_module(mod).__dict__.get("__version__", "installed")
+        except Exception:  # noqa: BLE001 - optional
+            facts[mod] = None
+    try:
+        from threadpoolctl import threadpool_info
+
+        facts["blas"] = [f"{i.get('internal_api')} {i.get('version')}" for i in threadpool_info()]
+    except Exception:  # noqa: BLE001 - optional
+        cfg = np.show_config(mode="dicts") if hasattr(np, "show_config") else {}
+        try:
+            facts["blas"] = cfg["Build Dependencies"]["blas"]["name"]
+        except Exception:  # noqa: BLE001
+            facts["blas"] = None
+    return facts
+
+
+def _measure(b: Benchmark, quick: bool) -> dict:
+    fn = b.setup(quick)
+    for _ in range(b.warmup):
+        fn()
+    vals = []
+    for _ in range(b.quick_repeat if quick else b.repeat):
+        t0 = time.perf_counter()
+        r = fn()
+        dt = time.perf_counter() - t0
+        if r is not None:
+            vals.append(float(r))
+        else:
+            vals.append(dt * (1e3 if b.unit == "ms" else 1.0))
+    a = np.asarray(vals)
+    return {"name": b.name, "unit": b.unit, "median": float(np.median(a)),
+            "p10": float(np.percentile(a, 10)), "p90": float(np.percentile(a, 90)),
+            "max": float(a.max()), "samples": len(a), "description": b.description}
+
+
+def run_benchmarks(only: list[str] | None = None, quick: bool = False,
+                   log: Callable[[str], None] | None = None) -> dict:
+    """Run the registered benchmarks (all, or those in ``only`` plus their baselines)."""
+    _load_all()
+    names = list(_BENCH)
+    if only:
+        unknown = [n for n in only if n not in _BENCH]
+        if unknown:
+            raise InvalidConfigError(
+                f"unknown benchmark(s) {unknown}; accepted: {', '.join(sorted(_BENCH))}"
+            )
+        want = set(only) | {_BENCH[n].baseline for n in only if _BENCH[n].baseline}
+        names = [n for n in names if n in want]
+    res: dict[str, dict] = {}
+    for n in names:
+        if log:
+            log(f"bench {n} ...")
+        try:
+            res[n] = _measure(_BENCH[n], quick)
+        except Exception as err:  # noqa: BLE001 - reported, then re-raised by the CLI
+            res[n] = {"name": n, "unit": _BENCH[n].unit, "error": f"{type(err).__name__}: {err}"}
+    out = []
+    for n in names:
+        r = dict(res[n])
+        b = _BENCH[n]
+        base = res.get(b.baseline) if b.baseline else None
+        r["baseline"] = b.baseline
+        r["baseline_median"] = base.get("median") if base else None
+        r["ratio"] = (base["median"] / r["median"]) if base and "median" in base and \
+            r.get("median") else None
+        r["target"] = b.target
+        if b.target is not None and "median" in r:
+            r["meets_target"] = bool(r["median"] >= b.target if b.higher_is_better
+                                     else r["median"] <= b.target)
+        else:
+            r["meets_target"] = None
+        out.append(r)
+    return {"machine": machine_facts(), "quick": quick, "benchmarks": out,
+            "import_errors": dict(_ERRORS)}
+
+
+def format_table(report: dict) -> str:
+    """Plain-text table of a :func:`run_benchmarks` report."""
+    hdr = f"{'name':34s} {'median':>10s} {'p10':>10s} {'p90':>10s} {'max':>10s} {'unit':>5s} " \
+          f"{'baseline':>10s} {'ratio':>7s} {'target':>8s} status"
+    lines = [hdr, "-" * len(hdr)]
+    for r in report["benchmarks"]:
+        if "error" in r:
+            lines.append(f"{r['name']:34s} ERROR {r['error']}")
+            continue
+        bm = r["baseline_median"]
+        st = "" if r["meets_target"] is None else ("pass" if r["meets_target"] else "short")
+        ratio = "" if r["ratio"] is None else f"{r['ratio']:7.2f}"
+        target = "" if r["target"] is None else f"{r['target']:8.4g}"
+        base = "" if bm is None else f"{bm:10.4g}"
+        lines.append(
+            f"{r['name']:34s} {r['median']:10.4g} {r['p10']:10.4g} {r['p90']:10.4g} "
+            f"{r['max']:10.4g} {r['unit']:>5s} {base:>10s} {ratio:>7s} {target:>8s} {st}"
+        )
+    return "\n".join(lines)
+
+
+def write_json(report: dict, path: Path) -> None:
+    """Write the report as JSON."""
+    Path(path).write_text(json.dumps(report, indent=2))

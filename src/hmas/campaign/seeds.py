@@ -1,0 +1,22 @@
+"""Per-run seeds derived from one campaign seed with ``numpy.random.SeedSequence``."""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["derive_seed", "run_rng"]
+
+
+def derive_seed(campaign_seed: int, run_index: int, stream: int = 0) -> int:
+    """The seed of run ``run_index``: ``SeedSequence(campaign_seed, spawn_key=(stream, i))``.
+
+    Any run can be recomputed alone from ``(campaign_seed, run_index)``; ``stream`` separates
+    independent campaigns sharing one seed (e.g. the SA and MA arms of a test).
+    """
+    ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(int(stream), int(run_index)))
+    return int(ss.generate_state(1, dtype=np.uint64)[0])
+
+
+def run_rng(run_seed: int) -> np.random.Generator:
+    """The generator a run uses: ``numpy.random.default_rng(run_seed)``."""
+    return np.random.default_rng(int(run_seed))

@@ -1,0 +1,147 @@
+"""Command line: ``hmas rigidity | reproduce | report | bench | doctor``.
+
+Thin by design: parses arguments, calls the library, prints where results went. Every
+:class:`hmas.errors.HmasError` becomes one line on stderr and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from hmas import __version__
+from hmas.errors import HmasError
+
+__all__ = ["main", "build_parser"]
+
+
+def _cmd_rigidity(args: argparse.Namespace) -> int:
+    from hmas.rigidity import analyze, load_framework
+
+    fw = load_framework(args.file)
+    rep = analyze(fw, method=args.method)
+    if args.json:
+        print(json.dumps(rep.to_dict(with_motions=args.motions), indent=2))
+    else:
+        print(rep.summary())
+    return 0
+
+
+def _campaign_options(args: argparse.Namespace):
+    from hmas.campaign import CampaignOptions
+
+    return CampaignOptions(workers=args.workers, backend=args.backend, address=args.address,
+                           resume=args.resume, progress=not args.no_progress)
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from hmas.campaign.reproduce import reproduce
+
+    out, status = reproduce(
+        args.experiments or ["all"], out=args.out, quick=args.quick, seed=args.seed,
+        runs=args.runs, options=_campaign_options(args), config_file=args.config,
+    )
+    for name, st in status.items():
+        print(f"{name}: {st}")
+    print(f"results: {out.resolve()}")
+    print(f"report:  {(out / 'report.html').resolve()}")
+    return 1 if any(s.startswith("failed") for s in status.values()) else 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from hmas.report.build import build_report
+
+    md, html = build_report(Path(args.dir))
+    print(f"report: {html.resolve()}\n        {md.resolve()}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from hmas.bench.harness import format_table, run_benchmarks, write_json
+
+    rep = run_benchmarks(only=args.only, quick=args.quick,
+                         log=lambda s: print(s, file=sys.stderr, flush=True))
+    print(format_table(rep))
+    if args.json:
+        write_json(rep, Path(args.json))
+        print(f"json: {Path(args.json).resolve()}")
+    return 1 if any("error" in r for r in rep["benchmarks"]) else 0
+
+
+def _cmd_doctor(args: argparse.Namespace) -> int:
+    try:
+        from hmas.doctor import run_doctor
+    except ModuleNotFoundError:
+        print("doctor: no checks available yet (the NMPC backends are not implemented)")
+        return 0
+    return run_doctor(verbose=args.verbose)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``hmas``."""
+    p = argparse.ArgumentParser(
+        prog="hmas",
+        description="Heterogeneous multi-agent systems that sense each other by bearings.",
+    )
+    p.add_argument("--version", action="version", version=f"hmas {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    r = sub.add_parser("rigidity", help="infinitesimal bearing rigidity of a framework file")
+    r.add_argument("file", help="framework description (.json or .toml)")
+    r.add_argument("--json", action="store_true", help="machine-readable output")
+    r.add_argument("--motions", action="store_true", help="include motion bases in --json")
+    r.add_argument("--method", default="auto", choices=("auto", "dense", "sparse"))
+    r.set_defaults(func=_cmd_rigidity)
+
+    rp = sub.add_parser("reproduce", help="reproduce thesis experiments and build the report")
+    rp.add_argument("experiments", nargs="*",
+                    help="formation, localization, tilting, landing or all (default: all)")
+    rp.add_argument("--quick", action="store_true", help="small sizes (a few minutes in all)")
+    rp.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per test")
+    rp.add_argument("--seed", type=int, default=2024, help="campaign seed (default 2024)")
+    rp.add_argument("--workers", type=int, default=None, help="worker processes (default: CPUs)")
+    rp.add_argument("--backend", default="process", choices=("process", "serial", "dask"))
+    rp.add_argument("--address", default=None, help="Dask scheduler, e.g. tcp://HOST:8786")
+    rp.add_argument("--resume", action="store_true", help="continue an interrupted campaign")
+    rp.add_argument("--out", type=Path, default=None, help="output folder (default: timestamped)")
+    rp.add_argument("--config", type=Path, default=None, help="TOML overrides, one table each")
+    rp.add_argument("--no-progress", action="store_true", help="no progress lines")
+    rp.set_defaults(func=_cmd_reproduce)
+
+    rr = sub.add_parser("report", help="rebuild the report of a results folder")
+    rr.add_argument("dir", help="a folder written by hmas reproduce")
+    rr.set_defaults(func=_cmd_report)
+
+    b = sub.add_parser("bench", help="benchmarks of the hot paths against their baselines")
+    b.add_argument("--quick", action="store_true", help="few repetitions (under a minute)")
+    b.add_argument("--json", default=None, help="write the results to this JSON file")
+    b.add_argument("--only", nargs="+", default=None, metavar="NAME")
+    b.set_defaults(func=_cmd_bench)
+
+    d = sub.add_parser("doctor", help="check optional backends (acados, CasADi plugins, ...)")
+    d.add_argument("--verbose", action="store_true")
+    d.set_defaults(func=_cmd_doctor)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``hmas`` command."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except HmasError as err:
+        print(f"hmas: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("hmas: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

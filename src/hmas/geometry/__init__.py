@@ -1,0 +1,55 @@
+"""Pure array geometry: quaternions (scalar-first), SO(3), the sphere S², bearing noise."""
+
+from hmas.geometry.noise import NOISE_MODELS, isotropic_cov, perturb_bearings, tangent_covariance
+from hmas.geometry.quaternion import (
+    is_unit_quaternion,
+    quat_conjugate,
+    quat_derivative,
+    quat_error,
+    quat_error_vector,
+    quat_from_axis_angle,
+    quat_identity,
+    quat_integrate,
+    quat_inverse,
+    quat_M,
+    quat_multiply,
+    quat_normalize,
+    quat_rotate,
+    quat_to_axis_angle,
+    quat_to_rotation,
+    rotation_to_quat,
+)
+from hmas.geometry.so3 import projector, rotation_angle, skew, vee
+from hmas.geometry.sphere import bearing, geodesic_angle, normalize, sphere_exp, sphere_log
+
+__all__ = [
+    "NOISE_MODELS",
+    "bearing",
+    "geodesic_angle",
+    "is_unit_quaternion",
+    "isotropic_cov",
+    "normalize",
+    "perturb_bearings",
+    "projector",
+    "quat_M",
+    "quat_conjugate",
+    "quat_derivative",
+    "quat_error",
+    "quat_error_vector",
+    "quat_from_axis_angle",
+    "quat_identity",
+    "quat_integrate",
+    "quat_inverse",
+    "quat_multiply",
+    "quat_normalize",
+    "quat_rotate",
+    "quat_to_axis_angle",
+    "quat_to_rotation",
+    "rotation_angle",
+    "rotation_to_quat",
+    "skew",
+    "sphere_exp",
+    "sphere_log",
+    "tangent_covariance",
+    "vee",
+]

@@ -1,0 +1,87 @@
+"""Bearing perturbation models of §3.2, each drawing from an explicit ``numpy.random.Generator``.
+
+* ``"additive"`` (3.5): ``b1 = normalise(b0 + n)``, ``n ~ N(0, Σ)``;
+* ``"tangent"`` (3.6): ``b2 = normalise(b0 + P(b0) n)``;
+* ``"exp"`` (3.7): ``b3 = exp_{b0}(P(b0) n)`` (the arc length equals ``|P(b0) n|``).
+
+The tangent-space covariance is built as (3.4): ``Σ_v = P(b) Σ_v̄ P(b)^T``. For an isotropic
+``Σ_v̄ = σ² I`` the angle between ``b0`` and ``b3`` is Rayleigh distributed with scale ``σ``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.geometry._checks import as_array
+from hmas.geometry.so3 import projector
+from hmas.geometry.sphere import sphere_exp
+
+__all__ = ["NOISE_MODELS", "tangent_covariance", "perturb_bearings", "isotropic_cov"]
+
+NOISE_MODELS = ("additive", "tangent", "exp")
+
+
+def isotropic_cov(sigma: float) -> np.ndarray:
+    """``σ² I₃`` for a standard deviation ``σ`` [rad]."""
+    if not np.isfinite(sigma) or sigma < 0:
+        raise InvalidInputError(f"noise standard deviation must be finite and >= 0, got {sigma}")
+    return float(sigma) ** 2 * np.eye(3)
+
+
+def tangent_covariance(b, cov_bar) -> np.ndarray:
+    """``Σ_v = P(b) Σ_v̄ P(b)^T`` of (3.4): rank-2 covariance in the tangent plane of ``b``.
+
+    Parameters
+    ----------
+    b : array_like, shape (..., 3)
+    cov_bar : array_like, shape (3, 3) or (..., 3, 3)
+        Positive (semi-)definite ambient covariance [rad²].
+    """
+    P = projector(b)
+    C = np.asarray(cov_bar, dtype=float)
+    return P @ C @ np.swapaxes(P, -1, -2)
+
+
+def _sample(shape, cov_bar, rng: np.random.Generator) -> np.ndarray:
+    C = as_array(cov_bar, (3, 3), "cov_bar")
+    if not np.allclose(C, np.swapaxes(C, -1, -2), atol=1e-12):
+        raise InvalidInputError("noise covariance must be symmetric")
+    w, V = np.linalg.eigh(C)
+    if np.any(w < -1e-12):
+        raise InvalidInputError("noise covariance must be positive semi-definite")
+    L = V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+    z = rng.standard_normal(tuple(shape) + (3,))
+    return np.einsum("...ij,...j->...i", L, z)
+
+
+def perturb_bearings(b, cov_bar, rng: np.random.Generator, model: str = "exp") -> np.ndarray:
+    """Noisy copies of unit bearings ``b`` (``(..., 3)``) under one of :data:`NOISE_MODELS`.
+
+    Parameters
+    ----------
+    b : array_like, shape (..., 3)
+        True unit bearings.
+    cov_bar : array_like, shape (3, 3) or (..., 3, 3)
+        Ambient covariance ``Σ_v̄`` [rad²]; use :func:`isotropic_cov` for ``σ² I``.
+    rng : numpy.random.Generator
+        Source of randomness (required: results are reproducible from its seed).
+    model : {"additive", "tangent", "exp"}
+        Perturbation model; ``"exp"`` is (3.7), the thesis default.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise InvalidInputError(
+            f"rng must be a numpy.random.Generator (np.random.default_rng(seed)), got {type(rng)}"
+        )
+    if model not in NOISE_MODELS:
+        raise InvalidConfigError(f"unknown noise model {model!r}; accepted: {NOISE_MODELS}")
+    b = as_array(b, 3, "b")
+    n = _sample(b.shape[:-1], cov_bar, rng)
+    if model == "additive":
+        out = b + n
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    nt = n - np.sum(n * b, axis=-1, keepdims=True) * b
+    if model == "tangent":
+        out = b + nt
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return sphere_exp(b, nt)

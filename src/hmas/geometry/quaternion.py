@@ -1,0 +1,230 @@
+"""Unit quaternions, scalar first: ``q = [w, x, y, z] = [eta, eps]``.
+
+All functions are vectorised over leading axes: a quaternion array has shape ``(..., 4)``,
+a vector array ``(..., 3)`` and a rotation-matrix array ``(..., 3, 3)``. The rotation matrix
+``R(q)`` maps body-frame coordinates to world-frame coordinates (``v_W = R v_B``), as in
+thesis (2.3) and (2.8).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hmas.errors import InvalidInputError
+from hmas.geometry._checks import as_array
+from hmas.geometry.so3 import skew
+
+__all__ = [
+    "quat_identity",
+    "quat_multiply",
+    "quat_conjugate",
+    "quat_inverse",
+    "quat_normalize",
+    "quat_to_rotation",
+    "rotation_to_quat",
+    "quat_from_axis_angle",
+    "quat_to_axis_angle",
+    "quat_M",
+    "quat_derivative",
+    "quat_integrate",
+    "quat_error",
+    "quat_error_vector",
+    "quat_rotate",
+    "is_unit_quaternion",
+]
+
+
+def quat_identity(shape: tuple[int, ...] = ()) -> np.ndarray:
+    """Identity quaternion(s) ``[1, 0, 0, 0]`` of shape ``shape + (4,)``."""
+    q = np.zeros(tuple(shape) + (4,))
+    q[..., 0] = 1.0
+    return q
+
+
+def quat_multiply(p, q) -> np.ndarray:
+    """Hamilton product ``p ∘ q``, shapes ``(..., 4)`` broadcast together.
+
+    With the convention of this module ``R(p ∘ q) = R(p) R(q)``.
+    """
+    p = np.asarray(p, dtype=float)
+    q = np.asarray(q, dtype=float)
+    pw, px, py, pz = np.moveaxis(p, -1, 0)
+    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
+    return np.stack(
+        [
+            pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q) -> np.ndarray:
+    """Conjugate ``[w, -x, -y, -z]``."""
+    q = np.asarray(q, dtype=float)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_inverse(q) -> np.ndarray:
+    """Inverse ``q* / |q|^2`` (equals the conjugate for unit quaternions)."""
+    q = as_array(q, 4, "q")
+    n2 = np.sum(q * q, axis=-1, keepdims=True)
+    if np.any(n2 < 1e-300):
+        raise InvalidInputError("cannot invert a zero quaternion; pass a non-zero [w, x, y, z]")
+    return quat_conjugate(q) / n2
+
+
+def quat_normalize(q) -> np.ndarray:
+    """Scale ``q`` to unit norm. Raises :class:`InvalidInputError` on a zero quaternion."""
+    q = as_array(q, 4, "q")
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(n < 1e-12):
+        raise InvalidInputError(
+            "cannot normalise a zero quaternion; pass a non-zero [w, x, y, z]"
+        )
+    return q / n
+
+
+def is_unit_quaternion(q, tol: float = 1e-6) -> np.ndarray:
+    """Boolean array: ``| |q| - 1 | <= tol`` for each quaternion."""
+    q = np.asarray(q, dtype=float)
+    return np.abs(np.linalg.norm(q, axis=-1) - 1.0) <= tol
+
+
+def quat_to_rotation(q) -> np.ndarray:
+    """Rotation matrix ``R(q)`` (body to world), shape ``(..., 3, 3)``; ``q`` normalised first."""
+    q = np.asarray(q, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - w * z)
+    R[..., 0, 2] = 2 * (x * z + w * y)
+    R[..., 1, 0] = 2 * (x * y + w * z)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - w * x)
+    R[..., 2, 0] = 2 * (x * z - w * y)
+    R[..., 2, 1] = 2 * (y * z + w * x)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def rotation_to_quat(R) -> np.ndarray:
+    """Unit quaternion of a rotation matrix (Shepperd's method), with ``w >= 0``.
+
+    Parameters
+    ----------
+    R : array_like, shape (..., 3, 3)
+        Proper rotation matrices.
+    """
+    R = as_array(R, (3, 3), "R")
+    flat = R.reshape(-1, 3, 3)
+    out = np.empty((flat.shape[0], 4))
+    tr = np.trace(flat, axis1=1, axis2=2)
+    diag = np.diagonal(flat, axis1=1, axis2=2)
+    # choose the largest of w, x, y, z for numerical stability
+    cand = np.column_stack([tr, diag])
+    k = np.argmax(cand, axis=1)
+    for idx in range(flat.shape[0]):
+        m = flat[idx]
+        if k[idx] == 0:
+            s = 2.0 * np.sqrt(1.0 + tr[idx])
+            out[idx] = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
+                        (m[1, 0] - m[0, 1]) / s]
+        elif k[idx] == 1:
+            s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
+            out[idx] = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s,
+                        (m[0, 2] + m[2, 0]) / s]
+        elif k[idx] == 2:
+            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] + m[1, 1] - m[2, 2], 1e-300))
+            out[idx] = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s,
+                        (m[1, 2] + m[2, 1]) / s]
+        else:
+            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] - m[1, 1] + m[2, 2], 1e-300))
+            out[idx] = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s,
+                        (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    out[out[:, 0] < 0] *= -1.0
+    return out.reshape(R.shape[:-2] + (4,))
+
+
+def quat_from_axis_angle(axis, angle) -> np.ndarray:
+    """Quaternion of a rotation by ``angle`` [rad] about ``axis`` (normalised here)."""
+    axis = as_array(axis, 3, "axis")
+    n = np.linalg.norm(axis, axis=-1, keepdims=True)
+    if np.any(n < 1e-12):
+        raise InvalidInputError("rotation axis must be non-zero")
+    angle = np.asarray(angle, dtype=float)[..., None]
+    return np.concatenate([np.cos(angle / 2), np.sin(angle / 2) * axis / n], axis=-1)
+
+
+def quat_to_axis_angle(q) -> tuple[np.ndarray, np.ndarray]:
+    """Axis (unit, ``(..., 3)``) and angle in ``[0, π]`` of a unit quaternion.
+
+    The axis of the identity is returned as ``e1`` by convention.
+    """
+    q = quat_normalize(q)
+    q = np.where(q[..., :1] < 0, -q, q)
+    s = np.linalg.norm(q[..., 1:], axis=-1)
+    angle = 2.0 * np.arctan2(s, q[..., 0])
+    safe = s > 1e-15
+    axis = np.where(safe[..., None], q[..., 1:] / np.where(safe, s, 1.0)[..., None],
+                    np.array([1.0, 0.0, 0.0]))
+    return axis, angle
+
+
+def quat_M(q) -> np.ndarray:
+    """The 4x3 matrix ``M(q) = [-eps^T; eta I + [eps]_x]`` of (2.4) (see REFERENCE errata).
+
+    ``q̇ = ½ M(q) ω`` for ``ω`` the angular velocity in the body frame; ``M(q) ω`` equals the
+    quaternion product ``q ∘ [0, ω]``.
+    """
+    q = np.asarray(q, dtype=float)
+    eta = q[..., 0]
+    eps = q[..., 1:]
+    M = np.empty(q.shape[:-1] + (4, 3))
+    M[..., 0, :] = -eps
+    M[..., 1:, :] = eta[..., None, None] * np.eye(3) + skew(eps)
+    return M
+
+
+def quat_derivative(q, omega_body) -> np.ndarray:
+    """``q̇ = ½ M(q) ω`` with ``ω`` in the body frame [rad/s], shape ``(..., 4)``."""
+    q = np.asarray(q, dtype=float)
+    omega_body = np.asarray(omega_body, dtype=float)
+    return 0.5 * np.einsum("...ij,...j->...i", quat_M(q), omega_body)
+
+
+def quat_integrate(q, omega_body, dt: float) -> np.ndarray:
+    """Integrate ``q̇ = ½ M(q) ω`` over ``dt`` with ``ω`` constant in the body frame.
+
+    Uses the exact exponential ``q(t+dt) = q ∘ exp(ω dt / 2)``, so the result stays on S³
+    (it is renormalised against rounding).
+    """
+    q = np.asarray(q, dtype=float)
+    w = np.asarray(omega_body, dtype=float)
+    theta = np.linalg.norm(w, axis=-1, keepdims=True) * dt
+    half = 0.5 * theta
+    # sin(half)/|w| written stably: dt * sinc(half) / 2
+    k = 0.5 * dt * np.sinc(half / np.pi)
+    dq = np.concatenate([np.cos(half), k * w], axis=-1)
+    out = quat_multiply(q, dq)
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def quat_error(q, q_ref) -> np.ndarray:
+    """Error quaternion ``q ∘ q_ref^{-1}`` with non-negative scalar part (shortest rotation)."""
+    e = quat_multiply(q, quat_conjugate(q_ref))
+    return np.where(e[..., :1] < 0, -e, e)
+
+
+def quat_error_vector(q, q_ref) -> np.ndarray:
+    """Vector part of :func:`quat_error`, shape ``(..., 3)`` (zero iff ``q = ±q_ref``)."""
+    return quat_error(q, q_ref)[..., 1:]
+
+
+def quat_rotate(q, v) -> np.ndarray:
+    """Rotate body-frame vectors ``v`` into the world frame: ``R(q) v``."""
+    return np.einsum("...ij,...j->...i", quat_to_rotation(q), np.asarray(v, dtype=float))

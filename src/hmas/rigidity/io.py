@@ -1,0 +1,192 @@
+"""Framework description files (JSON or TOML) -> :class:`GeneralizedFramework`.
+
+Schema (TOML shown; JSON has the same keys)::
+
+    name = "triangle in R3xS3"        # optional
+    [[agents]]
+    name = "uav0"                     # optional
+    kind = "uav"                      # a kind or domain name, or give S_p / S_o instead
+    position = [0.0, 0.0, 1.0]        # (3,) or (2,) for planar agents [m]
+    quaternion = [1.0, 0.0, 0.0, 0.0] # optional, [w, x, y, z]; or yaw = 0.3 [rad]
+    # S_p = [[1,0],[0,1],[0,0]]       # 3 x c_p, for custom agents
+    # S_o = [[0],[0],[1]]             # 3 x c_o
+    ...
+    edges = [[0, 1], [1, 2]]          # directed: i measures j
+    # undirected_edges = [[0, 1]]     # shorthand for both directions
+
+Agents are referenced in ``edges`` by index (0-based) or by name.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.geometry.quaternion import quat_from_axis_angle
+from hmas.rigidity.framework import GeneralizedFramework, actuation_of
+from hmas.rigidity.graph import SensingGraph
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = [
+    "bundled_frameworks",
+    "framework_from_dict",
+    "load_framework",
+    "read_structured_file",
+    "resolve_framework_path",
+]
+
+_TOP_KEYS = {"name", "description", "agents", "edges", "undirected_edges"}
+_AGENT_KEYS = {"name", "kind", "position", "quaternion", "yaw", "S_p", "S_o"}
+
+
+def read_structured_file(path: str | Path) -> dict:
+    """Read a ``.json`` or ``.toml`` file into a dict, with clear errors."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidConfigError(f"file not found: {path}")
+    suffix = path.suffix.lower()
+    try:
+        if suffix == ".json":
+            data = json.loads(path.read_text())
+        elif suffix == ".toml":
+            data = tomllib.loads(path.read_text())
+        else:
+            raise InvalidConfigError(
+                f"unsupported file type {suffix!r} for {path}; accepted: .json, .toml"
+            )
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
+        raise InvalidConfigError(f"malformed {suffix[1:].upper()} in {path}: {err}") from err
+    if not isinstance(data, Mapping):
+        raise InvalidConfigError(f"{path}: the top level must be an object/table")
+    return dict(data)
+
+
+def _vec(value, n: tuple[int, ...], where: str) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidConfigError(f"{where} must be a list of numbers, got {value!r}") from err
+    if a.shape not in n:
+        raise InvalidConfigError(f"{where} must have length {' or '.join(map(str, n))}, "
+                                 f"got shape {a.shape}")
+    return a
+
+
+def framework_from_dict(data: Mapping) -> GeneralizedFramework:
+    """Build a framework from a parsed description (see module docstring)."""
+    unknown = set(data) - _TOP_KEYS
+    if unknown:
+        raise InvalidConfigError(
+            f"unknown top-level key(s) {sorted(unknown)}; accepted: {sorted(_TOP_KEYS)}"
+        )
+    agents = data.get("agents")
+    if not isinstance(agents, list) or len(agents) < 2:
+        raise InvalidConfigError("'agents' must be a list of at least 2 agent tables")
+    names, pos, quats, acts = [], [], [], []
+    for k, a in enumerate(agents):
+        where = f"agents[{k}]"
+        if not isinstance(a, Mapping):
+            raise InvalidConfigError(f"{where} must be a table/object")
+        bad = set(a) - _AGENT_KEYS
+        if bad:
+            raise InvalidConfigError(f"{where}: unknown key(s) {sorted(bad)}; accepted: "
+                                     f"{sorted(_AGENT_KEYS)}")
+        if "position" not in a:
+            raise InvalidConfigError(f"{where}: missing 'position'")
+        p = _vec(a["position"], ((2,), (3,)), f"{where}.position")
+        pos.append(np.r_[p, 0.0] if p.size == 2 else p)
+        if "quaternion" in a and "yaw" in a:
+            raise InvalidConfigError(f"{where}: give 'quaternion' or 'yaw', not both")
+        if "quaternion" in a:
+            q = _vec(a["quaternion"], ((4,),), f"{where}.quaternion")
+            if abs(np.linalg.norm(q) - 1.0) > 1e-6:
+                raise InvalidConfigError(
+                    f"{where}.quaternion has norm {np.linalg.norm(q):.6g}; a unit quaternion "
+                    "[w, x, y, z] is required"
+                )
+        else:
+            yaw = float(a.get("yaw", 0.0))
+            q = quat_from_axis_angle([0.0, 0.0, 1.0], yaw)
+        quats.append(q)
+        if "S_p" in a:
+            spec = {"S_p": a["S_p"], "S_o": a.get("S_o", [])}
+            if "kind" in a:
+                raise InvalidConfigError(f"{where}: give 'kind' or 'S_p'/'S_o', not both")
+        else:
+            spec = a.get("kind", "uav")
+        try:
+            acts.append(actuation_of(spec))
+        except InvalidInputError as err:
+            raise InvalidConfigError(f"{where}: {err}") from err
+        except InvalidConfigError as err:
+            raise InvalidConfigError(f"{where}: {err}") from err
+        names.append(str(a.get("name", f"agent{k}")))
+    if len(set(names)) != len(names):
+        raise InvalidConfigError("agent names must be unique")
+    index = {nm: k for k, nm in enumerate(names)}
+
+    def resolve(v, where):
+        if isinstance(v, str):
+            if v not in index:
+                raise InvalidConfigError(f"{where}: unknown agent name {v!r}")
+            return index[v]
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise InvalidConfigError(f"{where}: agent reference must be an index or a name")
+        if not 0 <= v < len(names):
+            raise InvalidConfigError(f"{where}: agent index {v} out of range 0..{len(names)-1}")
+        return int(v)
+
+    edges = []
+    for key, both in (("edges", False), ("undirected_edges", True)):
+        lst = data.get(key, [])
+        if not isinstance(lst, list):
+            raise InvalidConfigError(f"'{key}' must be a list of [i, j] pairs")
+        for k, e in enumerate(lst):
+            if not isinstance(e, (list, tuple)) or len(e) != 2:
+                raise InvalidConfigError(f"{key}[{k}] must be a pair [i, j], got {e!r}")
+            i, j = resolve(e[0], f"{key}[{k}]"), resolve(e[1], f"{key}[{k}]")
+            edges.append((i, j))
+            if both:
+                edges.append((j, i))
+    if not edges:
+        raise InvalidConfigError("the framework has no edges; give 'edges' or 'undirected_edges'")
+    try:
+        graph = SensingGraph.from_edges(len(names), edges)
+        return GeneralizedFramework(graph, np.array(pos), np.array(quats), tuple(acts),
+                                    tuple(names))
+    except InvalidInputError as err:
+        raise InvalidConfigError(str(err)) from err
+
+
+def bundled_frameworks() -> dict[str, Path]:
+    """Example framework files shipped with hmas (name -> path)."""
+    folder = Path(__file__).resolve().parent.parent / "data" / "frameworks"
+    return {f.stem: f for f in sorted(folder.glob("*.toml")) + sorted(folder.glob("*.json"))}
+
+
+def resolve_framework_path(path: str | Path) -> Path:
+    """``path`` itself if it exists, else a bundled example of that name (``fig2_2d``)."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    bundled = bundled_frameworks()
+    if str(path) in bundled:
+        return bundled[str(path)]
+    raise InvalidConfigError(
+        f"file not found: {path}; give a .json/.toml path or a bundled example: "
+        f"{', '.join(bundled)}"
+    )
+
+
+def load_framework(path: str | Path) -> GeneralizedFramework:
+    """Load a framework description file (``.json`` or ``.toml``) or a bundled example."""
+    return framework_from_dict(read_structured_file(resolve_framework_path(path)))

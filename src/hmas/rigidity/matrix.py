@@ -1,0 +1,141 @@
+"""Bearing function (2.8) and bearing rigidity matrix (2.24), vectorised over edges.
+
+Conventions
+-----------
+* Bearings in local frames: ``b_ij = R_i^T (p_j - p_i) / d_ij``, stacked edge by edge as an
+  ``(m, 3)`` array (flatten row-major to get ``b_G ∈ R^{3m}``).
+* Command vector ``δ = [δ_p,1 .. δ_p,n, δ_o,1 .. δ_o,n]`` as in (2.10); its length is
+  ``c = Σ c_p,i + Σ c_o,i``.
+* Body velocities ``u = [v_1 .. v_n, ω_1 .. ω_n] = S δ`` as in (2.9).
+* ``ḃ_G = B_G(x) δ``, with the rows of (2.24) as corrected in REFERENCE.md: for edge
+  ``(i, j)`` the block on ``δ_p,i`` is ``-(1/d) P(b) S_p,i``, on ``δ_p,j`` it is
+  ``(1/d) P(b) R_i^T R_j S_p,j``, on ``δ_o,i`` it is ``[b]_x S_o,i`` and zero on ``δ_o,j``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+from hmas.errors import DegenerateGeometryError
+from hmas.geometry.so3 import skew
+from hmas.rigidity.framework import GeneralizedFramework
+from hmas.rigidity.graph import SensingGraph
+
+__all__ = [
+    "bearings",
+    "edge_geometry",
+    "selection_matrix",
+    "velocity_rigidity_matrix",
+    "rigidity_matrix",
+    "command_offsets",
+    "formation_shape",
+]
+
+
+def edge_geometry(
+    edges: np.ndarray, positions: np.ndarray, rotations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Local-frame bearings ``b_ij`` (m, 3) and distances ``d_ij`` (m,) of the given edges.
+
+    Raises
+    ------
+    DegenerateGeometryError
+        If the two endpoints of an edge coincide.
+    """
+    i, j = edges[:, 0], edges[:, 1]
+    diff = positions[j] - positions[i]
+    d = np.linalg.norm(diff, axis=1)
+    if np.any(d <= 1e-12):
+        k = int(np.flatnonzero(d <= 1e-12)[0])
+        raise DegenerateGeometryError(
+            f"agents {i[k]} and {j[k]} of edge ({i[k]}, {j[k]}) are at the same position; "
+            "bearings need distinct positions"
+        )
+    b = np.einsum("kji,kj->ki", rotations[i], diff / d[:, None])
+    return b, d
+
+
+def bearings(fw: GeneralizedFramework, graph: SensingGraph | None = None) -> np.ndarray:
+    """Bearing function ``b_G(x)`` (2.8), shape (m, 3), in the sensing agents' body frames."""
+    g = fw.graph if graph is None else graph
+    return edge_geometry(g.edges, fw.positions, fw.rotations)[0]
+
+
+def formation_shape(fw: GeneralizedFramework) -> np.ndarray:
+    """``b_K(x)``: bearings of the complete graph (Def. 2.6), shape (n (n-1), 3)."""
+    return bearings(fw, fw.graph.complete())
+
+
+def command_offsets(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
+    """Start index of ``δ_p,i`` and ``δ_o,i`` in ``δ`` for every agent, each shape (n,)."""
+    cp, co = fw.c_p, fw.c_o
+    off_p = np.concatenate([[0], np.cumsum(cp)[:-1]])
+    off_o = cp.sum() + np.concatenate([[0], np.cumsum(co)[:-1]])
+    return off_p.astype(np.int64), off_o.astype(np.int64)
+
+
+def selection_matrix(fw: GeneralizedFramework) -> sp.csr_matrix:
+    """Block-diagonal ``S = diag(S_p, S_o)`` of (2.10), shape (6n, c), sparse."""
+    n = fw.n
+    rows, cols, vals = [], [], []
+    off_p, off_o = command_offsets(fw)
+    for i, a in enumerate(fw.actuation):
+        for blk, r0, c0 in ((a.S_p, 3 * i, off_p[i]), (a.S_o, 3 * n + 3 * i, off_o[i])):
+            if blk.shape[1] == 0:
+                continue
+            rr, cc = np.nonzero(blk)
+            rows.append(rr + r0)
+            cols.append(cc + c0)
+            vals.append(blk[rr, cc])
+    if rows:
+        r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    else:
+        r = c = np.zeros(0, dtype=np.int64)
+        v = np.zeros(0)
+    return sp.csr_matrix((v, (r, c)), shape=(6 * n, fw.c))
+
+
+def velocity_rigidity_matrix(
+    fw: GeneralizedFramework, graph: SensingGraph | None = None
+) -> sp.csr_matrix:
+    """``B_u`` with ``ḃ_G = B_u u`` for body velocities ``u`` (before selection), (3m, 6n)."""
+    g = fw.graph if graph is None else graph
+    n, m = fw.n, g.m
+    R = fw.rotations
+    b, d = edge_geometry(g.edges, fw.positions, R)
+    i, j = g.edges[:, 0], g.edges[:, 1]
+    P = np.eye(3) - b[:, :, None] * b[:, None, :]
+    Pd = P / d[:, None, None]
+    blk_pi = -Pd
+    blk_pj = Pd @ np.einsum("kji,kjl->kil", R[i], R[j])
+    blk_oi = skew(b)
+    rr = (3 * np.arange(m))[:, None, None] + np.arange(3)[None, :, None]
+    rr = np.broadcast_to(rr, (m, 3, 3))
+    cc = np.arange(3)[None, None, :]
+    rows = np.concatenate([rr.ravel()] * 3)
+    cols = np.concatenate([
+        np.broadcast_to(3 * i[:, None, None] + cc, (m, 3, 3)).ravel(),
+        np.broadcast_to(3 * j[:, None, None] + cc, (m, 3, 3)).ravel(),
+        np.broadcast_to(3 * n + 3 * i[:, None, None] + cc, (m, 3, 3)).ravel(),
+    ])
+    vals = np.concatenate([blk_pi.ravel(), blk_pj.ravel(), blk_oi.ravel()])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(3 * m, 6 * n))
+
+
+def rigidity_matrix(
+    fw: GeneralizedFramework, graph: SensingGraph | None = None, dense: bool = False
+):
+    """Bearing rigidity matrix ``B_G(x)`` (2.24): ``ḃ_G = B_G δ``, shape (3m, c).
+
+    Parameters
+    ----------
+    fw : GeneralizedFramework
+    graph : SensingGraph, optional
+        Use another graph on the same agents (e.g. ``fw.graph.complete()`` for ``B_K``).
+    dense : bool
+        Return a dense ndarray instead of a ``scipy.sparse.csr_matrix``.
+    """
+    B = (velocity_rigidity_matrix(fw, graph) @ selection_matrix(fw)).tocsr()
+    B.eliminate_zeros()
+    return B.toarray() if dense else B

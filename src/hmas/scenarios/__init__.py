@@ -1,0 +1,21 @@
+"""One module per thesis experiment, registered by name (see :mod:`hmas.scenarios.registry`)."""
+
+from hmas.scenarios.registry import (
+    EXPERIMENT_MODULES,
+    Experiment,
+    ExperimentContext,
+    available_experiments,
+    get_experiment,
+    register,
+    validate_config,
+)
+
+__all__ = [
+    "EXPERIMENT_MODULES",
+    "Experiment",
+    "ExperimentContext",
+    "available_experiments",
+    "get_experiment",
+    "register",
+    "validate_config",
+]

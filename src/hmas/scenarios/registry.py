@@ -1,0 +1,166 @@
+"""Registry of the thesis experiments reproduced by ``hmas reproduce NAME``.
+
+Each experiment module in :data:`EXPERIMENT_MODULES` calls :func:`register` at import time
+with an :class:`Experiment`. The CLI and the report only talk to this registry, so adding
+an experiment never touches ``cli.py``.
+
+Contract of an experiment
+-------------------------
+``run(ctx: ExperimentContext) -> dict``
+    Runs the experiment (through :func:`hmas.campaign.run_campaign` for Monte Carlo parts),
+    writes ``ctx.out / "results.json"`` and its figures under ``ctx.out``, returns the
+    results dict (the same content as ``results.json``).
+``report(results: dict, out: Path) -> hmas.report.Section``
+    Builds the report section (thesis vs. this run) from stored results only.
+``defaults`` / ``quick``
+    Default configuration (key -> value; the types of the defaults are the accepted types)
+    and the overrides applied by ``--quick``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hmas.errors import InvalidConfigError
+
+__all__ = [
+    "EXPERIMENT_MODULES",
+    "Experiment",
+    "ExperimentContext",
+    "register",
+    "get_experiment",
+    "available_experiments",
+    "validate_config",
+]
+
+EXPERIMENT_MODULES: dict[str, str] = {
+    "formation": "hmas.scenarios.formation",
+    "localization": "hmas.scenarios.localization",
+    "tilting": "hmas.scenarios.tilting",
+    "landing": "hmas.scenarios.landing",
+}
+"""Experiment name -> module that registers it (in thesis chapter order)."""
+
+
+@dataclass(frozen=True)
+class ExperimentContext:
+    """Everything an experiment's ``run`` receives.
+
+    Attributes
+    ----------
+    out : Path
+        Output directory of this experiment (exists).
+    config : dict
+        Validated configuration (defaults, then ``--quick`` overrides, then the user's file).
+    seed : int
+        Campaign seed; derive per-run seeds with :func:`hmas.campaign.derive_seed`.
+    quick : bool
+        ``--quick`` was given.
+    campaign : Any
+        :class:`hmas.campaign.CampaignOptions` (workers, backend, address, resume).
+    """
+
+    out: Path
+    config: dict
+    seed: int
+    quick: bool
+    campaign: Any
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """A reproducible thesis experiment (see module docstring)."""
+
+    name: str
+    title: str
+    run: Callable[[ExperimentContext], dict]
+    report: Callable[[dict, Path], Any] | None = None
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+    quick: Mapping[str, Any] = field(default_factory=dict)
+    chapter: str = ""
+
+
+_REGISTRY: dict[str, Experiment] = {}
+_IMPORT_ERRORS: dict[str, str] = {}
+
+
+def register(exp: Experiment) -> Experiment:
+    """Add an experiment to the registry (called by the experiment modules)."""
+    _REGISTRY[exp.name] = exp
+    return exp
+
+
+def _load(name: str) -> None:
+    if name in _REGISTRY or name in _IMPORT_ERRORS:
+        return
+    try:
+        importlib.import_module(EXPERIMENT_MODULES[name])
+    except ModuleNotFoundError as err:
+        if err.name == EXPERIMENT_MODULES[name]:
+            _IMPORT_ERRORS[name] = "not implemented yet"
+        else:
+            _IMPORT_ERRORS[name] = f"cannot be imported: {err}"
+
+
+def available_experiments() -> dict[str, str]:
+    """Experiment name -> "ok" or the reason it cannot run (not implemented, missing extra)."""
+    out = {}
+    for name in EXPERIMENT_MODULES:
+        _load(name)
+        out[name] = "ok" if name in _REGISTRY else _IMPORT_ERRORS.get(name, "not registered")
+    return out
+
+
+def get_experiment(name: str) -> Experiment:
+    """The registered experiment ``name``; :class:`InvalidConfigError` if unknown/unavailable."""
+    if name not in EXPERIMENT_MODULES:
+        raise InvalidConfigError(
+            f"unknown experiment {name!r}; accepted: {', '.join(EXPERIMENT_MODULES)}, all"
+        )
+    _load(name)
+    if name not in _REGISTRY:
+        raise InvalidConfigError(f"experiment {name!r} {_IMPORT_ERRORS.get(name, 'missing')}")
+    return _REGISTRY[name]
+
+
+def _type_ok(value: Any, default: Any) -> bool:
+    if default is None:
+        return True
+    if isinstance(default, bool):
+        return isinstance(value, bool)
+    if isinstance(default, float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if isinstance(default, int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if isinstance(default, (list, tuple)):
+        return isinstance(value, (list, tuple))
+    if isinstance(default, Mapping):
+        return isinstance(value, Mapping)
+    return isinstance(value, type(default))
+
+
+def validate_config(defaults: Mapping[str, Any], user: Mapping[str, Any], where: str) -> dict:
+    """Merge ``user`` over ``defaults`` strictly: unknown keys and wrong types raise
+    :class:`InvalidConfigError` naming the key (nested tables are checked recursively)."""
+    out = dict(defaults)
+    for key, value in user.items():
+        if key not in defaults:
+            raise InvalidConfigError(
+                f"{where}: unknown key {key!r}; accepted: {', '.join(sorted(defaults))}"
+            )
+        d = defaults[key]
+        if not _type_ok(value, d):
+            raise InvalidConfigError(
+                f"{where}.{key}: expected {type(d).__name__}, got {type(value).__name__} "
+                f"({value!r})"
+            )
+        if isinstance(d, Mapping) and d:
+            value = validate_config(d, value, f"{where}.{key}")
+        elif isinstance(d, float):
+            value = float(value)
+        out[key] = value
+    return out
