@@ -123,6 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("doctor", help="check optional backends (acados, CasADi plugins, ...)")
     d.add_argument("--verbose", action="store_true")
     d.set_defaults(func=_cmd_doctor)
+
+    # optional command groups contributed by other packages (e.g. ``hmas mavlink ...``)
+    try:
+        from hmas.interop.cli import add_subcommands
+    except ModuleNotFoundError:
+        pass
+    else:
+        add_subcommands(sub)
     return p
 
 
