@@ -19,11 +19,14 @@ from hmas.rigidity.framework import (
     GeneralizedFramework,
     actuation_of,
     check_nondegenerate,
+    coincident_pair,
+    is_collinear,
 )
 from hmas.rigidity.graph import SensingGraph, complete_graph
 from hmas.rigidity.io import framework_from_dict, load_framework
 from hmas.rigidity.matrix import (
     bearings,
+    command_labels,
     command_offsets,
     edge_geometry,
     formation_shape,
@@ -49,11 +52,14 @@ __all__ = [
     "bearings",
     "check_nondegenerate",
     "classify_actuation",
+    "coincident_pair",
+    "command_labels",
     "command_offsets",
     "complete_graph",
     "edge_geometry",
     "formation_shape",
     "framework_from_dict",
+    "is_collinear",
     "is_infinitesimally_rigid",
     "load_framework",
     "require_rigid",

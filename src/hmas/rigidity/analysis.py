@@ -5,13 +5,22 @@ Two rank methods, chosen by problem size (``method="auto"``):
 * ``dense``: SVD of ``B_G`` and of ``B_K`` (the complete graph's matrix); the literal
   comparison of Def. 2.12 (``ker B_K = ker B_G`` iff ``rk B_G = rk B_K`` since
   ``ker B_K ⊆ ker B_G``, Thm. 2.4). Rank tolerance ``σ_max · max(rows, cols) · eps``.
+  ``B_K`` is built only up to :data:`DENSE_MAX_AGENTS_FOR_BK` agents; above, the trivial
+  motions come from the closed form below.
 * ``sparse``: for large frameworks (``B_K`` has ``3 n (n-1)`` rows). The trivial motions
   are computed in closed form: for a non-degenerate configuration the kernel of ``B_K`` in
   body-velocity space is the 7-dimensional similarity algebra (common translation, scaling,
   common rotation), so ``ker B_K = {δ : S δ ∈ span T}``. The kernel of ``B_G`` is found from
   the smallest eigenvalues of the sparse ``B_G^T B_G`` by shift-invert Lanczos (``eigsh``);
   an eigenvalue counts as zero when below ``rel_tol · λ_max`` (``rel_tol = 1e-10`` by default,
-  i.e. singular values below ``1e-5 σ_max``).
+  i.e. singular values below ``1e-5 σ_max``). ``B^T B + s I`` is factorised once (SuperLU,
+  symmetric mode, minimum-degree ordering); small problems (``c <=``
+  :data:`SPARSE_DENSE_FALLBACK`) are diagonalised densely with the same tolerance.
+
+The two methods use different thresholds (``~1e-12 σ_max`` and ``1e-5 σ_max``): they agree
+on any framework whose smallest non-trivial singular value is far from both, which the test
+suite checks on random heterogeneous frameworks; ``RigidityReport.rigidity_index`` says how
+far a framework is from losing rigidity.
 
 Def. 2.12 read with the errata: a framework is reported IBR only if it is also
 non-degenerate (Def. 2.2); the report says which condition failed.
@@ -22,13 +31,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from hmas.errors import DegenerateGeometryError, InvalidConfigError, NotRigidError
-from hmas.rigidity.framework import GeneralizedFramework, check_nondegenerate
-from hmas.rigidity.matrix import bearings, command_offsets, rigidity_matrix
+from hmas.errors import (
+    DegenerateGeometryError,
+    InvalidConfigError,
+    InvalidInputError,
+    NotRigidError,
+    SolverError,
+)
+from hmas.rigidity.framework import GeneralizedFramework, coincident_pair, is_collinear
+from hmas.rigidity.matrix import bearings, command_labels, command_offsets, rigidity_matrix
 
 __all__ = [
     "RigidityReport",
@@ -39,6 +53,10 @@ __all__ = [
     "require_rigid",
     "bearing_equivalent",
     "bearing_congruent",
+    "AMBIENT_LABELS",
+    "DENSE_MAX_COLUMNS",
+    "DENSE_MAX_AGENTS_FOR_BK",
+    "SPARSE_DENSE_FALLBACK",
 ]
 
 AMBIENT_LABELS = (
@@ -71,10 +89,26 @@ def ambient_trivial_basis(fw: GeneralizedFramework) -> np.ndarray:
     return T
 
 
-def _null_space(A: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+def _null_space(A: np.ndarray, atol: float) -> np.ndarray:
+    """Orthonormal basis of ``{x : A x ≈ 0}``: right singular vectors with ``σ <= atol``.
+
+    A thin SVD is enough (``A`` is tall, ``(6n, 7)``); the threshold is absolute, so a matrix
+    that is zero up to rounding has a full null space (scipy's ``null_space`` uses a threshold
+    relative to ``σ_max``, which misreads such a matrix).
+    """
     if A.size == 0:
         return np.eye(A.shape[1])
-    return sla.null_space(A, rcond=rtol)
+    _, s, Vt = np.linalg.svd(A, full_matrices=False)
+    rank = int(np.sum(s > atol))
+    return Vt[rank:].T.copy()
+
+
+def _selection_pinv(S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(S^+, I - S S^+)`` of a 3 x c selection matrix (``c`` may be 0)."""
+    if S.shape[1] == 0:
+        return np.zeros((0, 3)), np.eye(3)
+    Sp = np.linalg.pinv(S)
+    return Sp, np.eye(3) - S @ Sp
 
 
 def trivial_motions(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
@@ -86,40 +120,36 @@ def trivial_motions(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
         Orthonormal basis of trivial motions in command space (columns of ``δ``).
     coeffs : ndarray, shape (7, t)
         The same motions as combinations of the ambient similarity motions
-        (:data:`AMBIENT_LABELS`).
+        (:data:`AMBIENT_LABELS`), orthonormal columns.
 
     Notes
     -----
     Valid for non-degenerate configurations (Def. 2.2), where the trivial motions of the
-    fully actuated framework are exactly the similarities.
+    fully actuated framework are exactly the similarities. A similarity ``T a`` is admissible
+    when every agent's body velocity lies in the range of its selection matrices,
+    ``(I - S S^+) T_i a = 0`` (to ``1e-9 ||T||``); then ``δ = S^+ T a``.
     """
     n = fw.n
     T = ambient_trivial_basis(fw)
     off_p, off_o = command_offsets(fw)
-    rows_q = []
-    pinv_blocks = []
-    for i, a in enumerate(fw.actuation):
-        for S, r0 in ((a.S_p, 3 * i), (a.S_o, 3 * n + 3 * i)):
-            Ti = T[r0:r0 + 3]
-            if S.shape[1]:
-                Sp = np.linalg.pinv(S)
-                rows_q.append(Ti - S @ (Sp @ Ti))
-                pinv_blocks.append(Sp @ Ti)
-            else:
-                rows_q.append(Ti)
-                pinv_blocks.append(np.zeros((0, 7)))
-    Q = np.vstack(rows_q)
-    scale = max(np.linalg.norm(T, 2), 1.0)
-    A = _null_space(Q / scale, rtol=1e-9)
-    # δ = S^+ T A, gathered in the command order [δ_p..., δ_o...]
+    cache: dict[int, tuple] = {}
+    Q = np.empty_like(T)
     D = np.zeros((fw.c, 7))
-    for i in range(n):
-        bp, bo = pinv_blocks[2 * i], pinv_blocks[2 * i + 1]
-        D[off_p[i]:off_p[i] + bp.shape[0]] = bp
-        D[off_o[i]:off_o[i] + bo.shape[0]] = bo
+    for i, a in enumerate(fw.actuation):
+        key = id(a)
+        if key not in cache:
+            cache[key] = (_selection_pinv(a.S_p), _selection_pinv(a.S_o))
+        (Pp, Np), (Po, No) = cache[key]
+        Tp, To = T[3 * i:3 * i + 3], T[3 * n + 3 * i:3 * n + 3 * i + 3]
+        Q[3 * i:3 * i + 3] = Np @ Tp
+        Q[3 * n + 3 * i:3 * n + 3 * i + 3] = No @ To
+        D[off_p[i]:off_p[i] + Pp.shape[0]] = Pp @ Tp
+        D[off_o[i]:off_o[i] + Po.shape[0]] = Po @ To
+    scale = max(float(np.linalg.norm(T, 2)), 1.0)
+    A = _null_space(Q, atol=1e-9 * scale)
     Dt = D @ A
     if Dt.shape[1]:
-        Qd, Rd = np.linalg.qr(Dt)
+        Qd, _ = np.linalg.qr(Dt)
         return Qd, A
     return Dt, A
 
@@ -162,6 +192,7 @@ class RigidityReport:
     trivial_labels: tuple[str, ...] = ()
     reason: str = ""
     rank_complete: int | None = None
+    command_labels: tuple[str, ...] = field(default=(), repr=False)
 
     @property
     def flexible_dim(self) -> int:
@@ -190,6 +221,7 @@ class RigidityReport:
         if self.rank_complete is not None:
             d["rank_complete"] = int(self.rank_complete)
         if with_motions:
+            d["command_labels"] = list(self.command_labels)
             d["trivial_basis"] = self.trivial_basis.T.tolist()
             d["flexible_basis"] = self.flexible_basis.T.tolist()
         return d
@@ -209,48 +241,96 @@ class RigidityReport:
             f"rigidity index {self.rigidity_index:.3e}",
         ]
         if self.flexible_dim > 0 and self.flexible_basis.size:
-            lines.append("flexible motions (largest components, command index: value):")
-            for k in range(min(self.flexible_dim, 3)):
+            shown = min(self.flexible_dim, self.flexible_basis.shape[1], 3)
+            lines.append("flexible motions (largest command components, unit-norm basis"
+                         + (f", first {shown} of {self.flexible_dim}" if shown < self.flexible_dim
+                            else "") + "):")
+            labels = self.command_labels
+            for k in range(shown):
                 v = self.flexible_basis[:, k]
-                top = np.argsort(-np.abs(v))[:4]
-                lines.append("  " + ", ".join(f"[{t}]: {v[t]:+.3f}" for t in top))
+                top = np.argsort(-np.abs(v), kind="stable")[:4]
+                lines.append(f"  {k + 1}: " + ", ".join(
+                    f"{labels[t] if t < len(labels) else f'[{t}]'} {v[t]:+.3f}" for t in top))
         return "\n".join(lines)
 
 
 def _dense_kernel(B: np.ndarray) -> tuple[int, np.ndarray, float, float]:
-    if B.shape[0] == 0:
-        return 0, np.eye(B.shape[1]), 0.0, 0.0
-    U, s, Vt = np.linalg.svd(B, full_matrices=True)
-    tol = (s[0] if s.size else 0.0) * max(B.shape) * np.finfo(float).eps
+    """Rank, kernel basis (c, c - rank), σ threshold and ``σ_min+ / σ_max`` of a dense matrix."""
+    r, c = B.shape
+    if r == 0 or not np.any(B):
+        return 0, np.eye(c), 0.0, 0.0
+    # Vt must be complete (c x c); U only needs to be when there are fewer rows than columns
+    _, s, Vt = np.linalg.svd(B, full_matrices=r < c)
+    tol = float(s[0] * max(B.shape) * np.finfo(float).eps)
     rank = int(np.sum(s > tol))
-    return rank, Vt[rank:].T, float(tol), (float(s[rank - 1] / s[0]) if rank else 0.0)
+    return rank, Vt[rank:].T.copy(), tol, (float(s[rank - 1] / s[0]) if rank else 0.0)
 
 
-def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float) -> tuple[int, np.ndarray, float,
-                                                                        float]:
+SPARSE_DENSE_FALLBACK = 300
+"""Below this many command dofs the sparse method diagonalises ``B^T B`` densely."""
+
+
+def _largest_eigenvalue(M: sp.csc_matrix) -> float:
+    """``λ_max`` of the symmetric PSD ``M`` by Lanczos (the 1-norm bound if that fails)."""
+    bound = float(spla.norm(M, 1))
+    try:
+        v0 = np.random.default_rng(1).standard_normal(M.shape[0])
+        lam = spla.eigsh(M, k=1, which="LA", tol=1e-8, v0=v0, return_eigenvectors=False)
+        return float(max(lam[0], 1e-300)) if lam[0] > 0 else bound
+    except spla.ArpackNoConvergence:  # pragma: no cover - Lanczos on PSD rarely fails
+        return bound
+
+
+def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
+                   ) -> tuple[int, np.ndarray, float, float]:
+    """Rank and kernel of a sparse ``B`` from the smallest eigenpairs of ``M = B^T B``.
+
+    ``M + s I`` (``s = 1e-7 λ_max``) is symmetric positive definite, so it is factorised
+    without pivoting in symmetric mode with a minimum-degree ordering of ``M`` (SuperLU's
+    ``MMD_AT_PLUS_A``): on the 1000-agent benchmark this is ~20x faster than the default
+    COLAMD column ordering, which ignores the symmetry. Shift-invert Lanczos then returns the
+    eigenvalues nearest ``-s``; the kernel is the eigenvectors with ``λ < rel_tol · λ_max``.
+    Returns the rank, the kernel basis, the singular-value threshold ``sqrt(rel_tol λ_max)``
+    and the rigidity index ``sqrt(λ_min+ / λ_max)``.
+    """
     c = B.shape[1]
     M = (B.T @ B).tocsc()
-    lam_max = spla.norm(M, 1)  # upper bound on λ_max, cheap
-    if lam_max == 0:
-        return c, np.eye(c), 0.0, 0.0
-    shift = 1e-7 * lam_max
+    M.eliminate_zeros()
+    if M.nnz == 0:
+        return 0, np.eye(c), 0.0, 0.0
+    lam_max = _largest_eigenvalue(M)
     tol = rel_tol * lam_max
-    k = min(t + 4, c - 1)
-    lu = spla.splu((M + shift * sp.identity(c, format="csc")).tocsc())
-    op = spla.LinearOperator((c, c), matvec=lu.solve, dtype=float)
-    rng = np.random.default_rng(0)
-    v0 = rng.standard_normal(c)
-    while True:
-        vals, vecs = spla.eigsh(M, k=k, sigma=-shift, which="LM", OPinv=op, v0=v0, tol=1e-12)
-        order = np.argsort(vals)
-        vals, vecs = vals[order], vecs[:, order]
-        nz = int(np.sum(vals < tol))
-        if nz < k or k >= c - 1:
-            break
-        k = min(2 * k, c - 1)
+    if c <= SPARSE_DENSE_FALLBACK:
+        vals, vecs = np.linalg.eigh(M.toarray())
+    else:
+        shift = 1e-7 * lam_max
+        try:
+            lu = spla.splu((M + shift * sp.identity(c, format="csc")).tocsc(),
+                           permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                           options={"SymmetricMode": True})
+        except RuntimeError as err:  # pragma: no cover - SPD matrices factorise
+            raise SolverError(f"sparse factorisation of B^T B failed: {err}") from err
+        op = spla.LinearOperator((c, c), matvec=lu.solve, dtype=float)
+        v0 = np.random.default_rng(0).standard_normal(c)
+        k = min(t + 4, c - 1)
+        while True:
+            try:
+                vals, vecs = spla.eigsh(M, k=k, sigma=-shift, which="LM", OPinv=op, v0=v0,
+                                        tol=1e-12)
+            except spla.ArpackNoConvergence as err:  # pragma: no cover
+                raise SolverError(
+                    f"shift-invert Lanczos did not converge for {k} eigenpairs; try "
+                    "method='dense' for frameworks of up to a few thousand command dofs"
+                ) from err
+            order = np.argsort(vals)
+            vals, vecs = vals[order], vecs[:, order]
+            if int(np.sum(vals < tol)) < k or k >= c - 1:
+                break
+            k = min(2 * k, c - 1)
+    nz = int(np.sum(vals < tol))
     above = vals[vals >= tol]
     index = float(np.sqrt(max(above[0], 0.0) / lam_max)) if above.size else 0.0
-    return c - nz, vecs[:, :nz], float(tol), index
+    return c - nz, vecs[:, :nz].copy(), float(np.sqrt(tol)), index
 
 
 def analyze(
@@ -265,7 +345,14 @@ def analyze(
         Rank method (see module docstring); ``auto`` is dense up to
         :data:`DENSE_MAX_COLUMNS` command dofs.
     rel_tol : float
-        Relative eigenvalue tolerance of the sparse method.
+        Relative eigenvalue tolerance of the sparse method (eigenvalues of ``B^T B`` below
+        ``rel_tol · λ_max`` count as zero).
+
+    Returns
+    -------
+    RigidityReport
+        ``tolerance`` is the singular-value threshold used for the rank; ``rigidity_index``
+        is ``σ_min+ / σ_max`` of ``B_G`` (smallest non-zero over largest singular value).
 
     Raises
     ------
@@ -276,15 +363,20 @@ def analyze(
     """
     if method not in ("auto", "dense", "sparse"):
         raise InvalidConfigError(f"unknown rank method {method!r}; accepted: auto, dense, sparse")
+    if not (np.isfinite(rel_tol) and 0.0 < rel_tol < 1.0):
+        raise InvalidConfigError(f"rel_tol must be in (0, 1), got {rel_tol!r}")
     fw.graph.require_connected()
+    pair = coincident_pair(fw.positions)
+    if pair is not None:
+        i, j = pair
+        raise DegenerateGeometryError(
+            f"agents {i} ({fw.names[i]}) and {j} ({fw.names[j]}) are at the same position "
+            f"{np.round(fw.positions[i], 6).tolist()}; bearings need distinct positions "
+            "(Def. 2.2)"
+        )
     reason = []
-    nondeg = True
-    try:
-        check_nondegenerate(fw.positions)
-    except DegenerateGeometryError as err:
-        if "same position" in str(err):
-            raise
-        nondeg = False
+    nondeg = not is_collinear(fw.positions)
+    if not nondeg:
         reason.append("degenerate: all agents collinear (Def. 2.2)")
     B = rigidity_matrix(fw)
     Tb, coeffs = trivial_motions(fw)
@@ -303,15 +395,20 @@ def analyze(
         rank, K, tol, index = _sparse_kernel(B, t, rel_tol)
         mname = "sparse"
     kdim = fw.c - rank
-    if K.shape[1] and t:
-        F = K - Tb @ (Tb.T @ K)
-        u, s, _ = np.linalg.svd(F, full_matrices=False)
-        F = u[:, s > 1e-8]
+    nflex = max(kdim - t, 0)
+    if nflex and K.shape[1]:
+        # the part of ker B_G orthogonal to the trivial motions
+        F = K - Tb @ (Tb.T @ K) if t else K
+        u, _, _ = np.linalg.svd(F, full_matrices=False)
+        F = u[:, :nflex].copy()
     else:
-        F = K
+        F = np.zeros((fw.c, 0))
     rigid_rank = kdim == t
-    if not rigid_rank:
+    if kdim > t:
         reason.append(f"{kdim - t} non-trivial infinitesimal motion(s)")
+    elif kdim < t:  # cannot happen in exact arithmetic (ker B_K ⊆ ker B_G)
+        reason.append(f"numerically inconsistent: dim ker B_G = {kdim} < {t} trivial motions "
+                      "(ill-conditioned framework; try method='dense')")
     return RigidityReport(
         infinitesimally_rigid=bool(rigid_rank and nondeg),
         rank=int(rank),
@@ -330,6 +427,7 @@ def analyze(
         trivial_labels=tuple(_describe(coeffs)),
         reason="; ".join(reason),
         rank_complete=rank_k,
+        command_labels=command_labels(fw),
     )
 
 
@@ -349,14 +447,27 @@ def require_rigid(fw: GeneralizedFramework, what: str = "framework") -> Rigidity
     return rep
 
 
+def _check_same_agents(a: GeneralizedFramework, b: GeneralizedFramework) -> None:
+    if a.n != b.n:
+        raise InvalidInputError(
+            f"bearing equivalence/congruence compares frameworks on the same agents; got "
+            f"{a.n} and {b.n} agents"
+        )
+
+
 def bearing_equivalent(a: GeneralizedFramework, b: GeneralizedFramework,
                        atol: float = 1e-9) -> bool:
-    """Def. 2.4: same graph bearings ``b_G(x) = b_G(x')``."""
+    """Def. 2.4: same bearings on ``a``'s graph, ``b_G(x) = b_G(x')`` (local frames).
+
+    ``b`` is evaluated on ``a.graph`` whatever its own graph is.
+    """
+    _check_same_agents(a, b)
     return bool(np.allclose(bearings(a), bearings(b, a.graph), atol=atol))
 
 
 def bearing_congruent(a: GeneralizedFramework, b: GeneralizedFramework,
                       atol: float = 1e-9) -> bool:
-    """Def. 2.5: same complete-graph bearings ``b_K(x) = b_K(x')``."""
+    """Def. 2.5: same complete-graph bearings ``b_K(x) = b_K(x')`` (the same shape)."""
+    _check_same_agents(a, b)
     K = a.graph.complete()
     return bool(np.allclose(bearings(a, K), bearings(b, K), atol=atol))

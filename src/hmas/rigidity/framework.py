@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from hmas.errors import DegenerateGeometryError, InvalidConfigError, InvalidInputError
 from hmas.geometry.quaternion import is_unit_quaternion, quat_from_axis_angle, quat_to_rotation
@@ -33,6 +34,8 @@ __all__ = [
     "GeneralizedFramework",
     "actuation_of",
     "check_nondegenerate",
+    "coincident_pair",
+    "is_collinear",
 ]
 
 _I3 = np.eye(3)
@@ -122,6 +125,50 @@ def actuation_of(spec: str | Actuation | Mapping) -> Actuation:
     raise InvalidConfigError(f"cannot interpret agent actuation {spec!r}")
 
 
+def _scale(p: np.ndarray) -> float:
+    return max(float(np.max(np.ptp(p, axis=0))) if len(p) else 0.0, 1.0)
+
+
+def coincident_pair(positions, tol: float = 1e-9) -> tuple[int, int] | None:
+    """The first pair ``(i, j)``, ``i < j``, of agents closer than ``tol · scale``, or None.
+
+    ``scale`` is the largest coordinate extent of the configuration (at least 1 m). Uses a
+    k-d tree (nearest neighbour of every agent), so it costs ``O(n log n)``.
+
+    Parameters
+    ----------
+    positions : array_like, shape (n, 3)
+        Agent positions [m].
+    tol : float
+        Relative distance below which two agents count as coincident.
+    """
+    p = np.asarray(positions, dtype=float)
+    n = len(p)
+    if n < 2:
+        return None
+    dist, idx = cKDTree(p).query(p, k=2)
+    close = np.flatnonzero(dist[:, 1] <= tol * _scale(p))
+    if close.size == 0:
+        return None
+    i = int(close[0])
+    # with exact duplicates the tree may list the twin first and the point itself second
+    j = int(idx[i, 1]) if int(idx[i, 1]) != i else int(idx[i, 0])
+    return (min(i, j), max(i, j))
+
+
+def is_collinear(positions, tol: float = 1e-9) -> bool:
+    """True if all agents lie on one line (centred position matrix of rank <= 1, Def. 2.2).
+
+    The second singular value of the centred ``(n, 3)`` position matrix is compared with
+    ``tol`` times the first.
+    """
+    p = np.asarray(positions, dtype=float)
+    if len(p) < 3:
+        return True
+    s = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
+    return bool(s[1] <= tol * max(s[0], 1e-300))
+
+
 def check_nondegenerate(positions: np.ndarray, tol: float = 1e-9) -> None:
     """Def. 2.2: agents at distinct positions and not all collinear.
 
@@ -131,38 +178,18 @@ def check_nondegenerate(positions: np.ndarray, tol: float = 1e-9) -> None:
         Naming the two coincident agents, or saying that all are collinear.
     """
     p = np.asarray(positions, dtype=float)
-    n = len(p)
-    scale = max(float(np.max(np.ptp(p, axis=0))) if n else 0.0, 1.0)
-    if n >= 2:
-        order = np.lexsort(p.T[::-1])
-        sp_ = p[order]
-        gaps = np.linalg.norm(np.diff(sp_, axis=0), axis=1)
-        # coincident points are adjacent in lexicographic order only if exactly equal; check
-        # all pairs when small, sorted neighbours otherwise (exact duplicates)
-        if n <= 2000:
-            d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
-            d[np.diag_indices(n)] = np.inf
-            i, j = np.unravel_index(np.argmin(d), d.shape)
-            if d[i, j] <= tol * scale:
-                raise DegenerateGeometryError(
-                    f"agents {min(i, j)} and {max(i, j)} are at the same position "
-                    f"{p[i].round(6).tolist()}; a non-degenerate formation needs distinct "
-                    "positions (Def. 2.2)"
-                )
-        elif np.any(gaps <= tol * scale):
-            k = int(np.flatnonzero(gaps <= tol * scale)[0])
-            raise DegenerateGeometryError(
-                f"agents {order[k]} and {order[k + 1]} are at the same position; a "
-                "non-degenerate formation needs distinct positions (Def. 2.2)"
-            )
-    if n >= 2:
-        c = p - p.mean(axis=0)
-        s = np.linalg.svd(c, compute_uv=False)
-        if len(s) < 2 or s[1] <= tol * max(s[0], 1e-300):
-            raise DegenerateGeometryError(
-                "all agents are collinear (position matrix of rank 1); a non-degenerate "
-                "formation needs agents not all on one line (Def. 2.2)"
-            )
+    pair = coincident_pair(p, tol)
+    if pair is not None:
+        i, j = pair
+        raise DegenerateGeometryError(
+            f"agents {i} and {j} are at the same position {p[i].round(6).tolist()}; a "
+            "non-degenerate formation needs distinct positions (Def. 2.2)"
+        )
+    if len(p) >= 2 and is_collinear(p, tol):
+        raise DegenerateGeometryError(
+            "all agents are collinear (position matrix of rank 1); a non-degenerate "
+            "formation needs agents not all on one line (Def. 2.2)"
+        )
 
 
 @dataclass(frozen=True)

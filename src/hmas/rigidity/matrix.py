@@ -29,6 +29,7 @@ __all__ = [
     "velocity_rigidity_matrix",
     "rigidity_matrix",
     "command_offsets",
+    "command_labels",
     "formation_shape",
 ]
 
@@ -73,6 +74,46 @@ def command_offsets(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
     off_p = np.concatenate([[0], np.cumsum(cp)[:-1]])
     off_o = cp.sum() + np.concatenate([[0], np.cumsum(co)[:-1]])
     return off_p.astype(np.int64), off_o.astype(np.int64)
+
+
+_AXES = ("x", "y", "z")
+
+
+def _column_label(col: np.ndarray, symbol: str) -> str:
+    """``v_x`` for a (signed) coordinate axis, ``v·(0.71,0.71,0)`` for another direction."""
+    nz = np.flatnonzero(np.abs(col) > 1e-12)
+    if nz.size == 1:
+        a = int(nz[0])
+        sign = "" if col[a] > 0 else "-"
+        mag = "" if abs(abs(col[a]) - 1.0) <= 1e-12 else f"{abs(col[a]):.3g}*"
+        return f"{sign}{mag}{symbol}_{_AXES[a]}"
+    return f"{symbol}·(" + ",".join(f"{x:.2g}" for x in col) + ")"
+
+
+def command_labels(fw: GeneralizedFramework) -> tuple[str, ...]:
+    """Human-readable name of every entry of the command vector ``δ`` (length ``c``).
+
+    Entry ``k`` of ``δ_p,i`` is the body linear velocity along column ``k`` of ``S_p,i`` and is
+    labelled ``<agent>.v_x`` / ``v_y`` / ``v_z`` when that column is a coordinate axis of the
+    body frame (``<agent>.w_z`` etc. for ``δ_o,i``), or ``<agent>.v·(a,b,c)`` for another
+    direction. The order is that of (2.10): all ``δ_p,i`` first, then all ``δ_o,i``.
+
+    Returns
+    -------
+    tuple of str, length ``fw.c``
+    """
+    labels = [""] * fw.c
+    off_p, off_o = command_offsets(fw)
+    cache: dict[int, tuple[list[str], list[str]]] = {}
+    for i, (name, a) in enumerate(zip(fw.names, fw.actuation)):
+        if id(a) not in cache:
+            cache[id(a)] = ([_column_label(a.S_p[:, k], "v") for k in range(a.c_p)],
+                            [_column_label(a.S_o[:, k], "w") for k in range(a.c_o)])
+        lp, lo = cache[id(a)]
+        for off, local in ((off_p[i], lp), (off_o[i], lo)):
+            for k, lab in enumerate(local):
+                labels[off + k] = f"{name}.{lab}"
+    return tuple(labels)
 
 
 def selection_matrix(fw: GeneralizedFramework) -> sp.csr_matrix:
