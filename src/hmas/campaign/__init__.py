@@ -1,10 +1,14 @@
 """Monte Carlo campaigns: seeded runs over an executor, written to a resumable SQLite store."""
 
+from hmas.campaign.progress import Progress
 from hmas.campaign.runner import (
     BACKENDS,
     CampaignOptions,
     CampaignResult,
+    RunOutput,
+    default_workers,
     make_executor,
+    record_campaigns,
     run_campaign,
 )
 from hmas.campaign.seeds import derive_seed, run_rng
@@ -14,10 +18,14 @@ __all__ = [
     "BACKENDS",
     "CampaignOptions",
     "CampaignResult",
+    "Progress",
     "ResultStore",
+    "RunOutput",
     "config_hash",
+    "default_workers",
     "derive_seed",
     "make_executor",
+    "record_campaigns",
     "run_campaign",
     "run_rng",
     "to_jsonable",

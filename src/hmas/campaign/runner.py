@@ -1,35 +1,86 @@
 """Campaign runner: ``(config, run index) -> metrics`` over a ``concurrent.futures`` executor.
 
 A run function has the signature ``fn(config: dict, run_index: int, seed: int) -> dict`` and
-must be a module-level (picklable) function; it returns JSON-serialisable metrics. Results
-are written to the :class:`~hmas.campaign.store.ResultStore` by the driver as they arrive
-(one transaction each), so an interrupted campaign resumes with ``resume=True`` without
-recomputing finished runs. A run that raises is stored with its traceback and the campaign
-goes on.
+must be a module-level (picklable) function; it returns JSON-serialisable metrics, or a
+:class:`RunOutput` when it also has large arrays to keep (written as ``.npz`` files next to the
+database, see :class:`~hmas.campaign.store.ResultStore`).
+
+How a campaign executes
+-----------------------
+* Per-run seeds are ``derive_seed(seed, i, stream)``, computed by the driver; a run's result
+  depends only on ``(config, i, seed)``, never on the executor, the chunking or the order of
+  completion, so every backend gives the same stored metrics bit for bit.
+* Work is submitted in *chunks* of consecutive run indices (one executor task per chunk) so
+  that short runs do not pay the per-task overhead of the executor. The chunk size adapts to the
+  measured run time (about ``CHUNK_TARGET_S`` of work per chunk, never more than
+  ``MAX_CHUNK`` runs, and small enough to keep every worker busy until the end) unless
+  ``CampaignOptions.chunk_size`` fixes it.
+* Memory is bounded: at most ``2 x workers`` chunks are in flight, the run indices are
+  produced lazily, and each finished run is written to the store in its own transaction as
+  soon as its chunk arrives; the driver holds nothing else per run until the final read-back.
+* A run that raises is stored with its message and traceback (status ``error``) and the
+  campaign goes on. If a whole chunk fails outside the run function (a worker process died, a
+  result could not be pickled, a Dask worker was lost), its runs are resubmitted one by one;
+  after a broken process pool, retries run one at a time on a fresh pool so that the run that
+  kills its worker is identified and recorded as failed while the others complete.
+* ``resume=True`` keeps every run already in the store (ok or error) and computes only the
+  missing ones; ``resume=False`` clears the stored runs of this exact campaign first.
 """
 
 from __future__ import annotations
 
 import os
-import sys
+import pickle
+import socket
 import time
 import traceback
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from itertools import islice
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from hmas.campaign.progress import Progress
 from hmas.campaign.seeds import derive_seed
-from hmas.campaign.store import ResultStore, config_hash
+from hmas.campaign.store import ResultStore, config_hash, to_jsonable
 from hmas.errors import BackendUnavailableError, InvalidConfigError
 
-__all__ = ["CampaignOptions", "CampaignResult", "run_campaign", "BACKENDS", "make_executor"]
+__all__ = [
+    "BACKENDS",
+    "CHUNK_TARGET_S",
+    "MAX_CHUNK",
+    "CampaignOptions",
+    "CampaignResult",
+    "RunOutput",
+    "default_workers",
+    "make_executor",
+    "record_campaigns",
+    "run_campaign",
+]
 
 BACKENDS = ("process", "serial", "dask")
 
-RunFn = Callable[[dict, int, int], dict]
+CHUNK_TARGET_S = 0.1
+"""Wanted run time of one chunk (s) when the chunk size adapts."""
+
+MAX_CHUNK = 256
+"""Largest number of runs in one chunk."""
+
+RunFn = Callable[[dict, int, int], Any]
+
+
+def default_workers() -> int:
+    """CPUs this process may use (``os.sched_getaffinity`` where available)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
 
 
 @dataclass(frozen=True)
@@ -39,7 +90,8 @@ class CampaignOptions:
     Attributes
     ----------
     workers : int or None
-        Worker processes (default: CPU count).
+        Worker processes (default: CPU count). For Dask with ``address``, only used to size
+        the number of chunks in flight (default 2 x the cluster's worker threads).
     backend : {"process", "serial", "dask"}
         Local process pool (default), in-process serial (debugging), or Dask distributed.
     address : str or None
@@ -47,7 +99,11 @@ class CampaignOptions:
     resume : bool
         Keep runs already in the store and compute only the missing ones.
     progress : bool
-        Report progress on stderr.
+        Report progress on stderr (a bar on a terminal, periodic lines otherwise).
+    chunk_size : int or None
+        Runs per executor task; None adapts it to the measured run time. Never changes results.
+    progress_interval : float
+        Seconds between plain progress lines when stderr is not a terminal.
     """
 
     workers: int | None = None
@@ -55,19 +111,61 @@ class CampaignOptions:
     address: str | None = None
     resume: bool = False
     progress: bool = True
+    chunk_size: int | None = None
+    progress_interval: float = 10.0
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
             raise InvalidConfigError(
                 f"unknown campaign backend {self.backend!r}; accepted: {', '.join(BACKENDS)}"
             )
-        if self.workers is not None and self.workers < 1:
-            raise InvalidConfigError(f"workers must be >= 1, got {self.workers}")
+        if self.workers is not None and (isinstance(self.workers, bool)
+                                         or not isinstance(self.workers, int)
+                                         or self.workers < 1):
+            raise InvalidConfigError(f"workers must be an integer >= 1, got {self.workers!r}")
+        if self.chunk_size is not None and (not isinstance(self.chunk_size, int)
+                                            or self.chunk_size < 1):
+            raise InvalidConfigError(
+                f"chunk_size must be an integer >= 1 or None, got {self.chunk_size!r}")
+        if self.address is not None and self.backend != "dask":
+            raise InvalidConfigError(
+                f"--address is only used with the dask backend (backend is {self.backend!r})")
+
+
+@dataclass(frozen=True)
+class RunOutput:
+    """What a run function returns when it has large arrays besides its metrics.
+
+    Attributes
+    ----------
+    metrics : dict
+        JSON-serialisable scalars/lists, stored in the database.
+    arrays : mapping of str to ndarray
+        Written to ``run_NNNNNN.npz`` next to the database (see
+        :meth:`CampaignResult.load_arrays`).
+    """
+
+    metrics: dict
+    arrays: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 @dataclass
 class CampaignResult:
-    """Outcome of a campaign, read back from the store (ordered by run index)."""
+    """Outcome of a campaign, read back from the store (ordered by run index).
+
+    Attributes
+    ----------
+    metrics : list of dict or None
+        Per run index; None for a failed (or missing) run.
+    seeds : list of int
+        The per-run seeds ``derive_seed(seed, i, stream)``.
+    errors : dict
+        Run index -> ``"ExcType: message"`` of the runs that raised.
+    wall_time_s : float
+        Wall time of this call (s).
+    computed : int
+        Runs computed by this call (the others were resumed from the store).
+    """
 
     name: str
     runs: int
@@ -78,11 +176,19 @@ class CampaignResult:
     errors: dict[int, str] = field(default_factory=dict)
     wall_time_s: float = 0.0
     computed: int = 0
+    store_path: Path | None = None
+    array_files: dict[int, str] = field(default_factory=dict)
+    stream: int = 0
 
     @property
     def n_failed(self) -> int:
         """Number of runs that raised."""
         return len(self.errors)
+
+    @property
+    def n_ok(self) -> int:
+        """Number of successful runs."""
+        return sum(m is not None for m in self.metrics)
 
     def ok(self) -> list[dict]:
         """Metrics of the successful runs."""
@@ -95,6 +201,49 @@ class CampaignResult:
             v = m.get(key)
             vals.append(np.nan if v is None else v)
         return np.asarray(vals, dtype=float)
+
+    def load_arrays(self, run_index: int) -> dict[str, np.ndarray]:
+        """The arrays a run returned in its :class:`RunOutput` (KeyError if none)."""
+        if run_index not in self.array_files or self.store_path is None:
+            raise KeyError(f"run {run_index} of {self.name!r} stored no arrays")
+        with ResultStore(self.store_path) as st:
+            return st.load_arrays(self.array_files[run_index])
+
+    def summary(self) -> str:
+        """One line: runs, failures, computed vs resumed, wall time."""
+        fail = f", {self.n_failed} FAILED" if self.n_failed else ""
+        return (f"{self.name}: {self.runs} runs{fail} ({self.computed} computed, "
+                f"{self.runs - self.computed} from the store), {self.wall_time_s:.1f} s")
+
+    def to_dict(self) -> dict:
+        """Summary as a JSON-serialisable dict (no per-run metrics)."""
+        return {"name": self.name, "runs": self.runs, "seed": self.seed,
+                "stream": self.stream, "config_hash": self.config_hash,
+                "failed": self.n_failed, "computed": self.computed,
+                "wall_time_s": self.wall_time_s,
+                "store": None if self.store_path is None else str(self.store_path),
+                "first_errors": {str(k): v for k, v in list(self.errors.items())[:5]}}
+
+
+# --------------------------------------------------------------------------- campaign log
+
+_LOGS: list[list[dict]] = []
+
+
+@contextmanager
+def record_campaigns() -> Iterator[list[dict]]:
+    """Collect a summary (:meth:`CampaignResult.to_dict` plus backend) of every campaign run
+    by :func:`run_campaign` inside the ``with`` block (used by ``hmas reproduce`` to count
+    failed runs and to report per-campaign wall times, whatever the experiment returns)."""
+    log: list[dict] = []
+    _LOGS.append(log)
+    try:
+        yield log
+    finally:
+        _LOGS.remove(log)
+
+
+# --------------------------------------------------------------------------- executors
 
 
 class _SerialExecutor(Executor):
@@ -109,24 +258,12 @@ class _SerialExecutor(Executor):
         return f
 
 
-def _guarded(fn: RunFn, config: dict, index: int, seed: int) -> tuple:
-    """Call ``fn`` in the worker, catching its error so the driver can record it."""
-    t0 = time.time()
-    try:
-        out = fn(config, index, seed)
-        return index, seed, "ok", out, None, None, t0, time.time(), os.getpid()
-    except Exception as err:  # noqa: BLE001 - stored with traceback
-        return (index, seed, "error", None, f"{type(err).__name__}: {err}",
-                traceback.format_exc(), t0, time.time(), os.getpid())
-
-
 def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None]]:
     """An executor for ``options`` and a function that shuts it (and any cluster) down."""
     if options.backend == "serial":
-        ex = _SerialExecutor()
-        return ex, lambda: None
+        return _SerialExecutor(), lambda: None
     if options.backend == "process":
-        ex = ProcessPoolExecutor(max_workers=options.workers or os.cpu_count() or 1)
+        ex = ProcessPoolExecutor(max_workers=options.workers or default_workers())
         return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
     try:
         from distributed import Client, LocalCluster
@@ -136,12 +273,16 @@ def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None
         ) from err
     cluster = None
     if options.address:
-        client = Client(options.address)
+        try:
+            client = Client(options.address, timeout=30)
+        except OSError as err:
+            raise BackendUnavailableError(
+                f"cannot reach the Dask scheduler at {options.address}: {err}") from err
     else:
-        cluster = LocalCluster(n_workers=options.workers or os.cpu_count() or 1,
+        cluster = LocalCluster(n_workers=options.workers or default_workers(),
                                threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
-    ex = client.get_executor()
+    ex = client.get_executor(pure=False)
 
     def close() -> None:
         client.close()
@@ -149,6 +290,102 @@ def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None
             cluster.close()
 
     return ex, close
+
+
+def _executor_slots(options: CampaignOptions, ex: Executor) -> int:
+    """How many tasks the executor runs at once (to size the in-flight window)."""
+    if isinstance(ex, _SerialExecutor):
+        return 1
+    if isinstance(ex, ProcessPoolExecutor):
+        return int(getattr(ex, "_max_workers", options.workers or default_workers()))
+    client = getattr(ex, "_client", None)  # distributed.cfexecutor.ClientExecutor
+    if client is not None and options.workers is None:
+        try:
+            n = sum(client.nthreads().values())
+            if n > 0:
+                return n
+        except Exception:  # noqa: BLE001 - fall back to the option
+            pass
+    return options.workers or default_workers()
+
+
+# --------------------------------------------------------------------------- worker side
+
+
+def _worker_id() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _guarded(fn: RunFn, config: dict, index: int, seed: int) -> tuple:
+    """Call ``fn`` in the worker and encode its outcome; errors are caught and returned.
+
+    Returns ``(index, seed, status, metrics_json, arrays, error, traceback, t0, t1, worker)``.
+    """
+    t0 = time.time()
+    try:
+        out = fn(config, index, seed)
+        arrays = None
+        if isinstance(out, RunOutput):
+            arrays = {str(k): np.asarray(v) for k, v in out.arrays.items()} or None
+            out = out.metrics
+        if not isinstance(out, Mapping):
+            raise TypeError(f"a run function must return a dict (or RunOutput), "
+                            f"got {type(out).__name__}")
+        import json
+
+        blob = json.dumps(to_jsonable(dict(out)), allow_nan=False)
+        return index, seed, "ok", blob, arrays, None, None, t0, time.time(), _worker_id()
+    except Exception as err:  # noqa: BLE001 - stored with traceback
+        return (index, seed, "error", None, None, f"{type(err).__name__}: {err}",
+                traceback.format_exc(), t0, time.time(), _worker_id())
+
+
+def _run_chunk(fn: RunFn, config: dict, items: tuple[tuple[int, int], ...]) -> list[tuple]:
+    """Executor task: run the ``(index, seed)`` items of one chunk in order."""
+    return [_guarded(fn, config, i, s) for i, s in items]
+
+
+# --------------------------------------------------------------------------- driver
+
+
+class _Chunker:
+    """Chunk sizes from the measured mean run time (EMA), or a fixed size."""
+
+    def __init__(self, fixed: int | None, slots: int) -> None:
+        self.fixed = fixed
+        self.slots = max(slots, 1)
+        self.mean: float | None = None
+
+    def observe(self, duration: float) -> None:
+        d = max(float(duration), 1e-6)
+        self.mean = d if self.mean is None else 0.8 * self.mean + 0.2 * d
+
+    def size(self, remaining: int) -> int:
+        if self.fixed is not None:
+            return self.fixed
+        if self.mean is None:
+            return 1
+        k = int(CHUNK_TARGET_S / self.mean)
+        # keep every worker busy until the end: at most 1/(2 slots) of what is left
+        k = min(k, MAX_CHUNK, max(remaining // (2 * self.slots), 1))
+        return max(k, 1)
+
+
+def _check_picklable(fn: RunFn, config: dict, backend: str) -> None:
+    if backend == "serial":
+        return
+    try:
+        pickle.dumps(fn)
+    except Exception as err:  # noqa: BLE001 - re-raised with advice
+        raise InvalidConfigError(
+            f"the run function {getattr(fn, '__qualname__', fn)!r} cannot be sent to worker "
+            f"processes ({type(err).__name__}: {err}); define it at module level "
+            "(no lambda or closure), or use the serial backend"
+        ) from err
+    try:
+        pickle.dumps(config)
+    except Exception as err:  # noqa: BLE001
+        raise InvalidConfigError(f"the campaign config cannot be pickled: {err}") from err
 
 
 def run_campaign(
@@ -169,7 +406,7 @@ def run_campaign(
     name : str
         Campaign name (a key in the store, e.g. ``"formation/same_effort/SA"``).
     fn : callable
-        Module-level run function ``fn(config, run_index, seed) -> dict``.
+        Module-level run function ``fn(config, run_index, seed) -> dict | RunOutput``.
     config : dict
         JSON-serialisable configuration, passed to every run and hashed.
     runs : int
@@ -183,76 +420,151 @@ def run_campaign(
         Seed stream (see :func:`derive_seed`).
     executor : Executor, optional
         Use this executor (not shut down here) instead of creating one from ``options``.
+
+    Returns
+    -------
+    CampaignResult
+        Read back from the store, so a resumed campaign returns exactly what an
+        uninterrupted one with the same seed returns.
     """
     options = options or CampaignOptions()
-    if runs < 0:
-        raise InvalidConfigError(f"runs must be >= 0, got {runs}")
+    if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 0:
+        raise InvalidConfigError(f"runs must be an integer >= 0, got {runs!r}")
+    runs = int(runs)
+    if executor is None:
+        _check_picklable(fn, config, options.backend)
     own = not isinstance(store, ResultStore)
     st = ResultStore(store) if own else store
-    chash = config_hash({"config": config, "seed": int(seed), "stream": int(stream),
-                         "fn": f"{fn.__module__}.{fn.__qualname__}"})
-    st.register_campaign(name, chash, config, seed, runs)
-    if not options.resume:
-        st.clear(name, chash)
-    done = st.done_indices(name, chash)
-    todo = [i for i in range(runs) if i not in done]
-    t0 = time.time()
-    close = lambda: None  # noqa: E731
-    if todo:
-        ex = executor
-        if ex is None:
-            ex, close = make_executor(options)
-        try:
-            pending: set[Future] = set()
-            it = iter(todo)
-            window = max(4 * (options.workers or os.cpu_count() or 1), 8)
-            finished = 0
-            last = time.time()
-            for i in it:
-                pending.add(ex.submit(_guarded, fn, config, i, derive_seed(seed, i, stream)))
-                if len(pending) >= window:
-                    finished += _drain(st, name, chash, pending, block=True)
-                    last = _progress(options, name, finished, len(todo), t0, last)
-            while pending:
-                finished += _drain(st, name, chash, pending, block=True)
-                last = _progress(options, name, finished, len(todo), t0, last)
-        finally:
-            close()
-    rows = st.rows(name, chash)
-    if own:
-        st.close()
+    try:
+        chash = config_hash({"config": config, "seed": int(seed), "stream": int(stream),
+                             "fn": f"{fn.__module__}.{fn.__qualname__}"})
+        st.register_campaign(name, chash, config, seed, runs)
+        if not options.resume:
+            st.clear(name, chash)
+        done = st.done_indices(name, chash)
+        n_todo = sum(1 for i in range(runs) if i not in done)
+        t0 = time.perf_counter()
+        prog = Progress(name, runs, already=runs - n_todo, enabled=options.progress,
+                        interval=options.progress_interval)
+        if n_todo:
+            _drive(st, name, chash, fn, config, runs, seed, stream, done, n_todo, options,
+                   executor, prog)
+        wall = time.perf_counter() - t0
+        prog.close(wall)
+        res = _read_back(st, name, chash, runs, seed, stream, wall, n_todo)
+    finally:
+        if own:
+            st.close()
+    summary = dict(res.to_dict(), backend=options.backend if executor is None else
+                   type(executor).__name__, fn=f"{fn.__module__}.{fn.__qualname__}")
+    for log in _LOGS:
+        log.append(summary)
+    return res
+
+
+def _read_back(st: ResultStore, name: str, chash: str, runs: int, seed: int, stream: int,
+               wall: float, computed: int) -> CampaignResult:
     metrics: list[dict | None] = [None] * runs
-    seeds = [derive_seed(seed, i, stream) for i in range(runs)]
-    errors = {}
-    for r in rows:
-        if r["run_index"] >= runs:
+    errors: dict[int, str] = {}
+    arrays: dict[int, str] = {}
+    for r in st.iter_rows(name, chash):
+        i = r["run_index"]
+        if i >= runs:
             continue
         if r["status"] == "ok":
-            metrics[r["run_index"]] = r["metrics"]
+            metrics[i] = r["metrics"]
+            if r["arrays"]:
+                arrays[i] = r["arrays"]
         else:
-            errors[r["run_index"]] = r["error"]
-    return CampaignResult(name, runs, int(seed), chash, metrics, seeds, errors,
-                          time.time() - t0, len(todo))
+            errors[i] = r["error"]
+    seeds = [derive_seed(seed, i, stream) for i in range(runs)]
+    return CampaignResult(name, runs, int(seed), chash, metrics, seeds, errors, wall, computed,
+                          st.path, arrays, int(stream))
 
 
-def _drain(st: ResultStore, name: str, chash: str, pending: set, block: bool) -> int:
-    done, _ = wait(pending, return_when=FIRST_COMPLETED if block else FIRST_COMPLETED)
-    for f in done:
-        pending.discard(f)
-        idx, seed, status, out, err, tb, t0, t1, pid = f.result()
-        st.write(name, chash, idx, seed, status, out, err, tb, t0, t1, str(pid))
-    return len(done)
+def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs: int,
+           seed: int, stream: int, done: set[int], n_todo: int, options: CampaignOptions,
+           executor: Executor | None, prog: Progress) -> None:
+    """Submit the missing runs chunk by chunk and store each result as it arrives."""
+    own_ex = executor is None
+    ex, close = (executor, lambda: None) if executor is not None else make_executor(options)
+    todo = (i for i in range(runs) if i not in done)
+    remaining = n_todo
+    retry: deque[int] = deque()     # runs to resubmit one by one
+    isolate = False                 # after a broken pool: one retry at a time
+    pending: dict[Future, tuple[int, ...]] = {}
+    slots = _executor_slots(options, ex)
+    window = max(2 * slots, 2)
+    chunker = _Chunker(options.chunk_size, slots)
 
+    def store_error(i: int, msg: str, tb: str) -> None:
+        now = time.time()
+        st.write(name, chash, i, derive_seed(seed, i, stream), "error", None, msg, tb, now, now,
+                 "")
+        prog.update(failed=1)
 
-def _progress(options: CampaignOptions, name: str, done: int, total: int, t0: float,
-              last: float) -> float:
-    if not options.progress:
-        return last
-    now = time.time()
-    if now - last < 2.0 and done < total:
-        return last
-    rate = done / max(now - t0, 1e-9)
-    eta = (total - done) / rate if rate > 0 else float("inf")
-    print(f"[{name}] {done}/{total} runs, {now - t0:.1f} s, eta {eta:.0f} s", file=sys.stderr,
-          flush=True)
-    return now
+    try:
+        while True:
+            while len(pending) < window:
+                if retry:
+                    if isolate and pending:
+                        break
+                    idx: tuple[int, ...] = (retry.popleft(),)
+                else:
+                    idx = tuple(islice(todo, chunker.size(remaining)))
+                    if not idx:
+                        break
+                    remaining -= len(idx)
+                items = tuple((i, derive_seed(seed, i, stream)) for i in idx)
+                pending[ex.submit(_run_chunk, fn, config, items)] = idx
+            if not pending:
+                break
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            broken = False
+            for f in finished:
+                idx = pending.pop(f)
+                try:
+                    outs = f.result()
+                except BrokenProcessPool as err:
+                    broken = True
+                    if len(idx) == 1 and isolate:
+                        store_error(idx[0], f"worker process died while running this run "
+                                    f"({type(err).__name__}: {err})",
+                                    "".join(traceback.format_exception(err)))
+                    else:
+                        retry.extend(idx)
+                    continue
+                except Exception as err:  # noqa: BLE001 - lost task: retry alone, then record
+                    if len(idx) > 1:
+                        retry.extend(idx)
+                    else:
+                        store_error(idx[0], f"task failed outside the run function "
+                                    f"({type(err).__name__}: {err})",
+                                    "".join(traceback.format_exception(err)))
+                    continue
+                for o in outs:
+                    i, s, status, blob, arrs, err_msg, tb, t_start, t_end, worker = o
+                    rel = None
+                    if arrs:
+                        rel = st.write_arrays(name, chash, i, arrs)
+                    st.write(name, chash, i, s, status, blob, err_msg, tb, t_start, t_end,
+                             worker, rel)
+                    chunker.observe(t_end - t_start)
+                    prog.update(ok=int(status == "ok"), failed=int(status != "ok"))
+            if broken:
+                if not own_ex or options.backend != "process":
+                    raise BrokenProcessPool("the executor passed to run_campaign broke")
+                # every chunk still in flight died with the pool: retry all of them alone
+                for idx in pending.values():
+                    retry.extend(idx)
+                pending.clear()
+                try:
+                    ex.shutdown(wait=False, cancel_futures=True)
+                except Exception:  # noqa: BLE001 - already broken
+                    pass
+                ex, close = make_executor(options)
+                isolate = True
+            elif isolate and not retry and not pending:
+                isolate = False
+    finally:
+        close()

@@ -2,16 +2,26 @@
 
 Table ``runs``: ``campaign`` (name), ``run_index``, ``config_hash``, ``seed``, ``status``
 (``ok`` | ``error``), ``metrics`` (JSON), ``error`` (message), ``traceback``, ``started``,
-``finished``, ``duration_s``, ``worker``. Written by the driver process only.
+``finished``, ``duration_s``, ``worker``, ``arrays`` (path of the run's ``.npz`` file relative
+to the database folder, or NULL). Written by the driver process only.
+
+Durability: WAL mode with ``synchronous=NORMAL`` keeps every committed transaction through a
+crash of the process (``kill -9``); only a power loss may drop the last few commits. Large
+per-run arrays go to ``<db stem>_arrays/<campaign>/<config hash>/run_NNNNNN.npz``, written to a
+temporary name and renamed *before* the run's row is committed, so a row never points to a
+missing or partial file.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
+import re
 import sqlite3
 import time
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +43,7 @@ CREATE TABLE IF NOT EXISTS runs (
     finished REAL,
     duration_s REAL,
     worker TEXT,
+    arrays TEXT,
     PRIMARY KEY (campaign, config_hash, run_index)
 );
 CREATE TABLE IF NOT EXISTS campaigns (
@@ -80,6 +91,9 @@ class ResultStore:
         self._con.execute("PRAGMA journal_mode=WAL")
         self._con.execute("PRAGMA synchronous=NORMAL")
         self._con.executescript(_SCHEMA)
+        cols = {r[1] for r in self._con.execute("PRAGMA table_info(runs)").fetchall()}
+        if "arrays" not in cols:  # databases written before per-run array files existed
+            self._con.execute("ALTER TABLE runs ADD COLUMN arrays TEXT")
         self._con.commit()
 
     def close(self) -> None:
@@ -93,10 +107,11 @@ class ResultStore:
         self.close()
 
     def register_campaign(self, name: str, chash: str, config: dict, seed: int, runs: int) -> None:
-        """Record a campaign's config (idempotent)."""
+        """Record a campaign's config (idempotent; ``runs`` is updated to the latest)."""
         with self._con:
             self._con.execute(
-                "INSERT OR IGNORE INTO campaigns VALUES (?, ?, ?, ?, ?, ?)",
+                "INSERT INTO campaigns VALUES (?, ?, ?, ?, ?, ?) "
+                "ON CONFLICT(campaign, config_hash) DO UPDATE SET runs=excluded.runs",
                 (name, chash, json.dumps(to_jsonable(config), sort_keys=True), str(seed), runs,
                  time.time()),
             )
@@ -114,32 +129,78 @@ class ResultStore:
             self._con.execute("DELETE FROM runs WHERE campaign=? AND config_hash=?", (name, chash))
 
     def write(self, name: str, chash: str, index: int, seed: int, status: str,
-              metrics: dict | None, error: str | None, tb: str | None, started: float,
-              finished: float, worker: str = "") -> None:
-        """Store one finished run in its own transaction."""
+              metrics: dict | str | None, error: str | None, tb: str | None, started: float,
+              finished: float, worker: str = "", arrays: str | None = None) -> None:
+        """Store one finished run in its own transaction.
+
+        ``metrics`` is a JSON-serialisable dict or an already encoded JSON string;
+        ``arrays`` the relative path returned by :meth:`write_arrays`.
+        """
+        if metrics is not None and not isinstance(metrics, str):
+            metrics = json.dumps(to_jsonable(metrics))
         with self._con:
             self._con.execute(
-                "INSERT OR REPLACE INTO runs VALUES (?,?,?,?,?,?,?,?,?,?,?,?)",
-                (name, chash, index, str(seed), status,
-                 None if metrics is None else json.dumps(to_jsonable(metrics)),
-                 error, tb, started, finished, finished - started, worker or str(os.getpid())),
+                "INSERT OR REPLACE INTO runs (campaign, run_index, config_hash, seed, status, "
+                "metrics, error, traceback, started, finished, duration_s, worker, arrays) "
+                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                (name, int(index), chash, str(seed), status, metrics, error, tb, started,
+                 finished, finished - started, worker or str(os.getpid()), arrays),
             )
+
+    def arrays_dir(self, name: str, chash: str) -> Path:
+        """Folder of the per-run array files of a campaign (not created here)."""
+        safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "campaign"
+        return self.path.parent / f"{self.path.stem}_arrays" / safe / chash
+
+    def write_arrays(self, name: str, chash: str, index: int,
+                     arrays: Mapping[str, np.ndarray]) -> str:
+        """Write a run's arrays as ``.npz`` (temporary name, then atomic rename).
+
+        Returns the path relative to the database folder, to pass to :meth:`write`.
+        """
+        folder = self.arrays_dir(name, chash)
+        folder.mkdir(parents=True, exist_ok=True)
+        final = folder / f"run_{int(index):06d}.npz"
+        tmp = folder / f".{final.name}.{os.getpid()}.tmp"
+        buf = io.BytesIO()
+        np.savez(buf, **{str(k): np.asarray(v) for k, v in arrays.items()})
+        with open(tmp, "wb") as fh:
+            fh.write(buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, final)
+        return str(final.relative_to(self.path.parent))
+
+    def load_arrays(self, relpath: str) -> dict[str, np.ndarray]:
+        """Read back a run's arrays from the path stored in its row."""
+        with np.load(self.path.parent / relpath) as z:
+            return {k: z[k] for k in z.files}
+
+    def iter_rows(self, name: str, chash: str) -> Iterator[dict]:
+        """Stored runs of a campaign, ordered by run index, one at a time."""
+        cur = self._con.execute(
+            "SELECT run_index, seed, status, metrics, error, traceback, duration_s, worker, "
+            "arrays FROM runs WHERE campaign=? AND config_hash=? ORDER BY run_index",
+            (name, chash),
+        )
+        for idx, seed, status, metrics, error, tb, dur, worker, arrays in cur:
+            yield {
+                "run_index": int(idx), "seed": int(seed), "status": status,
+                "metrics": None if metrics is None else json.loads(metrics),
+                "error": error, "traceback": tb, "duration_s": dur, "worker": worker,
+                "arrays": arrays,
+            }
 
     def rows(self, name: str, chash: str) -> list[dict]:
         """All stored runs of a campaign, ordered by run index."""
+        return list(self.iter_rows(name, chash))
+
+    def counts(self, name: str, chash: str) -> dict[str, int]:
+        """Number of stored runs per status (``{"ok": n, "error": m}``)."""
         cur = self._con.execute(
-            "SELECT run_index, seed, status, metrics, error, traceback, duration_s FROM runs "
-            "WHERE campaign=? AND config_hash=? ORDER BY run_index",
-            (name, chash),
-        )
-        out = []
-        for idx, seed, status, metrics, error, tb, dur in cur.fetchall():
-            out.append({
-                "run_index": int(idx), "seed": int(seed), "status": status,
-                "metrics": None if metrics is None else json.loads(metrics),
-                "error": error, "traceback": tb, "duration_s": dur,
-            })
-        return out
+            "SELECT status, COUNT(*) FROM runs WHERE campaign=? AND config_hash=? "
+            "GROUP BY status", (name, chash))
+        return {s: int(n) for s, n in cur.fetchall()}
 
     def campaigns(self) -> list[dict]:
         """All campaigns recorded in this store."""

@@ -6,7 +6,9 @@ from hmas.scenarios.registry import (
     ExperimentContext,
     available_experiments,
     get_experiment,
+    known_experiments,
     register,
+    unregister,
     validate_config,
 )
 
@@ -16,6 +18,8 @@ __all__ = [
     "ExperimentContext",
     "available_experiments",
     "get_experiment",
+    "known_experiments",
     "register",
+    "unregister",
     "validate_config",
 ]

@@ -15,6 +15,18 @@ Contract of an experiment
 ``defaults`` / ``quick``
     Default configuration (key -> value; the types of the defaults are the accepted types)
     and the overrides applied by ``--quick``.
+
+Failed runs
+-----------
+``hmas reproduce`` counts the failed runs of every :func:`hmas.campaign.run_campaign` call made
+inside ``run`` by itself (:func:`hmas.campaign.record_campaigns`), so an experiment needs to do
+nothing for its failures to be counted and for the command to exit non-zero. An experiment may
+also put an integer ``"failed_runs"`` in its results (e.g. runs it discarded itself); the larger
+of the two counts is reported. A ``run`` that raises marks the experiment as failed (the
+traceback is written to ``<out>/<name>/error.txt``) and the other experiments still run.
+
+Experiments outside :data:`EXPERIMENT_MODULES` (e.g. a toy experiment in a test, or a user's
+own) may be registered with :func:`register` and are then run by name and by ``all``.
 """
 
 from __future__ import annotations
@@ -32,8 +44,10 @@ __all__ = [
     "Experiment",
     "ExperimentContext",
     "register",
+    "unregister",
     "get_experiment",
     "available_experiments",
+    "known_experiments",
     "validate_config",
 ]
 
@@ -90,12 +104,26 @@ _IMPORT_ERRORS: dict[str, str] = {}
 
 def register(exp: Experiment) -> Experiment:
     """Add an experiment to the registry (called by the experiment modules)."""
+    if not isinstance(exp, Experiment):
+        raise InvalidConfigError(f"register() takes an Experiment, got {type(exp).__name__}")
+    if not exp.name or exp.name == "all" or "/" in exp.name:
+        raise InvalidConfigError(f"invalid experiment name {exp.name!r}")
     _REGISTRY[exp.name] = exp
     return exp
 
 
+def unregister(name: str) -> None:
+    """Remove an experiment registered outside :data:`EXPERIMENT_MODULES` (tests)."""
+    _REGISTRY.pop(name, None)
+
+
+def known_experiments() -> list[str]:
+    """The thesis experiments (chapter order), then any other registered ones."""
+    return list(EXPERIMENT_MODULES) + [n for n in _REGISTRY if n not in EXPERIMENT_MODULES]
+
+
 def _load(name: str) -> None:
-    if name in _REGISTRY or name in _IMPORT_ERRORS:
+    if name in _REGISTRY or name in _IMPORT_ERRORS or name not in EXPERIMENT_MODULES:
         return
     try:
         importlib.import_module(EXPERIMENT_MODULES[name])
@@ -104,6 +132,8 @@ def _load(name: str) -> None:
             _IMPORT_ERRORS[name] = "not implemented yet"
         else:
             _IMPORT_ERRORS[name] = f"cannot be imported: {err}"
+    except Exception as err:  # noqa: BLE001 - one broken module must not hide the others
+        _IMPORT_ERRORS[name] = f"cannot be imported: {type(err).__name__}: {err}"
 
 
 def available_experiments() -> dict[str, str]:
@@ -111,15 +141,16 @@ def available_experiments() -> dict[str, str]:
     out = {}
     for name in EXPERIMENT_MODULES:
         _load(name)
+    for name in known_experiments():
         out[name] = "ok" if name in _REGISTRY else _IMPORT_ERRORS.get(name, "not registered")
     return out
 
 
 def get_experiment(name: str) -> Experiment:
     """The registered experiment ``name``; :class:`InvalidConfigError` if unknown/unavailable."""
-    if name not in EXPERIMENT_MODULES:
+    if name not in EXPERIMENT_MODULES and name not in _REGISTRY:
         raise InvalidConfigError(
-            f"unknown experiment {name!r}; accepted: {', '.join(EXPERIMENT_MODULES)}, all"
+            f"unknown experiment {name!r}; accepted: {', '.join(known_experiments())}, all"
         )
     _load(name)
     if name not in _REGISTRY:
@@ -146,6 +177,9 @@ def _type_ok(value: Any, default: Any) -> bool:
 def validate_config(defaults: Mapping[str, Any], user: Mapping[str, Any], where: str) -> dict:
     """Merge ``user`` over ``defaults`` strictly: unknown keys and wrong types raise
     :class:`InvalidConfigError` naming the key (nested tables are checked recursively)."""
+    if not isinstance(user, Mapping):
+        raise InvalidConfigError(
+            f"{where}: expected a table of settings, got {type(user).__name__} ({user!r})")
     out = dict(defaults)
     for key, value in user.items():
         if key not in defaults:

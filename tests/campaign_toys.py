@@ -1,0 +1,136 @@
+"""Module-level toy run functions and a toy experiment for the campaign/report tests.
+
+They live in a module (not in the test files) so that worker processes (process pool, Dask)
+can unpickle them by reference; the tests put this folder on ``PYTHONPATH`` for subprocesses.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hmas.campaign import CampaignOptions, RunOutput, run_campaign, run_rng
+
+__all__ = [
+    "toy_metrics", "toy_fail", "toy_sleep", "toy_arrays", "toy_crash", "toy_cpu",
+    "toy_noop", "register_toy", "TOY_NAME",
+]
+
+TOY_NAME = "toy"
+
+
+def toy_metrics(config: dict, i: int, seed: int) -> dict:
+    """Three numbers drawn from the run's generator (and its index)."""
+    rng = run_rng(seed)
+    x = rng.normal(config.get("mu", 0.0), config.get("sigma", 1.0), 3)
+    return {"i": i, "x": float(x[0]), "v": x.tolist(), "seed": seed}
+
+
+def toy_fail(config: dict, i: int, seed: int) -> dict:
+    """Like :func:`toy_metrics` but raises for the indices in ``config["fail"]``."""
+    if i in config["fail"]:
+        raise ValueError(f"toy failure of run {i}")
+    return toy_metrics(config, i, seed)
+
+
+def toy_sleep(config: dict, i: int, seed: int) -> dict:
+    """Sleep ``config["sleep"]`` seconds, then :func:`toy_metrics`."""
+    time.sleep(config["sleep"])
+    return toy_metrics(config, i, seed)
+
+
+def toy_arrays(config: dict, i: int, seed: int) -> RunOutput:
+    """Metrics plus a (10, 3) trajectory array."""
+    rng = run_rng(seed)
+    traj = rng.normal(size=(10, 3))
+    return RunOutput({"i": i, "last": float(traj[-1, 0])}, {"traj": traj})
+
+
+def toy_crash(config: dict, i: int, seed: int) -> dict:
+    """Kill the worker process (not an exception) for ``i == config["crash"]``."""
+    if i == config["crash"]:
+        os._exit(13)
+    return toy_metrics(config, i, seed)
+
+
+def toy_cpu(config: dict, i: int, seed: int) -> dict:
+    """CPU-bound pure-Python loop of ``config["n"]`` iterations."""
+    acc = 0
+    for k in range(int(config["n"])):
+        acc = (acc * 31 + k + i) % 1_000_003
+    return {"acc": acc}
+
+
+def toy_noop(config: dict, i: int, seed: int) -> dict:
+    """Nearly nothing (measures the runner's own overhead)."""
+    return {"i": i}
+
+
+# ----------------------------------------------------------------------------- toy experiment
+
+
+def _toy_run(ctx) -> dict:
+    cfg = ctx.config
+    res = run_campaign(f"{TOY_NAME}/main", toy_fail if cfg["fail"] else toy_sleep,
+                       {"sleep": cfg["sleep"], "fail": list(cfg["fail"]), "mu": cfg["mu"]},
+                       cfg["runs"], ctx.seed, ctx.out / "campaign.db", ctx.campaign)
+    x = res.column("x")
+    results = {"mean_x": float(np.mean(x)) if len(x) else None, "n_ok": len(x),
+               "failed_runs": res.n_failed, "seed": ctx.seed, "config": cfg}
+    figures = []
+    if cfg["figure"]:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(4, 3), dpi=80)
+        ax.add_patch(plt.Rectangle((0, 0), 1, 1, color=(1.0, 0.0, 0.0)))
+        ax.plot(np.arange(len(x)) / max(len(x), 1), (x - x.min()) / (np.ptp(x) + 1e-9), "b.")
+        fig.savefig(ctx.out / "toy.png")
+        plt.close(fig)
+        figures.append("toy.png")
+    results["figures"] = figures
+    (ctx.out / "results.json").write_text(json.dumps(results))
+    return results
+
+
+def _toy_report(results: dict, out: Path):
+    from hmas.report import Row, Section
+
+    ours = results["mean_x"]
+    rows = [
+        Row("mean of x", 0.0, ours, "", "|d| < 0.5", "reproduced"
+            if ours is not None and abs(ours) < 0.5 else "differs", source="Toy 1.1"),
+        Row("runs ok", None, results["n_ok"], "", "", "info"),
+        Row("claim: finite", "yes", "yes" if ours is not None else "no", "", "",
+            "holds" if ours is not None else "fails"),
+    ]
+    return Section(TOY_NAME, "Toy experiment", rows=rows,
+                   figures=[out / f for f in results["figures"]],
+                   text="A toy experiment for the tests.", params={"mu": results["config"]["mu"]})
+
+
+def register_toy() -> None:
+    """Register the toy experiment (idempotent)."""
+    from hmas.scenarios.registry import Experiment, register
+
+    register(Experiment(
+        TOY_NAME, "Toy experiment", _toy_run, _toy_report,
+        defaults={"runs": 40, "sleep": 0.0, "fail": [], "mu": 0.0, "figure": True},
+        quick={"runs": 12}, chapter="0",
+    ))
+
+
+if __name__ == "__main__":  # pragma: no cover - used by the SIGKILL test
+    import sys
+
+    from hmas.cli import main
+
+    register_toy()
+    sys.exit(main(sys.argv[1:]))
+_ = CampaignOptions
