@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.campaign import CampaignOptions, RunOutput, run_campaign, run_rng
+from hmas.campaign import RunOutput, run_campaign, run_rng
 
 __all__ = [
     "toy_metrics", "toy_fail", "toy_sleep", "toy_arrays", "toy_crash", "toy_cpu",
@@ -133,4 +133,3 @@ if __name__ == "__main__":  # pragma: no cover - used by the SIGKILL test
 
     register_toy()
     sys.exit(main(sys.argv[1:]))
-_ = CampaignOptions

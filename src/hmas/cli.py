@@ -33,12 +33,17 @@ def _campaign_options(args: argparse.Namespace):
     from hmas.campaign import CampaignOptions
 
     return CampaignOptions(workers=args.workers, backend=args.backend, address=args.address,
-                           resume=args.resume, progress=not args.no_progress)
+                           resume=args.resume, progress=not args.no_progress,
+                           chunk_size=args.chunk_size)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from hmas.campaign.reproduce import reproduce
+    from hmas.campaign.reproduce import any_failed, reproduce
 
+    if args.resume and args.out is None:
+        print("hmas: error: --resume needs --out DIR (the folder of the interrupted run)",
+              file=sys.stderr)
+        return 2
     out, status = reproduce(
         args.experiments or ["all"], out=args.out, quick=args.quick, seed=args.seed,
         runs=args.runs, options=_campaign_options(args), config_file=args.config,
@@ -47,7 +52,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print(f"{name}: {st}")
     print(f"results: {out.resolve()}")
     print(f"report:  {(out / 'report.html').resolve()}")
-    return 1 if any(s.startswith("failed") for s in status.values()) else 0
+    return 1 if any_failed(status) else 0
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -99,15 +104,20 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("experiments", nargs="*",
                     help="formation, localization, tilting, landing or all (default: all)")
     rp.add_argument("--quick", action="store_true", help="small sizes (a few minutes in all)")
-    rp.add_argument("--runs", type=int, default=None, help="Monte Carlo runs per test")
+    rp.add_argument("--runs", type=int, default=None,
+                    help="Monte Carlo runs per test (default: thesis size, or --quick size)")
     rp.add_argument("--seed", type=int, default=2024, help="campaign seed (default 2024)")
     rp.add_argument("--workers", type=int, default=None, help="worker processes (default: CPUs)")
     rp.add_argument("--backend", default="process", choices=("process", "serial", "dask"))
     rp.add_argument("--address", default=None, help="Dask scheduler, e.g. tcp://HOST:8786")
-    rp.add_argument("--resume", action="store_true", help="continue an interrupted campaign")
+    rp.add_argument("--resume", action="store_true",
+                    help="continue an interrupted run in --out DIR without recomputing stored runs")
     rp.add_argument("--out", type=Path, default=None, help="output folder (default: timestamped)")
-    rp.add_argument("--config", type=Path, default=None, help="TOML overrides, one table each")
-    rp.add_argument("--no-progress", action="store_true", help="no progress lines")
+    rp.add_argument("--config", type=Path, default=None,
+                    help="TOML overrides, one table per experiment (unknown keys are errors)")
+    rp.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
+    rp.add_argument("--chunk-size", type=int, default=None,
+                    help="runs per executor task (default: adapted to the run time)")
     rp.set_defaults(func=_cmd_reproduce)
 
     rr = sub.add_parser("report", help="rebuild the report of a results folder")

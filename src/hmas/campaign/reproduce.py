@@ -1,33 +1,155 @@
-"""``hmas reproduce``: run registered experiments into one output folder, then the report."""
+"""``hmas reproduce``: run registered experiments into one output folder, then the report.
+
+Layout of the output folder ``DIR``::
+
+    DIR/status.json            experiment -> "ok" | "failed: ..." | "skipped: ..." (merged)
+    DIR/report.html, report.md
+    DIR/<name>/config.json     the validated configuration (written before the run)
+    DIR/<name>/results.json    written by the experiment
+    DIR/<name>/meta.json       seed, config, versions, wall time, campaigns (name, runs,
+                               failed, computed, wall time), failed_runs
+    DIR/<name>/campaign.db     the experiment's result store (by convention)
+    DIR/<name>/error.txt       traceback, if the experiment raised
+
+``--resume`` with the same ``--out DIR`` and the same configuration and seed reuses every run
+stored in ``DIR/<name>/*.db``: the runner keys a campaign on the hash of (config, seed,
+stream, run function), so only missing runs are computed.
+"""
 
 from __future__ import annotations
 
+import importlib
 import json
 import platform
 import sys
 import time
-from datetime import datetime
+import traceback
+from collections.abc import Mapping
+from datetime import datetime, timezone
 from pathlib import Path
+from typing import Any
 
 from hmas import __version__
-from hmas.campaign.runner import CampaignOptions
+from hmas.campaign.runner import CampaignOptions, record_campaigns
 from hmas.campaign.store import to_jsonable
 from hmas.errors import InvalidConfigError
 from hmas.rigidity.io import read_structured_file
 from hmas.scenarios.registry import (
-    EXPERIMENT_MODULES,
     ExperimentContext,
     available_experiments,
     get_experiment,
+    known_experiments,
     validate_config,
 )
 
-__all__ = ["reproduce", "default_out_dir"]
+__all__ = ["reproduce", "default_out_dir", "resolve_names", "load_config_file",
+           "experiment_config", "versions", "any_failed"]
 
 
 def default_out_dir() -> Path:
-    """``hmas-results/YYYYmmdd-HHMMSS`` in the current directory."""
-    return Path("hmas-results") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    """``hmas-results/YYYYmmdd-HHMMSS`` in the current directory (a new name if it exists)."""
+    base = Path("hmas-results") / datetime.now().strftime("%Y%m%d-%H%M%S")
+    out, k = base, 1
+    while out.exists():
+        out = base.with_name(f"{base.name}-{k}")
+        k += 1
+    return out
+
+
+def versions() -> dict[str, str | None]:
+    """Versions of hmas, Python and the libraries that shape the numbers."""
+    v: dict[str, str | None] = {"hmas": __version__, "python": platform.python_version(),
+                                "platform": platform.platform()}
+    for mod in ("numpy", "scipy", "matplotlib", "casadi", "distributed"):
+        try:
+            v[mod] = getattr(importlib.import_module(mod), "__version__", "installed")
+        except Exception:  # noqa: BLE001 - optional
+            v[mod] = None
+    return v
+
+
+def resolve_names(names: list[str] | None) -> list[str]:
+    """Expand ``all`` (or nothing) and check the names; keep order, drop duplicates."""
+    known = known_experiments()
+    names = list(names or ["all"])
+    out: list[str] = []
+    for n in names:
+        todo = known if n == "all" else [n]
+        for m in todo:
+            if m not in known:
+                raise InvalidConfigError(
+                    f"unknown experiment {m!r}; accepted: {', '.join(known)}, all")
+            if m not in out:
+                out.append(m)
+    return out
+
+
+def load_config_file(path: Path | str | None) -> dict[str, dict]:
+    """Read a ``--config`` TOML/JSON file: one table per experiment, checked strictly.
+
+    Unknown tables, non-table values and, for every available experiment, unknown keys and
+    wrong types raise :class:`InvalidConfigError` naming the offending key.
+    """
+    if path is None:
+        return {}
+    user = read_structured_file(Path(path))
+    known = known_experiments()
+    avail = available_experiments()
+    for name, table in user.items():
+        if name not in known:
+            raise InvalidConfigError(
+                f"{path}: unknown table [{name}]; accepted: {', '.join(known)}")
+        if not isinstance(table, Mapping):
+            raise InvalidConfigError(
+                f"{path}: [{name}] must be a table of settings, got {type(table).__name__}")
+        if avail.get(name) == "ok":
+            exp = get_experiment(name)
+            validate_config(experiment_config(exp, quick=False), table, f"{path}: [{name}]")
+    return dict(user)
+
+
+def experiment_config(exp: Any, quick: bool, runs: int | None = None,
+                      user: Mapping[str, Any] | None = None, where: str = "") -> dict:
+    """Defaults, then ``--quick`` overrides, then ``--runs``, then the user's table."""
+    cfg = dict(exp.defaults)
+    if quick:
+        cfg = validate_config(exp.defaults, exp.quick, f"{exp.name} (quick overrides)")
+    if runs is not None:
+        if "runs" not in exp.defaults:
+            raise InvalidConfigError(f"experiment {exp.name!r} has no 'runs' setting")
+        if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+            raise InvalidConfigError(f"--runs must be an integer >= 1, got {runs!r}")
+        cfg["runs"] = int(runs)
+    if user:
+        cfg = validate_config(cfg, user, where or f"[{exp.name}]")
+    return cfg
+
+
+def any_failed(status: Mapping[str, str]) -> bool:
+    """True if any experiment status says ``failed``."""
+    return any(str(s).startswith("failed") for s in status.values())
+
+
+def _write_json(path: Path, data: Any) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(to_jsonable(data), indent=2))
+    tmp.replace(path)
+
+
+def _merge_status(out: Path, update: Mapping[str, str]) -> None:
+    f = out / "status.json"
+    st: dict[str, str] = {}
+    if f.is_file():
+        try:
+            st = dict(json.loads(f.read_text()))
+        except (OSError, ValueError):
+            st = {}
+    st.update(update)
+    _write_json(f, st)
+
+
+def _say(msg: str) -> None:
+    print(f"hmas: {msg}", file=sys.stderr, flush=True)
 
 
 def reproduce(
@@ -38,66 +160,134 @@ def reproduce(
     runs: int | None = None,
     options: CampaignOptions | None = None,
     config_file: Path | None = None,
+    build: bool = True,
 ) -> tuple[Path, dict]:
-    """Run the experiments ``names`` (or ``["all"]``) and build the report.
+    """Run the experiments ``names`` (or ``["all"]``) into ``out`` and build the report.
 
-    Returns the output folder and a status per experiment (``ok``, ``skipped: why``).
+    Parameters
+    ----------
+    names : list of str
+        Experiment names or ``"all"``.
+    out : Path, optional
+        Output folder (default :func:`default_out_dir`). Reusing it with
+        ``options.resume`` continues interrupted campaigns.
+    quick : bool
+        Apply each experiment's ``quick`` overrides (small sizes).
+    seed : int
+        Campaign seed handed to every experiment.
+    runs : int, optional
+        Override the ``runs`` setting (of every experiment that has one when running all).
+    options : CampaignOptions
+        Executor settings passed through ``ctx.campaign``.
+    config_file : Path, optional
+        TOML/JSON with one table per experiment (validated strictly).
+    build : bool
+        Build ``report.html`` / ``report.md`` at the end.
+
+    Returns
+    -------
+    (Path, dict)
+        The output folder and the status of each experiment run here: ``"ok"``,
+        ``"failed: ..."`` (the experiment raised, or some of its runs failed) or
+        ``"skipped: ..."`` (not implemented, missing optional dependency).
     """
     options = options or CampaignOptions()
-    if names == ["all"] or "all" in names:
-        names = list(EXPERIMENT_MODULES)
-    for n in names:
-        if n not in EXPERIMENT_MODULES:
-            raise InvalidConfigError(
-                f"unknown experiment {n!r}; accepted: {', '.join(EXPERIMENT_MODULES)}, all"
-            )
-    user_cfg: dict = {}
-    if config_file is not None:
-        user_cfg = read_structured_file(config_file)
-        bad = set(user_cfg) - set(EXPERIMENT_MODULES)
-        if bad:
-            raise InvalidConfigError(
-                f"{config_file}: unknown table(s) {sorted(bad)}; accepted: "
-                f"{', '.join(EXPERIMENT_MODULES)}"
-            )
-    out = Path(out) if out is not None else default_out_dir()
-    out.mkdir(parents=True, exist_ok=True)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InvalidConfigError(f"--seed must be an integer >= 0, got {seed!r}")
+    explicit = [n for n in (names or []) if n != "all"]
+    names = resolve_names(names)
+    user_cfg = load_config_file(config_file)
     avail = available_experiments()
-    status: dict[str, str] = {}
+    # validate everything before running anything
+    plan: list[tuple[str, Any, dict]] = []
     for n in names:
         if avail[n] != "ok":
-            status[n] = f"skipped: {avail[n]}"
-            print(f"hmas: {n}: {status[n]}", file=sys.stderr)
+            plan.append((n, None, {}))
             continue
         exp = get_experiment(n)
-        cfg = dict(exp.defaults)
-        if quick:
-            cfg = validate_config(exp.defaults, exp.quick, f"{n} (quick)")
-        if runs is not None:
-            if "runs" not in exp.defaults:
-                raise InvalidConfigError(f"experiment {n!r} has no 'runs' setting")
-            cfg["runs"] = int(runs)
-        cfg = validate_config(cfg, user_cfg.get(n, {}), f"[{n}]")
-        sub = out / n
-        sub.mkdir(parents=True, exist_ok=True)
-        ctx = ExperimentContext(out=sub, config=cfg, seed=int(seed), quick=quick,
-                                campaign=options)
-        t0 = time.time()
-        print(f"hmas: running {n} ({exp.title}) ...", file=sys.stderr, flush=True)
-        results = exp.run(ctx)
-        wall = time.time() - t0
-        meta = {
-            "experiment": n, "seed": int(seed), "quick": quick, "config": cfg,
-            "wall_time_s": wall, "hmas_version": __version__,
-            "python": platform.python_version(), "finished": datetime.now().isoformat(),
-        }
-        (sub / "meta.json").write_text(json.dumps(to_jsonable(meta), indent=2))
-        if not (sub / "results.json").exists():
-            (sub / "results.json").write_text(json.dumps(to_jsonable(results), indent=2))
-        status[n] = "ok"
-        print(f"hmas: {n} done in {wall:.1f} s", file=sys.stderr, flush=True)
-    (out / "status.json").write_text(json.dumps(status, indent=2))
-    from hmas.report.build import build_report
+        r = runs
+        if r is not None and "runs" not in exp.defaults and n not in explicit:
+            r = None  # --runs with "all": only for the experiments that have runs
+        cfg = experiment_config(exp, quick, r, user_cfg.get(n), f"[{n}]")
+        plan.append((n, exp, cfg))
+    out = (Path(out) if out is not None else default_out_dir()).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    status: dict[str, str] = {}
+    for n, exp, cfg in plan:
+        if exp is None:
+            status[n] = f"skipped: {avail[n]}"
+            _say(f"{n}: {status[n]}")
+            _merge_status(out, {n: status[n]})
+            continue
+        status[n] = _run_one(n, exp, cfg, out, quick, seed, options)
+        _merge_status(out, {n: status[n]})
+    if build:
+        from hmas.report.build import build_report
 
-    build_report(out)
+        build_report(out)
     return out, status
+
+
+def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
+             options: CampaignOptions) -> str:
+    sub = out / n
+    sub.mkdir(parents=True, exist_ok=True)
+    cfg_file = sub / "config.json"
+    stored = {"config": to_jsonable(cfg), "seed": int(seed), "quick": quick}
+    if options.resume and cfg_file.is_file():
+        try:
+            prev = json.loads(cfg_file.read_text())
+        except ValueError:
+            prev = None
+        if prev != stored:
+            _say(f"{n}: warning: --resume with a configuration or seed different from the one "
+                 f"stored in {cfg_file}; campaigns with a changed config are recomputed")
+    _write_json(cfg_file, stored)
+    for stale in ("results.json", "meta.json", "error.txt"):
+        (sub / stale).unlink(missing_ok=True)
+    ctx = ExperimentContext(out=sub, config=cfg, seed=int(seed), quick=quick, campaign=options)
+    started = datetime.now(timezone.utc)
+    t0 = time.perf_counter()
+    _say(f"running {n} ({exp.title}) ...")
+    error = None
+    results: Any = None
+    with record_campaigns() as log:
+        try:
+            results = exp.run(ctx)
+        except Exception as err:  # noqa: BLE001 - recorded; the other experiments still run
+            error = f"{type(err).__name__}: {err}"
+            (sub / "error.txt").write_text(traceback.format_exc())
+            _say(f"{n}: FAILED: {error} (traceback in {sub / 'error.txt'})")
+    wall = time.perf_counter() - t0
+    failed_runs = sum(int(c.get("failed", 0)) for c in log)
+    total_runs = sum(int(c.get("runs", 0)) for c in log)
+    if isinstance(results, Mapping):
+        fr = results.get("failed_runs")
+        if isinstance(fr, int) and not isinstance(fr, bool):
+            failed_runs = max(failed_runs, fr)
+        if not (sub / "results.json").exists():
+            _write_json(sub / "results.json", results)
+    elif error is None:
+        error = (f"run() returned {type(results).__name__}, expected the results dict "
+                 "(see hmas.scenarios.registry)")
+    meta = {
+        "experiment": n, "title": exp.title, "chapter": exp.chapter, "seed": int(seed),
+        "quick": quick, "config": cfg,
+        "campaign_options": {"backend": options.backend, "workers": options.workers,
+                             "address": options.address, "resume": options.resume},
+        "wall_time_s": wall, "started": started.isoformat(),
+        "finished": datetime.now(timezone.utc).isoformat(),
+        "hmas_version": __version__, "python": platform.python_version(),
+        "versions": versions(), "campaigns": log, "failed_runs": failed_runs,
+        "total_runs": total_runs, "error": error,
+    }
+    _write_json(sub / "meta.json", meta)
+    if error is not None:
+        return f"failed: {error}"
+    if failed_runs:
+        _say(f"{n}: {failed_runs} of {total_runs} runs failed (errors stored in "
+             f"{sub}/*.db)")
+        return f"failed: {failed_runs} of {total_runs} runs failed"
+    _say(f"{n} done in {wall:.1f} s")
+    return "ok"
+
