@@ -96,7 +96,14 @@ def is_unit_quaternion(q, tol: float = 1e-6) -> np.ndarray:
 def quat_to_rotation(q) -> np.ndarray:
     """Rotation matrix ``R(q)`` (body to world), shape ``(..., 3, 3)``; ``q`` normalised first."""
     q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    if q.shape[-1:] != (4,):
+        raise InvalidInputError(f"q must have trailing shape (4,), got array of shape {q.shape}")
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(~(n > 1e-12) | np.isinf(n)):
+        raise InvalidInputError(
+            "quaternion is zero, NaN or inf; pass finite non-zero [w, x, y, z] (normalised here)"
+        )
+    q = q / n
     w, x, y, z = np.moveaxis(q, -1, 0)
     R = np.empty(q.shape[:-1] + (3, 3))
     R[..., 0, 0] = 1 - 2 * (y * y + z * z)
@@ -114,50 +121,71 @@ def quat_to_rotation(q) -> np.ndarray:
 def rotation_to_quat(R) -> np.ndarray:
     """Unit quaternion of a rotation matrix (Shepperd's method), with ``w >= 0``.
 
+    Vectorised: the four candidate formulas are evaluated for every matrix and, per matrix,
+    the one dividing by the largest of ``|w|, |x|, |y|, |z|`` is kept (numerically stable
+    for every rotation, including angles near π).
+
     Parameters
     ----------
     R : array_like, shape (..., 3, 3)
-        Proper rotation matrices.
+        Proper rotation matrices (not checked for orthogonality; a slightly non-orthogonal
+        matrix gives the quaternion of a nearby rotation).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        ``[w, x, y, z]`` with ``w >= 0`` (``-q`` and ``q`` are the same rotation).
     """
     R = as_array(R, (3, 3), "R")
-    flat = R.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    tr = np.trace(flat, axis1=1, axis2=2)
-    diag = np.diagonal(flat, axis1=1, axis2=2)
-    # choose the largest of w, x, y, z for numerical stability
-    cand = np.column_stack([tr, diag])
-    k = np.argmax(cand, axis=1)
-    for idx in range(flat.shape[0]):
-        m = flat[idx]
-        if k[idx] == 0:
-            s = 2.0 * np.sqrt(1.0 + tr[idx])
-            out[idx] = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                        (m[1, 0] - m[0, 1]) / s]
-        elif k[idx] == 1:
-            s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 1e-300))
-            out[idx] = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s,
-                        (m[0, 2] + m[2, 0]) / s]
-        elif k[idx] == 2:
-            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] + m[1, 1] - m[2, 2], 1e-300))
-            out[idx] = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s,
-                        (m[1, 2] + m[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(max(1.0 - m[0, 0] - m[1, 1] + m[2, 2], 1e-300))
-            out[idx] = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s,
-                        (m[1, 2] + m[2, 1]) / s, 0.25 * s]
+    m = R.reshape(-1, 3, 3)
+    m00, m01, m02 = m[:, 0, 0], m[:, 0, 1], m[:, 0, 2]
+    m10, m11, m12 = m[:, 1, 0], m[:, 1, 1], m[:, 1, 2]
+    m20, m21, m22 = m[:, 2, 0], m[:, 2, 1], m[:, 2, 2]
+    tr = m00 + m11 + m22
+    # 4 w^2 = 1 + tr, 4 x^2 = 1 + 2 m00 - tr, ...: the largest diagonal candidate wins
+    k = np.argmax(np.stack([tr, m00, m11, m22], axis=1), axis=1)
+    s = 2.0 * np.sqrt(np.maximum(np.stack([
+        1.0 + tr, 1.0 + m00 - m11 - m22, 1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22,
+    ], axis=1), 1e-300))
+    a, b, c = m21 - m12, m02 - m20, m10 - m01  # 4 w (x, y, z)
+    d, e, f = m01 + m10, m02 + m20, m12 + m21  # 4 (xy, xz, yz)
+    cand = np.stack([
+        np.stack([0.25 * s[:, 0], a / s[:, 0], b / s[:, 0], c / s[:, 0]], axis=1),
+        np.stack([a / s[:, 1], 0.25 * s[:, 1], d / s[:, 1], e / s[:, 1]], axis=1),
+        np.stack([b / s[:, 2], d / s[:, 2], 0.25 * s[:, 2], f / s[:, 2]], axis=1),
+        np.stack([c / s[:, 3], e / s[:, 3], f / s[:, 3], 0.25 * s[:, 3]], axis=1),
+    ], axis=1)
+    out = cand[np.arange(len(k)), k]
     out /= np.linalg.norm(out, axis=1, keepdims=True)
     out[out[:, 0] < 0] *= -1.0
     return out.reshape(R.shape[:-2] + (4,))
 
 
 def quat_from_axis_angle(axis, angle) -> np.ndarray:
-    """Quaternion of a rotation by ``angle`` [rad] about ``axis`` (normalised here)."""
+    """Quaternion of a rotation by ``angle`` [rad] about ``axis`` (normalised here).
+
+    Parameters
+    ----------
+    axis : array_like, shape (..., 3)
+        Non-zero rotation axes.
+    angle : array_like, shape (...)
+        Angles [rad]; broadcast against the leading axes of ``axis``.
+
+    Returns
+    -------
+    ndarray, shape (broadcast(...), 4)
+    """
     axis = as_array(axis, 3, "axis")
     n = np.linalg.norm(axis, axis=-1, keepdims=True)
     if np.any(n < 1e-12):
         raise InvalidInputError("rotation axis must be non-zero")
-    angle = np.asarray(angle, dtype=float)[..., None]
-    return np.concatenate([np.cos(angle / 2), np.sin(angle / 2) * axis / n], axis=-1)
+    angle = np.asarray(angle, dtype=float)
+    if not np.all(np.isfinite(angle)):
+        raise InvalidInputError("rotation angle contains NaN or inf")
+    shape = np.broadcast_shapes(axis.shape[:-1], angle.shape)
+    u = np.broadcast_to(axis / n, shape + (3,))
+    half = np.broadcast_to(0.5 * angle, shape)[..., None]
+    return np.concatenate([np.cos(half), np.sin(half) * u], axis=-1)
 
 
 def quat_to_axis_angle(q) -> tuple[np.ndarray, np.ndarray]:

@@ -117,11 +117,18 @@ def actuation_of(spec: str | Actuation | Mapping) -> Actuation:
     if isinstance(spec, Mapping):
         if "S_p" not in spec:
             raise InvalidConfigError("a custom agent needs an 'S_p' matrix (3 x c_p)")
-        S_o = spec.get("S_o", np.zeros((3, 0)))
-        S_o = np.asarray(S_o, dtype=float)
-        if S_o.size == 0:
-            S_o = np.zeros((3, 0))
-        return Actuation(np.asarray(spec["S_p"], dtype=float), S_o, "custom")
+        mats = {}
+        for key in ("S_p", "S_o"):
+            try:
+                mats[key] = np.asarray(spec.get(key, np.zeros((3, 0))), dtype=float)
+            except (TypeError, ValueError) as err:
+                raise InvalidConfigError(
+                    f"{key} must be a 3 x c matrix of numbers (a list of 3 rows), got "
+                    f"{spec.get(key)!r}"
+                ) from err
+        if mats["S_o"].size == 0:
+            mats["S_o"] = np.zeros((3, 0))
+        return Actuation(mats["S_p"], mats["S_o"], "custom")
     raise InvalidConfigError(f"cannot interpret agent actuation {spec!r}")
 
 

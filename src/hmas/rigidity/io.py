@@ -54,17 +54,25 @@ def read_structured_file(path: str | Path) -> dict:
     if not path.is_file():
         raise InvalidConfigError(f"file not found: {path}")
     suffix = path.suffix.lower()
+    if suffix not in (".json", ".toml"):
+        raise InvalidConfigError(
+            f"unsupported file type {suffix!r} for {path}; accepted: .json, .toml"
+        )
     try:
-        if suffix == ".json":
-            data = json.loads(path.read_text())
-        elif suffix == ".toml":
-            data = tomllib.loads(path.read_text())
-        else:
-            raise InvalidConfigError(
-                f"unsupported file type {suffix!r} for {path}; accepted: .json, .toml"
-            )
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as err:
+        raise InvalidConfigError(f"{path} is not UTF-8 text: {err}") from err
+    except OSError as err:
+        raise InvalidConfigError(f"cannot read {path}: {err.strerror or err}") from err
+    try:
+        data = json.loads(text) if suffix == ".json" else tomllib.loads(text)
     except (json.JSONDecodeError, tomllib.TOMLDecodeError) as err:
-        raise InvalidConfigError(f"malformed {suffix[1:].upper()} in {path}: {err}") from err
+        # one line: decoder messages may quote the offending text
+        msg = " ".join(str(err).split())
+        raise InvalidConfigError(f"malformed {suffix[1:].upper()} in {path}: {msg}") from err
+    except RecursionError as err:
+        raise InvalidConfigError(f"malformed {suffix[1:].upper()} in {path}: nested too deeply"
+                                 ) from err
     if not isinstance(data, Mapping):
         raise InvalidConfigError(f"{path}: the top level must be an object/table")
     return dict(data)
@@ -114,8 +122,12 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
                     "[w, x, y, z] is required"
                 )
         else:
-            yaw = float(a.get("yaw", 0.0))
-            q = quat_from_axis_angle([0.0, 0.0, 1.0], yaw)
+            yaw = a.get("yaw", 0.0)
+            if isinstance(yaw, bool) or not isinstance(yaw, (int, float)) or not np.isfinite(
+                    yaw):
+                raise InvalidConfigError(f"{where}.yaw must be a finite number [rad], "
+                                         f"got {yaw!r}")
+            q = quat_from_axis_angle([0.0, 0.0, 1.0], float(yaw))
         quats.append(q)
         if "S_p" in a:
             spec = {"S_p": a["S_p"], "S_o": a.get("S_o", [])}
