@@ -1,0 +1,246 @@
+"""CasADi real-time-iteration backend: Gauss-Newton SQP, one QP per sample, solved by HPIPM.
+
+The NLP (see :mod:`hmas.control.nmpc.problem`) is linearised around the warm-started
+trajectory ``(X, U)`` with ``X[0] = x̂``; the deviation ``δx_0`` is zero and is eliminated, so
+the QP variables are ``w = [δu_0, δx_1, δu_1, ..., δu_{N-1}, δx_N]`` and its equality
+constraints are the linearised multiple-shooting gaps
+
+    B_0 δu_0 - δx_1 = x_1 - F(x_0, u_0),
+    A_k δx_k + B_k δu_k - δx_{k+1} = x_{k+1} - F(x_k, u_k),   k = 1..N-1,
+
+with ``F`` the RK4 map. The Gauss-Newton Hessian ``Jᵀ W J`` and gradient ``Jᵀ W r`` come from
+the residual Jacobians. This ordering is the OCP structure CasADi's ``hpipm`` conic
+interface expects (``[x0 u0 x1 u1 ...]`` with ``nx_0 = 0``), so HPIPM's Riccati recursion
+solves the QP in ``O(N)``. The QP data (all stages at once) is one SX CasADi Function,
+optionally compiled to C with the system compiler into a cache directory (``codegen``).
+
+One :meth:`step` = one QP = one RTI iteration (no line search, full step), as in acados'
+``SQP_RTI``. With ``shift`` (default) the guess is shifted by one interval before each step.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from hmas.control.nmpc._base import NmpcSolver, SolveOutcome
+from hmas.control.nmpc._symbolic import (
+    description_hash,
+    discrete_dynamics,
+    import_casadi,
+    require_plugin,
+    stage_symbols,
+)
+from hmas.control.nmpc.problem import OcpDescription
+from hmas.errors import InvalidConfigError
+
+__all__ = ["CasadiRtiSolver", "QP_SOLVERS", "HPIPM_DEFAULTS", "default_cache_dir"]
+
+#: QP solvers accepted by the ``qp_solver`` option (hpipm exploits the OCP structure).
+QP_SOLVERS = ("hpipm", "qrqp", "osqp")
+
+_OPTIONS = {"shift", "qp_solver", "hpipm", "regularization", "codegen", "qp_options", "qp_inf"}
+
+#: HPIPM defaults. ``speed_abs`` exits on the average complementarity only; CasADi's
+#: interface boxes *every* QP variable (unbounded ones at ±``qp_inf``), and those fake
+#: bounds dilute that average, so the exit tolerance is tightened to 1e-11 and ``qp_inf``
+#: is 1e4 (with CasADi's default 1e8 the IPM stalls or stops 1e-4..1e-3 away from the QP
+#: solution; measured on the toy problems of ``examples``, see docs/nmpc.md).
+HPIPM_DEFAULTS = {"mode": "speed_abs", "res_m_max": 1e-11, "iter_max": 50}
+
+
+def default_cache_dir() -> Path:
+    """``$HMAS_CACHE_DIR`` or ``~/.cache/hmas`` (generated code never goes to the source)."""
+    env = os.environ.get("HMAS_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "hmas"
+
+
+class CasadiRtiSolver(NmpcSolver):
+    """Gauss-Newton RTI with a structure-exploiting QP (CasADi ``conic``).
+
+    Parameters
+    ----------
+    desc : OcpDescription
+    cache_dir : path, optional
+        Where compiled code goes when ``codegen`` is on (default
+        ``~/.cache/hmas/casadi/<name>-<hash>``).
+    options : dict, optional
+        ``shift`` (bool, True): shift the warm start by one interval before each step;
+        ``qp_solver`` ("hpipm" | "qrqp" | "osqp", default "hpipm");
+        ``hpipm`` (dict): HPIPM options, merged into :data:`HPIPM_DEFAULTS`;
+        ``qp_inf`` (float, 1e4): magnitude that stands for an infinite bound on a QP
+        *deviation* variable (an RTI step larger than this is not representable);
+        ``qp_options`` (dict): extra options of the CasADi conic;
+        ``regularization`` (float, 0): added to the Hessian diagonal;
+        ``codegen`` (bool, False): compile the QP-data function to C with ``gcc``.
+    """
+
+    backend = "casadi"
+
+    def __init__(self, desc: OcpDescription, cache_dir=None, options: dict | None = None):
+        opts = dict(options or {})
+        unknown = set(opts) - _OPTIONS
+        if unknown:
+            raise InvalidConfigError(
+                f"unknown casadi backend option(s) {sorted(unknown)}; accepted: {sorted(_OPTIONS)}"
+            )
+        self._qp_solver = str(opts.get("qp_solver", "hpipm"))
+        if self._qp_solver not in QP_SOLVERS:
+            raise InvalidConfigError(
+                f"qp_solver {self._qp_solver!r} unknown; accepted: {', '.join(QP_SOLVERS)}"
+            )
+        require_plugin("conic", self._qp_solver)
+        self._reg = float(opts.get("regularization", 0.0))
+        self._codegen = bool(opts.get("codegen", False))
+        self._qp_inf = float(opts.get("qp_inf", 1e4))
+        if not self._qp_inf > 0:
+            raise InvalidConfigError(f"qp_inf must be > 0, got {self._qp_inf}")
+        self._hpipm_opts = dict(HPIPM_DEFAULTS)
+        self._hpipm_opts.update(opts.get("hpipm", {}))
+        self._qp_extra = dict(opts.get("qp_options", {}))
+        self._cache_dir = Path(cache_dir) if cache_dir is not None else None
+        super().__init__(desc, {"shift": opts.get("shift", True)})
+        self._build()
+
+    # ------------------------------------------------------------------ build
+    def _build(self) -> None:
+        ca = import_casadi()
+        d = self.desc
+        N, nx, nu, npar = d.N, d.nx, d.nu, d.n_params
+        sym = stage_symbols(d)
+        x, u, p = sym["x"], sym["u"], sym["p"]
+        xn = discrete_dynamics(d, sym)
+        yr = ca.SX.sym("yr", d.ny)
+        W = ca.SX.sym("W", d.ny, d.ny)
+        r = sym["y"] - yr
+        J = ca.jacobian(sym["y"], ca.vertcat(x, u))
+        Hk = J.T @ W @ J
+        gk = J.T @ (W @ r)
+        stage = ca.Function(
+            "stage", [x, u, p, yr, W],
+            [ca.jacobian(xn, x), ca.jacobian(xn, u), xn, Hk, gk],
+        )
+        yrN = ca.SX.sym("yrN", d.ny_terminal)
+        WN = ca.SX.sym("WN", d.ny_terminal, d.ny_terminal)
+        JN = ca.jacobian(sym["yN"], x)
+        term = ca.Function(
+            "term", [x, p, yrN, WN], [JN.T @ WN @ JN, JN.T @ (WN @ (sym["yN"] - yrN))]
+        )
+
+        Xs = ca.SX.sym("X", nx, N + 1)
+        Us = ca.SX.sym("U", nu, N)
+        Ps = ca.SX.sym("P", npar, N + 1)
+        YR = ca.SX.sym("YR", d.ny, N)
+        Hblocks, gblocks, rows, bvec = [], [], [], []
+        nw = N * (nx + nu)
+        eye = ca.SX.eye(nx)
+        for k in range(N):
+            Ak, Bk, Fk, Hs, gs = stage(Xs[:, k], Us[:, k], Ps[:, k], YR[:, k], W)
+            if k == 0:
+                Hblocks.append(Hs[nx:, nx:])
+                gblocks.append(gs[nx:])
+                col0 = 0
+                blocks = [Bk, -eye]
+            else:
+                Hblocks.append(Hs)
+                gblocks.append(gs)
+                col0 = k * (nx + nu) - nx
+                blocks = [Ak, Bk, -eye]
+            row = ca.horzcat(*blocks)
+            left = ca.SX(nx, col0)
+            right = ca.SX(nx, nw - col0 - row.size2())
+            rows.append(ca.horzcat(left, row, right))
+            bvec.append(Xs[:, k + 1] - Fk)
+        HN, gN = term(Xs[:, N], Ps[:, N], yrN, WN)
+        Hblocks.append(HN)
+        gblocks.append(gN)
+        H = ca.diagcat(*Hblocks)
+        if self._reg > 0:
+            H = H + self._reg * ca.SX.eye(nw)
+        g = ca.vertcat(*gblocks)
+        A = ca.vertcat(*rows)
+        b = ca.vertcat(*bvec)
+        data = ca.Function(
+            "qpdata_" + d.name, [Xs, Us, Ps, YR, yrN, W, WN], [H, g, A, b],
+            ["X", "U", "P", "YR", "YRN", "W", "WN"], ["H", "g", "A", "b"],
+        )
+        self._data = self._maybe_compile(data)
+        qp_struct = {"h": H.sparsity(), "a": A.sparsity()}
+        qp_opts = {"error_on_fail": False}
+        if self._qp_solver == "hpipm":
+            qp_opts.update({
+                "N": N,
+                "nx": [0] + [nx] * N,
+                "nu": [nu] * N + [0],
+                "ng": [0] * (N + 1),
+                "inf": self._qp_inf,
+                "hpipm": dict(self._hpipm_opts),
+            })
+        elif self._qp_solver == "qrqp":
+            qp_opts.update({"print_iter": False, "print_header": False, "print_info": False})
+        elif self._qp_solver == "osqp":
+            qp_opts.update({"osqp": {"verbose": False, "eps_abs": 1e-8, "eps_rel": 1e-8,
+                                     "polish": True}})
+        qp_opts.update(self._qp_extra)
+        self._qp = ca.conic("qp_" + d.name, self._qp_solver, qp_struct, qp_opts)
+        # index maps from the QP vector w into (U, X[1:])
+        self._iu = np.array([[k * (nx + nu) + j for j in range(nu)] for k in range(N)])
+        self._ix = np.array([[k * (nx + nu) - nx + j for j in range(nx)]
+                             for k in range(1, N + 1)])
+        self._nw = nw
+        self._w0 = np.zeros(nw)
+
+    def _maybe_compile(self, fn):
+        """Compile ``fn`` to a shared library in the cache when ``codegen`` is on."""
+        if not self._codegen:
+            return fn
+        ca = import_casadi()
+        cc = shutil.which("gcc") or shutil.which("cc")
+        if cc is None:
+            return fn
+        base = self._cache_dir or default_cache_dir() / "casadi"
+        folder = base / f"{self.desc.name}-{description_hash(self.desc)}"
+        folder.mkdir(parents=True, exist_ok=True)
+        lib = folder / f"{fn.name()}.so"
+        if not lib.exists():
+            src = f"{fn.name()}.c"
+            cg = ca.CodeGenerator(src, {"with_header": False})
+            cg.add(fn)
+            cg.generate(str(folder) + os.sep)
+            tmp = folder / f"{fn.name()}.{os.getpid()}.so"
+            subprocess.run(
+                [cc, "-O1", "-fPIC", "-shared", str(folder / src), "-o", str(tmp)],
+                check=True, capture_output=True,
+            )
+            os.replace(tmp, lib)
+        return ca.external(fn.name(), str(lib))
+
+    # ------------------------------------------------------------------ solve
+    def _solve(self, x0, yref, yref_N, P) -> SolveOutcome:
+        X, U = self.X, self.U
+        H, g, A, b = self._data(X.T, U.T, P.T, yref.T, yref_N, self.W, self.W_terminal)
+        lbw = np.full(self._nw, -np.inf)
+        ubw = np.full(self._nw, np.inf)
+        lbw[self._iu] = self.lbu - U
+        ubw[self._iu] = self.ubu - U
+        idx = self.desc.idxbx
+        if idx.size:
+            cols = self._ix[:, idx]
+            lbw[cols] = self.lbx - X[1:, idx]
+            ubw[cols] = self.ubx - X[1:, idx]
+        sol = self._qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
+        st = self._qp.stats()
+        w = np.asarray(sol["x"]).reshape(-1)
+        ok = bool(st.get("success", False))
+        iters = int(st.get("iter_count", 0) or 0)
+        msg = str(st.get("return_status", ""))
+        if not ok:
+            return SolveOutcome(X, U, 1, f"QP failed ({self._qp_solver}: {msg})", iters)
+        Xn = X.copy()
+        Un = U + w[self._iu]
+        Xn[1:] += w[self._ix]
+        return SolveOutcome(Xn, Un, 0, f"success ({self._qp_solver} status {msg})", iters)
