@@ -1,0 +1,158 @@
+"""Feedback-linearisation baseline of Ryll et al. (2014), thesis (4.36)-(4.38).
+
+Internal model: the simplified model (4.23) without ``ω × Jω`` and with the *unnormalised*
+squared spin rates ``ū = w²`` [rad²/s²]. Differentiating the translational dynamics once and
+the rotational dynamics once more gives (4.36)::
+
+    [p⃛; ω̈] = A(α, ū, q) [ū̇; α̇] + b(α, ū, q, ω),   A (6 x 8), b (6,)
+
+    p̈ = -g e3 + R(q) f(α, ū)/m,   p⃛ = R(q)([ω]_x f + ∂f/∂ū ū̇ + ∂f/∂α α̇)/m
+    ω̇ = J^-1 τ(α, ū),             ω̈ = J^-1(∂τ/∂ū ū̇ + ∂τ/∂α α̇)
+
+The control (4.37) is ``[ū̇; α̇] = A^+(ν - b) + (I - A^+ A) z`` with the linear outer loop
+(the authors' gains, REFERENCE: ``K_p = 28.5/271/857``, ``K_o = 45/675/3375``, i.e. triple
+poles at -9.5 and -15)::
+
+    ν_p = p⃛_r + K_p1 (p̈_r - p̈) + K_p2 (v_r - v) + K_p3 (p_r - p)
+    ν_o = ω̈_r + K_o1 (ω̇_r - ω̇) + K_o2 (ω_r - ω) + K_o3 e_o,   e_o = 2 vec(q^-1 ∘ q_r)
+
+and ``z = -∇H`` on the ``ū̇`` entries, ``H = Σ h(ū_i)`` the potential (4.38) (errata), here in
+the squared-rate variable ``ū`` (the authors' code names its bounds ``w_bar2_min``,
+``w_bar2_rest``: ``ū_min = (0.01 w_max)²``, ``ū_rest`` = hover, ``k_h1 = 1``, ``k_h2 = 2``)::
+
+    h(ū) = k_h1 tan²(γ1 ū + γ2)                          ū_min < ū <= ū_rest
+    h(ū) = k_h2 (ū - ū_rest)² - (ū - ū_rest)² / (ū - ū_max)   ū > ū_rest
+    γ1 = π / (2 (ū_rest - ū_min)),  γ2 = -γ1 ū_rest
+
+The outputs follow the same path as the NMPC's: ``α̇`` to the servo PIDs, ``ū̇`` integrated
+(``ū_c``), clipped to the rotor limits, square-rooted and signed into ``w_r``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from hmas.geometry import quat_conjugate, quat_multiply
+from hmas.models.tilting._sym import cross_sx, quat_to_rot_sx, require_casadi
+from hmas.models.tilting.params import TiltingParams
+from hmas.models.tilting.simplified import wrench_sx
+
+__all__ = ["FlGains", "fl_potential_gradient", "fl_model_function", "FeedbackLinearization"]
+
+
+@dataclass(frozen=True)
+class FlGains:
+    """Outer-loop gains (authors' code, REFERENCE) and potential parameters (4.38)."""
+
+    K_p: tuple[float, float, float] = (28.5, 271.0, 857.0)
+    K_o: tuple[float, float, float] = (45.0, 675.0, 3375.0)
+    k_h1: float = 1.0
+    k_h2: float = 2.0
+    potential_gain: float = 1.0  # z = -gain * ∇H
+
+
+def fl_potential_gradient(u_sq: np.ndarray, u_min: float, u_rest: float, u_max: float,
+                          k_h1: float = 1.0, k_h2: float = 2.0) -> np.ndarray:
+    """``dh/dū`` of (4.38) elementwise (squared-rate variable), shape like ``u_sq``.
+
+    Below ``u_min`` the barrier is clamped (the gradient of ``u_min + 1e-6`` of the range).
+    """
+    u = np.asarray(u_sq, dtype=float)
+    g1 = np.pi / (2.0 * (u_rest - u_min))
+    g2 = -g1 * u_rest
+    eps = 1e-3 * (u_rest - u_min)
+    ul = np.clip(u, u_min + eps, u_rest)
+    arg = g1 * ul + g2
+    low = 2.0 * k_h1 * np.tan(arg) / np.cos(arg) ** 2 * g1
+    uh = np.clip(u, u_rest, u_max - 1e-3 * (u_max - u_rest))
+    d = uh - u_rest
+    den = uh - u_max
+    high = 2.0 * k_h2 * d - (2.0 * d * den - d**2) / den**2
+    return np.where(u <= u_rest, low, high)
+
+
+@lru_cache(maxsize=16)
+def fl_model_function(params: TiltingParams):
+    """CasADi Function ``(q, ω, α, ū) -> (p̈, ω̇, A (6x8), b (6))`` of the FL model."""
+    ca = require_casadi()
+    q = ca.SX.sym("q", 4)
+    om = ca.SX.sym("om", 3)
+    al = ca.SX.sym("al", 4)
+    us = ca.SX.sym("us", 4)
+    f, tau = wrench_sx(al, us, params)
+    R = quat_to_rot_sx(q)
+    JB = ca.DM(np.asarray(params.J_B))
+    pdd = ca.mtimes(R, f) / params.m_b - ca.DM([0, 0, params.g])
+    wd = tau / JB
+    inp = ca.vertcat(us, al)
+    A_t = ca.mtimes(R, ca.jacobian(f, inp)) / params.m_b
+    A_r = ca.jacobian(tau, inp) / ca.repmat(JB, 1, 8)
+    A = ca.vertcat(A_t, A_r)
+    b = ca.vertcat(ca.mtimes(R, cross_sx(om, f)) / params.m_b, ca.SX.zeros(3))
+    return ca.Function("fl_model", [q, om, al, us], [pdd, wd, A, b])
+
+
+class FeedbackLinearization:
+    """The FL baseline controller (see module docstring).
+
+    Parameters
+    ----------
+    params : TiltingParams
+        Nominal model parameters and actuator limits.
+    gains : FlGains, optional
+    dt : float
+        Controller period [s] (the integrator of ``ū̇`` runs at this rate).
+    """
+
+    def __init__(self, params: TiltingParams, gains: FlGains | None = None, dt: float = 0.01):
+        self.params = params
+        self.gains = gains or FlGains()
+        self.dt = float(dt)
+        self._f = fl_model_function(params)
+        self.sigma = np.asarray(params.sigma, dtype=float)
+        self.u_max = params.w_max**2
+        self.u_min = (0.01 * params.w_max) ** 2
+        self.u_rest = params.w_hover**2
+        self.u_c = np.full(4, self.u_rest)
+        self.fallbacks = 0
+
+    def reset(self, x: np.ndarray) -> None:
+        self.u_c = np.clip(np.asarray(x[21:25], float) ** 2, self.params.w_min**2, self.u_max)
+        self.fallbacks = 0
+
+    def control(self, x: np.ndarray, ref: np.ndarray, q_r=None) -> tuple[np.ndarray,
+                                                                           np.ndarray]:
+        """One step. ``ref`` (4, 3): position reference and its first three derivatives.
+
+        Returns ``(α̇_r (4), w_r (4))``.
+        """
+        x = np.asarray(x, dtype=float)
+        p, q, v, om, al = x[0:3], x[3:7], x[7:10], x[10:13], x[13:17]
+        q_r = np.array([1.0, 0.0, 0.0, 0.0]) if q_r is None else np.asarray(q_r, float)
+        pdd, wd, A, b = (np.asarray(o) for o in self._f(q, om, al, self.u_c))
+        pdd, wd, b = pdd.reshape(-1), wd.reshape(-1), b.reshape(-1)
+        Kp, Ko = self.gains.K_p, self.gains.K_o
+        nu_p = ref[3] + Kp[0] * (ref[2] - pdd) + Kp[1] * (ref[1] - v) + Kp[2] * (ref[0] - p)
+        qe = quat_multiply(quat_conjugate(q), q_r)
+        e_o = 2.0 * np.sign(qe[0] if qe[0] != 0 else 1.0) * qe[1:]
+        nu_o = Ko[0] * (0.0 - wd) + Ko[1] * (0.0 - om) + Ko[2] * e_o
+        nu = np.concatenate([nu_p, nu_o])
+        try:
+            Ap = np.linalg.pinv(A)
+            ud = Ap @ (nu - b)
+            z = np.zeros(8)
+            z[0:4] = -self.gains.potential_gain * fl_potential_gradient(
+                self.u_c, self.u_min, self.u_rest, self.u_max, self.gains.k_h1,
+                self.gains.k_h2)
+            ud = ud + (np.eye(8) - Ap @ A) @ z
+            if not np.all(np.isfinite(ud)):
+                raise FloatingPointError("non-finite FL input")
+        except (np.linalg.LinAlgError, FloatingPointError):
+            self.fallbacks += 1
+            ud = np.zeros(8)
+        self.u_c = np.clip(self.u_c + self.dt * ud[0:4], self.params.w_min**2, self.u_max)
+        w_r = self.sigma * np.sqrt(self.u_c)
+        return ud[4:8].copy(), w_r
