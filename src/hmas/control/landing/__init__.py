@@ -1,0 +1,32 @@
+"""Bearing-and-altitude landing on a moving platform (thesis chapter 5): the NMPC problem
+(5.10)-(5.12), the mission supervisor and the simulator-independent
+:class:`LandingController`."""
+
+from hmas.control.landing.controller import (
+    LandingCommand,
+    LandingController,
+    LandingControllerConfig,
+    build_landing_solver,
+)
+from hmas.control.landing.ocp import LandingWeights, landing_ocp, stage_weight, terminal_weight
+from hmas.control.landing.supervisor import (
+    PHASES,
+    MissionSupervisor,
+    SupervisorConfig,
+    trapezoid_profile,
+)
+
+__all__ = [
+    "PHASES",
+    "LandingCommand",
+    "LandingController",
+    "LandingControllerConfig",
+    "LandingWeights",
+    "MissionSupervisor",
+    "SupervisorConfig",
+    "build_landing_solver",
+    "landing_ocp",
+    "stage_weight",
+    "terminal_weight",
+    "trapezoid_profile",
+]

@@ -1,0 +1,328 @@
+"""The landing controller: decoder (5.8) + KF (5.9) + NMPC (5.10)-(5.12) + mission supervisor,
+behind a simulator-independent step interface (thesis Fig. 5.2, high-level part).
+
+Contract (kept stable for the interop bridges: PX4/MAVLink, RotorPy)::
+
+    from hmas.control.landing import LandingController, LandingControllerConfig, LandingCommand
+    ctrl = LandingController(config, vehicle, backend="auto")
+    ctrl.reset(t0=0.0)
+    cmd = ctrl.step(t, bearing_body, altitude, q_att)
+
+* ``t`` [s]: monotonically increasing time; call once per ``config.Ts`` (30 ms). Other rates
+  work (the KF uses the actual ``dt``) but the NMPC horizon assumes ``Ts``.
+* ``bearing_body`` (3,) or None: unit vector from the UAV to the platform in the body frame
+  (x forward, y left, z up), None when not measured at this sample.
+* ``altitude`` float or None: height above the ground [m].
+* ``q_att`` (4,): attitude estimate ``[w, x, y, z]`` body->world (world frame z up).
+* returns :class:`LandingCommand`: ``thrust_n`` collective thrust [N], ``body_rates`` (3,)
+  [rad/s] body frame, ``phase`` (one of ``takeoff, approach, tracking, landing, landed,
+  hover_safe``), ``valid`` (False when the command is not based on a trusted estimate: before
+  the first altitude sample and in ``hover_safe``; the command is still safe to send), and
+  ``info`` (``solve_ms``, ``fallback``, ``status``, ``p_r``/``v_r`` estimate, ``p_ref``/``v_ref``,
+  ``decode_valid``, ``decode_reason``, ``thrust_correction``, ``converged``).
+
+The controller never raises on a bad measurement: NaN, wrongly shaped or ill-conditioned
+samples are treated as missing (and counted in :attr:`LandingController.counters`), the KF
+predicts through gaps, a failed NMPC step falls back to the shifted previous solution, and
+after ``supervisor.estimate_timeout`` seconds without a valid relative measurement the
+controller commands a safe level hover. Only a malformed ``q_att`` raises
+:class:`~hmas.errors.MeasurementError` (the attitude is the autopilot's own estimate).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hmas.control.landing.ocp import (
+    NY,
+    LandingWeights,
+    landing_ocp,
+    stage_weight,
+    terminal_weight,
+)
+from hmas.control.landing.supervisor import MissionSupervisor, SupervisorConfig
+from hmas.errors import BackendUnavailableError, InvalidConfigError, MeasurementError
+from hmas.estimation.landing import RelativeKF, RelativeKFParams, try_decode
+from hmas.models.quadrotor import G, QuadrotorParams
+
+__all__ = [
+    "LandingControllerConfig",
+    "LandingCommand",
+    "LandingController",
+    "build_landing_solver",
+]
+
+
+@dataclass(frozen=True)
+class LandingControllerConfig:
+    """Configuration of :class:`LandingController`.
+
+    Attributes
+    ----------
+    weights : LandingWeights
+        Table 5.2 column (default: simulation).
+    N, Ts : int, float
+        Horizon and sample time [s] (Table 5.1: 50, 0.03).
+    rate_max : float
+        Body-rate bound [rad/s] (Table 5.1: 1.5).
+    kf : RelativeKFParams
+        Table 5.1 noise values.
+    supervisor : SupervisorConfig
+        Mission parameters.
+    integral_action : bool
+        Adapt the thrust-effectiveness parameter ``δ`` of the NMPC model from the altitude
+        error (integral action; thesis future work). Off in the thesis.
+    k_integral : float
+        Integral gain [1/(m s)] of ``δ̇ = -k (z_ref - ẑ)``.
+    integral_limit : float
+        Clamp of ``|δ|``.
+    min_vertical : float
+        Decoder guard (see :func:`hmas.estimation.landing.decode_relative_position`).
+    hover_gain : float
+        Levelling gain of the safe hover [1/s].
+    backend_options : dict
+        Passed to the NMPC backend.
+    """
+
+    weights: LandingWeights = field(default_factory=LandingWeights.simulation)
+    N: int = 50
+    Ts: float = 0.03
+    rate_max: float = 1.5
+    kf: RelativeKFParams = field(default_factory=RelativeKFParams)
+    supervisor: SupervisorConfig = field(default_factory=SupervisorConfig)
+    integral_action: bool = False
+    k_integral: float = 0.15
+    integral_limit: float = 0.3
+    min_vertical: float = 0.05
+    hover_gain: float = 2.0
+    backend_options: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.weights, LandingWeights):
+            raise InvalidConfigError("weights must be a LandingWeights")
+        if int(self.N) < 1 or not self.Ts > 0 or not self.rate_max > 0:
+            raise InvalidConfigError("need N >= 1, Ts > 0 and rate_max > 0")
+        if self.k_integral < 0 or self.integral_limit < 0:
+            raise InvalidConfigError("k_integral and integral_limit must be >= 0")
+
+
+@dataclass
+class LandingCommand:
+    """Output of :meth:`LandingController.step` (see the module docstring)."""
+
+    thrust_n: float
+    body_rates: np.ndarray
+    phase: str
+    valid: bool
+    info: dict = field(default_factory=dict)
+
+
+def build_landing_solver(desc, backend: str = "auto", options: dict | None = None):
+    """Build an NMPC solver from ``hmas.control.nmpc`` for the landing OCP.
+
+    Uses :func:`hmas.control.nmpc.build_solver` when available; falls back to the CasADi RTI
+    backend class directly (same interface).
+    """
+    try:
+        from hmas.control.nmpc import build_solver
+    except ImportError:
+        build_solver = None
+    if build_solver is not None:
+        return build_solver(desc, backend=backend, options=options or None)
+    if backend not in ("auto", "casadi"):
+        raise BackendUnavailableError(f"NMPC backend {backend!r} is not available here")
+    try:
+        from hmas.control.nmpc.casadi_backend import CasadiRtiSolver
+    except ImportError as err:
+        raise BackendUnavailableError(f"no NMPC backend available: {err}") from err
+    return CasadiRtiSolver(desc, options=options)
+
+
+class LandingController:
+    """High-level landing controller (see the module docstring for the contract).
+
+    Parameters
+    ----------
+    config : LandingControllerConfig
+    vehicle : QuadrotorParams
+        The vehicle the NMPC model assumes (mass; ``m g`` is the thrust reference).
+    backend : str
+        NMPC backend: ``"auto"``, ``"casadi"``, ``"acados"`` or ``"ipopt"``.
+    """
+
+    def __init__(self, config: LandingControllerConfig, vehicle: QuadrotorParams,
+                 backend: str = "auto") -> None:
+        if not isinstance(config, LandingControllerConfig):
+            raise InvalidConfigError("config must be a LandingControllerConfig")
+        if not isinstance(vehicle, QuadrotorParams):
+            raise InvalidConfigError("vehicle must be a QuadrotorParams")
+        self.config = config
+        self.vehicle = vehicle
+        self.desc = landing_ocp(vehicle.mass, config.weights, config.rate_max, config.N,
+                                config.Ts)
+        self.solver = build_landing_solver(self.desc, backend, config.backend_options)
+        self.backend = getattr(self.solver, "backend", backend)
+        self.kf = RelativeKF(config.kf)
+        self.supervisor = MissionSupervisor(config.supervisor)
+        self.reset()
+
+    # ---------------------------------------------------------------- run-time tuning
+    def set_weights(self, weights: LandingWeights) -> None:
+        """Change the NMPC weights and thrust bound at run time (no rebuild), Table 5.2."""
+        if not isinstance(weights, LandingWeights):
+            raise InvalidConfigError("weights must be a LandingWeights")
+        self.solver.set_weights(stage_weight(weights), terminal_weight(weights))
+        r = self.config.rate_max
+        self.solver.set_bounds(lbu=np.array([0.0, -r, -r, -r]),
+                               ubu=np.array([weights.f_z_max, r, r, r]))
+        self.weights = weights
+
+    def set_weight_matrices(self, W, W_terminal=None) -> None:
+        """Set raw weight matrices ((11, 11) and (7, 7)); wrong shapes raise
+        :class:`~hmas.errors.InvalidConfigError`."""
+        self.solver.set_weights(W, W_terminal)
+
+    def request_landing(self) -> None:
+        """Ask the supervisor to land as soon as tracking has converged."""
+        self.supervisor.request_landing()
+
+    @property
+    def transitions(self) -> list[tuple[float, str, str]]:
+        """Logged phase transitions ``(t, from, to)``."""
+        return list(self.supervisor.transitions)
+
+    # ---------------------------------------------------------------- lifecycle
+    def reset(self, t0: float = 0.0) -> None:
+        """Forget all state (estimator, supervisor, solver warm start, integral)."""
+        self.kf.reset()
+        self.supervisor.reset(t0)
+        self.solver.reset()
+        self.weights = self.config.weights
+        self.delta = 0.0
+        self.t_prev: float | None = None
+        self.counters = {"steps": 0, "invalid_bearing": 0, "missing_bearing": 0,
+                         "missing_altitude": 0, "fallbacks": 0, "hover_safe_steps": 0}
+        self._hover_z: float | None = None
+
+    # ---------------------------------------------------------------- the step
+    @staticmethod
+    def _clean(x, n):
+        if x is None:
+            return None
+        try:
+            a = np.asarray(x, float).reshape(-1)
+        except (TypeError, ValueError):
+            return None
+        if a.shape != (n,) or not np.all(np.isfinite(a)):
+            return None
+        return a
+
+    def step(self, t: float, bearing_body, altitude, q_att) -> LandingCommand:
+        """One controller sample (see the module docstring)."""
+        c = self.config
+        q = self._clean(q_att, 4)
+        if q is None or np.linalg.norm(q) < 1e-6:
+            raise MeasurementError("q_att must be 4 finite numbers [w, x, y, z], not all zero")
+        q = q / np.linalg.norm(q)
+        t = float(t)
+        dt = c.Ts if self.t_prev is None else max(t - self.t_prev, 0.0)
+        self.t_prev = t
+        self.counters["steps"] += 1
+        if self.kf.z_initialized:
+            self.kf.predict(dt)
+
+        b = self._clean(bearing_body, 3)
+        z = self._clean(None if altitude is None else [altitude], 1)
+        z = None if z is None else float(z[0])
+        if bearing_body is None:
+            self.counters["missing_bearing"] += 1
+        if z is None:
+            self.counters["missing_altitude"] += 1
+        dec = try_decode(b, z, q, min_vertical=c.min_vertical)
+        if b is not None and z is not None and not dec.valid:
+            self.counters["invalid_bearing"] += 1
+        if dec.valid:
+            self.kf.update(dec.p_r)
+        elif z is not None and z > -1.0:
+            self.kf.update_altitude(z)
+
+        sup = self.supervisor
+        if sup.phase == "landed":
+            return LandingCommand(0.0, np.zeros(3), "landed", True,
+                                  {"solve_ms": 0.0, "fallback": False, "p_r": self.kf.p_r,
+                                   "v_r": self.kf.v_r, "decode_valid": dec.valid,
+                                   "decode_reason": dec.reason})
+        est_ok = self.kf.initialized if sup.phase != "takeoff" else self.kf.z_initialized
+        phase = sup.update(t, self.kf.p_r, self.kf.v_r, dec.valid, est_ok)
+        p_r, v_r = self.kf.p_r, self.kf.v_r
+        base_info = {"p_r": p_r, "v_r": v_r, "decode_valid": dec.valid,
+                     "decode_reason": dec.reason, "converged": sup.converged,
+                     "thrust_correction": self.delta}
+
+        if phase == "landed":
+            return LandingCommand(0.0, np.zeros(3), phase, True,
+                                  {**base_info, "solve_ms": 0.0, "fallback": False})
+        if not self.kf.z_initialized:
+            # nothing known yet (on the ground, no altitude): idle
+            return LandingCommand(0.0, np.zeros(3), phase, False,
+                                  {**base_info, "solve_ms": 0.0, "fallback": False})
+        if phase == "hover_safe":
+            self.counters["hover_safe_steps"] += 1
+            return self._safe_hover(q, z, base_info)
+        self._hover_z = None
+
+        # references over the horizon
+        N = c.N
+        yref = np.zeros((N, NY))
+        hover_f = self.vehicle.mass * G / (1.0 + self.delta)
+        for k in range(N):
+            pd, vd = sup.reference(t + k * c.Ts, p_r)
+            yref[k, 0:3] = pd
+            yref[k, 3:6] = vd
+            yref[k, 7] = hover_f
+        pdN, vdN = sup.reference(t + N * c.Ts, p_r)
+        yref_N = np.concatenate([pdN, vdN, [0.0]])
+        if phase == "takeoff" and not self.kf.initialized:
+            yref[:, 0:2] = p_r[:2]
+            yref_N[0:2] = p_r[:2]
+
+        if c.integral_action and phase in ("approach", "tracking", "takeoff"):
+            ez = yref[0, 2] - p_r[2]
+            self.delta = float(np.clip(self.delta - c.k_integral * ez * dt,
+                                       -c.integral_limit, c.integral_limit))
+        params = np.full((N + 1, 1), self.delta)
+        x0 = np.concatenate([p_r, v_r, q])
+        res = self.solver.step(x0, yref, yref_N, params)
+        self.counters["fallbacks"] += int(res.fallback)
+        u = np.asarray(res.u0, float)
+        thrust = float(np.clip(u[0], 0.0, self.weights.f_z_max))
+        rates = np.clip(u[1:4], -c.rate_max, c.rate_max)
+        info = {**base_info, "solve_ms": 1e3 * res.solve_time_s, "fallback": bool(res.fallback),
+                "status": int(res.status), "p_ref": yref[0, 0:3].copy(),
+                "v_ref": yref[0, 3:6].copy()}
+        return LandingCommand(thrust, rates, phase, True, info)
+
+    def _safe_hover(self, q: np.ndarray, z: float | None, info: dict) -> LandingCommand:
+        """Level hover at the current altitude: thrust compensating gravity over the tilt,
+        body rates rotating the body z axis onto the world vertical."""
+        c = self.config
+        from hmas.geometry import quat_to_rotation
+
+        R = quat_to_rotation(q)
+        up_body = R.T @ np.array([0.0, 0.0, 1.0])
+        rates = c.hover_gain * np.cross(np.array([0.0, 0.0, 1.0]), up_body)
+        rates = np.clip(rates, -c.rate_max, c.rate_max)
+        cos_tilt = max(float(R[2, 2]), 0.5)
+        thrust = self.vehicle.mass * G / (1.0 + self.delta) / cos_tilt
+        zk = self.kf.p_r[2] if self.kf.z_initialized else None
+        if z is not None:
+            if self._hover_z is None:
+                self._hover_z = z
+            vz = self.kf.v_r[2]
+            thrust += self.vehicle.mass * (2.0 * (self._hover_z - (zk if zk is not None else z))
+                                           - 2.0 * vz)
+        thrust = float(np.clip(thrust, 0.0, self.weights.f_z_max))
+        return LandingCommand(thrust, rates, "hover_safe", False,
+                              {**info, "solve_ms": 0.0, "fallback": False})

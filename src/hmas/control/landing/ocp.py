@@ -1,0 +1,157 @@
+"""The landing NMPC (thesis §5.3.2) as a solver-independent :class:`OcpDescription`.
+
+State ``x = [p_r (3) [m], v_r (3) [m/s], q (4)]`` (nx = 10), input
+``u = [f_z [N], ω_d (3) [rad/s]]`` (nu = 4), model (5.10) with ``a_t = 0`` over the horizon::
+
+    ṗ_r = v_r,   v̇_r = (1 + δ) f_z / m R(q) e3 - g e3,   q̇ = ½ M(q) ω_d
+
+where ``δ`` (the one per-stage parameter) is a thrust-effectiveness correction, 0 nominally;
+the optional integral action on altitude of :class:`LandingController` adapts it (an addition:
+the thesis's NMPC has none, §5.4.5).
+
+Stage residual (5.11), ny = 11, reference ``yref = [p_r^d, v_r^d, 0, f_ref, 0, 0, 0]``::
+
+    y = [p_r (3), v_r (3), qᵀq - 1, f_z, ω_d (3)]
+
+so that ``y - yref = [-e_p, -e_v, e_q, e_fz, e_w]`` (signs do not matter in a least-squares
+cost). Terminal residual ``y_N = [p_r, v_r, qᵀq - 1]`` (ny_N = 7) with the stage weights of
+those entries (the thesis does not print a terminal weight).
+Bounds (5.12) / Table 5.1: ``0 <= f_z <= f_z^max``, ``|ω_d,i| <= 1.5 rad/s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmas.control.nmpc.problem import OcpDescription
+from hmas.errors import InvalidConfigError
+from hmas.models.quadrotor import G
+
+__all__ = [
+    "LandingWeights",
+    "landing_ocp",
+    "stage_weight",
+    "terminal_weight",
+    "NX",
+    "NU",
+    "NY",
+    "NY_N",
+]
+
+NX, NU, NY, NY_N = 10, 4, 11, 7
+
+
+@dataclass(frozen=True)
+class LandingWeights:
+    """NMPC weights and thrust bound of Table 5.2 (diagonals).
+
+    Attributes
+    ----------
+    p_r : tuple (3,)
+        Relative-position weight [1/m²].
+    v_r : tuple (3,)
+        Relative-velocity weight [s²/m²].
+    e_q : float
+        Quaternion-norm soft-constraint weight [-].
+    e_w : tuple (3,)
+        Body-rate weight [s²/rad²].
+    e_fz : float
+        Thrust-deviation weight [1/N²].
+    f_z_max : float
+        Thrust bound of (5.12) [N] (printed with unit "N m" in Table 5.2).
+    """
+
+    p_r: tuple = (1.0, 1.0, 2.0)
+    v_r: tuple = (0.1, 0.1, 0.1)
+    e_q: float = 1.0
+    e_w: tuple = (1.0, 1.0, 1.0)
+    e_fz: float = 0.1
+    f_z_max: float = 20.0
+
+    def __post_init__(self) -> None:
+        for k in ("p_r", "v_r", "e_w"):
+            v = np.asarray(getattr(self, k), float)
+            if v.shape != (3,) or np.any(~np.isfinite(v)) or np.any(v < 0):
+                raise InvalidConfigError(f"weight {k} must be three finite values >= 0, got {v}")
+        if not (self.e_q >= 0 and self.e_fz >= 0 and self.f_z_max > 0):
+            raise InvalidConfigError("e_q, e_fz must be >= 0 and f_z_max > 0")
+
+    @classmethod
+    def simulation(cls) -> LandingWeights:
+        """Table 5.2, simulation column (IRIS-like vehicle)."""
+        return cls()
+
+    @classmethod
+    def experiment(cls) -> LandingWeights:
+        """Table 5.2, experiment column (QAV250)."""
+        return cls(p_r=(4.0, 4.0, 8.0), v_r=(0.2, 0.2, 0.5), f_z_max=15.0)
+
+
+def stage_weight(w: LandingWeights) -> np.ndarray:
+    """Diagonal (11, 11) stage weight of (5.11)."""
+    return np.diag([*w.p_r, *w.v_r, w.e_q, w.e_fz, *w.e_w]).astype(float)
+
+
+def terminal_weight(w: LandingWeights) -> np.ndarray:
+    """Diagonal (7, 7) terminal weight (stage weights of p_r, v_r and e_q)."""
+    return np.diag([*w.p_r, *w.v_r, w.e_q]).astype(float)
+
+
+def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: float = 1.5,
+                N: int = 50, Ts: float = 0.03, name: str = "landing") -> OcpDescription:
+    """Build the landing OCP (5.10)-(5.12).
+
+    Parameters
+    ----------
+    mass : float
+        Vehicle mass used by the model [kg].
+    weights : LandingWeights, optional
+        Table 5.2 values (default: simulation column).
+    rate_max : float
+        Body-rate bound on all axes [rad/s] (Table 5.1: 1.5).
+    N, Ts : int, float
+        Horizon and sampling time [s] (Table 5.1: 50, 30 ms).
+    """
+    import casadi as ca
+
+    if not (np.isfinite(mass) and mass > 0):
+        raise InvalidConfigError(f"mass must be > 0 kg, got {mass}")
+    if not (np.isfinite(rate_max) and rate_max > 0):
+        raise InvalidConfigError(f"rate_max must be > 0 rad/s, got {rate_max}")
+    w = weights or LandingWeights.simulation()
+    m = float(mass)
+
+    def dynamics(x, u, p):
+        q = x[6:10]
+        qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+        # third column of R(q): body z axis in the world frame
+        r3 = ca.vertcat(2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx),
+                        1 - 2 * (qx * qx + qy * qy))
+        acc = (1 + p[0]) * u[0] / m * r3 - ca.vertcat(0, 0, G)
+        wx, wy, wz = u[1], u[2], u[3]
+        qdot = 0.5 * ca.vertcat(-qx * wx - qy * wy - qz * wz,
+                                qw * wx + qy * wz - qz * wy,
+                                qw * wy + qz * wx - qx * wz,
+                                qw * wz + qx * wy - qy * wx)
+        return ca.vertcat(x[3:6], acc, qdot)
+
+    def residual(x, u, p):
+        q = x[6:10]
+        return ca.vertcat(x[0:6], ca.dot(q, q) - 1, u)
+
+    def residual_terminal(x, p):
+        q = x[6:10]
+        return ca.vertcat(x[0:6], ca.dot(q, q) - 1)
+
+    return OcpDescription(
+        name=name, nx=NX, nu=NU, n_params=1,
+        dynamics=dynamics, residual=residual, residual_terminal=residual_terminal,
+        ny=NY, ny_terminal=NY_N, W=stage_weight(w), W_terminal=terminal_weight(w),
+        lbu=np.array([0.0, -rate_max, -rate_max, -rate_max]),
+        ubu=np.array([w.f_z_max, rate_max, rate_max, rate_max]),
+        Ts=float(Ts), N=int(N),
+        x_labels=("p_rx", "p_ry", "p_rz", "v_rx", "v_ry", "v_rz", "qw", "qx", "qy", "qz"),
+        u_labels=("f_z", "w_x", "w_y", "w_z"),
+    )

@@ -1,0 +1,269 @@
+"""Mission supervisor of the landing task (thesis §5.4.3): take-off, approach, tracking,
+landing with a trapezoidal relative-altitude profile, touchdown detection and motor cut, plus
+a safe hover when the estimate is lost.
+
+The supervisor is a small state machine fed with the relative-state estimate. It outputs the
+phase and the relative references ``p_r^d(τ), v_r^d(τ)`` for any future time ``τ`` (so the
+NMPC sees the whole profile over its horizon). Every transition is logged with its time.
+
+Phases: ``takeoff`` -> ``approach`` -> ``tracking`` -> ``landing`` -> ``landed``; any flying
+phase -> ``hover_safe`` when no valid relative measurement arrived for ``estimate_timeout``
+seconds, and ``hover_safe`` -> ``approach`` once measurements are back. ``landing`` is entered
+only from ``tracking`` and only while tracking has *converged* (horizontal error below
+``converge_xy`` and altitude error below ``converge_z`` continuously for ``converge_dwell``
+seconds) — never before.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError
+
+__all__ = ["SupervisorConfig", "MissionSupervisor", "trapezoid_profile", "PHASES"]
+
+PHASES = ("takeoff", "approach", "tracking", "landing", "landed", "hover_safe")
+
+
+def trapezoid_profile(tau: float, z0: float, z1: float, duration: float,
+                      accel_fraction: float = 0.25) -> tuple[float, float]:
+    """Position and velocity of a trapezoidal-velocity move from ``z0`` to ``z1``.
+
+    Parameters
+    ----------
+    tau : float
+        Time since the start [s] (clamped to ``[0, duration]``).
+    z0, z1 : float
+        Start and end values [m].
+    duration : float
+        Total time [s] (thesis: 5 s).
+    accel_fraction : float
+        Fraction of ``duration`` spent accelerating (and the same decelerating), in (0, 0.5].
+
+    Returns
+    -------
+    (z, ż) : floats [m], [m/s]
+    """
+    if duration <= 0 or not (0 < accel_fraction <= 0.5):
+        raise InvalidConfigError("trapezoid needs duration > 0 and accel_fraction in (0, 0.5]")
+    ta = accel_fraction * duration
+    vmax = (z1 - z0) / (duration - ta)
+    a = vmax / ta
+    t = min(max(tau, 0.0), duration)
+    if t < ta:
+        return z0 + 0.5 * a * t * t, a * t
+    if t <= duration - ta:
+        return z0 + 0.5 * a * ta * ta + vmax * (t - ta), vmax
+    td = duration - t
+    return z1 - 0.5 * a * td * td, a * td
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Mission parameters (§5.4.3; values not printed in the thesis are stated as ours).
+
+    Attributes
+    ----------
+    z_track : float
+        Tracking altitude above the target [m] (thesis: 2).
+    takeoff_speed : float
+        Climb rate of the take-off ramp [m/s] (ours).
+    takeoff_tol : float
+        Altitude tolerance ending the take-off [m] (ours).
+    approach_speed : float
+        Speed of the horizontal approach reference [m/s] (ours).
+    approach_tol_xy : float
+        Horizontal error ending the approach [m] (ours).
+    converge_xy, converge_z : float
+        Convergence thresholds of the tracking phase [m] (ours).
+    converge_dwell : float
+        Time the thresholds must hold [s] (ours).
+    tracking_duration : float
+        Time in tracking before the landing command is issued automatically [s]; ``inf``:
+        only on :meth:`MissionSupervisor.request_landing`.
+    landing_duration : float
+        Duration of the trapezoidal descent [s] (thesis: 5).
+    z_land_end : float
+        Final relative altitude of the descent profile [m].
+    touchdown_alt : float
+        Altitude below which touchdown is declared and the motors are cut [m] (ours).
+    touchdown_vz : float
+        Largest vertical speed [m/s] for a touchdown declaration (ours).
+    abort_xy : float
+        Horizontal error above which a landing is aborted back to tracking [m] (ours;
+        ``inf`` disables aborts).
+    estimate_timeout : float
+        Time without a valid relative measurement before ``hover_safe`` [s] (ours: 1 s).
+    """
+
+    z_track: float = 2.0
+    takeoff_speed: float = 0.6
+    takeoff_tol: float = 0.1
+    approach_speed: float = 0.8
+    approach_tol_xy: float = 0.15
+    converge_xy: float = 0.3
+    converge_z: float = 0.2
+    converge_dwell: float = 2.0
+    tracking_duration: float = 26.7
+    landing_duration: float = 5.0
+    z_land_end: float = -0.05
+    touchdown_alt: float = 0.03
+    touchdown_vz: float = 0.6
+    abort_xy: float = 1.0
+    estimate_timeout: float = 1.0
+
+    def __post_init__(self) -> None:
+        for k in ("z_track", "takeoff_speed", "approach_speed", "landing_duration",
+                  "estimate_timeout", "touchdown_alt", "converge_xy", "converge_z"):
+            if not getattr(self, k) > 0:
+                raise InvalidConfigError(f"supervisor {k} must be > 0, got {getattr(self, k)}")
+        if self.converge_dwell < 0 or self.tracking_duration < 0:
+            raise InvalidConfigError("converge_dwell and tracking_duration must be >= 0")
+
+
+class MissionSupervisor:
+    """State machine of the landing mission (see module docstring)."""
+
+    def __init__(self, config: SupervisorConfig | None = None) -> None:
+        self.c = config or SupervisorConfig()
+        self.reset()
+
+    def reset(self, t0: float = 0.0) -> None:
+        self.phase = "takeoff"
+        self.t_phase = t0
+        self.transitions: list[tuple[float, str, str]] = []
+        self.converged = False
+        self._conv_since: float | None = None
+        self._land_requested = False
+        self._z0 = 0.0
+        self._xy0 = np.zeros(2)
+        self._last_valid = t0
+        self.t_converged: float | None = None
+
+    # ---------------------------------------------------------------- events
+    def request_landing(self) -> None:
+        """Ask for the landing; it is issued once tracking has converged."""
+        self._land_requested = True
+
+    def _go(self, t: float, phase: str, p_r: np.ndarray) -> None:
+        self.transitions.append((float(t), self.phase, phase))
+        self.phase = phase
+        self.t_phase = t
+        self._z0 = float(p_r[2])
+        self._xy0 = np.array(p_r[:2], float)
+        if phase != "tracking":
+            self.converged = False
+            self._conv_since = None
+
+    def transition_time(self, phase: str) -> float | None:
+        """Time of the first transition into ``phase`` (None if never)."""
+        for t, _, new in self.transitions:
+            if new == phase:
+                return t
+        return None
+
+    # ---------------------------------------------------------------- update
+    def update(self, t: float, p_r: np.ndarray, v_r: np.ndarray, measured: bool,
+               estimate_ok: bool = True) -> str:
+        """Advance the state machine.
+
+        Parameters
+        ----------
+        t : float
+            Time [s].
+        p_r, v_r : ndarray (3,)
+            Relative-state estimate [m], [m/s].
+        measured : bool
+            A valid relative-position measurement arrived at this sample.
+        estimate_ok : bool
+            The estimator is initialised.
+
+        Returns
+        -------
+        str
+            The phase after the update.
+        """
+        c = self.c
+        if measured:
+            self._last_valid = t
+        ph = self.phase
+        if ph == "landed":
+            return ph
+        lost = (t - self._last_valid) > c.estimate_timeout or not estimate_ok
+        if ph in ("approach", "tracking", "landing") and lost:
+            self._go(t, "hover_safe", p_r)
+            return self.phase
+        if ph == "hover_safe":
+            if not lost and measured:
+                self._go(t, "approach", p_r)
+            return self.phase
+        if ph == "takeoff":
+            if not estimate_ok:
+                return ph
+            if abs(p_r[2] - c.z_track) < c.takeoff_tol and abs(v_r[2]) < 0.2:
+                self._go(t, "approach", p_r)
+        elif ph == "approach":
+            tau = t - self.t_phase
+            d0 = float(np.linalg.norm(self._xy0))
+            if (tau >= 1.25 * d0 / c.approach_speed
+                    and np.linalg.norm(p_r[:2]) < c.approach_tol_xy
+                    and np.linalg.norm(v_r) < 0.3):
+                self._go(t, "tracking", p_r)
+        elif ph == "tracking":
+            ok = (np.linalg.norm(p_r[:2]) < c.converge_xy
+                  and abs(p_r[2] - c.z_track) < c.converge_z)
+            if ok:
+                if self._conv_since is None:
+                    self._conv_since = t
+                self.converged = (t - self._conv_since) >= c.converge_dwell
+                if self.converged and self.t_converged is None:
+                    self.t_converged = t
+            else:
+                self._conv_since = None
+                self.converged = False
+            due = self._land_requested or (t - self.t_phase) >= c.tracking_duration
+            if due and self.converged:
+                self._land_requested = False
+                self._go(t, "landing", p_r)
+        elif ph == "landing":
+            if np.linalg.norm(p_r[:2]) > c.abort_xy and p_r[2] > 0.3:
+                self._go(t, "tracking", p_r)
+            elif p_r[2] < c.touchdown_alt and abs(v_r[2]) < c.touchdown_vz:
+                self._go(t, "landed", p_r)
+        return self.phase
+
+    # ---------------------------------------------------------------- references
+    def reference(self, tau: float, p_r_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Relative references ``(p_r^d, v_r^d)`` (3,) at absolute time ``tau`` [s].
+
+        ``p_r_now`` is the current estimate (used by the take-off, which holds the horizontal
+        relative position where it is).
+        """
+        c = self.c
+        s = tau - self.t_phase
+        ph = self.phase
+        if ph == "takeoff" or ph == "hover_safe":
+            z0 = self._z0 if ph == "takeoff" else float(p_r_now[2])
+            zt = c.z_track if ph == "takeoff" else max(float(p_r_now[2]), 0.0)
+            if ph == "takeoff":
+                dur = max(abs(zt - z0) / c.takeoff_speed, 1e-3)
+                z, vz = trapezoid_profile(s, z0, zt, dur, 0.25) if zt != z0 else (zt, 0.0)
+            else:
+                z, vz = zt, 0.0
+            return np.array([p_r_now[0], p_r_now[1], z]), np.array([0.0, 0.0, vz])
+        if ph == "approach":
+            d0 = float(np.linalg.norm(self._xy0))
+            if d0 < 1e-9:
+                return np.array([0.0, 0.0, c.z_track]), np.zeros(3)
+            dur = d0 / c.approach_speed
+            r, dr = trapezoid_profile(s, d0, 0.0, max(dur * 1.25, 1e-3), 0.2)
+            u = self._xy0 / d0
+            return (np.array([*(r * u), c.z_track]), np.array([*(dr * u), 0.0]))
+        if ph == "tracking":
+            return np.array([0.0, 0.0, c.z_track]), np.zeros(3)
+        if ph == "landing":
+            z, vz = trapezoid_profile(s, self._z0, c.z_land_end, c.landing_duration, 0.25)
+            return np.array([0.0, 0.0, z]), np.array([0.0, 0.0, vz])
+        return np.zeros(3), np.zeros(3)

@@ -1,0 +1,216 @@
+"""Relative-state estimation for the landing problem (thesis §5.3.1): the position decoder
+(5.8) and the relative Kalman filter (5.9) with the noise values of Table 5.1.
+
+Relative state (5.7): ``p_r = p - p_t``, ``v_r = v - v_t`` (world frame). The target lies on
+the ground plane, so ``p_r,z`` equals the UAV's altitude ``p_z``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError, InvalidInputError, MeasurementError
+from hmas.geometry import quat_to_rotation
+
+__all__ = [
+    "decode_relative_position",
+    "try_decode",
+    "RelativeKFParams",
+    "RelativeKF",
+    "DecodeResult",
+]
+
+
+def _vec(x, n: int, name: str) -> np.ndarray:
+    try:
+        a = np.asarray(x, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise MeasurementError(f"{name} must be {n} numbers, got {x!r}") from err
+    if a.shape != (n,):
+        raise MeasurementError(f"{name} must have {n} components, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise MeasurementError(f"{name} contains NaN or inf; only finite values are accepted")
+    return a
+
+
+def decode_relative_position(b_body, p_z: float, q_hat, min_vertical: float = 0.05,
+                             min_altitude: float = 1e-3) -> np.ndarray:
+    """Decoder (5.8): ``p_r' = p_z R(q̂) b / (e3^T R(q̂) b)``.
+
+    Parameters
+    ----------
+    b_body : array_like (3,)
+        Bearing from the UAV to the target in the body frame (normalised here).
+    p_z : float
+        Measured altitude above the ground [m], must exceed ``min_altitude``.
+    q_hat : array_like (4,)
+        Attitude estimate ``[w, x, y, z]`` body->world.
+    min_vertical : float
+        Smallest accepted downward component ``-e3^T R b`` of the world bearing (the target
+        must be at least ``asin(min_vertical)`` below the horizon; default about 2.9°).
+    min_altitude : float
+        Smallest accepted altitude [m].
+
+    Returns
+    -------
+    ndarray (3,)
+        Relative position ``p_r' = p - p_t`` [m], world frame.
+
+    Raises
+    ------
+    MeasurementError
+        NaN/inf or wrongly shaped inputs, a zero bearing, ``p_z <= min_altitude`` or a bearing
+        too close to the horizon (or above it).
+    """
+    b = _vec(b_body, 3, "bearing")
+    q = _vec(q_hat, 4, "attitude quaternion")
+    try:
+        z = float(p_z)
+    except (TypeError, ValueError) as err:
+        raise MeasurementError(f"altitude must be a number [m], got {p_z!r}") from err
+    if not np.isfinite(z):
+        raise MeasurementError("altitude is NaN or inf")
+    if z <= min_altitude:
+        raise MeasurementError(
+            f"altitude p_z = {z:.4g} m must be > {min_altitude:g} m for the decoder (5.8)")
+    nb = np.linalg.norm(b)
+    nq = np.linalg.norm(q)
+    if nb < 1e-9 or nq < 1e-9:
+        raise MeasurementError("bearing and attitude quaternion must be non-zero")
+    bw = quat_to_rotation(q / nq) @ (b / nb)
+    if -bw[2] < min_vertical:
+        raise MeasurementError(
+            f"vertical bearing component e3^T R b = {bw[2]:.4g} is not below -{min_vertical:g}: "
+            "the target is at or above the horizon and (5.8) is ill-conditioned")
+    return z * bw / bw[2]
+
+
+@dataclass(frozen=True)
+class DecodeResult:
+    """Flagged output of :func:`try_decode`: ``p_r`` is ``None`` when ``valid`` is False."""
+
+    valid: bool
+    p_r: np.ndarray | None
+    reason: str = ""
+
+
+def try_decode(b_body, p_z, q_hat, min_vertical: float = 0.05,
+               min_altitude: float = 1e-3) -> DecodeResult:
+    """Like :func:`decode_relative_position` but returns a flagged invalid sample instead of
+    raising (``None`` inputs are treated as missing measurements)."""
+    if b_body is None or p_z is None or q_hat is None:
+        return DecodeResult(False, None, "missing measurement")
+    try:
+        return DecodeResult(True, decode_relative_position(b_body, p_z, q_hat, min_vertical,
+                                                           min_altitude))
+    except MeasurementError as err:
+        return DecodeResult(False, None, str(err))
+
+
+@dataclass(frozen=True)
+class RelativeKFParams:
+    """Noise values of the relative KF (Table 5.1).
+
+    Attributes
+    ----------
+    Ts : float
+        Nominal sample time [s] (Table 5.1: 30 ms); ``Q`` is per ``Ts`` step and is scaled by
+        ``dt / Ts`` for other steps.
+    q_pos : float
+        Process noise, position term [m²] (0.01).
+    q_vel : float
+        Process noise, velocity term [m²/s²] (1; printed as m² in Table 5.1).
+    r_meas : float
+        Measurement noise of ``p_r'`` [m²] (1e-6).
+    r_alt : float
+        Measurement noise of an altitude-only update [m²] (not in the thesis; same as r_meas).
+    p0_pos, p0_vel : float
+        Initial covariance [m², m²/s²].
+    """
+
+    Ts: float = 0.03
+    q_pos: float = 0.01
+    q_vel: float = 1.0
+    r_meas: float = 1e-6
+    r_alt: float = 1e-6
+    p0_pos: float = 1.0
+    p0_vel: float = 1.0
+
+    def __post_init__(self) -> None:
+        for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v > 0):
+                raise InvalidConfigError(f"KF parameter {k} must be > 0, got {v}")
+
+
+class RelativeKF:
+    """Discrete-time double-integrator KF (5.9) on ``x = [p_r, v_r]`` (6,).
+
+    The filter starts uninitialised; the first full measurement sets ``p_r`` (and ``v_r = 0``).
+    An altitude-only update (``H = e3`` on the position) keeps ``p_r,z`` observed when the
+    bearing is lost (an addition to the thesis, which always has both).
+    """
+
+    def __init__(self, params: RelativeKFParams | None = None) -> None:
+        self.p = params or RelativeKFParams()
+        self.reset()
+
+    def reset(self) -> None:
+        self.x = np.zeros(6)
+        self.P = np.diag([self.p.p0_pos] * 3 + [self.p.p0_vel] * 3)
+        self.initialized = False
+        self.z_initialized = False
+
+    def predict(self, dt: float) -> None:
+        """Propagate over ``dt`` [s] (5.9)."""
+        if not (np.isfinite(dt) and dt >= 0):
+            raise InvalidInputError(f"KF step dt must be finite and >= 0, got {dt}")
+        if dt == 0:
+            return
+        F = np.eye(6)
+        F[0:3, 3:6] = dt * np.eye(3)
+        s = dt / self.p.Ts
+        Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3)
+        self.x = F @ self.x
+        self.P = F @ self.P @ F.T + Q
+
+    def _update(self, H: np.ndarray, z: np.ndarray, R: np.ndarray) -> None:
+        y = z - H @ self.x
+        S = H @ self.P @ H.T + R
+        K = np.linalg.solve(S, H @ self.P).T
+        self.x = self.x + K @ y
+        I_KH = np.eye(6) - K @ H
+        self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+
+    def update(self, p_meas) -> None:
+        """Update with a decoded relative position ``p_r'`` (3,) [m]."""
+        z = _vec(p_meas, 3, "relative position measurement")
+        if not self.initialized:
+            self.x[:3] = z
+            self.x[3:] = 0.0 if not self.z_initialized else np.array([0, 0, self.x[5]])
+            self.P = np.diag([self.p.r_meas] * 3 + [self.p.p0_vel] * 3)
+            self.initialized = self.z_initialized = True
+            return
+        H = np.hstack([np.eye(3), np.zeros((3, 3))])
+        self._update(H, z, self.p.r_meas * np.eye(3))
+
+    def update_altitude(self, p_z: float) -> None:
+        """Update ``p_r,z`` alone from a measured altitude [m]."""
+        z = _vec([p_z], 1, "altitude")
+        if not self.z_initialized:
+            self.x[2] = z[0]
+            self.z_initialized = True
+            return
+        H = np.zeros((1, 6))
+        H[0, 2] = 1.0
+        self._update(H, z, np.array([[self.p.r_alt]]))
+
+    @property
+    def p_r(self) -> np.ndarray:
+        return self.x[:3].copy()
+
+    @property
+    def v_r(self) -> np.ndarray:
+        return self.x[3:].copy()

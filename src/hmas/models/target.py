@@ -1,0 +1,262 @@
+"""Moving landing platform (thesis §5.2.2, (5.5)): a point on the ground plane with bounded,
+unknown acceleration, and the paths it drives.
+
+Every path is a pure function of time ``state(t) -> (p (3,), v (3,), a (3,))`` in the world
+frame [m, m/s, m/s²] with ``z = 0``. Before ``t_start`` the platform stands still at its start
+point (the thesis's target waits until the drone tracks it, §5.4.3). Speeds ramp up over
+``ramp_s`` seconds so the acceleration stays bounded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError, InvalidInputError
+
+__all__ = [
+    "target_dynamics",
+    "TargetPath",
+    "StillPath",
+    "StraightPath",
+    "RoundedRectanglePath",
+    "CirclePath",
+    "FigureEightPath",
+    "RandomAccelerationPath",
+    "make_path",
+    "PATH_KINDS",
+]
+
+
+def target_dynamics(x: np.ndarray, a: np.ndarray, params: object = None) -> np.ndarray:
+    """(5.5): ``ṗ_t = v_t, v̇_t = a_t``; ``x = [p_t, v_t]`` (6,), ``a = [a_x, a_y, 0]``."""
+    return np.concatenate([x[3:6], np.asarray(a, float)])
+
+
+def _speed_profile(tau: float, v: float, ramp: float) -> tuple[float, float, float]:
+    """Arc length, speed and tangential acceleration at time ``tau`` after the start for a
+    linear ramp to ``v`` over ``ramp`` seconds."""
+    if tau <= 0:
+        return 0.0, 0.0, 0.0
+    if ramp <= 0:
+        return v * tau, v, 0.0
+    if tau < ramp:
+        acc = v / ramp
+        return 0.5 * acc * tau * tau, acc * tau, acc
+    return 0.5 * v * ramp + v * (tau - ramp), v, 0.0
+
+
+@dataclass(frozen=True)
+class TargetPath:
+    """Base class: subclasses implement :meth:`geometry` (point, tangent, curvature at arc
+    length ``s``) and :meth:`length`; speed follows :func:`_speed_profile`."""
+
+    speed: float = 1.2  # cruise speed [m/s]
+    t_start: float = 0.0  # time the platform starts moving [s]
+    ramp_s: float = 2.0  # speed ramp duration [s]
+    origin: tuple = (0.0, 0.0)  # start point [m]
+
+    def geometry(self, s: float) -> tuple[np.ndarray, np.ndarray, float]:
+        raise NotImplementedError
+
+    def with_start(self, t_start: float) -> TargetPath:
+        """A copy starting at ``t_start``."""
+        from dataclasses import replace
+
+        return replace(self, t_start=float(t_start))
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(p, v, a)`` at time ``t`` [s]."""
+        s, sp, acc_t = _speed_profile(t - self.t_start, self.speed, self.ramp_s)
+        pt, tg, kappa = self.geometry(s)
+        n = np.array([-tg[1], tg[0]])
+        p = np.array([pt[0] + self.origin[0], pt[1] + self.origin[1], 0.0])
+        v = np.array([*(sp * tg), 0.0])
+        a = np.array([*(acc_t * tg + kappa * sp * sp * n), 0.0])
+        return p, v, a
+
+    @property
+    def max_acceleration(self) -> float:
+        """Bound on |a| over the path [m/s²] (sampled)."""
+        ts = self.t_start + np.linspace(0, 120.0, 6001)
+        return float(max(np.linalg.norm(self.state(t)[2]) for t in ts))
+
+
+@dataclass(frozen=True)
+class StillPath(TargetPath):
+    """A platform that never moves."""
+
+    speed: float = 0.0
+
+    def geometry(self, s):
+        return np.zeros(2), np.array([1.0, 0.0]), 0.0
+
+
+@dataclass(frozen=True)
+class StraightPath(TargetPath):
+    """Straight line along ``heading`` [rad]."""
+
+    heading: float = 0.0
+
+    def geometry(self, s):
+        tg = np.array([np.cos(self.heading), np.sin(self.heading)])
+        return s * tg, tg, 0.0
+
+
+@dataclass(frozen=True)
+class RoundedRectanglePath(TargetPath):
+    """Rounded rectangle (§5.4.3, Fig. 5.4): straight sides of ``length_x`` × ``length_y``
+    metres joined by quarter circles of radius ``corner_radius``; counter-clockwise, starting
+    at the beginning of the first x side. Corner acceleration ``speed² / corner_radius``."""
+
+    length_x: float = 6.0
+    length_y: float = 3.0
+    corner_radius: float = 1.0
+
+    def __post_init__(self) -> None:
+        if min(self.length_x, self.length_y) < 0 or self.corner_radius <= 0:
+            raise InvalidConfigError("rounded rectangle needs sides >= 0 and a radius > 0")
+
+    def geometry(self, s):
+        r = self.corner_radius
+        arc = 0.5 * np.pi * r
+        segs = [self.length_x, arc, self.length_y, arc, self.length_x, arc, self.length_y, arc]
+        total = sum(segs)
+        s = s % total
+        pos = np.zeros(2)
+        heading = 0.0
+        for k, L in enumerate(segs):
+            tg = np.array([np.cos(heading), np.sin(heading)])
+            if k % 2 == 0:
+                if s <= L:
+                    return pos + s * tg, tg, 0.0
+                pos = pos + L * tg
+            else:
+                nrm = np.array([-tg[1], tg[0]])
+                centre = pos + r * nrm
+                if s <= L:
+                    ang = s / r
+                    h = heading + ang
+                    p = centre + r * np.array([np.sin(h), -np.cos(h)])
+                    return p, np.array([np.cos(h), np.sin(h)]), 1.0 / r
+                heading += 0.5 * np.pi
+                pos = centre + r * np.array([np.sin(heading), -np.cos(heading)])
+            s -= L
+        return pos, np.array([np.cos(heading), np.sin(heading)]), 0.0
+
+
+@dataclass(frozen=True)
+class CirclePath(TargetPath):
+    """Circle of ``radius`` starting at the origin point heading +x (centre at +y)."""
+
+    radius: float = 2.0
+
+    def geometry(self, s):
+        h = s / self.radius
+        p = self.radius * np.array([np.sin(h), 1.0 - np.cos(h)])
+        return p, np.array([np.cos(h), np.sin(h)]), 1.0 / self.radius
+
+
+@dataclass(frozen=True)
+class FigureEightPath(TargetPath):
+    """Figure eight (lemniscate of Gerono ``x = A sin θ, y = A sin θ cos θ``) traversed at
+    constant speed (arc length tabulated)."""
+
+    amplitude: float = 3.0
+
+    def _table(self):
+        th = np.linspace(0, 2 * np.pi, 4001)
+        dx = self.amplitude * np.cos(th)
+        dy = self.amplitude * np.cos(2 * th)
+        ds = np.hypot(dx, dy)
+        s = np.concatenate([[0.0], np.cumsum(0.5 * (ds[1:] + ds[:-1]) * np.diff(th))])
+        return th, s
+
+    def geometry(self, s):
+        th, stab = self._table()
+        total = stab[-1]
+        t = float(np.interp(s % total, stab, th))
+        A = self.amplitude
+        d1 = np.array([A * np.cos(t), A * np.cos(2 * t)])
+        d2 = np.array([-A * np.sin(t), -2 * A * np.sin(2 * t)])
+        nd = np.linalg.norm(d1)
+        kappa = (d1[0] * d2[1] - d1[1] * d2[0]) / nd**3
+        return np.array([A * np.sin(t), 0.5 * A * np.sin(2 * t)]), d1 / nd, float(kappa)
+
+
+@dataclass(frozen=True)
+class RandomAccelerationPath(TargetPath):
+    """Random bounded acceleration: a piecewise-constant acceleration redrawn every
+    ``hold_s`` seconds, uniformly in the disc of radius ``a_max``, with the speed kept below
+    ``speed`` by a braking term. Pre-integrated on a 10 ms grid from ``seed`` (deterministic).
+    """
+
+    a_max: float = 1.0  # [m/s^2]
+    hold_s: float = 1.0
+    duration_s: float = 120.0
+    seed: int = 0
+    _grid: tuple = field(default=(), compare=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.a_max <= 0 or self.hold_s <= 0:
+            raise InvalidConfigError("random path needs a_max > 0 and hold_s > 0")
+        rng = np.random.default_rng(self.seed)
+        dt = 0.01
+        n = int(self.duration_s / dt) + 1
+        p = np.zeros((n, 2))
+        v = np.zeros((n, 2))
+        a = np.zeros((n, 2))
+        cur = np.zeros(2)
+        for k in range(n - 1):
+            if k % max(1, int(round(self.hold_s / dt))) == 0:
+                r = self.a_max * np.sqrt(rng.uniform())
+                th = rng.uniform(0, 2 * np.pi)
+                cur = r * np.array([np.cos(th), np.sin(th)])
+            acc = cur.copy()
+            sp = np.linalg.norm(v[k])
+            if sp > 0.9 * self.speed and self.speed > 0:
+                acc = acc - np.dot(acc, v[k]) / sp * v[k] / sp * (np.dot(acc, v[k]) > 0)
+                acc = acc - 0.5 * self.a_max * v[k] / sp
+            nrm = np.linalg.norm(acc)
+            if nrm > self.a_max:
+                acc *= self.a_max / nrm
+            a[k] = acc
+            v[k + 1] = v[k] + dt * acc
+            p[k + 1] = p[k] + dt * v[k] + 0.5 * dt * dt * acc
+        object.__setattr__(self, "_grid", (dt, p, v, a))
+
+    def geometry(self, s):  # pragma: no cover - not arc-length parameterised
+        raise NotImplementedError
+
+    def state(self, t):
+        dt, p, v, a = self._grid
+        tau = t - self.t_start
+        if tau <= 0:
+            return np.array([*self.origin, 0.0]), np.zeros(3), np.zeros(3)
+        k = min(int(tau / dt), len(p) - 1)
+        r = tau - k * dt
+        pk = p[k] + r * v[k] + 0.5 * r * r * a[k]
+        vk = v[k] + r * a[k]
+        return (np.array([pk[0] + self.origin[0], pk[1] + self.origin[1], 0.0]),
+                np.array([*vk, 0.0]), np.array([*a[k], 0.0]))
+
+
+PATH_KINDS = {
+    "still": StillPath,
+    "straight": StraightPath,
+    "rounded_rectangle": RoundedRectanglePath,
+    "circle": CirclePath,
+    "figure_eight": FigureEightPath,
+    "random": RandomAccelerationPath,
+}
+
+
+def make_path(kind: str, **kwargs) -> TargetPath:
+    """Build a path by name (one of :data:`PATH_KINDS`)."""
+    if kind not in PATH_KINDS:
+        raise InvalidConfigError(f"unknown target path {kind!r}; accepted: {', '.join(PATH_KINDS)}")
+    try:
+        return PATH_KINDS[kind](**kwargs)
+    except TypeError as err:
+        raise InvalidInputError(f"bad parameters for path {kind!r}: {err}") from err

@@ -1,0 +1,646 @@
+"""Experiment "landing" (thesis chapter 5, §5.4): bearing-and-altitude landing on a moving
+platform, the decoder noise study of Fig. 5.3, and the lab effect of §5.4.5.
+
+Parts (``results.json`` keys):
+
+* ``simulation``: the §5.4 mission in simulation, IRIS-like vehicle, Table 5.2 simulation
+  weights, target on a rounded rectangle with straight segments above 1 m/s (§5.4.4);
+* ``experiment``: QAV250-like vehicle, experiment weights, a propeller-constant mismatch
+  (rotors produce ``1/thrust_mismatch`` of the thrust the autopilot's allocation assumes, the
+  lab effect of §5.4.5: thrust about 10 % above nominal, hover below 2 m), no integral action;
+* ``experiment_integral``: the same with the integral action on altitude (thesis future work);
+* ``decoder_study``: Fig. 5.3, UAV at (2.5 k, 0, 5) m, k = 0..8, σ_b = 5°, N samples each.
+
+The closed loop (:func:`run_mission`) is: plant (5.3) with the mixer (5.4) and rotor limits
+integrated by RK4 at ``plant_dt``; PX4-like rate PID and noisy attitude estimate at the plant
+rate; bearing and altitude sensors at 1/Ts; :class:`~hmas.control.landing.LandingController`
+every Ts = 30 ms. Ground contact: the vehicle cannot go below ``z = 0`` (the platform is a
+point on the ground, as in (5.5)).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hmas.campaign import run_campaign
+from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
+from hmas.control.landing.supervisor import PHASES, SupervisorConfig
+from hmas.estimation.landing import try_decode
+from hmas.geometry import isotropic_cov, perturb_bearings
+from hmas.models.quadrotor import (
+    AttitudeEstimateParams,
+    AttitudeEstimator,
+    G,
+    QuadrotorParams,
+    RateController,
+    RateControllerParams,
+    iris,
+    mixer_matrix,
+    qav250,
+)
+from hmas.models.target import TargetPath, make_path
+from hmas.report import Row, Section
+from hmas.scenarios.registry import Experiment, register
+from hmas.sensing.landing_sensors import (
+    AltitudeSensor,
+    AltitudeSensorParams,
+    BearingSensor,
+    BearingSensorParams,
+)
+
+__all__ = ["MissionSetup", "run_mission", "decoder_case", "decoder_study", "mission_setup",
+           "mission_run", "DEFAULTS", "QUICK"]
+
+DEG = np.pi / 180.0
+
+
+@dataclass(frozen=True)
+class MissionSetup:
+    """Everything one closed-loop mission needs.
+
+    Attributes
+    ----------
+    vehicle : QuadrotorParams
+        The vehicle the controller and the autopilot's allocation assume.
+    plant : QuadrotorParams
+        The true vehicle (differs from ``vehicle`` under a parameter mismatch).
+    controller : LandingControllerConfig
+    path : TargetPath
+        Target path; it starts moving ``target_delay`` seconds after tracking starts.
+    target_delay : float
+        [s].
+    start : tuple
+        UAV start position on the ground (x, y) [m].
+    bearing, altitude : sensor parameters
+    attitude : AttitudeEstimateParams
+    rate : RateControllerParams
+    plant_dt : float
+        Plant / low-level step [s].
+    t_max : float
+        Simulation limit [s].
+    backend : str
+        NMPC backend.
+    """
+
+    vehicle: QuadrotorParams
+    plant: QuadrotorParams
+    controller: LandingControllerConfig
+    path: TargetPath
+    target_delay: float = 2.0
+    start: tuple = (-3.0, -2.0)
+    bearing: BearingSensorParams = field(default_factory=BearingSensorParams)
+    altitude: AltitudeSensorParams = field(default_factory=AltitudeSensorParams)
+    attitude: AttitudeEstimateParams = field(default_factory=AttitudeEstimateParams)
+    rate: RateControllerParams = field(default_factory=RateControllerParams)
+    plant_dt: float = 0.002
+    t_max: float = 80.0
+    backend: str = "auto"
+
+
+def _plant_step(x, w2, P, dt):
+    """RK4 of (5.3) with constant squared rotor speeds (inlined for speed)."""
+    Fm, m, J, Jinv = P
+
+    def f(x):
+        q = x[6:10]
+        w = x[10:13]
+        wr = Fm @ w2
+        qw, qx, qy, qz = q / np.sqrt(q @ q)
+        r3 = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx),
+                       1 - 2 * (qx * qx + qy * qy)])
+        d = np.empty(13)
+        d[0:3] = x[3:6]
+        d[3:6] = wr[0] / m * r3
+        d[5] -= G
+        wx, wy, wz = w
+        qw, qx, qy, qz = q
+        d[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+        d[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+        d[8] = 0.5 * (qw * wy + qz * wx - qx * wz)
+        d[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+        d[10:13] = Jinv @ (wr[1:] - np.cross(w, J @ w))
+        return d
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * dt * k1)
+    k3 = f(x + 0.5 * dt * k2)
+    k4 = f(x + dt * k3)
+    out = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    out[6:10] /= np.linalg.norm(out[6:10])
+    return out
+
+
+def _allocate(f_z, tau, Finv, vehicle: QuadrotorParams):
+    """Thrust-priority allocation with rotor limits (see rotor_speeds_from_wrench)."""
+    lo, hi = vehicle.w_min**2, vehicle.w_max**2
+    base = np.clip(Finv[:, 0] * f_z, lo, hi)
+    dt = Finv[:, 1:] @ tau
+    tot = base + dt
+    if np.all((tot >= lo) & (tot <= hi)):
+        return tot
+    scale = 1.0
+    for i in range(4):
+        if dt[i] > 0 and tot[i] > hi:
+            scale = min(scale, (hi - base[i]) / dt[i])
+        elif dt[i] < 0 and tot[i] < lo:
+            scale = min(scale, (lo - base[i]) / dt[i])
+    return np.clip(base + max(scale, 0.0) * dt, lo, hi)
+
+
+def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict:
+    """Simulate one landing mission; returns metrics (and a control-rate trace).
+
+    Metrics: ``landed`` (touchdown while landing), ``t_track``, ``t_land_cmd``, ``t_landed``
+    (the supervisor's transition times [s]; None if not reached), ``t_touchdown`` (ground
+    contact), ``max_xy_error_tracking_m`` (largest true horizontal relative error from the
+    convergence of tracking to touchdown), ``max_xy_error_tracking_after_start_m`` (same but
+    from the tracking start), ``touchdown_error_m`` (horizontal UAV-target distance at
+    contact), ``hover_altitude_m`` (median true relative altitude over the converged
+    tracking phase), ``thrust_over_nominal`` (median commanded f_z there over ``m g``),
+    ``solve_ms_median``, ``solve_ms_p99``, ``fallbacks``, ``dropouts`` (bearing samples lost),
+    ``hover_safe_steps``, ``transitions``.
+    """
+    rng = np.random.default_rng(seed)
+    r_b, r_a, r_q = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
+    veh, plant = setup.vehicle, setup.plant
+    ctrl = LandingController(setup.controller, veh, backend=setup.backend)
+    ctrl.reset(0.0)
+    bs = BearingSensor(setup.bearing, r_b)
+    als = AltitudeSensor(setup.altitude, r_a)
+    att = AttitudeEstimator(setup.attitude, r_q)
+    rc = RateController(setup.rate, veh)
+    Finv = np.linalg.inv(mixer_matrix(veh))
+    Pp = (mixer_matrix(plant), plant.mass, plant.inertia, np.linalg.inv(plant.inertia))
+    path = setup.path.with_start(1e9)
+    x = np.zeros(13)
+    x[0:2] = setup.start
+    x[6] = 1.0
+    dt = setup.plant_dt
+    Ts = setup.controller.Ts
+    n_sub = max(1, int(round(Ts / dt)))
+    steps = int(setup.t_max / dt)
+    cmd = None
+    airborne = False
+    touchdown = None
+    tr = {k: [] for k in ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")}
+    started_target = False
+    t_stop = None
+    for k in range(steps):
+        t = k * dt
+        p_t, v_t, _ = path.state(t)
+        if k % n_sub == 0:
+            q_hat = att.attitude(x[6:10])
+            b = bs.measure(t, x[0:3], x[6:10], p_t) if np.linalg.norm(x[0:3] - p_t) > 1e-6 \
+                else None
+            z = als.measure(t, x[0:3])
+            cmd = ctrl.step(t, b, z, q_hat)
+            if not started_target and ctrl.supervisor.phase == "tracking":
+                path = setup.path.with_start(t + setup.target_delay)
+                started_target = True
+            if keep_trace:
+                tr["t"].append(t)
+                tr["p"].append(x[0:3].tolist())
+                tr["p_t"].append(p_t.tolist())
+                tr["p_r_hat"].append(cmd.info.get("p_r", np.zeros(3)).tolist())
+                tr["f_z"].append(cmd.thrust_n)
+                tr["w_d"].append(cmd.body_rates.tolist())
+                tr["w"].append(x[10:13].tolist())
+                tr["phase"].append(PHASES.index(cmd.phase))
+                tr["solve_ms"].append(cmd.info.get("solve_ms", 0.0))
+            if cmd.phase == "landed" and t_stop is None:
+                t_stop = t + 1.0
+        if t_stop is not None and t >= t_stop:
+            break
+        if cmd.thrust_n <= 0.0:
+            w2 = np.zeros(4)
+            rc.reset()
+        else:
+            tau = rc.torque(cmd.body_rates, att.rate(x[10:13]), dt)
+            w2 = _allocate(cmd.thrust_n, tau, Finv, veh)
+        x = _plant_step(x, w2, Pp, dt)
+        if x[2] > 0.3:
+            airborne = True
+        if x[2] <= 0.0:
+            if airborne and touchdown is None:
+                p_t_now, _, _ = path.state(t + dt)
+                touchdown = {"t": t + dt, "xy_error": float(np.linalg.norm(x[0:2] - p_t_now[:2])),
+                             "vz": float(x[5]), "phase": ctrl.supervisor.phase}
+            x[2] = 0.0
+            x[3:6] = 0.0 if x[5] < 0 or cmd.thrust_n <= 0 else x[3:6]
+            if x[5] <= 0:
+                x[3:6] = 0.0
+                x[10:13] = 0.0
+                qw, qz = x[6], x[9]
+                n = np.hypot(qw, qz)
+                x[6:10] = [qw / n, 0.0, 0.0, qz / n] if n > 1e-9 else [1.0, 0, 0, 0]
+        if touchdown is not None and not airborne:
+            pass
+    sup = ctrl.supervisor
+    t_track = sup.transition_time("tracking")
+    t_land = sup.transition_time("landing")
+    t_landed = sup.transition_time("landed")
+    t_conv = sup.t_converged
+    tt = np.asarray(tr["t"])
+    P = np.asarray(tr["p"]).reshape(-1, 3)
+    PT = np.asarray(tr["p_t"]).reshape(-1, 3)
+    PR = P - PT
+    exy = np.linalg.norm(PR[:, :2], axis=1) if len(tt) else np.zeros(0)
+    t_end = touchdown["t"] if touchdown else (tt[-1] if len(tt) else 0.0)
+
+    def _max(t0):
+        if t0 is None or not len(tt):
+            return None
+        sel = (tt >= t0) & (tt <= t_end)
+        return float(exy[sel].max()) if np.any(sel) else None
+
+    win = None
+    if t_conv is not None and len(tt):
+        t1 = t_land if t_land is not None else tt[-1]
+        win = (tt >= t_conv) & (tt < t1)
+    fz = np.asarray(tr["f_z"])
+    st = np.asarray([s for s, ph in zip(tr["solve_ms"], tr["phase"])
+                     if PHASES[ph] in ("takeoff", "approach", "tracking", "landing") and s > 0])
+    landed = bool(touchdown is not None and touchdown["phase"] in ("landing", "landed"))
+    out = {
+        "landed": landed,
+        "t_track": t_track,
+        "t_converged": t_conv,
+        "t_land_cmd": t_land,
+        "t_landed": t_landed,
+        "t_touchdown": touchdown["t"] if touchdown else None,
+        "landing_duration_s": (t_landed - t_land) if (t_landed and t_land) else None,
+        "max_xy_error_tracking_m": _max(t_conv),
+        "max_xy_error_tracking_after_start_m": _max(t_track),
+        "touchdown_error_m": touchdown["xy_error"] if touchdown else None,
+        "touchdown_vz_mps": touchdown["vz"] if touchdown else None,
+        "hover_altitude_m": float(np.median(PR[win, 2])) if win is not None and win.any()
+        else None,
+        "thrust_over_nominal": float(np.median(fz[win]) / (veh.mass * G))
+        if win is not None and win.any() else None,
+        "solve_ms_median": float(np.median(st)) if st.size else None,
+        "solve_ms_p99": float(np.percentile(st, 99)) if st.size else None,
+        "fallbacks": int(ctrl.counters["fallbacks"]),
+        "dropouts": int(bs.n_lost),
+        "hover_safe_steps": int(ctrl.counters["hover_safe_steps"]),
+        "invalid_bearing": int(ctrl.counters["invalid_bearing"]),
+        "transitions": [[float(a), b, c] for a, b, c in sup.transitions],
+        "backend": ctrl.backend,
+        "vehicle": veh.name,
+        "target_max_speed_mps": float(setup.path.speed),
+        "seed": int(seed),
+    }
+    if keep_trace:
+        stride = 2
+        out["trace"] = {k: v[::stride] for k, v in tr.items()}
+    return out
+
+
+# ---------------------------------------------------------------------- decoder study
+def decoder_case(p_x: float, p_z: float, sigma: float, n: int,
+                 rng: np.random.Generator) -> dict:
+    """Fig. 5.3: decode ``p'_t = p - p'_r`` from ``n`` noisy bearings (exp-map, σ [rad]) of a
+    target at the origin seen from ``p = (p_x, 0, p_z)``, altitude and attitude exact.
+
+    Returns spread (``std_x``, ``std_y`` [m], ``spread_m = sqrt(trace cov)``), the mean,
+    normality measures of the x component (skewness, excess kurtosis, D'Agostino-Pearson
+    K² and its p-value), the number of flagged invalid samples, and up to 1000 decoded points.
+    """
+    from scipy import stats
+
+    p = np.array([p_x, 0.0, p_z])
+    b0 = -p / np.linalg.norm(p)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    bs = perturb_bearings(np.tile(b0, (n, 1)), isotropic_cov(sigma), rng, model="exp")
+    pts, invalid = [], 0
+    for b in bs:
+        d = try_decode(b, p_z, q)
+        if d.valid:
+            pts.append(p - d.p_r)
+        else:
+            invalid += 1
+    P = np.asarray(pts)
+    C = np.cov(P[:, :2].T)
+    k2, pval = stats.normaltest(P[:, 0])
+    k2y, pvaly = stats.normaltest(P[:, 1])
+    return {
+        "p_x": float(p_x), "p_z": float(p_z), "n": int(n), "n_invalid": int(invalid),
+        "mean_x": float(P[:, 0].mean()), "mean_y": float(P[:, 1].mean()),
+        "median_x": float(np.median(P[:, 0])),
+        "std_x": float(P[:, 0].std(ddof=1)), "std_y": float(P[:, 1].std(ddof=1)),
+        "iqr_x": float(np.subtract(*np.percentile(P[:, 0], [75, 25]))),
+        "spread_m": float(np.sqrt(np.trace(C))),
+        "skew_x": float(stats.skew(P[:, 0])), "kurtosis_x": float(stats.kurtosis(P[:, 0])),
+        "normality_k2": float(k2), "normality_p": float(pval),
+        "normality_k2_y": float(k2y), "normality_p_y": float(pvaly),
+        "points": P[:1000, :2].round(4).tolist(),
+    }
+
+
+def decoder_study(cases: int, n: int, sigma_deg: float, seed: int) -> list[dict]:
+    """All Fig. 5.3 cases ``k = 0..cases-1`` (seeds from ``seed`` per case)."""
+    out = []
+    for k in range(cases):
+        rng = np.random.default_rng([seed, k])
+        out.append(decoder_case(2.5 * k, 5.0, sigma_deg * DEG, n, rng))
+    return out
+
+
+# ---------------------------------------------------------------------- configuration
+DEFAULTS = {
+    "plant_dt": 0.002,
+    "backend": "auto",
+    "tracking_duration": 26.7,
+    "target_delay": 2.0,
+    "attitude_sigma_deg": 0.2,
+    "sim_start": [-3.0, -2.0],
+    "sim_speed": 1.2,
+    "sim_rect_x": 10.0,
+    "sim_rect_y": 5.0,
+    "sim_corner_radius": 2.0,
+    "sim_bearing_sigma_deg": 0.5,
+    "sim_altitude_sigma": 0.01,
+    "exp_start": [-1.5, -1.0],
+    "exp_speed": 0.3,
+    "exp_rect_x": 2.0,
+    "exp_rect_y": 1.0,
+    "exp_corner_radius": 0.5,
+    "exp_bearing_sigma_deg": 0.2,
+    "exp_altitude_sigma": 0.005,
+    "thrust_mismatch": 1.10,
+    "k_integral": 0.15,
+    "decoder_cases": 9,
+    "decoder_samples": 1000,
+    "decoder_sigma_deg": 5.0,
+    "decoder_altitude": 5.0,
+}
+QUICK = {"tracking_duration": 12.0}
+MISSIONS = ("simulation", "experiment", "experiment_integral")
+
+
+def mission_setup(config: dict, kind: str) -> MissionSetup:
+    """The :class:`MissionSetup` of one of :data:`MISSIONS` from an experiment config."""
+    c = {**DEFAULTS, **config}
+    sup = SupervisorConfig(tracking_duration=float(c["tracking_duration"]))
+    att = AttitudeEstimateParams(sigma=c["attitude_sigma_deg"] * DEG)
+    if kind == "simulation":
+        veh = iris()
+        plant = veh
+        weights = LandingWeights.simulation()
+        pre = "sim_"
+        integral = False
+    elif kind in ("experiment", "experiment_integral"):
+        veh = qav250()
+        s = 1.0 / float(c["thrust_mismatch"])
+        plant = veh.scaled(k_t=s, k_m=s)
+        weights = LandingWeights.experiment()
+        pre = "exp_"
+        integral = kind == "experiment_integral"
+    else:
+        raise ValueError(f"unknown mission {kind!r}; accepted: {MISSIONS}")
+    path = make_path("rounded_rectangle", speed=c[pre + "speed"], length_x=c[pre + "rect_x"],
+                     length_y=c[pre + "rect_y"], corner_radius=c[pre + "corner_radius"],
+                     ramp_s=2.0)
+    ccfg = LandingControllerConfig(weights=weights, supervisor=sup, integral_action=integral,
+                                   k_integral=float(c["k_integral"]))
+    return MissionSetup(
+        vehicle=veh, plant=plant, controller=ccfg, path=path,
+        target_delay=float(c["target_delay"]), start=tuple(c[pre + "start"]),
+        bearing=BearingSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=c[pre + "bearing_sigma_deg"]
+                                    * DEG),
+        altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=c[pre + "altitude_sigma"]),
+        attitude=att, plant_dt=float(c["plant_dt"]), backend=str(c["backend"]),
+        t_max=float(c["tracking_duration"]) + 45.0,
+    )
+
+
+def mission_run(config: dict, run_index: int, seed: int) -> dict:
+    """Campaign function: run index 0/1/2 -> simulation / experiment / experiment_integral;
+    index 3 -> the decoder study."""
+    if run_index < len(MISSIONS):
+        return run_mission(mission_setup(config, MISSIONS[run_index]), seed)
+    return {"decoder_study": decoder_study(int(config["decoder_cases"]),
+                                           int(config["decoder_samples"]),
+                                           float(config["decoder_sigma_deg"]), seed)}
+
+
+# ---------------------------------------------------------------------- figures
+def _figures(results: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figs = []
+    for kind in MISSIONS:
+        r = results.get(kind) or {}
+        tr = r.get("trace")
+        if not tr:
+            continue
+        t = np.asarray(tr["t"])
+        P = np.asarray(tr["p"])
+        PT = np.asarray(tr["p_t"])
+        PR = P - PT
+        ph = np.asarray(tr["phase"])
+        # Fig. 5.4: trajectories
+        fig = plt.figure(figsize=(6, 5))
+        ax = fig.add_subplot(projection="3d")
+        ax.plot(*PT.T, "C1", label="target $p_t$")
+        ax.plot(*P.T, "C0", label="UAV $p$")
+        ax.scatter(*P[0], c="k", s=60)
+        ax.scatter(*PT[0], c="k", s=60)
+        for key in ("t_track", "t_land_cmd"):
+            if r.get(key) is not None:
+                i = int(np.searchsorted(t, r[key]))
+                i = min(i, len(t) - 1)
+                ax.scatter(*P[i], c="k", s=15)
+        ax.scatter(*P[-1], marker="*", c="C0", s=80)
+        ax.scatter(*PT[-1], marker="*", c="C1", s=80)
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+        ax.legend()
+        ax.set_title(f"{kind}: trajectories (cf. Fig. 5.4)")
+        f = out / f"fig5_4_{kind}.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
+        # Fig. 5.5: absolute and relative positions
+        fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        for i, c in enumerate("rgb"):
+            axs[0].plot(t, P[:, i], c, label=f"$p_{'xyz'[i]}$")
+            axs[0].plot(t, PT[:, i], c + "--", lw=0.8)
+            axs[1].plot(t, PR[:, i], c, label=f"$p_{{r,{'xyz'[i]}}}$")
+        for key in ("t_track", "t_land_cmd", "t_landed"):
+            if r.get(key) is not None:
+                for a in axs:
+                    a.axvline(r[key], color="k", lw=0.6, ls=":")
+        axs[0].set_ylabel("absolute [m] (dashed: target)")
+        axs[1].set_ylabel("relative $p - p_t$ [m]")
+        axs[1].set_xlabel("t [s]")
+        axs[0].legend(loc="upper left", ncol=3)
+        axs[1].legend(loc="upper left", ncol=3)
+        axs[0].set_title(f"{kind}: positions (cf. Fig. 5.5 / 5.8)")
+        f = out / f"fig5_5_{kind}.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
+        # Fig. 5.6: NMPC outputs
+        fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        axs[0].plot(t, tr["f_z"], "k")
+        mg = r.get("hover_thrust_n")
+        if mg:
+            axs[0].axhline(mg, color="k", ls="--", lw=0.8)
+        axs[0].set_ylabel("$f_z$ [N]")
+        W = np.asarray(tr["w_d"])
+        for i, c in enumerate("rgb"):
+            axs[1].plot(t, W[:, i], c, lw=0.8, label=f"$\\omega_{{d,{'xyz'[i]}}}$")
+        axs[1].set_ylabel("body-rate set-points [rad/s]")
+        axs[1].set_xlabel("t [s]")
+        axs[1].legend(ncol=3)
+        axs[0].set_title(f"{kind}: NMPC outputs (cf. Fig. 5.6 / 5.9)")
+        del ph
+        f = out / f"fig5_6_{kind}.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
+    ds = results.get("decoder_study") or []
+    if ds:
+        fig, axs = plt.subplots(3, 3, figsize=(10, 9))
+        for a, case in zip(axs.flat, ds):
+            pts = np.asarray(case["points"])
+            a.scatter(pts[:, 0], pts[:, 1], s=2, alpha=0.5)
+            a.plot(0, 0, "r+")
+            a.set_title(f"p_x = {case['p_x']:.1f} m, K²={case['normality_k2']:.0f}", fontsize=9)
+            a.set_aspect("equal", adjustable="datalim")
+        fig.suptitle("Decoded target position $p'_t$ (cf. Fig. 5.3), σ_b = 5°")
+        f = out / "fig5_3_decoder.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
+    return figs
+
+
+# ---------------------------------------------------------------------- experiment
+def run(ctx) -> dict:
+    """Run the three missions and the decoder study through one campaign (4 runs)."""
+    cfg = dict(ctx.config)
+    res = run_campaign("landing", mission_run, cfg, runs=4, seed=ctx.seed,
+                       store=ctx.out / "campaign.db", options=ctx.campaign)
+    results: dict = {"seed": int(ctx.seed), "config": cfg, "errors": {}}
+    for i, kind in enumerate(MISSIONS):
+        m = res.metrics[i]
+        if m is not None:
+            m = dict(m)
+            setup = mission_setup(cfg, kind)
+            m["hover_thrust_n"] = setup.vehicle.mass * G
+        results[kind] = m
+    dm = res.metrics[3]
+    results["decoder_study"] = dm["decoder_study"] if dm else []
+    results["errors"] = {str(k): str(v) for k, v in (res.errors or {}).items()} \
+        if isinstance(res.errors, dict) else [str(e) for e in (res.errors or [])]
+    results["failed_runs"] = sum(m is None for m in res.metrics)
+    results["figures"] = [p.name for p in _figures(results, ctx.out)]
+    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
+    return results
+
+
+def _v(x, fmt="{:.3g}"):
+    return None if x is None else (fmt.format(x) if isinstance(x, float) else x)
+
+
+def report(results: dict, out: Path) -> Section:
+    """Thesis (§5.4.4-5.4.5, Fig. 5.3) vs. this run, from stored results."""
+    rows: list[Row] = []
+    sim = results.get("simulation") or {}
+    exp = results.get("experiment") or {}
+    exi = results.get("experiment_integral") or {}
+
+    def num(quantity, thesis, ours, unit, tol, ok, note="", source=""):
+        if ours is None:
+            rows.append(Row(quantity, thesis, None, unit, tol, "not run", note or "not reached",
+                            source))
+        else:
+            rows.append(Row(quantity, thesis, round(float(ours), 3), unit, tol,
+                            "reproduced" if ok(ours) else "differs", note, source))
+
+    def claim(quantity, thesis, ours, holds, note="", source=""):
+        rows.append(Row(quantity, thesis, ours, "", "", "holds" if holds else "fails", note,
+                        source))
+
+    timing_note = ("start distance, take-off and approach speeds are not printed; ours are "
+                   "stated in the config")
+    num("simulation: tracking start t_track", 17.46, sim.get("t_track"), "s", "±2 s",
+        lambda v: abs(v - 17.46) <= 2.0, timing_note, "§5.4.4")
+    num("simulation: landing command t_landing", 44.19, sim.get("t_land_cmd"), "s", "±2 s",
+        lambda v: abs(v - 44.19) <= 2.0,
+        "issued after tracking_duration in converged tracking (a mission setting)", "§5.4.4")
+    num("simulation: landed t_landed", 49.68, sim.get("t_landed"), "s", "±2 s",
+        lambda v: abs(v - 49.68) <= 2.0, "", "§5.4.4")
+    dl = sim.get("landing_duration_s")
+    num("simulation: landing duration t_landed - t_landing", round(49.68 - 44.19, 2), dl, "s",
+        "±0.5 s", lambda v: abs(v - 5.49) <= 0.5, "5 s trapezoid + touchdown detection",
+        "§5.4.3-5.4.4")
+    num("simulation: max xy error once tracking", "< 0.4", sim.get("max_xy_error_tracking_m"),
+        "m", "< 0.4", lambda v: v < 0.4, "from tracking convergence to touchdown", "§5.4.4")
+    num("simulation: hover altitude (perfect model)", 2.0, sim.get("hover_altitude_m"), "m",
+        "±0.03", lambda v: abs(v - 2.0) <= 0.03, "", "§5.4.4, Fig. 5.6a")
+    claim("simulation: lands on the moving target", "yes", sim.get("landed"),
+          bool(sim.get("landed")), "", "§5.4.4")
+    num("experiment: max xy error once tracking", "< 0.15", exp.get("max_xy_error_tracking_m"),
+        "m", "< 0.15", lambda v: v < 0.15,
+        "lab target speed and path are not printed (ours: turtlebot-like)", "§5.4.5, Fig. 5.8")
+    num("experiment: touchdown misalignment", 0.05, exp.get("touchdown_error_m"), "m",
+        "≤ 0.1", lambda v: v <= 0.1, "", "§5.4.5")
+    num("experiment: thrust over nominal (k mismatch)", 1.10, exp.get("thrust_over_nominal"),
+        "", "±0.02", lambda v: abs(v - 1.10) <= 0.02,
+        "the mismatch is an input of the simulation (thrust_mismatch)", "§5.4.5, Fig. 5.9a")
+    num("experiment: hover altitude without integral action", 1.9, exp.get("hover_altitude_m"),
+        "m", "±0.05", lambda v: abs(v - 1.9) <= 0.05,
+        "offset follows from the e_fz vs p_z weights of Table 5.2", "§5.4.5, Fig. 5.8b")
+    num("experiment + integral action: hover altitude", "2 (future work)",
+        exi.get("hover_altitude_m"), "m", "±0.03", lambda v: abs(v - 2.0) <= 0.03,
+        "integral action is our addition", "§5.4.5")
+    claim("experiment: lands", "yes", exp.get("landed"), bool(exp.get("landed")), "", "§5.4.5")
+    for name, r in (("simulation", sim), ("experiment", exp), ("experiment_integral", exi)):
+        for key, unit in (("solve_ms_median", "ms"), ("solve_ms_p99", "ms"),
+                          ("fallbacks", ""), ("touchdown_error_m", "m")):
+            if r.get(key) is not None and not (name == "experiment" and
+                                               key == "touchdown_error_m"):
+                rows.append(Row(f"{name}: {key}", "–", _v(r.get(key)), unit, "", "info",
+                                f"backend {r.get('backend')}", ""))
+    ds = results.get("decoder_study") or []
+    if ds:
+        spreads = [c["spread_m"] for c in ds]
+        k2 = [c["normality_k2"] for c in ds]
+        grows = all(b >= a for a, b in zip(spreads, spreads[1:]))
+        claim("decoder: spread grows with distance", "yes",
+              ", ".join(f"{s:.2f}" for s in spreads) + " m", grows,
+              "sqrt(trace cov) of p'_t per p_x = 0, 2.5, ..., 20 m", "Fig. 5.3")
+        less_gauss = k2[-1] > 10 * max(k2[0], 1.0) and ds[0]["normality_p"] > 1e-3
+        claim("decoder: loses its Gaussian shape away from the vertical", "yes",
+              ", ".join(f"{v:.0f}" for v in k2), less_gauss,
+              "D'Agostino-Pearson K² of the x component (≈2 for a Gaussian); "
+              f"first case p = {ds[0]['normality_p']:.2g}", "Fig. 5.3")
+        inv = [c["n_invalid"] for c in ds]
+        if any(inv):
+            rows.append(Row("decoder: samples flagged invalid (near/above horizon)", "–",
+                            ", ".join(map(str, inv)), "", "", "info", "", ""))
+    figs = [out / f for f in results.get("figures", [])]
+    return Section("landing", "Landing on a moving platform (ch. 5)", rows, figs,
+                   text=("Closed loop: plant (5.3)+(5.4) RK4, PX4-like rate PID, sensors at "
+                         "1/Ts, KF (5.9), NMPC (5.10)-(5.12) RTI, supervisor. The thesis used "
+                         "Gazebo/PX4 and a lab vehicle; timings depend on unprinted mission "
+                         "settings."),
+                   params={k: results.get("config", {}).get(k) for k in DEFAULTS})
+
+
+register(Experiment(
+    name="landing",
+    title="Bearing-based landing on a moving platform (thesis ch. 5)",
+    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="5",
+))
+

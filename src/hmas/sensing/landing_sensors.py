@@ -1,0 +1,180 @@
+"""Sensors of the landing problem (thesis §5.2.3): bearing (5.6) in the body frame with S²
+exponential-map noise (3.7), altitude above the ground with Gaussian noise, each at its own
+rate, with an optional camera field of view and dropouts.
+
+A sensor's :meth:`measure` returns ``None`` when it produces no sample at that time (not due
+yet, outside the field of view, or dropped out); otherwise the measurement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.geometry import isotropic_cov, perturb_bearings, quat_to_rotation
+
+__all__ = [
+    "BearingSensorParams",
+    "AltitudeSensorParams",
+    "BearingSensor",
+    "AltitudeSensor",
+    "true_bearing_body",
+]
+
+
+def true_bearing_body(p: np.ndarray, q: np.ndarray, p_t: np.ndarray) -> np.ndarray:
+    """(5.6): ``b = R(q)^T (p_t - p)/|p_t - p|`` (3,), body frame."""
+    d = np.asarray(p_t, float) - np.asarray(p, float)
+    n = np.linalg.norm(d)
+    if n < 1e-9:
+        raise InvalidInputError("UAV and target coincide: the bearing (5.6) is undefined")
+    return quat_to_rotation(q).T @ (d / n)
+
+
+def _check_rate(rate_hz: float, name: str) -> None:
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise InvalidConfigError(f"{name} rate must be > 0 Hz, got {rate_hz}")
+
+
+@dataclass(frozen=True)
+class BearingSensorParams:
+    """Camera bearing sensor.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Sample rate [Hz].
+    sigma : float
+        Standard deviation of the tangent-space noise [rad] (``Σ_v̄ = σ² I``, exp-map model).
+    fov_half_angle : float or None
+        Half-angle of the field of view around the camera axis [rad]; ``None``: no limit.
+    camera_axis : tuple
+        Optical axis in the body frame (default looking down, ``-e3``).
+    dropouts : tuple of (t_start, t_end)
+        Intervals [s] with no samples.
+    dropout_prob : float
+        Probability that a due sample is lost (independent per sample).
+    """
+
+    rate_hz: float = 30.0
+    sigma: float = 0.0
+    fov_half_angle: float | None = None
+    camera_axis: tuple = (0.0, 0.0, -1.0)
+    dropouts: tuple = ()
+    dropout_prob: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_rate(self.rate_hz, "bearing sensor")
+        if not (self.sigma >= 0 and 0 <= self.dropout_prob < 1):
+            raise InvalidConfigError("bearing sigma must be >= 0 and dropout_prob in [0, 1)")
+        if self.fov_half_angle is not None and not (0 < self.fov_half_angle <= np.pi):
+            raise InvalidConfigError("fov_half_angle must be in (0, π] rad or None")
+        for iv in self.dropouts:
+            if len(iv) != 2 or iv[1] < iv[0]:
+                raise InvalidConfigError(f"dropout interval {iv!r} must be (t_start, t_end)")
+
+
+@dataclass(frozen=True)
+class AltitudeSensorParams:
+    """Altitude sensor (range finder or barometer): ``p_z + n``, ``n ~ N(bias, σ²)``.
+
+    Attributes
+    ----------
+    rate_hz : float
+        Sample rate [Hz].
+    sigma : float
+        Noise standard deviation [m].
+    bias : float
+        Constant offset [m].
+    dropouts : tuple of (t_start, t_end)
+    """
+
+    rate_hz: float = 30.0
+    sigma: float = 0.0
+    bias: float = 0.0
+    dropouts: tuple = field(default=())
+
+    def __post_init__(self) -> None:
+        _check_rate(self.rate_hz, "altitude sensor")
+        if not self.sigma >= 0:
+            raise InvalidConfigError("altitude sigma must be >= 0")
+
+
+class _Sampler:
+    def __init__(self, rate_hz: float) -> None:
+        self.period = 1.0 / rate_hz
+        self.next_t = 0.0
+
+    def due(self, t: float) -> bool:
+        if t + 1e-9 >= self.next_t:
+            self.next_t += self.period * max(1, np.floor((t - self.next_t) / self.period) + 1)
+            return True
+        return False
+
+
+def _in_dropout(t: float, intervals) -> bool:
+    return any(a <= t < b for a, b in intervals)
+
+
+class BearingSensor:
+    """Bearing sensor (5.6) with the exp-map noise of (3.7); explicit RNG."""
+
+    def __init__(self, params: BearingSensorParams, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidInputError("rng must be a numpy.random.Generator")
+        self.p = params
+        self.rng = rng
+        self._s = _Sampler(params.rate_hz)
+        self._cov = isotropic_cov(params.sigma)
+        ax = np.asarray(params.camera_axis, float)
+        self._axis = ax / np.linalg.norm(ax)
+        self.n_lost = 0
+
+    def reset(self, t0: float = 0.0) -> None:
+        self._s.next_t = t0
+        self.n_lost = 0
+
+    def in_fov(self, b_body: np.ndarray) -> bool:
+        """Whether the body-frame bearing lies inside the camera's field of view."""
+        if self.p.fov_half_angle is None:
+            return True
+        return float(np.dot(b_body, self._axis)) >= np.cos(self.p.fov_half_angle)
+
+    def measure(self, t: float, p: np.ndarray, q: np.ndarray, p_t: np.ndarray):
+        """Noisy body-frame bearing (3,) or ``None`` (no sample at ``t``)."""
+        if not self._s.due(t):
+            return None
+        b = true_bearing_body(p, q, p_t)
+        lost = (_in_dropout(t, self.p.dropouts) or not self.in_fov(b)
+                or (self.p.dropout_prob > 0 and self.rng.uniform() < self.p.dropout_prob))
+        if lost:
+            self.n_lost += 1
+            return None
+        if self.p.sigma > 0:
+            b = perturb_bearings(b, self._cov, self.rng, model="exp")
+        return b
+
+
+class AltitudeSensor:
+    """Altitude above the ground plane with Gaussian noise; explicit RNG."""
+
+    def __init__(self, params: AltitudeSensorParams, rng: np.random.Generator) -> None:
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidInputError("rng must be a numpy.random.Generator")
+        self.p = params
+        self.rng = rng
+        self._s = _Sampler(params.rate_hz)
+
+    def reset(self, t0: float = 0.0) -> None:
+        self._s.next_t = t0
+
+    def measure(self, t: float, p: np.ndarray):
+        """Measured altitude [m] or ``None``."""
+        if not self._s.due(t) or _in_dropout(t, self.p.dropouts):
+            return None
+        z = float(p[2]) + self.p.bias
+        if self.p.sigma > 0:
+            z += self.p.sigma * float(self.rng.standard_normal())
+        return z
