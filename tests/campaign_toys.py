@@ -17,7 +17,7 @@ from hmas.campaign import RunOutput, run_campaign, run_rng
 
 __all__ = [
     "toy_metrics", "toy_fail", "toy_sleep", "toy_arrays", "toy_crash", "toy_cpu",
-    "toy_noop", "register_toy", "TOY_NAME",
+    "toy_noop", "toy_bad_return", "register_toy", "register_boom", "TOY_NAME",
 ]
 
 TOY_NAME = "toy"
@@ -65,6 +65,11 @@ def toy_cpu(config: dict, i: int, seed: int) -> dict:
     return {"acc": acc}
 
 
+def toy_bad_return(config: dict, i: int, seed: int):
+    """Returns a list for even runs and an unserialisable dict for odd ones (both errors)."""
+    return [i] if i % 2 == 0 else {"o": object()}
+
+
 def toy_noop(config: dict, i: int, seed: int) -> dict:
     """Nearly nothing (measures the runner's own overhead)."""
     return {"i": i}
@@ -76,7 +81,8 @@ def toy_noop(config: dict, i: int, seed: int) -> dict:
 def _toy_run(ctx) -> dict:
     cfg = ctx.config
     res = run_campaign(f"{TOY_NAME}/main", toy_fail if cfg["fail"] else toy_sleep,
-                       {"sleep": cfg["sleep"], "fail": list(cfg["fail"]), "mu": cfg["mu"]},
+                       {"sleep": cfg["sleep"], "fail": list(cfg["fail"]), "mu": cfg["mu"],
+                        "sigma": cfg["noise"]["sigma"]},
                        cfg["runs"], ctx.seed, ctx.out / "campaign.db", ctx.campaign)
     x = res.column("x")
     results = {"mean_x": float(np.mean(x)) if len(x) else None, "n_ok": len(x),
@@ -121,9 +127,22 @@ def register_toy() -> None:
 
     register(Experiment(
         TOY_NAME, "Toy experiment", _toy_run, _toy_report,
-        defaults={"runs": 40, "sleep": 0.0, "fail": [], "mu": 0.0, "figure": True},
+        defaults={"runs": 40, "sleep": 0.0, "fail": [], "mu": 0.0, "figure": True,
+                  "noise": {"sigma": 1.0}},
         quick={"runs": 12}, chapter="0",
     ))
+
+
+def _boom_run(ctx) -> dict:
+    raise RuntimeError("toy experiment exploded")
+
+
+def register_boom() -> None:
+    """Register ``toy_boom``, an experiment whose ``run`` raises."""
+    from hmas.scenarios.registry import Experiment, register
+
+    register(Experiment("toy_boom", "Exploding toy", _boom_run, None,
+                        defaults={"runs": 3}, quick={}))
 
 
 if __name__ == "__main__":  # pragma: no cover - used by the SIGKILL test
