@@ -122,3 +122,20 @@ def test_experiment_quick_run_writes_results_and_report(tmp_path):
                for r in sec.rows)
     # the report is built from stored results only: same rows from the returned dict
     assert [r.ours for r in report(res, tmp_path).rows] == [r.ours for r in sec.rows]
+
+
+def test_reference_numbers_at_N_20000():
+    # REFERENCE ch. 3 (N = 20000, S_a): tr (3.19) at p_t 2.49 m² < empirical 2.65 m² < mean of
+    # (3.19) at the estimates 2.74 m²; x bias ≈ 0.14 m; a few trials need 5 iterations.
+    # Cheap (~0.5 s batched), so it runs by default.
+    a = run_validation(20000, SEED, SIGMA)["S_a"]
+    assert a["trace_theoretical"] == pytest.approx(2.49, abs=0.005)  # deterministic, 3 digits
+    assert a["trace_theoretical"] < a["trace_empirical"] < a["trace_theoretical_at_estimates"]
+    # Monte Carlo numbers: within 3 standard errors at N = 20000 (SE_tr ≈ 0.027 m² for Gaussian
+    # data, SE_x ≈ 0.0115 m). We observe a systematic ~2 % excess over REFERENCE (bias ≈ 0.16,
+    # trace ≈ 2.71 over seeds 0-4), i.e. about 2 SE: reported in the experiment notes.
+    assert a["trace_empirical"] == pytest.approx(2.65, abs=3 * a["trace_empirical_se"])
+    assert a["trace_theoretical_at_estimates"] == pytest.approx(2.74, abs=0.06)
+    assert a["empirical_mean"][0] == pytest.approx(0.14, abs=3 * a["empirical_mean_se"][0])
+    assert a["max_iterations"] == 5
+    assert 0 < a["iterations_histogram"][5] < 50

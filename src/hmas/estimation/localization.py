@@ -752,6 +752,10 @@ def localize_batch(seekers, bearings, sigma=None, cov=None, *, initial=None,
         conv[idx[done]] = True
         active[idx[done]] = False
     status[active] = 1  # cap reached
+    kept = np.flatnonzero(status <= 1)
+    if kept.size:  # the last update may itself have landed on a seeker
+        d_last = np.linalg.norm(p[kept][:, None, :] - sv[kept], axis=2)
+        status[kept[np.any(d_last <= tol_d, axis=1)]] = 4
     ok = status <= 1
     p[~ok] = np.nan
     info = np.full((N, 3, 3), np.nan)

@@ -331,7 +331,13 @@ def run(ctx: ExperimentContext) -> dict:
 # ---------------------------------------------------------------------------------------------
 
 
-def _within(x: float, ref: float, tol: float) -> str:
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.3g}"
+
+
+def _within(x, ref: float, tol: float) -> str:
+    if x is None or not np.isfinite(x):
+        return "differs"
     return "reproduced" if abs(x - ref) <= tol else "differs"
 
 
@@ -416,7 +422,7 @@ def report(results: dict, out: Path) -> Section:
     rows.append(Row("active sensing: time to reach steady J", "≈ 15 s", a["time_to_95pct_J"], "s",
                     "±5 s (read from the figure)",
                     _within(a["time_to_95pct_J"], 15.0, 5.0),
-                    f"first t with J ≥ 95 % of final; 99 %: {a['time_to_99pct_J']:.3g} s",
+                    f"first t with J ≥ 95 % of final; 99 %: {_fmt(a['time_to_99pct_J'])} s",
                     "Fig. 3.4"))
     rows.append(Row("active sensing: final c_Σ", 1.02, a["cond_final"], "", "±0.03",
                     _within(a["cond_final"], 1.02, 0.03), "at the true target", "Fig. 3.4"))
