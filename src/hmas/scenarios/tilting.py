@@ -1,0 +1,471 @@
+"""Experiment "tilting": thesis §4.4, Tables 4.4-4.5 and Figs. 4.3-4.6 (chapter 4).
+
+Every cell of Tables 4.4-4.5 is one closed-loop run (one campaign run, so cells use the
+process pool): trajectory (4.34)-(4.35), plant = accurate multibody model (RK4, 1 ms) with the
+low-level PIDs (4.33), NMPC at 10 ms (RTI, N = 30, or the extended N = 50 / 60 on id 6), FL
+at ``fl_period_s``. The simulated duration and the error window are configuration values
+(``duration_s``, ``t_start_s``) recorded in ``results.json``. A run is "not tracked" ('-')
+when it diverges (position error > 2 m or attitude error > 1 rad; see
+:mod:`hmas.control.tilting.sim`). Table 4.5: trajectory 2 with the *plant's* mass or drag
+coefficient ``k_m`` raised by +5..+20 % (the controllers keep the nominal values).
+
+The allocation comparison of §4.2.1 (tilting quadrotor vs fixed-tilt hexarotors) is computed
+in the driver process.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hmas.campaign import run_campaign
+from hmas.report import Row, Section
+from hmas.scenarios.registry import Experiment, register
+
+__all__ = ["DEFAULTS", "QUICK", "cells", "run_cell", "run", "report", "THESIS_4_4",
+           "THESIS_4_5"]
+
+DEFAULTS = {
+    "params": "authors_code",
+    "variant": "physical",
+    "backend": "casadi",
+    "duration_s": 20.0,
+    "t_start_s": 5.0,
+    "trajectories": [1, 2, 3, 4, 5, 6],
+    "controllers": ["NMPC", "FL"],
+    "extended_N": [50, 60],
+    "extended_ids": [6],
+    "mismatch_traj": 2,
+    "mismatch_pct": [5, 10, 15, 20],
+    "mismatch_params": ["m_b", "k_m"],
+    "N": 30,
+    "fl_period_s": 0.001,
+    "rotor_feedback": "command",
+    "trace_period_s": 0.02,
+    "allocation": True,
+}
+
+QUICK = {
+    "duration_s": 8.0,
+    "t_start_s": 4.0,
+    "trajectories": [1, 3],
+    "extended_N": [],
+    "mismatch_pct": [10],
+    "mismatch_params": ["k_m"],
+    "fl_period_s": 0.01,
+}
+
+# Table 4.4 (ê_p [cm], ê_θ [mrad]); None = '-' (not tracked). NMPCe: 10 / 216 on id 6.
+THESIS_4_4 = {
+    "NMPC": {1: (1.5, 7.9), 2: (3.0, 11.4), 3: (7.9, 25.5), 4: (17.0, 42.5), 5: (58.0, 33.7),
+             6: None},
+    "FL": {1: (0.9, 7.0), 2: (2.5, 90.0), 3: None, 4: None, 5: None, 6: None},
+    "NMPCe": {6: (10.0, 216.0)},
+}
+# Table 4.5, trajectory 2: (ê_p [cm], ê_θ [mrad]) per mismatch; None = '-'.
+THESIS_4_5 = {
+    "NMPC": {"m_b+5": (9.7, 12), "m_b+10": (18, 11), "m_b+15": (26, 11), "m_b+20": (33, 10),
+             "k_m+5": (3.4, 17.4), "k_m+10": (3.7, 29.2), "k_m+15": (4.2, 42),
+             "k_m+20": (8.9, 59)},
+    "FL": {"m_b+5": (2.9, 81), "m_b+10": (4.0, 71), "m_b+15": (5.5, 63), "m_b+20": (7.2, 56),
+           "k_m+5": (2.7, 104), "k_m+10": None, "k_m+15": None, "k_m+20": None},
+}
+
+
+def cells(config: dict) -> list[dict]:
+    """The list of closed-loop runs for ``config`` (one campaign run each)."""
+    out = []
+    for ctrl in config["controllers"]:
+        for tid in config["trajectories"]:
+            out.append({"table": "table_4_4", "column": ctrl, "key": str(tid), "traj": tid,
+                        "controller": ctrl, "N": config["N"], "mismatch": None})
+    if "NMPC" in config["controllers"]:
+        for n in config["extended_N"]:
+            for tid in config["extended_ids"]:
+                out.append({"table": "table_4_4", "column": f"NMPC_N{n}", "key": str(tid),
+                            "traj": tid, "controller": "NMPC", "N": n, "mismatch": None})
+    for ctrl in config["controllers"]:
+        for par in config["mismatch_params"]:
+            for pct in config["mismatch_pct"]:
+                out.append({"table": "table_4_5", "column": ctrl, "key": f"{par}+{pct:g}",
+                            "traj": config["mismatch_traj"], "controller": ctrl,
+                            "N": config["N"], "mismatch": [par, pct]})
+    return out
+
+
+def run_cell(config: dict, run_index: int, seed: int) -> dict:
+    """Campaign run function: simulate cell ``run_index`` of :func:`cells` (deterministic;
+    the seed is recorded but unused: the simulation has no noise)."""
+    from hmas.control.tilting.sim import SimConfig, simulate
+    from hmas.control.tilting.trajectory import trajectory
+    from hmas.models.tilting.params import get_params, with_mismatch
+
+    cell = cells(config)[run_index]
+    nominal = get_params(config["params"])
+    plant = nominal
+    if cell["mismatch"]:
+        par, pct = cell["mismatch"]
+        plant = with_mismatch(nominal, **{par: pct / 100.0})
+    cfg = SimConfig(controller=cell["controller"], duration=config["duration_s"],
+                    t_start=config["t_start_s"], N=int(cell["N"]), backend=config["backend"],
+                    variant=config["variant"], fl_period=config["fl_period_s"],
+                    rotor_feedback=config["rotor_feedback"])
+    res = simulate(trajectory(int(cell["traj"])), nominal, plant, cfg)
+    m = dict(res.metrics)
+    m.update({"cell": cell, "seed": int(seed)})
+    # traces for the figures, decimated to trace_period_s
+    step = max(1, int(round(config["trace_period_s"] / cfg.Ts)))
+    idx = np.arange(0, res.t.size, step)
+    x = res.x[idx]
+    m["trace"] = {
+        "t": np.round(res.t[idx], 4).tolist(),
+        "e_p_cm": np.round(100 * np.linalg.norm(x[:, 0:3] - res.p_ref[idx], axis=1), 4).tolist(),
+        "xy": np.round(x[:, 0:2], 4).tolist(),
+        "alpha": np.round(x[:, 13:17], 4).tolist(),
+        "w_rpm": np.round(x[:, 21:25] * 60 / (2 * math.pi), 1).tolist(),
+    }
+    return m
+
+
+def _cell_out(m: dict | None) -> dict:
+    if m is None:
+        return {"e_p_cm": None, "e_theta_mrad": None, "diverged": None, "error": "run failed"}
+    keep = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason",
+            "diverged_at_s", "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks",
+            "nmpc_steps", "N", "backend", "wall_time_s", "real_time_factor", "plant_params")
+    return {k: m[k] for k in keep if k in m}
+
+
+def _plant_rtf(config: dict) -> float:
+    import time
+
+    from hmas.control.tilting.plant import TiltingPlant
+    from hmas.models.tilting.params import get_params
+
+    p = get_params(config["params"])
+    plant = TiltingPlant(p, config["variant"])
+    wr = np.asarray(p.sigma) * p.w_hover
+    plant.advance(np.zeros(4), wr)
+    t0 = time.perf_counter()
+    n = 300
+    for _ in range(n):
+        plant.advance(np.zeros(4), wr)
+    return n * plant.interval / (time.perf_counter() - t0)
+
+
+def run(ctx) -> dict:
+    """Run every cell through one campaign, the allocation study, write results + figures."""
+    from hmas.control.tilting.trajectory import TABLE_4_4_LIMITS, trajectory
+
+    cfg = dict(ctx.config)
+    cl = cells(cfg)
+    res = run_campaign("tilting", run_cell, cfg, runs=len(cl), seed=ctx.seed,
+                       store=ctx.out / "campaign.db", options=ctx.campaign)
+    results: dict = {"params": cfg["params"], "backend": cfg["backend"],
+                     "variant": cfg["variant"], "seed": int(ctx.seed), "config": cfg,
+                     "quick": bool(ctx.quick), "duration_s": cfg["duration_s"],
+                     "window_s": [cfg["t_start_s"], cfg["duration_s"]],
+                     "divergence": "position error > 2 m or attitude error > 1 rad",
+                     "table_4_4": {}, "table_4_5": {}}
+    traces = {}
+    for cell, m in zip(cl, res.metrics):
+        results[cell["table"]].setdefault(cell["column"], {})[cell["key"]] = _cell_out(m)
+        if m is not None:
+            traces[f'{cell["table"]}/{cell["column"]}/{cell["key"]}'] = m["trace"]
+    results["failed_runs"] = int(sum(m is None for m in res.metrics))
+    results["errors"] = {str(k): str(v)[-500:] for k, v in (res.errors or {}).items()}
+    results["trajectory_limits"] = {}
+    for tid in cfg["trajectories"]:
+        v, a = trajectory(tid).peak_speed_accel()
+        results["trajectory_limits"][str(tid)] = {"v_max": v, "a_max": a,
+                                                  "thesis": list(TABLE_4_4_LIMITS[tid])}
+    results["plant_real_time_factor"] = _plant_rtf(cfg)
+    if cfg["allocation"]:
+        from hmas.models.tilting.allocation import compare_platforms
+        from hmas.models.tilting.params import get_params
+
+        results["allocation"] = compare_platforms(get_params(cfg["params"]))
+    (ctx.out / "traces.json").write_text(json.dumps(traces))
+    results["figures"] = [p.name for p in _figures(results, traces, ctx.out)]
+    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
+    return results
+
+
+# ------------------------------------------------------------------------------ figures
+def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hmas.control.tilting.trajectory import trajectory
+    from hmas.models.tilting.params import get_params
+
+    figs = []
+    p = get_params(results["params"])
+    # Fig 4.3: reference path of trajectory 2
+    tr = trajectory(2)
+    t = np.linspace(0, 4 * math.pi, 2000)
+    xy = tr.position(t)
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot(xy[:, 0], xy[:, 1], lw=1.2)
+    ax.plot([0], [0], "ko", ms=4, label="start (rest)")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Fig. 4.3: reference path, a_x = 3 m, a_y = 1.5 m")
+    ax.axis("equal")
+    ax.legend(loc="upper right", fontsize=8)
+    f = out / "fig4_3_reference.png"
+    fig.savefig(f, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    figs.append(f)
+    # Fig 4.4: position error over time, NMPC solid, FL dashed
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    for k, col in enumerate(("C0", "C1", "C2", "C3", "C4", "C5")):
+        for ctrl, ls in (("NMPC", "-"), ("FL", "--")):
+            tr_ = traces.get(f"table_4_4/{ctrl}/{k + 1}")
+            if tr_:
+                ax.plot(tr_["t"], tr_["e_p_cm"], ls, color=col, lw=1,
+                        label=f"{ctrl} traj {k + 1}")
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("position error [cm]")
+    ax.set_title("Fig. 4.4: position error (NMPC solid, FL dashed; runs stop at divergence)")
+    ax.legend(fontsize=6, ncol=3)
+    f = out / "fig4_4_position_error.png"
+    fig.savefig(f, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    figs.append(f)
+    # Fig 4.5: tilt angles and spin rates of the NMPC on the highest tracked id <= 4
+    key = None
+    for tid in (4, 3, 2, 1):
+        if f"table_4_4/NMPC/{tid}" in traces:
+            key = tid
+            break
+    if key is not None:
+        tr_ = traces[f"table_4_4/NMPC/{key}"]
+        fig, axs = plt.subplots(2, 1, figsize=(6.5, 5), sharex=True)
+        a = np.asarray(tr_["alpha"])
+        w = np.abs(np.asarray(tr_["w_rpm"]))
+        for i in range(4):
+            axs[0].plot(tr_["t"], a[:, i], lw=0.8, label=f"α{i + 1}")
+            axs[1].plot(tr_["t"], w[:, i], lw=0.8, label=f"|w{i + 1}|")
+        for s in (-1, 1):
+            axs[0].axhline(s * p.alpha_max, color="k", ls=":", lw=0.8)
+        axs[1].axhline(p.w_max * 60 / (2 * math.pi), color="k", ls=":", lw=0.8)
+        axs[1].axhline(p.w_min * 60 / (2 * math.pi), color="k", ls=":", lw=0.8)
+        axs[0].set_ylabel("tilt α [rad]")
+        axs[1].set_ylabel("|w| [rpm]")
+        axs[1].set_xlabel("t [s]")
+        axs[0].legend(fontsize=7, ncol=4)
+        axs[0].set_title(f"Fig. 4.5: NMPC on trajectory {key}, limits dotted")
+        f = out / "fig4_5_tilt_spin.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
+    # Fig 4.6: NMPC position error under k_m mismatch (and m_b)
+    fig, ax = plt.subplots(figsize=(6.5, 3.5))
+    any_ = False
+    for name, tr_ in sorted(traces.items()):
+        if name.startswith("table_4_5/"):
+            _, ctrl, k = name.split("/")
+            ax.plot(tr_["t"], tr_["e_p_cm"], "-" if ctrl == "NMPC" else "--", lw=0.9,
+                    label=f"{ctrl} {k}%")
+            any_ = True
+    if any_:
+        ax.set_yscale("log")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("position error [cm]")
+        ax.set_title("Fig. 4.6: trajectory 2 with plant mismatch (NMPC solid, FL dashed)")
+        ax.legend(fontsize=6, ncol=3)
+        f = out / "fig4_6_mismatch.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        figs.append(f)
+    plt.close(fig)
+    # allocation comparison
+    al = results.get("allocation")
+    if al:
+        hexs = al["hexarotor"]
+        names = ["tilting quad"] + [f"hex γ={g}°" for g in hexs]
+        rows = [al["tilting_quad"]] + [hexs[g] for g in hexs]
+        fig, axs = plt.subplots(1, 3, figsize=(11, 3.2))
+        xs = np.arange(len(names))
+
+        def vals(key):
+            return [np.nan if r.get(key) is None else r[key] for r in rows]
+
+        axs[0].bar(xs, vals("max_lateral_accel"), color="C0")
+        axs[0].set_title("max lateral accel, level [m/s²]\n(agility)", fontsize=9)
+        axs[1].bar(xs - 0.2, vals("hover_thrust_ratio"), 0.4, label="level hover")
+        axs[1].bar(xs + 0.2, vals("tilted_hover_thrust_ratio"), 0.4,
+                   label=f"hover rolled {al['phi_deg']:.0f}°")
+        axs[1].axhline(1.0, color="k", lw=0.6)
+        axs[1].set_title("total thrust / weight (1 = no waste)\nmissing bar = infeasible",
+                         fontsize=9)
+        axs[1].legend(fontsize=7)
+        axs[2].bar(xs, vals("sigma_min"), color="C2")
+        axs[2].set_title("σ_min(F w_max²) at fixed tilt\n(0 = under-actuated)", fontsize=9)
+        for a_ in axs:
+            a_.set_xticks(xs)
+            a_.set_xticklabels(names, rotation=45, ha="right", fontsize=7)
+        fig.suptitle("§4.2.1: tilting quadrotor (optimal tilts, (4.26)) vs fixed-tilt hexarotors",
+                     fontsize=10)
+        f = out / "allocation_comparison.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
+    return figs
+
+
+# ------------------------------------------------------------------------------ report
+def _tol_ok(thesis: float, ours: float) -> bool:
+    """Within a factor 2 of the thesis value or 1 unit absolute (stated in each row)."""
+    return abs(ours - thesis) <= max(1.0, thesis) if thesis > 0 else abs(ours) <= 1.0
+
+
+def _fmt(v, nd=3):
+    return None if v is None else float(f"{v:.{nd}g}")
+
+
+def report(results: dict, out: Path) -> Section:
+    """Every Table 4.4 / 4.5 number beside ours, the qualitative claims, timing, allocation."""
+    rows: list[Row] = []
+    src = results.get("params", "?")
+    note_src = f"params={src}, variant={results.get('variant')}, backend={results.get('backend')}"
+    tol = "×2 or ±1"
+
+    def cell_rows(table: str, column: str, key: str, thesis, source: str, label: str):
+        cell = results.get(table, {}).get(column, {}).get(key)
+        if cell is None:
+            for q in ("ê_p", "ê_θ"):
+                rows.append(Row(f"{label} {q}", "-" if thesis is None else
+                                thesis[0 if q == "ê_p" else 1], None,
+                                "cm" if q == "ê_p" else "mrad", tol, "not run",
+                                "not in this configuration (e.g. --quick)", source))
+            return
+        div = bool(cell.get("diverged"))
+        extra = ""
+        if column.startswith("NMPC") and cell.get("solve_ms_median") is not None:
+            extra = (f"; solve median {cell['solve_ms_median']:.2f} ms, p99 "
+                     f"{cell['solve_ms_p99']:.2f} ms, fallbacks {cell.get('fallbacks')}")
+        if thesis is None:
+            verdict = "reproduced" if div else "differs"
+            ours = "-" if div else f"{cell['e_p_cm']:.3g} / {cell['e_theta_mrad']:.3g}"
+            rows.append(Row(f"{label} tracked?", "- (not tracked)", ours, "cm / mrad",
+                            "diverged = '-'", verdict,
+                            (cell.get("diverged_reason") or "tracked, thesis says not")
+                            + f"; {note_src}{extra}", source))
+            return
+        for j, (q, unit) in enumerate((("ê_p", "cm"), ("ê_θ", "mrad"))):
+            k = "e_p_cm" if j == 0 else "e_theta_mrad"
+            if div or cell.get(k) is None:
+                rows.append(Row(f"{label} {q}", thesis[j], "-", unit, tol, "differs",
+                                f"diverged: {cell.get('diverged_reason')}; {note_src}{extra}",
+                                source))
+            else:
+                ok = _tol_ok(thesis[j], cell[k])
+                rows.append(Row(f"{label} {q}", thesis[j], _fmt(cell[k]), unit, tol,
+                                "reproduced" if ok else "differs", note_src + extra, source))
+
+    for ctrl in ("NMPC", "FL"):
+        for tid in range(1, 7):
+            cell_rows("table_4_4", ctrl, str(tid), THESIS_4_4[ctrl][tid], "Table 4.4",
+                      f"{ctrl} traj {tid}")
+    for n in (50, 60):
+        cell_rows("table_4_4", f"NMPC_N{n}", "6", THESIS_4_4["NMPCe"][6], "Table 4.4",
+                  f"NMPCe (N={n}) traj 6")
+    for ctrl in ("NMPC", "FL"):
+        for key, th in THESIS_4_5[ctrl].items():
+            cell_rows("table_4_5", ctrl, key, th, "Table 4.5", f"{ctrl} traj 2, {key}%")
+
+    # qualitative claims
+    t44 = results.get("table_4_4", {})
+
+    def tracked(col):
+        return {int(k) for k, c in t44.get(col, {}).items() if c.get("diverged") is False}
+
+    nm, fl = tracked("NMPC"), tracked("FL")
+    ran = {int(k) for k in t44.get("NMPC", {})} & {int(k) for k in t44.get("FL", {})}
+    if ran:
+        rows.append(Row("NMPC tracks more trajectories than FL", "holds",
+                        f"NMPC {sorted(nm)}, FL {sorted(fl)} of {sorted(ran)}", "", "",
+                        "holds" if len(nm & ran) > len(fl & ran) else "fails", note_src,
+                        "§4.4.5"))
+        beyond = {t for t in ran if t > 2}
+        if beyond:
+            rows.append(Row("FL loses every trajectory beyond id 2", "holds",
+                            f"FL tracked {sorted(fl & beyond)} of {sorted(beyond)}", "", "",
+                            "holds" if not (fl & beyond) else "fails", note_src, "Table 4.4"))
+    t45 = results.get("table_4_5", {})
+    km = [k for k in t45.get("NMPC", {}) if k.startswith("k_m")]
+    if km and t45.get("FL"):
+        nm_ok = all(t45["NMPC"][k].get("diverged") is False for k in km)
+        fl_fail = [k for k in km if t45["FL"].get(k, {}).get("diverged")]
+        rows.append(Row("NMPC stable under k_m mismatch where FL fails", "holds",
+                        f"NMPC stable on {'all' if nm_ok else 'not all'} of {km}; FL failed on "
+                        f"{fl_fail}", "", "", "holds" if nm_ok and fl_fail else "fails",
+                        note_src, "Table 4.5"))
+    # trajectory characterisation
+    for tid, d in results.get("trajectory_limits", {}).items():
+        ok = abs(d["v_max"] - d["thesis"][0]) <= 0.1 and abs(d["a_max"] - d["thesis"][1]) <= 0.15
+        rows.append(Row(f"traj {tid} v_max / a_max", f"{d['thesis'][0]} / {d['thesis'][1]}",
+                        f"{d['v_max']:.2f} / {d['a_max']:.2f}", "m/s / m/s²", "±0.1 / ±0.15",
+                        "reproduced" if ok else "differs", "unsmoothed shape, one period",
+                        "Table 4.4"))
+    # timing
+    sm = [c.get("solve_ms_median") for c in t44.get("NMPC", {}).values()
+          if c.get("solve_ms_median") is not None]
+    if sm:
+        rows.append(Row("NMPC N=30 solve time, median over runs", "real time at 10 ms",
+                        _fmt(float(np.median(sm))), "ms", "< 10 ms", "info",
+                        f"wall time per RTI step incl. Python, backend {results.get('backend')}"
+                        "; shared 2-core machine", "§4.4.2"))
+    if results.get("plant_real_time_factor"):
+        rows.append(Row("plant + PIDs real-time factor", "–",
+                        _fmt(results["plant_real_time_factor"]), "×", "> 1", "info",
+                        "accurate model RK4 1 ms, CasADi function per 10 ms", ""))
+    al = results.get("allocation")
+    if al:
+        tq = al["tilting_quad"]
+        rows.append(Row("tilting quad rank F(α) (any fixed α)", 4, tq["rank"], "", "exact",
+                        "reproduced" if tq["rank"] == 4 and tq["rank_tilted"] == 4 else
+                        "differs", f"extended [F, ∂Fū/∂α] rank {tq['extended_rank']}",
+                        "§4.2.1, Table 1.1"))
+        hex_ranks = {g: h["rank"] for g, h in al["hexarotor"].items()}
+        rows.append(Row("tilted hexarotor rank F (γ > 0)", 6,
+                        str(hex_ranks), "", "exact",
+                        "reproduced" if all(r == 6 for g, r in hex_ranks.items()
+                                            if float(g) > 0) else "differs", "", "Table 1.1"))
+        best_hex_lat = max(h["max_lateral_accel"] for h in al["hexarotor"].values())
+        eff_hex = [h for h in al["hexarotor"].values()
+                   if h["hover_thrust_ratio"] is not None and h["hover_thrust_ratio"] < 1.02]
+        holds = (tq["max_lateral_accel"] > best_hex_lat
+                 and tq["hover_thrust_ratio"] is not None and tq["hover_thrust_ratio"] < 1.01)
+        rows.append(Row("tilting quad both agile and efficient", "holds",
+                        f"lateral {tq['max_lateral_accel']:.2f} m/s² (best hex "
+                        f"{best_hex_lat:.2f}); hover thrust/weight "
+                        f"{tq['hover_thrust_ratio']:.3f}; efficient hexes (ratio < 1.02) reach "
+                        f"{max([h['max_lateral_accel'] for h in eff_hex] or [0]):.2f} m/s²",
+                        "", "", "holds" if holds else "fails",
+                        "indices of models.tilting.allocation", "§4.2.1"))
+    text = (f"Parameter set **{src}**, accurate-model variant **{results.get('variant')}**, "
+            f"NMPC backend **{results.get('backend')}**. Simulated duration "
+            f"{results.get('duration_s')} s per run, errors averaged over "
+            f"{results.get('window_s')} s; divergence: {results.get('divergence')}. The "
+            "published tables were computed by the authors' Simulink model (thesis variant of "
+            "the rotor terms) with MATMPC; tolerance per number: within a factor 2 or ±1 unit.")
+    figs = [out / f for f in results.get("figures", [])]
+    return Section(experiment="tilting", title="Tilting quadrotor: NMPC vs FL (thesis ch. 4)",
+                   rows=rows, figures=figs, text=text,
+                   params={"params": src, "variant": results.get("variant"),
+                           "backend": results.get("backend")})
+
+
+register(Experiment(
+    name="tilting",
+    title="Tilting quadrotor: motor-level NMPC vs feedback linearisation (thesis ch. 4)",
+    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="4",
+))
