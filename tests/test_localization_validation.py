@@ -54,11 +54,13 @@ def test_gap_shrinks_as_seekers_spread(val):
 def test_bias_along_x_for_S_a_only(val):
     # §3.5.2: S_a's mean is biased along x (0.12 m printed; REFERENCE 0.14 m at N = 20000);
     # S_b, S_c unbiased. Criterion: |mean_k| compared with its standard error at N = 1000
-    # (SE_x ≈ 0.05 m for S_a): S_a's x bias above 2 SE, every other component within 3 SE.
+    # (SE_x ≈ 0.05 m for S_a): S_a's x bias above 2 SE and the mean within 15° of +x (S_a is
+    # not symmetric in y: at N = 20000 a small y bias of ≈ -0.013 m is significant, so "zero
+    # y, z components" would be the wrong test); S_b, S_c every component within 3 SE.
     a = val["S_a"]
     m, se = np.asarray(a["empirical_mean"]), np.asarray(a["empirical_mean_se"])
     assert m[0] > 2 * se[0]
-    assert np.all(np.abs(m[1:]) < 3 * se[1:])
+    assert np.degrees(np.arctan2(np.linalg.norm(m[1:]), m[0])) < 15.0
     assert 0.0 < m[0] < 0.3
     for name in ("S_b", "S_c"):
         r = val[name]

@@ -375,10 +375,12 @@ def report(results: dict, out: Path) -> Section:
                             _within(float(m[0]), 0.12, 3 * se[0]),
                             f"REFERENCE: ≈ 0.14 m with N = 20000; z = mean/SE = "
                             f"{m[0] / se[0]:.2f}", src))
-            rows.append(Row("S_a biased along x (mean_x > 2 SE, |mean_y,z| < 3 SE)", "biased",
-                            f"{m.round(3).tolist()}", "m", "", "holds" if (
-                                m[0] > 2 * se[0] and np.all(np.abs(m[1:]) < 3 * se[1:]))
-                            else "fails", "", src))
+            ang = float(np.degrees(np.arctan2(np.linalg.norm(m[1:]), m[0])))
+            rows.append(Row("S_a biased along x (mean_x > 2 SE, mean within 15° of +x)",
+                            "biased", f"{m.round(3).tolist()}", "m", "",
+                            "holds" if (m[0] > 2 * se[0] and ang < 15.0) else "fails",
+                            f"angle of the mean to +x: {ang:.3g}°; S_a is not symmetric in y, "
+                            "a small y bias shows at large N", src))
         else:
             unb = bool(np.all(np.abs(m) < 3 * se))
             rows.append(Row(f"{name} empirical mean ≈ 0 (|mean_k| < 3 SE)", "(0, 0, 0)",
