@@ -72,7 +72,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if args.json:
         write_json(rep, Path(args.json))
         print(f"json: {Path(args.json).resolve()}")
-    return 1 if any("error" in r for r in rep["benchmarks"]) else 0
+    return 1 if any("error" in r for r in rep["benchmarks"]) or rep["import_errors"] else 0
 
 
 def _cmd_doctor(args: argparse.Namespace) -> int:

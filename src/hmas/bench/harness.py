@@ -5,6 +5,13 @@ A benchmark is registered with :func:`register_benchmark` by a module listed in
 zero-argument function timed with warm-up and repetitions. A benchmark may name a
 ``baseline`` (another registered benchmark) measured in the same run; the ratio
 ``baseline_median / median`` is reported. Targets are reported, never asserted.
+
+``fn()`` may return ``None`` (the elapsed time is the measurement), a float (its own measured
+value, in ``unit``), or a dict ``{"value": float, **extra}`` whose other JSON-serialisable
+entries (e.g. peak memory) are reported as ``extra`` (from the last repetition). If ``fn``
+has a ``close`` attribute it is called once after the measurement (to stop a cluster, remove
+a temporary folder). ``setup`` may raise :class:`SkipBenchmark` when an optional dependency is
+missing: the benchmark is then reported as skipped, not as an error.
 """
 
 from __future__ import annotations
@@ -23,7 +30,11 @@ import numpy as np
 from hmas.errors import InvalidConfigError
 
 __all__ = ["Benchmark", "register_benchmark", "run_benchmarks", "machine_facts",
-           "BENCH_MODULES", "format_table"]
+           "BENCH_MODULES", "format_table", "write_json", "SkipBenchmark"]
+
+
+class SkipBenchmark(Exception):
+    """Raised by a benchmark's ``setup`` when it cannot run here (the message says why)."""
 
 BENCH_MODULES = (
     "hmas.bench.bench_rigidity",
@@ -83,8 +94,10 @@ def _load_all() -> None:
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as err:
-            if err.name != mod:
+            if err.name != mod:  # a module that is not written yet is not an error
                 _ERRORS[mod] = str(err)
+        except Exception as err:  # noqa: BLE001 - reported; the other modules still run
+            _ERRORS[mod] = f"{type(err).__name__}: {err}"
 
 
 def machine_facts() -> dict:
@@ -119,21 +132,33 @@ def machine_facts() -> dict:
 
 def _measure(b: Benchmark, quick: bool) -> dict:
     fn = b.setup(quick)
-    for _ in range(b.warmup):
-        fn()
-    vals = []
-    for _ in range(b.quick_repeat if quick else b.repeat):
-        t0 = time.perf_counter()
-        r = fn()
-        dt = time.perf_counter() - t0
-        if r is not None:
-            vals.append(float(r))
-        else:
-            vals.append(dt * (1e3 if b.unit == "ms" else 1.0))
+    try:
+        for _ in range(b.warmup):
+            fn()
+        vals = []
+        extra: dict = {}
+        for _ in range(max(b.quick_repeat if quick else b.repeat, 1)):
+            t0 = time.perf_counter()
+            r = fn()
+            dt = time.perf_counter() - t0
+            if isinstance(r, dict):
+                extra = {k: v for k, v in r.items() if k != "value"}
+                r = r["value"]
+            if r is not None:
+                vals.append(float(r))
+            else:
+                vals.append(dt * (1e3 if b.unit == "ms" else 1.0))
+    finally:
+        close = getattr(fn, "close", None)
+        if callable(close):
+            close()
     a = np.asarray(vals)
-    return {"name": b.name, "unit": b.unit, "median": float(np.median(a)),
-            "p10": float(np.percentile(a, 10)), "p90": float(np.percentile(a, 90)),
-            "max": float(a.max()), "samples": len(a), "description": b.description}
+    out = {"name": b.name, "unit": b.unit, "median": float(np.median(a)),
+           "p10": float(np.percentile(a, 10)), "p90": float(np.percentile(a, 90)),
+           "max": float(a.max()), "samples": len(a), "description": b.description}
+    if extra:
+        out["extra"] = extra
+    return out
 
 
 def run_benchmarks(only: list[str] | None = None, quick: bool = False,
@@ -155,6 +180,8 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
             log(f"bench {n} ...")
         try:
             res[n] = _measure(_BENCH[n], quick)
+        except SkipBenchmark as why:
+            res[n] = {"name": n, "unit": _BENCH[n].unit, "skipped": str(why)}
         except Exception as err:  # noqa: BLE001 - reported, then re-raised by the CLI
             res[n] = {"name": n, "unit": _BENCH[n].unit, "error": f"{type(err).__name__}: {err}"}
     out = []
@@ -182,18 +209,26 @@ def format_table(report: dict) -> str:
     hdr = f"{'name':34s} {'median':>10s} {'p10':>10s} {'p90':>10s} {'max':>10s} {'unit':>5s} " \
           f"{'baseline':>10s} {'ratio':>7s} {'target':>8s} status"
     lines = [hdr, "-" * len(hdr)]
+    for mod, err in (report.get("import_errors") or {}).items():
+        lines.append(f"{mod:34s} IMPORT ERROR {err}")
     for r in report["benchmarks"]:
         if "error" in r:
             lines.append(f"{r['name']:34s} ERROR {r['error']}")
+            continue
+        if "skipped" in r:
+            lines.append(f"{r['name']:34s} skipped: {r['skipped']}")
             continue
         bm = r["baseline_median"]
         st = "" if r["meets_target"] is None else ("pass" if r["meets_target"] else "short")
         ratio = "" if r["ratio"] is None else f"{r['ratio']:7.2f}"
         target = "" if r["target"] is None else f"{r['target']:8.4g}"
         base = "" if bm is None else f"{bm:10.4g}"
+        extra = "".join(f" {k}={v:.4g}" if isinstance(v, float) else f" {k}={v}"
+                        for k, v in (r.get("extra") or {}).items())
         lines.append(
             f"{r['name']:34s} {r['median']:10.4g} {r['p10']:10.4g} {r['p90']:10.4g} "
             f"{r['max']:10.4g} {r['unit']:>5s} {base:>10s} {ratio:>7s} {target:>8s} {st}"
+            f"{extra}"
         )
     return "\n".join(lines)
 

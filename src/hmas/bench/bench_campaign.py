@@ -1,0 +1,166 @@
+"""Campaign runner benchmarks (issue 7).
+
+* ``campaign_overhead_pool`` / ``campaign_overhead_dask``: per-run overhead of runner + store
+  (ms/run) for near-empty runs, local process pool (2 workers) and a Dask ``LocalCluster``
+  (2 worker processes, started outside the timing). Target < 5 ms/run for the pool.
+* ``campaign_speedup_2w``: wall time with 1 worker / with 2 workers on CPU-bound runs
+  (about 40 ms of pure Python each), pool start-up included. Target about 2x (>= 1.8); on a
+  machine shared with other jobs the measured ratio is lower.
+* ``campaign_10k_pool`` / ``campaign_10k_dask``: a campaign of 10 000 short runs (quick mode:
+  2 000 / 1 000) with the driver's peak resident memory (``VmHWM``, reset before the run where
+  Linux allows it) and its growth over the resident size before the run. Memory stays bounded
+  because results are streamed to the store and at most ``2 x workers`` chunks are in flight;
+  the final read-back of the metrics (one small dict per run) is included.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
+from hmas.campaign import CampaignOptions, default_workers, run_campaign
+
+__all__ = ["noop_run", "cpu_run", "rss_mb"]
+
+
+def noop_run(config: dict, i: int, seed: int) -> dict:
+    """A run that does (nearly) nothing: measures the runner's own cost."""
+    return {"i": i, "seed_mod": seed % 1000}
+
+
+def cpu_run(config: dict, i: int, seed: int) -> dict:
+    """A CPU-bound run: ``config["n"]`` iterations of a pure-Python recurrence."""
+    acc = seed % 1_000_003
+    for k in range(int(config["n"])):
+        acc = (acc * 31 + k) % 1_000_003
+    return {"acc": acc}
+
+
+def rss_mb(field: str = "VmRSS") -> float:
+    """Resident (``VmRSS``) or peak resident (``VmHWM``) memory of this process (MB)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _reset_peak() -> bool:
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+class _Job:
+    """A benchmark body with a temporary folder (and optionally a Dask cluster) to close."""
+
+    def __init__(self, runs: int, dask: bool, memory: bool) -> None:
+        self.runs = runs
+        self.tmp = Path(tempfile.mkdtemp(prefix="hmas-bench-campaign-"))
+        self.k = 0
+        self.memory = memory
+        self.client = self.cluster = self.executor = None
+        self.options = CampaignOptions(backend="process", workers=2, progress=False)
+        if dask:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError as err:
+                shutil.rmtree(self.tmp, ignore_errors=True)
+                raise SkipBenchmark("dask.distributed is not installed (hmas[cluster])") from err
+            self.cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+            self.executor = self.client.get_executor(pure=False)
+            self.options = CampaignOptions(backend="dask", workers=2, progress=False)
+
+    def __call__(self) -> dict:
+        self.k += 1
+        db = self.tmp / f"c{self.k}.db"
+        before = rss_mb()
+        exact = _reset_peak() if self.memory else False
+        t0 = time.perf_counter()
+        res = run_campaign("bench", noop_run, {}, self.runs, self.k, db, self.options,
+                           executor=self.executor)
+        wall = time.perf_counter() - t0
+        if res.n_failed or res.n_ok != self.runs:
+            raise RuntimeError(f"benchmark campaign lost runs: {res.summary()}")
+        out = {"value": wall / self.runs * 1e3, "runs": self.runs, "wall_s": wall}
+        if self.memory:
+            peak = rss_mb("VmHWM")
+            out.update(peak_rss_mb=peak, rss_growth_mb=peak - before,
+                       peak_is_since_run_start=exact)
+        return out
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.cluster.close()
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+def _overhead(dask: bool, full: int, quick_n: int, memory: bool = False):
+    def setup(quick: bool):
+        return _Job(quick_n if quick else full, dask, memory)
+    return setup
+
+
+class _Speedup:
+    def __init__(self, runs: int) -> None:
+        self.runs = runs
+        self.tmp = Path(tempfile.mkdtemp(prefix="hmas-bench-speedup-"))
+        self.k = 0
+
+    def _time(self, workers: int) -> float:
+        self.k += 1
+        opts = CampaignOptions(backend="process", workers=workers, progress=False,
+                               chunk_size=1)
+        t0 = time.perf_counter()
+        res = run_campaign("speedup", cpu_run, {"n": 400_000}, self.runs, self.k,
+                           self.tmp / f"s{self.k}.db", opts)
+        if res.n_ok != self.runs:
+            raise RuntimeError(res.summary())
+        return time.perf_counter() - t0
+
+    def __call__(self) -> dict:
+        load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        t1 = self._time(1)
+        t2 = self._time(2)
+        # the load average says how many cores other jobs were using: on a busy 2-core
+        # machine the ratio cannot reach 2 whatever the runner does
+        return {"value": t1 / t2, "t_1worker_s": t1, "t_2workers_s": t2, "runs": self.runs,
+                "cpus": default_workers(), "loadavg_1min_before": load}
+
+    def close(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
+
+
+register_benchmark(Benchmark(
+    name="campaign_overhead_pool", setup=_overhead(False, 5000, 1000), unit="ms/run",
+    target=5.0, repeat=3, quick_repeat=1, warmup=0,
+    description="runner + SQLite store per near-empty run, process pool, 2 workers"))
+register_benchmark(Benchmark(
+    name="campaign_overhead_dask", setup=_overhead(True, 3000, 500), unit="ms/run",
+    target=None, repeat=3, quick_repeat=1, warmup=0,
+    description="runner + store per near-empty run, Dask LocalCluster (2 processes)"))
+register_benchmark(Benchmark(
+    name="campaign_speedup_2w", setup=lambda quick: _Speedup(8 if quick else 16),
+    unit="x", target=1.8, higher_is_better=True, repeat=3, quick_repeat=1, warmup=0,
+    description="t(1 worker) / t(2 workers), CPU-bound runs of ~40 ms, pool start included"))
+register_benchmark(Benchmark(
+    name="campaign_10k_pool", setup=_overhead(False, 10_000, 2000, memory=True),
+    unit="ms/run", target=5.0, repeat=1, quick_repeat=1, warmup=0,
+    description="10 000 short runs (quick: 2 000), process pool; extra: driver peak RSS"))
+register_benchmark(Benchmark(
+    name="campaign_10k_dask", setup=_overhead(True, 10_000, 1000, memory=True),
+    unit="ms/run", target=None, repeat=1, quick_repeat=1, warmup=0,
+    description="10 000 short runs (quick: 1 000), Dask LocalCluster; extra: driver peak RSS"))

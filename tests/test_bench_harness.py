@@ -1,0 +1,66 @@
+"""The ``hmas bench`` harness: extra values, close hooks, skips, errors; campaign benchmarks."""
+
+from __future__ import annotations
+
+import pytest
+
+from hmas.bench import harness
+from hmas.bench.harness import Benchmark, SkipBenchmark, format_table, run_benchmarks
+
+
+@pytest.fixture()
+def fake_benchmarks():
+    closed = []
+
+    def setup_extra(quick):
+        def fn():
+            return {"value": 2.5, "peak_mb": 10.0}
+
+        fn.close = lambda: closed.append("extra")
+        return fn
+
+    def setup_skip(quick):
+        raise SkipBenchmark("needs a unicorn")
+
+    def setup_error(quick):
+        def fn():
+            raise RuntimeError("broken benchmark")
+
+        fn.close = lambda: closed.append("error")
+        return fn
+
+    names = {"t_extra": setup_extra, "t_skip": setup_skip, "t_error": setup_error}
+    for n, s in names.items():
+        harness.register_benchmark(Benchmark(n, s, unit="x", target=3.0, warmup=0))
+    yield closed
+    for n in names:
+        harness._BENCH.pop(n, None)
+
+
+def test_extra_values_close_hooks_skips_and_errors(fake_benchmarks):
+    rep = run_benchmarks(only=["t_extra", "t_skip", "t_error"], quick=True)
+    by = {r["name"]: r for r in rep["benchmarks"]}
+    assert by["t_extra"]["median"] == 2.5 and by["t_extra"]["extra"] == {"peak_mb": 10.0}
+    assert by["t_extra"]["meets_target"] is True
+    assert by["t_skip"]["skipped"] == "needs a unicorn" and "error" not in by["t_skip"]
+    assert "RuntimeError: broken benchmark" in by["t_error"]["error"]
+    assert sorted(fake_benchmarks) == ["error", "extra"]  # closed even after an error
+    table = format_table(rep)
+    assert "peak_mb=10" in table and "skipped: needs a unicorn" in table and "ERROR" in table
+
+
+def test_campaign_benchmarks_are_registered_and_run_quick():
+    rep = run_benchmarks(only=["campaign_overhead_pool"], quick=True)
+    r = rep["benchmarks"][0]
+    assert "error" not in r, r
+    assert r["unit"] == "ms/run" and r["target"] == 5.0 and r["extra"]["runs"] == 1000
+    names = set(harness._BENCH)
+    assert {"campaign_overhead_pool", "campaign_overhead_dask", "campaign_speedup_2w",
+            "campaign_10k_pool", "campaign_10k_dask"} <= names
+
+
+def test_unknown_benchmark_is_an_error():
+    from hmas.errors import InvalidConfigError
+
+    with pytest.raises(InvalidConfigError, match="accepted"):
+        run_benchmarks(only=["no_such_bench"], quick=True)
