@@ -1,1 +1,15 @@
-"""hmas.control."""
+"""Controllers: formation laws, active sensing, PID, feedback linearization, NMPC.
+
+Light, NumPy-only controllers are re-exported here; the NMPC-based ones (tilting, landing)
+need CasADi and are imported from their subpackages (``hmas.control.tilting``,
+``hmas.control.landing``, ``hmas.control.nmpc``).
+"""
+
+from hmas.control.active_sensing import (
+    REWARDS,
+    ActiveSensingParams,
+    active_sensing_control,
+    run_active_sensing,
+)
+
+__all__ = ["REWARDS", "ActiveSensingParams", "active_sensing_control", "run_active_sensing"]
