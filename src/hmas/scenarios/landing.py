@@ -162,7 +162,9 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
     contact), ``hover_altitude_m`` (median true relative altitude over the converged
     tracking phase), ``thrust_over_nominal`` (median commanded f_z there over ``m g``),
     ``solve_ms_median``, ``solve_ms_p99``, ``fallbacks``, ``dropouts`` (bearing samples lost),
-    ``hover_safe_steps``, ``transitions``.
+    ``hover_safe_steps``, ``transitions``, ``contact_vz_mps`` (vertical speed at ground
+    contact, after the motor cut when the cut comes first), ``descent_vz_at_cut_mps``
+    (vertical speed when the supervisor declared touchdown and cut the motors).
     """
     rng = np.random.default_rng(seed)
     r_b, r_a, r_q = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
@@ -189,6 +191,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
     tr = {k: [] for k in ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")}
     started_target = False
     t_stop = None
+    vz_cut = None
     for k in range(steps):
         t = k * dt
         p_t, v_t, _ = path.state(t)
@@ -201,7 +204,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
             if not started_target and ctrl.supervisor.phase == "tracking":
                 path = setup.path.with_start(t + setup.target_delay)
                 started_target = True
-            if keep_trace:
+            if True:
                 tr["t"].append(t)
                 tr["p"].append(x[0:3].tolist())
                 tr["p_t"].append(p_t.tolist())
@@ -213,6 +216,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
                 tr["solve_ms"].append(cmd.info.get("solve_ms", 0.0))
             if cmd.phase == "landed" and t_stop is None:
                 t_stop = t + 1.0
+                vz_cut = float(x[5])
         if t_stop is not None and t >= t_stop:
             break
         if cmd.thrust_n <= 0.0:
@@ -276,7 +280,8 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
         "max_xy_error_tracking_m": _max(t_conv),
         "max_xy_error_tracking_after_start_m": _max(t_track),
         "touchdown_error_m": touchdown["xy_error"] if touchdown else None,
-        "touchdown_vz_mps": touchdown["vz"] if touchdown else None,
+        "contact_vz_mps": touchdown["vz"] if touchdown else None,
+        "descent_vz_at_cut_mps": vz_cut,
         "hover_altitude_m": float(np.median(PR[win, 2])) if win is not None and win.any()
         else None,
         "thrust_over_nominal": float(np.median(fz[win]) / (veh.mass * G))

@@ -109,7 +109,7 @@ class SupervisorConfig:
     tracking_duration: float = 26.7
     landing_duration: float = 5.0
     z_land_end: float = -0.05
-    touchdown_alt: float = 0.03
+    touchdown_alt: float = 0.015
     touchdown_vz: float = 0.6
     abort_xy: float = 1.0
     estimate_timeout: float = 1.0

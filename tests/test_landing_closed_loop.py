@@ -1,0 +1,107 @@
+"""Closed-loop landing tests (thesis §5.4): plant (5.3)+(5.4), rate PID, sensors, KF, NMPC,
+supervisor. Short missions (about 15-20 s simulated each, plant at 4 ms to keep them fast)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hmas.control.landing import LandingControllerConfig, SupervisorConfig
+from hmas.models.quadrotor import AttitudeEstimateParams, iris
+from hmas.models.target import StraightPath
+from hmas.scenarios.landing import (
+    MissionSetup,
+    decoder_case,
+    mission_setup,
+    report,
+    run_mission,
+)
+from hmas.sensing.landing_sensors import AltitudeSensorParams, BearingSensorParams
+
+DEG = np.pi / 180
+
+
+def _setup(dropouts=()) -> MissionSetup:
+    veh = iris()
+    cfg = LandingControllerConfig(supervisor=SupervisorConfig(tracking_duration=4.0))
+    return MissionSetup(
+        vehicle=veh, plant=veh, controller=cfg,
+        path=StraightPath(speed=1.0, ramp_s=2.0, heading=0.3),
+        target_delay=0.5, start=(-1.5, -1.0),
+        bearing=BearingSensorParams(rate_hz=1 / 0.03, sigma=0.3 * DEG, dropouts=dropouts),
+        altitude=AltitudeSensorParams(rate_hz=1 / 0.03, sigma=0.005),
+        attitude=AttitudeEstimateParams(sigma=0.1 * DEG),
+        plant_dt=0.004, t_max=40.0, backend="casadi",
+    )
+
+
+@pytest.fixture(scope="module")
+def straight_run():
+    return run_mission(_setup(), seed=11)
+
+
+def test_lands_on_target_moving_at_1mps(straight_run):
+    """Issue 6 check: touchdown on a target moving at 1 m/s with error < 0.15 m (§5.4.5
+    reports 5 cm in the lab; 0.15 m is the tracking bound there)."""
+    r = straight_run
+    assert r["landed"]
+    assert r["touchdown_error_m"] < 0.15
+    assert r["fallbacks"] == 0
+    # the phases happened in order, with the target moving at 1 m/s during landing
+    phases = [b for _, _, b in r["transitions"]]
+    assert phases == ["approach", "tracking", "landing", "landed"]
+    tr = r["trace"]
+    t = np.asarray(tr["t"])
+    PT = np.asarray(tr["p_t"])
+    sel = (t > r["t_land_cmd"]) & (t < r["t_touchdown"])
+    vt = np.linalg.norm(np.diff(PT[sel], axis=0), axis=1) / np.diff(t[sel])
+    assert np.allclose(vt, 1.0, atol=1e-6)
+
+
+def test_same_seed_same_result(straight_run):
+    again = run_mission(_setup(), seed=11, keep_trace=False)
+    for key in ("t_track", "t_land_cmd", "t_landed", "touchdown_error_m"):
+        assert again[key] == straight_run[key]
+
+
+def test_lands_with_bearing_dropouts_of_half_a_second():
+    """0.5 s bearing dropouts (tracking and descent): the KF predicts through them, no safe
+    hover (timeout 1 s), still lands within 0.15 m."""
+    drops = tuple((t0, t0 + 0.5) for t0 in (6.5, 8.0, 9.5, 11.0, 12.5, 14.0))
+    r = run_mission(_setup(drops), seed=12, keep_trace=False)
+    assert r["dropouts"] >= 4 * 16
+    assert r["t_land_cmd"] < 12.5 < r["t_touchdown"]  # at least one dropout while descending
+    assert r["hover_safe_steps"] == 0
+    assert r["landed"] and r["touchdown_error_m"] < 0.15
+
+
+def test_decoder_study_spread_grows():
+    """Fig. 5.3 (reduced to 300 samples, 3 distances): spread grows with distance; the
+    vertical case is close to Gaussian (K² small), the far one is not."""
+    rng = np.random.default_rng(0)
+    cases = [decoder_case(px, 5.0, 5 * DEG, 300, rng) for px in (0.0, 10.0, 20.0)]
+    s = [c["spread_m"] for c in cases]
+    assert s[0] < s[1] < s[2]
+    # vertical: std ≈ p_z σ = 0.44 m per axis (small-angle), 300 samples -> ~5 % error
+    assert cases[0]["std_x"] == pytest.approx(5.0 * np.tan(5 * DEG), rel=0.15)
+    assert cases[2]["normality_k2"] > 10 * cases[0]["normality_k2"]
+
+
+def test_report_rows_from_results(straight_run, tmp_path):
+    res = {"simulation": straight_run, "experiment": straight_run,
+           "experiment_integral": straight_run,
+           "decoder_study": [decoder_case(2.5 * k, 5.0, 5 * DEG, 200,
+                                          np.random.default_rng(k)) for k in range(3)],
+           "config": {}, "figures": []}
+    sec = report(res, tmp_path)
+    assert sec.rows and all(r.verdict in ("reproduced", "differs", "holds", "fails",
+                                          "not run", "info") for r in sec.rows)
+    assert any("t_track" in r.quantity for r in sec.rows)
+
+
+def test_mission_setup_experiment_has_mismatch():
+    s = mission_setup({}, "experiment")
+    assert s.vehicle.name == "qav250"
+    assert s.plant.k_t == pytest.approx(s.vehicle.k_t / 1.10)
+    assert not s.controller.integral_action
+    assert mission_setup({}, "experiment_integral").controller.integral_action
