@@ -23,7 +23,8 @@ def dask_executor():
     os.environ["PYTHONPATH"] = TESTS + (os.pathsep + old if old else "")
     try:
         cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                           dashboard_address=None)
+                                           dashboard_address=None,
+                                           scheduler_kwargs={"dashboard_address": ":0"})
     finally:
         if old is None:
             os.environ.pop("PYTHONPATH", None)

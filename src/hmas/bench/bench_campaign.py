@@ -78,7 +78,8 @@ class _Job:
                 shutil.rmtree(self.tmp, ignore_errors=True)
                 raise SkipBenchmark("dask.distributed is not installed (hmas[cluster])") from err
             self.cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
+                                        dashboard_address=None,
+                                        scheduler_kwargs={"dashboard_address": ":0"})
             self.client = Client(self.cluster)
             self.executor = self.client.get_executor(pure=False)
             self.options = CampaignOptions(backend="dask", workers=2, progress=False)

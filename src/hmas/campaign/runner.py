@@ -280,7 +280,8 @@ def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None
                 f"cannot reach the Dask scheduler at {options.address}: {err}") from err
     else:
         cluster = LocalCluster(n_workers=options.workers or default_workers(),
-                               threads_per_worker=1, processes=True, dashboard_address=None)
+                               threads_per_worker=1, processes=True, dashboard_address=None,
+                               scheduler_kwargs={"dashboard_address": ":0"})
         client = Client(cluster)
     ex = client.get_executor(pure=False)
 
