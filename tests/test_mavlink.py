@@ -1,0 +1,280 @@
+"""MAVLink bridge: connection strings, message decoding, safety logic, and the loopback test."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pymavlink", reason="pymavlink (extra hmas[interop]) is not installed")
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mv  # noqa: E402
+
+from hmas.geometry import quat_from_axis_angle, quat_multiply, quat_rotate  # noqa: E402
+from hmas.interop.frames import ThrustModel, quat_enu_flu_to_ned_frd  # noqa: E402
+from hmas.interop.mavlink import (  # noqa: E402
+    MAV_FRAME_BODY_FRD,
+    MAV_FRAME_LOCAL_OFFSET_NED,
+    BridgeConfig,
+    BridgeCore,
+    MavlinkConnectionError,
+    altitude_from_distance_sensor,
+    attitude_from_message,
+    bearing_from_landing_target,
+    open_connection,
+    parse_connection,
+    wait_heartbeat,
+)
+
+
+def test_constants_match_the_dialect():
+    assert MAV_FRAME_BODY_FRD == mv.MAV_FRAME_BODY_FRD
+    assert MAV_FRAME_LOCAL_OFFSET_NED == mv.MAV_FRAME_LOCAL_OFFSET_NED
+    assert mv.MAV_SENSOR_ROTATION_PITCH_270 == 25
+    assert mv.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE == 128
+
+
+# ------------------------------------------------------------------ connection strings
+
+@pytest.mark.parametrize("s", ["udpin:127.0.0.1:14540", "udpout:localhost:14550",
+                               "tcp:127.0.0.1:5760", "/dev/ttyACM0,921600", "COM3"])
+def test_parse_connection_accepts(s):
+    spec = parse_connection(s)
+    assert spec.kind in ("udpin", "udpout", "tcp", "serial")
+
+
+@pytest.mark.parametrize("s", ["", "udpin:127.0.0.1", "udpin:127.0.0.1:abc", "foo:bar",
+                               "udp:1.2.3.4:70000", "http://127.0.0.1:80"])
+def test_parse_connection_rejects_malformed(s):
+    with pytest.raises(MavlinkConnectionError, match="connection string|port"):
+        parse_connection(s)
+
+
+def _free_port(kind=socket.SOCK_DGRAM):
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_connections_raise_typed_errors():
+    # refused TCP connection (pymavlink retries for about 2 s before giving up)
+    with pytest.raises(MavlinkConnectionError, match="cannot open"):
+        open_connection(f"tcp:127.0.0.1:{_free_port(socket.SOCK_STREAM)}")
+    # a silent peer: no HEARTBEAT within the timeout
+    conn = open_connection(f"udpin:127.0.0.1:{_free_port()}")
+    try:
+        with pytest.raises(MavlinkConnectionError, match="no HEARTBEAT"):
+            wait_heartbeat(conn, 0.3)
+    finally:
+        conn.close()
+
+
+def test_cli_malformed_connection_is_one_line_exit_2(capsys):
+    from hmas.cli import main
+
+    assert main(["mavlink", "land", "--connection", "udpin:nowhere"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "malformed connection string" in err
+
+
+# ------------------------------------------------------------------ decoding
+
+def att_msg(q_enu_flu):
+    q = quat_enu_flu_to_ned_frd(q_enu_flu)
+    return mv.MAVLink_attitude_quaternion_message(0, *q, 0.0, 0.0, 0.0, [0, 0, 0, 0])
+
+
+def lt_msg(frame, angle_x=0.0, angle_y=0.0, xyz=(0.0, 0.0, 0.0), position_valid=0):
+    return mv.MAVLink_landing_target_message(0, 0, frame, angle_x, angle_y, 1.0, 0.0, 0.0,
+                                             *xyz, [1, 0, 0, 0], 0, position_valid)
+
+
+def ds_msg(cm, orientation=25, lo=1, hi=4000):
+    return mv.MAVLink_distance_sensor_message(0, lo, hi, cm, 0, 0, orientation, 0)
+
+
+def test_attitude_message_round_trip_and_nan():
+    q = quat_from_axis_angle([0.3, -0.2, 1.0], 0.7)
+    back = attitude_from_message(att_msg(q))
+    assert min(np.abs(back - q).max(), np.abs(back + q).max()) < 1e-6
+    bad = mv.MAVLink_attitude_quaternion_message(0, float("nan"), 0, 0, 0, 0, 0, 0, [0] * 4)
+    assert attitude_from_message(bad) is None
+
+
+def test_landing_target_angles_give_the_body_bearing():
+    # target 1 m ahead and 0.5 m to the left, 2 m below a level vehicle (FLU: +x, +y, -z)
+    b_true = np.array([1.0, 0.5, -2.0]) / np.linalg.norm([1.0, 0.5, -2.0])
+    ax, ay = np.arctan2(1.0, 2.0), np.arctan2(-0.5, 2.0)  # FRD: right = -left
+    b, why = bearing_from_landing_target(lt_msg(MAV_FRAME_BODY_FRD, ax, ay), np.eye(4)[0])
+    assert why == "" and np.allclose(b, b_true)
+
+
+def test_landing_target_positions_in_both_supported_frames():
+    q = quat_multiply(quat_from_axis_angle([0, 0, 1], 0.8), quat_from_axis_angle([1, 0, 0], 0.2))
+    rel_world = np.array([0.7, -0.4, -1.5])  # ENU offset target - vehicle
+    b_true = quat_rotate(np.array([q[0], *-q[1:]]), rel_world)
+    b_true /= np.linalg.norm(b_true)
+    ned = (rel_world[1], rel_world[0], -rel_world[2])
+    b, why = bearing_from_landing_target(
+        lt_msg(MAV_FRAME_LOCAL_OFFSET_NED, xyz=ned, position_valid=1), q)
+    assert why == "" and np.allclose(b, b_true, atol=1e-6)
+    frd = (b_true[0] * 2, -b_true[1] * 2, -b_true[2] * 2)
+    b, why = bearing_from_landing_target(lt_msg(MAV_FRAME_BODY_FRD, xyz=frd, position_valid=1), q)
+    assert why == "" and np.allclose(b, b_true, atol=1e-6)
+
+
+def test_landing_target_bad_samples_are_flagged():
+    q = np.eye(4)[0]
+    assert bearing_from_landing_target(lt_msg(mv.MAV_FRAME_LOCAL_NED, 0.1, 0.1), q)[1] == \
+        "unsupported_frame"
+    assert bearing_from_landing_target(lt_msg(MAV_FRAME_BODY_FRD, float("nan"), 0.1), q)[1] \
+        == "nan"
+    assert bearing_from_landing_target(
+        lt_msg(MAV_FRAME_LOCAL_OFFSET_NED, xyz=(1, 0, 1), position_valid=1), None)[1] == \
+        "no_attitude"
+
+
+def test_distance_sensor_tilt_compensation():
+    level = np.eye(4)[0]
+    assert altitude_from_distance_sensor(ds_msg(200), level) == (2.0, "")
+    tilted = quat_from_axis_angle([1, 0, 0], np.deg2rad(30))
+    h, _ = altitude_from_distance_sensor(ds_msg(200), tilted)
+    assert np.isclose(h, 2.0 * np.cos(np.deg2rad(30)))
+    assert altitude_from_distance_sensor(ds_msg(4000), level)[1] == "out_of_range"
+    assert altitude_from_distance_sensor(ds_msg(200, orientation=0), level)[1] == "orientation"
+
+
+# ------------------------------------------------------------------ core safety logic
+
+class FakeController:
+    """Stand-in for hmas.control.landing.LandingController (same step contract)."""
+
+    def __init__(self, fallback=False, raise_at=()):
+        self.fallback, self.raise_at, self.calls = fallback, set(raise_at), 0
+
+    def reset(self, t0):
+        self.calls = 0
+
+    def step(self, t, bearing, altitude, q_att):
+        self.calls += 1
+        if self.calls in self.raise_at:
+            raise RuntimeError("boom")
+        return SimpleNamespace(thrust_n=14.7, body_rates=np.array([0.1, 0.0, 0.0]),
+                               phase="tracking", valid=True, info={"fallback": self.fallback})
+
+
+def feed(core, t, alt_cm=200, bearing=True):
+    core.handle(att_msg(np.eye(4)[0]), t)
+    core.handle(ds_msg(alt_cm), t)
+    if bearing:
+        core.handle(lt_msg(MAV_FRAME_BODY_FRD, 0.05, 0.0), t)
+
+
+def test_core_streams_controller_commands_in_px4_conventions():
+    core = BridgeCore(FakeController(), BridgeConfig(thrust=ThrustModel(1.5, 0.5)))
+    feed(core, 0.0)
+    sp = core.tick(0.0)
+    assert sp.source == "controller" and np.isclose(sp.thrust_normalized, 0.5 * 14.7 / 14.715)
+    assert np.allclose(sp.body_rates_frd, [0.1, 0.0, 0.0])  # roll rate: same sign in FRD
+    assert core.counters["attitude"] == 1 and core.counters["landing_target"] == 1
+
+
+def test_core_nan_and_unsupported_messages_are_counted_and_skipped():
+    core = BridgeCore(FakeController(), BridgeConfig())
+    feed(core, 0.0)
+    core.handle(mv.MAVLink_attitude_quaternion_message(0, float("nan"), 0, 0, 0, 0, 0, 0,
+                                                       [0] * 4), 0.01)
+    core.handle(lt_msg(mv.MAV_FRAME_GLOBAL, 0.1, 0.1), 0.01)
+    core.handle(lt_msg(MAV_FRAME_BODY_FRD, float("nan"), 0.1), 0.01)
+    core.handle(mv.MAVLink_bad_data(b"\x00\x01", "bad CRC"), 0.01)
+    sp = core.tick(0.02)
+    assert core.counters["nan_skipped"] == 2 and core.counters["unsupported_frame"] == 1
+    assert core.counters["bad_data"] == 1 and sp.source == "controller"
+
+
+def test_core_measurement_timeout_switches_to_hover_and_descend():
+    events = []
+    cfg = BridgeConfig(measurement_timeout_s=0.5)
+    core = BridgeCore(FakeController(), cfg, log=lambda t, s: events.append(s))
+    for k in range(10):
+        feed(core, 0.03 * k)
+        core.tick(0.03 * k)
+    assert core.failsafe is None
+    sp = core.tick(1.0)  # nothing since 0.27 s
+    assert sp.source == "hover_descend" and "no attitude" in core.failsafe
+    assert any(e.startswith("SAFETY") for e in events)
+    # latched: fresh measurements do not give control back
+    feed(core, 1.1)
+    assert core.tick(1.1).source == "hover_descend"
+    # level attitude, descending: rates ~0, thrust below hover
+    assert np.allclose(sp.body_rates_flu, 0.0, atol=1e-9) and sp.thrust_n < 1.5 * 9.81
+
+
+def test_core_repeated_fallbacks_and_errors_switch_to_hover_and_descend():
+    core = BridgeCore(FakeController(fallback=True), BridgeConfig(fallback_limit=5))
+    for k in range(6):
+        feed(core, 0.03 * k)
+        sp = core.tick(0.03 * k)
+    assert "fell back 5 times" in core.failsafe and sp.source == "hover_descend"
+    core = BridgeCore(FakeController(raise_at={2, 3}), BridgeConfig(fallback_limit=5))
+    for k in range(6):
+        feed(core, 0.03 * k)
+        sp = core.tick(0.03 * k)
+    assert core.failsafe is None and core.counters["controller_errors"] == 2
+    assert sp.source == "controller"
+
+
+def test_hover_descend_levels_a_tilted_vehicle_and_cuts_near_the_ground():
+    core = BridgeCore(FakeController(), BridgeConfig())
+    q = quat_from_axis_angle([1, 0, 0], 0.3)  # rolled left-wing-up... +x rotation
+    core.handle(att_msg(q), 0.0)
+    core.handle(ds_msg(200), 0.0)
+    thrust, rates = core.hover_descend(0.0)
+    assert rates[0] < 0 and abs(rates[1]) < 1e-9  # rolls back
+    core.handle(ds_msg(5), 0.05)
+    assert core.hover_descend(0.05)[0] == 0.0
+
+
+# ------------------------------------------------------------------ loopback (two processes)
+
+def test_loopback_sim_and_bridge_land_on_the_moving_platform(tmp_path):
+    """`hmas mavlink sim` + `hmas mavlink land --arm` over UDP on 127.0.0.1, both started and
+    ended here. The platform starts moving (1 m/s) at 8 s, so the landing happens on a moving
+    deck. Checks: the vehicle lands on the deck (touchdown error below 0.15 m, the criterion of
+    the landing issue), the setpoints arrive at the controller rate (33.3 Hz +- 10 %: the
+    tolerance of a real-time loop on a shared 2-core machine), no failsafe triggered."""
+    port = _free_port()
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
+    sim_json, land_json = tmp_path / "sim.json", tmp_path / "land.json"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "hmas", "mavlink", "sim", "--connection",
+         f"udpout:127.0.0.1:{port}", "--target-start", "8", "--duration", "45",
+         "--summary", str(sim_json)], env=env, stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT, text=True)
+    try:
+        land = subprocess.run(
+            [sys.executable, "-m", "hmas", "mavlink", "land", "--connection",
+             f"udpin:127.0.0.1:{port}", "--arm", "--tracking-duration", "2", "--duration", "40",
+             "--summary", str(land_json), "--log-mcap", str(tmp_path / "land.mcap")],
+            env=env, capture_output=True, text=True, timeout=60)
+        sim_out, _ = sim.communicate(timeout=20)
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait()
+    assert land.returncode == 0, land.stdout + land.stderr
+    s = json.loads(sim_json.read_text())
+    b = json.loads(land_json.read_text())
+    assert b["landed"] and b["failsafe"] is None, land.stdout
+    assert s["landed"] and s["on_platform"], sim_out
+    assert s["touchdown_error_m"] < 0.15
+    assert abs(s["setpoint_rate_hz"] - 100 / 3) < 0.1 * 100 / 3
+    assert abs(b["setpoint_rate_hz"] - 100 / 3) < 0.1 * 100 / 3
+    assert s["setpoints_applied"] == s["setpoints_received"] > 200
+    # the platform was moving at touchdown
+    assert s["t_touchdown"] > 8.0 + 2.0
+    assert (tmp_path / "land.mcap").stat().st_size > 1000
