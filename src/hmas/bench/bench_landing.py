@@ -1,0 +1,74 @@
+"""Landing NMPC benchmarks (issue 6): one RTI step of the landing OCP (5.10)-(5.12) at N = 50.
+
+* ``nmpc_landing_N50_casadi`` [ms per step]: CasADi Gauss-Newton RTI + HPIPM. Target 3 ms.
+* ``nmpc_landing_N50_acados`` [ms per step]: acados SQP_RTI (skipped when acados is not
+  usable here). Target 1 ms.
+* ``nmpc_landing_N50_ipopt`` [ms per solve]: the same problem solved to convergence by IPOPT
+  (the baseline of both; the harness reports ``baseline / median``).
+
+Each call advances a tracking-like sequence of states (the UAV oscillating around the hover
+point over the target, tilted, with a moving reference) so warm starts are realistic; the
+reported value is the solver's own step time (``NmpcStep.solve_time_s``), references built
+outside the timing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
+from hmas.control.landing.controller import build_landing_solver
+from hmas.control.landing.ocp import LandingWeights, landing_ocp
+from hmas.errors import BackendUnavailableError
+from hmas.geometry import quat_from_axis_angle
+from hmas.models.quadrotor import G, iris
+
+__all__ = ["landing_step_fn"]
+
+
+def landing_step_fn(backend: str):
+    """A zero-argument function doing one NMPC step and returning its time [ms]."""
+    veh = iris()
+    desc = landing_ocp(veh.mass, LandingWeights.simulation())
+    try:
+        solver = build_landing_solver(desc, backend)
+    except BackendUnavailableError as err:
+        raise SkipBenchmark(str(err)) from err
+    N = desc.N
+    yref = np.zeros((N, desc.ny))
+    yref[:, 7] = veh.mass * G
+    params = np.zeros((N + 1, 1))
+    state = {"k": 0}
+
+    def fn():
+        k = state["k"]
+        state["k"] = k + 1
+        t = 0.03 * k
+        p = np.array([0.4 * np.sin(0.7 * t), 0.3 * np.cos(0.5 * t), 2.0 + 0.1 * np.sin(t)])
+        v = np.array([0.28 * np.cos(0.7 * t), -0.15 * np.sin(0.5 * t), 0.1 * np.cos(t)])
+        q = quat_from_axis_angle([np.cos(t), np.sin(t), 0.0], 0.1 * np.sin(0.9 * t))
+        x0 = np.concatenate([p, v, q])
+        yref[:, 2] = 2.0
+        yN = np.array([0, 0, 2.0, 0, 0, 0, 0.0])
+        st = solver.step(x0, yref, yN, params)
+        return 1e3 * st.solve_time_s
+
+    return fn
+
+
+for _name, _backend, _target, _rep, _qrep in (
+    ("nmpc_landing_N50_casadi", "casadi", 3.0, 200, 40),
+    ("nmpc_landing_N50_acados", "acados", 1.0, 200, 40),
+    ("nmpc_landing_N50_ipopt", "ipopt", None, 10, 3),
+):
+    register_benchmark(Benchmark(
+        name=_name,
+        setup=lambda quick, b=_backend: landing_step_fn(b),
+        unit="ms",
+        target=_target,
+        baseline=None if _backend == "ipopt" else "nmpc_landing_N50_ipopt",
+        repeat=_rep,
+        quick_repeat=_qrep,
+        warmup=3,
+        description=f"landing NMPC (5.10)-(5.12), N=50, Ts=30 ms, one step, backend {_backend}",
+    ))
