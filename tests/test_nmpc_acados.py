@@ -1,0 +1,101 @@
+"""acados backend against the CasADi RTI backend and IPOPT (skipped when acados is absent).
+
+The acados solvers are generated and compiled once per test module into a temporary cache
+(a few seconds each).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from hmas.control.nmpc import build_solver  # noqa: E402
+from hmas.control.nmpc.acados_backend import acados_available  # noqa: E402
+from hmas.control.nmpc.examples import (  # noqa: E402
+    double_integrator,
+    rate_quadrotor,
+    rate_quadrotor_reference,
+    unicycle,
+)
+
+_OK, _WHY = acados_available()
+pytestmark = pytest.mark.skipif(not _OK, reason=f"acados unavailable: {_WHY}")
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("acados_cache")
+
+
+def unicycle_case():
+    d = unicycle()
+    x0 = np.array([1.0, -0.5, 0.3])
+    P = np.full((d.N + 1, 1), 1.3)
+    return d, x0, np.zeros((d.N, d.ny)), np.zeros(d.ny_terminal), P
+
+
+def test_same_first_control_as_casadi(cache):
+    # Both backends linearise at the same guess and solve the same Gauss-Newton QP (acados
+    # scales stage costs by Ts, compensated by passing W/Ts), so the first controls agree up
+    # to the QP solvers' tolerances: 1e-6 (observed ~1e-14 on the unicycle, ~1e-8 on the
+    # quadrotor; HPIPM stops at complementarity 1e-10..1e-11).
+    d, x0, yref, yN, P = unicycle_case()
+    a = build_solver(d, "acados", cache_dir=cache)
+    c = build_solver(d, "casadi")
+    for _ in range(5):  # several receding-horizon steps with shifting
+        sa, sc = a.step(x0, yref, yN, P), c.step(x0, yref, yN, P)
+        assert sa.status == 0 and sc.status == 0
+        np.testing.assert_allclose(sa.u0, sc.u0, atol=1e-6)
+        x0 = sa.X[1]
+    dq = rate_quadrotor(N=30)
+    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
+    xq = np.zeros(10)
+    xq[2], xq[6] = 1.0, 1.0
+    aq = build_solver(dq, "acados", cache_dir=cache)
+    cq = build_solver(dq, "casadi")
+    for _ in range(5):
+        sa, sc = aq.step(xq, yr, yNq), cq.step(xq, yr, yNq)
+        assert sa.status == 0 and sc.status == 0
+        np.testing.assert_allclose(sa.u0, sc.u0, atol=1e-6)
+        xq = sa.X[1]
+
+
+def test_iterated_rti_converges_to_ipopt(cache):
+    # As for the CasADi backend: without shifting, SQP_RTI iterated on a fixed x0 is
+    # Gauss-Newton SQP and converges to the IPOPT solution (tolerance as in test_nmpc.py).
+    d, x0, yref, yN, P = unicycle_case()
+    a = build_solver(d, "acados", cache_dir=cache, options={"shift": False})
+    for _ in range(30):
+        s = a.step(x0, yref, yN, P)
+    r = build_solver(d, "ipopt", options={"shift": False}).step(x0, yref, yN, P)
+    np.testing.assert_allclose(s.U, r.U, atol=1e-5)
+
+
+def test_runtime_weights_bounds_and_fallback(cache):
+    d = double_integrator(umax=0.5, vmax=0.3)
+    x0, yref, yN = np.array([2.0, 0.0]), np.zeros((d.N, 3)), np.zeros(2)
+    a = build_solver(d, "acados", cache_dir=cache, options={"shift": False})
+    c = build_solver(d, "casadi", options={"shift": False})
+    for solver in (a, c):
+        solver.set_bounds(lbu=[-0.2], ubu=[0.2], lbx=[-0.1], ubx=[0.1])
+        solver.set_weights(W=[10.0, 1.0, 5.0])
+    sa, sc = a.step(x0, yref, yN), c.step(x0, yref, yN)
+    assert np.all(np.abs(sa.U) <= 0.2 + 1e-6)
+    assert np.all(np.abs(sa.X[1:, 1]) <= 0.1 + 1e-6)
+    np.testing.assert_allclose(sa.U, sc.U, atol=1e-6)
+    a.inject_fault()
+    bad = a.step(x0, yref, yN)
+    assert bad.fallback and bad.status != 0
+    assert a.stats["fallbacks"] == 1 and a.stats["steps"] == 2
+
+
+def test_code_is_cached_and_rebuilt_on_change(cache):
+    d = double_integrator(N=8)
+    first = build_solver(d, "acados", cache_dir=cache)
+    again = build_solver(d, "acados", cache_dir=cache)
+    assert again.folder == first.folder and not again.rebuilt
+    other = build_solver(double_integrator(N=9), "acados", cache_dir=cache)
+    assert other.folder != first.folder and other.rebuilt
+    assert str(first.folder).startswith(str(cache))
