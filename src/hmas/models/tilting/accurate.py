@@ -310,11 +310,14 @@ def angular_momentum(x, params: TiltingParams) -> np.ndarray:
     return quat_to_rotation(q / np.linalg.norm(q)) @ H
 
 
-def kinetic_energy(x, params: TiltingParams) -> float:
-    """Rotational kinetic energy of body and rotors plus translational ``½ m |v|²`` [J]."""
+def kinetic_energy(x, params: TiltingParams, translational: bool = True) -> float:
+    """Rotational kinetic energy of body and rotors, plus ``½ m |v|²`` when
+    ``translational`` [J]."""
     x = np.asarray(x, dtype=float)
     v, wB, al, ald, w = x[7:10], x[10:13], x[13:17], x[17:21], x[21:25]
-    E = 0.5 * params.m_b * v @ v + 0.5 * wB @ params.J_B_mat @ wB
+    E = 0.5 * wB @ params.J_B_mat @ wB
+    if translational:
+        E += 0.5 * params.m_b * v @ v
     for i in range(4):
         Ri = rot_z(params.beta[i]) @ _rot_x(al[i])
         omega_i = Ri.T @ wB + np.array([ald[i], 0.0, w[i]])

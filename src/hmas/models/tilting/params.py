@@ -234,11 +234,15 @@ def get_params(name: str = "authors_code") -> TiltingParams:
     return PARAM_SETS[name]()
 
 
-def with_mismatch(params: TiltingParams, m_b: float = 0.0, k_m: float = 0.0) -> TiltingParams:
-    """A copy with the mass and the drag coefficient scaled by ``1 + m_b`` and ``1 + k_m``
-    (fractions, e.g. 0.05 for +5 %), as in Table 4.5 (the plant differs, the controller keeps
-    the nominal values). The saturation ``τ_z,max`` is kept (it is a motor property)."""
-    if m_b <= -1 or k_m <= -1:
+def with_mismatch(params: TiltingParams, m_b: float = 0.0, k_m: float = 0.0,
+                  k_t: float = 0.0) -> TiltingParams:
+    """A copy with the mass, the drag coefficient and the thrust coefficient scaled by
+    ``1 + m_b``, ``1 + k_m``, ``1 + k_t`` (fractions, e.g. 0.05 for +5 %), as in Table 4.5
+    (the plant differs, the controller keeps the nominal values). Table 4.5 names ``k_m``
+    (REFERENCE); the text calls it a "thrust coefficient", so ``k_t`` is offered too. The
+    saturation ``τ_z,max`` is kept (it is a motor property)."""
+    if m_b <= -1 or k_m <= -1 or k_t <= -1:
         raise InvalidConfigError("mismatch fractions must be > -1")
     return replace(params, m_b=params.m_b * (1 + m_b), k_m=params.k_m * (1 + k_m),
-                   name=f"{params.name}+mismatch(m_b={m_b:+g},k_m={k_m:+g})")
+                   k_t=params.k_t * (1 + k_t),
+                   name=f"{params.name}+mismatch(m_b={m_b:+g},k_m={k_m:+g},k_t={k_t:+g})")
