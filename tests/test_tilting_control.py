@@ -1,0 +1,150 @@
+"""Tilting-quadrotor control: OCP, plant + PIDs, closed loops (short), fault survival.
+
+Closed-loop tests are short (a few seconds of simulated flight) and check thesis claims
+qualitatively with stated margins; the full tables are produced by ``hmas reproduce tilting``.
+"""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("casadi")
+
+from hmas.control.tilting import (  # noqa: E402
+    SimConfig,
+    TiltingPlant,
+    actuator_limits,
+    fl_potential_gradient,
+    nmpc_references,
+    simulate,
+    tilting_ocp,
+    trajectory,
+)
+from hmas.errors import InvalidConfigError  # noqa: E402
+from hmas.models.tilting import get_params  # noqa: E402
+
+P = get_params("authors_code")
+
+
+def _backend_ok():
+    try:
+        from hmas.control.nmpc import build_solver  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+needs_solver = pytest.mark.skipif(not _backend_ok(), reason="NMPC backends not available")
+
+
+def test_ocp_description_matches_table_4_3_and_bounds():
+    d = tilting_ocp(P, N=30)
+    assert (d.nx, d.nu, d.ny, d.ny_terminal, d.N, d.Ts) == (21, 8, 28, 20, 30, 0.01)
+    W = np.diag(d.W)
+    # order: p, q, v, ω, α, w̄, w̄̇, α̇ (Table 4.3; W_p = 50 in the authors' code)
+    assert np.allclose(W[0:3], 50.0) and np.allclose(W[3:6], 1.0)
+    assert np.allclose(W[6:9], 0.5) and np.allclose(W[9:12], 10.0)
+    assert np.allclose(W[12:16], 1e-2) and np.allclose(W[16:20], 1e-3)
+    assert np.allclose(W[20:24], 1e-1) and np.allclose(W[24:28], 1e-3)
+    assert np.allclose(np.diag(d.W_terminal), W[:20])
+    assert np.allclose(d.ubu, [10] * 4 + [6] * 4)
+    assert np.allclose(d.lbx[4:], 0.01) and np.allclose(d.ubx[:4], np.pi / 3)
+    assert np.allclose(np.diag(tilting_ocp(get_params("thesis_text")).W)[0:3], 5.0)
+
+
+def test_references_follow_section_4_4_3():
+    tr = trajectory(2)
+    t = np.arange(31) * 0.01 + 1.0
+    d = tr.derivatives(t, 1)
+    Y, YN, Pq = nmpc_references(d[0], d[1])
+    assert Y.shape == (30, 28) and YN.shape == (20,) and Pq.shape == (31, 4)
+    assert np.allclose(Y[:, 0:3], d[0][:-1]) and np.allclose(Y[:, 6:9], d[1][:-1])
+    assert np.all(Y[:, 12:] == 0) and np.all(Y[:, 3:6] == 0)
+    assert np.allclose(Pq, [1, 0, 0, 0])
+
+
+def test_trajectories_start_at_rest_and_match_table_4_4():
+    for tid in range(1, 7):
+        tr = trajectory(tid)
+        d = tr.derivatives([0.0], 2)[:, 0]
+        assert np.abs(d).max() < 1e-12
+        v, a = tr.peak_speed_accel()
+        th_v, th_a = {1: (2.8, 4.3), 6: (9.9, 15.0)}.get(tid, (v, a))
+        assert abs(v - th_v) < 0.1 and abs(a - th_a) < 0.15  # Table 4.4, rounded
+    with pytest.raises(InvalidConfigError):
+        trajectory(7)
+
+
+def test_plant_with_pids_holds_hover():
+    plant = TiltingPlant(P)
+    x0 = plant.x.copy()
+    for _ in range(100):  # 1 s
+        x = plant.advance(np.zeros(4), x0[21:25])
+    assert np.abs(x - x0).max() < 1e-9
+
+
+def test_spin_pid_tracks_a_step_in_reference():
+    plant = TiltingPlant(P)
+    w_r = plant.x[21:25] * 1.05
+    for _ in range(30):  # 0.3 s
+        x = plant.advance(np.zeros(4), w_r)
+    assert np.allclose(x[21:25], w_r, rtol=2e-3)
+
+
+def test_actuator_limits():
+    x = P.hover_state()
+    x[13] = P.alpha_max + 0.01
+    ad, w = actuator_limits([10, -10, 1, 0], [1e5, 1, -1e5, -1], x, P)
+    assert np.allclose(ad, [0, -6, 1, 0])
+    assert np.allclose(w, [P.w_max, P.w_min, -P.w_max, -P.w_min])
+
+
+def test_fl_potential_is_a_barrier_with_minimum_at_rest():
+    u_min, u_rest, u_max = 1e2, 3.6e5, 1.1e6
+    g = fl_potential_gradient(np.array([u_min * 1.5, u_rest, 0.5 * (u_rest + u_max),
+                                        0.99 * u_max]), u_min, u_rest, u_max)
+    assert g[0] < 0 and g[1] == pytest.approx(0.0, abs=1e-9) and 0 < g[2] < g[3]
+
+
+@needs_solver
+def test_nmpc_tracks_trajectory_1_within_a_few_cm():
+    """Table 4.4: NMPC ê_p = 1.5 cm on trajectory 1; we require < 5 cm on a 4 s run with the
+    error averaged over [2, 4] s (the smoothing transient is part of the window)."""
+    r = simulate(trajectory(1), P, P, SimConfig(controller="NMPC", duration=4.0, t_start=2.0))
+    m = r.metrics
+    assert not m["diverged"]
+    assert m["e_p_cm"] < 5.0
+    assert m["e_theta_mrad"] < 60.0
+    assert m["fallbacks"] == 0
+    assert m["solve_ms_median"] is not None
+
+
+def test_fl_tracks_trajectory_1():
+    """Table 4.4: FL ê_p = 0.9 cm on trajectory 1; require < 5 cm (FL at 10 ms for speed)."""
+    r = simulate(trajectory(1), P, P, SimConfig(controller="FL", duration=4.0, t_start=2.0,
+                                                fl_period=0.01))
+    assert not r.metrics["diverged"]
+    assert r.metrics["e_p_cm"] < 5.0
+
+
+@needs_solver
+def test_injected_solver_faults_are_survived_and_counted():
+    cfg = SimConfig(controller="NMPC", duration=2.0, t_start=1.0, fault_at_step=50,
+                    fault_count=5)
+    r = simulate(trajectory(1), P, P, cfg)
+    assert r.metrics["fallbacks"] == 5
+    assert not r.metrics["diverged"]
+    assert r.metrics["e_p_cm"] < 10.0
+
+
+def test_fl_loses_trajectory_3():
+    """Table 4.4: FL does not track trajectory 3 ('-')."""
+    r = simulate(trajectory(3), P, P, SimConfig(controller="FL", duration=6.0, t_start=3.0,
+                                                fl_period=0.01))
+    assert r.metrics["diverged"]
+
+
+def test_sim_config_validation():
+    with pytest.raises(InvalidConfigError):
+        SimConfig(controller="LQR")
+    with pytest.raises(InvalidConfigError):
+        SimConfig(duration=1.0, t_start=2.0)
