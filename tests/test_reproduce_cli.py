@@ -62,7 +62,9 @@ def test_failed_runs_make_the_exit_code_nonzero(tmp_path, toy, capsys):
     assert main(_quiet("reproduce", toy, "--out", str(d), "--config", str(cfg))) == 1
     assert "toy: failed: 2 of 10 runs failed" in capsys.readouterr().out
     assert json.loads((d / toy / "results.json").read_text())["n_ok"] == 8
-    assert "failed: 2 of 10 runs failed" in (d / "report.md").read_text()
+    md = (d / "report.md").read_text()
+    assert "failed: 2 of 10 runs failed" in md and "| 2 / 10 |" in md
+    assert "toy/main run 1`: ValueError: toy failure of run 1" in md
 
 
 def test_an_experiment_that_raises_does_not_stop_the_others(tmp_path, toy):

@@ -219,7 +219,12 @@ def reproduce(
             _say(f"{n}: {status[n]}")
             _merge_status(out, {n: status[n]})
             continue
-        status[n] = _run_one(n, exp, cfg, out, quick, seed, options)
+        try:
+            status[n] = _run_one(n, exp, cfg, out, quick, seed, options)
+        except KeyboardInterrupt:
+            _merge_status(out, {n: "failed: interrupted (continue with --resume --out "
+                                   f"{out})"})
+            raise
         _merge_status(out, {n: status[n]})
     if build:
         from hmas.report.build import build_report

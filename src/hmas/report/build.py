@@ -214,8 +214,9 @@ def _summary_rows(reps: list[ExperimentReport]) -> list[list[str]]:
         c = verdict_counts(r.rows)
         fr = r.meta.get("failed_runs")
         tr = r.meta.get("total_runs")
+        runs = f"{_fmt(fr)} / {_fmt(tr)}" if r.meta and tr else "–"
         rows.append([r.name, r.status] + [str(c[v]) for v in _COUNTED[:5]]
-                    + [f"{_fmt(fr)} / {_fmt(tr)}" if r.meta else "–", _wall(r.meta)])
+                    + [runs, _wall(r.meta)])
     return rows
 
 
@@ -289,11 +290,23 @@ def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
                    "|" + "---|" * len(_CAMP_COLS)]
             md += ["| " + " | ".join(_md_cell(c) for c in _camp_cells(c)) + " |"
                    for c in camps] + [""]
+            errs = _first_errors(camps)
+            if errs:
+                md += ["First errors (full tracebacks in the campaign database):", ""]
+                md += [f"- `{_md_cell(k)}`: {_md_cell(v)}" for k, v in errs] + [""]
         vers = mt.get("versions") or {}
         if vers:
             md += ["Versions: " + ", ".join(f"{k} {v}" for k, v in vers.items()
                                             if v is not None), ""]
     return "\n".join(md) + "\n"
+
+
+def _first_errors(camps: list) -> list[tuple[str, str]]:
+    out = []
+    for c in camps:
+        for i, e in (c.get("first_errors") or {}).items():
+            out.append((f"{c.get('name')} run {i}", str(e)))
+    return out
 
 
 def _params(r: ExperimentReport) -> list[tuple[str, Any]]:
@@ -416,6 +429,11 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
         if camps:
             h.append("<h3>Campaigns</h3>" + _table(
                 _CAMP_COLS, [_camp_cells(c) for c in camps], "campaigns"))
+            errs = _first_errors(camps)
+            if errs:
+                h.append("<p>First errors (full tracebacks in the campaign database):</p><ul>"
+                         + "".join(f"<li><code>{html.escape(k)}</code>: {html.escape(v)}</li>"
+                                   for k, v in errs) + "</ul>")
         vers = mt.get("versions") or {}
         if vers:
             h.append("<p class='meta'>Versions: " + html.escape(", ".join(
