@@ -1,0 +1,55 @@
+"""``hmas doctor``: reports what works, a fix for each failure, exit 0 iff casadi works."""
+
+from __future__ import annotations
+
+import pytest
+
+ca = pytest.importorskip("casadi")
+
+from hmas import doctor  # noqa: E402
+from hmas.control.nmpc import acados_backend  # noqa: E402
+
+
+def test_doctor_reports_working_casadi(tmp_path, capsys):
+    rc = doctor.run_doctor(verbose=True, cache_dir=tmp_path)
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "[ ok ] backend casadi" in out
+    assert "[ ok ] backend ipopt" in out
+    for plugin in ("ipopt", "hpipm", "qrqp"):
+        assert f"plugin '{plugin}' present" in out
+    assert "gcc" in out and "make" in out
+    assert "backend 'auto' resolves to" in out
+    if acados_backend.acados_available()[0]:
+        assert "[ ok ] backend acados" in out
+    else:
+        assert "acados" in out and "fix:" in out
+
+
+def test_doctor_flags_missing_plugins_with_fix(tmp_path, capsys, monkeypatch):
+    # what the slim casadi of comma-deps-acados looks like from inside
+    monkeypatch.setattr(ca, "has_conic", lambda name: False)
+    monkeypatch.setattr(ca, "has_nlpsol", lambda name: False)
+    monkeypatch.setattr(acados_backend, "_status_cache", None)
+    try:
+        rc = doctor.run_doctor(verbose=False, cache_dir=tmp_path)
+    finally:
+        acados_backend._status_cache = None
+    out = capsys.readouterr().out
+    assert rc == 1
+    assert "[FAIL] CasADi conic plugin 'hpipm' missing" in out
+    assert "fix: pip install --force-reinstall --no-deps casadi" in out
+    assert "casadi backend does NOT work" in out
+
+
+def test_slim_detection_on_this_install():
+    # The files of the installed casadi are PyPI's (or no RECORD to tell): never "slim"
+    # while its plugins are present.
+    assert doctor.slim_casadi_in_place() in (False, None)
+
+
+def test_doctor_cli(capsys):
+    from hmas.cli import main
+
+    assert main(["doctor"]) == 0
+    assert "doctor: casadi backend works" in capsys.readouterr().out
