@@ -266,6 +266,24 @@ def _dense_kernel(B: np.ndarray) -> tuple[int, np.ndarray, float, float]:
     return rank, Vt[rank:].T.copy(), tol, (float(s[rank - 1] / s[0]) if rank else 0.0)
 
 
+def _gram_kernel(BK: sp.csr_matrix, rel_tol: float = 1e-12) -> tuple[int, np.ndarray]:
+    """Rank and kernel of the complete graph's ``B_K`` from its ``c x c`` Gram matrix.
+
+    ``B_K`` has ``3 n (n - 1)`` rows, so its SVD costs ``O(n^2 c^2)`` (seconds at n = 70);
+    ``B_K^T B_K`` is assembled sparsely and diagonalised in ``O(c^3)``. Eigenvalues below
+    ``rel_tol · λ_max`` (singular values below ``1e-6 σ_max``) count as zero. Resolving
+    singular values this small is enough here: the trivial motions of a non-degenerate
+    framework are exact zeros, and the complete graph's other singular values are O(σ_max).
+    """
+    G = (BK.T @ BK).toarray()
+    c = G.shape[0]
+    if c == 0 or not np.any(G):
+        return 0, np.eye(c)
+    w, V = np.linalg.eigh(G)
+    nz = int(np.sum(w < rel_tol * w[-1]))
+    return c - nz, V[:, :nz].copy()
+
+
 SPARSE_DENSE_FALLBACK = 300
 """Below this many command dofs the sparse method diagonalises ``B^T B`` densely."""
 
@@ -281,6 +299,61 @@ def _largest_eigenvalue(M: sp.csc_matrix) -> float:
         return bound
 
 
+def _deflated_lanczos(solve, c: int, shift: float, tol: float, t: int
+                      ) -> tuple[np.ndarray | None, float]:
+    """Kernel of ``M`` from the largest eigenvalues ``ν = 1 / (λ + s)`` of ``(M + s I)^-1``.
+
+    Lanczos (ARPACK) finds a repeated eigenvalue only once in exact arithmetic and may miss
+    copies of it in floating point: on flexible frameworks with a kernel of dimension ~60
+    it returned 44. So the search is repeated on the operator deflated by the kernel vectors
+    found so far, ``(I - V V^T) (M + s I)^-1 (I - V V^T)``, until a round finds no eigenvalue
+    below ``tol``; the remaining kernel vectors, if any, would be its dominant eigenvectors.
+
+    Returns the kernel basis ``V`` (orthonormal, ``c x nz``) and the smallest eigenvalue seen
+    above ``tol``; ``V`` is None when the kernel exceeds half the space (then the caller
+    diagonalises densely).
+    """
+    rng = np.random.default_rng(0)
+    V = np.zeros((c, 0))
+    k = min(max(t + 4, 8), c - 1)
+    lam_above = np.inf
+    while True:
+        def matvec(x, V=V):
+            x = np.ravel(x)
+            if V.shape[1]:
+                x = x - V @ (V.T @ x)
+            y = solve(x)
+            return y - V @ (V.T @ y) if V.shape[1] else y
+
+        op = spla.LinearOperator((c, c), matvec=matvec, dtype=float)
+        v0 = rng.standard_normal(c)
+        v0 -= V @ (V.T @ v0)
+        try:
+            nu, vecs = spla.eigsh(op, k=k, which="LA", v0=v0, tol=1e-12)
+        except spla.ArpackNoConvergence as err:  # pragma: no cover
+            raise SolverError(
+                f"Lanczos did not converge for {k} eigenpairs of (B^T B + s I)^-1; try "
+                "method='dense' for frameworks of up to a few thousand command dofs"
+            ) from err
+        with np.errstate(divide="ignore"):
+            lam = np.where(nu > 1e-300, 1.0 / np.maximum(nu, 1e-300) - shift, np.inf)
+        zero = lam < tol
+        pos = lam[~zero]
+        if pos.size:
+            lam_above = min(lam_above, float(pos.min()))
+        if not zero.any():
+            return V, lam_above
+        new = vecs[:, zero]
+        new -= V @ (V.T @ new)
+        new, _ = np.linalg.qr(new)
+        V = np.hstack([V, new])
+        if V.shape[1] > c // 2:
+            return None, lam_above
+        # all wanted eigenvalues were zero: more may follow, ask for more; otherwise a small
+        # confirmation round (a missed kernel vector would be the dominant eigenvector)
+        k = min(2 * k, c - 1) if zero.all() else min(2, c - 1)
+
+
 def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
                    ) -> tuple[int, np.ndarray, float, float]:
     """Rank and kernel of a sparse ``B`` from the smallest eigenpairs of ``M = B^T B``.
@@ -288,8 +361,9 @@ def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
     ``M + s I`` (``s = 1e-7 λ_max``) is symmetric positive definite, so it is factorised
     without pivoting in symmetric mode with a minimum-degree ordering of ``M`` (SuperLU's
     ``MMD_AT_PLUS_A``): on the 1000-agent benchmark this is ~20x faster than the default
-    COLAMD column ordering, which ignores the symmetry. Shift-invert Lanczos then returns the
-    eigenvalues nearest ``-s``; the kernel is the eigenvectors with ``λ < rel_tol · λ_max``.
+    COLAMD column ordering, which ignores the symmetry. Lanczos on ``(M + s I)^-1``, deflated
+    round after round (:func:`_deflated_lanczos`), returns the eigenvalues nearest ``-s``; the
+    kernel is the eigenvectors with ``λ < rel_tol · λ_max``.
     Returns the rank, the kernel basis, the singular-value threshold ``sqrt(rel_tol λ_max)``
     and the rigidity index ``sqrt(λ_min+ / λ_max)``.
     """
@@ -310,23 +384,12 @@ def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
                            options={"SymmetricMode": True})
         except RuntimeError as err:  # pragma: no cover - SPD matrices factorise
             raise SolverError(f"sparse factorisation of B^T B failed: {err}") from err
-        op = spla.LinearOperator((c, c), matvec=lu.solve, dtype=float)
-        v0 = np.random.default_rng(0).standard_normal(c)
-        k = min(t + 4, c - 1)
-        while True:
-            try:
-                vals, vecs = spla.eigsh(M, k=k, sigma=-shift, which="LM", OPinv=op, v0=v0,
-                                        tol=1e-12)
-            except spla.ArpackNoConvergence as err:  # pragma: no cover
-                raise SolverError(
-                    f"shift-invert Lanczos did not converge for {k} eigenpairs; try "
-                    "method='dense' for frameworks of up to a few thousand command dofs"
-                ) from err
-            order = np.argsort(vals)
-            vals, vecs = vals[order], vecs[:, order]
-            if int(np.sum(vals < tol)) < k or k >= c - 1:
-                break
-            k = min(2 * k, c - 1)
+        V, lam_above = _deflated_lanczos(lu.solve, c, shift, tol, t)
+        if V is not None:
+            index = float(np.sqrt(max(lam_above, 0.0) / lam_max)) if np.isfinite(
+                lam_above) else 0.0
+            return c - V.shape[1], V, float(np.sqrt(tol)), index
+        vals, vecs = np.linalg.eigh(M.toarray())  # huge kernel: the dense route is safer
     nz = int(np.sum(vals < tol))
     above = vals[vals >= tol]
     index = float(np.sqrt(max(above[0], 0.0) / lam_max)) if above.size else 0.0
@@ -386,8 +449,7 @@ def analyze(
     if use_dense:
         rank, K, tol, index = _dense_kernel(B.toarray())
         if fw.n <= DENSE_MAX_AGENTS_FOR_BK:
-            BK = rigidity_matrix(fw, fw.graph.complete(), dense=True)
-            rank_k, KK, _, _ = _dense_kernel(BK)
+            rank_k, KK = _gram_kernel(rigidity_matrix(fw, fw.graph.complete()))
             Tb = KK  # the literal kernel of B_K
             t = KK.shape[1]
         mname = "dense"
