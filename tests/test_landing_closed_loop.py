@@ -105,3 +105,36 @@ def test_mission_setup_experiment_has_mismatch():
     assert s.plant.k_t == pytest.approx(s.vehicle.k_t / 1.10)
     assert not s.controller.integral_action
     assert mission_setup({}, "experiment_integral").controller.integral_action
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["simulation", "experiment", "experiment_integral"])
+def test_thesis_missions(kind):
+    """§5.4.4-5.4.5 at full size (about 50 s simulated each): sim xy error < 0.4 m, lab
+    < 0.15 m; the +10 % thrust mismatch hovers about 10 cm low without integral action
+    (thesis 1.9 m; tolerance 5 cm) and within 3 cm of 2 m with it."""
+    r = run_mission(mission_setup({}, kind), seed=1, keep_trace=False)
+    assert r["landed"]
+    if kind == "simulation":
+        assert r["max_xy_error_tracking_m"] < 0.4
+        assert abs(r["hover_altitude_m"] - 2.0) < 0.03
+    else:
+        assert r["max_xy_error_tracking_m"] < 0.15
+        assert abs(r["thrust_over_nominal"] - 1.10) < 0.02
+        target = 1.9 if kind == "experiment" else 2.0
+        assert abs(r["hover_altitude_m"] - target) < (0.05 if kind == "experiment" else 0.03)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", ["circle", "figure_eight", "random"])
+def test_robustness_paths(path):
+    """Other target paths (issue 6 robustness runs): still lands within 0.15 m."""
+    from dataclasses import replace
+
+    from hmas.models.target import make_path
+
+    kw = {"circle": dict(radius=3.0), "figure_eight": dict(amplitude=4.0),
+          "random": dict(a_max=0.5, seed=2)}[path]
+    s = replace(_setup(), path=make_path(path, speed=1.0, **kw))
+    r = run_mission(s, seed=5, keep_trace=False)
+    assert r["landed"] and r["touchdown_error_m"] < 0.15

@@ -576,21 +576,35 @@ def report(results: dict, out: Path) -> Section:
         rows.append(Row(quantity, thesis, ours, "", "", "holds" if holds else "fails", note,
                         source))
 
+    quick_note = ""
+    td = results.get("config", {}).get("tracking_duration", DEFAULTS["tracking_duration"])
+    if td != DEFAULTS["tracking_duration"]:
+        quick_note = f"tracking_duration shortened to {td} s (--quick); "
     timing_note = ("start distance, take-off and approach speeds are not printed; ours are "
                    "stated in the config")
     num("simulation: tracking start t_track", 17.46, sim.get("t_track"), "s", "±2 s",
         lambda v: abs(v - 17.46) <= 2.0, timing_note, "§5.4.4")
     num("simulation: landing command t_landing", 44.19, sim.get("t_land_cmd"), "s", "±2 s",
         lambda v: abs(v - 44.19) <= 2.0,
-        "issued after tracking_duration in converged tracking (a mission setting)", "§5.4.4")
+        quick_note + "issued after tracking_duration in converged tracking (a mission setting)",
+        "§5.4.4")
     num("simulation: landed t_landed", 49.68, sim.get("t_landed"), "s", "±2 s",
         lambda v: abs(v - 49.68) <= 2.0, "", "§5.4.4")
+    if sim.get("t_land_cmd") is not None and sim.get("t_track") is not None:
+        rows.append(Row("simulation: time in tracking t_landing - t_track",
+                        round(44.19 - 17.46, 2), round(sim["t_land_cmd"] - sim["t_track"], 3),
+                        "s", "", "info", quick_note + "a mission setting (tracking_duration), "
+                        "not a result", "§5.4.4"))
     dl = sim.get("landing_duration_s")
     num("simulation: landing duration t_landed - t_landing", round(49.68 - 44.19, 2), dl, "s",
         "±0.5 s", lambda v: abs(v - 5.49) <= 0.5, "5 s trapezoid + touchdown detection",
         "§5.4.3-5.4.4")
     num("simulation: max xy error once tracking", "< 0.4", sim.get("max_xy_error_tracking_m"),
         "m", "< 0.4", lambda v: v < 0.4, "from tracking convergence to touchdown", "§5.4.4")
+    if sim.get("descent_vz_at_cut_mps") is not None:
+        rows.append(Row("simulation: vertical speed at touchdown detection", "≈ 0",
+                        round(sim["descent_vz_at_cut_mps"], 3), "m/s", "", "info",
+                        "then the motors are cut at 1.5 cm", "§5.4.4, Fig. 5.6a"))
     num("simulation: hover altitude (perfect model)", 2.0, sim.get("hover_altitude_m"), "m",
         "±0.03", lambda v: abs(v - 2.0) <= 0.03, "", "§5.4.4, Fig. 5.6a")
     claim("simulation: lands on the moving target", "yes", sim.get("landed"),

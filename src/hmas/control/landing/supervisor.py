@@ -108,7 +108,7 @@ class SupervisorConfig:
     converge_dwell: float = 2.0
     tracking_duration: float = 26.7
     landing_duration: float = 5.0
-    z_land_end: float = -0.05
+    z_land_end: float = 0.0
     touchdown_alt: float = 0.015
     touchdown_vz: float = 0.6
     abort_xy: float = 1.0
