@@ -114,3 +114,31 @@ def test_bad_input_is_typed(tmp_path):
         log.log_scalar("/s", 0.0, 1.0)
         with pytest.raises(InvalidInputError, match="schema"):
             log.log_vector("/s", 0.0, [1, 2, 3])
+
+
+def test_hmas_media_writes_mcap_and_gif_from_stored_landing_results(tmp_path):
+    """The trace layout of hmas.scenarios.landing.run_mission (phase stored as an index)."""
+    from hmas.cli import main
+
+    T = 20
+    t = np.linspace(0, 1.9, T)
+    p = np.c_[t, 0 * t, 2 - t]
+    pt = np.c_[t + 0.1, 0 * t, 0 * t]
+    trace = {"t": t.tolist(), "p": p.tolist(), "p_t": pt.tolist(),
+             "p_r_hat": (p - pt).tolist(), "f_z": [14.7] * T, "w_d": [[0, 0, 0]] * T,
+             "w": [[0, 0, 0]] * T, "phase": [2] * 10 + [3] * 10, "solve_ms": [1.0] * T}
+    d = tmp_path / "run" / "landing"
+    d.mkdir(parents=True)
+    (d / "results.json").write_text(json.dumps({"simulation": {"landed": True,
+                                                               "trace": trace},
+                                                "experiment": None}))
+    assert main(["media", str(tmp_path / "run"), "--gif-only"]) == 0
+    assert (d / "landing_simulation.gif").exists()
+    summary, msgs = read_all(d / "landing_simulation.mcap")
+    counts = {summary.channels[c].topic: n
+              for c, n in summary.statistics.channel_message_counts.items()}
+    assert counts["/uav/pose"] == T and counts["/estimate/target"] == T
+    assert counts["/mission"] == 2  # tracking -> landing
+    est = [m for tp, _, _, m in msgs if tp == "/estimate/target"][0]
+    pos = est["entities"][0]["spheres"][0]["pose"]["position"]
+    assert np.isclose(pos["x"], pt[0, 0])  # p - p_r_hat = the platform

@@ -1,4 +1,5 @@
-"""``hmas mavlink land | sim``: the PX4 offboard bridge and its MAVLink vehicle simulator.
+"""``hmas mavlink land | sim`` (the PX4 offboard bridge and its MAVLink vehicle simulator) and
+``hmas media DIR`` (MCAP logs and animations from stored results).
 
 Hooked into :mod:`hmas.cli` through :func:`add_subcommands`. Nothing here imports pymavlink
 at import time (the bridge imports it when a command runs).
@@ -86,6 +87,19 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_media(args: argparse.Namespace) -> int:
+    from hmas.interop.results_media import write_media
+
+    formats = ("gif", "mp4") if not args.gif_only else ("gif",)
+    written = write_media(args.dir, mcap=not args.no_mcap, animation=not args.no_animation,
+                          formats=formats)
+    for p in written:
+        print(p)
+    if not written:
+        print("media: nothing to write (no stored time series found)")
+    return 0
+
+
 def _json_default(o):
     try:
         import numpy as np
@@ -158,3 +172,11 @@ def add_subcommands(subparsers) -> None:
     sm.add_argument("--duration", type=float, default=120.0, help="longest run [s]")
     sm.add_argument("--seed", type=int, default=0)
     sm.set_defaults(func=_cmd_sim)
+
+    md = subparsers.add_parser("media", help="MCAP logs (Foxglove) and GIF/MP4 animations "
+                               "from the stored results of hmas reproduce")
+    md.add_argument("dir", help="a folder written by hmas reproduce")
+    md.add_argument("--no-mcap", action="store_true", help="animations only")
+    md.add_argument("--no-animation", action="store_true", help="MCAP logs only")
+    md.add_argument("--gif-only", action="store_true", help="no MP4 even with ffmpeg")
+    md.set_defaults(func=_cmd_media)

@@ -424,16 +424,17 @@ def log_trajectory(logger: McapLogger, prefix: str, t, p, q=None, *,
 
 
 def log_landing_run(path, t, p_uav, q_uav, p_target, *, bearings_body=None, altitude=None,
-                    thrust_n=None, body_rates=None, p_rel_est=None, p_ref=None, phase=None,
+                    thrust_n=None, body_rates=None, p_target_est=None, p_ref=None, phase=None,
                     stride: int = 1) -> dict[str, int]:
     """Write a landing run (arrays over ``T`` time steps) to an MCAP file.
 
     Parameters
     ----------
-    t : (T,) [s]; p_uav : (T, 3) [m] world ENU; q_uav : (T, 4) wxyz body FLU -> world;
+    t : (T,) [s]; p_uav : (T, 3) [m] world ENU; q_uav : (T, 4) wxyz body FLU -> world, or
+    None when the attitude was not stored (the poses are then written with identity attitude);
     p_target : (T, 3) [m]; bearings_body : (T, 3) unit, body frame (NaN rows = no measurement);
     altitude : (T,) [m]; thrust_n : (T,) [N]; body_rates : (T, 3) [rad/s] body;
-    p_rel_est : (T, 3) estimated target-minus-UAV position [m] world; p_ref : (T, 3) [m];
+    p_target_est : (T, 3) estimated platform position [m] world; p_ref : (T, 3) [m];
     phase : sequence of T strings (transitions are logged as ``foxglove.Log`` lines).
 
     Returns the message count per topic.
@@ -441,13 +442,13 @@ def log_landing_run(path, t, p_uav, q_uav, p_target, *, bearings_body=None, alti
     t = _times(t)
     T = t.size
     p_uav = _arr(p_uav, "p_uav", (3,), T)
-    q_uav = _arr(q_uav, "q_uav", (4,), T)
+    q_uav = np.tile([1.0, 0, 0, 0], (T, 1)) if q_uav is None else _arr(q_uav, "q_uav", (4,), T)
     p_target = _arr(p_target, "p_target", (3,), T)
     bb = None if bearings_body is None else _arr(bearings_body, "bearings_body", (3,), T)
     alt = None if altitude is None else _arr(altitude, "altitude", (), T)
     fz = None if thrust_n is None else _arr(thrust_n, "thrust_n", (), T)
     wr = None if body_rates is None else _arr(body_rates, "body_rates", (3,), T)
-    pre = None if p_rel_est is None else _arr(p_rel_est, "p_rel_est", (3,), T)
+    pre = None if p_target_est is None else _arr(p_target_est, "p_target_est", (3,), T)
     pr = None if p_ref is None else _arr(p_ref, "p_ref", (3,), T)
     if phase is not None and len(phase) != T:
         raise InvalidInputError(f"phase must have {T} entries, got {len(phase)}")
@@ -463,7 +464,7 @@ def log_landing_run(path, t, p_uav, q_uav, p_target, *, bearings_body=None, alti
             if alt is not None and np.isfinite(alt[k]):
                 log.log_scalar("/uav/altitude", tk, alt[k])
             if pre is not None and np.all(np.isfinite(pre[k])):
-                log.log_points("/estimate/target", tk, p_uav[k] + pre[k], size=0.15,
+                log.log_points("/estimate/target", tk, pre[k], size=0.15,
                                color=(1.0, 0.1, 0.1, 0.8))
             if pr is not None:
                 log.log_pose("/reference/pose", tk, pr[k])
