@@ -5,6 +5,7 @@ import os
 import socket
 import subprocess
 import sys
+import time
 from types import SimpleNamespace
 
 import numpy as np
@@ -278,3 +279,50 @@ def test_loopback_sim_and_bridge_land_on_the_moving_platform(tmp_path):
     # the platform was moving at touchdown
     assert s["t_touchdown"] > 8.0 + 2.0
     assert (tmp_path / "land.mcap").stat().st_size > 1000
+
+
+def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tmp_path):
+    """Over real UDP: the simulator is killed in flight, the bridge announces the safety
+    switch (no attitude for 0.5 s) and keeps streaming hover-and-descend; SIGINT (Ctrl-C)
+    then stops it cleanly with exit code 0 and a summary."""
+    import signal
+
+    port = _free_port()
+    env = dict(os.environ, MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
+    land_json = tmp_path / "land.json"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "hmas", "mavlink", "sim", "--connection",
+         f"udpout:127.0.0.1:{port}", "--auto-arm", "--path", "still", "--duration", "30"],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    land = subprocess.Popen(
+        [sys.executable, "-m", "hmas", "mavlink", "land", "--connection",
+         f"udpin:127.0.0.1:{port}", "--duration", "30", "--summary", str(land_json)],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        lines = []
+        t_end = time.monotonic() + 40
+        while time.monotonic() < t_end:  # wait until the vehicle is flying
+            line = land.stdout.readline()
+            lines.append(line)
+            if "takeoff -> approach" in line or not line:
+                break
+        sim.kill()
+        sim.wait()
+        while time.monotonic() < t_end:
+            line = land.stdout.readline()
+            lines.append(line)
+            if "SAFETY" in line or not line:
+                break
+        land.send_signal(signal.SIGINT)
+        out, _ = land.communicate(timeout=15)
+    finally:
+        for pr in (sim, land):
+            if pr.poll() is None:
+                pr.kill()
+                pr.wait()
+    text = "".join(lines) + out
+    assert land.returncode == 0, text
+    assert "SAFETY: no attitude for more than 0.5 s -> hover-and-descend" in text
+    s = json.loads(land_json.read_text())
+    assert s["interrupted"] and s["failsafe"].startswith("no attitude")
+    assert s["counters"]["hover_descend_steps"] > 0
