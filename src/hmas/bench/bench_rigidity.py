@@ -1,15 +1,30 @@
-"""Rigidity test benchmarks: n = 10, 100, 1000 agents on sparse random graphs."""
+"""Rigidity test benchmarks: n = 10, 100, 1000 agents on sparse random graphs.
+
+Each run times ``analyze(fw, method="sparse")`` (trivial motions in closed form, ``B^T B + s I``
+factorised by SuperLU in symmetric mode, deflated Lanczos for the kernel) and reports the
+verdict beside the time; a run whose framework is not found rigid raises, so a benchmark
+cannot pass by computing the wrong answer fast. Target: 5 s at n = 1000 (issue 2).
+"""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
 from hmas.bench.harness import Benchmark, register_benchmark
+from hmas.errors import SolverError
 from hmas.rigidity import GeneralizedFramework, SensingGraph, analyze
+
+__all__ = ["random_sparse_framework"]
 
 
 def random_sparse_framework(n: int, degree: int = 4, seed: int = 0) -> GeneralizedFramework:
-    """Fully actuated agents at random positions, each sensing ``degree`` random others."""
+    """Fully actuated agents at random positions, each sensing ``degree`` random others.
+
+    Positions uniform in ``[-10, 10]^3`` m, attitudes uniform on S³, ``n · degree`` directed
+    edges; with ``degree = 4`` such frameworks are infinitesimally bearing rigid.
+    """
     rng = np.random.default_rng(seed)
     p = rng.uniform(-10.0, 10.0, (n, 3))
     edges = set()
@@ -26,8 +41,17 @@ def _setup(n: int):
     def setup(quick: bool):
         fw = random_sparse_framework(n)
 
-        def run() -> None:
-            analyze(fw, method="sparse")
+        def run() -> dict:
+            t0 = time.perf_counter()
+            rep = analyze(fw, method="sparse")
+            dt = time.perf_counter() - t0
+            if not rep.infinitesimally_rigid or rep.kernel_dim != 7:
+                raise SolverError(
+                    f"benchmark framework n={n} analysed as {rep.reason or 'not rigid'} "
+                    f"(kernel {rep.kernel_dim}); expected IBR with 7 trivial motions"
+                )
+            return {"value": dt, "commands": rep.n_commands, "rank": rep.rank,
+                    "kernel_dim": rep.kernel_dim, "rigidity_index": rep.rigidity_index}
 
         return run
     return setup
@@ -37,5 +61,6 @@ for _n, _target, _rep in ((10, None, 20), (100, None, 10), (1000, 5.0, 3)):
     register_benchmark(Benchmark(
         name=f"rigidity_sparse_n{_n}", setup=_setup(_n), unit="s",
         target=_target, repeat=_rep, quick_repeat=1 if _n == 1000 else 3,
+        warmup=0 if _n == 1000 else 1,
         description=f"IBR test (sparse method) of {_n} fully actuated agents, out-degree 4",
     ))

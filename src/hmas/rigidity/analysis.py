@@ -372,11 +372,13 @@ def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
     M.eliminate_zeros()
     if M.nnz == 0:
         return 0, np.eye(c), 0.0, 0.0
-    lam_max = _largest_eigenvalue(M)
-    tol = rel_tol * lam_max
     if c <= SPARSE_DENSE_FALLBACK:
         vals, vecs = np.linalg.eigh(M.toarray())
+        lam_max = float(vals[-1])
+        tol = rel_tol * lam_max
     else:
+        lam_max = _largest_eigenvalue(M)
+        tol = rel_tol * lam_max
         shift = 1e-7 * lam_max
         try:
             lu = spla.splu((M + shift * sp.identity(c, format="csc")).tocsc(),
