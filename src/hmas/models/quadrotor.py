@@ -30,6 +30,7 @@ __all__ = [
     "mixer_matrix",
     "wrench_from_rotor_speeds",
     "rotor_speeds_from_wrench",
+    "allocate",
     "quadrotor_dynamics",
     "RateControllerParams",
     "RateController",
@@ -180,31 +181,41 @@ def wrench_from_rotor_speeds(w2, params: QuadrotorParams) -> tuple[float, np.nda
     return float(out[0]), out[1:]
 
 
-def rotor_speeds_from_wrench(f_z: float, tau, params: QuadrotorParams,
-                             saturate: bool = True) -> np.ndarray:
-    """Squared rotor speeds ``F^{-1} [f_z; τ]`` (4,), clipped to ``[w_min², w_max²]``.
+def allocate(f_z: float, tau, Finv: np.ndarray, params: QuadrotorParams) -> np.ndarray:
+    """Thrust-priority allocation with rotor limits, for a precomputed ``Finv = F^{-1}``.
 
-    When clipping is needed the collective thrust is kept when possible: the torque part is
-    scaled down until the rotor speeds fit (a simple thrust-priority allocation).
+    Returns squared rotor speeds (4,) in ``[w_min², w_max²]``: ``F^{-1} [f_z; τ]`` when it
+    fits; otherwise the collective-thrust part is clipped and the torque part scaled down
+    until every rotor fits (a simple version of PX4's airmode-off mixer).
     """
-    Finv = np.linalg.inv(mixer_matrix(params))
-    wrench = np.concatenate([[float(f_z)], np.asarray(tau, dtype=float).reshape(3)])
-    w2 = Finv @ wrench
-    if not saturate:
-        return w2
+    tau = np.asarray(tau, dtype=float).reshape(3)
     lo, hi = params.w_min**2, params.w_max**2
-    if np.all((w2 >= lo) & (w2 <= hi)):
-        return w2
-    base = Finv[:, 0] * f_z
-    base = np.clip(base, lo, hi)
-    dt = Finv[:, 1:] @ wrench[1:]
+    base = np.clip(Finv[:, 0] * float(f_z), lo, hi)
+    dt = Finv[:, 1:] @ tau
+    tot = base + dt
+    if np.all((tot >= lo) & (tot <= hi)):
+        return tot
     scale = 1.0
     for i in range(4):
-        if dt[i] > 0 and base[i] + dt[i] > hi:
+        if dt[i] > 0 and tot[i] > hi:
             scale = min(scale, (hi - base[i]) / dt[i])
-        elif dt[i] < 0 and base[i] + dt[i] < lo:
+        elif dt[i] < 0 and tot[i] < lo:
             scale = min(scale, (lo - base[i]) / dt[i])
     return np.clip(base + max(scale, 0.0) * dt, lo, hi)
+
+
+def rotor_speeds_from_wrench(f_z: float, tau, params: QuadrotorParams,
+                             saturate: bool = True) -> np.ndarray:
+    """Squared rotor speeds ``F^{-1} [f_z; τ]`` (4,) of (5.4).
+
+    With ``saturate`` the result is clipped to ``[w_min², w_max²]`` by :func:`allocate`
+    (thrust kept, torque scaled down when the rotors cannot deliver both).
+    """
+    Finv = np.linalg.inv(mixer_matrix(params))
+    if not saturate:
+        wrench = np.concatenate([[float(f_z)], np.asarray(tau, dtype=float).reshape(3)])
+        return Finv @ wrench
+    return allocate(f_z, tau, Finv, params)
 
 
 def quadrotor_dynamics(x: np.ndarray, u: np.ndarray, params: QuadrotorParams) -> np.ndarray:

@@ -38,6 +38,7 @@ from hmas.models.quadrotor import (
     QuadrotorParams,
     RateController,
     RateControllerParams,
+    allocate,
     iris,
     mixer_matrix,
     qav250,
@@ -134,23 +135,6 @@ def _plant_step(x, w2, P, dt):
     return out
 
 
-def _allocate(f_z, tau, Finv, vehicle: QuadrotorParams):
-    """Thrust-priority allocation with rotor limits (see rotor_speeds_from_wrench)."""
-    lo, hi = vehicle.w_min**2, vehicle.w_max**2
-    base = np.clip(Finv[:, 0] * f_z, lo, hi)
-    dt = Finv[:, 1:] @ tau
-    tot = base + dt
-    if np.all((tot >= lo) & (tot <= hi)):
-        return tot
-    scale = 1.0
-    for i in range(4):
-        if dt[i] > 0 and tot[i] > hi:
-            scale = min(scale, (hi - base[i]) / dt[i])
-        elif dt[i] < 0 and tot[i] < lo:
-            scale = min(scale, (lo - base[i]) / dt[i])
-    return np.clip(base + max(scale, 0.0) * dt, lo, hi)
-
-
 def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict:
     """Simulate one landing mission; returns metrics (and a control-rate trace).
 
@@ -215,7 +199,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
                 tr["phase"].append(PHASES.index(cmd.phase))
                 tr["solve_ms"].append(cmd.info.get("solve_ms", 0.0))
             if cmd.phase == "landed" and t_stop is None:
-                t_stop = t + 1.0
+                t_stop = t + 0.5
                 vz_cut = float(x[5])
         if t_stop is not None and t >= t_stop:
             break
@@ -224,25 +208,26 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
             rc.reset()
         else:
             tau = rc.torque(cmd.body_rates, att.rate(x[10:13]), dt)
-            w2 = _allocate(cmd.thrust_n, tau, Finv, veh)
+            w2 = allocate(cmd.thrust_n, tau, Finv, veh)
         x = _plant_step(x, w2, Pp, dt)
         if x[2] > 0.3:
             airborne = True
         if x[2] <= 0.0:
+            p_t_now, _, _ = path.state(t + dt)
             if airborne and touchdown is None:
-                p_t_now, _, _ = path.state(t + dt)
                 touchdown = {"t": t + dt, "xy_error": float(np.linalg.norm(x[0:2] - p_t_now[:2])),
-                             "vz": float(x[5]), "phase": ctrl.supervisor.phase}
+                             "vz": float(x[5]), "phase": ctrl.supervisor.phase,
+                             "offset": x[0:2] - p_t_now[:2]}
             x[2] = 0.0
-            x[3:6] = 0.0 if x[5] < 0 or cmd.thrust_n <= 0 else x[3:6]
             if x[5] <= 0:
                 x[3:6] = 0.0
                 x[10:13] = 0.0
                 qw, qz = x[6], x[9]
                 n = np.hypot(qw, qz)
                 x[6:10] = [qw / n, 0.0, 0.0, qz / n] if n > 1e-9 else [1.0, 0, 0, 0]
-        if touchdown is not None and not airborne:
-            pass
+            if touchdown is not None:
+                # sitting on the platform: carried along with it
+                x[0:2] = p_t_now[:2] + touchdown["offset"]
     sup = ctrl.supervisor
     t_track = sup.transition_time("tracking")
     t_land = sup.transition_time("landing")
