@@ -142,3 +142,17 @@ def test_robustness_paths(path):
     s = replace(_setup(), path=make_path(path, speed=1.0, **kw))
     r = run_mission(s, seed=5, keep_trace=False)
     assert r["landed"] and r["touchdown_error_m"] < 0.4
+
+
+def test_experiment_registered_and_config_validated():
+    from hmas.errors import InvalidConfigError
+    from hmas.scenarios.registry import get_experiment, validate_config
+
+    exp = get_experiment("landing")
+    assert exp.chapter == "5" and "decoder_samples" in exp.defaults
+    cfg = validate_config(exp.defaults, exp.quick, "landing")
+    assert cfg["tracking_duration"] < exp.defaults["tracking_duration"]
+    with pytest.raises(InvalidConfigError, match="unknown key"):
+        validate_config(exp.defaults, {"no_such_key": 1}, "landing")
+    with pytest.raises(InvalidConfigError):
+        validate_config(exp.defaults, {"thrust_mismatch": "a lot"}, "landing")

@@ -340,6 +340,15 @@ def decoder_study(cases: int, n: int, sigma_deg: float, seed: int) -> list[dict]
 
 
 # ---------------------------------------------------------------------- configuration
+# Thesis values: Table 5.1/5.2 (inside LandingControllerConfig / LandingWeights), 2 m tracking
+# altitude, 5 s trapezoid, target speed above 1 m/s in simulation, 10 % thrust mismatch, the
+# Fig. 5.3 study (9 cases, 1000 samples, 5°, 5 m). Not printed, chosen here and stated: start
+# points, path sizes (sim corner radius 2 m -> 0.72 m/s² in the corners, plus the 0.6 m/s²
+# start ramp), the lab target speed (0.3 m/s, turtlebot-like), sensor noise levels (sim 0.5°,
+# 1 cm; lab (MOCAP-mimicked) 0.2°, 5 mm), attitude-estimate noise 0.2°, tracking_duration
+# (26.7 s = 44.19 - 17.46, the thesis's time in tracking, a mission setting).
+# bearing_dropout_prob: probability of losing each bearing sample; camera_fov_half_angle_deg:
+# 0 = unlimited field of view.
 DEFAULTS = {
     "plant_dt": 0.002,
     "backend": "auto",
@@ -361,6 +370,8 @@ DEFAULTS = {
     "exp_bearing_sigma_deg": 0.2,
     "exp_altitude_sigma": 0.005,
     "thrust_mismatch": 1.10,
+    "bearing_dropout_prob": 0.0,
+    "camera_fov_half_angle_deg": 0.0,
     "k_integral": 0.15,
     "decoder_cases": 9,
     "decoder_samples": 1000,
@@ -399,8 +410,11 @@ def mission_setup(config: dict, kind: str) -> MissionSetup:
     return MissionSetup(
         vehicle=veh, plant=plant, controller=ccfg, path=path,
         target_delay=float(c["target_delay"]), start=tuple(c[pre + "start"]),
-        bearing=BearingSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=c[pre + "bearing_sigma_deg"]
-                                    * DEG),
+        bearing=BearingSensorParams(
+            rate_hz=1.0 / ccfg.Ts, sigma=c[pre + "bearing_sigma_deg"] * DEG,
+            dropout_prob=float(c["bearing_dropout_prob"]),
+            fov_half_angle=(c["camera_fov_half_angle_deg"] * DEG
+                            if c["camera_fov_half_angle_deg"] > 0 else None)),
         altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=c[pre + "altitude_sigma"]),
         attitude=att, plant_dt=float(c["plant_dt"]), backend=str(c["backend"]),
         t_max=float(c["tracking_duration"]) + 45.0,
