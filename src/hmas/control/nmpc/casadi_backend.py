@@ -76,7 +76,9 @@ class CasadiRtiSolver(NmpcSolver):
         *deviation* variable (an RTI step larger than this is not representable);
         ``qp_options`` (dict): extra options of the CasADi conic;
         ``regularization`` (float, 0): added to the Hessian diagonal;
-        ``codegen`` (bool, False): compile the QP-data function to C with ``gcc``.
+        ``codegen`` (bool, False): compile the QP-data function to C with ``gcc -O2`` into
+        the cache (halves its cost; the first build of a problem takes seconds to tens of
+        seconds, later builds load the cached library).
     """
 
     backend = "casadi"
@@ -131,39 +133,52 @@ class CasadiRtiSolver(NmpcSolver):
             "term", [x, p, yrN, WN], [JN.T @ WN @ JN, JN.T @ (WN @ (sym["yN"] - yrN))]
         )
 
-        Xs = ca.SX.sym("X", nx, N + 1)
-        Us = ca.SX.sym("U", nu, N)
-        Ps = ca.SX.sym("P", npar, N + 1)
-        YR = ca.SX.sym("YR", d.ny, N)
-        Hblocks, gblocks, rows, bvec = [], [], [], []
+        # Whole-horizon QP data: an MX graph that calls the (SX) stage function N times
+        # through a serial map, so the stage code exists once (small, quick to compile with
+        # codegen) instead of N inlined copies.
+        Xs = ca.MX.sym("X", nx, N + 1)
+        Us = ca.MX.sym("U", nu, N)
+        Ps = ca.MX.sym("P", npar, N + 1)
+        YR = ca.MX.sym("YR", d.ny, N)
+        Wm = ca.MX.sym("W", d.ny, d.ny)
+        yrNm = ca.MX.sym("yrN", d.ny_terminal)
+        WNm = ca.MX.sym("WN", d.ny_terminal, d.ny_terminal)
+        mapped = stage.map("stages", "serial", N, [4], [])
+        A_all, B_all, F_all, H_all, g_all = mapped(Xs[:, :N], Us, Ps[:, :N], YR, Wm)
+        As = ca.horzsplit(A_all, nx)
+        Bs = ca.horzsplit(B_all, nu)
+        Hs_ = ca.horzsplit(H_all, nx + nu)
         nw = N * (nx + nu)
-        eye = ca.SX.eye(nx)
+        eye = ca.MX.eye(nx)
+        Hblocks, gblocks, rows = [], [], []
         for k in range(N):
-            Ak, Bk, Fk, Hs, gs = stage(Xs[:, k], Us[:, k], Ps[:, k], YR[:, k], W)
             if k == 0:
-                Hblocks.append(Hs[nx:, nx:])
-                gblocks.append(gs[nx:])
+                Hblocks.append(Hs_[0][nx:, nx:])
+                gblocks.append(g_all[nx:, 0])
                 col0 = 0
-                blocks = [Bk, -eye]
+                blocks = [Bs[0], -eye]
             else:
-                Hblocks.append(Hs)
-                gblocks.append(gs)
+                Hblocks.append(Hs_[k])
+                gblocks.append(g_all[:, k])
                 col0 = k * (nx + nu) - nx
-                blocks = [Ak, Bk, -eye]
+                blocks = [As[k], Bs[k], -eye]
             row = ca.horzcat(*blocks)
-            left = ca.SX(nx, col0)
-            right = ca.SX(nx, nw - col0 - row.size2())
-            rows.append(ca.horzcat(left, row, right))
-            bvec.append(Xs[:, k + 1] - Fk)
-        HN, gN = term(Xs[:, N], Ps[:, N], yrN, WN)
+            parts = [row]
+            if col0:
+                parts.insert(0, ca.MX(nx, col0))
+            if nw - col0 - row.size2():
+                parts.append(ca.MX(nx, nw - col0 - row.size2()))
+            rows.append(ca.horzcat(*parts))
+        HN, gN = term(Xs[:, N], Ps[:, N], yrNm, WNm)
         Hblocks.append(HN)
         gblocks.append(gN)
         H = ca.diagcat(*Hblocks)
         if self._reg > 0:
-            H = H + self._reg * ca.SX.eye(nw)
+            H = H + self._reg * ca.MX.eye(nw)
         g = ca.vertcat(*gblocks)
         A = ca.vertcat(*rows)
-        b = ca.vertcat(*bvec)
+        b = ca.vec(Xs[:, 1:] - F_all)
+        W, yrN, WN = Wm, yrNm, WNm
         data = ca.Function(
             "qpdata_" + d.name, [Xs, Us, Ps, YR, yrN, W, WN], [H, g, A, b],
             ["X", "U", "P", "YR", "YRN", "W", "WN"], ["H", "g", "A", "b"],
@@ -203,7 +218,8 @@ class CasadiRtiSolver(NmpcSolver):
         if cc is None:
             return fn
         base = self._cache_dir or default_cache_dir() / "casadi"
-        folder = base / f"{self.desc.name}-{description_hash(self.desc)}"
+        tag = description_hash(self.desc) + (f"-reg{self._reg:g}" if self._reg else "")
+        folder = base / f"{self.desc.name}-{tag}"
         folder.mkdir(parents=True, exist_ok=True)
         lib = folder / f"{fn.name()}.so"
         if not lib.exists():
@@ -213,7 +229,7 @@ class CasadiRtiSolver(NmpcSolver):
             cg.generate(str(folder) + os.sep)
             tmp = folder / f"{fn.name()}.{os.getpid()}.so"
             subprocess.run(
-                [cc, "-O1", "-fPIC", "-shared", str(folder / src), "-o", str(tmp)],
+                [cc, "-O2", "-fPIC", "-shared", str(folder / src), "-o", str(tmp)],
                 check=True, capture_output=True,
             )
             os.replace(tmp, lib)
