@@ -1,0 +1,147 @@
+"""Shared pieces of the formation controllers: edge topology, relative geometry, sensing.
+
+The controllers of this package see the formation only through per-edge quantities:
+
+* measured bearings ``b_ij`` (m, 3) in the sensing agent's frame (2.8), possibly noisy;
+* inter-agent distances ``d_ij`` (m,) [m];
+* relative orientations ``R_ij = R_i^T R_j`` (m, 3, 3).
+
+The thesis (§2.6) notes that the last two are not bearings: they must be estimated (e.g. by
+distributed consensus). :func:`relative_geometry` provides them from the true state — this is
+what the simulator passes by default, and the one place to plug an estimator in.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from hmas.errors import DegenerateGeometryError, InvalidInputError
+from hmas.geometry.noise import isotropic_cov, perturb_bearings
+from hmas.geometry.quaternion import quat_to_rotation
+from hmas.rigidity.graph import SensingGraph
+
+__all__ = [
+    "EdgeTopology",
+    "edge_topology",
+    "relative_geometry",
+    "true_bearings",
+    "measure_bearings",
+    "check_distinct",
+]
+
+_DENSE_LIMIT = 200_000  # use dense incidence matrices while n * m stays below this
+
+
+@dataclass(frozen=True)
+class EdgeTopology:
+    """Edge lists and incidence operators of a directed sensing graph.
+
+    Attributes
+    ----------
+    n, m : int
+        Agents and directed edges.
+    src, dst : ndarray of int, shape (m,)
+        Edge ``k = (src[k], dst[k])``: agent ``src`` measures agent ``dst``.
+    out_op, in_op : ndarray or scipy.sparse matrix, shape (n, m)
+        ``out_op @ X`` sums per-edge rows ``X`` (m, k) over each agent's outgoing edges,
+        ``in_op @ X`` over its incoming edges (dense for small graphs, CSR for large ones).
+    """
+
+    n: int
+    m: int
+    src: np.ndarray
+    dst: np.ndarray
+    out_op: object
+    in_op: object
+
+    @property
+    def edges(self) -> np.ndarray:
+        """Edges as an (m, 2) array."""
+        return np.column_stack([self.src, self.dst])
+
+
+def edge_topology(graph: SensingGraph) -> EdgeTopology:
+    """Precompute the :class:`EdgeTopology` of ``graph`` (once per controller)."""
+    n, m = graph.n, graph.m
+    if m == 0:
+        raise InvalidInputError("the sensing graph has no edges: nothing to control with")
+    src = graph.edges[:, 0].copy()
+    dst = graph.edges[:, 1].copy()
+    k = np.arange(m)
+    out_op = sp.csr_matrix((np.ones(m), (src, k)), shape=(n, m))
+    in_op = sp.csr_matrix((np.ones(m), (dst, k)), shape=(n, m))
+    if n * m <= _DENSE_LIMIT:
+        out_op, in_op = out_op.toarray(), in_op.toarray()
+    for a in (src, dst):
+        a.setflags(write=False)
+    return EdgeTopology(n, m, src, dst, out_op, in_op)
+
+
+def check_distinct(positions: np.ndarray, tol: float = 1e-9) -> None:
+    """Raise :class:`DegenerateGeometryError` naming two agents that start at the same point."""
+    p = np.asarray(positions, dtype=float)
+    d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=-1)
+    d[np.diag_indices(len(p))] = np.inf
+    i, j = np.unravel_index(np.argmin(d), d.shape)
+    if d[i, j] <= tol:
+        raise DegenerateGeometryError(
+            f"agents {min(i, j)} and {max(i, j)} are at the same position "
+            f"{p[i].round(6).tolist()}; bearings between them are undefined, start the agents "
+            "at distinct points"
+        )
+
+
+def true_bearings(topo: EdgeTopology, positions: np.ndarray, rotations: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Noiseless local bearings ``b_ij = R_i^T (p_j - p_i)/d_ij`` (m, 3) and ``d_ij`` (m,).
+
+    Raises
+    ------
+    DegenerateGeometryError
+        If the endpoints of an edge coincide (a collision).
+    """
+    diff = positions[topo.dst] - positions[topo.src]
+    d = np.sqrt(np.einsum("ki,ki->k", diff, diff))
+    if np.min(d) <= 1e-12:
+        k = int(np.argmin(d))
+        raise DegenerateGeometryError(
+            f"agents {topo.src[k]} and {topo.dst[k]} are at the same position; the bearing of "
+            f"edge ({topo.src[k]}, {topo.dst[k]}) is undefined"
+        )
+    b = np.einsum("kji,kj->ki", rotations[topo.src], diff) / d[:, None]
+    return b, d
+
+
+def relative_geometry(topo: EdgeTopology, positions: np.ndarray, quaternions: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Distances ``d_ij`` (m,) and relative orientations ``R_i^T R_j`` (m, 3, 3) of every edge
+    from the true state (the simulator's default input to the controllers)."""
+    R = quat_to_rotation(quaternions)
+    diff = positions[topo.dst] - positions[topo.src]
+    d = np.linalg.norm(diff, axis=1)
+    rel = np.einsum("kji,kjl->kil", R[topo.src], R[topo.dst])
+    return d, rel
+
+
+def measure_bearings(b_true: np.ndarray, sigma: float, rng: np.random.Generator,
+                     model: str = "exp") -> np.ndarray:
+    """Noisy bearings (k, 3): tangent-space Gaussian noise of std ``sigma`` [rad] per axis.
+
+    Equivalent to ``perturb_bearings(b_true, isotropic_cov(sigma), rng, model)`` (same draws
+    from ``rng``, same result up to rounding); the exp-map model (3.7) — the thesis default —
+    has a fast path without the generic covariance factorisation. ``sigma = 0`` returns the
+    input unchanged and draws nothing.
+    """
+    if sigma == 0:
+        return b_true
+    if model != "exp":
+        return perturb_bearings(b_true, isotropic_cov(sigma), rng, model)
+    n = sigma * rng.standard_normal(b_true.shape)
+    v = n - np.einsum("ki,ki->k", n, b_true)[:, None] * b_true
+    v = v - np.einsum("ki,ki->k", v, b_true)[:, None] * b_true  # as sphere_exp does
+    t = np.sqrt(np.einsum("ki,ki->k", v, v))[:, None]
+    out = np.cos(t) * b_true + np.sinc(t / np.pi) * v
+    return out / np.sqrt(np.einsum("ki,ki->k", out, out))[:, None]

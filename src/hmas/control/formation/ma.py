@@ -1,0 +1,392 @@
+"""Multi-action (MA) hierarchical baseline of §2.5.1.
+
+Three pieces run in parallel:
+
+1. **UGV sub-formation** (``G_G`` in SE(2)): the bearing-only gradient law of Zelazo,
+   Robuffo Giordano & Franchi (CDC 2015). Bearings are angles ``β_ij = atan2(b_y, b_x)`` in
+   the body frame of ``i``; the potential ``½ Σ wrap(β_ij - β*_ij)²`` is descended in the
+   agents' planar positions and headings::
+
+       v_i = k_G [ Σ_{j∈N_i} e_ij n_ij / d_ij - Σ_{j: i∈N_j} e_ji R_i^T R_j n_ji / d_ji ]
+       ω_i = k_G Σ_{j∈N_i} e_ij e3
+
+   with ``e_ij = wrap(β_ij - β*_ij)`` and ``n_ij = [-sin β_ij, cos β_ij, 0]``.
+2. **UAV sub-formation** (``G_A`` in R³×S³): the law of Michieletto & Cenedese (2019),
+   ``δ_A = -k_A B_A^T (b_A - b*_A) = k_A B_A^T b*_A`` (the two are equal since
+   ``B^T b = 0``), evaluated with :func:`hmas.control.formation.sa.sa_command` on ``G_A``.
+3. **Leader-follower** PIDs (2.26)-(2.29): the UGV sub-formation generates references for the
+   relative displacement ``p̄ = p̄_A - p̄_G`` of the barycentres, the relative orientation
+   ``q̄ = q_g^{-1} ∘ q_a`` of the leader pair (UGV ``g``, UAV ``a``: the green edge of
+   Fig. 2.5) and the scale ratio ``ρ = r_A / r_G`` (RMS distances of the agents from their
+   sub-formation barycentre), and the UAVs receive the common trivial motion (2.29).
+
+Choices where the thesis is silent (all parameters of :class:`MAParams`):
+
+* References from ``b*_K``: ``x*`` is a realisation of ``b*_K`` (the desired framework; any
+  other one differs by a similarity). The planar similarity (scale ``s``, yaw ``ψ``,
+  translation) that best maps the desired UGV positions onto the current ones (least squares,
+  Umeyama/Procrustes in the plane) gives ``p̄* = s R_z(ψ) (p̄*_A - p̄*_G)``;
+  ``ρ* = r*_A / r*_G`` and ``q̄* = q*_g^{-1} ∘ q*_a`` are shape invariants.
+* Errors: ``p̄* - p̄`` (world, m), ``ρ* - ρ`` (dimensionless) and, for (2.27), the world-frame
+  rotation vector ``2 vec(q_err)`` of ``q_err = (q_g ∘ q̄*) ∘ q_a^{-1}`` (sign chosen for the
+  shortest rotation), i.e. the rotation that brings the leader UAV to its reference attitude.
+* PIDs: parallel form ``u = k_p e + k_i ∫e + k_d ė`` discretised at the control period, the
+  derivative by backward difference (zero on the first sample), anti-windup by clamping each
+  integral component to ``±i_limit``. Defaults are PI.
+* ``p̄, q̄, ρ`` are computed from the true state, like the distances and relative attitudes of
+  the SA law (they are not bearing measurements; an estimator can replace them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from hmas.control.formation.common import edge_topology
+from hmas.control.formation.sa import FormationCommand, sa_command, validate_bearings
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.geometry.quaternion import quat_conjugate, quat_multiply
+from hmas.models.kinematics import (
+    body_to_commands,
+    commands_to_body,
+    cross,
+    rotations,
+    selection_arrays,
+)
+from hmas.rigidity.framework import GeneralizedFramework
+from hmas.rigidity.graph import SensingGraph
+from hmas.rigidity.matrix import bearings
+
+__all__ = [
+    "PIDGains",
+    "MAParams",
+    "MAState",
+    "MAController",
+    "pid_step",
+    "zelazo_se2_command",
+    "planar_similarity",
+    "leader_follower_twist",
+    "trivial_twist_velocities",
+]
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of one (vector) PID channel; ``i_limit`` clamps each integral component."""
+
+    kp: float
+    ki: float = 0.0
+    kd: float = 0.0
+    i_limit: float = 1.0
+
+    def __post_init__(self) -> None:
+        for k in ("kp", "ki", "kd", "i_limit"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v >= 0):
+                raise InvalidConfigError(f"PID gain {k} must be finite and >= 0, got {v}")
+
+    def scaled(self, f: float) -> PIDGains:
+        """All gains times ``f`` (the integral limit unchanged)."""
+        return PIDGains(self.kp * f, self.ki * f, self.kd * f, self.i_limit)
+
+
+@dataclass(frozen=True)
+class MAParams:
+    """Parameters of the MA baseline (none are printed in the thesis; chosen here).
+
+    Attributes
+    ----------
+    k_ugv : float
+        Gain of the SE(2) bearing law on the UGV sub-formation [1/s].
+    k_uav : float
+        Gain of the R³×S³ bearing law on the UAV sub-formation.
+    pid_v : PIDGains
+        (2.26) relative displacement [1/s].
+    pid_q : PIDGains
+        (2.27) relative orientation [1/s].
+    pid_rho : PIDGains
+        (2.28) relative scale [1/s].
+    gain_scale : float
+        Common factor on every gain above (the single knob used for automatic tuning).
+    ugv_law : {"angle", "chordal"}
+        UGV sub-formation law: gradient of the squared bearing-*angle* errors (Zelazo et al.
+        2015, default) or of the squared chordal errors ``½‖b - b*‖²`` (the SA law on G_G).
+    """
+
+    k_ugv: float = 1.0
+    k_uav: float = 1.0
+    pid_v: PIDGains = field(default_factory=lambda: PIDGains(0.3, 0.02, 0.0, 2.0))
+    pid_q: PIDGains = field(default_factory=lambda: PIDGains(0.3, 0.02, 0.0, 1.0))
+    pid_rho: PIDGains = field(default_factory=lambda: PIDGains(0.3, 0.02, 0.0, 1.0))
+    gain_scale: float = 1.0
+    ugv_law: str = "angle"
+
+    def __post_init__(self) -> None:
+        if self.ugv_law not in ("angle", "chordal"):
+            raise InvalidConfigError(
+                f"unknown ugv_law {self.ugv_law!r}; accepted: angle, chordal")
+        for k in ("k_ugv", "k_uav", "gain_scale"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v > 0):
+                raise InvalidConfigError(f"MA parameter {k} must be finite and > 0, got {v}")
+
+    def with_scale(self, f: float) -> MAParams:
+        """Same parameters with ``gain_scale = f``."""
+        return replace(self, gain_scale=float(f))
+
+
+@dataclass(frozen=True)
+class MAState:
+    """PID memories: integrals and previous errors of the v, q, ρ channels."""
+
+    i_v: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    i_q: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    i_rho: float = 0.0
+    e_v: np.ndarray | None = None
+    e_q: np.ndarray | None = None
+    e_rho: float | None = None
+
+
+def pid_step(g: PIDGains, scale: float, error, integral, prev_error, dt: float):
+    """One PID update: returns ``(output, new_integral)`` (see the module docstring)."""
+    error = np.asarray(error, dtype=float)
+    integral = np.clip(integral + error * dt, -g.i_limit, g.i_limit)
+    deriv = 0.0 if prev_error is None else (error - prev_error) / dt
+    out = scale * (g.kp * error + g.ki * integral + g.kd * deriv)
+    return out, integral
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def zelazo_se2_command(topo, b_meas: np.ndarray, beta_star: np.ndarray, distances: np.ndarray,
+                       rel_rot: np.ndarray, k: float) -> tuple[np.ndarray, np.ndarray]:
+    """Body velocities of the SE(2) bearing-only law (module docstring, item 1).
+
+    Parameters
+    ----------
+    topo : EdgeTopology
+        Graph of the planar agents (local indices).
+    b_meas : ndarray, shape (m, 3)
+        Measured bearings (only their planar part is used).
+    beta_star : ndarray, shape (m,)
+        Desired bearing angles [rad].
+    distances : ndarray, shape (m,)
+    rel_rot : ndarray, shape (m, 3, 3)
+        ``R_i^T R_j``.
+    k : float
+
+    Returns
+    -------
+    v, w : ndarray, shape (n, 3)
+        Body linear velocity (in span{e1, e2}) and angular velocity (along e3).
+    """
+    beta = np.arctan2(b_meas[:, 1], b_meas[:, 0])
+    e = _wrap(beta - beta_star)
+    nvec = np.column_stack([-np.sin(beta), np.cos(beta), np.zeros_like(beta)])
+    g = (e / distances)[:, None] * nvec
+    t = np.einsum("kji,kj->ki", rel_rot, g)
+    v = k * (topo.out_op @ g - topo.in_op @ t)
+    v[:, 2] = 0.0
+    w = np.zeros_like(v)
+    w[:, 2] = k * (topo.out_op @ e)
+    return v, w
+
+
+def planar_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, np.ndarray]:
+    """Least-squares planar similarity ``dst ≈ s R_z(ψ) src + t`` (x, y only).
+
+    Returns ``(s, ψ, t)`` with ``t`` a 3-vector whose z is zero.
+    """
+    a = src[:, :2] - src[:, :2].mean(axis=0)
+    b = dst[:, :2] - dst[:, :2].mean(axis=0)
+    za = a[:, 0] + 1j * a[:, 1]
+    zb = b[:, 0] + 1j * b[:, 1]
+    c = np.vdot(za, zb)  # Σ conj(za) zb
+    den = float(np.vdot(za, za).real)
+    if den <= 1e-300:
+        raise InvalidInputError("planar similarity needs source points that are not all equal")
+    s = abs(c) / den
+    psi = float(np.angle(c))
+    Rz = np.array([[np.cos(psi), -np.sin(psi)], [np.sin(psi), np.cos(psi)]])
+    t = np.zeros(3)
+    t[:2] = dst[:, :2].mean(axis=0) - s * Rz @ src[:, :2].mean(axis=0)
+    return float(s), psi, t
+
+
+def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product of two single quaternions (hot path of the PIDs)."""
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return np.array([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw])
+
+
+def _rz(psi: float) -> np.ndarray:
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _rms_radius(p: np.ndarray) -> tuple[np.ndarray, float]:
+    c = p.sum(axis=0) / len(p)
+    r = p - c
+    return c, float(np.sqrt(np.einsum("ki,ki->", r, r) / len(p)))
+
+
+def trivial_twist_velocities(positions: np.ndarray, rotations: np.ndarray, v_bar: np.ndarray,
+                             omega_bar: np.ndarray, s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(2.29): body velocities of a common translation ``v̄`` [m/s], rotation ``ω̄`` [rad/s]
+    (world frame, about the barycentre) and scaling rate ``s`` [1/s] of a group of agents.
+
+    Returns ``v_i = R_i^T (v̄ + s r_i + ω̄ × r_i)`` and ``ω_i = R_i^T ω̄`` with
+    ``r_i = p_i - p̄``, each (k, 3). These are trivial motions: the bearings among the group's
+    agents, in their body frames, do not change.
+    """
+    r = positions - positions.mean(axis=0)
+    vw = v_bar[None, :] + s * r + cross(omega_bar[None, :], r)
+    v = np.einsum("nji,nj->ni", rotations, vw)
+    w = np.einsum("nji,j->ni", rotations, omega_bar)
+    return v, w
+
+
+def leader_follower_twist(params: MAParams, state: MAState, refs: dict, positions: np.ndarray,
+                          quaternions: np.ndarray, uav: np.ndarray, ugv: np.ndarray,
+                          leader: tuple[int, int], dt: float):
+    """The three PIDs (2.26)-(2.28): returns ``(v̄, ω̄, s_A, new_state, errors)``.
+
+    ``refs`` holds the desired UGV positions ``p_G*`` (k_G, 3), ``dp_star`` =
+    ``p̄*_A - p̄*_G`` (3,), ``rho_star`` and ``q_bar_star`` (4,), all from ``x*``.
+    """
+    pG, pA = positions[ugv], positions[uav]
+    cG, rG = _rms_radius(pG)
+    cA, rA = _rms_radius(pA)
+    s, psi, _ = planar_similarity(refs["pG_star"], pG)
+    dp_star = s * (_rz(psi) @ refs["dp_star"])
+    e_v = dp_star - (cA - cG)
+    e_rho = refs["rho_star"] - rA / max(rG, 1e-12)
+    g, a = leader
+    q_ref = _qmul(quaternions[g], refs["q_bar_star"])
+    qa = quaternions[a]
+    q_err = _qmul(q_ref, np.array([qa[0], -qa[1], -qa[2], -qa[3]]))
+    if q_err[0] < 0:
+        q_err = -q_err
+    e_q = 2.0 * q_err[1:]
+    k = params.gain_scale
+    v_bar, i_v = pid_step(params.pid_v, k, e_v, state.i_v, state.e_v, dt)
+    w_bar, i_q = pid_step(params.pid_q, k, e_q, state.i_q, state.e_q, dt)
+    s_A, i_rho = pid_step(params.pid_rho, k, e_rho, state.i_rho, state.e_rho, dt)
+    new = MAState(i_v, i_q, float(i_rho), e_v, e_q, float(e_rho))
+    errs = {"e_v": float(np.linalg.norm(e_v)), "e_q": float(np.linalg.norm(e_q)),
+            "e_rho": float(e_rho)}
+    return v_bar, w_bar, float(s_A), new, errs
+
+
+class MAController:
+    """The MA baseline on a formation of UAVs and UGVs (see the module docstring).
+
+    Parameters
+    ----------
+    desired : GeneralizedFramework
+        Desired configuration ``x*`` (a realisation of ``b*_K``) with the *MA sensing graph*:
+        its edges must all be inside the UAV group or inside the UGV group.
+    uav, ugv : sequence of int
+        Agent indices of the two sub-formations (UGVs must be planar agents).
+    leader : (int, int)
+        ``(UGV g, UAV a)`` pair whose relative orientation is regulated by (2.27).
+    params : MAParams
+    """
+
+    def __init__(self, desired: GeneralizedFramework, uav, ugv, leader: tuple[int, int],
+                 params: MAParams | None = None) -> None:
+        self.params = params or MAParams()
+        self.graph: SensingGraph = desired.graph
+        n = desired.n
+        self.uav = np.asarray(uav, dtype=np.int64)
+        self.ugv = np.asarray(ugv, dtype=np.int64)
+        if len(np.intersect1d(self.uav, self.ugv)) or len(self.uav) + len(self.ugv) != n:
+            raise InvalidInputError("uav and ugv must partition the agents 0..n-1")
+        if len(self.uav) < 2 or len(self.ugv) < 2:
+            raise InvalidInputError("each sub-formation needs at least two agents")
+        g, a = leader
+        if g not in set(self.ugv.tolist()) or a not in set(self.uav.tolist()):
+            raise InvalidInputError(f"leader pair {leader} must be (a UGV index, a UAV index)")
+        self.leader = (int(g), int(a))
+        self.sel = selection_arrays(desired.actuation)
+        if not np.all(self.sel.planar[self.ugv]):
+            raise InvalidInputError("the UGV sub-formation must contain planar agents (ugv kind)")
+        grp = np.full(n, -1)
+        grp[self.uav] = 0
+        grp[self.ugv] = 1
+        e = desired.graph.edges
+        if np.any(grp[e[:, 0]] != grp[e[:, 1]]):
+            k = int(np.flatnonzero(grp[e[:, 0]] != grp[e[:, 1]])[0])
+            raise InvalidInputError(
+                f"MA sensing edge ({e[k, 0]}, {e[k, 1]}) joins the two sub-formations; the MA "
+                "graph holds only G_A and G_G edges")
+        b_star = validate_bearings(bearings(desired), desired.graph.m, "desired bearings")
+        self.kA = np.flatnonzero(grp[e[:, 0]] == 0)
+        self.kG = np.flatnonzero(grp[e[:, 0]] == 1)
+        loc = np.empty(n, dtype=np.int64)
+        loc[self.uav] = np.arange(len(self.uav))
+        loc[self.ugv] = np.arange(len(self.ugv))
+        self.graph_A = SensingGraph(len(self.uav), loc[e[self.kA]])
+        self.graph_G = SensingGraph(len(self.ugv), loc[e[self.kG]])
+        self.topo_A = edge_topology(self.graph_A)
+        self.topo_G = edge_topology(self.graph_G)
+        self.sel_A = selection_arrays([desired.actuation[i] for i in self.uav])
+        self.bA_star = b_star[self.kA]
+        bG = b_star[self.kG]
+        self.bG_star = bG
+        self.sel_G = selection_arrays([desired.actuation[i] for i in self.ugv])
+        self.betaG_star = np.arctan2(bG[:, 1], bG[:, 0])
+        p_star, q_star = desired.positions, desired.quaternions
+        cA, rA = _rms_radius(p_star[self.uav])
+        cG, rG = _rms_radius(p_star[self.ugv])
+        self.refs = {
+            "pG_star": p_star[self.ugv].copy(),
+            "dp_star": cA - cG,
+            "rho_star": rA / rG,
+            "q_bar_star": quat_multiply(quat_conjugate(q_star[g]), q_star[a]),
+        }
+        self.state = MAState()
+        self.last_errors: dict = {}
+
+    def reset(self) -> None:
+        """Clear the PID memories."""
+        self.state = MAState()
+
+    def step(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray,
+             positions: np.ndarray, quaternions: np.ndarray, dt: float) -> FormationCommand:
+        """Commands of all agents for one control period ``dt`` [s] (updates the PIDs).
+
+        ``b_meas``, ``distances``, ``rel_rot`` are per edge of the MA graph (``self.graph``);
+        ``positions``/``quaternions`` (true state) feed the leader-follower layer.
+        """
+        p = self.params
+        n = self.sel.n
+        v = np.zeros((n, 3))
+        w = np.zeros((n, 3))
+        if p.ugv_law == "angle":
+            vG, wG = zelazo_se2_command(self.topo_G, b_meas[self.kG], self.betaG_star,
+                                        distances[self.kG], rel_rot[self.kG],
+                                        p.k_ugv * p.gain_scale)
+        else:
+            vG, wG = commands_to_body(self.sel_G, *sa_command(
+                self.topo_G, self.sel_G, b_meas[self.kG], self.bG_star, distances[self.kG],
+                rel_rot[self.kG], p.k_ugv * p.gain_scale))
+        v[self.ugv], w[self.ugv] = vG, wG
+        dpA, doA = sa_command(self.topo_A, self.sel_A, b_meas[self.kA], self.bA_star,
+                              distances[self.kA], rel_rot[self.kA], p.k_uav * p.gain_scale)
+        vA, wA = commands_to_body(self.sel_A, dpA, doA)
+        v_bar, w_bar, s_A, self.state, self.last_errors = leader_follower_twist(
+            p, self.state, self.refs, positions, quaternions, self.uav, self.ugv, self.leader,
+            dt)
+        R_A = rotations(quaternions[self.uav])
+        vt, wt = trivial_twist_velocities(positions[self.uav], R_A, v_bar, w_bar, s_A)
+        v[self.uav] = vA + vt
+        w[self.uav] = wA + wt
+        dp, do = body_to_commands(self.sel, v, w)
+        v, w = commands_to_body(self.sel, dp, do)
+        return FormationCommand(dp, do, v, w)

@@ -1,0 +1,277 @@
+"""Single-action (SA) heterogeneous formation controller, (2.13) written per agent as (2.25).
+
+The law (2.13) is ``δ = k_c B_G(x)^T b*_G``. With the rows of ``B_G`` of (2.24) (errata in
+REFERENCE.md), agent ``i`` computes from its own measurements (edges ``(i, j)``, ``j ∈ N_i``)
+and those of the agents that measure it (edges ``(j, i)``)::
+
+    δ_p,i = -k_c Σ_{j ∈ N_i}    w_ij S_p,i^T P(b_ij) b*_ij
+            +k_c Σ_{j: i ∈ N_j} w_ji S_p,i^T R_i^T R_j P(b_ji) b*_ji
+    δ_o,i =  k_c Σ_{j ∈ N_i}    S_o,i^T [b_ij]_x^T b*_ij
+
+with ``w_ij = 1/d_ij`` — exactly (2.13) (``scaling="inverse"``, the default) — or
+``w_ij = d_ij`` as printed in (2.25) (``scaling="distance"``, an explicit variant; see the
+errata). The sums are evaluated for all edges at once (no per-edge Python loop): per-edge
+vectors are accumulated on agents with the incidence operators of
+:class:`~hmas.control.formation.common.EdgeTopology`.
+
+Inputs are *measured* bearings (possibly noisy) plus the distances ``d_ij`` and relative
+orientations ``R_i^T R_j``: the latter two come from the simulator
+(:func:`~hmas.control.formation.common.relative_geometry`) unless an estimator provides them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmas.control.formation.common import EdgeTopology, edge_topology
+from hmas.errors import InfeasibleShapeError, InvalidConfigError, InvalidInputError
+from hmas.geometry.quaternion import quat_to_rotation
+from hmas.models.kinematics import (
+    Selection,
+    commands_to_body,
+    cross,
+    pack_commands,
+    selection_arrays,
+)
+from hmas.rigidity.framework import GeneralizedFramework
+from hmas.rigidity.graph import SensingGraph
+from hmas.rigidity.matrix import bearings, rigidity_matrix
+
+__all__ = [
+    "SCALINGS",
+    "SAParams",
+    "FormationCommand",
+    "SAController",
+    "sa_command",
+    "sa_command_matrix",
+    "check_feasible_shape",
+    "validate_bearings",
+]
+
+SCALINGS = ("inverse", "distance")
+
+
+@dataclass(frozen=True)
+class SAParams:
+    """Parameters of the SA law (2.13)/(2.25).
+
+    Attributes
+    ----------
+    k_c : float
+        Gain ``k_c > 0`` [1/s for the angular part; m/s per unit bearing error times the
+        distance weight for the linear part].
+    scaling : {"inverse", "distance"}
+        Edge weight ``1/d_ij`` (exact (2.13), default) or ``d_ij`` (as printed in (2.25)).
+    """
+
+    k_c: float = 1.0
+    scaling: str = "inverse"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.k_c) and self.k_c > 0):
+            raise InvalidConfigError(f"SA gain k_c must be finite and > 0, got {self.k_c}")
+        if self.scaling not in SCALINGS:
+            raise InvalidConfigError(
+                f"unknown SA scaling {self.scaling!r}; accepted: {', '.join(SCALINGS)}")
+
+
+@dataclass(frozen=True)
+class FormationCommand:
+    """Commands of all agents in the padded layout of :mod:`hmas.models.kinematics`.
+
+    Attributes
+    ----------
+    delta_p, delta_o : ndarray, shape (n, 3)
+        Padded ``δ_p,i`` and ``δ_o,i`` (unused entries zero).
+    v, w : ndarray, shape (n, 3)
+        Resulting body velocities ``S_p δ_p`` [m/s] and ``S_o δ_o`` [rad/s].
+    """
+
+    delta_p: np.ndarray
+    delta_o: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+
+    @property
+    def norm(self) -> float:
+        """``‖δ‖`` of the stacked command vector (the integrand of ``E_s``)."""
+        return float(np.sqrt(np.sum(self.delta_p**2) + np.sum(self.delta_o**2)))
+
+    def packed(self, sel: Selection) -> np.ndarray:
+        """The flat command vector ``δ`` (c,) of (2.10)."""
+        return pack_commands(sel, self.delta_p, self.delta_o)
+
+
+def validate_bearings(b: np.ndarray, m: int, what: str = "bearings") -> np.ndarray:
+    """``b`` as a float (m, 3) array of unit vectors, else :class:`InvalidInputError`."""
+    b = np.asarray(b, dtype=float)
+    if b.shape != (m, 3):
+        raise InvalidInputError(f"{what} must be shaped (m, 3) = ({m}, 3), got {b.shape}")
+    if not np.all(np.isfinite(b)):
+        raise InvalidInputError(f"{what} contain NaN or inf")
+    nrm = np.linalg.norm(b, axis=1)
+    if np.any(np.abs(nrm - 1.0) > 1e-6):
+        k = int(np.argmax(np.abs(nrm - 1.0)))
+        raise InvalidInputError(f"{what} must be unit vectors; row {k} has norm {nrm[k]:.6g}")
+    return b
+
+
+def check_feasible_shape(graph: SensingGraph, b_star: np.ndarray, quaternions: np.ndarray,
+                         tol: float = 1e-7) -> np.ndarray:
+    """Check that desired local bearings ``b*`` are realisable with the given attitudes.
+
+    With attitudes ``R_i`` fixed, the world bearings ``g_ij = R_i b*_ij`` are realised by some
+    positions iff ``P(g_ij)(p_j - p_i) = 0`` has a solution that is not a common translation and
+    points along (not against) every ``g_ij``. The test looks at the null space of the stacked
+    projectors (the bearing Laplacian).
+
+    Returns
+    -------
+    ndarray, shape (n, 3)
+        A realisation (positions up to translation and scale, mean zero, RMS radius one).
+
+    Raises
+    ------
+    InfeasibleShapeError
+        If no such positions exist, naming the worst-violated edge.
+    """
+    n, m = graph.n, graph.m
+    b_star = validate_bearings(b_star, m, "desired bearings b*")
+    R = quat_to_rotation(np.asarray(quaternions, dtype=float))
+    g = np.einsum("kij,kj->ki", R[graph.edges[:, 0]], b_star)
+    P = np.eye(3) - g[:, :, None] * g[:, None, :]
+    A = np.zeros((3 * m, 3 * n))
+    for k, (i, j) in enumerate(graph.edges):  # setup only, not in a control loop
+        A[3 * k:3 * k + 3, 3 * j:3 * j + 3] += P[k]
+        A[3 * k:3 * k + 3, 3 * i:3 * i + 3] -= P[k]
+    # remove common translations, then look for a solution
+    T = np.kron(np.ones((n, 1)), np.eye(3)) / np.sqrt(n)
+    Q = np.eye(3 * n) - T @ T.T
+    _, s, Vt = np.linalg.svd(A @ Q)
+    s_pad = np.zeros(3 * n)
+    s_pad[: s.size] = s
+    N = Vt[s_pad <= tol * max(s_pad[0], 1.0)]  # null space of A Q, translations included
+    # keep its part orthogonal to the translations
+    if len(N):
+        u, sv, _ = np.linalg.svd((N @ Q).T, full_matrices=False)
+        null = u[:, sv > 1e-6].T
+    else:
+        null = N
+    msg_tail = ("desired bearings must be those of some configuration x* (Problem 2.1); "
+                "build them with bearings(framework_at_x*)")
+    if len(null) == 0:
+        res = (A @ Q).reshape(m, 3, -1)
+        k = int(np.argmax(np.linalg.norm(res, axis=(1, 2))))
+        raise InfeasibleShapeError(
+            f"desired shape is infeasible: no positions realise the bearings (edge "
+            f"({graph.edges[k, 0]}, {graph.edges[k, 1]}) conflicts with the others); {msg_tail}")
+    p = (Q @ null[0]).reshape(n, 3)
+    proj = np.einsum("ki,ki->k", p[graph.edges[:, 1]] - p[graph.edges[:, 0]], g)
+    if np.sum(proj) < 0:
+        p, proj = -p, -proj
+    if len(null) == 1 and np.any(proj <= 1e-9 * np.max(np.abs(proj))):
+        k = int(np.argmin(proj))
+        raise InfeasibleShapeError(
+            f"desired shape is infeasible: edge ({graph.edges[k, 0]}, {graph.edges[k, 1]}) "
+            f"would point away from its target in every realisation; {msg_tail}")
+    p = p - p.mean(axis=0)
+    return p / np.sqrt(np.mean(np.sum(p * p, axis=1)))
+
+
+def sa_command(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray, b_star: np.ndarray,
+               distances: np.ndarray, rel_rot: np.ndarray, k_c: float,
+               scaling: str = "inverse") -> tuple[np.ndarray, np.ndarray]:
+    """The SA law (2.25) for all agents at once (pure function, no validation: hot path).
+
+    Parameters
+    ----------
+    topo : EdgeTopology
+    sel : Selection
+    b_meas : ndarray, shape (m, 3)
+        Measured unit bearings ``b_ij`` (sensing agent's frame).
+    b_star : ndarray, shape (m, 3)
+        Desired bearings ``b*_ij``.
+    distances : ndarray, shape (m,)
+        ``d_ij`` [m].
+    rel_rot : ndarray, shape (m, 3, 3)
+        ``R_i^T R_j`` for every edge ``(i, j)``.
+    k_c : float
+        Gain.
+    scaling : {"inverse", "distance"}
+        Edge weights ``1/d`` (2.13) or ``d`` (as printed in (2.25)).
+
+    Returns
+    -------
+    delta_p, delta_o : ndarray, shape (n, 3)
+        Padded commands.
+    """
+    wgt = 1.0 / distances if scaling == "inverse" else distances
+    dots = np.einsum("ki,ki->k", b_meas, b_star)
+    g = wgt[:, None] * (b_star - dots[:, None] * b_meas)  # w P(b) b*, frame of i
+    t = np.einsum("kji,kj->ki", rel_rot, g)  # R_j^T R_i g: the same vector in j's frame
+    u_p = k_c * (topo.in_op @ t - topo.out_op @ g)
+    u_o = k_c * (topo.out_op @ cross(b_star, b_meas))  # [b]_x^T b* = b* x b
+    dp = np.einsum("nji,nj->ni", sel.S_p, u_p)
+    do = np.einsum("nji,nj->ni", sel.S_o, u_o)
+    return dp, do
+
+
+def sa_command_matrix(fw: GeneralizedFramework, b_star: np.ndarray, k_c: float) -> np.ndarray:
+    """Reference form of (2.13): ``k_c B_G(x)^T b*`` with the sparse rigidity matrix (c,).
+
+    Uses the true bearings of ``fw``; the baseline of the ``formation_sa_step_n100`` benchmark
+    and the oracle of the unit tests.
+    """
+    B = rigidity_matrix(fw)
+    return k_c * (B.T @ np.asarray(b_star, dtype=float).ravel())
+
+
+class SAController:
+    """Thin wrapper holding the topology, selection matrices, ``b*`` and :class:`SAParams`.
+
+    Parameters
+    ----------
+    graph : SensingGraph
+        Directed sensing graph ``G``.
+    actuation : sequence
+        Agent kinds or :class:`~hmas.rigidity.Actuation` (one per agent).
+    b_star : ndarray, shape (m, 3)
+        Desired local bearings ``b*_G`` (unit vectors, edge order of ``graph``).
+    params : SAParams
+    """
+
+    def __init__(self, graph: SensingGraph, actuation, b_star: np.ndarray,
+                 params: SAParams | None = None) -> None:
+        self.graph = graph
+        self.topo = edge_topology(graph)
+        self.sel = selection_arrays(actuation)
+        if self.sel.n != graph.n:
+            raise InvalidInputError(
+                f"need one actuation per agent: graph has {graph.n} agents, got {self.sel.n}")
+        self.b_star = validate_bearings(b_star, graph.m, "desired bearings b*")
+        self.params = params or SAParams()
+
+    @classmethod
+    def from_framework(cls, desired: GeneralizedFramework, params: SAParams | None = None
+                       ) -> SAController:
+        """Controller whose ``b*`` are the bearings of the desired framework ``x*``."""
+        return cls(desired.graph, desired.actuation, bearings(desired), params)
+
+    def command(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray
+                ) -> FormationCommand:
+        """Commands from measured bearings (m, 3), distances (m,) and ``R_i^T R_j`` (m, 3, 3)."""
+        dp, do = sa_command(self.topo, self.sel, b_meas, self.b_star, distances, rel_rot,
+                            self.params.k_c, self.params.scaling)
+        v, w = commands_to_body(self.sel, dp, do)
+        return FormationCommand(dp, do, v, w)
+
+    def step(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray,
+             positions: np.ndarray | None = None, quaternions: np.ndarray | None = None,
+             dt: float | None = None) -> FormationCommand:
+        """Closed-loop interface shared with the MA controller (the state is not used)."""
+        return self.command(b_meas, distances, rel_rot)
+
+    def reset(self) -> None:
+        """Stateless: nothing to reset."""

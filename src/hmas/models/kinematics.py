@@ -1,0 +1,272 @@
+"""Networked first-order kinematics of agents in R³×S³ driven through selection matrices.
+
+Equations (2.3), (2.9)-(2.10) of the thesis:
+
+* single agent (2.3): ``ṗ_i = R_i v_i``, ``q̇_i = ½ M(q_i) ω_i`` with ``v_i, ω_i`` in the body
+  frame and ``M`` the 4×3 matrix of the errata of (2.4);
+* actuation (2.7): ``v_i = S_p,i δ_p,i``, ``ω_i = S_o,i δ_o,i``;
+* network (2.10): ``ẋ = D(q) S δ`` with the command vector ordered
+  ``δ = [δ_p,1 .. δ_p,n, δ_o,1 .. δ_o,n]`` (as :func:`hmas.rigidity.command_offsets`).
+
+Everything is vectorised over agents: positions ``(n, 3)``, quaternions ``(n, 4)`` (scalar
+first), body velocities ``(n, 3)``. Heterogeneous selection matrices are stored *padded*
+(:class:`Selection`): ``S_p`` of agent i is the first ``c_p,i`` columns of a 3×3 block whose
+other columns are zero, so one ``einsum`` serves every agent. Commands are handled in the
+same padded layout ``(n, 3)`` (unused entries zero) and packed into the flat ``δ`` only when
+asked (:func:`pack_commands`).
+
+Integration (:func:`step_poses`) is the exact zero-order-hold flow of (2.3) for body
+velocities held constant over ``dt``: ``q(t+dt) = q ∘ exp(ω dt / 2)`` (unit norm kept by
+:func:`hmas.geometry.quat_integrate`) and ``p(t+dt) = p + R(q) J(ω dt) v dt`` with ``J`` the
+left Jacobian of SO(3). A UGV (``S_p = [e1 e2]``, ``S_o = e3``) started with a yaw-only
+attitude keeps a yaw-only attitude and its height exactly (``planar`` agents are also
+clamped to their initial height against rounding).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from hmas.errors import InvalidInputError
+from hmas.geometry.quaternion import quat_integrate, quat_M, quat_to_rotation
+from hmas.rigidity.framework import Actuation, actuation_of
+
+__all__ = [
+    "Selection",
+    "selection_arrays",
+    "commands_to_body",
+    "body_to_commands",
+    "project_body",
+    "pack_commands",
+    "unpack_commands",
+    "pose_rates",
+    "network_rates",
+    "so3_left_jacobian",
+    "rotations",
+    "cross",
+    "step_poses",
+]
+
+
+@dataclass(frozen=True)
+class Selection:
+    """Padded selection matrices of ``n`` agents (see module docstring).
+
+    Attributes
+    ----------
+    S_p, S_o : ndarray, shape (n, 3, 3)
+        ``S_p,i`` / ``S_o,i`` in the first ``c_p,i`` / ``c_o,i`` columns, zeros elsewhere.
+    S_p_pinv, S_o_pinv : ndarray, shape (n, 3, 3)
+        Padded Moore-Penrose pseudo-inverses (first ``c`` rows), used to turn a desired body
+        velocity into the closest admissible command.
+    mask_p, mask_o : ndarray of bool, shape (n, 3)
+        Which padded command entries exist (``mask_p[i, :c_p,i]`` true).
+    planar : ndarray of bool, shape (n,)
+        Agents that can neither translate along nor rotate away from their body z axis
+        (columns of ``S_p`` in span{e1, e2} and ``S_o`` in span{e3}): their height is kept.
+    """
+
+    S_p: np.ndarray
+    S_o: np.ndarray
+    S_p_pinv: np.ndarray
+    S_o_pinv: np.ndarray
+    mask_p: np.ndarray
+    mask_o: np.ndarray
+    planar: np.ndarray
+
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return int(self.S_p.shape[0])
+
+    @property
+    def c(self) -> int:
+        """Length of the packed command vector ``δ``."""
+        return int(self.mask_p.sum() + self.mask_o.sum())
+
+
+def selection_arrays(actuation: Sequence[Actuation | str]) -> Selection:
+    """Padded selection arrays for a list of agent actuations (kinds or :class:`Actuation`)."""
+    act = [actuation_of(a) for a in actuation]
+    n = len(act)
+    if n == 0:
+        raise InvalidInputError("need at least one agent")
+    Sp = np.zeros((n, 3, 3))
+    So = np.zeros((n, 3, 3))
+    Spi = np.zeros((n, 3, 3))
+    Soi = np.zeros((n, 3, 3))
+    mp = np.zeros((n, 3), dtype=bool)
+    mo = np.zeros((n, 3), dtype=bool)
+    planar = np.zeros(n, dtype=bool)
+    for i, a in enumerate(act):
+        Sp[i, :, : a.c_p] = a.S_p
+        Spi[i, : a.c_p, :] = np.linalg.pinv(a.S_p)
+        mp[i, : a.c_p] = True
+        if a.c_o:
+            So[i, :, : a.c_o] = a.S_o
+            Soi[i, : a.c_o, :] = np.linalg.pinv(a.S_o)
+            mo[i, : a.c_o] = True
+        planar[i] = bool(np.allclose(a.S_p[2], 0.0) and (a.c_o == 0 or np.allclose(a.S_o[:2], 0)))
+    for arr in (Sp, So, Spi, Soi, mp, mo, planar):
+        arr.setflags(write=False)
+    return Selection(Sp, So, Spi, Soi, mp, mo, planar)
+
+
+def commands_to_body(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Body velocities ``v = S_p δ_p``, ``ω = S_o δ_o`` (2.7) from padded commands (n, 3)."""
+    v = np.einsum("nij,nj->ni", sel.S_p, delta_p)
+    w = np.einsum("nij,nj->ni", sel.S_o, delta_o)
+    return v, w
+
+
+def body_to_commands(sel: Selection, v: np.ndarray, w: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Closest admissible padded commands ``δ = S^+ u`` for desired body velocities (n, 3).
+
+    For orthonormal selection columns (all the kinds of :data:`hmas.rigidity.AGENT_KINDS`)
+    ``S^+ = S^T`` and ``S δ`` is the orthogonal projection of the desired velocity onto what
+    the agent can do.
+    """
+    dp = np.einsum("nij,nj->ni", sel.S_p_pinv, v)
+    do = np.einsum("nij,nj->ni", sel.S_o_pinv, w)
+    return dp, do
+
+
+def project_body(sel: Selection, v: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The admissible part ``S S^+ u`` of desired body velocities (n, 3)."""
+    return commands_to_body(sel, *body_to_commands(sel, v, w))
+
+
+def pack_commands(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray) -> np.ndarray:
+    """Flat ``δ = [δ_p,1 .. δ_p,n, δ_o,1 .. δ_o,n]`` (c,) from padded commands (n, 3)."""
+    return np.concatenate([np.asarray(delta_p)[sel.mask_p], np.asarray(delta_o)[sel.mask_o]])
+
+
+def unpack_commands(sel: Selection, delta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`pack_commands`: padded ``(δ_p, δ_o)``, each (n, 3)."""
+    delta = np.asarray(delta, dtype=float)
+    if delta.shape != (sel.c,):
+        raise InvalidInputError(f"command vector must have shape ({sel.c},), got {delta.shape}")
+    cp = int(sel.mask_p.sum())
+    dp = np.zeros((sel.n, 3))
+    do = np.zeros((sel.n, 3))
+    dp[sel.mask_p] = delta[:cp]
+    do[sel.mask_o] = delta[cp:]
+    return dp, do
+
+
+def pose_rates(quaternions: np.ndarray, v: np.ndarray, w: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(2.3) for every agent: ``ṗ = R(q) v`` (n, 3) and ``q̇ = ½ M(q) ω`` (n, 4)."""
+    R = quat_to_rotation(quaternions)
+    pdot = np.einsum("nij,nj->ni", R, v)
+    qdot = 0.5 * np.einsum("nij,nj->ni", quat_M(quaternions), w)
+    return pdot, qdot
+
+
+def network_rates(sel: Selection, quaternions: np.ndarray, delta: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(2.10): ``ẋ = D(q) S δ`` for a packed command ``δ`` (c,); returns ``(ṗ, q̇)``."""
+    v, w = commands_to_body(sel, *unpack_commands(sel, delta))
+    return pose_rates(quaternions, v, w)
+
+
+def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
+    """Left Jacobian ``J(φ) = I + (1-cos θ)/θ² [φ]x + (θ - sin θ)/θ³ [φ]x²`` (..., 3, 3).
+
+    ``∫_0^1 exp(s [φ]x) ds = J(φ)``: the displacement, in the initial body frame, of a body
+    moving with constant body velocity ``v`` and rotation vector ``φ = ω dt`` is
+    ``J(φ) v dt``. Series expansions are used for small ``θ``.
+    """
+    phi = np.asarray(phi, dtype=float)
+    th2 = np.sum(phi * phi, axis=-1)
+    th = np.sqrt(th2)
+    small = th2 < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    K = np.zeros(phi.shape[:-1] + (3, 3))
+    K[..., 0, 1] = -phi[..., 2]
+    K[..., 0, 2] = phi[..., 1]
+    K[..., 1, 0] = phi[..., 2]
+    K[..., 1, 2] = -phi[..., 0]
+    K[..., 2, 0] = -phi[..., 1]
+    K[..., 2, 1] = phi[..., 0]
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of two (k, 3) arrays (``np.cross`` without its axis handling)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def rotations(quaternions: np.ndarray) -> np.ndarray:
+    """Rotation matrices (n, 3, 3) of *unit* quaternions (n, 4) — the hot-path twin of
+    :func:`hmas.geometry.quat_to_rotation` (no validation, no renormalisation)."""
+    q = quaternions
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    R = np.empty((q.shape[0], 3, 3))
+    R[:, 0, 0] = 1 - 2 * (y * y + z * z)
+    R[:, 0, 1] = 2 * (x * y - w * z)
+    R[:, 0, 2] = 2 * (x * z + w * y)
+    R[:, 1, 0] = 2 * (x * y + w * z)
+    R[:, 1, 1] = 1 - 2 * (x * x + z * z)
+    R[:, 1, 2] = 2 * (y * z - w * x)
+    R[:, 2, 0] = 2 * (x * z - w * y)
+    R[:, 2, 1] = 2 * (y * z + w * x)
+    R[:, 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def step_poses(positions: np.ndarray, quaternions: np.ndarray, v: np.ndarray, w: np.ndarray,
+               dt: float, planar: np.ndarray | None = None, R: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Advance (2.3) by ``dt`` [s] with body velocities held constant (exact ZOH flow).
+
+    Parameters
+    ----------
+    positions : ndarray, shape (n, 3)
+        World positions [m].
+    quaternions : ndarray, shape (n, 4)
+        Unit quaternions ``[w, x, y, z]`` (body to world).
+    v, w : ndarray, shape (n, 3)
+        Body linear [m/s] and angular [rad/s] velocities.
+    dt : float
+        Step [s], > 0.
+    planar : ndarray of bool, shape (n,), optional
+        Agents whose height is kept exactly (UGVs, :attr:`Selection.planar`).
+    R : ndarray, shape (n, 3, 3), optional
+        ``R(q)`` if already computed.
+
+    Returns
+    -------
+    positions, quaternions : ndarray, shapes (n, 3) and (n, 4)
+        New poses (new arrays; quaternions of unit norm, as
+        :func:`hmas.geometry.quat_integrate` computes them).
+    """
+    if not dt > 0:
+        raise InvalidInputError(f"time step dt must be > 0, got {dt}")
+    if R is None:
+        R = rotations(quaternions)
+    phi = w * dt
+    th2 = np.einsum("ki,ki->k", phi, phi)
+    th = np.sqrt(th2)
+    small = th2 < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    pv = cross(phi, v)
+    Jv = v + a[:, None] * pv + b[:, None] * cross(phi, pv)  # J(φ) v
+    p_new = positions + dt * np.einsum("nij,nj->ni", R, Jv)
+    if planar is not None and np.any(planar):
+        p_new[planar, 2] = positions[planar, 2]
+    q_new = quat_integrate(quaternions, w, dt)  # q ∘ exp(ω dt / 2), unit norm
+    return p_new, q_new

@@ -1,0 +1,666 @@
+"""Experiment ``formation``: SA vs MA heterogeneous formation control, Monte Carlo (§2.5).
+
+Formation (choices where the thesis is silent are stated here and in ``results.json``):
+
+* agents 0-3: UGVs (``S_p = [e1 e2]``, ``S_o = e3``) on the corners of a square of side
+  ``ugv_side`` (4 m) centred at the origin of the ground plane ``z = 0``, yaw 0;
+* agents 4-6: fully actuated UAVs (``S_p = S_o = I3``) on a horizontal equilateral triangle of
+  circumradius ``uav_radius`` (2 m) at height ``uav_height`` (3 m), vertices at 90°, 210°,
+  330° about the z axis (the fixed alignment between the two shapes), identity attitude;
+* sensing graph ``G`` (30 directed edges, all bidirectional): ``G_G`` = complete graph on the
+  UGVs (12 edges), ``G_A`` = complete graph on the UAVs (6), and each UAV ↔ two UGVs:
+  4↔{0, 1}, 5↔{1, 2}, 6↔{2, 3} (12). ``G``, ``G_G`` (in SE(2)) and ``G_A`` (in R³×S³) are
+  checked infinitesimally bearing rigid at the desired configuration
+  (:func:`hmas.rigidity.require_rigid`). The MA controller uses ``G_G ∪ G_A`` only; its
+  leader pair (UGV 0, UAV 4) is the green edge of Fig. 2.5. The same desired framework is
+  shipped as ``data/frameworks/formation_sec2_5.toml``;
+* start: every agent at an independent uniform position in ``[-w, w]²`` on the plane
+  ``z = 0`` (``w = init_half_width`` = 6 m; UAVs start on the ground too), yaw uniform in
+  ``±yaw0_deg`` (30°), other attitude angles zero. A run whose agents start closer than
+  ``min_separation`` is redrawn (documented in the run's metrics as ``redraws``).
+
+Noise: every measured bearing, every control period, is perturbed by the exp-map model (3.7)
+with ``σ = 0.5°`` per tangent axis from the run's RNG. Metrics: α(t) (2.30) on the true
+bearings of ``G`` (the same edges for both controllers), ``t_s`` = first sample with
+α < 0.75° within ``horizon`` (unsettled runs report ``t_s = E_s = None``, are counted in
+``unsettled`` and left out of the means and medians), ``E_s = ∫_0^{t_s} ‖δ‖ dt``, and for
+both controllers the settling time of the UAV (``G_A`` edges) and UGV (``G_G`` edges) parts.
+
+Tests: the MA gains are fixed (``ma_*`` settings); the SA gain ``k_c`` is tuned automatically
+so that the SA mean ``E_s`` (test ``same_effort``) or mean ``t_s`` (test ``same_settling``)
+matches the MA mean on a calibration batch (the first ``n_cal`` test seeds; all of them when
+``n_cal = 0``): a bracketed secant search in ``log k_c`` (bisection when the secant leaves the
+bracket), at most ``max_iter`` batches, then at most ``max_refine`` more on all ``runs`` if the
+calibration batch was smaller. SA and MA runs with the same index start from the same
+configuration and see the same noise draws; the achieved mismatch on all runs is reported.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from hmas.campaign import make_executor, run_campaign
+from hmas.control.formation.closed_loop import SimSettings, simulate
+from hmas.control.formation.ma import MAController, MAParams, PIDGains
+from hmas.control.formation.metrics import ecdf
+from hmas.control.formation.sa import SAController, SAParams
+from hmas.errors import InvalidConfigError
+from hmas.geometry.quaternion import quat_from_axis_angle
+from hmas.report.types import Row, Section
+from hmas.rigidity.framework import GeneralizedFramework
+from hmas.rigidity.graph import SensingGraph
+from hmas.rigidity.matrix import bearings
+from hmas.scenarios.registry import Experiment, ExperimentContext, register
+
+__all__ = [
+    "UGV",
+    "UAV",
+    "LEADER",
+    "DEFAULTS",
+    "QUICK",
+    "graph_edges",
+    "desired_framework",
+    "initial_state",
+    "run_one",
+    "tune_gain",
+    "run",
+    "report",
+]
+
+UGV = (0, 1, 2, 3)
+UAV = (4, 5, 6)
+LEADER = (0, 4)
+"""(UGV, UAV) pair of the leader-follower orientation PID (green edge of Fig. 2.5)."""
+
+THESIS = {  # Table 2.1 (averages over N = 100 runs)
+    "same_effort": {"SA": {"t_s": 22.1, "E_s": 1220.0}, "MA": {"t_s": 32.6, "E_s": 1212.0}},
+    "same_settling": {"SA": {"t_s": 30.9, "E_s": 829.0}},
+}
+
+DEFAULTS: dict = {
+    "runs": 100,
+    "n_cal": 40,               # calibration runs (first n_cal test seeds); 0 = all runs
+    "max_refine": 3,           # extra tuning batches on all runs if n_cal < runs
+    "horizon": 300.0,          # s
+    "dt": 0.05,                # s, control period (ZOH, exact kinematics in between)
+    "sigma_deg": 0.5,          # deg, bearing noise per tangent axis
+    "noise_model": "exp",
+    "threshold_deg": 0.75,     # deg, settling threshold on alpha
+    "ugv_side": 4.0,           # m
+    "uav_radius": 2.0,         # m
+    "uav_height": 3.0,         # m
+    "init_half_width": 6.0,    # m
+    "yaw0_deg": 30.0,          # deg
+    "min_separation": 0.3,     # m
+    "sa_scaling": "inverse",
+    "k_c_init": 2.0,
+    "k_c_min": 0.2,
+    "k_c_max": 10.0,
+    "ma_k_ugv": 2.0,
+    "ma_k_uav": 2.0,
+    "ma_kp": 0.6,
+    "ma_ki": 0.04,
+    "ma_kd": 0.0,
+    "ma_i_limit": 2.0,
+    "ma_ugv_law": "chordal",
+    "match_tol": 0.03,
+    "max_iter": 8,
+    "figure_runs": 3,
+}
+QUICK: dict = {"runs": 8, "n_cal": 0, "max_iter": 6, "horizon": 150.0, "figure_runs": 2}
+
+
+# ----------------------------------------------------------------------------- formation
+def _bidir(pairs) -> list[tuple[int, int]]:
+    out = []
+    for i, j in pairs:
+        out += [(i, j), (j, i)]
+    return out
+
+
+def graph_edges() -> dict[str, list[tuple[int, int]]]:
+    """Directed edges of ``G_G``, ``G_A`` and the UAV-UGV cross edges (global indices)."""
+    gg = _bidir([(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)])
+    ga = _bidir([(4, 5), (5, 6), (6, 4)])
+    cross = _bidir([(4, 0), (4, 1), (5, 1), (5, 2), (6, 2), (6, 3)])
+    return {"ugv": gg, "uav": ga, "cross": cross}
+
+
+def desired_positions(ugv_side: float = 4.0, uav_radius: float = 2.0,
+                      uav_height: float = 3.0) -> np.ndarray:
+    """Desired positions (7, 3) [m]: UGV square corners, then the UAV triangle."""
+    h = 0.5 * ugv_side
+    pg = [(h, h, 0.0), (-h, h, 0.0), (-h, -h, 0.0), (h, -h, 0.0)]
+    ang = np.deg2rad([90.0, 210.0, 330.0])
+    pa = [(uav_radius * np.cos(a), uav_radius * np.sin(a), uav_height) for a in ang]
+    return np.array(pg + pa)
+
+
+def desired_framework(config: dict | None = None, which: str = "full") -> GeneralizedFramework:
+    """The desired framework ``x*`` with graph ``G`` (``which="full"``) or the MA graph
+    ``G_G ∪ G_A`` (``"ma"``)."""
+    c = {**DEFAULTS, **(config or {})}
+    e = graph_edges()
+    edges = e["ugv"] + e["uav"] + (e["cross"] if which == "full" else [])
+    if which not in ("full", "ma"):
+        raise InvalidConfigError(f"unknown graph {which!r}; accepted: full, ma")
+    g = SensingGraph.from_edges(7, edges)
+    p = desired_positions(c["ugv_side"], c["uav_radius"], c["uav_height"])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (7, 1))
+    names = tuple(f"ugv{i}" for i in UGV) + tuple(f"uav{i - 4}" for i in UAV)
+    return GeneralizedFramework(g, p, q, ("ugv",) * 4 + ("uav",) * 3, names)
+
+
+def sub_framework(fw: GeneralizedFramework, agents) -> GeneralizedFramework:
+    """The sub-framework induced by ``agents`` (edges among them only, local indices)."""
+    agents = list(agents)
+    loc = {a: k for k, a in enumerate(agents)}
+    edges = [(loc[i], loc[j]) for i, j in fw.graph.edges.tolist() if i in loc and j in loc]
+    return GeneralizedFramework(SensingGraph.from_edges(len(agents), edges),
+                                fw.positions[agents], fw.quaternions[agents],
+                                tuple(fw.actuation[a] for a in agents),
+                                tuple(fw.names[a] for a in agents))
+
+
+def initial_state(rng: np.random.Generator, half_width: float = 6.0, yaw0_deg: float = 30.0,
+                  min_separation: float = 0.3, n: int = 7) -> tuple[np.ndarray, np.ndarray, int]:
+    """Random start on the plane z = 0 (see the module docstring): ``(p0, q0, redraws)``."""
+    redraws = 0
+    while True:
+        p = np.zeros((n, 3))
+        p[:, :2] = rng.uniform(-half_width, half_width, (n, 2))
+        d = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(n) * 1e9
+        if d.min() >= min_separation or redraws > 1000:
+            break
+        redraws += 1
+    yaw = rng.uniform(-1.0, 1.0, n) * np.deg2rad(yaw0_deg)
+    q = quat_from_axis_angle(np.tile([0.0, 0.0, 1.0], (n, 1)), yaw)
+    return p, q, redraws
+
+
+def _ma_params(c: dict, scale: float = 1.0) -> MAParams:
+    pid = PIDGains(c["ma_kp"], c["ma_ki"], c["ma_kd"], c["ma_i_limit"])
+    return MAParams(k_ugv=c["ma_k_ugv"], k_uav=c["ma_k_uav"], pid_v=pid, pid_q=pid, pid_rho=pid,
+                    gain_scale=scale, ugv_law=c["ma_ugv_law"])
+
+
+@lru_cache(maxsize=8)
+def _setup(cfg_json: str) -> dict:
+    """Per-process cache of everything a run needs that does not depend on the run."""
+    c = json.loads(cfg_json)
+    full = desired_framework(c, "full")
+    ma = desired_framework(c, "ma")
+    e = full.graph.edges.tolist()
+    groups = {
+        "ugv": np.array([k for k, (i, j) in enumerate(e) if i in UGV and j in UGV]),
+        "uav": np.array([k for k, (i, j) in enumerate(e) if i in UAV and j in UAV]),
+    }
+    return {"full": full, "ma": ma, "b_star": bearings(full), "groups": groups,
+            "agent_groups": {"ugv": np.array(UGV), "uav": np.array(UAV)}}
+
+
+def _settings(c: dict, record: bool = False, stop: bool = True,
+              horizon: float | None = None) -> SimSettings:
+    return SimSettings(dt=c["dt"], horizon=c["horizon"] if horizon is None else horizon,
+                       sigma=math.radians(c["sigma_deg"]), noise_model=c["noise_model"],
+                       threshold=math.radians(c["threshold_deg"]), stop_at_settle=stop,
+                       record=record)
+
+
+def _controller(c: dict, setup: dict, which: str, gain: float):
+    if which == "SA":
+        return SAController.from_framework(setup["full"], SAParams(gain, c["sa_scaling"]))
+    if which == "MA":
+        return MAController(setup["ma"], UAV, UGV, LEADER, _ma_params(c, gain))
+    raise InvalidConfigError(f"unknown controller {which!r}; accepted: SA, MA")
+
+
+def _simulate_run(config: dict, seed: int, record: bool = False, stop: bool = True,
+                  horizon: float | None = None):
+    c = {**DEFAULTS, **config["scenario"]}
+    setup = _setup(json.dumps(config["scenario"], sort_keys=True))
+    ss = np.random.SeedSequence(seed)
+    rng_init, rng_noise = (np.random.default_rng(s) for s in ss.spawn(2))
+    p0, q0, redraws = initial_state(rng_init, c["init_half_width"], c["yaw0_deg"],
+                                    c["min_separation"])
+    ctl = _controller(c, setup, config["controller"], float(config["gain"]))
+    res = simulate(ctl, p0, q0, setup["full"].graph, setup["b_star"], rng_noise,
+                   _settings(c, record, stop, horizon), setup["groups"], setup["agent_groups"])
+    return res, redraws
+
+
+def run_one(config: dict, run_index: int, seed: int) -> dict:
+    """Campaign run function: one closed-loop run -> JSON metrics.
+
+    ``config = {"controller": "SA" | "MA", "gain": k_c or MA gain scale, "scenario": {...}}``.
+    The run's seed spawns two streams: initial conditions and bearing noise, so SA and MA runs
+    with the same index start from the same configuration.
+    """
+    res, redraws = _simulate_run(config, seed)
+    eg = res.extra["E_s_groups"]
+    return {
+        "t_s": res.t_s, "E_s": res.E_s, "E_total": res.E_total,
+        "t_s_uav": res.t_s_groups.get("uav"), "t_s_ugv": res.t_s_groups.get("ugv"),
+        "E_s_uav": eg.get("uav"), "E_s_ugv": eg.get("ugv"),
+        "collided": res.collided, "steps": res.steps, "redraws": redraws,
+        "alpha_end_deg": float(np.degrees(res.alpha[-1])),
+    }
+
+
+# ----------------------------------------------------------------------------- statistics
+def _stats(metrics: list, gain: float) -> dict:
+    ok = [m for m in metrics if m is not None]
+
+    def col(k):
+        return np.array([np.nan if m.get(k) is None else m[k] for m in ok], dtype=float)
+
+    def mean(k):
+        v = col(k)
+        return float(np.nanmean(v)) if np.isfinite(v).any() else None
+
+    def median(k):
+        v = col(k)
+        return float(np.nanmedian(v)) if np.isfinite(v).any() else None
+
+    return {
+        "gain": float(gain), "n": len(ok), "failed": len(metrics) - len(ok),
+        "unsettled": int(np.sum(~np.isfinite(col("t_s")))) + (len(metrics) - len(ok)),
+        "t_s_mean": mean("t_s"), "t_s_median": median("t_s"),
+        "E_s_mean": mean("E_s"), "E_s_median": median("E_s"),
+        "t_s_mean_uav": mean("t_s_uav"), "t_s_mean_ugv": mean("t_s_ugv"),
+        "t_s_median_uav": median("t_s_uav"), "t_s_median_ugv": median("t_s_ugv"),
+        "E_s_mean_uav": mean("E_s_uav"), "E_s_mean_ugv": mean("E_s_ugv"),
+        "unsettled_uav": int(np.sum(~np.isfinite(col("t_s_uav")))),
+        "unsettled_ugv": int(np.sum(~np.isfinite(col("t_s_ugv")))),
+        "collided": int(np.sum(col("collided") > 0)),
+        "t_s": col("t_s").tolist(), "E_s": col("E_s").tolist(),
+        "t_s_uav_all": col("t_s_uav").tolist(), "t_s_ugv_all": col("t_s_ugv").tolist(),
+        "E_s_uav_all": col("E_s_uav").tolist(), "E_s_ugv_all": col("E_s_ugv").tolist(),
+    }
+
+
+def tune_gain(evaluate, target: float, k0: float, k_min: float, k_max: float, tol: float,
+              max_iter: int, slope_guess: float) -> dict:
+    """Find a gain ``k`` with ``evaluate(k) ≈ target`` (relative ``tol``).
+
+    ``evaluate`` must be monotone in ``k``; ``slope_guess`` is the expected
+    ``d log v / d log k`` (its sign says whether the quantity grows with the gain; e.g. -1 for
+    a settling time, a small positive number for the energy). ``evaluate`` returning ``None``
+    (no run settled) counts as "too large". A bracketed secant search on
+    ``(log k, log v)``, bisection whenever the secant leaves the bracket; before a bracket
+    exists, steps of ``|residual / slope|`` clipped to [×1.25, ×4].
+
+    Returns
+    -------
+    dict
+        ``gain`` and ``value`` of the evaluation closest to the target, its relative
+        ``mismatch``, ``converged`` (within ``tol``), ``history`` [(k, value)].
+    """
+    if not (target is not None and np.isfinite(target) and target > 0):
+        return {"gain": float(k0), "value": None, "mismatch": None, "converged": False,
+                "history": [], "reason": "no valid target"}
+    sgn = 1.0 if slope_guess > 0 else -1.0
+    slope = float(slope_guess)
+    hist: list[tuple[float, float | None]] = []
+    lo = hi = None  # (log k, h) with h = sgn * residual < 0 / > 0
+    k = float(np.clip(k0, k_min, k_max))
+    for _ in range(max_iter):
+        v = evaluate(k)
+        v = None if v is None or not np.isfinite(v) or v <= 0 else float(v)
+        hist.append((k, v))
+        r = math.inf if v is None else math.log(v / target)
+        if v is not None and abs(v / target - 1.0) <= tol:
+            break
+        x = math.log(k)
+        h = sgn * r if math.isfinite(r) else (math.inf if sgn > 0 else -math.inf)
+        if h < 0:
+            lo = (x, h)
+        else:
+            hi = (x, h)
+        if lo is not None and hi is not None:
+            if math.isfinite(lo[1]) and math.isfinite(hi[1]) and hi[1] != lo[1]:
+                nxt = lo[0] - lo[1] * (hi[0] - lo[0]) / (hi[1] - lo[1])
+                if not min(lo[0], hi[0]) < nxt < max(lo[0], hi[0]):
+                    nxt = 0.5 * (lo[0] + hi[0])
+            else:
+                nxt = 0.5 * (lo[0] + hi[0])
+        else:
+            fin = [(math.log(kk), math.log(vv)) for kk, vv in hist if vv is not None]
+            if len(fin) >= 2 and fin[-1][0] != fin[-2][0]:
+                est = (fin[-1][1] - fin[-2][1]) / (fin[-1][0] - fin[-2][0])
+                if est * sgn > 0 and abs(est) > 1e-3:
+                    slope = est
+            step = abs(r / slope) if math.isfinite(r) else math.log(2.0)
+            step = min(max(step, math.log(1.25)), math.log(4.0))
+            nxt = x + step if h < 0 else x - step
+        k_new = float(np.clip(math.exp(nxt), k_min, k_max))
+        if abs(k_new - k) <= 1e-9 * k:
+            break  # stuck at a bound: the target is out of reach
+        k = k_new
+    valid = [(kk, vv) for kk, vv in hist if vv is not None]
+    if not valid:
+        return {"gain": k, "value": None, "mismatch": None, "converged": False,
+                "history": hist}
+    kb, vb = min(valid, key=lambda t: abs(t[1] / target - 1.0))
+    mis = vb / target - 1.0
+    return {"gain": kb, "value": vb, "mismatch": mis, "converged": abs(mis) <= tol,
+            "history": hist}
+
+
+# ----------------------------------------------------------------------------- experiment
+def _scenario_cfg(c: dict) -> dict:
+    keys = ("horizon", "dt", "sigma_deg", "noise_model", "threshold_deg", "ugv_side",
+            "uav_radius", "uav_height", "init_half_width", "yaw0_deg", "min_separation",
+            "sa_scaling", "ma_k_ugv", "ma_k_uav", "ma_kp", "ma_ki", "ma_kd", "ma_i_limit",
+            "ma_ugv_law")
+    return {k: c[k] for k in keys}
+
+
+def _check_rigidity(c: dict) -> dict:
+    from hmas.rigidity.analysis import require_rigid
+
+    full = desired_framework(c, "full")
+    rep = require_rigid(full, "formation sensing graph G")
+    rep_g = require_rigid(sub_framework(full, UGV), "UGV sub-formation G_G (SE(2))")
+    rep_a = require_rigid(sub_framework(full, UAV), "UAV sub-formation G_A (R3xS3)")
+    return {"G": rep.to_dict(), "G_G": rep_g.to_dict(), "G_A": rep_a.to_dict()}
+
+
+def _validate(c: dict) -> None:
+    if c["runs"] < 1 or c["n_cal"] < 0:
+        raise InvalidConfigError("formation: need runs >= 1 and n_cal >= 0")
+    if not 0 < c["k_c_min"] <= c["k_c_init"] <= c["k_c_max"]:
+        raise InvalidConfigError("formation: need 0 < k_c_min <= k_c_init <= k_c_max")
+    if c["sa_scaling"] not in ("inverse", "distance"):
+        raise InvalidConfigError("formation.sa_scaling: accepted: inverse, distance")
+
+
+def run(ctx: ExperimentContext) -> dict:
+    """Run both Monte Carlo tests (see the module docstring) and write results + figures."""
+    c = {**DEFAULTS, **ctx.config}
+    _validate(c)
+    rig = _check_rigidity(c)
+    scen = _scenario_cfg(c)
+    store = ctx.out / "campaign.db"
+    executor, close = make_executor(ctx.campaign)
+    seed = int(ctx.seed)
+    try:
+        def batch(name, which, gain, runs, stream):
+            res = run_campaign(f"formation/{name}", run_one,
+                               {"controller": which, "gain": float(gain), "scenario": scen},
+                               runs, seed, store, ctx.campaign, stream=stream,
+                               executor=executor)
+            return res
+
+        N = int(c["runs"])
+        n_cal = N if c["n_cal"] <= 0 or c["n_cal"] >= N else int(c["n_cal"])
+        ma = batch("MA", "MA", 1.0, N, 0)
+        ma_stats = _stats(ma.metrics, 1.0)
+        ma_cal_stats = _stats(ma.metrics[:n_cal], 1.0)
+        tests = {}
+        tuning = {}
+        wall = {"MA": ma.wall_time_s}
+        for test, key in (("same_effort", "E_s"), ("same_settling", "t_s")):
+            cache: dict = {}
+
+            def evaluate(k, runs, key=key, test=test, cache=cache):
+                if (k, runs) not in cache:
+                    r = batch(f"{test}/SA/n={runs}/k={k:.6g}", "SA", k, runs, 0)
+                    cache[(k, runs)] = r
+                return _stats(cache[(k, runs)].metrics, k)[f"{key}_mean"]
+
+            slope = -1.0 if key == "t_s" else 0.05
+            stages = []
+            tune = tune_gain(lambda k: evaluate(k, n_cal), ma_cal_stats[f"{key}_mean"],
+                             c["k_c_init"], c["k_c_min"], c["k_c_max"], c["match_tol"],
+                             c["max_iter"], slope_guess=slope)
+            stages.append({**tune, "runs": n_cal, "target": ma_cal_stats[f"{key}_mean"]})
+            if n_cal < N:  # refine on the whole test batch, starting from the calibrated gain
+                tune = tune_gain(lambda k: evaluate(k, N), ma_stats[f"{key}_mean"],
+                                 tune["gain"], c["k_c_min"], c["k_c_max"], c["match_tol"],
+                                 c["max_refine"], slope_guess=slope)
+                stages.append({**tune, "runs": N, "target": ma_stats[f"{key}_mean"]})
+            k_best = tune["gain"]
+            evaluate(k_best, N)
+            sa = cache[(k_best, N)]
+            tuning[test] = {"gain": k_best, "converged": tune["converged"], "stages": stages}
+            wall[f"{test}/SA"] = float(sum(r.wall_time_s for r in cache.values()))
+            sa_stats = _stats(sa.metrics, k_best)
+            a, b = sa_stats[f"{key}_mean"], ma_stats[f"{key}_mean"]
+            tests[test] = {
+                "SA": sa_stats, "MA": ma_stats, "matched": key,
+                "mismatch": None if a is None or b is None else float(a / b - 1.0),
+            }
+    finally:
+        close()
+    results = {
+        "runs": int(c["runs"]), "seed": seed, "graph_rigid": True,
+        "rigidity": rig, "tests": tests, "tuning": tuning, "wall_time_s": wall,
+        "config": c, "thesis": THESIS,
+        "choices": {
+            "ugv": list(UGV), "uav": list(UAV), "leader": list(LEADER),
+            "edges": graph_edges(), "alpha_on": "true bearings of G (all 30 edges)",
+            "unsettled": "t_s = E_s = None; excluded from means/medians, counted in 'unsettled'",
+            "tuning": ("MA gains fixed; SA k_c tuned on the first n_cal test seeds, then refined "
+                       "on all runs"),
+        },
+    }
+    results["figures"] = _figures(ctx.out, c, scen, seed, tests)
+    (ctx.out / "results.json").write_text(json.dumps(_jsonable(results), indent=2))
+    return results
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, (np.floating, float)):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    return x
+
+
+# ----------------------------------------------------------------------------- figures
+def _figures(out: Path, c: dict, scen: dict, seed: int, tests: dict) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hmas.campaign import derive_seed
+
+    figs = []
+    k_sa = tests["same_effort"]["SA"]["gain"]
+    # Fig. 2.6: trajectories of run 0 for each controller
+    fig = plt.figure(figsize=(11, 5))
+    sims = {}
+    for k, (which, gain) in enumerate((("SA", k_sa), ("MA", 1.0))):
+        res, _ = _simulate_run({"controller": which, "gain": gain, "scenario": scen},
+                               derive_seed(seed, 0, 0), record=True, stop=True)
+        sims[which] = res
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        P = res.positions
+        for i in range(7):
+            col = "tab:blue" if i in UAV else "black"
+            ax.plot(P[:, i, 0], P[:, i, 1], P[:, i, 2], color=col, lw=1)
+        ax.scatter(*P[0].T, color="grey", s=15)
+        ax.scatter(*P[-1].T, color="black", s=15)
+        ts = "unsettled" if res.t_s is None else f"t_s = {res.t_s:.1f} s"
+        ax.set_title(f"({'ab'[k]}) {which}" + (f" k_c = {gain:.3g}" if which == "SA" else "")
+                     + f", {ts}")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_zlabel("z [m]")
+    fig.tight_layout()
+    p = out / "fig2_6_trajectories.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    figs.append(p.name)
+    # Fig. 2.7: ECDFs
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    for r, test in enumerate(("same_effort", "same_settling")):
+        t = tests[test]
+        for col, (key, lab) in enumerate((("t_s", "settling time t_s [s]"),
+                                          ("E_s", "energy E_s"))):
+            ax = axes[r, col]
+            for data, name, style in (
+                    (t["SA"][key], "SA", dict(color="tab:blue")),
+                    (t["MA"][key], "MA", dict(color="tab:red")),
+                    (t["MA"][f"{key}_uav_all"], "MA: UAVs", dict(color="gold", ls="--")),
+                    (t["MA"][f"{key}_ugv_all"], "MA: UGVs", dict(color="purple", ls="--"))):
+                x, F = ecdf(data)
+                if len(x):
+                    ax.step(np.r_[0.0, x], np.r_[0.0, F], where="post", label=name, **style)
+            ax.set_xlabel(lab)
+            ax.set_ylabel("ECDF")
+            ax.set_title(f"{test.replace('_', ' ')} (matched {t['matched']})")
+            ax.grid(alpha=0.3)
+            ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    p = out / "fig2_7_ecdf.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    figs.append(p.name)
+    # alpha(t) for a few runs
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for i in range(int(c["figure_runs"])):
+        for which, gain, col in (("SA", k_sa, "tab:blue"), ("MA", 1.0, "tab:red")):
+            if i == 0:
+                res = sims[which]
+            else:
+                res, _ = _simulate_run({"controller": which, "gain": gain, "scenario": scen},
+                                       derive_seed(seed, i, 0), stop=True)
+            ax.semilogy(res.time, np.degrees(res.alpha), color=col, lw=1,
+                        label=which if i == 0 else None)
+    ax.axhline(c["threshold_deg"], color="k", ls=":", label="ᾱ")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("α(t) [deg]")
+    ax.set_title("mean bearing error (2.30), same-effort gains")
+    ax.legend()
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    p = out / "alpha_runs.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    figs.append(p.name)
+    return figs
+
+
+# ----------------------------------------------------------------------------- report
+def _fmt(x, nd=3):
+    return None if x is None else float(f"{x:.{nd}g}")
+
+
+def report(results: dict, out: Path) -> Section:
+    """Table 2.1 vs this run, and the three claims of §2.5.2 (from stored results only)."""
+    tests = results["tests"]
+    se, ss = tests["same_effort"], tests["same_settling"]
+    rows: list[Row] = []
+    note_abs = ("absolute values depend on unprinted choices (formation size, gains, control "
+                "period, initial spread); compared with ±25 % only for completeness")
+    rows.append(Row("graph G, G_G, G_A infinitesimally bearing rigid", "yes",
+                    "yes" if results.get("graph_rigid") else "no", verdict="holds"
+                    if results.get("graph_rigid") else "fails", source="§2.5.1"))
+
+    def num_row(q, thesis, ours, unit, src):
+        if ours is None:
+            rows.append(Row(q, thesis, None, unit, "±25 %", "differs",
+                            "no settled run", src))
+            return
+        ok = abs(ours / thesis - 1.0) <= 0.25
+        rows.append(Row(q, thesis, _fmt(ours), unit, "±25 %", "reproduced" if ok else "differs",
+                        note_abs, src))
+
+    th = THESIS
+    num_row("same effort: SA mean t_s", th["same_effort"]["SA"]["t_s"], se["SA"]["t_s_mean"],
+            "s", "Table 2.1")
+    num_row("same effort: MA mean t_s", th["same_effort"]["MA"]["t_s"], se["MA"]["t_s_mean"],
+            "s", "Table 2.1")
+    num_row("same effort: SA mean E_s", th["same_effort"]["SA"]["E_s"], se["SA"]["E_s_mean"],
+            "", "Table 2.1")
+    num_row("same effort: MA mean E_s", th["same_effort"]["MA"]["E_s"], se["MA"]["E_s_mean"],
+            "", "Table 2.1")
+    num_row("same settling: SA mean t_s", th["same_settling"]["SA"]["t_s"],
+            ss["SA"]["t_s_mean"], "s", "Table 2.1")
+    num_row("same settling: SA mean E_s", th["same_settling"]["SA"]["E_s"],
+            ss["SA"]["E_s_mean"], "", "Table 2.1")
+
+    def ratio(a, b):
+        return None if a is None or b is None else a / b
+
+    # scale-free ratios
+    for q, thv, ours in (
+            ("same effort: t_s(SA) / t_s(MA)", 22.1 / 32.6,
+             ratio(se["SA"]["t_s_mean"], se["MA"]["t_s_mean"])),
+            ("same settling: E_s(SA) / E_s(MA)", 829.0 / 1212.0,
+             ratio(ss["SA"]["E_s_mean"], ss["MA"]["E_s_mean"]))):
+        if ours is None:
+            rows.append(Row(q, round(thv, 3), None, "", "±0.1", "differs", "no settled run",
+                            "Table 2.1"))
+            continue
+        ok = abs(ours - thv) <= 0.1
+        rows.append(Row(q, round(thv, 3), _fmt(ours), "", "±0.1 absolute",
+                        "reproduced" if ok else "differs",
+                        "scale-free comparison; the MA E_s of the same-settling test is the "
+                        "same-effort MA value (MA gains fixed in both tests; the thesis cell is "
+                        "lost)", "Table 2.1"))
+    for test, t in (("same effort", se), ("same settling", ss)):
+        mis = t["mismatch"]
+        rows.append(Row(f"{test}: matched {t['matched']} mismatch SA vs MA", "0 (matched)",
+                        None if mis is None else f"{100 * mis:+.1f} %", "", "3 %",
+                        "holds" if mis is not None and abs(mis) <= 0.03 else "fails",
+                        f"SA k_c tuned automatically to {t['SA']['gain']:.4g} on a calibration "
+                        "batch; mismatch measured on the test runs", "§2.5.2"))
+    # claims
+    a, b = se["SA"]["t_s_mean"], se["MA"]["t_s_mean"]
+    rows.append(Row("claim: at equal effort SA settles faster than MA", "holds",
+                    None if a is None or b is None else f"{a:.3g} s vs {b:.3g} s",
+                    verdict="holds" if a is not None and b is not None and a < b else "fails",
+                    source="Fig. 2.7a"))
+    a, b = ss["SA"]["E_s_mean"], ss["MA"]["E_s_mean"]
+    rows.append(Row("claim: at equal settling SA needs less energy than MA", "holds",
+                    None if a is None or b is None else f"{a:.3g} vs {b:.3g}",
+                    verdict="holds" if a is not None and b is not None and a < b else "fails",
+                    source="Fig. 2.7b"))
+    tu, tg = se["MA"]["t_s_mean_uav"], se["MA"]["t_s_mean_ugv"]
+    r = ratio(tg, tu)
+    rows.append(Row("claim: in MA the UAVs settle ~10x faster than the UGVs",
+                    "≈ 10", None if r is None else f"{r:.2g}x ({tu:.3g} s vs {tg:.3g} s)",
+                    "", "≥ 5x", "holds" if r is not None and r >= 5 else "fails",
+                    "mean settling of α restricted to G_A vs G_G edges; both sub-formation laws "
+                    "use the same gain here", "Fig. 2.7a"))
+    for test, t in (("same effort", se), ("same settling", ss)):
+        for ctl in ("SA", "MA"):
+            rows.append(Row(f"{test}: {ctl} unsettled runs", None,
+                            f"{t[ctl]['unsettled']} / {results['runs']}", "", "", "info",
+                            f"horizon {results['config']['horizon']} s", ""))
+    figures = [out / f for f in results.get("figures", [])]
+    text = ("SA (2.13) with weights 1/d (errata of (2.25)) vs the hierarchical MA baseline on a "
+            "4-UGV / 3-UAV formation; bearings with exp-map noise σ = "
+            f"{results['config']['sigma_deg']}°; α on the true bearings of G. "
+            "E_s = ∫‖δ‖dt is almost independent of the gain for a gradient-like law (a gain "
+            "re-times the same command path), so the same-effort match is reached only at "
+            "gains where the sampled loop's noise and discretisation raise E_s.")
+    return Section("formation", "Heterogeneous formation control: SA vs MA (§2.5, Table 2.1)",
+                   rows, figures, text,
+                   {"runs": results["runs"], "seed": results["seed"]})
+
+
+register(Experiment(
+    name="formation",
+    title="SA vs MA heterogeneous bearing formation control, Monte Carlo (§2.5)",
+    run=run,
+    report=report,
+    defaults=DEFAULTS,
+    quick=QUICK,
+    chapter="2",
+))
