@@ -229,3 +229,16 @@ def test_store_opens_a_database_without_the_arrays_column(tmp_path):
     with ResultStore(db) as st:
         assert st.counts("o", res.config_hash) == {"ok": 3}
         assert st.campaigns()[0]["runs"] == 3
+
+
+def test_resume_keeps_failed_runs_unless_asked_to_retry(tmp_path):
+    db = tmp_path / "rf.db"
+    first = run_campaign("rf", toys.toy_fail, {"fail": [1, 4]}, 6, 0, db, SERIAL)
+    assert sorted(first.errors) == [1, 4]
+    kept = run_campaign("rf", toys.toy_fail, {"fail": [1, 4]}, 6, 0, db,
+                        CampaignOptions(backend="serial", resume=True, progress=False))
+    assert kept.computed == 0 and sorted(kept.errors) == [1, 4]
+    retried = run_campaign("rf", toys.toy_fail, {"fail": [1, 4]}, 6, 0, db,
+                           CampaignOptions(backend="serial", resume=True, retry_failed=True,
+                                           progress=False))
+    assert retried.computed == 2 and sorted(retried.errors) == [1, 4]

@@ -110,6 +110,10 @@ def test_config_file_sets_nested_values(tmp_path, toy):
 def test_resume_needs_out_and_unknown_names_are_errors(toy, capsys):
     assert main(_quiet("reproduce", toy, "--resume")) == 2
     assert "--resume needs --out" in capsys.readouterr().err
+    assert main(_quiet("reproduce", toy, "--workers", "0")) == 2
+    assert "workers must be an integer >= 1" in capsys.readouterr().err
+    assert main(["reproduce", toy, "--backend", "process", "--address", "tcp://x:1"]) == 2
+    assert "only used with the dask backend" in capsys.readouterr().err
     with pytest.raises(InvalidConfigError, match="accepted: formation, localization"):
         resolve_names(["formaton"])
     names = resolve_names(["all", toy])

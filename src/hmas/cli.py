@@ -34,7 +34,7 @@ def _campaign_options(args: argparse.Namespace):
 
     return CampaignOptions(workers=args.workers, backend=args.backend, address=args.address,
                            resume=args.resume, progress=not args.no_progress,
-                           chunk_size=args.chunk_size)
+                           chunk_size=args.chunk_size, retry_failed=args.retry_failed)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -112,6 +112,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--address", default=None, help="Dask scheduler, e.g. tcp://HOST:8786")
     rp.add_argument("--resume", action="store_true",
                     help="continue an interrupted run in --out DIR without recomputing stored runs")
+    rp.add_argument("--retry-failed", action="store_true",
+                    help="with --resume, also recompute the runs that failed")
     rp.add_argument("--out", type=Path, default=None, help="output folder (default: timestamped)")
     rp.add_argument("--config", type=Path, default=None,
                     help="TOML overrides, one table per experiment (unknown keys are errors)")

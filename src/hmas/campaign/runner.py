@@ -104,6 +104,9 @@ class CampaignOptions:
         Runs per executor task; None adapts it to the measured run time. Never changes results.
     progress_interval : float
         Seconds between plain progress lines when stderr is not a terminal.
+    retry_failed : bool
+        With ``resume``, recompute the runs stored as failed too (e.g. after fixing a bug
+        outside the run function's config); by default they are kept as they are.
     """
 
     workers: int | None = None
@@ -113,6 +116,7 @@ class CampaignOptions:
     progress: bool = True
     chunk_size: int | None = None
     progress_interval: float = 10.0
+    retry_failed: bool = False
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -442,7 +446,7 @@ def run_campaign(
         st.register_campaign(name, chash, config, seed, runs)
         if not options.resume:
             st.clear(name, chash)
-        done = st.done_indices(name, chash)
+        done = st.done_indices(name, chash, ok_only=options.retry_failed)
         n_todo = sum(1 for i in range(runs) if i not in done)
         t0 = time.perf_counter()
         prog = Progress(name, runs, already=runs - n_todo, enabled=options.progress,
@@ -506,6 +510,7 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
 
     try:
         while True:
+            broken = False
             while len(pending) < window:
                 if retry:
                     if isolate and pending:
@@ -517,18 +522,25 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
                         break
                     remaining -= len(idx)
                 items = tuple((i, derive_seed(seed, i, stream)) for i in idx)
-                pending[ex.submit(_run_chunk, fn, config, items)] = idx
-            if not pending:
+                try:
+                    pending[ex.submit(_run_chunk, fn, config, items)] = idx
+                except BrokenProcessPool:  # the pool broke since the last wait
+                    retry.extend(idx)
+                    broken = True
+                    break
+            if not pending and not broken:
                 break
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            broken = False
+            if broken:  # the pool is dead: every pending future completes at once
+                finished, _ = wait(pending)
+            else:
+                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for f in finished:
                 idx = pending.pop(f)
                 try:
                     outs = f.result()
                 except BrokenProcessPool as err:
                     broken = True
-                    if len(idx) == 1 and isolate:
+                    if len(idx) == 1 and isolate:  # alone on a fresh pool: the culprit
                         store_error(idx[0], f"worker process died while running this run "
                                     f"({type(err).__name__}: {err})",
                                     "".join(traceback.format_exception(err)))
@@ -555,16 +567,16 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
             if broken:
                 if not own_ex or options.backend != "process":
                     raise BrokenProcessPool("the executor passed to run_campaign broke")
-                # every chunk still in flight died with the pool: retry all of them alone
-                for idx in pending.values():
-                    retry.extend(idx)
-                pending.clear()
+                if pending:  # not expected: a broken pool fails all its futures
+                    finished, _ = wait(pending)
+                    for f in finished:
+                        retry.extend(pending.pop(f))
                 try:
                     ex.shutdown(wait=False, cancel_futures=True)
                 except Exception:  # noqa: BLE001 - already broken
                     pass
                 ex, close = make_executor(options)
-                isolate = True
+                isolate = True  # retries one at a time, so the next break names its run
             elif isolate and not retry and not pending:
                 isolate = False
     finally:

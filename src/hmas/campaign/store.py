@@ -116,11 +116,12 @@ class ResultStore:
                  time.time()),
             )
 
-    def done_indices(self, name: str, chash: str) -> set[int]:
-        """Run indices already stored (ok or error) for this campaign and config."""
-        cur = self._con.execute(
-            "SELECT run_index FROM runs WHERE campaign=? AND config_hash=?", (name, chash)
-        )
+    def done_indices(self, name: str, chash: str, ok_only: bool = False) -> set[int]:
+        """Run indices already stored (ok or error; only ok with ``ok_only``)."""
+        sql = "SELECT run_index FROM runs WHERE campaign=? AND config_hash=?"
+        if ok_only:
+            sql += " AND status='ok'"
+        cur = self._con.execute(sql, (name, chash))
         return {int(r[0]) for r in cur.fetchall()}
 
     def clear(self, name: str, chash: str) -> None:
