@@ -348,13 +348,15 @@ def decoder_study(cases: int, n: int, sigma_deg: float, seed: int) -> list[dict]
 # 1 cm; lab (MOCAP-mimicked) 0.2°, 5 mm), attitude-estimate noise 0.2°, tracking_duration
 # (26.7 s = 44.19 - 17.46, the thesis's time in tracking, a mission setting).
 # bearing_dropout_prob: probability of losing each bearing sample; camera_fov_half_angle_deg:
-# 0 = unlimited field of view.
+# 0 = unlimited field of view; attitude_bias_deg: constant body-frame attitude-estimate bias
+# (a rotation vector, degrees; it biases the decoder (5.8) by about p_z times the tilt bias).
 DEFAULTS = {
     "plant_dt": 0.002,
     "backend": "auto",
     "tracking_duration": 26.7,
     "target_delay": 2.0,
     "attitude_sigma_deg": 0.2,
+    "attitude_bias_deg": [0.0, 0.0, 0.0],
     "sim_start": [-3.0, -2.0],
     "sim_speed": 1.2,
     "sim_rect_x": 10.0,
@@ -386,7 +388,8 @@ def mission_setup(config: dict, kind: str) -> MissionSetup:
     """The :class:`MissionSetup` of one of :data:`MISSIONS` from an experiment config."""
     c = {**DEFAULTS, **config}
     sup = SupervisorConfig(tracking_duration=float(c["tracking_duration"]))
-    att = AttitudeEstimateParams(sigma=c["attitude_sigma_deg"] * DEG)
+    att = AttitudeEstimateParams(sigma=c["attitude_sigma_deg"] * DEG,
+                                 bias=np.asarray(c["attitude_bias_deg"], float) * DEG)
     if kind == "simulation":
         veh = iris()
         plant = veh
