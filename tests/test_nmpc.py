@@ -282,3 +282,21 @@ def test_codegen_cache_outside_source(tmp_path):
     libs = list(tmp_path.rglob("*.so"))
     assert len(libs) == 1 and libs[0].parent.name.startswith("double_integrator-")
     np.testing.assert_allclose(a.U, b.U, atol=1e-10)
+
+
+def test_auto_falls_back_to_casadi_when_acados_fails(monkeypatch):
+    import hmas.control.nmpc as nmpc
+    from hmas.control.nmpc import acados_backend
+
+    def boom(self, *a, **k):
+        raise RuntimeError("make: *** [Makefile] Error 1")
+
+    monkeypatch.setattr(nmpc, "_acados_usable", lambda: (True, "ok"))
+    monkeypatch.setattr(acados_backend, "acados_available", lambda refresh=False: (True, "ok"))
+    monkeypatch.setattr(acados_backend.AcadosSolver, "__init__", boom)
+    d = double_integrator()
+    with pytest.warns(RuntimeWarning, match="using the casadi backend"):
+        solver = build_solver(d, "auto")
+    assert solver.backend == "casadi"
+    with pytest.raises(BackendUnavailableError, match="could not generate or compile"):
+        build_solver(d, "acados")

@@ -29,9 +29,11 @@ See ``docs/nmpc.md`` for installation and the packaging hazard of ``comma-deps-a
 
 from __future__ import annotations
 
+import warnings
+
 from hmas.control.nmpc._base import NmpcSolver
 from hmas.control.nmpc.problem import NmpcStep, OcpDescription
-from hmas.errors import BackendUnavailableError, InvalidConfigError
+from hmas.errors import BackendUnavailableError, HmasError, InvalidConfigError, InvalidInputError
 
 __all__ = [
     "NmpcStep",
@@ -89,7 +91,8 @@ def build_solver(desc: OcpDescription, backend: str = "auto", cache_dir=None,
     desc : OcpDescription
         The problem (validated here: callables are evaluated on symbols).
     backend : {"auto", "casadi", "acados", "ipopt"}
-        ``auto`` picks ``acados`` when importable and working, else ``casadi``.
+        ``auto`` picks ``acados`` when importable and working, else ``casadi`` (also when
+        acados fails to build this problem: a ``RuntimeWarning`` says why).
     cache_dir : path, optional
         Folder for generated code (acados; casadi with ``codegen``). Default
         ``~/.cache/hmas/<backend>/<name>-<hash>`` (``$HMAS_CACHE_DIR`` overrides the root).
@@ -118,7 +121,19 @@ def build_solver(desc: OcpDescription, backend: str = "auto", cache_dir=None,
         )
     if backend == "auto":
         ok, _ = _acados_usable()
-        backend = "acados" if ok else "casadi"
+        if ok:
+            from hmas.control.nmpc.acados_backend import AcadosSolver
+
+            try:
+                return AcadosSolver(desc, cache_dir=cache_dir, options=options)
+            except (InvalidConfigError, InvalidInputError):
+                raise
+            except Exception as exc:  # noqa: BLE001 - auto means "the best that works"
+                warnings.warn(
+                    f"acados backend failed to build ({exc}); using the casadi backend",
+                    RuntimeWarning, stacklevel=2,
+                )
+        backend = "casadi"
     if backend == "casadi":
         from hmas.control.nmpc.casadi_backend import CasadiRtiSolver
 
@@ -132,4 +147,11 @@ def build_solver(desc: OcpDescription, backend: str = "auto", cache_dir=None,
     ok, why = acados_available()
     if not ok:
         raise BackendUnavailableError(f"acados backend unavailable: {why}")
-    return AcadosSolver(desc, cache_dir=cache_dir, options=options)
+    try:
+        return AcadosSolver(desc, cache_dir=cache_dir, options=options)
+    except HmasError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - code generation/compilation failures
+        raise BackendUnavailableError(
+            f"acados could not generate or compile the solver for {desc.name!r}: {exc}"
+        ) from exc

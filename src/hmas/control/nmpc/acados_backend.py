@@ -154,6 +154,15 @@ def _check() -> tuple[bool, str]:
     return True, "ok"
 
 
+def _acados_version() -> str:
+    try:
+        import importlib.metadata as md
+
+        return md.version("comma-deps-acados")
+    except Exception:  # noqa: BLE001 - e.g. a source install of acados
+        return "unknown"
+
+
 def _finite(a: np.ndarray) -> np.ndarray:
     return np.clip(np.asarray(a, dtype=float), -_INFTY, _INFTY)
 
@@ -194,6 +203,7 @@ class AcadosSolver(NmpcSolver):
         import hashlib
 
         extra = repr(sorted((k, repr(v)) for k, v in opts.items() if k != "shift"))
+        extra += _acados_version()
         self._hash = hashlib.sha256(
             (description_hash(desc) + extra).encode()).hexdigest()[:16]
         self.folder = root / "acados" / f"{desc.name}-{self._hash}"
@@ -285,19 +295,16 @@ class AcadosSolver(NmpcSolver):
         self.folder.mkdir(parents=True, exist_ok=True)
         json_file = str(self.folder / "acados_ocp.json")
         lib = Path(ocp.code_export_directory) / f"libacados_ocp_solver_{ocp.model.name}.so"
-        cwd = os.getcwd()
         sink = io.StringIO()
         with open(self.folder / ".lock", "w") as lock:
             fcntl.flock(lock, fcntl.LOCK_EX)
             try:
-                os.chdir(self.folder)  # acados writes helper files into the cwd
                 fresh = not lib.is_file()
                 with contextlib.redirect_stdout(sink):
                     self._solver = AcadosOcpSolver(
                         ocp, json_file=json_file, build=fresh, generate=fresh, verbose=False
                     )
             finally:
-                os.chdir(cwd)
                 fcntl.flock(lock, fcntl.LOCK_UN)
         self.rebuilt = fresh
         self._bind()
