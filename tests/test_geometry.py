@@ -92,7 +92,7 @@ def test_round_trip_near_pi(axis, angle):
     assert _same_rotation(q, q2, tol=1e-9)
     ax2, ang2 = quat_to_axis_angle(q2)
     assert np.isclose(ang2, angle, atol=1e-9)
-    assert np.isclose(rotation_angle(quat_to_rotation(q)), angle, atol=2e-6)
+    assert np.isclose(rotation_angle(quat_to_rotation(q)), angle, atol=1e-9)
 
 
 def test_rotation_to_quat_is_vectorised_over_leading_axes():
@@ -204,7 +204,7 @@ def test_axis_angle_round_trip(axis, angle):
     if angle > 1e-6:
         assert np.allclose(ax2, axis, atol=1e-8)
     assert np.allclose(quat_to_rotation(q), sla.expm(angle * skew(axis)), atol=1e-10)
-    assert np.isclose(rotation_angle(quat_to_rotation(q)), angle, atol=1e-7)
+    assert np.isclose(rotation_angle(quat_to_rotation(q)), angle, atol=1e-12)
 
 
 def test_axis_angle_broadcasts():

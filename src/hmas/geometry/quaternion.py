@@ -94,12 +94,16 @@ def is_unit_quaternion(q, tol: float = 1e-6) -> np.ndarray:
 
 
 def quat_to_rotation(q) -> np.ndarray:
-    """Rotation matrix ``R(q)`` (body to world), shape ``(..., 3, 3)``; ``q`` normalised first."""
+    """Rotation matrix ``R(q)`` (body to world), shape ``(..., 3, 3)``; ``q`` normalised first.
+
+    Raises :class:`InvalidInputError` for a zero, NaN or infinite quaternion.
+    """
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,):
         raise InvalidInputError(f"q must have trailing shape (4,), got array of shape {q.shape}")
     n = np.linalg.norm(q, axis=-1, keepdims=True)
-    if np.any(~(n > 1e-12) | np.isinf(n)):
+    # (a Python comparison for the common single quaternion: this is on hot simulation paths)
+    if not ((1e-12 < n.item() < np.inf) if n.size == 1 else np.all((n > 1e-12) & (n < np.inf))):
         raise InvalidInputError(
             "quaternion is zero, NaN or inf; pass finite non-zero [w, x, y, z] (normalised here)"
         )

@@ -63,7 +63,12 @@ def projector(x) -> np.ndarray:
 
 
 def rotation_angle(R) -> np.ndarray:
-    """Angle in ``[0, π]`` of rotation matrices ``(..., 3, 3)``."""
+    """Angle in ``[0, π]`` of rotation matrices ``(..., 3, 3)``.
+
+    ``atan2(|vee(R - R^T)| / 2, (tr R - 1) / 2)``: accurate to rounding at every angle (the
+    ``arccos`` of the trace alone loses half the digits near 0 and π).
+    """
     R = np.asarray(R, dtype=float)
     c = (np.trace(R, axis1=-2, axis2=-1) - 1.0) / 2.0
-    return np.arccos(np.clip(c, -1.0, 1.0))
+    s = 0.5 * np.linalg.norm(vee(R - np.swapaxes(R, -1, -2)), axis=-1)
+    return np.arctan2(s, c)
