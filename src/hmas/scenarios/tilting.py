@@ -53,9 +53,8 @@ QUICK = {
     "t_start_s": 4.0,
     "trajectories": [1, 3],
     "extended_N": [],
-    "mismatch_pct": [10],
+    "mismatch_pct": [20],
     "mismatch_params": ["k_m"],
-    "fl_period_s": 0.01,
 }
 
 # Table 4.4 (ê_p [cm], ê_θ [mrad]); None = '-' (not tracked). NMPCe: 10 / 216 on id 6.

@@ -116,23 +116,21 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams, plant_params:
     ts, xs, prs = [0.0], [x.copy()], [traj.position([0.0])[0]]
     diverged, reason, t_div = False, "", None
     wall0 = time.perf_counter()
-    node_offsets = np.arange(cfg.N + 1) * cfg.Ts
+    # references on the whole time grid at once (NMPC nodes are spaced by Ts = period)
+    grid = np.arange(steps + (cfg.N if is_nmpc else 0) + 1) * period
+    D = traj.derivatives(grid, 1 if is_nmpc else 3)
     for k in range(steps):
-        t = k * period
         if is_nmpc:
-            tn = t + node_offsets
-            d = traj.derivatives(tn, 1)
-            Y, YN, P = nmpc_references(d[0], d[1])
+            Y, YN, P = nmpc_references(D[0, k:k + cfg.N + 1], D[1, k:k + cfg.N + 1])
             if k == cfg.fault_at_step:
                 ctrl.solver.inject_fault(cfg.fault_count)
             ad, wr = ctrl.control(x, Y, YN, P)
         else:
-            ref = traj.derivatives([t], 3)[:, 0, :]
-            ad, wr = ctrl.control(x, ref)
+            ad, wr = ctrl.control(x, D[:, k, :])
         ad, wr = actuator_limits(ad, wr, x, plant_params)
         x = plant.advance(ad, wr)
         tk = (k + 1) * period
-        pr = traj.position([tk])[0]
+        pr = D[0, k + 1]
         bad = not np.all(np.isfinite(x))
         if not bad:
             ep = float(np.linalg.norm(x[0:3] - pr))
