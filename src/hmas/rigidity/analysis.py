@@ -442,7 +442,8 @@ def analyze(
     reason = []
     nondeg = not is_collinear(fw.positions)
     if not nondeg:
-        reason.append("degenerate: all agents collinear (Def. 2.2)")
+        reason.append("degenerate: fewer than 3 agents (Def. 2.13)" if fw.n < 3 else
+                      "degenerate: all agents collinear (Def. 2.2)")
     B = rigidity_matrix(fw)
     Tb, coeffs = trivial_motions(fw)
     t = Tb.shape[1]
@@ -488,7 +489,9 @@ def analyze(
         rigidity_index=index,
         trivial_basis=Tb,
         flexible_basis=F,
-        trivial_labels=tuple(_describe(coeffs)),
+        trivial_labels=tuple(_describe(coeffs)) + (
+            (f"{t - coeffs.shape[1]} more of the degenerate configuration",)
+            if t > coeffs.shape[1] else ()),
         reason="; ".join(reason),
         rank_complete=rank_k,
         command_labels=command_labels(fw),
