@@ -79,3 +79,28 @@ def test_dask_backend_starts_its_own_local_cluster(tmp_path, monkeypatch):
                        CampaignOptions(backend="dask", workers=1, progress=False))
     ref = run_campaign("own", toys.toy_metrics, {}, 12, 2, tmp_path / "s.db", SERIAL)
     assert res.metrics == ref.metrics
+
+
+def test_shared_executor_starts_one_cluster_for_many_campaigns(tmp_path, monkeypatch):
+    import hmas.campaign.runner as runner
+    from hmas.campaign import shared_executor
+
+    monkeypatch.setenv("PYTHONPATH", TESTS + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    calls = []
+    real = runner.make_executor
+
+    def counting(options):
+        calls.append(options.backend)
+        return real(options)
+
+    monkeypatch.setattr(runner, "make_executor", counting)
+    opts = CampaignOptions(backend="dask", workers=1, progress=False)
+    with shared_executor(opts):
+        a = run_campaign("a", toys.toy_metrics, {}, 5, 1, tmp_path / "s.db", opts)
+        b = run_campaign("b", toys.toy_fail, {"fail": [2]}, 5, 1, tmp_path / "s.db", opts)
+    assert calls == ["dask"]
+    assert a.n_ok == 5 and list(b.errors) == [2]
+    with shared_executor(SERIAL):  # other backends: nothing shared, each campaign its own
+        run_campaign("c", toys.toy_noop, {}, 2, 1, tmp_path / "s.db", SERIAL)
+        run_campaign("d", toys.toy_noop, {}, 2, 1, tmp_path / "s.db", SERIAL)
+    assert calls == ["dask", "serial", "serial"]

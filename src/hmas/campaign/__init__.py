@@ -10,6 +10,7 @@ from hmas.campaign.runner import (
     make_executor,
     record_campaigns,
     run_campaign,
+    shared_executor,
 )
 from hmas.campaign.seeds import derive_seed, run_rng
 from hmas.campaign.store import ResultStore, config_hash, to_jsonable
@@ -28,5 +29,6 @@ __all__ = [
     "record_campaigns",
     "run_campaign",
     "run_rng",
+    "shared_executor",
     "to_jsonable",
 ]

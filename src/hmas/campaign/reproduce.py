@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from hmas import __version__
-from hmas.campaign.runner import CampaignOptions, record_campaigns
+from hmas.campaign.runner import CampaignOptions, record_campaigns, shared_executor
 from hmas.campaign.store import to_jsonable
 from hmas.errors import InvalidConfigError
 from hmas.rigidity.io import read_structured_file
@@ -213,19 +213,20 @@ def reproduce(
     out = (Path(out) if out is not None else default_out_dir()).resolve()
     out.mkdir(parents=True, exist_ok=True)
     status: dict[str, str] = {}
-    for n, exp, cfg in plan:
-        if exp is None:
-            status[n] = f"skipped: {avail[n]}"
-            _say(f"{n}: {status[n]}")
+    with shared_executor(options):  # one Dask cluster for all campaigns (no-op otherwise)
+        for n, exp, cfg in plan:
+            if exp is None:
+                status[n] = f"skipped: {avail[n]}"
+                _say(f"{n}: {status[n]}")
+                _merge_status(out, {n: status[n]})
+                continue
+            try:
+                status[n] = _run_one(n, exp, cfg, out, quick, seed, options)
+            except KeyboardInterrupt:
+                _merge_status(out, {n: "failed: interrupted (continue with --resume --out "
+                                       f"{out})"})
+                raise
             _merge_status(out, {n: status[n]})
-            continue
-        try:
-            status[n] = _run_one(n, exp, cfg, out, quick, seed, options)
-        except KeyboardInterrupt:
-            _merge_status(out, {n: "failed: interrupted (continue with --resume --out "
-                                   f"{out})"})
-            raise
-        _merge_status(out, {n: status[n]})
     if build:
         from hmas.report.build import build_report
 

@@ -62,6 +62,7 @@ __all__ = [
     "make_executor",
     "record_campaigns",
     "run_campaign",
+    "shared_executor",
 ]
 
 BACKENDS = ("process", "serial", "dask")
@@ -248,6 +249,52 @@ def record_campaigns() -> Iterator[list[dict]]:
 
 
 # --------------------------------------------------------------------------- executors
+
+
+class _Shared:
+    """A lazily created executor shared by every campaign of a ``with shared_executor()``."""
+
+    def __init__(self, options: CampaignOptions) -> None:
+        self.key = (options.backend, options.workers, options.address)
+        self.options = options
+        self.ex: Executor | None = None
+        self.close: Callable[[], None] = lambda: None
+
+    def get(self) -> Executor:
+        if self.ex is None:
+            self.ex, self.close = make_executor(self.options)
+        return self.ex
+
+
+_SHARED: list[_Shared] = []
+
+
+@contextmanager
+def shared_executor(options: CampaignOptions) -> Iterator[None]:
+    """Inside the block, campaigns run with the Dask backend share one client/cluster
+    (created at the first campaign, closed at the end) instead of starting one each.
+
+    ``hmas reproduce`` wraps all experiments in it. Other backends are unaffected (the local
+    process pool is cheap to start and is rebuilt by the runner if a worker dies).
+    """
+    if options.backend != "dask":
+        yield
+        return
+    sh = _Shared(options)
+    _SHARED.append(sh)
+    try:
+        yield
+    finally:
+        _SHARED.remove(sh)
+        sh.close()
+
+
+def _shared_for(options: CampaignOptions) -> Executor | None:
+    key = (options.backend, options.workers, options.address)
+    for sh in reversed(_SHARED):
+        if sh.key == key:
+            return sh.get()
+    return None
 
 
 class _SerialExecutor(Executor):
@@ -491,6 +538,8 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
            seed: int, stream: int, done: set[int], n_todo: int, options: CampaignOptions,
            executor: Executor | None, prog: Progress) -> None:
     """Submit the missing runs chunk by chunk and store each result as it arrives."""
+    if executor is None:
+        executor = _shared_for(options)
     own_ex = executor is None
     ex, close = (executor, lambda: None) if executor is not None else make_executor(options)
     todo = (i for i in range(runs) if i not in done)
