@@ -216,8 +216,6 @@ def test_bad_inputs_raise_typed_errors():
     solver = build_solver(d, "casadi")
     with pytest.raises(InvalidInputError, match="x0"):
         solver.step(np.zeros(2), yref, yN, P)
-    with pytest.raises(InvalidInputError, match="x0"):
-        solver.step(np.array([np.nan, 0, 0]), yref, yN, P)
     with pytest.raises(InvalidInputError, match="yref"):
         solver.step(x0, yref[:-1], yN, P)
     with pytest.raises(InvalidInputError, match="yref_N"):
@@ -225,6 +223,25 @@ def test_bad_inputs_raise_typed_errors():
     with pytest.raises(InvalidInputError, match="params"):
         solver.step(x0, yref, yN, np.ones((d.N, 1)))
     assert solver.stats["steps"] == 0  # nothing was solved
+    with pytest.raises(InvalidInputError, match="X_guess"):
+        solver.reset(X_guess=np.full((d.N + 1, 3), np.nan))
+
+
+def test_non_finite_inputs_fall_back_without_solving():
+    # A diverged estimate must not crash a control loop: status 5, shifted solution.
+    d, x0, yref, yN, P = unicycle_case()
+    solver = build_solver(d, "casadi")
+    bad0 = solver.step(np.array([np.nan, 0, 0]), yref, yN, P)  # before any good step
+    assert bad0.fallback and bad0.status == 5 and "x0" in bad0.message
+    assert np.all(np.isfinite(bad0.u0)) and np.all(np.isfinite(bad0.X))
+    good = solver.step(x0, yref, yN, P)
+    assert good.status == 0
+    yref_bad = yref.copy()
+    yref_bad[3, 1] = np.inf
+    bad = solver.step(x0, yref_bad, yN, P)
+    assert bad.status == 5 and "yref" in bad.message
+    np.testing.assert_array_equal(bad.u0, good.U[1])
+    assert solver.stats["fallbacks"] == 2 and solver.stats["statuses"] == [5, 0, 5]
 
 
 def test_bad_configuration_raises_typed_errors():

@@ -34,15 +34,15 @@ class SolveOutcome:
     iterations: int = 0
 
 
-def as_matrix(a, shape: tuple[int, int], name: str) -> np.ndarray:
-    """A finite float array of exactly ``shape`` (a typed error otherwise)."""
+def as_matrix(a, shape: tuple[int, ...], name: str, finite: bool = True) -> np.ndarray:
+    """A float array of exactly ``shape`` (finite unless ``finite=False``), else a typed error."""
     try:
         arr = np.asarray(a, dtype=float)
     except (TypeError, ValueError) as exc:
         raise InvalidInputError(f"{name} must be a numeric array shaped {shape}") from exc
     if arr.shape != shape:
         raise InvalidInputError(f"{name} must be shaped {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if finite and not np.all(np.isfinite(arr)):
         raise InvalidInputError(f"{name} contains NaN or inf")
     return arr
 
@@ -210,30 +210,40 @@ class NmpcSolver:
             success), ``solve_time_s``, ``fallback`` and ``message``. A failed solve (QP or NLP
             status not success, NaN, exception, injected fault) never raises: the shifted
             previous solution is returned with ``fallback=True`` and counted in ``stats``.
+            Status codes: 0 success, 1 QP/NLP failure, 2 NaN in the solution, 3 exception
+            in the backend, 4 injected fault, 5 NaN/inf in the inputs (a diverged estimate
+            must not crash a loop either; nothing is solved and ``message`` names the input).
 
         Raises
         ------
         InvalidInputError
-            Wrong shapes or non-finite inputs (checked before anything is solved).
+            Wrong shapes (checked before anything is solved).
         """
         d = self.desc
         t0 = time.perf_counter()
-        x0 = as_matrix(x0, (d.nx,), "x0")
-        yref = as_matrix(yref, (d.N, d.ny), "yref")
-        yref_N = as_matrix(yref_N, (d.ny_terminal,), "yref_N")
+        x0 = as_matrix(x0, (d.nx,), "x0", finite=False)
+        yref = as_matrix(yref, (d.N, d.ny), "yref", finite=False)
+        yref_N = as_matrix(yref_N, (d.ny_terminal,), "yref_N", finite=False)
         if params is None:
             P = np.zeros((d.N + 1, d.n_params))
         else:
-            P = as_matrix(params, (d.N + 1, d.n_params), "params")
+            P = as_matrix(params, (d.N + 1, d.n_params), "params", finite=False)
+        bad = [name for name, a in (("x0", x0), ("yref", yref), ("yref_N", yref_N),
+                                    ("params", P)) if not np.all(np.isfinite(a))]
 
         if not self._initialized:
+            if bad:  # nothing to start from yet: a guess with the NaN entries zeroed
+                x0 = np.where(np.isfinite(x0), x0, 0.0)
             self.X = np.tile(x0, (d.N + 1, 1))
             self._initialized = True
         elif self.shift:
             self.X, self.U = shift_trajectory(self.X, self.U)
-        self.X[0] = x0
+        if not bad:
+            self.X[0] = x0
 
-        if self._faults > 0:
+        if bad:
+            out = SolveOutcome(self.X, self.U, 5, f"non-finite input: {', '.join(bad)}")
+        elif self._faults > 0:
             self._faults -= 1
             out = SolveOutcome(self.X, self.U, 4, "injected fault")
         else:
