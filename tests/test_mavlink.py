@@ -326,3 +326,42 @@ def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tm
     s = json.loads(land_json.read_text())
     assert s["interrupted"] and s["failsafe"].startswith("no attitude")
     assert s["counters"]["hover_descend_steps"] > 0
+
+
+# ------------------------------------------------------------------ the simulated vehicle
+
+def test_sim_rigid_body_equals_the_library_model():
+    """The scalar right-hand side of the MAVLink simulator is (5.3) with the mixer (5.4):
+    compared with hmas.models.quadrotor.quadrotor_dynamics on random states."""
+    from hmas.interop.mavlink_sim import _rigid_body
+    from hmas.models import quadrotor as qm
+
+    P = qm.qav250()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x = rng.normal(size=13)
+        x[6:10] /= np.linalg.norm(x[6:10])
+        w2 = rng.uniform(1e4, 5e6, 4)
+        ref = qm.quadrotor_dynamics(x, w2, P)
+        mine = _rigid_body(x, qm.mixer_matrix(P) @ w2, P.mass, P.inertia,
+                           np.linalg.inv(P.inertia))
+        assert np.allclose(mine, ref, rtol=1e-10, atol=1e-10)
+
+
+def test_sim_px4_like_mode_logic():
+    from hmas.interop.mavlink_sim import VehicleSim, VehicleSimConfig
+
+    sim = VehicleSim(VehicleSimConfig(path="still"))
+    assert sim.command(mv.MAV_CMD_DO_SET_MODE, [1, 6, 0]) == 4  # no setpoint stream yet
+    sim.apply_setpoint(0.6, [0.0, 0.0, 0.0], 0.0)
+    assert sim.command(mv.MAV_CMD_DO_SET_MODE, [1, 6, 0]) == 0
+    assert sim.command(mv.MAV_CMD_COMPONENT_ARM_DISARM, [1, 0, 0]) == 0 and sim.armed
+    for _ in range(200):  # 0.4 s of 1.2 x hover thrust: climbs
+        sim.apply_setpoint(0.6, [0.0, 0.0, 0.0], 0.0)
+        sim.step()
+    assert sim.p[2] > 0.05
+    for _ in range(400):  # setpoints stop: the vehicle lands by itself
+        sim.step()
+    assert sim.main_mode == 4 and sim.failsafe_steps > 0
+    sim.apply_setpoint(float("nan"), [0, 0, 0], 0.0)  # ignored, no crash
+    assert any("NaN" in e for _, e in sim.events)

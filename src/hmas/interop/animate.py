@@ -264,6 +264,7 @@ def animate_landing(path, t, p_uav, p_target, *, phase: Sequence[str] | None = N
         az.set_ylabel("altitude [m]")
         cur = az.axvline(tt[0], color="k", lw=0.8)
         ttl = fig.suptitle(title)
+        fig.tight_layout(rect=(0, 0, 1, 0.94))
 
         def update(i):
             k = idx[i]
