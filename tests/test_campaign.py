@@ -242,3 +242,17 @@ def test_resume_keeps_failed_runs_unless_asked_to_retry(tmp_path):
                            CampaignOptions(backend="serial", resume=True, retry_failed=True,
                                            progress=False))
     assert retried.computed == 2 and sorted(retried.errors) == [1, 4]
+
+
+@pytest.mark.slow
+def test_ten_thousand_short_runs_complete_in_bounded_memory(tmp_path):
+    # issue 7: "a campaign of 10 000 short runs completes ... memory bounded"; the bound is
+    # generous (the read-back of 10 000 small dicts is a few MB) and catches per-run leaks
+    # such as keeping every future
+    from hmas.bench.bench_campaign import rss_mb
+
+    before = rss_mb()
+    res = run_campaign("big", toys.toy_noop, {}, 10_000, 1, tmp_path / "big.db", POOL2)
+    assert res.n_ok == 10_000 and [m["i"] for m in res.metrics[::997]] == list(range(0, 10_000,
+                                                                                        997))
+    assert rss_mb("VmHWM") - before < 200
