@@ -123,8 +123,14 @@ class IpoptSolver(NmpcSolver):
                               self.W.reshape(-1), self.W_terminal.reshape(-1)])
         args = {"x0": z0, "p": par, "lbx": lbz, "ubx": ubz, "lbg": 0.0, "ubg": 0.0}
         if self._lam_g is not None:
-            args["lam_g0"] = self._lam_g
-            args["lam_x0"] = self._lam_x
+            lam_g, lam_x = self._lam_g, self._lam_x
+            if self.shift:  # shift the multipliers like the primal guess
+                nX = (N + 1) * nx
+                lam_g = np.concatenate([lam_g[nx:], lam_g[-nx:]])
+                lx, lu = lam_x[:nX], lam_x[nX:]
+                lam_x = np.concatenate([lx[nx:], lx[-nx:], lu[nu:], lu[-nu:]])
+            args["lam_g0"] = lam_g
+            args["lam_x0"] = lam_x
         sol = self._nlp(**args)
         st = self._nlp.stats()
         z = np.asarray(sol["x"]).reshape(-1)
