@@ -321,8 +321,10 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
 
 # ------------------------------------------------------------------------------ report
 def _tol_ok(thesis: float, ours: float) -> bool:
-    """Within a factor 2 of the thesis value or 1 unit absolute (stated in each row)."""
-    return abs(ours - thesis) <= max(1.0, thesis) if thesis > 0 else abs(ours) <= 1.0
+    """Within a factor 2 of the thesis value (either way) or 1 unit absolute (cm, mrad)."""
+    if abs(ours - thesis) <= 1.0:
+        return True
+    return thesis > 0 and 0.5 * thesis <= ours <= 2.0 * thesis
 
 
 def _fmt(v, nd=3):
