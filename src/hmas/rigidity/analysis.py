@@ -63,7 +63,7 @@ AMBIENT_LABELS = (
     "translation x", "translation y", "translation z", "scaling",
     "rotation x", "rotation y", "rotation z",
 )
-DENSE_MAX_COLUMNS = 1200
+DENSE_MAX_COLUMNS = 600  # dense SVD: 0.5 s at c = 600, 4.5 s at c = 1200 (sparse: 0.05, 0.13 s)
 DENSE_MAX_AGENTS_FOR_BK = 80
 
 
