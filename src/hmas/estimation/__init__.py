@@ -1,9 +1,8 @@
 """Estimation: bearing-only target localization (IWLS, covariance), landing decoder and KF.
 
-Only the NumPy/SciPy-based parts are re-exported here; import the landing estimators from
-:mod:`hmas.estimation.landing`.
 """
 
+from hmas.estimation.landing import RelativeKF, RelativeKFParams, decode_relative_position
 from hmas.estimation.localization import (
     STATUS,
     BatchLocalizationResult,
@@ -16,8 +15,11 @@ from hmas.estimation.localization import (
 )
 
 __all__ = [
+    "RelativeKF",
+    "RelativeKFParams",
     "STATUS",
     "BatchLocalizationResult",
+    "decode_relative_position",
     "LocalizationResult",
     "localize",
     "localize_batch",
