@@ -508,3 +508,14 @@ def test_summary_labels_flexible_motions_by_agent():
     assert "a2.w_" in line and "[" not in line
     assert rep.to_dict(with_motions=True)["command_labels"][0] == "a0.v_x"
     assert "RIGID" in analyze(load_framework("fig2_2f")).summary()
+
+
+def test_rigidity_benchmarks_are_registered_and_check_their_verdict():
+    from hmas.bench import bench_rigidity
+    from hmas.bench.harness import _BENCH
+
+    for n in (10, 100, 1000):
+        assert f"rigidity_sparse_n{n}" in _BENCH
+    assert _BENCH["rigidity_sparse_n1000"].target == 5.0
+    out = bench_rigidity._setup(10)(True)()
+    assert out["kernel_dim"] == 7 and out["rank"] == out["commands"] - 7 and out["value"] > 0
