@@ -214,9 +214,11 @@ def _settings(c: dict, record: bool = False, stop: bool = True,
 
 def _controller(c: dict, setup: dict, which: str, gain: float):
     if which == "SA":
-        return SAController.from_framework(setup["full"], SAParams(gain, c["sa_scaling"]))
+        return SAController.from_framework(setup["full"], SAParams(gain, c["sa_scaling"]),
+                                           check_rigidity=False)  # checked once in run()
     if which == "MA":
-        return MAController(setup["ma"], UAV, UGV, LEADER, _ma_params(c, gain))
+        return MAController(setup["ma"], UAV, UGV, LEADER, _ma_params(c, gain),
+                            check_rigidity=False)
     raise InvalidConfigError(f"unknown controller {which!r}; accepted: SA, MA")
 
 

@@ -54,6 +54,7 @@ from hmas.models.kinematics import (
     rotations,
     selection_arrays,
 )
+from hmas.rigidity.analysis import require_rigid
 from hmas.rigidity.framework import GeneralizedFramework
 from hmas.rigidity.graph import SensingGraph
 from hmas.rigidity.matrix import bearings
@@ -296,10 +297,13 @@ class MAController:
     leader : (int, int)
         ``(UGV g, UAV a)`` pair whose relative orientation is regulated by (2.27).
     params : MAParams
+    check_rigidity : bool
+        Require both sub-formations to be infinitesimally bearing rigid at ``x*`` (their laws
+        converge only then), else :class:`~hmas.errors.NotRigidError`.
     """
 
     def __init__(self, desired: GeneralizedFramework, uav, ugv, leader: tuple[int, int],
-                 params: MAParams | None = None) -> None:
+                 params: MAParams | None = None, check_rigidity: bool = True) -> None:
         self.params = params or MAParams()
         self.graph: SensingGraph = desired.graph
         n = desired.n
@@ -333,6 +337,13 @@ class MAController:
         loc[self.ugv] = np.arange(len(self.ugv))
         self.graph_A = SensingGraph(len(self.uav), loc[e[self.kA]])
         self.graph_G = SensingGraph(len(self.ugv), loc[e[self.kG]])
+        if check_rigidity:
+            for grp_idx, gr, what in ((self.uav, self.graph_A, "UAV sub-formation G_A"),
+                                      (self.ugv, self.graph_G, "UGV sub-formation G_G")):
+                sub = GeneralizedFramework(gr, desired.positions[grp_idx],
+                                           desired.quaternions[grp_idx],
+                                           tuple(desired.actuation[i] for i in grp_idx))
+                require_rigid(sub, what)
         self.topo_A = edge_topology(self.graph_A)
         self.topo_G = edge_topology(self.graph_G)
         self.sel_A = selection_arrays([desired.actuation[i] for i in self.uav])

@@ -35,6 +35,7 @@ from hmas.models.kinematics import (
     pack_commands,
     selection_arrays,
 )
+from hmas.rigidity.analysis import require_rigid
 from hmas.rigidity.framework import GeneralizedFramework
 from hmas.rigidity.graph import SensingGraph
 from hmas.rigidity.matrix import bearings, rigidity_matrix
@@ -240,10 +241,14 @@ class SAController:
     b_star : ndarray, shape (m, 3)
         Desired local bearings ``b*_G`` (unit vectors, edge order of ``graph``).
     params : SAParams
+    desired_quaternions : ndarray, shape (n, 4), optional
+        Attitudes of the desired configuration; when given, ``b*`` is checked to be realisable
+        (:func:`check_feasible_shape`, :class:`InfeasibleShapeError` otherwise).
     """
 
     def __init__(self, graph: SensingGraph, actuation, b_star: np.ndarray,
-                 params: SAParams | None = None) -> None:
+                 params: SAParams | None = None,
+                 desired_quaternions: np.ndarray | None = None) -> None:
         self.graph = graph
         self.topo = edge_topology(graph)
         self.sel = selection_arrays(actuation)
@@ -251,12 +256,20 @@ class SAController:
             raise InvalidInputError(
                 f"need one actuation per agent: graph has {graph.n} agents, got {self.sel.n}")
         self.b_star = validate_bearings(b_star, graph.m, "desired bearings b*")
+        if desired_quaternions is not None:
+            check_feasible_shape(graph, self.b_star, desired_quaternions)
         self.params = params or SAParams()
 
     @classmethod
-    def from_framework(cls, desired: GeneralizedFramework, params: SAParams | None = None
-                       ) -> SAController:
-        """Controller whose ``b*`` are the bearings of the desired framework ``x*``."""
+    def from_framework(cls, desired: GeneralizedFramework, params: SAParams | None = None,
+                       check_rigidity: bool = True) -> SAController:
+        """Controller whose ``b*`` are the bearings of the desired framework ``x*``.
+
+        With ``check_rigidity`` the framework must be infinitesimally bearing rigid
+        (Prop. 2.7's sufficient condition), else :class:`~hmas.errors.NotRigidError`.
+        """
+        if check_rigidity:
+            require_rigid(desired, "desired formation (sensing graph at x*)")
         return cls(desired.graph, desired.actuation, bearings(desired), params)
 
     def command(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray
