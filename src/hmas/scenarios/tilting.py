@@ -311,7 +311,7 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
             a_.set_xticks(xs)
             a_.set_xticklabels(names, rotation=45, ha="right", fontsize=7)
         fig.suptitle("§4.2.1: tilting quadrotor (optimal tilts, (4.26)) vs fixed-tilt hexarotors",
-                     fontsize=10)
+                     fontsize=10, y=1.1)
         f = out / "allocation_comparison.png"
         fig.savefig(f, dpi=110, bbox_inches="tight")
         plt.close(fig)
@@ -381,6 +381,14 @@ def report(results: dict, out: Path) -> Section:
     for ctrl in ("NMPC", "FL"):
         for key, th in THESIS_4_5[ctrl].items():
             cell_rows("table_4_5", ctrl, key, th, "Table 4.5", f"{ctrl} traj 2, {key}%")
+
+    for ctrl, col in results.get("table_4_5", {}).items():
+        for key, cell in col.items():
+            if key not in THESIS_4_5.get(ctrl, {}):
+                ours = "-" if cell.get("diverged") else (
+                    f"{_fmt(cell.get('e_p_cm'))} / {_fmt(cell.get('e_theta_mrad'))}")
+                rows.append(Row(f"{ctrl} traj 2, {key}% (not in the thesis)", "–", ours,
+                                "cm / mrad", "", "info", note_src, "Table 4.5 (extension)"))
 
     # qualitative claims
     t44 = results.get("table_4_4", {})
