@@ -120,13 +120,13 @@ def test_hmas_media_writes_mcap_and_gif_from_stored_landing_results(tmp_path):
     """The trace layout of hmas.scenarios.landing.run_mission (phase stored as an index)."""
     from hmas.cli import main
 
-    T = 20
-    t = np.linspace(0, 1.9, T)
+    T = 8
+    t = np.linspace(0, 0.7, T)
     p = np.c_[t, 0 * t, 2 - t]
     pt = np.c_[t + 0.1, 0 * t, 0 * t]
     trace = {"t": t.tolist(), "p": p.tolist(), "p_t": pt.tolist(),
              "p_r_hat": (p - pt).tolist(), "f_z": [14.7] * T, "w_d": [[0, 0, 0]] * T,
-             "w": [[0, 0, 0]] * T, "phase": [2] * 10 + [3] * 10, "solve_ms": [1.0] * T}
+             "w": [[0, 0, 0]] * T, "phase": [2] * 4 + [3] * 4, "solve_ms": [1.0] * T}
     d = tmp_path / "run" / "landing"
     d.mkdir(parents=True)
     (d / "results.json").write_text(json.dumps({"simulation": {"landed": True,
