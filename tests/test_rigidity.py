@@ -519,3 +519,15 @@ def test_rigidity_benchmarks_are_registered_and_check_their_verdict():
     assert _BENCH["rigidity_sparse_n1000"].target == 5.0
     out = bench_rigidity._setup(10)(True)()
     assert out["kernel_dim"] == 7 and out["rank"] == out["commands"] - 7 and out["value"] > 0
+
+
+def test_trivial_labels_account_for_every_dimension():
+    from hmas.rigidity.analysis import _describe
+
+    screw = np.zeros((7, 1))
+    screw[[0, 6], 0] = np.sqrt(0.5)  # translation x bound to rotation z
+    assert _describe(screw) == ["1 combined similarity motion(s)"]
+    two = np.zeros((7, 2))
+    two[0, 0] = 1.0
+    two[[2, 3], 1] = np.sqrt(0.5)
+    assert _describe(two) == ["translation x", "scaling (about a point other than the centroid)"]

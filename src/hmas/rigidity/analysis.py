@@ -168,6 +168,9 @@ def _describe(coeffs: np.ndarray) -> list[str]:
             out.append(lab)
     if "scaling" not in out and np.linalg.norm(coeffs[3]) > 1e-8:
         out.append("scaling (about a point other than the centroid)")
+    rest = coeffs.shape[1] - len(out)
+    if rest > 0:  # e.g. a screw motion: a rotation bound to a translation
+        out.append(f"{rest} combined similarity motion(s)")
     return out
 
 
