@@ -1,0 +1,148 @@
+"""Formation-control benchmarks (thesis §2.5): the SA law at scale and the Monte Carlo speed.
+
+* ``formation_sa_step_n100``: one evaluation of the SA law (2.25) for n = 100 heterogeneous
+  agents (half fully actuated UAVs, half 4-dof UAVs) on a sparse random graph (out-degree 4,
+  checked IBR), edge-vectorised; baseline ``formation_sa_step_n100_matrix``: the same law as
+  ``k_c B_G(x)^T b*`` with the sparse rigidity matrix rebuilt at the current state (what a
+  matrix implementation needs every step, since ``B_G`` depends on ``x``).
+* ``formation_sa_run_cpu``: CPU milliseconds per *simulated* second of one noisy 7-agent SA
+  run of the ``formation`` experiment (target: a few ms).
+* ``formation_sa_campaign_100``: wall time of 100 SA runs of the ``formation`` experiment on
+  2 worker processes (target 30 s). ``--quick`` runs 10 and reports the time scaled ×10
+  (labelled in the result's ``extra``).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hmas.bench.harness import Benchmark, register_benchmark
+from hmas.control.formation.common import edge_topology, relative_geometry, true_bearings
+from hmas.control.formation.sa import sa_command, sa_command_matrix
+from hmas.models.kinematics import selection_arrays
+from hmas.rigidity import GeneralizedFramework, SensingGraph, analyze, bearings
+
+__all__ = ["heterogeneous_sparse_framework"]
+
+
+def heterogeneous_sparse_framework(n: int = 100, degree: int = 4, seed: int = 0
+                                   ) -> tuple[GeneralizedFramework, np.ndarray]:
+    """A random IBR framework of ``n`` agents (uav / uav_4dof alternating) and desired
+    bearings ``b*`` of another random configuration: ``(fw, b_star)``."""
+    rng = np.random.default_rng(seed)
+    while True:
+        p = rng.uniform(-10.0, 10.0, (n, 3))
+        edges = set()
+        for i in range(n):
+            for j in rng.choice(np.delete(np.arange(n), i), degree, replace=False):
+                edges.add((i, int(j)))
+        q = rng.standard_normal((n, 4))
+        q /= np.linalg.norm(q, axis=1, keepdims=True)
+        kinds = tuple("uav" if i % 2 == 0 else "uav_4dof" for i in range(n))
+        for i in range(1, n, 2):  # 4-dof agents: yaw-only attitude
+            yaw = rng.uniform(-np.pi, np.pi)
+            q[i] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        fw = GeneralizedFramework(SensingGraph.from_edges(n, sorted(edges)), p, q, kinds)
+        if analyze(fw, method="sparse").infinitesimally_rigid:
+            break
+        degree += 1
+    b_star = bearings(fw.with_configuration(rng.uniform(-10.0, 10.0, (n, 3))))
+    return fw, b_star
+
+
+def _step_setup(quick: bool):
+    fw, b_star = heterogeneous_sparse_framework()
+    topo = edge_topology(fw.graph)
+    sel = selection_arrays(fw.actuation)
+
+    def run() -> None:
+        b, d = true_bearings(topo, fw.positions, fw.rotations)
+        _, rel = relative_geometry(topo, fw.positions, fw.quaternions)
+        sa_command(topo, sel, b, b_star, d, rel, 1.0)
+
+    return run
+
+
+def _matrix_setup(quick: bool):
+    fw, b_star = heterogeneous_sparse_framework()
+
+    def run() -> None:
+        sa_command_matrix(fw, b_star, 1.0)
+
+    return run
+
+
+def _scenario_config(gain: float | None = None) -> dict:
+    from hmas.scenarios.formation import DEFAULTS, _scenario_cfg
+
+    return {"controller": "SA", "gain": float(DEFAULTS["k_c_init"] if gain is None else gain),
+            "scenario": _scenario_cfg(dict(DEFAULTS))}
+
+
+def _run_cpu_setup(quick: bool):
+    from hmas.scenarios.formation import _simulate_run
+
+    cfg = _scenario_config()
+    seeds = [11, 12] if quick else [11, 12, 13, 14, 15]
+
+    def run() -> dict:
+        cpu = 0.0
+        sim = 0.0
+        for s in seeds:
+            t0 = time.process_time()
+            res, _ = _simulate_run(cfg, s)
+            cpu += time.process_time() - t0
+            sim += res.steps * cfg["scenario"]["dt"]
+        return {"value": 1e3 * cpu / sim, "simulated_s": sim, "runs": len(seeds)}
+
+    return run
+
+
+def _campaign_setup(quick: bool):
+    from hmas.campaign import CampaignOptions, run_campaign
+    from hmas.scenarios.formation import run_one
+
+    runs = 10 if quick else 100
+    cfg = _scenario_config()
+    tmp = tempfile.TemporaryDirectory(prefix="hmas-bench-formation-")
+    opts = CampaignOptions(workers=2, backend="process", progress=False)
+    counter = [0]
+
+    def run() -> dict:
+        counter[0] += 1
+        t0 = time.perf_counter()
+        res = run_campaign("bench/formation_sa", run_one, cfg, runs, 1000 + counter[0],
+                           Path(tmp.name) / f"b{counter[0]}.db", opts)
+        wall = time.perf_counter() - t0
+        return {"value": wall * 100.0 / runs, "runs_measured": runs,
+                "scaled_to_100": runs != 100, "failed": res.n_failed,
+                "k_c": cfg["gain"]}
+
+    run.close = tmp.cleanup  # type: ignore[attr-defined]
+    return run
+
+
+register_benchmark(Benchmark(
+    name="formation_sa_step_n100_matrix", setup=_matrix_setup, unit="ms", repeat=20,
+    quick_repeat=5,
+    description="SA law as k_c B_G^T b* with the sparse rigidity matrix rebuilt, n = 100",
+))
+register_benchmark(Benchmark(
+    name="formation_sa_step_n100", setup=_step_setup, unit="ms", repeat=50, quick_repeat=10,
+    baseline="formation_sa_step_n100_matrix",
+    description="one SA step (2.25), edge-vectorised, n = 100 heterogeneous agents, ~400 edges",
+))
+register_benchmark(Benchmark(
+    name="formation_sa_run_cpu", setup=_run_cpu_setup, unit="ms/sim-s", target=5.0, repeat=1,
+    quick_repeat=1, warmup=0,
+    description="CPU ms per simulated second, noisy 7-agent SA run of the formation experiment",
+))
+register_benchmark(Benchmark(
+    name="formation_sa_campaign_100", setup=_campaign_setup, unit="s", target=30.0, repeat=1,
+    quick_repeat=1, warmup=0,
+    description="100 SA runs of the formation experiment on 2 workers (quick: 10 runs, x10)",
+))
