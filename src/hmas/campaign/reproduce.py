@@ -18,6 +18,7 @@ stream, run function), so only missing runs are computed.
 
 from __future__ import annotations
 
+import copy
 import importlib
 import json
 import platform
@@ -111,9 +112,10 @@ def load_config_file(path: Path | str | None) -> dict[str, dict]:
 def experiment_config(exp: Any, quick: bool, runs: int | None = None,
                       user: Mapping[str, Any] | None = None, where: str = "") -> dict:
     """Defaults, then ``--quick`` overrides, then ``--runs``, then the user's table."""
-    cfg = dict(exp.defaults)
+    cfg = copy.deepcopy(dict(exp.defaults))  # never hand out the registry's own objects
     if quick:
-        cfg = validate_config(exp.defaults, exp.quick, f"{exp.name} (quick overrides)")
+        cfg = copy.deepcopy(validate_config(exp.defaults, exp.quick,
+                                            f"{exp.name} (quick overrides)"))
     if runs is not None:
         if "runs" not in exp.defaults:
             raise InvalidConfigError(f"experiment {exp.name!r} has no 'runs' setting")

@@ -25,6 +25,17 @@ How a campaign executes
   kills its worker is identified and recorded as failed while the others complete.
 * ``resume=True`` keeps every run already in the store (ok or error) and computes only the
   missing ones; ``resume=False`` clears the stored runs of this exact campaign first.
+
+Backends
+--------
+``process`` (default): a local ``ProcessPoolExecutor`` with ``workers`` processes (default:
+the CPUs this process may use). ``serial``: in-process, for debugging (no pickling, so a
+breakpoint in the run function works). ``dask``: ``distributed.Client(address)`` when an
+address is given (``dask scheduler`` + ``dask worker tcp://HOST:8786`` on the cluster), else a
+``LocalCluster`` of ``workers`` single-threaded processes; the run function and its config are
+sent by reference, so every worker needs the same ``hmas`` (and scenario code) installed, but
+no shared file system: only the driver writes the store. Inside :func:`shared_executor` (as in
+``hmas reproduce``) all campaigns share one Dask client/cluster.
 """
 
 from __future__ import annotations
