@@ -1,0 +1,181 @@
+"""The ``formation`` experiment (§2.5): formation file, seeding, tuning, golden regression.
+
+Regenerate the golden file (after an intended change of the numerics) with
+``python tests/test_formation_scenario.py --regen``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hmas.campaign import CampaignOptions, run_campaign
+from hmas.report.types import VERDICTS, Section
+from hmas.rigidity import load_framework
+from hmas.scenarios.formation import (
+    DEFAULTS,
+    UAV,
+    UGV,
+    _check_rigidity,
+    _scenario_cfg,
+    desired_framework,
+    initial_state,
+    report,
+    run,
+    run_one,
+    tune_gain,
+)
+from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
+
+GOLDEN = Path(__file__).parent / "golden" / "formation_quick.json"
+GOLDEN_SEED = 7
+GOLDEN_RUNS = 3
+
+
+def _cfg(controller: str, gain: float, **over) -> dict:
+    return {"controller": controller, "gain": gain,
+            "scenario": _scenario_cfg({**DEFAULTS, **over})}
+
+
+def test_bundled_framework_file_matches_scenario():
+    """data/frameworks/formation_sec2_5.toml is the scenario's desired formation."""
+    f = load_framework("formation_sec2_5")
+    s = desired_framework()
+    assert f.n == s.n == 7
+    assert set(map(tuple, f.graph.edges.tolist())) == set(map(tuple, s.graph.edges.tolist()))
+    np.testing.assert_allclose(f.positions, s.positions, atol=1e-12)
+    np.testing.assert_allclose(f.quaternions, s.quaternions, atol=1e-12)
+    assert [a.kind for a in f.actuation] == [a.kind for a in s.actuation]
+    assert [a.kind for a in s.actuation] == ["ugv"] * 4 + ["uav"] * 3
+
+
+def test_graphs_are_rigid():
+    """G (heterogeneous), G_G in SE(2) and G_A in R3xS3 are IBR at x* (checked in code)."""
+    rep = _check_rigidity(dict(DEFAULTS))
+    for k in ("G", "G_G", "G_A"):
+        assert rep[k]["infinitesimally_rigid"], k
+    assert rep["G"]["trivial_dim"] == 4  # x, y translation, z rotation, scaling
+    assert rep["G_A"]["trivial_dim"] == 7
+
+
+def test_initial_state_distribution():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        p, q, _ = initial_state(rng, 6.0, 30.0, 0.3)
+        assert np.all(p[:, 2] == 0.0) and np.all(np.abs(p[:, :2]) <= 6.0)
+        d = np.linalg.norm(p[:, None] - p[None], axis=-1) + 1e9 * np.eye(7)
+        assert d.min() >= 0.3
+        yaw = 2 * np.arctan2(q[:, 3], q[:, 0])
+        assert np.all(np.abs(yaw) <= math.radians(30.0) + 1e-12)
+        np.testing.assert_allclose(q[:, 1:3], 0.0)
+
+
+def test_run_is_seeded_and_reproducible():
+    cfg = _cfg("SA", 4.0, horizon=60.0)
+    a = run_one(cfg, 0, 123)
+    b = run_one(cfg, 0, 123)
+    assert a == b
+    c = run_one(cfg, 0, 124)
+    assert c != a
+    assert a["t_s"] is not None and a["E_s"] > 0
+
+
+def test_tune_gain_on_known_monotone_laws():
+    """t_s ∝ 1/k (a decreasing quantity) and a flat, increasing energy law."""
+    t = tune_gain(lambda k: 60.0 / k, 25.0, 1.0, 0.1, 20.0, 0.03, 8, slope_guess=-1.0)
+    assert t["converged"] and abs(t["gain"] - 2.4) < 0.1
+    e = tune_gain(lambda k: 25.0 * k**0.05, 26.0, 2.0, 0.1, 20.0, 0.005, 8, slope_guess=0.05)
+    assert e["converged"] and abs(25.0 * e["gain"] ** 0.05 / 26.0 - 1) <= 0.005
+    # unreachable target: stops at the bound, reports the mismatch
+    u = tune_gain(lambda k: 25.0 * k**0.05, 100.0, 2.0, 0.1, 20.0, 0.03, 8, slope_guess=0.05)
+    assert not u["converged"] and u["gain"] == pytest.approx(20.0)
+    # "no settled run" (None) at high gain counts as too large an effort
+    n = tune_gain(lambda k: None if k > 5 else 25.0 * k**0.1, 27.0, 8.0, 0.1, 20.0, 0.02, 10,
+                  slope_guess=0.05)
+    assert n["converged"] and n["gain"] < 5
+
+
+def _golden_metrics(folder: Path) -> dict:
+    out = {}
+    for which, gain in (("SA", 2.0), ("MA", 1.0)):
+        res = run_campaign(f"golden/{which}", run_one, _cfg(which, gain, horizon=150.0),
+                           GOLDEN_RUNS, GOLDEN_SEED, folder / "golden.db",
+                           CampaignOptions(backend="serial", progress=False))
+        out[which] = res.metrics
+    return out
+
+
+def test_golden_regression(tmp_path):
+    """Seeded short campaign (3 SA runs at k_c = 2, 3 MA runs) vs tests/golden.
+
+    Tolerances: settling times within one control period (0.05 s) and step counts within one
+    (a last-bit difference of libm/BLAS can at most move a threshold crossing by one sample);
+    energies within 0.2 % relative (one sample of ‖δ‖ dt near settling is ~1e-4 of E_s)."""
+    want = json.loads(GOLDEN.read_text())
+    got = _golden_metrics(tmp_path)
+    for which in ("SA", "MA"):
+        for g, w in zip(got[which], want[which]):
+            for key in ("t_s", "t_s_uav", "t_s_ugv"):
+                assert (g[key] is None) == (w[key] is None), (which, key)
+                if w[key] is not None:
+                    assert abs(g[key] - w[key]) <= 0.05 + 1e-9, (which, key, g[key], w[key])
+            for key in ("E_s", "E_total"):
+                assert g[key] == pytest.approx(w[key], rel=2e-3), (which, key)
+            assert abs(g["steps"] - w["steps"]) <= 1
+
+
+def test_experiment_end_to_end_small(tmp_path):
+    """`run` + `report` at a tiny size: results.json shaped as the issue asks, figures exist,
+    report rows carry valid verdicts (numbers come from the stored results)."""
+    exp = get_experiment("formation")
+    cfg = validate_config(exp.defaults, {"runs": 3, "n_cal": 0, "horizon": 100.0,
+                                         "max_iter": 3, "figure_runs": 1}, "test")
+    ctx = ExperimentContext(out=tmp_path, config=cfg, seed=5, quick=True,
+                            campaign=CampaignOptions(backend="serial", progress=False))
+    res = run(ctx)
+    stored = json.loads((tmp_path / "results.json").read_text())
+    assert stored["runs"] == 3 and stored["seed"] == 5 and stored["graph_rigid"] is True
+    for test, key in (("same_effort", "E_s"), ("same_settling", "t_s")):
+        t = stored["tests"][test]
+        assert t["matched"] == key and isinstance(t["mismatch"], float)
+        for ctl in ("SA", "MA"):
+            for k in ("t_s_mean", "t_s_median", "E_s_mean", "E_s_median", "unsettled",
+                      "gain"):
+                assert k in t[ctl], (test, ctl, k)
+        assert "t_s_mean_uav" in t["MA"] and "t_s_mean_ugv" in t["MA"]
+    for f in res["figures"]:
+        assert (tmp_path / f).stat().st_size > 1000
+    sec = report(stored, tmp_path)
+    assert isinstance(sec, Section) and len(sec.rows) >= 10
+    assert all(r.verdict in VERDICTS for r in sec.rows)
+    claims = [r for r in sec.rows if r.quantity.startswith("claim")]
+    assert len(claims) == 3
+
+
+def test_bad_config_rejected():
+    from hmas.errors import InvalidConfigError
+
+    exp = get_experiment("formation")
+    with pytest.raises(InvalidConfigError):
+        validate_config(exp.defaults, {"k_c": 1.0}, "test")
+    with pytest.raises(InvalidConfigError):
+        run_one(_cfg("XX", 1.0), 0, 1)
+
+
+def test_indices():
+    assert UGV == (0, 1, 2, 3) and UAV == (4, 5, 6)
+
+
+if __name__ == "__main__" and "--regen" in sys.argv:
+    import tempfile
+
+    GOLDEN.parent.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        GOLDEN.write_text(json.dumps({"seed": GOLDEN_SEED, "runs": GOLDEN_RUNS,
+                                      **_golden_metrics(Path(tmp))}, indent=1))
+    print(f"wrote {GOLDEN}")
