@@ -142,3 +142,14 @@ def test_hmas_media_writes_mcap_and_gif_from_stored_landing_results(tmp_path):
     est = [m for tp, _, _, m in msgs if tp == "/estimate/target"][0]
     pos = est["entities"][0]["spheres"][0]["pose"]["position"]
     assert np.isclose(pos["x"], pt[0, 0])  # p - p_r_hat = the platform
+
+
+def test_tilting_media_from_stored_traces(tmp_path):
+    from hmas.interop.results_media import tilting_media
+
+    t = np.linspace(0, 1, 6)
+    traces = {"table_4_4/NMPC/1": {"t": t.tolist(), "xy": np.c_[np.cos(t), np.sin(t)].tolist(),
+                                   "e_p_cm": [1.0] * 6},
+              "table_4_4/FL/1": {"t": t.tolist()}}  # no xy: skipped
+    out = tilting_media(traces, tmp_path, formats=("gif",))
+    assert [p.name for p in out] == ["tilting_table_4_4_NMPC_1.gif"]

@@ -256,8 +256,8 @@ def animate_landing(path, t, p_uav, p_target, *, phase: Sequence[str] | None = N
         ax.set_ylabel("y [m]")
         tr_u = ax.plot([], [], "-", color="C0", lw=1, label="UAV")[0]
         tr_t = ax.plot([], [], "-", color="C1", lw=1, label="platform")[0]
-        d_u = ax.plot([], [], "o", color="C0", ms=6)[0]
         d_t = ax.plot([], [], "s", color="C1", ms=8)[0]
+        d_u = ax.plot([], [], "o", color="C0", ms=6, zorder=4)[0]
         ax.legend(loc="upper right", fontsize=7)
         az.plot(tt, P[:, 2], color="C0", lw=1)
         az.set_xlabel("t [s]")
