@@ -317,3 +317,13 @@ def test_auto_falls_back_to_casadi_when_acados_fails(monkeypatch):
     assert solver.backend == "casadi"
     with pytest.raises(BackendUnavailableError, match="could not generate or compile"):
         build_solver(d, "acados")
+
+
+def test_timing_helper_reports_statistics():
+    from hmas.control.nmpc.timing import step_times
+
+    d = double_integrator(N=10)
+    r = step_times(d, "casadi", [1.0, 0.0], np.zeros((10, 3)), np.zeros(2), steps=12,
+                   warmup=2)
+    assert r.backend == "casadi" and r.steps == 12 and r.fallbacks == 0
+    assert 0 < r.median_ms <= r.max_ms and r.cpu_median_ms >= 0
