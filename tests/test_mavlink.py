@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -283,7 +284,7 @@ def test_loopback_sim_and_bridge_land_on_the_moving_platform(tmp_path):
 
 def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tmp_path):
     """Over real UDP: the simulator is killed in flight, the bridge announces the safety
-    switch (no attitude for 0.5 s) and keeps streaming hover-and-descend; SIGINT (Ctrl-C)
+    switch (no attitude / altitude for 0.5 s) and keeps streaming hover-and-descend; SIGINT (Ctrl-C)
     then stops it cleanly with exit code 0 and a summary."""
     import signal
 
@@ -313,6 +314,7 @@ def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tm
             lines.append(line)
             if "SAFETY" in line or not line:
                 break
+        time.sleep(0.5)  # let it stream hover-and-descend for a while
         land.send_signal(signal.SIGINT)
         out, _ = land.communicate(timeout=15)
     finally:
@@ -322,9 +324,11 @@ def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tm
                 pr.wait()
     text = "".join(lines) + out
     assert land.returncode == 0, text
-    assert "SAFETY: no attitude for more than 0.5 s -> hover-and-descend" in text
+    # attitude (100 Hz) and altitude (30 Hz) stop together: whichever ages first is named
+    assert re.search(r"SAFETY: no (attitude|altitude) for more than 0.5 s -> hover-and-descend",
+                     text), text
     s = json.loads(land_json.read_text())
-    assert s["interrupted"] and s["failsafe"].startswith("no attitude")
+    assert s["interrupted"] and s["failsafe"].startswith("no a")
     assert s["counters"]["hover_descend_steps"] > 0
 
 
