@@ -45,13 +45,17 @@ def test_reproduce_runs_and_reports(tmp_path, toy):
     assert "## Toy experiment" in md and "| toy | ok | 1 | 0 | 1 | 0 | 0 |" in md
     assert f"{results['mean_x']:.4g}" in md  # the number comes from results.json
     assert "toy/main" in md and "Parameters" in md
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["experiments"][toy]["verdicts"]["reproduced"] == 1
+    assert summ["total"]["holds"] == 1 and summ["experiments"][toy]["failed_runs"] == 0
 
 
 def test_cli_exit_codes_and_output(tmp_path, toy, capsys):
     d = tmp_path / "c"
     assert main(_quiet("reproduce", toy, "--out", str(d), "--runs", "5")) == 0
     text = capsys.readouterr().out
-    assert "toy: ok" in text and f"results: {d.resolve()}" in text
+    assert "toy: ok  (1 reproduced, 1 holds, 1 info)" in text
+    assert f"results: {d.resolve()}" in text
     assert json.loads((d / toy / "meta.json").read_text())["config"]["runs"] == 5
 
 

@@ -48,8 +48,16 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         args.experiments or ["all"], out=args.out, quick=args.quick, seed=args.seed,
         runs=args.runs, options=_campaign_options(args), config_file=args.config,
     )
+    verdicts = {}
+    try:
+        verdicts = json.loads((out / "summary.json").read_text())["experiments"]
+    except (OSError, ValueError, KeyError):
+        pass
     for name, st in status.items():
-        print(f"{name}: {st}")
+        c = verdicts.get(name, {}).get("verdicts")
+        counts = "" if not c or st.startswith("skipped") else (
+            "  (" + ", ".join(f"{v} {k}" for k, v in c.items() if v) + ")")
+        print(f"{name}: {st}{counts}")
     print(f"results: {out.resolve()}")
     print(f"report:  {(out / 'report.html').resolve()}")
     return 1 if any_failed(status) else 0

@@ -24,7 +24,7 @@ from hmas.report.types import VERDICTS, Row, Section
 from hmas.scenarios.registry import available_experiments, get_experiment, known_experiments
 
 __all__ = ["build_report", "collect_sections", "ExperimentReport", "collect", "verdict_counts",
-           "render_markdown", "render_html"]
+           "render_markdown", "render_html", "summary"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
          ".gif": "image/gif", ".svg": "image/svg+xml"}
@@ -220,6 +220,11 @@ def _summary_rows(reps: list[ExperimentReport]) -> list[list[str]]:
     return rows
 
 
+def _total_cells(reps: list[ExperimentReport]) -> list[str]:
+    tot = verdict_counts([row for r in reps for row in r.rows])
+    return [str(tot[v]) for v in _COUNTED[:5]]
+
+
 _SUMMARY_COLS = ("experiment", "status", "reproduced", "differs", "holds", "fails", "not run",
                  "failed runs", "wall time")
 
@@ -240,6 +245,8 @@ def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
         md.append("|" + "---|" * len(_SUMMARY_COLS))
         for row in _summary_rows(reps):
             md.append("| " + " | ".join(_md_cell(c) for c in row) + " |")
+        if len(reps) > 1:
+            md.append("| **total** | | " + " | ".join(_total_cells(reps)) + " | | |")
         md.append("")
         skipped = [r for r in reps if r.status.startswith("skipped")]
         if skipped:
@@ -380,6 +387,9 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
                      f"<td class='{_st_class(r.status)}'>{html.escape(row[1])}</td>"]
             cells += [f"<td>{html.escape(c)}</td>" for c in row[2:]]
             h.append("<tr>" + "".join(cells) + "</tr>")
+        if len(reps) > 1:
+            h.append("<tr><th>total</th><td></td>" + "".join(
+                f"<th>{c}</th>" for c in _total_cells(reps)) + "<td></td><td></td></tr>")
         h.append("</table>")
         skipped = [r for r in reps if r.status.startswith("skipped")]
         if skipped:
@@ -443,13 +453,31 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
     return "\n".join(h)
 
 
+def summary(reps: list[ExperimentReport]) -> dict:
+    """Machine-readable summary: per experiment its status, verdict counts, failed runs and
+    wall time, plus the totals (written to ``summary.json`` by :func:`build_report`)."""
+    exps = {}
+    total = {v: 0 for v in (*_COUNTED, "invalid")}
+    for r in reps:
+        c = verdict_counts(r.rows)
+        for k, v in c.items():
+            total[k] += v
+        exps[r.name] = {"status": r.status, "verdicts": c, "problem": r.problem,
+                        "failed_runs": r.meta.get("failed_runs"),
+                        "total_runs": r.meta.get("total_runs"),
+                        "wall_time_s": r.meta.get("wall_time_s")}
+    return {"experiments": exps, "total": total}
+
+
 def build_report(out: Path) -> tuple[Path, Path]:
-    """Write ``out/report.md`` and ``out/report.html`` from stored results; return their paths."""
+    """Write ``out/report.md``, ``out/report.html`` and ``out/summary.json`` from stored
+    results; return the paths of the first two."""
     out = Path(out).resolve()
     reps = collect(out)
     md_path = out / "report.md"
     html_path = out / "report.html"
-    for path, text in ((md_path, render_markdown(reps, out)), (html_path, render_html(reps, out))):
+    for path, text in ((md_path, render_markdown(reps, out)), (html_path, render_html(reps, out)),
+                       (out / "summary.json", json.dumps(summary(reps), indent=2))):
         tmp = path.with_name(f".{path.name}.tmp")
         tmp.write_text(text, encoding="utf-8")
         tmp.replace(path)
