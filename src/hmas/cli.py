@@ -116,7 +116,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Monte Carlo runs per test (default: thesis size, or --quick size)")
     rp.add_argument("--seed", type=int, default=2024, help="campaign seed (default 2024)")
     rp.add_argument("--workers", type=int, default=None, help="worker processes (default: CPUs)")
-    rp.add_argument("--backend", default="process", choices=("process", "serial", "dask"))
+    rp.add_argument("--backend", default="process", choices=("process", "serial", "dask"),
+                    help="local process pool (default), serial (debugging) or Dask distributed "
+                         "(a LocalCluster unless --address is given; extra hmas[cluster])")
     rp.add_argument("--address", default=None, help="Dask scheduler, e.g. tcp://HOST:8786")
     rp.add_argument("--resume", action="store_true",
                     help="continue an interrupted run in --out DIR without recomputing stored runs")
