@@ -171,9 +171,28 @@ def test_options_are_validated(kw, word):
         CampaignOptions(**kw)
 
 
-def test_runs_validated(tmp_path):
+def test_runs_seed_and_fn_validated(tmp_path):
     with pytest.raises(InvalidConfigError, match="runs"):
         run_campaign("x", toys.toy_noop, {}, -1, 0, tmp_path / "x.db", SERIAL)
+    with pytest.raises(InvalidConfigError, match="seed"):
+        run_campaign("x", toys.toy_noop, {}, 1, -3, tmp_path / "x.db", SERIAL)
+    with pytest.raises(InvalidConfigError, match="callable"):
+        run_campaign("x", None, {}, 1, 0, tmp_path / "x.db", SERIAL)
+
+
+def test_partial_run_functions_resume(tmp_path):
+    import functools
+
+    fn = functools.partial(toys.toy_fail, {"fail": []})
+    wrap = functools.partial(_call_with_config, fn)
+    a = run_campaign("p", wrap, {}, 4, 0, tmp_path / "p.db", POOL2)
+    b = run_campaign("p", wrap, {}, 4, 0, tmp_path / "p.db",
+                     CampaignOptions(backend="serial", resume=True, progress=False))
+    assert b.computed == 0 and b.metrics == a.metrics and a.n_ok == 4
+
+
+def _call_with_config(inner, config, i, seed):
+    return inner(i, seed)
 
 
 def test_record_campaigns_logs_failures(tmp_path):

@@ -40,6 +40,7 @@ no shared file system: only the driver writes the store. Inside :func:`shared_ex
 
 from __future__ import annotations
 
+import functools
 import os
 import pickle
 import socket
@@ -451,6 +452,16 @@ def _check_picklable(fn: RunFn, config: dict, backend: str) -> None:
         raise InvalidConfigError(f"the campaign config cannot be pickled: {err}") from err
 
 
+def _fn_name(fn: RunFn) -> str:
+    """A stable name of the run function (part of the campaign key)."""
+    if isinstance(fn, functools.partial):
+        return (f"{_fn_name(fn.func)}(*{to_jsonable(list(fn.args))!r}, "
+                f"**{to_jsonable(dict(sorted(fn.keywords.items())))!r})")
+    mod = getattr(fn, "__module__", None) or type(fn).__module__
+    qual = getattr(fn, "__qualname__", None) or type(fn).__qualname__
+    return f"{mod}.{qual}"
+
+
 def run_campaign(
     name: str,
     fn: RunFn,
@@ -489,18 +500,28 @@ def run_campaign(
     CampaignResult
         Read back from the store, so a resumed campaign returns exactly what an
         uninterrupted one with the same seed returns.
+
+    Notes
+    -----
+    Stored runs are keyed by ``(name, hash of (config, seed, stream, run function name),
+    run index)``; ``runs`` is not part of the key, so resuming with a larger ``runs``
+    computes only the new indices.
     """
     options = options or CampaignOptions()
     if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 0:
         raise InvalidConfigError(f"runs must be an integer >= 0, got {runs!r}")
     runs = int(runs)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidConfigError(f"seed must be an integer >= 0, got {seed!r}")
+    if not callable(fn):
+        raise InvalidConfigError(f"the run function must be callable, got {type(fn).__name__}")
     if executor is None:
         _check_picklable(fn, config, options.backend)
     own = not isinstance(store, ResultStore)
     st = ResultStore(store) if own else store
     try:
         chash = config_hash({"config": config, "seed": int(seed), "stream": int(stream),
-                             "fn": f"{fn.__module__}.{fn.__qualname__}"})
+                             "fn": _fn_name(fn)})
         st.register_campaign(name, chash, config, seed, runs)
         if not options.resume:
             st.clear(name, chash)
@@ -519,7 +540,7 @@ def run_campaign(
         if own:
             st.close()
     summary = dict(res.to_dict(), backend=options.backend if executor is None else
-                   type(executor).__name__, fn=f"{fn.__module__}.{fn.__qualname__}")
+                   type(executor).__name__, fn=_fn_name(fn))
     for log in _LOGS:
         log.append(summary)
     return res
