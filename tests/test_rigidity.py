@@ -531,3 +531,18 @@ def test_trivial_labels_account_for_every_dimension():
     two[0, 0] = 1.0
     two[[2, 3], 1] = np.sqrt(0.5)
     assert _describe(two) == ["translation x", "scaling (about a point other than the centroid)"]
+
+
+def test_sparse_method_falls_back_to_dense_for_huge_kernels(monkeypatch):
+    """A very flexible framework (a tree: kernel > c / 2) leaves the Lanczos route."""
+    monkeypatch.setattr(analysis, "SPARSE_DENSE_FALLBACK", 50)
+    monkeypatch.setattr(analysis, "LANCZOS_MAX_BLOCK", 16)
+    rng = np.random.default_rng(8)
+    fw = random_framework(rng, 20, kinds=("uav",), extra=0)  # spanning tree only
+    d, s = analyze(fw, method="dense"), analyze(fw, method="sparse")
+    assert s.kernel_dim == d.kernel_dim > fw.c // 2
+    assert same_subspace(d.flexible_basis, s.flexible_basis, tol=1e-6)
+    rng = np.random.default_rng(9)
+    fw = random_framework(rng, 30, kinds=("uav",), extra=40)  # kernel beyond 16 per round
+    d, s = analyze(fw, method="dense"), analyze(fw, method="sparse")
+    assert s.kernel_dim == d.kernel_dim > 16

@@ -57,6 +57,8 @@ __all__ = [
     "DENSE_MAX_COLUMNS",
     "DENSE_MAX_AGENTS_FOR_BK",
     "SPARSE_DENSE_FALLBACK",
+    "SHIFT_REL",
+    "LANCZOS_MAX_BLOCK",
 ]
 
 AMBIENT_LABELS = (
@@ -290,6 +292,17 @@ def _gram_kernel(BK: sp.csr_matrix, rel_tol: float = 1e-12) -> tuple[int, np.nda
 SPARSE_DENSE_FALLBACK = 300
 """Below this many command dofs the sparse method diagonalises ``B^T B`` densely."""
 
+SHIFT_REL = 1e-9
+"""Shift ``s / λ_max`` of the factorised ``B^T B + s I``: small enough that eigenvalues near
+the zero threshold (``1e-10 λ_max``) are well separated from the kernel after inversion
+(with 1e-7 a framework with eigenvalues there took 5 s instead of 1.2 s at n = 1000), large
+enough (>> c · eps) that the factorisation without pivoting stays positive definite."""
+
+LANCZOS_MAX_BLOCK = 256
+"""Above this many wanted eigenpairs per round the sparse method diagonalises densely
+(ARPACK's cost grows with the square of the Krylov basis; a kernel this large means a very
+flexible framework)."""
+
 
 def _largest_eigenvalue(M: sp.csc_matrix) -> float:
     """``λ_max`` of the symmetric PSD ``M`` by Lanczos (the 1-norm bound if that fails)."""
@@ -313,8 +326,8 @@ def _deflated_lanczos(solve, c: int, shift: float, tol: float, t: int
     below ``tol``; the remaining kernel vectors, if any, would be its dominant eigenvectors.
 
     Returns the kernel basis ``V`` (orthonormal, ``c x nz``) and the smallest eigenvalue seen
-    above ``tol``; ``V`` is None when the kernel exceeds half the space (then the caller
-    diagonalises densely).
+    above ``tol``; ``V`` is None when the kernel exceeds half the space or needs rounds of
+    more than :data:`LANCZOS_MAX_BLOCK` eigenpairs (then the caller diagonalises densely).
     """
     rng = np.random.default_rng(0)
     V = np.zeros((c, 0))
@@ -350,20 +363,20 @@ def _deflated_lanczos(solve, c: int, shift: float, tol: float, t: int
         new -= V @ (V.T @ new)
         new, _ = np.linalg.qr(new)
         V = np.hstack([V, new])
-        if V.shape[1] > c // 2:
-            return None, lam_above
         # all wanted eigenvalues were zero: more may follow, ask for more; otherwise a small
         # confirmation round (a missed kernel vector would be the dominant eigenvector)
         k = min(2 * k, c - 1) if zero.all() else min(2, c - 1)
+        if V.shape[1] > c // 2 or k > LANCZOS_MAX_BLOCK:
+            return None, lam_above
 
 
 def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
                    ) -> tuple[int, np.ndarray, float, float]:
     """Rank and kernel of a sparse ``B`` from the smallest eigenpairs of ``M = B^T B``.
 
-    ``M + s I`` (``s = 1e-7 λ_max``) is symmetric positive definite, so it is factorised
-    without pivoting in symmetric mode with a minimum-degree ordering of ``M`` (SuperLU's
-    ``MMD_AT_PLUS_A``): on the 1000-agent benchmark this is ~20x faster than the default
+    ``M + s I`` (``s =`` :data:`SHIFT_REL` ``λ_max``) is symmetric positive definite, so it
+    is factorised without pivoting in symmetric mode with a minimum-degree ordering of ``M``
+    (SuperLU's ``MMD_AT_PLUS_A``): on the 1000-agent benchmark this is ~20x faster than the default
     COLAMD column ordering, which ignores the symmetry. Lanczos on ``(M + s I)^-1``, deflated
     round after round (:func:`_deflated_lanczos`), returns the eigenvalues nearest ``-s``; the
     kernel is the eigenvectors with ``λ < rel_tol · λ_max``.
@@ -382,7 +395,7 @@ def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
     else:
         lam_max = _largest_eigenvalue(M)
         tol = rel_tol * lam_max
-        shift = 1e-7 * lam_max
+        shift = SHIFT_REL * lam_max
         try:
             lu = spla.splu((M + shift * sp.identity(c, format="csc")).tocsc(),
                            permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
