@@ -2,7 +2,8 @@
 
 Two rank methods, chosen by problem size (``method="auto"``):
 
-* ``dense``: SVD of ``B_G`` and of ``B_K`` (the complete graph's matrix); the literal
+* ``dense`` (``auto`` up to :data:`DENSE_MAX_COLUMNS` command dofs): SVD of ``B_G`` and
+  the kernel of ``B_K`` (the complete graph's matrix, from its Gram matrix); the literal
   comparison of Def. 2.12 (``ker B_K = ker B_G`` iff ``rk B_G = rk B_K`` since
   ``ker B_K ⊆ ker B_G``, Thm. 2.4). Rank tolerance ``σ_max · max(rows, cols) · eps``.
   ``B_K`` is built only up to :data:`DENSE_MAX_AGENTS_FOR_BK` agents; above, the trivial
@@ -11,7 +12,7 @@ Two rank methods, chosen by problem size (``method="auto"``):
   are computed in closed form: for a non-degenerate configuration the kernel of ``B_K`` in
   body-velocity space is the 7-dimensional similarity algebra (common translation, scaling,
   common rotation), so ``ker B_K = {δ : S δ ∈ span T}``. The kernel of ``B_G`` is found from
-  the smallest eigenvalues of the sparse ``B_G^T B_G`` by shift-invert Lanczos (``eigsh``);
+  the smallest eigenvalues of the sparse ``B_G^T B_G`` by deflated shift-invert Lanczos;
   an eigenvalue counts as zero when below ``rel_tol · λ_max`` (``rel_tol = 1e-10`` by default,
   i.e. singular values below ``1e-5 σ_max``). ``B^T B + s I`` is factorised once (SuperLU,
   symmetric mode, minimum-degree ordering); small problems (``c <=``
