@@ -85,7 +85,7 @@ THESIS = {  # Table 2.1 (averages over N = 100 runs)
 DEFAULTS: dict = {
     "runs": 100,
     "n_cal": 40,               # calibration runs (first n_cal test seeds); 0 = all runs
-    "max_refine": 3,           # extra tuning batches on all runs if n_cal < runs
+    "max_refine": 5,           # extra tuning batches on all runs if n_cal < runs
     "horizon": 300.0,          # s
     "dt": 0.05,                # s, control period (ZOH, exact kinematics in between)
     "sigma_deg": 0.5,          # deg, bearing noise per tangent axis
@@ -441,7 +441,8 @@ def run(ctx: ExperimentContext) -> dict:
     finally:
         close()
     results = {
-        "runs": int(c["runs"]), "seed": seed, "graph_rigid": True,
+        "runs": int(c["runs"]), "seed": seed,
+        "graph_rigid": all(r["infinitesimally_rigid"] for r in rig.values()),
         "rigidity": rig, "tests": tests, "tuning": tuning, "wall_time_s": wall,
         "config": c, "thesis": THESIS,
         "choices": {
@@ -615,13 +616,18 @@ def report(results: dict, out: Path) -> Section:
                         "scale-free comparison; the MA E_s of the same-settling test is the "
                         "same-effort MA value (MA gains fixed in both tests; the thesis cell is "
                         "lost)", "Table 2.1"))
-    for test, t in (("same effort", se), ("same settling", ss)):
+    tuning = results.get("tuning", {})
+    for test, name in (("same_effort", "same effort"), ("same_settling", "same settling")):
+        t = tests[test]
         mis = t["mismatch"]
-        rows.append(Row(f"{test}: matched {t['matched']} mismatch SA vs MA", "0 (matched)",
+        hist = [h for st in tuning.get(test, {}).get("stages", []) for h in st["history"]
+                if h[1] is not None]
+        hs = ", ".join(f"{k:.3g}->{v:.3g}" for k, v in hist[:8])
+        rows.append(Row(f"{name}: matched {t['matched']} mismatch SA vs MA", "0 (matched)",
                         None if mis is None else f"{100 * mis:+.1f} %", "", "3 %",
                         "holds" if mis is not None and abs(mis) <= 0.03 else "fails",
-                        f"SA k_c tuned automatically to {t['SA']['gain']:.4g} on a calibration "
-                        "batch; mismatch measured on the test runs", "§2.5.2"))
+                        f"SA k_c tuned automatically to {t['SA']['gain']:.4g} (k_c -> mean "
+                        f"{t['matched']}: {hs}); mismatch on all test runs", "§2.5.2"))
     # claims
     a, b = se["SA"]["t_s_mean"], se["MA"]["t_s_mean"]
     rows.append(Row("claim: at equal effort SA settles faster than MA", "holds",

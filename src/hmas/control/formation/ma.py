@@ -35,6 +35,11 @@ Choices where the thesis is silent (all parameters of :class:`MAParams`):
   integral component to ``±i_limit``. Defaults are PI.
 * ``p̄, q̄, ρ`` are computed from the true state, like the distances and relative attitudes of
   the SA law (they are not bearing measurements; an estimator can replace them).
+* UGV law: ``ugv_law="angle"`` is the angle-error form above; ``"chordal"`` descends
+  ``½‖b - b*‖²`` on unit bearings instead (numerically the SA law restricted to ``G_G``).
+  In our §2.5 runs (K4 on the UGV square, uniform random starts in a 12 m box) the angle
+  form stopped at a spurious equilibrium with α_G ≈ 45° in 3 of 16 runs, the chordal form in
+  none, so the ``formation`` experiment uses ``"chordal"`` by default.
 """
 
 from __future__ import annotations
