@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hmas.errors import (
     DegenerateGeometryError,
@@ -546,3 +548,27 @@ def test_sparse_method_falls_back_to_dense_for_huge_kernels(monkeypatch):
     fw = random_framework(rng, 30, kinds=("uav",), extra=40)  # kernel beyond 16 per round
     d, s = analyze(fw, method="dense"), analyze(fw, method="sparse")
     assert s.kernel_dim == d.kernel_dim > 16
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.2, 5.0),
+       st.lists(st.floats(-1, 1), min_size=3, max_size=3).filter(
+           lambda a: np.linalg.norm(a) > 0.1), st.floats(-np.pi, np.pi))
+def test_rigidity_is_invariant_under_similarities(seed, scale, axis, angle):
+    """A common rotation (positions and attitudes), translation and scaling maps the
+    framework to a congruent one: same bearings in local frames, same rank and kernel."""
+    rng = np.random.default_rng(seed)
+    fw = random_framework(rng, 5, kinds=("uav", "uav_4dof", "point3", "custom"), extra=5)
+    qr = quat_from_axis_angle(axis, angle)
+    from hmas.geometry import quat_multiply
+
+    g = fw.with_configuration(scale * fw.positions @ quat_to_rotation(qr).T + [1.0, -2.0, 3.0],
+                              quat_multiply(qr, fw.quaternions))
+    assert bearing_congruent(fw, g, atol=1e-9)
+    a, b = analyze(fw), analyze(g)
+    assert (a.rank, a.kernel_dim, a.trivial_dim) == (b.rank, b.kernel_dim, b.trivial_dim)
+    # position columns scale by 1/scale, attitude columns are unchanged
+    Ba, Bb = rigidity_matrix(fw, dense=True), rigidity_matrix(g, dense=True)
+    cp = int(fw.c_p.sum())
+    assert np.allclose(Bb[:, :cp] * scale, Ba[:, :cp], atol=1e-9)
+    assert np.allclose(Bb[:, cp:], Ba[:, cp:], atol=1e-9)
