@@ -179,3 +179,17 @@ if __name__ == "__main__" and "--regen" in sys.argv:
         GOLDEN.write_text(json.dumps({"seed": GOLDEN_SEED, "runs": GOLDEN_RUNS,
                                       **_golden_metrics(Path(tmp))}, indent=1))
     print(f"wrote {GOLDEN}")
+
+
+@pytest.mark.slow
+def test_full_size_claims(tmp_path):
+    """Thesis size (N = 100, Table 2.1): the two SA-vs-MA claims of §2.5.2 hold and the
+    matched quantity is within 3 %. (Minutes on 2 cores; run with -m slow.)"""
+    exp = get_experiment("formation")
+    ctx = ExperimentContext(out=tmp_path, config=dict(exp.defaults), seed=2024, quick=False,
+                            campaign=CampaignOptions(workers=2, progress=False))
+    res = run(ctx)
+    se, ss = res["tests"]["same_effort"], res["tests"]["same_settling"]
+    assert se["SA"]["t_s_mean"] < se["MA"]["t_s_mean"]
+    assert ss["SA"]["E_s_mean"] < ss["MA"]["E_s_mean"]
+    assert abs(se["mismatch"]) <= 0.03 and abs(ss["mismatch"]) <= 0.03

@@ -97,7 +97,7 @@ DEFAULTS: dict = {
     "init_half_width": 6.0,    # m
     "yaw0_deg": 30.0,          # deg
     "min_separation": 0.3,     # m
-    "sa_scaling": "inverse",
+    "sa_scaling": "inverse",   # "distance": (2.25) as printed; gains then scale like 1/d^2
     "k_c_init": 2.0,
     "k_c_min": 0.2,
     "k_c_max": 10.0,
