@@ -6,6 +6,8 @@ import numpy as np
 
 from hmas.errors import InvalidInputError
 
+__all__ = ["as_array"]
+
 
 def as_array(x, last: int | tuple[int, ...], name: str) -> np.ndarray:
     """Return ``x`` as a float array whose trailing shape is ``last``; finite values only."""
