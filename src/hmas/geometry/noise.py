@@ -37,9 +37,13 @@ def tangent_covariance(b, cov_bar) -> np.ndarray:
     b : array_like, shape (..., 3)
     cov_bar : array_like, shape (3, 3) or (..., 3, 3)
         Positive (semi-)definite ambient covariance [rad²].
+
+    Returns
+    -------
+    ndarray, shape (..., 3, 3)
     """
-    P = projector(b)
-    C = np.asarray(cov_bar, dtype=float)
+    P = projector(as_array(b, 3, "b"))
+    C = as_array(cov_bar, (3, 3), "cov_bar")
     return P @ C @ np.swapaxes(P, -1, -2)
 
 
