@@ -150,6 +150,8 @@ def test_experiment_end_to_end_small(tmp_path):
         assert "t_s_mean_uav" in t["MA"] and "t_s_mean_ugv" in t["MA"]
     for f in res["figures"]:
         assert (tmp_path / f).stat().st_size > 1000
+    traces = json.loads((tmp_path / "traces.json").read_text())
+    assert np.asarray(traces["SA"]["positions"]).shape[1:] == (7, 3)
     sec = report(stored, tmp_path)
     assert isinstance(sec, Section) and len(sec.rows) >= 10
     assert all(r.verdict in VERDICTS for r in sec.rows)

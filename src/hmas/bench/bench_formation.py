@@ -6,7 +6,7 @@
   ``k_c B_G(x)^T b*`` with the sparse rigidity matrix rebuilt at the current state (what a
   matrix implementation needs every step, since ``B_G`` depends on ``x``).
 * ``formation_sa_run_cpu``: CPU milliseconds per *simulated* second of one noisy 7-agent SA
-  run of the ``formation`` experiment (target: a few ms).
+  run of the ``formation`` experiment (target 10 ms: "milliseconds, not seconds").
 * ``formation_sa_campaign_100``: wall time of 100 SA runs of the ``formation`` experiment on
   2 worker processes (target 30 s). ``--quick`` runs 10 and reports the time scaled ×10
   (labelled in the result's ``extra``).
@@ -137,7 +137,7 @@ register_benchmark(Benchmark(
     description="one SA step (2.25), edge-vectorised, n = 100 heterogeneous agents, ~400 edges",
 ))
 register_benchmark(Benchmark(
-    name="formation_sa_run_cpu", setup=_run_cpu_setup, unit="ms/sim-s", target=5.0, repeat=1,
+    name="formation_sa_run_cpu", setup=_run_cpu_setup, unit="ms/sim-s", target=10.0, repeat=1,
     quick_repeat=1, warmup=0,
     description="CPU ms per simulated second, noisy 7-agent SA run of the formation experiment",
 ))

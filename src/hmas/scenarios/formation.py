@@ -504,6 +504,17 @@ def _figures(out: Path, c: dict, scen: dict, seed: int, tests: dict) -> list[str
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
     fig.tight_layout()
+    # the two recorded runs, every 5th sample, for animations / logs (hmas.interop)
+    traces = {}
+    for which, res in sims.items():
+        sl = slice(None, None, 5)
+        traces[which] = {"t": res.time[sl].tolist(), "positions": res.positions[sl].tolist(),
+                         "quaternions": res.quaternions[sl].tolist(),
+                         "alpha_deg": np.degrees(res.alpha[sl]).tolist(), "t_s": res.t_s}
+    traces["edges"] = desired_framework(c).graph.edges.tolist()
+    traces["reference"] = desired_framework(c).positions.tolist()
+    traces["kinds"] = ["ugv"] * 4 + ["uav"] * 3
+    (out / "traces.json").write_text(json.dumps(_jsonable(traces)))
     p = out / "fig2_6_trajectories.png"
     fig.savefig(p, dpi=110)
     plt.close(fig)
