@@ -10,6 +10,7 @@ import pytest
 pytest.importorskip("casadi")
 
 from hmas.control.tilting import (  # noqa: E402
+    TABLE_4_4_LIMITS,
     SimConfig,
     TiltingPlant,
     actuator_limits,
@@ -68,8 +69,9 @@ def test_trajectories_start_at_rest_and_match_table_4_4():
         d = tr.derivatives([0.0], 2)[:, 0]
         assert np.abs(d).max() < 1e-12
         v, a = tr.peak_speed_accel()
-        th_v, th_a = {1: (2.8, 4.3), 6: (9.9, 15.0)}.get(tid, (v, a))
-        assert abs(v - th_v) < 0.1 and abs(a - th_a) < 0.15  # Table 4.4, rounded
+        th_v, th_a = TABLE_4_4_LIMITS[tid]
+        # Table 4.4 prints one decimal (two for 6.45): rounding allows ±0.05, plus slack
+        assert abs(v - th_v) < 0.06 and abs(a - th_a) < 0.06
     with pytest.raises(InvalidConfigError):
         trajectory(7)
 

@@ -419,10 +419,10 @@ def report(results: dict, out: Path) -> Section:
                         note_src, "Table 4.5"))
     # trajectory characterisation
     for tid, d in results.get("trajectory_limits", {}).items():
-        ok = abs(d["v_max"] - d["thesis"][0]) <= 0.1 and abs(d["a_max"] - d["thesis"][1]) <= 0.15
+        ok = abs(d["v_max"] - d["thesis"][0]) <= 0.06 and abs(d["a_max"] - d["thesis"][1]) <= 0.06
         rows.append(Row(f"traj {tid} v_max / a_max", f"{d['thesis'][0]} / {d['thesis'][1]}",
-                        f"{d['v_max']:.2f} / {d['a_max']:.2f}", "m/s / m/s²", "±0.1 / ±0.15",
-                        "reproduced" if ok else "differs", "unsmoothed shape, one period",
+                        f"{d['v_max']:.2f} / {d['a_max']:.2f}", "m/s / m/s²", "±0.06 (1 decimal)",
+                        "reproduced" if ok else "differs", "smoothed reference, t in [0, 4π]",
                         "Table 4.4"))
     # timing
     sm = [c.get("solve_ms_median") for c in t44.get("NMPC", {}).values()

@@ -6,12 +6,17 @@ from hmas.control.tilting.fl import FeedbackLinearization, FlGains, fl_potential
 from hmas.control.tilting.nmpc import TiltingNmpc, nmpc_references, tilting_ocp, weight_vectors
 from hmas.control.tilting.plant import TiltingPlant, initial_pid_state, pid_configs, plant_function
 from hmas.control.tilting.sim import SimConfig, SimResult, actuator_limits, simulate
-from hmas.control.tilting.trajectory import TRAJECTORIES, InfinityTrajectory, trajectory
+from hmas.control.tilting.trajectory import (
+    TABLE_4_4_LIMITS,
+    TRAJECTORIES,
+    InfinityTrajectory,
+    trajectory,
+)
 
 __all__ = [
     "FeedbackLinearization", "FlGains", "fl_potential_gradient",
     "TiltingNmpc", "nmpc_references", "tilting_ocp", "weight_vectors",
     "TiltingPlant", "initial_pid_state", "pid_configs", "plant_function",
     "SimConfig", "SimResult", "actuator_limits", "simulate",
-    "TRAJECTORIES", "InfinityTrajectory", "trajectory",
+    "TABLE_4_4_LIMITS", "TRAJECTORIES", "InfinityTrajectory", "trajectory",
 ]

@@ -70,15 +70,14 @@ class InfinityTrajectory:
     def velocity(self, t) -> np.ndarray:
         return self.derivatives(t, 1)[1]
 
-    def peak_speed_accel(self) -> tuple[float, float]:
-        """Max speed [m/s] and acceleration [m/s²] of the unsmoothed shape over one period
-        (the v_r,max, a_r,max of Table 4.4)."""
-        t = np.linspace(0.0, 2 * np.pi / self.omega, 20001)
-        w = self.omega
-        v = np.stack([self.a_x * w * np.cos(w * t), 2 * self.a_y * w * np.cos(2 * w * t)], 1)
-        a = np.stack([-self.a_x * w**2 * np.sin(w * t),
-                      -4 * self.a_y * w**2 * np.sin(2 * w * t)], 1)
-        return float(np.linalg.norm(v, axis=1).max()), float(np.linalg.norm(a, axis=1).max())
+    def peak_speed_accel(self, horizon: float = 4 * np.pi) -> tuple[float, float]:
+        """Max speed [m/s] and acceleration [m/s²] of the smoothed reference over
+        ``[0, horizon]`` (the v_r,max, a_r,max of Table 4.4 include the smoothing transient:
+        e.g. 4.30 m/s² for id 1, where the bare sinusoids peak at 4.25)."""
+        t = np.linspace(0.0, horizon, 40001)
+        d = self.derivatives(t, 2)
+        return (float(np.linalg.norm(d[1], axis=1).max()),
+                float(np.linalg.norm(d[2], axis=1).max()))
 
 
 def trajectory(traj_id: int) -> InfinityTrajectory:
