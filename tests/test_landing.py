@@ -97,6 +97,118 @@ def test_vehicle_parameters():
         QuadrotorParams("deg", 1.0, np.eye(3), 1e-6, 1e-8, np.zeros((4, 3)))
 
 
+# ------------------------------------------------------------------ cached model (speed)
+def _mixer_by_hand(veh):
+    """(5.4) per the REFERENCE errata, written out independently of the library."""
+    F = np.zeros((4, 4))
+    for i, (px, py, _) in enumerate(veh.rotor_positions):
+        # k_t p_i x e3 = k_t (p_y, -p_x, 0); yaw: -spin_i k_m
+        F[:, i] = [veh.k_t, veh.k_t * py, -veh.k_t * px, -veh.spin[i] * veh.k_m]
+    return F
+
+
+@pytest.mark.parametrize("veh", VEHICLES + [VEHICLES[1].scaled(k_t=1 / 1.1, k_m=1 / 1.1)],
+                         ids=["iris", "qav250", "qav250_mismatch"])
+def test_cached_mixer_gives_identical_numbers(veh):
+    """The mixer is computed once per parameter set: the cached matrix, its inverse and the
+    inertia inverse equal a fresh computation bit for bit; ``scaled``/``replace`` rebuild them;
+    callers get a writeable copy and cannot corrupt the cache."""
+    from dataclasses import replace
+
+    F = mixer_matrix(veh)
+    assert np.array_equal(F, veh.mixer)
+    assert np.allclose(F, _mixer_by_hand(veh), rtol=1e-15, atol=0)
+    assert np.array_equal(veh.mixer_inv, np.linalg.inv(F))
+    assert np.array_equal(veh.inertia_inv, np.linalg.inv(veh.inertia))
+    F[:] = 0.0  # a copy: the cache is untouched
+    assert np.array_equal(veh.mixer, mixer_matrix(veh)) and veh.mixer.any()
+    for arr in (veh.mixer, veh.mixer_inv, veh.inertia_inv, veh.inertia, veh.rotor_positions,
+                veh.spin):
+        assert not arr.flags.writeable
+    heavier = replace(veh, k_t=2 * veh.k_t)
+    assert np.array_equal(heavier.mixer, _mixer_by_hand(heavier))
+    assert np.array_equal(veh.scaled(k_t=0.5).mixer[0], np.full(4, 0.5 * veh.k_t))
+
+
+def test_params_own_their_arrays():
+    """A frozen parameter set keeps private copies: editing the caller's array afterwards
+    does not change it (nor its cached mixer)."""
+    J = np.diag([0.01, 0.01, 0.02])
+    pos = np.array([[0.1, -0.1, 0], [-0.1, 0.1, 0], [0.1, 0.1, 0], [-0.1, -0.1, 0.0]])
+    veh = QuadrotorParams("v", 1.0, J, 1e-6, 1e-8, pos)
+    F0 = veh.mixer.copy()
+    J[0, 0] = 5.0
+    pos[:] = 0.0
+    assert veh.inertia[0, 0] == 0.01 and np.array_equal(veh.mixer, F0)
+
+
+def _dynamics_by_hand(x, w2, veh):
+    """(5.3) with numpy's generic tools (rotation matrix, cross product, linear solve)."""
+    f_z, tau = wrench_from_rotor_speeds(w2, veh)
+    q, w = x[6:10], x[10:13]
+    R = quat_to_rotation(q)
+    M = np.array([[-q[1], -q[2], -q[3]], [q[0], -q[3], q[2]], [q[3], q[0], -q[1]],
+                  [-q[2], q[1], q[0]]])  # (2.4) errata, 4x3
+    J = veh.inertia
+    return np.concatenate([x[3:6], f_z / veh.mass * R[:, 2] - [0, 0, G], 0.5 * M @ w,
+                           np.linalg.solve(J, tau - np.cross(w, J @ w))])
+
+
+@pytest.mark.parametrize("veh", VEHICLES, ids=lambda v: v.name)
+def test_fast_dynamics_and_step_match_generic_implementations(veh):
+    """The scalar right-hand side equals the matrix form of (5.3) to rounding (1e-12 relative:
+    only the order of floating-point operations differs), and quadrotor_step equals the generic
+    hmas.sim.rk4_step on it (plus the quaternion renormalisation)."""
+    from hmas.models.quadrotor import quadrotor_step
+    from hmas.sim import rk4_step
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        x = rng.normal(size=13)
+        x[6:10] *= rng.uniform(0.5, 2.0)  # not unit: the rotation uses q / |q|
+        w2 = rng.uniform(0.05, 1.0, 4) * veh.w_max**2
+        ref = _dynamics_by_hand(x, w2, veh)
+        assert np.allclose(quadrotor_dynamics(x, w2, veh), ref, rtol=1e-12, atol=1e-12)
+        step = rk4_step(quadrotor_dynamics, x, w2, veh, 0.002)
+        assert np.allclose(quadrotor_step(x, w2, veh, 0.002, normalize=False), step,
+                           rtol=1e-12, atol=1e-12)
+        step[6:10] /= np.linalg.norm(step[6:10])
+        assert np.allclose(quadrotor_step(x, w2, veh, 0.002), step, rtol=1e-12, atol=1e-12)
+    with pytest.raises(InvalidInputError):
+        quadrotor_dynamics(np.zeros(13), np.ones(4), veh)  # zero quaternion
+    with pytest.raises(InvalidInputError):
+        quadrotor_dynamics(np.zeros(12), np.ones(4), veh)
+    with pytest.raises(InvalidInputError):
+        quadrotor_step(x, np.ones(3), veh, 0.002)
+
+
+def test_rate_controller_follows_its_formula():
+    """τ = J (K_p e + K_i ∫e - K_d dω/dt) + ω × J ω with a clamped integral, a first-order
+    filtered derivative and the torque clip, against a plain numpy transcription."""
+    from hmas.models.quadrotor import RateController, RateControllerParams
+
+    veh = qav250()
+    rp = RateControllerParams(tau_max=np.array([0.05, 0.05, 0.02]))
+    rc = RateController(rp, veh)
+    rng = np.random.default_rng(5)
+    dt, J = 0.002, veh.inertia
+    integ, dw, prev = np.zeros(3), np.zeros(3), None
+    for _ in range(400):
+        ref, w = rng.normal(size=3), rng.normal(size=3)
+        e = ref - w
+        integ = np.clip(integ + e * dt, -rp.integ_limit, rp.integ_limit)
+        if prev is not None:
+            a = dt / (dt + 1.0 / (2 * np.pi * rp.d_filter_hz))
+            dw = (1 - a) * dw + a * (w - prev) / dt
+        prev = w
+        tau = J @ (rp.k_p * e + rp.k_i * integ - rp.k_d * dw) + np.cross(w, J @ w)
+        tau = np.clip(tau, -rp.tau_max, rp.tau_max)
+        assert np.allclose(rc.torque(ref, w, dt), tau, rtol=1e-12, atol=1e-15)
+    assert np.allclose(rc.integ, integ) and np.allclose(rc.dw, dw)
+    rc.reset()
+    assert rc.prev_w is None and not rc.integ.any()
+
+
 # ------------------------------------------------------------------ target
 def test_rounded_rectangle_speed_and_bounded_acceleration():
     path = RoundedRectanglePath(speed=1.2, length_x=6.0, length_y=3.0, corner_radius=1.0,

@@ -17,7 +17,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mv  # noqa: E402
 
 from hmas.geometry import quat_from_axis_angle, quat_multiply, quat_rotate  # noqa: E402
-from hmas.interop.frames import ThrustModel, quat_enu_flu_to_ned_frd  # noqa: E402
+from hmas.interop.frames import ThrustModel, flu_to_frd, quat_enu_flu_to_ned_frd  # noqa: E402
 from hmas.interop.mavlink import (  # noqa: E402
     MAV_FRAME_BODY_FRD,
     MAV_FRAME_LOCAL_OFFSET_NED,
@@ -334,22 +334,33 @@ def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tm
 
 # ------------------------------------------------------------------ the simulated vehicle
 
-def test_sim_rigid_body_equals_the_library_model():
-    """The scalar right-hand side of the MAVLink simulator is (5.3) with the mixer (5.4):
-    compared with hmas.models.quadrotor.quadrotor_dynamics on random states."""
-    from hmas.interop.mavlink_sim import _rigid_body
+def test_sim_steps_the_library_model():
+    """The MAVLink simulator has no copy of the equations: one step is the library's rate PID,
+    thrust-priority allocation and RK4 of (5.3)-(5.4) (hmas.models.quadrotor), bit for bit;
+    and the library step agrees with hmas.sim.rk4_step on quadrotor_dynamics (an independent
+    integration of the same right-hand side) to rounding."""
+    from hmas.interop.mavlink_sim import VehicleSim, VehicleSimConfig
     from hmas.models import quadrotor as qm
+    from hmas.sim import rk4_step
 
-    P = qm.qav250()
+    sim = VehicleSim(VehicleSimConfig(vehicle="qav250", path="still", auto_arm=True,
+                                      start=(0.0, 0.0, 1.0)))
+    P = sim.params
+    rc = qm.RateController(qm.RateControllerParams(), P)
+    x = sim.x.copy()
     rng = np.random.default_rng(3)
     for _ in range(20):
-        x = rng.normal(size=13)
-        x[6:10] /= np.linalg.norm(x[6:10])
-        w2 = rng.uniform(1e4, 5e6, 4)
-        ref = qm.quadrotor_dynamics(x, w2, P)
-        mine = _rigid_body(x, qm.mixer_matrix(P) @ w2, P.mass, P.inertia,
-                           np.linalg.inv(P.inertia))
-        assert np.allclose(mine, ref, rtol=1e-10, atol=1e-10)
+        rates = rng.normal(scale=0.5, size=3)
+        sim.apply_setpoint(0.55, flu_to_frd(rates), 0.0)
+        f_cmd, w_ref = sim.cmd_thrust_n, sim.cmd_rates
+        w2 = qm.allocate(f_cmd, rc.torque(w_ref, x[10:13], sim.c.dt), P.mixer_inv, P)
+        ref = rk4_step(qm.quadrotor_dynamics, x, w2, P, sim.c.dt)
+        x = qm.quadrotor_step(x, w2, P, sim.c.dt)
+        sim.step()
+        assert np.array_equal(sim.x, x)
+        ref[6:10] /= np.linalg.norm(ref[6:10])
+        assert np.allclose(ref, x, rtol=1e-12, atol=1e-12)
+    assert sim.p[2] > 0.0 and sim.setpoints_applied == 20
 
 
 def test_sim_px4_like_mode_logic():

@@ -5,6 +5,10 @@
   usable here). Target 1 ms.
 * ``nmpc_landing_N50_ipopt`` [ms per solve]: the same problem solved to convergence by IPOPT
   (the baseline of both; the harness reports ``baseline / median``).
+* ``landing_plant_realtime`` [x real time, higher is better]: the plant of the landing loop at
+  its rate (2 ms, the experiment's ``plant_dt``): PX4-like rate PID, thrust-priority allocation
+  through the mixer (5.4) and RK4 of (5.3) (:func:`hmas.models.quadrotor.quadrotor_step`),
+  simulated seconds per wall-clock second. Target 1 (real time); ``extra.us_per_step``.
 
 Each call advances a tracking-like sequence of states (the UAV oscillating around the hover
 point over the target, tilted, with a moving reference) so warm starts are realistic; the
@@ -21,9 +25,16 @@ from hmas.control.landing.controller import build_landing_solver
 from hmas.control.landing.ocp import LandingWeights, landing_ocp
 from hmas.errors import BackendUnavailableError
 from hmas.geometry import quat_from_axis_angle
-from hmas.models.quadrotor import G, iris
+from hmas.models.quadrotor import (
+    G,
+    RateController,
+    RateControllerParams,
+    allocate,
+    iris,
+    quadrotor_step,
+)
 
-__all__ = ["landing_step_fn"]
+__all__ = ["landing_step_fn", "plant_realtime_fn"]
 
 
 def landing_step_fn(backend: str):
@@ -72,3 +83,54 @@ for _name, _backend, _target, _rep, _qrep in (
         warmup=3,
         description=f"landing NMPC (5.10)-(5.12), N=50, Ts=30 ms, one step, backend {_backend}",
     ))
+
+
+def plant_realtime_fn(quick: bool, dt: float = 0.002):
+    """A zero-argument function simulating the landing plant (rate PID + allocation + RK4 at
+    ``dt`` [s]) for 1 s (0.25 s with ``quick``) and returning the real-time factor.
+
+    The body-rate and thrust commands change every 30 ms (a pseudo-random sequence around
+    hover, seeded), as the NMPC's would; the state carries over between calls.
+    """
+    import time
+
+    veh = iris()
+    rc = RateController(RateControllerParams(), veh)
+    Finv = veh.mixer_inv
+    rng = np.random.default_rng(0)
+    t_sim = 0.25 if quick else 1.0
+    steps = int(round(t_sim / dt))
+    n_sub = int(round(0.03 / dt))
+    x = np.zeros(13)
+    x[2], x[6] = 2.0, 1.0
+    state = {"x": x}
+
+    def fn():
+        x = state["x"]
+        cmds = [(veh.hover_thrust * (1.0 + 0.05 * rng.standard_normal()),
+                 np.clip(0.3 * rng.standard_normal(3), -1.5, 1.5))
+                for _ in range(steps // n_sub + 1)]
+        t0 = time.perf_counter()
+        for k in range(steps):
+            f_z, w_d = cmds[k // n_sub]
+            tau = rc.torque(w_d, x[10:13], dt)
+            x = quadrotor_step(x, allocate(f_z, tau, Finv, veh), veh, dt)
+        wall = time.perf_counter() - t0
+        state["x"] = x
+        return {"value": t_sim / wall, "us_per_step": 1e6 * wall / steps}
+
+    return fn
+
+
+register_benchmark(Benchmark(
+    name="landing_plant_realtime",
+    setup=lambda quick: plant_realtime_fn(quick),
+    unit="x real time",
+    target=1.0,
+    higher_is_better=True,
+    repeat=10,
+    quick_repeat=3,
+    warmup=1,
+    description="landing plant at 2 ms: rate PID + allocation (5.4) + RK4 of (5.3), "
+                "simulated s per wall s",
+))

@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from hmas.errors import InvalidConfigError
-from hmas.geometry import quat_normalize, quat_to_rotation
+from hmas.geometry import quat_to_rotation
 from hmas.interop.frames import ThrustModel, flu_to_frd, frd_to_flu, quat_enu_flu_to_ned_frd
 from hmas.interop.mavlink import (
     MAV_CMD_COMPONENT_ARM_DISARM,
@@ -144,43 +144,6 @@ class VehicleSimConfig:
                 raise InvalidConfigError(f"sim {k} must be > 0, got {v}")
 
 
-def _rigid_body(x: np.ndarray, wrench: np.ndarray, m: float, J: np.ndarray,
-                Jinv: np.ndarray) -> np.ndarray:
-    """(5.3) with the mixer output ``wrench = [f_z, τ]`` as input (same equations as
-    :func:`hmas.models.quadrotor.quadrotor_dynamics`, written with scalars: this runs in
-    real time at 500 Hz, and the mixer is applied once per step outside)."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    wx, wy, wz = x[10], x[11], x[12]
-    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    qw, qx, qy, qz = qw / n, qx / n, qy / n, qz / n
-    f = wrench[0] / m
-    # third column of R(q): body z axis in the world
-    r13 = 2.0 * (qx * qz + qw * qy)
-    r23 = 2.0 * (qy * qz - qw * qx)
-    r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
-    w = x[10:13]
-    Jw = J @ w
-    dw = Jinv @ (wrench[1:4] - np.array([wy * Jw[2] - wz * Jw[1], wz * Jw[0] - wx * Jw[2],
-                                          wx * Jw[1] - wy * Jw[0]]))
-    return np.array([
-        x[3], x[4], x[5],
-        f * r13, f * r23, f * r33 - 9.81,
-        0.5 * (-qx * wx - qy * wy - qz * wz),
-        0.5 * (qw * wx + qy * wz - qz * wy),
-        0.5 * (qw * wy + qz * wx - qx * wz),
-        0.5 * (qw * wz + qx * wy - qy * wx),
-        dw[0], dw[1], dw[2],
-    ])
-
-
-def _rk4_wrench(x, wrench, m, J, Jinv, dt):
-    k1 = _rigid_body(x, wrench, m, J, Jinv)
-    k2 = _rigid_body(x + 0.5 * dt * k1, wrench, m, J, Jinv)
-    k3 = _rigid_body(x + 0.5 * dt * k2, wrench, m, J, Jinv)
-    k4 = _rigid_body(x + dt * k3, wrench, m, J, Jinv)
-    return x + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-
-
 class VehicleSim:
     """The simulated vehicle, platform and sensors (no I/O; driven by :func:`run_vehicle_sim`)."""
 
@@ -198,10 +161,6 @@ class VehicleSim:
         self.qm = qm
         self.params = qm.iris() if config.vehicle == "iris" else qm.qav250()
         self.rate_ctrl = qm.RateController(qm.RateControllerParams(), self.params)
-        self._F = qm.mixer_matrix(self.params)
-        self._Finv = np.linalg.inv(self._F)
-        self._J = np.array(self.params.inertia, dtype=float)
-        self._Jinv = np.linalg.inv(self._J)
         kw = dict(speed=config.target_speed, t_start=config.target_start_s,
                   origin=tuple(config.target_origin), **config.extra_path_args)
         if config.path == "still":
@@ -314,19 +273,19 @@ class VehicleSim:
         return 0.0, np.zeros(3)
 
     def step(self) -> None:
-        """Advance the plant by ``dt`` (RK4, wrench held over the step)."""
+        """Advance the plant by ``dt``: the library model of :mod:`hmas.models.quadrotor`
+        (rate PID, thrust-priority allocation through the mixer (5.4) with the rotor limits,
+        RK4 of (5.3) with the rotor speeds held over the step, quaternion renormalised)."""
+        qm = self.qm
         dt = self.c.dt
         f_cmd, w_ref = self._control()
         tau = self.rate_ctrl.torque(w_ref, self.x[10:13], dt)
         if f_cmd <= 0.0:
             w2 = np.zeros(4)
         else:
-            # allocation through the mixer (5.4), rotor speeds clipped to their limits
-            w2 = np.clip(self._Finv @ np.array([f_cmd, *tau]), self.params.w_min**2,
-                         self.params.w_max**2)
-        wrench = self._F @ w2
-        x = _rk4_wrench(self.x, wrench, self.params.mass, self._J, self._Jinv, dt)
-        x[6:10] = quat_normalize(x[6:10])
+            w2 = qm.allocate(f_cmd, tau, self.params.mixer_inv, self.params)
+        wrench = self.params.mixer @ w2
+        x = qm.quadrotor_step(self.x, None, self.params, dt, wrench=wrench)
         self.t += dt
         pt, vt = self.target()
         f_z = float(wrench[0])

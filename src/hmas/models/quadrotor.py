@@ -11,6 +11,12 @@ Frames: world z up, gravity ``-g e3``; body x forward, y left, z up (thrust alon
 Rotor ``i`` sits at ``p_i`` (body frame) and spins counter-clockwise about ``+e3`` when
 ``spin[i] = +1``; its drag torque on the body is ``-spin[i] k_m w_i² e3`` (REFERENCE errata of
 (5.4): ``τ = Σ (k_t p_i × e3 + k_m,i e3) w_i²`` with ``k_m,i = -spin_i k_m``).
+
+Performance: everything that depends only on the parameters (the mixer ``F``, ``F^{-1}``,
+``J_B^{-1}``) is computed once when a :class:`QuadrotorParams` is built and kept on it
+(read-only); the right-hand side, the RK4 step :func:`quadrotor_step` and the rate PID work on
+Python floats, so one plant step (RK4 + rate PID + allocation) costs some tens of microseconds
+(benchmark ``landing_plant_realtime``), far below the 2 ms plant step.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError
-from hmas.geometry import quat_multiply, quat_to_rotation
+from hmas.geometry import quat_multiply
 
 __all__ = [
     "G",
@@ -32,6 +38,8 @@ __all__ = [
     "rotor_speeds_from_wrench",
     "allocate",
     "quadrotor_dynamics",
+    "rigid_body_dynamics",
+    "quadrotor_step",
     "RateControllerParams",
     "RateController",
     "AttitudeEstimateParams",
@@ -84,11 +92,13 @@ class QuadrotorParams:
     w_max: float = 1100.0
 
     def __post_init__(self) -> None:
-        J = np.asarray(self.inertia, dtype=float)
+        # private copies, made read-only below: the derived matrices cached on this object
+        # must stay consistent with the fields
+        J = np.array(self.inertia, dtype=float)
         if J.shape == (3,):
             J = np.diag(J)
-        P = np.asarray(self.rotor_positions, dtype=float)
-        s = np.asarray(self.spin, dtype=float).reshape(-1)
+        P = np.array(self.rotor_positions, dtype=float)
+        s = np.array(self.spin, dtype=float).reshape(-1)
         if not (np.isfinite(self.mass) and self.mass > 0):
             raise InvalidConfigError(f"mass must be > 0 kg, got {self.mass}")
         if J.shape != (3, 3) or not np.allclose(J, J.T) or np.linalg.eigvalsh(J).min() <= 0:
@@ -99,14 +109,41 @@ class QuadrotorParams:
             raise InvalidConfigError("rotor_positions must be (4, 3) and spin four values ±1")
         if not (0 <= self.w_min < self.w_max):
             raise InvalidConfigError(f"need 0 <= w_min < w_max, got {self.w_min}, {self.w_max}")
-        object.__setattr__(self, "inertia", J)
-        object.__setattr__(self, "rotor_positions", P)
-        object.__setattr__(self, "spin", s)
+        for name, arr in (("inertia", J), ("rotor_positions", P), ("spin", s)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        # derived values, computed once per parameter set (not dataclass fields: they take
+        # no part in __eq__/__repr__ and are rebuilt by dataclasses.replace)
+        F = _compute_mixer(self)
         try:
-            np.linalg.inv(mixer_matrix(self))
+            Finv = np.linalg.inv(F)
         except np.linalg.LinAlgError as err:
             raise InvalidConfigError(
                 "degenerate rotor layout: the mixer (5.4) is singular") from err
+        Jinv = np.linalg.inv(J)
+        for arr in (F, Finv, Jinv):
+            arr.setflags(write=False)
+        object.__setattr__(self, "_mixer", F)
+        object.__setattr__(self, "_mixer_inv", Finv)
+        object.__setattr__(self, "_inertia_inv", Jinv)
+        # plain-float copies for the scalar hot paths
+        object.__setattr__(self, "_J_t", tuple(map(tuple, J.tolist())))
+        object.__setattr__(self, "_Jinv_t", tuple(map(tuple, Jinv.tolist())))
+
+    @property
+    def mixer(self) -> np.ndarray:
+        """The mixer ``F`` of (5.4), (4, 4), computed once (read-only array)."""
+        return self._mixer
+
+    @property
+    def mixer_inv(self) -> np.ndarray:
+        """``F^{-1}`` (4, 4), computed once (read-only array)."""
+        return self._mixer_inv
+
+    @property
+    def inertia_inv(self) -> np.ndarray:
+        """``J_B^{-1}`` (3, 3) [1/(kg m²)], computed once (read-only array)."""
+        return self._inertia_inv
 
     @property
     def f_z_max(self) -> float:
@@ -159,12 +196,8 @@ def qav250() -> QuadrotorParams:
     )
 
 
-def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
-    """The mixer ``F`` of (5.4) (REFERENCE errata): ``[f_z; τ] = F w²``, shape (4, 4).
-
-    Row 0: ``k_t`` for each rotor; rows 1-3: ``k_t p_i × e3 + k_m,i e3`` with
-    ``k_m,i = -spin_i k_m``.
-    """
+def _compute_mixer(params: QuadrotorParams) -> np.ndarray:
+    """The mixer of (5.4) computed from the fields (called once per parameter set)."""
     e3 = np.array([0.0, 0.0, 1.0])
     F = np.empty((4, 4))
     F[0, :] = params.k_t
@@ -174,10 +207,20 @@ def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
     return F
 
 
+def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
+    """The mixer ``F`` of (5.4) (REFERENCE errata): ``[f_z; τ] = F w²``, shape (4, 4).
+
+    Row 0: ``k_t`` for each rotor; rows 1-3: ``k_t p_i × e3 + k_m,i e3`` with
+    ``k_m,i = -spin_i k_m``. Computed once per :class:`QuadrotorParams` (cached on it); this
+    returns a writeable copy (use ``params.mixer`` for the cached read-only array).
+    """
+    return params.mixer.copy()
+
+
 def wrench_from_rotor_speeds(w2, params: QuadrotorParams) -> tuple[float, np.ndarray]:
     """``(f_z [N], τ (3,) [N m])`` from squared rotor speeds ``w² (4,)`` [rad²/s²]."""
     w2 = np.asarray(w2, dtype=float).reshape(4)
-    out = mixer_matrix(params) @ w2
+    out = params.mixer @ w2
     return float(out[0]), out[1:]
 
 
@@ -188,20 +231,25 @@ def allocate(f_z: float, tau, Finv: np.ndarray, params: QuadrotorParams) -> np.n
     fits; otherwise the collective-thrust part is clipped and the torque part scaled down
     until every rotor fits (a simple version of PX4's airmode-off mixer).
     """
-    tau = np.asarray(tau, dtype=float).reshape(3)
+    t0, t1, t2 = np.asarray(tau, dtype=float).reshape(3).tolist()
+    f = float(f_z)
     lo, hi = params.w_min**2, params.w_max**2
-    base = np.clip(Finv[:, 0] * float(f_z), lo, hi)
-    dt = Finv[:, 1:] @ tau
-    tot = base + dt
-    if np.all((tot >= lo) & (tot <= hi)):
-        return tot
+    base, dt = [], []
+    for r in np.asarray(Finv, dtype=float).tolist():
+        b = r[0] * f
+        base.append(lo if b < lo else (hi if b > hi else b))
+        dt.append(r[1] * t0 + r[2] * t1 + r[3] * t2)
+    tot = [b + d for b, d in zip(base, dt)]
+    if all(lo <= v <= hi for v in tot):
+        return np.array(tot)
     scale = 1.0
     for i in range(4):
         if dt[i] > 0 and tot[i] > hi:
             scale = min(scale, (hi - base[i]) / dt[i])
         elif dt[i] < 0 and tot[i] < lo:
             scale = min(scale, (lo - base[i]) / dt[i])
-    return np.clip(base + max(scale, 0.0) * dt, lo, hi)
+    scale = max(scale, 0.0)
+    return np.array([min(max(b + scale * d, lo), hi) for b, d in zip(base, dt)])
 
 
 def rotor_speeds_from_wrench(f_z: float, tau, params: QuadrotorParams,
@@ -211,11 +259,81 @@ def rotor_speeds_from_wrench(f_z: float, tau, params: QuadrotorParams,
     With ``saturate`` the result is clipped to ``[w_min², w_max²]`` by :func:`allocate`
     (thrust kept, torque scaled down when the rotors cannot deliver both).
     """
-    Finv = np.linalg.inv(mixer_matrix(params))
+    Finv = params.mixer_inv
     if not saturate:
         wrench = np.concatenate([[float(f_z)], np.asarray(tau, dtype=float).reshape(3)])
         return Finv @ wrench
     return allocate(f_z, tau, Finv, params)
+
+
+def _rhs(s: list, f_m: float, tx: float, ty: float, tz: float, J: tuple, Ji: tuple) -> list:
+    """(5.3) on Python floats: ``s`` the 13 state values, ``f_m = f_z / m`` [m/s²], torque
+    ``(tx, ty, tz)`` [N m], ``J``/``Ji`` the inertia and its inverse as nested tuples."""
+    _, _, _, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = s
+    n2 = qw * qw + qx * qx + qy * qy + qz * qz
+    if not 1e-24 < n2 < np.inf:
+        raise InvalidInputError(
+            "quaternion is zero, NaN or inf; pass finite non-zero [w, x, y, z] (normalised here)")
+    # third column of R(q / |q|): the body z axis in the world
+    a = 2.0 * f_m / n2
+    J0, J1, J2 = J
+    Jw0 = J0[0] * wx + J0[1] * wy + J0[2] * wz
+    Jw1 = J1[0] * wx + J1[1] * wy + J1[2] * wz
+    Jw2 = J2[0] * wx + J2[1] * wy + J2[2] * wz
+    # τ - ω × J ω
+    c0 = tx - (wy * Jw2 - wz * Jw1)
+    c1 = ty - (wz * Jw0 - wx * Jw2)
+    c2 = tz - (wx * Jw1 - wy * Jw0)
+    K0, K1, K2 = Ji
+    return [
+        vx, vy, vz,
+        a * (qx * qz + qw * qy),
+        a * (qy * qz - qw * qx),
+        f_m - a * (qx * qx + qy * qy) - G,
+        0.5 * (-qx * wx - qy * wy - qz * wz),
+        0.5 * (qw * wx + qy * wz - qz * wy),
+        0.5 * (qw * wy + qz * wx - qx * wz),
+        0.5 * (qw * wz + qx * wy - qy * wx),
+        K0[0] * c0 + K0[1] * c1 + K0[2] * c2,
+        K1[0] * c0 + K1[1] * c1 + K1[2] * c2,
+        K2[0] * c0 + K2[1] * c1 + K2[2] * c2,
+    ]
+
+
+def _state_list(x) -> list:
+    x = np.asarray(x, dtype=float)
+    if x.shape != (13,):
+        raise InvalidInputError(f"quadrotor state must have shape (13,), got {x.shape}")
+    return x.tolist()
+
+
+def _wrench_list(wrench) -> list:
+    w = np.asarray(wrench, dtype=float)
+    if w.shape != (4,):
+        raise InvalidInputError(f"wrench [f_z, τ] must have shape (4,), got {w.shape}")
+    return w.tolist()
+
+
+def rigid_body_dynamics(x: np.ndarray, wrench: np.ndarray,
+                        params: QuadrotorParams) -> np.ndarray:
+    """Right-hand side of (5.3) for a body wrench: ``ẋ = f(x, [f_z, τ], params)``.
+
+    Parameters
+    ----------
+    x : ndarray (13,)
+        ``[p, v, q, ω]`` (see module docstring). The rotation uses ``q / |q|``; ``q̇ =
+        ½ M(q) ω`` uses ``q`` as given.
+    wrench : ndarray (4,)
+        ``[f_z [N], τ (3,) [N m]]`` in the body frame (the mixer output ``F w²``).
+    params : QuadrotorParams
+
+    Returns
+    -------
+    ndarray (13,)
+    """
+    f, tx, ty, tz = _wrench_list(wrench)
+    return np.array(_rhs(_state_list(x), f / params.mass, tx, ty, tz,
+                         params._J_t, params._Jinv_t))
 
 
 def quadrotor_dynamics(x: np.ndarray, u: np.ndarray, params: QuadrotorParams) -> np.ndarray:
@@ -233,22 +351,65 @@ def quadrotor_dynamics(x: np.ndarray, u: np.ndarray, params: QuadrotorParams) ->
     -------
     ndarray (13,)
     """
-    q = x[6:10]
-    w = x[10:13]
-    f_z, tau = wrench_from_rotor_speeds(u, params)
-    R = quat_to_rotation(q)
-    J = params.inertia
-    dx = np.empty(13)
-    dx[0:3] = x[3:6]
-    dx[3:6] = f_z / params.mass * R[:, 2] - np.array([0.0, 0.0, G])
-    qw, qx, qy, qz = q
-    wx, wy, wz = w
-    dx[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
-    dx[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
-    dx[8] = 0.5 * (qw * wy + qz * wx - qx * wz)
-    dx[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
-    dx[10:13] = np.linalg.solve(J, tau - np.cross(w, J @ w))
-    return dx
+    u = np.asarray(u, dtype=float)
+    if u.shape != (4,):
+        raise InvalidInputError(f"squared rotor speeds must have shape (4,), got {u.shape}")
+    return rigid_body_dynamics(x, params.mixer @ u, params)
+
+
+def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams, dt: float,
+                   *, wrench: np.ndarray | None = None, normalize: bool = True) -> np.ndarray:
+    """One classical RK4 step of (5.3)-(5.4) with the rotor speeds held over the step.
+
+    The same result as :func:`hmas.sim.rk4_step` on :func:`quadrotor_dynamics` (to rounding),
+    with the mixer applied once per step instead of once per stage.
+
+    Parameters
+    ----------
+    x : ndarray (13,)
+        State at the start of the step.
+    w2 : ndarray (4,) or None
+        Squared rotor speeds [rad²/s²] held over the step (ignored when ``wrench`` is given).
+    params : QuadrotorParams
+    dt : float
+        Step [s].
+    wrench : ndarray (4,), optional
+        ``[f_z, τ]`` held over the step instead of ``w2``.
+    normalize : bool
+        Renormalise the quaternion after the step.
+
+    Returns
+    -------
+    ndarray (13,)
+        State at ``t + dt``.
+    """
+    if wrench is None:
+        if w2 is None:
+            raise InvalidInputError("pass the squared rotor speeds w2 or a wrench")
+        u = np.asarray(w2, dtype=float)
+        if u.shape != (4,):
+            raise InvalidInputError(f"squared rotor speeds must have shape (4,), got {u.shape}")
+        wrench = params.mixer @ u
+    f, tx, ty, tz = _wrench_list(wrench)
+    dt = float(dt)
+    f_m = f / params.mass
+    J, Ji = params._J_t, params._Jinv_t
+    s = _state_list(x)
+    h = 0.5 * dt
+    k1 = _rhs(s, f_m, tx, ty, tz, J, Ji)
+    k2 = _rhs([a + h * b for a, b in zip(s, k1)], f_m, tx, ty, tz, J, Ji)
+    k3 = _rhs([a + h * b for a, b in zip(s, k2)], f_m, tx, ty, tz, J, Ji)
+    k4 = _rhs([a + dt * b for a, b in zip(s, k3)], f_m, tx, ty, tz, J, Ji)
+    c = dt / 6.0
+    out = [a + c * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+           for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+    if normalize:
+        n = (out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2) ** 0.5
+        out[6] /= n
+        out[7] /= n
+        out[8] /= n
+        out[9] /= n
+    return np.array(out)
 
 
 @dataclass(frozen=True)
@@ -280,32 +441,85 @@ class RateControllerParams:
 
 
 class RateController:
-    """Discrete body-rate PID (thin state holder around :class:`RateControllerParams`)."""
+    """Discrete body-rate PID (thin state holder around :class:`RateControllerParams`).
+
+    State: ``integ`` (3,) [rad] the clamped integral of the rate error, ``dw`` (3,) [rad/s²]
+    the filtered rate derivative, ``prev_w`` the previous measured rate (None after a reset).
+    The step runs on Python floats (gains and inertia converted once, at construction).
+    """
 
     def __init__(self, params: RateControllerParams, vehicle: QuadrotorParams) -> None:
         self.p = params
         self.vehicle = vehicle
+        self._kp = _float3(params.k_p, "k_p")
+        self._ki = _float3(params.k_i, "k_i")
+        self._kd = _float3(params.k_d, "k_d")
+        self._tau_max = None if params.tau_max is None else _float3(params.tau_max, "tau_max")
+        self._J = vehicle._J_t
+        self._fc = 1.0 / (2 * np.pi * params.d_filter_hz)
         self.reset()
 
     def reset(self) -> None:
-        self.integ = np.zeros(3)
-        self.prev_w = None
-        self.dw = np.zeros(3)
+        """Zero the integral and the derivative filter."""
+        self._integ = [0.0, 0.0, 0.0]
+        self._prev = None
+        self._dw = [0.0, 0.0, 0.0]
+
+    @property
+    def integ(self) -> np.ndarray:
+        """Clamped integral of the rate error (3,) [rad]."""
+        return np.array(self._integ)
+
+    @property
+    def dw(self) -> np.ndarray:
+        """Filtered derivative of the measured rate (3,) [rad/s²]."""
+        return np.array(self._dw)
+
+    @property
+    def prev_w(self) -> np.ndarray | None:
+        """Previous measured rate (3,) [rad/s] (None after a reset)."""
+        return None if self._prev is None else np.array(self._prev)
 
     def torque(self, omega_ref: np.ndarray, omega_meas: np.ndarray, dt: float) -> np.ndarray:
-        """Torque command [N m] tracking ``omega_ref`` (body, rad/s) from a measured rate."""
-        e = np.asarray(omega_ref, float) - omega_meas
-        self.integ = np.clip(self.integ + e * dt, -self.p.integ_limit, self.p.integ_limit)
-        if self.prev_w is not None:
-            a = dt / (dt + 1.0 / (2 * np.pi * self.p.d_filter_hz))
-            self.dw = (1 - a) * self.dw + a * (omega_meas - self.prev_w) / dt
-        self.prev_w = np.array(omega_meas, float)
-        J = self.vehicle.inertia
-        acc = self.p.k_p * e + self.p.k_i * self.integ - self.p.k_d * self.dw
-        tau = J @ acc + np.cross(omega_meas, J @ omega_meas)
-        if self.p.tau_max is not None:
-            tau = np.clip(tau, -np.asarray(self.p.tau_max), np.asarray(self.p.tau_max))
-        return tau
+        """Torque command [N m] tracking ``omega_ref`` (body, rad/s) from a measured rate.
+
+        ``τ = J (K_p e + K_i ∫e - K_d dω/dt) + ω × J ω``, clipped to ``tau_max`` when set.
+        """
+        r = np.asarray(omega_ref, dtype=float).reshape(3).tolist()
+        w = np.asarray(omega_meas, dtype=float).reshape(3).tolist()
+        lim = self.p.integ_limit
+        kp, ki, kd = self._kp, self._ki, self._kd
+        integ, dw, prev = self._integ, self._dw, self._prev
+        a = dt / (dt + self._fc) if prev is not None else 0.0
+        acc = [0.0, 0.0, 0.0]
+        for i in range(3):
+            e = r[i] - w[i]
+            v = integ[i] + e * dt
+            integ[i] = -lim if v < -lim else (lim if v > lim else v)
+            if prev is not None:
+                dw[i] = (1 - a) * dw[i] + a * (w[i] - prev[i]) / dt
+            acc[i] = kp[i] * e + ki[i] * integ[i] - kd[i] * dw[i]
+        self._prev = w
+        (J00, J01, J02), (J10, J11, J12), (J20, J21, J22) = self._J
+        wx, wy, wz = w
+        Jw0 = J00 * wx + J01 * wy + J02 * wz
+        Jw1 = J10 * wx + J11 * wy + J12 * wz
+        Jw2 = J20 * wx + J21 * wy + J22 * wz
+        tau = [J00 * acc[0] + J01 * acc[1] + J02 * acc[2] + (wy * Jw2 - wz * Jw1),
+               J10 * acc[0] + J11 * acc[1] + J12 * acc[2] + (wz * Jw0 - wx * Jw2),
+               J20 * acc[0] + J21 * acc[1] + J22 * acc[2] + (wx * Jw1 - wy * Jw0)]
+        if self._tau_max is not None:
+            tau = [min(max(t, -m), m) for t, m in zip(tau, self._tau_max)]
+        return np.array(tau)
+
+
+def _float3(v, name: str) -> list:
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape == (1,):
+        a = np.repeat(a, 3)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise InvalidConfigError(f"rate controller {name} must be 3 finite values (one per axis)")
+    return a.tolist()
 
 
 def quat_exp_small(phi: np.ndarray) -> np.ndarray:

@@ -40,8 +40,8 @@ from hmas.models.quadrotor import (
     RateControllerParams,
     allocate,
     iris,
-    mixer_matrix,
     qav250,
+    quadrotor_step,
 )
 from hmas.models.target import TargetPath, make_path
 from hmas.report import Row, Section
@@ -102,39 +102,6 @@ class MissionSetup:
     backend: str = "auto"
 
 
-def _plant_step(x, w2, P, dt):
-    """RK4 of (5.3) with constant squared rotor speeds (inlined for speed)."""
-    Fm, m, J, Jinv = P
-
-    def f(x):
-        q = x[6:10]
-        w = x[10:13]
-        wr = Fm @ w2
-        qw, qx, qy, qz = q / np.sqrt(q @ q)
-        r3 = np.array([2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx),
-                       1 - 2 * (qx * qx + qy * qy)])
-        d = np.empty(13)
-        d[0:3] = x[3:6]
-        d[3:6] = wr[0] / m * r3
-        d[5] -= G
-        wx, wy, wz = w
-        qw, qx, qy, qz = q
-        d[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
-        d[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
-        d[8] = 0.5 * (qw * wy + qz * wx - qx * wz)
-        d[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
-        d[10:13] = Jinv @ (wr[1:] - np.cross(w, J @ w))
-        return d
-
-    k1 = f(x)
-    k2 = f(x + 0.5 * dt * k1)
-    k3 = f(x + 0.5 * dt * k2)
-    k4 = f(x + dt * k3)
-    out = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    out[6:10] /= np.linalg.norm(out[6:10])
-    return out
-
-
 def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict:
     """Simulate one landing mission; returns metrics (and a control-rate trace).
 
@@ -159,8 +126,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
     als = AltitudeSensor(setup.altitude, r_a)
     att = AttitudeEstimator(setup.attitude, r_q)
     rc = RateController(setup.rate, veh)
-    Finv = np.linalg.inv(mixer_matrix(veh))
-    Pp = (mixer_matrix(plant), plant.mass, plant.inertia, np.linalg.inv(plant.inertia))
+    Finv = veh.mixer_inv  # the autopilot allocates with the vehicle it assumes
     path = setup.path.with_start(1e9)
     x = np.zeros(13)
     x[0:2] = setup.start
@@ -209,7 +175,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
         else:
             tau = rc.torque(cmd.body_rates, att.rate(x[10:13]), dt)
             w2 = allocate(cmd.thrust_n, tau, Finv, veh)
-        x = _plant_step(x, w2, Pp, dt)
+        x = quadrotor_step(x, w2, plant, dt)  # the true vehicle (RK4, (5.3)-(5.4))
         if x[2] > 0.3:
             airborne = True
         if x[2] <= 0.0:
