@@ -104,3 +104,16 @@ def test_shared_executor_starts_one_cluster_for_many_campaigns(tmp_path, monkeyp
         run_campaign("c", toys.toy_noop, {}, 2, 1, tmp_path / "s.db", SERIAL)
         run_campaign("d", toys.toy_noop, {}, 2, 1, tmp_path / "s.db", SERIAL)
     assert calls == ["dask", "serial", "serial"]
+
+
+def test_unreachable_scheduler_fails_fast_before_any_experiment(tmp_path, monkeypatch, capsys):
+    import hmas.campaign.runner as runner
+    from hmas.cli import main
+
+    monkeypatch.setattr(runner, "CONNECT_TIMEOUT_S", 1.0)
+    out = tmp_path / "never"
+    code = main(["reproduce", "localization", "--backend", "dask", "--address",
+                 "tcp://127.0.0.1:9", "--out", str(out), "--no-progress"])
+    assert code == 2
+    assert "cannot reach the Dask scheduler at tcp://127.0.0.1:9" in capsys.readouterr().err
+    assert not out.exists()

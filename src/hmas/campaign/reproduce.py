@@ -213,9 +213,9 @@ def reproduce(
         cfg = experiment_config(exp, quick, r, user_cfg.get(n), f"[{n}]")
         plan.append((n, exp, cfg))
     out = (Path(out) if out is not None else default_out_dir()).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     status: dict[str, str] = {}
     with shared_executor(options):  # one Dask cluster for all campaigns (no-op otherwise)
+        out.mkdir(parents=True, exist_ok=True)
         for n, exp, cfg in plan:
             if exp is None:
                 status[n] = f"skipped: {avail[n]}"

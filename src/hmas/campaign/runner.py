@@ -85,6 +85,9 @@ CHUNK_TARGET_S = 0.1
 MAX_CHUNK = 256
 """Largest number of runs in one chunk."""
 
+CONNECT_TIMEOUT_S = 20.0
+"""How long to try to reach a Dask scheduler given by ``address`` (s)."""
+
 RunFn = Callable[[dict, int, int], Any]
 
 
@@ -292,7 +295,15 @@ def shared_executor(options: CampaignOptions) -> Iterator[None]:
     if options.backend != "dask":
         yield
         return
+    try:
+        import distributed  # noqa: F401
+    except ImportError as err:
+        raise BackendUnavailableError(
+            "the dask backend needs the 'cluster' extra: pip install 'hmas[cluster]'"
+        ) from err
     sh = _Shared(options)
+    if options.address:
+        sh.get()  # a wrong scheduler address fails here, before any experiment starts
     _SHARED.append(sh)
     try:
         yield
@@ -337,7 +348,7 @@ def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None
     cluster = None
     if options.address:
         try:
-            client = Client(options.address, timeout=30)
+            client = Client(options.address, timeout=float(CONNECT_TIMEOUT_S))
         except OSError as err:
             raise BackendUnavailableError(
                 f"cannot reach the Dask scheduler at {options.address}: {err}") from err
