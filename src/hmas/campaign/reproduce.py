@@ -274,7 +274,10 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         if isinstance(fr, int) and not isinstance(fr, bool):
             failed_runs = max(failed_runs, fr)
         if not (sub / "results.json").exists():
-            _write_json(sub / "results.json", results)
+            try:
+                _write_json(sub / "results.json", results)
+            except (TypeError, ValueError) as err:
+                error = error or f"the results are not JSON-serialisable: {err}"
     elif error is None:
         error = (f"run() returned {type(results).__name__}, expected the results dict "
                  "(see hmas.scenarios.registry)")
