@@ -265,11 +265,11 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
         fig.savefig(f, dpi=110, bbox_inches="tight")
         plt.close(fig)
         figs.append(f)
-    # Fig 4.6: NMPC position error under k_m mismatch (and m_b)
+    # Fig 4.6: position error under the k_m mismatch
     fig, ax = plt.subplots(figsize=(6.5, 3.5))
     any_ = False
     for name, tr_ in sorted(traces.items()):
-        if name.startswith("table_4_5/"):
+        if name.startswith("table_4_5/") and "/k_m" in name:
             _, ctrl, k = name.split("/")
             ax.plot(tr_["t"], tr_["e_p_cm"], "-" if ctrl == "NMPC" else "--", lw=0.9,
                     label=f"{ctrl} {k}%")
@@ -278,7 +278,7 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
         ax.set_yscale("log")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("position error [cm]")
-        ax.set_title("Fig. 4.6: trajectory 2 with plant mismatch (NMPC solid, FL dashed)")
+        ax.set_title("Fig. 4.6: trajectory 2, plant k_m mismatch (NMPC solid, FL dashed)")
         ax.legend(fontsize=6, ncol=3)
         f = out / "fig4_6_mismatch.png"
         fig.savefig(f, dpi=110, bbox_inches="tight")
