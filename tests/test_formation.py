@@ -362,3 +362,27 @@ def test_fast_noise_equals_perturb_bearings():
     ref = perturb_bearings(b, isotropic_cov(sigma), np.random.default_rng(42), "exp")
     np.testing.assert_allclose(a, ref, atol=1e-15)
     assert measure_bearings(b, 0.0, rng) is b
+
+
+def test_relative_state_input_can_be_replaced():
+    """The distances / relative attitudes fed to the controller are an explicit input: an
+    'estimator' returning the true values reproduces the default run exactly, and a biased
+    one changes it."""
+    fw = desired_framework()
+    p0, q0 = _perturbed_start(fw, np.random.default_rng(12))
+    st = SimSettings(dt=0.05, horizon=5.0, stop_at_settle=False)
+
+    def exact(p, q, src, dst):
+        R = quat_to_rotation(q)
+        return (np.linalg.norm(p[dst] - p[src], axis=1),
+                np.einsum("kji,kjl->kil", R[src], R[dst]))
+
+    def biased(p, q, src, dst):
+        d, rel = exact(p, q, src, dst)
+        return 1.5 * d, rel
+
+    runs = [simulate(SAController.from_framework(fw), p0, q0, fw.graph, bearings(fw),
+                     np.random.default_rng(1), st, relative_state=f)
+            for f in (None, exact, biased)]
+    np.testing.assert_allclose(runs[0].alpha, runs[1].alpha, rtol=1e-12, atol=1e-15)
+    assert not np.allclose(runs[0].alpha, runs[2].alpha)

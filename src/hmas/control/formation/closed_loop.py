@@ -6,8 +6,8 @@ Each control period ``dt`` the simulator
    (the edges on which α (2.30) is evaluated) and records α;
 2. corrupts the controller's bearings with tangent-space Gaussian noise (exp-map model,
    :func:`~hmas.control.formation.common.measure_bearings`) drawn from the run's RNG;
-3. passes them, with the true distances and relative attitudes
-   (:func:`~hmas.control.formation.common.relative_geometry`), to ``controller.step``;
+3. passes them, with the true distances and relative attitudes (or those of a user-given
+   ``relative_state`` estimator), to ``controller.step``;
 4. accumulates ``‖δ‖ dt`` and advances the poses exactly for the held body velocities
    (:func:`hmas.models.kinematics.step_poses`).
 
@@ -18,7 +18,7 @@ point) ends the run as unsettled with ``collided = True``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -117,7 +117,8 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
              metric_graph: SensingGraph, metric_b_star: np.ndarray, rng: np.random.Generator,
              settings: SimSettings | None = None,
              groups: Mapping[str, np.ndarray] | None = None,
-             agent_groups: Mapping[str, np.ndarray] | None = None) -> SimResult:
+             agent_groups: Mapping[str, np.ndarray] | None = None,
+             relative_state: Callable | None = None) -> SimResult:
     """Run ``controller`` from ``(positions0, quaternions0)`` (see the module docstring).
 
     Parameters
@@ -135,6 +136,11 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
     settings : SimSettings
     groups : mapping name -> edge indices into ``metric_graph``
         Sub-groups whose own α and settling time are tracked (MA sub-formations).
+    relative_state : callable, optional
+        ``relative_state(positions, quaternions, src, dst) -> (d, R_rel)`` giving the
+        distances (m,) and relative attitudes ``R_i^T R_j`` (m, 3, 3) the controller receives
+        for its edges ``(src[k], dst[k])``. Default: the true values (the simulator's), which
+        is what the thesis assumes; pass an estimator here to replace them.
     agent_groups : mapping name -> agent indices, optional
         For a name also in ``groups``: the energy ``∫_0^{t_s,group} ‖δ_group‖ dt`` of those
         agents' commands up to the group's own settling time.
@@ -212,8 +218,12 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
                           and all(v is not None for v in t_g.values())):
             break
         bm = measure_bearings(b[k_ctl], st.sigma, rng, st.noise_model)
-        rel = np.einsum("kji,kjl->kil", R[c_src], R[c_dst])
-        cmd = controller.step(bm, d[k_ctl], rel, p, q, st.dt)
+        if relative_state is None:
+            d_c = d[k_ctl]
+            rel = np.einsum("kji,kjl->kil", R[c_src], R[c_dst])
+        else:
+            d_c, rel = relative_state(p, q, c_src, c_dst)
+        cmd = controller.step(bm, d_c, rel, p, q, st.dt)
         energy += cmd.norm * st.dt
         for g, idx in agent_groups.items():
             e_g[g] += st.dt * float(np.sqrt(np.sum(cmd.delta_p[idx] ** 2)
