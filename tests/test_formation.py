@@ -386,3 +386,21 @@ def test_relative_state_input_can_be_replaced():
             for f in (None, exact, biased)]
     np.testing.assert_allclose(runs[0].alpha, runs[1].alpha, rtol=1e-12, atol=1e-15)
     assert not np.allclose(runs[0].alpha, runs[2].alpha)
+
+
+def test_network_rates_equal_D_S_delta():
+    """(2.10) ẋ = D(q) S δ against the selection matrix of hmas.rigidity (independent)."""
+    from hmas.geometry import quat_M
+    from hmas.models.kinematics import network_rates
+    from hmas.rigidity import selection_matrix
+
+    rng = np.random.default_rng(13)
+    fw = _random_framework(rng, n=6)
+    delta = rng.standard_normal(fw.c)
+    pdot, qdot = network_rates(selection_arrays(fw.actuation), fw.quaternions, delta)
+    u = selection_matrix(fw) @ delta  # [v_1..v_n, ω_1..ω_n]
+    v, w = u[: 3 * fw.n].reshape(-1, 3), u[3 * fw.n:].reshape(-1, 3)
+    R = fw.rotations
+    np.testing.assert_allclose(pdot, np.einsum("nij,nj->ni", R, v), atol=1e-12)
+    np.testing.assert_allclose(qdot, 0.5 * np.einsum("nij,nj->ni", quat_M(fw.quaternions), w),
+                               atol=1e-12)
