@@ -58,9 +58,27 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         counts = "" if not c or st.startswith("skipped") else (
             "  (" + ", ".join(f"{v} {k}" for k, v in c.items() if v) + ")")
         print(f"{name}: {st}{counts}")
+    if args.log_mcap or args.media:
+        for path in _write_media(out, mcap=args.log_mcap, animation=args.media):
+            print(f"media:   {path}")
     print(f"results: {out.resolve()}")
     print(f"report:  {(out / 'report.html').resolve()}")
     return 1 if any_failed(status) else 0
+
+
+def _write_media(out: Path, mcap: bool, animation: bool) -> list:
+    """MCAP logs / animations of the stored time series (extra ``hmas[interop]``)."""
+    from hmas.errors import BackendUnavailableError
+
+    try:
+        from hmas.interop.results_media import write_media
+
+        return write_media(out, mcap=mcap, animation=animation)
+    except ModuleNotFoundError as err:
+        raise BackendUnavailableError(
+            f"--log-mcap/--media need the interop extra ({err.name} is missing): "
+            "pip install 'hmas[interop]'"
+        ) from err
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -130,6 +148,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     rp.add_argument("--chunk-size", type=int, default=None,
                     help="runs per executor task (default: adapted to the run time)")
+    rp.add_argument("--log-mcap", action="store_true",
+                    help="write MCAP logs (Foxglove) of the runs with time series next to their "
+                         "results (extra hmas[interop]); also: hmas media DIR")
+    rp.add_argument("--media", action="store_true",
+                    help="write GIF (and MP4 with ffmpeg) animations next to the figures")
     rp.set_defaults(func=_cmd_reproduce)
 
     rr = sub.add_parser("report", help="rebuild the report of a results folder")
