@@ -156,3 +156,69 @@ def test_experiment_registered_and_config_validated():
         validate_config(exp.defaults, {"no_such_key": 1}, "landing")
     with pytest.raises(InvalidConfigError):
         validate_config(exp.defaults, {"thrust_mismatch": "a lot"}, "landing")
+
+
+# ------------------------------------------------------------------ plant = "rotorpy"
+def test_plant_key_is_validated_and_mapped():
+    """``[landing] plant`` accepts "hmas" / "rotorpy"; the RotorPy mission gets the same path,
+    start, sensors, weights and tracking time as the simulation mission."""
+    from hmas.errors import InvalidConfigError
+    from hmas.interop.rotorpy_adapter import ROTORPY_DEFAULTS
+    from hmas.scenarios.landing import DEFAULTS, mission_run, rotorpy_mission_config
+
+    with pytest.raises(InvalidConfigError, match="accepted: hmas, rotorpy"):
+        mission_run({**DEFAULTS, "plant": "gazebo"}, 0, 0)
+    rc = rotorpy_mission_config({"tracking_duration": 12.0})
+    assert set(rc) <= set(ROTORPY_DEFAULTS)
+    assert rc["path"] == "rounded_rectangle" and rc["weights"] == "simulation"
+    assert rc["target_speed"] == DEFAULTS["sim_speed"] and rc["start"] == (-3.0, -2.0)
+    assert rc["path_args"]["corner_radius"] == DEFAULTS["sim_corner_radius"]
+    assert rc["tracking_duration"] == 12.0 and rc["rotorpy_vehicle"] == "px4_sihsim_quadx"
+    with pytest.raises(InvalidConfigError, match="bearing_dropout_prob"):
+        rotorpy_mission_config({"bearing_dropout_prob": 0.1})
+
+
+def test_plant_rotorpy_in_a_config_file(tmp_path):
+    """``hmas reproduce landing --config FILE`` with ``[landing] plant = "rotorpy"`` passes the
+    strict config check (the way to select the plant until cli.py has a --plant flag)."""
+    from hmas.campaign.reproduce import experiment_config, load_config_file
+    from hmas.scenarios.registry import get_experiment
+
+    f = tmp_path / "rp.toml"
+    f.write_text('[landing]\nplant = "rotorpy"\nrotorpy_vehicle = "hummingbird"\n')
+    user = load_config_file(f)
+    cfg = experiment_config(get_experiment("landing"), True, None, user["landing"])
+    assert cfg["plant"] == "rotorpy" and cfg["rotorpy_vehicle"] == "hummingbird"
+
+
+def test_plant_rotorpy_without_rotorpy_says_how_to_install(monkeypatch):
+    """RotorPy missing (simulated by hiding the module): a typed error with the install
+    command, raised before any campaign run."""
+    import sys
+
+    from hmas.errors import BackendUnavailableError
+    from hmas.scenarios.landing import require_rotorpy
+
+    for name in [m for m in sys.modules if m == "rotorpy" or m.startswith("rotorpy.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "rotorpy", None)
+    with pytest.raises(BackendUnavailableError, match=r'pip install "hmas\[interop\]"'):
+        require_rotorpy({"plant": "rotorpy"})
+
+
+def test_simulation_mission_on_rotorpy_and_its_report_rows(tmp_path):
+    """The simulation mission (rounded rectangle at 1 m/s, shortened tracking) flown on
+    RotorPy's PX4-SIH quad with drag: lands on the deck (touchdown within 0.4 m, the thesis's
+    xy bound once tracking, §5.4.4), and every simulation row of the report names the plant."""
+    pytest.importorskip("rotorpy", reason="rotorpy not installed (pip install 'hmas[interop]')")
+    from hmas.scenarios.landing import DEFAULTS, mission_run
+
+    cfg = {**DEFAULTS, "plant": "rotorpy", "tracking_duration": 3.0, "sim_speed": 1.0}
+    r = mission_run(cfg, 0, 3)
+    assert r["plant"] == "rotorpy" and r["vehicle"] == "px4_sihsim_quadx" and r["aero"]
+    assert r["landed"] and r["touchdown_error_m"] < 0.4
+    assert r["trace"]["t"] and r["landing_duration_s"] > 4.0
+    sec = report({"simulation": r, "config": cfg, "figures": []}, tmp_path)
+    sim_rows = [row for row in sec.rows if row.quantity.startswith("simulation")]
+    assert sim_rows and all("RotorPy px4_sihsim_quadx" in row.quantity or
+                            "rotorpy" in row.note for row in sim_rows)

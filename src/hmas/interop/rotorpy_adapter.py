@@ -58,6 +58,7 @@ ROTORPY_DEFAULTS: dict[str, Any] = {
     "path": "straight",  # hmas.models.target.make_path kind
     "target_speed": 1.0,  # [m/s]
     "target_ramp_s": 2.0,  # [s]
+    "path_args": {},  # further make_path keywords (e.g. length_x, corner_radius) [SI]
     "target_delay": 2.0,  # platform starts moving this long after tracking starts [s]
     "start": (-1.0, -0.5),  # UAV start on the ground (x, y) [m]; platform starts at (0, 0)
     "tracking_duration": 5.0,  # [s] of tracking before the landing command
@@ -165,7 +166,8 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
         ``max_xy_error_tracking_m``, ``max_xy_error_tracking_after_start_m``,
         ``hover_altitude_m``, ``thrust_over_nominal``, ``solve_ms_median``, ``solve_ms_p99``,
         ``fallbacks``, ``dropouts``, ``hover_safe_steps``, ``transitions``,
-        ``target_speed_at_touchdown_mps``, plus ``plant`` ("rotorpy"), ``rotorpy_vehicle``,
+        ``target_speed_at_touchdown_mps``, ``landing_duration_s``, ``vehicle``,
+        ``target_max_speed_mps``, plus ``plant`` ("rotorpy"), ``rotorpy_vehicle``,
         ``rotorpy_k_w``, ``aero``, ``seed``, ``config`` and, with ``keep_trace``, ``trace``.
     """
     c = _validate(dict(config))
@@ -205,7 +207,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     kw = dict(speed=c["target_speed"], ramp_s=c["target_ramp_s"])
     if c["path"] == "still":
         kw = {}
-    base_path = make_path(c["path"], **kw)
+    base_path = make_path(c["path"], **kw, **dict(c["path_args"]))
     path = base_path.with_start(1e9)
 
     state = {"x": np.array([c["start"][0], c["start"][1], 0.0]), "v": np.zeros(3),
@@ -284,13 +286,16 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
         "rotorpy_vehicle": c["rotorpy_vehicle"],
         "rotorpy_k_w": k_w_used,
         "aero": bool(c["aero"]),
+        "vehicle": c["rotorpy_vehicle"],
         "mass_kg": veh.mass,
+        "target_max_speed_mps": float(getattr(base_path, "speed", c["target_speed"])),
         "landed": bool(touchdown is not None and touchdown["phase"] in ("landing", "landed")),
         "t_track": t_track,
         "t_converged": t_conv,
         "t_land_cmd": t_land,
         "t_landed": t_landed,
         "t_touchdown": touchdown["t"] if touchdown else None,
+        "landing_duration_s": (t_landed - t_land) if (t_landed and t_land) else None,
         "touchdown_error_m": touchdown["xy_error"] if touchdown else None,
         "contact_vz_mps": touchdown["vz"] if touchdown else None,
         "target_speed_at_touchdown_mps": touchdown["target_speed"] if touchdown else None,

@@ -11,6 +11,14 @@ Parts (``results.json`` keys):
 * ``experiment_integral``: the same with the integral action on altitude (thesis future work);
 * ``decoder_study``: Fig. 5.3, UAV at (2.5 k, 0, 5) m, k = 0..8, σ_b = 5°, N samples each.
 
+Plant of the ``simulation`` mission (config key ``plant``): ``"hmas"`` (default) is this
+library's model below; ``"rotorpy"`` flies the same mission (path, start, sensors, weights,
+tracking time) on a RotorPy multirotor with its aerodynamic drag
+(:func:`hmas.interop.rotorpy_adapter.run_landing_mission_rotorpy`, vehicle ``rotorpy_vehicle``,
+body-rate gain ``rotorpy_k_w``, step ``rotorpy_dt``; needs ``pip install "hmas[interop]"``).
+The two ``experiment`` missions always use this library's plant (the k mismatch is a property
+of that model). Every mission entry of ``results.json`` records its ``plant``.
+
 The closed loop (:func:`run_mission`) is: plant (5.3) with the mixer (5.4) and rotor limits
 integrated by RK4 at ``plant_dt``; PX4-like rate PID and noisy attitude estimate at the plant
 rate; bearing and altitude sensors at 1/Ts; :class:`~hmas.control.landing.LandingController`
@@ -29,6 +37,7 @@ import numpy as np
 from hmas.campaign import run_campaign
 from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
 from hmas.control.landing.supervisor import PHASES, SupervisorConfig
+from hmas.errors import BackendUnavailableError, InvalidConfigError
 from hmas.estimation.landing import try_decode
 from hmas.geometry import isotropic_cov, perturb_bearings
 from hmas.models.quadrotor import (
@@ -54,7 +63,8 @@ from hmas.sensing.landing_sensors import (
 )
 
 __all__ = ["MissionSetup", "run_mission", "decoder_case", "decoder_study", "mission_setup",
-           "mission_run", "DEFAULTS", "QUICK"]
+           "mission_run", "rotorpy_mission_config", "require_rotorpy", "DEFAULTS", "QUICK",
+           "MISSIONS", "PLANTS"]
 
 DEG = np.pi / 180.0
 
@@ -245,6 +255,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
         "invalid_bearing": int(ctrl.counters["invalid_bearing"]),
         "transitions": [[float(a), b, c] for a, b, c in sup.transitions],
         "backend": ctrl.backend,
+        "plant": "hmas",
         "vehicle": veh.name,
         "target_max_speed_mps": float(setup.path.speed),
         "seed": int(seed),
@@ -316,6 +327,11 @@ def decoder_study(cases: int, n: int, sigma_deg: float, seed: int) -> list[dict]
 # bearing_dropout_prob: probability of losing each bearing sample; camera_fov_half_angle_deg:
 # 0 = unlimited field of view; attitude_bias_deg: constant body-frame attitude-estimate bias
 # (a rotation vector, degrees; it biases the decoder (5.8) by about p_z times the tilt bias).
+# plant: "hmas" or "rotorpy" for the simulation mission; rotorpy_vehicle: a RotorPy vehicle
+# (px4_sihsim_quadx: RotorPy's PX4-SIH quad, 1 kg, 20 N of thrust = the Table 5.2 simulation
+# bound, the closest to the thesis's PX4/Gazebo IRIS; or hummingbird, 0.5 kg); rotorpy_k_w:
+# RotorPy's cmd_ctbr body-rate gain [1/s] (see hmas.interop.rotorpy_adapter); rotorpy_aero:
+# RotorPy's drag on/off; rotorpy_dt: RotorPy step [s].
 DEFAULTS = {
     "plant_dt": 0.002,
     "backend": "auto",
@@ -341,6 +357,11 @@ DEFAULTS = {
     "bearing_dropout_prob": 0.0,
     "camera_fov_half_angle_deg": 0.0,
     "k_integral": 0.15,
+    "plant": "hmas",
+    "rotorpy_vehicle": "px4_sihsim_quadx",
+    "rotorpy_k_w": 25.0,
+    "rotorpy_aero": True,
+    "rotorpy_dt": 0.005,
     "decoder_cases": 9,
     "decoder_samples": 1000,
     "decoder_sigma_deg": 5.0,
@@ -348,6 +369,64 @@ DEFAULTS = {
 }
 QUICK = {"tracking_duration": 12.0}
 MISSIONS = ("simulation", "experiment", "experiment_integral")
+PLANTS = ("hmas", "rotorpy")
+
+
+def _check_plant(c: dict) -> str:
+    plant = c["plant"]
+    if plant not in PLANTS:
+        raise InvalidConfigError(f"[landing] plant {plant!r} unknown; accepted: "
+                                 f"{', '.join(PLANTS)}")
+    return plant
+
+
+def rotorpy_mission_config(config: dict) -> dict:
+    """The configuration of :func:`~hmas.interop.rotorpy_adapter.run_landing_mission_rotorpy`
+    for the ``simulation`` mission of an experiment config (same path, start, sensors, weights,
+    tracking time and delays as :func:`mission_setup`)."""
+    c = {**DEFAULTS, **config}
+    unsupported = [k for k, off in (("bearing_dropout_prob", 0.0),
+                                    ("camera_fov_half_angle_deg", 0.0)) if c[k] != off]
+    if any(float(v) != 0.0 for v in c["attitude_bias_deg"]):
+        unsupported.append("attitude_bias_deg")
+    if unsupported:
+        raise InvalidConfigError(
+            f"[landing] {', '.join(unsupported)} not supported with plant = 'rotorpy' (the "
+            "RotorPy adapter has no dropouts, field of view or attitude bias); set them to 0")
+    return {
+        "rotorpy_vehicle": str(c["rotorpy_vehicle"]), "rotorpy_k_w": float(c["rotorpy_k_w"]),
+        "aero": bool(c["rotorpy_aero"]), "path": "rounded_rectangle",
+        "target_speed": float(c["sim_speed"]), "target_ramp_s": 2.0,
+        "path_args": {"length_x": float(c["sim_rect_x"]), "length_y": float(c["sim_rect_y"]),
+                      "corner_radius": float(c["sim_corner_radius"])},
+        "target_delay": float(c["target_delay"]), "start": tuple(c["sim_start"]),
+        "tracking_duration": float(c["tracking_duration"]), "weights": "simulation",
+        "bearing_sigma_deg": float(c["sim_bearing_sigma_deg"]),
+        "altitude_sigma": float(c["sim_altitude_sigma"]),
+        "attitude_sigma_deg": float(c["attitude_sigma_deg"]),
+        "plant_dt": float(c["rotorpy_dt"]), "t_max": float(c["tracking_duration"]) + 45.0,
+        "backend": str(c["backend"]), "keep_trace": True,
+    }
+
+
+def require_rotorpy(config: dict) -> None:
+    """Raise :class:`~hmas.errors.BackendUnavailableError` (with the install command) when
+    RotorPy is not importable, :class:`~hmas.errors.InvalidConfigError` for an unknown
+    ``rotorpy_vehicle``."""
+    from hmas.interop.rotorpy_adapter import rotorpy_params
+
+    c = {**DEFAULTS, **config}
+    try:
+        rotorpy_params(str(c["rotorpy_vehicle"]))
+        import rotorpy.vehicles.multirotor  # noqa: F401
+    except ModuleNotFoundError as err:
+        raise BackendUnavailableError(
+            "[landing] plant = 'rotorpy' needs RotorPy: pip install \"hmas[interop]\" (or "
+            f"pip install rotorpy); import failed: {err}") from err
+    except BackendUnavailableError as err:
+        raise BackendUnavailableError(
+            "[landing] plant = 'rotorpy' needs RotorPy: pip install \"hmas[interop]\" (or "
+            "pip install rotorpy)") from err
 
 
 def mission_setup(config: dict, kind: str) -> MissionSetup:
@@ -370,7 +449,7 @@ def mission_setup(config: dict, kind: str) -> MissionSetup:
         pre = "exp_"
         integral = kind == "experiment_integral"
     else:
-        raise ValueError(f"unknown mission {kind!r}; accepted: {MISSIONS}")
+        raise InvalidConfigError(f"unknown mission {kind!r}; accepted: {', '.join(MISSIONS)}")
     path = make_path("rounded_rectangle", speed=c[pre + "speed"], length_x=c[pre + "rect_x"],
                      length_y=c[pre + "rect_y"], corner_radius=c[pre + "corner_radius"],
                      ramp_s=2.0)
@@ -392,7 +471,11 @@ def mission_setup(config: dict, kind: str) -> MissionSetup:
 
 def mission_run(config: dict, run_index: int, seed: int) -> dict:
     """Campaign function: run index 0/1/2 -> simulation / experiment / experiment_integral;
-    index 3 -> the decoder study."""
+    index 3 -> the decoder study. With ``plant = "rotorpy"`` run 0 flies on RotorPy."""
+    if run_index == 0 and _check_plant({**DEFAULTS, **config}) == "rotorpy":
+        from hmas.interop.rotorpy_adapter import run_landing_mission_rotorpy
+
+        return run_landing_mission_rotorpy(rotorpy_mission_config(config), seed)
     if run_index < len(MISSIONS):
         return run_mission(mission_setup(config, MISSIONS[run_index]), seed)
     return {"decoder_study": decoder_study(int(config["decoder_cases"]),
@@ -501,6 +584,9 @@ def _figures(results: dict, out: Path) -> list[Path]:
 def run(ctx) -> dict:
     """Run the three missions and the decoder study through one campaign (4 runs)."""
     cfg = dict(ctx.config)
+    if _check_plant({**DEFAULTS, **cfg}) == "rotorpy":
+        require_rotorpy(cfg)  # a clear error before any run, not a failed campaign run
+        rotorpy_mission_config(cfg)
     res = run_campaign("landing", mission_run, cfg, runs=4, seed=ctx.seed,
                        store=ctx.out / "campaign.db", options=ctx.campaign)
     results: dict = {"seed": int(ctx.seed), "config": cfg, "errors": {}}
@@ -508,8 +594,10 @@ def run(ctx) -> dict:
         m = res.metrics[i]
         if m is not None:
             m = dict(m)
-            setup = mission_setup(cfg, kind)
-            m["hover_thrust_n"] = setup.vehicle.mass * G
+            if m.get("plant") == "rotorpy":
+                m["hover_thrust_n"] = float(m["mass_kg"]) * G
+            else:
+                m["hover_thrust_n"] = mission_setup(cfg, kind).vehicle.mass * G
         results[kind] = m
     dm = res.metrics[3]
     results["decoder_study"] = dm["decoder_study"] if dm else []
@@ -531,6 +619,13 @@ def report(results: dict, out: Path) -> Section:
     sim = results.get("simulation") or {}
     exp = results.get("experiment") or {}
     exi = results.get("experiment_integral") or {}
+    # which plant produced each mission's numbers (results without "plant" predate the key)
+    if sim.get("plant") == "rotorpy":
+        S = (f"simulation [RotorPy {sim.get('rotorpy_vehicle')}, "
+             f"drag {'on' if sim.get('aero') else 'off'}]")
+    else:
+        S = "simulation [hmas plant]"
+    E = "experiment [hmas plant]"
 
     def num(quantity, thesis, ours, unit, tol, ok, note="", source=""):
         if ours is None:
@@ -550,55 +645,56 @@ def report(results: dict, out: Path) -> Section:
         quick_note = f"tracking_duration shortened to {td} s (--quick); "
     timing_note = ("start distance, take-off and approach speeds are not printed; ours are "
                    "stated in the config")
-    num("simulation: tracking start t_track", 17.46, sim.get("t_track"), "s", "±2 s",
+    num(f"{S}: tracking start t_track", 17.46, sim.get("t_track"), "s", "±2 s",
         lambda v: abs(v - 17.46) <= 2.0, timing_note, "§5.4.4")
-    num("simulation: landing command t_landing", 44.19, sim.get("t_land_cmd"), "s", "±2 s",
+    num(f"{S}: landing command t_landing", 44.19, sim.get("t_land_cmd"), "s", "±2 s",
         lambda v: abs(v - 44.19) <= 2.0,
         quick_note + "issued after tracking_duration in converged tracking (a mission setting)",
         "§5.4.4")
-    num("simulation: landed t_landed", 49.68, sim.get("t_landed"), "s", "±2 s",
+    num(f"{S}: landed t_landed", 49.68, sim.get("t_landed"), "s", "±2 s",
         lambda v: abs(v - 49.68) <= 2.0, "", "§5.4.4")
     if sim.get("t_land_cmd") is not None and sim.get("t_track") is not None:
-        rows.append(Row("simulation: time in tracking t_landing - t_track",
+        rows.append(Row(f"{S}: time in tracking t_landing - t_track",
                         round(44.19 - 17.46, 2), round(sim["t_land_cmd"] - sim["t_track"], 3),
                         "s", "", "info", quick_note + "a mission setting (tracking_duration), "
                         "not a result", "§5.4.4"))
     dl = sim.get("landing_duration_s")
-    num("simulation: landing duration t_landed - t_landing", round(49.68 - 44.19, 2), dl, "s",
+    num(f"{S}: landing duration t_landed - t_landing", round(49.68 - 44.19, 2), dl, "s",
         "±0.5 s", lambda v: abs(v - 5.49) <= 0.5, "5 s trapezoid + touchdown detection",
         "§5.4.3-5.4.4")
-    num("simulation: max xy error once tracking", "< 0.4", sim.get("max_xy_error_tracking_m"),
+    num(f"{S}: max xy error once tracking", "< 0.4", sim.get("max_xy_error_tracking_m"),
         "m", "< 0.4", lambda v: v < 0.4, "from tracking convergence to touchdown", "§5.4.4")
     if sim.get("descent_vz_at_cut_mps") is not None:
-        rows.append(Row("simulation: vertical speed at touchdown detection", "≈ 0",
+        rows.append(Row(f"{S}: vertical speed at touchdown detection", "≈ 0",
                         round(sim["descent_vz_at_cut_mps"], 3), "m/s", "", "info",
                         "then the motors are cut at 1.5 cm", "§5.4.4, Fig. 5.6a"))
-    num("simulation: hover altitude (perfect model)", 2.0, sim.get("hover_altitude_m"), "m",
+    num(f"{S}: hover altitude (perfect model)", 2.0, sim.get("hover_altitude_m"), "m",
         "±0.03", lambda v: abs(v - 2.0) <= 0.03, "", "§5.4.4, Fig. 5.6a")
-    claim("simulation: lands on the moving target", "yes", sim.get("landed"),
+    claim(f"{S}: lands on the moving target", "yes", sim.get("landed"),
           bool(sim.get("landed")), "", "§5.4.4")
-    num("experiment: max xy error once tracking", "< 0.15", exp.get("max_xy_error_tracking_m"),
+    num(f"{E}: max xy error once tracking", "< 0.15", exp.get("max_xy_error_tracking_m"),
         "m", "< 0.15", lambda v: v < 0.15,
         "lab target speed and path are not printed (ours: turtlebot-like)", "§5.4.5, Fig. 5.8")
-    num("experiment: touchdown misalignment", 0.05, exp.get("touchdown_error_m"), "m",
+    num(f"{E}: touchdown misalignment", 0.05, exp.get("touchdown_error_m"), "m",
         "≤ 0.1", lambda v: v <= 0.1, "", "§5.4.5")
-    num("experiment: thrust over nominal (k mismatch)", 1.10, exp.get("thrust_over_nominal"),
+    num(f"{E}: thrust over nominal (k mismatch)", 1.10, exp.get("thrust_over_nominal"),
         "", "±0.02", lambda v: abs(v - 1.10) <= 0.02,
         "the mismatch is an input of the simulation (thrust_mismatch)", "§5.4.5, Fig. 5.9a")
-    num("experiment: hover altitude without integral action", 1.9, exp.get("hover_altitude_m"),
+    num(f"{E}: hover altitude without integral action", 1.9, exp.get("hover_altitude_m"),
         "m", "±0.05", lambda v: abs(v - 1.9) <= 0.05,
         "offset follows from the e_fz vs p_z weights of Table 5.2", "§5.4.5, Fig. 5.8b")
-    num("experiment + integral action: hover altitude", "2 (future work)",
+    num("experiment + integral action [hmas plant]: hover altitude", "2 (future work)",
         exi.get("hover_altitude_m"), "m", "±0.03", lambda v: abs(v - 2.0) <= 0.03,
         "integral action is our addition", "§5.4.5")
-    claim("experiment: lands", "yes", exp.get("landed"), bool(exp.get("landed")), "", "§5.4.5")
+    claim(f"{E}: lands", "yes", exp.get("landed"), bool(exp.get("landed")), "", "§5.4.5")
     for name, r in (("simulation", sim), ("experiment", exp), ("experiment_integral", exi)):
         for key, unit in (("solve_ms_median", "ms"), ("solve_ms_p99", "ms"),
                           ("fallbacks", ""), ("touchdown_error_m", "m")):
             if r.get(key) is not None and not (name == "experiment" and
                                                key == "touchdown_error_m"):
                 rows.append(Row(f"{name}: {key}", "–", _v(r.get(key)), unit, "", "info",
-                                f"backend {r.get('backend')}", ""))
+                                f"plant {r.get('plant', 'hmas')}, backend {r.get('backend')}",
+                                ""))
     ds = results.get("decoder_study") or []
     if ds:
         spreads = [c["spread_m"] for c in ds]
