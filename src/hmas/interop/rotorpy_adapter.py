@@ -219,8 +219,8 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     n_sub = max(1, int(round(Ts / dt)))
     steps = int(c["t_max"] / dt)
     airborne, touchdown, started, t_stop = False, None, False, None
-    tr: dict[str, list] = {k: [] for k in ("t", "p", "p_t", "f_z", "w_d", "w", "phase",
-                                          "solve_ms")}
+    tr: dict[str, list] = {k: [] for k in ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w",
+                                          "phase", "solve_ms")}
     cmd = None
     for k in range(steps):
         t = k * dt
@@ -238,6 +238,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
             tr["t"].append(t)
             tr["p"].append(p.tolist())
             tr["p_t"].append(p_t.tolist())
+            tr["p_r_hat"].append(np.asarray(cmd.info.get("p_r", np.zeros(3)), float).tolist())
             tr["f_z"].append(float(cmd.thrust_n))
             tr["w_d"].append(np.asarray(cmd.body_rates, float).tolist())
             tr["w"].append(state["w"].tolist())
