@@ -222,3 +222,44 @@ def test_simulation_mission_on_rotorpy_and_its_report_rows(tmp_path):
     sim_rows = [row for row in sec.rows if row.quantity.startswith("simulation")]
     assert sim_rows and all("RotorPy px4_sihsim_quadx" in row.quantity or
                             "rotorpy" in row.note for row in sim_rows)
+
+
+# ------------------------------------------------------------------ report rows
+def _fake_mission(**kw):
+    m = {"plant": "hmas", "vehicle": "iris", "landed": True, "t_track": 10.0,
+         "t_converged": 12.0, "t_land_cmd": 36.7, "t_landed": 41.9, "landing_duration_s": 5.2,
+         "max_xy_error_tracking_m": 0.31, "max_xy_error_tracking_after_start_m": 0.5,
+         "touchdown_error_m": 0.04, "hover_altitude_m": 1.99, "thrust_over_nominal": 1.0,
+         "solve_ms_median": 1.0, "solve_ms_p99": 3.0, "fallbacks": 0, "hover_safe_steps": 0,
+         "backend": "casadi"}
+    m.update(kw)
+    return m
+
+
+def test_report_numbers_come_from_results_and_verdicts_follow_tolerances(tmp_path):
+    """Every 'ours' is the stored value; timing rows whose inputs the thesis does not print
+    differ and say so, with the comparable durations side by side; the k-mismatch thrust (an
+    input) is info, not 'reproduced'; a missing mission is 'not run'."""
+    res = {"simulation": _fake_mission(),
+           "experiment": _fake_mission(vehicle="qav250", hover_altitude_m=1.88,
+                                       thrust_over_nominal=1.1, touchdown_error_m=0.2),
+           "experiment_integral": None, "config": {}, "figures": []}
+    sec = report(res, tmp_path)
+    rows = {r.quantity.split(": ", 1)[1] + " @" + r.quantity.split(" ")[0]: r
+            for r in sec.rows if ": " in r.quantity}
+    t = rows["tracking start t_track @simulation"]
+    assert t.ours == 10.0 and t.thesis == 17.46 and t.verdict == "differs"
+    assert "not print" in t.note and "landing 5.49 vs 5.20 s" in t.note
+    assert "tracking 26.73 vs 26.70 s" in t.note
+    assert rows["landed t_landed @simulation"].ours == 41.9
+    d = rows["landing duration t_landed - t_landing @simulation"]
+    assert d.ours == 5.2 and d.verdict == "reproduced" and d.tolerance == "±0.5 s"
+    assert rows["max xy error once tracked @simulation"].verdict == "reproduced"
+    assert rows["hover altitude @simulation"].ours == 1.99
+    assert rows["thrust over nominal (k mismatch) @experiment"].verdict == "info"
+    h = rows["hover altitude without integral action @experiment"]
+    assert h.ours == 1.88 and h.verdict == "reproduced"  # |1.88 - 1.9| <= 0.05
+    assert rows["touchdown misalignment @experiment"].verdict == "differs"  # 0.2 vs 0.05
+    assert rows["integral action removes the hover offset @experiment"].verdict == "not run"
+    assert all(r.tolerance for r in rows.values() if r.verdict in ("reproduced", "differs"))
+    assert all("[hmas plant" in r.quantity for r in sec.rows)  # each row names its plant

@@ -64,7 +64,7 @@ from hmas.sensing.landing_sensors import (
 
 __all__ = ["MissionSetup", "run_mission", "decoder_case", "decoder_study", "mission_setup",
            "mission_run", "rotorpy_mission_config", "require_rotorpy", "DEFAULTS", "QUICK",
-           "MISSIONS", "PLANTS"]
+           "MISSIONS", "PLANTS", "THESIS"]
 
 DEG = np.pi / 180.0
 
@@ -613,88 +613,188 @@ def _v(x, fmt="{:.3g}"):
     return None if x is None else (fmt.format(x) if isinstance(x, float) else x)
 
 
+# Published values of §5.4.4-5.4.5 (the only numbers typed here are the thesis's).
+THESIS = {
+    "t_track": 17.46,  # s, §5.4.4
+    "t_tracked": 20.0,  # s, "approximately", §5.4.4
+    "t_landing": 44.19,  # s, §5.4.4
+    "t_landed": 49.68,  # s, §5.4.4
+    "sim_xy_max": 0.4,  # m, §5.4.4
+    "lab_xy_max": 0.15,  # m, §5.4.5
+    "lab_touchdown": 0.05,  # m, §5.4.5
+    "lab_thrust": 1.10,  # -, §5.4.5 / Fig. 5.9a
+    "lab_hover": 1.9,  # m, Fig. 5.8b
+    "z_track": 2.0,  # m, §5.4.3
+}
+
+
+def _r(x, nd=3):
+    return None if x is None else round(float(x), nd)
+
+
+def _diff(a, b):
+    return None if a is None or b is None else float(a) - float(b)
+
+
 def report(results: dict, out: Path) -> Section:
-    """Thesis (§5.4.4-5.4.5, Fig. 5.3) vs. this run, from stored results."""
+    """Thesis (§5.4.4-5.4.5, Fig. 5.3) vs. this run, from stored results only.
+
+    Every ``ours`` value is read from ``results``; the thesis values are those printed in
+    §5.4.4-5.4.5 (:data:`THESIS`). Tolerances are stated per row with their reason; a row whose
+    quantity depends on settings the thesis does not print says so in its note.
+    """
     rows: list[Row] = []
     sim = results.get("simulation") or {}
     exp = results.get("experiment") or {}
     exi = results.get("experiment_integral") or {}
+    cfg = {**DEFAULTS, **(results.get("config") or {})}
+    T = THESIS
     # which plant produced each mission's numbers (results without "plant" predate the key)
     if sim.get("plant") == "rotorpy":
         S = (f"simulation [RotorPy {sim.get('rotorpy_vehicle')}, "
              f"drag {'on' if sim.get('aero') else 'off'}]")
     else:
-        S = "simulation [hmas plant]"
-    E = "experiment [hmas plant]"
+        S = f"simulation [hmas plant, {sim.get('vehicle', 'iris')}-like]"
+    E = f"experiment [hmas plant, {exp.get('vehicle', 'qav250')}-like]"
+    EI = f"experiment + integral action [hmas plant, {exi.get('vehicle', 'qav250')}-like]"
 
     def num(quantity, thesis, ours, unit, tol, ok, note="", source=""):
         if ours is None:
-            rows.append(Row(quantity, thesis, None, unit, tol, "not run", note or "not reached",
-                            source))
+            rows.append(Row(quantity, thesis, None, unit, tol, "not run",
+                            (note + "; " if note else "") + "not reached in this run", source))
         else:
-            rows.append(Row(quantity, thesis, round(float(ours), 3), unit, tol,
-                            "reproduced" if ok(ours) else "differs", note, source))
+            rows.append(Row(quantity, thesis, _r(ours), unit, tol,
+                            "reproduced" if ok(float(ours)) else "differs", note, source))
 
     def claim(quantity, thesis, ours, holds, note="", source=""):
-        rows.append(Row(quantity, thesis, ours, "", "", "holds" if holds else "fails", note,
-                        source))
+        if ours is None:
+            rows.append(Row(quantity, thesis, None, "", "", "not run", note or "not reached",
+                            source))
+        else:
+            rows.append(Row(quantity, thesis, ours, "", "", "holds" if holds else "fails", note,
+                            source))
 
-    quick_note = ""
-    td = results.get("config", {}).get("tracking_duration", DEFAULTS["tracking_duration"])
-    if td != DEFAULTS["tracking_duration"]:
-        quick_note = f"tracking_duration shortened to {td} s (--quick); "
-    timing_note = ("start distance, take-off and approach speeds are not printed; ours are "
-                   "stated in the config")
-    num(f"{S}: tracking start t_track", 17.46, sim.get("t_track"), "s", "±2 s",
-        lambda v: abs(v - 17.46) <= 2.0, timing_note, "§5.4.4")
-    num(f"{S}: landing command t_landing", 44.19, sim.get("t_land_cmd"), "s", "±2 s",
-        lambda v: abs(v - 44.19) <= 2.0,
-        quick_note + "issued after tracking_duration in converged tracking (a mission setting)",
+    def info(quantity, thesis, ours, unit="", note="", source=""):
+        rows.append(Row(quantity, thesis, ours, unit, "", "info", note, source))
+
+    td = float(cfg["tracking_duration"])
+    quick_note = (f"tracking_duration shortened to {td:g} s (--quick); "
+                  if td != DEFAULTS["tracking_duration"] else "")
+
+    # ---- mission timing (simulation): absolute times vs. the comparable durations
+    dur_track = _diff(sim.get("t_land_cmd"), sim.get("t_track"))
+    dur_land = sim.get("landing_duration_s")
+    if dur_land is None:
+        dur_land = _diff(sim.get("t_landed"), sim.get("t_land_cmd"))
+    th_track, th_land = T["t_landing"] - T["t_track"], T["t_landed"] - T["t_landing"]
+    side = (f"comparable durations, thesis vs ours: tracking {th_track:.2f} vs "
+            f"{'–' if dur_track is None else f'{dur_track:.2f}'} s (ours a mission setting), "
+            f"landing {th_land:.2f} vs {'–' if dur_land is None else f'{dur_land:.2f}'} s")
+    why = (f"not comparable as such: the thesis does not print the start point nor the take-off "
+           f"and approach speeds (ours: start {tuple(cfg['sim_start'])} m, take-off "
+           f"{SupervisorConfig().takeoff_speed} m/s, approach {SupervisorConfig().approach_speed}"
+           f" m/s); ±2 s is about 10 % of t_track, a chosen band; ")
+    tol_t = "±2 s (chosen)"
+    num(f"{S}: tracking start t_track", T["t_track"], sim.get("t_track"), "s", tol_t,
+        lambda v: abs(v - T["t_track"]) <= 2.0, why + side, "§5.4.4")
+    short = "inherits t_track's offset (start point, take-off/approach speeds not printed); "
+    num(f"{S}: landing command t_landing", T["t_landing"], sim.get("t_land_cmd"), "s", tol_t,
+        lambda v: abs(v - T["t_landing"]) <= 2.0,
+        quick_note + "= t_track + the tracking time (a setting) once converged; " + short
+        + side, "§5.4.4")
+    num(f"{S}: landed t_landed", T["t_landed"], sim.get("t_landed"), "s", tol_t,
+        lambda v: abs(v - T["t_landed"]) <= 2.0, short + side, "§5.4.4")
+    if dur_track is not None:
+        info(f"{S}: time in tracking t_landing - t_track", round(th_track, 2), _r(dur_track),
+             "s", quick_note + f"a mission setting here (tracking_duration = {td:g} s, chosen "
+             "as the thesis's 26.73 s), plus the wait for convergence: not a result", "§5.4.4")
+    num(f"{S}: landing duration t_landed - t_landing", round(th_land, 2), dur_land, "s",
+        "±0.5 s", lambda v: abs(v - th_land) <= 0.5,
+        "comparable: both use a 5 s trapezoidal descent; the thesis's extra 0.49 s is its "
+        "touchdown detection, which is not described (ours: relative altitude < "
+        f"{SupervisorConfig().touchdown_alt * 100:g} cm), hence ±0.5 s", "§5.4.3-5.4.4")
+    conv = _diff(sim.get("t_converged"), sim.get("t_track"))
+    if conv is not None:
+        info(f"{S}: tracking start to 'tracked' t_tracked - t_track",
+             f"≈ {T['t_tracked'] - T['t_track']:.1f}", _r(conv), "s",
+             "thesis: tracked 'approximately at 20 s'; ours: xy < "
+             f"{SupervisorConfig().converge_xy} m and z within {SupervisorConfig().converge_z} m"
+             f" held {SupervisorConfig().converge_dwell:g} s (a definition of ours)", "§5.4.4")
+
+    # ---- tracking and altitude (simulation)
+    num(f"{S}: max xy error once tracked", f"< {T['sim_xy_max']}",
+        sim.get("max_xy_error_tracking_m"), "m", f"< {T['sim_xy_max']} (the thesis's bound)",
+        lambda v: v < T["sim_xy_max"],
+        "true horizontal relative error from our 'tracked' time to touchdown; target path: "
+        f"rounded rectangle {cfg['sim_rect_x']:g} x {cfg['sim_rect_y']:g} m, corner radius "
+        f"{cfg['sim_corner_radius']:g} m, {cfg['sim_speed']:g} m/s (sizes not printed, ours)",
         "§5.4.4")
-    num(f"{S}: landed t_landed", 49.68, sim.get("t_landed"), "s", "±2 s",
-        lambda v: abs(v - 49.68) <= 2.0, "", "§5.4.4")
-    if sim.get("t_land_cmd") is not None and sim.get("t_track") is not None:
-        rows.append(Row(f"{S}: time in tracking t_landing - t_track",
-                        round(44.19 - 17.46, 2), round(sim["t_land_cmd"] - sim["t_track"], 3),
-                        "s", "", "info", quick_note + "a mission setting (tracking_duration), "
-                        "not a result", "§5.4.4"))
-    dl = sim.get("landing_duration_s")
-    num(f"{S}: landing duration t_landed - t_landing", round(49.68 - 44.19, 2), dl, "s",
-        "±0.5 s", lambda v: abs(v - 5.49) <= 0.5, "5 s trapezoid + touchdown detection",
-        "§5.4.3-5.4.4")
-    num(f"{S}: max xy error once tracking", "< 0.4", sim.get("max_xy_error_tracking_m"),
-        "m", "< 0.4", lambda v: v < 0.4, "from tracking convergence to touchdown", "§5.4.4")
+    if sim.get("max_xy_error_tracking_after_start_m") is not None:
+        info(f"{S}: max xy error from tracking start", "–",
+             _r(sim["max_xy_error_tracking_after_start_m"]), "m",
+             "includes the convergence transient, which the thesis's bound excludes", "")
+    num(f"{S}: hover altitude", T["z_track"], sim.get("hover_altitude_m"), "m", "±0.03",
+        lambda v: abs(v - T["z_track"]) <= 0.03,
+        "median true relative altitude once tracked; thesis: 'almost zero error' with the "
+        "model known; ±3 cm = 3 x our altitude-sensor σ "
+        f"({cfg['sim_altitude_sigma'] * 100:g} cm)", "§5.4.4, Fig. 5.6a")
+    if sim.get("thrust_over_nominal") is not None:
+        info(f"{S}: thrust over nominal once tracked", "≈ 1 (Fig. 5.6a)",
+             _r(sim["thrust_over_nominal"]), "", "median commanded f_z / (m g)",
+             "§5.4.4, Fig. 5.6a")
     if sim.get("descent_vz_at_cut_mps") is not None:
-        rows.append(Row(f"{S}: vertical speed at touchdown detection", "≈ 0",
-                        round(sim["descent_vz_at_cut_mps"], 3), "m/s", "", "info",
-                        "then the motors are cut at 1.5 cm", "§5.4.4, Fig. 5.6a"))
-    num(f"{S}: hover altitude (perfect model)", 2.0, sim.get("hover_altitude_m"), "m",
-        "±0.03", lambda v: abs(v - 2.0) <= 0.03, "", "§5.4.4, Fig. 5.6a")
-    claim(f"{S}: lands on the moving target", "yes", sim.get("landed"),
-          bool(sim.get("landed")), "", "§5.4.4")
-    num(f"{E}: max xy error once tracking", "< 0.15", exp.get("max_xy_error_tracking_m"),
-        "m", "< 0.15", lambda v: v < 0.15,
-        "lab target speed and path are not printed (ours: turtlebot-like)", "§5.4.5, Fig. 5.8")
-    num(f"{E}: touchdown misalignment", 0.05, exp.get("touchdown_error_m"), "m",
-        "≤ 0.1", lambda v: v <= 0.1, "", "§5.4.5")
-    num(f"{E}: thrust over nominal (k mismatch)", 1.10, exp.get("thrust_over_nominal"),
-        "", "±0.02", lambda v: abs(v - 1.10) <= 0.02,
-        "the mismatch is an input of the simulation (thrust_mismatch)", "§5.4.5, Fig. 5.9a")
-    num(f"{E}: hover altitude without integral action", 1.9, exp.get("hover_altitude_m"),
-        "m", "±0.05", lambda v: abs(v - 1.9) <= 0.05,
-        "offset follows from the e_fz vs p_z weights of Table 5.2", "§5.4.5, Fig. 5.8b")
-    num("experiment + integral action [hmas plant]: hover altitude", "2 (future work)",
-        exi.get("hover_altitude_m"), "m", "±0.03", lambda v: abs(v - 2.0) <= 0.03,
-        "integral action is our addition", "§5.4.5")
-    claim(f"{E}: lands", "yes", exp.get("landed"), bool(exp.get("landed")), "", "§5.4.5")
-    for name, r in (("simulation", sim), ("experiment", exp), ("experiment_integral", exi)):
+        info(f"{S}: vertical speed at touchdown detection", "≈ 0",
+             _r(sim["descent_vz_at_cut_mps"]), "m/s",
+             f"then the motors are cut at {SupervisorConfig().touchdown_alt * 100:g} cm",
+             "§5.4.4, Fig. 5.6a")
+    claim(f"{S}: lands on the moving target", "yes",
+          None if not sim else ("yes" if sim.get("landed") else "no"), bool(sim.get("landed")),
+          "touchdown during the landing phase", "§5.4.4")
+    if sim.get("touchdown_error_m") is not None:
+        info(f"{S}: touchdown error", "–", _r(sim["touchdown_error_m"]), "m",
+             "horizontal UAV-target distance at contact (not printed for the simulation)", "")
+
+    # ---- laboratory experiment (always this library's plant, with a k mismatch)
+    lab = (f"lab target speed and path not printed (ours: {cfg['exp_speed']:g} m/s, "
+           f"{cfg['exp_rect_x']:g} x {cfg['exp_rect_y']:g} m rounded rectangle, turtlebot-like)")
+    num(f"{E}: max xy error once tracked", f"< {T['lab_xy_max']}",
+        exp.get("max_xy_error_tracking_m"), "m", f"< {T['lab_xy_max']} (the thesis's bound)",
+        lambda v: v < T["lab_xy_max"], lab, "§5.4.5, Fig. 5.8")
+    num(f"{E}: touchdown misalignment", T["lab_touchdown"], exp.get("touchdown_error_m"), "m",
+        "±0.05", lambda v: abs(v - T["lab_touchdown"]) <= 0.05,
+        "one landing in the thesis (its spread is unknown) and one here: ±5 cm, the size of "
+        "the value itself", "§5.4.5")
+    if exp.get("thrust_over_nominal") is not None:
+        info(f"{E}: thrust over nominal (k mismatch)", T["lab_thrust"],
+             _r(exp["thrust_over_nominal"]), "",
+             f"by construction, not a result: the mismatch is an input (thrust_mismatch = "
+             f"{cfg['thrust_mismatch']:g}); this checks the loop settles at the thrust it needs",
+             "§5.4.5, Fig. 5.9a")
+    num(f"{E}: hover altitude without integral action", T["lab_hover"],
+        exp.get("hover_altitude_m"), "m", "±0.05", lambda v: abs(v - T["lab_hover"]) <= 0.05,
+        "a consequence of the mismatch and of the e_fz vs p_z weights of Table 5.2; the thesis "
+        "value is read off Fig. 5.8b to one decimal, hence ±5 cm", "§5.4.5, Fig. 5.8b")
+    claim(f"{E}: lands", "yes", None if not exp else ("yes" if exp.get("landed") else "no"),
+          bool(exp.get("landed")), "", "§5.4.5")
+    h = exi.get("hover_altitude_m")
+    claim(f"{EI}: integral action removes the hover offset", "proposed (future work)",
+          None if h is None else f"hover {h:.3f} m", h is not None and abs(h - 2.0) <= 0.03,
+          "holds when the hover altitude is within ±3 cm of 2 m (as without mismatch); "
+          "the integral action is our addition", "§5.4.5")
+
+    # ---- solver statistics and landings of every mission
+    for name, r in ((S, sim), (E, exp), (EI, exi)):
+        if not r:
+            continue
+        bk = f"backend {r.get('backend')}"
         for key, unit in (("solve_ms_median", "ms"), ("solve_ms_p99", "ms"),
-                          ("fallbacks", ""), ("touchdown_error_m", "m")):
-            if r.get(key) is not None and not (name == "experiment" and
-                                               key == "touchdown_error_m"):
-                rows.append(Row(f"{name}: {key}", "–", _v(r.get(key)), unit, "", "info",
-                                f"plant {r.get('plant', 'hmas')}, backend {r.get('backend')}",
-                                ""))
+                          ("fallbacks", ""), ("hover_safe_steps", "")):
+            if r.get(key) is not None:
+                info(f"{name}: {key}", "–", _v(r.get(key)), unit, bk, "")
+        if r is exi and r.get("touchdown_error_m") is not None:
+            info(f"{name}: touchdown error", "–", _r(r["touchdown_error_m"]), "m", "", "")
+
+    # ---- decoder study (Fig. 5.3)
     ds = results.get("decoder_study") or []
     if ds:
         spreads = [c["spread_m"] for c in ds]
@@ -702,22 +802,29 @@ def report(results: dict, out: Path) -> Section:
         grows = all(b >= a for a, b in zip(spreads, spreads[1:]))
         claim("decoder: spread grows with distance", "yes",
               ", ".join(f"{s:.2f}" for s in spreads) + " m", grows,
-              "sqrt(trace cov) of p'_t per p_x = 0, 2.5, ..., 20 m", "Fig. 5.3")
+              "sqrt(trace cov) of p'_t per p_x = " + ", ".join(f"{c['p_x']:g}" for c in ds)
+              + f" m ({ds[0]['n']} samples each)", "Fig. 5.3")
         less_gauss = k2[-1] > 10 * max(k2[0], 1.0) and ds[0]["normality_p"] > 1e-3
         claim("decoder: loses its Gaussian shape away from the vertical", "yes",
               ", ".join(f"{v:.0f}" for v in k2), less_gauss,
-              "D'Agostino-Pearson K² of the x component (≈2 for a Gaussian); "
-              f"first case p = {ds[0]['normality_p']:.2g}", "Fig. 5.3")
+              "D'Agostino-Pearson K² of the x component (≈ 2 for a Gaussian); holds when the "
+              "vertical case is not rejected as Gaussian (p > 1e-3, here "
+              f"p = {ds[0]['normality_p']:.2g}) and the farthest K² is > 10 x the first",
+              "Fig. 5.3")
         inv = [c["n_invalid"] for c in ds]
         if any(inv):
-            rows.append(Row("decoder: samples flagged invalid (near/above horizon)", "–",
-                            ", ".join(map(str, inv)), "", "", "info", "", ""))
+            info("decoder: samples flagged invalid (near/above horizon)", "–",
+                 ", ".join(map(str, inv)), "", "", "")
     figs = [out / f for f in results.get("figures", [])]
+    plant_text = ("the simulation mission flew on RotorPy (its vehicle, drag and rate loop); "
+                  if sim.get("plant") == "rotorpy" else "")
     return Section("landing", "Landing on a moving platform (ch. 5)", rows, figs,
                    text=("Closed loop: plant (5.3)+(5.4) RK4, PX4-like rate PID, sensors at "
                          "1/Ts, KF (5.9), NMPC (5.10)-(5.12) RTI, supervisor. The thesis used "
-                         "Gazebo/PX4 and a lab vehicle; timings depend on unprinted mission "
-                         "settings."),
+                         "Gazebo/PX4 and a lab vehicle; absolute mission times depend on "
+                         "unprinted settings (start point, take-off and approach speeds), so "
+                         "the comparable durations are shown beside them. " + plant_text
+                         + "The experiment missions always use this library's plant."),
                    params={k: results.get("config", {}).get(k) for k in DEFAULTS})
 
 
