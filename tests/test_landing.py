@@ -125,6 +125,12 @@ def test_cached_mixer_gives_identical_numbers(veh):
     for arr in (veh.mixer, veh.mixer_inv, veh.inertia_inv, veh.inertia, veh.rotor_positions,
                 veh.spin):
         assert not arr.flags.writeable
+    import copy
+    import pickle
+
+    for twin in (pickle.loads(pickle.dumps(veh)), copy.deepcopy(veh)):  # process pools
+        assert np.array_equal(twin.mixer, veh.mixer) and not twin.mixer.flags.writeable
+        assert not twin.inertia.flags.writeable
     heavier = replace(veh, k_t=2 * veh.k_t)
     assert np.array_equal(heavier.mixer, _mixer_by_hand(heavier))
     assert np.array_equal(veh.scaled(k_t=0.5).mixer[0], np.full(4, 0.5 * veh.k_t))

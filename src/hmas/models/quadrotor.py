@@ -130,6 +130,13 @@ class QuadrotorParams:
         object.__setattr__(self, "_J_t", tuple(map(tuple, J.tolist())))
         object.__setattr__(self, "_Jinv_t", tuple(map(tuple, Jinv.tolist())))
 
+    def __setstate__(self, state: dict) -> None:
+        # unpickling (process pools) restores the cache; keep its arrays read-only
+        self.__dict__.update(state)
+        for v in state.values():
+            if isinstance(v, np.ndarray):
+                v.setflags(write=False)
+
     @property
     def mixer(self) -> np.ndarray:
         """The mixer ``F`` of (5.4), (4, 4), computed once (read-only array)."""
