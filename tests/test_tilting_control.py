@@ -21,7 +21,7 @@ from hmas.control.tilting import (  # noqa: E402
     trajectory,
 )
 from hmas.errors import InvalidConfigError  # noqa: E402
-from hmas.models.tilting import get_params  # noqa: E402
+from hmas.models.tilting import AUTHORS_REPO_WEIGHTS, get_params  # noqa: E402
 
 P = get_params("authors_code")
 
@@ -41,15 +41,16 @@ def test_ocp_description_matches_table_4_3_and_bounds():
     d = tilting_ocp(P, N=30)
     assert (d.nx, d.nu, d.ny, d.ny_terminal, d.N, d.Ts) == (21, 8, 28, 20, 30, 0.01)
     W = np.diag(d.W)
-    # order: p, q, v, ω, α, w̄, w̄̇, α̇ (Table 4.3; W_p = 50 in the authors' code)
-    assert np.allclose(W[0:3], 50.0) and np.allclose(W[3:6], 1.0)
+    # order: p, q, v, ω, α, w̄, w̄̇, α̇ (Table 4.3)
+    assert np.allclose(W[0:3], 5.0) and np.allclose(W[3:6], 1.0)
     assert np.allclose(W[6:9], 0.5) and np.allclose(W[9:12], 10.0)
     assert np.allclose(W[12:16], 1e-2) and np.allclose(W[16:20], 1e-3)
     assert np.allclose(W[20:24], 1e-1) and np.allclose(W[24:28], 1e-3)
     assert np.allclose(np.diag(d.W_terminal), W[:20])
     assert np.allclose(d.ubu, [10] * 4 + [6] * 4)
     assert np.allclose(d.lbx[4:], 0.01) and np.allclose(d.ubx[:4], np.pi / 3)
-    assert np.allclose(np.diag(tilting_ocp(get_params("thesis_text")).W)[0:3], 5.0)
+    Wa = np.diag(tilting_ocp(P, weights=AUTHORS_REPO_WEIGHTS).W)
+    assert np.allclose(Wa[0:3], 50.0) and np.allclose(Wa[3:], W[3:])  # authors' repository
 
 
 def test_references_follow_section_4_4_3():
@@ -150,3 +151,5 @@ def test_sim_config_validation():
         SimConfig(controller="LQR")
     with pytest.raises(InvalidConfigError):
         SimConfig(duration=1.0, t_start=2.0)
+    with pytest.raises(InvalidConfigError):
+        SimConfig(weights="mine")

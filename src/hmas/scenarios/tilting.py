@@ -44,6 +44,7 @@ DEFAULTS = {
     "N": 30,
     "fl_period_s": 0.001,
     "rotor_feedback": "command",
+    "nmpc_weights": "table_4_3",
     "trace_period_s": 0.02,
     "allocation": True,
 }
@@ -111,7 +112,7 @@ def run_cell(config: dict, run_index: int, seed: int) -> dict:
     cfg = SimConfig(controller=cell["controller"], duration=config["duration_s"],
                     t_start=config["t_start_s"], N=int(cell["N"]), backend=config["backend"],
                     variant=config["variant"], fl_period=config["fl_period_s"],
-                    rotor_feedback=config["rotor_feedback"])
+                    rotor_feedback=config["rotor_feedback"], weights=config["nmpc_weights"])
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, cfg)
     m = dict(res.metrics)
     m.update({"cell": cell, "seed": int(seed)})
@@ -335,7 +336,9 @@ def report(results: dict, out: Path) -> Section:
     """Every Table 4.4 / 4.5 number beside ours, the qualitative claims, timing, allocation."""
     rows: list[Row] = []
     src = results.get("params", "?")
-    note_src = f"params={src}, variant={results.get('variant')}, backend={results.get('backend')}"
+    wset = results.get("config", {}).get("nmpc_weights", "table_4_3")
+    note_src = (f"params={src}, variant={results.get('variant')}, backend="
+                f"{results.get('backend')}, NMPC weights={wset}")
     tol = "×2 or ±1"
 
     def cell_rows(table: str, column: str, key: str, thesis, source: str, label: str):

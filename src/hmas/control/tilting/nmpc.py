@@ -8,7 +8,7 @@ OCP (4.27)-(4.29): the NMPC model of :mod:`hmas.models.tilting.simplified` (stat
     h_N = the first 20 entries (terminal weights = stage weights on the state, as in the
           authors' code)
 
-with the weights of Table 4.3 (``W_p = 50`` in the authors' code), input bounds ``|w̄̇| <=
+with the weights of Table 4.3 (the authors' repository uses ``W_p = 50``), input bounds ``|w̄̇| <=
 10 1/s``, ``|α̇| <= 6 rad/s`` and state bounds ``|α| <= α_max``, ``w̄ ∈ [w̄_min, 1]``. The
 attitude reference ``q_r`` is the per-stage parameter (4). References (§4.4.3): ``p_r, v_r``
 from the analytic trajectory, ``q_r`` constant, ``α_r = 0``, ``w̄_r = 0`` and zero input

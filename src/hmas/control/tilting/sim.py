@@ -48,6 +48,7 @@ class SimConfig:
     backend: str = "casadi"
     variant: str = "physical"
     rotor_feedback: str = "command"
+    weights: str = "table_4_3"  # NMPC weight set: "table_4_3" or "authors_repo"
     diverge_pos_m: float = 2.0
     diverge_att_rad: float = 1.0
     fault_at_step: int = -1  # inject one solver fault at this NMPC step (-1: none)
@@ -57,6 +58,12 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.controller not in ("NMPC", "FL"):
             raise InvalidConfigError(f"controller must be 'NMPC' or 'FL', got {self.controller!r}")
+        from hmas.models.tilting.params import WEIGHT_SETS
+
+        if self.weights not in WEIGHT_SETS:
+            raise InvalidConfigError(
+                f"unknown NMPC weight set {self.weights!r}; accepted: {', '.join(WEIGHT_SETS)}"
+            )
         if not 0 <= self.t_start < self.duration:
             raise InvalidConfigError("need 0 <= t_start < duration")
 
@@ -106,8 +113,10 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams, plant_params:
     x = plant.x.copy()
     steps = int(round(cfg.duration / period))
     if is_nmpc:
+        from hmas.models.tilting.params import WEIGHT_SETS
+
         ctrl = TiltingNmpc(ctrl_params, N=cfg.N, Ts=cfg.Ts, backend=cfg.backend,
-                           rotor_feedback=cfg.rotor_feedback)
+                           rotor_feedback=cfg.rotor_feedback, weights=WEIGHT_SETS[cfg.weights])
         ctrl.reset(x)
     else:
         ctrl = FeedbackLinearization(ctrl_params, dt=period)
@@ -154,7 +163,8 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams, plant_params:
                      "diverged_reason": reason, "diverged_at_s": t_div,
                      "duration_s": cfg.duration, "window_s": [cfg.t_start, cfg.duration],
                      "wall_time_s": wall, "plant_params": plant_params.name,
-                     "ctrl_params": ctrl_params.name, "variant": cfg.variant}
+                     "ctrl_params": ctrl_params.name, "variant": cfg.variant,
+                     "weights": cfg.weights if is_nmpc else None}
     finite = np.all(np.isfinite(x_arr), axis=1)
     win = (t_arr >= cfg.t_start) & finite
     if diverged or not np.any(win):

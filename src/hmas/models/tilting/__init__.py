@@ -18,8 +18,10 @@ from hmas.models.tilting.accurate import (
     kinetic_energy,
 )
 from hmas.models.tilting.params import (
+    AUTHORS_REPO_WEIGHTS,
     PARAM_SETS,
     RPM,
+    WEIGHT_SETS,
     NmpcWeights,
     PidGains,
     TiltingParams,
@@ -43,7 +45,8 @@ __all__ = [
     "NU_ACCURATE", "NX_ACCURATE", "STATE_LABELS", "VARIANTS", "accurate_dynamics",
     "accurate_dynamics_reference", "accurate_function", "accurate_internals",
     "accurate_rhs_sx", "angular_momentum", "kinetic_energy",
-    "PARAM_SETS", "RPM", "NmpcWeights", "PidGains", "TiltingParams", "get_params",
+    "AUTHORS_REPO_WEIGHTS", "PARAM_SETS", "RPM", "WEIGHT_SETS", "NmpcWeights", "PidGains",
+    "TiltingParams", "get_params",
     "with_mismatch",
     "MPC_INPUT_LABELS", "MPC_STATE_LABELS", "NU_MPC", "NX_MPC", "NX_SIMPLIFIED",
     "nmpc_dynamics", "nmpc_rhs_sx", "simplified_dynamics", "simplified_rhs_sx", "wrench_sx",

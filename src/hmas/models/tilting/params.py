@@ -12,8 +12,10 @@ differ from the printed tables (see ``REFERENCE.md``, chapter 4):
     centre), ``J_B = diag(0.030217, 0.030217, 0.0596)``, ``k_t = 1.7578e-5``,
     ``k_m = 8.789e-7``, NMPC rotor state ``w̄ = w²/w_max² ∈ [0.01, 1]``, ``|α| <= π/3``,
     ``τ_z`` saturated at ``±k_m w_max²`` with back-calculation anti-windup ``K_b = 10``,
-    ``τ_x`` unsaturated with a viscous term ``-1e-4 α̇``, NMPC position weight 50
-    (``Qp = 50`` in the authors' ``initNMPC...m``; Table 4.3 prints 5).
+    ``τ_x`` unsaturated with a viscous term ``-1e-4 α̇``. The NMPC weights of both sets are
+    those of Table 4.3; the authors' public ``initNMPC...m`` uses a position weight of 50
+    instead of 5 (:data:`AUTHORS_REPO_WEIGHTS`). With 50 our position errors come out about
+    5x below Table 4.4, with 5 they are close to it, so Table 4.3 is the default.
 
 Propellers 1, 2 spin counter-clockwise (``σ = +1``, ``w > 0``), 3, 4 clockwise
 (``σ = -1``, ``w < 0``); thrust ``T_i = σ_i k_t w_i |w_i|`` along ``z_i`` is positive in both
@@ -37,6 +39,8 @@ __all__ = [
     "get_params",
     "with_mismatch",
     "RPM",
+    "AUTHORS_REPO_WEIGHTS",
+    "WEIGHT_SETS",
 ]
 
 RPM = 2.0 * math.pi / 60.0
@@ -68,6 +72,13 @@ class NmpcWeights:
     wbar: float = 1e-3
     wbar_dot: float = 1e-1
     alpha_dot: float = 1e-3
+
+
+AUTHORS_REPO_WEIGHTS = NmpcWeights(p=50.0)
+"""Weights of the authors' public repository (``Qp = 50``; the rest as Table 4.3)."""
+
+WEIGHT_SETS = {"table_4_3": NmpcWeights(), "authors_repo": AUTHORS_REPO_WEIGHTS}
+"""Named NMPC weight sets."""
 
 
 @dataclass(frozen=True)
@@ -117,7 +128,7 @@ class TiltingParams:
     pid_tilt, pid_spin : PidGains
         Low-level PID gains (4.33).
     weights : NmpcWeights
-        NMPC weights (Table 4.3, or the authors' position weight).
+        NMPC weights (Table 4.3 by default).
     """
 
     name: str
@@ -217,7 +228,7 @@ def _authors_code() -> TiltingParams:
         w_min=0.1 * w_max, w_max=w_max, alpha_max=math.pi / 3, alpha_dot_max=6.0,
         tau_x_max=None, tau_z_max=k_m * w_max**2, tau_x_damping=1e-4, wbar_min=0.01,
         wbar_dot_max=10.0, pid_tilt=PidGains(K_b=0.0), pid_spin=PidGains(K_b=10.0),
-        weights=NmpcWeights(p=50.0),
+        weights=NmpcWeights(),
     )
 
 
