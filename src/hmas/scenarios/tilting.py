@@ -9,6 +9,12 @@ when it diverges (position error > 2 m or attitude error > 1 rad; see
 :mod:`hmas.control.tilting.sim`). Table 4.5: trajectory 2 with the *plant's* mass or drag
 coefficient ``k_m`` raised by +5..+20 % (the controllers keep the nominal values).
 
+NMPC weights: Table 4.3 (``nmpc_weights = "table_4_3"``, position weight 5) by default; the
+authors' public repository uses a position weight of 50 (``"authors_repo"``), which gives
+position errors about 5x smaller than Table 4.4, so the printed value is the default. The
+accurate model defaults to the physically correct rotor terms (``variant = "physical"``);
+``variant = "thesis"`` reproduces the printed terms the published tables were computed with.
+
 The allocation comparison of §4.2.1 (tilting quadrotor vs fixed-tilt hexarotors) is computed
 in the driver process.
 """
