@@ -153,3 +153,29 @@ def test_sim_config_validation():
         SimConfig(duration=1.0, t_start=2.0)
     with pytest.raises(InvalidConfigError):
         SimConfig(weights="mine")
+
+
+def _acados_ok():
+    try:
+        from hmas.control.nmpc import available_backends
+
+        return available_backends().get("acados") == "ok"
+    except Exception:  # noqa: BLE001
+        return False
+
+
+@pytest.mark.skipif(not _acados_ok(), reason="acados backend not available here")
+def test_acados_and_casadi_give_the_same_first_control():
+    """Same OCP, same warm start, one RTI step each: the two Gauss-Newton RTI backends solve
+    the same QP, so the first controls agree to QP tolerance (1e-5 rad/s, 1e-4 rad/s)."""
+    from hmas.control.tilting import TiltingNmpc
+
+    x = P.hover_state()
+    Y, YN, Pq = nmpc_references(np.tile([0.05, 0.0, 0.0], (31, 1)), np.zeros((31, 3)))
+    out = []
+    for backend in ("casadi", "acados"):
+        c = TiltingNmpc(P, backend=backend)
+        c.reset(x)
+        out.append(c.control(x, Y, YN, Pq))
+    assert np.abs(out[0][0] - out[1][0]).max() < 1e-5
+    assert np.abs(out[0][1] - out[1][1]).max() < 1e-4
