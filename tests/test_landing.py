@@ -518,3 +518,16 @@ def test_controller_rejects_bad_config():
         LandingControllerConfig(N=0)
     with pytest.raises(InvalidConfigError):
         LandingController(LandingControllerConfig(), "iris")
+
+
+def test_plant_realtime_benchmark_is_registered_and_measures():
+    """``landing_plant_realtime`` (higher is better, target 1 = real time) runs its quick
+    variant and reports a real-time factor and the cost of one plant step (values not
+    asserted: speed is measured by the benchmark, not tested)."""
+    from hmas.bench.bench_landing import plant_realtime_fn
+    from hmas.bench.harness import _BENCH
+
+    b = _BENCH["landing_plant_realtime"]
+    assert b.higher_is_better and b.target == 1.0 and b.unit == "x real time"
+    r = plant_realtime_fn(quick=True)()
+    assert r["value"] > 0 and r["us_per_step"] > 0

@@ -107,10 +107,10 @@ def test_mission_setup_experiment_has_mismatch():
     assert mission_setup({}, "experiment_integral").controller.integral_action
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["simulation", "experiment", "experiment_integral"])
 def test_thesis_missions(kind):
-    """§5.4.4-5.4.5 at full size (about 50 s simulated each): sim xy error < 0.4 m, lab
+    """§5.4.4-5.4.5 at full size (about 40 s simulated each; 3-5 s of wall time since the plant
+    model is cached and scalar, so in the default run): sim xy error < 0.4 m, lab
     < 0.15 m; the +10 % thrust mismatch hovers about 10 cm low without integral action
     (thesis 1.9 m; tolerance 5 cm) and within 3 cm of 2 m with it."""
     r = run_mission(mission_setup({}, kind), seed=1, keep_trace=False)
@@ -263,3 +263,24 @@ def test_report_numbers_come_from_results_and_verdicts_follow_tolerances(tmp_pat
     assert rows["integral action removes the hover offset @experiment"].verdict == "not run"
     assert all(r.tolerance for r in rows.values() if r.verdict in ("reproduced", "differs"))
     assert all("[hmas plant" in r.quantity for r in sec.rows)  # each row names its plant
+
+
+@pytest.mark.slow
+def test_reproduce_landing_on_rotorpy_through_a_config_file(tmp_path):
+    """``hmas reproduce landing --quick --config FILE`` with ``[landing] plant = "rotorpy"``
+    (about 25 s): the simulation mission comes from RotorPy, the others from this library."""
+    pytest.importorskip("rotorpy", reason="rotorpy not installed (pip install 'hmas[interop]')")
+    import json
+
+    from hmas.campaign import CampaignOptions
+    from hmas.campaign.reproduce import reproduce
+
+    f = tmp_path / "rp.toml"
+    f.write_text('[landing]\nplant = "rotorpy"\n')
+    out, status = reproduce(["landing"], out=tmp_path / "out", quick=True, config_file=f,
+                            options=CampaignOptions(workers=1, progress=False))
+    assert status["landing"] == "ok"
+    res = json.loads((out / "landing" / "results.json").read_text())
+    assert res["simulation"]["plant"] == "rotorpy" and res["simulation"]["landed"]
+    assert res["experiment"]["plant"] == "hmas"
+    assert "RotorPy" in (out / "report.md").read_text()
