@@ -111,6 +111,23 @@ def test_config_file_sets_nested_values(tmp_path, toy):
     assert meta["config"]["noise"] == {"sigma": 0.5} and meta["config"]["mu"] == 1.0
 
 
+def test_overrides_apply_over_the_config_file_and_are_validated(tmp_path, toy):
+    cfg = tmp_path / "ok.toml"
+    cfg.write_text("[toy]\nruns = 4\nmu = 1\n")
+    out, _ = reproduce([toy], out=tmp_path / "o", config_file=cfg, options=SERIAL,
+                       overrides={toy: {"mu": 2.5}})
+    meta = json.loads((out / toy / "meta.json").read_text())
+    assert meta["config"]["mu"] == 2.5 and meta["config"]["runs"] == 4
+    with pytest.raises(InvalidConfigError, match="sgima"):
+        reproduce([toy], out=tmp_path / "p", options=SERIAL, overrides={toy: {"sgima": 1.0}})
+
+
+def test_plant_flag_accepts_only_known_plants(capsys):
+    with pytest.raises(SystemExit) as exc:  # argparse rejects it before anything runs
+        main(_quiet("reproduce", "landing", "--plant", "gazebo"))
+    assert exc.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
 def test_resume_needs_out_and_unknown_names_are_errors(toy, capsys):
     assert main(_quiet("reproduce", toy, "--resume")) == 2
     assert "--resume needs --out" in capsys.readouterr().err

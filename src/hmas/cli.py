@@ -47,6 +47,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     out, status = reproduce(
         args.experiments or ["all"], out=args.out, quick=args.quick, seed=args.seed,
         runs=args.runs, options=_campaign_options(args), config_file=args.config,
+        overrides={"landing": {"plant": args.plant}} if args.plant else None,
     )
     verdicts = {}
     try:
@@ -148,6 +149,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--no-progress", action="store_true", help="no progress bar or lines")
     rp.add_argument("--chunk-size", type=int, default=None,
                     help="runs per executor task (default: adapted to the run time)")
+    rp.add_argument("--plant", choices=("hmas", "rotorpy"), default=None,
+                    help="plant of the landing simulation mission (rotorpy needs hmas[interop])")
     rp.add_argument("--log-mcap", action="store_true",
                     help="write MCAP logs (Foxglove) of the runs with time series next to their "
                          "results (extra hmas[interop]); also: hmas media DIR")

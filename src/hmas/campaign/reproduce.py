@@ -163,6 +163,7 @@ def reproduce(
     options: CampaignOptions | None = None,
     config_file: Path | None = None,
     build: bool = True,
+    overrides: dict[str, dict] | None = None,
 ) -> tuple[Path, dict]:
     """Run the experiments ``names`` (or ``["all"]``) into ``out`` and build the report.
 
@@ -185,6 +186,9 @@ def reproduce(
         TOML/JSON with one table per experiment (validated strictly).
     build : bool
         Build ``report.html`` / ``report.md`` at the end.
+    overrides : dict, optional
+        Per-experiment settings applied over the config file (e.g. from CLI flags:
+        ``{"landing": {"plant": "rotorpy"}}``), validated like the file's tables.
 
     Returns
     -------
@@ -199,6 +203,8 @@ def reproduce(
     explicit = [n for n in (names or []) if n != "all"]
     names = resolve_names(names)
     user_cfg = load_config_file(config_file)
+    for n, table in (overrides or {}).items():
+        user_cfg[n] = {**user_cfg.get(n, {}), **table}
     avail = available_experiments()
     # validate everything before running anything
     plan: list[tuple[str, Any, dict]] = []
