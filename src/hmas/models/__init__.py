@@ -12,6 +12,8 @@ from hmas.models.quadrotor import (
     mixer_matrix,
     qav250,
     quadrotor_dynamics,
+    quadrotor_step,
+    rigid_body_dynamics,
 )
 from hmas.models.target import PATH_KINDS, TargetPath, make_path
 
@@ -25,4 +27,6 @@ __all__ = [
     "mixer_matrix",
     "qav250",
     "quadrotor_dynamics",
+    "quadrotor_step",
+    "rigid_body_dynamics",
 ]
