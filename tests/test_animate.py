@@ -69,3 +69,14 @@ def test_bad_input_and_mp4_without_ffmpeg(tmp_path):
         out = animate_formation(tmp_path / "y.gif", [0, 1], np.random.default_rng(0).normal(
             size=(2, 2, 2)), formats=("gif", "mp4"), dpi=30)
         assert [p.suffix for p in out] == [".gif"]
+
+
+def test_formation_gif_per_agent_colors(tmp_path):
+    """UAVs / UGVs coloured as in Fig. 2.6; one colour per agent is required."""
+    t = np.linspace(0, 1, 5)
+    P = np.random.default_rng(1).normal(size=(5, 3, 3))
+    out = animate_formation(tmp_path / "c.gif", t, P, colors=["black", "black", "tab:blue"],
+                            dpi=30)
+    assert gif_frames(out[0]) == 5
+    with pytest.raises(InvalidInputError, match="one entry per agent"):
+        animate_formation(tmp_path / "d.gif", t, P, colors=["black"])

@@ -63,6 +63,18 @@ def test_graphs_are_rigid():
     assert rep["G_A"]["trivial_dim"] == 7
 
 
+@pytest.mark.parametrize("ugv_graph", ["complete", "ring_diagonal", "minimal"])
+def test_ugv_graph_choices_are_rigid(ugv_graph):
+    """Every offered G_G is IBR in SE(2) (and G with it); "minimal" has the fewest edges an
+    IBR 4-agent SE(2) framework can have: 3·4 − 4 = 8 (one angle per directed edge)."""
+    from hmas.scenarios.formation import graph_edges
+
+    rep = _check_rigidity({**DEFAULTS, "ugv_graph": ugv_graph})
+    assert all(rep[k]["infinitesimally_rigid"] for k in ("G", "G_G", "G_A"))
+    m = len(graph_edges(ugv_graph)["ugv"])
+    assert m == {"complete": 12, "ring_diagonal": 10, "minimal": 8}[ugv_graph]
+
+
 def test_initial_state_distribution():
     rng = np.random.default_rng(0)
     for _ in range(20):
@@ -167,6 +179,8 @@ def test_bad_config_rejected():
         validate_config(exp.defaults, {"k_c": 1.0}, "test")
     with pytest.raises(InvalidConfigError):
         run_one(_cfg("XX", 1.0), 0, 1)
+    with pytest.raises(InvalidConfigError, match="ugv_graph"):
+        desired_framework({"ugv_graph": "ring"})
 
 
 def test_indices():

@@ -115,16 +115,20 @@ def _render(make: Callable[[], tuple], n: int, path, formats, fps, dpi) -> list[
 
 def animate_formation(path, t, positions, *, edges=None, references=None, max_frames: int = 60,
                       fps: float = 15.0, dpi: int = 80, formats: Sequence[str] = ("gif",),
-                      title: str = "formation") -> list[Path]:
+                      title: str = "formation", colors: Sequence[str] | None = None
+                      ) -> list[Path]:
     """Animate agents' positions ``(T, n, 2|3)`` [m] (top view) with trails and edges.
 
     ``edges``: pairs ``(i, j)`` drawn as lines at each frame; ``references``: desired
-    positions ``(n, 2|3)`` drawn as crosses. Returns the files written.
+    positions ``(n, 2|3)`` drawn as crosses; ``colors``: one matplotlib colour per agent (dot
+    and trail; default: one colour cycle for the trails, red dots). Returns the files written.
     """
     P = np.asarray(positions, dtype=float)
     if P.ndim != 3 or P.shape[2] not in (2, 3):
         raise InvalidInputError(f"positions must be (T, n, 2) or (T, n, 3), got {P.shape}")
     T, n = P.shape[:2]
+    if colors is not None and len(colors) != n:
+        raise InvalidInputError(f"colors must have one entry per agent ({n}), got {len(colors)}")
     tt = _times(t, T)
     E = [] if edges is None else [(int(i), int(j)) for i, j in edges]
     R = None if references is None else np.asarray(references, float).reshape(n, -1)
@@ -145,16 +149,24 @@ def animate_formation(path, t, positions, *, edges=None, references=None, max_fr
         ax.set_ylabel("y [m]")
         if R is not None:
             ax.plot(R[:, 0], R[:, 1], "x", color="0.5", label="desired")
-        trails = [ax.plot([], [], "-", lw=0.8, alpha=0.6)[0] for _ in range(n)]
-        dots = ax.plot([], [], "o", color="C3", ms=6)[0]
-        lines = [ax.plot([], [], "-", color="0.3", lw=0.8)[0] for _ in E]
+        cols = [None] * n if colors is None else list(colors)
+        trails = [ax.plot([], [], "-", lw=0.8, alpha=0.6, color=c)[0] for c in cols]
+        if colors is None:
+            dots = [ax.plot([], [], "o", color="C3", ms=6)[0]]
+            members = [np.arange(n)]
+        else:
+            uniq = list(dict.fromkeys(cols))
+            members = [np.array([a for a in range(n) if cols[a] == c]) for c in uniq]
+            dots = [ax.plot([], [], "o", color=c, ms=6, zorder=4)[0] for c in uniq]
+        lines = [ax.plot([], [], "-", color="0.6", lw=0.6)[0] for _ in E]
         ttl = ax.set_title(title)
 
         def update(i):
             k = idx[i]
             for a in range(n):
                 trails[a].set_data(P[: k + 1, a, 0], P[: k + 1, a, 1])
-            dots.set_data(P[k, :, 0], P[k, :, 1])
+            for dot, mem in zip(dots, members):
+                dot.set_data(P[k, mem, 0], P[k, mem, 1])
             for ln, (a, b) in zip(lines, E):
                 ln.set_data([P[k, a, 0], P[k, b, 0]], [P[k, a, 1], P[k, b, 1]])
             ttl.set_text(f"{title}  t = {tt[k]:.1f} s")

@@ -9,6 +9,11 @@ experiment's ``results.json`` and writes, next to its figures:
   phase transitions) and ``landing_<mission>.gif`` (+ ``.mp4`` with ffmpeg);
 * tilting: the stored traces hold the horizontal path only, so ``tilting_<cell>.gif``
   animations of the xy path (no MCAP: attitude and references are not stored);
+* formation: the two recorded runs (SA and MA, run 0) of ``traces.json``:
+  ``formation_SA.gif`` / ``formation_MA.gif`` and one ``formation.mcap`` with both
+  (:func:`formation_media`);
+* localization: the active-sensing run of ``traces.json``: ``localization_active.gif`` and
+  ``localization_active.mcap`` (:func:`localization_media`);
 * other experiments: nothing yet (their results hold metrics, not time series); the generic
   :class:`hmas.interop.mcap_log.McapLogger` / ``log_formation_run`` and
   :mod:`hmas.interop.animate` take arrays directly from a simulation.
@@ -26,7 +31,8 @@ import numpy as np
 
 from hmas.errors import InvalidInputError
 
-__all__ = ["landing_media", "tilting_media", "write_media", "LANDING_MISSIONS"]
+__all__ = ["landing_media", "tilting_media", "formation_media", "localization_media",
+           "write_media", "LANDING_MISSIONS"]
 
 LANDING_MISSIONS = ("simulation", "experiment", "experiment_integral", "rotorpy")
 
@@ -43,6 +49,13 @@ def _phase_names(phase) -> list[str]:
         else:
             out.append(str(ph))
     return out
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise InvalidInputError(f"cannot read {path}: {err}") from err
 
 
 def landing_media(results: dict, out_dir, *, mcap: bool = True, animation: bool = True,
@@ -101,6 +114,175 @@ def tilting_media(traces: dict, out_dir, *, formats: Sequence[str] = ("gif", "mp
     return written
 
 
+def _decimate(T: int, max_frames: int) -> np.ndarray:
+    from hmas.interop.animate import frame_indices
+
+    return frame_indices(T, max_frames)
+
+
+def _aligned_reference(reference: np.ndarray, final: np.ndarray) -> np.ndarray:
+    """The desired positions moved by the similarity (planar rotation about z, scale,
+    horizontal translation: the trivial motions of the §2.5 formation) that best fits them,
+    in least squares over x and y, onto ``final``; the scale also applies to z."""
+    from hmas.control.formation.ma import planar_similarity
+
+    s, psi, t = planar_similarity(reference, final)
+    c, sn = np.cos(psi), np.sin(psi)
+    Rz = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    return s * reference @ Rz.T + t
+
+
+def formation_media(traces: dict, out_dir, *, mcap: bool = True, animation: bool = True,
+                    formats: Sequence[str] = ("gif", "mp4"), max_frames: int = 200
+                    ) -> list[Path]:
+    """Media of the two recorded runs (``SA``, ``MA``) of the ``formation`` experiment.
+
+    ``traces`` is the experiment's ``traces.json``: per run ``t`` (T,) [s], ``positions``
+    (T, n, 3) [m], ``quaternions`` (T, n, 4) wxyz, ``alpha_deg`` (T,), ``t_s``; and
+    ``edges`` (sensing graph G), ``reference`` (n, 3) desired positions, ``kinds``.
+
+    Writes ``formation_<run>.gif`` (+ ``.mp4``): top view, UAVs blue and UGVs black as in
+    Fig. 2.6, the sensing edges, and crosses at the desired positions moved by the similarity
+    that best fits the run's final positions (the formation converges to *a* similar copy of
+    ``x*``); and one ``formation.mcap`` with both runs, topics ``/<run>/agent<i>/pose`` (+ a
+    ``<run>_agent<i>`` frame on ``/tf``), ``/<run>/bearings`` (true world-frame bearings of the
+    edges of G as arrows), ``/<run>/reference`` (aligned desired positions, spheres) and
+    ``/<run>/alpha_deg`` (α (2.30) [deg]). At most ``max_frames`` samples per run.
+    """
+    from hmas.interop.animate import animate_formation
+
+    out_dir = Path(out_dir)
+    runs = {}
+    for name in ("SA", "MA"):
+        tr = traces.get(name)
+        if not isinstance(tr, dict):
+            continue
+        try:
+            t = np.asarray(tr["t"], float).reshape(-1)
+            P = np.asarray(tr["positions"], float)
+            Q = np.asarray(tr["quaternions"], float) if "quaternions" in tr else None
+        except (KeyError, ValueError) as err:
+            raise InvalidInputError(f"formation trace {name!r} lacks t/positions: {err}") from err
+        if P.ndim != 3 or P.shape[0] != t.size or P.shape[2] != 3:
+            raise InvalidInputError(
+                f"formation trace {name!r}: positions must be (T, n, 3) with T = {t.size}, "
+                f"got {P.shape}")
+        idx = _decimate(t.size, max_frames)
+        a = tr.get("alpha_deg")
+        runs[name] = {"t": t[idx], "P": P[idx], "Q": None if Q is None else Q[idx],
+                      "alpha": None if a is None else np.asarray(a, float)[idx],
+                      "t_s": tr.get("t_s")}
+    if not runs:
+        return []
+    n = next(iter(runs.values()))["P"].shape[1]
+    edges = [(int(i), int(j)) for i, j in traces.get("edges", [])]
+    ref = traces.get("reference")
+    ref = None if ref is None else np.asarray(ref, float).reshape(n, 3)
+    kinds = traces.get("kinds") or ["agent"] * n
+    colors = ["tab:blue" if k.startswith("uav") else "black" for k in kinds]
+    written: list[Path] = []
+    for r in runs.values():
+        r["ref"] = None if ref is None else _aligned_reference(ref, r["P"][-1])
+    if animation:
+        for name, r in runs.items():
+            ts = "unsettled" if r["t_s"] is None else f"t_s = {r['t_s']:.1f} s"
+            written += animate_formation(
+                out_dir / f"formation_{name}.gif", r["t"], r["P"], edges=edges,
+                references=r["ref"], colors=colors, formats=formats, max_frames=max_frames,
+                title=f"{name} ({ts})")
+    if mcap:
+        from hmas.interop.mcap_log import McapLogger
+
+        path = out_dir / "formation.mcap"
+        with McapLogger(path) as log:
+            for name, r in runs.items():
+                low = name.lower()
+                for k, tk in enumerate(r["t"]):
+                    Pk = r["P"][k]
+                    for i in range(n):
+                        log.log_pose(f"/{low}/agent{i}/pose", tk, Pk[i],
+                                     None if r["Q"] is None else r["Q"][k, i],
+                                     child_frame_id=f"{low}_agent{i}")
+                    if edges:
+                        O = np.array([Pk[i] for i, _ in edges])
+                        D = np.array([Pk[j] - Pk[i] for i, j in edges])
+                        log.log_bearings(f"/{low}/bearings", tk, O, D, length=0.6)
+                    if r["ref"] is not None:
+                        log.log_points(f"/{low}/reference", tk, r["ref"], size=0.12,
+                                       color=(0.1, 0.8, 0.2, 0.6))
+                    if r["alpha"] is not None and np.isfinite(r["alpha"][k]):
+                        log.log_scalar(f"/{low}/alpha_deg", tk, r["alpha"][k])
+        written.append(path)
+    return written
+
+
+def localization_media(traces: dict, out_dir, *, mcap: bool = True, animation: bool = True,
+                       formats: Sequence[str] = ("gif", "mp4"), max_frames: int = 200
+                       ) -> list[Path]:
+    """Media of the active-sensing run of the ``localization`` experiment (``traces.json``).
+
+    Writes ``localization_active.gif`` (+ ``.mp4``): seekers with trails, the target, the
+    estimate and the 1-σ ellipse of the xy block of (3.19) at the estimate (top view); and
+    ``localization_active.mcap``: ``/seeker<i>/pose`` (position, identity attitude, frame
+    ``seeker<i>`` on ``/tf``), ``/seekers/bearings`` (measured bearings, arrows from each
+    seeker), ``/target`` and ``/estimate`` (spheres), ``/estimate/covariance`` (record with
+    the 3x3 matrix [m²]), ``/reward/J_true``, ``/reward/J_estimate`` [1/m⁶] and
+    ``/reward/cond_true``, ``/reward/cond_estimate``.
+    """
+    from hmas.interop.animate import animate_localization
+
+    try:
+        t = np.asarray(traces["t"], float).reshape(-1)
+        S = np.asarray(traces["seekers"], float)
+        E = np.asarray(traces["estimates"], float)
+        target = np.asarray(traces.get("target", [0.0, 0.0, 0.0]), float).reshape(3)
+    except (KeyError, ValueError) as err:
+        raise InvalidInputError(f"localization traces lack t/seekers/estimates: {err}") from err
+    T = t.size
+    if S.ndim != 3 or S.shape[0] != T or S.shape[2] != 3 or E.shape != (T, 3):
+        raise InvalidInputError(
+            f"localization traces: seekers must be (T, n, 3) and estimates (T, 3) with T = {T}, "
+            f"got {S.shape} and {E.shape}")
+    cov = traces.get("covariance")
+    C = None
+    if cov is not None:
+        C = np.array([np.full((3, 3), np.nan) if c is None else np.asarray(c, float)
+                      for c in cov]).reshape(T, 3, 3)
+    idx = _decimate(T, max_frames)
+    out_dir = Path(out_dir)
+    written: list[Path] = []
+    if animation:
+        written += animate_localization(
+            out_dir / "localization_active.gif", t[idx], S[idx], target, estimates=E[idx],
+            covariances=None if C is None else C[idx], formats=formats, max_frames=max_frames,
+            title="active sensing")
+    if mcap:
+        from hmas.interop.mcap_log import McapLogger
+
+        B = traces.get("bearings")
+        B = None if B is None else np.asarray(B, float).reshape(S.shape)
+        series = {k: np.asarray(traces[k], float).reshape(T) for k in
+                  ("J_true", "J_estimate", "cond_true", "cond_estimate") if k in traces}
+        path = out_dir / "localization_active.mcap"
+        with McapLogger(path) as log:
+            for k in idx:
+                tk = t[k]
+                for i in range(S.shape[1]):
+                    log.log_pose(f"/seeker{i}/pose", tk, S[k, i], child_frame_id=f"seeker{i}")
+                if B is not None:
+                    log.log_bearings("/seekers/bearings", tk, S[k], B[k], length=2.0)
+                log.log_points("/target", tk, target, size=0.5, color=(0.0, 0.0, 0.0, 1.0))
+                if np.all(np.isfinite(E[k])):
+                    log.log_points("/estimate", tk, E[k], size=0.3, color=(1.0, 0.1, 0.1, 0.8))
+                if C is not None:
+                    log.log_record("/estimate/covariance", tk, covariance=C[k])
+                for key, v in series.items():
+                    if np.isfinite(v[k]):
+                        log.log_scalar(f"/reward/{key}", tk, v[k])
+        written.append(path)
+    return written
+
+
 def write_media(results_dir, *, mcap: bool = True, animation: bool = True,
                 formats: Sequence[str] = ("gif", "mp4")) -> list[Path]:
     """Walk a ``hmas reproduce`` output folder and write the media of every experiment found.
@@ -123,6 +305,14 @@ def write_media(results_dir, *, mcap: bool = True, animation: bool = True,
         if name == "landing" or any(k in results for k in ("simulation", "experiment")):
             written += landing_media(results, rj.parent, mcap=mcap, animation=animation,
                                      formats=formats)
+        elif name == "formation" and (rj.parent / "traces.json").exists():
+            traces = _read_json(rj.parent / "traces.json")
+            written += formation_media(traces, rj.parent, mcap=mcap, animation=animation,
+                                       formats=formats)
+        elif name == "localization" and (rj.parent / "traces.json").exists():
+            traces = _read_json(rj.parent / "traces.json")
+            written += localization_media(traces, rj.parent, mcap=mcap, animation=animation,
+                                          formats=formats)
         elif name == "tilting" and animation and (rj.parent / "traces.json").exists():
             traces = json.loads((rj.parent / "traces.json").read_text())
             keep = [k for k in sorted(traces) if k.startswith("table_4_4/NMPC/")][:2]

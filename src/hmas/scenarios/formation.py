@@ -7,8 +7,9 @@ Formation (choices where the thesis is silent are stated here and in ``results.j
 * agents 4-6: fully actuated UAVs (``S_p = S_o = I3``) on a horizontal equilateral triangle of
   circumradius ``uav_radius`` (2 m) at height ``uav_height`` (3 m), vertices at 90°, 210°,
   330° about the z axis (the fixed alignment between the two shapes), identity attitude;
-* sensing graph ``G`` (30 directed edges, all bidirectional): ``G_G`` = complete graph on the
-  UGVs (12 edges), ``G_A`` = complete graph on the UAVs (6), and each UAV ↔ two UGVs:
+* sensing graph ``G`` (30 directed edges by default, all bidirectional): ``G_G`` = complete graph on the
+  UGVs (12 edges; other IBR choices with ``ugv_graph``, see :func:`graph_edges`),
+  ``G_A`` = complete graph on the UAVs (6), and each UAV ↔ two UGVs:
   4↔{0, 1}, 5↔{1, 2}, 6↔{2, 3} (12). ``G``, ``G_G`` (in SE(2)) and ``G_A`` (in R³×S³) are
   checked infinitesimally bearing rigid at the desired configuration
   (:func:`hmas.rigidity.require_rigid`). The MA controller uses ``G_G ∪ G_A`` only; its
@@ -25,6 +26,35 @@ bearings of ``G`` (the same edges for both controllers), ``t_s`` = first sample 
 α < 0.75° within ``horizon`` (unsettled runs report ``t_s = E_s = None``, are counted in
 ``unsettled`` and left out of the means and medians), ``E_s = ∫_0^{t_s} ‖δ‖ dt``, and for
 both controllers the settling time of the UAV (``G_A`` edges) and UGV (``G_G`` edges) parts.
+
+Why the UAVs are not ten times faster than the UGVs in MA (issue 3 follow-up; seed 2024,
+20 runs each, MA gains as in ``DEFAULTS`` unless stated; ratio = mean t_s(UGV) / t_s(UAV)):
+
+* ``ugv_graph="complete"`` (default): t_s UAV 20.6 s, UGV 29.3 s, ratio 1.4; with the
+  angle-form Zelazo law instead of the chordal one: 1.1 (8 of 20 UGV runs trapped);
+* ``"ring_diagonal"`` (10 edges): ratio 1.8, but 9 of 20 UGV runs never settle (a bearing
+  stuck anti-parallel to its target, a critical point of the law on a sparse graph);
+* ``"minimal"`` (8 edges, a directed cycle plus what IBR needs): UAV 19.4 s, UGV 119 s,
+  ratio 6.1 (two other minimal IBR graphs with the directed cycle: 7.3 and 7.1, with 2 of 20
+  UGV runs unsettled at 300 s); the ratio does not depend on a common MA gain (all MA gains
+  ×4: UAV 5.2 s, UGV 31.1 s, ratio 6.0, MA t_s 36.2 s, close to the 32.6 s of Table 2.1).
+
+So the topology is indeed what separates the two sub-formations (G_A on three UAVs must be
+complete to be IBR, G_G need not be), as the thesis says, but no IBR G_G we tried gives 10x.
+The minimal graph was *not* made the default: with it the MA path is longer (E_s is a path
+length, see below), and the same-effort test cannot be matched any more (20 runs, MA gains
+×4: SA reaches only -18 % of the MA E_s at ``k_c_max`` = 10, while it settles 3x faster).
+Choose it with ``ugv_graph = "minimal"`` (the bundled TOML file holds the default graph).
+
+Energy vs gain: for the noiseless continuous law ``ẋ = D S δ`` with ``δ = k_c f(x)``,
+``E_s = ∫‖δ‖dt`` is the length of the command path, which a gain only re-times, so E_s is
+independent of ``k_c``. Measured (8 SA runs, k_c = 1 / 4 / 10 / 20): with ``dt = 0.01`` s
+E_s = 26.0 / 26.2 / 26.5 / 27.1; with ``dt = 0.05`` s 26.2 / 27.1 / 39.3 (k_c = 10 is near
+the 20 Hz loop's limit). A smaller step therefore makes the same-effort tuning *less*
+well-posed (the only gain dependence left is the discretisation error), so ``dt`` stays
+0.05 s. The printed Table 2.1 energies instead grow with the gain (SA: E_s 1220 -> 829 when
+t_s 22.1 -> 30.9 s, E_s t_s nearly constant), which an energy quadratic in δ would do; the
+thesis's exact energy is not recoverable from the text, and we keep the printed definition.
 
 Tests: the MA gains are fixed (``ma_*`` settings); the SA gain ``k_c`` is tuned automatically
 so that the SA mean ``E_s`` (test ``same_effort``) or mean ``t_s`` (test ``same_settling``)
@@ -60,6 +90,7 @@ from hmas.scenarios.registry import Experiment, ExperimentContext, register
 __all__ = [
     "UGV",
     "UAV",
+    "UGV_GRAPHS",
     "LEADER",
     "DEFAULTS",
     "QUICK",
@@ -108,6 +139,7 @@ DEFAULTS: dict = {
     "ma_kd": 0.0,
     "ma_i_limit": 2.0,
     "ma_ugv_law": "chordal",
+    "ugv_graph": "complete",
     "match_tol": 0.03,
     "max_iter": 8,
     "figure_runs": 3,
@@ -123,9 +155,27 @@ def _bidir(pairs) -> list[tuple[int, int]]:
     return out
 
 
-def graph_edges() -> dict[str, list[tuple[int, int]]]:
-    """Directed edges of ``G_G``, ``G_A`` and the UAV-UGV cross edges (global indices)."""
-    gg = _bidir([(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)])
+UGV_GRAPHS = ("complete", "ring_diagonal", "minimal")
+"""Choices of the UGV sensing graph ``G_G`` (all IBR in SE(2) at the desired square)."""
+
+
+def graph_edges(ugv_graph: str = "complete") -> dict[str, list[tuple[int, int]]]:
+    """Directed edges of ``G_G``, ``G_A`` and the UAV-UGV cross edges (global indices).
+
+    ``ugv_graph`` selects ``G_G``: ``"complete"`` (K4, 12 directed edges), ``"ring_diagonal"``
+    (bidirectional ring 0-1-2-3-0 plus the diagonal 0-2, 10 edges) or ``"minimal"`` (the
+    directed cycle 0→1→2→3→0 plus 1→0, 3→2 and 0↔2: 8 edges, the fewest an IBR framework of
+    4 agents in SE(2) can have, ``3·4 - 4`` constraints of one angle each).
+    """
+    if ugv_graph == "complete":
+        gg = _bidir([(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)])
+    elif ugv_graph == "ring_diagonal":
+        gg = _bidir([(0, 1), (1, 2), (2, 3), (3, 0), (0, 2)])
+    elif ugv_graph == "minimal":
+        gg = [(0, 1), (1, 2), (2, 3), (3, 0), (1, 0), (3, 2), (0, 2), (2, 0)]
+    else:
+        raise InvalidConfigError(
+            f"unknown ugv_graph {ugv_graph!r}; accepted: {', '.join(UGV_GRAPHS)}")
     ga = _bidir([(4, 5), (5, 6), (6, 4)])
     cross = _bidir([(4, 0), (4, 1), (5, 1), (5, 2), (6, 2), (6, 3)])
     return {"ugv": gg, "uav": ga, "cross": cross}
@@ -145,7 +195,7 @@ def desired_framework(config: dict | None = None, which: str = "full") -> Genera
     """The desired framework ``x*`` with graph ``G`` (``which="full"``) or the MA graph
     ``G_G ∪ G_A`` (``"ma"``)."""
     c = {**DEFAULTS, **(config or {})}
-    e = graph_edges()
+    e = graph_edges(c["ugv_graph"])
     edges = e["ugv"] + e["uav"] + (e["cross"] if which == "full" else [])
     if which not in ("full", "ma"):
         raise InvalidConfigError(f"unknown graph {which!r}; accepted: full, ma")
@@ -359,7 +409,7 @@ def _scenario_cfg(c: dict) -> dict:
     keys = ("horizon", "dt", "sigma_deg", "noise_model", "threshold_deg", "ugv_side",
             "uav_radius", "uav_height", "init_half_width", "yaw0_deg", "min_separation",
             "sa_scaling", "ma_k_ugv", "ma_k_uav", "ma_kp", "ma_ki", "ma_kd", "ma_i_limit",
-            "ma_ugv_law")
+            "ma_ugv_law", "ugv_graph")
     return {k: c[k] for k in keys}
 
 
@@ -380,6 +430,8 @@ def _validate(c: dict) -> None:
         raise InvalidConfigError("formation: need 0 < k_c_min <= k_c_init <= k_c_max")
     if c["sa_scaling"] not in ("inverse", "distance"):
         raise InvalidConfigError("formation.sa_scaling: accepted: inverse, distance")
+    if c["ugv_graph"] not in UGV_GRAPHS:
+        raise InvalidConfigError(f"formation.ugv_graph: accepted: {', '.join(UGV_GRAPHS)}")
 
 
 def run(ctx: ExperimentContext) -> dict:
@@ -447,7 +499,7 @@ def run(ctx: ExperimentContext) -> dict:
         "config": c, "thesis": THESIS,
         "choices": {
             "ugv": list(UGV), "uav": list(UAV), "leader": list(LEADER),
-            "edges": graph_edges(), "alpha_on": "true bearings of G (all 30 edges)",
+            "edges": graph_edges(c["ugv_graph"]), "alpha_on": "true bearings of G (all edges)",
             "unsettled": "t_s = E_s = None; excluded from means/medians, counted in 'unsettled'",
             "tuning": ("MA gains fixed; SA k_c tuned on the first n_cal test seeds, then refined "
                        "on all runs"),
@@ -504,14 +556,17 @@ def _figures(out: Path, c: dict, scen: dict, seed: int, tests: dict) -> list[str
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
     fig.tight_layout()
-    # the two recorded runs, every 5th sample, for animations / logs (hmas.interop)
+    # the two recorded runs, at most 200 evenly spread samples (first and last kept), for
+    # animations / logs (hmas.interop.results_media)
     traces = {}
     for which, res in sims.items():
-        sl = slice(None, None, 5)
+        T = len(res.time)
+        sl = np.unique(np.round(np.linspace(0, T - 1, min(T, 200))).astype(int))
         traces[which] = {"t": res.time[sl].tolist(), "positions": res.positions[sl].tolist(),
                          "quaternions": res.quaternions[sl].tolist(),
                          "alpha_deg": np.degrees(res.alpha[sl]).tolist(), "t_s": res.t_s}
     traces["edges"] = desired_framework(c).graph.edges.tolist()
+    traces["ugv_graph"] = c["ugv_graph"]
     traces["reference"] = desired_framework(c).positions.tolist()
     traces["kinds"] = ["ugv"] * 4 + ["uav"] * 3
     (out / "traces.json").write_text(json.dumps(_jsonable(traces)))
@@ -572,6 +627,15 @@ def _figures(out: Path, c: dict, scen: dict, seed: int, tests: dict) -> list[str
 # ----------------------------------------------------------------------------- report
 def _fmt(x, nd=3):
     return None if x is None else float(f"{x:.{nd}g}")
+
+
+def _energy_note() -> str:
+    """How the printed SA energies scale with the printed SA settling times (Table 2.1)."""
+    a, b = THESIS["same_effort"]["SA"], THESIS["same_settling"]["SA"]
+    e_ratio, t_ratio = a["E_s"] / b["E_s"], b["t_s"] / a["t_s"]
+    return (f"In Table 2.1 the SA energy grows with the gain (E_s ratio {e_ratio:.2f} for a "
+            f"t_s ratio {t_ratio:.2f}), i.e. E_s ∝ 1/t_s, as an energy quadratic in δ would, "
+            "unlike the path length ∫‖δ‖dt used here (the printed definition).")
 
 
 def report(results: dict, out: Path) -> Section:
@@ -656,7 +720,9 @@ def report(results: dict, out: Path) -> Section:
                     "≈ 10", None if r is None else f"{r:.2g}x ({tu:.3g} s vs {tg:.3g} s)",
                     "", "≥ 5x", "holds" if r is not None and r >= 5 else "fails",
                     "mean settling of α restricted to G_A vs G_G edges; both sub-formation laws "
-                    "use the same gain here", "Fig. 2.7a"))
+                    "use the same gain here; G_G = "
+                    f"{results['config'].get('ugv_graph', 'complete')} (see the section text "
+                    "for the topology study)", "Fig. 2.7a"))
     for test, t in (("same effort", se), ("same settling", ss)):
         for ctl in ("SA", "MA"):
             rows.append(Row(f"{test}: {ctl} unsettled runs", None,
@@ -668,7 +734,18 @@ def report(results: dict, out: Path) -> Section:
             f"{results['config']['sigma_deg']}°; α on the true bearings of G. "
             "E_s = ∫‖δ‖dt is almost independent of the gain for a gradient-like law (a gain "
             "re-times the same command path), so the same-effort match is reached only at "
-            "gains where the sampled loop's noise and discretisation raise E_s.")
+            "gains where the sampled loop's noise and discretisation raise E_s (a smaller "
+            "step makes E_s even flatter in k_c, so the 20 Hz loop is kept). "
+            f"{_energy_note()} "
+            f"UGV graph G_G: {results['config'].get('ugv_graph', 'complete')}. The thesis "
+            "attributes the UAV/UGV gap of MA to the topology: G_A on three UAVs must be "
+            "complete to be IBR, G_G need not be. With the complete G_G both sub-formations "
+            "settle at similar speeds; with a minimal directed IBR G_G (ugv_graph = "
+            "\"minimal\", a directed cycle plus the fewest edges IBR needs) the UGVs become "
+            "several times slower, but in our 20-run study still short of ten times, and the "
+            "longer MA paths then make the same-effort match unreachable with k_c <= k_c_max; "
+            "sparser non-minimal graphs (ring + diagonal) trap many UGV runs. Numbers in the "
+            "docstring of hmas.scenarios.formation.")
     return Section("formation", "Heterogeneous formation control: SA vs MA (§2.5, Table 2.1)",
                    rows, figures, text,
                    {"runs": results["runs"], "seed": results["seed"]})

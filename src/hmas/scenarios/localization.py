@@ -16,6 +16,9 @@ and the iteration counts (every update counted, the last one below ε included).
 Part 2 (Fig. 3.4, Fig. 3.5): active sensing from S_a, T = 0.1 s, k = 0.002, reward det Σ^-1,
 for ``duration`` seconds (:func:`hmas.control.active_sensing.run_active_sensing`).
 
+``traces.json`` holds the active-sensing time series decimated to at most 200 samples (seeker
+positions, estimates, bearings, J(t), c_Σ(t), (3.19) at the estimate) for ``hmas media``.
+
 Seeds: scenario ``j`` (0, 1, 2 for S_a, S_b, S_c) draws all its trials from
 ``default_rng(derive_seed(seed, j, STREAM))``; the active-sensing loop uses index 3.
 """
@@ -43,7 +46,7 @@ from hmas.geometry import isotropic_cov, perturb_bearings
 from hmas.report import Row, Section
 from hmas.scenarios.registry import Experiment, ExperimentContext, register
 
-__all__ = ["SCENARIOS", "STREAM", "run_validation", "run", "report"]
+__all__ = ["SCENARIOS", "STREAM", "run_validation", "active_traces", "run", "report"]
 
 SCENARIOS: dict[str, tuple[tuple[float, float, float], ...]] = {
     "S_a": ((-15.0, 0.0, 0.0), (-15.0, 3.0, 0.0), (-15.0, 0.0, -1.0)),
@@ -251,8 +254,36 @@ def _figures(out: Path, scen: dict, act, sigma: float) -> list[str]:
     return files
 
 
+def active_traces(act, sigma: float, max_samples: int = 200) -> dict:
+    """Decimated time series of the active-sensing run for animations / logs (``traces.json``).
+
+    At most ``max_samples`` evenly spread samples (first and last kept) of: ``t`` [s],
+    ``seekers`` (T, n, 3) [m], ``estimates`` (T, 3) [m], measured ``bearings`` (T, n, 3),
+    ``J_true`` / ``J_estimate`` [1/m⁶], ``cond_true`` / ``cond_estimate``, and
+    ``covariance`` (T, 3, 3) [m²]: (3.19) evaluated at the estimate (None where singular);
+    plus the ``target`` (3,) [m], ``sigma_rad`` and the kept sample indices ``index``.
+    """
+    K = len(act.t)
+    idx = np.unique(np.round(np.linspace(0, K - 1, min(K, max_samples))).astype(int))
+    cov = []
+    for k in idx:
+        try:
+            cov.append(np.linalg.inv(information_matrix(act.estimates[k], act.seekers[k],
+                                                        sigma=sigma)))
+        except np.linalg.LinAlgError:
+            cov.append(None)
+    return {
+        "t": act.t[idx], "index": idx, "target": np.asarray(TARGET), "sigma_rad": sigma,
+        "seekers": act.seekers[idx], "estimates": act.estimates[idx],
+        "bearings": act.bearings[idx], "J_true": act.J_true[idx],
+        "J_estimate": act.J_estimate[idx], "cond_true": act.cond_true[idx],
+        "cond_estimate": act.cond_estimate[idx], "covariance": cov,
+    }
+
+
 def run(ctx: ExperimentContext) -> dict:
-    """Run both parts, write ``results.json`` and the figures into ``ctx.out``."""
+    """Run both parts, write ``results.json``, ``traces.json`` (the decimated active-sensing
+    time series, :func:`active_traces`) and the figures into ``ctx.out``."""
     cfg = ctx.config
     sigma = float(np.deg2rad(cfg["sigma_deg"]))
     runs = int(cfg["runs"])
@@ -321,6 +352,7 @@ def run(ctx: ExperimentContext) -> dict:
         "active_sensing": active,
     }
     results["figures"] = _figures(ctx.out, scen, act, sigma)
+    (ctx.out / "traces.json").write_text(json.dumps(to_jsonable(active_traces(act, sigma))))
     results = to_jsonable(results)
     (ctx.out / "results.json").write_text(json.dumps(results, indent=2))
     return results
