@@ -7,9 +7,9 @@ Formation (choices where the thesis is silent are stated here and in ``results.j
 * agents 4-6: fully actuated UAVs (``S_p = S_o = I3``) on a horizontal equilateral triangle of
   circumradius ``uav_radius`` (2 m) at height ``uav_height`` (3 m), vertices at 90°, 210°,
   330° about the z axis (the fixed alignment between the two shapes), identity attitude;
-* sensing graph ``G`` (30 directed edges by default, all bidirectional): ``G_G`` = complete graph on the
-  UGVs (12 edges; other IBR choices with ``ugv_graph``, see :func:`graph_edges`),
-  ``G_A`` = complete graph on the UAVs (6), and each UAV ↔ two UGVs:
+* sensing graph ``G`` (30 directed edges by default, all bidirectional): ``G_G`` = complete
+  graph on the UGVs (12 edges; other IBR choices with ``ugv_graph``, see
+  :func:`graph_edges`), ``G_A`` = complete graph on the UAVs (6), and each UAV ↔ two UGVs:
   4↔{0, 1}, 5↔{1, 2}, 6↔{2, 3} (12). ``G``, ``G_G`` (in SE(2)) and ``G_A`` (in R³×S³) are
   checked infinitesimally bearing rigid at the desired configuration
   (:func:`hmas.rigidity.require_rigid`). The MA controller uses ``G_G ∪ G_A`` only; its
