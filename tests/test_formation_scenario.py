@@ -97,6 +97,20 @@ def test_run_is_seeded_and_reproducible():
     assert a["t_s"] is not None and a["E_s"] > 0
 
 
+def test_effort_norm_is_gain_invariant_and_squared_effort_is_linear():
+    """The energy-vs-gain study of the module docstring, on one noiseless run at a fine
+    step (dt = 0.01 s): E_s = ∫‖δ‖dt is the length of the command path, which a gain only
+    re-times (equal within 2 % for k_c = 1 and 3; the residual is the step's discretisation
+    and the threshold crossing), while E2_s = ∫‖δ‖²dt grows like k_c (ratio 3 within 5 %)."""
+    out = {}
+    for k in (1.0, 3.0):
+        cfg = _cfg("SA", k, horizon=200.0, dt=0.01, sigma_deg=0.0)
+        out[k] = run_one(cfg, 0, 99)
+    assert out[3.0]["E_s"] == pytest.approx(out[1.0]["E_s"], rel=0.02)
+    assert out[3.0]["E2_s"] / out[1.0]["E2_s"] == pytest.approx(3.0, rel=0.05)
+    assert out[3.0]["t_s"] == pytest.approx(out[1.0]["t_s"] / 3.0, rel=0.05)
+
+
 def test_tune_gain_on_known_monotone_laws():
     """t_s ∝ 1/k (a decreasing quantity) and a flat, increasing energy law."""
     t = tune_gain(lambda k: 60.0 / k, 25.0, 1.0, 0.1, 20.0, 0.03, 8, slope_guess=-1.0)
@@ -136,7 +150,7 @@ def test_golden_regression(tmp_path):
                 assert (g[key] is None) == (w[key] is None), (which, key)
                 if w[key] is not None:
                     assert abs(g[key] - w[key]) <= 0.05 + 1e-9, (which, key, g[key], w[key])
-            for key in ("E_s", "E_total"):
+            for key in ("E_s", "E_total", "E2_s", "E2_total"):
                 assert g[key] == pytest.approx(w[key], rel=2e-3), (which, key)
             assert abs(g["steps"] - w["steps"]) <= 1
 
@@ -168,7 +182,9 @@ def test_experiment_end_to_end_small(tmp_path):
     assert isinstance(sec, Section) and len(sec.rows) >= 10
     assert all(r.verdict in VERDICTS for r in sec.rows)
     claims = [r for r in sec.rows if r.quantity.startswith("claim")]
-    assert len(claims) == 3
+    assert len(claims) == 5  # the three of §2.5.2 + two with the quadratic effort
+    sq = stored["tests"]["same_effort_squared"]
+    assert sq["matched"] == "E2_s" and "E2_s_mean" in sq["SA"]
 
 
 def test_bad_config_rejected():

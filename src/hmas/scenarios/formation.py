@@ -143,6 +143,7 @@ DEFAULTS: dict = {
     "match_tol": 0.03,
     "max_iter": 8,
     "figure_runs": 3,
+    "squared_effort_test": True,  # also match the quadratic effort E2_s = ∫‖δ‖² dt
 }
 QUICK: dict = {"runs": 8, "n_cal": 0, "max_iter": 6, "horizon": 150.0, "figure_runs": 2}
 
@@ -297,6 +298,7 @@ def run_one(config: dict, run_index: int, seed: int) -> dict:
     eg = res.extra["E_s_groups"]
     return {
         "t_s": res.t_s, "E_s": res.E_s, "E_total": res.E_total,
+        "E2_s": res.E2_s, "E2_total": res.E2_total,
         "t_s_uav": res.t_s_groups.get("uav"), "t_s_ugv": res.t_s_groups.get("ugv"),
         "E_s_uav": eg.get("uav"), "E_s_ugv": eg.get("ugv"),
         "collided": res.collided, "steps": res.steps, "redraws": redraws,
@@ -324,13 +326,14 @@ def _stats(metrics: list, gain: float) -> dict:
         "unsettled": int(np.sum(~np.isfinite(col("t_s")))) + (len(metrics) - len(ok)),
         "t_s_mean": mean("t_s"), "t_s_median": median("t_s"),
         "E_s_mean": mean("E_s"), "E_s_median": median("E_s"),
+        "E2_s_mean": mean("E2_s"), "E2_s_median": median("E2_s"),
         "t_s_mean_uav": mean("t_s_uav"), "t_s_mean_ugv": mean("t_s_ugv"),
         "t_s_median_uav": median("t_s_uav"), "t_s_median_ugv": median("t_s_ugv"),
         "E_s_mean_uav": mean("E_s_uav"), "E_s_mean_ugv": mean("E_s_ugv"),
         "unsettled_uav": int(np.sum(~np.isfinite(col("t_s_uav")))),
         "unsettled_ugv": int(np.sum(~np.isfinite(col("t_s_ugv")))),
         "collided": int(np.sum(col("collided") > 0)),
-        "t_s": col("t_s").tolist(), "E_s": col("E_s").tolist(),
+        "t_s": col("t_s").tolist(), "E_s": col("E_s").tolist(), "E2_s": col("E2_s").tolist(),
         "t_s_uav_all": col("t_s_uav").tolist(), "t_s_ugv_all": col("t_s_ugv").tolist(),
         "E_s_uav_all": col("E_s_uav").tolist(), "E_s_ugv_all": col("E_s_ugv").tolist(),
     }
@@ -459,7 +462,10 @@ def run(ctx: ExperimentContext) -> dict:
         tests = {}
         tuning = {}
         wall = {"MA": ma.wall_time_s}
-        for test, key in (("same_effort", "E_s"), ("same_settling", "t_s")):
+        plan = [("same_effort", "E_s"), ("same_settling", "t_s")]
+        if c["squared_effort_test"]:
+            plan.append(("same_effort_squared", "E2_s"))
+        for test, key in plan:
             cache: dict = {}
 
             def evaluate(k, runs, key=key, test=test, cache=cache):
@@ -468,7 +474,7 @@ def run(ctx: ExperimentContext) -> dict:
                     cache[(k, runs)] = r
                 return _stats(cache[(k, runs)].metrics, k)[f"{key}_mean"]
 
-            slope = -1.0 if key == "t_s" else 0.05
+            slope = {"t_s": -1.0, "E_s": 0.05, "E2_s": 1.0}[key]
             stages = []
             tune = tune_gain(lambda k: evaluate(k, n_cal), ma_cal_stats[f"{key}_mean"],
                              c["k_c_init"], c["k_c_min"], c["k_c_max"], c["match_tol"],
@@ -575,17 +581,22 @@ def _figures(out: Path, c: dict, scen: dict, seed: int, tests: dict) -> list[str
     plt.close(fig)
     figs.append(p.name)
     # Fig. 2.7: ECDFs
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
-    for r, test in enumerate(("same_effort", "same_settling")):
+    shown = [k for k in ("same_effort", "same_settling", "same_effort_squared") if k in tests]
+    fig, axes = plt.subplots(len(shown), 2, figsize=(11, 4 * len(shown)), squeeze=False)
+    for r, test in enumerate(shown):
         t = tests[test]
+        ekey = "E2_s" if test == "same_effort_squared" else "E_s"
         for col, (key, lab) in enumerate((("t_s", "settling time t_s [s]"),
-                                          ("E_s", "energy E_s"))):
+                                          (ekey, "quadratic effort E2_s = ∫‖δ‖²dt"
+                                           if ekey == "E2_s" else "energy E_s"))):
             ax = axes[r, col]
             for data, name, style in (
                     (t["SA"][key], "SA", dict(color="tab:blue")),
                     (t["MA"][key], "MA", dict(color="tab:red")),
-                    (t["MA"][f"{key}_uav_all"], "MA: UAVs", dict(color="gold", ls="--")),
-                    (t["MA"][f"{key}_ugv_all"], "MA: UGVs", dict(color="purple", ls="--"))):
+                    (t["MA"].get(f"{key}_uav_all", []), "MA: UAVs",
+                     dict(color="gold", ls="--")),
+                    (t["MA"].get(f"{key}_ugv_all", []), "MA: UGVs",
+                     dict(color="purple", ls="--"))):
                 x, F = ecdf(data)
                 if len(x):
                     ax.step(np.r_[0.0, x], np.r_[0.0, F], where="post", label=name, **style)
@@ -723,6 +734,37 @@ def report(results: dict, out: Path) -> Section:
                     "use the same gain here; G_G = "
                     f"{results['config'].get('ugv_graph', 'complete')} (see the section text "
                     "for the topology study)", "Fig. 2.7a"))
+    sq = tests.get("same_effort_squared")
+    if sq is not None:  # supplementary: the quadratic effort E2_s = ∫‖δ‖² dt
+        t = sq
+        mis = t["mismatch"]
+        rows.append(Row("same quadratic effort: matched E2_s mismatch SA vs MA", "0 (matched)",
+                        None if mis is None else f"{100 * mis:+.1f} %", "", "3 %",
+                        "holds" if mis is not None and abs(mis) <= 0.03 else "fails",
+                        f"SA k_c tuned to {t['SA']['gain']:.4g}; E2_s grows linearly with "
+                        "k_c, so this tuning is well-posed", "supplementary"))
+        for q, thv, ours, note in (
+                ("same quadratic effort: t_s(SA) / t_s(MA)", 22.1 / 32.6,
+                 ratio(t["SA"]["t_s_mean"], t["MA"]["t_s_mean"]),
+                 "thesis value from its same-effort row"),
+                ("same settling: E2_s(SA) / E2_s(MA)", 829.0 / 1212.0,
+                 ratio(ss["SA"].get("E2_s_mean"), ss["MA"].get("E2_s_mean")),
+                 "thesis value from its E_s column")):
+            ok = ours is not None and abs(ours - thv) <= 0.1
+            rows.append(Row(q, round(thv, 3), None if ours is None else _fmt(ours), "",
+                            "±0.1 absolute", "reproduced" if ok else "differs",
+                            f"{note}; effort measured as E2_s = ∫_0^ts ‖δ‖² dt instead of the "
+                            "printed ∫‖δ‖dt (see the section text)", "Table 2.1 (supplementary)"))
+        a, b = t["SA"]["t_s_mean"], t["MA"]["t_s_mean"]
+        rows.append(Row("claim (quadratic effort): at equal E2_s SA settles faster than MA",
+                        "holds", None if a is None or b is None else f"{a:.3g} s vs {b:.3g} s",
+                        verdict="holds" if a is not None and b is not None and a < b
+                        else "fails", source="Fig. 2.7a (supplementary)"))
+        a, b = ss["SA"].get("E2_s_mean"), ss["MA"].get("E2_s_mean")
+        rows.append(Row("claim (quadratic effort): at equal settling SA needs less E2_s",
+                        "holds", None if a is None or b is None else f"{a:.3g} vs {b:.3g}",
+                        verdict="holds" if a is not None and b is not None and a < b
+                        else "fails", source="Fig. 2.7b (supplementary)"))
     for test, t in (("same effort", se), ("same settling", ss)):
         for ctl in ("SA", "MA"):
             rows.append(Row(f"{test}: {ctl} unsettled runs", None,
@@ -744,8 +786,15 @@ def report(results: dict, out: Path) -> Section:
             "\"minimal\", a directed cycle plus the fewest edges IBR needs) the UGVs become "
             "several times slower, but in our 20-run study still short of ten times, and the "
             "longer MA paths then make the same-effort match unreachable with k_c <= k_c_max; "
-            "sparser non-minimal graphs (ring + diagonal) trap many UGV runs. Numbers in the "
-            "docstring of hmas.scenarios.formation.")
+            "sparser non-minimal graphs (ring + diagonal) trap many UGV runs. The ratio also "
+            "depends on the unprinted size of the UAV triangle relative to the UGV square: the "
+            "UGV laws are scale-free, but the scale PID (2.28) sets the UAV distances to ρ* "
+            "times the UGV ones and the bearing rates scale like 1/d², so a smaller triangle "
+            "makes the UAVs faster; we kept the sizes chosen before this study rather than "
+            "picking the pair (graph, size) that gives 10x. Numbers in the docstring of "
+            "hmas.scenarios.formation. Supplementary test: with the quadratic effort "
+            "E2_s = ∫‖δ‖²dt (linear in the gain, as the printed energies behave) the "
+            "same-effort tuning is well-posed; its rows are marked supplementary.")
     return Section("formation", "Heterogeneous formation control: SA vs MA (§2.5, Table 2.1)",
                    rows, figures, text,
                    {"runs": results["runs"], "seed": results["seed"]})

@@ -8,8 +8,8 @@ Each control period ``dt`` the simulator
    :func:`~hmas.control.formation.common.measure_bearings`) drawn from the run's RNG;
 3. passes them, with the true distances and relative attitudes (or those of a user-given
    ``relative_state`` estimator), to ``controller.step``;
-4. accumulates ``‖δ‖ dt`` and advances the poses exactly for the held body velocities
-   (:func:`hmas.models.kinematics.step_poses`).
+4. accumulates ``‖δ‖ dt`` (and ``‖δ‖² dt``, see :class:`SimResult`) and advances the poses
+   exactly for the held body velocities (:func:`hmas.models.kinematics.step_poses`).
 
 The run stops at the horizon or, with ``stop_at_settle``, once α and every tracked
 sub-group α have gone below the threshold. A collision (two agents of an edge at the same
@@ -91,6 +91,13 @@ class SimResult:
         Trajectories (steps+1, n, 3) / (steps+1, n, 4) when recorded.
     extra : dict
         ``"E_s_groups"``: per agent group energy up to the group's settling (None if not).
+    E2_s : float or None
+        ``∫_0^{t_s} ‖δ‖² dt`` (None when unsettled): a quadratic effort. Unlike ``E_s``, which
+        for a gradient-like law is the length of the command path and so nearly independent
+        of a common gain, it grows linearly with the gain (offered because the printed
+        Table 2.1 energies scale that way; ``E_s`` is the printed definition).
+    E2_total : float
+        ``∫ ‖δ‖² dt`` over the simulated time.
     """
 
     t_s: float | None
@@ -107,6 +114,8 @@ class SimResult:
     collided: bool = False
     steps: int = 0
     extra: dict = field(default_factory=dict)
+    E2_s: float | None = None
+    E2_total: float = 0.0
 
 
 def _edge_index(union: dict, edges: np.ndarray) -> np.ndarray:
@@ -187,6 +196,8 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
     e_g = {g: 0.0 for g in agent_groups}
     E_g: dict = {g: None for g in agent_groups}
     energy = 0.0
+    energy2 = 0.0
+    E2_s = None
     collided = False
     controller.reset()
     k = 0
@@ -206,7 +217,7 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
         if st.record:
             rec_p[k], rec_q[k] = p, q
         if t_s is None and a < st.threshold:
-            t_s, E_s = t, energy
+            t_s, E_s, E2_s = t, energy, energy2
         for g, idx in groups.items():
             ag = float(err[idx].sum()) / len(idx)
             alpha_g[g][k] = ag
@@ -224,7 +235,9 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
         else:
             d_c, rel = relative_state(p, q, c_src, c_dst)
         cmd = controller.step(bm, d_c, rel, p, q, st.dt)
-        energy += cmd.norm * st.dt
+        nrm = cmd.norm
+        energy += nrm * st.dt
+        energy2 += nrm * nrm * st.dt
         for g, idx in agent_groups.items():
             e_g[g] += st.dt * float(np.sqrt(np.sum(cmd.delta_p[idx] ** 2)
                                             + np.sum(cmd.delta_o[idx] ** 2)))
@@ -238,5 +251,6 @@ def simulate(controller, positions0: np.ndarray, quaternions0: np.ndarray,
         final_positions=p, final_quaternions=q,
         positions=None if rec_p is None else rec_p[:nk],
         quaternions=None if rec_q is None else rec_q[:nk],
-        collided=collided, steps=last, extra={"E_s_groups": E_g},
+        collided=collided, steps=last, extra={"E_s_groups": E_g}, E2_s=E2_s,
+        E2_total=energy2,
     )
