@@ -178,6 +178,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     from rotorpy.vehicles.multirotor import Multirotor
 
     from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
+    from hmas.control.landing.metrics import mission_metrics
     from hmas.control.landing.supervisor import SupervisorConfig
     from hmas.models.quadrotor import AttitudeEstimateParams, AttitudeEstimator
     from hmas.models.target import make_path
@@ -261,27 +262,6 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
                          "vz": vz_before, "phase": ctrl.supervisor.phase,
                          "target_speed": float(np.linalg.norm(v_t_now))}
     sup = ctrl.supervisor
-    t_track, t_land = sup.transition_time("tracking"), sup.transition_time("landing")
-    t_landed, t_conv = sup.transition_time("landed"), sup.t_converged
-    tt = np.asarray(tr["t"])
-    PR = np.asarray(tr["p"]).reshape(-1, 3) - np.asarray(tr["p_t"]).reshape(-1, 3)
-    exy = np.linalg.norm(PR[:, :2], axis=1)
-    t_end = touchdown["t"] if touchdown else (tt[-1] if tt.size else 0.0)
-
-    def _max(t0):
-        if t0 is None:
-            return None
-        sel = (tt >= t0) & (tt <= t_end)
-        return float(exy[sel].max()) if np.any(sel) else None
-
-    win = None
-    if t_conv is not None:
-        t1 = t_land if t_land is not None else tt[-1]
-        win = (tt >= t_conv) & (tt < t1)
-    fz = np.asarray(tr["f_z"])
-    flying = np.isin(np.asarray(tr["phase"]), ("takeoff", "approach", "tracking", "landing"))
-    st = np.asarray(tr["solve_ms"])[flying]
-    st = st[st > 0]
     out = {
         "plant": "rotorpy",
         "rotorpy_vehicle": c["rotorpy_vehicle"],
@@ -290,32 +270,19 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
         "vehicle": c["rotorpy_vehicle"],
         "mass_kg": veh.mass,
         "target_max_speed_mps": float(getattr(base_path, "speed", c["target_speed"])),
-        "landed": bool(touchdown is not None and touchdown["phase"] in ("landing", "landed")),
-        "t_track": t_track,
-        "t_converged": t_conv,
-        "t_land_cmd": t_land,
-        "t_landed": t_landed,
-        "t_touchdown": touchdown["t"] if touchdown else None,
-        "landing_duration_s": (t_landed - t_land) if (t_landed and t_land) else None,
-        "touchdown_error_m": touchdown["xy_error"] if touchdown else None,
-        "contact_vz_mps": touchdown["vz"] if touchdown else None,
+    }
+    out.update(mission_metrics(
+        tr["t"], tr["p"], tr["p_t"], tr["f_z"], tr["solve_ms"], tr["phase"], sup.transitions,
+        sup.t_converged, touchdown, veh.mass * G))
+    out.update({
         "target_speed_at_touchdown_mps": touchdown["target_speed"] if touchdown else None,
-        "max_xy_error_tracking_m": _max(t_conv),
-        "max_xy_error_tracking_after_start_m": _max(t_track),
-        "hover_altitude_m": float(np.median(PR[win, 2])) if win is not None and win.any()
-        else None,
-        "thrust_over_nominal": float(np.median(fz[win]) / (veh.mass * G))
-        if win is not None and win.any() else None,
-        "solve_ms_median": float(np.median(st)) if st.size else None,
-        "solve_ms_p99": float(np.percentile(st, 99)) if st.size else None,
         "fallbacks": int(ctrl.counters["fallbacks"]),
         "dropouts": int(bs.n_lost),
         "hover_safe_steps": int(ctrl.counters["hover_safe_steps"]),
-        "transitions": [[float(a), b_, c_] for a, b_, c_ in sup.transitions],
         "backend": str(getattr(ctrl, "backend", c["backend"])),
         "seed": int(seed),
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in c.items()},
-    }
+    })
     if c["keep_trace"]:
         out["trace"] = tr
     return out

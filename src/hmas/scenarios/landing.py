@@ -36,6 +36,7 @@ import numpy as np
 
 from hmas.campaign import run_campaign
 from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
+from hmas.control.landing.metrics import mission_metrics
 from hmas.control.landing.supervisor import PHASES, SupervisorConfig
 from hmas.errors import BackendUnavailableError, InvalidConfigError
 from hmas.estimation.landing import try_decode
@@ -164,16 +165,15 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
             if not started_target and ctrl.supervisor.phase == "tracking":
                 path = setup.path.with_start(t + setup.target_delay)
                 started_target = True
-            if True:
-                tr["t"].append(t)
-                tr["p"].append(x[0:3].tolist())
-                tr["p_t"].append(p_t.tolist())
-                tr["p_r_hat"].append(cmd.info.get("p_r", np.zeros(3)).tolist())
-                tr["f_z"].append(cmd.thrust_n)
-                tr["w_d"].append(cmd.body_rates.tolist())
-                tr["w"].append(x[10:13].tolist())
-                tr["phase"].append(PHASES.index(cmd.phase))
-                tr["solve_ms"].append(cmd.info.get("solve_ms", 0.0))
+            tr["t"].append(t)
+            tr["p"].append(x[0:3].tolist())
+            tr["p_t"].append(p_t.tolist())
+            tr["p_r_hat"].append(cmd.info.get("p_r", np.zeros(3)).tolist())
+            tr["f_z"].append(cmd.thrust_n)
+            tr["w_d"].append(cmd.body_rates.tolist())
+            tr["w"].append(x[10:13].tolist())
+            tr["phase"].append(PHASES.index(cmd.phase))
+            tr["solve_ms"].append(cmd.info.get("solve_ms", 0.0))
             if cmd.phase == "landed" and t_stop is None:
                 t_stop = t + 0.5
                 vz_cut = float(x[5])
@@ -205,61 +205,22 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
                 # sitting on the platform: carried along with it
                 x[0:2] = p_t_now[:2] + touchdown["offset"]
     sup = ctrl.supervisor
-    t_track = sup.transition_time("tracking")
-    t_land = sup.transition_time("landing")
-    t_landed = sup.transition_time("landed")
-    t_conv = sup.t_converged
-    tt = np.asarray(tr["t"])
-    P = np.asarray(tr["p"]).reshape(-1, 3)
-    PT = np.asarray(tr["p_t"]).reshape(-1, 3)
-    PR = P - PT
-    exy = np.linalg.norm(PR[:, :2], axis=1) if len(tt) else np.zeros(0)
-    t_end = touchdown["t"] if touchdown else (tt[-1] if len(tt) else 0.0)
-
-    def _max(t0):
-        if t0 is None or not len(tt):
-            return None
-        sel = (tt >= t0) & (tt <= t_end)
-        return float(exy[sel].max()) if np.any(sel) else None
-
-    win = None
-    if t_conv is not None and len(tt):
-        t1 = t_land if t_land is not None else tt[-1]
-        win = (tt >= t_conv) & (tt < t1)
-    fz = np.asarray(tr["f_z"])
-    st = np.asarray([s for s, ph in zip(tr["solve_ms"], tr["phase"])
-                     if PHASES[ph] in ("takeoff", "approach", "tracking", "landing") and s > 0])
-    landed = bool(touchdown is not None and touchdown["phase"] in ("landing", "landed"))
-    out = {
-        "landed": landed,
-        "t_track": t_track,
-        "t_converged": t_conv,
-        "t_land_cmd": t_land,
-        "t_landed": t_landed,
-        "t_touchdown": touchdown["t"] if touchdown else None,
-        "landing_duration_s": (t_landed - t_land) if (t_landed and t_land) else None,
-        "max_xy_error_tracking_m": _max(t_conv),
-        "max_xy_error_tracking_after_start_m": _max(t_track),
-        "touchdown_error_m": touchdown["xy_error"] if touchdown else None,
-        "contact_vz_mps": touchdown["vz"] if touchdown else None,
+    out = mission_metrics(
+        tr["t"], tr["p"], tr["p_t"], tr["f_z"], tr["solve_ms"],
+        [PHASES[i] for i in tr["phase"]], sup.transitions, sup.t_converged, touchdown,
+        veh.mass * G)
+    out.update({
         "descent_vz_at_cut_mps": vz_cut,
-        "hover_altitude_m": float(np.median(PR[win, 2])) if win is not None and win.any()
-        else None,
-        "thrust_over_nominal": float(np.median(fz[win]) / (veh.mass * G))
-        if win is not None and win.any() else None,
-        "solve_ms_median": float(np.median(st)) if st.size else None,
-        "solve_ms_p99": float(np.percentile(st, 99)) if st.size else None,
         "fallbacks": int(ctrl.counters["fallbacks"]),
         "dropouts": int(bs.n_lost),
         "hover_safe_steps": int(ctrl.counters["hover_safe_steps"]),
         "invalid_bearing": int(ctrl.counters["invalid_bearing"]),
-        "transitions": [[float(a), b, c] for a, b, c in sup.transitions],
         "backend": ctrl.backend,
         "plant": "hmas",
         "vehicle": veh.name,
         "target_max_speed_mps": float(setup.path.speed),
         "seed": int(seed),
-    }
+    })
     if keep_trace:
         stride = 2
         out["trace"] = {k: v[::stride] for k, v in tr.items()}
