@@ -8,6 +8,7 @@ from hmas.control.landing.controller import (
     LandingControllerConfig,
     build_landing_solver,
 )
+from hmas.control.landing.metrics import mission_metrics
 from hmas.control.landing.ocp import LandingWeights, landing_ocp, stage_weight, terminal_weight
 from hmas.control.landing.supervisor import (
     PHASES,
@@ -26,6 +27,7 @@ __all__ = [
     "SupervisorConfig",
     "build_landing_solver",
     "landing_ocp",
+    "mission_metrics",
     "stage_weight",
     "terminal_weight",
     "trapezoid_profile",
