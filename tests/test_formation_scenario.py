@@ -225,3 +225,7 @@ def test_full_size_claims(tmp_path):
     assert se["SA"]["t_s_mean"] < se["MA"]["t_s_mean"]
     assert ss["SA"]["E_s_mean"] < ss["MA"]["E_s_mean"]
     assert abs(se["mismatch"]) <= 0.03 and abs(ss["mismatch"]) <= 0.03
+    # supplementary quadratic effort: both claims hold with it too, and it is matched
+    sq = res["tests"]["same_effort_squared"]
+    assert abs(sq["mismatch"]) <= 0.03 and sq["SA"]["t_s_mean"] < sq["MA"]["t_s_mean"]
+    assert ss["SA"]["E2_s_mean"] < ss["MA"]["E2_s_mean"]

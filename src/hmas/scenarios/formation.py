@@ -39,8 +39,20 @@ Why the UAVs are not ten times faster than the UGVs in MA (issue 3 follow-up; se
   UGV runs unsettled at 300 s); the ratio does not depend on a common MA gain (all MA gains
   ×4: UAV 5.2 s, UGV 31.1 s, ratio 6.0, MA t_s 36.2 s, close to the 32.6 s of Table 2.1).
 
+* MA gains: the leader-follower PIDs move the UAVs by trivial motions only, so they change
+  the MA t_s (alignment: 49.3 / 33.2 / 30.5 s for k_p, k_i ×0.25 / ×1 / ×4; k_d = 0.3:
+  33.5 s) but not the sub-formation times (ratio 1.42-1.45); ``ma_k_uav`` ×2 halves the UAV
+  time (ratio 2.9), an obvious knob that we do not turn (both laws share one gain);
+* sizes: the UGV laws are scale-free (t_s UGV = 29.3 s whatever ``ugv_side``), but the scale
+  PID (2.28) makes the UAV distances ρ* = r*_A / r*_G times the UGV ones and bearing rates go
+  like 1/d²: complete G_G with ``uav_radius`` 1 / 1.5 / 2 / 3 m gives UAV 8.1 / 12.3 / 20.6 /
+  43.2 s, ratio 3.6 / 2.4 / 1.4 / 0.7 (``ugv_side`` 8 m = ``uav_radius`` 1 m); minimal G_G with
+  ``uav_radius`` 1 / 1.5 m: ratio 14.7 / 10.0.
+
 So the topology is indeed what separates the two sub-formations (G_A on three UAVs must be
-complete to be IBR, G_G need not be), as the thesis says, but no IBR G_G we tried gives 10x.
+complete to be IBR: 5 directed edges give 10 < 11 constraints; G_G need not be), as the
+thesis says, and with the sizes kept no IBR G_G we tried gives 10x. The pair (minimal G_G,
+1.5 m triangle) does, but only the ratio motivates it, so it is not the default.
 The minimal graph was *not* made the default: with it the MA path is longer (E_s is a path
 length, see below), and the same-effort test cannot be matched any more (20 runs, MA gains
 ×4: SA reaches only -18 % of the MA E_s at ``k_c_max`` = 10, while it settles 3x faster).
@@ -55,6 +67,14 @@ well-posed (the only gain dependence left is the discretisation error), so ``dt`
 0.05 s. The printed Table 2.1 energies instead grow with the gain (SA: E_s 1220 -> 829 when
 t_s 22.1 -> 30.9 s, E_s t_s nearly constant), which an energy quadratic in δ would do; the
 thesis's exact energy is not recoverable from the text, and we keep the printed definition.
+Every run also reports ``E2_s = ∫_0^{t_s} ‖δ‖² dt`` (linear in a common gain), and a
+supplementary test ``same_effort_squared`` matches it (``squared_effort_test``). Full size
+(``hmas reproduce formation``, N = 100, seed 2024, 147 s on 2 workers): with ``E_s`` the match
+needs k_c = 8.14 (-2.8 %), t_s(SA)/t_s(MA) = 8.93 / 36.2 s = 0.25 (Table 2.1: 0.68), and at equal
+settling (k_c = 1.85) E_s(SA)/E_s(MA) = 0.87 (0.68); with ``E2_s`` the match is at
+k_c = 3.40 (-1.8 %), t_s ratio 20.0 / 36.2 s = 0.55 and at equal settling E2_s ratio 0.52.
+Both claims hold with both efforts; the scale-free ratios are closer to the thesis with E2_s
+(20 runs: 0.64 and 0.62) but still differ by more than 0.1 at N = 100.
 
 Tests: the MA gains are fixed (``ma_*`` settings); the SA gain ``k_c`` is tuned automatically
 so that the SA mean ``E_s`` (test ``same_effort``) or mean ``t_s`` (test ``same_settling``)
