@@ -1,0 +1,95 @@
+"""Bearing-only target localization and active sensing (thesis ch. 3, §3.3-3.5).
+
+1. Localize a static target from seeker positions and noisy bearings that *you* give (here:
+   the clustered scenario S_a of §3.5 and bearings drawn with σ = 1°, standing in for your
+   measurements) with :func:`hmas.estimation.localize` (Algorithm 1, IWLS, ε = 1e-4 m); print
+   the estimate, the covariance (3.19) at the estimate, J = det(Σ⁻¹) (3.20) and c_Σ.
+2. Run active sensing (§3.4, gradient of (3.24), T = 0.1 s, k = 0.002) for a few seconds from
+   the same seekers and print J before and after.
+
+Run::
+
+    MPLBACKEND=Agg python examples/localize_target.py --duration 5 --out /tmp/loc
+
+Replace ``SEEKERS`` / the bearings with your own data: seekers shaped (n, 3) in metres, bearings
+(n, 3) unit vectors from each seeker towards the target, ``sigma`` the bearing noise standard
+deviation in radians. Saves ``localize_target.png`` (J(t) and the seekers' paths).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from hmas.control import ActiveSensingParams, run_active_sensing
+from hmas.estimation import localize, reward_J
+from hmas.geometry import isotropic_cov, normalize, perturb_bearings
+
+SEEKERS = np.array([[-15.0, 0.0, 0.0], [-15.0, 3.0, 0.0], [-15.0, 0.0, -1.0]])  # S_a [m]
+TARGET = np.zeros(3)  # only used to simulate the measurements [m]
+SIGMA = np.deg2rad(1.0)  # bearing noise standard deviation [rad] (REFERENCE errata, §3.5.1)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
+                    help="folder for the PNG (default: next to this script)")
+    ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--duration", type=float, default=5.0, help="active sensing time [s]")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(args.seed)
+
+    # --- 1. one-shot localization from given seekers and bearings -----------------------
+    b_true = normalize(TARGET - SEEKERS)
+    b_meas = perturb_bearings(b_true, isotropic_cov(SIGMA), rng, model="exp")
+    res = localize(SEEKERS, b_meas, sigma=SIGMA, eps=1e-4)
+    np.set_printoptions(precision=4, suppress=False)
+    print(f"estimate p_t = {res.estimate} m  ({res.iterations} IWLS iterations, converged: "
+          f"{res.converged}; true target {TARGET})")
+    print("covariance (3.19) at the estimate [m^2]:")
+    print(res.covariance)
+    print(f"J = det(Sigma^-1) = {res.J:.4g} 1/m^6, c_Sigma = {res.cond:.3g}")
+    print(f"J at the true target: {float(reward_J(TARGET, SEEKERS, sigma=SIGMA)):.4g} "
+          "(thesis Fig. 3.2, S_a: 0.755e3)")
+
+    # --- 2. active sensing ------------------------------------------------------------------
+    params = ActiveSensingParams(gain=0.002, period=0.1, duration=args.duration)
+    run = run_active_sensing(SEEKERS, TARGET, rng, sigma=SIGMA, params=params, seed=args.seed)
+    print(f"active sensing {args.duration:g} s: J (at the estimate) {run.J_estimate[0]:.4g} -> "
+          f"{run.J_estimate[-1]:.4g}; J (true target) {run.J_true[0]:.4g} -> "
+          f"{run.J_true[-1]:.4g}; c_Sigma {run.cond_true[0]:.3g} -> {run.cond_true[-1]:.3g}")
+    print(f"final estimate {run.estimates[-1]} m; smallest distance change of a seeker per step "
+          f"{run.motion_distance_change.min():.2e} m (>= 0: no seeker approaches the estimate)")
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))
+    a1.semilogy(run.t, run.J_estimate, label="J at the estimate")
+    a1.semilogy(run.t, run.J_true, label="J at the true target")
+    a1.set_xlabel("t [s]")
+    a1.set_ylabel("J = det(Σ⁻¹) [1/m⁶]")
+    a1.legend()
+    for i in range(SEEKERS.shape[0]):
+        a2.plot(run.seekers[:, i, 0], run.seekers[:, i, 1], label=f"seeker {i}")
+        a2.plot(*run.seekers[0, i, :2], "k.")
+    a2.plot(*TARGET[:2], "r*", ms=10, label="target")
+    a2.set_xlabel("x [m]")
+    a2.set_ylabel("y [m]")
+    a2.axis("equal")
+    a2.legend(fontsize=8)
+    fig.tight_layout()
+    png = args.out / "localize_target.png"
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    print(f"figure: {png}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
