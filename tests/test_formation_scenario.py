@@ -178,6 +178,7 @@ def test_experiment_end_to_end_small(tmp_path):
         assert (tmp_path / f).stat().st_size > 1000
     traces = json.loads((tmp_path / "traces.json").read_text())
     assert np.asarray(traces["SA"]["positions"]).shape[1:] == (7, 3)
+    assert 1 < len(traces["MA"]["t"]) <= 200  # decimated for hmas media
     sec = report(stored, tmp_path)
     assert isinstance(sec, Section) and len(sec.rows) >= 10
     assert all(r.verdict in VERDICTS for r in sec.rows)

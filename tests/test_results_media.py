@@ -89,6 +89,27 @@ def test_localization_traces_are_decimated():
     assert J == pytest.approx(tr["J_estimate"][k], rel=1e-6)
 
 
+def test_localization_experiment_writes_traces(tmp_path):
+    """``run`` of the localization experiment (small config) stores the decimated
+    active-sensing series next to results.json, and write_media turns it into media."""
+    from hmas.campaign import CampaignOptions
+    from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
+
+    exp = get_experiment("localization")
+    cfg = validate_config(exp.defaults, {"runs": 50, "active_sensing": {
+        "gain": 0.002, "period": 0.1, "duration": 2.0, "reward": "det"}}, "test")
+    out_dir = tmp_path / "localization"
+    out_dir.mkdir()
+    ctx = ExperimentContext(out=out_dir, config=cfg, seed=1, quick=True,
+                            campaign=CampaignOptions(backend="serial", progress=False))
+    res = exp.run(ctx)
+    tr = json.loads((out_dir / "traces.json").read_text())
+    assert len(tr["t"]) == 21  # 2 s at T = 0.1 s
+    np.testing.assert_allclose(tr["J_true"], res["active_sensing"]["series"]["J_true"])
+    out = write_media(tmp_path, animation=False)
+    assert out == [out_dir / "localization_active.mcap"]
+
+
 def test_write_media_formation_files(results_dir):
     root, written = results_dir
     d = root / "formation"
