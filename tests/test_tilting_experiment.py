@@ -23,7 +23,7 @@ def test_default_cells_cover_tables_4_4_and_4_5():
 
 def test_quick_config_is_valid():
     cfg = validate_config(DEFAULTS, QUICK, "tilting")
-    assert len(cells(cfg)) <= 8
+    assert len(cells(cfg)) <= 10
 
 
 def _cell(ep, et, div=False, nmpc=True):
@@ -69,7 +69,7 @@ def test_quick_run_reproduces_the_qualitative_claims(tmp_path):
                             campaign=CampaignOptions(workers=2, progress=False))
     res = run(ctx)
     stored = json.loads((tmp_path / "results.json").read_text())
-    assert stored["params"] == "authors_code" and stored["backend"] == "casadi"
+    assert stored["params"] == "authors_code" and stored["backend"] in ("casadi", "acados")
     for col in ("NMPC", "FL"):
         for cell in stored["table_4_4"][col].values():
             assert {"e_p_cm", "e_theta_mrad", "diverged"} <= set(cell)

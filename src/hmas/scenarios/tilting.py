@@ -37,7 +37,7 @@ __all__ = ["DEFAULTS", "QUICK", "cells", "run_cell", "run", "report", "THESIS_4_
 DEFAULTS = {
     "params": "authors_code",
     "variant": "physical",
-    "backend": "casadi",
+    "backend": "auto",
     "duration_s": 20.0,
     "t_start_s": 5.0,
     "trajectories": [1, 2, 3, 4, 5, 6],
@@ -58,10 +58,10 @@ DEFAULTS = {
 QUICK = {
     "duration_s": 8.0,
     "t_start_s": 4.0,
-    "trajectories": [1, 3],
+    "trajectories": [1, 2, 3],
     "extended_N": [],
     "mismatch_pct": [20],
-    "mismatch_params": ["k_m"],
+    "mismatch_params": ["m_b", "k_m"],
 }
 
 # Table 4.4 (ê_p [cm], ê_θ [mrad]); None = '-' (not tracked). NMPCe: 10 / 216 on id 6.
@@ -181,6 +181,9 @@ def run(ctx) -> dict:
         results[cell["table"]].setdefault(cell["column"], {})[cell["key"]] = _cell_out(m)
         if m is not None:
             traces[f'{cell["table"]}/{cell["column"]}/{cell["key"]}'] = m["trace"]
+    used = sorted({m["backend"] for m in res.metrics if m is not None and "backend" in m})
+    if used:  # the concrete backend ("auto" resolves to acados when it works here)
+        results["backend"] = used[0] if len(used) == 1 else ",".join(used)
     results["failed_runs"] = int(sum(m is None for m in res.metrics))
     results["errors"] = {str(k): str(v)[-500:] for k, v in (res.errors or {}).items()}
     results["trajectory_limits"] = {}
@@ -441,6 +444,14 @@ def report(results: dict, out: Path) -> Section:
                         _fmt(float(np.median(sm))), "ms", "< 10 ms", "info",
                         f"wall time per RTI step incl. Python, backend {results.get('backend')}"
                         "; shared 2-core machine", "§4.4.2"))
+    for n in (50, 60):
+        c = t44.get(f"NMPC_N{n}", {}).get("6")
+        if c and c.get("solve_ms_median") is not None:
+            rows.append(Row(f"NMPCe N={n} solve time median / p99", "not real time (§4.4.5)",
+                            f"{c['solve_ms_median']:.3g} / {c['solve_ms_p99']:.3g}", "ms",
+                            "< 10 ms", "info", f"backend {results.get('backend')}; in the "
+                            "closed loop on a shared machine (benchmarks: hmas bench)",
+                            "§4.4.5"))
     if results.get("plant_real_time_factor"):
         rows.append(Row("plant + PIDs real-time factor", "–",
                         _fmt(results["plant_real_time_factor"]), "×", "> 1", "info",
