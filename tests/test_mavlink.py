@@ -282,6 +282,42 @@ def test_loopback_sim_and_bridge_land_on_the_moving_platform(tmp_path):
     assert (tmp_path / "land.mcap").stat().st_size > 1000
 
 
+class _LineReader:
+    """Collects a subprocess's stdout lines on a thread, so the test can wait for a line with a
+    timeout (a bare ``readline`` blocks forever if the process goes silent)."""
+
+    def __init__(self, stream, lines: list[str]):
+        import threading
+
+        self._lines = lines
+        self._cond = threading.Condition()
+        self._thread = threading.Thread(target=self._run, args=(stream,), daemon=True)
+        self._thread.start()
+
+    def _run(self, stream) -> None:
+        for line in stream:
+            with self._cond:
+                self._lines.append(line)
+                self._cond.notify_all()
+        with self._cond:
+            self._cond.notify_all()
+
+    def wait_for(self, text: str, timeout_s: float) -> bool:
+        """True once a line containing ``text`` was read; False on timeout or end of output."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while True:
+                if any(text in ln for ln in self._lines):
+                    return True
+                left = deadline - time.monotonic()
+                if left <= 0 or not self._thread.is_alive():
+                    return any(text in ln for ln in self._lines)
+                self._cond.wait(left)
+
+    def join(self, timeout_s: float) -> None:
+        self._thread.join(timeout_s)
+
+
 def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tmp_path):
     """Over real UDP: the simulator is killed in flight, the bridge announces the safety
     switch (no attitude / altitude for 0.5 s) and keeps streaming hover-and-descend; SIGINT (Ctrl-C)
@@ -297,33 +333,33 @@ def test_loopback_vehicle_silence_triggers_hover_and_descend_and_ctrl_c_stops(tm
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     land = subprocess.Popen(
         [sys.executable, "-m", "hmas", "mavlink", "land", "--connection",
-         f"udpin:127.0.0.1:{port}", "--duration", "30", "--summary", str(land_json)],
+         f"udpin:127.0.0.1:{port}", "--duration", "120", "--summary", str(land_json)],
         env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    reader = _LineReader(land.stdout, lines)
     try:
-        lines = []
-        t_end = time.monotonic() + 40
-        while time.monotonic() < t_end:  # wait until the vehicle is flying
-            line = land.stdout.readline()
-            lines.append(line)
-            if "takeoff -> approach" in line or not line:
-                break
+        # Every wait is on a condition with a bounded timeout (generous: CI is this shared 2-core
+        # machine), never a fixed sleep that a slow scheduler can outrun.
+        assert reader.wait_for("takeoff -> approach", 90), "".join(lines)  # flying
         sim.kill()
         sim.wait()
-        while time.monotonic() < t_end:
-            line = land.stdout.readline()
-            lines.append(line)
-            if "SAFETY" in line or not line:
-                break
-        time.sleep(0.5)  # let it stream hover-and-descend for a while
+        assert reader.wait_for("SAFETY", 30), "".join(lines)
+        # the phase event "-> hover_descend" is printed after the first hover-and-descend setpoint
+        # was counted, so the summary's hover_descend_steps is > 0 once it is seen
+        assert reader.wait_for("-> hover_descend", 30), "".join(lines)
+        n0 = len(lines)
         land.send_signal(signal.SIGINT)
-        out, _ = land.communicate(timeout=15)
+        land.wait(timeout=30)
+        reader.join(10)
+        out = "".join(lines[n0:])
     finally:
         for pr in (sim, land):
             if pr.poll() is None:
                 pr.kill()
                 pr.wait()
-    text = "".join(lines) + out
+    text = "".join(lines)
     assert land.returncode == 0, text
+    assert "interrupted: setpoint stream stopped" in out, text
     # attitude (100 Hz) and altitude (30 Hz) stop together: whichever ages first is named
     assert re.search(r"SAFETY: no (attitude|altitude) for more than 0.5 s -> hover-and-descend",
                      text), text
