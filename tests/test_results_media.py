@@ -162,6 +162,9 @@ def test_formation_media_decimates(results_dir, tmp_path):
     out = formation_media(tr, tmp_path, animation=False, max_frames=10)
     msgs = _read_mcap(out[0])
     assert sum(m[0] == "/sa/agent0/pose" for m in msgs) == 10
+    gifs = formation_media({"SA": tr["SA"], "kinds": tr["kinds"]}, tmp_path, mcap=False,
+                           formats=("gif",), gif_frames=7)
+    assert [p.name for p in gifs] == ["formation_SA.gif"] and _gif_frames(gifs[0]) == 7
 
 
 def test_formation_reference_aligned_to_final_pose(tmp_path):

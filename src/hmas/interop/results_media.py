@@ -133,8 +133,8 @@ def _aligned_reference(reference: np.ndarray, final: np.ndarray) -> np.ndarray:
 
 
 def formation_media(traces: dict, out_dir, *, mcap: bool = True, animation: bool = True,
-                    formats: Sequence[str] = ("gif", "mp4"), max_frames: int = 200
-                    ) -> list[Path]:
+                    formats: Sequence[str] = ("gif", "mp4"), max_frames: int = 200,
+                    gif_frames: int = 120) -> list[Path]:
     """Media of the two recorded runs (``SA``, ``MA``) of the ``formation`` experiment.
 
     ``traces`` is the experiment's ``traces.json``: per run ``t`` (T,) [s], ``positions``
@@ -147,7 +147,8 @@ def formation_media(traces: dict, out_dir, *, mcap: bool = True, animation: bool
     ``x*``); and one ``formation.mcap`` with both runs, topics ``/<run>/agent<i>/pose`` (+ a
     ``<run>_agent<i>`` frame on ``/tf``), ``/<run>/bearings`` (true world-frame bearings of the
     edges of G as arrows), ``/<run>/reference`` (aligned desired positions, spheres) and
-    ``/<run>/alpha_deg`` (α (2.30) [deg]). At most ``max_frames`` samples per run.
+    ``/<run>/alpha_deg`` (α (2.30) [deg]). At most ``max_frames`` samples per run in the
+    MCAP and ``min(gif_frames, max_frames)`` frames per animation (about 1 MB per GIF).
     """
     from hmas.interop.animate import animate_formation
 
@@ -188,8 +189,8 @@ def formation_media(traces: dict, out_dir, *, mcap: bool = True, animation: bool
             ts = "unsettled" if r["t_s"] is None else f"t_s = {r['t_s']:.1f} s"
             written += animate_formation(
                 out_dir / f"formation_{name}.gif", r["t"], r["P"], edges=edges,
-                references=r["ref"], colors=colors, formats=formats, max_frames=max_frames,
-                title=f"{name} ({ts})")
+                references=r["ref"], colors=colors, formats=formats,
+                max_frames=min(gif_frames, max_frames), title=f"{name} ({ts})")
     if mcap:
         from hmas.interop.mcap_log import McapLogger
 
