@@ -32,8 +32,9 @@ Why the UAVs are not ten times faster than the UGVs in MA (issue 3 follow-up; se
 
 * ``ugv_graph="complete"`` (default): t_s UAV 20.6 s, UGV 29.3 s, ratio 1.4; with the
   angle-form Zelazo law instead of the chordal one: 1.1 (8 of 20 UGV runs trapped);
-* ``"ring_diagonal"`` (10 edges): ratio 1.8, but 9 of 20 UGV runs never settle (a bearing
-  stuck anti-parallel to its target, a critical point of the law on a sparse graph);
+* ``"ring_diagonal"`` (10 edges): ratio 1.8, but 9 of 20 UGV runs never settle: they all
+  stop at the same spurious equilibrium of the law on this graph (α_G ≈ 43.6°, edge errors
+  19° on two ring sides, 71° on the other two, 38° on the diagonal);
 * ``"minimal"`` (8 edges, a directed cycle plus what IBR needs): UAV 19.4 s, UGV 119 s,
   ratio 6.1 (two other minimal IBR graphs with the directed cycle: 7.3 and 7.1, with 2 of 20
   UGV runs unsettled at 300 s); the ratio does not depend on a common MA gain (all MA gains
@@ -55,7 +56,8 @@ thesis says, and with the sizes kept no IBR G_G we tried gives 10x. The pair (mi
 1.5 m triangle) does, but only the ratio motivates it, so it is not the default.
 The minimal graph was *not* made the default: with it the MA path is longer (E_s is a path
 length, see below), and the same-effort test cannot be matched any more (20 runs, MA gains
-×4: SA reaches only -18 % of the MA E_s at ``k_c_max`` = 10, while it settles 3x faster).
+×4: the SA E_s is 30.3 / 33.7 / 33.9 at k_c = 2 / 8 / 8.8 and 2098 at 11.3 (the 20 Hz loop
+is unstable there), against 43.7 for MA; the closest SA is 18-22 % cheaper, and 3x faster).
 Choose it with ``ugv_graph = "minimal"`` (the bundled TOML file holds the default graph).
 
 Energy vs gain: for the noiseless continuous law ``ẋ = D S δ`` with ``δ = k_c f(x)``,
