@@ -32,6 +32,7 @@ __all__ = [
     "DOMAIN_KINDS",
     "Actuation",
     "GeneralizedFramework",
+    "MAX_COORDINATE",
     "actuation_of",
     "check_nondegenerate",
     "coincident_pair",
@@ -42,6 +43,9 @@ _I3 = np.eye(3)
 _E12 = np.eye(3)[:, :2]
 _E3 = np.eye(3)[:, 2:]
 _NONE = np.zeros((3, 0))
+
+#: Largest accepted |coordinate| of a position [m]: squared distances stay finite in float64.
+MAX_COORDINATE = 1e100
 
 
 @dataclass(frozen=True)
@@ -235,6 +239,12 @@ class GeneralizedFramework:
             p = np.column_stack([p, np.zeros(n)])
         if not np.all(np.isfinite(p)):
             raise InvalidInputError("positions contain NaN or inf")
+        if np.abs(p).max(initial=0.0) > MAX_COORDINATE:
+            raise InvalidInputError(
+                f"positions up to {np.abs(p).max():.3g} m in magnitude; accepted: "
+                f"|coordinate| <= {MAX_COORDINATE:g} m (distances and their squares must stay "
+                "finite in float64)"
+            )
         q = np.asarray(self.quaternions, dtype=float)
         if q.shape != (n, 4):
             raise InvalidInputError(f"quaternions must be shaped (n, 4) with n={n}, got {q.shape}")

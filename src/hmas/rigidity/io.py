@@ -51,6 +51,8 @@ _AGENT_KEYS = {"name", "kind", "position", "quaternion", "yaw", "S_p", "S_o"}
 def read_structured_file(path: str | Path) -> dict:
     """Read a ``.json`` or ``.toml`` file into a dict, with clear errors."""
     path = Path(path)
+    if path.is_dir():
+        raise InvalidConfigError(f"{path} is a directory; give a .json or .toml file")
     if not path.is_file():
         raise InvalidConfigError(f"file not found: {path}")
     suffix = path.suffix.lower()
@@ -193,6 +195,8 @@ def resolve_framework_path(path: str | Path) -> Path:
     bundled = bundled_frameworks()
     if str(path) in bundled:
         return bundled[str(path)]
+    if p.is_dir():
+        raise InvalidConfigError(f"{path} is a directory; give a .json or .toml file")
     raise InvalidConfigError(
         f"file not found: {path}; give a .json/.toml path or a bundled example: "
         f"{', '.join(bundled)}"
