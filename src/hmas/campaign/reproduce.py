@@ -124,6 +124,9 @@ def experiment_config(exp: Any, quick: bool, runs: int | None = None,
         cfg["runs"] = int(runs)
     if user:
         cfg = validate_config(cfg, user, where or f"[{exp.name}]")
+    check = getattr(exp, "check", None)
+    if check is not None:
+        check(cfg)
     return cfg
 
 

@@ -64,8 +64,8 @@ from hmas.sensing.landing_sensors import (
 )
 
 __all__ = ["MissionSetup", "run_mission", "decoder_case", "decoder_study", "mission_setup",
-           "mission_run", "rotorpy_mission_config", "require_rotorpy", "DEFAULTS", "QUICK",
-           "MISSIONS", "PLANTS", "THESIS"]
+           "mission_run", "check_config", "rotorpy_mission_config", "require_rotorpy",
+           "DEFAULTS", "QUICK", "MISSIONS", "PLANTS", "THESIS"]
 
 DEG = np.pi / 180.0
 
@@ -268,12 +268,14 @@ def decoder_case(p_x: float, p_z: float, sigma: float, n: int,
     }
 
 
-def decoder_study(cases: int, n: int, sigma_deg: float, seed: int) -> list[dict]:
-    """All Fig. 5.3 cases ``k = 0..cases-1`` (seeds from ``seed`` per case)."""
+def decoder_study(cases: int, n: int, sigma_deg: float, seed: int,
+                  altitude: float = 5.0) -> list[dict]:
+    """All Fig. 5.3 cases ``k = 0..cases-1``: UAV at ``(2.5 k, 0, altitude)`` m (seeds from
+    ``seed`` per case)."""
     out = []
     for k in range(cases):
         rng = np.random.default_rng([seed, k])
-        out.append(decoder_case(2.5 * k, 5.0, sigma_deg * DEG, n, rng))
+        out.append(decoder_case(2.5 * k, float(altitude), sigma_deg * DEG, n, rng))
     return out
 
 
@@ -339,6 +341,52 @@ def _check_plant(c: dict) -> str:
         raise InvalidConfigError(f"[landing] plant {plant!r} unknown; accepted: "
                                  f"{', '.join(PLANTS)}")
     return plant
+
+
+_POSITIVE = ("plant_dt", "tracking_duration", "sim_speed", "sim_rect_x", "sim_rect_y",
+             "sim_corner_radius", "exp_speed", "exp_rect_x", "exp_rect_y", "exp_corner_radius",
+             "thrust_mismatch", "rotorpy_k_w", "rotorpy_dt", "decoder_sigma_deg",
+             "decoder_altitude")
+_NON_NEGATIVE = ("target_delay", "attitude_sigma_deg", "sim_bearing_sigma_deg",
+                 "sim_altitude_sigma", "exp_bearing_sigma_deg", "exp_altitude_sigma",
+                 "k_integral")
+_LENGTHS = {"sim_start": 2, "exp_start": 2, "attitude_bias_deg": 3}
+
+
+def check_config(config: dict) -> None:
+    """Value checks of a landing configuration (types are checked by the registry).
+
+    Raises
+    ------
+    InvalidConfigError
+        Naming the key, the value and what is accepted.
+    """
+    c = {**DEFAULTS, **config}
+
+    def bad(key: str, accepted: str) -> InvalidConfigError:
+        return InvalidConfigError(f"[landing].{key} = {c[key]!r}; accepted: {accepted}")
+
+    for k in _POSITIVE:
+        if not float(c[k]) > 0.0:
+            raise bad(k, "a number > 0")
+    for k in _NON_NEGATIVE:
+        if not float(c[k]) >= 0.0:
+            raise bad(k, "a number >= 0")
+    for k, n in _LENGTHS.items():
+        if len(c[k]) != n:
+            raise bad(k, f"a list of {n} numbers")
+    if float(c["plant_dt"]) > LandingControllerConfig().Ts:
+        raise bad("plant_dt", f"a step (0, {LandingControllerConfig().Ts:g}] s (at most the "
+                  "controller period Ts)")
+    if not 0.0 <= float(c["bearing_dropout_prob"]) < 1.0:
+        raise bad("bearing_dropout_prob", "a probability in [0, 1)")
+    if not 0.0 <= float(c["camera_fov_half_angle_deg"]) < 180.0:
+        raise bad("camera_fov_half_angle_deg", "[0, 180) degrees (0 = unlimited)")
+    if int(c["decoder_cases"]) < 1:
+        raise bad("decoder_cases", "an integer >= 1")
+    if int(c["decoder_samples"]) < 20:
+        raise bad("decoder_samples", "an integer >= 20 (the normality test needs samples)")
+    _check_plant(c)
 
 
 def rotorpy_mission_config(config: dict) -> dict:
@@ -441,7 +489,8 @@ def mission_run(config: dict, run_index: int, seed: int) -> dict:
         return run_mission(mission_setup(config, MISSIONS[run_index]), seed)
     return {"decoder_study": decoder_study(int(config["decoder_cases"]),
                                            int(config["decoder_samples"]),
-                                           float(config["decoder_sigma_deg"]), seed)}
+                                           float(config["decoder_sigma_deg"]), seed,
+                                           float(config.get("decoder_altitude", 5.0)))}
 
 
 # ---------------------------------------------------------------------- figures
@@ -792,6 +841,6 @@ def report(results: dict, out: Path) -> Section:
 register(Experiment(
     name="landing",
     title="Bearing-based landing on a moving platform (thesis ch. 5)",
-    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="5",
+    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="5", check=check_config,
 ))
 

@@ -14,7 +14,12 @@ Contract of an experiment
     Builds the report section (thesis vs. this run) from stored results only.
 ``defaults`` / ``quick``
     Default configuration (key -> value; the types of the defaults are the accepted types)
-    and the overrides applied by ``--quick``.
+    and the overrides applied by ``--quick``. Floats (and the numbers of lists whose defaults
+    are numbers) must be finite.
+``check(config: dict) -> None`` (optional)
+    Checks of values (ranges, choices) on the merged configuration; raises
+    :class:`~hmas.errors.InvalidConfigError` naming the key and the accepted values. It runs
+    before anything is created, so ``hmas reproduce`` stops with exit code 2.
 
 Failed runs
 -----------
@@ -32,6 +37,7 @@ own) may be registered with :func:`register` and are then run by name and by ``a
 from __future__ import annotations
 
 import importlib
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,6 +102,7 @@ class Experiment:
     defaults: Mapping[str, Any] = field(default_factory=dict)
     quick: Mapping[str, Any] = field(default_factory=dict)
     chapter: str = ""
+    check: Callable[[dict], None] | None = None
 
 
 _REGISTRY: dict[str, Experiment] = {}
@@ -196,5 +203,16 @@ def validate_config(defaults: Mapping[str, Any], user: Mapping[str, Any], where:
             value = validate_config(d, value, f"{where}.{key}")
         elif isinstance(d, float):
             value = float(value)
+            if not math.isfinite(value):
+                raise InvalidConfigError(f"{where}.{key}: expected a finite number, got {value}")
+        elif isinstance(d, (list, tuple)) and d and all(_is_number(x) for x in d):
+            bad = [x for x in value if not (_is_number(x) and math.isfinite(x))]
+            if bad:
+                raise InvalidConfigError(
+                    f"{where}.{key}: expected a list of finite numbers, got {list(value)!r}")
         out[key] = value
     return out
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
