@@ -85,7 +85,8 @@ def plot(fw: GeneralizedFramework, flexible: np.ndarray, added, path: Path) -> N
         ax.text(*p[i], f" {name}")
     if flexible.size:
         v = motion_velocities(fw, flexible[:, 0])
-        ax.quiver(*p.T, *v.T, length=2.0, color="tab:red", label="flexible motion (before)")
+        ax.quiver(*p.T, *v.T, length=2.0, color="tab:red",
+                  label="flexible motion before (linear velocities)")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
