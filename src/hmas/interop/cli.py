@@ -88,7 +88,16 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 
 def _cmd_media(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from hmas.errors import InvalidConfigError
     from hmas.interop.results_media import write_media
+    from hmas.report.build import experiments_in
+
+    if Path(args.dir).is_dir() and not experiments_in(Path(args.dir)):
+        raise InvalidConfigError(
+            f"{args.dir} holds no results of hmas reproduce (no status.json, no "
+            "<experiment>/results.json); give the --out folder of hmas reproduce")
 
     formats = ("gif", "mp4") if not args.gif_only else ("gif",)
     written = write_media(args.dir, mcap=not args.no_mcap, animation=not args.no_animation,
@@ -118,7 +127,7 @@ def add_subcommands(subparsers) -> None:
     mv = subparsers.add_parser("mavlink", help="PX4 offboard bridge over MAVLink and a "
                                "MAVLink vehicle simulator (extra hmas[interop])")
     sub = mv.add_subparsers(dest="mavlink_command", metavar="SUBCOMMAND")
-    mv.set_defaults(func=lambda a: (mv.print_help(), 0)[1])
+    sub.required = True  # ``hmas mavlink`` alone is a usage error (exit 2), like ``hmas``
 
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--connection", required=True,

@@ -23,8 +23,8 @@ from hmas.errors import InvalidConfigError
 from hmas.report.types import VERDICTS, Row, Section
 from hmas.scenarios.registry import available_experiments, get_experiment, known_experiments
 
-__all__ = ["build_report", "collect_sections", "ExperimentReport", "collect", "verdict_counts",
-           "render_markdown", "render_html", "summary"]
+__all__ = ["build_report", "collect_sections", "ExperimentReport", "collect", "experiments_in",
+           "verdict_counts", "render_markdown", "render_html", "summary"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
          ".gif": "image/gif", ".svg": "image/svg+xml"}
@@ -86,17 +86,36 @@ def _read_json(path: Path) -> Any:
         return None
 
 
-def collect(out: Path) -> list[ExperimentReport]:
-    """One :class:`ExperimentReport` per experiment found under ``out`` (status or folder)."""
+def experiments_in(out: Path) -> list[str]:
+    """Names of the experiments stored under the results folder ``out`` (from its
+    ``status.json`` and its ``<name>/results.json`` / ``<name>/meta.json`` files), thesis
+    experiments first; empty for a folder that ``hmas reproduce`` did not write.
+
+    Raises
+    ------
+    InvalidConfigError
+        If ``out`` does not exist or is not a folder.
+    """
     out = Path(out).resolve()
-    if not out.is_dir():
+    if not out.exists():
         raise InvalidConfigError(f"no such results folder: {out}")
+    if not out.is_dir():
+        raise InvalidConfigError(f"{out} is not a folder; give the --out folder of hmas reproduce")
     status = _read_json(out / "status.json")
     status = dict(status) if isinstance(status, Mapping) else {}
     names = [n for n in known_experiments() if n in status or (out / n / "results.json").is_file()
              or (out / n / "meta.json").is_file()]
     names += [n for n in status if n not in names]
     names += sorted(p.parent.name for p in out.glob("*/meta.json") if p.parent.name not in names)
+    return names
+
+
+def collect(out: Path) -> list[ExperimentReport]:
+    """One :class:`ExperimentReport` per experiment found under ``out`` (status or folder)."""
+    out = Path(out).resolve()
+    names = experiments_in(out)
+    status = _read_json(out / "status.json")
+    status = dict(status) if isinstance(status, Mapping) else {}
     avail = available_experiments()
     reports = []
     for name in names:
