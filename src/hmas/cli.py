@@ -83,8 +83,13 @@ def _write_media(out: Path, mcap: bool, animation: bool) -> list:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from hmas.report.build import build_report
+    from hmas.errors import InvalidConfigError
+    from hmas.report.build import build_report, experiments_in
 
+    if not experiments_in(Path(args.dir)):
+        raise InvalidConfigError(
+            f"{args.dir} holds no results of hmas reproduce (no status.json, no "
+            "<experiment>/results.json); give the --out folder of hmas reproduce")
     md, html = build_report(Path(args.dir))
     print(f"report: {html.resolve()}\n        {md.resolve()}")
     return 0
@@ -119,12 +124,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"hmas {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True  # a bare ``hmas`` is a usage error: usage + one line, exit 2
 
     r = sub.add_parser("rigidity", help="infinitesimal bearing rigidity of a framework file")
     r.add_argument("file", help="framework description (.json or .toml)")
     r.add_argument("--json", action="store_true", help="machine-readable output")
     r.add_argument("--motions", action="store_true", help="include motion bases in --json")
-    r.add_argument("--method", default="auto", choices=("auto", "dense", "sparse"))
+    r.add_argument("--method", default="auto", choices=("auto", "dense", "sparse"),
+                   help="rank computation: dense SVD, sparse eigensolver, or auto (dense for "
+                        "small frameworks; default)")
     r.set_defaults(func=_cmd_rigidity)
 
     rp = sub.add_parser("reproduce", help="reproduce thesis experiments and build the report")
@@ -165,11 +173,12 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="benchmarks of the hot paths against their baselines")
     b.add_argument("--quick", action="store_true", help="few repetitions (under a minute)")
     b.add_argument("--json", default=None, help="write the results to this JSON file")
-    b.add_argument("--only", nargs="+", default=None, metavar="NAME")
+    b.add_argument("--only", nargs="+", default=None, metavar="NAME",
+                   help="run only these benchmarks (an unknown name lists the accepted ones)")
     b.set_defaults(func=_cmd_bench)
 
     d = sub.add_parser("doctor", help="check optional backends (acados, CasADi plugins, ...)")
-    d.add_argument("--verbose", action="store_true")
+    d.add_argument("--verbose", action="store_true", help="details of every check")
     d.set_defaults(func=_cmd_doctor)
 
     # optional command groups contributed by other packages (e.g. ``hmas mavlink ...``)
@@ -186,9 +195,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``hmas`` command."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 0
     try:
         return int(args.func(args) or 0)
     except HmasError as err:
