@@ -58,3 +58,37 @@ def test_example_runs(name: str, tmp_path: Path):
         assert s in proc.stdout, f"examples/{name}.py did not print {s!r}:\n{proc.stdout}"
     out = tmp_path / artefact
     assert out.is_file() and out.stat().st_size > 0, f"examples/{name}.py did not write {out}"
+
+
+DOCS = Path(__file__).resolve().parents[1] / "docs"
+PAGES = ("rigidity", "formation", "localization", "tilting", "landing", "campaigns")
+
+
+@pytest.mark.parametrize("page", PAGES)
+def test_doc_page_references_exist(page: str):
+    """The user pages only point at examples, experiments and figures that exist."""
+    import re
+
+    from hmas.scenarios.registry import known_experiments
+
+    text = (DOCS / f"{page}.md").read_text(encoding="utf-8")
+    for script in set(re.findall(r"examples/(\w+)\.py", text)):
+        assert (EXAMPLES / f"{script}.py").is_file(), f"docs/{page}.md names examples/{script}.py"
+    names = set(known_experiments())
+    for exp in set(re.findall(r"hmas reproduce (\w+)", text)):
+        assert exp in names, f"docs/{page}.md names unknown experiment {exp!r} ({sorted(names)})"
+
+
+@pytest.mark.parametrize("page", ["formation", "localization", "tilting", "landing"])
+def test_doc_page_figures_are_written_by_the_experiment(page: str):
+    """Every figure a page says ``hmas reproduce`` writes is named in the experiment's code."""
+    import re
+
+    text = (DOCS / f"{page}.md").read_text(encoding="utf-8")
+    src = (Path(__file__).resolve().parents[1] / "src" / "hmas" / "scenarios"
+           / f"{page}.py").read_text(encoding="utf-8")
+    examples = {p.stem for p in EXAMPLES.glob("*.py")}
+    figures = {f for f in re.findall(r"`([\w]+)\.png`", text) if f not in examples}
+    assert figures, f"docs/{page}.md lists no figures"
+    missing = sorted(f for f in figures if f"{f}.png" not in src)
+    assert not missing, f"docs/{page}.md lists figures the experiment does not write: {missing}"
