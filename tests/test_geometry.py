@@ -366,3 +366,29 @@ def test_bearing_and_normalize():
         normalize([1.0, np.inf, 0.0])
     with pytest.raises(InvalidInputError):
         geodesic_angle([1.0, 0.0], [0.0, 1.0])
+
+
+# ------------------------------------------------------------------ bad input (review fixes)
+
+@pytest.mark.parametrize("call", [
+    lambda: projector([np.nan, 0.0, 1.0]),
+    lambda: bearing([0.0, 0.0, 0.0], [np.inf, 0.0, 0.0]),
+    lambda: geodesic_angle([1.0, 0.0, 0.0], [np.nan, 0.0, 0.0]),
+    lambda: quat_integrate([1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0], float("nan")),
+    lambda: quat_integrate([1.0, 0.0, 0.0, 0.0], [0.0, np.nan, 1.0], 0.01),
+])
+def test_non_finite_input_raises_instead_of_returning_nan(call):
+    # each of these used to return NaN silently
+    with pytest.raises(InvalidInputError, match="finite|NaN"):
+        call()
+
+
+def test_exp_and_log_maps_need_points_on_the_sphere():
+    # a non-unit base point used to give a wrong point silently (exp) or a wrong vector (log)
+    with pytest.raises(InvalidInputError, match="unit vectors"):
+        sphere_exp([2.0, 0.0, 0.0], [0.0, 0.1, 0.0])
+    with pytest.raises(InvalidInputError, match="unit vectors"):
+        sphere_log([1.0, 0.0, 0.0], [0.0, 3.0, 0.0])
+    # within the tolerance (1e-6) still accepted
+    c = sphere_exp([1.0 + 1e-9, 0.0, 0.0], [0.0, 0.1, 0.0])
+    assert np.isclose(geodesic_angle([1.0, 0.0, 0.0], c), 0.1)

@@ -237,6 +237,11 @@ def quat_integrate(q, omega_body, dt: float) -> np.ndarray:
     """
     q = np.asarray(q, dtype=float)
     w = np.asarray(omega_body, dtype=float)
+    if not (np.isfinite(dt) and np.all(np.isfinite(w))):
+        raise InvalidInputError(
+            f"quat_integrate needs a finite dt [s] and body rate [rad/s]; got dt={dt!r}, "
+            f"omega={w.tolist()}"
+        )
     theta = np.linalg.norm(w, axis=-1, keepdims=True) * dt
     half = 0.5 * theta
     # sin(half)/|w| written stably: dt * sinc(half) / 2

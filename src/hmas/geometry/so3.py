@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmas.errors import DegenerateGeometryError
+from hmas.geometry._checks import as_array
 
 __all__ = ["skew", "vee", "projector", "rotation_angle"]
 
@@ -53,7 +54,7 @@ def projector(x) -> np.ndarray:
     DegenerateGeometryError
         If any ``x`` has zero length (its normal plane is undefined).
     """
-    x = np.asarray(x, dtype=float)
+    x = as_array(x, 3, "x")
     n2 = np.sum(x * x, axis=-1)
     if np.any(n2 < 1e-300):
         raise DegenerateGeometryError(

@@ -12,6 +12,19 @@ from hmas.geometry._checks import as_array
 
 __all__ = ["normalize", "bearing", "sphere_exp", "sphere_log", "geodesic_angle"]
 
+_UNIT_TOL = 1e-6  # accepted deviation of |b| from 1 for points that must lie on S²
+
+
+def _unit(a: np.ndarray, name: str) -> np.ndarray:
+    n = np.linalg.norm(a, axis=-1)
+    if np.any(np.abs(n - 1.0) > _UNIT_TOL):
+        worst = float(n.reshape(-1)[np.argmax(np.abs(n - 1.0).reshape(-1))])
+        raise InvalidInputError(
+            f"{name} must be unit vectors (points of S²), found one of norm {worst:.6g}; "
+            "normalise it first (hmas.geometry.normalize)"
+        )
+    return a
+
 
 def normalize(v, name: str = "v", tol: float = 1e-12) -> np.ndarray:
     """Unit vectors ``v / |v|``; raises :class:`DegenerateGeometryError` for ``|v| <= tol``."""
@@ -32,7 +45,7 @@ def bearing(p_from, p_to) -> np.ndarray:
     DegenerateGeometryError
         If two points coincide.
     """
-    d = np.asarray(p_to, dtype=float) - np.asarray(p_from, dtype=float)
+    d = as_array(p_to, 3, "p_to") - as_array(p_from, 3, "p_from")
     n = np.linalg.norm(d, axis=-1, keepdims=True)
     if np.any(n <= 1e-12):
         raise DegenerateGeometryError(
@@ -56,7 +69,7 @@ def sphere_exp(b, v) -> np.ndarray:
     ndarray, shape (..., 3)
         Points on S² at arc length ``|v|`` from ``b`` along ``v``.
     """
-    b = as_array(b, 3, "b")
+    b = _unit(as_array(b, 3, "b"), "b")
     v = as_array(v, 3, "v")
     v = v - np.sum(v * b, axis=-1, keepdims=True) * b
     t = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -75,9 +88,11 @@ def sphere_log(b, c) -> np.ndarray:
     ------
     DegenerateGeometryError
         If ``c = -b`` (the direction of the geodesic is not unique).
+    InvalidInputError
+        If ``b`` or ``c`` is not a unit vector, or not finite.
     """
-    b = as_array(b, 3, "b")
-    c = as_array(c, 3, "c")
+    b = _unit(as_array(b, 3, "b"), "b")
+    c = _unit(as_array(c, 3, "c"), "c")
     cosang = np.clip(np.sum(b * c, axis=-1, keepdims=True), -1.0, 1.0)
     w = c - cosang * b
     s = np.linalg.norm(w, axis=-1, keepdims=True)
@@ -91,10 +106,9 @@ def sphere_log(b, c) -> np.ndarray:
 
 
 def geodesic_angle(a, b) -> np.ndarray:
-    """Angle in ``[0, π]`` between unit vectors (robust ``atan2`` form), shape ``(...)``."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    if a.shape[-1:] != (3,) or b.shape[-1:] != (3,):
-        raise InvalidInputError("geodesic_angle expects vectors with trailing dimension 3")
+    """Angle in ``[0, π]`` between vectors (robust ``atan2`` form, so non-unit vectors give
+    the angle between their directions), shape ``(...)``; finite input only."""
+    a = as_array(a, 3, "a")
+    b = as_array(b, 3, "b")
     cr = np.linalg.norm(np.cross(a, b), axis=-1)
     return np.arctan2(cr, np.sum(a * b, axis=-1))
