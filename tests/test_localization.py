@@ -291,3 +291,15 @@ def test_noise_covariances_shapes():
         noise_covariances(3, sigma=[0.1, 0.2])
     with pytest.raises(InvalidInputError, match="symmetric"):
         noise_covariances(3, cov=np.array([[1.0, 0.5, 0], [0, 1, 0], [0, 0, 1]]))
+
+
+def test_theta_M_normalises_and_rejects_non_finite_bearings():
+    # (3.26) assumes unit bearings: a scaled bearing used to give arcsin(clip(2)) = π/2 for a
+    # pair at 30°, and NaN bearings a NaN θ_M
+    from hmas.errors import InvalidInputError
+    from hmas.estimation.localization import theta_M
+
+    b = np.array([[1.0, 0.0, 0.0], [np.cos(np.pi / 6), np.sin(np.pi / 6), 0.0]])
+    assert np.isclose(theta_M(b * [[1.0], [2.0]]), np.pi / 6)
+    with pytest.raises(InvalidInputError):
+        theta_M(np.array([[np.nan, 0.0, 0.0], [0.0, 1.0, 0.0]]))

@@ -41,6 +41,7 @@ from hmas.errors import (
     MeasurementError,
     SolverError,
 )
+from hmas.geometry.sphere import normalize
 
 __all__ = [
     "STATUS",
@@ -391,9 +392,12 @@ def theta_M(bearings) -> np.ndarray:
 
     Parameters
     ----------
-    bearings : array_like, shape (..., n, 3), unit vectors.
+    bearings : array_like, shape (..., n, 3)
+        Bearings (normalised here; finite and non-zero).
     """
-    b = np.asarray(bearings, dtype=float)
+    b = normalize(bearings, "bearings")
+    if b.ndim < 2:
+        raise InvalidInputError(f"theta_M needs bearings shaped (..., n, 3), got {b.shape}")
     n = b.shape[-2]
     if n < 2:
         raise InvalidInputError("theta_M needs at least 2 bearings")
