@@ -275,3 +275,19 @@ def test_ten_thousand_short_runs_complete_in_bounded_memory(tmp_path):
     assert res.n_ok == 10_000 and [m["i"] for m in res.metrics[::997]] == list(range(0, 10_000,
                                                                                         997))
     assert rss_mb("VmHWM") - before < 200
+
+
+def test_bad_store_paths_and_configs_raise_typed_errors(tmp_path):
+    # these used to escape as sqlite3.OperationalError / DatabaseError, TypeError, ValueError
+    with pytest.raises(InvalidConfigError, match="is a directory"):
+        run_campaign("c", toys.toy_metrics, {"mu": 1.0}, 2, 1, tmp_path, SERIAL)
+    junk = tmp_path / "junk.db"
+    junk.write_bytes(b"not a database " * 20)
+    with pytest.raises(InvalidConfigError, match="cannot use .* as a campaign store"):
+        run_campaign("c", toys.toy_metrics, {"mu": 1.0}, 2, 1, junk, SERIAL)
+    with pytest.raises(InvalidConfigError, match="JSON-serialisable"):
+        run_campaign("c", toys.toy_metrics, {"mu": object()}, 2, 1, tmp_path / "a.db", SERIAL)
+    with pytest.raises(InvalidConfigError, match="campaign_seed must be an integer >= 0"):
+        derive_seed(-1, 0)
+    with pytest.raises(InvalidConfigError, match="run_index"):
+        derive_seed(1, 1.5)

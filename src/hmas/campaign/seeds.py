@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from hmas.errors import InvalidConfigError
+
 __all__ = ["derive_seed", "run_rng"]
 
 
@@ -13,6 +15,10 @@ def derive_seed(campaign_seed: int, run_index: int, stream: int = 0) -> int:
     Any run can be recomputed alone from ``(campaign_seed, run_index)``; ``stream`` separates
     independent campaigns sharing one seed (e.g. the SA and MA arms of a test).
     """
+    for name, v in (("campaign_seed", campaign_seed), ("run_index", run_index),
+                    ("stream", stream)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
+            raise InvalidConfigError(f"{name} must be an integer >= 0, got {v!r}")
     ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(int(stream), int(run_index)))
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 

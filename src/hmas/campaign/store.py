@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from hmas.errors import InvalidConfigError
+
 __all__ = ["ResultStore", "config_hash", "to_jsonable"]
 
 _SCHEMA = """
@@ -76,8 +78,19 @@ def to_jsonable(x: Any) -> Any:
 
 
 def config_hash(config: dict) -> str:
-    """Stable short hash of a JSON-serialisable config."""
-    blob = json.dumps(to_jsonable(config), sort_keys=True, separators=(",", ":"))
+    """Stable short hash of a JSON-serialisable config.
+
+    Raises
+    ------
+    InvalidConfigError
+        If the config holds values that cannot be written as JSON.
+    """
+    try:
+        blob = json.dumps(to_jsonable(config), sort_keys=True, separators=(",", ":"))
+    except (TypeError, ValueError) as err:
+        raise InvalidConfigError(
+            f"campaign config must be JSON-serialisable (numbers, strings, lists, dicts, "
+            f"numpy arrays): {err}") from err
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -86,15 +99,28 @@ class ResultStore:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._con = sqlite3.connect(str(self.path), timeout=60.0)
-        self._con.execute("PRAGMA journal_mode=WAL")
-        self._con.execute("PRAGMA synchronous=NORMAL")
-        self._con.executescript(_SCHEMA)
-        cols = {r[1] for r in self._con.execute("PRAGMA table_info(runs)").fetchall()}
-        if "arrays" not in cols:  # databases written before per-run array files existed
-            self._con.execute("ALTER TABLE runs ADD COLUMN arrays TEXT")
-        self._con.commit()
+        if self.path.is_dir():
+            raise InvalidConfigError(
+                f"campaign store {self.path} is a directory; give a file path such as "
+                f"{self.path / 'campaign.db'}")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise InvalidConfigError(
+                f"cannot create the folder of campaign store {self.path}: {err}") from err
+        try:
+            self._con = sqlite3.connect(str(self.path), timeout=60.0)
+            self._con.execute("PRAGMA journal_mode=WAL")
+            self._con.execute("PRAGMA synchronous=NORMAL")
+            self._con.executescript(_SCHEMA)
+            cols = {r[1] for r in self._con.execute("PRAGMA table_info(runs)").fetchall()}
+            if "arrays" not in cols:  # databases written before per-run array files existed
+                self._con.execute("ALTER TABLE runs ADD COLUMN arrays TEXT")
+            self._con.commit()
+        except sqlite3.DatabaseError as err:
+            raise InvalidConfigError(
+                f"cannot use {self.path} as a campaign store ({err}); give a new path or a "
+                "store written by hmas") from err
 
     def close(self) -> None:
         """Close the connection."""
