@@ -11,9 +11,22 @@ coefficient ``k_m`` raised by +5..+20 % (the controllers keep the nominal values
 
 NMPC weights: Table 4.3 (``nmpc_weights = "table_4_3"``, position weight 5) by default; the
 authors' public repository uses a position weight of 50 (``"authors_repo"``), which gives
-position errors about 5x smaller than Table 4.4, so the printed value is the default. The
-accurate model defaults to the physically correct rotor terms (``variant = "physical"``);
-``variant = "thesis"`` reproduces the printed terms the published tables were computed with.
+position errors about 5x smaller than Table 4.4, so the printed value is the default.
+
+Accurate-model variants (REFERENCE, erratum of (4.13)-(4.16)): the library default is
+``"physical"`` (corrected rotor terms: a torque-free vehicle conserves energy and angular
+momentum); ``"thesis"`` uses the rotor terms as printed, with which the published Tables
+4.4-4.5 were computed. The experiment runs the tables with ``variant`` (the *primary* variant,
+``"physical"`` by default; its cells are ``results["table_4_4"]`` / ``["table_4_5"]``) and with
+every other name in ``variants`` (default ``["physical", "thesis"]``, ``--quick``:
+``["physical"]``), whose cells go to ``results["variants"][name]["table_4_4" | "table_4_5"]``.
+All cells of all variants are runs of one campaign (process pool, resumable store). The report
+puts each variant's number beside the thesis number, one row per variant, labelled
+``[physical]`` / ``[thesis]``, each with its own verdict.
+
+Measured on this 2-core machine (acados backend, shared with other jobs): a full run
+(60 cells, both variants) takes about 6-7 minutes; ``--quick`` (one variant, 10 cells, 8 s
+runs) about one minute.
 
 The allocation comparison of §4.2.1 (tilting quadrotor vs fixed-tilt hexarotors) is computed
 in the driver process.
@@ -31,12 +44,13 @@ from hmas.campaign import run_campaign
 from hmas.report import Row, Section
 from hmas.scenarios.registry import Experiment, register
 
-__all__ = ["DEFAULTS", "QUICK", "cells", "run_cell", "run", "report", "THESIS_4_4",
-           "THESIS_4_5"]
+__all__ = ["DEFAULTS", "QUICK", "VARIANT_NAMES", "cells", "variant_order", "check_config",
+           "run_cell", "run", "report", "THESIS_4_4", "THESIS_4_5"]
 
 DEFAULTS = {
     "params": "authors_code",
     "variant": "physical",
+    "variants": ["physical", "thesis"],
     "backend": "auto",
     "duration_s": 20.0,
     "t_start_s": 5.0,
@@ -62,7 +76,13 @@ QUICK = {
     "extended_N": [],
     "mismatch_pct": [20],
     "mismatch_params": ["m_b", "k_m"],
+    "variants": ["physical"],
 }
+
+VARIANT_NAMES = ("physical", "thesis")
+"""Accurate-model variants (mirrors :data:`hmas.models.tilting.accurate.VARIANTS`)."""
+_CONTROLLERS = ("NMPC", "FL")
+_MISMATCH_PARAMS = ("m_b", "k_m")
 
 # Table 4.4 (ê_p [cm], ê_θ [mrad]); None = '-' (not tracked). NMPCe: 10 / 216 on id 6.
 THESIS_4_4 = {
@@ -81,8 +101,60 @@ THESIS_4_5 = {
 }
 
 
+def variant_order(config: dict) -> list[str]:
+    """Variants run by ``config``: the primary ``variant`` first, then the other names of
+    ``variants`` in their order (duplicates dropped)."""
+    out = [config["variant"]]
+    for v in config.get("variants", []):
+        if v not in out:
+            out.append(v)
+    return out
+
+
+def check_config(config: dict) -> None:
+    """Value checks of a merged configuration (names, ranges); raises
+    :class:`~hmas.errors.InvalidConfigError` naming the key and the accepted values."""
+    from hmas.errors import InvalidConfigError
+
+    def names(key: str, accepted: tuple[str, ...], value) -> None:
+        bad = [v for v in value if not isinstance(v, str) or v not in accepted]
+        if bad:
+            raise InvalidConfigError(
+                f"[tilting] {key}: unknown name(s) {bad!r}; accepted: {', '.join(accepted)}")
+
+    if config["variant"] not in VARIANT_NAMES:
+        raise InvalidConfigError(f"[tilting] variant: unknown accurate-model variant "
+                                 f"{config['variant']!r}; accepted: {', '.join(VARIANT_NAMES)}")
+    names("variants", VARIANT_NAMES, config["variants"])
+    names("controllers", _CONTROLLERS, config["controllers"])
+    names("mismatch_params", _MISMATCH_PARAMS, config["mismatch_params"])
+    for key in ("trajectories", "extended_ids"):
+        bad = [t for t in config[key] if isinstance(t, bool) or t not in (1, 2, 3, 4, 5, 6)]
+        if bad:
+            raise InvalidConfigError(f"[tilting] {key}: {bad!r} are not trajectory ids; "
+                                     "accepted: 1, 2, 3, 4, 5, 6")
+    if config["mismatch_traj"] not in (1, 2, 3, 4, 5, 6):
+        raise InvalidConfigError(f"[tilting] mismatch_traj: {config['mismatch_traj']!r} is "
+                                 "not a trajectory id; accepted: 1, 2, 3, 4, 5, 6")
+    bad = [n for n in config["extended_N"] + [config["N"]]
+           if isinstance(n, bool) or not isinstance(n, int) or n < 1]
+    if bad:
+        raise InvalidConfigError(f"[tilting] N / extended_N: horizons must be integers >= 1, "
+                                 f"got {bad!r}")
+
+
 def cells(config: dict) -> list[dict]:
-    """The list of closed-loop runs for ``config`` (one campaign run each)."""
+    """The list of closed-loop runs for ``config`` (one campaign run each): the cells of
+    Tables 4.4-4.5 for every variant of :func:`variant_order`, primary variant first."""
+    out = []
+    for variant in variant_order(config):
+        for c in _variant_cells(config):
+            c["variant"] = variant
+            out.append(c)
+    return out
+
+
+def _variant_cells(config: dict) -> list[dict]:
     out = []
     for ctrl in config["controllers"]:
         for tid in config["trajectories"]:
@@ -117,7 +189,7 @@ def run_cell(config: dict, run_index: int, seed: int) -> dict:
         plant = with_mismatch(nominal, **{par: pct / 100.0})
     cfg = SimConfig(controller=cell["controller"], duration=config["duration_s"],
                     t_start=config["t_start_s"], N=int(cell["N"]), backend=config["backend"],
-                    variant=config["variant"], fl_period=config["fl_period_s"],
+                    variant=cell["variant"], fl_period=config["fl_period_s"],
                     rotor_feedback=config["rotor_feedback"], weights=config["nmpc_weights"])
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, cfg)
     m = dict(res.metrics)
@@ -167,20 +239,31 @@ def run(ctx) -> dict:
     from hmas.control.tilting.trajectory import TABLE_4_4_LIMITS, trajectory
 
     cfg = dict(ctx.config)
+    check_config(cfg)
     cl = cells(cfg)
+    order = variant_order(cfg)
     res = run_campaign("tilting", run_cell, cfg, runs=len(cl), seed=ctx.seed,
                        store=ctx.out / "campaign.db", options=ctx.campaign)
     results: dict = {"params": cfg["params"], "backend": cfg["backend"],
-                     "variant": cfg["variant"], "seed": int(ctx.seed), "config": cfg,
+                     "variant": cfg["variant"], "variants_run": order,
+                     "seed": int(ctx.seed), "config": cfg,
                      "quick": bool(ctx.quick), "duration_s": cfg["duration_s"],
                      "window_s": [cfg["t_start_s"], cfg["duration_s"]],
                      "divergence": "position error > 2 m or attitude error > 1 rad",
-                     "table_4_4": {}, "table_4_5": {}}
+                     "table_4_4": {}, "table_4_5": {},
+                     "variants": {v: {"table_4_4": {}, "table_4_5": {}} for v in order[1:]}}
     traces = {}
     for cell, m in zip(cl, res.metrics):
-        results[cell["table"]].setdefault(cell["column"], {})[cell["key"]] = _cell_out(m)
+        primary = cell["variant"] == order[0]
+        dest = results if primary else results["variants"][cell["variant"]]
+        dest[cell["table"]].setdefault(cell["column"], {})[cell["key"]] = _cell_out(m)
         if m is not None:
-            traces[f'{cell["table"]}/{cell["column"]}/{cell["key"]}'] = m["trace"]
+            name = f'{cell["table"]}/{cell["column"]}/{cell["key"]}'
+            if primary:
+                traces[name] = m["trace"]
+            else:  # other variants: the position error only (Fig. 4.4 / 4.6 overlays)
+                traces[f'variants/{cell["variant"]}/{name}'] = {
+                    k: m["trace"][k] for k in ("t", "e_p_cm")}
     used = sorted({m["backend"] for m in res.metrics if m is not None and "backend" in m})
     if used:  # the concrete backend ("auto" resolves to acados when it works here)
         results["backend"] = used[0] if len(used) == 1 else ",".join(used)
@@ -210,7 +293,7 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hmas.control.tilting.trajectory import trajectory
+    from hmas.control.tilting.trajectory import TRAJECTORIES, trajectory
     from hmas.models.tilting.params import get_params
 
     figs = []
@@ -231,23 +314,49 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
     fig.savefig(f, dpi=110, bbox_inches="tight")
     plt.close(fig)
     figs.append(f)
-    # Fig 4.4: position error over time, NMPC solid, FL dashed
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
-    for k, col in enumerate(("C0", "C1", "C2", "C3", "C4", "C5")):
-        for ctrl, ls in (("NMPC", "-"), ("FL", "--")):
-            tr_ = traces.get(f"table_4_4/{ctrl}/{k + 1}")
-            if tr_:
-                ax.plot(tr_["t"], tr_["e_p_cm"], ls, color=col, lw=1,
-                        label=f"{ctrl} traj {k + 1}")
-    ax.set_yscale("log")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("position error [cm]")
-    ax.set_title("Fig. 4.4: position error (NMPC solid, FL dashed; runs stop at divergence)")
-    ax.legend(fontsize=6, ncol=3)
-    f = out / "fig4_4_position_error.png"
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    figs.append(f)
+    # Fig 4.4: position error over time per trajectory, NMPC solid, FL dashed
+    order = results.get("variants_run") or [results.get("variant", "physical")]
+    others = order[1:]
+    panels = [tid for tid in range(1, 7)
+              if any(f"table_4_4/{c}/{tid}" in traces for c in ("NMPC", "FL"))]
+    if panels:
+        ncol = min(3, len(panels))
+        nrow = math.ceil(len(panels) / ncol)
+        fig, axs = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 2.6 * nrow), sharex=True,
+                                squeeze=False)
+        for ax, tid in zip(axs.flat, panels):
+            series = []
+            for ctrl, ls, col in (("NMPC", "-", "C0"), ("FL", "--", "C3")):
+                tr_ = traces.get(f"table_4_4/{ctrl}/{tid}")
+                if tr_:
+                    cell = results.get("table_4_4", {}).get(ctrl, {}).get(str(tid), {})
+                    series.append((f"{ctrl} [{order[0]}]", tr_, ls, col, 1.1,
+                                   bool(cell.get("diverged"))))
+                for v in others:
+                    tr_ = traces.get(f"variants/{v}/table_4_4/{ctrl}/{tid}")
+                    if tr_ and ctrl == "NMPC":
+                        cell = results["variants"][v]["table_4_4"].get(ctrl, {}).get(
+                            str(tid), {})
+                        series.append((f"{ctrl} [{v}]", tr_, ":", "C2", 1.1,
+                                       bool(cell.get("diverged"))))
+            _error_panel(ax, series)
+            a_x, a_y = TRAJECTORIES[tid]
+            ax.set_title(f"trajectory {tid} (a_x = {a_x:g} m, a_y = {a_y:g} m)", fontsize=9)
+        for ax in axs.flat[len(panels):]:
+            ax.set_visible(False)
+        for ax in axs[-1]:
+            ax.set_xlabel("t [s]")
+        for ax in axs[:, 0]:
+            ax.set_ylabel("‖e_p‖ [cm]")
+        h, lab = axs.flat[0].get_legend_handles_labels()
+        fig.legend(h, lab, loc="lower center", ncol=4, fontsize=8, bbox_to_anchor=(0.5, -0.02))
+        fig.suptitle("Fig. 4.4: position error (NMPC solid, FL dashed; × = diverged, run "
+                     "stopped; axis clipped at the tracked runs' peak)", fontsize=10)
+        fig.tight_layout(rect=(0, 0.05, 1, 0.97 if nrow > 1 else 0.93))
+        f = out / "fig4_4_position_error.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        figs.append(f)
     # Fig 4.5: tilt angles and spin rates of the NMPC on the highest tracked id <= 4
     key = None
     for tid in (4, 3, 2, 1):
@@ -275,25 +384,47 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
         fig.savefig(f, dpi=110, bbox_inches="tight")
         plt.close(fig)
         figs.append(f)
-    # Fig 4.6: position error under the k_m mismatch
-    fig, ax = plt.subplots(figsize=(6.5, 3.5))
-    any_ = False
-    for name, tr_ in sorted(traces.items()):
-        if name.startswith("table_4_5/") and "/k_m" in name:
-            _, ctrl, k = name.split("/")
-            ax.plot(tr_["t"], tr_["e_p_cm"], "-" if ctrl == "NMPC" else "--", lw=0.9,
-                    label=f"{ctrl} {k}%")
-            any_ = True
-    if any_:
-        ax.set_yscale("log")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("position error [cm]")
-        ax.set_title("Fig. 4.6: trajectory 2, plant k_m mismatch (NMPC solid, FL dashed)")
-        ax.legend(fontsize=6, ncol=3)
+    # Fig 4.6: position error under the plant mismatch, both controllers (k_m as in the
+    # thesis figure; the m_b sweep of Table 4.5 in a second row when it was run)
+    t45 = results.get("table_4_5", {})
+    rows46 = [par for par in ("k_m", "m_b")
+              if any(k.startswith(par) for col in t45.values() for k in col)]
+    if rows46:
+        fig, axs = plt.subplots(len(rows46), 2, figsize=(10, 2.9 * len(rows46)), sharex=True,
+                                squeeze=False)
+        pcts = sorted({float(k.split("+")[1]) for col in t45.values() for k in col})
+        cmap = plt.get_cmap("viridis")
+        for r, par in enumerate(rows46):
+            for c, ctrl in enumerate(("NMPC", "FL")):
+                ax = axs[r, c]
+                series = []
+                for i, pct in enumerate(pcts):
+                    key = f"{par}+{pct:g}"
+                    tr_ = traces.get(f"table_4_5/{ctrl}/{key}")
+                    if tr_:
+                        cell = t45.get(ctrl, {}).get(key, {})
+                        col = cmap(0.85 * i / max(1, len(pcts) - 1))
+                        series.append((f"+{pct:g} %", tr_, "-", col, 1.0,
+                                       bool(cell.get("diverged"))))
+                _error_panel(ax, series)
+                ax.set_title(f"{ctrl}, plant {par} +{'/'.join(f'{q:g}' for q in pcts)} %",
+                             fontsize=9)
+                ax.legend(fontsize=7, ncol=2, loc="upper right")
+                if c == 0:
+                    ax.set_ylabel("‖e_p‖ [cm]")
+                if r == len(rows46) - 1:
+                    ax.set_xlabel("t [s]")
+        fig.suptitle(f"Fig. 4.6: trajectory 2 with plant parameter mismatch [{order[0]}] "
+                     "(× = diverged)", fontsize=10)
+        fig.tight_layout(rect=(0, 0, 1, 0.95))
         f = out / "fig4_6_mismatch.png"
         fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
         figs.append(f)
-    plt.close(fig)
+    # thesis Table 4.4 vs each variant (NMPC and FL cells the thesis reports numbers for)
+    f = _variant_figure(results, out, plt)
+    if f is not None:
+        figs.append(f)
     # allocation comparison
     al = results.get("allocation")
     if al:
@@ -329,6 +460,87 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
     return figs
 
 
+def _error_panel(ax, series) -> None:
+    """Plot position-error traces on ``ax`` (linear axis): ``series`` holds (label, trace,
+    line style, colour, line width, diverged). The y range covers the tracked runs; a run
+    that diverged is drawn until it stopped and marked with × at the top edge."""
+    top = 0.0
+    for _, tr_, _, _, _, div in series:
+        if not div and tr_["e_p_cm"]:
+            top = max(top, float(np.max(tr_["e_p_cm"])))
+    if top == 0.0:  # nothing tracked: show up to the divergence threshold (2 m)
+        top = 200.0
+    top *= 1.15
+    for label, tr_, ls, col, lw, div in series:
+        t, e = np.asarray(tr_["t"]), np.asarray(tr_["e_p_cm"])
+        if div:
+            label = f"{label} (diverged at {t[-1]:.1f} s)"
+        ax.plot(t, np.minimum(e, top * 1.5), ls, color=col, lw=lw, label=label)
+        if div:
+            ax.plot([t[-1]], [0.97 * top], "x", color=col, ms=7, mew=2, clip_on=False)
+    ax.set_ylim(0.0, top)
+    ax.grid(alpha=0.3)
+
+
+def _variant_figure(results: dict, out: Path, plt):
+    """Table 4.4 (thesis, black bars) vs each variant (markers), ê_p and ê_θ on log axes;
+    a cell that was run and not tracked is marked '-' at the bottom."""
+    tabs = _variant_tables(results)
+    cats = [("NMPC", t) for t in range(1, 6)] + [("FL", 1), ("FL", 2)]
+    cats = [c for c in cats if any(str(c[1]) in tab["table_4_4"].get(c[0], {})
+                                   for _, tab in tabs)]
+    if not cats:
+        return None
+    fig, axs = plt.subplots(1, 2, figsize=(11, 3.4))
+    xs = np.arange(len(cats))
+    marks = ("o", "s", "^", "D")
+    for j, (q, unit) in enumerate((("ê_p", "cm"), ("ê_θ", "mrad"))):
+        ax = axs[j]
+        k = "e_p_cm" if j == 0 else "e_theta_mrad"
+        th = [THESIS_4_4[c][t][j] if THESIS_4_4[c][t] else np.nan for c, t in cats]
+        ax.hlines(th, xs - 0.35, xs + 0.35, color="k", lw=2.5, label="thesis (Table 4.4)")
+        for i, (v, tab) in enumerate(tabs):
+            dx = (i - (len(tabs) - 1) / 2) * 0.2
+            for x_, (c, t) in zip(xs, cats):
+                cell = tab["table_4_4"].get(c, {}).get(str(t))
+                if cell is None:
+                    continue
+                if cell.get(k) is None:
+                    ax.annotate("-", (x_ + dx, 0.02), xycoords=("data", "axes fraction"),
+                                ha="center", color=f"C{i}", fontsize=12, weight="bold")
+                else:
+                    ax.plot(x_ + dx, cell[k], marks[i % 4], color=f"C{i}", ms=7,
+                            label=f"ours [{v}]")
+        ax.set_yscale("log")
+        ax.set_xticks(xs)
+        ax.set_xticklabels([f"{c} traj {t}" for c, t in cats], fontsize=8)
+        ax.set_ylabel(f"{q} [{unit}]")
+        ax.set_xlim(-0.6, len(cats) - 0.4)
+        ax.grid(axis="y", alpha=0.3, which="both")
+    h, lab = axs[0].get_legend_handles_labels()
+    keep = dict(zip(lab, h))
+    axs[0].legend(keep.values(), keep.keys(), fontsize=7, loc="upper left")
+    fig.suptitle("Table 4.4 (black) vs this run per accurate-model variant; '-' = not tracked",
+                 fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    f = out / "table_4_4_variants.png"
+    fig.savefig(f, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return f
+
+
+def _variant_tables(results: dict) -> list[tuple[str, dict]]:
+    """(variant, {"table_4_4": ..., "table_4_5": ...}) for the primary variant, then the
+    others stored under ``results["variants"]`` (older results have the primary only)."""
+    out = [(results.get("variant") or "physical",
+            {"table_4_4": results.get("table_4_4", {}),
+             "table_4_5": results.get("table_4_5", {})})]
+    for v, tab in (results.get("variants") or {}).items():
+        out.append((v, {"table_4_4": tab.get("table_4_4", {}),
+                        "table_4_5": tab.get("table_4_5", {})}))
+    return out
+
+
 # ------------------------------------------------------------------------------ report
 def _tol_ok(thesis: float, ours: float) -> bool:
     """Within a factor 2 of the thesis value (either way) or 1 unit absolute (cm, mrad)."""
@@ -341,94 +553,138 @@ def _fmt(v, nd=3):
     return None if v is None else float(f"{v:.{nd}g}")
 
 
+_VARIANT_ABOUT = {
+    "physical": "corrected rotor terms (REFERENCE erratum of (4.13)-(4.16)); library default",
+    "thesis": "rotor terms as printed in §4.3.2; the published tables were computed with them",
+}
+
+
 def report(results: dict, out: Path) -> Section:
-    """Every Table 4.4 / 4.5 number beside ours, the qualitative claims, timing, allocation."""
+    """Every Table 4.4 / 4.5 number beside ours (one row per accurate-model variant, each
+    with its verdict), the qualitative claims per variant, timing, allocation."""
     rows: list[Row] = []
     src = results.get("params", "?")
     wset = results.get("config", {}).get("nmpc_weights", "table_4_3")
-    note_src = (f"params={src}, variant={results.get('variant')}, backend="
-                f"{results.get('backend')}, NMPC weights={wset}")
+    base_note = f"params={src}, backend={results.get('backend')}, NMPC weights={wset}"
     tol = "×2 or ±1"
+    tabs = _variant_tables(results)
+    primary = tabs[0][0]
+    tally = {v: {"reproduced": 0, "compared": 0} for v, _ in tabs}
 
-    def cell_rows(table: str, column: str, key: str, thesis, source: str, label: str):
-        cell = results.get(table, {}).get(column, {}).get(key)
+    def add(v: str, row: Row) -> None:
+        rows.append(row)
+        if row.verdict in ("reproduced", "differs"):
+            tally[v]["compared"] += 1
+            tally[v]["reproduced"] += row.verdict == "reproduced"
+
+    def cell_rows(v: str, tab: dict, table: str, column: str, key: str, thesis, source: str,
+                  label: str):
+        note_src = f"variant={v}, {base_note}"
+        lab = f"{label} [{v}]"
+        cell = tab.get(table, {}).get(column, {}).get(key)
         if cell is None:
             for q in ("ê_p", "ê_θ"):
-                rows.append(Row(f"{label} {q}", "-" if thesis is None else
+                rows.append(Row(f"{lab} {q}", "-" if thesis is None else
                                 thesis[0 if q == "ê_p" else 1], None,
                                 "cm" if q == "ê_p" else "mrad", tol, "not run",
                                 "not in this configuration (e.g. --quick)", source))
             return
         div = bool(cell.get("diverged"))
+        why = (f"diverged: {cell.get('diverged_reason')}" if div else
+               f"run failed: {cell['error']}" if cell.get("error") else "")
         extra = ""
         if column.startswith("NMPC") and cell.get("solve_ms_median") is not None:
             extra = (f"; solve median {cell['solve_ms_median']:.2f} ms, p99 "
                      f"{cell['solve_ms_p99']:.2f} ms, fallbacks {cell.get('fallbacks')}")
         if thesis is None:
             verdict = "reproduced" if div else "differs"
-            ours = "-" if div else f"{cell['e_p_cm']:.3g} / {cell['e_theta_mrad']:.3g}"
-            rows.append(Row(f"{label} tracked?", "- (not tracked)", ours, "cm / mrad",
-                            "diverged = '-'", verdict,
-                            (cell.get("diverged_reason") or "tracked, thesis says not")
-                            + f"; {note_src}{extra}", source))
+            ours = "-" if div else (
+                "failed" if cell.get("e_p_cm") is None else
+                f"{cell['e_p_cm']:.3g} / {cell['e_theta_mrad']:.3g}")
+            add(v, Row(f"{lab} tracked?", "- (not tracked)", ours, "cm / mrad",
+                       "diverged = '-'", verdict,
+                       (why or "tracked, thesis says not") + f"; {note_src}{extra}", source))
             return
         for j, (q, unit) in enumerate((("ê_p", "cm"), ("ê_θ", "mrad"))):
             k = "e_p_cm" if j == 0 else "e_theta_mrad"
             if div or cell.get(k) is None:
-                rows.append(Row(f"{label} {q}", thesis[j], "-", unit, tol, "differs",
-                                f"diverged: {cell.get('diverged_reason')}; {note_src}{extra}",
-                                source))
+                add(v, Row(f"{lab} {q}", thesis[j], "-", unit, tol, "differs",
+                           f"{why}; {note_src}{extra}", source))
             else:
                 ok = _tol_ok(thesis[j], cell[k])
-                rows.append(Row(f"{label} {q}", thesis[j], _fmt(cell[k]), unit, tol,
-                                "reproduced" if ok else "differs", note_src + extra, source))
+                add(v, Row(f"{lab} {q}", thesis[j], _fmt(cell[k]), unit, tol,
+                           "reproduced" if ok else "differs", note_src + extra, source))
 
+    # the cells, each followed by the same cell of the other variants
     for ctrl in ("NMPC", "FL"):
         for tid in range(1, 7):
-            cell_rows("table_4_4", ctrl, str(tid), THESIS_4_4[ctrl][tid], "Table 4.4",
-                      f"{ctrl} traj {tid}")
+            for v, tab in tabs:
+                cell_rows(v, tab, "table_4_4", ctrl, str(tid), THESIS_4_4[ctrl][tid],
+                          "Table 4.4", f"{ctrl} traj {tid}")
     for n in (50, 60):
-        cell_rows("table_4_4", f"NMPC_N{n}", "6", THESIS_4_4["NMPCe"][6], "Table 4.4",
-                  f"NMPCe (N={n}) traj 6")
+        for v, tab in tabs:
+            cell_rows(v, tab, "table_4_4", f"NMPC_N{n}", "6", THESIS_4_4["NMPCe"][6],
+                      "Table 4.4", f"NMPCe (N={n}) traj 6")
     for ctrl in ("NMPC", "FL"):
         for key, th in THESIS_4_5[ctrl].items():
-            cell_rows("table_4_5", ctrl, key, th, "Table 4.5", f"{ctrl} traj 2, {key}%")
+            for v, tab in tabs:
+                cell_rows(v, tab, "table_4_5", ctrl, key, th, "Table 4.5",
+                          f"{ctrl} traj 2, {key}%")
+    for v, tab in tabs:
+        for ctrl, col in tab["table_4_5"].items():
+            for key, cell in col.items():
+                if key not in THESIS_4_5.get(ctrl, {}):
+                    ours = "-" if cell.get("diverged") else (
+                        f"{_fmt(cell.get('e_p_cm'))} / {_fmt(cell.get('e_theta_mrad'))}")
+                    rows.append(Row(f"{ctrl} traj 2, {key}% (not in the thesis) [{v}]", "–",
+                                    ours, "cm / mrad", "", "info", f"variant={v}, {base_note}",
+                                    "Table 4.5 (extension)"))
+    # variants asked for in the accepted list but not run (e.g. --quick runs one)
+    run_names = [v for v, _ in tabs]
+    for v in VARIANT_NAMES:
+        if v not in run_names:
+            rows.append(Row(f"Tables 4.4-4.5 [{v}]", "see rows above", None, "", "",
+                            "not run", f"variant {v!r} ({_VARIANT_ABOUT[v]}) not in this run's "
+                            f"`variants` {run_names}; the full run (no --quick) runs both",
+                            "Tables 4.4-4.5"))
+    for v, _ in tabs:
+        t = tally[v]
+        if t["compared"]:
+            rows.append(Row(f"Table 4.4-4.5 numbers within tolerance [{v}]", "–",
+                            f"{t['reproduced']}/{t['compared']}", "rows", tol, "info",
+                            f"{_VARIANT_ABOUT.get(v, v)}; rows of run cells only",
+                            "Tables 4.4-4.5"))
 
-    for ctrl, col in results.get("table_4_5", {}).items():
-        for key, cell in col.items():
-            if key not in THESIS_4_5.get(ctrl, {}):
-                ours = "-" if cell.get("diverged") else (
-                    f"{_fmt(cell.get('e_p_cm'))} / {_fmt(cell.get('e_theta_mrad'))}")
-                rows.append(Row(f"{ctrl} traj 2, {key}% (not in the thesis)", "–", ours,
-                                "cm / mrad", "", "info", note_src, "Table 4.5 (extension)"))
+    # qualitative claims, per variant
+    for v, tab in tabs:
+        note_v = f"variant={v}, {base_note}"
+        t44 = tab["table_4_4"]
 
-    # qualitative claims
-    t44 = results.get("table_4_4", {})
+        def tracked(col, t44=t44):
+            return {int(k) for k, c in t44.get(col, {}).items() if c.get("diverged") is False}
 
-    def tracked(col):
-        return {int(k) for k, c in t44.get(col, {}).items() if c.get("diverged") is False}
-
-    nm, fl = tracked("NMPC"), tracked("FL")
-    ran = {int(k) for k in t44.get("NMPC", {})} & {int(k) for k in t44.get("FL", {})}
-    if ran:
-        rows.append(Row("NMPC tracks more trajectories than FL", "holds",
-                        f"NMPC {sorted(nm)}, FL {sorted(fl)} of {sorted(ran)}", "", "",
-                        "holds" if len(nm & ran) > len(fl & ran) else "fails", note_src,
-                        "§4.4.5"))
-        beyond = {t for t in ran if t > 2}
-        if beyond:
-            rows.append(Row("FL loses every trajectory beyond id 2", "holds",
-                            f"FL tracked {sorted(fl & beyond)} of {sorted(beyond)}", "", "",
-                            "holds" if not (fl & beyond) else "fails", note_src, "Table 4.4"))
-    t45 = results.get("table_4_5", {})
-    km = [k for k in t45.get("NMPC", {}) if k.startswith("k_m")]
-    if km and t45.get("FL"):
-        nm_ok = all(t45["NMPC"][k].get("diverged") is False for k in km)
-        fl_fail = [k for k in km if t45["FL"].get(k, {}).get("diverged")]
-        rows.append(Row("NMPC stable under k_m mismatch where FL fails", "holds",
-                        f"NMPC stable on {'all' if nm_ok else 'not all'} of {km}; FL failed on "
-                        f"{fl_fail}", "", "", "holds" if nm_ok and fl_fail else "fails",
-                        note_src, "Table 4.5"))
+        nm, fl = tracked("NMPC"), tracked("FL")
+        ran = {int(k) for k in t44.get("NMPC", {})} & {int(k) for k in t44.get("FL", {})}
+        if ran:
+            rows.append(Row(f"NMPC tracks more trajectories than FL [{v}]", "holds",
+                            f"NMPC {sorted(nm)}, FL {sorted(fl)} of {sorted(ran)}", "", "",
+                            "holds" if len(nm & ran) > len(fl & ran) else "fails", note_v,
+                            "§4.4.5"))
+            beyond = {t for t in ran if t > 2}
+            if beyond:
+                rows.append(Row(f"FL loses every trajectory beyond id 2 [{v}]", "holds",
+                                f"FL tracked {sorted(fl & beyond)} of {sorted(beyond)}", "", "",
+                                "holds" if not (fl & beyond) else "fails", note_v,
+                                "Table 4.4"))
+        t45 = tab["table_4_5"]
+        km = [k for k in t45.get("NMPC", {}) if k.startswith("k_m")]
+        if km and t45.get("FL"):
+            nm_ok = all(t45["NMPC"][k].get("diverged") is False for k in km)
+            fl_fail = [k for k in km if t45["FL"].get(k, {}).get("diverged")]
+            rows.append(Row(f"NMPC stable under k_m mismatch where FL fails [{v}]", "holds",
+                            f"NMPC stable on {'all' if nm_ok else 'not all'} of {km}; FL "
+                            f"failed on {fl_fail}", "", "",
+                            "holds" if nm_ok and fl_fail else "fails", note_v, "Table 4.5"))
     # trajectory characterisation
     for tid, d in results.get("trajectory_limits", {}).items():
         ok = abs(d["v_max"] - d["thesis"][0]) <= 0.06 and abs(d["a_max"] - d["thesis"][1]) <= 0.06
@@ -436,14 +692,15 @@ def report(results: dict, out: Path) -> Section:
                         f"{d['v_max']:.2f} / {d['a_max']:.2f}", "m/s / m/s²", "±0.06 (1 decimal)",
                         "reproduced" if ok else "differs", "smoothed reference, t in [0, 4π]",
                         "Table 4.4"))
-    # timing
+    # timing (primary variant; the solver sees the same model whatever the plant variant)
+    t44 = tabs[0][1]["table_4_4"]
     sm = [c.get("solve_ms_median") for c in t44.get("NMPC", {}).values()
           if c.get("solve_ms_median") is not None]
     if sm:
         rows.append(Row("NMPC N=30 solve time, median over runs", "real time at 10 ms",
                         _fmt(float(np.median(sm))), "ms", "< 10 ms", "info",
                         f"wall time per RTI step incl. Python, backend {results.get('backend')}"
-                        "; shared 2-core machine", "§4.4.2"))
+                        f", variant {primary} runs; shared 2-core machine", "§4.4.2"))
     for n in (50, 60):
         c = t44.get(f"NMPC_N{n}", {}).get("6")
         if c and c.get("solve_ms_median") is not None:
@@ -480,21 +737,42 @@ def report(results: dict, out: Path) -> Section:
                         f"{max([h['max_lateral_accel'] for h in eff_hex] or [0]):.2f} m/s²",
                         "", "", "holds" if holds else "fails",
                         "indices of models.tilting.allocation", "§4.2.1"))
-    text = (f"Parameter set **{src}**, accurate-model variant **{results.get('variant')}**, "
-            f"NMPC backend **{results.get('backend')}**. Simulated duration "
-            f"{results.get('duration_s')} s per run, errors averaged over "
-            f"{results.get('window_s')} s; divergence: {results.get('divergence')}. The "
-            "published tables were computed by the authors' Simulink model (thesis variant of "
-            "the rotor terms) with MATMPC; tolerance per number: within a factor 2 or ±1 unit.")
+    counts = "; ".join(f"**{v}**: {tally[v]['reproduced']}/{tally[v]['compared']}"
+                       for v, _ in tabs if tally[v]["compared"])
+    best = ""
+    if sum(1 for v, _ in tabs if tally[v]["compared"]) > 1:
+        frac = {v: tally[v]["reproduced"] / tally[v]["compared"] for v, _ in tabs
+                if tally[v]["compared"]}
+        top = max(frac.values())
+        winners = [v for v, f in frac.items() if f == top]
+        best = (f" Closest to the published tables in this run: **{', '.join(winners)}**"
+                + (" (as expected: they were computed with it)." if winners == ["thesis"]
+                   else "."))
+    text = (f"Parameter set **{src}**, NMPC backend **{results.get('backend')}**, "
+            f"accurate-model variants run: **{', '.join(v for v, _ in tabs)}** (primary: "
+            f"**{primary}**; its cells are `table_4_4` / `table_4_5` in results.json, the "
+            "others are under `variants`). Every table number has one row per variant, "
+            "labelled [variant], each with its own verdict. The library default is "
+            "**physical**: the rotor terms corrected per REFERENCE's erratum of (4.13)-(4.16), "
+            "with which a torque-free, drag-free vehicle conserves energy and angular momentum. "
+            "The published Tables 4.4-4.5 were computed by the authors' Simulink model with the "
+            "rotor terms as printed (**thesis** variant) and MATMPC; the two variants have the "
+            "same linear accelerations and differ in the body angular (about 1 %) and tilt "
+            "accelerations, so they mostly differ in the attitude errors. "
+            f"Numbers within tolerance (a factor 2 or ±1 unit): {counts or 'none compared'}."
+            f"{best} Simulated duration {results.get('duration_s')} s per run, errors "
+            f"averaged over {results.get('window_s')} s; divergence: "
+            f"{results.get('divergence')}.")
     figs = [out / f for f in results.get("figures", [])]
     return Section(experiment="tilting", title="Tilting quadrotor: NMPC vs FL (thesis ch. 4)",
                    rows=rows, figures=figs, text=text,
                    params={"params": src, "variant": results.get("variant"),
+                           "variants": [v for v, _ in tabs],
                            "backend": results.get("backend")})
 
 
 register(Experiment(
     name="tilting",
     title="Tilting quadrotor: motor-level NMPC vs feedback linearisation (thesis ch. 4)",
-    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="4",
+    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="4", check=check_config,
 ))
