@@ -531,3 +531,15 @@ def test_plant_realtime_benchmark_is_registered_and_measures():
     assert b.higher_is_better and b.target == 1.0 and b.unit == "x real time"
     r = plant_realtime_fn(quick=True)()
     assert r["value"] > 0 and r["us_per_step"] > 0
+
+
+def test_allocation_rejects_non_finite_commands():
+    # a NaN thrust or torque used to come out as NaN rotor speeds and reach the plant
+    from hmas.errors import InvalidInputError
+
+    veh = iris()
+    for f_z, tau in ((np.nan, np.zeros(3)), (10.0, [0.0, np.inf, 0.0])):
+        with pytest.raises(InvalidInputError, match="finite"):
+            rotor_speeds_from_wrench(f_z, tau, veh)
+    w2 = rotor_speeds_from_wrench(veh.mass * G, np.zeros(3), veh)
+    assert np.isclose(wrench_from_rotor_speeds(w2, veh)[0], veh.mass * G)

@@ -21,6 +21,7 @@ Python floats, so one plant step (RK4 + rate PID + allocation) costs some tens o
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -236,10 +237,15 @@ def allocate(f_z: float, tau, Finv: np.ndarray, params: QuadrotorParams) -> np.n
 
     Returns squared rotor speeds (4,) in ``[w_min², w_max²]``: ``F^{-1} [f_z; τ]`` when it
     fits; otherwise the collective-thrust part is clipped and the torque part scaled down
-    until every rotor fits (a simple version of PX4's airmode-off mixer).
+    until every rotor fits (a simple version of PX4's airmode-off mixer). NaN/inf inputs
+    raise :class:`~hmas.errors.InvalidInputError` (they would reach the rotors as NaN).
     """
     t0, t1, t2 = np.asarray(tau, dtype=float).reshape(3).tolist()
     f = float(f_z)
+    if not (math.isfinite(f) and math.isfinite(t0) and math.isfinite(t1) and math.isfinite(t2)):
+        raise InvalidInputError(
+            f"allocate needs a finite thrust [N] and torque [N m]; got f_z={f!r}, "
+            f"tau={[t0, t1, t2]!r}")
     lo, hi = params.w_min**2, params.w_max**2
     base, dt = [], []
     for r in np.asarray(Finv, dtype=float).tolist():
