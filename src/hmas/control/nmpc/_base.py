@@ -16,7 +16,7 @@ import numpy as np
 from hmas.control.nmpc.problem import NmpcStep, OcpDescription, check_bounds, check_weight
 from hmas.errors import InvalidConfigError, InvalidInputError
 
-__all__ = ["NmpcSolver", "SolveOutcome", "as_matrix", "shift_trajectory"]
+__all__ = ["NmpcSolver", "SolveOutcome", "as_matrix", "check_options", "shift_trajectory"]
 
 
 @dataclass
@@ -32,6 +32,18 @@ class SolveOutcome:
     status: int
     message: str = ""
     iterations: int = 0
+
+
+def check_options(options: dict | None, accepted: set[str], backend: str) -> dict:
+    """A copy of a backend's ``options``; unknown keys raise :class:`InvalidConfigError`
+    listing the accepted ones."""
+    opts = dict(options or {})
+    unknown = set(opts) - set(accepted)
+    if unknown:
+        raise InvalidConfigError(
+            f"unknown {backend} backend option(s) {sorted(unknown)}; accepted: {sorted(accepted)}"
+        )
+    return opts
 
 
 def as_matrix(a, shape: tuple[int, ...], name: str, finite: bool = True) -> np.ndarray:

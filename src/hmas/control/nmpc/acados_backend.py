@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.control.nmpc._base import NmpcSolver, SolveOutcome
+from hmas.control.nmpc._base import NmpcSolver, SolveOutcome, check_options
 from hmas.control.nmpc._symbolic import (
     casadi_is_slim,
     description_hash,
@@ -46,7 +46,7 @@ from hmas.control.nmpc._symbolic import (
     stage_symbols,
 )
 from hmas.control.nmpc.problem import OcpDescription
-from hmas.errors import BackendUnavailableError, InvalidConfigError
+from hmas.errors import BackendUnavailableError
 
 __all__ = ["AcadosSolver", "acados_available", "acados_paths", "INSTALL_HINT"]
 
@@ -189,12 +189,7 @@ class AcadosSolver(NmpcSolver):
         ok, why = acados_available()
         if not ok:
             raise BackendUnavailableError(f"acados backend unavailable: {why}")
-        opts = dict(options or {})
-        unknown = set(opts) - _OPTIONS
-        if unknown:
-            raise InvalidConfigError(
-                f"unknown acados backend option(s) {sorted(unknown)}; accepted: {sorted(_OPTIONS)}"
-            )
+        opts = check_options(options, _OPTIONS, "acados")
         self._opts = opts
         from hmas.control.nmpc.casadi_backend import default_cache_dir
 

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.control.nmpc._base import NmpcSolver, SolveOutcome
+from hmas.control.nmpc._base import NmpcSolver, SolveOutcome, check_options
 from hmas.control.nmpc._symbolic import (
     description_hash,
     discrete_dynamics,
@@ -84,12 +84,7 @@ class CasadiRtiSolver(NmpcSolver):
     backend = "casadi"
 
     def __init__(self, desc: OcpDescription, cache_dir=None, options: dict | None = None):
-        opts = dict(options or {})
-        unknown = set(opts) - _OPTIONS
-        if unknown:
-            raise InvalidConfigError(
-                f"unknown casadi backend option(s) {sorted(unknown)}; accepted: {sorted(_OPTIONS)}"
-            )
+        opts = check_options(options, _OPTIONS, "casadi")
         self._qp_solver = str(opts.get("qp_solver", "hpipm"))
         if self._qp_solver not in QP_SOLVERS:
             raise InvalidConfigError(

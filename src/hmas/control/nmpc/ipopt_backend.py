@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hmas.control.nmpc._base import NmpcSolver, SolveOutcome
+from hmas.control.nmpc._base import NmpcSolver, SolveOutcome, check_options
 from hmas.control.nmpc._symbolic import (
     discrete_dynamics,
     import_casadi,
@@ -39,12 +39,7 @@ class IpoptSolver(NmpcSolver):
     backend = "ipopt"
 
     def __init__(self, desc: OcpDescription, cache_dir=None, options: dict | None = None):
-        opts = dict(options or {})
-        unknown = set(opts) - _OPTIONS
-        if unknown:
-            raise InvalidConfigError(
-                f"unknown ipopt backend option(s) {sorted(unknown)}; accepted: {sorted(_OPTIONS)}"
-            )
+        opts = check_options(options, _OPTIONS, "ipopt")
         require_plugin("nlpsol", "ipopt")
         self._tol = float(opts.get("tol", 1e-10))
         self._max_iter = int(opts.get("max_iter", 500))
