@@ -44,6 +44,7 @@ from hmas.models.target import (
     make_path,
 )
 from hmas.sensing.landing_sensors import (
+    AltitudeSensorParams,
     BearingSensor,
     BearingSensorParams,
     true_bearing_body,
@@ -543,3 +544,21 @@ def test_allocation_rejects_non_finite_commands():
             rotor_speeds_from_wrench(f_z, tau, veh)
     w2 = rotor_speeds_from_wrench(veh.mass * G, np.zeros(3), veh)
     assert np.isclose(wrench_from_rotor_speeds(w2, veh)[0], veh.mass * G)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: BearingSensorParams(sigma=float("inf")),
+    lambda: BearingSensorParams(sigma=float("nan")),
+    lambda: BearingSensorParams(camera_axis=(0.0, 0.0, 0.0)),
+    lambda: BearingSensorParams(dropouts=((1.0, float("nan")),)),
+    lambda: BearingSensorParams(dropout_prob=1.0),
+    lambda: AltitudeSensorParams(sigma=float("inf")),
+    lambda: AltitudeSensorParams(bias=float("nan")),
+    lambda: AltitudeSensorParams(dropouts=((2.0, 1.0),)),
+])
+def test_sensor_parameters_reject_bad_values(make):
+    # infinite sigma, a zero camera axis, NaN bias and altitude dropouts were not checked
+    from hmas.errors import InvalidConfigError
+
+    with pytest.raises(InvalidConfigError):
+        make()

@@ -38,6 +38,18 @@ def _check_rate(rate_hz: float, name: str) -> None:
         raise InvalidConfigError(f"{name} rate must be > 0 Hz, got {rate_hz}")
 
 
+def _check_sigma(sigma: float, name: str, unit: str) -> None:
+    if not (np.isfinite(sigma) and sigma >= 0):
+        raise InvalidConfigError(f"{name} sigma must be finite and >= 0 [{unit}], got {sigma}")
+
+
+def _check_dropouts(dropouts) -> None:
+    for iv in dropouts:
+        if len(iv) != 2 or not np.all(np.isfinite(iv)) or iv[1] < iv[0]:
+            raise InvalidConfigError(
+                f"dropout interval {iv!r} must be (t_start, t_end) [s] with t_start <= t_end")
+
+
 @dataclass(frozen=True)
 class BearingSensorParams:
     """Camera bearing sensor.
@@ -67,13 +79,19 @@ class BearingSensorParams:
 
     def __post_init__(self) -> None:
         _check_rate(self.rate_hz, "bearing sensor")
-        if not (self.sigma >= 0 and 0 <= self.dropout_prob < 1):
-            raise InvalidConfigError("bearing sigma must be >= 0 and dropout_prob in [0, 1)")
+        _check_sigma(self.sigma, "bearing", "rad")
+        if not 0 <= self.dropout_prob < 1:
+            raise InvalidConfigError(
+                f"dropout_prob must be a probability in [0, 1), got {self.dropout_prob}")
         if self.fov_half_angle is not None and not (0 < self.fov_half_angle <= np.pi):
-            raise InvalidConfigError("fov_half_angle must be in (0, π] rad or None")
-        for iv in self.dropouts:
-            if len(iv) != 2 or iv[1] < iv[0]:
-                raise InvalidConfigError(f"dropout interval {iv!r} must be (t_start, t_end)")
+            raise InvalidConfigError(
+                f"fov_half_angle must be in (0, π] rad or None, got {self.fov_half_angle}")
+        ax = np.asarray(self.camera_axis, dtype=float)
+        if ax.shape != (3,) or not np.all(np.isfinite(ax)) or np.linalg.norm(ax) < 1e-9:
+            raise InvalidConfigError(
+                f"camera_axis must be a non-zero finite 3-vector (body frame), got "
+                f"{self.camera_axis!r}")
+        _check_dropouts(self.dropouts)
 
 
 @dataclass(frozen=True)
@@ -98,8 +116,10 @@ class AltitudeSensorParams:
 
     def __post_init__(self) -> None:
         _check_rate(self.rate_hz, "altitude sensor")
-        if not self.sigma >= 0:
-            raise InvalidConfigError("altitude sigma must be >= 0")
+        _check_sigma(self.sigma, "altitude", "m")
+        if not np.isfinite(self.bias):
+            raise InvalidConfigError(f"altitude bias must be finite [m], got {self.bias}")
+        _check_dropouts(self.dropouts)
 
 
 class _Sampler:
