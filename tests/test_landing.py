@@ -562,3 +562,30 @@ def test_sensor_parameters_reject_bad_values(make):
 
     with pytest.raises(InvalidConfigError):
         make()
+
+
+@pytest.mark.parametrize("kind, kw", [
+    ("straight", {"speed": -1.0}),
+    ("circle", {"speed": float("nan")}),
+    ("circle", {"radius": 0.0}),
+    ("figure_eight", {"amplitude": -1.0}),
+    ("rounded_rectangle", {"length_x": float("inf")}),
+    ("still", {"origin": (0.0, float("nan"))}),
+    ("random", {"duration_s": 0.0}),
+])
+def test_target_paths_reject_bad_parameters(kind, kw):
+    # a negative or NaN speed, a zero radius etc. used to build a path whose states were
+    # NaN or ran backwards
+    from hmas.errors import InvalidConfigError
+    from hmas.models.target import make_path
+
+    with pytest.raises(InvalidConfigError):
+        make_path(kind, **kw)
+
+
+def test_target_path_state_needs_a_finite_time():
+    from hmas.errors import InvalidInputError
+    from hmas.models.target import make_path
+
+    with pytest.raises(InvalidInputError, match="finite"):
+        make_path("circle").state(float("nan"))

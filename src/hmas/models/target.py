@@ -9,6 +9,7 @@ point (the thesis's target waits until the drone tracks it, §5.4.3). Speeds ram
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,6 +58,22 @@ class TargetPath:
     ramp_s: float = 2.0  # speed ramp duration [s]
     origin: tuple = (0.0, 0.0)  # start point [m]
 
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.speed) and self.speed >= 0):
+            raise InvalidConfigError(f"path speed must be finite and >= 0 [m/s], got {self.speed}")
+        if not (np.isfinite(self.ramp_s) and self.ramp_s >= 0):
+            raise InvalidConfigError(f"path ramp_s must be finite and >= 0 [s], got {self.ramp_s}")
+        if not np.isfinite(self.t_start):
+            raise InvalidConfigError(f"path t_start must be finite [s], got {self.t_start}")
+        o = np.asarray(self.origin, dtype=float)
+        if o.shape != (2,) or not np.all(np.isfinite(o)):
+            raise InvalidConfigError(
+                f"path origin must be 2 finite numbers [m], got {self.origin!r}")
+        for name in ("radius", "amplitude"):  # the size of the circle / figure-eight paths
+            v = getattr(self, name, None)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise InvalidConfigError(f"path {name} must be finite and > 0 [m], got {v}")
+
     def geometry(self, s: float) -> tuple[np.ndarray, np.ndarray, float]:
         raise NotImplementedError
 
@@ -67,7 +84,9 @@ class TargetPath:
         return replace(self, t_start=float(t_start))
 
     def state(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(p, v, a)`` at time ``t`` [s]."""
+        """``(p, v, a)`` at time ``t`` [s] (finite ``t`` only)."""
+        if not math.isfinite(t):
+            raise InvalidInputError(f"path time must be finite [s], got {t}")
         s, sp, acc_t = _speed_profile(t - self.t_start, self.speed, self.ramp_s)
         pt, tg, kappa = self.geometry(s)
         n = np.array([-tg[1], tg[0]])
@@ -115,8 +134,14 @@ class RoundedRectanglePath(TargetPath):
     corner_radius: float = 1.0
 
     def __post_init__(self) -> None:
-        if min(self.length_x, self.length_y) < 0 or self.corner_radius <= 0:
-            raise InvalidConfigError("rounded rectangle needs sides >= 0 and a radius > 0")
+        super().__post_init__()
+        sizes = (self.length_x, self.length_y, self.corner_radius)
+        if not (np.all(np.isfinite(sizes)) and min(self.length_x, self.length_y) >= 0
+                and self.corner_radius > 0):
+            raise InvalidConfigError(
+                "rounded rectangle needs finite sides >= 0 and a radius > 0 [m], got "
+                f"length_x={self.length_x}, length_y={self.length_y}, "
+                f"corner_radius={self.corner_radius}")
 
     def geometry(self, s):
         r = self.corner_radius
@@ -199,8 +224,12 @@ class RandomAccelerationPath(TargetPath):
     _grid: tuple = field(default=(), compare=False, repr=False)
 
     def __post_init__(self) -> None:
-        if self.a_max <= 0 or self.hold_s <= 0:
-            raise InvalidConfigError("random path needs a_max > 0 and hold_s > 0")
+        super().__post_init__()
+        vals = (self.a_max, self.hold_s, self.duration_s)
+        if not (np.all(np.isfinite(vals)) and min(vals) > 0):
+            raise InvalidConfigError(
+                "random path needs finite a_max > 0 [m/s²], hold_s > 0 [s] and duration_s > 0 "
+                f"[s], got {vals}")
         rng = np.random.default_rng(self.seed)
         dt = 0.01
         n = int(self.duration_s / dt) + 1
