@@ -127,3 +127,16 @@ def test_alternative_rewards_also_spread_the_seekers(reward, gain):
     r = run_active_sensing(S_A, np.zeros(3), np.random.default_rng(9), sigma=SIGMA, params=p)
     assert r.J_true[-1] > 5 * r.J_true[0]
     assert r.motion_distance_change.min() >= -1e-9
+
+
+def test_non_finite_estimate_raises_instead_of_nan_controls():
+    # a NaN estimate used to give NaN velocity commands for every seeker
+    import numpy as np
+    import pytest
+
+    from hmas.control.active_sensing import active_sensing_control
+    from hmas.errors import InvalidInputError
+
+    seekers = np.array([(-15.0, 0, 0), (-15.0, 3, 0), (-15.0, 0, -1)])
+    with pytest.raises(InvalidInputError, match="finite"):
+        active_sensing_control(np.array([np.nan, 0.0, 0.0]), seekers, 0.002, sigma=np.pi / 180)

@@ -208,8 +208,13 @@ def bearing_function(p, seekers) -> np.ndarray:
     ------
     DegenerateGeometryError
         If ``p`` coincides with a seeker (the bearing is undefined).
+    InvalidInputError
+        If ``p`` or a seeker position is NaN or inf.
     """
     b, d = _bearings_and_distances(p, seekers)
+    if not np.all(np.isfinite(d)):
+        raise InvalidInputError(
+            "bearing function needs finite positions: the point or a seeker is NaN or inf")
     if np.any(d <= 1e-12):
         raise DegenerateGeometryError(
             "bearing function undefined: the point coincides with a seeker position"
