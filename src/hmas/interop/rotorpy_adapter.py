@@ -187,6 +187,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
         AltitudeSensorParams,
         BearingSensor,
         BearingSensorParams,
+        sensor_generators,
     )
 
     if c["weights"] not in ("simulation", "experiment"):
@@ -197,8 +198,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
         weights=weights, supervisor=SupervisorConfig(tracking_duration=c["tracking_duration"]))
     ctrl = LandingController(ccfg, veh, backend=c["backend"])
     ctrl.reset(0.0)
-    rng = np.random.default_rng(seed)
-    r_b, r_a, r_q = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
+    r_b, r_a, r_q = sensor_generators(seed)
     Ts = ccfg.Ts
     bs = BearingSensor(BearingSensorParams(rate_hz=1.0 / Ts,
                                            sigma=math.radians(c["bearing_sigma_deg"])), r_b)

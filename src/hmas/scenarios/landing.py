@@ -61,6 +61,7 @@ from hmas.sensing.landing_sensors import (
     AltitudeSensorParams,
     BearingSensor,
     BearingSensorParams,
+    sensor_generators,
 )
 
 __all__ = ["MissionSetup", "run_mission", "decoder_case", "decoder_study", "mission_setup",
@@ -128,8 +129,7 @@ def run_mission(setup: MissionSetup, seed: int, keep_trace: bool = True) -> dict
     contact, after the motor cut when the cut comes first), ``descent_vz_at_cut_mps``
     (vertical speed when the supervisor declared touchdown and cut the motors).
     """
-    rng = np.random.default_rng(seed)
-    r_b, r_a, r_q = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
+    r_b, r_a, r_q = sensor_generators(seed)
     veh, plant = setup.vehicle, setup.plant
     ctrl = LandingController(setup.controller, veh, backend=setup.backend)
     ctrl.reset(0.0)

@@ -20,6 +20,7 @@ __all__ = [
     "AltitudeSensorParams",
     "BearingSensor",
     "AltitudeSensor",
+    "sensor_generators",
     "true_bearing_body",
 ]
 
@@ -31,6 +32,15 @@ def true_bearing_body(p: np.ndarray, q: np.ndarray, p_t: np.ndarray) -> np.ndarr
     if n < 1e-9:
         raise InvalidInputError("UAV and target coincide: the bearing (5.6) is undefined")
     return quat_to_rotation(q).T @ (d / n)
+
+
+def sensor_generators(seed: int) -> tuple[np.random.Generator, np.random.Generator,
+                                          np.random.Generator]:
+    """The independent generators ``(bearing, altitude, attitude)`` of one landing mission
+    from its seed (the same streams whichever plant flies the mission)."""
+    rng = np.random.default_rng(seed)
+    r_b, r_a, r_q = (np.random.default_rng(s) for s in rng.integers(0, 2**63, 3))
+    return r_b, r_a, r_q
 
 
 def _check_rate(rate_hz: float, name: str) -> None:
