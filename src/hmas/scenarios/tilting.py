@@ -213,7 +213,8 @@ def _cell_out(m: dict | None) -> dict:
         return {"e_p_cm": None, "e_theta_mrad": None, "diverged": None, "error": "run failed"}
     keep = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason",
             "diverged_at_s", "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks",
-            "nmpc_steps", "N", "backend", "wall_time_s", "real_time_factor", "plant_params")
+            "nmpc_steps", "N", "backend", "wall_time_s", "real_time_factor", "plant_params",
+            "variant")
     return {k: m[k] for k in keep if k in m}
 
 
@@ -339,6 +340,13 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
                             str(tid), {})
                         series.append((f"{ctrl} [{v}]", tr_, ":", "C2", 1.1,
                                        bool(cell.get("diverged"))))
+            for n_, col in zip(sorted({int(k.split("/")[1][6:]) for k in traces
+                                       if k.startswith("table_4_4/NMPC_N")
+                                       and k.endswith(f"/{tid}")}), ("C1", "C4", "C5")):
+                tr_ = traces[f"table_4_4/NMPC_N{n_}/{tid}"]
+                cell = results["table_4_4"].get(f"NMPC_N{n_}", {}).get(str(tid), {})
+                series.append((f"NMPCe N={n_} [{order[0]}]", tr_, "-.", col, 1.0,
+                               bool(cell.get("diverged"))))
             _error_panel(ax, series)
             a_x, a_y = TRAJECTORIES[tid]
             ax.set_title(f"trajectory {tid} (a_x = {a_x:g} m, a_y = {a_y:g} m)", fontsize=9)
@@ -348,8 +356,12 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
             ax.set_xlabel("t [s]")
         for ax in axs[:, 0]:
             ax.set_ylabel("‖e_p‖ [cm]")
-        h, lab = axs.flat[0].get_legend_handles_labels()
-        fig.legend(h, lab, loc="lower center", ncol=4, fontsize=8, bbox_to_anchor=(0.5, -0.02))
+        leg: dict = {}
+        for ax in axs.flat[:len(panels)]:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                leg.setdefault(lab.split(" (diverged")[0], h)
+        fig.legend(list(leg.values()), list(leg.keys()), loc="lower center", ncol=5, fontsize=8,
+                   bbox_to_anchor=(0.5, -0.02))
         fig.suptitle("Fig. 4.4: position error (NMPC solid, FL dashed; × = diverged, run "
                      "stopped; axis clipped at the tracked runs' peak)", fontsize=10)
         fig.tight_layout(rect=(0, 0.05, 1, 0.97 if nrow > 1 else 0.93))
@@ -390,7 +402,7 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
     rows46 = [par for par in ("k_m", "m_b")
               if any(k.startswith(par) for col in t45.values() for k in col)]
     if rows46:
-        fig, axs = plt.subplots(len(rows46), 2, figsize=(10, 2.9 * len(rows46)), sharex=True,
+        fig, axs = plt.subplots(len(rows46), 2, figsize=(11, 2.9 * len(rows46)), sharex=True,
                                 squeeze=False)
         pcts = sorted({float(k.split("+")[1]) for col in t45.values() for k in col})
         cmap = plt.get_cmap("viridis")
@@ -404,12 +416,14 @@ def _figures(results: dict, traces: dict, out: Path) -> list[Path]:
                     if tr_:
                         cell = t45.get(ctrl, {}).get(key, {})
                         col = cmap(0.85 * i / max(1, len(pcts) - 1))
-                        series.append((f"+{pct:g} %", tr_, "-", col, 1.0,
+                        series.append((f"{par} +{pct:g} %", tr_, "-", col, 1.0,
                                        bool(cell.get("diverged"))))
                 _error_panel(ax, series)
-                ax.set_title(f"{ctrl}, plant {par} +{'/'.join(f'{q:g}' for q in pcts)} %",
-                             fontsize=9)
-                ax.legend(fontsize=7, ncol=2, loc="upper right")
+                div = [s_[0].split(" ")[1] for s_ in series if s_[5]]
+                ax.set_title(f"{ctrl}, plant {par} mismatch; diverged: "
+                             f"{', '.join(div) + ' %' if div else 'none'}", fontsize=9)
+                if c == 1:  # same colours in both columns: one legend per row, outside
+                    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
                 if c == 0:
                     ax.set_ylabel("‖e_p‖ [cm]")
                 if r == len(rows46) - 1:
@@ -473,8 +487,6 @@ def _error_panel(ax, series) -> None:
     top *= 1.15
     for label, tr_, ls, col, lw, div in series:
         t, e = np.asarray(tr_["t"]), np.asarray(tr_["e_p_cm"])
-        if div:
-            label = f"{label} (diverged at {t[-1]:.1f} s)"
         ax.plot(t, np.minimum(e, top * 1.5), ls, color=col, lw=lw, label=label)
         if div:
             ax.plot([t[-1]], [0.97 * top], "x", color=col, ms=7, mew=2, clip_on=False)
@@ -513,7 +525,7 @@ def _variant_figure(results: dict, out: Path, plt):
                             label=f"ours [{v}]")
         ax.set_yscale("log")
         ax.set_xticks(xs)
-        ax.set_xticklabels([f"{c} traj {t}" for c, t in cats], fontsize=8)
+        ax.set_xticklabels([f"{c}\ntraj {t}" for c, t in cats], fontsize=8)
         ax.set_ylabel(f"{q} [{unit}]")
         ax.set_xlim(-0.6, len(cats) - 0.4)
         ax.grid(axis="y", alpha=0.3, which="both")
