@@ -177,3 +177,31 @@ def test_mavlink_land_port_out_of_range(capsys):
     pytest.importorskip("pymavlink")
     assert main(["mavlink", "land", "--connection", "udpin:127.0.0.1:99999"]) == 2
     assert "out of range 1..65535" in _one_error_line(capsys)
+
+
+# ----------------------------------------------------------------------------- output paths
+
+def test_bench_json_path_is_checked_before_measuring(tmp_path, capsys):
+    # a directory or a missing folder used to end in a traceback after all the measurements
+    assert main(["bench", "--quick", "--only", "rigidity_sparse_n10", "--json",
+                 str(tmp_path)]) == 2
+    assert "is a directory" in _one_error_line(capsys)
+    assert main(["bench", "--quick", "--only", "rigidity_sparse_n10", "--json",
+                 str(tmp_path / "no" / "b.json")]) == 2
+    assert "does not exist" in _one_error_line(capsys)
+
+
+def test_reproduce_out_that_is_a_file(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert main(["reproduce", "landing", "--quick", "--out", str(f)]) == 2
+    assert "is a file" in _one_error_line(capsys)
+
+
+@pytest.mark.parametrize("cmd", [["land", "--connection", "udpin:127.0.0.1:14999"],
+                                 ["sim", "--connection", "udpout:127.0.0.1:14999"]])
+@pytest.mark.parametrize("flag", ["--summary", "--log-mcap"])
+def test_mavlink_output_paths_are_checked_before_the_run(tmp_path, capsys, cmd, flag):
+    pytest.importorskip("pymavlink")
+    assert main(["mavlink", *cmd, flag, str(tmp_path)]) == 2
+    assert "is a directory" in _one_error_line(capsys)

@@ -97,12 +97,23 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from hmas.bench.harness import format_table, run_benchmarks, write_json
+    from hmas.errors import InvalidConfigError
 
+    if args.json:  # checked before measuring anything
+        target = Path(args.json)
+        if target.is_dir():
+            raise InvalidConfigError(f"--json {target} is a directory; give a file path")
+        if not target.parent.is_dir():
+            raise InvalidConfigError(
+                f"--json {target}: folder {target.parent} does not exist; create it first")
     rep = run_benchmarks(only=args.only, quick=args.quick,
                          log=lambda s: print(s, file=sys.stderr, flush=True))
     print(format_table(rep))
     if args.json:
-        write_json(rep, Path(args.json))
+        try:
+            write_json(rep, Path(args.json))
+        except OSError as err:
+            raise InvalidConfigError(f"cannot write --json {args.json}: {err}") from err
         print(f"json: {Path(args.json).resolve()}")
     return 1 if any("error" in r for r in rep["benchmarks"]) or rep["import_errors"] else 0
 

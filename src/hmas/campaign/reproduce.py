@@ -222,6 +222,8 @@ def reproduce(
         cfg = experiment_config(exp, quick, r, user_cfg.get(n), f"[{n}]")
         plan.append((n, exp, cfg))
     out = (Path(out) if out is not None else default_out_dir()).resolve()
+    if out.exists() and not out.is_dir():
+        raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
     status: dict[str, str] = {}
     with shared_executor(options):  # one Dask cluster for all campaigns (no-op otherwise)
         out.mkdir(parents=True, exist_ok=True)

@@ -12,6 +12,8 @@ import json
 import math
 from pathlib import Path
 
+from hmas.errors import InvalidConfigError
+
 __all__ = ["add_subcommands", "build_landing_controller"]
 
 
@@ -41,11 +43,20 @@ def build_landing_controller(vehicle: str = "iris", *, rate_hz: float = 1.0 / 0.
     return LandingController(cfg, params, backend=backend), params
 
 
+def _check_output_files(args: argparse.Namespace) -> None:
+    """``--summary`` / ``--log-mcap`` must be file paths: checked before the run starts, not
+    after a flight (their folders are created when missing)."""
+    for flag, value in (("--summary", args.summary), ("--log-mcap", args.log_mcap)):
+        if value is not None and Path(value).is_dir():
+            raise InvalidConfigError(f"{flag} {value} is a directory; give a file path")
+
+
 def _cmd_land(args: argparse.Namespace) -> int:
     from hmas.interop.frames import ThrustModel
     from hmas.interop.mavlink import BridgeConfig, parse_connection, run_bridge
 
     parse_connection(args.connection)  # fail fast on a malformed string
+    _check_output_files(args)
     ctrl, params = build_landing_controller(
         args.vehicle, rate_hz=args.rate, backend=args.backend, weights=args.weights,
         tracking_duration=args.tracking_duration)
@@ -74,6 +85,7 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from hmas.interop.mavlink_sim import VehicleSimConfig, run_vehicle_sim
 
     parse_connection(args.connection)
+    _check_output_files(args)
     cfg = VehicleSimConfig(
         vehicle=args.vehicle, start=tuple(args.start), path=args.path,
         target_speed=args.target_speed, target_origin=tuple(args.target_origin),
