@@ -24,9 +24,9 @@ All cells of all variants are runs of one campaign (process pool, resumable stor
 puts each variant's number beside the thesis number, one row per variant, labelled
 ``[physical]`` / ``[thesis]``, each with its own verdict.
 
-Measured on this 2-core machine (acados backend, shared with other jobs): a full run
-(60 cells, both variants) takes about 6-7 minutes; ``--quick`` (one variant, 10 cells, 8 s
-runs) about one minute.
+Measured on this 2-core machine (acados backend, 2 workers, shared with other jobs): a full
+run (60 cells, both variants) took 3 min 54 s; ``--quick`` (one variant, 10 cells, 8 s runs)
+45 s.
 
 The allocation comparison of §4.2.1 (tilting quadrotor vs fixed-tilt hexarotors) is computed
 in the driver process.
@@ -624,8 +624,13 @@ def report(results: dict, out: Path) -> Section:
                            f"{why}; {note_src}{extra}", source))
             else:
                 ok = _tol_ok(thesis[j], cell[k])
+                abs_only = ""
+                if ok and thesis[j] > 0 and not 0.5 <= cell[k] / thesis[j] <= 2.0:
+                    abs_only = (f"; within ±1 {unit} only, ours/thesis = "
+                                f"{cell[k] / thesis[j]:.2g}")
                 add(v, Row(f"{lab} {q}", thesis[j], _fmt(cell[k]), unit, tol,
-                           "reproduced" if ok else "differs", note_src + extra, source))
+                           "reproduced" if ok else "differs", note_src + abs_only + extra,
+                           source))
 
     # the cells, each followed by the same cell of the other variants
     for ctrl in ("NMPC", "FL"):
@@ -655,7 +660,7 @@ def report(results: dict, out: Path) -> Section:
     run_names = [v for v, _ in tabs]
     for v in VARIANT_NAMES:
         if v not in run_names:
-            rows.append(Row(f"Tables 4.4-4.5 [{v}]", "see rows above", None, "", "",
+            rows.append(Row(f"Tables 4.4-4.5 [{v}]", "–", None, "", "",
                             "not run", f"variant {v!r} ({_VARIANT_ABOUT[v]}) not in this run's "
                             f"`variants` {run_names}; the full run (no --quick) runs both",
                             "Tables 4.4-4.5"))
