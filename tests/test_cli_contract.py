@@ -205,3 +205,14 @@ def test_mavlink_output_paths_are_checked_before_the_run(tmp_path, capsys, cmd, 
     pytest.importorskip("pymavlink")
     assert main(["mavlink", *cmd, flag, str(tmp_path)]) == 2
     assert "is a directory" in _one_error_line(capsys)
+
+
+def test_rigidity_two_coordinates_only_for_planar_agents(tmp_path, capsys):
+    # a 3D agent given [x, y] used to be put at z = 0 silently
+    f = _framework(tmp_path, [[0, 0], [1, 0, 0], [0, 1, 5]])
+    assert main(["rigidity", str(f)]) == 2
+    assert "has 2 coordinates but the agent (point3) moves along z" in _one_error_line(capsys)
+    g = tmp_path / "planar.json"
+    g.write_text(json.dumps({"edges": [[0, 1], [1, 2], [2, 0]], "agents": [
+        {"kind": "point2", "position": p} for p in ([0, 0], [1, 0], [0, 1])]}))
+    assert main(["rigidity", str(g)]) == 0

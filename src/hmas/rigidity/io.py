@@ -143,6 +143,12 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
             raise InvalidConfigError(f"{where}: {err}") from err
         except InvalidConfigError as err:
             raise InvalidConfigError(f"{where}: {err}") from err
+        if p.size == 2 and np.any(np.abs(acts[-1].S_p[2]) > 0):
+            # z = 0 would be a silent guess for an agent that moves vertically
+            raise InvalidConfigError(
+                f"{where}.position has 2 coordinates but the agent "
+                f"({acts[-1].kind}) moves along z; give [x, y, z] (2 coordinates are accepted "
+                "for planar agents only: ugv, point2, R2, SE2, R2xS1)")
         names.append(str(a.get("name", f"agent{k}")))
     if len(set(names)) != len(names):
         raise InvalidConfigError("agent names must be unique")
