@@ -27,7 +27,6 @@ def build_landing_controller(vehicle: str = "iris", *, rate_hz: float = 1.0 / 0.
     from hmas.control.landing import LandingController, LandingControllerConfig
     from hmas.control.landing.ocp import LandingWeights
     from hmas.control.landing.supervisor import SupervisorConfig
-    from hmas.errors import InvalidConfigError
     from hmas.models.quadrotor import iris, qav250
 
     vehicles = {"iris": iris, "qav250": qav250}
@@ -102,7 +101,6 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 def _cmd_media(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from hmas.errors import InvalidConfigError
     from hmas.interop.results_media import write_media
     from hmas.report.build import experiments_in
 
