@@ -61,7 +61,12 @@ CREATE TABLE IF NOT EXISTS campaigns (
 
 
 def to_jsonable(x: Any) -> Any:
-    """Convert numpy scalars/arrays (recursively) to plain Python for JSON."""
+    """Convert numpy scalars/arrays (recursively) to plain Python for JSON.
+
+    Non-finite floats have no JSON form: NaN becomes ``None`` (JSON null; a metric stored so
+    reads back as NaN through :meth:`CampaignResult.column`), ``±inf`` the strings ``"inf"`` /
+    ``"-inf"``. Paths become strings.
+    """
     if isinstance(x, dict):
         return {str(k): to_jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
