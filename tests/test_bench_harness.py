@@ -64,3 +64,14 @@ def test_unknown_benchmark_is_an_error():
 
     with pytest.raises(InvalidConfigError, match="accepted"):
         run_benchmarks(only=["no_such_bench"], quick=True)
+
+
+@pytest.mark.parametrize("kw", [{"name": ""}, {"repeat": 0}, {"quick_repeat": 0},
+                                {"warmup": -1}, {"target": float("nan")}, {"setup": 3}])
+def test_benchmark_definitions_are_validated(kw):
+    # bad definitions were accepted (a zero repeat count was silently raised to 1)
+    from hmas.errors import InvalidConfigError
+
+    args = {"name": "b", "setup": lambda quick: (lambda: None), **kw}
+    with pytest.raises(InvalidConfigError):
+        Benchmark(**args)

@@ -78,6 +78,22 @@ class Benchmark:
     warmup: int = 1
     description: str = ""
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise InvalidConfigError(
+                f"benchmark name must be a non-empty string, got {self.name!r}")
+        if not callable(self.setup):
+            raise InvalidConfigError(f"benchmark {self.name!r}: setup must be callable")
+        for field_name, low in (("repeat", 1), ("quick_repeat", 1), ("warmup", 0)):
+            v = getattr(self, field_name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < low:
+                raise InvalidConfigError(
+                    f"benchmark {self.name!r}: {field_name} must be an integer >= {low}, got {v!r}")
+        if self.target is not None and not np.isfinite(self.target):
+            raise InvalidConfigError(
+                f"benchmark {self.name!r}: target must be a finite number or None, got "
+                f"{self.target!r}")
+
 
 _BENCH: dict[str, Benchmark] = {}
 _ERRORS: dict[str, str] = {}
