@@ -291,3 +291,19 @@ def test_bad_store_paths_and_configs_raise_typed_errors(tmp_path):
         derive_seed(-1, 0)
     with pytest.raises(InvalidConfigError, match="run_index"):
         derive_seed(1, 1.5)
+
+
+def test_local_worker_count_is_bounded_and_retry_needs_resume():
+    # workers=99999 used to start forking a process pool of that size on this machine
+    from hmas.campaign import max_local_workers
+
+    with pytest.raises(InvalidConfigError, match="too many"):
+        CampaignOptions(workers=max_local_workers() + 1)
+    with pytest.raises(InvalidConfigError, match="too many"):
+        CampaignOptions(backend="dask", workers=max_local_workers() + 1)
+    # a remote Dask scheduler: workers only sizes the chunks in flight, no local processes
+    assert CampaignOptions(backend="dask", address="tcp://h:8786",
+                           workers=max_local_workers() + 1).workers == max_local_workers() + 1
+    assert CampaignOptions(workers=max_local_workers()).workers == max_local_workers()
+    with pytest.raises(InvalidConfigError, match="needs resume"):
+        CampaignOptions(retry_failed=True)

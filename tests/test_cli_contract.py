@@ -216,3 +216,12 @@ def test_rigidity_two_coordinates_only_for_planar_agents(tmp_path, capsys):
     g.write_text(json.dumps({"edges": [[0, 1], [1, 2], [2, 0]], "agents": [
         {"kind": "point2", "position": p} for p in ([0, 0], [1, 0], [0, 1])]}))
     assert main(["rigidity", str(g)]) == 0
+
+
+def test_reproduce_absurd_worker_count_and_retry_without_resume(tmp_path, capsys):
+    out = tmp_path / "o"
+    assert main(["reproduce", "landing", "--quick", "--out", str(out), "--workers", "99999"]) == 2
+    assert "local processes is too many" in _one_error_line(capsys)
+    assert main(["reproduce", "landing", "--quick", "--out", str(out), "--retry-failed"]) == 2
+    assert "needs resume" in _one_error_line(capsys)
+    assert not out.exists()

@@ -71,6 +71,7 @@ __all__ = [
     "CampaignResult",
     "RunOutput",
     "default_workers",
+    "max_local_workers",
     "make_executor",
     "record_campaigns",
     "run_campaign",
@@ -99,6 +100,11 @@ def default_workers() -> int:
         return os.cpu_count() or 1
 
 
+def max_local_workers() -> int:
+    """Largest accepted number of local worker processes: 8 x :func:`default_workers`."""
+    return 8 * default_workers()
+
+
 @dataclass(frozen=True)
 class CampaignOptions:
     """How to execute a campaign.
@@ -106,8 +112,10 @@ class CampaignOptions:
     Attributes
     ----------
     workers : int or None
-        Worker processes (default: CPU count). For Dask with ``address``, only used to size
-        the number of chunks in flight (default 2 x the cluster's worker threads).
+        Worker processes (default: CPU count; at most :func:`max_local_workers` on this
+        machine for the process pool and a Dask ``LocalCluster``). For Dask with ``address``,
+        only used to size the number of chunks in flight (default 2 x the cluster's worker
+        threads).
     backend : {"process", "serial", "dask"}
         Local process pool (default), in-process serial (debugging), or Dask distributed.
     address : str or None
@@ -143,6 +151,14 @@ class CampaignOptions:
                                          or not isinstance(self.workers, int)
                                          or self.workers < 1):
             raise InvalidConfigError(f"workers must be an integer >= 1, got {self.workers!r}")
+        local = self.backend == "process" or (self.backend == "dask" and self.address is None)
+        if local and self.workers is not None and self.workers > max_local_workers():
+            # each worker is a process on this machine: 99999 would fork until it falls over
+            raise InvalidConfigError(
+                f"workers = {self.workers} local processes is too many; accepted: 1 to "
+                f"{max_local_workers()} (8 x the {default_workers()} CPUs here)")
+        if self.retry_failed and not self.resume:
+            raise InvalidConfigError("retry_failed (--retry-failed) needs resume (--resume)")
         if self.chunk_size is not None and (not isinstance(self.chunk_size, int)
                                             or self.chunk_size < 1):
             raise InvalidConfigError(
