@@ -225,3 +225,20 @@ def test_reproduce_absurd_worker_count_and_retry_without_resume(tmp_path, capsys
     assert main(["reproduce", "landing", "--quick", "--out", str(out), "--retry-failed"]) == 2
     assert "needs resume" in _one_error_line(capsys)
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["land", "--connection", "udpin:127.0.0.1:14998", "--rate", "0"], "rate must be"),
+    (["land", "--connection", "udpin:127.0.0.1:14998", "--duration", "-5"], "--duration must"),
+    (["sim", "--connection", "udpout:127.0.0.1:14997", "--start", "0", "0", "nan"],
+     "must be finite"),
+    (["sim", "--connection", "udpout:127.0.0.1:14997", "--seed", "-1"], "seed must be"),
+    (["sim", "--connection", "udpout:127.0.0.1:14997", "--target-speed", "-1"],
+     "path speed must be"),
+])
+def test_mavlink_bad_numbers_fail_before_connecting(capsys, argv, expected):
+    # --rate 0 was a ZeroDivisionError traceback, --start nan and --seed -1 ValueError
+    # tracebacks, --duration -5 waited for a heartbeat first
+    pytest.importorskip("pymavlink")
+    assert main(["mavlink", *argv]) == 2
+    assert expected in _one_error_line(capsys)

@@ -29,6 +29,8 @@ def build_landing_controller(vehicle: str = "iris", *, rate_hz: float = 1.0 / 0.
     from hmas.control.landing.supervisor import SupervisorConfig
     from hmas.models.quadrotor import iris, qav250
 
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise InvalidConfigError(f"controller rate must be a finite number > 0 [Hz], got {rate_hz}")
     vehicles = {"iris": iris, "qav250": qav250}
     if vehicle not in vehicles:
         raise InvalidConfigError(f"vehicle {vehicle!r} unknown; accepted: {', '.join(vehicles)}")
@@ -56,6 +58,8 @@ def _cmd_land(args: argparse.Namespace) -> int:
 
     parse_connection(args.connection)  # fail fast on a malformed string
     _check_output_files(args)
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InvalidConfigError(f"--duration must be a finite number > 0 [s], got {args.duration}")
     ctrl, params = build_landing_controller(
         args.vehicle, rate_hz=args.rate, backend=args.backend, weights=args.weights,
         tracking_duration=args.tracking_duration)

@@ -137,6 +137,12 @@ class VehicleSimConfig:
             raise InvalidConfigError("landing_target_mode must be 'angles' or 'position'")
         if len(self.start) != 3 or len(self.target_origin) != 2:
             raise InvalidConfigError("start must be (x, y, z) and target_origin (x, y) [m]")
+        if not all(math.isfinite(float(v)) for v in (*self.start, *self.target_origin)):
+            raise InvalidConfigError(
+                f"start {tuple(self.start)} and target_origin {tuple(self.target_origin)} must be "
+                "finite [m]")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise InvalidConfigError(f"sim seed must be an integer >= 0, got {self.seed!r}")
         for k in ("dt", "attitude_hz", "distance_hz", "target_hz", "duration_s",
                   "offboard_timeout_s", "platform_half_size"):
             v = getattr(self, k)
