@@ -100,8 +100,9 @@ from hmas.campaign import make_executor, run_campaign
 from hmas.control.formation.closed_loop import SimSettings, simulate
 from hmas.control.formation.ma import MAController, MAParams, PIDGains
 from hmas.control.formation.metrics import ecdf
-from hmas.control.formation.sa import SAController, SAParams
+from hmas.control.formation.sa import SCALINGS, SAController, SAParams
 from hmas.errors import InvalidConfigError
+from hmas.geometry.noise import NOISE_MODELS
 from hmas.geometry.quaternion import quat_from_axis_angle
 from hmas.report.types import Row, Section
 from hmas.rigidity.framework import GeneralizedFramework
@@ -116,6 +117,8 @@ __all__ = [
     "LEADER",
     "DEFAULTS",
     "QUICK",
+    "UGV_LAWS",
+    "check_config",
     "graph_edges",
     "desired_framework",
     "initial_state",
@@ -459,9 +462,110 @@ def _validate(c: dict) -> None:
         raise InvalidConfigError(f"formation.ugv_graph: accepted: {', '.join(UGV_GRAPHS)}")
 
 
+UGV_LAWS = ("angle", "chordal")
+"""Accepted ``ma_ugv_law`` values (:class:`hmas.control.formation.ma.MAParams`)."""
+
+
+def check_config(config: dict) -> None:
+    """Value checks of a merged ``formation`` configuration (ranges, choices, cross-key
+    constraints), run by ``hmas reproduce`` before anything is created and again at the start
+    of :func:`run`.
+
+    Raises
+    ------
+    InvalidConfigError
+        Naming the key, the bad value and what is accepted.
+
+    Notes
+    -----
+    Bounds that are not plain "positive"/"non-negative" are explained here:
+
+    * ``dt < horizon``: :class:`~hmas.control.formation.closed_loop.SimSettings` needs at
+      least one control period in the horizon.
+    * ``0 < threshold_deg < 180`` and ``0 <= yaw0_deg <= 180``: angles on the circle/sphere.
+    * ``min_separation <= init_half_width / 2``: the start is redrawn until all 21 pairs of the
+      7 agents are at least ``min_separation`` apart, but :func:`initial_state` silently gives
+      up after 1000 redraws. With ``s = w / 2`` the expected number of close pairs in a square
+      of side ``2w`` is about ``21·π·s²/(2w)² ≈ 4``, so a draw succeeds with probability
+      ≈ e⁻⁴ ≈ 2 % and 1000 redraws suffice; at ``s = w`` it is ≈ 1e-7 and the limit would be
+      hit (a start violating the separation, not an error).
+    * ``0 < match_tol < 1``: a relative tolerance of the gain matching.
+    """
+    where = "[formation]"
+
+    def num(key: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
+            hi_open: bool = False, integer: bool = False) -> float:
+        v = config[key]
+        kind = "an integer" if integer else "a number"
+        if isinstance(v, bool) or not isinstance(v, int if integer else (int, float)) \
+                or not math.isfinite(v):
+            raise InvalidConfigError(f"{where} {key}: expected {kind}, got {v!r}")
+        bad_lo = lo is not None and (v <= lo if lo_open else v < lo)
+        bad_hi = hi is not None and (v >= hi if hi_open else v > hi)
+        if bad_lo or bad_hi:
+            parts = []
+            if lo is not None:
+                parts.append(f"{'>' if lo_open else '>='} {lo:g}")
+            if hi is not None:
+                parts.append(f"{'<' if hi_open else '<='} {hi:g}")
+            raise InvalidConfigError(
+                f"{where} {key}: got {v!r}; accepted: {kind} {' and '.join(parts)}")
+        return v
+
+    def choice(key: str, accepted: tuple[str, ...]) -> None:
+        if config[key] not in accepted:
+            raise InvalidConfigError(f"{where} {key}: unknown value {config[key]!r}; "
+                                     f"accepted: {', '.join(accepted)}")
+
+    num("runs", 1, integer=True)
+    num("n_cal", 0, integer=True)  # 0 (or >= runs) = calibrate on all runs
+    num("max_refine", 0, integer=True)
+    num("max_iter", 1, integer=True)
+    num("figure_runs", 0, integer=True)
+    horizon = num("horizon", 0, lo_open=True)
+    dt = num("dt", 0, lo_open=True)
+    if dt >= horizon:
+        raise InvalidConfigError(f"{where} dt: got {dt!r} with horizon = {horizon!r}; accepted: "
+                                 "0 < dt < horizon (at least one control period)")
+    num("sigma_deg", 0)  # 0 = noise-free bearings
+    num("threshold_deg", 0, 180, lo_open=True, hi_open=True)
+    choice("noise_model", NOISE_MODELS)
+    for key in ("ugv_side", "uav_radius", "uav_height", "init_half_width"):
+        num(key, 0, lo_open=True)
+    num("yaw0_deg", 0, 180)
+    sep = num("min_separation", 0)
+    w = config["init_half_width"]
+    if sep > 0.5 * w:
+        raise InvalidConfigError(
+            f"{where} min_separation: got {sep!r} with init_half_width = {w!r}; accepted: "
+            "0 <= min_separation <= init_half_width / 2 (else the random start cannot be drawn)")
+    choice("sa_scaling", SCALINGS)
+    kmin = num("k_c_min", 0, lo_open=True)
+    kmax = num("k_c_max", 0, lo_open=True)
+    kinit = num("k_c_init", 0, lo_open=True)
+    if kmin > kmax:
+        raise InvalidConfigError(f"{where} k_c_min: got {kmin!r} > k_c_max = {kmax!r}; "
+                                 "accepted: 0 < k_c_min <= k_c_init <= k_c_max")
+    if not kmin <= kinit <= kmax:
+        raise InvalidConfigError(
+            f"{where} k_c_init: got {kinit!r} outside [k_c_min, k_c_max] = [{kmin!r}, "
+            f"{kmax!r}]; accepted: 0 < k_c_min <= k_c_init <= k_c_max")
+    num("ma_k_ugv", 0, lo_open=True)
+    num("ma_k_uav", 0, lo_open=True)
+    for key in ("ma_kp", "ma_ki", "ma_kd", "ma_i_limit"):
+        num(key, 0)
+    choice("ma_ugv_law", UGV_LAWS)
+    choice("ugv_graph", UGV_GRAPHS)
+    num("match_tol", 0, 1, lo_open=True, hi_open=True)
+    if not isinstance(config["squared_effort_test"], bool):
+        raise InvalidConfigError(f"{where} squared_effort_test: expected true or false, got "
+                                 f"{config['squared_effort_test']!r}")
+
+
 def run(ctx: ExperimentContext) -> dict:
     """Run both Monte Carlo tests (see the module docstring) and write results + figures."""
     c = {**DEFAULTS, **ctx.config}
+    check_config(c)
     _validate(c)
     rig = _check_rigidity(c)
     scen = _scenario_cfg(c)
@@ -830,4 +934,5 @@ register(Experiment(
     defaults=DEFAULTS,
     quick=QUICK,
     chapter="2",
+    check=check_config,
 ))
