@@ -27,13 +27,15 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from hmas.campaign.seeds import derive_seed
 from hmas.campaign.store import to_jsonable
-from hmas.control.active_sensing import ActiveSensingParams, run_active_sensing
+from hmas.control.active_sensing import REWARDS, ActiveSensingParams, run_active_sensing
+from hmas.errors import InvalidConfigError
 from hmas.estimation.localization import (
     bearing_function,
     condition_number,
@@ -42,11 +44,12 @@ from hmas.estimation.localization import (
     reward_J_closed_form,
     theta_M,
 )
-from hmas.geometry import isotropic_cov, perturb_bearings
+from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings
 from hmas.report import Row, Section
 from hmas.scenarios.registry import Experiment, ExperimentContext, register
 
-__all__ = ["SCENARIOS", "STREAM", "run_validation", "active_traces", "run", "report"]
+__all__ = ["SCENARIOS", "STREAM", "check_config", "run_validation", "active_traces", "run",
+           "report"]
 
 SCENARIOS: dict[str, tuple[tuple[float, float, float], ...]] = {
     "S_a": ((-15.0, 0.0, 0.0), (-15.0, 3.0, 0.0), (-15.0, 0.0, -1.0)),
@@ -281,10 +284,64 @@ def active_traces(act, sigma: float, max_samples: int = 200) -> dict:
     }
 
 
+
+def check_config(config: dict) -> None:
+    """Value checks of a merged ``localization`` configuration (ranges, choices), run by
+    ``hmas reproduce`` before anything is created and again at the start of :func:`run`.
+
+    Accepted: ``runs`` an integer >= 2 (the empirical covariance (3.27) uses ``N - 1``),
+    ``0 < sigma_deg <= 180`` (the information matrix (3.18) divides by σ²; a standard deviation
+    above 180° has no meaning on the sphere), ``eps > 0`` [m], ``max_iter >= 1``,
+    ``noise_model`` one of :data:`hmas.geometry.NOISE_MODELS`, and in ``[active_sensing]``:
+    ``gain > 0``, ``period > 0`` [s], ``duration >= period`` [s] (at least one control step),
+    ``reward`` one of :data:`hmas.control.active_sensing.REWARDS`.
+
+    Raises
+    ------
+    InvalidConfigError
+        Naming the key, the bad value and what is accepted.
+    """
+    def num(table: dict, key: str, where: str, lo: float, lo_open: bool,
+            integer: bool = False, hi: float | None = None) -> float:
+        v = table[key]
+        kind = "an integer" if integer else "a number"
+        if isinstance(v, bool) or not isinstance(v, int if integer else (int, float)) \
+                or not np.isfinite(v):
+            raise InvalidConfigError(f"{where} {key}: expected {kind}, got {v!r}")
+        if (v <= lo if lo_open else v < lo) or (hi is not None and v > hi):
+            rng = f"{'>' if lo_open else '>='} {lo:g}" + ("" if hi is None else f" and <= {hi:g}")
+            raise InvalidConfigError(f"{where} {key}: got {v!r}; accepted: {kind} {rng}")
+        return v
+
+    def choice(table: dict, key: str, where: str, accepted) -> None:
+        if table[key] not in accepted:
+            raise InvalidConfigError(f"{where} {key}: unknown value {table[key]!r}; "
+                                     f"accepted: {', '.join(accepted)}")
+
+    w = "[localization]"
+    num(config, "runs", w, 2, False, integer=True)
+    num(config, "sigma_deg", w, 0, True, hi=180)
+    num(config, "eps", w, 0, True)
+    num(config, "max_iter", w, 1, False, integer=True)
+    choice(config, "noise_model", w, NOISE_MODELS)
+    ac = config["active_sensing"]
+    wa = "[localization.active_sensing]"
+    if not isinstance(ac, Mapping):
+        raise InvalidConfigError(f"{wa}: expected a table, got {ac!r}")
+    num(ac, "gain", wa, 0, True)
+    period = num(ac, "period", wa, 0, True)
+    duration = num(ac, "duration", wa, 0, True)
+    if duration < period:
+        raise InvalidConfigError(f"{wa} duration: got {duration!r} with period = {period!r}; "
+                                 "accepted: duration >= period (at least one control step)")
+    choice(ac, "reward", wa, REWARDS)
+
+
 def run(ctx: ExperimentContext) -> dict:
     """Run both parts, write ``results.json``, ``traces.json`` (the decimated active-sensing
     time series, :func:`active_traces`) and the figures into ``ctx.out``."""
     cfg = ctx.config
+    check_config(cfg)
     sigma = float(np.deg2rad(cfg["sigma_deg"]))
     runs = int(cfg["runs"])
     scen = run_validation(runs, ctx.seed, sigma, cfg["eps"], cfg["max_iter"], cfg["noise_model"])
@@ -492,4 +549,5 @@ register(Experiment(
     defaults=DEFAULTS,
     quick=QUICK,
     chapter="3",
+    check=check_config,
 ))
