@@ -17,6 +17,7 @@ missing: the benchmark is then reported as skipped, not as an error.
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
 import json
 import os
 import platform
@@ -128,11 +129,13 @@ def machine_facts() -> dict:
         pass
     facts = {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
              "platform": platform.platform(), "numpy": np.__version__}
-    for mod in ("scipy", "casadi", "acados_template", "distributed"):
+    # versions of the installed distributions (no import: acados ships as comma-deps-acados)
+    for key, dist in (("scipy", "scipy"), ("casadi", "casadi"), ("acados", "comma-deps-acados"),
+                      ("distributed", "distributed")):
         try:
-            facts[mod] = importlib.import_module(mod).__dict__.get("__version__", "installed")
-        except Exception:  # noqa: BLE001 - optional
-            facts[mod] = None
+            facts[key] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            facts[key] = None
     try:
         from threadpoolctl import threadpool_info
 
@@ -140,7 +143,8 @@ def machine_facts() -> dict:
     except Exception:  # noqa: BLE001 - optional
         cfg = np.show_config(mode="dicts") if hasattr(np, "show_config") else {}
         try:
-            facts["blas"] = cfg["Build Dependencies"]["blas"]["name"]
+            blas = cfg["Build Dependencies"]["blas"]
+            facts["blas"] = f"{blas.get('name')} {blas.get('version', '')}".strip()
         except Exception:  # noqa: BLE001
             facts["blas"] = None
     return facts
