@@ -451,17 +451,6 @@ def _check_rigidity(c: dict) -> dict:
     return {"G": rep.to_dict(), "G_G": rep_g.to_dict(), "G_A": rep_a.to_dict()}
 
 
-def _validate(c: dict) -> None:
-    if c["runs"] < 1 or c["n_cal"] < 0:
-        raise InvalidConfigError("formation: need runs >= 1 and n_cal >= 0")
-    if not 0 < c["k_c_min"] <= c["k_c_init"] <= c["k_c_max"]:
-        raise InvalidConfigError("formation: need 0 < k_c_min <= k_c_init <= k_c_max")
-    if c["sa_scaling"] not in ("inverse", "distance"):
-        raise InvalidConfigError("formation.sa_scaling: accepted: inverse, distance")
-    if c["ugv_graph"] not in UGV_GRAPHS:
-        raise InvalidConfigError(f"formation.ugv_graph: accepted: {', '.join(UGV_GRAPHS)}")
-
-
 UGV_LAWS = ("angle", "chordal")
 """Accepted ``ma_ugv_law`` values (:class:`hmas.control.formation.ma.MAParams`)."""
 
@@ -566,7 +555,6 @@ def run(ctx: ExperimentContext) -> dict:
     """Run both Monte Carlo tests (see the module docstring) and write results + figures."""
     c = {**DEFAULTS, **ctx.config}
     check_config(c)
-    _validate(c)
     rig = _check_rigidity(c)
     scen = _scenario_cfg(c)
     store = ctx.out / "campaign.db"
