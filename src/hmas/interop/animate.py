@@ -105,6 +105,25 @@ def _bounds(*arrays, pad: float = 0.5) -> tuple[float, float, float, float]:
     return c[0] - span / 2, c[0] + span / 2, c[1] - span / 2, c[1] + span / 2
 
 
+def _pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (frames are rendered to files)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _top_view(ax, box: tuple[float, float, float, float]) -> None:
+    """Equal-aspect x-y axes over ``box = (xmin, xmax, ymin, ymax)`` [m]."""
+    ax.set_xlim(box[0], box[1])
+    ax.set_ylim(box[2], box[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
 def _render(make: Callable[[], tuple], n: int, path, formats, fps, dpi) -> list[Path]:
     outs = _outputs(path, formats)
     for out in outs:
@@ -136,17 +155,9 @@ def animate_formation(path, t, positions, *, edges=None, references=None, max_fr
     box = _bounds(P, R)
 
     def make():
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = _pyplot()
         fig, ax = plt.subplots(figsize=(4.5, 4.5))
-        ax.set_xlim(box[0], box[1])
-        ax.set_ylim(box[2], box[3])
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        _top_view(ax, box)
         if R is not None:
             ax.plot(R[:, 0], R[:, 1], "x", color="0.5", label="desired")
         cols = [None] * n if colors is None else list(colors)
@@ -199,17 +210,9 @@ def animate_localization(path, t, agents, target, *, estimates=None, covariances
                        np.sin(np.linspace(0, 2 * np.pi, 60))])
 
     def make():
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = _pyplot()
         fig, ax = plt.subplots(figsize=(4.5, 4.5))
-        ax.set_xlim(box[0], box[1])
-        ax.set_ylim(box[2], box[3])
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        _top_view(ax, box)
         trails = [ax.plot([], [], "-", lw=0.8, alpha=0.6)[0] for _ in range(n)]
         dots = ax.plot([], [], "^", color="C0", ms=7, label="agents")[0]
         tgt = ax.plot([], [], "*", color="k", ms=10, label="target")[0]
@@ -255,17 +258,9 @@ def animate_landing(path, t, p_uav, p_target, *, phase: Sequence[str] | None = N
     box = _bounds(P, PT)
 
     def make():
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
+        plt = _pyplot()
         fig, (ax, az) = plt.subplots(1, 2, figsize=(8, 4), gridspec_kw={"width_ratios": [1, 1.2]})
-        ax.set_xlim(box[0], box[1])
-        ax.set_ylim(box[2], box[3])
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
+        _top_view(ax, box)
         tr_u = ax.plot([], [], "-", color="C0", lw=1, label="UAV")[0]
         tr_t = ax.plot([], [], "-", color="C1", lw=1, label="platform")[0]
         d_t = ax.plot([], [], "s", color="C1", ms=8)[0]
