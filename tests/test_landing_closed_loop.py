@@ -181,7 +181,7 @@ def test_plant_key_is_validated_and_mapped():
 def test_plant_rotorpy_in_a_config_file(tmp_path):
     """``hmas reproduce landing --config FILE`` with ``[landing] plant = "rotorpy"`` passes the
     strict config check (the way to select the plant until cli.py has a --plant flag)."""
-    from hmas.campaign.reproduce import experiment_config, load_config_file
+    from hmas.cli.reproduce import experiment_config, load_config_file
     from hmas.scenarios.registry import get_experiment
 
     f = tmp_path / "rp.toml"
@@ -273,7 +273,7 @@ def test_reproduce_landing_on_rotorpy_through_a_config_file(tmp_path):
     import json
 
     from hmas.campaign import CampaignOptions
-    from hmas.campaign.reproduce import reproduce
+    from hmas.cli.reproduce import reproduce
 
     f = tmp_path / "rp.toml"
     f.write_text('[landing]\nplant = "rotorpy"\n')

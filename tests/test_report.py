@@ -83,7 +83,7 @@ def test_a_broken_report_function_does_not_break_the_report(tmp_path, registered
 
 def test_html_is_self_contained(tmp_path, registered):
     from hmas.campaign import CampaignOptions
-    from hmas.campaign.reproduce import reproduce
+    from hmas.cli.reproduce import reproduce
 
     out, _ = reproduce(["toy"], out=tmp_path / "o", quick=True,
                        options=CampaignOptions(backend="serial", progress=False))

@@ -14,7 +14,7 @@ import pytest
 
 import campaign_toys as toys
 from hmas.campaign import CampaignOptions
-from hmas.campaign.reproduce import reproduce
+from hmas.cli.reproduce import reproduce
 from hmas.scenarios.registry import unregister
 
 pytestmark = pytest.mark.chromium

@@ -9,8 +9,8 @@ import pytest
 
 import campaign_toys as toys
 from hmas.campaign import CampaignOptions
-from hmas.campaign.reproduce import load_config_file, reproduce, resolve_names
 from hmas.cli import main
+from hmas.cli.reproduce import load_config_file, reproduce, resolve_names
 from hmas.errors import InvalidConfigError
 from hmas.scenarios.registry import EXPERIMENT_MODULES, unregister
 

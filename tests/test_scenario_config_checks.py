@@ -132,7 +132,7 @@ def test_bad_value_exits_2_with_one_line_naming_the_key(tmp_path, capsys, monkey
 ])
 def test_bad_value_is_rejected_by_the_check_of_the_registry_entry(name, over, key):
     # the same check as hmas reproduce, without the CLI: experiment_config calls exp.check
-    from hmas.campaign.reproduce import experiment_config
+    from hmas.cli.reproduce import experiment_config
 
     with pytest.raises(InvalidConfigError, match=key):
         experiment_config(get_experiment(name), quick=True, user=over)
@@ -148,7 +148,7 @@ def test_negative_runs_flag_is_rejected(tmp_path, capsys):
 @pytest.mark.parametrize("name", ["formation", "localization"])
 @pytest.mark.parametrize("quick", [False, True])
 def test_defaults_and_quick_configs_pass(name, quick):
-    from hmas.campaign.reproduce import experiment_config
+    from hmas.cli.reproduce import experiment_config
 
     exp = get_experiment(name)
     assert exp.check is not None

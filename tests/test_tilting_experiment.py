@@ -53,7 +53,7 @@ def test_variant_order_primary_first_without_duplicates():
 
 @pytest.mark.parametrize("bad", [["physical", "printed"], ["Physical"], [1]])
 def test_unknown_variant_names_raise_a_typed_error_naming_the_accepted_ones(bad):
-    from hmas.campaign.reproduce import experiment_config
+    from hmas.cli.reproduce import experiment_config
     from hmas.scenarios.registry import get_experiment
 
     with pytest.raises(InvalidConfigError, match="variants.*accepted: physical, thesis"):

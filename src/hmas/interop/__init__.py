@@ -20,11 +20,9 @@ needs none of them):
     GIF / MP4 animations of formation, localization and landing runs.
 ``results_media``
     MCAP + animations from stored ``hmas reproduce`` results (``hmas media DIR``).
-``cli``
-    The ``hmas mavlink`` and ``hmas media`` command groups.
 
 Install the optional dependencies with ``pip install 'hmas[interop]'``.
 """
 
 __all__ = ["frames", "mavlink", "mavlink_sim", "rotorpy_adapter", "mcap_log", "animate",
-           "results_media", "cli"]
+           "results_media"]

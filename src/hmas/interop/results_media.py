@@ -1,6 +1,6 @@
 """MCAP logs and animations from the *stored* results of ``hmas reproduce``.
 
-``hmas media DIR`` (see :mod:`hmas.interop.cli`) walks a results folder, reads each
+``hmas media DIR`` (see :mod:`hmas.cli.interop`) walks a results folder, reads each
 experiment's ``results.json`` and writes, next to its figures:
 
 * landing: for every mission that stored a ``trace`` (``simulation``, ``experiment``,

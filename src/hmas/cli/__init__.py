@@ -38,7 +38,7 @@ def _campaign_options(args: argparse.Namespace):
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from hmas.campaign.reproduce import any_failed, reproduce
+    from hmas.cli.reproduce import any_failed, reproduce
 
     if args.resume and args.out is None:
         print("hmas: error: --resume needs --out DIR (the folder of the interrupted run)",
@@ -194,7 +194,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     # optional command groups contributed by other packages (e.g. ``hmas mavlink ...``)
     try:
-        from hmas.interop.cli import add_subcommands
+        from hmas.cli.interop import add_subcommands
     except ModuleNotFoundError:
         pass
     else:
