@@ -167,7 +167,7 @@ def test_fast_dynamics_and_step_match_generic_implementations(veh):
     only the order of floating-point operations differs), and quadrotor_step equals the generic
     hmas.sim.rk4_step on it (plus the quaternion renormalisation)."""
     from hmas.models.quadrotor import quadrotor_step
-    from hmas.sim import rk4_step
+    from hmas.models.integrators import rk4_step
 
     rng = np.random.default_rng(4)
     for _ in range(50):

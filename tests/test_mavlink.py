@@ -377,7 +377,7 @@ def test_sim_steps_the_library_model():
     integration of the same right-hand side) to rounding."""
     from hmas.interop.mavlink_sim import VehicleSim, VehicleSimConfig
     from hmas.models import quadrotor as qm
-    from hmas.sim import rk4_step
+    from hmas.models.integrators import rk4_step
 
     sim = VehicleSim(VehicleSimConfig(vehicle="qav250", path="still", auto_arm=True,
                                       start=(0.0, 0.0, 1.0)))

@@ -1,4 +1,12 @@
-"""Fixed-step integrators for dynamics written as pure functions ``f(x, u, params) -> xdot``."""
+"""The fixed-step integrators of hmas, for dynamics written as ``f(x, u, params) -> xdot``.
+
+This is the only place where a Runge-Kutta or Euler step is written. The steps use nothing
+but ``+``, ``*`` and calls of ``f``, so the same function integrates NumPy arrays (the plants
+of :mod:`hmas.sim`) and CasADi expressions (the discretised prediction models of
+:mod:`hmas.control.nmpc` and the tilting plant's code-generated step). It lives in the models
+layer so that controllers and models may discretise without importing the simulation engine;
+:mod:`hmas.sim` re-exports it.
+"""
 
 from __future__ import annotations
 
@@ -18,9 +26,9 @@ def rk4_step(f: Dynamics, x: np.ndarray, u: np.ndarray, params: object, dt: floa
     ----------
     f : callable
         ``f(x, u, params) -> xdot``, same shape as ``x``.
-    x : ndarray
+    x : ndarray or CasADi expression
         State at the start of the step.
-    u : ndarray
+    u : ndarray or CasADi expression
         Input held over the step (zero-order hold).
     params : object
         Passed through to ``f``.

@@ -1,0 +1,464 @@
+"""The closed-loop engine: one multi-rate loop that every experiment and every plant runs through.
+
+A closed loop is a :class:`Simulation` of parts that know nothing of each other:
+
+* a **plant**: anything with a step ``dt`` [s] and ``step(x, u, t) -> x_next`` that advances the
+  state by one step with the command ``u`` held (zero-order hold). :class:`OdePlant` wraps a
+  pure ``f(x, u, params)`` and the one integrator of :mod:`hmas.models.integrators`; an
+  adapter that steps an outside simulator (RotorPy, a MAVLink vehicle) has the same two
+  members;
+* **stages** run before the controllers at their own period: sensors (with their own
+  ``numpy.random.Generator``) and estimators. A stage has a ``name``, a ``period`` [s] and
+  ``measure(t, x, signals) -> value``; the value is stored as ``signals[name]``;
+* **controllers** at their own period, outer to inner: ``step(t, signals) -> command`` stored
+  as ``signals[name]``; the plant receives the command of the controller named by
+  ``command`` (default: the last one) and holds it until that controller runs again;
+* an optional **contact** rule ``apply(t, x, signals) -> x`` applied after every plant step
+  (e.g. :class:`hmas.sim.contact.GroundContact`);
+* **probes** at their own period: ``probe(t, x, signals) -> mapping`` whose values the
+  :class:`Recorder` appends to its channels (the single source of the time series kept by
+  results, logs and animations);
+* **events**: ``check(t, x, signals) -> reason or None``. A triggered event is logged with its
+  time; a terminal one stops the run, after ``delay`` seconds if given.
+
+Order of one tick at ``t = t0 + k dt`` (``k`` counts plant steps)::
+
+    stages due -> controllers due -> probes due -> "sample" events -> stop?
+    -> plant.step -> contact -> "step" events -> stop?
+
+Periods are whole multiples of the plant step (checked). The run ends at ``t_end`` (``timeout``),
+at a terminal event, or when the plant state stops being finite (``divergence``, always on).
+With ``final_sample=True`` one last sample is taken at the end time (stages, probes and sample
+events, no controller), as in a discrete-time loop that stores ``K + 1`` samples.
+
+The engine is shape-agnostic: a state may be one world's array or a batch ``(B, ...)`` of worlds
+stepped by one vectorised plant function.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.models.integrators import euler_step, rk4_step
+
+__all__ = [
+    "Plant",
+    "Stage",
+    "Controller",
+    "OdePlant",
+    "Probe",
+    "Event",
+    "Recorder",
+    "SimResult",
+    "Simulation",
+    "simulate",
+    "ticks_per_period",
+]
+
+_INTEGRATORS: dict[str, Callable] = {"rk4": rk4_step, "euler": euler_step}
+
+
+@runtime_checkable
+class Plant(Protocol):
+    """A stepping plant: ``dt`` [s] and ``step(x, u, t) -> x_next``."""
+
+    dt: float
+
+    def step(self, x: Any, u: Any, t: float) -> Any:  # pragma: no cover - protocol
+        ...
+
+
+@runtime_checkable
+class Stage(Protocol):
+    """A sensor or estimator: ``name``, ``period`` [s], ``measure(t, x, signals) -> value``."""
+
+    name: str
+    period: float
+
+    def measure(self, t: float, x: Any, signals: dict) -> Any:  # pragma: no cover - protocol
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A controller: ``name``, ``period`` [s], ``step(t, signals) -> command``."""
+
+    name: str
+    period: float
+
+    def step(self, t: float, signals: dict) -> Any:  # pragma: no cover - protocol
+        ...
+
+
+@dataclass(frozen=True)
+class OdePlant:
+    """A plant given as pure dynamics ``f(x, u, params) -> xdot`` and a fixed-step integrator.
+
+    Attributes
+    ----------
+    f : callable
+        ``f(x, u, params) -> xdot``.
+    params : object
+        Passed through to ``f`` (a frozen parameter dataclass).
+    dt : float
+        Integration step [s].
+    method : {"rk4", "euler"}
+        Integrator of :mod:`hmas.models.integrators`.
+    post : callable, optional
+        ``post(x) -> x`` applied after each step (e.g. quaternion renormalisation).
+    """
+
+    f: Callable
+    params: Any
+    dt: float
+    method: str = "rk4"
+    post: Callable | None = None
+
+    def __post_init__(self) -> None:
+        if not callable(self.f):
+            raise InvalidInputError("OdePlant.f must be callable f(x, u, params) -> xdot")
+        if self.method not in _INTEGRATORS:
+            raise InvalidConfigError(f"unknown integrator {self.method!r}; accepted: "
+                                     f"{', '.join(_INTEGRATORS)}")
+        _check_period("OdePlant.dt", self.dt)
+
+    def step(self, x: Any, u: Any, t: float) -> Any:
+        """Advance ``x`` by ``dt`` with ``u`` held."""
+        xn = _INTEGRATORS[self.method](self.f, x, u, self.params, self.dt)
+        return xn if self.post is None else self.post(xn)
+
+
+@dataclass(frozen=True)
+class Probe:
+    """What to record, and how often.
+
+    Attributes
+    ----------
+    fn : callable
+        ``fn(t, x, signals) -> mapping channel -> value`` (or None to record nothing this time).
+    period : float or None
+        [s]; None: every plant step.
+    """
+
+    fn: Callable[[float, Any, dict], Mapping[str, Any] | None]
+    period: float | None = None
+
+
+@dataclass(frozen=True)
+class Event:
+    """A condition watched during the run.
+
+    Attributes
+    ----------
+    name : str
+        Logged name (``"touchdown"``, ``"settled"``, ``"diverged"``, ...).
+    check : callable
+        ``check(t, x, signals) -> reason or None``; a truthy value triggers the event (a
+        string is kept as the reason).
+    when : {"sample", "step"}
+        Checked after the probes of a tick (``sample``) or after the plant step and the
+        contact rule (``step``, with ``t`` the time after the step).
+    terminal : bool
+        Stop the run when triggered.
+    delay : float
+        With ``terminal``: stop at the first tick at least ``delay`` seconds later.
+    once : bool
+        Stop checking after the first trigger.
+    """
+
+    name: str
+    check: Callable[[float, Any, dict], Any]
+    when: str = "sample"
+    terminal: bool = True
+    delay: float = 0.0
+    once: bool = True
+
+    def __post_init__(self) -> None:
+        if self.when not in ("sample", "step"):
+            raise InvalidConfigError(f"Event.when must be 'sample' or 'step', got {self.when!r}")
+        if not (math.isfinite(self.delay) and self.delay >= 0.0):
+            raise InvalidConfigError(f"Event.delay must be a finite number >= 0, got {self.delay}")
+
+
+class Recorder:
+    """Time series kept as lists while running and returned as arrays.
+
+    Channels are created on first use; each channel is a list of values appended in time
+    order. :meth:`arrays` stacks every channel with ``numpy.asarray`` (ragged or non-numeric
+    channels stay lists).
+    """
+
+    def __init__(self) -> None:
+        self._ch: dict[str, list] = {}
+
+    def append(self, name: str, value: Any) -> None:
+        """Append ``value`` to channel ``name``."""
+        ch = self._ch.get(name)
+        if ch is None:
+            ch = self._ch[name] = []
+        ch.append(value)
+
+    def extend(self, values: Mapping[str, Any]) -> None:
+        """Append each ``values[name]`` to its channel."""
+        for k, v in values.items():
+            self.append(k, v)
+
+    def channel(self, name: str) -> list:
+        """The list of values of ``name`` (empty if never recorded)."""
+        return self._ch.get(name, [])
+
+    def __contains__(self, name: str) -> bool:
+        return name in self._ch
+
+    def names(self) -> list[str]:
+        return list(self._ch)
+
+    def arrays(self) -> dict[str, Any]:
+        """Every channel as an array (lists where the values do not stack)."""
+        out: dict[str, Any] = {}
+        for k, v in self._ch.items():
+            try:
+                a = np.asarray(v)
+                out[k] = a if a.dtype != object else v
+            except ValueError:
+                out[k] = v
+        return out
+
+
+@dataclass
+class SimResult:
+    """What a run returns.
+
+    Attributes
+    ----------
+    t : float
+        Time at the end [s].
+    x : Any
+        State at the end.
+    steps : int
+        Plant steps taken.
+    stop_reason : str
+        ``"timeout"``, ``"divergence"`` or the name of the terminal event.
+    events : list of (float, str, str)
+        ``(time, name, reason)`` of every triggered event, in order.
+    records : dict
+        The recorder's channels as arrays.
+    signals : dict
+        The last value of every signal (stage outputs, commands, contact flags).
+    """
+
+    t: float
+    x: Any
+    steps: int
+    stop_reason: str
+    events: list = field(default_factory=list)
+    records: dict = field(default_factory=dict)
+    signals: dict = field(default_factory=dict)
+
+    def event_time(self, name: str) -> float | None:
+        """Time of the first trigger of event ``name`` (None if it never triggered)."""
+        for t, n, _ in self.events:
+            if n == name:
+                return t
+        return None
+
+
+def _check_period(what: str, period: float) -> None:
+    if isinstance(period, bool) or not isinstance(period, (int, float)) \
+            or not math.isfinite(period) or period <= 0:
+        raise InvalidConfigError(f"{what} must be a finite number > 0 [s], got {period!r}")
+
+
+def ticks_per_period(period: float, dt: float, what: str = "period") -> int:
+    """Number of plant steps ``dt`` in ``period``; raises unless it is a whole number >= 1."""
+    _check_period(what, period)
+    m = int(round(period / dt))
+    if m < 1 or abs(m * dt - period) > 1e-9 * max(1.0, period):
+        raise InvalidConfigError(
+            f"{what} {period} s must be a whole multiple of the plant step {dt} s")
+    return m
+
+
+def _finite(x: Any) -> bool:
+    if isinstance(x, np.ndarray):
+        return bool(np.isfinite(x).all()) if x.dtype.kind in "fc" else True
+    if isinstance(x, float):
+        return math.isfinite(x)
+    return True
+
+
+class Simulation:
+    """One closed loop, advanced tick by tick (:meth:`tick`) or to an end time (:meth:`run`).
+
+    Parameters
+    ----------
+    plant : Plant
+        ``dt`` and ``step(x, u, t)``.
+    x0 : state
+        Initial state (copied when it is an array).
+    stages : sequence of Stage
+        Sensors and estimators, in the order they run.
+    controllers : sequence of Controller
+        Outer to inner.
+    probes : sequence of Probe
+    events : sequence of Event
+    contact : object with ``apply(t, x, signals) -> x``, optional
+    command : str, optional
+        Name of the controller whose output drives the plant (default: the last controller).
+    u0 : command, optional
+        Command held before the driving controller first runs (needed when the plant steps
+        before it, never the case with the default periods).
+    t0 : float
+        Initial time [s].
+    signals : dict, optional
+        Initial signals (e.g. constant inputs a stage reads).
+    check_finite : bool
+        Stop with ``"divergence"`` when the plant state is not finite after a step.
+    """
+
+    def __init__(self, plant: Plant, x0: Any, *, stages: Sequence[Stage] = (),
+                 controllers: Sequence[Controller] = (), probes: Sequence[Probe] = (),
+                 events: Sequence[Event] = (), contact: Any = None, command: str | None = None,
+                 u0: Any = None, t0: float = 0.0, signals: dict | None = None,
+                 check_finite: bool = True) -> None:
+        if not (hasattr(plant, "step") and hasattr(plant, "dt")):
+            raise InvalidInputError("plant must have a step(x, u, t) method and a dt [s]")
+        self.plant = plant
+        self.dt = float(plant.dt)
+        _check_period("plant dt", self.dt)
+        self.x = x0.copy() if isinstance(x0, np.ndarray) else x0
+        self.t0 = float(t0)
+        self.k = 0
+        self.signals: dict = dict(signals or {})
+        self.recorder = Recorder()
+        self.events_log: list = []
+        self.stop_reason: str | None = None
+        self._stop_at: float | None = None
+        self._pending: str | None = None
+        self.stages = [(s, ticks_per_period(s.period, self.dt, f"period of stage {s.name!r}"))
+                       for s in stages]
+        self.controllers = [(c, ticks_per_period(c.period, self.dt,
+                                                 f"period of controller {c.name!r}"))
+                            for c in controllers]
+        names = [c.name for c, _ in self.controllers]
+        if command is not None and command not in names:
+            raise InvalidConfigError(f"command {command!r} names no controller; controllers: "
+                                     f"{', '.join(names) or 'none'}")
+        self.command = command if command is not None else (names[-1] if names else None)
+        self.u = u0
+        self.probes = [(p, 1 if p.period is None else
+                        ticks_per_period(p.period, self.dt, "probe period")) for p in probes]
+        self.events = list(events)
+        self._fired: set[int] = set()
+        self.contact = contact
+        self.check_finite = bool(check_finite)
+
+    # ------------------------------------------------------------------ time
+    @property
+    def t(self) -> float:
+        """Current time [s] (``t0 + k dt``)."""
+        return self.t0 + self.k * self.dt
+
+    @property
+    def stopped(self) -> bool:
+        return self.stop_reason is not None
+
+    # ------------------------------------------------------------------ parts of a tick
+    def _sample(self, t: float, with_controllers: bool) -> None:
+        k, x, sig = self.k, self.x, self.signals
+        for s, m in self.stages:
+            if k % m == 0:
+                sig[s.name] = s.measure(t, x, sig)
+        if with_controllers:
+            for c, m in self.controllers:
+                if k % m == 0:
+                    out = c.step(t, sig)
+                    sig[c.name] = out
+                    if c.name == self.command:
+                        self.u = out
+        for p, m in self.probes:
+            if k % m == 0:
+                vals = p.fn(t, x, sig)
+                if vals:
+                    self.recorder.extend(vals)
+        self._check_events("sample", t)
+
+    def _check_events(self, when: str, t: float) -> None:
+        for i, ev in enumerate(self.events):
+            if ev.when != when or (ev.once and i in self._fired):
+                continue
+            r = ev.check(t, self.x, self.signals)
+            if r is None or not bool(r):
+                continue
+            self._fired.add(i)
+            self.events_log.append((t, ev.name, r if isinstance(r, str) else ""))
+            if ev.terminal and self._stop_at is None:
+                self._stop_at, self._pending = t + ev.delay, ev.name
+        if self._stop_at is not None and t >= self._stop_at - 1e-12:
+            self.stop_reason = self._pending
+
+    # ------------------------------------------------------------------ public stepping
+    def tick(self) -> bool:
+        """Sample (stages, controllers, probes, events) at ``t``, then one plant step.
+
+        Returns False (and takes no step) once the run has stopped.
+        """
+        if self.stopped:
+            return False
+        self._sample(self.t, True)
+        if self.stopped:
+            return False
+        if self.command is not None and self.u is None:
+            raise InvalidConfigError("the plant must step before its controller has run: "
+                                     "give u0 or a controller period that divides its start")
+        x = self.plant.step(self.x, self.u, self.t)
+        self.k += 1
+        t = self.t
+        if self.contact is not None:
+            x = self.contact.apply(t, x, self.signals)
+        self.x = x
+        if self.check_finite and not _finite(x):
+            self.events_log.append((t, "divergence", "non-finite state"))
+            self.stop_reason = "divergence"
+            return False
+        self._check_events("step", t)
+        return not self.stopped
+
+    def run(self, t_end: float, *, final_sample: bool = False) -> SimResult:
+        """Tick until ``t_end`` [s] (``timeout``) or an earlier stop; see the module docstring."""
+        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end)):
+            raise InvalidConfigError(f"t_end must be a finite time [s], got {t_end!r}")
+        n_end = int(math.ceil((float(t_end) - self.t0) / self.dt - 1e-9))
+        while self.k < n_end and self.tick():
+            pass
+        if not self.stopped:
+            if final_sample:
+                self._sample(self.t, False)
+            if not self.stopped:
+                self.stop_reason = "timeout"
+        return self.result()
+
+    def result(self) -> SimResult:
+        """The run so far as a :class:`SimResult`."""
+        return SimResult(t=self.t, x=self.x, steps=self.k,
+                         stop_reason=self.stop_reason or "running",
+                         events=list(self.events_log), records=self.recorder.arrays(),
+                         signals=dict(self.signals))
+
+
+def simulate(plant: Plant, x0: Any, t_end: float, *, stages: Iterable[Stage] = (),
+             controllers: Iterable[Controller] = (), probes: Iterable[Probe] = (),
+             events: Iterable[Event] = (), contact: Any = None, command: str | None = None,
+             u0: Any = None, t0: float = 0.0, signals: dict | None = None,
+             final_sample: bool = False, check_finite: bool = True) -> SimResult:
+    """Build a :class:`Simulation` and run it to ``t_end``; see the module docstring."""
+    sim = Simulation(plant, x0, stages=list(stages), controllers=list(controllers),
+                     probes=list(probes), events=list(events), contact=contact,
+                     command=command, u0=u0, t0=t0, signals=signals, check_finite=check_finite)
+    return sim.run(t_end, final_sample=final_sample)
