@@ -20,9 +20,13 @@ How a campaign executes
   soon as its chunk arrives; the driver holds nothing else per run until the final read-back.
 * A run that raises is stored with its message and traceback (status ``error``) and the
   campaign goes on. If a whole chunk fails outside the run function (a worker process died, a
-  result could not be pickled, a Dask worker was lost), its runs are resubmitted one by one;
-  after a broken process pool, retries run one at a time on a fresh pool so that the run that
-  kills its worker is identified and recorded as failed while the others complete.
+  result could not be pickled, a Dask worker was lost), its runs are resubmitted one by one.
+  A broken process pool (a worker killed, ``os._exit``, out of memory) is replaced by a new
+  one (also the pool of a :func:`shared_executor` block) and the lost runs are retried one
+  at a time, so the run that kills its worker is identified; it is retried
+  :data:`WORKER_RETRIES` times, then recorded as failed while the others complete. An
+  executor passed by the caller (``executor=``) cannot be replaced: when it breaks,
+  :class:`~hmas.errors.BackendUnavailableError` says to use :func:`shared_executor`.
 * ``resume=True`` keeps every run already in the store (ok or error) and computes only the
   missing ones; ``resume=False`` clears the stored runs of this exact campaign first.
 
@@ -67,6 +71,7 @@ __all__ = [
     "BACKENDS",
     "CHUNK_TARGET_S",
     "MAX_CHUNK",
+    "WORKER_RETRIES",
     "CampaignOptions",
     "CampaignResult",
     "RunOutput",
@@ -85,6 +90,10 @@ CHUNK_TARGET_S = 0.1
 
 MAX_CHUNK = 256
 """Largest number of runs in one chunk."""
+
+WORKER_RETRIES = 2
+"""How many times a run whose worker process died is retried (alone, on a new pool) before
+it is recorded as failed (status ``error``) while the campaign goes on."""
 
 CONNECT_TIMEOUT_S = 20.0
 """How long to try to reach a Dask scheduler given by ``address`` (s)."""
@@ -283,40 +292,74 @@ def record_campaigns() -> Iterator[list[dict]]:
 
 
 class _Shared:
-    """A lazily created executor shared by every campaign of a ``with shared_executor()``."""
+    """A lazily created executor shared by every campaign of a ``with shared_executor()``.
+
+    A broken local process pool is replaced by :meth:`rebuild` (the runner calls it when a
+    worker died), so every campaign of the block keeps running on a working pool.
+    """
 
     def __init__(self, options: CampaignOptions) -> None:
-        self.key = (options.backend, options.workers, options.address)
+        self.key = _executor_key(options)
         self.options = options
         self.ex: Executor | None = None
         self.close: Callable[[], None] = lambda: None
+        self.rebuilds = 0
 
     def get(self) -> Executor:
         if self.ex is None:
             self.ex, self.close = make_executor(self.options)
         return self.ex
 
+    def rebuild(self) -> Executor:
+        """Drop the (broken) executor and start a new one."""
+        old = self.ex
+        self.ex = None
+        if old is not None:
+            try:
+                old.shutdown(wait=False, cancel_futures=True)
+            except Exception:  # noqa: BLE001 - already broken
+                pass
+        self.rebuilds += 1
+        return self.get()
+
 
 _SHARED: list[_Shared] = []
 
 
+def _executor_key(options: CampaignOptions) -> tuple:
+    return (options.backend, options.workers, options.address)
+
+
 @contextmanager
 def shared_executor(options: CampaignOptions) -> Iterator[None]:
-    """Inside the block, campaigns run with the Dask backend share one client/cluster
-    (created at the first campaign, closed at the end) instead of starting one each.
+    """Inside the block, every campaign run with ``options``' backend (process pool or Dask)
+    shares one executor, created at the first campaign and shut down at the end.
 
-    ``hmas reproduce`` wraps all experiments in it. Other backends are unaffected (the local
-    process pool is cheap to start and is rebuilt by the runner if a worker dies).
+    This is how an experiment should run several campaigns on one pool::
+
+        with shared_executor(ctx.campaign):
+            run_campaign(...)   # no executor= argument
+            run_campaign(...)
+
+    A local process pool whose worker dies (``BrokenProcessPool``) is replaced by a new one
+    and the lost runs are retried (see :data:`WORKER_RETRIES`), for this and the following
+    campaigns of the block. ``hmas reproduce`` wraps all experiments in it; a nested block
+    with the same backend, workers and address reuses the outer executor. The serial backend
+    is unaffected.
     """
-    if options.backend != "dask":
+    if options.backend == "serial":
         yield
         return
-    try:
-        import distributed  # noqa: F401
-    except ImportError as err:
-        raise BackendUnavailableError(
-            "the dask backend needs the 'cluster' extra: pip install 'hmas[cluster]'"
-        ) from err
+    if any(sh.key == _executor_key(options) for sh in _SHARED):
+        yield  # an enclosing block already shares an executor for these options
+        return
+    if options.backend == "dask":
+        try:
+            import distributed  # noqa: F401
+        except ImportError as err:
+            raise BackendUnavailableError(
+                "the dask backend needs the 'cluster' extra: pip install 'hmas[cluster]'"
+            ) from err
     sh = _Shared(options)
     if options.address:
         sh.get()  # a wrong scheduler address fails here, before any experiment starts
@@ -328,11 +371,11 @@ def shared_executor(options: CampaignOptions) -> Iterator[None]:
         sh.close()
 
 
-def _shared_for(options: CampaignOptions) -> Executor | None:
-    key = (options.backend, options.workers, options.address)
+def _shared_for(options: CampaignOptions) -> _Shared | None:
+    key = _executor_key(options)
     for sh in reversed(_SHARED):
         if sh.key == key:
-            return sh.get()
+            return sh
     return None
 
 
@@ -521,12 +564,20 @@ def run_campaign(
         Seed stream (see :func:`derive_seed`).
     executor : Executor, optional
         Use this executor (not shut down here) instead of creating one from ``options``.
+        Prefer ``with shared_executor(options):`` around the calls: a caller's executor
+        cannot be rebuilt when a worker dies (see Raises).
 
     Returns
     -------
     CampaignResult
         Read back from the store, so a resumed campaign returns exactly what an
         uninterrupted one with the same seed returns.
+
+    Raises
+    ------
+    BackendUnavailableError
+        If the caller's ``executor`` breaks (a worker process died): the runs finished so far
+        are stored, and the message says to use :func:`shared_executor` instead.
 
     Notes
     -----
@@ -593,18 +644,59 @@ def _read_back(st: ResultStore, name: str, chash: str, runs: int, seed: int, str
                           st.path, arrays, int(stream))
 
 
+class _ExecutorSource:
+    """Where :func:`_drive` gets its executor, and how it replaces a broken one."""
+
+    def __init__(self, options: CampaignOptions, executor: Executor | None) -> None:
+        self.options = options
+        self.given = executor
+        self.shared = _shared_for(options) if executor is None else None
+        self._close: Callable[[], None] = lambda: None
+        if executor is not None:
+            self.ex = executor
+        elif self.shared is not None:
+            self.ex = self.shared.get()
+        else:
+            self.ex, self._close = make_executor(options)
+
+    def replace(self, err: BaseException) -> Executor:
+        """A new executor after ``err`` broke the current one (typed error if impossible)."""
+        if self.given is not None:
+            raise BackendUnavailableError(
+                f"the executor passed to run_campaign(executor=...) broke ({type(err).__name__}:"
+                f" {err}); hmas cannot replace an executor it did not create, so the lost runs "
+                "were not retried (the finished ones are stored: resume to continue). Run the "
+                "campaigns inside `with shared_executor(options):` without executor= so that "
+                "a dead worker is replaced and its runs retried") from err
+        if self.options.backend != "process":
+            raise BackendUnavailableError(
+                f"the {self.options.backend} executor broke ({type(err).__name__}: {err}); "
+                "finished runs are stored: resume to continue") from err
+        if self.shared is not None:
+            self.ex = self.shared.rebuild()
+        else:
+            try:
+                self.ex.shutdown(wait=False, cancel_futures=True)
+            except Exception:  # noqa: BLE001 - already broken
+                pass
+            self.ex, self._close = make_executor(self.options)
+        return self.ex
+
+    def close(self) -> None:
+        self._close()
+
+
 def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs: int,
            seed: int, stream: int, done: set[int], n_todo: int, options: CampaignOptions,
            executor: Executor | None, prog: Progress) -> None:
     """Submit the missing runs chunk by chunk and store each result as it arrives."""
-    if executor is None:
-        executor = _shared_for(options)
-    own_ex = executor is None
-    ex, close = (executor, lambda: None) if executor is not None else make_executor(options)
+    source = _ExecutorSource(options, executor)
+    ex = source.ex
     todo = (i for i in range(runs) if i not in done)
     remaining = n_todo
     retry: deque[int] = deque()     # runs to resubmit one by one
     isolate = False                 # after a broken pool: one retry at a time
+    deaths: dict[int, int] = {}     # run index -> worker deaths while it ran alone
     pending: dict[Future, tuple[int, ...]] = {}
     slots = _executor_slots(options, ex)
     window = max(2 * slots, 2)
@@ -618,7 +710,7 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
 
     try:
         while True:
-            broken = False
+            broken: BaseException | None = None
             while len(pending) < window:
                 if retry:
                     if isolate and pending:
@@ -632,13 +724,13 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
                 items = tuple((i, derive_seed(seed, i, stream)) for i in idx)
                 try:
                     pending[ex.submit(_run_chunk, fn, config, items)] = idx
-                except BrokenProcessPool:  # the pool broke since the last wait
+                except BrokenProcessPool as err:  # the pool broke since the last wait
                     retry.extend(idx)
-                    broken = True
+                    broken = err
                     break
-            if not pending and not broken:
+            if not pending and broken is None:
                 break
-            if broken:  # the pool is dead: every pending future completes at once
+            if broken is not None:  # the pool is dead: every pending future completes at once
                 finished, _ = wait(pending)
             else:
                 finished, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -647,11 +739,16 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
                 try:
                     outs = f.result()
                 except BrokenProcessPool as err:
-                    broken = True
+                    broken = err
                     if len(idx) == 1 and isolate:  # alone on a fresh pool: the culprit
-                        store_error(idx[0], f"worker process died while running this run "
-                                    f"({type(err).__name__}: {err})",
-                                    "".join(traceback.format_exception(err)))
+                        i = idx[0]
+                        deaths[i] = deaths.get(i, 0) + 1
+                        if deaths[i] > WORKER_RETRIES:
+                            store_error(i, f"worker process died while running this run, "
+                                        f"{deaths[i]} times ({type(err).__name__}: {err})",
+                                        "".join(traceback.format_exception(err)))
+                        else:
+                            retry.append(i)
                     else:
                         retry.extend(idx)
                     continue
@@ -672,20 +769,14 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
                              worker, rel)
                     chunker.observe(t_end - t_start)
                     prog.update(ok=int(status == "ok"), failed=int(status != "ok"))
-            if broken:
-                if not own_ex or options.backend != "process":
-                    raise BrokenProcessPool("the executor passed to run_campaign broke")
+            if broken is not None:
                 if pending:  # not expected: a broken pool fails all its futures
                     finished, _ = wait(pending)
                     for f in finished:
                         retry.extend(pending.pop(f))
-                try:
-                    ex.shutdown(wait=False, cancel_futures=True)
-                except Exception:  # noqa: BLE001 - already broken
-                    pass
-                ex, close = make_executor(options)
+                ex = source.replace(broken)
                 isolate = True  # retries one at a time, so the next break names its run
             elif isolate and not retry and not pending:
                 isolate = False
     finally:
-        close()
+        source.close()
