@@ -1,10 +1,17 @@
-"""What an experiment hands to the report: rows comparing the thesis with this run."""
+"""What an experiment hands to the report (legacy module).
+
+:class:`Section` now lives in :mod:`hmas.scenarios.comparison` (re-exported here), with the
+declared :class:`~hmas.scenarios.comparison.Comparison` rows. :class:`Row`, whose verdict is
+set by the experiment itself, is still accepted by the report while the experiments convert;
+its ``holds``/``fails`` are shown as ``claim holds``/``claim fails``.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
+
+from hmas.scenarios.comparison import Section
 
 __all__ = ["Row", "Section", "VERDICTS"]
 
@@ -16,7 +23,8 @@ VERDICTS = ("reproduced", "differs", "holds", "fails", "not run", "info")
 
 @dataclass
 class Row:
-    """One line of a thesis-vs-this-run table. ``ours`` must come from stored results."""
+    """Legacy: one line of a thesis-vs-this-run table with the verdict set by the experiment
+    (use :class:`hmas.scenarios.comparison.Comparison`). ``ours`` must come from stored results."""
 
     quantity: str
     thesis: Any
@@ -26,15 +34,3 @@ class Row:
     verdict: str = "info"
     note: str = ""
     source: str = ""  # e.g. "Table 2.1", "Fig. 3.2"
-
-
-@dataclass
-class Section:
-    """A report section for one experiment."""
-
-    experiment: str
-    title: str
-    rows: list[Row] = field(default_factory=list)
-    figures: list[Path] = field(default_factory=list)
-    text: str = ""
-    params: dict = field(default_factory=dict)

@@ -1,0 +1,656 @@
+"""Declared comparison rows: what an experiment states about the thesis and this run.
+
+An experiment's ``report(results, out)`` returns a :class:`Section` whose rows are
+:class:`Comparison` objects. A row *declares* the thesis value (with its source and printed
+precision), our value read from the stored results, and how the two are to be compared (a
+:class:`Tolerance` with its justification, or a :class:`ClaimTest` for a qualitative claim).
+It never carries a verdict: the verdict is decided in one place, by
+:func:`hmas.report.verdicts.evaluate`, so every experiment is judged by the same rules.
+
+Row kinds
+---------
+``number``
+    A published number beside ours, compared within ``tolerance``; counted.
+``claim``
+    A qualitative claim of the thesis ("SA needs less energy than MA"), decided by a
+    statistical test on paired runs (:func:`paired_test`, :func:`one_sample_test`); counted.
+``by_construction``
+    A value that equals the thesis because the run was configured or tuned from it (a tuned
+    setting time, a tracking duration taken from the thesis, a check the run would have
+    raised on otherwise). Shown with ``reason``, never counted.
+``info``
+    A number of ours without a thesis counterpart, or shown for context only; never counted.
+``not_run``
+    A row this run could not produce (too few runs, a backend missing); ``reason`` says why;
+    never counted.
+
+Tolerance kinds
+---------------
+``relative``
+    ``|ours - thesis| <= value * |thesis|``; ``value`` in (0, 1) (a band of 100 % or more
+    contains zero and cannot fail).
+``absolute``
+    ``|ours - thesis| <= value``, in the row's unit.
+``se``
+    ``|ours - thesis| <= value * se``, with ``se`` the standard error of ``ours`` measured by
+    the run itself (the row's ``se`` field).
+``printed``
+    ``value`` is the printed step of the thesis number (0.01 for "0.12"); the thesis number
+    stands for the interval ``thesis ± value/2``, so ``|ours - thesis| <= value/2``. When the
+    row gives ``se``, our own sampling uncertainty is added: ``<= value/2 + 2 se``.
+
+This module imports nothing from hmas except :mod:`hmas.errors` (so the experiments and the
+report may both import it without cycles).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from decimal import Decimal, InvalidOperation
+from numbers import Real
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+from hmas.errors import InvalidInputError
+
+__all__ = [
+    "VERDICTS",
+    "KINDS",
+    "TOLERANCE_KINDS",
+    "UNCOUNTED_KINDS",
+    "Tolerance",
+    "ClaimTest",
+    "Comparison",
+    "Section",
+    "paired_test",
+    "one_sample_test",
+    "printed_step",
+    "number",
+    "claim",
+    "by_construction",
+    "info",
+    "not_run",
+]
+
+VERDICTS = ("reproduced", "differs", "claim holds", "claim fails", "inconclusive",
+            "by construction", "not run", "info")
+"""Every verdict :func:`hmas.report.verdicts.evaluate` can give."""
+
+KINDS = ("number", "claim", "by_construction", "info", "not_run")
+"""Row kinds of :class:`Comparison`."""
+
+UNCOUNTED_KINDS = ("by_construction", "info", "not_run")
+"""Row kinds that are shown but never counted."""
+
+TOLERANCE_KINDS = ("relative", "absolute", "se", "printed")
+"""Kinds of :class:`Tolerance`."""
+
+_ANCHOR = re.compile(r"^[a-z0-9]+(?:-[a-z0-9]+)*$")
+
+
+def _is_real(v: Any) -> bool:
+    return isinstance(v, (Real, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _finite(v: Any) -> bool:
+    return _is_real(v) and math.isfinite(float(v))
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """How far ours may be from the thesis number and still count as reproduced.
+
+    Parameters
+    ----------
+    kind : {"relative", "absolute", "se", "printed"}
+        See the module docstring for the rule of each kind.
+    value : float
+        Relative fraction in (0, 1), absolute band (row unit, > 0), number of standard errors
+        (> 0), or printed step (> 0) of the thesis number.
+    why : str
+        One-line justification of the band (required, non-empty): the printed precision, the
+        measured uncertainty, or a stated physical reason.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown kind, a value that is not a positive finite number (or a relative value of
+        1 or more), or an empty ``why``.
+    """
+
+    kind: str
+    value: float
+    why: str
+
+    def __post_init__(self) -> None:
+        if self.kind not in TOLERANCE_KINDS:
+            raise InvalidInputError(f"tolerance kind {self.kind!r} is not one of "
+                                    f"{', '.join(TOLERANCE_KINDS)}")
+        if not _finite(self.value) or float(self.value) <= 0:
+            raise InvalidInputError(f"tolerance value must be a positive finite number, "
+                                    f"got {self.value!r}")
+        if self.kind == "relative" and float(self.value) >= 1:
+            raise InvalidInputError(f"a relative tolerance of {self.value!r} (100 % or more) "
+                                    "contains zero and cannot fail; accepted: 0 < value < 1")
+        if not isinstance(self.why, str) or not self.why.strip():
+            raise InvalidInputError("a tolerance needs a one-line justification (why=...)")
+        object.__setattr__(self, "value", float(self.value))
+
+    def band(self, thesis: float, se: float | None = None) -> float:
+        """Largest accepted ``|ours - thesis|``.
+
+        Parameters
+        ----------
+        thesis : float
+            The thesis number.
+        se : float or None
+            Standard error of ours (required for kind ``se``; optional for ``printed``).
+
+        Returns
+        -------
+        float
+            The half-width of the accepted band (NaN for kind ``se`` without a finite ``se``).
+        """
+        if self.kind == "relative":
+            return self.value * abs(float(thesis))
+        if self.kind == "absolute":
+            return self.value
+        has_se = se is not None and _finite(se) and float(se) >= 0
+        if self.kind == "se":
+            return self.value * float(se) if has_se else math.nan
+        return self.value / 2 + (2 * float(se) if has_se else 0.0)
+
+    def describe(self, se: float | None = None) -> str:
+        """Short text of the rule, e.g. ``"±5 %"``, ``"±3 SE"``, ``"printed ±0.005"``."""
+        if self.kind == "relative":
+            return f"±{self.value * 100:.3g} %"
+        if self.kind == "absolute":
+            return f"±{self.value:.3g}"
+        if self.kind == "se":
+            return f"±{self.value:.3g} SE"
+        extra = " + 2 SE" if se is not None and _finite(se) else ""
+        return f"printed ±{self.value / 2:.3g}{extra}"
+
+    def to_dict(self) -> dict:
+        """``{kind, value, why}`` (for ``summary.json``)."""
+        return {"kind": self.kind, "value": self.value, "why": self.why}
+
+
+def printed_step(printed: str | float | int) -> float:
+    """The step of a number as the thesis prints it: ``"0.12"`` -> 0.01, ``"8.9"`` -> 0.1,
+    ``"44"`` -> 1, ``"1.5e-3"`` -> 1e-4.
+
+    Parameters
+    ----------
+    printed : str
+        The number exactly as printed (a float loses trailing zeros: pass the text).
+
+    Raises
+    ------
+    InvalidInputError
+        If ``printed`` is not a number.
+    """
+    try:
+        d = Decimal(str(printed).strip())
+    except InvalidOperation:
+        raise InvalidInputError(f"not a printed number: {printed!r}") from None
+    if not d.is_finite():
+        raise InvalidInputError(f"not a finite printed number: {printed!r}")
+    return float(Decimal(1).scaleb(d.as_tuple().exponent))
+
+
+@dataclass(frozen=True)
+class ClaimTest:
+    """The outcome of a statistical test of a thesis claim.
+
+    Attributes
+    ----------
+    name : str
+        The test, e.g. ``"Wilcoxon signed-rank (paired)"`` or ``"paired bootstrap CI"``.
+    n : int
+        Number of (pairs of) runs used.
+    statistic : float or None
+        Test statistic (Wilcoxon W+, mean difference, t), None if it could not be computed.
+    p_value : float or None
+        p-value for the claimed direction (small: evidence for the claim).
+    p_opposite : float or None
+        p-value for the opposite direction (small: evidence against the claim).
+    alpha : float
+        Significance level the claim is decided at.
+    ci : tuple of float or None
+        A confidence interval of the effect, when the test gives one (see ``detail``).
+    detail : str
+        Human-readable detail (effect size, dropped runs, the CI's level).
+    """
+
+    name: str
+    n: int
+    statistic: float | None
+    p_value: float | None
+    p_opposite: float | None
+    alpha: float
+    ci: tuple[float, float] | None = None
+    detail: str = ""
+
+    def __post_init__(self) -> None:
+        if not _finite(self.alpha) or not 0 < float(self.alpha) < 1:
+            raise InvalidInputError(f"alpha must be in (0, 1), got {self.alpha!r}")
+        for name in ("p_value", "p_opposite"):
+            p = getattr(self, name)
+            if p is not None and (not _is_real(p) or not (0 <= float(p) <= 1)):
+                raise InvalidInputError(f"{name} must be None or in [0, 1], got {p!r}")
+
+    def to_dict(self) -> dict:
+        """Plain JSON-able dict (for ``summary.json``)."""
+        return {"name": self.name, "n": int(self.n),
+                "statistic": None if self.statistic is None else float(self.statistic),
+                "p_value": None if self.p_value is None else float(self.p_value),
+                "p_opposite": None if self.p_opposite is None else float(self.p_opposite),
+                "alpha": float(self.alpha),
+                "ci": None if self.ci is None else [float(self.ci[0]), float(self.ci[1])],
+                "detail": self.detail}
+
+    def describe(self) -> str:
+        """One line: test, N, statistic, p-values (and CI)."""
+        def g(v: float | None) -> str:
+            return "–" if v is None else f"{v:.3g}"
+        s = (f"{self.name}, N = {self.n}, statistic {g(self.statistic)}, "
+             f"p = {g(self.p_value)} (opposite {g(self.p_opposite)}), α = {self.alpha:g}")
+        if self.ci is not None:
+            s += f", CI [{self.ci[0]:.3g}, {self.ci[1]:.3g}]"
+        if self.detail:
+            s += f"; {self.detail}"
+        return s
+
+
+_CLAIMS = ("less", "greater")
+
+
+def _paired_arrays(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray, int]:
+    a = np.asarray(a, dtype=float).ravel()
+    b = np.asarray(b, dtype=float).ravel()
+    if a.shape != b.shape:
+        raise InvalidInputError(f"paired samples must have the same length, got {a.size} "
+                                f"and {b.size}")
+    ok = np.isfinite(a) & np.isfinite(b)
+    return a[ok], b[ok], int(a.size - ok.sum())
+
+
+def _wilcoxon_p(d: np.ndarray, alternative: str) -> tuple[float, float]:
+    res = stats.wilcoxon(d, alternative=alternative, zero_method="wilcox")
+    return float(res.statistic), float(res.pvalue)
+
+
+def paired_test(a: Any, b: Any, claim: str = "less", alpha: float = 0.05,
+                method: str = "wilcoxon", n_boot: int = 10000,
+                rng: np.random.Generator | int | None = None) -> ClaimTest:
+    """Test the claim that ``a`` is less (or greater) than ``b``, runs paired by seed.
+
+    Parameters
+    ----------
+    a, b : array_like, shape (N,)
+        Paired samples (run ``i`` of ``a`` and of ``b`` share a seed). Pairs where either is
+        NaN/inf are dropped (counted in ``detail``).
+    claim : {"less", "greater"}
+        ``"less"``: the claim is ``a < b`` (e.g. SA energy < MA energy).
+    alpha : float
+        Significance level.
+    method : {"wilcoxon", "bootstrap"}
+        ``"wilcoxon"``: :func:`scipy.stats.wilcoxon` on ``d = a - b`` (one-sided each way;
+        zero differences dropped). ``"bootstrap"``: ``n_boot`` resamples of the pairs; the
+        statistic is the mean of ``d``; ``p_value`` is the bootstrap fraction of means on the
+        wrong side of zero, ``p_opposite`` the fraction on the claimed side (each with the
+        +1 correction); ``ci`` is the percentile interval at level ``1 - 2 alpha``, whose
+        end on the claimed side is the one-sided ``1 - alpha`` bound, so the claim holds
+        exactly when that interval excludes zero on the claimed side.
+    n_boot : int
+        Bootstrap resamples.
+    rng : numpy.random.Generator, int or None
+        Bootstrap randomness; None uses a fixed seed (0) so a report is reproducible.
+
+    Returns
+    -------
+    ClaimTest
+        With ``p_value`` None when there are too few pairs for the test (fewer than 1 nonzero
+        difference for Wilcoxon, fewer than 2 pairs for the bootstrap): the claim is then
+        inconclusive.
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown claim or method, samples of different lengths, alpha outside (0, 1).
+    """
+    if claim not in _CLAIMS:
+        raise InvalidInputError(f"claim {claim!r} is not one of {', '.join(_CLAIMS)}")
+    if not _finite(alpha) or not 0 < alpha < 1:
+        raise InvalidInputError(f"alpha must be in (0, 1), got {alpha!r}")
+    a, b, dropped = _paired_arrays(a, b)
+    d = a - b
+    n = int(d.size)
+    what = f"a {'<' if claim == 'less' else '>'} b"
+    opposite = "greater" if claim == "less" else "less"
+    extra = f"; {dropped} non-finite pair(s) dropped" if dropped else ""
+    if method == "wilcoxon":
+        name = "Wilcoxon signed-rank (paired)"
+        nz = int(np.count_nonzero(d))
+        med = float(np.median(d)) if n else math.nan
+        det = f"claim {what}; median a - b = {med:.4g}; {n - nz} zero difference(s){extra}"
+        if nz < 1:
+            return ClaimTest(name, n, None, None, None, alpha, detail=det)
+        stat, p = _wilcoxon_p(d, claim)
+        _, p_opp = _wilcoxon_p(d, opposite)
+        return ClaimTest(name, n, stat, p, p_opp, alpha, detail=det)
+    if method == "bootstrap":
+        name = "paired bootstrap of the mean difference"
+        if not isinstance(n_boot, (int, np.integer)) or n_boot < 100:
+            raise InvalidInputError(f"n_boot must be an integer >= 100, got {n_boot!r}")
+        if n < 2:
+            return ClaimTest(name, n, None if n == 0 else float(d.mean()), None, None, alpha,
+                             detail=f"claim {what}; fewer than 2 pairs{extra}")
+        gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(
+            0 if rng is None else rng)
+        idx = gen.integers(0, n, size=(int(n_boot), n))
+        means = d[idx].mean(axis=1)
+        if claim == "less":
+            wrong, right = np.sum(means >= 0), np.sum(means <= 0)
+        else:
+            wrong, right = np.sum(means <= 0), np.sum(means >= 0)
+        p = float((wrong + 1) / (n_boot + 1))
+        p_opp = float((right + 1) / (n_boot + 1))
+        lo, hi = np.quantile(means, [alpha, 1 - alpha])
+        det = (f"claim {what}; mean a - b = {d.mean():.4g}; CI is the {100 * (1 - 2 * alpha):g} % "
+               f"percentile interval (its {'upper' if claim == 'less' else 'lower'} end is the "
+               f"one-sided {100 * (1 - alpha):g} % bound); {n_boot} resamples{extra}")
+        return ClaimTest(name, n, float(d.mean()), p, p_opp, alpha, (float(lo), float(hi)), det)
+    raise InvalidInputError(f"method {method!r} is not one of wilcoxon, bootstrap")
+
+
+_ONE_CLAIMS = ("less", "greater", "two-sided-equal")
+
+
+def one_sample_test(x: Any, value: float, claim: str = "less", alpha: float = 0.05,
+                    method: str = "t", margin: float | None = None) -> ClaimTest:
+    """Test a claim about the location of one sample against a number.
+
+    Parameters
+    ----------
+    x : array_like, shape (N,)
+        The sample (non-finite entries dropped, counted in ``detail``).
+    value : float
+        The number the claim compares with.
+    claim : {"less", "greater", "two-sided-equal"}
+        ``"less"``/``"greater"``: the location of ``x`` is below/above ``value``.
+        ``"two-sided-equal"`` (alias ``"equal"``): the location is within ``± margin`` of
+        ``value``, shown by two one-sided tests (TOST): ``p_value`` is the larger of the two
+        one-sided p-values that the location is above ``value - margin`` and below
+        ``value + margin``; ``p_opposite`` the smaller of the p-values that it is below
+        ``value - margin`` or above ``value + margin``. Equality cannot be shown without a
+        margin: a non-significant difference is not evidence of equality.
+    alpha : float
+        Significance level.
+    method : {"t", "wilcoxon"}
+        ``"t"``: one-sample t-test on the mean (:func:`scipy.stats.ttest_1samp`);
+        ``"wilcoxon"``: signed-rank test on the median.
+    margin : float or None
+        Equivalence margin (required for ``"two-sided-equal"``, > 0).
+
+    Returns
+    -------
+    ClaimTest
+        ``p_value`` None when there are too few points (fewer than 2 for the t-test,
+        no nonzero difference for Wilcoxon).
+
+    Raises
+    ------
+    InvalidInputError
+        Unknown claim or method, a missing/invalid margin, alpha outside (0, 1).
+    """
+    if claim == "equal":
+        claim = "two-sided-equal"
+    if claim not in _ONE_CLAIMS:
+        raise InvalidInputError(f"claim {claim!r} is not one of {', '.join(_ONE_CLAIMS)}")
+    if method not in ("t", "wilcoxon"):
+        raise InvalidInputError(f"method {method!r} is not one of t, wilcoxon")
+    if not _finite(alpha) or not 0 < alpha < 1:
+        raise InvalidInputError(f"alpha must be in (0, 1), got {alpha!r}")
+    if not _finite(value):
+        raise InvalidInputError(f"value must be a finite number, got {value!r}")
+    if claim == "two-sided-equal" and (margin is None or not _finite(margin) or margin <= 0):
+        raise InvalidInputError("claim 'two-sided-equal' needs margin > 0: equality can only "
+                                "be shown within a stated margin")
+    x = np.asarray(x, dtype=float).ravel()
+    ok = np.isfinite(x)
+    dropped = int(x.size - ok.sum())
+    x = x[ok]
+    n = int(x.size)
+    extra = f"; {dropped} non-finite value(s) dropped" if dropped else ""
+    loc = float(np.mean(x) if method == "t" else np.median(x)) if n else math.nan
+    name = ("one-sample t-test" if method == "t" else "Wilcoxon signed-rank (one sample)")
+    if claim == "two-sided-equal":
+        name += " (TOST)"
+
+    def one(shift: float, alt: str) -> tuple[float, float] | None:
+        d = x - shift
+        if method == "t":
+            if n < 2 or np.all(d == d[0]):
+                return None
+            r = stats.ttest_1samp(d, 0.0, alternative=alt)
+        else:
+            if np.count_nonzero(d) < 1:
+                return None
+            r = stats.wilcoxon(d, alternative=alt, zero_method="wilcox")
+        return float(r.statistic), float(r.pvalue)
+
+    what = {"less": f"location < {value:g}", "greater": f"location > {value:g}",
+            "two-sided-equal": f"|location - {value:g}| < {margin}"}[claim]
+    det = f"claim {what}; {'mean' if method == 't' else 'median'} = {loc:.4g}{extra}"
+    if claim in ("less", "greater"):
+        opposite = "greater" if claim == "less" else "less"
+        r1, r2 = one(value, claim), one(value, opposite)
+        if r1 is None or r2 is None:
+            return ClaimTest(name, n, None, None, None, alpha, detail=det + "; too few points")
+        return ClaimTest(name, n, r1[0], r1[1], r2[1], alpha, detail=det)
+    m = float(margin)  # type: ignore[arg-type]
+    above_lo, below_hi = one(value - m, "greater"), one(value + m, "less")
+    below_lo, above_hi = one(value - m, "less"), one(value + m, "greater")
+    if None in (above_lo, below_hi, below_lo, above_hi):
+        return ClaimTest(name, n, None, None, None, alpha, detail=det + "; too few points")
+    p = max(above_lo[1], below_hi[1])  # type: ignore[index]
+    p_opp = min(below_lo[1], above_hi[1])  # type: ignore[index]
+    return ClaimTest(name, n, None, p, p_opp, alpha, detail=det)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One declared row of a thesis-vs-this-run table (no verdict: see
+    :func:`hmas.report.verdicts.evaluate`).
+
+    Attributes
+    ----------
+    quantity : str
+        What is compared.
+    source : str
+        Where the thesis states it: ``"Table 2.1"``, ``"Fig. 3.2"``, ``"§5.4.4 p. 97"``.
+    thesis : Any
+        The thesis number (kind ``number``: a finite real), or text for claims.
+    ours : Any
+        Ours, read from the stored results (None/NaN when the run did not produce it).
+    unit : str
+        Unit of ``thesis`` and ``ours``.
+    kind : str
+        One of :data:`KINDS`.
+    tolerance : Tolerance or None
+        Required for kind ``number``.
+    se : float or None
+        Standard error of ``ours`` measured by the run (for ``se``/``printed`` tolerances).
+    counted : bool
+        Whether the verdict counts in the totals; forced False for :data:`UNCOUNTED_KINDS`.
+        A ``number`` row may be declared uncounted (then shown with its verdict only).
+    test : ClaimTest or None
+        The test deciding a ``claim`` row (None: the claim is not run).
+    reason : str
+        Why it differs / why not run / why by construction (required for the last two).
+    note : str
+        Free remark shown in the table.
+    errata : str
+        Anchor in ``docs/errata.md`` (``"slug"``, ``"#slug"`` or ``"errata.md#slug"``;
+        stored as ``"errata.md#slug"``).
+    precision : int or None
+        Decimals printed for ``thesis`` and ``ours``.
+    key : str
+        Where ``ours`` is in ``results.json`` (e.g. ``"traj1.ep_mean_cm"``), for the reader.
+    exact_match_why : str
+        For a counted row whose ``ours`` may legitimately equal ``thesis`` exactly (an integer
+        count, a discrete outcome): why that is not an echo of a configured value.
+    """
+
+    quantity: str
+    source: str
+    thesis: Any
+    ours: Any
+    unit: str = ""
+    kind: str = "number"
+    tolerance: Tolerance | None = None
+    se: float | None = None
+    counted: bool = True
+    test: ClaimTest | None = None
+    reason: str = ""
+    note: str = ""
+    errata: str = ""
+    precision: int | None = None
+    key: str = ""
+    exact_match_why: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.quantity, str) or not self.quantity.strip():
+            raise InvalidInputError("a comparison row needs a quantity (non-empty text)")
+        if not isinstance(self.source, str):
+            raise InvalidInputError(f"source must be text, got {type(self.source).__name__}")
+        if self.kind not in KINDS:
+            raise InvalidInputError(f"row {self.quantity!r}: kind {self.kind!r} is not one of "
+                                    f"{', '.join(KINDS)}")
+        if self.kind in UNCOUNTED_KINDS:
+            object.__setattr__(self, "counted", False)
+        if self.kind == "number":
+            if not isinstance(self.tolerance, Tolerance):
+                raise InvalidInputError(f"number row {self.quantity!r} needs a Tolerance")
+            if not _finite(self.thesis):
+                raise InvalidInputError(f"number row {self.quantity!r}: thesis must be a finite "
+                                        f"number, got {self.thesis!r} (use info() or claim())")
+            if self.tolerance.kind == "relative" and float(self.thesis) == 0:
+                raise InvalidInputError(f"row {self.quantity!r}: a relative tolerance around a "
+                                        "thesis value of 0 is empty; use absolute or se")
+        elif self.tolerance is not None and not isinstance(self.tolerance, Tolerance):
+            raise InvalidInputError(f"row {self.quantity!r}: tolerance must be a Tolerance")
+        if self.test is not None and not isinstance(self.test, ClaimTest):
+            raise InvalidInputError(f"row {self.quantity!r}: test must be a ClaimTest")
+        if self.kind in ("by_construction", "not_run") and not str(self.reason).strip():
+            raise InvalidInputError(f"{self.kind} row {self.quantity!r} needs a reason")
+        if self.se is not None and _is_real(self.se):
+            object.__setattr__(self, "se", float(self.se))
+        elif self.se is not None:
+            raise InvalidInputError(f"row {self.quantity!r}: se must be a number or None")
+        if self.precision is not None and (not isinstance(self.precision, int)
+                                           or isinstance(self.precision, bool)
+                                           or not 0 <= self.precision <= 12):
+            raise InvalidInputError(f"row {self.quantity!r}: precision must be an int in "
+                                    f"0..12 or None, got {self.precision!r}")
+        if self.errata:
+            slug = str(self.errata)
+            for prefix in ("errata.md#", "docs/errata.md#", "#"):
+                if slug.startswith(prefix):
+                    slug = slug[len(prefix):]
+                    break
+            if not _ANCHOR.match(slug):
+                raise InvalidInputError(f"row {self.quantity!r}: errata anchor {self.errata!r} "
+                                        "is not 'errata.md#<lowercase-hyphen-slug>'")
+            object.__setattr__(self, "errata", f"errata.md#{slug}")
+
+    @property
+    def errata_slug(self) -> str:
+        """The anchor without ``errata.md#`` ("" if none)."""
+        return self.errata.split("#", 1)[1] if self.errata else ""
+
+
+def number(quantity: str, source: str, thesis: float, ours: Any, tolerance: Tolerance, *,
+           unit: str = "", se: float | None = None, counted: bool = True, reason: str = "",
+           note: str = "", errata: str = "", precision: int | None = None, key: str = "",
+           exact_match_why: str = "") -> Comparison:
+    """A thesis number beside ours, compared within ``tolerance``.
+
+    ``reason`` explains a difference that is expected (e.g. a thesis erratum); it is shown
+    when the verdict is ``differs``.
+    """
+    return Comparison(quantity, source, thesis, ours, unit, "number", tolerance, se, counted,
+                      None, reason, note, errata, precision, key, exact_match_why)
+
+
+def claim(quantity: str, source: str, thesis: Any, ours: Any, test: ClaimTest | None, *,
+          unit: str = "", counted: bool = True, reason: str = "", note: str = "",
+          errata: str = "", precision: int | None = None, key: str = "") -> Comparison:
+    """A qualitative thesis claim decided by ``test`` (None: not run, say why in ``reason``).
+
+    ``thesis`` is the claim as the thesis states it; ``ours`` what this run shows (e.g. the
+    two means), for the reader only: the verdict comes from ``test``.
+    """
+    return Comparison(quantity, source, thesis, ours, unit, "claim", None, None, counted, test,
+                      reason, note, errata, precision, key)
+
+
+def by_construction(quantity: str, source: str, thesis: Any, ours: Any, why: str, *,
+                    unit: str = "", note: str = "", errata: str = "",
+                    precision: int | None = None, key: str = "") -> Comparison:
+    """A value equal to the thesis because the run was configured or tuned from it (never
+    counted); ``why`` says how."""
+    return Comparison(quantity, source, thesis, ours, unit, "by_construction", None, None,
+                      False, None, why, note, errata, precision, key)
+
+
+def info(quantity: str, source: str, thesis: Any, ours: Any, *, unit: str = "",
+         note: str = "", reason: str = "", errata: str = "", precision: int | None = None,
+         key: str = "") -> Comparison:
+    """A value shown for context (no thesis counterpart, or not comparable); never counted."""
+    return Comparison(quantity, source, thesis, ours, unit, "info", None, None, False, None,
+                      reason, note, errata, precision, key)
+
+
+def not_run(quantity: str, source: str, thesis: Any, why: str, *, unit: str = "",
+            note: str = "", errata: str = "", precision: int | None = None,
+            key: str = "") -> Comparison:
+    """A row this run did not produce; ``why`` says why (never counted)."""
+    return Comparison(quantity, source, thesis, None, unit, "not_run", None, None, False, None,
+                      why, note, errata, precision, key)
+
+
+@dataclass
+class Section:
+    """What an experiment's ``report(results, out)`` returns: one report section.
+
+    Attributes
+    ----------
+    experiment : str
+        Registered experiment name.
+    title : str
+        Section title.
+    rows : list of Comparison
+        The declared rows (the report still accepts legacy ``hmas.report.types.Row`` rows
+        while experiments convert).
+    figures : list of Path
+        Figure files (relative to the experiment folder, or absolute).
+    text : str
+        Introductory text (Markdown: ``**bold**``, ``*italic*``, `` `code` ``, links).
+    params : dict
+        Extra parameters to list (beyond ``meta.json``'s configuration).
+    """
+
+    experiment: str
+    title: str
+    rows: list = field(default_factory=list)
+    figures: list[Path] = field(default_factory=list)
+    text: str = ""
+    params: dict = field(default_factory=dict)
