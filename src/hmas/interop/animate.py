@@ -12,8 +12,8 @@ Three views, each a function taking the arrays a run stores and an output path:
 matplotlib dependency) or ``.mp4`` (needs ``ffmpeg`` on the PATH; otherwise
 :class:`~hmas.errors.BackendUnavailableError`). The ``animate_*`` functions accept
 ``formats=("gif", "mp4")`` and write the MP4 only when ffmpeg is present, returning the paths
-written. Frames are subsampled to at most ``max_frames``; matplotlib's Agg backend is used, so
-this runs headless.
+written. Frames are subsampled to at most ``max_frames``; nothing is shown on screen, and without a
+display matplotlib uses its Agg backend by itself, so this runs headless.
 """
 
 from __future__ import annotations
@@ -106,10 +106,8 @@ def _bounds(*arrays, pad: float = 0.5) -> tuple[float, float, float, float]:
 
 
 def _pyplot():
-    """``matplotlib.pyplot`` on the non-interactive Agg backend (frames are rendered to files)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    """``matplotlib.pyplot`` on whatever backend the user selected (frames go to files; the
+    library never selects a backend: headless, matplotlib falls back to Agg by itself)."""
     import matplotlib.pyplot as plt
 
     return plt
