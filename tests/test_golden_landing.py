@@ -1,0 +1,63 @@
+"""Golden regression of the landing experiment (issue 12).
+
+``tests/golden/landing_reproduce_quick.json`` is the ``results.json`` of ``hmas reproduce
+landing --quick --seed 7`` taken before the closed loop moved onto :mod:`hmas.sim` (traces
+stripped). Each of the four campaign runs (three missions and the decoder study) is rerun
+in-process through the experiment's per-run function with the campaign's per-run seed
+(``derive_seed(7, i)``, recorded in each mission's ``seed``) and compared:
+
+* every mission metric except the machine-dependent ones: **bit-identical**. The arithmetic is
+  unchanged by the move onto the engine: the same RK4 of (5.3)-(5.4) at the same step, the
+  same rate PID / allocation at the plant rate, the same sensor streams drawn in the same
+  order, the same controller calls with the same inputs, the same ground-contact rule. Any
+  difference is a change of behaviour. (The quick configuration passes ``tracking_duration =
+  12 s`` explicitly, so the issue-13 change of the *default* tracking end does not touch it.)
+* the decoder study (Fig. 5.3): bit-identical (pure NumPy/SciPy from the same seed).
+
+Never compared: ``solve_ms_median`` / ``solve_ms_p99`` (wall time of the solver) and
+``backend`` (``"auto"`` resolves to what is installed).
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("casadi")
+
+GOLDEN = json.loads((Path(__file__).parent / "golden" / "landing_reproduce_quick.json")
+                    .read_text())
+MACHINE = {"solve_ms_median", "solve_ms_p99", "backend"}
+# results.json adds these in the aggregation, not in the per-run function
+AGGREGATED = {"hover_thrust_n"}
+MISSIONS = ("simulation", "experiment", "experiment_integral")
+
+
+def _config() -> dict:
+    return dict(GOLDEN["config"])
+
+
+@pytest.mark.parametrize("index, mission", [
+    pytest.param(i, m, marks=pytest.mark.slow if m == "experiment_integral" else ())
+    for i, m in enumerate(MISSIONS)])
+def test_quick_mission_matches_golden(index, mission):
+    from hmas.campaign import derive_seed
+    from hmas.scenarios.landing import mission_run
+
+    gold = GOLDEN[mission]
+    seed = derive_seed(GOLDEN["seed"], index)
+    assert seed == gold["seed"]
+    got = mission_run(_config(), index, seed)
+    got = {k: v for k, v in got.items() if k != "trace"}
+    keys = (set(gold) | set(got)) - MACHINE - AGGREGATED
+    diff = {k: (got.get(k), gold.get(k)) for k in sorted(keys)
+            if json.loads(json.dumps(got.get(k))) != gold.get(k)}
+    assert not diff, diff
+
+
+def test_quick_decoder_study_matches_golden():
+    from hmas.campaign import derive_seed
+    from hmas.scenarios.landing import mission_run
+
+    got = mission_run(_config(), 3, derive_seed(GOLDEN["seed"], 3))
+    assert json.loads(json.dumps(got["decoder_study"])) == GOLDEN["decoder_study"]
