@@ -9,6 +9,9 @@
 * ``localization_validation_3x1000`` [s]: the whole §3.5.1 validation for S_a, S_b, S_c with
   N = 1000 each (noise draws, batched solves, statistics), as run by
   ``hmas reproduce localization``. Target 1 s.
+* ``active_sensing_30s`` [s]: the §3.5.3 closed loop from S_a (T = 0.1 s, k = 0.002, reward
+  det, 30 s = 301 samples of measure / re-estimate / move), as run by
+  ``hmas reproduce localization``.
 """
 
 from __future__ import annotations
@@ -92,6 +95,16 @@ def _setup_validation(quick: bool):
     return run
 
 
+def _setup_active_sensing(quick: bool):
+    from hmas.control.active_sensing import ActiveSensingParams, run_active_sensing
+
+    def run() -> None:
+        run_active_sensing(_S_A, np.zeros(3), np.random.default_rng(2024), sigma=_SIGMA,
+                           params=ActiveSensingParams(duration=30.0))
+
+    return run
+
+
 register_benchmark(Benchmark(
     name="iwls_scipy_least_squares_1000", setup=_setup_scipy, unit="ms", repeat=3,
     quick_repeat=1, warmup=0,
@@ -107,4 +120,9 @@ register_benchmark(Benchmark(
     name="localization_validation_3x1000", setup=_setup_validation, unit="s", target=1.0,
     repeat=5, quick_repeat=2,
     description="§3.5.1 validation: S_a, S_b, S_c x 1000 trials (draws, solves, statistics)",
+))
+register_benchmark(Benchmark(
+    name="active_sensing_30s", setup=_setup_active_sensing, unit="s", repeat=5,
+    quick_repeat=2,
+    description="§3.5.3 active sensing from S_a, 30 s (301 samples: measure, IWLS, move)",
 ))
