@@ -14,7 +14,7 @@ from hmas.campaign.runner import (
     shared_executor,
 )
 from hmas.campaign.seeds import derive_seed, run_rng
-from hmas.campaign.store import ResultStore, config_hash, to_jsonable
+from hmas.campaign.store import ResultStore, StoreError, config_hash, to_jsonable
 
 __all__ = [
     "BACKENDS",
@@ -23,6 +23,7 @@ __all__ = [
     "Progress",
     "ResultStore",
     "RunOutput",
+    "StoreError",
     "config_hash",
     "default_workers",
     "derive_seed",

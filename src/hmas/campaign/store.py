@@ -10,18 +10,26 @@ crash of the process (``kill -9``); only a power loss may drop the last few comm
 per-run arrays go to ``<db stem>_arrays/<campaign>/<config hash>/run_NNNNNN.npz``, written to a
 temporary name and renamed *before* the run's row is committed, so a row never points to a
 missing or partial file.
+
+Faults: every SQLite or OS error (a garbage or truncated database, a row whose JSON does not
+parse, a full disk, a read-only folder) raises :class:`StoreError` (an
+:class:`~hmas.errors.InvalidConfigError`) naming the store and what to do, never a bare
+``sqlite3``/``json``/``OSError`` exception; a failed array write leaves no temporary file.
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import io
 import json
 import os
 import re
+import shutil
 import sqlite3
 import time
 from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +37,57 @@ import numpy as np
 
 from hmas.errors import InvalidConfigError
 
-__all__ = ["ResultStore", "config_hash", "to_jsonable"]
+__all__ = ["ResultStore", "StoreError", "config_hash", "describe_os_error", "to_jsonable"]
+
+
+class StoreError(InvalidConfigError):
+    """A campaign store cannot be read or written (damaged file, full disk, read-only folder).
+
+    The runs committed before the fault stay in the database; fix the cause (or give another
+    path) and resume.
+    """
+
+
+_LOW_SPACE_BYTES = 256 * 1024
+
+
+def _nearly_full(path: Path | None) -> bool:
+    """True when the file system of ``path`` (or its nearest existing parent) is nearly full."""
+    while path is not None and not path.exists():
+        if path.parent == path:
+            return False
+        path = path.parent
+    if path is None:
+        return False
+    try:
+        return shutil.disk_usage(path).free < _LOW_SPACE_BYTES
+    except OSError:
+        return False
+
+
+def describe_os_error(err: BaseException, path: str | Path | None = None) -> str:
+    """A short reason for an OS/SQLite error: ``disk full``, ``read-only``, ... plus the text.
+
+    SQLite reports a full disk while it opens a database as a plain "disk I/O error"; with
+    ``path`` given, a nearly full file system there is then reported as ``disk full``.
+    """
+    text = str(err)
+    low = text.lower()
+    code = getattr(err, "errno", None)
+    io_full = "disk i/o error" in low and _nearly_full(None if path is None else Path(path))
+    if code == errno.ENOSPC or "disk is full" in low or "no space" in low or io_full:
+        why = "disk full"
+    elif code in (errno.EROFS,) or "readonly" in low or "read-only" in low:
+        why = "read-only file system or file"
+    elif code in (errno.EACCES, errno.EPERM):
+        why = "permission denied"
+    elif code == errno.ENOTDIR:
+        why = "a path component is a file, not a folder"
+    elif "not a database" in low or "malformed" in low:
+        why = "not a valid hmas store (damaged or not SQLite)"
+    else:
+        why = type(err).__name__
+    return f"{why}: {text}" if text else why
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS runs (
@@ -111,8 +169,9 @@ class ResultStore:
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         except OSError as err:
-            raise InvalidConfigError(
-                f"cannot create the folder of campaign store {self.path}: {err}") from err
+            raise StoreError(
+                f"cannot create the folder of campaign store {self.path} "
+                f"({describe_os_error(err)}); give a path in a writable folder") from err
         try:
             self._con = sqlite3.connect(str(self.path), timeout=60.0)
             self._con.execute("PRAGMA journal_mode=WAL")
@@ -122,14 +181,35 @@ class ResultStore:
             if "arrays" not in cols:  # databases written before per-run array files existed
                 self._con.execute("ALTER TABLE runs ADD COLUMN arrays TEXT")
             self._con.commit()
-        except sqlite3.DatabaseError as err:
-            raise InvalidConfigError(
-                f"cannot use {self.path} as a campaign store ({err}); give a new path or a "
-                "store written by hmas") from err
+        except (sqlite3.Error, OSError) as err:
+            raise StoreError(
+                f"cannot use {self.path} as a campaign store "
+                f"({describe_os_error(err, self.path)}); give "
+                "a new path or a store written by hmas") from err
+
+    @contextmanager
+    def _guard(self, doing: str) -> Iterator[None]:
+        """Turn SQLite / OS / JSON errors while ``doing`` into one :class:`StoreError`."""
+        try:
+            yield
+        except (sqlite3.Error, OSError) as err:
+            raise StoreError(
+                f"campaign store {self.path}: cannot {doing} "
+                f"({describe_os_error(err, self.path)}); runs "
+                "committed before this are kept: fix the cause and resume, or give a new "
+                "path") from err
+        except ValueError as err:  # json.JSONDecodeError is a ValueError
+            raise StoreError(
+                f"campaign store {self.path}: a stored row is damaged and cannot be read while "
+                f"trying to {doing} ({type(err).__name__}: {err}); give a new --out / store "
+                "path, or delete the damaged store to recompute its runs") from err
 
     def close(self) -> None:
         """Close the connection."""
-        self._con.close()
+        try:
+            self._con.close()
+        except sqlite3.Error:  # pragma: no cover - nothing left to save
+            pass
 
     def __enter__(self) -> ResultStore:
         return self
@@ -139,7 +219,7 @@ class ResultStore:
 
     def register_campaign(self, name: str, chash: str, config: dict, seed: int, runs: int) -> None:
         """Record a campaign's config (idempotent; ``runs`` is updated to the latest)."""
-        with self._con:
+        with self._guard("record the campaign"), self._con:
             self._con.execute(
                 "INSERT INTO campaigns VALUES (?, ?, ?, ?, ?, ?) "
                 "ON CONFLICT(campaign, config_hash) DO UPDATE SET runs=excluded.runs",
@@ -152,12 +232,13 @@ class ResultStore:
         sql = "SELECT run_index FROM runs WHERE campaign=? AND config_hash=?"
         if ok_only:
             sql += " AND status='ok'"
-        cur = self._con.execute(sql, (name, chash))
-        return {int(r[0]) for r in cur.fetchall()}
+        with self._guard("read the stored runs"):
+            cur = self._con.execute(sql, (name, chash))
+            return {int(r[0]) for r in cur.fetchall()}
 
     def clear(self, name: str, chash: str) -> None:
         """Forget the stored runs of a campaign (a fresh, non-resumed run)."""
-        with self._con:
+        with self._guard("clear the campaign"), self._con:
             self._con.execute("DELETE FROM runs WHERE campaign=? AND config_hash=?", (name, chash))
 
     def write(self, name: str, chash: str, index: int, seed: int, status: str,
@@ -170,7 +251,7 @@ class ResultStore:
         """
         if metrics is not None and not isinstance(metrics, str):
             metrics = json.dumps(to_jsonable(metrics))
-        with self._con:
+        with self._guard(f"store run {index}"), self._con:
             self._con.execute(
                 "INSERT OR REPLACE INTO runs (campaign, run_index, config_hash, seed, status, "
                 "metrics, error, traceback, started, finished, duration_s, worker, arrays) "
@@ -191,37 +272,48 @@ class ResultStore:
         Returns the path relative to the database folder, to pass to :meth:`write`.
         """
         folder = self.arrays_dir(name, chash)
-        folder.mkdir(parents=True, exist_ok=True)
         final = folder / f"run_{int(index):06d}.npz"
         tmp = folder / f".{final.name}.{os.getpid()}.tmp"
         buf = io.BytesIO()
         np.savez(buf, **{str(k): np.asarray(v) for k, v in arrays.items()})
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getvalue())
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, final)
+        with self._guard(f"write the arrays of run {index}"):
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                with open(tmp, "wb") as fh:
+                    fh.write(buf.getvalue())
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                os.replace(tmp, final)
+            except BaseException:
+                tmp.unlink(missing_ok=True)
+                raise
         return str(final.relative_to(self.path.parent))
 
     def load_arrays(self, relpath: str) -> dict[str, np.ndarray]:
         """Read back a run's arrays from the path stored in its row."""
-        with np.load(self.path.parent / relpath) as z:
-            return {k: z[k] for k in z.files}
+        with self._guard(f"read the array file {relpath}"):
+            with np.load(self.path.parent / relpath) as z:
+                return {k: z[k] for k in z.files}
 
     def iter_rows(self, name: str, chash: str) -> Iterator[dict]:
         """Stored runs of a campaign, ordered by run index, one at a time."""
-        cur = self._con.execute(
-            "SELECT run_index, seed, status, metrics, error, traceback, duration_s, worker, "
-            "arrays FROM runs WHERE campaign=? AND config_hash=? ORDER BY run_index",
-            (name, chash),
-        )
-        for idx, seed, status, metrics, error, tb, dur, worker, arrays in cur:
-            yield {
-                "run_index": int(idx), "seed": int(seed), "status": status,
-                "metrics": None if metrics is None else json.loads(metrics),
-                "error": error, "traceback": tb, "duration_s": dur, "worker": worker,
-                "arrays": arrays,
-            }
+        with self._guard("read the stored runs"):
+            cur = self._con.execute(
+                "SELECT run_index, seed, status, metrics, error, traceback, duration_s, "
+                "worker, arrays FROM runs WHERE campaign=? AND config_hash=? "
+                "ORDER BY run_index", (name, chash),
+            )
+            for idx, seed, status, metrics, error, tb, dur, worker, arrays in cur:
+                if status not in ("ok", "error"):
+                    raise ValueError(f"run {idx} has status {status!r} (accepted: ok, error)")
+                m = None if metrics is None else json.loads(metrics)
+                if status == "ok" and not isinstance(m, dict):
+                    raise ValueError(f"run {idx} is 'ok' but its metrics are not a JSON object")
+                yield {
+                    "run_index": int(idx), "seed": int(seed), "status": status, "metrics": m,
+                    "error": error, "traceback": tb, "duration_s": dur, "worker": worker,
+                    "arrays": arrays,
+                }
 
     def rows(self, name: str, chash: str) -> list[dict]:
         """All stored runs of a campaign, ordered by run index."""
@@ -229,16 +321,19 @@ class ResultStore:
 
     def counts(self, name: str, chash: str) -> dict[str, int]:
         """Number of stored runs per status (``{"ok": n, "error": m}``)."""
-        cur = self._con.execute(
-            "SELECT status, COUNT(*) FROM runs WHERE campaign=? AND config_hash=? "
-            "GROUP BY status", (name, chash))
-        return {s: int(n) for s, n in cur.fetchall()}
+        with self._guard("count the stored runs"):
+            cur = self._con.execute(
+                "SELECT status, COUNT(*) FROM runs WHERE campaign=? AND config_hash=? "
+                "GROUP BY status", (name, chash))
+            return {s: int(n) for s, n in cur.fetchall()}
 
     def campaigns(self) -> list[dict]:
         """All campaigns recorded in this store."""
-        cur = self._con.execute("SELECT campaign, config_hash, config, seed, runs FROM campaigns")
-        return [
-            {"campaign": c, "config_hash": h, "config": json.loads(cfg), "seed": int(s),
-             "runs": int(r)}
-            for c, h, cfg, s, r in cur.fetchall()
-        ]
+        with self._guard("list the campaigns"):
+            cur = self._con.execute(
+                "SELECT campaign, config_hash, config, seed, runs FROM campaigns")
+            return [
+                {"campaign": c, "config_hash": h, "config": json.loads(cfg), "seed": int(s),
+                 "runs": int(r)}
+                for c, h, cfg, s, r in cur.fetchall()
+            ]

@@ -11,6 +11,15 @@ Layout of the output folder ``DIR``::
     DIR/<name>/campaign.db     the experiment's result store (by convention)
     DIR/<name>/error.txt       traceback, if the experiment raised
 
+Faults: ``--out`` is checked (a folder that can be written) before any experiment runs. A
+previous ``results.json`` / ``meta.json`` / ``config.json`` is copied aside
+(``.results.json.prev``) before an experiment runs again and put back if the new run fails, so
+a failed ``--resume`` (damaged store, full disk, an exception) never loses the previous
+results; every JSON file here is written to a temporary name beside it and renamed. A damaged
+or unwritable store (:class:`~hmas.campaign.store.StoreError`) or an OS error on the output
+folder (full disk, read-only) stops ``hmas reproduce`` with one line and exit code 2, after
+recording the experiment as failed in ``status.json``.
+
 ``--resume`` with the same ``--out DIR`` and the same configuration and seed reuses every run
 stored in ``DIR/<name>/*.db``: the runner keys a campaign on the hash of (config, seed,
 stream, run function), so only missing runs are computed.
@@ -19,9 +28,12 @@ stream, run function), so only missing runs are computed.
 from __future__ import annotations
 
 import copy
+import errno
 import importlib
 import json
+import os
 import platform
+import shutil
 import sys
 import time
 import traceback
@@ -32,7 +44,7 @@ from typing import Any
 
 from hmas import __version__
 from hmas.campaign.runner import CampaignOptions, record_campaigns, shared_executor
-from hmas.campaign.store import to_jsonable
+from hmas.campaign.store import StoreError, describe_os_error, to_jsonable
 from hmas.errors import InvalidConfigError
 from hmas.rigidity.io import read_structured_file
 from hmas.scenarios.registry import (
@@ -135,10 +147,107 @@ def any_failed(status: Mapping[str, str]) -> bool:
     return any(str(s).startswith("failed") for s in status.values())
 
 
+_OUTPUT_ERRNOS = {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR,
+                  errno.EDQUOT, errno.EISDIR}
+_KEPT = ("results.json", "meta.json", "config.json")
+
+
+def _output_error(err: BaseException) -> bool:
+    """True for errors of the output folder itself (stop, do not go on to other experiments)."""
+    return isinstance(err, StoreError) or (isinstance(err, OSError)
+                                           and err.errno in _OUTPUT_ERRNOS)
+
+
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(to_jsonable(data), indent=2))
-    tmp.replace(path)
+    """Write JSON beside ``path`` and rename it over (no partial file; temp removed on error).
+
+    Raises
+    ------
+    InvalidConfigError
+        On an OS error (full disk, read-only folder), naming the file and the reason.
+    """
+    text = json.dumps(to_jsonable(data), indent=2)  # TypeError/ValueError: not serialisable
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise InvalidConfigError(f"cannot write {path} ({describe_os_error(err)}); free "
+                                 "space or give a writable --out folder") from err
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def check_out_dir(out: Path) -> None:
+    """Make sure ``out`` is (or can be made) a folder we can write, before any work.
+
+    Raises
+    ------
+    InvalidConfigError
+        If ``out`` is a file, lies under a file, or is read-only / on a full disk.
+    """
+    if out.exists() and not out.is_dir():
+        raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".hmas-write-test.{os.getpid()}"
+        try:
+            with open(probe, "wb") as fh:
+                fh.write(b"0")
+                fh.flush()
+                os.fsync(fh.fileno())
+        finally:
+            probe.unlink(missing_ok=True)
+    except OSError as err:
+        raise InvalidConfigError(
+            f"--out {out}: cannot write there ({describe_os_error(err)}); give a writable "
+            "folder") from err
+
+
+def _backup_previous(sub: Path) -> None:
+    """Copy the previous run's kept files aside (a leftover copy from a killed run first
+    restores a missing or damaged file, else is dropped)."""
+    for f in _KEPT:
+        cur, bak = sub / f, sub / f".{f}.prev"
+        if bak.is_file():
+            try:
+                json.loads(cur.read_text())
+                bak.unlink()
+            except (OSError, ValueError):  # missing or half written: the copy is the result
+                os.replace(bak, cur)
+    for f in _KEPT:
+        cur, bak = sub / f, sub / f".{f}.prev"
+        if cur.is_file():
+            tmp = bak.with_name(bak.name + ".tmp")
+            try:
+                shutil.copy2(cur, tmp)
+                os.replace(tmp, bak)
+            except OSError as err:
+                tmp.unlink(missing_ok=True)
+                raise InvalidConfigError(
+                    f"cannot keep a copy of the previous {cur} ({describe_os_error(err)}); "
+                    "nothing was run, the previous results are untouched") from err
+
+
+def _restore_previous(sub: Path) -> list[str]:
+    """Put the previous run's files back (after a failed run); returns their names."""
+    back = []
+    for f in _KEPT:
+        bak = sub / f".{f}.prev"
+        if bak.is_file():
+            os.replace(bak, sub / f)
+            back.append(f)
+    return back
+
+
+def _drop_previous(sub: Path) -> None:
+    for f in _KEPT:
+        (sub / f".{f}.prev").unlink(missing_ok=True)
 
 
 def _merge_status(out: Path, update: Mapping[str, str]) -> None:
@@ -222,11 +331,9 @@ def reproduce(
         cfg = experiment_config(exp, quick, r, user_cfg.get(n), f"[{n}]")
         plan.append((n, exp, cfg))
     out = (Path(out) if out is not None else default_out_dir()).resolve()
-    if out.exists() and not out.is_dir():
-        raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
+    check_out_dir(out)  # before any work: a file, under a file, read-only, full
     status: dict[str, str] = {}
-    with shared_executor(options):  # one Dask cluster for all campaigns (no-op otherwise)
-        out.mkdir(parents=True, exist_ok=True)
+    with shared_executor(options):  # one pool / Dask cluster for all campaigns
         for n, exp, cfg in plan:
             if exp is None:
                 status[n] = f"skipped: {avail[n]}"
@@ -239,12 +346,37 @@ def reproduce(
                 _merge_status(out, {n: "failed: interrupted (continue with --resume --out "
                                        f"{out})"})
                 raise
+            except _OutputFault as fault:
+                try:
+                    _merge_status(out, {n: f"failed: {fault}"})
+                except InvalidConfigError:
+                    pass  # the disk is full: the one line below says it all
+                raise InvalidConfigError(f"{n}: {fault}") from fault.__cause__
             _merge_status(out, {n: status[n]})
     if build:
         from hmas.report.build import build_report
 
-        build_report(out)
+        try:
+            build_report(out)
+        except OSError as err:
+            raise InvalidConfigError(
+                f"cannot write the report in {out} ({describe_os_error(err)}); the results "
+                f"are complete: free space and run hmas report {out}") from err
     return out, status
+
+
+class _OutputFault(Exception):
+    """An experiment stopped on an error of its output folder or store (raised past the
+    experiment loop, becomes one :class:`InvalidConfigError` line)."""
+
+
+def _signature(path: Path) -> tuple | None:
+    """``(inode, size, mtime_ns)`` of a file, None if missing: tells a rewritten file."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_ino, st.st_size, st.st_mtime_ns)
 
 
 def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
@@ -261,22 +393,31 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         if prev != stored:
             _say(f"{n}: warning: --resume with a configuration or seed different from the one "
                  f"stored in {cfg_file}; campaigns with a changed config are recomputed")
+    _backup_previous(sub)  # restored if this run fails: a failed resume loses nothing
     _write_json(cfg_file, stored)
-    for stale in ("results.json", "meta.json", "error.txt"):
-        (sub / stale).unlink(missing_ok=True)
+    results_before = _signature(sub / "results.json")
     ctx = ExperimentContext(out=sub, config=cfg, seed=int(seed), quick=quick, campaign=options)
     started = datetime.now(timezone.utc)
     t0 = time.perf_counter()
     _say(f"running {n} ({exp.title}) ...")
     error = None
+    kept: list[str] = []
     results: Any = None
     with record_campaigns() as log:
         try:
             results = exp.run(ctx)
         except Exception as err:  # noqa: BLE001 - recorded; the other experiments still run
+            kept = _restore_previous(sub)
+            keep = f" (previous {', '.join(kept)} kept)" if kept else ""
+            if _output_error(err):
+                reason = str(err) if isinstance(err, StoreError) else describe_os_error(err)
+                raise _OutputFault(f"{reason}{keep}") from err
             error = f"{type(err).__name__}: {err}"
-            (sub / "error.txt").write_text(traceback.format_exc())
-            _say(f"{n}: FAILED: {error} (traceback in {sub / 'error.txt'})")
+            try:
+                (sub / "error.txt").write_text(traceback.format_exc())
+            except OSError:
+                pass
+            _say(f"{n}: FAILED: {error}{keep} (traceback in {sub / 'error.txt'})")
     wall = time.perf_counter() - t0
     failed_runs = sum(int(c.get("failed", 0)) for c in log)
     total_runs = sum(int(c.get("runs", 0)) for c in log)
@@ -284,7 +425,7 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         fr = results.get("failed_runs")
         if isinstance(fr, int) and not isinstance(fr, bool):
             failed_runs = max(failed_runs, fr)
-        if not (sub / "results.json").exists():
+        if _signature(sub / "results.json") in (None, results_before):
             try:
                 _write_json(sub / "results.json", results)
             except (TypeError, ValueError) as err:
@@ -303,9 +444,15 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         "versions": versions(), "campaigns": log, "failed_runs": failed_runs,
         "total_runs": total_runs, "error": error,
     }
-    _write_json(sub / "meta.json", meta)
-    if error is not None:
+    if error is not None:  # the run did not produce results: keep the previous ones
+        kept = kept or _restore_previous(sub)
+        if kept:
+            return f"failed: {error} (previous {', '.join(kept)} kept)"
+        _write_json(sub / "meta.json", meta)
         return f"failed: {error}"
+    _write_json(sub / "meta.json", meta)
+    _drop_previous(sub)
+    (sub / "error.txt").unlink(missing_ok=True)
     if failed_runs:
         _say(f"{n}: {failed_runs} of {total_runs} runs failed (errors stored in "
              f"{sub}/*.db)")
