@@ -1,0 +1,75 @@
+"""Golden regression of the tilting experiment (issue 12).
+
+``tests/golden/tilting_reproduce_quick.json`` is the ``results.json`` of ``hmas reproduce
+tilting --quick --seed 7`` taken before the closed loop moved onto :mod:`hmas.sim`. Each quick
+cell is rerun in-process through the experiment's per-run function and its metrics compared:
+
+* ``diverged``, ``diverged_at_s``, ``diverged_reason``, ``fallbacks``, ``nmpc_steps``, ``N``,
+  ``variant``, ``plant_params``: exactly (discrete outcomes);
+* ``e_p_cm``, ``e_p_max_cm``, ``e_theta_mrad``: bit-identical. The arithmetic is unchanged: the
+  same CasADi plant function (RK4 of the accurate model built from the same expression, one
+  call per controller interval), the same controller calls with the same inputs in the same
+  order, the same averaging window. Any difference is a change of behaviour.
+
+Wall times, solve times, real-time factors and the backend actually used are machine
+dependent and never compared. The deterministic simulation has no noise; the seed is only
+recorded.
+
+Fast by default: two cells (an FL divergence and an NMPC tracking run, about 15 s together);
+the remaining quick cells are ``slow``.
+"""
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("casadi")
+
+GOLDEN = json.loads((Path(__file__).parent / "golden" / "tilting_reproduce_quick.json")
+                    .read_text())
+EXACT = ("diverged", "diverged_at_s", "diverged_reason", "fallbacks", "nmpc_steps", "N",
+         "variant", "plant_params")
+BITWISE = ("e_p_cm", "e_p_max_cm", "e_theta_mrad")
+FAST = {("table_4_4", "FL", "3"), ("table_4_4", "NMPC", "1")}
+
+
+def _cells():
+    out = []
+    for table in ("table_4_4", "table_4_5"):
+        for col, by_key in GOLDEN[table].items():
+            for key in by_key:
+                fast = (table, col, key) in FAST
+                out.append(pytest.param(table, col, key, id=f"{table}-{col}-{key}",
+                                        marks=() if fast else pytest.mark.slow))
+    return out
+
+
+def _run_cell(table: str, column: str, key: str) -> dict:
+    from hmas.scenarios.tilting import cells, run_cell
+
+    config = dict(GOLDEN["config"])
+    config["backend"] = GOLDEN["backend"]  # "auto" resolved to this when the golden was taken
+    cl = cells(config)
+    idx = next(i for i, c in enumerate(cl)
+               if (c["table"], c["column"], c["key"]) == (table, column, key))
+    return run_cell(config, idx, GOLDEN["seed"])
+
+
+@pytest.mark.parametrize("table,column,key", _cells())
+def test_quick_cell_matches_golden(table, column, key):
+    want = GOLDEN[table][column][key]
+    got = _run_cell(table, column, key)
+    for k in EXACT:
+        if k in want:
+            assert got[k] == want[k], k
+    for k in BITWISE:
+        if k in want:
+            assert got.get(k) == want[k], (k, got.get(k), want[k])
+
+
+def test_golden_covers_every_quick_cell():
+    # the golden file holds 10 cells: NMPC and FL on trajectories 1-3 and on the two +20 %
+    # mismatches of trajectory 2
+    n = sum(len(v) for t in ("table_4_4", "table_4_5") for v in GOLDEN[t].values())
+    assert n == 10
