@@ -28,6 +28,7 @@ import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry import quat_multiply
+from hmas.models.integrators import rk4_step
 
 __all__ = [
     "G",
@@ -374,8 +375,9 @@ def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams
                    *, wrench: np.ndarray | None = None, normalize: bool = True) -> np.ndarray:
     """One classical RK4 step of (5.3)-(5.4) with the rotor speeds held over the step.
 
-    The same result as :func:`hmas.sim.rk4_step` on :func:`quadrotor_dynamics` (to rounding),
-    with the mixer applied once per step instead of once per stage.
+    :func:`hmas.models.integrators.rk4_step` (the one RK4 of hmas) on a fused right-hand side
+    (:func:`_fused_rhs`) that applies the mixer once per step instead of once per stage; the
+    same result as ``rk4_step`` on :func:`quadrotor_dynamics`.
 
     Parameters
     ----------
@@ -404,18 +406,8 @@ def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams
             raise InvalidInputError(f"squared rotor speeds must have shape (4,), got {u.shape}")
         wrench = params.mixer @ u
     f, tx, ty, tz = _wrench_list(wrench)
-    dt = float(dt)
-    f_m = f / params.mass
-    J, Ji = params._J_t, params._Jinv_t
-    s = _state_list(x)
-    h = 0.5 * dt
-    k1 = _rhs(s, f_m, tx, ty, tz, J, Ji)
-    k2 = _rhs([a + h * b for a, b in zip(s, k1)], f_m, tx, ty, tz, J, Ji)
-    k3 = _rhs([a + h * b for a, b in zip(s, k2)], f_m, tx, ty, tz, J, Ji)
-    k4 = _rhs([a + dt * b for a, b in zip(s, k3)], f_m, tx, ty, tz, J, Ji)
-    c = dt / 6.0
-    out = [a + c * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-           for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+    u = (f / params.mass, tx, ty, tz, params._J_t, params._Jinv_t)
+    out = rk4_step(_fused_rhs, np.array(_state_list(x)), u, None, float(dt)).tolist()
     if normalize:
         n = (out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2) ** 0.5
         out[6] /= n
@@ -423,6 +415,13 @@ def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams
         out[8] /= n
         out[9] /= n
     return np.array(out)
+
+
+def _fused_rhs(x: np.ndarray, u: tuple, _params: object) -> np.ndarray:
+    """(5.3) for :func:`~hmas.models.integrators.rk4_step`: ``x`` (13,) array, ``u = (f_z/m,
+    τx, τy, τz, J, J⁻¹)`` the wrench and inertia on Python floats, fixed over the step (the
+    mixer is applied once per step, not once per stage)."""
+    return np.array(_rhs(x.tolist(), *u))
 
 
 @dataclass(frozen=True)
