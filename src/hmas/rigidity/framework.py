@@ -119,8 +119,14 @@ def actuation_of(spec: str | Actuation | Mapping) -> Actuation:
             )
         return AGENT_KINDS[key]
     if isinstance(spec, Mapping):
+        unknown = sorted(set(map(str, spec)) - {"S_p", "S_o"})
+        if unknown:
+            raise InvalidConfigError(
+                f"unknown key(s) {unknown} in a custom agent; accepted: 'S_p' (3 x c_p) and "
+                "'S_o' (3 x c_o), or give a kind name instead of the mapping")
         if "S_p" not in spec:
-            raise InvalidConfigError("a custom agent needs an 'S_p' matrix (3 x c_p)")
+            raise InvalidConfigError("a custom agent needs an 'S_p' matrix (3 x c_p); 'S_o' "
+                                     "alone is not accepted")
         mats = {}
         for key in ("S_p", "S_o"):
             try:

@@ -14,6 +14,30 @@ from hmas.errors import DisconnectedGraphError, InvalidInputError
 __all__ = ["SensingGraph", "complete_graph"]
 
 
+def _edge_array(edges) -> np.ndarray:
+    """Edges as an ``(m, 2)`` int64 array; non-integer indices (0.7, "a", NaN) are refused,
+    never truncated."""
+    try:
+        raw = np.asarray(edges)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"edges must be an (m, 2) array of agent indices: {err}") from err
+    if raw.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    if raw.dtype == bool or raw.dtype.kind not in "iuf":
+        raise InvalidInputError(
+            f"edge endpoints must be integer agent indices, got an array of {raw.dtype}")
+    if raw.ndim != 2 or raw.shape[1] != 2:
+        raise InvalidInputError(f"edges must be shaped (m, 2) (pairs i -> j), got {raw.shape}")
+    if raw.dtype.kind == "f":
+        bad = ~np.isfinite(raw) | (raw != np.round(raw))
+        if bad.any():
+            k = int(np.flatnonzero(bad.any(axis=1))[0])
+            raise InvalidInputError(
+                f"edge {k} = {raw[k].tolist()} has a non-integer endpoint; edge endpoints must "
+                "be integer agent indices (0.7 is not truncated to 0)")
+    return raw.astype(np.int64).copy()
+
+
 @dataclass(frozen=True)
 class SensingGraph:
     """A directed graph on agents ``0 .. n-1``.
@@ -30,7 +54,9 @@ class SensingGraph:
     edges: np.ndarray
 
     def __post_init__(self) -> None:
-        e = np.asarray(self.edges, dtype=np.int64).reshape(-1, 2)
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)):
+            raise InvalidInputError(f"the number of agents n must be an integer, got {self.n!r}")
+        e = _edge_array(self.edges)
         if self.n < 1:
             raise InvalidInputError(f"a graph needs at least one vertex, got n={self.n}")
         if e.size and (e.min() < 0 or e.max() >= self.n):
@@ -51,7 +77,13 @@ class SensingGraph:
     @classmethod
     def from_edges(cls, n: int, edges: Iterable[Iterable[int]]) -> SensingGraph:
         """Build from any iterable of pairs."""
-        return cls(int(n), np.array([tuple(p) for p in edges], dtype=np.int64).reshape(-1, 2))
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)):
+            raise InvalidInputError(f"the number of agents n must be an integer, got {n!r}")
+        try:
+            pairs = [tuple(p) for p in edges]
+        except TypeError as err:
+            raise InvalidInputError(f"edges must be pairs (i, j) of agent indices: {err}") from err
+        return cls(int(n), _edge_array(pairs))
 
     @classmethod
     def undirected(cls, n: int, pairs: Iterable[Iterable[int]]) -> SensingGraph:

@@ -131,10 +131,17 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
                                          f"got {yaw!r}")
             q = quat_from_axis_angle([0.0, 0.0, 1.0], float(yaw))
         quats.append(q)
+        if "kind" in a and ("S_p" in a or "S_o" in a):
+            extra = "S_p" if "S_p" in a else "S_o"
+            raise InvalidConfigError(
+                f"{where}: '{extra}' given beside 'kind'; give 'kind' or 'S_p' (with optional "
+                "'S_o'), not both")
+        if "S_o" in a and "S_p" not in a:
+            raise InvalidConfigError(
+                f"{where}: 'S_o' given without 'S_p'; a custom agent needs 'S_p' (3 x c_p) and "
+                "optionally 'S_o' (3 x c_o)")
         if "S_p" in a:
             spec = {"S_p": a["S_p"], "S_o": a.get("S_o", [])}
-            if "kind" in a:
-                raise InvalidConfigError(f"{where}: give 'kind' or 'S_p'/'S_o', not both")
         else:
             spec = a.get("kind", "uav")
         try:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from hmas.errors import DegenerateGeometryError
+from hmas.errors import DegenerateGeometryError, InvalidInputError
 from hmas.geometry.so3 import skew
 from hmas.rigidity.framework import GeneralizedFramework
 from hmas.rigidity.graph import SensingGraph
@@ -57,9 +57,23 @@ def edge_geometry(
     return b, d
 
 
+def _graph_for(fw: GeneralizedFramework, graph: SensingGraph | None) -> SensingGraph:
+    """``graph`` (or the framework's own), checked to be a graph on the framework's agents."""
+    if graph is None:
+        return fw.graph
+    if not isinstance(graph, SensingGraph):
+        raise InvalidInputError(
+            f"graph must be a SensingGraph (e.g. fw.graph.complete()), got {type(graph).__name__}")
+    if graph.n != fw.n:
+        raise InvalidInputError(
+            f"the graph has {graph.n} agents but the framework has {fw.n}; give a graph on the "
+            "same agents (e.g. fw.graph.complete())")
+    return graph
+
+
 def bearings(fw: GeneralizedFramework, graph: SensingGraph | None = None) -> np.ndarray:
     """Bearing function ``b_G(x)`` (2.8), shape (m, 3), in the sensing agents' body frames."""
-    g = fw.graph if graph is None else graph
+    g = _graph_for(fw, graph)
     return edge_geometry(g.edges, fw.positions, fw.rotations)[0]
 
 
@@ -141,7 +155,7 @@ def velocity_rigidity_matrix(
     fw: GeneralizedFramework, graph: SensingGraph | None = None
 ) -> sp.csr_matrix:
     """``B_u`` with ``ḃ_G = B_u u`` for body velocities ``u`` (before selection), (3m, 6n)."""
-    g = fw.graph if graph is None else graph
+    g = _graph_for(fw, graph)
     n, m = fw.n, g.m
     R = fw.rotations
     b, d = edge_geometry(g.edges, fw.positions, R)
@@ -176,7 +190,15 @@ def rigidity_matrix(
         Use another graph on the same agents (e.g. ``fw.graph.complete()`` for ``B_K``).
     dense : bool
         Return a dense ndarray instead of a ``scipy.sparse.csr_matrix``.
+
+    Raises
+    ------
+    InvalidInputError
+        If ``fw`` is not a framework or ``graph`` is not a graph on its ``n`` agents.
     """
+    if not isinstance(fw, GeneralizedFramework):
+        raise InvalidInputError(
+            f"rigidity_matrix needs a GeneralizedFramework, got {type(fw).__name__}")
     B = (velocity_rigidity_matrix(fw, graph) @ selection_matrix(fw)).tocsr()
     B.eliminate_zeros()
     return B.toarray() if dense else B
