@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.control import ActiveSensingParams, run_active_sensing
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 from hmas.estimation import localize, reward_J
 from hmas.geometry import isotropic_cov, normalize, perturb_bearings
 

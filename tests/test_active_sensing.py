@@ -7,15 +7,14 @@ import pytest
 
 from hmas.control.active_sensing import (
     REWARDS,
-    ActiveSensingParams,
     active_sensing_control,
     reward_gradient,
     reward_value,
-    run_active_sensing,
 )
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.estimation.localization import information_matrix
 from hmas.scenarios.localization import SCENARIOS
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 
 SIGMA = np.pi / 180.0
 S_A = np.asarray(SCENARIOS["S_a"])

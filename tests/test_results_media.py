@@ -17,7 +17,7 @@ pytest.importorskip("mcap", reason="the 'mcap' package (extra hmas[interop]) is 
 from mcap.reader import make_reader  # noqa: E402
 
 from hmas.campaign.store import to_jsonable  # noqa: E402
-from hmas.control.active_sensing import ActiveSensingParams, run_active_sensing  # noqa: E402
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing  # noqa: E402
 from hmas.errors import InvalidInputError  # noqa: E402
 from hmas.interop.results_media import (  # noqa: E402
     formation_media,

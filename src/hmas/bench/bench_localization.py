@@ -96,7 +96,7 @@ def _setup_validation(quick: bool):
 
 
 def _setup_active_sensing(quick: bool):
-    from hmas.control.active_sensing import ActiveSensingParams, run_active_sensing
+    from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 
     def run() -> None:
         run_active_sensing(_S_A, np.zeros(3), np.random.default_rng(2024), sigma=_SIGMA,

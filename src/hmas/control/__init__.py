@@ -5,11 +5,6 @@ need CasADi and are imported from their subpackages (``hmas.control.tilting``,
 ``hmas.control.landing``, ``hmas.control.nmpc``).
 """
 
-from hmas.control.active_sensing import (
-    REWARDS,
-    ActiveSensingParams,
-    active_sensing_control,
-    run_active_sensing,
-)
+from hmas.control.active_sensing import REWARDS, active_sensing_control
 
-__all__ = ["REWARDS", "ActiveSensingParams", "active_sensing_control", "run_active_sensing"]
+__all__ = ["REWARDS", "active_sensing_control"]

@@ -34,7 +34,8 @@ import numpy as np
 
 from hmas.campaign.seeds import derive_seed
 from hmas.campaign.store import to_jsonable
-from hmas.control.active_sensing import REWARDS, ActiveSensingParams, run_active_sensing
+from hmas.control.active_sensing import REWARDS
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 from hmas.errors import InvalidConfigError
 from hmas.estimation.localization import (
     bearing_function,

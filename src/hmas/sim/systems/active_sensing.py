@@ -1,0 +1,410 @@
+"""Bearing-only localization and active sensing on the engine (thesis §3.3-3.5).
+
+Use it for your own seekers: a :class:`SeekerTeam` holds the seeker positions and their bearing
+noise; it draws noisy bearings of a target, localizes the target from bearings (Algorithm 1,
+IWLS) and runs the active-sensing closed loop of §3.4 in a few lines::
+
+    import numpy as np
+    from hmas.sim.systems.active_sensing import ActiveSensingParams, SeekerTeam
+
+    team = SeekerTeam([[-15.0, 0, 0], [-15.0, 3, 0], [-15.0, 0, -1]], sigma=np.deg2rad(1.0))
+    rng = np.random.default_rng(0)
+    fix = team.localize(team.measure([0.0, 0, 0], rng))     # LocalizationResult
+    run = team.active_sensing([0.0, 0, 0], rng, ActiveSensingParams(duration=10.0), seed=0)
+    run.J_true[-1], run.seekers[-1]
+
+The closed loop is assembled from the parts of :mod:`hmas.sim.engine` (no loop of its own):
+
+* plant: single-integrator seekers ``ṗ_i = u_i`` (3.1), state ``(n, 3)`` [m], stepped by the
+  engine's Euler step ``p_{k+1} = p_k + T u_k`` -- exact for a command held over ``T``;
+* stages, every ``T``: ``"positions"`` (the seekers' own positions, known to them),
+  ``"bearings"`` (:class:`BearingSensor`: true bearings to the target perturbed with the run's
+  Generator, model ``"exp"`` (3.3)), ``"estimate"`` (:class:`IWLSEstimator`: Algorithm 1,
+  warm-started at the previous estimate, the first sample from the line initialisation (3.16));
+* controller ``"velocity"`` (:class:`ActiveSensingController`): the projected gradient
+  (3.21)/(3.23) computed from the estimate only;
+* a probe recording every series of :class:`ActiveSensingResult`, and one final sample at
+  ``t = K T`` (``final_sample=True``): ``K + 1`` samples.
+
+:func:`build_active_sensing` returns the :class:`~hmas.sim.engine.Simulation` (add your own
+probes or events to it); :func:`run_active_sensing` runs it and returns the result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from hmas.control.active_sensing import REWARDS, active_sensing_control, reward_value
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.estimation.localization import (
+    LocalizationResult,
+    bearing_function,
+    condition_number,
+    information_matrix,
+    localize,
+    noise_covariances,
+)
+from hmas.geometry import NOISE_MODELS, perturb_bearings
+from hmas.sim.engine import OdePlant, Probe, Simulation
+
+__all__ = [
+    "ActiveSensingParams",
+    "ActiveSensingResult",
+    "SeekerTeam",
+    "SeekerPositions",
+    "BearingSensor",
+    "IWLSEstimator",
+    "ActiveSensingController",
+    "single_integrator",
+    "build_active_sensing",
+    "run_active_sensing",
+]
+
+
+@dataclass(frozen=True)
+class ActiveSensingParams:
+    """Closed-loop settings (thesis §3.5.3: T = 0.1 s, k = 0.002, 30 s, reward det).
+
+    Attributes
+    ----------
+    gain : float      # k of (3.21) [-]
+    period : float    # sampling period T [s] (sensing, estimation, control and plant step)
+    duration : float  # simulated time [s]
+    reward : str      # one of hmas.control.active_sensing.REWARDS
+    noise_model : str # bearing perturbation model, "exp" = (3.3)
+    eps : float       # Algorithm 1 stopping threshold [m]
+    max_iter : int    # Algorithm 1 iteration cap
+    """
+
+    gain: float = 0.002
+    period: float = 0.1
+    duration: float = 30.0
+    reward: str = "det"
+    noise_model: str = "exp"
+    eps: float = 1e-4
+    max_iter: int = 50
+
+    def __post_init__(self) -> None:
+        if self.reward not in REWARDS:
+            raise InvalidConfigError(f"unknown reward {self.reward!r}; accepted: "
+                                     f"{', '.join(REWARDS)}")
+        if self.noise_model not in NOISE_MODELS:
+            raise InvalidConfigError(
+                f"unknown noise model {self.noise_model!r}; accepted: {', '.join(NOISE_MODELS)}"
+            )
+        for name in ("gain", "period", "duration", "eps"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise InvalidConfigError(f"{name} must be finite and > 0, got {v}")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) \
+                or self.max_iter < 1:
+            raise InvalidConfigError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
+        if self.steps < 1:
+            raise InvalidConfigError(f"duration {self.duration} s is shorter than one period "
+                                     f"{self.period} s; accepted: duration >= period")
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps ``K = round(duration / period)``."""
+        return int(round(self.duration / self.period))
+
+
+@dataclass(frozen=True)
+class ActiveSensingResult:
+    """Time series of a closed loop (K = steps; sample k at ``t = k T``).
+
+    Attributes
+    ----------
+    t : (K+1,) [s]
+    seekers : (K+1, n, 3) [m]            positions at each sample
+    estimates : (K+1, 3) [m]             Algorithm 1 estimate at each sample
+    bearings : (K+1, n, 3)               measured bearings
+    J_estimate, cond_estimate : (K+1,)   reward / c_Σ at the estimate (what the controller uses)
+    J_true, cond_true : (K+1,)           the same at the true target (geometry only)
+    reward : (K+1,)                      the selected reward at the estimate
+    iterations : (K+1,) int, converged : (K+1,) bool
+    distance_to_estimate : (K+1, n) [m]  |p̂_k - p_i(k)|
+    distance_to_target : (K+1, n) [m]    |p_t - p_i(k)|
+    motion_distance_change : (K, n) [m]  |p_i(k+1) - p̂_k| - |p_i(k) - p̂_k| (>= 0 by design)
+    seed : int or None
+    stop_reason : str                    the engine's stop reason (``"timeout"``: ran to the end)
+    """
+
+    t: np.ndarray
+    seekers: np.ndarray
+    estimates: np.ndarray
+    bearings: np.ndarray
+    J_estimate: np.ndarray
+    cond_estimate: np.ndarray
+    J_true: np.ndarray
+    cond_true: np.ndarray
+    reward: np.ndarray
+    iterations: np.ndarray
+    converged: np.ndarray
+    distance_to_estimate: np.ndarray
+    distance_to_target: np.ndarray
+    motion_distance_change: np.ndarray
+    seed: int | None = None
+    stop_reason: str = "timeout"
+
+    def time_to_fraction(self, frac: float = 0.95, series: str = "J_true") -> float:
+        """First time [s] at which ``series`` reaches ``frac`` times its final value."""
+        y = getattr(self, series)
+        hit = np.flatnonzero(y >= frac * y[-1])
+        return float(self.t[hit[0]]) if hit.size else float("nan")
+
+
+def single_integrator(x: np.ndarray, u: np.ndarray, params: Any = None) -> np.ndarray:
+    """``ṗ = u`` (3.1): velocity commands (n, 3) [m/s] are the state derivative."""
+    return u
+
+
+@dataclass
+class SeekerPositions:
+    """Stage ``"positions"``: the seekers' own positions (n, 3) [m], known without error."""
+
+    period: float
+    name: str = "positions"
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        return np.array(x, dtype=float)
+
+
+@dataclass
+class BearingSensor:
+    """Stage ``"bearings"``: noisy unit bearings (n, 3) from each seeker to a static target.
+
+    Attributes
+    ----------
+    period : float
+        [s].
+    target : ndarray (3,)
+        True target position [m] (the only place the truth enters the loop).
+    cov : ndarray (n, 3, 3)
+        ``Σ_v̄`` per seeker [rad²].
+    rng : numpy.random.Generator
+        Draws the noise; one draw of (n, 3) per sample.
+    model : str
+        Perturbation model of :data:`hmas.geometry.NOISE_MODELS`.
+    """
+
+    period: float
+    target: np.ndarray
+    cov: np.ndarray
+    rng: np.random.Generator
+    model: str = "exp"
+    name: str = "bearings"
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        return perturb_bearings(bearing_function(self.target, x), self.cov, self.rng, self.model)
+
+
+@dataclass
+class IWLSEstimator:
+    """Stage ``"estimate"``: Algorithm 1 on the signals ``positions`` and ``bearings``.
+
+    Warm-started at its previous estimate (the first call uses the line initialisation).
+    Returns the :class:`~hmas.estimation.localization.LocalizationResult`.
+    """
+
+    period: float
+    cov: np.ndarray
+    eps: float = 1e-4
+    max_iter: int = 50
+    name: str = "estimate"
+    last: np.ndarray | None = field(default=None, repr=False)
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> LocalizationResult:
+        res = localize(signals["positions"], signals["bearings"], cov=self.cov,
+                       initial=self.last, eps=self.eps, max_iter=self.max_iter)
+        self.last = res.estimate
+        return res
+
+
+@dataclass
+class ActiveSensingController:
+    """Controller ``"velocity"``: ``u_i = k P(b̂_i) ∂R/∂p_i`` (3.21)/(3.23), (n, 3) [m/s],
+    from the signals ``estimate`` and ``positions`` only."""
+
+    period: float
+    gain: float
+    cov: np.ndarray
+    reward: str = "det"
+    name: str = "velocity"
+
+    def step(self, t: float, signals: dict) -> np.ndarray:
+        return active_sensing_control(signals["estimate"].estimate, signals["positions"],
+                                      self.gain, cov=self.cov, reward=self.reward)
+
+
+def _check_inputs(seekers0: Any, target: Any, rng: Any) -> tuple[np.ndarray, np.ndarray]:
+    if not isinstance(rng, np.random.Generator):
+        raise InvalidInputError("rng must be a numpy.random.Generator "
+                                "(np.random.default_rng(seed))")
+    p = np.array(seekers0, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2:
+        raise InvalidInputError(f"seekers0 must be shaped (n, 3) with n >= 2, got {p.shape}")
+    if not np.all(np.isfinite(p)):
+        raise InvalidInputError("seekers0 must be finite positions [m]")
+    pt = np.asarray(target, dtype=float)
+    if pt.shape != (3,) or not np.all(np.isfinite(pt)):
+        raise InvalidInputError(f"target must be a finite (3,) position, got {pt!r}")
+    return p, pt
+
+
+def build_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sigma: Any = None,
+                         cov: Any = None, params: ActiveSensingParams | None = None
+                         ) -> Simulation:
+    """The §3.5.3 closed loop as a :class:`~hmas.sim.engine.Simulation` (not yet run).
+
+    Parameters
+    ----------
+    seekers0 : array_like (n, 3)
+        Initial seeker positions [m], ``n >= 2``.
+    target : array_like (3,)
+        True static target [m]: draws the measurements and the ``*_true`` diagnostics.
+    rng : numpy.random.Generator
+        Bearing noise.
+    sigma, cov
+        Bearing noise ``Σ_v̄`` (see :func:`hmas.estimation.localization.noise_covariances`),
+        used both to draw the noise and as the estimator's weight.
+    params : ActiveSensingParams
+
+    Returns
+    -------
+    Simulation
+        Run it with ``sim.run(params.steps * params.period, final_sample=True)``; the probe
+        channels are those of :class:`ActiveSensingResult` (``t``, ``seekers``, ``estimate``,
+        ``bearings``, ``J_estimate``, ``cond_estimate``, ``reward``, ``iterations``,
+        ``converged``, ``J_true``, ``cond_true``).
+    """
+    params = params or ActiveSensingParams()
+    p, pt = _check_inputs(seekers0, target, rng)
+    C = noise_covariances(p.shape[0], sigma, cov)
+    T = params.period
+
+    def probe(t: float, x: np.ndarray, sig: dict) -> dict:
+        res = sig["estimate"]
+        Ht = information_matrix(pt, x, cov=C)
+        return {"t": t, "seekers": x, "estimate": res.estimate, "bearings": sig["bearings"],
+                "J_estimate": res.J, "cond_estimate": res.cond,
+                "reward": reward_value(res.information, params.reward),
+                "iterations": res.iterations, "converged": res.converged,
+                "J_true": np.linalg.det(Ht), "cond_true": condition_number(Ht)}
+
+    return Simulation(
+        OdePlant(single_integrator, None, T, method="euler"), p,
+        stages=[SeekerPositions(T), BearingSensor(T, pt, C, rng, params.noise_model),
+                IWLSEstimator(T, C, params.eps, params.max_iter)],
+        controllers=[ActiveSensingController(T, params.gain, C, params.reward)],
+        probes=[Probe(probe, T)])
+
+
+def run_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sigma: Any = None,
+                       cov: Any = None, params: ActiveSensingParams | None = None,
+                       seed: int | None = None) -> ActiveSensingResult:
+    """Closed loop of §3.5.3: measure, re-estimate (warm start), move (see the module docstring).
+
+    Parameters are those of :func:`build_active_sensing`; ``seed`` is recorded in the result
+    (the seed ``rng`` was made from).
+
+    Returns
+    -------
+    ActiveSensingResult
+        ``K + 1`` samples, ``K = params.steps``.
+    """
+    params = params or ActiveSensingParams()
+    sim = build_active_sensing(seekers0, target, rng, sigma, cov, params)
+    out = sim.run(params.steps * params.period, final_sample=True)
+    r = out.records
+    P, E = r["seekers"], r["estimate"]
+    pt = np.asarray(target, dtype=float)
+    return ActiveSensingResult(
+        t=r["t"], seekers=P, estimates=E, bearings=r["bearings"],
+        J_estimate=r["J_estimate"], cond_estimate=r["cond_estimate"], J_true=r["J_true"],
+        cond_true=r["cond_true"], reward=r["reward"],
+        iterations=r["iterations"].astype(np.int64), converged=r["converged"].astype(bool),
+        distance_to_estimate=np.linalg.norm(P - E[:, None, :], axis=2),
+        distance_to_target=np.linalg.norm(P - pt, axis=2),
+        motion_distance_change=(np.linalg.norm(P[1:] - E[:-1, None, :], axis=2)
+                                - np.linalg.norm(P[:-1] - E[:-1, None, :], axis=2)),
+        seed=seed, stop_reason=out.stop_reason,
+    )
+
+
+@dataclass(frozen=True)
+class SeekerTeam:
+    """Seekers at known positions with their bearing noise: measure, localize, actively sense.
+
+    Parameters
+    ----------
+    seekers : array_like (n, 3)
+        Positions [m], ``n >= 2``.
+    sigma : float or array_like (n,), optional
+        Bearing noise standard deviation [rad] (``Σ_v̄_i = σ_i² I``).
+    cov : array_like (3, 3) or (n, 3, 3), optional
+        ``Σ_v̄`` [rad²] instead of ``sigma``.
+
+    Raises
+    ------
+    InvalidInputError
+        Bad shapes, non-finite positions, or invalid noise (from
+        :func:`~hmas.estimation.localization.noise_covariances`).
+    """
+
+    seekers: Any
+    sigma: Any = None
+    cov: Any = None
+
+    def __post_init__(self) -> None:
+        p = np.array(self.seekers, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 2 or not np.all(np.isfinite(p)):
+            raise InvalidInputError(f"seekers must be finite positions shaped (n, 3) with "
+                                    f"n >= 2, got shape {p.shape}")
+        p.setflags(write=False)
+        object.__setattr__(self, "seekers", p)
+        C = noise_covariances(p.shape[0], self.sigma, self.cov)
+        C.setflags(write=False)
+        object.__setattr__(self, "covariances", C)
+
+    covariances: np.ndarray = field(init=False, repr=False)
+
+    @property
+    def n(self) -> int:
+        """Number of seekers."""
+        return int(self.seekers.shape[0])
+
+    def bearings_to(self, target: Any) -> np.ndarray:
+        """Noise-free unit bearings (n, 3) from each seeker to ``target`` (3,) [m]."""
+        return bearing_function(np.asarray(target, dtype=float), self.seekers)
+
+    def measure(self, target: Any, rng: np.random.Generator, model: str = "exp") -> np.ndarray:
+        """Noisy bearings (n, 3) of ``target`` drawn with ``rng`` (model of (3.3)-(3.7))."""
+        return perturb_bearings(self.bearings_to(target), self.covariances, rng, model)
+
+    def localize(self, bearings: Any, *, initial: Any = None, eps: float = 1e-4,
+                 max_iter: int = 50) -> LocalizationResult:
+        """Algorithm 1 (IWLS) on measured ``bearings`` (n, 3) with this team's noise weight."""
+        return localize(self.seekers, bearings, cov=self.covariances, initial=initial,
+                        eps=eps, max_iter=max_iter)
+
+    def information(self, at: Any) -> np.ndarray:
+        """Information matrix ``Σ^-1`` (3.18) (3, 3) [1/m²] at the point ``at`` (3,) [m]."""
+        return information_matrix(np.asarray(at, dtype=float), self.seekers,
+                                  cov=self.covariances)
+
+    def build(self, target: Any, rng: np.random.Generator,
+              params: ActiveSensingParams | None = None) -> Simulation:
+        """The active-sensing :class:`~hmas.sim.engine.Simulation` from these positions."""
+        return build_active_sensing(self.seekers, target, rng, cov=self.covariances,
+                                    params=params)
+
+    def active_sensing(self, target: Any, rng: np.random.Generator,
+                       params: ActiveSensingParams | None = None,
+                       seed: int | None = None) -> ActiveSensingResult:
+        """Run active sensing from these positions (see :func:`run_active_sensing`)."""
+        return run_active_sensing(self.seekers, target, rng, cov=self.covariances,
+                                  params=params, seed=seed)
