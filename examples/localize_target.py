@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 from hmas.estimation import localize, reward_J
 from hmas.geometry import isotropic_cov, normalize, perturb_bearings
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 
 SEEKERS = np.array([[-15.0, 0.0, 0.0], [-15.0, 3.0, 0.0], [-15.0, 0.0, -1.0]])  # S_a [m]
 TARGET = np.zeros(3)  # only used to simulate the measurements [m]

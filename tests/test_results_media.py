@@ -17,7 +17,6 @@ pytest.importorskip("mcap", reason="the 'mcap' package (extra hmas[interop]) is 
 from mcap.reader import make_reader  # noqa: E402
 
 from hmas.campaign.store import to_jsonable  # noqa: E402
-from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing  # noqa: E402
 from hmas.errors import InvalidInputError  # noqa: E402
 from hmas.interop.results_media import (  # noqa: E402
     formation_media,
@@ -26,6 +25,7 @@ from hmas.interop.results_media import (  # noqa: E402
 )
 from hmas.scenarios import formation as F  # noqa: E402
 from hmas.scenarios import localization as L  # noqa: E402
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing  # noqa: E402
 
 
 def _gif_frames(path) -> int:

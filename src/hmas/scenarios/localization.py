@@ -35,7 +35,6 @@ import numpy as np
 from hmas.campaign.seeds import derive_seed
 from hmas.campaign.store import to_jsonable
 from hmas.control.active_sensing import REWARDS
-from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 from hmas.errors import InvalidConfigError
 from hmas.estimation.localization import (
     bearing_function,
@@ -48,6 +47,7 @@ from hmas.estimation.localization import (
 from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings
 from hmas.report import Row, Section
 from hmas.scenarios.registry import Experiment, ExperimentContext, register
+from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing
 
 __all__ = ["SCENARIOS", "STREAM", "check_config", "run_validation", "active_traces", "run",
            "report"]
