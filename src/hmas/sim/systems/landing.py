@@ -1,0 +1,467 @@
+"""The landing closed loop (thesis ch. 5) on the engine, for every plant.
+
+:class:`LandingMission` is the whole mission as one documented object: the vehicle the
+controller and the autopilot assume, the true vehicle, the platform path, the sensors, the
+controller (KF (5.9), NMPC (5.10)-(5.12), supervisor) and the plant step. Its
+:meth:`~LandingMission.run` assembles a :class:`hmas.sim.engine.Simulation` and returns a
+:class:`LandingResult` (metrics and the recorder's arrays)::
+
+    from hmas.sim.systems.landing import LandingMission
+
+    mission = LandingMission.thesis_simulation(tracking_duration=10.0)
+    result = mission.run(seed=1)
+    result.metrics["touchdown_error_m"], result.records["p"].shape  # (K, 3)
+
+Parts of the loop (engine names; all stages and the landing controller every ``Ts``):
+
+* stage ``target``: the platform state ``(p_t, v_t)`` (:class:`MovingPlatform`; it starts
+  moving ``target_delay`` s after the supervisor enters ``tracking``);
+* stage ``attitude``: the noisy attitude estimate ``q̂``
+  (:class:`~hmas.models.quadrotor.AttitudeEstimator`); stage ``bearing``: the body-frame unit
+  bearing to the platform (None when lost or at zero distance); stage ``altitude``;
+* stage ``state`` (every plant step): the true state, read by the autopilot's rate estimate;
+* controller ``landing``: :class:`~hmas.control.landing.LandingController` -> a
+  :class:`~hmas.control.landing.LandingCommand` (collective thrust [N], body rates [rad/s]);
+* controller ``autopilot`` (every plant step; hmas plant only): PX4-like rate PID and the
+  thrust-priority allocation (5.4) with the rotor limits of the vehicle it *assumes*; the
+  motors are off (and the PID reset) when the commanded thrust is <= 0;
+* plant: :class:`QuadrotorPlant` (RK4 of (5.3)-(5.4) of the *true* vehicle) or any plant taking
+  the landing command directly (``plant=``, e.g. the RotorPy adapter of
+  :mod:`hmas.interop.rotorpy_adapter`);
+* contact: :class:`hmas.sim.contact.GroundContact` carrying the platform;
+* probe (every ``Ts``): ``t, p, p_t, p_r_hat, f_z, w_d, w, phase, solve_ms``; ``phase`` is the
+  supervisor's phase name;
+* events: ``touchdown`` (the contact rule's first contact after take-off) and ``landed`` (the
+  supervisor declared the touchdown and cut the motors; terminal after ``stop_delay`` s).
+
+The three sensor streams and the attitude noise come from
+:func:`hmas.sensing.landing_sensors.sensor_generators` ``(seed)``: the same seed gives the same
+run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
+from hmas.control.landing.metrics import mission_metrics
+from hmas.control.landing.supervisor import SupervisorConfig
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.models.quadrotor import (
+    AttitudeEstimateParams,
+    AttitudeEstimator,
+    G,
+    QuadrotorParams,
+    RateController,
+    RateControllerParams,
+    allocate,
+    iris,
+    qav250,
+    quadrotor_step,
+)
+from hmas.models.target import TargetPath, make_path
+from hmas.sensing.landing_sensors import (
+    AltitudeSensor,
+    AltitudeSensorParams,
+    BearingSensor,
+    BearingSensorParams,
+    sensor_generators,
+)
+from hmas.sim.contact import GroundContact
+from hmas.sim.engine import Event, Probe, SimResult, Simulation
+
+__all__ = ["LandingMission", "LandingResult", "MovingPlatform", "QuadrotorPlant",
+           "TRACE_KEYS"]
+
+DEG = math.pi / 180.0
+TRACE_KEYS = ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")
+"""Channels recorded every ``Ts`` (see the module docstring)."""
+
+
+@dataclass(frozen=True)
+class QuadrotorPlant:
+    """The hmas quadrotor as an engine plant: ``u`` = squared rotor speeds (4,) [rad²/s²] held
+    over the step, RK4 of (5.3)-(5.4) (:func:`~hmas.models.quadrotor.quadrotor_step`).
+
+    Attributes
+    ----------
+    params : QuadrotorParams
+        The true vehicle.
+    dt : float
+        Step [s].
+    """
+
+    params: QuadrotorParams
+    dt: float = 0.002
+    name: str = "hmas"
+
+    def step(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        """State (13,) after one step from ``x`` with the rotor speeds ``u`` held."""
+        return quadrotor_step(x, u, self.params, self.dt)
+
+
+class MovingPlatform:
+    """A target path that starts moving when told (:meth:`start_at`), as in §5.4.
+
+    Parameters
+    ----------
+    path : TargetPath
+        The path; its own ``t_start`` is replaced by the time given to :meth:`start_at`.
+    """
+
+    def __init__(self, path: TargetPath) -> None:
+        self.base = path
+        self.path = path.with_start(1e9)
+        self.t_start: float | None = None
+
+    def start_at(self, t: float) -> None:
+        """Start moving at ``t`` [s] (only the first call counts)."""
+        if self.t_start is None:
+            self.t_start = float(t)
+            self.path = self.base.with_start(t)
+
+    def state(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, v)`` (3,) [m], [m/s] at ``t`` [s]."""
+        p, v, _ = self.path.state(t)
+        return p, v
+
+    def position(self, t: float) -> np.ndarray:
+        """``p`` (3,) [m] at ``t`` [s]."""
+        return self.path.state(t)[0]
+
+
+@dataclass
+class LandingResult:
+    """One mission run.
+
+    Attributes
+    ----------
+    metrics : dict
+        JSON-serialisable metrics (see :meth:`LandingMission.run`).
+    records : dict
+        The recorder's arrays (:data:`TRACE_KEYS`, one row per controller sample).
+    sim : SimResult
+        The engine's result (end time, stop reason, events).
+    """
+
+    metrics: dict
+    records: dict
+    sim: SimResult
+
+    def trace(self, stride: int = 1) -> dict:
+        """The records as JSON lists, every ``stride``-th sample."""
+        out = {}
+        for k in TRACE_KEYS:
+            v = self.records.get(k, [])
+            v = v.tolist() if isinstance(v, np.ndarray) else list(v)
+            out[k] = v[::stride]
+        return out
+
+
+# ---------------------------------------------------------------------- engine parts
+class _Stage:
+    def __init__(self, name: str, period: float, fn) -> None:
+        self.name, self.period, self._fn = name, period, fn
+
+    def measure(self, t: float, x: Any, signals: dict) -> Any:
+        return self._fn(t, x, signals)
+
+
+class _LandingStep:
+    """Controller ``landing``: the LandingController; starts the platform on ``tracking``."""
+
+    name = "landing"
+
+    def __init__(self, ctrl: LandingController, platform: MovingPlatform, delay: float) -> None:
+        self.ctrl, self.platform, self.delay = ctrl, platform, delay
+        self.period = ctrl.config.Ts
+
+    def step(self, t: float, s: dict):
+        cmd = self.ctrl.step(t, s["bearing"], s["altitude"], s["attitude"])
+        if self.platform.t_start is None and self.ctrl.supervisor.phase == "tracking":
+            self.platform.start_at(t + self.delay)
+        return cmd
+
+
+class _Autopilot:
+    """Controller ``autopilot``: rate PID + allocation (5.4) of the assumed vehicle."""
+
+    name = "autopilot"
+
+    def __init__(self, vehicle: QuadrotorParams, rate: RateControllerParams,
+                 att: AttitudeEstimator, dt: float) -> None:
+        self.veh, self.att, self.period = vehicle, att, dt
+        self.rc = RateController(rate, vehicle)
+        self.Finv = vehicle.mixer_inv
+
+    def step(self, t: float, s: dict) -> np.ndarray:
+        cmd = s["landing"]
+        if cmd.thrust_n <= 0.0:
+            self.rc.reset()
+            return np.zeros(4)
+        tau = self.rc.torque(cmd.body_rates, self.att.rate(s["state"][10:13]), self.period)
+        return allocate(cmd.thrust_n, tau, self.Finv, self.veh)
+
+
+# ---------------------------------------------------------------------- the mission
+@dataclass(frozen=True)
+class LandingMission:
+    """A bearing-and-altitude landing on a moving platform (thesis §5.4), ready to run.
+
+    Attributes
+    ----------
+    vehicle : QuadrotorParams
+        The vehicle the controller and the autopilot's allocation assume.
+    controller : LandingControllerConfig
+        Weights (Table 5.2), horizon and Ts (Table 5.1), KF, supervisor, integral action.
+    path : TargetPath
+        Platform path; it starts moving ``target_delay`` s after tracking starts.
+    plant_vehicle : QuadrotorParams, optional
+        The true vehicle of the hmas plant (differs from ``vehicle`` under a parameter
+        mismatch); None: ``vehicle``.
+    target_delay : float
+        [s].
+    start : tuple
+        UAV start on the ground ``(x, y)`` [m]; the platform starts at the path origin.
+    bearing, altitude : BearingSensorParams, AltitudeSensorParams
+    attitude : AttitudeEstimateParams
+    rate : RateControllerParams
+        The autopilot's rate PID (hmas plant).
+    plant_dt : float
+        Plant (and autopilot) step [s]; ``Ts`` must be a whole multiple of it.
+    t_max : float
+        Time limit [s].
+    stop_delay : float
+        The run stops this long after the supervisor declared ``landed`` [s].
+    backend : str
+        NMPC backend (``"auto"``, ``"casadi"``, ``"acados"``, ...).
+    """
+
+    vehicle: QuadrotorParams
+    controller: LandingControllerConfig
+    path: TargetPath
+    plant_vehicle: QuadrotorParams | None = None
+    target_delay: float = 2.0
+    start: tuple = (-3.0, -2.0)
+    bearing: BearingSensorParams = field(default_factory=BearingSensorParams)
+    altitude: AltitudeSensorParams = field(default_factory=AltitudeSensorParams)
+    attitude: AttitudeEstimateParams = field(default_factory=AttitudeEstimateParams)
+    rate: RateControllerParams = field(default_factory=RateControllerParams)
+    plant_dt: float = 0.002
+    t_max: float = 80.0
+    stop_delay: float = 0.5
+    backend: str = "auto"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.vehicle, QuadrotorParams):
+            raise InvalidInputError("LandingMission.vehicle must be a QuadrotorParams")
+        for k in ("target_delay", "stop_delay"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise InvalidConfigError(f"LandingMission.{k} must be a finite time >= 0 [s], "
+                                         f"got {v}")
+        for k in ("plant_dt", "t_max"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v > 0):
+                raise InvalidConfigError(f"LandingMission.{k} must be a finite time > 0 [s], "
+                                         f"got {v}")
+        if self.plant_dt > self.controller.Ts:
+            raise InvalidConfigError(f"LandingMission.plant_dt = {self.plant_dt} s; accepted: "
+                                     f"(0, {self.controller.Ts:g}] s (at most Ts)")
+        if len(self.start) != 2:
+            raise InvalidConfigError(f"LandingMission.start must be (x, y) [m], got "
+                                     f"{self.start!r}")
+
+    # ------------------------------------------------------------------ presets
+    @classmethod
+    def thesis_simulation(cls, *, tracking_duration: float = 20.0, **settings: Any
+                          ) -> LandingMission:
+        """The §5.4.4 simulation: IRIS-like vehicle, Table 5.2 simulation weights, platform on
+        a rounded rectangle above 1 m/s. ``settings``: see :meth:`preset`."""
+        return cls.preset("simulation", tracking_duration=tracking_duration, **settings)
+
+    @classmethod
+    def thesis_experiment(cls, *, thrust_mismatch: float = 1.10, integral: bool = False,
+                          tracking_duration: float = 20.0, **settings: Any) -> LandingMission:
+        """The §5.4.5 laboratory experiment: QAV250-like vehicle, experiment weights, rotors
+        producing ``1/thrust_mismatch`` of the thrust the allocation assumes, optional integral
+        action on altitude (thesis future work). ``settings``: see :meth:`preset`."""
+        return cls.preset("experiment", tracking_duration=tracking_duration,
+                          thrust_mismatch=thrust_mismatch, integral=integral, **settings)
+
+    @classmethod
+    def preset(cls, kind: str, *, tracking_duration: float = 20.0, target_delay: float = 2.0,
+               start: tuple | None = None, speed: float | None = None,
+               rect: tuple | None = None, corner_radius: float | None = None,
+               bearing_sigma_deg: float | None = None, altitude_sigma: float | None = None,
+               attitude_sigma_deg: float = 0.2, attitude_bias_deg: tuple = (0.0, 0.0, 0.0),
+               dropout_prob: float = 0.0, fov_half_angle_deg: float = 0.0,
+               thrust_mismatch: float = 1.10, integral: bool = False, k_integral: float = 0.15,
+               plant_dt: float = 0.002, stop_delay: float = 0.5, backend: str = "auto",
+               vehicle: QuadrotorParams | None = None) -> LandingMission:
+        """The mission ``kind`` (``"simulation"`` or ``"experiment"``) with its settings.
+
+        The thesis prints the vehicles' class, the weights, the 2 m tracking altitude and the
+        5 s descent; the rest is chosen here (None: the kind's default): ``start`` (sim
+        (-3, -2), lab (-1.5, -1) m), ``speed`` (1.2 / 0.3 m/s), ``rect`` (10 x 5 / 2 x 1 m),
+        ``corner_radius`` (2 / 0.5 m), ``bearing_sigma_deg`` (0.5 / 0.2°), ``altitude_sigma``
+        (0.01 / 0.005 m); ``attitude_sigma_deg`` [deg] white attitude noise,
+        ``attitude_bias_deg`` (3,) [deg] constant bias, ``dropout_prob`` bearing loss
+        probability, ``fov_half_angle_deg`` (0: unlimited), ``tracking_duration`` [s] of
+        converged tracking before landing, ``vehicle`` replaces the kind's vehicle.
+        """
+        sim = kind == "simulation"
+        if kind not in ("simulation", "experiment"):
+            raise InvalidConfigError(f"mission kind {kind!r}; accepted: simulation, experiment")
+
+        def pick(v, s, e):
+            return (s if sim else e) if v is None else v
+
+        veh = vehicle if vehicle is not None else (iris() if sim else qav250())
+        true = None
+        if not sim:
+            s = 1.0 / float(thrust_mismatch)
+            true = veh.scaled(k_t=s, k_m=s)
+        rx, ry = pick(rect, (10.0, 5.0), (2.0, 1.0))
+        path = make_path("rounded_rectangle", speed=pick(speed, 1.2, 0.3), length_x=rx,
+                         length_y=ry, corner_radius=pick(corner_radius, 2.0, 0.5), ramp_s=2.0)
+        ccfg = LandingControllerConfig(
+            weights=LandingWeights.simulation() if sim else LandingWeights.experiment(),
+            supervisor=SupervisorConfig(tracking_duration=float(tracking_duration)),
+            integral_action=bool(integral) and not sim, k_integral=float(k_integral))
+        fov = float(fov_half_angle_deg)
+        return cls(
+            vehicle=veh, plant_vehicle=true, controller=ccfg, path=path,
+            target_delay=float(target_delay),
+            start=tuple(pick(start, (-3.0, -2.0), (-1.5, -1.0))),
+            bearing=BearingSensorParams(
+                rate_hz=1.0 / ccfg.Ts, sigma=pick(bearing_sigma_deg, 0.5, 0.2) * DEG,
+                dropout_prob=float(dropout_prob), fov_half_angle=fov * DEG if fov > 0 else None),
+            altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts,
+                                          sigma=pick(altitude_sigma, 0.01, 0.005)),
+            attitude=AttitudeEstimateParams(sigma=attitude_sigma_deg * DEG,
+                                            bias=np.asarray(attitude_bias_deg, float) * DEG),
+            plant_dt=float(plant_dt), backend=str(backend), stop_delay=float(stop_delay),
+            t_max=float(tracking_duration) + 45.0)
+
+    def with_(self, **changes: Any) -> LandingMission:
+        """A copy with some attributes replaced (``dataclasses.replace``)."""
+        return replace(self, **changes)
+
+    # ------------------------------------------------------------------ the loop
+    def simulation(self, seed: int, plant: Any = None) -> tuple[Simulation, dict]:
+        """The engine :class:`~hmas.sim.engine.Simulation` of this mission (not yet run) and
+        its parts (``controller``, ``bearing_sensor``, ``contact``, ``platform``, ``cut``).
+
+        Parameters
+        ----------
+        seed : int
+            Seed of the sensor and attitude streams.
+        plant : object, optional
+            None: :class:`QuadrotorPlant` of ``plant_vehicle`` at ``plant_dt`` behind the
+            autopilot. Otherwise a plant with ``dt`` and ``step(x, command, t) -> x`` (13,)
+            that takes the :class:`~hmas.control.landing.LandingCommand` itself.
+        """
+        r_b, r_a, r_q = sensor_generators(seed)
+        ctrl = LandingController(self.controller, self.vehicle, backend=self.backend)
+        ctrl.reset(0.0)
+        bs = BearingSensor(self.bearing, r_b)
+        als = AltitudeSensor(self.altitude, r_a)
+        att = AttitudeEstimator(self.attitude, r_q)
+        platform = MovingPlatform(self.path)
+        contact = GroundContact(platform.position)
+        Ts = self.controller.Ts
+        hmas_plant = plant is None
+        if hmas_plant:
+            plant = QuadrotorPlant(self.plant_vehicle or self.vehicle, self.plant_dt)
+        dt = float(plant.dt)
+
+        def bearing(t, x, s):
+            p_t = s["target"][0]
+            return bs.measure(t, x[0:3], x[6:10], p_t) if np.linalg.norm(x[0:3] - p_t) > 1e-6 \
+                else None
+
+        stages = [_Stage("target", Ts, lambda t, x, s: platform.state(t)),
+                  _Stage("attitude", Ts, lambda t, x, s: att.attitude(x[6:10])),
+                  _Stage("bearing", Ts, bearing),
+                  _Stage("altitude", Ts, lambda t, x, s: als.measure(t, x[0:3]))]
+        controllers: list = [_LandingStep(ctrl, platform, self.target_delay)]
+        if hmas_plant:
+            stages.append(_Stage("state", dt, lambda t, x, s: x))
+            controllers.append(_Autopilot(self.vehicle, self.rate, att, dt))
+
+        def probe(t, x, s):
+            cmd = s["landing"]
+            return {"t": t, "p": x[0:3].tolist(), "p_t": s["target"][0].tolist(),
+                    "p_r_hat": np.asarray(cmd.info.get("p_r", np.zeros(3)), float).tolist(),
+                    "f_z": float(cmd.thrust_n), "w_d": np.asarray(cmd.body_rates).tolist(),
+                    "w": x[10:13].tolist(), "phase": cmd.phase,
+                    "solve_ms": float(cmd.info.get("solve_ms", 0.0))}
+
+        cut: dict = {}
+
+        def landed(t, x, s):
+            if s["landing"].phase != "landed":
+                return None
+            cut.update(t=t, vz=float(x[5]))
+            return "supervisor: touchdown, motors cut"
+
+        def touchdown(t, x, s):
+            td = contact.touchdown
+            if td is None:
+                return None
+            td["phase"] = ctrl.supervisor.phase
+            return f"{td['xy_error']:.3f} m from the platform centre"
+
+        x0 = np.zeros(13)
+        x0[0:2] = self.start
+        x0[6] = 1.0
+        sim = Simulation(plant, x0, stages=stages, controllers=controllers,
+                         probes=[Probe(probe, Ts)], contact=contact,
+                         events=[Event("touchdown", touchdown, when="step", terminal=False),
+                                 Event("landed", landed, delay=self.stop_delay)],
+                         command="autopilot" if hmas_plant else "landing")
+        parts = {"controller": ctrl, "bearing_sensor": bs, "contact": contact,
+                 "platform": platform, "cut": cut, "plant": plant}
+        return sim, parts
+
+    def run(self, seed: int, plant: Any = None) -> LandingResult:
+        """Fly the mission once.
+
+        Metrics (:func:`~hmas.control.landing.metrics.mission_metrics` and these): ``landed``,
+        ``t_track``, ``t_converged``, ``t_land_cmd``, ``t_landed``, ``t_touchdown``,
+        ``landing_duration_s`` [s]; ``max_xy_error_tracking_m`` (true horizontal relative
+        error from convergence to touchdown), ``max_xy_error_tracking_after_start_m``,
+        ``touchdown_error_m`` [m]; ``contact_vz_mps``, ``descent_vz_at_cut_mps`` [m/s];
+        ``hover_altitude_m``, ``thrust_over_nominal``; ``solve_ms_median``, ``solve_ms_p99``
+        [ms]; ``fallbacks``, ``dropouts``, ``hover_safe_steps``, ``invalid_bearing``,
+        ``transitions``, ``backend``, ``plant``, ``vehicle``, ``target_max_speed_mps``,
+        ``seed``.
+        """
+        sim, parts = self.simulation(seed, plant)
+        t_end = int(self.t_max / sim.dt) * sim.dt
+        res = sim.run(t_end)
+        ctrl, sup = parts["controller"], parts["controller"].supervisor
+        rec = res.records
+        td = parts["contact"].touchdown
+        out = mission_metrics(rec.get("t", []), rec.get("p", []), rec.get("p_t", []),
+                              rec.get("f_z", []), rec.get("solve_ms", []),
+                              list(rec.get("phase", [])), sup.transitions, sup.t_converged,
+                              td, self.vehicle.mass * G)
+        out.update({
+            "descent_vz_at_cut_mps": parts["cut"].get("vz"),
+            "fallbacks": int(ctrl.counters["fallbacks"]),
+            "dropouts": int(parts["bearing_sensor"].n_lost),
+            "hover_safe_steps": int(ctrl.counters["hover_safe_steps"]),
+            "invalid_bearing": int(ctrl.counters["invalid_bearing"]),
+            "backend": ctrl.backend,
+            "plant": str(getattr(parts["plant"], "name", "hmas")),
+            "vehicle": self.vehicle.name,
+            "target_max_speed_mps": float(self.path.speed),
+            "seed": int(seed),
+        })
+        return LandingResult(metrics=out, records=rec, sim=res)
