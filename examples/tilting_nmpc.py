@@ -1,9 +1,10 @@
 """Tilting-quadrotor NMPC tracking trajectory 1 on the accurate plant (thesis ch. 4, §4.3-4.4).
 
-The closed loop of :func:`hmas.control.tilting.simulate`: the integrated motor-level NMPC
-(simplified model (4.29), RK4, Ts = 10 ms, N = 30, one real-time iteration per sample) sends
-tilt-rate and spin references to the low-level PIDs (4.33) of the accurate multibody plant
-(4.1)-(4.21), integrated with RK4 at 1 ms. Trajectory 1 of Table 4.4 (a_x = 2 m, a_y = 1 m).
+The closed loop of :func:`hmas.sim.systems.tilting.fly` (on the engine of :mod:`hmas.sim`): the
+integrated motor-level NMPC (simplified model (4.29), RK4, Ts = 10 ms, N = 30, one real-time
+iteration per sample) sends tilt-rate and spin references to the low-level PIDs (4.33) of the
+accurate multibody plant (4.1)-(4.21), integrated with RK4 at 1 ms.
+Trajectory 1 of Table 4.4 (a_x = 2 m, a_y = 1 m).
 Controller and plant use the same parameter set (``authors_code`` by default, see
 ``hmas.models.tilting.PARAM_SETS``); pass ``--mismatch-mb 0.1`` for a plant 10 % heavier than
 the controller's model (Table 4.5 style).
@@ -45,15 +46,14 @@ def main(argv=None) -> int:
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
 
-    from hmas.control.tilting import SimConfig, simulate, trajectory
     from hmas.models.tilting import get_params, with_mismatch
+    from hmas.sim.systems.tilting import fly
 
     ctrl_params = get_params(args.params)
     plant_params = with_mismatch(ctrl_params, m_b=args.mismatch_mb) if args.mismatch_mb else (
         ctrl_params)
-    cfg = SimConfig(controller=args.controller, duration=args.duration, t_start=args.t_start,
-                    backend=args.backend, variant="physical")
-    res = simulate(trajectory(1), ctrl_params, plant_params, cfg)
+    res = fly(1, args.controller, ctrl_params, plant_params, duration=args.duration,
+              t_start=args.t_start, backend=args.backend, variant="physical")
     m = res.metrics
     if m["diverged"]:
         print(f"{args.controller} diverged at t = {m['diverged_at_s']} s: {m['diverged_reason']}")
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
 
     import matplotlib
 
-    matplotlib.use("Agg")
+    matplotlib.use("Agg")  # an example script (not library code) may pick the backend
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.6))

@@ -11,17 +11,16 @@ pytest.importorskip("casadi")
 
 from hmas.control.tilting import (  # noqa: E402
     TABLE_4_4_LIMITS,
-    SimConfig,
     TiltingPlant,
     actuator_limits,
     fl_potential_gradient,
     nmpc_references,
-    simulate,
     tilting_ocp,
     trajectory,
 )
 from hmas.errors import InvalidConfigError  # noqa: E402
 from hmas.models.tilting import AUTHORS_REPO_WEIGHTS, get_params  # noqa: E402
+from hmas.sim.systems.tilting import SimConfig, simulate  # noqa: E402
 
 P = get_params("authors_code")
 

@@ -20,9 +20,9 @@ __all__ = ["nmpc_step_setup", "plant_realtime_setup"]
 
 def nmpc_step_setup(N: int, backend: str):
     def setup(quick: bool):
+        from hmas.control.tilting.limits import actuator_limits
         from hmas.control.tilting.nmpc import TiltingNmpc, nmpc_references
         from hmas.control.tilting.plant import TiltingPlant
-        from hmas.control.tilting.sim import actuator_limits
         from hmas.control.tilting.trajectory import trajectory
         from hmas.models.tilting.params import get_params
 

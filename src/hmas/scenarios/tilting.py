@@ -177,9 +177,9 @@ def _variant_cells(config: dict) -> list[dict]:
 def run_cell(config: dict, run_index: int, seed: int) -> dict:
     """Campaign run function: simulate cell ``run_index`` of :func:`cells` (deterministic;
     the seed is recorded but unused: the simulation has no noise)."""
-    from hmas.control.tilting.sim import SimConfig, simulate
     from hmas.control.tilting.trajectory import trajectory
     from hmas.models.tilting.params import get_params, with_mismatch
+    from hmas.sim.systems.tilting import SimConfig, simulate
 
     cell = cells(config)[run_index]
     nominal = get_params(config["params"])

@@ -1,5 +1,7 @@
 """Symbolic building blocks shared by the CasADi-based backends (RK4 map, residuals).
 
+The RK4 map is :func:`hmas.models.integrators.rk4_step`, the one integrator of hmas.
+
 Everything here is CasADi ``SX``; functions return CasADi ``Function`` objects.
 """
 
@@ -11,6 +13,7 @@ import numpy as np
 
 from hmas.control.nmpc.problem import OcpDescription
 from hmas.errors import BackendUnavailableError, InvalidConfigError
+from hmas.models.integrators import rk4_step
 
 __all__ = [
     "import_casadi",
@@ -95,7 +98,8 @@ def stage_symbols(desc: OcpDescription):
 
 
 def discrete_dynamics(desc: OcpDescription, sym: dict):
-    """RK4 over one interval ``Ts`` with ``desc.integrator_steps`` sub-steps (SX expression).
+    """RK4 over one interval ``Ts`` with ``desc.integrator_steps`` sub-steps (SX expression),
+    each a :func:`hmas.models.integrators.rk4_step`.
 
     Returns
     -------
@@ -107,11 +111,7 @@ def discrete_dynamics(desc: OcpDescription, sym: dict):
     x = sym["x"]
     u, p = sym["u"], sym["p"]
     for _ in range(desc.integrator_steps):
-        k1 = f(x, u, p)
-        k2 = f(x + h / 2 * k1, u, p)
-        k3 = f(x + h / 2 * k2, u, p)
-        k4 = f(x + h * k3, u, p)
-        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x = rk4_step(f, x, u, p, h)
     return x
 
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from hmas.control.pid import PidConfig, pid_step
 from hmas.errors import InvalidInputError
+from hmas.models.integrators import rk4_step
 from hmas.models.tilting._sym import require_casadi
 from hmas.models.tilting.accurate import accurate_rhs_sx
 from hmas.models.tilting.params import TiltingParams
@@ -57,11 +58,7 @@ def _single_step(params: TiltingParams, variant: str, dt: float):
     xs = ca.SX.sym("xs", 25)
     uu = ca.SX.sym("uu", 8)
     rhs = ca.Function("rhs", [xs, uu], [accurate_rhs_sx(xs, uu, params, variant)[0]])
-    k1 = rhs(x, u)
-    k2 = rhs(x + 0.5 * dt * k1, u)
-    k3 = rhs(x + 0.5 * dt * k2, u)
-    k4 = rhs(x + dt * k3, u)
-    xn = x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    xn = rk4_step(lambda xx, uu_, _p: rhs(xx, uu_), x, u, None, dt)
     qn = xn[3:7] / ca.norm_2(xn[3:7])
     xn = ca.vertcat(xn[0:3], qn, xn[7:25])
     sn = ca.vertcat(it, ft, is_, fs)
