@@ -20,10 +20,13 @@ sets ``k_w = 25`` on a *copy* of RotorPy's parameter dict (RotorPy's module-leve
 mutated); ``rotorpy_k_w = None`` keeps RotorPy's own value (see the report: with k_w = 1 the
 loop is too slow for the controller).
 
-The mission is the one of ``hmas reproduce landing`` (:mod:`hmas.scenarios.landing`): take off
-from the ground to 2 m, approach the still platform, track it; the platform starts moving
-``target_delay`` s after tracking starts; after ``tracking_duration`` s of converged tracking
-the controller lands with the 5 s trapezoidal profile and cuts the motors at touchdown.
+The closed loop is the one of every landing plant, :class:`hmas.sim.systems.landing.LandingMission`
+on the engine (:mod:`hmas.sim.engine`): :class:`RotorPyPlant` only converts the state and the
+command; sensors, controller, ground contact (:mod:`hmas.sim.contact`), events and the stop
+delay are the mission's. Take off from the ground to 2 m, approach the still platform, track
+it; the platform starts moving ``target_delay`` s after tracking starts; after
+``tracking_duration`` s of converged tracking the controller lands with the 5 s trapezoidal
+profile and cuts the motors at touchdown.
 RotorPy itself does not declare pymavlink (and this adapter does not need it).
 """
 
@@ -35,13 +38,16 @@ from typing import Any
 import numpy as np
 
 from hmas.errors import BackendUnavailableError, InvalidConfigError
-from hmas.interop.frames import G, quat_from_xyzw
+from hmas.interop.frames import quat_from_xyzw, quat_to_xyzw
 
 __all__ = [
     "ROTORPY_DEFAULTS",
     "ROTORPY_VEHICLES",
     "rotorpy_params",
     "quadrotor_params_from_rotorpy",
+    "RotorPyPlant",
+    "rotorpy_plant",
+    "rotorpy_metrics",
     "run_landing_mission_rotorpy",
 ]
 
@@ -145,8 +151,83 @@ def _validate(config: dict) -> dict:
     return c
 
 
+class RotorPyPlant:
+    """A RotorPy ``Multirotor`` as an engine plant (:mod:`hmas.sim.engine`) that takes the
+    landing command: ``step(x, command, t)`` with ``x`` this library's 13-state ``[p, v, q
+    (w, x, y, z), ω]`` and ``command`` a :class:`~hmas.control.landing.LandingCommand`
+    (collective thrust [N], body rates [rad/s] -> ``cmd_ctbr``).
+
+    The adapter only converts: the state is the engine's (the one ground-contact rule,
+    :class:`hmas.sim.contact.GroundContact`, acts on it; RotorPy's own ground is off); the
+    first-order motor speeds are RotorPy's and carried over between steps.
+
+    Parameters
+    ----------
+    quad_params : dict
+        RotorPy vehicle parameters (:func:`rotorpy_params`, ``k_w`` already set).
+    aero : bool
+        RotorPy's aerodynamics (drag, rotor drag, induced inflow, translational lift).
+    dt : float
+        Step [s].
+    """
+
+    name = "rotorpy"
+
+    def __init__(self, quad_params: dict, aero: bool = True, dt: float = 0.005) -> None:
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        if not (math.isfinite(dt) and dt > 0):
+            raise InvalidConfigError(f"RotorPy step dt must be a finite time > 0 [s], got {dt}")
+        self.dt = float(dt)
+        self.rotor_speeds = np.zeros(4)
+        state = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
+                 "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": self.rotor_speeds}
+        self.quad = Multirotor(quad_params, initial_state=state, control_abstraction="cmd_ctbr",
+                               aero=bool(aero), enable_ground=False)
+
+    def step(self, x: np.ndarray, u: Any, t: float) -> np.ndarray:
+        """The state (13,) one RotorPy step after ``x`` with the command ``u`` held."""
+        state = {"x": x[0:3].copy(), "v": x[3:6].copy(), "q": quat_to_xyzw(x[6:10]),
+                 "w": x[10:13].copy(), "wind": np.zeros(3), "rotor_speeds": self.rotor_speeds}
+        control = {"cmd_thrust": float(u.thrust_n),
+                   "cmd_w": np.asarray(u.body_rates, dtype=float)}
+        s = self.quad.step(state, control, self.dt)
+        self.rotor_speeds = np.asarray(s["rotor_speeds"], dtype=float)
+        return np.concatenate([s["x"], s["v"], quat_from_xyzw(s["q"]), s["w"]])
+
+
+def rotorpy_plant(vehicle: str = "px4_sihsim_quadx", k_w: float | None = 25.0,
+                  aero: bool = True, dt: float = 0.005):
+    """``(plant, params)``: a :class:`RotorPyPlant` of the RotorPy ``vehicle`` (body-rate gain
+    ``k_w`` [1/s] on a copy of RotorPy's parameters; None keeps RotorPy's) and this library's
+    :class:`~hmas.models.quadrotor.QuadrotorParams` of the same vehicle (for the controller).
+    Fly it with ``LandingMission(..., vehicle=params).run(seed, plant=plant)``."""
+    qp = rotorpy_params(vehicle)
+    if k_w is not None:
+        if not (math.isfinite(k_w) and k_w > 0):
+            raise InvalidConfigError(f"rotorpy k_w must be > 0 [1/s] or None, got {k_w}")
+        qp["k_w"] = float(k_w)
+    plant = RotorPyPlant(qp, aero=aero, dt=dt)
+    plant.k_w = float(qp.get("k_w", 1.0))
+    return plant, quadrotor_params_from_rotorpy(qp, vehicle)
+
+
+def rotorpy_metrics(result, plant: RotorPyPlant, vehicle: str, aero: bool) -> dict:
+    """The RotorPy-specific entries added to a landing result's metrics."""
+    td = result.sim.signals.get("touchdown")
+    v_t = None
+    if td is not None and result.platform is not None:
+        v_t = float(np.linalg.norm(result.platform.state(td["t"])[1]))
+    return {"rotorpy_vehicle": vehicle, "rotorpy_k_w": plant.k_w, "aero": bool(aero),
+            "vehicle": vehicle, "mass_kg": float(plant.quad.mass),
+            "target_speed_at_touchdown_mps": v_t}
+
+
 def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     """One landing mission on a RotorPy plant; JSON-serialisable metrics.
+
+    The closed loop is :class:`hmas.sim.systems.landing.LandingMission` (the engine's, the one
+    ground-contact rule and stop delay) with :class:`RotorPyPlant` as its plant.
 
     Parameters
     ----------
@@ -160,130 +241,38 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     Returns
     -------
     dict
-        The metric keys of :func:`hmas.scenarios.landing.run_mission` that apply here:
-        ``landed``, ``t_track``, ``t_converged``, ``t_land_cmd``, ``t_landed``,
-        ``t_touchdown``, ``touchdown_error_m``, ``contact_vz_mps``,
-        ``max_xy_error_tracking_m``, ``max_xy_error_tracking_after_start_m``,
-        ``hover_altitude_m``, ``thrust_over_nominal``, ``solve_ms_median``, ``solve_ms_p99``,
-        ``fallbacks``, ``dropouts``, ``hover_safe_steps``, ``transitions``,
-        ``target_speed_at_touchdown_mps``, ``landing_duration_s``, ``vehicle``,
-        ``target_max_speed_mps``, plus ``plant`` ("rotorpy"), ``rotorpy_vehicle``,
-        ``rotorpy_k_w``, ``aero``, ``seed``, ``config`` and, with ``keep_trace``, ``trace``.
+        The metrics of :meth:`hmas.sim.systems.landing.LandingMission.run`, plus
+        ``rotorpy_vehicle``, ``rotorpy_k_w``, ``aero``, ``mass_kg``,
+        ``target_speed_at_touchdown_mps``, ``config`` and, with ``keep_trace``, ``trace``.
     """
-    c = _validate(dict(config))
-    qp = rotorpy_params(c["rotorpy_vehicle"])
-    if c["rotorpy_k_w"] is not None:
-        qp["k_w"] = float(c["rotorpy_k_w"])
-    k_w_used = float(qp.get("k_w", 1.0))
-    from rotorpy.vehicles.multirotor import Multirotor
-
-    from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
-    from hmas.control.landing.metrics import mission_metrics
+    from hmas.control.landing import LandingControllerConfig, LandingWeights
     from hmas.control.landing.supervisor import SupervisorConfig
-    from hmas.models.quadrotor import AttitudeEstimateParams, AttitudeEstimator
+    from hmas.models.quadrotor import AttitudeEstimateParams
     from hmas.models.target import make_path
-    from hmas.sensing.landing_sensors import (
-        AltitudeSensor,
-        AltitudeSensorParams,
-        BearingSensor,
-        BearingSensorParams,
-        sensor_generators,
-    )
+    from hmas.sensing.landing_sensors import AltitudeSensorParams, BearingSensorParams
+    from hmas.sim.systems.landing import LandingMission
 
+    c = _validate(dict(config))
     if c["weights"] not in ("simulation", "experiment"):
         raise InvalidConfigError("weights must be 'simulation' or 'experiment' (Table 5.2)")
-    veh = quadrotor_params_from_rotorpy(qp, c["rotorpy_vehicle"])
-    weights = getattr(LandingWeights, c["weights"])()
+    plant, veh = rotorpy_plant(c["rotorpy_vehicle"], c["rotorpy_k_w"], c["aero"],
+                               c["plant_dt"])
     ccfg = LandingControllerConfig(
-        weights=weights, supervisor=SupervisorConfig(tracking_duration=c["tracking_duration"]))
-    ctrl = LandingController(ccfg, veh, backend=c["backend"])
-    ctrl.reset(0.0)
-    r_b, r_a, r_q = sensor_generators(seed)
-    Ts = ccfg.Ts
-    bs = BearingSensor(BearingSensorParams(rate_hz=1.0 / Ts,
-                                           sigma=math.radians(c["bearing_sigma_deg"])), r_b)
-    als = AltitudeSensor(AltitudeSensorParams(rate_hz=1.0 / Ts, sigma=c["altitude_sigma"]), r_a)
-    att = AttitudeEstimator(AttitudeEstimateParams(sigma=math.radians(c["attitude_sigma_deg"])),
-                            r_q)
-    kw = dict(speed=c["target_speed"], ramp_s=c["target_ramp_s"])
-    if c["path"] == "still":
-        kw = {}
-    base_path = make_path(c["path"], **kw, **dict(c["path_args"]))
-    path = base_path.with_start(1e9)
-
-    state = {"x": np.array([c["start"][0], c["start"][1], 0.0]), "v": np.zeros(3),
-             "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3), "wind": np.zeros(3),
-             "rotor_speeds": np.zeros(4)}
-    quad = Multirotor(qp, initial_state=state, control_abstraction="cmd_ctbr", aero=c["aero"],
-                      enable_ground=True)
-    dt = c["plant_dt"]
-    n_sub = max(1, int(round(Ts / dt)))
-    steps = int(c["t_max"] / dt)
-    airborne, touchdown, started, t_stop = False, None, False, None
-    tr: dict[str, list] = {k: [] for k in ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w",
-                                          "phase", "solve_ms")}
-    cmd = None
-    for k in range(steps):
-        t = k * dt
-        p_t, v_t, _ = path.state(t)
-        p = state["x"]
-        q = quat_from_xyzw(state["q"])
-        if k % n_sub == 0:
-            q_hat = att.attitude(q)
-            b = bs.measure(t, p, q, p_t) if np.linalg.norm(p - p_t) > 1e-6 else None
-            z = als.measure(t, p)
-            cmd = ctrl.step(t, b, z, q_hat)
-            if not started and ctrl.supervisor.phase == "tracking":
-                path = base_path.with_start(t + c["target_delay"])
-                started = True
-            tr["t"].append(t)
-            tr["p"].append(p.tolist())
-            tr["p_t"].append(p_t.tolist())
-            tr["p_r_hat"].append(np.asarray(cmd.info.get("p_r", np.zeros(3)), float).tolist())
-            tr["f_z"].append(float(cmd.thrust_n))
-            tr["w_d"].append(np.asarray(cmd.body_rates, float).tolist())
-            tr["w"].append(state["w"].tolist())
-            tr["phase"].append(cmd.phase)
-            tr["solve_ms"].append(float(cmd.info.get("solve_ms", 0.0)))
-            if cmd.phase == "landed" and t_stop is None:
-                t_stop = t + 1.0
-        if t_stop is not None and t >= t_stop:
-            break
-        control = {"cmd_thrust": float(cmd.thrust_n),
-                   "cmd_w": np.asarray(cmd.body_rates, dtype=float)}
-        vz_before = float(state["v"][2])
-        state = quad.step(state, control, dt)
-        if state["x"][2] > 0.3:
-            airborne = True
-        if airborne and touchdown is None and state["x"][2] <= 0.001:
-            p_t_now, v_t_now, _ = path.state(t + dt)
-            touchdown = {"t": t + dt,
-                         "xy_error": float(np.linalg.norm(state["x"][:2] - p_t_now[:2])),
-                         "vz": vz_before, "phase": ctrl.supervisor.phase,
-                         "target_speed": float(np.linalg.norm(v_t_now))}
-    sup = ctrl.supervisor
-    out = {
-        "plant": "rotorpy",
-        "rotorpy_vehicle": c["rotorpy_vehicle"],
-        "rotorpy_k_w": k_w_used,
-        "aero": bool(c["aero"]),
-        "vehicle": c["rotorpy_vehicle"],
-        "mass_kg": veh.mass,
-        "target_max_speed_mps": float(getattr(base_path, "speed", c["target_speed"])),
-    }
-    out.update(mission_metrics(
-        tr["t"], tr["p"], tr["p_t"], tr["f_z"], tr["solve_ms"], tr["phase"], sup.transitions,
-        sup.t_converged, touchdown, veh.mass * G))
-    out.update({
-        "target_speed_at_touchdown_mps": touchdown["target_speed"] if touchdown else None,
-        "fallbacks": int(ctrl.counters["fallbacks"]),
-        "dropouts": int(bs.n_lost),
-        "hover_safe_steps": int(ctrl.counters["hover_safe_steps"]),
-        "backend": str(getattr(ctrl, "backend", c["backend"])),
-        "seed": int(seed),
-        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in c.items()},
-    })
+        weights=getattr(LandingWeights, c["weights"])(),
+        supervisor=SupervisorConfig(tracking_duration=c["tracking_duration"]))
+    kw = {} if c["path"] == "still" else dict(speed=c["target_speed"], ramp_s=c["target_ramp_s"])
+    mission = LandingMission(
+        vehicle=veh, controller=ccfg, path=make_path(c["path"], **kw, **dict(c["path_args"])),
+        target_delay=c["target_delay"], start=tuple(c["start"]),
+        bearing=BearingSensorParams(rate_hz=1.0 / ccfg.Ts,
+                                    sigma=math.radians(c["bearing_sigma_deg"])),
+        altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=c["altitude_sigma"]),
+        attitude=AttitudeEstimateParams(sigma=math.radians(c["attitude_sigma_deg"])),
+        plant_dt=min(c["plant_dt"], ccfg.Ts), t_max=c["t_max"], backend=c["backend"])
+    res = mission.run(seed, plant=plant)
+    out = dict(res.metrics)
+    out.update(rotorpy_metrics(res, plant, c["rotorpy_vehicle"], c["aero"]))
+    out["config"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in c.items()}
     if c["keep_trace"]:
-        out["trace"] = tr
+        out["trace"] = res.trace()
     return out
-

@@ -145,12 +145,15 @@ class LandingResult:
     records : dict
         The recorder's arrays (:data:`TRACE_KEYS`, one row per controller sample).
     sim : SimResult
-        The engine's result (end time, stop reason, events).
+        The engine's result (end time, stop reason, events, last signals).
+    platform : MovingPlatform, optional
+        The platform as it moved in this run.
     """
 
     metrics: dict
     records: dict
     sim: SimResult
+    platform: MovingPlatform | None = None
 
     def trace(self, stride: int = 1) -> dict:
         """The records as JSON lists, every ``stride``-th sample."""
@@ -464,4 +467,4 @@ class LandingMission:
             "target_max_speed_mps": float(self.path.speed),
             "seed": int(seed),
         })
-        return LandingResult(metrics=out, records=rec, sim=res)
+        return LandingResult(metrics=out, records=rec, sim=res, platform=parts["platform"])
