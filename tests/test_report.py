@@ -49,8 +49,8 @@ def test_verdict_counts():
             Row("c", 1, 2, verdict="differs"), Row("d", "x", "x", verdict="holds"),
             Row("e", None, 3), Row("f", 1, 1, verdict="bogus")]
     c = verdict_counts(rows)
-    assert (c["reproduced"], c["differs"], c["holds"], c["fails"], c["info"], c["invalid"]) == \
-        (1, 2, 1, 0, 1, 1)
+    assert (c["reproduced"], c["differs"], c["claim holds"], c["claim fails"], c["info"],
+            c["invalid"]) == (1, 2, 1, 0, 1, 1)
 
 
 def test_a_broken_report_function_does_not_break_the_report(tmp_path, registered):
@@ -72,7 +72,8 @@ def test_a_broken_report_function_does_not_break_the_report(tmp_path, registered
     assert (tmp_path / "boomrep" / "report_error.txt").is_file()
     assert "invalid verdict 'almost'" in md and "figure missing: nope.png" in md
     assert "- **localization**: not implemented yet" in md
-    assert "| toy | ok | 1 | 0 | 1 | 0 | 0 | 0 / 3 | 1.0 s |" in md
+    assert ("| toy | reproduced 1 · claims held 1 · info 1 | 1 | 0 | 1 | 0 | 0 | 0 | 0 / 3 "
+            "| 1.0 s |") in md
     assert "| noise.sigma | 1 |" in md and "| toy/main | 3 | 0 | 3 | 5 | 0 | serial |" in md
     assert "0.25" in md  # from results.json
     page = html_path.read_text()

@@ -12,24 +12,34 @@ from __future__ import annotations
 import base64
 import html
 import json
+import math
+import re
 import traceback
 from collections.abc import Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import hmas
 from hmas import __version__
 from hmas.errors import InvalidConfigError
-from hmas.report.types import VERDICTS, Row, Section
+from hmas.report import verdicts as _v
+from hmas.report.types import Row
+from hmas.report.verdicts import Verdict, evaluate
+from hmas.scenarios.comparison import Comparison, Section
 from hmas.scenarios.registry import available_experiments, get_experiment, known_experiments
 
 __all__ = ["build_report", "collect_sections", "ExperimentReport", "collect", "experiments_in",
-           "verdict_counts", "render_markdown", "render_html", "summary"]
+           "verdict_counts", "render_markdown", "render_html", "summary", "errata_entries",
+           "render_inline_html"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
          ".gif": "image/gif", ".svg": "image/svg+xml"}
 
-_COUNTED = ("reproduced", "differs", "holds", "fails", "not run", "info")
+_LEGACY_KEYS = ("reproduced", "differs", "holds", "fails", "inconclusive", "by construction",
+                "not run", "info", "invalid")
+"""Keys of the per-experiment ``verdicts`` dict of ``summary.json`` (kept for its first
+readers, e.g. the terminal line of ``hmas reproduce``; ``counts`` has the verdict names)."""
 
 
 class ExperimentReport:
@@ -38,7 +48,7 @@ class ExperimentReport:
     Attributes
     ----------
     name : str
-    status : str
+    run_status : str
         From ``status.json`` (``ok``, ``failed: ...``, ``skipped: ...``) or inferred.
     section : Section or None
         From the experiment's ``report`` function (None if skipped / no results).
@@ -46,15 +56,30 @@ class ExperimentReport:
         ``meta.json`` (seed, config, versions, wall time, campaigns).
     problem : str
         Why the section is missing or incomplete ("" if none).
+    readable : bool
+        False when none of the experiment's stored files could be read.
     """
 
     def __init__(self, name: str, status: str, section: Section | None, meta: dict,
-                 problem: str = "") -> None:
+                 problem: str = "", readable: bool = True) -> None:
         self.name = name
-        self.status = status
+        self.run_status = status
         self.section = section
         self.meta = meta
         self.problem = problem
+        self.readable = readable
+        self.verdicts: list[Verdict] = [evaluate(r) for r in self.rows]
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Rows per verdict (:func:`hmas.report.verdicts.counts`)."""
+        return _v.counts(self.rows)
+
+    @property
+    def status(self) -> str:
+        """What happened (:func:`hmas.report.verdicts.status`): the verdict counts, or
+        ``damaged: <why>``, or the failed/skipped status; never a bare ``ok``."""
+        return _v.status(self.counts, self.run_status, self.problem)
 
     @property
     def title(self) -> str:
@@ -63,20 +88,19 @@ class ExperimentReport:
         return str(self.meta.get("title") or self.name)
 
     @property
-    def rows(self) -> list[Row]:
+    def rows(self) -> list[Comparison | Row]:
         return [] if self.section is None else list(self.section.rows)
 
 
-def verdict_counts(rows: list[Row]) -> dict[str, int]:
-    """Rows per verdict (``invalid`` counts verdicts outside :data:`VERDICTS`)."""
-    c = {v: 0 for v in _COUNTED}
-    c["invalid"] = 0
-    for r in rows:
-        if r.verdict in c and r.verdict in VERDICTS:
-            c[r.verdict] += 1
-        else:
-            c["invalid"] += 1
-    return c
+def verdict_counts(rows: list[Comparison | Row]) -> dict[str, int]:
+    """Rows per verdict (:func:`hmas.report.verdicts.counts`)."""
+    return _v.counts(rows)
+
+
+def _legacy_counts(c: Mapping[str, int]) -> dict[str, int]:
+    out = {k: int(c.get(k, 0)) for k in _LEGACY_KEYS}
+    out["holds"], out["fails"] = int(c.get("claim holds", 0)), int(c.get("claim fails", 0))
+    return out
 
 
 def _read_json(path: Path) -> Any:
@@ -124,14 +148,19 @@ def collect(out: Path) -> list[ExperimentReport]:
         meta = dict(meta) if isinstance(meta, Mapping) else {}
         st = str(status.get(name) or ("ok" if (sub / "results.json").is_file() else "not run"))
         results = _read_json(sub / "results.json")
-        section, problem = None, ""
+        section, problem, readable = None, "", True
         if st.startswith("skipped"):
             problem = st
         elif not isinstance(results, Mapping):
-            what = "unreadable" if (sub / "results.json").exists() else "missing"
+            exists = (sub / "results.json").exists()
+            what = "unreadable" if exists else "missing"
             problem = f"no stored results ({what} {sub / 'results.json'})"
+            if exists and results is not None:
+                problem = (f"{sub / 'results.json'} holds a {type(results).__name__}, not an "
+                           "object of results")
             if meta.get("error"):
                 problem += f"; the experiment raised {meta['error']}"
+            readable = bool(meta) or not exists
         elif avail.get(name) != "ok":
             problem = (f"results are stored but the experiment module is unavailable here "
                        f"({avail.get(name, 'not registered')}), so its table cannot be built")
@@ -148,9 +177,16 @@ def collect(out: Path) -> list[ExperimentReport]:
                 else:
                     if not isinstance(section, Section):
                         problem = (f"its report function returned {type(section).__name__}, "
-                                   "not a hmas.report.Section")
+                                   "not a hmas.scenarios.comparison.Section")
                         section = None
-        reports.append(ExperimentReport(name, st, section, meta, problem))
+                    else:
+                        bad = [type(r).__name__ for r in section.rows
+                               if not isinstance(r, (Comparison, Row))]
+                        if bad:
+                            problem = (f"its report function returned rows that are not "
+                                       f"Comparison rows ({', '.join(sorted(set(bad)))})")
+                            section = None
+        reports.append(ExperimentReport(name, st, section, meta, problem, readable))
     return reports
 
 
@@ -165,15 +201,21 @@ def collect_sections(out: Path) -> tuple[list[Section], dict]:
 # --------------------------------------------------------------------------- helpers
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, precision: int | None = None) -> str:
+    """A value as shown in the report; reals with ``precision`` decimals when given."""
     if v is None:
         return "–"
     if isinstance(v, bool):
         return "yes" if v else "no"
+    if precision is not None and isinstance(v, (int, float)) and not isinstance(v, bool):
+        f = float(v)
+        return f"{f:.{precision}f}" if math.isfinite(f) else str(f)
     if isinstance(v, float):
         return f"{v:.4g}"
     if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
+        return "[" + ", ".join(_fmt(x, precision) for x in v) + "]"
+    if hasattr(v, "dtype") and hasattr(v, "item") and getattr(v, "ndim", 1) == 0:
+        return _fmt(v.item(), precision)
     return str(v)
 
 
@@ -211,12 +253,162 @@ def _wall(meta: Mapping) -> str:
 
 
 def _md_cell(v: Any) -> str:
-    return _fmt(v).replace("|", "\\|").replace("\n", " ")
+    return (v if isinstance(v, str) else _fmt(v)).replace("|", "\\|").replace("\n", " ")
 
 
-_ROW_COLS = ("quantity", "source", "thesis", "this run", "unit", "tolerance", "verdict", "note")
+# --------------------------------------------------------------------------- errata
+
+
+def _slug(title: str) -> str:
+    """The anchor a Markdown renderer (GitHub's rule) gives a heading."""
+    t = re.sub(r"[^\w\- ]", "", title.strip().lower())
+    return t.replace(" ", "-")
+
+
+def _errata_path() -> Path | None:
+    # docs/errata.md of the source tree the package runs from (an editable install or a
+    # checkout); an installed wheel has no docs, and rows then name the anchor as text
+    p = Path(hmas.__file__).resolve().parents[2] / "docs" / "errata.md"
+    return p if p.is_file() else None
+
+
+def errata_entries(path: Path | None = None) -> dict[str, tuple[str, str]]:
+    """The entries of ``docs/errata.md``: anchor -> (title, Markdown body).
+
+    Parameters
+    ----------
+    path : Path or None
+        The errata file (default: ``docs/errata.md`` of the source tree, when present).
+
+    Returns
+    -------
+    dict
+        Empty when the file is not found.
+    """
+    path = _errata_path() if path is None else Path(path)
+    if path is None or not path.is_file():
+        return {}
+    entries: dict[str, tuple[str, str]] = {}
+    title, body = None, []
+    for line in path.read_text(encoding="utf-8").splitlines() + ["## "]:
+        if line.startswith("## "):
+            if title:
+                entries[_slug(title)] = (title, "\n".join(body).strip())
+            title, body = line[3:].strip(), []
+        elif title is not None:
+            body.append(line)
+    return entries
+
+
+# --------------------------------------------------------------------------- inline markdown
+
+
+def _link(m: re.Match) -> str:
+    text, url = m.group(1), m.group(2)
+    return f"<a href='{url}'>{text}</a>" if url.startswith("#") else f"{text} ({url})"
+
+
+def render_inline_html(text: Any) -> str:
+    """Escape ``text`` for HTML and render its inline Markdown: `` `code` ``, ``**bold**``,
+    ``*italic*`` and links (``[t](#anchor)`` as a link inside the page; any other target
+    as ``t (url)`` text, so the page stays self-contained)."""
+    out = []
+    for part in re.split(r"(`[^`\n]+`)", str(text)):
+        if len(part) >= 2 and part[0] == part[-1] == "`":
+            out.append(f"<code>{html.escape(part[1:-1])}</code>")
+            continue
+        t = html.escape(part, quote=True)
+        t = re.sub(r"\[([^\]\n]+)\]\(([^)\s]+)\)", _link, t)
+        t = re.sub(r"\*\*(?=\S)(.+?)(?<=\S)\*\*", r"<b>\1</b>", t)
+        t = re.sub(r"(?<![\w*])\*(?=[^\s*])([^*\n]+?)(?<=[^\s*])\*(?![\w*])", r"<i>\1</i>", t)
+        out.append(t)
+    return "".join(out)
+
+
+def _blocks_html(text: str) -> str:
+    """Paragraphs and ``-`` / ``1.`` lists of a Markdown text as HTML."""
+    h = []
+    for block in re.split(r"\n\s*\n", str(text).strip()):
+        lines = [ln.strip() for ln in block.splitlines() if ln.strip()]
+        if not lines:
+            continue
+        if re.match(r"[-*] ", lines[0]):
+            items = _list_items(lines, r"[-*] ")
+            h.append("<ul>" + "".join(f"<li>{render_inline_html(i)}</li>" for i in items)
+                     + "</ul>")
+        elif re.match(r"\d+\. ", lines[0]):
+            items = _list_items(lines, r"\d+\. ")
+            h.append("<ol>" + "".join(f"<li>{render_inline_html(i)}</li>" for i in items)
+                     + "</ol>")
+        elif lines[0].startswith("|"):
+            h.append(f"<pre>{html.escape(chr(10).join(lines))}</pre>")
+        else:
+            h.append(f"<p>{render_inline_html(' '.join(lines))}</p>")
+    return "".join(h)
+
+
+def _list_items(lines: list[str], marker: str) -> list[str]:
+    items: list[str] = []
+    for ln in lines:
+        m = re.match(marker, ln)
+        if m:
+            items.append(ln[m.end():])
+        elif items:
+            items[-1] += " " + ln
+    return items
+
+
+# --------------------------------------------------------------------------- rows
+
+
+_ROW_COLS = ("quantity", "source", "thesis", "this run", "unit", "tolerance", "verdict", "why")
+
+
+def _cells(row: Comparison | Row, v: Verdict) -> dict[str, str]:
+    """The shown text of one row (Markdown in ``why``/``quantity``)."""
+    prec = row.precision if isinstance(row, Comparison) else None
+    ours = _fmt(row.ours, prec)
+    if isinstance(row, Comparison):
+        if row.se is not None and math.isfinite(row.se):
+            ours += f" (SE {_fmt(row.se, None if prec is None else prec + 1)})"
+        if row.tolerance is not None:
+            tol = row.tolerance.describe(row.se)
+        elif row.test is not None:
+            tol = f"{row.test.name}, α = {row.test.alpha:g}"
+        else:
+            tol = "–"
+    else:
+        tol = str(row.tolerance) or "–"
+    verdict = v.verdict if v.verdict != "invalid" else f"invalid verdict {row.verdict!r}"
+    if v.verdict in _v.COUNTED_VERDICTS and not _v.is_counted(row, v):
+        verdict += " (not counted)"
+    why = "; ".join(x for x in (v.reason, row.note) if x)
+    return {"quantity": row.quantity, "source": row.source or "–",
+            "thesis": _fmt(row.thesis, prec), "ours": ours, "unit": row.unit or "",
+            "tolerance": tol, "verdict": verdict, "why": why,
+            "cls": "invalid" if v.verdict == "invalid" else v.verdict.replace(" ", "-"),
+            "errata": row.errata_slug if isinstance(row, Comparison) else ""}
+
+
+def _errata_used(reps: list[ExperimentReport]) -> list[str]:
+    seen: list[str] = []
+    for r in reps:
+        for row in r.rows:
+            slug = row.errata_slug if isinstance(row, Comparison) else ""
+            if slug and slug not in seen:
+                seen.append(slug)
+    return seen
+
+
+# --------------------------------------------------------------------------- summary table
+
+
 _CAMP_COLS = ("campaign", "runs", "failed", "computed", "seed", "stream", "backend",
               "wall time", "config hash")
+_SUMMARY_KEYS = ("reproduced", "differs", "claim holds", "claim fails", "inconclusive",
+                 "not run")
+_SUMMARY_COLS = ("experiment", "status", "reproduced", "differs", "claims held",
+                 "claims failed", "inconclusive", "not run", "failed runs", "wall time")
 
 
 def _camp_cells(c: Mapping) -> list[str]:
@@ -230,22 +422,44 @@ def _camp_cells(c: Mapping) -> list[str]:
 def _summary_rows(reps: list[ExperimentReport]) -> list[list[str]]:
     rows = []
     for r in reps:
-        c = verdict_counts(r.rows)
+        c = r.counts
         fr = r.meta.get("failed_runs")
         tr = r.meta.get("total_runs")
         runs = f"{_fmt(fr)} / {_fmt(tr)}" if r.meta and tr else "–"
-        rows.append([r.name, r.status] + [str(c[v]) for v in _COUNTED[:5]]
+        rows.append([r.name, r.status] + [str(c[k]) for k in _SUMMARY_KEYS]
                     + [runs, _wall(r.meta)])
     return rows
 
 
 def _total_cells(reps: list[ExperimentReport]) -> list[str]:
-    tot = verdict_counts([row for r in reps for row in r.rows])
-    return [str(tot[v]) for v in _COUNTED[:5]]
+    tot = _v.counts([row for r in reps for row in r.rows])
+    return [str(tot[k]) for k in _SUMMARY_KEYS]
 
 
-_SUMMARY_COLS = ("experiment", "status", "reproduced", "differs", "holds", "fails", "not run",
-                 "failed runs", "wall time")
+def _params(r: ExperimentReport) -> list[tuple[str, Any]]:
+    items = _flatten(r.meta.get("config") or {})
+    known = {k: _fmt(v) for k, v in items}
+    if r.section is not None and r.section.params:
+        # a parameter the section repeats from meta.json's configuration is listed once
+        items += [(f"(report) {k}", v) for k, v in _flatten(r.section.params)
+                  if known.get(k) != _fmt(v)]
+    return items
+
+
+def _first_errors(camps: list) -> list[tuple[str, str]]:
+    out = []
+    for c in camps:
+        for i, e in (c.get("first_errors") or {}).items():
+            out.append((f"{c.get('name')} run {i}", str(e)))
+    return out
+
+
+def _skipped(reps: list[ExperimentReport]) -> list[ExperimentReport]:
+    return [r for r in reps if r.run_status.startswith("skipped")]
+
+
+def _failed(reps: list[ExperimentReport]) -> list[ExperimentReport]:
+    return [r for r in reps if r.run_status.startswith("failed")]
 
 
 # --------------------------------------------------------------------------- markdown
@@ -254,9 +468,13 @@ _SUMMARY_COLS = ("experiment", "status", "reproduced", "differs", "holds", "fail
 def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
     """The Markdown report (figures linked by relative path)."""
     now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    errata = errata_entries()
     md = ["# hmas reproduction report", "",
           f"Built {now} by hmas {__version__} from the stored results in `{out}`; "
-          "nothing was rerun to build it.", "", "## Summary", ""]
+          "nothing was rerun to build it. Verdicts: a number is *reproduced* within its "
+          "stated tolerance, a claim *holds* or *fails* by a paired test at the stated α, "
+          "*inconclusive* when too few runs decide; *by construction*, *info* and "
+          "*not run* rows are shown, never counted.", "", "## Summary", ""]
     if not reps:
         md += ["No experiment results found in this folder.", ""]
     else:
@@ -267,16 +485,14 @@ def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
         if len(reps) > 1:
             md.append("| **total** | | " + " | ".join(_total_cells(reps)) + " | | |")
         md.append("")
-        skipped = [r for r in reps if r.status.startswith("skipped")]
-        if skipped:
-            md += ["Skipped:", ""] + [f"- **{r.name}**: {r.status[len('skipped: '):]}"
-                                      for r in skipped] + [""]
-        failed = [r for r in reps if r.status.startswith("failed")]
-        if failed:
-            md += ["Failed:", ""] + [f"- **{r.name}**: {r.status[len('failed: '):]}"
-                                     for r in failed] + [""]
+        if _skipped(reps):
+            md += ["Skipped:", ""] + [f"- **{r.name}**: {r.run_status[len('skipped: '):]}"
+                                      for r in _skipped(reps)] + [""]
+        if _failed(reps):
+            md += ["Failed:", ""] + [f"- **{r.name}**: {r.run_status[len('failed: '):]}"
+                                     for r in _failed(reps)] + [""]
     for r in reps:
-        if r.status.startswith("skipped"):
+        if r.run_status.startswith("skipped"):
             continue
         sub = out / r.name
         md += [f"## {r.title}", "", f"Experiment `{r.name}`, status **{r.status}**."]
@@ -293,11 +509,16 @@ def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
         if s is not None and s.rows:
             md.append("| " + " | ".join(_ROW_COLS) + " |")
             md.append("|" + "---|" * len(_ROW_COLS))
-            for row in s.rows:
-                v = row.verdict if row.verdict in VERDICTS else f"invalid verdict {row.verdict!r}"
-                md.append("| " + " | ".join(_md_cell(c) for c in (
-                    row.quantity, row.source, row.thesis, row.ours, row.unit, row.tolerance, v,
-                    row.note)) + " |")
+            for row, v in zip(s.rows, r.verdicts):
+                c = _cells(row, v)
+                why = c["why"]
+                if c["errata"]:
+                    ref = (f"[errata: {c['errata']}](#errata-{c['errata']})"
+                           if c["errata"] in errata else f"errata: `docs/errata.md#{c['errata']}`")
+                    why = f"{why}; {ref}" if why else ref
+                md.append("| " + " | ".join(_md_cell(x) for x in (
+                    c["quantity"], c["source"], c["thesis"], c["ours"], c["unit"],
+                    c["tolerance"], c["verdict"], why)) + " |")
             md.append("")
         if s is not None:
             for f in s.figures:
@@ -324,22 +545,14 @@ def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
         if vers:
             md += ["Versions: " + ", ".join(f"{k} {v}" for k, v in vers.items()
                                             if v is not None), ""]
+    used = [slug for slug in _errata_used(reps) if slug in errata]
+    if used:
+        md += ["## Errata referenced by this report", "",
+               "From `docs/errata.md` of the hmas repository.", ""]
+        for slug in used:
+            title, body = errata[slug]
+            md += [f"### Errata: {title}", "", body, ""]
     return "\n".join(md) + "\n"
-
-
-def _first_errors(camps: list) -> list[tuple[str, str]]:
-    out = []
-    for c in camps:
-        for i, e in (c.get("first_errors") or {}).items():
-            out.append((f"{c.get('name')} run {i}", str(e)))
-    return out
-
-
-def _params(r: ExperimentReport) -> list[tuple[str, Any]]:
-    items = _flatten(r.meta.get("config") or {})
-    if r.section is not None and r.section.params:
-        items += [(f"(report) {k}", v) for k, v in _flatten(r.section.params)]
-    return items
 
 
 # --------------------------------------------------------------------------- html
@@ -349,12 +562,14 @@ _CSS = (
     "body{font-family:sans-serif;max-width:1150px;margin:auto;padding:1em;color:#222}"
     "table{border-collapse:collapse;margin:0.6em 0}td,th{border:1px solid #999;"
     "padding:3px 6px;font-size:90%;vertical-align:top}th{background:#eee}"
-    ".reproduced,.holds{background:#cfc}.differs,.fails{background:#fcc}"
+    ".reproduced,.claim-holds{background:#cfc}.differs,.claim-fails{background:#fcc}"
+    ".inconclusive{background:#ffd}.by-construction{background:#eee;color:#555}"
     ".not-run{background:#eee}.info{background:#eef}.invalid{background:#f9c}"
-    ".st-ok{color:#070}.st-failed{color:#b00;font-weight:bold}.st-skipped{color:#777}"
+    ".st-damaged,.st-failed{color:#b00;font-weight:bold}.st-skipped{color:#777}"
     ".problem{border-left:4px solid #b00;padding:0.3em 0.8em;background:#fee}"
     "figure{display:inline-block;margin:0.5em}img{max-width:100%}"
     "figcaption{font-size:85%;color:#555}.meta{color:#444}"
+    "code{background:#f4f4f4;padding:0 2px}"
 )
 
 
@@ -363,7 +578,10 @@ def _esc(v: Any) -> str:
 
 
 def _st_class(status: str) -> str:
-    return "st-" + status.split(":", 1)[0].strip().replace(" ", "-")
+    head = status.split(":", 1)[0].strip()
+    if head in ("damaged", "failed", "skipped"):
+        return "st-" + head
+    return "st-failed" if "claims failed" in status else "st-ran"
 
 
 def _table(cols: tuple[str, ...] | list[str], rows: list[list[str]], cls: str = "") -> str:
@@ -387,14 +605,39 @@ def _img(p: Path) -> str:
             f"<figcaption>{html.escape(p.name)}</figcaption></figure>")
 
 
+def _rows_html(r: ExperimentReport, errata: Mapping) -> str:
+    h = ["<table class='results'><tr>" + "".join(f"<th>{c}</th>" for c in _ROW_COLS)
+         + "</tr>"]
+    for row, v in zip(r.rows, r.verdicts):
+        c = _cells(row, v)
+        why = render_inline_html(c["why"])
+        if c["errata"]:
+            slug = html.escape(c["errata"])
+            ref = (f"<a href='#errata-{slug}'>errata: {slug}</a>" if c["errata"] in errata
+                   else f"errata: <code>docs/errata.md#{slug}</code>")
+            why = f"{why}; {ref}" if why else ref
+        h.append("<tr>" + f"<td>{render_inline_html(c['quantity'])}</td>" + "".join(
+            f"<td>{html.escape(c[k])}</td>" for k in ("source", "thesis", "ours", "unit",
+                                                     "tolerance"))
+            + f"<td class='{html.escape(c['cls'])}'>{html.escape(c['verdict'])}</td>"
+            f"<td>{why}</td></tr>")
+    h.append("</table>")
+    return "".join(h)
+
+
 def render_html(reps: list[ExperimentReport], out: Path) -> str:
     """The self-contained HTML report (figures as data URIs, inline CSS, no scripts)."""
     now = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    errata = errata_entries()
     h = ["<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
          "<title>hmas reproduction report</title>", f"<style>{_CSS}</style></head><body>",
          "<h1>hmas reproduction report</h1>",
          f"<p class='meta'>Built {html.escape(now)} by hmas {html.escape(__version__)} from the "
-         f"stored results in <code>{html.escape(str(out))}</code>; nothing was rerun.</p>",
+         f"stored results in <code>{html.escape(str(out))}</code>; nothing was rerun. "
+         "Verdicts: a number is <i>reproduced</i> within its stated tolerance, a claim "
+         "<i>holds</i> or <i>fails</i> by a paired test at the stated α, <i>inconclusive</i> "
+         "when too few runs decide; <i>by construction</i>, <i>info</i> and <i>not run</i> "
+         "rows are shown, never counted.</p>",
          "<section id='summary'><h2>Summary</h2>"]
     if not reps:
         h.append("<p>No experiment results found in this folder.</p>")
@@ -410,14 +653,14 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
             h.append("<tr><th>total</th><td></td>" + "".join(
                 f"<th>{c}</th>" for c in _total_cells(reps)) + "<td></td><td></td></tr>")
         h.append("</table>")
-        skipped = [r for r in reps if r.status.startswith("skipped")]
-        if skipped:
+        if _skipped(reps):
             h.append("<p>Skipped:</p><ul class='skipped'>" + "".join(
                 f"<li><b>{html.escape(r.name)}</b>: "
-                f"{html.escape(r.status[len('skipped: '):])}</li>" for r in skipped) + "</ul>")
+                f"{html.escape(r.run_status[len('skipped: '):])}</li>"
+                for r in _skipped(reps)) + "</ul>")
     h.append("</section>")
     for r in reps:
-        if r.status.startswith("skipped"):
+        if r.run_status.startswith("skipped"):
             continue
         sub = out / r.name
         mt = r.meta
@@ -434,19 +677,9 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
             h.append(f"<p class='problem'>Problem: {html.escape(r.problem)}</p>")
         s = r.section
         if s is not None and s.text:
-            h.append(f"<p>{html.escape(s.text)}</p>")
+            h.append(_blocks_html(s.text))
         if s is not None and s.rows:
-            h.append("<table class='results'><tr>" + "".join(
-                f"<th>{c}</th>" for c in _ROW_COLS) + "</tr>")
-            for row in s.rows:
-                ok = row.verdict in VERDICTS
-                cls = row.verdict.replace(" ", "-") if ok else "invalid"
-                v = row.verdict if ok else f"invalid verdict {row.verdict!r}"
-                h.append("<tr>" + "".join(f"<td>{_esc(c)}</td>" for c in (
-                    row.quantity, row.source, row.thesis, row.ours, row.unit, row.tolerance))
-                    + f"<td class='{html.escape(cls)}'>{html.escape(v)}</td>"
-                    f"<td>{_esc(row.note)}</td></tr>")
-            h.append("</table>")
+            h.append(_rows_html(r, errata))
         if s is not None and s.figures:
             h.append("<div class='figures'>" + "".join(
                 _img(_figure_path(f, out, sub)) for f in s.figures) + "</div>")
@@ -468,31 +701,70 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
             h.append("<p class='meta'>Versions: " + html.escape(", ".join(
                 f"{k} {v}" for k, v in vers.items() if v is not None)) + "</p>")
         h.append("</section>")
+    used = [slug for slug in _errata_used(reps) if slug in errata]
+    if used:
+        h.append("<section id='errata'><h2>Errata referenced by this report</h2>"
+                 "<p class='meta'>From <code>docs/errata.md</code> of the hmas repository.</p>")
+        for slug in used:
+            title, body = errata[slug]
+            h.append(f"<section id='errata-{html.escape(slug)}'><h3>{html.escape(title)}</h3>"
+                     f"{_blocks_html(body)}</section>")
+        h.append("</section>")
     h.append("</body></html>")
     return "\n".join(h)
 
 
+# --------------------------------------------------------------------------- summary.json
+
+
 def summary(reps: list[ExperimentReport]) -> dict:
-    """Machine-readable summary: per experiment its status, verdict counts, failed runs and
-    wall time, plus the totals (written to ``summary.json`` by :func:`build_report`)."""
+    """Machine-readable summary, written to ``summary.json`` by :func:`build_report`.
+
+    Returns
+    -------
+    dict
+        ``experiments``: per experiment ``{status, counts, run_status, problem, verdicts,
+        failed_runs, total_runs, wall_time_s}`` (``counts`` by verdict name, see
+        :func:`hmas.report.verdicts.counts`; ``verdicts`` the same counts under the first
+        version's keys ``holds``/``fails``); ``rows``: every row as
+        :func:`hmas.report.verdicts.row_record`; ``counts`` and ``total`` (first-version
+        keys): the totals.
+    """
     exps = {}
-    total = {v: 0 for v in (*_COUNTED, "invalid")}
+    rows = []
+    all_rows = []
     for r in reps:
-        c = verdict_counts(r.rows)
-        for k, v in c.items():
-            total[k] += v
-        exps[r.name] = {"status": r.status, "verdicts": c, "problem": r.problem,
+        c = r.counts
+        exps[r.name] = {"status": r.status, "counts": c, "run_status": r.run_status,
+                        "problem": r.problem, "verdicts": _legacy_counts(c),
                         "failed_runs": r.meta.get("failed_runs"),
                         "total_runs": r.meta.get("total_runs"),
                         "wall_time_s": r.meta.get("wall_time_s")}
-    return {"experiments": exps, "total": total}
+        rows += [_v.row_record(r.name, row) for row in r.rows]
+        all_rows += r.rows
+    tot = _v.counts(all_rows)
+    return {"experiments": exps, "rows": rows, "counts": tot, "total": _legacy_counts(tot)}
 
 
 def build_report(out: Path) -> tuple[Path, Path]:
     """Write ``out/report.md``, ``out/report.html`` and ``out/summary.json`` from stored
-    results; return the paths of the first two."""
+    results; return the paths of the first two.
+
+    Raises
+    ------
+    InvalidConfigError
+        If ``out`` is not a folder, or if it holds experiment files of which none can be read
+        (``status.json`` and every ``results.json`` / ``meta.json`` unreadable); a folder
+        with some readable results gets a report whose unreadable experiments are marked
+        ``damaged``.
+    """
     out = Path(out).resolve()
     reps = collect(out)
+    if reps and not any(r.readable for r in reps) \
+            and not isinstance(_read_json(out / "status.json"), Mapping):
+        raise InvalidConfigError(
+            f"nothing in {out} can be read: status.json and the results of "
+            f"{', '.join(r.name for r in reps)} are missing or damaged; rerun hmas reproduce")
     md_path = out / "report.md"
     html_path = out / "report.html"
     for path, text in ((md_path, render_markdown(reps, out)), (html_path, render_html(reps, out)),
