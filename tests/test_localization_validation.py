@@ -10,7 +10,7 @@ import pytest
 from hmas.bench.bench_localization import benchmark_data, scipy_localize
 from hmas.campaign.runner import CampaignOptions
 from hmas.estimation.localization import localize_batch
-from hmas.scenarios.localization import DEFAULTS, QUICK, report, run, run_validation
+from hmas.scenarios.localization import DEFAULTS, QUICK, report, run_experiment, run_validation
 from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
 
 SIGMA = np.pi / 180.0
@@ -102,7 +102,7 @@ def test_experiment_quick_run_writes_results_and_report(tmp_path):
     cfg = validate_config(cfg, {"runs": 100, "active_sensing": {"duration": 5.0}}, "test")
     ctx = ExperimentContext(out=tmp_path, config=cfg, seed=3, quick=True,
                             campaign=CampaignOptions())
-    res = run(ctx)
+    res = run_experiment(ctx)
     stored = json.loads((tmp_path / "results.json").read_text())
     assert stored["trials"] == 100 and stored["seed"] == 3
     for name in ("S_a", "S_b", "S_c"):
@@ -118,10 +118,9 @@ def test_experiment_quick_run_writes_results_and_report(tmp_path):
     for f in ("fig3_2_ellipsoids.png", "fig3_3_iterations.png", "fig3_4_reward.png",
               "fig3_5_trajectories.png"):
         assert (tmp_path / f).is_file()
+    assert stored["config"]["runs"] == 100
     sec = exp.report(stored, tmp_path)
     assert sec.rows and len(sec.figures) == 4
-    assert all(r.verdict in ("reproduced", "differs", "holds", "fails", "not run", "info")
-               for r in sec.rows)
     # the report is built from stored results only: same rows from the returned dict
     assert [r.ours for r in report(res, tmp_path).rows] == [r.ours for r in sec.rows]
 

@@ -109,9 +109,7 @@ def _cases(name, bad):
             for over, key, text in bad]
 
 
-@pytest.mark.parametrize("name, overrides, key, text",
-                         _cases("formation", FORMATION_BAD)
-                         + _cases("localization", LOCALIZATION_BAD))
+@pytest.mark.parametrize("name, overrides, key, text", _cases("formation", FORMATION_BAD))
 def test_bad_value_exits_2_with_one_line_naming_the_key(tmp_path, capsys, monkeypatch, name,
                                                        overrides, key, text):
     monkeypatch.chdir(tmp_path)  # the default (timestamped) output folder would land here
@@ -123,6 +121,22 @@ def test_bad_value_exits_2_with_one_line_naming_the_key(tmp_path, capsys, monkey
     assert key in err and text in err, err
     assert "accepted" in err or "expected" in err, err  # what is accepted
     assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+@pytest.mark.parametrize("name, overrides, key, text", _cases("localization", LOCALIZATION_BAD))
+def test_localization_bad_value_exits_2_naming_the_key_and_what_is_accepted(
+        tmp_path, capsys, monkeypatch, name, overrides, key, text):
+    # localization is checked by hmas.scenarios.config (one dialect), whose range messages
+    # read "<key>: must be >= 2 (<doc>), got -3": the bound stated is what is accepted
+    monkeypatch.chdir(tmp_path)
+    cfg = tmp_path / "bad.toml"
+    _write_config(cfg, name, overrides)
+    out = tmp_path / "out"
+    assert main(["reproduce", name, "--config", str(cfg), "--out", str(out)]) == 2
+    err = _one_error_line(capsys)
+    assert f"{key}" in err and text in err, err
+    assert any(w in err for w in ("accepted", "expected", "must be")), err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
 
 
@@ -167,7 +181,8 @@ def test_edge_values_that_are_accepted():
     loc = copy.deepcopy(localization.DEFAULTS)
     loc["runs"] = 2
     loc["active_sensing"]["duration"] = loc["active_sensing"]["period"]
-    localization.check_config(loc)
+    cfg = get_experiment("localization").check(loc)
+    assert cfg.runs == 2 and cfg.active.duration == cfg.active.period
 
 
 @pytest.mark.parametrize("name, over", [
