@@ -10,6 +10,7 @@ IWLS) and runs the active-sensing closed loop of §3.4 in a few lines::
     team = SeekerTeam([[-15.0, 0, 0], [-15.0, 3, 0], [-15.0, 0, -1]], sigma=np.deg2rad(1.0))
     rng = np.random.default_rng(0)
     fix = team.localize(team.measure([0.0, 0, 0], rng))     # LocalizationResult
+    stats = team.monte_carlo([0.0, 0, 0], rng, runs=1000)   # bias, covariances, iterations
     run = team.active_sensing([0.0, 0, 0], rng, ActiveSensingParams(duration=10.0), seed=0)
     run.J_true[-1], run.seekers[-1]
 
@@ -38,16 +39,19 @@ from typing import Any
 import numpy as np
 
 from hmas.control.active_sensing import REWARDS, active_sensing_control, reward_value
-from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.errors import DegenerateGeometryError, InvalidConfigError, InvalidInputError
 from hmas.estimation.localization import (
     LocalizationResult,
     bearing_function,
     condition_number,
     information_matrix,
     localize,
+    localize_batch,
     noise_covariances,
+    reward_J_closed_form,
+    theta_M,
 )
-from hmas.geometry import NOISE_MODELS, perturb_bearings
+from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings
 from hmas.sim.engine import OdePlant, Probe, Simulation
 
 __all__ = [
@@ -131,6 +135,7 @@ class ActiveSensingResult:
     motion_distance_change : (K, n) [m]  |p_i(k+1) - p̂_k| - |p_i(k) - p̂_k| (>= 0 by design)
     seed : int or None
     stop_reason : str                    the engine's stop reason (``"timeout"``: ran to the end)
+    noise_cov : (n, 3, 3) [rad²] or None the bearing noise Σ_v̄ the loop used
     """
 
     t: np.ndarray
@@ -149,12 +154,87 @@ class ActiveSensingResult:
     motion_distance_change: np.ndarray
     seed: int | None = None
     stop_reason: str = "timeout"
+    noise_cov: np.ndarray | None = None
 
     def time_to_fraction(self, frac: float = 0.95, series: str = "J_true") -> float:
         """First time [s] at which ``series`` reaches ``frac`` times its final value."""
         y = getattr(self, series)
         hit = np.flatnonzero(y >= frac * y[-1])
         return float(self.t[hit[0]]) if hit.size else float("nan")
+
+    def traces(self, max_samples: int = 200) -> dict:
+        """At most ``max_samples`` evenly spread samples (first and last kept), for animations.
+
+        Returns
+        -------
+        dict
+            ``index`` (kept sample numbers), ``t`` [s], ``seekers`` (T, n, 3) [m],
+            ``estimates`` (T, 3) [m], ``bearings`` (T, n, 3), ``J_true``/``J_estimate``
+            [1/m⁶], ``cond_true``/``cond_estimate`` and ``covariance``: a list of (3.19) at
+            each kept estimate (3, 3) [m²] (None where singular or without ``noise_cov``).
+        """
+        K = len(self.t)
+        idx = np.unique(np.round(np.linspace(0, K - 1, min(K, max_samples))).astype(int))
+        cov: list = []
+        for k in idx:
+            try:
+                cov.append(None if self.noise_cov is None else np.linalg.inv(
+                    information_matrix(self.estimates[k], self.seekers[k], cov=self.noise_cov)))
+            except np.linalg.LinAlgError:
+                cov.append(None)
+        out = {"t": self.t[idx], "index": idx, "seekers": self.seekers[idx],
+               "estimates": self.estimates[idx], "bearings": self.bearings[idx]}
+        out.update({k: getattr(self, k)[idx] for k in ("J_true", "J_estimate", "cond_true",
+                                                        "cond_estimate")})
+        return {**out, "covariance": cov}
+
+    def summary(self, target: Any, tail: float = 5.0) -> dict:
+        """Scalar outcomes of the run (floats, lists and (n,)/(n, 3) arrays).
+
+        Parameters
+        ----------
+        target : array_like (3,)
+            The true target [m] (for the final bearings).
+        tail : float
+            Window [s] at the end over which the estimate-based J and c_Σ are averaged.
+
+        Returns
+        -------
+        dict
+            ``J_initial``/``J_final`` and ``cond_initial``/``cond_final`` at the true target,
+            ``J_estimate_final_mean_5s``/``cond_estimate_final_mean_5s`` (mean over the last
+            ``tail`` s at the estimate), ``time_to_95pct_J``/``time_to_99pct_J`` [s],
+            ``min_distance_change`` [m] (the controller's guarantee, >= 0 by design),
+            ``min_distance_change_to_new_estimate`` [m] (includes the next sample's estimation
+            noise), ``distance_to_target_initial``/``_final`` (n,) [m], ``theta_M_final``
+            [rad], ``final_bearings`` (n, 3), ``final_bearing_pairwise_deg``,
+            ``max_iterations``, ``all_converged``.
+        """
+        dt = float(self.t[1] - self.t[0]) if self.t.size > 1 else 1.0
+        n_tail = max(1, int(round(tail / dt)))
+        fb = (np.asarray(target, dtype=float) - self.seekers[-1]) \
+            / self.distance_to_target[-1][:, None]
+        n = fb.shape[0]
+        return {
+            "J_initial": float(self.J_true[0]), "J_final": float(self.J_true[-1]),
+            "J_estimate_final_mean_5s": float(self.J_estimate[-n_tail:].mean()),
+            "cond_initial": float(self.cond_true[0]), "cond_final": float(self.cond_true[-1]),
+            "cond_estimate_final_mean_5s": float(self.cond_estimate[-n_tail:].mean()),
+            "time_to_95pct_J": self.time_to_fraction(0.95, "J_true"),
+            "time_to_99pct_J": self.time_to_fraction(0.99, "J_true"),
+            "min_distance_change": float(self.motion_distance_change.min()),
+            "min_distance_change_to_new_estimate": float(np.diff(self.distance_to_estimate,
+                                                                 axis=0).min()),
+            "distance_to_target_initial": self.distance_to_target[0],
+            "distance_to_target_final": self.distance_to_target[-1],
+            "theta_M_final": float(theta_M(fb)),
+            "final_bearings": fb,
+            "final_bearing_pairwise_deg": [
+                float(np.degrees(np.arccos(np.clip(fb[i] @ fb[j], -1, 1))))
+                for i in range(n) for j in range(i + 1, n)],
+            "max_iterations": int(self.iterations.max()),
+            "all_converged": bool(self.converged.all()),
+        }
 
 
 def single_integrator(x: np.ndarray, u: np.ndarray, params: Any = None) -> np.ndarray:
@@ -332,6 +412,7 @@ def run_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sig
         motion_distance_change=(np.linalg.norm(P[1:] - E[:-1, None, :], axis=2)
                                 - np.linalg.norm(P[:-1] - E[:-1, None, :], axis=2)),
         seed=seed, stop_reason=out.stop_reason,
+        noise_cov=noise_covariances(P.shape[1], sigma, cov),
     )
 
 
@@ -369,8 +450,14 @@ class SeekerTeam:
         C = noise_covariances(p.shape[0], self.sigma, self.cov)
         C.setflags(write=False)
         object.__setattr__(self, "covariances", C)
+        if self.sigma is not None and np.ndim(self.sigma) == 0:
+            object.__setattr__(self, "sigma", float(self.sigma))
 
     covariances: np.ndarray = field(init=False, repr=False)
+
+    @property
+    def _noise(self) -> dict:
+        return {"sigma": self.sigma} if self.sigma is not None else {"cov": self.cov}
 
     @property
     def n(self) -> int:
@@ -383,28 +470,92 @@ class SeekerTeam:
 
     def measure(self, target: Any, rng: np.random.Generator, model: str = "exp") -> np.ndarray:
         """Noisy bearings (n, 3) of ``target`` drawn with ``rng`` (model of (3.3)-(3.7))."""
-        return perturb_bearings(self.bearings_to(target), self.covariances, rng, model)
+        return perturb_bearings(self.bearings_to(target), self._draw_cov, rng, model)
+
+    @property
+    def _draw_cov(self) -> np.ndarray:
+        # one (3, 3) covariance when the noise is one σ for all (same draws as isotropic_cov)
+        return isotropic_cov(self.sigma) if isinstance(self.sigma, float) else self.covariances
+
+    def monte_carlo(self, target: Any, rng: np.random.Generator, runs: int, *,
+                    eps: float = 1e-4, max_iter: int = 50, model: str = "exp") -> dict:
+        """``runs`` noisy localizations of a static ``target`` (the validation of §3.5.1-3.5.2).
+
+        One batched Algorithm 1 call (:func:`~hmas.estimation.localization.localize_batch`) on
+        ``runs`` bearing sets drawn with ``rng``; failed trials are excluded from the
+        statistics and listed under ``failed``.
+
+        Returns
+        -------
+        dict
+            ``seekers`` (n, 3); at the true target: ``theta_M`` [rad], ``J`` [1/m⁶] (and
+            ``J_closed_form`` (3.24) for one σ), ``cond``, ``theoretical_cov`` (3.19) [m²];
+            over the trials: ``empirical_mean`` (3,) [m] and its ``empirical_mean_se``,
+            ``empirical_cov`` (3.27), ``theoretical_cov_at_estimates`` (mean of (3.19) at each
+            estimate), their traces (``trace_empirical`` with ``trace_empirical_se`` for
+            Gaussian data, ``trace_theoretical``, ``trace_theoretical_at_estimates``), sorted
+            eigenvalues (``eig_*``), ``cond_empirical``, ``max_iterations``,
+            ``mean_iterations``, ``iterations_histogram``, ``converged`` (count), ``failed``
+            (trial -> reason) and ``estimates`` (runs, 3) [m] (NaN for failed trials).
+        """
+        if isinstance(runs, bool) or not isinstance(runs, (int, np.integer)) or runs < 2:
+            raise InvalidInputError(f"runs must be an integer >= 2 (the empirical covariance "
+                                    f"divides by N - 1), got {runs!r}")
+        pt, P = np.asarray(target, dtype=float), self.seekers
+        b = self.bearings_to(pt)
+        B = perturb_bearings(np.broadcast_to(b, (runs,) + b.shape), self._draw_cov, rng, model)
+        res = localize_batch(P, B, **self._noise, eps=eps, max_iter=max_iter)
+        E = res.estimate[res.ok]
+        if E.shape[0] < 2:
+            raise DegenerateGeometryError(f"fewer than 2 of {runs} trials could be localized: "
+                                          f"{list(res.errors().values())[:3]}")
+        Ce = np.cov(E.T, ddof=1)  # (3.27)
+        H = information_matrix(pt, P, **self._noise)
+        Ct = np.linalg.inv(H)  # (3.19) at the true target
+        Cm = res.covariance[res.ok].mean(axis=0)  # mean of (3.19) at each estimate
+        its = res.iterations[res.ok]
+        return {
+            "seekers": np.array(P), "theta_M": float(theta_M(b)), "J": float(np.linalg.det(H)),
+            "J_closed_form": float(reward_J_closed_form(pt, P, self.sigma))
+            if isinstance(self.sigma, float) else None,
+            "cond": float(condition_number(Ct)),
+            "empirical_mean": E.mean(axis=0),
+            "empirical_mean_se": np.sqrt(np.diag(Ce) / E.shape[0]),
+            "empirical_cov": Ce, "theoretical_cov": Ct, "theoretical_cov_at_estimates": Cm,
+            "trace_empirical": float(np.trace(Ce)),
+            # standard error of tr(Ĉ) for Gaussian data: sqrt(2 tr(C²) / (N - 1))
+            "trace_empirical_se": float(np.sqrt(2.0 * np.trace(Ce @ Ce) / (E.shape[0] - 1))),
+            "trace_theoretical": float(np.trace(Ct)),
+            "trace_theoretical_at_estimates": float(np.trace(Cm)),
+            "eig_empirical": np.linalg.eigvalsh(Ce), "eig_theoretical": np.linalg.eigvalsh(Ct),
+            "eig_theoretical_at_estimates": np.linalg.eigvalsh(Cm),
+            "cond_empirical": float(condition_number(Ce)),
+            "max_iterations": int(its.max()) if its.size else None,
+            "mean_iterations": float(its.mean()) if its.size else None,
+            "iterations_histogram": np.bincount(its, minlength=1).tolist(),
+            "converged": int(np.sum(res.converged)),
+            "failed": {str(k): v for k, v in res.errors().items()},
+            "estimates": res.estimate,
+        }
 
     def localize(self, bearings: Any, *, initial: Any = None, eps: float = 1e-4,
                  max_iter: int = 50) -> LocalizationResult:
         """Algorithm 1 (IWLS) on measured ``bearings`` (n, 3) with this team's noise weight."""
-        return localize(self.seekers, bearings, cov=self.covariances, initial=initial,
-                        eps=eps, max_iter=max_iter)
+        return localize(self.seekers, bearings, **self._noise, initial=initial, eps=eps,
+                        max_iter=max_iter)
 
     def information(self, at: Any) -> np.ndarray:
         """Information matrix ``Σ^-1`` (3.18) (3, 3) [1/m²] at the point ``at`` (3,) [m]."""
-        return information_matrix(np.asarray(at, dtype=float), self.seekers,
-                                  cov=self.covariances)
+        return information_matrix(np.asarray(at, dtype=float), self.seekers, **self._noise)
 
     def build(self, target: Any, rng: np.random.Generator,
               params: ActiveSensingParams | None = None) -> Simulation:
         """The active-sensing :class:`~hmas.sim.engine.Simulation` from these positions."""
-        return build_active_sensing(self.seekers, target, rng, cov=self.covariances,
-                                    params=params)
+        return build_active_sensing(self.seekers, target, rng, **self._noise, params=params)
 
     def active_sensing(self, target: Any, rng: np.random.Generator,
                        params: ActiveSensingParams | None = None,
                        seed: int | None = None) -> ActiveSensingResult:
         """Run active sensing from these positions (see :func:`run_active_sensing`)."""
-        return run_active_sensing(self.seekers, target, rng, cov=self.covariances,
-                                  params=params, seed=seed)
+        return run_active_sensing(self.seekers, target, rng, **self._noise, params=params,
+                                  seed=seed)
