@@ -1,0 +1,95 @@
+"""docs/errata.md: stable anchors, evidence that exists, and every anchor a row uses defined."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from hmas.report.build import errata_entries
+
+ROOT = Path(__file__).resolve().parents[1]
+ERRATA = ROOT / "docs" / "errata.md"
+TESTS = Path(__file__).resolve().parent
+
+
+def _slug(title: str) -> str:  # GitHub's heading anchors, written out independently
+    out = []
+    for ch in title.strip().lower():
+        if ch.isalnum() or ch in "-_":
+            out.append(ch)
+        elif ch == " ":
+            out.append("-")
+    return "".join(out)
+
+
+def _headings() -> list[str]:
+    return [ln[3:].strip() for ln in ERRATA.read_text().splitlines() if ln.startswith("## ")]
+
+
+def _table() -> list[tuple[str, str]]:
+    return re.findall(r"^\| \[([a-z0-9-]+)\]\(#([a-z0-9-]+)\) \|", ERRATA.read_text(), re.M)
+
+
+def test_table_lists_every_entry_once_with_its_anchor():
+    slugs = [_slug(h) for h in _headings()]
+    table = _table()
+    assert all(text == target for text, target in table)
+    assert [t for t, _ in table] == slugs
+    assert len(set(slugs)) == len(slugs)
+    assert all(re.fullmatch(r"[a-z0-9]+(-[a-z0-9]+)*", s) for s in slugs)
+
+
+def test_the_report_reads_the_same_entries():
+    entries = errata_entries(ERRATA)
+    assert list(entries) == [_slug(h) for h in _headings()]
+    assert "rotor-model-conservation" in entries
+
+
+def test_every_entry_says_what_the_library_does():
+    entries = errata_entries(ERRATA)
+    missing = [s for s, (_, body) in entries.items() if "*Library" not in body]
+    assert not missing, f"entries without a *Library* paragraph: {missing}"
+    no_evidence = [s for s, (_, body) in entries.items()
+                   if "*Evidence" not in body and "*Consequence" not in body]
+    assert not no_evidence, f"entries without an *Evidence* paragraph: {no_evidence}"
+
+
+def _defined_tests() -> set[str]:
+    names = set()
+    for p in TESTS.glob("test_*.py"):
+        names |= set(re.findall(r"^def (test_\w+)", p.read_text(encoding="utf-8"), re.M))
+    return names
+
+
+def test_every_test_the_errata_names_exists():
+    text = ERRATA.read_text()
+    named = set(re.findall(r"\b(test_\w+)", text))
+    files = set(re.findall(r"tests/(test_\w+\.py)", text))
+    assert named and files
+    assert not {f for f in files if not (TESTS / f).is_file()}
+    named -= {f[:-3] for f in files}
+    assert not named - _defined_tests(), f"tests named in errata.md that do not exist: " \
+                                          f"{sorted(named - _defined_tests())}"
+
+
+def test_every_errata_anchor_used_by_a_report_row_exists(tmp_path):
+    from test_verdicts import EXPERIMENTS, _declared_rows
+
+    anchors = set(errata_entries(ERRATA))
+    used, missing = 0, []
+    for name in EXPERIMENTS:
+        try:
+            rows, _ = _declared_rows(name, tmp_path / name)
+        except pytest.skip.Exception:
+            continue
+        for r in rows:
+            slug = getattr(r, "errata_slug", "")
+            if slug:
+                used += 1
+                if slug not in anchors:
+                    missing.append(f"{name}: {r.quantity!r} -> errata.md#{slug}")
+    assert not missing, "rows link to anchors that docs/errata.md lacks:\n" + "\n".join(missing)
+    if not used:
+        pytest.skip("no declared row links to docs/errata.md yet")
