@@ -8,7 +8,7 @@ import pytest
 
 from hmas.cli import main
 from hmas.errors import InvalidConfigError
-from hmas.report.build import build_report, collect, render_inline_html
+from hmas.report.build import build_report, collect, render_inline_html, status_lines
 from hmas.scenarios.comparison import (
     ClaimTest,
     Section,
@@ -149,3 +149,14 @@ def test_a_failed_claim_changes_the_status_not_the_run_status(tmp_path, declared
     _folder(tmp_path, json.dumps({"e_p": 1.52}))
     rep = collect(tmp_path)[0]
     assert rep.run_status == "ok" and "claims failed 1" in rep.status
+
+
+def test_terminal_lines_carry_the_report_status(tmp_path, declared):
+    _folder(tmp_path, json.dumps({"e_p": 1.52}))
+    build_report(tmp_path)
+    (line,) = status_lines(tmp_path)
+    assert line.startswith(f"{NAME}: reproduced 1 · differs 1 (explained) · claims failed 1")
+    assert status_lines(tmp_path, ["ghost"]) == ["ghost: no report (summary.json lacks it)"]
+    (tmp_path / "summary.json").unlink()
+    with pytest.raises(InvalidConfigError, match="summary.json"):
+        status_lines(tmp_path)

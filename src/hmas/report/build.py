@@ -31,7 +31,7 @@ from hmas.scenarios.registry import available_experiments, get_experiment, known
 
 __all__ = ["build_report", "collect_sections", "ExperimentReport", "collect", "experiments_in",
            "verdict_counts", "render_markdown", "render_html", "summary", "errata_entries",
-           "render_inline_html"]
+           "render_inline_html", "status_lines"]
 
 _MIME = {".png": "image/png", ".jpg": "image/jpeg", ".jpeg": "image/jpeg",
          ".gif": "image/gif", ".svg": "image/svg+xml"}
@@ -744,6 +744,37 @@ def summary(reps: list[ExperimentReport]) -> dict:
         all_rows += r.rows
     tot = _v.counts(all_rows)
     return {"experiments": exps, "rows": rows, "counts": tot, "total": _legacy_counts(tot)}
+
+
+def status_lines(out: Path, names: list[str] | None = None) -> list[str]:
+    """One terminal line per experiment, ``"<name>: <status>"``, from ``out/summary.json``
+    (written by :func:`build_report`); the status is the one of the report (verdict counts,
+    ``damaged: ...``, ``failed: ...``), never a bare ``ok`` beside a failed claim.
+
+    Parameters
+    ----------
+    out : Path
+        The results folder.
+    names : list of str or None
+        Experiments to list, in this order (default: all in ``summary.json``). A name missing
+        from the summary is listed as ``"<name>: no report (summary.json lacks it)"``.
+
+    Raises
+    ------
+    InvalidConfigError
+        If ``summary.json`` is missing or unreadable.
+    """
+    summ = _read_json(Path(out) / "summary.json")
+    exps = summ.get("experiments") if isinstance(summ, Mapping) else None
+    if not isinstance(exps, Mapping):
+        raise InvalidConfigError(f"{Path(out) / 'summary.json'} is missing or unreadable; "
+                                 f"run hmas report {out}")
+    lines = []
+    for name in (list(exps) if names is None else names):
+        e = exps.get(name)
+        st = e.get("status") if isinstance(e, Mapping) else None
+        lines.append(f"{name}: {st}" if st else f"{name}: no report (summary.json lacks it)")
+    return lines
 
 
 def build_report(out: Path) -> tuple[Path, Path]:
