@@ -131,3 +131,15 @@ def test_bad_loop_input_is_a_typed_error_before_simulating(args, err, text):
 def test_bad_params_are_config_errors(kw, text):
     with pytest.raises(InvalidConfigError, match=text):
         ActiveSensingParams(**kw)
+
+
+def test_the_docs_use_it_for_your_own_seekers_snippet_runs():
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "localization.md").read_text()
+    code = re.findall(r"```python\n(.*?)```", text, re.S)[0]
+    ns: dict = {}
+    exec(compile(code, "docs/localization.md", "exec"), ns)  # noqa: S102 - our own docs
+    assert ns["fix"].converged and ns["run"].J_true[-1] > ns["run"].J_true[0]
+    assert "SeekerTeam" in code and "hmas.scenarios" not in code
