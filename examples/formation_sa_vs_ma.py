@@ -1,9 +1,9 @@
 """SA vs MA formation control on the §2.5 formation, one seeded run (thesis ch. 2).
 
-Four UGVs and three fully actuated UAVs start at random positions on the ground plane (one
-seeded draw from :func:`hmas.scenarios.formation.initial_state`) and are driven to the desired
-formation of :func:`hmas.scenarios.formation.desired_framework` (UGV square, UAV triangle above
-it) by
+Four UGVs and three fully actuated UAVs (:func:`hmas.sim.systems.formation.thesis_team`)
+start at random positions on the ground plane (one seeded draw of
+:func:`hmas.sim.systems.formation.sample_start`) and are driven to the desired formation (UGV
+square, UAV triangle above it) by
 
 * the single-action law SA (2.13)/(2.25) on the whole sensing graph G, and
 * the hierarchical multi-action baseline MA (UGV and UAV sub-formations plus the PIDs
@@ -18,7 +18,7 @@ Run::
 
 It prints the settling time t_s (α < 0.75°) and the effort E_s = ∫‖δ‖dt of each controller and
 saves ``formation_sa_vs_ma.png`` (α(t) of both, log scale). The MA gains are the experiment's
-defaults (``ma_*`` in ``hmas.scenarios.formation.DEFAULTS``); the SA gain is ``--k-c`` (4 by
+defaults (``ma_*`` of ``hmas.scenarios.formation.FormationConfig``); the SA gain is ``--k-c`` (4 by
 default, which happens to give SA about the MA effort on seed 7; the printed ratios tell). Only
 ``hmas reproduce formation`` tunes k_c over a Monte Carlo batch for the equal-effort /
 equal-settling comparisons of Table 2.1; a single run shows one sample of them.
@@ -32,23 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.control.formation import (
-    MAController,
-    MAParams,
-    PIDGains,
-    SAController,
-    SAParams,
+from hmas.control.formation import MAParams, PIDGains
+from hmas.scenarios.formation import FormationConfig
+from hmas.sim.systems.formation import (
     SimSettings,
+    ma_controller,
+    sa_controller,
+    sample_start,
     simulate,
-)
-from hmas.rigidity import bearings, require_rigid
-from hmas.scenarios.formation import (
-    DEFAULTS,
-    LEADER,
-    UAV,
-    UGV,
-    desired_framework,
-    initial_state,
+    thesis_team,
 )
 
 
@@ -62,36 +54,26 @@ def main(argv=None) -> int:
                     help="SA gain k_c (default 4; the experiment tunes it, see the docstring)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    c = DEFAULTS
+    c = FormationConfig()  # the experiment's defaults (sizes, MA gains, noise)
 
-    full = desired_framework(which="full")   # graph G (UGV, UAV and cross edges)
-    ma_fw = desired_framework(which="ma")    # graph G_G ∪ G_A (no cross edges)
-    require_rigid(full, "desired formation")  # SA needs G IBR at x*
-    b_star = bearings(full)
-
-    sa = SAController.from_framework(full, SAParams(k_c=args.k_c, scaling=c["sa_scaling"]))
-    pid = PIDGains(c["ma_kp"], c["ma_ki"], c["ma_kd"], c["ma_i_limit"])
-    ma = MAController(ma_fw, UAV, UGV, LEADER,
-                      MAParams(k_ugv=c["ma_k_ugv"], k_uav=c["ma_k_uav"], pid_v=pid, pid_q=pid,
-                               pid_rho=pid, ugv_law=c["ma_ugv_law"]))
-
-    settings = SimSettings(dt=c["dt"], horizon=args.horizon, sigma=math.radians(c["sigma_deg"]),
-                           threshold=math.radians(c["threshold_deg"]), stop_at_settle=False)
-    # edge groups of G tracked separately (the UAV and UGV sub-formations)
-    e = full.graph.edges.tolist()
-    groups = {"ugv": np.array([k for k, (i, j) in enumerate(e) if i in UGV and j in UGV]),
-              "uav": np.array([k for k, (i, j) in enumerate(e) if i in UAV and j in UAV])}
+    team = thesis_team(c.ugv_side, c.uav_radius, c.uav_height, c.ugv_graph)
+    team.check_rigid()  # SA needs G IBR at x*, MA each sub-formation
+    sa = sa_controller(team, k_c=args.k_c, scaling=c.sa_scaling)
+    pid = PIDGains(c.ma_kp, c.ma_ki, c.ma_kd, c.ma_i_limit)
+    ma = ma_controller(team, MAParams(k_ugv=c.ma_k_ugv, k_uav=c.ma_k_uav, pid_v=pid,
+                                      pid_q=pid, pid_rho=pid, ugv_law=c.ma_ugv_law))
+    settings = SimSettings(dt=c.dt, horizon=args.horizon, sigma=math.radians(c.sigma_deg),
+                           threshold=math.radians(c.threshold_deg), stop_at_settle=False)
 
     ss = np.random.SeedSequence(args.seed)
     rng_init, rng_noise = (np.random.default_rng(s) for s in ss.spawn(2))
-    p0, q0, _ = initial_state(rng_init, c["init_half_width"], c["yaw0_deg"],
-                              c["min_separation"])
+    start = sample_start(team, rng_init, c.init_half_width, c.yaw0_deg, c.min_separation)
     noise_seed = int(rng_noise.integers(2**63))
 
     results = {}
     for name, ctl in (("SA", sa), ("MA", ma)):
         rng = np.random.default_rng(noise_seed)  # the same noise draws for both
-        res = simulate(ctl, p0, q0, full.graph, b_star, rng, settings, groups)
+        res = simulate(team, ctl, start, rng, settings)
         results[name] = res
         ts = "not settled" if res.t_s is None else f"{res.t_s:.2f} s"
         es = "-" if res.E_s is None else f"{res.E_s:.1f}"
@@ -104,18 +86,15 @@ def main(argv=None) -> int:
     if sa_r.t_s is not None and ma_r.t_s is not None:
         print(f"ratios SA/MA: t_s {sa_r.t_s / ma_r.t_s:.2f}, E_s {sa_r.E_s / ma_r.E_s:.2f}")
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # headless under MPLBACKEND=Agg
 
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     for name, res in results.items():
         ax.semilogy(res.time, np.degrees(res.alpha), label=name)
-    ax.axhline(c["threshold_deg"], color="k", ls="--", lw=0.8, label="0.75° threshold")
+    ax.axhline(c.threshold_deg, color="k", ls="--", lw=0.8, label=f"{c.threshold_deg}° threshold")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("α(t) [deg]")
-    ax.set_title(f"§2.5 formation, seed {args.seed}, σ = {c['sigma_deg']}°")
+    ax.set_title(f"§2.5 formation, seed {args.seed}, σ = {c.sigma_deg}°")
     ax.legend()
     fig.tight_layout()
     png = args.out / "formation_sa_vs_ma.png"

@@ -13,7 +13,6 @@ from hmas.control.formation import (
     PIDGains,
     SAController,
     SAParams,
-    SimSettings,
     check_feasible_shape,
     edge_topology,
     mean_bearing_error,
@@ -23,7 +22,6 @@ from hmas.control.formation import (
     relative_geometry,
     sa_command,
     sa_command_matrix,
-    simulate,
     trivial_twist_velocities,
     true_bearings,
     zelazo_se2_command,
@@ -55,7 +53,34 @@ from hmas.rigidity import (
     bearings,
     velocity_rigidity_matrix,
 )
-from hmas.scenarios.formation import LEADER, UAV, UGV, desired_framework, sub_framework
+from hmas.sim.systems.formation import SimSettings, thesis_team
+from hmas.sim.systems.formation import run_closed_loop as simulate
+
+_TEAM = thesis_team()
+UGV, UAV = (0, 1, 2, 3), (4, 5, 6)
+LEADER = _TEAM.leader()
+
+
+def desired_framework(which: str = "full") -> GeneralizedFramework:
+    """The §2.5 desired framework with graph G (``"full"``) or the MA graph (``"ma"``)."""
+    return _TEAM.desired if which == "full" else _TEAM.ma_framework()
+
+
+def sub_framework(fw: GeneralizedFramework, agents) -> GeneralizedFramework:
+    """The sub-framework induced by ``agents`` (edges among them only, local indices)."""
+    agents = list(agents)
+    loc = {a: k for k, a in enumerate(agents)}
+    edges = [(loc[i], loc[j]) for i, j in fw.graph.edges.tolist() if i in loc and j in loc]
+    return GeneralizedFramework(SensingGraph.from_edges(len(agents), edges),
+                                fw.positions[agents], fw.quaternions[agents],
+                                tuple(fw.actuation[a] for a in agents))
+
+
+def test_thesis_team_leader_and_groups_derived_from_kinds():
+    """MA's sub-formations and leader pair come from the kinds, not from fixed indices."""
+    assert LEADER == (0, 4)
+    g = _TEAM.agent_groups()
+    assert g["ground"].tolist() == list(UGV) and g["aerial"].tolist() == list(UAV)
 
 
 def _random_quats(rng, n):

@@ -15,22 +15,15 @@ import numpy as np
 import pytest
 
 from hmas.campaign import CampaignOptions, run_campaign
-from hmas.report.types import VERDICTS, Section
+from hmas.report.verdicts import VERDICTS, evaluate
 from hmas.rigidity import load_framework
-from hmas.scenarios.formation import (
-    DEFAULTS,
-    UAV,
-    UGV,
-    _check_rigidity,
-    _scenario_cfg,
-    desired_framework,
-    initial_state,
-    report,
-    run,
-    run_one,
-    tune_gain,
-)
+from hmas.scenarios.comparison import Section
+from hmas.scenarios.config import to_dict
+from hmas.scenarios.formation import FormationConfig, report, run, run_config, run_one, tune_gain
 from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
+from hmas.sim.systems.formation import sample_start, thesis_edges, thesis_team
+
+DEFAULTS = to_dict(FormationConfig())
 
 GOLDEN = Path(__file__).parent / "golden" / "formation_quick.json"
 GOLDEN_SEED = 7
@@ -38,14 +31,18 @@ GOLDEN_RUNS = 3
 
 
 def _cfg(controller: str, gain: float, **over) -> dict:
-    return {"controller": controller, "gain": gain,
-            "scenario": _scenario_cfg({**DEFAULTS, **over})}
+    return run_config({**DEFAULTS, **over}, controller, gain)
+
+
+def _team(**over):
+    c = {**DEFAULTS, **over}
+    return thesis_team(c["ugv_side"], c["uav_radius"], c["uav_height"], c["ugv_graph"])
 
 
 def test_bundled_framework_file_matches_scenario():
     """data/frameworks/formation_sec2_5.toml is the scenario's desired formation."""
     f = load_framework("formation_sec2_5")
-    s = desired_framework()
+    s = thesis_team().desired
     assert f.n == s.n == 7
     assert set(map(tuple, f.graph.edges.tolist())) == set(map(tuple, s.graph.edges.tolist()))
     np.testing.assert_allclose(f.positions, s.positions, atol=1e-12)
@@ -56,29 +53,29 @@ def test_bundled_framework_file_matches_scenario():
 
 def test_graphs_are_rigid():
     """G (heterogeneous), G_G in SE(2) and G_A in R3xS3 are IBR at x* (checked in code)."""
-    rep = _check_rigidity(dict(DEFAULTS))
-    for k in ("G", "G_G", "G_A"):
+    rep = _team().check_rigid()
+    for k in ("G", "ground", "aerial"):
         assert rep[k]["infinitesimally_rigid"], k
     assert rep["G"]["trivial_dim"] == 4  # x, y translation, z rotation, scaling
-    assert rep["G_A"]["trivial_dim"] == 7
+    assert rep["aerial"]["trivial_dim"] == 7
 
 
 @pytest.mark.parametrize("ugv_graph", ["complete", "ring_diagonal", "minimal"])
 def test_ugv_graph_choices_are_rigid(ugv_graph):
     """Every offered G_G is IBR in SE(2) (and G with it); "minimal" has the fewest edges an
     IBR 4-agent SE(2) framework can have: 3·4 − 4 = 8 (one angle per directed edge)."""
-    from hmas.scenarios.formation import graph_edges
-
-    rep = _check_rigidity({**DEFAULTS, "ugv_graph": ugv_graph})
-    assert all(rep[k]["infinitesimally_rigid"] for k in ("G", "G_G", "G_A"))
-    m = len(graph_edges(ugv_graph)["ugv"])
+    rep = _team(ugv_graph=ugv_graph).check_rigid()
+    assert all(rep[k]["infinitesimally_rigid"] for k in ("G", "ground", "aerial"))
+    m = len(thesis_edges(ugv_graph)["ugv"])
     assert m == {"complete": 12, "ring_diagonal": 10, "minimal": 8}[ugv_graph]
 
 
 def test_initial_state_distribution():
     rng = np.random.default_rng(0)
+    team = thesis_team()
     for _ in range(20):
-        p, q, _ = initial_state(rng, 6.0, 30.0, 0.3)
+        st = sample_start(team, rng, 6.0, 30.0, 0.3)
+        p, q = st.positions, st.quaternions
         assert np.all(p[:, 2] == 0.0) and np.all(np.abs(p[:, :2]) <= 6.0)
         d = np.linalg.norm(p[:, None] - p[None], axis=-1) + 1e9 * np.eye(7)
         assert d.min() >= 0.3
@@ -165,7 +162,8 @@ def test_experiment_end_to_end_small(tmp_path):
                             campaign=CampaignOptions(backend="serial", progress=False))
     res = run(ctx)
     stored = json.loads((tmp_path / "results.json").read_text())
-    assert stored["runs"] == 3 and stored["seed"] == 5 and stored["graph_rigid"] is True
+    assert stored["runs"] == 3 and stored["seed"] == 5
+    assert all(r["infinitesimally_rigid"] for r in stored["rigidity"].values())
     for test, key in (("same_effort", "E_s"), ("same_settling", "t_s")):
         t = stored["tests"][test]
         assert t["matched"] == key and isinstance(t["mismatch"], float)
@@ -181,9 +179,10 @@ def test_experiment_end_to_end_small(tmp_path):
     assert 1 < len(traces["MA"]["t"]) <= 200  # decimated for hmas media
     sec = report(stored, tmp_path)
     assert isinstance(sec, Section) and len(sec.rows) >= 10
-    assert all(r.verdict in VERDICTS for r in sec.rows)
-    claims = [r for r in sec.rows if r.quantity.startswith("claim")]
+    assert all(evaluate(r).verdict in VERDICTS for r in sec.rows)
+    claims = [r for r in sec.rows if r.kind == "claim"]
     assert len(claims) == 5  # the three of §2.5.2 + two with the quadratic effort
+    assert [r.counted for r in claims] == [True, True, True, False, False]
     sq = stored["tests"]["same_effort_squared"]
     assert sq["matched"] == "E2_s" and "E2_s_mean" in sq["SA"]
 
@@ -197,11 +196,7 @@ def test_bad_config_rejected():
     with pytest.raises(InvalidConfigError):
         run_one(_cfg("XX", 1.0), 0, 1)
     with pytest.raises(InvalidConfigError, match="ugv_graph"):
-        desired_framework({"ugv_graph": "ring"})
-
-
-def test_indices():
-    assert UGV == (0, 1, 2, 3) and UAV == (4, 5, 6)
+        thesis_edges("ring")
 
 
 if __name__ == "__main__" and "--regen" in sys.argv:

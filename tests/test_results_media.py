@@ -1,7 +1,7 @@
 """`hmas media` on formation and localization output folders (issue 9).
 
 The folders are built in the tests from the experiments' own trace writers on tiny runs: a
-2 s formation run of each controller (``formation._simulate_run`` with the experiment's
+2 s formation run of each controller (``formation.run.simulate_run`` with the experiment's
 defaults, recorded) and a 3 s active-sensing run from S_a (``localization.active_traces``).
 """
 
@@ -25,7 +25,9 @@ from hmas.interop.results_media import (  # noqa: E402
 )
 from hmas.scenarios import formation as F  # noqa: E402
 from hmas.scenarios import localization as L  # noqa: E402
+from hmas.scenarios.formation.run import simulate_run  # noqa: E402
 from hmas.sim.systems.active_sensing import ActiveSensingParams, run_active_sensing  # noqa: E402
+from hmas.sim.systems.formation import thesis_team  # noqa: E402
 
 
 def _gif_frames(path) -> int:
@@ -42,15 +44,14 @@ def _read_mcap(path):
 
 
 def _formation_traces(T_extra: int = 0) -> dict:
-    scen = F._scenario_cfg(F.DEFAULTS)
+    cfg = F.FormationConfig(horizon=2.0)
     traces = {}
     for which, gain in (("SA", 2.0), ("MA", 1.0)):
-        res, _ = F._simulate_run({"controller": which, "gain": gain, "scenario": scen}, 11,
-                                 record=True, stop=False, horizon=2.0)
+        res, _ = simulate_run(F.run_config(cfg, which, gain), 11, record=True)
         traces[which] = {"t": res.time.tolist(), "positions": res.positions.tolist(),
                          "quaternions": res.quaternions.tolist(),
                          "alpha_deg": np.degrees(res.alpha).tolist(), "t_s": res.t_s}
-    fw = F.desired_framework()
+    fw = thesis_team().desired
     traces["edges"] = fw.graph.edges.tolist()
     traces["reference"] = fw.positions.tolist()
     traces["kinds"] = ["ugv"] * 4 + ["uav"] * 3
@@ -172,7 +173,7 @@ def test_formation_reference_aligned_to_final_pose(tmp_path):
     positions: for a run ending at a rotated, scaled, shifted copy of x* they coincide."""
     from hmas.interop.results_media import _aligned_reference
 
-    ref = F.desired_positions()
+    ref = thesis_team().desired.positions
     c, s = np.cos(0.7), np.sin(0.7)
     Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
     final = 1.7 * ref @ Rz.T + [3.0, -2.0, 0.0]

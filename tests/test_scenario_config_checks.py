@@ -119,7 +119,9 @@ def test_bad_value_exits_2_with_one_line_naming_the_key(tmp_path, capsys, monkey
     assert main(["reproduce", name, "--config", str(cfg), "--out", str(out)]) == 2
     err = _one_error_line(capsys)
     assert key in err and text in err, err
-    assert "accepted" in err or "expected" in err, err  # what is accepted
+    # what is accepted ("must be >= 1" for a bound of the formation config dialect)
+    assert "accepted" in err or "expected" in err or (
+        name == "formation" and "must be" in err), err
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
 
@@ -175,9 +177,8 @@ def test_edge_values_that_are_accepted():
     # inclusive bounds: noise-free bearings, no integral limit, zero yaw spread, n_cal = 0
     from hmas.scenarios import formation, localization
 
-    formation.check_config({**formation.DEFAULTS, "sigma_deg": 0.0, "ma_i_limit": 0.0,
-                            "yaw0_deg": 0.0, "n_cal": 0, "min_separation": 3.0,
-                            "k_c_min": 2.0, "k_c_init": 2.0, "k_c_max": 2.0})
+    formation.check({"sigma_deg": 0.0, "ma_i_limit": 0.0, "yaw0_deg": 0.0, "n_cal": 0,
+                     "min_separation": 3.0, "k_c_min": 2.0, "k_c_init": 2.0, "k_c_max": 2.0})
     loc = copy.deepcopy(localization.DEFAULTS)
     loc["runs"] = 2
     loc["active_sensing"]["duration"] = loc["active_sensing"]["period"]
@@ -210,6 +211,6 @@ def test_subprocess_bad_config_exits_2_with_one_line(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("hmas: error: ")
     assert "ugv_graph" in proc.stderr and "'star'" in proc.stderr
-    assert "accepted: complete, ring_diagonal, minimal" in proc.stderr
+    assert "accepted: 'complete', 'ring_diagonal', 'minimal'" in proc.stderr
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]

@@ -77,14 +77,14 @@ def _matrix_setup(quick: bool):
 
 
 def _scenario_config(gain: float | None = None) -> dict:
-    from hmas.scenarios.formation import DEFAULTS, _scenario_cfg
+    from hmas.scenarios.formation import FormationConfig, run_config
 
-    return {"controller": "SA", "gain": float(DEFAULTS["k_c_init"] if gain is None else gain),
-            "scenario": _scenario_cfg(dict(DEFAULTS))}
+    c = FormationConfig()
+    return run_config(c, "SA", c.k_c_init if gain is None else gain)
 
 
 def _run_cpu_setup(quick: bool):
-    from hmas.scenarios.formation import _simulate_run
+    from hmas.scenarios.formation.run import simulate_run
 
     cfg = _scenario_config()
     seeds = [11, 12] if quick else [11, 12, 13, 14, 15]
@@ -94,7 +94,7 @@ def _run_cpu_setup(quick: bool):
         sim = 0.0
         for s in seeds:
             t0 = time.process_time()
-            res, _ = _simulate_run(cfg, s)
+            res, _ = simulate_run(cfg, s)
             cpu += time.process_time() - t0
             sim += res.steps * cfg["scenario"]["dt"]
         return {"value": 1e3 * cpu / sim, "simulated_s": sim, "runs": len(seeds)}

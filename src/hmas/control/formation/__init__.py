@@ -2,11 +2,11 @@
 
 * :mod:`~hmas.control.formation.sa`: the single-action law (2.13)/(2.25);
 * :mod:`~hmas.control.formation.ma`: the hierarchical multi-action baseline of §2.5;
-* :mod:`~hmas.control.formation.closed_loop`: noisy closed-loop simulation;
 * :mod:`~hmas.control.formation.metrics`: α(t) (2.30), settling, ECDFs.
+
+The closed loop (noisy bearings, plant, metrics) is :mod:`hmas.sim.systems.formation`.
 """
 
-from hmas.control.formation.closed_loop import SimResult, SimSettings, simulate
 from hmas.control.formation.common import (
     EdgeTopology,
     check_distinct,
@@ -16,6 +16,7 @@ from hmas.control.formation.common import (
     true_bearings,
 )
 from hmas.control.formation.ma import (
+    UGV_LAWS,
     MAController,
     MAParams,
     MAState,
@@ -46,6 +47,7 @@ from hmas.control.formation.sa import (
 __all__ = [
     "ALPHA_THRESHOLD_DEG",
     "SCALINGS",
+    "UGV_LAWS",
     "EdgeTopology",
     "FormationCommand",
     "MAController",
@@ -54,8 +56,6 @@ __all__ = [
     "PIDGains",
     "SAController",
     "SAParams",
-    "SimResult",
-    "SimSettings",
     "check_distinct",
     "check_feasible_shape",
     "ecdf",
@@ -69,7 +69,6 @@ __all__ = [
     "sa_command",
     "sa_command_matrix",
     "settling_index",
-    "simulate",
     "trivial_twist_velocities",
     "true_bearings",
     "validate_bearings",

@@ -65,6 +65,7 @@ from hmas.rigidity.graph import SensingGraph
 from hmas.rigidity.matrix import bearings
 
 __all__ = [
+    "UGV_LAWS",
     "PIDGains",
     "MAParams",
     "MAState",
@@ -75,6 +76,10 @@ __all__ = [
     "leader_follower_twist",
     "trivial_twist_velocities",
 ]
+
+
+UGV_LAWS = ("angle", "chordal")
+"""Accepted :attr:`MAParams.ugv_law` values."""
 
 
 @dataclass(frozen=True)
@@ -129,9 +134,9 @@ class MAParams:
     ugv_law: str = "angle"
 
     def __post_init__(self) -> None:
-        if self.ugv_law not in ("angle", "chordal"):
+        if self.ugv_law not in UGV_LAWS:
             raise InvalidConfigError(
-                f"unknown ugv_law {self.ugv_law!r}; accepted: angle, chordal")
+                f"unknown ugv_law {self.ugv_law!r}; accepted: {', '.join(UGV_LAWS)}")
         for k in ("k_ugv", "k_uav", "gain_scale"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):

@@ -1,0 +1,841 @@
+"""Bearing formation control of any team on the closed-loop engine (thesis ch. 2, §2.5).
+
+Use it for your own robots::
+
+    from hmas.sim.systems.formation import Team, sample_start, sa_controller, simulate
+    team = Team.build(["ugv", "ugv", "ugv", "uav", "uav"],
+                      positions=[[0, 0, 0], [4, 0, 0], [2, 3, 0], [1, 1, 2], [3, 1, 2]],
+                      edges="complete")
+    rng = np.random.default_rng(1)
+    start = sample_start(team, rng)
+    run = simulate(team, sa_controller(team, k_c=2.0), start, rng)
+    run.t_s, run.E_s, run.engine.records["alpha"]
+
+Parts
+-----
+:class:`Team`
+    ``n`` agents of any kinds (``uav``, ``uav_4dof``, ``ugv``, ``point2``, ``point3`` or
+    explicit selection matrices), a directed sensing graph and the desired configuration
+    ``x*`` (positions and attitudes, whose bearings are the controller's ``b*``). Built in a
+    few lines (:meth:`Team.build`) or read from a framework file of ``hmas rigidity``
+    (:meth:`Team.from_file`).
+:func:`sample_start`
+    A random start that respects each kind: planar agents (``ugv``, ``point2``) on the ground
+    plane ``z = 0`` and level, agents without rotational actuation keep their desired
+    attitude, the others get a random yaw.
+:func:`sa_controller`, :func:`ma_controller`
+    The single-action law (2.13) on the whole graph, and the hierarchical multi-action
+    baseline whose two sub-formations are derived from the kinds (planar agents: the
+    ``ground`` group; the others: the ``aerial`` group).
+:func:`simulate`
+    The closed loop (below) on :mod:`hmas.sim.engine`; returns a :class:`FormationRun` with
+    the metrics of §2.5.2 and the engine's :class:`~hmas.sim.engine.SimResult` (recorder
+    arrays ``alpha``, ``alpha_<group>``, ``norm``, ``norm_<group>``, optionally ``positions``
+    and ``quaternions``).
+
+The closed loop (one control period ``dt`` = one plant step)
+------------------------------------------------------------
+* plant: the exact pose flow of the held body velocities
+  (:func:`hmas.models.kinematics.step_poses`), state ``x = [p | q]`` shaped ``(n, 7)``;
+* stage ``geometry``: true bearings, distances and rotations on the union of the control
+  graph and the *metric* graph (on which α (2.30) is evaluated);
+* stage ``bearings``: the controller's bearings with tangent-space Gaussian noise
+  (:func:`hmas.control.formation.common.measure_bearings`) from the run's generator;
+* controller ``formation``: the SA or MA law; distances and relative attitudes are the true
+  ones (as the thesis assumes) unless ``relative_state`` gives an estimator;
+* probes: α and per-group α [rad], ``‖δ‖`` and per-agent-group ``‖δ‖`` of the command;
+* events: ``settled`` (α and every group α below the threshold; terminal with
+  ``stop_at_settle``), ``collision`` (two agents of an edge at the same point: terminal, the
+  run is unsettled with ``collided = True``).
+
+Energies are sums of the recorded ``‖δ_k‖ dt`` over the applied commands (exact for the
+zero-order hold), accumulated sequentially (``numpy.cumsum``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hmas.control.formation.common import check_distinct, measure_bearings
+from hmas.control.formation.ma import MAController, MAParams
+from hmas.control.formation.sa import SAController, SAParams
+from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.geometry.noise import NOISE_MODELS
+from hmas.geometry.quaternion import quat_from_axis_angle, quat_multiply
+from hmas.models.kinematics import rotations, selection_arrays, step_poses
+from hmas.rigidity.analysis import require_rigid
+from hmas.rigidity.framework import GeneralizedFramework, actuation_of
+from hmas.rigidity.graph import SensingGraph
+from hmas.rigidity.io import framework_from_dict, load_framework
+from hmas.rigidity.matrix import bearings
+from hmas.sim.engine import Event, Probe, SimResult
+from hmas.sim.engine import simulate as engine_simulate
+
+__all__ = [
+    "Team",
+    "Start",
+    "SimSettings",
+    "FormationRun",
+    "sample_start",
+    "check_start",
+    "sa_controller",
+    "ma_controller",
+    "simulate",
+    "run_closed_loop",
+    "PosePlant",
+    "Held",
+    "THESIS_GRAPHS",
+    "thesis_edges",
+    "thesis_team",
+]
+
+GROUPS = ("ground", "aerial")
+"""Sub-formations of a team derived from the kinds: planar agents / all the others."""
+
+
+def _level(q: np.ndarray) -> np.ndarray:
+    """Which attitudes keep the body z axis vertical (yaw-only), per agent."""
+    return np.abs(rotations(q)[:, 2, 2] - 1.0) <= 1e-9
+
+
+@dataclass(frozen=True)
+class Team:
+    """A team of agents, its sensing graph and its desired configuration.
+
+    Attributes
+    ----------
+    desired : GeneralizedFramework
+        Graph ``G`` (directed, ``i`` measures ``j``), desired positions (n, 3) [m] and
+        attitudes (n, 4) (scalar-first, body to world), one actuation per agent.
+
+    Notes
+    -----
+    Planar agents (``ugv``, ``point2``: :attr:`hmas.models.kinematics.Selection.planar`) can
+    neither climb nor tilt, so their desired positions must be on the ground plane ``z = 0``
+    and their desired attitudes level (checked, :class:`~hmas.errors.InvalidInputError`).
+    """
+
+    desired: GeneralizedFramework
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.desired, GeneralizedFramework):
+            raise InvalidInputError("Team.desired must be a GeneralizedFramework; build a team "
+                                    "with Team.build(kinds, positions, edges) or Team.from_file")
+        pl = self.planar
+        bad = np.flatnonzero(pl & ((np.abs(self.desired.positions[:, 2]) > 1e-9)
+                                   | ~_level(self.desired.quaternions)))
+        if bad.size:
+            i = int(bad[0])
+            raise InvalidInputError(
+                f"agent {i} ({self.desired.actuation[i].kind}) is planar: its desired position "
+                f"must be on the ground z = 0 with a level (yaw-only) attitude, got "
+                f"z = {self.desired.positions[i, 2]:.6g}")
+
+    # ------------------------------------------------------------------ builders
+    @classmethod
+    def build(cls, kinds: Sequence[Any], positions: Any, edges: Any = "complete", *,
+              quaternions: Any = None, yaw: Any = None, names: Sequence[str] | None = None,
+              undirected: bool = False) -> Team:
+        """A team from its kinds, desired positions and sensing edges.
+
+        Parameters
+        ----------
+        kinds : sequence, length n
+            Agent kinds (``"uav"``, ``"uav_4dof"``, ``"ugv"``, ``"point2"``, ``"point3"``, a
+            domain name such as ``"SE2"``) or ``{"S_p": 3 x c_p, "S_o": 3 x c_o}`` matrices.
+        positions : array_like, shape (n, 3)
+            Desired positions [m] (planar agents at z = 0).
+        edges : "complete" or array_like of (i, j)
+            Directed sensing edges (``i`` measures ``j``), or every ordered pair.
+        quaternions : array_like, shape (n, 4), optional
+            Desired attitudes ``[w, x, y, z]``; default: ``yaw`` about z, or identity.
+        yaw : array_like, shape (n,), optional
+            Desired yaw angles [rad] (when ``quaternions`` is not given).
+        names : sequence of str, optional
+        undirected : bool
+            Add the reverse of every listed edge.
+
+        Raises
+        ------
+        InvalidConfigError
+            Unknown kind (listing the accepted ones).
+        InvalidInputError
+            Wrong shapes, NaN, an edge to a missing agent, a self loop or duplicate edge, a
+            planar agent off the ground.
+        """
+        act = tuple(actuation_of(k) for k in kinds)
+        n = len(act)
+        p = np.asarray(positions, dtype=float)
+        if p.shape != (n, 3):
+            raise InvalidInputError(f"positions must be shaped (n, 3) = ({n}, 3) for {n} "
+                                    f"kinds, got {p.shape}")
+        if isinstance(edges, str):
+            if edges != "complete":
+                raise InvalidConfigError(f"edges {edges!r}: accepted 'complete' or a list of "
+                                         "(i, j) pairs")
+            e = [(i, j) for i in range(n) for j in range(n) if i != j]
+        else:
+            e = [tuple(int(v) for v in pair) for pair in edges]
+            bad = [pair for pair in e if len(pair) != 2 or min(pair) < 0 or max(pair) >= n]
+            if bad:
+                raise InvalidInputError(f"edge {bad[0]} names a missing agent; agents are "
+                                        f"0..{n - 1}")
+            if undirected:
+                e = e + [(j, i) for i, j in e if (j, i) not in set(e)]
+        if quaternions is None:
+            y = np.zeros(n) if yaw is None else np.asarray(yaw, dtype=float).reshape(n)
+            q = quat_from_axis_angle(np.tile([0.0, 0.0, 1.0], (n, 1)), y) if yaw is not None \
+                else np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        else:
+            q = np.asarray(quaternions, dtype=float)
+        fw = GeneralizedFramework(SensingGraph.from_edges(n, e), p, q, act,
+                                  tuple(names) if names else ())
+        return cls(fw)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Team:
+        """A team read from a framework file (JSON or TOML) of ``hmas rigidity``, or the name
+        of a bundled one (:func:`hmas.rigidity.io.load_framework`)."""
+        return cls(load_framework(path))
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> Team:
+        """A team from the mapping of a framework file (:func:`framework_from_dict`)."""
+        return cls(framework_from_dict(data))
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return self.desired.n
+
+    @property
+    def graph(self) -> SensingGraph:
+        """The sensing graph ``G``."""
+        return self.desired.graph
+
+    @property
+    def kinds(self) -> tuple[str, ...]:
+        """Kind name of every agent (``"custom"`` for explicit matrices)."""
+        return tuple(a.kind for a in self.desired.actuation)
+
+    @property
+    def planar(self) -> np.ndarray:
+        """Boolean (n,): agents that stay on their plane (``ugv``, ``point2``)."""
+        return selection_arrays(self.desired.actuation).planar
+
+    @property
+    def b_star(self) -> np.ndarray:
+        """Desired local bearings (m, 3) on the edges of ``G`` (bearings of ``x*``)."""
+        return bearings(self.desired)
+
+    def agent_groups(self) -> dict[str, np.ndarray]:
+        """Agent indices of the ``ground`` (planar) and ``aerial`` groups (non-empty ones)."""
+        pl = self.planar
+        out = {"ground": np.flatnonzero(pl), "aerial": np.flatnonzero(~pl)}
+        return {k: v for k, v in out.items() if v.size}
+
+    def edge_groups(self) -> dict[str, np.ndarray]:
+        """Indices of the edges of ``G`` inside each agent group (groups with edges only)."""
+        e = self.graph.edges
+        out = {}
+        for g, idx in self.agent_groups().items():
+            inside = np.isin(e[:, 0], idx) & np.isin(e[:, 1], idx)
+            if inside.any():
+                out[g] = np.flatnonzero(inside)
+        return out
+
+    def sub_team(self, agents: Sequence[int]) -> GeneralizedFramework:
+        """The framework induced by ``agents`` (edges among them, local indices)."""
+        agents = [int(a) for a in agents]
+        loc = {a: k for k, a in enumerate(agents)}
+        edges = [(loc[i], loc[j]) for i, j in self.graph.edges.tolist()
+                 if i in loc and j in loc]
+        fw = self.desired
+        return GeneralizedFramework(SensingGraph.from_edges(len(agents), edges),
+                                    fw.positions[agents], fw.quaternions[agents],
+                                    tuple(fw.actuation[a] for a in agents),
+                                    tuple(fw.names[a] for a in agents))
+
+    def ma_framework(self) -> GeneralizedFramework:
+        """``x*`` with the MA graph: the edges of ``G`` inside the ground and aerial groups."""
+        grp = self.planar
+        e = self.graph.edges
+        keep = [tuple(x) for x in e[grp[e[:, 0]] == grp[e[:, 1]]].tolist()]
+        fw = self.desired
+        return GeneralizedFramework(SensingGraph.from_edges(self.n, keep), fw.positions,
+                                    fw.quaternions, fw.actuation, fw.names)
+
+    def leader(self) -> tuple[int, int]:
+        """``(ground agent, aerial agent)`` of the first edge of ``G`` joining the groups (the
+        pair whose relative attitude the MA orientation PID (2.27) regulates)."""
+        pl = self.planar
+        for i, j in self.graph.edges.tolist():
+            if pl[i] != pl[j]:
+                return (i, j) if pl[i] else (j, i)
+        raise InvalidInputError("the MA baseline needs an edge between a planar agent and a "
+                                "non-planar one (its leader pair); G has none")
+
+    def check_rigid(self) -> dict:
+        """Require ``G`` (and, for a mixed team, each group's sub-framework) to be
+        infinitesimally bearing rigid at ``x*``; returns the reports as dicts."""
+        out = {"G": require_rigid(self.desired, "formation sensing graph G").to_dict()}
+        if len(self.agent_groups()) == 2:
+            for g, idx in self.agent_groups().items():
+                out[g] = require_rigid(self.sub_team(idx), f"{g} sub-formation").to_dict()
+        return out
+
+
+@dataclass(frozen=True)
+class Start:
+    """A start state: positions (n, 3) [m], unit quaternions (n, 4), and how many draws were
+    rejected by the separation rule (``redraws``)."""
+
+    positions: np.ndarray
+    quaternions: np.ndarray
+    redraws: int = 0
+
+
+def sample_start(team: Team, rng: np.random.Generator, half_width: float = 6.0,
+                 yaw0_deg: float = 30.0, min_separation: float = 0.3,
+                 height: tuple[float, float] | None = None, max_redraws: int = 1000) -> Start:
+    """A random start that respects each agent's kind.
+
+    Every agent gets an independent uniform horizontal position in ``[-w, w]²`` (``w =
+    half_width`` [m]); the draw of all positions is repeated while two agents are closer than
+    ``min_separation`` [m] (at most ``max_redraws`` times, then the last draw is kept and
+    ``redraws`` says so). Then every agent draws a yaw uniform in ``±yaw0_deg``: agents with
+    rotational actuation start at that yaw (composed with their desired attitude when it is
+    not the identity), agents without it keep their desired attitude. Heights: planar agents
+    at ``z = 0``; the others at 0 too (as in §2.5, UAVs take off from the ground) or, with
+    ``height = (lo, hi)``, uniform in it (drawn last).
+
+    Parameters
+    ----------
+    team : Team
+    rng : numpy.random.Generator
+    half_width, yaw0_deg, min_separation : float
+    height : (float, float), optional
+    max_redraws : int
+
+    Returns
+    -------
+    Start
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise InvalidInputError("rng must be a numpy.random.Generator")
+    if not (half_width > 0 and 0 <= yaw0_deg <= 180 and min_separation >= 0):
+        raise InvalidConfigError("need half_width > 0, 0 <= yaw0_deg <= 180 and "
+                                 "min_separation >= 0")
+    n = team.n
+    redraws = 0
+    while True:  # rejection sampling of the start, not a time loop
+        p = np.zeros((n, 3))
+        p[:, :2] = rng.uniform(-half_width, half_width, (n, 2))
+        d = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(n) * 1e9
+        if d.min() >= min_separation or redraws > max_redraws:
+            break
+        redraws += 1
+    yaw = rng.uniform(-1.0, 1.0, n) * np.deg2rad(yaw0_deg)
+    q = quat_from_axis_angle(np.tile([0.0, 0.0, 1.0], (n, 1)), yaw)
+    qd = team.desired.quaternions
+    ident = np.all(qd == np.array([1.0, 0.0, 0.0, 0.0]), axis=1)
+    if not ident.all():
+        q[~ident] = quat_multiply(q[~ident], qd[~ident])
+    fixed = np.array([a.c_o == 0 for a in team.desired.actuation])
+    q[fixed] = qd[fixed]
+    if height is not None:
+        lo, hi = (float(v) for v in height)
+        if not (0 <= lo <= hi):
+            raise InvalidConfigError(f"height range {height!r}: need 0 <= lo <= hi [m]")
+        air = ~team.planar
+        p[air, 2] = rng.uniform(lo, hi, int(air.sum()))
+    return Start(p, q, redraws)
+
+
+def check_start(team: Team, start: Start) -> tuple[np.ndarray, np.ndarray]:
+    """Validated copies of a start's positions (n, 3) and unit quaternions (n, 4).
+
+    Raises
+    ------
+    InvalidInputError
+        Wrong shapes, NaN/inf, a zero quaternion, a planar agent off the ground ``z = 0`` or
+        not level.
+    DegenerateGeometryError
+        Two agents at the same point.
+    """
+    n = team.n
+    p = np.array(start.positions, dtype=float)
+    q = np.array(start.quaternions, dtype=float)
+    if p.shape != (n, 3) or q.shape != (n, 4):
+        raise InvalidInputError(f"start must be positions (n, 3) and quaternions (n, 4) with "
+                                f"n = {n}, got {p.shape} and {q.shape}")
+    if not (np.isfinite(p).all() and np.isfinite(q).all()):
+        raise InvalidInputError("start pose contains NaN or inf")
+    nq = np.linalg.norm(q, axis=1, keepdims=True)
+    if np.any(nq < 1e-9):
+        raise InvalidInputError("start quaternions must be nonzero [w, x, y, z]")
+    q = q / nq
+    pl = team.planar
+    bad = np.flatnonzero(pl & ((np.abs(p[:, 2]) > 1e-9) | ~_level(q)))
+    if bad.size:
+        i = int(bad[0])
+        raise InvalidInputError(
+            f"agent {i} ({team.kinds[i]}) is planar and must start on the ground z = 0 with a "
+            f"level (yaw-only) attitude; got z = {p[i, 2]:.6g}")
+    check_distinct(p)
+    return p, q
+
+
+def sa_controller(team: Team, k_c: float = 1.0, scaling: str = "inverse") -> SAController:
+    """The SA law (2.13) on ``G`` with ``b*`` the bearings of ``x*``."""
+    return SAController(team.graph, team.desired.actuation, team.b_star,
+                        SAParams(k_c, scaling))
+
+
+def ma_controller(team: Team, params: MAParams | None = None,
+                  check_rigidity: bool = True) -> MAController:
+    """The MA baseline: its sub-formations are the ``ground`` (planar) and ``aerial`` groups
+    of the team, its graph the edges of ``G`` inside them, its leader pair
+    :meth:`Team.leader`."""
+    groups = team.agent_groups()
+    if len(groups) != 2:
+        raise InvalidInputError("the MA baseline needs planar agents (ugv) and non-planar ones "
+                                f"(uav); this team has only {', '.join(groups)} agents")
+    return MAController(team.ma_framework(), groups["aerial"], groups["ground"],
+                        team.leader(), params, check_rigidity=check_rigidity)
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """Closed-loop settings.
+
+    Attributes
+    ----------
+    dt : float
+        Control period = plant step [s] (commands held, exact flow in between).
+    horizon : float
+        Longest simulated time [s]; runs not settled by then are *unsettled*.
+    sigma : float
+        Bearing noise standard deviation per tangent axis [rad] (0.5° in §2.5.2).
+    noise_model : str
+        ``"exp"`` (3.7), ``"tangent"`` or ``"additive"``.
+    threshold : float
+        Settling threshold ᾱ on α [rad] (0.75° in §2.5.2).
+    stop_at_settle : bool
+        Stop once α and every tracked group α have settled.
+    record : bool
+        Record positions and quaternions at every sample.
+    """
+
+    dt: float = 0.05
+    horizon: float = 150.0
+    sigma: float = float(np.deg2rad(0.5))
+    noise_model: str = "exp"
+    threshold: float = float(np.deg2rad(0.75))
+    stop_at_settle: bool = True
+    record: bool = False
+
+    def __post_init__(self) -> None:
+        if not (self.dt > 0 and self.horizon > self.dt):
+            raise InvalidConfigError(
+                f"need dt > 0 and horizon > dt, got dt={self.dt}, horizon={self.horizon}")
+        if not (self.sigma >= 0 and self.threshold > 0):
+            raise InvalidConfigError("sigma must be >= 0 and threshold > 0")
+        if self.noise_model not in NOISE_MODELS:
+            raise InvalidConfigError(f"unknown noise_model {self.noise_model!r}; accepted: "
+                                     f"{', '.join(NOISE_MODELS)}")
+
+
+@dataclass
+class FormationRun:
+    """Outcome of one closed-loop run.
+
+    Attributes
+    ----------
+    t_s : float or None
+        Settling time [s]: first sample with α < ᾱ (None: unsettled).
+    E_s, E2_s : float or None
+        ``∫_0^{t_s} ‖δ‖ dt`` and ``∫_0^{t_s} ‖δ‖² dt`` (None when unsettled).
+    E_total, E2_total : float
+        The same integrals over the whole run.
+    t_s_groups : dict
+        Settling time [s] of α restricted to each tracked edge group (None: unsettled).
+    E_s_groups : dict
+        ``∫_0^{t_s,group} ‖δ_group‖ dt`` of each agent group's commands (None: unsettled).
+    time, alpha : ndarray, shape (K,)
+        Sample times [s] and α(t) [rad].
+    alpha_groups : dict of ndarray, shape (K,)
+    final_positions, final_quaternions : ndarray, shapes (n, 3), (n, 4)
+    positions, quaternions : ndarray, shapes (K, n, 3), (K, n, 4), or None
+        Trajectories when recorded.
+    collided : bool
+    steps : int
+        Index of the last sample (plant steps taken; one less after a collision).
+    engine : SimResult
+        The engine's result (recorder arrays, events, stop reason).
+    """
+
+    t_s: float | None
+    E_s: float | None
+    E_total: float
+    E2_s: float | None
+    E2_total: float
+    t_s_groups: dict
+    E_s_groups: dict
+    time: np.ndarray
+    alpha: np.ndarray
+    alpha_groups: dict
+    final_positions: np.ndarray
+    final_quaternions: np.ndarray
+    positions: np.ndarray | None = None
+    quaternions: np.ndarray | None = None
+    collided: bool = False
+    steps: int = 0
+    engine: SimResult | None = field(default=None, repr=False)
+
+
+# ---------------------------------------------------------------------- engine parts
+@dataclass(frozen=True)
+class PosePlant:
+    """Exact zero-order-hold flow of held body velocities; state ``[p | q]`` (n, 7)."""
+
+    dt: float
+    planar: np.ndarray
+
+    def step(self, x: np.ndarray, u: Any, t: float) -> np.ndarray:
+        """``u``: a command with body velocities ``v``, ``w`` (n, 3), or a :class:`Held`."""
+        if isinstance(u, Held):
+            p, q = step_poses(x[:, :3], x[:, 3:], u.cmd.v, u.cmd.w, self.dt, self.planar, u.R)
+        else:
+            p, q = step_poses(x[:, :3], x[:, 3:], u.v, u.w, self.dt, self.planar)
+        return np.concatenate([p, q], axis=1)
+
+
+@dataclass(frozen=True)
+class Held:
+    """The command of one period and the rotations ``R(q)`` (n, 3, 3) of the state it was
+    computed at (the plant reuses them instead of recomputing them)."""
+
+    cmd: Any
+    R: np.ndarray
+
+
+@dataclass
+class _Geometry:
+    """Stage ``geometry``: true bearings on the union of the control and metric edges."""
+
+    src: np.ndarray
+    dst: np.ndarray
+    name: str = "geometry"
+    period: float = 0.05
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> dict:
+        p, q = x[:, :3], x[:, 3:]
+        R = rotations(q)
+        diff = p[self.dst] - p[self.src]
+        d = np.sqrt(np.einsum("ki,ki->k", diff, diff))
+        b = np.einsum("kji,kj->ki", R[self.src], diff) / d[:, None]
+        return {"R": R, "d": d, "b": b, "p": p, "q": q}
+
+
+@dataclass
+class _Bearings:
+    """Stage ``bearings``: the controller's noisy bearings (draws from the run's RNG)."""
+
+    k_ctl: np.ndarray
+    sigma: float
+    rng: np.random.Generator
+    model: str
+    name: str = "bearings"
+    period: float = 0.05
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        return measure_bearings(signals["geometry"]["b"][self.k_ctl], self.sigma, self.rng,
+                                self.model)
+
+
+@dataclass
+class _Control:
+    """Controller ``formation``: the SA/MA law on measured bearings."""
+
+    controller: Any
+    k_ctl: np.ndarray
+    c_src: np.ndarray
+    c_dst: np.ndarray
+    relative_state: Callable | None
+    name: str = "formation"
+    period: float = 0.05
+
+    def step(self, t: float, signals: dict) -> Any:
+        g = signals["geometry"]
+        if self.relative_state is None:
+            d_c = g["d"][self.k_ctl]
+            R = g["R"]
+            rel = np.einsum("kji,kjl->kil", R[self.c_src], R[self.c_dst])
+        else:
+            d_c, rel = self.relative_state(g["p"], g["q"], self.c_src, self.c_dst)
+        return Held(self.controller.step(signals["bearings"], d_c, rel, g["p"], g["q"],
+                                         self.period), g["R"])
+
+
+class _Settling:
+    """Probe of α / group α / command norms, and the ``settled`` event's memory."""
+
+    def __init__(self, k_met, bstar, groups, agent_groups, threshold, record):
+        self.k_met, self.bstar, self.groups = k_met, bstar, groups
+        self.agent_groups, self.threshold, self.record = agent_groups, threshold, record
+        self.n_met = len(k_met)
+        self.t_s: float | None = None
+        self.k_s: int | None = None
+        self.t_g: dict = {g: None for g in groups}
+        self.k_g: dict = {g: None for g in groups}
+        self.k = 0
+
+    def probe(self, t: float, x: np.ndarray, signals: dict) -> dict:
+        g = signals["geometry"]
+        c = np.clip(np.einsum("ki,ki->k", g["b"][self.k_met], self.bstar), -1.0, 1.0)
+        err = np.arccos(c)
+        a = float(err.sum()) / self.n_met
+        out: dict = {"t": t, "alpha": a}
+        if self.t_s is None and a < self.threshold:
+            self.t_s, self.k_s = t, self.k
+        for name, idx in self.groups.items():
+            ag = float(err[idx].sum()) / len(idx)
+            out[f"alpha_{name}"] = ag
+            if self.t_g[name] is None and ag < self.threshold:
+                self.t_g[name], self.k_g[name] = t, self.k
+        held = signals.get("formation")
+        if held is not None:
+            cmd = held.cmd
+            out["norm"] = cmd.norm
+            for name, idx in self.agent_groups.items():
+                out[f"norm_{name}"] = float(np.sqrt(np.sum(cmd.delta_p[idx] ** 2)
+                                                    + np.sum(cmd.delta_o[idx] ** 2)))
+        if self.record:
+            out["positions"], out["quaternions"] = g["p"].copy(), g["q"].copy()
+        self.k += 1
+        return out
+
+    def settled(self, t: float, x: Any, signals: dict) -> str | None:
+        if self.t_s is not None and all(v is not None for v in self.t_g.values()):
+            return f"α and every group α below {np.degrees(self.threshold):.4g}°"
+        return None
+
+
+class _Collision:
+    """Step event: two agents of an edge at the same point."""
+
+    def __init__(self, src: np.ndarray, dst: np.ndarray) -> None:
+        self.src, self.dst = src, dst
+
+    def __call__(self, t: float, x: np.ndarray, signals: dict) -> str | None:
+        diff = x[self.dst, :3] - x[self.src, :3]
+        d = np.sqrt(np.einsum("ki,ki->k", diff, diff))
+        if np.min(d) <= 1e-9:
+            k = int(np.argmin(d))
+            return f"agents {self.src[k]} and {self.dst[k]} collided"
+        return None
+
+
+def _energy_upto(cum: np.ndarray, k: int | None) -> float | None:
+    """Sum of the first ``k`` terms of a cumulative sum (None for None, 0.0 for k = 0)."""
+    if k is None:
+        return None
+    return float(cum[k - 1]) if k > 0 else 0.0
+
+
+def run_closed_loop(controller: Any, positions0: np.ndarray, quaternions0: np.ndarray,
+                    metric_graph: SensingGraph, metric_b_star: np.ndarray,
+                    rng: np.random.Generator, settings: SimSettings | None = None,
+                    groups: Mapping[str, np.ndarray] | None = None,
+                    agent_groups: Mapping[str, np.ndarray] | None = None,
+                    relative_state: Callable | None = None) -> FormationRun:
+    """Run ``controller`` from ``(positions0, quaternions0)`` on the engine (module docstring).
+
+    Parameters
+    ----------
+    controller : SAController or MAController
+        Anything with ``graph``, ``sel``, ``reset()`` and ``step(b, d, R_rel, p, q, dt)``.
+    positions0 : ndarray, shape (n, 3)
+    quaternions0 : ndarray, shape (n, 4)
+    metric_graph : SensingGraph
+        Edges on which α is evaluated (the same for every controller compared).
+    metric_b_star : ndarray, shape (m_metric, 3)
+        Desired bearings on those edges.
+    rng : numpy.random.Generator
+        Noise source.
+    settings : SimSettings
+    groups : mapping name -> edge indices into ``metric_graph``
+        Sub-groups whose own α and settling time are tracked.
+    agent_groups : mapping name -> agent indices, optional
+        For a name also in ``groups``: the energy of those agents' commands up to the group's
+        own settling time.
+    relative_state : callable, optional
+        ``relative_state(positions, quaternions, src, dst) -> (d, R_rel)`` replacing the true
+        distances (m,) and relative attitudes ``R_i^T R_j`` (m, 3, 3) of the control edges.
+
+    Raises
+    ------
+    InvalidInputError
+        Wrong shapes or a generator that is not a ``numpy.random.Generator``.
+    DegenerateGeometryError
+        If two agents start at the same point.
+    """
+    st = settings or SimSettings()
+    if not isinstance(rng, np.random.Generator):
+        raise InvalidInputError("rng must be a numpy.random.Generator")
+    p = np.array(positions0, dtype=float)
+    q = np.array(quaternions0, dtype=float)
+    n = metric_graph.n
+    if p.shape != (n, 3) or q.shape != (n, 4):
+        raise InvalidInputError(
+            f"initial state must be positions (n, 3) and quaternions (n, 4) with n={n}, got "
+            f"{p.shape} and {q.shape}")
+    check_distinct(p)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    union: dict = {}
+    for e in list(map(tuple, metric_graph.edges)) + list(map(tuple, controller.graph.edges)):
+        union.setdefault((int(e[0]), int(e[1])), len(union))
+    U = np.array(list(union), dtype=np.int64)
+    src, dst = U[:, 0], U[:, 1]
+    k_met = np.array([union[(int(i), int(j))] for i, j in metric_graph.edges], dtype=np.int64)
+    k_ctl = np.array([union[(int(i), int(j))] for i, j in controller.graph.edges],
+                     dtype=np.int64)
+    groups = {g: np.asarray(v) for g, v in (groups or {}).items()}
+    agent_groups = {g: np.asarray(v) for g, v in (agent_groups or {}).items() if g in groups}
+    tracker = _Settling(k_met, np.asarray(metric_b_star, dtype=float), groups, agent_groups,
+                        st.threshold, st.record)
+    controller.reset()
+    dt = st.dt
+    res = engine_simulate(
+        PosePlant(dt, controller.sel.planar), np.concatenate([p, q], axis=1), st.horizon,
+        stages=[_Geometry(src, dst, period=dt),
+                _Bearings(k_ctl, st.sigma, rng, st.noise_model, period=dt)],
+        controllers=[_Control(controller, k_ctl, src[k_ctl], dst[k_ctl], relative_state,
+                              period=dt)],
+        probes=[Probe(tracker.probe)],
+        events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
+                Event("collision", _Collision(src, dst), when="step")],
+        final_sample=True)
+    rec = res.records
+    collided = res.stop_reason == "collision"
+    applied = res.steps  # commands applied: one per plant step
+    nrm = np.asarray(rec.get("norm", np.zeros(0)))[:applied]
+    cum = np.cumsum(nrm * dt)
+    cum2 = np.cumsum(nrm * nrm * dt)
+    e_groups = {}
+    for g in agent_groups:
+        cg = np.cumsum(dt * np.asarray(rec[f"norm_{g}"])[:applied])
+        e_groups[g] = _energy_upto(cg, tracker.k_g[g])
+    alpha = np.asarray(rec["alpha"])
+    K = len(alpha)
+    x = res.x
+    return FormationRun(
+        t_s=tracker.t_s, E_s=_energy_upto(cum, tracker.k_s),
+        E_total=float(cum[-1]) if applied else 0.0,
+        E2_s=_energy_upto(cum2, tracker.k_s), E2_total=float(cum2[-1]) if applied else 0.0,
+        t_s_groups=dict(tracker.t_g), E_s_groups=e_groups,
+        time=np.arange(K) * dt, alpha=alpha,
+        alpha_groups={g: np.asarray(rec[f"alpha_{g}"]) for g in groups},
+        final_positions=x[:, :3].copy(), final_quaternions=x[:, 3:].copy(),
+        positions=np.asarray(rec["positions"]) if st.record else None,
+        quaternions=np.asarray(rec["quaternions"]) if st.record else None,
+        collided=collided, steps=max(applied - 1, 0) if collided else applied, engine=res)
+
+
+def simulate(team: Team, controller: Any, start: Start, rng: np.random.Generator,
+             settings: SimSettings | None = None,
+             relative_state: Callable | None = None) -> FormationRun:
+    """One closed-loop run of ``controller`` on ``team`` from ``start``.
+
+    α is measured on the edges of ``G`` (whatever graph the controller uses), with the
+    ``ground`` and ``aerial`` groups' α and energies tracked when the team has both.
+
+    Parameters
+    ----------
+    team : Team
+    controller : SAController or MAController
+        Built for this team (:func:`sa_controller`, :func:`ma_controller`).
+    start : Start
+        From :func:`sample_start` or your own (checked by :func:`check_start`).
+    rng : numpy.random.Generator
+        Bearing noise.
+    settings : SimSettings, optional
+    relative_state : callable, optional
+        See :func:`run_closed_loop`.
+
+    Raises
+    ------
+    InvalidInputError
+        A controller for another number of agents, or a bad start (see :func:`check_start`);
+        nothing is simulated.
+    """
+    if getattr(controller, "graph", None) is None or controller.graph.n != team.n:
+        raise InvalidInputError(f"the controller is not built for this team of {team.n} agents")
+    p, q = check_start(team, start)
+    eg = team.edge_groups()
+    ag = team.agent_groups()
+    return run_closed_loop(controller, p, q, team.graph, team.b_star, rng, settings,
+                           eg if len(ag) == 2 else None, ag if len(ag) == 2 else None,
+                           relative_state)
+
+
+# ---------------------------------------------------------------------- the §2.5 preset
+THESIS_GRAPHS = ("complete", "ring_diagonal", "minimal")
+"""Choices of the UGV graph ``G_G`` of :func:`thesis_team` (all IBR in SE(2) at the square)."""
+
+
+def _bidir(pairs: Sequence[tuple[int, int]]) -> list[tuple[int, int]]:
+    out: list[tuple[int, int]] = []
+    for i, j in pairs:
+        out += [(i, j), (j, i)]
+    return out
+
+
+def thesis_edges(ugv_graph: str = "complete") -> dict[str, list[tuple[int, int]]]:
+    """Directed edges of ``G_G``, ``G_A`` and the UAV-UGV cross edges of the §2.5 team.
+
+    ``ugv_graph``: ``"complete"`` (K4, 12 directed edges), ``"ring_diagonal"`` (bidirectional
+    ring 0-1-2-3-0 plus the diagonal 0-2, 10 edges) or ``"minimal"`` (the directed cycle
+    0→1→2→3→0 plus 1→0, 3→2 and 0↔2: 8 edges, the fewest an IBR framework of 4 agents in
+    SE(2) can have, ``3·4 - 4`` constraints of one angle each). ``G_A``: complete on the UAVs
+    4-6; cross edges: 4↔{0, 1}, 5↔{1, 2}, 6↔{2, 3}.
+    """
+    if ugv_graph == "complete":
+        gg = _bidir([(0, 1), (1, 2), (2, 3), (3, 0), (0, 2), (1, 3)])
+    elif ugv_graph == "ring_diagonal":
+        gg = _bidir([(0, 1), (1, 2), (2, 3), (3, 0), (0, 2)])
+    elif ugv_graph == "minimal":
+        gg = [(0, 1), (1, 2), (2, 3), (3, 0), (1, 0), (3, 2), (0, 2), (2, 0)]
+    else:
+        raise InvalidConfigError(
+            f"unknown ugv_graph {ugv_graph!r}; accepted: {', '.join(THESIS_GRAPHS)}")
+    return {"ugv": gg, "uav": _bidir([(4, 5), (5, 6), (6, 4)]),
+            "cross": _bidir([(4, 0), (4, 1), (5, 1), (5, 2), (6, 2), (6, 3)])}
+
+
+def thesis_team(ugv_side: float = 4.0, uav_radius: float = 2.0, uav_height: float = 3.0,
+                ugv_graph: str = "complete") -> Team:
+    """The 4-UGV / 3-UAV team of §2.5 (Fig. 2.5); sizes and graph are not printed (chosen).
+
+    Agents 0-3: UGVs on the corners of a square of side ``ugv_side`` [m] centred at the
+    origin of ``z = 0``, yaw 0; agents 4-6: fully actuated UAVs on a horizontal equilateral
+    triangle of circumradius ``uav_radius`` [m] at height ``uav_height`` [m], vertices at
+    90°, 210°, 330°, identity attitude. Graph: ``G_G``, ``G_A`` and the cross edges of
+    :func:`thesis_edges` (30 directed edges by default; the bundled framework file
+    ``formation_sec2_5`` holds the same team).
+    """
+    e = thesis_edges(ugv_graph)
+    h = 0.5 * ugv_side
+    pg = [(h, h, 0.0), (-h, h, 0.0), (-h, -h, 0.0), (h, -h, 0.0)]
+    ang = np.deg2rad([90.0, 210.0, 330.0])
+    pa = [(uav_radius * np.cos(a), uav_radius * np.sin(a), uav_height) for a in ang]
+    names = tuple(f"ugv{i}" for i in range(4)) + tuple(f"uav{i}" for i in range(3))
+    return Team.build(("ugv",) * 4 + ("uav",) * 3, np.array(pg + pa),
+                      e["ugv"] + e["uav"] + e["cross"], names=names)
