@@ -1,10 +1,7 @@
 """Experiment "localization": thesis §3.5, bearing-only target localization and active sensing.
 
-Split by job: :mod:`.config` (the frozen configuration and the thesis setup), :mod:`.run`
-(validation Monte Carlo, the active-sensing run on the engine, ``results.json``),
-:mod:`.figures` (Fig. 3.2-3.5), :mod:`.rows` (comparison rows declared from stored results).
-To localize or actively sense with your own seekers, use
-:class:`hmas.sim.systems.active_sensing.SeekerTeam` (this package only reproduces the thesis).
+Parts: :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`. For your own seekers use
+:class:`hmas.sim.systems.active_sensing.SeekerTeam`; this package only reproduces the thesis.
 """
 
 from hmas.scenarios.config import from_mapping, to_dict

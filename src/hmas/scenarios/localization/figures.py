@@ -31,23 +31,13 @@ def _save(plt, fig, path: Path) -> str:
 
 
 def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]:
-    """Fig. 3.2-3.5 as PNG files in ``out``; returns their names.
-
-    Parameters
-    ----------
-    out : Path
-        Existing folder.
-    scen : dict
-        The ``scenarios`` part of ``results.json``.
-    act : ActiveSensingResult or None
-        The active-sensing run (None: Fig. 3.4 and 3.5 are skipped).
-    """
+    """Fig. 3.2-3.5 as PNG files in the folder ``out`` from the ``scenarios`` part of
+    ``results.json`` and the active-sensing run (None: Fig. 3.4, 3.5 skipped); their names."""
     import matplotlib.pyplot as plt
 
-    files = []
     pt = np.asarray(TARGET)
-    # Fig. 3.2: ellipsoids (3-sigma) theoretical (at p_t) vs empirical, with the bearings
-    fig = plt.figure(figsize=(15, 5))
+    xyz = {"xlabel": "x [m]", "ylabel": "y [m]", "zlabel": "z [m]"}
+    fig = plt.figure(figsize=(15, 5))  # Fig. 3.2: 3σ ellipsoids (3.19) at p_t and (3.27)
     for k, name in enumerate(SCENARIOS):
         r = scen[name]
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
@@ -58,71 +48,52 @@ def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]
         ax.plot_wireframe(*_ellipsoid(Ce, np.asarray(r["empirical_mean"]), 3.0),
                           color="tab:blue", lw=0.5, label="empirical (3.27)")
         for p in np.asarray(r["seekers"]):
-            bvec = (pt - p) / np.linalg.norm(pt - p)
-            seg = np.stack([pt - 2 * half * bvec, pt + 0.3 * half * bvec])
-            ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "k-", lw=1)
-        ax.set_xlim(-half, half)
-        ax.set_ylim(-half, half)
-        ax.set_zlim(-half, half)
+            b = (pt - p) / np.linalg.norm(pt - p)
+            ax.plot(*np.stack([pt - 2 * half * b, pt + 0.3 * half * b]).T, "k-", lw=1)
+        ax.set(xlim=(-half, half), ylim=(-half, half), zlim=(-half, half), **xyz)
         ax.set_title(f"{name}: θ_M={r['theta_M']:.2f} rad, J={r['J']:.3g}, c={r['cond']:.3g}",
                      fontsize=9)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
         if k == 0:
             ax.legend(fontsize=7, loc="upper left")
     fig.suptitle("Fig. 3.2: 3σ covariance ellipsoids, bearings in black (towards p_t)")
-    files.append(_save(plt, fig, out / "fig3_2_ellipsoids.png"))
-    # Fig. 3.3: iterations
-    fig, ax = plt.subplots(figsize=(6, 4))
-    wbar = 0.27
+    files = [_save(plt, fig, out / "fig3_2_ellipsoids.png")]
+    fig, ax = plt.subplots(figsize=(6, 4))  # Fig. 3.3
     for k, name in enumerate(SCENARIOS):
         h = np.asarray(scen[name]["iterations_histogram"])
-        ax.bar(np.arange(h.size) + (k - 1) * wbar, h, width=wbar, label=name)
-    ax.set_xlabel("iterations of Algorithm 1 (last update below ε included)")
-    ax.set_ylabel("trials")
+        ax.bar(np.arange(h.size) + (k - 1) * 0.27, h, width=0.27, label=name)
+    ax.set(xlabel="iterations of Algorithm 1 (last update below ε included)", ylabel="trials",
+           title="Fig. 3.3: iterations of Algorithm 1")
     ax.legend()
-    ax.set_title("Fig. 3.3: iterations of Algorithm 1")
     files.append(_save(plt, fig, out / "fig3_3_iterations.png"))
     if act is None:
         return files
-    # Fig. 3.4: J and c_Σ over time
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-    a1.plot(act.t, act.J_estimate, lw=0.8, alpha=0.7, label="at the estimate (controller)")
-    a1.plot(act.t, act.J_true, lw=1.5, label="at the true target")
-    a1.set_ylabel("J = det Σ⁻¹")
-    a1.legend()
-    a2.plot(act.t, act.cond_estimate, lw=0.8, alpha=0.7, label="at the estimate")
-    a2.plot(act.t, act.cond_true, lw=1.5, label="at the true target")
-    a2.set_yscale("log")
-    a2.set_ylabel("c_Σ")
-    a2.set_xlabel("t [s]")
-    a2.legend()
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)  # Fig. 3.4
+    for a, key, label in zip(axes, ("J", "cond"), ("J = det Σ⁻¹", "c_Σ")):
+        a.plot(act.t, getattr(act, f"{key}_estimate"), lw=0.8, alpha=0.7,
+               label="at the estimate (controller)")
+        a.plot(act.t, getattr(act, f"{key}_true"), lw=1.5, label="at the true target")
+        a.set(ylabel=label, yscale="log" if key == "cond" else "linear")
+        a.legend()
+    axes[1].set_xlabel("t [s]")
     fig.suptitle("Fig. 3.4: estimation reward and condition number")
     files.append(_save(plt, fig, out / "fig3_4_reward.png"))
-    # Fig. 3.5: trajectories
-    fig = plt.figure(figsize=(11, 5))
+    fig = plt.figure(figsize=(11, 5))  # Fig. 3.5
     ax = fig.add_subplot(1, 2, 1, projection="3d")
-    for i in range(act.seekers.shape[1]):
-        tr = act.seekers[:, i]
-        ax.plot(tr[:, 0], tr[:, 1], tr[:, 2], lw=1.5, label=f"seeker {i}")
-        ax.scatter(*tr[0], marker="o", s=15)
-        ax.scatter(*tr[-1], marker="^", s=25)
-        seg = np.stack([tr[-1], act.estimates[-1]])
-        ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "k--", lw=0.6)
-    ax.scatter(*pt, color="r", marker="*", s=60, label="target")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.legend(fontsize=7)
-    ax.set_title("Fig. 3.5: seeker trajectories (final bearings dashed)", fontsize=9)
     a2 = fig.add_subplot(1, 2, 2)
     for i in range(act.seekers.shape[1]):
+        tr = act.seekers[:, i]
+        ax.plot(*tr.T, lw=1.5, label=f"seeker {i}")
+        ax.scatter(*tr[0], marker="o", s=15)
+        ax.scatter(*tr[-1], marker="^", s=25)
+        ax.plot(*np.stack([tr[-1], act.estimates[-1]]).T, "k--", lw=0.6)
         a2.plot(act.t, act.distance_to_estimate[:, i], lw=0.8, label=f"{i}: to estimate")
         a2.plot(act.t, act.distance_to_target[:, i], "--", lw=1.2, label=f"{i}: to target")
-    a2.set_xlabel("t [s]")
-    a2.set_ylabel("distance [m]")
-    a2.legend(fontsize=7)
+    ax.scatter(*pt, color="r", marker="*", s=60, label="target")
+    ax.set(**xyz)
+    ax.set_title("Fig. 3.5: seeker trajectories (final bearings dashed)", fontsize=9)
+    a2.set(xlabel="t [s]", ylabel="distance [m]")
+    for a in (ax, a2):
+        a.legend(fontsize=7)
     fig.tight_layout()
     files.append(_save(plt, fig, out / "fig3_5_trajectories.png"))
     return files

@@ -1,23 +1,5 @@
-"""Comparison rows of the ``localization`` experiment, declared from stored results only.
-
-Tolerances (one line each in the rows):
-
-* θ_M, J, c_Σ of Fig. 3.2 and the final c_Σ / steady J of Fig. 3.4: the thesis' printed
-  precision (``printed``): deterministic functions of the reconstructed seeker positions
-  (``errata.md#seeker-positions-reconstructed``), or one run's final value;
-* S_a's bias: a one-sample t-test that the mean x is > 0 (the claim), and its size against the
-  printed 0.12 m within 2 standard errors of our mean -- counted only when that band resolves
-  the printed bias to ±50 % (else shown only: the run cannot tell 0.12 m from a bias half or
-  twice as large);
-* S_b, S_c unbiased: each component against 0 at the printed precision (0.01 m, as printed for
-  S_a) plus 2 SE of our mean;
-* over-approximation (§3.5.1): one-sample t-test that the per-trial ratio of squared deviation
-  to tr (3.19) has mean < 1 (so it can tell 1.0 apart), with (3.19) averaged over the trials'
-  estimates (and, for S_a, at the true target; ``errata.md#covariance-over-approximation``);
-* iterations: the largest count, an integer, exactly
-  (``errata.md#localization-bias-and-iteration-count``);
-* "no seeker's distance decreases": true by design of the controller (by construction).
-"""
+"""Comparison rows of the ``localization`` experiment, declared from stored results only (each
+row states its tolerance and why; the verdict is :func:`hmas.report.verdicts.evaluate`'s)."""
 
 from __future__ import annotations
 

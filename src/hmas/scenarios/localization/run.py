@@ -1,18 +1,8 @@
-"""The runs of the ``localization`` experiment: validation Monte Carlo, active sensing, results.
+"""The runs of the ``localization`` experiment (thesis §3.5) and its ``results.json``.
 
-Part 1 (Fig. 3.2, Fig. 3.3): scenarios S_a, S_b, S_c, target at the origin, ``runs`` noisy trials
-each (bearings drawn with the exp-map model (3.3)), Algorithm 1 batched over the trials
-(:func:`hmas.estimation.localization.localize_batch`). Per scenario: θ_M (3.26), J (3.20)/(3.24)
-and c_Σ at the true target, the empirical mean and covariance (3.27), the theoretical covariance
-(3.19) at the true target (``theoretical_cov``) and averaged over the trials' estimates
-(``theoretical_cov_at_estimates``), iteration counts (every update counted, the last one below ε
-included), and the one-sample tests the report rows use (``tests``).
-
-Part 2 (Fig. 3.4, Fig. 3.5): active sensing from S_a on the engine
-(:func:`hmas.sim.systems.active_sensing.run_active_sensing`).
-
-Seeds: scenario ``j`` (0, 1, 2 for S_a, S_b, S_c) draws all its trials from
-``default_rng(derive_seed(seed, j, STREAM))``; the active-sensing loop uses index 3.
+Validation (Fig. 3.2, 3.3): :meth:`SeekerTeam.monte_carlo` for S_a, S_b, S_c, scenario ``j``
+drawing from ``default_rng(derive_seed(seed, j, STREAM))``, plus the one-sample tests of the
+report's claims. Active sensing (Fig. 3.4, 3.5) from S_a on the engine, seed index 3.
 """
 
 from __future__ import annotations
