@@ -1,8 +1,9 @@
 """Single-action (SA) heterogeneous formation controller, (2.13) written per agent as (2.25).
 
-The law (2.13) is ``δ = k_c B_G(x)^T b*_G``. With the rows of ``B_G`` of (2.24) (errata in
-REFERENCE.md), agent ``i`` computes from its own measurements (edges ``(i, j)``, ``j ∈ N_i``)
-and those of the agents that measure it (edges ``(j, i)``)::
+The law (2.13) is ``δ = k_c B_G(x)^T b*_G``. With the rows of ``B_G`` of (2.24) (derived in
+``docs/errata.md#bearing-rigidity-matrix-rows``), agent ``i`` computes from its own
+measurements (edges ``(i, j)``, ``j ∈ N_i``) and those of the agents that measure it (edges
+``(j, i)``)::
 
     δ_p,i = -k_c Σ_{j ∈ N_i}    w_ij S_p,i^T P(b_ij) b*_ij
             +k_c Σ_{j: i ∈ N_j} w_ji S_p,i^T R_i^T R_j P(b_ji) b*_ji
