@@ -27,6 +27,11 @@ THESIS = {  # as printed in Fig. 3.2 (text of §3.5.1-3.5.2)
     "S_c": {"theta_M": "1.47", "J": "24e3", "cond": "1.2"},
 }
 _SRC = {"S_a": "Fig. 3.2a", "S_b": "Fig. 3.2b", "S_c": "Fig. 3.2c"}
+_QTY = {"theta_M": ("θ_M (3.26)", "rad"), "J": ("J = det Σ⁻¹ (3.24) at p_t", "1/m⁶"),
+        "cond": ("c_Σ at p_t", "")}
+_WHY = {("S_c", "theta_M"): "the reconstructed positions give 1.50 rad; the printed 1.47 does "
+                            "not follow from the J and c_Σ of the same figure",
+        ("S_b", "J"): "printed to two digits as 18e3; the positions give 18.6e3"}
 _POS = "seeker-positions-reconstructed"
 _PRINTED = "printed-versus-computed-localization-values"
 
@@ -47,19 +52,11 @@ def _test(d: dict | None) -> ClaimTest | None:
 def _scenario_rows(name: str, r: dict, N: int) -> list:
     th, src, out = THESIS[name], _SRC[name], []
     k = f"scenarios.{name}"
-    out.append(number(f"{name} θ_M (3.26)", src, float(th["theta_M"]), r["theta_M"],
-                      _printed(th["theta_M"]), unit="rad", errata=_PRINTED if name == "S_c"
-                      else _POS, key=f"{k}.theta_M",
-                      reason="the reconstructed positions give 1.50 rad; the printed 1.47 does "
-                             "not follow from the J and c_Σ of the same figure"
-                      if name == "S_c" else ""))
-    out.append(number(f"{name} J = det Σ⁻¹ (3.24) at p_t", src, float(th["J"]), r["J"],
-                      _printed(th["J"]), unit="1/m⁶", key=f"{k}.J",
-                      errata=_PRINTED if name == "S_b" else _POS,
-                      reason="printed to two digits as 18e3; the positions give 18.6e3"
-                      if name == "S_b" else ""))
-    out.append(number(f"{name} c_Σ at p_t", src, float(th["cond"]), r["cond"],
-                      _printed(th["cond"]), key=f"{k}.cond", errata=_POS))
+    for q, (label, unit) in _QTY.items():
+        why = _WHY.get((name, q), "")
+        out.append(number(f"{name} {label}", src, float(th[q]), r[q], _printed(th[q]),
+                          unit=unit, key=f"{k}.{q}", errata=_PRINTED if why else _POS,
+                          reason=why))
     m, se = np.asarray(r["empirical_mean"]), np.asarray(r["empirical_mean_se"])
     t = r.get("tests", {})
     if name == "S_a":
@@ -75,8 +72,8 @@ def _scenario_rows(name: str, r: dict, N: int) -> list:
             errata="localization-bias-and-iteration-count",
             note="" if resolved else f"shown only: at N = {N} the band ±{band:.2g} m is wider "
                                      "than ±50 % of the printed 0.12 m (needs 2 SE <= 0.06 m)",
-            reason="REFERENCE: ≈ 0.14 m at N = 20000; the printed value is one draw at an "
-                   "unstated N"))
+            reason="the printed value is one Monte Carlo mean at an unstated N; at N = 20000 "
+                   "the bias comes out larger (see the errata entry)"))
         out.append(info("S_a empirical mean (3.27)", "Fig. 3.2a", "(0.12, 0, 0)",
                         np.round(m, 4).tolist(), unit="m", key=f"{k}.empirical_mean",
                         note=f"SE {np.round(se, 4).tolist()}; S_a is not symmetric in y, a "
