@@ -46,14 +46,15 @@ def _cells():
 
 
 def _run_cell(table: str, column: str, key: str) -> dict:
-    from hmas.scenarios.tilting import cells, run_cell
+    from hmas.scenarios.config import from_mapping
+    from hmas.scenarios.tilting import TiltingConfig, cells, run_one
 
     config = dict(GOLDEN["config"])
     config["backend"] = GOLDEN["backend"]  # "auto" resolved to this when the golden was taken
-    cl = cells(config)
-    idx = next(i for i, c in enumerate(cl)
-               if (c["table"], c["column"], c["key"]) == (table, column, key))
-    return run_cell(config, idx, GOLDEN["seed"])
+    cfg = from_mapping(TiltingConfig, config, "tilting")
+    cell = next(c for c in cells(cfg) if c["variant"] == GOLDEN["variant"]
+                and (c["table"], c["column"], c["key"]) == (table, column, key))
+    return run_one(cfg, cell, GOLDEN["seed"])
 
 
 @pytest.mark.parametrize("table,column,key", _cells())

@@ -1,5 +1,5 @@
-"""Experiment "tilting": cell layout, the ``variants`` key, results shape, report logic
-(one row per accurate-model variant), qualitative claims."""
+"""Experiment "tilting": cell layout, the ``variants`` key, configuration checks, results shape,
+the declared comparison rows (verdicts from :func:`hmas.report.verdicts.evaluate`)."""
 
 import json
 
@@ -8,20 +8,29 @@ import pytest
 pytest.importorskip("casadi")
 
 from hmas.errors import InvalidConfigError  # noqa: E402
+from hmas.report.verdicts import evaluate  # noqa: E402
+from hmas.scenarios.config import from_mapping  # noqa: E402
 from hmas.scenarios.registry import validate_config  # noqa: E402
 from hmas.scenarios.tilting import (  # noqa: E402
     DEFAULTS,
     QUICK,
     THESIS_4_4,
+    TiltingConfig,
     cells,
-    check_config,
     report,
-    variant_order,
 )
 
 
+def _cfg(**kw) -> TiltingConfig:
+    return from_mapping(TiltingConfig, kw, "tilting")
+
+
+def check_config(config: dict) -> None:
+    from_mapping(TiltingConfig, config, "tilting")
+
+
 def test_default_cells_cover_tables_4_4_and_4_5_for_both_variants():
-    cl = cells(dict(DEFAULTS))
+    cl = cells(_cfg())
     # per variant: 6 NMPC + 6 FL + NMPC N=50 and N=60 on id 6 + 2 controllers x 8 mismatches
     per = 6 + 6 + 2 + 16
     assert len(cl) == 2 * per
@@ -36,19 +45,21 @@ def test_default_cells_cover_tables_4_4_and_4_5_for_both_variants():
         assert all(c["traj"] == 2 for c in mine if c["table"] == "table_4_5")
 
 
-def test_quick_config_runs_the_physical_variant_only():
-    cfg = validate_config(DEFAULTS, QUICK, "tilting")
-    check_config(cfg)
-    assert variant_order(cfg) == ["physical"]
+def test_quick_config_runs_the_thesis_variant_on_the_nmpc_cells():
+    cfg = from_mapping(TiltingConfig, validate_config(DEFAULTS, QUICK, "tilting"), "tilting")
+    assert cfg.variant_order() == ["physical", "thesis"]
     cl = cells(cfg)
-    assert len(cl) <= 10 and {c["variant"] for c in cl} == {"physical"}
+    # 10 physical cells as before, and the thesis variant on the NMPC cells of Table 4.4
+    assert sum(c["variant"] == "physical" for c in cl) == 10
+    th = [c for c in cl if c["variant"] == "thesis"]
+    assert [(c["table"], c["column"], c["key"]) for c in th] == [
+        ("table_4_4", "NMPC", "1"), ("table_4_4", "NMPC", "2"), ("table_4_4", "NMPC", "3")]
 
 
 def test_variant_order_primary_first_without_duplicates():
-    cfg = dict(DEFAULTS, variant="thesis")
-    assert variant_order(cfg) == ["thesis", "physical"]
-    assert variant_order(dict(DEFAULTS, variants=[])) == ["physical"]
-    assert variant_order(dict(DEFAULTS, variants=["thesis", "thesis"])) == ["physical", "thesis"]
+    assert _cfg(variant="thesis").variant_order() == ["thesis", "physical"]
+    assert _cfg(variants=[]).variant_order() == ["physical"]
+    assert _cfg(variants=["thesis", "thesis"]).variant_order() == ["physical", "thesis"]
 
 
 @pytest.mark.parametrize("bad", [["physical", "printed"], ["Physical"], [1]])
@@ -56,16 +67,16 @@ def test_unknown_variant_names_raise_a_typed_error_naming_the_accepted_ones(bad)
     from hmas.cli.reproduce import experiment_config
     from hmas.scenarios.registry import get_experiment
 
-    with pytest.raises(InvalidConfigError, match="variants.*accepted: physical, thesis"):
+    with pytest.raises(InvalidConfigError, match="variants.*one of 'physical', 'thesis'"):
         experiment_config(get_experiment("tilting"), quick=False, user={"variants": bad})
-    with pytest.raises(InvalidConfigError, match="accepted: physical, thesis"):
+    with pytest.raises(InvalidConfigError, match="variant.*accepted: 'physical', 'thesis'"):
         check_config(dict(DEFAULTS, variant="exact"))
     with pytest.raises(InvalidConfigError, match="variants"):  # a string is not a list
         validate_config(DEFAULTS, {"variants": "thesis"}, "tilting")
 
 
 def test_other_names_are_checked_too():
-    with pytest.raises(InvalidConfigError, match="controllers.*accepted: NMPC, FL"):
+    with pytest.raises(InvalidConfigError, match="controllers.*one of 'NMPC', 'FL'"):
         check_config(dict(DEFAULTS, controllers=["MPC"]))
     with pytest.raises(InvalidConfigError, match="trajectories"):
         check_config(dict(DEFAULTS, trajectories=[7]))
@@ -96,54 +107,66 @@ def _results(variants: dict | None = None):
     return json.loads(json.dumps(res))
 
 
+def _verdicts(sec):
+    return {r.quantity: evaluate(r).verdict for r in sec.rows}
+
+
 def test_report_verdicts_from_stored_results(tmp_path):
-    # results written before the ``variants`` key existed still report (primary only)
+    """Crafted results, thesis window (counted rows): printed-precision tolerances."""
     sec = report(_results(), tmp_path)
-    by = {r.quantity: r for r in sec.rows}
-    assert by["NMPC traj 1 [physical] ê_p"].verdict == "reproduced"  # 1.6 vs 1.5 cm
-    assert by["NMPC traj 1 [physical] ê_θ"].verdict == "differs"  # 30 vs 7.9 mrad: > x2
-    assert by["NMPC traj 6 [physical] tracked?"].verdict == "reproduced"  # '-' and diverged
-    assert by["FL traj 6 [physical] tracked?"].verdict == "differs"  # '-' but tracked
-    assert by["NMPC traj 2 [physical] ê_p"].verdict == "not run"
-    assert by["NMPC stable under k_m mismatch where FL fails [physical]"].verdict == "holds"
-    assert by["NMPC tracks more trajectories than FL [physical]"].verdict == "fails"  # 1 vs 2
+    v = _verdicts(sec)
+    rows = {r.quantity: r for r in sec.rows}
+    # 1.6 vs printed 1.5 cm: outside ±0.05 (printed precision), so differs (no ×2 rule)
+    assert v["NMPC traj 1 [physical] ê_p"] == "differs"
+    assert v["NMPC traj 1 [physical] ê_θ"] == "differs"
+    assert v["FL traj 1 [physical] ê_p"] == "reproduced"  # 0.9 vs 0.9
+    assert v["FL traj 1 [physical] ê_θ"] == "reproduced"  # 7.0 vs 7.0
+    assert v["NMPC traj 6 [physical] tracked"] == "reproduced"  # '-' and diverged
+    assert v["FL traj 6 [physical] tracked"] == "differs"  # '-' but tracked
+    assert v["NMPC traj 1 [physical] tracked"] == "reproduced"
+    assert v["FL traj 2 [physical] ê_p, ê_θ"] == "not run"
+    assert v["FL traj 2, k_m+20% [physical] tracked"] == "reproduced"  # '-' and diverged
+    assert v["NMPC traj 2, k_m+20% [physical] ê_p"] == "differs"  # 5.0 vs 8.9
+    assert rows["NMPC traj 1 [physical] ê_θ"].errata == "errata.md#rotor-model-conservation"
+    assert rows["FL traj 1 [physical] ê_p"].errata == "errata.md#fl-gains-not-printed"
+    assert all(r.counted for r in sec.rows if r.kind == "number")
     assert THESIS_4_4["NMPC"][6] is None
-    # the variant that was not run is one "not run" row, not a second copy of every cell
-    assert by["Tables 4.4-4.5 [thesis]"].verdict == "not run"
-    assert not any(q.endswith("[thesis] ê_p") for q in by)
-    # 9 compared rows (NMPC 1 x2, NMPC 6, FL 1 x2, FL 6, NMPC k_m+20 x2, FL k_m+20); all but
-    # NMPC 1 ê_θ (30 vs 7.9 mrad) and FL 6 (tracked, thesis '-') within tolerance
-    assert by["Table 4.4-4.5 numbers within tolerance [physical]"].ours == "7/9"
+    # one variant only: the gap row says why it is not run
+    assert v["NMPC ê_θ gap explained by the rotor terms"] == "not run"
+
+
+def test_rows_of_a_run_outside_the_thesis_window_are_not_counted(tmp_path):
+    res = _results()
+    res["window_s"] = [4.0, 8.0]
+    sec = report(res, tmp_path)
+    nums = [r for r in sec.rows if r.kind == "number" and "[physical]" in r.quantity]
+    assert nums and not any(r.counted for r in nums)
+    assert _verdicts(sec)["NMPC traj 1 [physical] ê_p"] == "differs"  # still shown
 
 
 def test_report_puts_both_variants_beside_the_thesis_numbers(tmp_path):
-    thesis_v = {"table_4_4": {"NMPC": {"1": _cell(1.7, 9.0)}, "FL": {"1": _cell(0.9, 7.5,
-                                                                              nmpc=False)}},
+    thesis_v = {"table_4_4": {"NMPC": {"1": _cell(1.52, 11.9)}, "FL": {"1": _cell(0.9, 7.5,
+                                                                               nmpc=False)}},
                 "table_4_5": {"NMPC": {"k_m+20": _cell(5.5, 55.0)},
                               "FL": {"k_m+20": _cell(0, 0, True, nmpc=False)}}}
     sec = report(_results({"thesis": thesis_v}), tmp_path)
     qs = [r.quantity for r in sec.rows]
-    by = {r.quantity: r for r in sec.rows}
+    rows = {r.quantity: r for r in sec.rows}
+    v = _verdicts(sec)
     # the two variants' rows for a cell are adjacent, physical (primary) first
     i = qs.index("NMPC traj 1 [physical] ê_θ")
-    assert qs[i + 1:i + 3] == ["NMPC traj 1 [thesis] ê_p", "NMPC traj 1 [thesis] ê_θ"]
-    # same thesis number, each variant its own verdict: 30 mrad differs, 9 mrad reproduces
-    assert by["NMPC traj 1 [thesis] ê_θ"].thesis == by["NMPC traj 1 [physical] ê_θ"].thesis
-    assert by["NMPC traj 1 [physical] ê_θ"].verdict == "differs"
-    assert by["NMPC traj 1 [thesis] ê_θ"].verdict == "reproduced"
-    assert by["NMPC traj 1 [thesis] ê_θ"].ours == 9.0
+    assert qs[i + 1:i + 4] == ["NMPC traj 1 [thesis] tracked", "NMPC traj 1 [thesis] ê_p",
+                               "NMPC traj 1 [thesis] ê_θ"]
+    assert rows["NMPC traj 1 [thesis] ê_θ"].thesis == rows["NMPC traj 1 [physical] ê_θ"].thesis
+    assert v["NMPC traj 1 [thesis] ê_p"] == "reproduced"  # 1.52 vs 1.5 ± 0.05
+    assert rows["NMPC traj 1 [thesis] ê_θ"].errata == "errata.md#authors-code-parameters"
     # a cell the thesis variant did not run is "not run" for it only
-    assert by["NMPC traj 6 [physical] tracked?"].verdict == "reproduced"
-    assert by["NMPC traj 6 [thesis] ê_p"].verdict == "not run"
-    assert by["NMPC stable under k_m mismatch where FL fails [thesis]"].verdict == "holds"
-    assert "Tables 4.4-4.5 [thesis]" not in by
-    # NMPC 1 x2, FL 1 x2, NMPC k_m+20 x2 (5.5 vs 8.9 cm within x2), FL k_m+20 '-': all 7
-    assert by["Table 4.4-4.5 numbers within tolerance [thesis]"].ours == "7/7"
-    # the text names the default, why, and which variant the published tables used
+    assert v["NMPC traj 6 [physical] tracked"] == "reproduced"
+    assert v["NMPC traj 6 [thesis] ê_p, ê_θ"] == "not run"
+    # rotor-term share of the attitude gap: (30 - 11.9) / (30 - 7.9) = 81.9 %
+    gap = rows["NMPC traj 1 ê_θ gap to Table 4.4 explained by the rotor terms"]
+    assert gap.kind == "info" and gap.ours == pytest.approx(100 * 18.1 / 22.1)
     assert "library default is **physical**" in sec.text
-    assert "**thesis** variant" in sec.text
-    assert "Closest to the published tables in this run: **thesis**" in sec.text
-    assert sec.params["variants"] == ["physical", "thesis"]
 
 
 def test_tiny_run_with_both_variants_writes_compatible_results(tmp_path):
@@ -174,15 +197,17 @@ def test_tiny_run_with_both_variants_writes_compatible_results(tmp_path):
     assert "table_4_4/NMPC/1" in traces and "variants/thesis/table_4_4/NMPC/1" in traces
     assert set(st["figures"]) >= {"fig4_4_position_error.png", "fig4_6_mismatch.png",
                                   "table_4_4_variants.png"}
-    rows = {r.quantity: r for r in report(st, tmp_path).rows}
-    assert rows["NMPC traj 1 [thesis] ê_p"].verdict in ("reproduced", "differs")
+    sec = report(st, tmp_path)
+    assert _verdicts(sec)["NMPC traj 1 [thesis] tracked"] == "reproduced"
+    # a 1 s run is outside the thesis window: its rows are shown, not counted
+    assert not any(r.counted for r in sec.rows if "[thesis]" in r.quantity)
 
 
 @pytest.mark.slow
 def test_quick_run_reproduces_the_qualitative_claims(tmp_path):
     """§4.4.5 / Tables 4.4-4.5 on the --quick configuration (about 1-2 minutes on 2 cores):
-    NMPC tracks more trajectories than FL, FL loses trajectory 3, and the NMPC stays
-    stable under +20 % k_m where FL diverges."""
+    NMPC tracks trajectories 1-3, FL loses trajectory 3, and the NMPC stays stable under
+    +20 % k_m where FL diverges; the thesis variant explains part of the attitude gap."""
     from hmas.campaign import CampaignOptions
     from hmas.scenarios.registry import ExperimentContext
     from hmas.scenarios.tilting import run
@@ -193,13 +218,17 @@ def test_quick_run_reproduces_the_qualitative_claims(tmp_path):
     res = run(ctx)
     stored = json.loads((tmp_path / "results.json").read_text())
     assert stored["params"] == "authors_code" and stored["backend"] in ("casadi", "acados")
-    assert stored["variants"] == {}
+    assert set(stored["variants"]["thesis"]["table_4_4"]) == {"NMPC"}
     for col in ("NMPC", "FL"):
         for cell in stored["table_4_4"][col].values():
             assert {"e_p_cm", "e_theta_mrad", "diverged"} <= set(cell)
     nm = stored["table_4_4"]["NMPC"]
     assert {"solve_ms_median", "solve_ms_p99", "fallbacks"} <= set(nm["1"])
-    verdicts = {r.quantity: r.verdict for r in report(res, tmp_path).rows}
-    assert verdicts["NMPC tracks more trajectories than FL [physical]"] == "holds"
-    assert verdicts["FL loses every trajectory beyond id 2 [physical]"] == "holds"
-    assert verdicts["NMPC stable under k_m mismatch where FL fails [physical]"] == "holds"
+    sec = report(res, tmp_path)
+    v = _verdicts(sec)
+    for q in ("NMPC traj 1", "NMPC traj 2", "NMPC traj 3", "FL traj 1", "FL traj 2",
+              "FL traj 3", "NMPC traj 2, k_m+20%", "FL traj 2, k_m+20%"):
+        assert v[f"{q} [physical] tracked"] == "reproduced", q
+    rows = {r.quantity: r for r in sec.rows}
+    share = rows["NMPC traj 1 ê_θ gap to Table 4.4 explained by the rotor terms"].ours
+    assert 20.0 < share < 100.0  # the rotor terms explain a part of the gap, not all of it

@@ -1,0 +1,140 @@
+"""Runs of the tilting experiment: the cells, the pure per-run function, the aggregation.
+
+Each cell of Tables 4.4-4.5 (per accurate-model variant) is one campaign run of
+:func:`run_cell`, a closed loop of :func:`hmas.sim.systems.tilting.simulate`. The simulation
+has no noise: the seed is recorded, not used.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+
+from hmas.campaign import run_campaign
+from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.tilting.config import TiltingConfig
+
+__all__ = ["cells", "run_one", "run_cell", "aggregate", "run"]
+
+KEEP = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason", "diverged_at_s",
+        "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks", "nmpc_steps", "N",
+        "backend", "wall_time_s", "real_time_factor", "plant_params", "variant")
+"""Metrics of a cell stored in ``results.json``."""
+
+
+def cells(cfg: TiltingConfig) -> list[dict]:
+    """The closed-loop runs of ``cfg``: every cell for the primary variant, then the cells of
+    ``variant_tables`` x ``variant_controllers`` for each other variant."""
+    grid = []
+    for ctrl in cfg.controllers:
+        grid += [("table_4_4", ctrl, str(t), t, ctrl, cfg.N, None) for t in cfg.trajectories]
+    for n in cfg.extended_N:
+        grid += [("table_4_4", f"NMPC_N{n}", str(t), t, "NMPC", n, None)
+                 for t in cfg.extended_ids]
+    for ctrl in cfg.controllers:
+        grid += [("table_4_5", ctrl, f"{par}+{pct:g}", cfg.mismatch_traj, ctrl, cfg.N,
+                  [par, pct]) for par in cfg.mismatch_params for pct in cfg.mismatch_pct]
+    names = ("table", "column", "key", "traj", "controller", "N", "mismatch")
+    out = []
+    for i, variant in enumerate(cfg.variant_order()):
+        out += [dict(zip(names, g), variant=variant) for g in grid
+                if i == 0 or (g[0] in cfg.variant_tables and g[4] in cfg.variant_controllers)]
+    return out
+
+
+def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
+    """The pure per-run function: simulate one cell; returns its metrics and a trace
+    decimated to ``trace_period_s`` (deterministic; ``seed`` is only recorded)."""
+    from hmas.control.tilting.trajectory import trajectory
+    from hmas.models.tilting.params import get_params, with_mismatch
+    from hmas.sim.systems.tilting import SimConfig, simulate
+
+    nominal = get_params(cfg.params)
+    plant = nominal
+    if cell["mismatch"]:
+        par, pct = cell["mismatch"]
+        plant = with_mismatch(nominal, **{par: pct / 100.0})
+    sc = SimConfig(controller=cell["controller"], duration=cfg.duration_s,
+                   t_start=cfg.t_start_s, N=int(cell["N"]), backend=cfg.backend,
+                   variant=cell["variant"], fl_period=cfg.fl_period_s,
+                   rotor_feedback=cfg.rotor_feedback, weights=cfg.nmpc_weights)
+    res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
+    m = dict(res.metrics)
+    m.update({"cell": cell, "seed": int(seed)})
+    idx = np.arange(0, res.t.size, max(1, int(round(cfg.trace_period_s / sc.Ts))))
+    x = res.x[idx]
+    m["trace"] = {
+        "t": np.round(res.t[idx], 4).tolist(),
+        "e_p_cm": np.round(100 * np.linalg.norm(x[:, 0:3] - res.p_ref[idx], axis=1), 4).tolist(),
+        "xy": np.round(x[:, 0:2], 4).tolist(),
+        "alpha": np.round(x[:, 13:17], 4).tolist(),
+        "w_rpm": np.round(x[:, 21:25] * 60 / (2 * math.pi), 1).tolist(),
+    }
+    return m
+
+
+def run_cell(config: dict, run_index: int, seed: int) -> dict:
+    """Campaign run function: :func:`run_one` on cell ``run_index`` of :func:`cells`."""
+    cfg = from_mapping(TiltingConfig, config, "tilting")
+    return run_one(cfg, cells(cfg)[run_index], seed)
+
+
+def aggregate(cfg: TiltingConfig, cl: list[dict], metrics: list, seed: int) -> tuple[dict, dict]:
+    """``(results, traces)`` from the per-cell metrics (None for a failed run). The primary
+    variant's cells are ``results["table_4_4" | "table_4_5"]``, the others'
+    ``results["variants"][name][...]``."""
+    from hmas.control.tilting.trajectory import TABLE_4_4_LIMITS, trajectory
+
+    order = cfg.variant_order()
+    results: dict = {"params": cfg.params, "backend": cfg.backend, "variant": cfg.variant,
+                     "variants_run": order, "seed": int(seed), "config": to_dict(cfg),
+                     "duration_s": cfg.duration_s, "window_s": [cfg.t_start_s, cfg.duration_s],
+                     "divergence": "position error > 2 m or attitude error > 1 rad",
+                     "table_4_4": {}, "table_4_5": {},
+                     "variants": {v: {"table_4_4": {}, "table_4_5": {}} for v in order[1:]}}
+    traces = {}
+    for cell, m in zip(cl, metrics):
+        primary = cell["variant"] == order[0]
+        dest = results if primary else results["variants"][cell["variant"]]
+        out = ({"e_p_cm": None, "e_theta_mrad": None, "diverged": None, "error": "run failed"}
+               if m is None else {k: m[k] for k in KEEP if k in m})
+        dest[cell["table"]].setdefault(cell["column"], {})[cell["key"]] = out
+        if m is not None:
+            name = f'{cell["table"]}/{cell["column"]}/{cell["key"]}'
+            traces[name if primary else f'variants/{cell["variant"]}/{name}'] = (
+                m["trace"] if primary else {k: m["trace"][k] for k in ("t", "e_p_cm")})
+    used = sorted({m["backend"] for m in metrics if m is not None and "backend" in m})
+    if used:  # the concrete backend ("auto" resolves to acados when it works here)
+        results["backend"] = ",".join(used)
+    results["failed_runs"] = int(sum(m is None for m in metrics))
+    results["trajectory_limits"] = {}
+    for tid in cfg.trajectories:
+        v, a = trajectory(tid).peak_speed_accel()
+        results["trajectory_limits"][str(tid)] = {"v_max": v, "a_max": a,
+                                                  "thesis": list(TABLE_4_4_LIMITS[tid])}
+    return results, traces
+
+
+def run(ctx) -> dict:
+    """``hmas reproduce tilting``: every cell through one campaign, the allocation study,
+    ``results.json``, ``traces.json`` and the figures."""
+    from hmas.scenarios.tilting.figures import figures
+
+    cfg = from_mapping(TiltingConfig, ctx.config, "tilting")
+    cl = cells(cfg)
+    res = run_campaign("tilting", run_cell, to_dict(cfg), runs=len(cl), seed=ctx.seed,
+                       store=ctx.out / "campaign.db", options=ctx.campaign)
+    results, traces = aggregate(cfg, cl, res.metrics, ctx.seed)
+    results["quick"] = bool(ctx.quick)
+    results["errors"] = {str(k): str(v)[-500:] for k, v in (res.errors or {}).items()}
+    if cfg.allocation:
+        from hmas.models.tilting.allocation import compare_platforms
+        from hmas.models.tilting.params import get_params
+
+        results["allocation"] = compare_platforms(get_params(cfg.params))
+    (ctx.out / "traces.json").write_text(json.dumps(traces))
+    results["figures"] = [p.name for p in figures(results, traces, ctx.out)]
+    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
+    return results
