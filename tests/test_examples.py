@@ -26,6 +26,7 @@ CASES = {
     "rigidity_analysis": (None, "rigidity_analysis.png",
                           ["FLEXIBLE", "flexible motion 1", "RIGID", "after adding edge"]),
     "formation_sa_vs_ma": (None, "formation_sa_vs_ma.png", ["SA: t_s", "MA: t_s"]),
+    "own_team": (None, "own_team.png", ["SA: settling time", "MA: settling time", "effort"]),
     "localize_target": (None, "localize_target.png", ["estimate p_t", "covariance", "J ="]),
     "tilting_nmpc": ("casadi", "tilting_nmpc.png", ["mean position error", "mean attitude"]),
     "landing_controller": ("casadi", "landing_controller.png", ["-> tracking", "landed at"]),

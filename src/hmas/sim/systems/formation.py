@@ -281,11 +281,22 @@ class Team:
         raise InvalidInputError("the MA baseline needs an edge between a planar agent and a "
                                 "non-planar one (its leader pair); G has none")
 
-    def check_rigid(self) -> dict:
-        """Require ``G`` (and, for a mixed team, each group's sub-framework) to be
-        infinitesimally bearing rigid at ``x*``; returns the reports as dicts."""
+    def check_rigid(self, groups: bool = True) -> dict:
+        """Require ``G`` (and with ``groups``, for a mixed team, each group's sub-framework,
+        which the MA baseline needs) to be infinitesimally bearing rigid at ``x*``.
+
+        Returns
+        -------
+        dict
+            ``name -> report dict`` (:meth:`hmas.rigidity.RigidityReport.to_dict`).
+
+        Raises
+        ------
+        NotRigidError
+            Naming the flexible (sub-)framework and why.
+        """
         out = {"G": require_rigid(self.desired, "formation sensing graph G").to_dict()}
-        if len(self.agent_groups()) == 2:
+        if groups and len(self.agent_groups()) == 2:
             for g, idx in self.agent_groups().items():
                 out[g] = require_rigid(self.sub_team(idx), f"{g} sub-formation").to_dict()
         return out
