@@ -54,19 +54,23 @@ def nmpc_step_setup(N: int, backend: str):
 
 
 def plant_realtime_setup(quick: bool):
-    from hmas.control.tilting.plant import TiltingPlant
+    """Real-time factor of the engine's tilting plant (:class:`TiltingPlantStep`): accurate
+    model + PIDs, one 10 ms interval per call, hover references."""
     from hmas.models.tilting.params import get_params
+    from hmas.sim.systems.tilting import TiltingPlantStep
 
     p = get_params("authors_code")
-    plant = TiltingPlant(p)
-    wr = plant.x[21:25].copy()
+    plant = TiltingPlantStep(p)
+    xs0 = plant.initial_state()
+    u = np.concatenate([np.zeros(4), xs0[21:25]])
     n = 100 if quick else 500
 
     def run() -> float:
+        xs = xs0
         t0 = time.perf_counter()
-        for _ in range(n):
-            plant.advance(np.zeros(4), wr)
-        return n * plant.interval / (time.perf_counter() - t0)
+        for k in range(n):
+            xs = plant.step(xs, u, k * plant.dt)
+        return n * plant.dt / (time.perf_counter() - t0)
 
     return run
 
