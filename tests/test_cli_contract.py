@@ -87,11 +87,11 @@ def test_bare_mavlink_is_a_usage_error(capsys):
 
 @pytest.mark.parametrize("toml, expected", [
     ("[landing]\ntracking_duration = nan\n", "expected a finite number"),
-    ("[landing]\ntracking_duration = -5.0\n", "tracking_duration = -5.0; accepted: a number > 0"),
+    ("[landing]\ntracking_duration = -5.0\n", "tracking_duration: must be > 0.0"),
     ("[landing]\nsim_start = [1, \"a\"]\n", "expected a list of finite numbers"),
-    ("[landing]\nsim_start = [1.0, 2.0, 3.0]\n", "accepted: a list of 2 numbers"),
-    ("[landing]\nplant = \"gazebo\"\n", "accepted: hmas, rotorpy"),
-    ("[landing]\nbearing_dropout_prob = 1.5\n", "a probability in [0, 1)"),
+    ("[landing]\nsim_start = [1.0, 2.0, 3.0]\n", "sim_start: expected 2 values, got 3"),
+    ("[landing]\nplant = \"gazebo\"\n", "accepted: 'hmas', 'rotorpy'"),
+    ("[landing]\nbearing_dropout_prob = 1.5\n", "bearing_dropout_prob: must be <= 1.0"),
     ("[landing]\nnosuch = 1\n", "unknown key 'nosuch'"),
     ("[nosuch]\nx = 1\n", "unknown table [nosuch]"),
     ("[landing\n", "malformed TOML"),

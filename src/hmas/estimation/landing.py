@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError, MeasurementError
-from hmas.geometry import quat_to_rotation
+from hmas.geometry import isotropic_cov, perturb_bearings, quat_to_rotation
 
 __all__ = [
     "decode_relative_position",
@@ -20,6 +20,7 @@ __all__ = [
     "RelativeKFParams",
     "RelativeKF",
     "DecodeResult",
+    "decoder_case",
 ]
 
 
@@ -214,3 +215,48 @@ class RelativeKF:
     @property
     def v_r(self) -> np.ndarray:
         return self.x[3:].copy()
+
+
+def decoder_case(p_x: float, p_z: float, sigma: float, n: int,
+                 rng: np.random.Generator) -> dict:
+    """The decoder's output distribution (thesis Fig. 5.3): decode ``p'_t = p - p'_r`` from
+    ``n`` noisy bearings (exp-map noise, σ [rad]) of a target at the origin seen from ``p =
+    (p_x, 0, p_z)`` [m], altitude and attitude exact.
+
+    Returns
+    -------
+    dict
+        Spread (``std_x``, ``std_y`` [m], ``spread_m = sqrt(trace cov)``), mean and median,
+        normality measures of the x component (skewness, excess kurtosis, D'Agostino-Pearson
+        K² and its p-value; K² and p of y too), ``n_invalid`` (samples flagged invalid) and up
+        to 1000 decoded points ``(x, y)`` rounded to 0.1 mm.
+    """
+    from scipy import stats
+
+    p = np.array([p_x, 0.0, p_z])
+    b0 = -p / np.linalg.norm(p)
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    bs = perturb_bearings(np.tile(b0, (n, 1)), isotropic_cov(sigma), rng, model="exp")
+    pts, invalid = [], 0
+    for b in bs:
+        d = try_decode(b, p_z, q)
+        if d.valid:
+            pts.append(p - d.p_r)
+        else:
+            invalid += 1
+    P = np.asarray(pts)
+    C = np.cov(P[:, :2].T)
+    k2, pval = stats.normaltest(P[:, 0])
+    k2y, pvaly = stats.normaltest(P[:, 1])
+    return {
+        "p_x": float(p_x), "p_z": float(p_z), "n": int(n), "n_invalid": int(invalid),
+        "mean_x": float(P[:, 0].mean()), "mean_y": float(P[:, 1].mean()),
+        "median_x": float(np.median(P[:, 0])),
+        "std_x": float(P[:, 0].std(ddof=1)), "std_y": float(P[:, 1].std(ddof=1)),
+        "iqr_x": float(np.subtract(*np.percentile(P[:, 0], [75, 25]))),
+        "spread_m": float(np.sqrt(np.trace(C))),
+        "skew_x": float(stats.skew(P[:, 0])), "kurtosis_x": float(stats.kurtosis(P[:, 0])),
+        "normality_k2": float(k2), "normality_p": float(pval),
+        "normality_k2_y": float(k2y), "normality_p_y": float(pvaly),
+        "points": P[:1000, :2].round(4).tolist(),
+    }

@@ -275,6 +275,10 @@ class LandingMission:
         if self.plant_dt > self.controller.Ts:
             raise InvalidConfigError(f"LandingMission.plant_dt = {self.plant_dt} s; accepted: "
                                      f"(0, {self.controller.Ts:g}] s (at most Ts)")
+        m = round(self.controller.Ts / self.plant_dt)
+        if abs(m * self.plant_dt - self.controller.Ts) > 1e-9:
+            raise InvalidConfigError(f"LandingMission.plant_dt = {self.plant_dt} s; accepted: a "
+                                     f"step that divides Ts = {self.controller.Ts:g} s")
         if len(self.start) != 2:
             raise InvalidConfigError(f"LandingMission.start must be (x, y) [m], got "
                                      f"{self.start!r}")

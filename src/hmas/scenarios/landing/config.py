@@ -1,0 +1,109 @@
+"""Configuration of the ``landing`` experiment (thesis §5.4): one frozen dataclass.
+
+The thesis prints Table 5.1/5.2 (inside :class:`~hmas.control.landing.LandingControllerConfig`),
+the 2 m tracking altitude, the 5 s trapezoidal descent, a target speed above 1 m/s in
+simulation, the 10 % thrust mismatch of the lab and the Fig. 5.3 study (9 cases, 1000 samples,
+5°, 5 m). Everything else is a setting chosen here and stored in ``results.json``: start points,
+path sizes (sim corner radius 2 m -> 0.72 m/s² in the corners, plus the 0.6 m/s² start ramp),
+the lab target speed (0.3 m/s, turtlebot-like), sensor noise levels (sim 0.5°, 1 cm; lab
+(MOCAP-mimicked) 0.2°, 5 mm), the attitude-estimate noise (0.2°) and the time of converged
+tracking before the landing command (``tracking_duration``: a round 20 s of ours; the thesis
+does not say why it landed when it did, see ``docs/errata.md#landing-mission-not-printed``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hmas.control.landing import LandingControllerConfig
+from hmas.errors import InvalidConfigError
+from hmas.scenarios.config import setting
+
+__all__ = ["LandingConfig", "MISSIONS", "PLANTS", "QUICK", "ROTORPY_VEHICLE_NAMES"]
+
+MISSIONS = ("simulation", "experiment", "experiment_integral")
+"""The three missions of ``results.json`` (campaign runs 0, 1, 2; run 3 is the decoder study)."""
+PLANTS = ("hmas", "rotorpy")
+"""Plants of the ``simulation`` mission."""
+ROTORPY_VEHICLE_NAMES = ("hummingbird", "px4_sihsim_quadx")
+"""RotorPy vehicles (:data:`hmas.interop.rotorpy_adapter.ROTORPY_VEHICLES`)."""
+QUICK: dict = {"tracking_duration": 12.0, "repeats": 1}
+"""``--quick`` overrides."""
+
+_TS = LandingControllerConfig().Ts
+_POS = dict(minimum=0.0, exclusive_minimum=True)
+_NONNEG = dict(minimum=0.0)
+
+
+@dataclass(frozen=True)
+class LandingConfig:
+    """Settings of the ``landing`` experiment (units in each doc)."""
+
+    repeats: int = setting(5, minimum=1,
+                           doc="missions of each kind (seeds); the claims are tested over them")
+    plant_dt: float = setting(0.002, maximum=_TS, **_POS,
+                              doc=f"plant / autopilot step [s], at most the controller period "
+                                  f"Ts = {_TS:g} s")
+    backend: str = setting("auto", doc="NMPC backend (auto, casadi, acados, ...)")
+    tracking_duration: float = setting(20.0, **_POS,
+                                       doc="converged tracking before the landing command [s]")
+    stop_delay: float = setting(0.5, **_NONNEG,
+                                doc="the run ends this long after the supervisor's touchdown [s]")
+    target_delay: float = setting(2.0, **_NONNEG,
+                                  doc="the platform starts this long after tracking starts [s]")
+    attitude_sigma_deg: float = setting(0.2, **_NONNEG, doc="attitude-estimate noise [deg]")
+    attitude_bias_deg: list = setting([0.0, 0.0, 0.0], length=3,
+                                      doc="constant body-frame attitude-estimate bias, a "
+                                          "rotation vector [deg]")
+    sim_start: list = setting([-3.0, -2.0], length=2, doc="simulation UAV start (x, y) [m]")
+    sim_speed: float = setting(1.2, **_POS, doc="simulation platform speed [m/s]")
+    sim_rect_x: float = setting(10.0, **_POS, doc="simulation path length along x [m]")
+    sim_rect_y: float = setting(5.0, **_POS, doc="simulation path length along y [m]")
+    sim_corner_radius: float = setting(2.0, **_POS, doc="simulation path corner radius [m]")
+    sim_bearing_sigma_deg: float = setting(0.5, **_NONNEG, doc="simulation bearing noise [deg]")
+    sim_altitude_sigma: float = setting(0.01, **_NONNEG, doc="simulation altitude noise [m]")
+    exp_start: list = setting([-1.5, -1.0], length=2, doc="lab UAV start (x, y) [m]")
+    exp_speed: float = setting(0.3, **_POS, doc="lab platform speed [m/s]")
+    exp_rect_x: float = setting(2.0, **_POS, doc="lab path length along x [m]")
+    exp_rect_y: float = setting(1.0, **_POS, doc="lab path length along y [m]")
+    exp_corner_radius: float = setting(0.5, **_POS, doc="lab path corner radius [m]")
+    exp_bearing_sigma_deg: float = setting(0.2, **_NONNEG, doc="lab bearing noise [deg]")
+    exp_altitude_sigma: float = setting(0.005, **_NONNEG, doc="lab altitude noise [m]")
+    thrust_mismatch: float = setting(1.10, **_POS,
+                                     doc="assumed over true propeller constant (lab effect)")
+    bearing_dropout_prob: float = setting(0.0, minimum=0.0, maximum=1.0,
+                                          doc="probability of losing a bearing sample, < 1")
+    camera_fov_half_angle_deg: float = setting(0.0, minimum=0.0, maximum=180.0,
+                                               doc="camera half field of view [deg], < 180 "
+                                                   "(0 = unlimited)")
+    k_integral: float = setting(0.15, **_NONNEG, doc="integral-action gain [1/(m s)]")
+    plant: str = setting("hmas", choices=PLANTS, doc="plant of the simulation mission")
+    rotorpy_vehicle: str = setting("px4_sihsim_quadx", choices=ROTORPY_VEHICLE_NAMES,
+                                   doc="RotorPy vehicle (px4_sihsim_quadx: 1 kg, 20 N, the "
+                                       "closest to the thesis's IRIS)")
+    rotorpy_k_w: float = setting(25.0, **_POS, doc="RotorPy cmd_ctbr body-rate gain [1/s]")
+    rotorpy_aero: bool = setting(True, doc="RotorPy aerodynamic drag on")
+    rotorpy_dt: float = setting(0.005, maximum=_TS, **_POS, doc="RotorPy step [s], <= Ts")
+    decoder_cases: int = setting(9, minimum=1, doc="Fig. 5.3 cases k = 0..cases-1")
+    decoder_samples: int = setting(1000, minimum=20,
+                                   doc="samples per case (>= 20 for the normality test)")
+    decoder_sigma_deg: float = setting(5.0, **_POS, doc="Fig. 5.3 bearing noise [deg]")
+    decoder_altitude: float = setting(5.0, **_POS, doc="Fig. 5.3 UAV altitude [m]")
+
+    def check(self) -> None:
+        """Cross-key and open-interval constraints."""
+        for key in ("plant_dt", "rotorpy_dt"):
+            dt = getattr(self, key)
+            m = round(_TS / dt)
+            if abs(m * dt - _TS) > 1e-9:
+                raise InvalidConfigError(f"landing.{key} = {dt!r}; accepted: a step that divides "
+                                         f"the controller period Ts = {_TS:g} s (e.g. 0.002, "
+                                         "0.005, 0.01)")
+        if not self.bearing_dropout_prob < 1.0:
+            raise InvalidConfigError(f"landing.bearing_dropout_prob = "
+                                     f"{self.bearing_dropout_prob!r}; accepted: a probability "
+                                     "in [0, 1)")
+        if not self.camera_fov_half_angle_deg < 180.0:
+            raise InvalidConfigError(f"landing.camera_fov_half_angle_deg = "
+                                     f"{self.camera_fov_half_angle_deg!r}; accepted: [0, 180) "
+                                     "degrees (0 = unlimited)")

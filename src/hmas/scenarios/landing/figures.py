@@ -1,0 +1,100 @@
+"""Figures of the ``landing`` experiment, drawn from stored results only (cf. Figs. 5.3-5.9).
+
+The caller chooses the matplotlib backend (``hmas reproduce`` uses a non-interactive one);
+nothing here selects one.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from hmas.scenarios.landing.config import MISSIONS
+
+__all__ = ["figures"]
+
+
+def _save(fig, path: Path, plt) -> Path:
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
+    tr = r["trace"]
+    t, P, PT = np.asarray(tr["t"]), np.asarray(tr["p"]), np.asarray(tr["p_t"])
+    # Fig. 5.4: trajectories
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*PT.T, "C1", label="target $p_t$")
+    ax.plot(*P.T, "C0", label="UAV $p$")
+    ax.scatter(*P[0], c="k", s=60)
+    ax.scatter(*PT[0], c="k", s=60)
+    for key in ("t_track", "t_land_cmd"):
+        if r.get(key) is not None:
+            ax.scatter(*P[min(int(np.searchsorted(t, r[key])), len(t) - 1)], c="k", s=15)
+    ax.scatter(*P[-1], marker="*", c="C0", s=80)
+    ax.scatter(*PT[-1], marker="*", c="C1", s=80)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.legend()
+    ax.set_title(f"{kind}: trajectories (cf. Fig. 5.4)")
+    figs = [_save(fig, out / f"fig5_4_{kind}.png", plt)]
+    # Fig. 5.5: absolute and relative positions
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, c in enumerate("rgb"):
+        axs[0].plot(t, P[:, i], c, label=f"$p_{'xyz'[i]}$")
+        axs[0].plot(t, PT[:, i], c + "--", lw=0.8)
+        axs[1].plot(t, P[:, i] - PT[:, i], c, label=f"$p_{{r,{'xyz'[i]}}}$")
+    for key in ("t_track", "t_land_cmd", "t_landed"):
+        if r.get(key) is not None:
+            for a in axs:
+                a.axvline(r[key], color="k", lw=0.6, ls=":")
+    axs[0].set_ylabel("absolute [m] (dashed: target)")
+    axs[1].set_ylabel("relative $p - p_t$ [m]")
+    axs[1].set_xlabel("t [s]")
+    for a in axs:
+        a.legend(loc="upper left", ncol=3)
+    axs[0].set_title(f"{kind}: positions (cf. Fig. 5.5 / 5.8)")
+    figs.append(_save(fig, out / f"fig5_5_{kind}.png", plt))
+    # Fig. 5.6: NMPC outputs
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    axs[0].plot(t, tr["f_z"], "k")
+    if r.get("hover_thrust_n"):
+        axs[0].axhline(r["hover_thrust_n"], color="k", ls="--", lw=0.8)
+    axs[0].set_ylabel("$f_z$ [N]")
+    W = np.asarray(tr["w_d"])
+    for i, c in enumerate("rgb"):
+        axs[1].plot(t, W[:, i], c, lw=0.8, label=f"$\\omega_{{d,{'xyz'[i]}}}$")
+    axs[1].set_ylabel("body-rate set-points [rad/s]")
+    axs[1].set_xlabel("t [s]")
+    axs[1].legend(ncol=3)
+    axs[0].set_title(f"{kind}: NMPC outputs (cf. Fig. 5.6 / 5.9)")
+    figs.append(_save(fig, out / f"fig5_6_{kind}.png", plt))
+    return figs
+
+
+def figures(results: dict, out: Path) -> list[Path]:
+    """Figs. 5.4-5.6 of every mission with a trace and Fig. 5.3 of the decoder study; the
+    paths written under ``out``."""
+    import matplotlib.pyplot as plt
+
+    figs: list[Path] = []
+    for kind in MISSIONS:
+        r = results.get(kind) or {}
+        if r.get("trace"):
+            figs += _mission_figures(kind, r, out, plt)
+    ds = results.get("decoder_study") or []
+    if ds:
+        fig, axs = plt.subplots(3, 3, figsize=(10, 9))
+        for a, case in zip(axs.flat, ds):
+            pts = np.asarray(case["points"])
+            a.scatter(pts[:, 0], pts[:, 1], s=2, alpha=0.5)
+            a.plot(0, 0, "r+")
+            a.set_title(f"p_x = {case['p_x']:.1f} m, K²={case['normality_k2']:.0f}", fontsize=9)
+            a.set_aspect("equal", adjustable="datalim")
+        fig.suptitle("Decoded target position $p'_t$ (cf. Fig. 5.3), σ_b = 5°")
+        figs.append(_save(fig, out / "fig5_3_decoder.png", plt))
+    return figs
