@@ -81,7 +81,8 @@ class SupervisorConfig:
     converge_dwell : float
         Time the thresholds must hold [s] (ours).
     tracking_duration : float
-        Time in tracking before the landing command is issued automatically [s]; ``inf``:
+        Time in tracking before the landing command is issued automatically [s] (ours, a
+        round 20 s: the thesis does not print why it landed when it did); ``inf``:
         only on :meth:`MissionSupervisor.request_landing`.
     landing_duration : float
         Duration of the trapezoidal descent [s] (thesis: 5).
@@ -106,7 +107,7 @@ class SupervisorConfig:
     converge_xy: float = 0.3
     converge_z: float = 0.2
     converge_dwell: float = 2.0
-    tracking_duration: float = 26.7
+    tracking_duration: float = 20.0
     landing_duration: float = 5.0
     z_land_end: float = 0.0
     touchdown_alt: float = 0.015
