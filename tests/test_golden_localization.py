@@ -13,8 +13,10 @@ unchanged by the move --
   engine's Euler step computes (``x + dt f(x, u)`` with ``f = u``); sample times are ``k T``
   in both.
 
-Not compared: wall times (machine dependent). Keys added after the golden was taken (e.g. the
-configuration) are not compared either; every golden key must still be present.
+Not compared: wall times (machine dependent) and the figure file names (the run here is the pure
+``compute(config, seed)``, which draws no figure; ``test_localization_validation`` checks the
+files). Keys added after the golden was taken (e.g. the configuration) are not compared either;
+every other golden key must still be present.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import pytest
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "localization_reproduce_quick.json")
                     .read_text())
-MACHINE = ("validation_wall_time_s", "wall_time_s")
+MACHINE = ("validation_wall_time_s", "wall_time_s", "figures")
 
 
 def _diff(want, got, path: str, out: list[str]) -> None:
@@ -60,16 +62,16 @@ def _diff(want, got, path: str, out: list[str]) -> None:
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
-    from hmas.campaign import CampaignOptions
+def results():
     from hmas.cli.reproduce import experiment_config
-    from hmas.scenarios.registry import ExperimentContext, get_experiment
+    from hmas.scenarios.config import from_mapping
+    from hmas.scenarios.localization import LocalizationConfig, compute
+    from hmas.scenarios.registry import get_experiment
 
-    exp = get_experiment("localization")
-    cfg = experiment_config(exp, quick=True)
-    ctx = ExperimentContext(out=tmp_path_factory.mktemp("loc"), config=cfg, seed=GOLDEN["seed"],
-                            quick=True, campaign=CampaignOptions(workers=1, backend="serial"))
-    return json.loads(json.dumps(exp.run(ctx)))
+    cfg = experiment_config(get_experiment("localization"), quick=True)  # as hmas reproduce
+    assert cfg["runs"] == GOLDEN["trials"]
+    return json.loads(json.dumps(compute(from_mapping(LocalizationConfig, cfg, "quick"),
+                                         GOLDEN["seed"])[0]))
 
 
 def test_quick_run_matches_golden_bit_for_bit(results):
