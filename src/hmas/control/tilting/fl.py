@@ -95,6 +95,17 @@ def fl_model_function(params: TiltingParams):
     return ca.Function("fl_model", [q, om, al, us], [pdd, wd, A, b])
 
 
+@lru_cache(maxsize=32)
+def _flat_model_function(params: TiltingParams):
+    """:func:`fl_model_function` with its outputs stacked ``[p̈, ω̇, vec(A), b]`` (60,): one
+    conversion per call, the same arithmetic."""
+    ca = require_casadi()
+    f = fl_model_function(params)
+    ins = [ca.SX.sym(n, k) for n, k in (("q", 4), ("om", 3), ("al", 4), ("us", 4))]
+    pdd, wd, A, b = f(*ins)
+    return ca.Function("fl_model_flat", ins, [ca.vertcat(pdd, wd, ca.vec(A), b)])
+
+
 class FeedbackLinearization:
     """The FL baseline controller (see module docstring).
 
@@ -111,7 +122,7 @@ class FeedbackLinearization:
         self.params = params
         self.gains = gains or FlGains()
         self.dt = float(dt)
-        self._f = fl_model_function(params)
+        self._f = _flat_model_function(params)
         self.sigma = np.asarray(params.sigma, dtype=float)
         self.u_max = params.w_max**2
         self.u_min = (0.01 * params.w_max) ** 2
@@ -132,8 +143,9 @@ class FeedbackLinearization:
         x = np.asarray(x, dtype=float)
         p, q, v, om, al = x[0:3], x[3:7], x[7:10], x[10:13], x[13:17]
         q_r = np.array([1.0, 0.0, 0.0, 0.0]) if q_r is None else np.asarray(q_r, float)
-        pdd, wd, A, b = (np.asarray(o) for o in self._f(q, om, al, self.u_c))
-        pdd, wd, b = pdd.reshape(-1), wd.reshape(-1), b.reshape(-1)
+        out = self._f(q, om, al, self.u_c).full().reshape(-1)
+        pdd, wd, b = out[0:3], out[3:6], out[54:60]
+        A = np.ascontiguousarray(out[6:54].reshape(8, 6).T)  # vec(A) is column-major
         Kp, Ko = self.gains.K_p, self.gains.K_o
         nu_p = ref[3] + Kp[0] * (ref[2] - pdd) + Kp[1] * (ref[1] - v) + Kp[2] * (ref[0] - p)
         qe = quat_multiply(quat_conjugate(q), q_r)

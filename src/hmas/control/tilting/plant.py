@@ -27,7 +27,8 @@ from hmas.models.tilting._sym import require_casadi
 from hmas.models.tilting.accurate import accurate_rhs_sx
 from hmas.models.tilting.params import TiltingParams
 
-__all__ = ["pid_configs", "plant_function", "initial_pid_state", "TiltingPlant", "NS_PID"]
+__all__ = ["pid_configs", "plant_function", "plant_step_function", "initial_pid_state",
+           "TiltingPlant", "NS_PID"]
 
 NS_PID = 16
 
@@ -82,6 +83,23 @@ def plant_function(params: TiltingParams, variant: str = "physical", dt: float =
         usum = usum + uk
     return ca.Function("plant_interval", [x, s, r], [xk, sk, usum / substeps],
                        ["x", "s", "r"], ["xn", "sn", "u_mean"])
+
+
+@lru_cache(maxsize=32)
+def plant_step_function(params: TiltingParams, variant: str = "physical", dt: float = 1e-3,
+                        substeps: int = 10):
+    """CasADi Function ``(xs (41), r (8)) -> xs' (41)``: :func:`plant_function` on the
+    stacked state ``xs = [x (25), s (16)]`` (one input and one output to convert per call,
+    the same arithmetic)."""
+    ca = require_casadi()
+    one = _single_step(params, variant, float(dt))
+    xs = ca.MX.sym("xs", 25 + NS_PID)
+    r = ca.MX.sym("r", 8)
+    xk, sk = xs[0:25], xs[25:25 + NS_PID]
+    for _ in range(int(substeps)):
+        xk, sk, _u = one(xk, sk, r)
+    return ca.Function("plant_interval_stacked", [xs, r], [ca.vertcat(xk, sk)], ["xs", "r"],
+                       ["xs_next"])
 
 
 def initial_pid_state(params: TiltingParams, x: np.ndarray) -> np.ndarray:

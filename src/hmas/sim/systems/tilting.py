@@ -12,7 +12,7 @@ Parts (all engine parts, no loop of their own):
 * **plant** :class:`TiltingPlantStep`: the accurate multibody model (one RK4 step of 1 ms,
   :func:`hmas.models.integrators.rk4_step`) with the eight low-level PIDs (4.33) in the loop,
   advanced one *controller interval* per engine step by one CasADi call
-  (:func:`hmas.control.tilting.plant.plant_function`). Its state is the accurate-model state
+  (:func:`hmas.control.tilting.plant.plant_step_function`). Its state is the accurate-model state
   (25,) followed by the PID state (16,);
 * **stages** ``"state"`` (full-state feedback, as in the thesis: the accurate-model state) and
   ``"reference"`` (:class:`TrajectoryReference`: the smoothed trajectory (4.34)-(4.35) and its
@@ -44,7 +44,7 @@ import numpy as np
 from hmas.control.tilting.fl import FeedbackLinearization
 from hmas.control.tilting.limits import actuator_limits, attitude_error_angle
 from hmas.control.tilting.nmpc import TiltingNmpc, nmpc_references
-from hmas.control.tilting.plant import initial_pid_state, plant_function
+from hmas.control.tilting.plant import initial_pid_state, plant_step_function
 from hmas.control.tilting.trajectory import InfinityTrajectory, trajectory
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.models.tilting.params import WEIGHT_SETS, TiltingParams, get_params
@@ -173,7 +173,7 @@ class TiltingPlantStep:
         self.variant = variant
         self.dt = float(interval)
         self.substeps = ticks_per_period(interval, dt, "controller period")
-        self._f = plant_function(params, variant, float(dt), self.substeps)
+        self._f = plant_step_function(params, variant, float(dt), self.substeps)
 
     def initial_state(self, x0: np.ndarray | None = None) -> np.ndarray:
         """``[x0, PIDs in equilibrium with x0]`` (41,); hover at the origin by default."""
@@ -185,8 +185,7 @@ class TiltingPlantStep:
 
     def step(self, xs: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
         """Advance ``[x, s]`` by one interval with the references ``u`` (8,) held."""
-        xn, sn, _ = self._f(xs[:25], xs[25:], u)
-        return np.concatenate([np.asarray(xn).reshape(-1), np.asarray(sn).reshape(-1)])
+        return self._f(xs, u).full().reshape(-1)
 
 
 class FullState:
