@@ -20,6 +20,8 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 import hmas
 from hmas import __version__
 from hmas.errors import InvalidConfigError
@@ -211,7 +213,10 @@ def _fmt(v: Any, precision: int | None = None) -> str:
         f = float(v)
         return f"{f:.{precision}f}" if math.isfinite(f) else str(f)
     if isinstance(v, float):
-        return f"{v:.4g}"
+        t = f"{v:.4g}"
+        if "e" in t and 1e-3 <= abs(v) < 1e6:  # 4 significant digits, no exponent
+            t = np.format_float_positional(float(t), trim="-")
+        return t
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_fmt(x, precision) for x in v) + "]"
     if hasattr(v, "dtype") and hasattr(v, "item") and getattr(v, "ndim", 1) == 0:

@@ -87,25 +87,35 @@ def _number(row: Comparison) -> Verdict:
                                     row.reason))
 
 
+def _test_facts(t) -> str:
+    """N, statistic, the two p-values, the CI and the detail of a test, in one clause."""
+    parts = [f"N = {t.n}"]
+    if t.statistic is not None:
+        parts.append(f"statistic {_g(t.statistic)}")
+    if t.p_value is not None and t.p_opposite is not None:
+        parts.append(f"p = {_g(t.p_value)}, opposite p = {_g(t.p_opposite)}")
+    if t.ci is not None:
+        parts.append(f"CI [{_g(t.ci[0])}, {_g(t.ci[1])}]")
+    return ", ".join(parts) + (f"; {t.detail}" if t.detail else "")
+
+
 def _claim(row: Comparison) -> Verdict:
     t = row.test
     if t is None or t.n == 0:
         return Verdict("not run", row.reason or "no test of this claim was run")
-    desc = t.describe()
+    facts = _test_facts(t)
     if t.p_value is None or t.p_opposite is None:
-        return Verdict("inconclusive", _join(f"too few runs for the test ({desc})", row.reason))
+        return Verdict("inconclusive", _join(f"too few runs for {t.name} ({facts})", row.reason))
     held, failed = t.p_value < t.alpha, t.p_opposite < t.alpha
     if held and failed:
-        return Verdict("inconclusive", f"the test is significant both ways ({desc})")
+        return Verdict("inconclusive", f"{t.name} is significant both ways ({facts})")
     if held:
-        return Verdict("claim holds", f"p = {_g(t.p_value)} < α = {t.alpha:g} at N = {t.n} "
-                                      f"({desc})")
+        return Verdict("claim holds", f"p < α = {t.alpha:g} ({facts})")
     if failed:
-        return Verdict("claim fails", _join(f"opposite direction p = {_g(t.p_opposite)} < "
-                                            f"α = {t.alpha:g} at N = {t.n} ({desc})",
-                                            row.reason))
+        return Verdict("claim fails", _join(f"the opposite is significant: p < α = {t.alpha:g} "
+                                            f"({facts})", row.reason))
     return Verdict("inconclusive", _join(f"neither direction significant at α = {t.alpha:g} "
-                                         f"with N = {t.n} ({desc})", row.reason))
+                                         f"({facts})", row.reason))
 
 
 def evaluate(row: Comparison | Row) -> Verdict:

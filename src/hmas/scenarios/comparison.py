@@ -288,7 +288,8 @@ def _wilcoxon_p(d: np.ndarray, alternative: str) -> tuple[float, float]:
 
 def paired_test(a: Any, b: Any, claim: str = "less", alpha: float = 0.05,
                 method: str = "wilcoxon", n_boot: int = 10000,
-                rng: np.random.Generator | int | None = None) -> ClaimTest:
+                rng: np.random.Generator | int | None = None,
+                labels: tuple[str, str] = ("a", "b")) -> ClaimTest:
     """Test the claim that ``a`` is less (or greater) than ``b``, runs paired by seed.
 
     Parameters
@@ -312,6 +313,8 @@ def paired_test(a: Any, b: Any, claim: str = "less", alpha: float = 0.05,
         Bootstrap resamples.
     rng : numpy.random.Generator, int or None
         Bootstrap randomness; None uses a fixed seed (0) so a report is reproducible.
+    labels : tuple of str
+        Names of ``a`` and ``b`` in ``detail`` (e.g. ``("SA", "MA")``).
 
     Returns
     -------
@@ -332,14 +335,19 @@ def paired_test(a: Any, b: Any, claim: str = "less", alpha: float = 0.05,
     a, b, dropped = _paired_arrays(a, b)
     d = a - b
     n = int(d.size)
-    what = f"a {'<' if claim == 'less' else '>'} b"
+    if (not isinstance(labels, (tuple, list)) or len(labels) != 2
+            or not all(isinstance(x, str) for x in labels)):
+        raise InvalidInputError(f"labels must be two names, got {labels!r}")
+    la, lb = labels
+    what = f"{la} {'<' if claim == 'less' else '>'} {lb}"
     opposite = "greater" if claim == "less" else "less"
     extra = f"; {dropped} non-finite pair(s) dropped" if dropped else ""
     if method == "wilcoxon":
         name = "Wilcoxon signed-rank (paired)"
         nz = int(np.count_nonzero(d))
         med = float(np.median(d)) if n else math.nan
-        det = f"claim {what}; median a - b = {med:.4g}; {n - nz} zero difference(s){extra}"
+        det = f"claim {what}; median {la} - {lb} = {med:.4g}"
+        det += (f"; {n - nz} zero difference(s) dropped" if n - nz else "") + extra
         if nz < 1:
             return ClaimTest(name, n, None, None, None, alpha, detail=det)
         stat, p = _wilcoxon_p(d, claim)
@@ -363,7 +371,8 @@ def paired_test(a: Any, b: Any, claim: str = "less", alpha: float = 0.05,
         p = float((wrong + 1) / (n_boot + 1))
         p_opp = float((right + 1) / (n_boot + 1))
         lo, hi = np.quantile(means, [alpha, 1 - alpha])
-        det = (f"claim {what}; mean a - b = {d.mean():.4g}; CI is the {100 * (1 - 2 * alpha):g} % "
+        det = (f"claim {what}; mean {la} - {lb} = {d.mean():.4g}; "
+               f"CI is the {100 * (1 - 2 * alpha):g} % "
                f"percentile interval (its {'upper' if claim == 'less' else 'lower'} end is the "
                f"one-sided {100 * (1 - alpha):g} % bound); {n_boot} resamples{extra}")
         return ClaimTest(name, n, float(d.mean()), p, p_opp, alpha, (float(lo), float(hi)), det)
@@ -447,7 +456,7 @@ def one_sample_test(x: Any, value: float, claim: str = "less", alpha: float = 0.
         return float(r.statistic), float(r.pvalue)
 
     what = {"less": f"location < {value:g}", "greater": f"location > {value:g}",
-            "two-sided-equal": f"|location - {value:g}| < {margin}"}[claim]
+            "two-sided-equal": f"|location - {value:g}| < {margin:g}" if margin else ""}[claim]
     det = f"claim {what}; {'mean' if method == 't' else 'median'} = {loc:.4g}{extra}"
     if claim in ("less", "greater"):
         opposite = "greater" if claim == "less" else "less"
