@@ -1,5 +1,14 @@
-"""Report: figures and thesis-vs-this-run tables, rendered to Markdown and HTML."""
+"""Report: verdicts of the declared comparison rows, figures, the HTML/Markdown report.
 
-from hmas.report.types import VERDICTS, Row, Section
+Experiments declare rows with :mod:`hmas.scenarios.comparison` (``number``, ``claim``,
+``by_construction``, ``info``, ``not_run``) in a :class:`Section`; :func:`evaluate` decides every
+verdict; :func:`hmas.report.build.build_report` writes ``report.md``, ``report.html`` and
+``summary.json``. :class:`Row` (a verdict set by the experiment itself) is the legacy form, still
+accepted.
+"""
 
-__all__ = ["VERDICTS", "Row", "Section"]
+from hmas.report.types import Row
+from hmas.report.verdicts import Verdict, evaluate
+from hmas.scenarios.comparison import VERDICTS, Comparison, Section
+
+__all__ = ["VERDICTS", "Comparison", "Row", "Section", "Verdict", "evaluate"]

@@ -30,8 +30,8 @@ from hmas.report.types import VERDICTS as LEGACY_VERDICTS
 from hmas.report.types import Row
 from hmas.scenarios.comparison import VERDICTS, Comparison, _finite
 
-__all__ = ["Verdict", "evaluate", "is_counted", "is_explained", "counts", "status",
-           "COUNTED_VERDICTS"]
+__all__ = ["VERDICTS", "Verdict", "evaluate", "is_counted", "is_explained", "counts", "status",
+           "COUNTED_VERDICTS", "row_record"]
 
 COUNTED_VERDICTS = ("reproduced", "differs", "claim holds", "claim fails", "inconclusive")
 """Verdicts a counted row can have (``not run`` of a counted row is shown, not counted)."""
