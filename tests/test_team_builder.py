@@ -153,3 +153,16 @@ def test_ma_needs_both_kinds():
     team = Team.build(["uav"] * 3, [[0, 0, 0], [1, 0, 0], [0, 1, 1]])
     with pytest.raises(InvalidInputError, match="planar agents"):
         ma_controller(team)
+
+
+def test_doc_snippet_runs():
+    """The first Python block of docs/formation.md ("use it for your own robots") runs."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "formation.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    ns: dict = {}
+    exec(compile(code, "docs/formation.md", "exec"), ns)
+    assert ns["run"].t_s is not None and ns["run"].E_s > 0
+    assert ns["ma"].ugv.tolist() == [0, 1, 2] and ns["ma"].uav.tolist() == [3, 4]
