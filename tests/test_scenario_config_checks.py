@@ -214,3 +214,48 @@ def test_subprocess_bad_config_exits_2_with_one_line(tmp_path):
     assert "accepted: 'complete', 'ring_diagonal', 'minimal'" in proc.stderr
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+# ---------------------------------------------------------------- tilting (one dialect)
+TILTING_BAD = [
+    ({"variant": "exact"}, "variant", "'exact'"),
+    ({"variants": ["physical", "printed"]}, "variants", "'printed'"),
+    ({"variant_controllers": ["MPC"]}, "variant_controllers", "'MPC'"),
+    ({"controllers": ["MPC"]}, "controllers", "'MPC'"),
+    ({"trajectories": [7]}, "trajectories", "7"),
+    ({"extended_ids": [0]}, "extended_ids", "0"),
+    ({"mismatch_traj": 9}, "mismatch_traj", "9"),
+    ({"mismatch_params": ["k_t"]}, "mismatch_params", "'k_t'"),
+    ({"N": 0}, "N", "0"),
+    ({"extended_N": [0]}, "extended_N", "0"),
+    ({"duration_s": 0.0}, "duration_s", "0"),
+    ({"t_start_s": 30.0}, "t_start_s", "30"),  # the window must start before the end (20 s)
+    ({"fl_period_s": 0.0}, "fl_period_s", "0"),
+    ({"backend": "osqp"}, "backend", "'osqp'"),
+    ({"nmpc_weights": "mine"}, "nmpc_weights", "'mine'"),
+    ({"rotor_feedback": "both"}, "rotor_feedback", "'both'"),
+    ({"horizon": 30}, "horizon", "unknown key"),
+]
+
+
+@pytest.mark.parametrize("name, overrides, key, text", _cases("tilting", TILTING_BAD))
+def test_tilting_bad_value_exits_2_naming_the_key_and_what_is_accepted(
+        tmp_path, capsys, monkeypatch, name, overrides, key, text):
+    monkeypatch.chdir(tmp_path)
+    cfg = tmp_path / "bad.toml"
+    _write_config(cfg, name, overrides)
+    out = tmp_path / "out"
+    assert main(["reproduce", name, "--config", str(cfg), "--out", str(out)]) == 2
+    err = _one_error_line(capsys)
+    assert (f"tilting.{key}" in err or f"'{key}'" in err) and text in err, err
+    assert any(w in err for w in ("accepted", "expected", "must be", "one of")), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml"]
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_tilting_defaults_and_quick_configs_pass(quick):
+    from hmas.cli.reproduce import experiment_config
+
+    exp = get_experiment("tilting")
+    cfg = experiment_config(exp, quick=quick)
+    assert exp.check(copy.deepcopy(cfg)).duration_s == (8.0 if quick else 20.0)
