@@ -17,11 +17,12 @@ received
 
 Vehicle-side behaviour (PX4-like, simplified): setpoints act only when armed in OFFBOARD
 (``auto_arm`` starts it so); when they stop for ``offboard_timeout_s`` while flying the vehicle
-lands by itself (level, 0.5 m/s down, using its true state). Ground contact: the vehicle
-rests on the ground plane z = 0 (the platform's deck is at the same height); in contact over the
-platform it moves with it. Touchdown is the first contact after having flown above 0.3 m; the
-touchdown error is the horizontal distance to the platform centre; the vehicle disarms after
-0.5 s on the ground with low thrust.
+lands by itself (level, 0.5 m/s down, using its true state). The physics is an engine
+:class:`~hmas.sim.engine.Simulation` with the one ground-contact rule of hmas,
+:class:`hmas.sim.contact.GroundContact` (ground plane z = 0, the platform's square deck at the
+same height carries a vehicle that touched down on it; touchdown is the first contact after
+having flown above 0.3 m, its error the horizontal distance to the platform centre); the
+vehicle disarms after 0.5 s on the ground with low thrust.
 
 The simulation runs in real time (plant step ``dt``, telemetry at their rates) and writes a
 JSON summary: landed, on the platform, touchdown error, setpoint count and rate.
@@ -48,6 +49,10 @@ from hmas.interop.mavlink import (
     PX4_MAIN_MODE_OFFBOARD,
     open_connection,
 )
+from hmas.models.quadrotor import G
+from hmas.sim.contact import GroundContact
+from hmas.sim.engine import Simulation
+from hmas.sim.systems.landing import QuadrotorPlant
 
 __all__ = ["VehicleSimConfig", "VehicleSim", "run_vehicle_sim", "VEHICLES"]
 
@@ -150,8 +155,40 @@ class VehicleSimConfig:
                 raise InvalidConfigError(f"sim {k} must be > 0, got {v}")
 
 
+class _State:
+    """Engine stage ``state``: the true state, read by the autopilot's rate loop."""
+
+    name = "state"
+
+    def __init__(self, dt: float) -> None:
+        self.period = dt
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        return x
+
+
+class _Autopilot:
+    """Engine controller ``autopilot`` at the plant step: the mode logic of
+    :meth:`VehicleSim._control`, the rate PID and the allocation -> squared rotor speeds."""
+
+    name = "autopilot"
+
+    def __init__(self, vs: VehicleSim) -> None:
+        self.vs, self.period = vs, vs.c.dt
+
+    def step(self, t: float, signals: dict) -> np.ndarray:
+        vs = self.vs
+        f_cmd, w_ref = vs._control()
+        tau = vs.rate_ctrl.torque(w_ref, signals["state"][10:13], self.period)
+        w2 = np.zeros(4) if f_cmd <= 0.0 else \
+            vs.qm.allocate(f_cmd, tau, vs.params.mixer_inv, vs.params)
+        vs.f_z = float(vs.params.mixer[0] @ w2)
+        return w2
+
+
 class VehicleSim:
-    """The simulated vehicle, platform and sensors (no I/O; driven by :func:`run_vehicle_sim`)."""
+    """The simulated vehicle, platform and sensors (no I/O; driven by :func:`run_vehicle_sim`).
+    The physics is an engine :class:`~hmas.sim.engine.Simulation` (:attr:`engine`)."""
 
     def __init__(self, config: VehicleSimConfig) -> None:
         from hmas.models import quadrotor as qm
@@ -179,10 +216,15 @@ class VehicleSim:
         self.alt_sensor = AltitudeSensor(
             AltitudeSensorParams(rate_hz=config.distance_hz, sigma=config.altitude_sigma), rng)
         self.thrust_model = ThrustModel(self.params.mass, config.hover_thrust, config.thrust_model)
-        self.x = np.zeros(13)
-        self.x[0:3] = config.start
-        self.x[6] = 1.0
-        self.t = 0.0
+        x0 = np.zeros(13)
+        x0[0:3] = config.start
+        x0[6] = 1.0
+        self.contact = GroundContact(lambda t: self.path.state(t)[0],
+                                     deck_half_size=config.platform_half_size)
+        self.f_z = 0.0
+        self.engine = Simulation(
+            QuadrotorPlant(self.params, config.dt), x0, contact=self.contact,
+            stages=[_State(config.dt)], controllers=[_Autopilot(self)])
         self.armed = config.auto_arm
         self.main_mode = PX4_MAIN_MODE_OFFBOARD if config.auto_arm else PX4_MAIN_MODE_POSCTL
         self.sub_mode = 0
@@ -202,6 +244,16 @@ class VehicleSim:
         self.failsafe_steps = 0
 
     # -- state
+    @property
+    def x(self) -> np.ndarray:
+        """True state (13,) ``[p, v, q, ω]`` (world ENU, body FLU)."""
+        return self.engine.x
+
+    @property
+    def t(self) -> float:
+        """Simulated time [s]."""
+        return self.engine.t
+
     @property
     def p(self) -> np.ndarray:
         return self.x[0:3]
@@ -274,55 +326,31 @@ class VehicleSim:
             R = quat_to_rotation(self.q)
             rates = 2.0 * np.cross([0.0, 0.0, 1.0], R.T @ np.array([0.0, 0.0, 1.0]))
             m = self.params.mass
-            f = m * (9.81 + 2.0 * (-0.5 - self.x[5])) / max(R[2, 2], 0.5)
+            f = m * (G + 2.0 * (-0.5 - self.x[5])) / max(R[2, 2], 0.5)
             return float(np.clip(f, 0, self.params.f_z_max)), rates
         return 0.0, np.zeros(3)
 
     def step(self) -> None:
-        """Advance the plant by ``dt``: the library model of :mod:`hmas.models.quadrotor`
-        (rate PID, thrust-priority allocation through the mixer (5.4) with the rotor limits,
-        RK4 of (5.3) with the rotor speeds held over the step, quaternion renormalised)."""
-        qm = self.qm
-        dt = self.c.dt
-        f_cmd, w_ref = self._control()
-        tau = self.rate_ctrl.torque(w_ref, self.x[10:13], dt)
-        if f_cmd <= 0.0:
-            w2 = np.zeros(4)
-        else:
-            w2 = qm.allocate(f_cmd, tau, self.params.mixer_inv, self.params)
-        wrench = self.params.mixer @ w2
-        x = qm.quadrotor_step(self.x, None, self.params, dt, wrench=wrench)
-        self.t += dt
-        pt, vt = self.target()
-        f_z = float(wrench[0])
-        if x[2] <= 0.0:
-            # ground contact (deck at the ground's height): no penetration; resting when the
-            # thrust cannot lift the vehicle
-            x[2] = 0.0
-            if f_z < self.params.mass * 9.81 or x[5] < 0:
-                x[5] = max(x[5], 0.0)
-            if f_z < self.params.mass * 9.81:
-                on = np.all(np.abs(x[0:2] - pt[0:2]) <= self.c.platform_half_size)
-                x[3:5] = vt[0:2] if on else 0.0
-                x[5] = 0.0
-                yaw = 2 * math.atan2(x[9], x[6])
-                x[6:10] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
-                x[10:13] = 0.0
-                self.rate_ctrl.reset()
-            if not self.in_contact:
-                self.in_contact = True
-                if self.max_altitude > 0.3 and self.t_touchdown is None:
-                    self.t_touchdown = self.t
-                    d = x[0:2] - pt[0:2]
-                    self.touchdown_error = float(np.linalg.norm(d))
-                    self.on_platform = bool(np.all(np.abs(d) <= self.c.platform_half_size))
-                    self._event(f"touchdown, {self.touchdown_error:.3f} m from the platform "
-                                f"centre ({'on' if self.on_platform else 'off'} the platform)")
-        else:
-            self.in_contact = False
-        self.x = x
+        """Advance by ``dt``: one tick of the engine :class:`~hmas.sim.engine.Simulation` (the
+        autopilot: rate PID and thrust-priority allocation (5.4) with the rotor limits; the
+        plant :class:`~hmas.sim.systems.landing.QuadrotorPlant`, RK4 of (5.3); the one ground
+        contact rule :class:`~hmas.sim.contact.GroundContact` with the platform's deck), then
+        the vehicle-side bookkeeping (touchdown event, auto-disarm)."""
+        was_in_contact = self.contact.in_contact
+        self.engine.tick()
+        x, dt, weight = self.x, self.c.dt, self.params.mass * G
+        if self.contact.in_contact and self.f_z < weight:
+            self.rate_ctrl.reset()  # resting on the ground: the rate loop does not wind up
+        td = self.contact.touchdown
+        if td is not None and self.t_touchdown is None and not was_in_contact:
+            self.t_touchdown = td["t"]
+            self.touchdown_error = td["xy_error"]
+            self.on_platform = bool(td["on_platform"])
+            self._event(f"touchdown, {self.touchdown_error:.3f} m from the platform "
+                        f"centre ({'on' if self.on_platform else 'off'} the platform)")
+        self.in_contact = self.contact.in_contact
         self.max_altitude = max(self.max_altitude, float(x[2]))
-        if self.in_contact and self.armed and f_z < 0.3 * self.params.mass * 9.81:
+        if self.in_contact and self.armed and self.f_z < 0.3 * weight:
             self._ground_low_thrust += dt
             if self._ground_low_thrust > 0.5 and self.t_touchdown is not None:
                 self.armed = False

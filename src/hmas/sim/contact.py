@@ -10,8 +10,10 @@ scalar-first):
    speed at contact, horizontal offset and distance to the platform centre); the vehicle does
    not penetrate the ground (``z = 0``); while it is not climbing (``v_z <= 0``) it rests:
    velocity and body rates zero, attitude levelled keeping its yaw;
-3. after the touchdown the vehicle is carried by the platform (it keeps its offset to the
-   platform centre).
+3. after a touchdown on the platform's deck (anywhere with ``deck_half_size = None``: the
+   platform as a point on the ground, as in (5.5); within ``deck_half_size`` of its centre
+   along x and y otherwise) the vehicle is carried by the platform, keeping its offset to the
+   centre; off the deck it stays where it landed.
 
 The contact flag and the touchdown are also written to the engine's signals
 (``signals["contact"]``, ``signals["touchdown"]``).
@@ -52,6 +54,9 @@ class GroundContact:
     airborne_altitude : float
         [m] height above which the vehicle counts as having taken off (a contact before that
         is not a touchdown).
+    deck_half_size : float, optional
+        [m] half side of the square deck centred on the platform; None: the platform carries
+        the vehicle wherever it touches down.
 
     Attributes
     ----------
@@ -62,14 +67,19 @@ class GroundContact:
     """
 
     def __init__(self, platform: Callable[[float], np.ndarray] | None = None,
-                 airborne_altitude: float = 0.3) -> None:
+                 airborne_altitude: float = 0.3, deck_half_size: float | None = None) -> None:
         if platform is not None and not callable(platform):
             raise InvalidInputError("GroundContact.platform must be callable t -> (3,) position")
         if not (np.isfinite(airborne_altitude) and airborne_altitude > 0):
             raise InvalidConfigError(
                 f"airborne_altitude must be a finite height > 0 [m], got {airborne_altitude}")
+        if deck_half_size is not None and not (np.isfinite(deck_half_size)
+                                               and deck_half_size > 0):
+            raise InvalidConfigError(
+                f"deck_half_size must be None or a finite size > 0 [m], got {deck_half_size}")
         self.platform = platform
         self.airborne_altitude = float(airborne_altitude)
+        self.deck_half_size = None if deck_half_size is None else float(deck_half_size)
         self.reset()
 
     def reset(self) -> None:
@@ -92,14 +102,16 @@ class GroundContact:
         if self.in_contact:
             pxy = self._platform_xy(t)
             if self.airborne and self.touchdown is None:
-                self.touchdown = Touchdown(t=t, xy_error=float(np.linalg.norm(x[0:2] - pxy)),
-                                           vz=float(x[5]), offset=x[0:2] - pxy)
+                d = x[0:2] - pxy
+                on = self.deck_half_size is None or bool(np.all(np.abs(d) <= self.deck_half_size))
+                self.touchdown = Touchdown(t=t, xy_error=float(np.linalg.norm(d)),
+                                           vz=float(x[5]), offset=d, on_platform=on)
             x[2] = 0.0
             if x[5] <= 0:
                 x[3:6] = 0.0
                 x[10:13] = 0.0
                 x[6:10] = level_keep_yaw(x[6:10])
-            if self.touchdown is not None:
+            if self.touchdown is not None and self.touchdown["on_platform"]:
                 x[0:2] = pxy + self.touchdown["offset"]
         if signals is not None:
             signals["contact"] = self.in_contact
