@@ -4,6 +4,11 @@ Each run times ``analyze(fw, method="sparse")`` (trivial motions in closed form,
 factorised by SuperLU in symmetric mode, deflated Lanczos for the kernel) and reports the
 verdict beside the time; a run whose framework is not found rigid raises, so a benchmark
 cannot pass by computing the wrong answer fast. Target: 5 s at n = 1000 (issue 2).
+
+Scale (issue 15): ``rigidity_refusal_n10000`` / ``rigidity_refusal_n100000`` build 10^4 and
+10^5 agents (out-degree 6) and time ``analyze`` until its up-front refusal (the frameworks
+exceed :data:`hmas.rigidity.analysis.SPARSE_MAX_COLUMNS`); a run that does not refuse with a
+message naming the limit raises, so the row shows that the refusal costs no work.
 """
 
 from __future__ import annotations
@@ -13,10 +18,10 @@ import time
 import numpy as np
 
 from hmas.bench.harness import Benchmark, register_benchmark
-from hmas.errors import SolverError
+from hmas.errors import InvalidConfigError, SolverError
 from hmas.rigidity import GeneralizedFramework, SensingGraph, analyze
 
-__all__ = ["random_sparse_framework"]
+__all__ = ["random_sparse_framework", "large_random_framework"]
 
 
 def random_sparse_framework(n: int, degree: int = 4, seed: int = 0) -> GeneralizedFramework:
@@ -35,6 +40,37 @@ def random_sparse_framework(n: int, degree: int = 4, seed: int = 0) -> Generaliz
     q = rng.standard_normal((n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return GeneralizedFramework(SensingGraph.from_edges(n, sorted(edges)), p, q, ("uav",) * n)
+
+
+def large_random_framework(n: int, degree: int = 6, seed: int = 0) -> GeneralizedFramework:
+    """Like :func:`random_sparse_framework` (out-degree ``<= degree``), vectorised for
+    10^5 agents (duplicate draws are dropped, so some agents have fewer out-edges)."""
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(-10.0, 10.0, (n, 3))
+    i = np.repeat(np.arange(n), degree)
+    j = (i + rng.integers(1, n, size=i.size)) % n  # never i itself
+    edges = np.unique(np.column_stack([i, j]), axis=0)
+    q = rng.standard_normal((n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return GeneralizedFramework(SensingGraph(n, edges), p, q, ("uav",) * n)
+
+
+def _setup_refusal(n: int):
+    def setup(quick: bool):
+        fw = large_random_framework(n)
+
+        def run() -> dict:
+            t0 = time.perf_counter()
+            try:
+                analyze(fw)
+            except InvalidConfigError as err:
+                if "accepts up to" not in str(err):
+                    raise
+                return {"value": time.perf_counter() - t0, "commands": fw.c}
+            raise SolverError(f"n={n}: expected an up-front refusal naming the size limit")
+
+        return run
+    return setup
 
 
 def _setup(n: int):
@@ -63,4 +99,12 @@ for _n, _target, _rep in ((10, None, 20), (100, None, 10), (1000, 5.0, 3)):
         target=_target, repeat=_rep, quick_repeat=1 if _n == 1000 else 3,
         warmup=0 if _n == 1000 else 1,
         description=f"IBR test (sparse method) of {_n} fully actuated agents, out-degree 4",
+    ))
+
+for _n in (10_000, 100_000):
+    register_benchmark(Benchmark(
+        name=f"rigidity_refusal_n{_n}", setup=_setup_refusal(_n), unit="s", target=1.0,
+        repeat=3, quick_repeat=1, warmup=0,
+        description=f"{_n} fully actuated agents, out-degree 6: time to the up-front refusal "
+                    "(above SPARSE_MAX_COLUMNS)",
     ))

@@ -1,27 +1,45 @@
 """Infinitesimal bearing rigidity (Def. 2.12), trivial and flexible motions, equivalence.
 
+One tolerance
+-------------
+Every numerical decision uses one relative tolerance ``rel_tol`` (default
+:data:`RANK_RTOL` ``= 1e-7``), made absolute and scale-aware with the largest singular value
+of ``B_G`` (bearing rigidity matrices scale as 1 / distance, so the verdict does not change
+when the framework is scaled):
+
+* rank of ``B_G``: singular values ``σ <= τ = rel_tol · σ_max(B_G)`` are zero;
+* trivial motions: the kernel of the complete graph's ``B_K`` with the *same absolute* ``τ``
+  (``method="dense"``, up to :data:`DENSE_MAX_AGENTS_FOR_BK` agents), else the similarity
+  motions in closed form (exact for a non-degenerate framework, see :func:`trivial_motions`);
+* degeneracy (Def. 2.2): the agents are collinear when the second singular value of their
+  centred positions is ``<= rel_tol`` times the first (:func:`collinearity_ratio`), or when
+  ``B_K`` has more than the similarity motions in its kernel at ``τ``.
+
+The trivial motions are removed exactly before the rank of ``B_G`` is counted (the SVD of
+``B_G (I - T T^T)``, or Lanczos deflated by ``T``), so ``kernel_dim >= trivial_dim`` always
+(also: rows of ``B_G`` are rows of ``B_K``, so ``σ_k(B_G) <= σ_k(B_K)`` and with one absolute
+``τ`` the two counts cannot cross). ``sv_margin`` is the factor by which the deciding
+singular values (the smallest counted non-zero, the largest counted zero beyond the
+trivial motions, those of ``B_K``) and the collinearity ratio stay away from the threshold;
+``near_degenerate`` is True when it is below :data:`NEAR_FACTOR` ``= 100``: the verdict may then
+change with a small change of the positions or of ``rel_tol``. Example: R² points (0, 0),
+(1, 0), (2, 3e-6) are non-degenerate at ``rel_tol = 1e-7`` (trivial_dim 3: two translations
+and the scaling) but near-degenerate (margin 8.7); at 1e-8 off the line they are collinear.
+
 Two rank methods, chosen by problem size (``method="auto"``):
 
-* ``dense`` (``auto`` up to :data:`DENSE_MAX_COLUMNS` command dofs): SVD of ``B_G`` and
-  the kernel of ``B_K`` (the complete graph's matrix, from its Gram matrix); the literal
-  comparison of Def. 2.12 (``ker B_K = ker B_G`` iff ``rk B_G = rk B_K`` since
-  ``ker B_K ⊆ ker B_G``, Thm. 2.4). Rank tolerance ``σ_max · max(rows, cols) · eps``.
-  ``B_K`` is built only up to :data:`DENSE_MAX_AGENTS_FOR_BK` agents; above, the trivial
-  motions come from the closed form below.
-* ``sparse``: for large frameworks (``B_K`` has ``3 n (n-1)`` rows). The trivial motions
-  are computed in closed form: for a non-degenerate configuration the kernel of ``B_K`` in
-  body-velocity space is the 7-dimensional similarity algebra (common translation, scaling,
-  common rotation), so ``ker B_K = {δ : S δ ∈ span T}``. The kernel of ``B_G`` is found from
-  the smallest eigenvalues of the sparse ``B_G^T B_G`` by deflated shift-invert Lanczos;
-  an eigenvalue counts as zero when below ``rel_tol · λ_max`` (``rel_tol = 1e-10`` by default,
-  i.e. singular values below ``1e-5 σ_max``). ``B^T B + s I`` is factorised once (SuperLU,
-  symmetric mode, minimum-degree ordering); small problems (``c <=``
-  :data:`SPARSE_DENSE_FALLBACK`) are diagonalised densely with the same tolerance.
-
-The two methods use different thresholds (``~1e-12 σ_max`` and ``1e-5 σ_max``): they agree
-on any framework whose smallest non-trivial singular value is far from both, which the test
-suite checks on random heterogeneous frameworks; ``RigidityReport.rigidity_index`` says how
-far a framework is from losing rigidity.
+* ``dense`` (``auto`` up to :data:`DENSE_MAX_COLUMNS` command dofs, accepted up to
+  :data:`DENSE_METHOD_MAX_COLUMNS`): SVD of ``B_G (I - T T^T)``; with ``B_K`` built, the literal
+  comparison of Def. 2.12.
+* ``sparse``: dense SVD up to :data:`SPARSE_DENSE_FALLBACK` command dofs, else the smallest
+  eigenvalues of ``B_G^T B_G`` (eigenvalue threshold ``τ²``) by deflated shift-invert Lanczos
+  on a SuperLU factorisation of ``B^T B + s I``. Squaring limits what it resolves to about
+  ``3e-8 σ_max`` (the default ``τ`` is three times larger). Its cost grows with the fill-in of
+  the factorisation, about ``c^2.7`` on random sensing graphs (4 s at 6 000 command dofs,
+  85 s at 18 000), so frameworks above :data:`SPARSE_MAX_COLUMNS` command dofs are refused
+  up front with a message that names the limit (10^5 agents would need hours and far more
+  than 2 GB). On degenerate frameworks the sparse method counts only the similarity motions
+  as trivial (the verdict, "degenerate", is the same).
 
 Def. 2.12 read with the errata: a framework is reported IBR only if it is also
 non-degenerate (Def. 2.2); the report says which condition failed.
@@ -42,7 +60,7 @@ from hmas.errors import (
     NotRigidError,
     SolverError,
 )
-from hmas.rigidity.framework import GeneralizedFramework, coincident_pair, is_collinear
+from hmas.rigidity.framework import GeneralizedFramework, coincident_pair
 from hmas.rigidity.matrix import bearings, command_labels, command_offsets, rigidity_matrix
 
 __all__ = [
@@ -55,7 +73,12 @@ __all__ = [
     "bearing_equivalent",
     "bearing_congruent",
     "AMBIENT_LABELS",
+    "RANK_RTOL",
+    "NEAR_FACTOR",
+    "collinearity_ratio",
     "DENSE_MAX_COLUMNS",
+    "DENSE_METHOD_MAX_COLUMNS",
+    "SPARSE_MAX_COLUMNS",
     "DENSE_MAX_AGENTS_FOR_BK",
     "SPARSE_DENSE_FALLBACK",
     "SHIFT_REL",
@@ -66,6 +89,12 @@ AMBIENT_LABELS = (
     "translation x", "translation y", "translation z", "scaling",
     "rotation x", "rotation y", "rotation z",
 )
+RANK_RTOL = 1e-7
+"""The one relative tolerance of the analysis (see the module docstring)."""
+
+NEAR_FACTOR = 100.0
+"""``near_degenerate`` when a deciding quantity is within this factor of the tolerance."""
+
 DENSE_MAX_COLUMNS = 600  # dense SVD: 0.5 s at c = 600, 4.5 s at c = 1200 (sparse: 0.05, 0.13 s)
 DENSE_MAX_AGENTS_FOR_BK = 80
 
@@ -90,6 +119,18 @@ def ambient_trivial_basis(fw: GeneralizedFramework) -> np.ndarray:
         v[:, :, 4 + k] = np.einsum("nij,nj->ni", Rt, np.cross(e, r))
         w[:, :, 4 + k] = Rt[:, :, k]
     return T
+
+
+def collinearity_ratio(positions: np.ndarray) -> float:
+    """``σ_2 / σ_1`` of the centred ``(n, 3)`` positions: 0 on a line, scale-free.
+
+    The agents count as collinear (degenerate, Def. 2.2) when it is ``<= RANK_RTOL``.
+    """
+    p = np.asarray(positions, dtype=float)
+    if len(p) < 3:
+        return 0.0
+    s = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
+    return float(s[1] / s[0]) if s[0] > 0 else 0.0
 
 
 def _null_space(A: np.ndarray, atol: float) -> np.ndarray:
@@ -199,6 +240,16 @@ class RigidityReport:
     reason: str = ""
     rank_complete: int | None = None
     command_labels: tuple[str, ...] = field(default=(), repr=False)
+    rel_tol: float = 0.0
+    sv_margin: float = float("inf")
+
+    @property
+    def near_degenerate(self) -> bool:
+        """True when the verdict is within a factor :data:`NEAR_FACTOR` of the tolerance: a
+        deciding singular value (or the collinearity ratio) lies between ``τ / NEAR_FACTOR``
+        and ``τ · NEAR_FACTOR``, so a small change of the positions or of ``rel_tol`` may
+        change the verdict."""
+        return bool(self.sv_margin < NEAR_FACTOR)
 
     @property
     def flexible_dim(self) -> int:
@@ -221,6 +272,9 @@ class RigidityReport:
             "method": self.method,
             "tolerance": float(self.tolerance),
             "rigidity_index": float(self.rigidity_index),
+            "rel_tol": float(self.rel_tol),
+            "near_degenerate": self.near_degenerate,
+            "sv_margin": None if not np.isfinite(self.sv_margin) else float(self.sv_margin),
             "trivial_motions": list(self.trivial_labels),
             "reason": self.reason,
         }
@@ -243,9 +297,14 @@ class RigidityReport:
             f"rank B_G = {self.rank}, dim ker B_G = {self.kernel_dim}, "
             f"trivial motions = {self.trivial_dim}, flexible motions = {self.flexible_dim}",
             f"trivial:   {', '.join(self.trivial_labels) or 'none'}",
-            f"method:    {self.method} (tolerance {self.tolerance:.2e}), "
-            f"rigidity index {self.rigidity_index:.3e}",
+            f"method:    {self.method} (tolerance {self.tolerance:.2e} = {self.rel_tol:.0e} "
+            f"sigma_max), rigidity index {self.rigidity_index:.3e}",
         ]
+        if self.near_degenerate:
+            lines.append(
+                f"WARNING:   near-degenerate: a deciding singular value is within a factor "
+                f"{self.sv_margin:.3g} of the tolerance (< {NEAR_FACTOR:g}); the verdict may "
+                "change with small changes of the positions")
         if self.flexible_dim > 0 and self.flexible_basis.size:
             shown = min(self.flexible_dim, self.flexible_basis.shape[1], 3)
             lines.append("flexible motions (largest command components, unit-norm basis"
@@ -260,49 +319,59 @@ class RigidityReport:
         return "\n".join(lines)
 
 
-def _dense_kernel(B: np.ndarray) -> tuple[int, np.ndarray, float, float]:
-    """Rank, kernel basis (c, c - rank), σ threshold and ``σ_min+ / σ_max`` of a dense matrix."""
-    r, c = B.shape
-    if r == 0 or not np.any(B):
-        return 0, np.eye(c), 0.0, 0.0
-    # Vt must be complete (c x c); U only needs to be when there are fewer rows than columns
-    _, s, Vt = np.linalg.svd(B, full_matrices=r < c)
-    tol = float(s[0] * max(B.shape) * np.finfo(float).eps)
-    rank = int(np.sum(s > tol))
-    return rank, Vt[rank:].T.copy(), tol, (float(s[rank - 1] / s[0]) if rank else 0.0)
+def _svd_kernel(A: np.ndarray, tau: float) -> tuple[int, np.ndarray, np.ndarray]:
+    """Rank (singular values above the absolute ``tau``), kernel basis and all singular values
+    (descending, length ``c``) of a dense matrix."""
+    r, c = A.shape
+    if r == 0 or not np.any(A):
+        return 0, np.eye(c), np.zeros(c)
+    if r > 2 * c:  # tall (B_K): the SVD of the triangular factor has the same values, cheaper
+        A = np.linalg.qr(A, mode="r")
+    _, s, Vt = np.linalg.svd(A, full_matrices=True)
+    s = np.concatenate([s, np.zeros(c - s.size)])
+    rank = int(np.sum(s > tau))
+    return rank, Vt[rank:].T.copy(), s
 
 
-def _gram_kernel(BK: sp.csr_matrix, rel_tol: float = 1e-12) -> tuple[int, np.ndarray]:
-    """Rank and kernel of the complete graph's ``B_K`` from its ``c x c`` Gram matrix.
-
-    ``B_K`` has ``3 n (n - 1)`` rows, so its SVD costs ``O(n^2 c^2)`` (seconds at n = 70);
-    ``B_K^T B_K`` is assembled sparsely and diagonalised in ``O(c^3)``. Eigenvalues below
-    ``rel_tol · λ_max`` (singular values below ``1e-6 σ_max``) count as zero. Resolving
-    singular values this small is enough here: the trivial motions of a non-degenerate
-    framework are exact zeros, and the complete graph's other singular values are O(σ_max).
-    """
-    G = (BK.T @ BK).toarray()
-    c = G.shape[0]
-    if c == 0 or not np.any(G):
-        return 0, np.eye(c)
-    w, V = np.linalg.eigh(G)
-    nz = int(np.sum(w < rel_tol * w[-1]))
-    return c - nz, V[:, :nz].copy()
+def _margin(sv: np.ndarray, tau: float, skip: int = 0) -> float:
+    """Factor by which the singular values ``sv`` (all of them, any order) stay away from the
+    threshold ``tau``: ``min(σ_nonzero,min / τ, τ / σ_zero,max)``, ignoring the ``skip``
+    smallest (motions deflated exactly, e.g. the trivial ones). ``inf`` if nothing is near."""
+    v = np.sort(np.asarray(sv, dtype=float))[skip:]
+    if tau <= 0 or v.size == 0:
+        return float("inf")
+    above, below = v[v > tau], v[v <= tau]
+    m = float("inf")
+    if above.size:
+        m = min(m, float(above[0]) / tau)
+    if below.size and below[-1] > 0:
+        m = min(m, tau / float(below[-1]))
+    return m
 
 
 SPARSE_DENSE_FALLBACK = 300
-"""Below this many command dofs the sparse method diagonalises ``B^T B`` densely."""
+"""Below this many command dofs the sparse method uses the dense SVD (same tolerance)."""
 
 SHIFT_REL = 1e-9
 """Shift ``s / λ_max`` of the factorised ``B^T B + s I``: small enough that eigenvalues near
-the zero threshold (``1e-10 λ_max``) are well separated from the kernel after inversion
-(with 1e-7 a framework with eigenvalues there took 5 s instead of 1.2 s at n = 1000), large
-enough (>> c · eps) that the factorisation without pivoting stays positive definite."""
+the zero threshold are well separated from the kernel after inversion (with 1e-7 a framework
+with eigenvalues there took 5 s instead of 1.2 s at n = 1000), large enough (>> c · eps)
+that the factorisation without pivoting stays positive definite."""
 
 LANCZOS_MAX_BLOCK = 256
 """Above this many wanted eigenpairs per round the sparse method diagonalises densely
 (ARPACK's cost grows with the square of the Krylov basis; a kernel this large means a very
 flexible framework)."""
+
+SPARSE_MAX_COLUMNS = 15_000
+"""Largest number of command dofs the sparse method accepts (2 500 fully actuated agents):
+the fill-in of the sparse factorisation of ``B^T B`` grows about as ``c^2.7`` on random
+sensing graphs (4 s at c = 6 000, 85 s at c = 18 000 on one core), so above this a run would
+exceed a minute and several GB; such frameworks are refused before any work."""
+
+DENSE_METHOD_MAX_COLUMNS = 3000
+"""Largest ``method="dense"`` problem: its SVD takes O(rows c^2) time and the dense ``B``
+``3 m c`` doubles (about 10 s and 1 GB at c = 3000)."""
 
 
 def _largest_eigenvalue(M: sp.csc_matrix) -> float:
@@ -316,24 +385,30 @@ def _largest_eigenvalue(M: sp.csc_matrix) -> float:
         return bound
 
 
-def _deflated_lanczos(solve, c: int, shift: float, tol: float, t: int
-                      ) -> tuple[np.ndarray | None, float]:
-    """Kernel of ``M`` from the largest eigenvalues ``ν = 1 / (λ + s)`` of ``(M + s I)^-1``.
+def _deflated_lanczos(solve, c: int, shift: float, tol: float, V0: np.ndarray
+                      ) -> tuple[np.ndarray | None, float, float]:
+    """Kernel of ``M`` beyond ``V0`` from the largest eigenvalues ``ν = 1 / (λ + s)`` of
+    ``(M + s I)^-1``.
 
-    Lanczos (ARPACK) finds a repeated eigenvalue only once in exact arithmetic and may miss
-    copies of it in floating point: on flexible frameworks with a kernel of dimension ~60
-    it returned 44. So the search is repeated on the operator deflated by the kernel vectors
-    found so far, ``(I - V V^T) (M + s I)^-1 (I - V V^T)``, until a round finds no eigenvalue
-    below ``tol``; the remaining kernel vectors, if any, would be its dominant eigenvectors.
+    ``V0`` (orthonormal) are kernel vectors known exactly (the trivial motions); the search
+    runs on the operator deflated by them and by the kernel vectors found so far,
+    ``(I - V V^T) (M + s I)^-1 (I - V V^T)``. Lanczos (ARPACK) finds a repeated eigenvalue
+    only once in exact arithmetic and may miss copies of it in floating point (on flexible
+    frameworks with a kernel of dimension ~60 it returned 44), so rounds repeat until one
+    finds no eigenvalue below ``tol``.
 
-    Returns the kernel basis ``V`` (orthonormal, ``c x nz``) and the smallest eigenvalue seen
-    above ``tol``; ``V`` is None when the kernel exceeds half the space or needs rounds of
-    more than :data:`LANCZOS_MAX_BLOCK` eigenpairs (then the caller diagonalises densely).
+    Returns the found kernel basis ``V`` (orthonormal, orthogonal to ``V0``), the smallest
+    eigenvalue seen above ``tol`` and the largest one counted as zero; ``V`` is None when the
+    kernel exceeds half the space or needs rounds of more than :data:`LANCZOS_MAX_BLOCK`
+    eigenpairs (then the caller diagonalises densely).
     """
     rng = np.random.default_rng(0)
-    V = np.zeros((c, 0))
-    k = min(max(t + 4, 8), c - 1)
-    lam_above = np.inf
+    t = V0.shape[1]
+    V = V0.copy()
+    k = min(8, c - 1 - t)
+    lam_above, lam_zero = np.inf, 0.0
+    if k < 1:
+        return None, lam_above, lam_zero
     while True:
         def matvec(x, V=V):
             x = np.ravel(x)
@@ -349,9 +424,8 @@ def _deflated_lanczos(solve, c: int, shift: float, tol: float, t: int
             nu, vecs = spla.eigsh(op, k=k, which="LA", v0=v0, tol=1e-12)
         except spla.ArpackNoConvergence as err:  # pragma: no cover
             raise SolverError(
-                f"Lanczos did not converge for {k} eigenpairs of (B^T B + s I)^-1; try "
-                "method='dense' for frameworks of up to a few thousand command dofs"
-            ) from err
+                f"Lanczos did not converge for {k} eigenpairs of (B^T B + s I)^-1 (c = {c} "
+                "command dofs)") from err
         with np.errstate(divide="ignore"):
             lam = np.where(nu > 1e-300, 1.0 / np.maximum(nu, 1e-300) - shift, np.inf)
         zero = lam < tol
@@ -359,64 +433,93 @@ def _deflated_lanczos(solve, c: int, shift: float, tol: float, t: int
         if pos.size:
             lam_above = min(lam_above, float(pos.min()))
         if not zero.any():
-            return V, lam_above
+            return V[:, t:], lam_above, lam_zero
+        lam_zero = max(lam_zero, float(lam[zero].max()))
         new = vecs[:, zero]
         new -= V @ (V.T @ new)
         new, _ = np.linalg.qr(new)
         V = np.hstack([V, new])
         # all wanted eigenvalues were zero: more may follow, ask for more; otherwise a small
         # confirmation round (a missed kernel vector would be the dominant eigenvector)
-        k = min(2 * k, c - 1) if zero.all() else min(2, c - 1)
-        if V.shape[1] > c // 2 or k > LANCZOS_MAX_BLOCK:
-            return None, lam_above
+        k = min(2 * k, c - 1 - V.shape[1]) if zero.all() else min(2, c - 1 - V.shape[1])
+        if V.shape[1] - t > c // 2 or k > LANCZOS_MAX_BLOCK or k < 1:
+            return None, lam_above, lam_zero
 
 
-def _sparse_kernel(B: sp.csr_matrix, t: int, rel_tol: float
-                   ) -> tuple[int, np.ndarray, float, float]:
-    """Rank and kernel of a sparse ``B`` from the smallest eigenpairs of ``M = B^T B``.
+def _sparse_kernel(B: sp.csr_matrix, Tb: np.ndarray, rtol: float
+                   ) -> tuple[int, np.ndarray, float, float, float]:
+    """Rank and kernel of a sparse ``B`` whose kernel contains the orthonormal ``Tb``.
 
-    ``M + s I`` (``s =`` :data:`SHIFT_REL` ``λ_max``) is symmetric positive definite, so it
-    is factorised without pivoting in symmetric mode with a minimum-degree ordering of ``M``
-    (SuperLU's ``MMD_AT_PLUS_A``): on the 1000-agent benchmark this is ~20x faster than the default
-    COLAMD column ordering, which ignores the symmetry. Lanczos on ``(M + s I)^-1``, deflated
-    round after round (:func:`_deflated_lanczos`), returns the eigenvalues nearest ``-s``; the
-    kernel is the eigenvectors with ``λ < rel_tol · λ_max``.
-    Returns the rank, the kernel basis, the singular-value threshold ``sqrt(rel_tol λ_max)``
-    and the rigidity index ``sqrt(λ_min+ / λ_max)``.
+    Up to :data:`SPARSE_DENSE_FALLBACK` command dofs: the dense SVD of ``B (I - T T^T)``.
+    Above: ``M = B^T B``; ``M + s I`` (``s =`` :data:`SHIFT_REL` ``λ_max``) is symmetric
+    positive definite, so it is factorised without pivoting in symmetric mode with a
+    minimum-degree ordering (SuperLU's ``MMD_AT_PLUS_A``; ~20x faster than COLAMD on the
+    1000-agent benchmark); deflated Lanczos on ``(M + s I)^-1`` (:func:`_deflated_lanczos`)
+    starting from ``Tb`` returns the other eigenvectors with ``λ <= τ²``, ``τ = rtol σ_max``.
+
+    Returns the rank, a kernel basis (``Tb`` and the others), ``τ``, the rigidity index
+    ``σ_min+ / σ_max`` and the singular-value margin (see :func:`_margin`).
     """
     c = B.shape[1]
+    t = Tb.shape[1]
+    if c <= SPARSE_DENSE_FALLBACK:
+        Bd = B.toarray()
+        smax = float(np.linalg.norm(Bd, 2)) if Bd.size else 0.0
+        tau = rtol * smax
+        rank, K, sv = _svd_kernel(_project_out(Bd, Tb), tau)
+        pos = sv[sv > tau]
+        index = float(pos[-1] / smax) if pos.size and smax > 0 else 0.0
+        return rank, K, tau, index, _margin(sv, tau, skip=t)
     M = (B.T @ B).tocsc()
     M.eliminate_zeros()
     if M.nnz == 0:
-        return 0, np.eye(c), 0.0, 0.0
-    if c <= SPARSE_DENSE_FALLBACK:
-        vals, vecs = np.linalg.eigh(M.toarray())
-        lam_max = float(vals[-1])
-        tol = rel_tol * lam_max
-    else:
-        lam_max = _largest_eigenvalue(M)
-        tol = rel_tol * lam_max
-        shift = SHIFT_REL * lam_max
-        try:
-            lu = spla.splu((M + shift * sp.identity(c, format="csc")).tocsc(),
-                           permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                           options={"SymmetricMode": True})
-        except RuntimeError as err:  # pragma: no cover - SPD matrices factorise
-            raise SolverError(f"sparse factorisation of B^T B failed: {err}") from err
-        V, lam_above = _deflated_lanczos(lu.solve, c, shift, tol, t)
-        if V is not None:
-            index = float(np.sqrt(max(lam_above, 0.0) / lam_max)) if np.isfinite(
-                lam_above) else 0.0
-            return c - V.shape[1], V, float(np.sqrt(tol)), index
-        vals, vecs = np.linalg.eigh(M.toarray())  # huge kernel: the dense route is safer
-    nz = int(np.sum(vals < tol))
-    above = vals[vals >= tol]
-    index = float(np.sqrt(max(above[0], 0.0) / lam_max)) if above.size else 0.0
-    return c - nz, vecs[:, :nz].copy(), float(np.sqrt(tol)), index
+        return 0, np.eye(c), 0.0, 0.0, float("inf")
+    lam_max = _largest_eigenvalue(M)
+    tau = rtol * float(np.sqrt(lam_max))
+    tol = tau * tau
+    shift = SHIFT_REL * lam_max
+    try:
+        lu = spla.splu((M + shift * sp.identity(c, format="csc")).tocsc(),
+                       permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+    except (RuntimeError, MemoryError) as err:  # pragma: no cover - SPD matrices factorise
+        raise SolverError(f"sparse factorisation of B^T B failed ({c} command dofs): "
+                          f"{err}") from err
+    V, lam_above, lam_zero = _deflated_lanczos(lu.solve, c, shift, tol, Tb)
+    if V is not None:
+        index = float(np.sqrt(max(lam_above, 0.0) / lam_max)) if np.isfinite(
+            lam_above) else 0.0
+        margin = float("inf")
+        if np.isfinite(lam_above):
+            margin = min(margin, float(np.sqrt(max(lam_above, 0.0))) / tau)
+        if lam_zero > 0:
+            margin = min(margin, tau / float(np.sqrt(lam_zero)))
+        return c - t - V.shape[1], np.hstack([Tb, V]), tau, index, margin
+    if c > DENSE_METHOD_MAX_COLUMNS:
+        raise SolverError(
+            f"the kernel of this framework is too large for the sparse search (more than "
+            f"{LANCZOS_MAX_BLOCK} flexible motions per round) and {c} command dofs are too "
+            f"many for the dense fallback (<= {DENSE_METHOD_MAX_COLUMNS}); the framework is "
+            "far from rigid: add sensing edges")
+    Bd = _project_out(B, Tb)  # huge kernel: the dense route is safer
+    rank, K, sv = _svd_kernel(Bd, tau)
+    pos = sv[sv > tau]
+    smax = float(np.sqrt(lam_max))
+    index = float(pos[-1] / smax) if pos.size else 0.0
+    return rank, K, tau, index, _margin(sv, tau, skip=t)
+
+
+def _project_out(B, Tb: np.ndarray) -> np.ndarray:
+    """Dense ``B (I - T T^T)``: ``B`` with the (orthonormal) trivial motions ``T`` removed, so
+    that they are exact kernel vectors whatever the tolerance (``dim ker >= t`` always)."""
+    Bd = B.toarray() if sp.issparse(B) else np.asarray(B)
+    if Tb.shape[1] == 0:
+        return Bd
+    return Bd - (Bd @ Tb) @ Tb.T
 
 
 def analyze(
-    fw: GeneralizedFramework, method: str = "auto", rel_tol: float = 1e-10
+    fw: GeneralizedFramework, method: str = "auto", rel_tol: float | None = None
 ) -> RigidityReport:
     """Infinitesimal bearing rigidity analysis of a generalized framework.
 
@@ -426,15 +529,19 @@ def analyze(
     method : {"auto", "dense", "sparse"}
         Rank method (see module docstring); ``auto`` is dense up to
         :data:`DENSE_MAX_COLUMNS` command dofs.
-    rel_tol : float
-        Relative eigenvalue tolerance of the sparse method (eigenvalues of ``B^T B`` below
-        ``rel_tol · λ_max`` count as zero).
+    rel_tol : float, optional
+        The one relative tolerance (default :data:`RANK_RTOL`): a singular value of ``B_G``
+        or ``B_K`` counts as zero when ``σ <= rel_tol · σ_max(B_G)``, and the agents are
+        collinear (degenerate) when the second singular value of their centred positions is
+        ``<= rel_tol`` times the first.
 
     Returns
     -------
     RigidityReport
-        ``tolerance`` is the singular-value threshold used for the rank; ``rigidity_index``
-        is ``σ_min+ / σ_max`` of ``B_G`` (smallest non-zero over largest singular value).
+        ``tolerance`` is the absolute singular-value threshold ``τ``; ``rigidity_index`` is
+        ``σ_min+ / σ_max`` of ``B_G`` beyond the trivial motions; ``sv_margin`` the factor by
+        which the deciding singular values (and the collinearity ratio) stay away from the
+        threshold, and ``near_degenerate`` is True when it is below :data:`NEAR_FACTOR`.
 
     Raises
     ------
@@ -442,11 +549,35 @@ def analyze(
         If the sensing graph is not (weakly) connected (Def. 2.1).
     DegenerateGeometryError
         If two agents coincide (bearings undefined).
+    InvalidInputError
+        If ``fw`` is not a :class:`GeneralizedFramework`.
+    InvalidConfigError
+        On an unknown method, a tolerance outside (0, 1e-2], or a problem larger than the
+        method accepts (:data:`DENSE_METHOD_MAX_COLUMNS`, :data:`SPARSE_MAX_COLUMNS`).
     """
+    if not isinstance(fw, GeneralizedFramework):
+        raise InvalidInputError(f"analyze needs a GeneralizedFramework, got {type(fw).__name__}")
     if method not in ("auto", "dense", "sparse"):
         raise InvalidConfigError(f"unknown rank method {method!r}; accepted: auto, dense, sparse")
-    if not (np.isfinite(rel_tol) and 0.0 < rel_tol < 1.0):
-        raise InvalidConfigError(f"rel_tol must be in (0, 1), got {rel_tol!r}")
+    rtol = RANK_RTOL if rel_tol is None else rel_tol
+    if isinstance(rtol, bool) or not isinstance(rtol, (int, float, np.floating)) or not (
+            np.isfinite(rtol) and 0.0 < rtol <= 1e-2):
+        raise InvalidConfigError(f"rel_tol must be a number in (0, 1e-2], got {rel_tol!r}")
+    rtol = float(rtol)
+    use_dense = method == "dense" or (method == "auto" and fw.c <= DENSE_MAX_COLUMNS)
+    if use_dense and fw.c > DENSE_METHOD_MAX_COLUMNS:
+        raise InvalidConfigError(
+            f"method='dense' on {fw.c} command dofs: accepted up to "
+            f"{DENSE_METHOD_MAX_COLUMNS} (the c x c SVD needs ~{3 * 8 * fw.c**2 / 1e9:.1f} GB "
+            "and O(c^3) time); use method='sparse' or 'auto'")
+    if not use_dense and fw.c > SPARSE_MAX_COLUMNS:
+        raise InvalidConfigError(
+            f"{fw.n} agents with {fw.c} command dofs is too large: the rigidity analysis "
+            f"accepts up to {SPARSE_MAX_COLUMNS} command dofs (about "
+            f"{SPARSE_MAX_COLUMNS // 6} fully actuated agents) because the sparse "
+            "factorisation of B^T B fills in about as c^2.7 on random sensing graphs (85 s at "
+            "18 000 dofs; this size would take hours and far more than 2 GB); analyse "
+            "sub-formations separately")
     fw.graph.require_connected()
     pair = coincident_pair(fw.positions)
     if pair is not None:
@@ -457,53 +588,65 @@ def analyze(
             "(Def. 2.2)"
         )
     reason = []
-    nondeg = not is_collinear(fw.positions)
-    if not nondeg:
-        reason.append("degenerate: fewer than 3 agents (Def. 2.13)" if fw.n < 3 else
-                      "degenerate: all agents collinear (Def. 2.2)")
+    col_ratio = collinearity_ratio(fw.positions)
+    nondeg = fw.n >= 3 and col_ratio > rtol
+    margins = [col_ratio / rtol if col_ratio > rtol else (
+        rtol / col_ratio if col_ratio > 0 else float("inf"))] if fw.n >= 3 else []
     B = rigidity_matrix(fw)
     Tb, coeffs = trivial_motions(fw)
-    t = Tb.shape[1]
-    use_dense = method == "dense" or (method == "auto" and fw.c <= DENSE_MAX_COLUMNS)
     rank_k = None
     if use_dense:
-        rank, K, tol, index = _dense_kernel(B.toarray())
+        Bd = B.toarray()
+        smax = float(np.linalg.norm(Bd, 2)) if Bd.size else 0.0
+        tau = rtol * smax
         if fw.n <= DENSE_MAX_AGENTS_FOR_BK:
-            rank_k, KK = _gram_kernel(rigidity_matrix(fw, fw.graph.complete()))
-            Tb = KK  # the literal kernel of B_K
-            t = KK.shape[1]
+            # the literal kernel of B_K, with the same absolute threshold as B_G: rows of B_G
+            # are rows of B_K, so σ_k(B_G) <= σ_k(B_K) and the counts can never cross
+            rank_k, KK, sK = _svd_kernel(rigidity_matrix(fw, fw.graph.complete(), dense=True),
+                                         tau)
+            margins.append(_margin(sK, tau, skip=coeffs.shape[1]))
+            if KK.shape[1] > Tb.shape[1] and nondeg:
+                nondeg = False
+                reason.append("degenerate: B_K has more than the similarity motions in its "
+                              "kernel at this tolerance (nearly collinear agents, Def. 2.2)")
+            Tb = KK
+        t = Tb.shape[1]
+        rank, K, sv = _svd_kernel(_project_out(Bd, Tb), tau)
+        margins.append(_margin(sv, tau, skip=t))
+        pos = sv[sv > tau]
+        index = float(pos[-1] / smax) if pos.size and smax > 0 else 0.0
         mname = "dense"
     else:
-        rank, K, tol, index = _sparse_kernel(B, t, rel_tol)
+        t = Tb.shape[1]
+        rank, K, tau, index, margin = _sparse_kernel(B, Tb, rtol)
+        margins.append(margin)
         mname = "sparse"
+    if not nondeg and not reason:
+        reason.append("degenerate: fewer than 3 agents (Def. 2.13)" if fw.n < 3 else
+                      "degenerate: all agents collinear (Def. 2.2)")
     kdim = fw.c - rank
-    nflex = max(kdim - t, 0)
-    if nflex and K.shape[1]:
-        # the part of ker B_G orthogonal to the trivial motions
+    nflex = kdim - t  # >= 0 by construction: the trivial motions are removed exactly
+    if nflex > 0:
         F = K - Tb @ (Tb.T @ K) if t else K
         u, _, _ = np.linalg.svd(F, full_matrices=False)
         F = u[:, :nflex].copy()
+        reason.append(f"{nflex} non-trivial infinitesimal motion(s)")
     else:
         F = np.zeros((fw.c, 0))
-    rigid_rank = kdim == t
-    if kdim > t:
-        reason.append(f"{kdim - t} non-trivial infinitesimal motion(s)")
-    elif kdim < t:  # cannot happen in exact arithmetic (ker B_K ⊆ ker B_G)
-        reason.append(f"numerically inconsistent: dim ker B_G = {kdim} < {t} trivial motions "
-                      "(ill-conditioned framework; try method='dense')")
+    margin = float(min(margins)) if margins else float("inf")
     return RigidityReport(
-        infinitesimally_rigid=bool(rigid_rank and nondeg),
+        infinitesimally_rigid=bool(nflex == 0 and nondeg),
         rank=int(rank),
         kernel_dim=int(kdim),
         trivial_dim=int(t),
         n_agents=fw.n,
         n_edges=fw.graph.m,
         n_commands=fw.c,
-        nondegenerate=nondeg,
+        nondegenerate=bool(nondeg),
         connected=True,
         method=mname,
-        tolerance=tol,
-        rigidity_index=index,
+        tolerance=float(tau),
+        rigidity_index=float(index),
         trivial_basis=Tb,
         flexible_basis=F,
         trivial_labels=tuple(_describe(coeffs)) + (
@@ -512,6 +655,8 @@ def analyze(
         reason="; ".join(reason),
         rank_complete=rank_k,
         command_labels=command_labels(fw),
+        rel_tol=rtol,
+        sv_margin=margin,
     )
 
 
