@@ -1,20 +1,26 @@
 """Command line: ``hmas rigidity | reproduce | report | bench | doctor``.
 
 Thin by design: parses arguments, calls the library, prints where results went. Every
-:class:`hmas.errors.HmasError` becomes one line on stderr and exit code 2.
+:class:`hmas.errors.HmasError` becomes one line on stderr and exit code 2. A closed output
+pipe (``hmas rigidity F --json | head -c 10``) ends the command quietly with exit code 141
+(128 + SIGPIPE, what a shell reports for a command killed by a closed pipe).
+
+Modules: :mod:`hmas.cli.reproduce` (``hmas reproduce``), :mod:`hmas.cli.interop`
+(``hmas mavlink``, ``hmas media``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
 from hmas import __version__
 from hmas.errors import HmasError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "EXIT_BROKEN_PIPE"]
 
 
 def _cmd_rigidity(args: argparse.Namespace) -> int:
@@ -207,13 +213,32 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, not at interpreter exit
+        return code
+    except BrokenPipeError:
+        _silence_stdout()
+        return EXIT_BROKEN_PIPE
     except HmasError as err:
         print(f"hmas: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("hmas: interrupted", file=sys.stderr)
         return 130
+
+
+EXIT_BROKEN_PIPE = 141
+"""Exit code when the reader of stdout went away (128 + SIGPIPE)."""
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that Python's final flush does not raise again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # pragma: no cover - no real stdout
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

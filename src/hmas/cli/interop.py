@@ -45,11 +45,52 @@ def build_landing_controller(vehicle: str = "iris", *, rate_hz: float = 1.0 / 0.
 
 
 def _check_output_files(args: argparse.Namespace) -> None:
-    """``--summary`` / ``--log-mcap`` must be file paths: checked before the run starts, not
-    after a flight (their folders are created when missing)."""
+    """``--summary`` / ``--log-mcap`` must be writable file paths: checked before the run
+    starts, not after a flight (their folders are created when missing).
+
+    Raises
+    ------
+    InvalidConfigError
+        If a path is a folder, lies under a file, or its folder cannot be written.
+    """
+    import os
+
+    from hmas.campaign.store import describe_os_error
+
     for flag, value in (("--summary", args.summary), ("--log-mcap", args.log_mcap)):
-        if value is not None and Path(value).is_dir():
+        if value is None:
+            continue
+        path = Path(value)
+        if path.is_dir():
             raise InvalidConfigError(f"{flag} {value} is a directory; give a file path")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            probe = path.parent / f".hmas-write-test.{os.getpid()}"
+            try:
+                probe.write_bytes(b"0")
+            finally:
+                probe.unlink(missing_ok=True)
+        except OSError as err:
+            raise InvalidConfigError(
+                f"{flag} {value}: cannot write there ({describe_os_error(err)}); give a file "
+                "path in a writable folder (checked before the run starts)") from err
+
+
+def _write_text(flag: str, path: Path, text: str) -> None:
+    """Write an output file (temporary name, then rename); OS errors are one typed line."""
+    import os
+
+    from hmas.campaign.store import describe_os_error
+
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise InvalidConfigError(f"cannot write {flag} {path} ({describe_os_error(err)})"
+                                 ) from err
 
 
 def _cmd_land(args: argparse.Namespace) -> int:
@@ -74,8 +115,8 @@ def _cmd_land(args: argparse.Namespace) -> int:
     summary = run_bridge(args.connection, ctrl, cfg, duration_s=args.duration,
                          log_mcap=args.log_mcap)
     if args.summary:
-        Path(args.summary).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.summary).write_text(json.dumps(summary, indent=2, default=_json_default))
+        _write_text("--summary", Path(args.summary),
+                    json.dumps(summary, indent=2, default=_json_default))
     keys = ("phase", "landed", "failsafe", "setpoint_rate_hz", "duration_s")
     print("SUMMARY " + json.dumps({k: summary[k] for k in keys}, default=_json_default))
     if args.log_mcap:
@@ -114,8 +155,15 @@ def _cmd_media(args: argparse.Namespace) -> int:
             "<experiment>/results.json); give the --out folder of hmas reproduce")
 
     formats = ("gif", "mp4") if not args.gif_only else ("gif",)
-    written = write_media(args.dir, mcap=not args.no_mcap, animation=not args.no_animation,
-                          formats=formats)
+    try:
+        written = write_media(args.dir, mcap=not args.no_mcap, animation=not args.no_animation,
+                              formats=formats)
+    except OSError as err:
+        from hmas.campaign.store import describe_os_error
+
+        raise InvalidConfigError(
+            f"cannot write the media of {args.dir} ({describe_os_error(err)}); give a "
+            "writable results folder") from err
     for p in written:
         print(p)
     if not written:

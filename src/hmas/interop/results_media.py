@@ -51,11 +51,19 @@ def _phase_names(phase) -> list[str]:
     return out
 
 
-def _read_json(path: Path):
+def _read_json(path: Path) -> dict:
+    """A stored JSON object; damaged, non-UTF-8 or non-object files are typed errors."""
     try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise InvalidInputError(f"cannot read {path}: {err}") from err
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as err:  # JSONDecodeError, UnicodeDecodeError
+        raise InvalidInputError(
+            f"cannot read {path} ({type(err).__name__}: {err}); it is not a JSON file written "
+            "by hmas reproduce (damaged? rerun the experiment)") from err
+    if not isinstance(data, dict):
+        raise InvalidInputError(
+            f"{path} holds a JSON {type(data).__name__}, not the object hmas reproduce writes "
+            "(damaged? rerun the experiment)")
+    return data
 
 
 def landing_media(results: dict, out_dir, *, mcap: bool = True, animation: bool = True,
@@ -284,6 +292,27 @@ def localization_media(traces: dict, out_dir, *, mcap: bool = True, animation: b
     return written
 
 
+def _media_of(rj: Path, *, mcap: bool, animation: bool, formats: Sequence[str]) -> list[Path]:
+    """The media of one experiment folder (``rj`` is its ``results.json``)."""
+    name = rj.parent.name
+    results = _read_json(rj)
+    traces_file = rj.parent / "traces.json"
+    if name == "landing" or any(k in results for k in ("simulation", "experiment")):
+        return landing_media(results, rj.parent, mcap=mcap, animation=animation,
+                             formats=formats)
+    if name == "formation" and traces_file.exists():
+        return formation_media(_read_json(traces_file), rj.parent, mcap=mcap,
+                               animation=animation, formats=formats)
+    if name == "localization" and traces_file.exists():
+        return localization_media(_read_json(traces_file), rj.parent, mcap=mcap,
+                                  animation=animation, formats=formats)
+    if name == "tilting" and animation and traces_file.exists():
+        traces = _read_json(traces_file)
+        keep = [k for k in sorted(traces) if k.startswith("table_4_4/NMPC/")][:2]
+        return tilting_media(traces, rj.parent, formats=formats, cells=keep)
+    return []
+
+
 def write_media(results_dir, *, mcap: bool = True, animation: bool = True,
                 formats: Sequence[str] = ("gif", "mp4")) -> list[Path]:
     """Walk a ``hmas reproduce`` output folder and write the media of every experiment found.
@@ -298,24 +327,12 @@ def write_media(results_dir, *, mcap: bool = True, animation: bool = True,
     found += sorted(root.glob("*/results.json"))
     written: list[Path] = []
     for rj in found:
-        name = rj.parent.name
         try:
-            results = json.loads(rj.read_text())
-        except (OSError, json.JSONDecodeError) as err:
-            raise InvalidInputError(f"cannot read {rj}: {err}") from err
-        if name == "landing" or any(k in results for k in ("simulation", "experiment")):
-            written += landing_media(results, rj.parent, mcap=mcap, animation=animation,
-                                     formats=formats)
-        elif name == "formation" and (rj.parent / "traces.json").exists():
-            traces = _read_json(rj.parent / "traces.json")
-            written += formation_media(traces, rj.parent, mcap=mcap, animation=animation,
-                                       formats=formats)
-        elif name == "localization" and (rj.parent / "traces.json").exists():
-            traces = _read_json(rj.parent / "traces.json")
-            written += localization_media(traces, rj.parent, mcap=mcap, animation=animation,
-                                          formats=formats)
-        elif name == "tilting" and animation and (rj.parent / "traces.json").exists():
-            traces = json.loads((rj.parent / "traces.json").read_text())
-            keep = [k for k in sorted(traces) if k.startswith("table_4_4/NMPC/")][:2]
-            written += tilting_media(traces, rj.parent, formats=formats, cells=keep)
+            written += _media_of(rj, mcap=mcap, animation=animation, formats=formats)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError) as err:
+            if isinstance(err, InvalidInputError):
+                raise
+            raise InvalidInputError(
+                f"cannot make media from {rj.parent}: its stored results are damaged or not "
+                f"written by hmas reproduce ({type(err).__name__}: {err})") from err
     return written
