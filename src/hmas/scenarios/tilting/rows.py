@@ -98,11 +98,16 @@ def rows(results: dict) -> list:
                 out += _cell_rows(v, tab.get("table_4_4", {}).get(ctrl, {}).get(str(tid)),
                                   THESIS_4_4[ctrl][tid], "Table 4.4", f"{ctrl} traj {tid}",
                                   ctrl, counted, note)
-    for n in (50, 60):
+    ext = sorted({c for _, tab in tabs for c in tab.get("table_4_4", {})
+                  if c.startswith("NMPC_N")} | {"NMPC_N50", "NMPC_N60"})
+    for col in ext:
+        n, _, w = col[6:].partition("_")
         for v, tab in tabs:
-            out += _cell_rows(v, tab.get("table_4_4", {}).get(f"NMPC_N{n}", {}).get("6"),
-                              THESIS_4_4["NMPCe"][6], "Table 4.4", f"NMPCe (N={n}) traj 6",
-                              "NMPC", counted, note, errata="nmpce-horizon")
+            out += _cell_rows(v, tab.get("table_4_4", {}).get(col, {}).get("6"),
+                              THESIS_4_4["NMPCe"][6], "Table 4.4",
+                              f"NMPCe (N={n}{', ' + w + ' weights' if w else ''}) traj 6",
+                              "NMPC", counted, note,
+                              errata="authors-code-parameters" if w else "nmpce-horizon")
     for ctrl in ("NMPC", "FL"):
         for key, th in THESIS_4_5[ctrl].items():
             for v, tab in tabs:

@@ -20,7 +20,7 @@ __all__ = ["cells", "run_one", "run_cell", "aggregate", "run"]
 
 KEEP = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason", "diverged_at_s",
         "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks", "nmpc_steps", "N",
-        "backend", "wall_time_s", "real_time_factor", "plant_params", "variant")
+        "backend", "wall_time_s", "real_time_factor", "plant_params", "variant", "weights")
 """Metrics of a cell stored in ``results.json``."""
 
 
@@ -32,6 +32,9 @@ def cells(cfg: TiltingConfig) -> list[dict]:
         grid += [("table_4_4", ctrl, str(t), t, ctrl, cfg.N, None) for t in cfg.trajectories]
     for n in cfg.extended_N:
         grid += [("table_4_4", f"NMPC_N{n}", str(t), t, "NMPC", n, None)
+                 for t in cfg.extended_ids]
+        grid += [("table_4_4", f"NMPC_N{n}_{w}", str(t), t, "NMPC", n, None)
+                 for w in cfg.extended_weights if w != cfg.nmpc_weights
                  for t in cfg.extended_ids]
     for ctrl in cfg.controllers:
         grid += [("table_4_5", ctrl, f"{par}+{pct:g}", cfg.mismatch_traj, ctrl, cfg.N,
@@ -59,7 +62,9 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
     sc = SimConfig(controller=cell["controller"], duration=cfg.duration_s,
                    t_start=cfg.t_start_s, N=int(cell["N"]), backend=cfg.backend,
                    variant=cell["variant"], fl_period=cfg.fl_period_s,
-                   rotor_feedback=cfg.rotor_feedback, weights=cfg.nmpc_weights)
+                   rotor_feedback=cfg.rotor_feedback,
+                   weights=next((w for w in ("table_4_3", "authors_repo")
+                                 if cell["column"].endswith(w)), cfg.nmpc_weights))
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
     m = dict(res.metrics)
     m.update({"cell": cell, "seed": int(seed)})
