@@ -80,12 +80,13 @@ def test_monte_carlo_needs_two_runs_and_two_usable_trials():
 
 def test_loop_is_built_from_engine_parts_and_steps_p_plus_T_u():
     p = ActiveSensingParams(duration=0.5)
-    sim = build_active_sensing(FOUR, TARGET, np.random.default_rng(1), sigma=SIGMA, params=p)
+    # a user's own probe and event ride along: the command and the state; a stop at 0.3 s
+    sim = SeekerTeam(FOUR, sigma=SIGMA).build(
+        TARGET, np.random.default_rng(1), p,
+        probes=[Probe(lambda t, x, s: {"u": s["velocity"], "x": x})],
+        events=[Event("late", lambda t, x, s: t >= 0.3 - 1e-9)])
     assert [s.name for s, _ in sim.stages] == ["positions", "bearings", "estimate"]
     assert [c.name for c, _ in sim.controllers] == ["velocity"]
-    # a user's own probe and event ride along: the command and an "always true" stop at 0.3 s
-    sim.probes.append((Probe(lambda t, x, s: {"u": s["velocity"], "x": x}), 1))
-    sim.events.append(Event("late", lambda t, x, s: t >= 0.3 - 1e-9))
     out = sim.run(p.duration, final_sample=True)
     assert out.stop_reason == "late" and out.steps == 3
     x, u = out.records["x"], out.records["u"]

@@ -33,6 +33,7 @@ probes or events to it); :func:`run_active_sensing` runs it and returns the resu
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -52,7 +53,7 @@ from hmas.estimation.localization import (
     theta_M,
 )
 from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings
-from hmas.sim.engine import OdePlant, Probe, Simulation
+from hmas.sim.engine import Event, OdePlant, Probe, Simulation
 
 __all__ = [
     "ActiveSensingParams",
@@ -336,7 +337,8 @@ def _check_inputs(seekers0: Any, target: Any, rng: Any) -> tuple[np.ndarray, np.
 
 
 def build_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sigma: Any = None,
-                         cov: Any = None, params: ActiveSensingParams | None = None
+                         cov: Any = None, params: ActiveSensingParams | None = None, *,
+                         probes: Sequence[Probe] = (), events: Sequence[Event] = ()
                          ) -> Simulation:
     """The §3.5.3 closed loop as a :class:`~hmas.sim.engine.Simulation` (not yet run).
 
@@ -352,6 +354,9 @@ def build_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, s
         Bearing noise ``Σ_v̄`` (see :func:`hmas.estimation.localization.noise_covariances`),
         used both to draw the noise and as the estimator's weight.
     params : ActiveSensingParams
+    probes, events : sequence of Probe / Event, optional
+        Your own, added after the built-in probe (they see the signals ``positions``,
+        ``bearings``, ``estimate`` and ``velocity``).
 
     Returns
     -------
@@ -380,7 +385,7 @@ def build_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, s
         stages=[SeekerPositions(T), BearingSensor(T, pt, C, rng, params.noise_model),
                 IWLSEstimator(T, C, params.eps, params.max_iter)],
         controllers=[ActiveSensingController(T, params.gain, C, params.reward)],
-        probes=[Probe(probe, T)])
+        probes=[Probe(probe, T), *probes], events=list(events))
 
 
 def run_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sigma: Any = None,
@@ -549,9 +554,12 @@ class SeekerTeam:
         return information_matrix(np.asarray(at, dtype=float), self.seekers, **self._noise)
 
     def build(self, target: Any, rng: np.random.Generator,
-              params: ActiveSensingParams | None = None) -> Simulation:
-        """The active-sensing :class:`~hmas.sim.engine.Simulation` from these positions."""
-        return build_active_sensing(self.seekers, target, rng, **self._noise, params=params)
+              params: ActiveSensingParams | None = None, *, probes: Sequence[Probe] = (),
+              events: Sequence[Event] = ()) -> Simulation:
+        """The active-sensing :class:`~hmas.sim.engine.Simulation` from these positions (see
+        :func:`build_active_sensing`)."""
+        return build_active_sensing(self.seekers, target, rng, **self._noise, params=params,
+                                    probes=probes, events=events)
 
     def active_sensing(self, target: Any, rng: np.random.Generator,
                        params: ActiveSensingParams | None = None,
