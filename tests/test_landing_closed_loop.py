@@ -338,3 +338,17 @@ def test_reproduce_landing_on_rotorpy_through_a_config_file(tmp_path):
     assert res["simulation"]["plant"] == "rotorpy" and res["simulation"]["landed"]
     assert res["experiment"]["plant"] == "hmas"
     assert "RotorPy" in (out / "report.md").read_text()
+
+
+def test_docs_snippet_runs():
+    """The first code block of docs/landing.md ("land your own vehicle") runs as printed."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "landing.md").read_text("utf-8")
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    ns: dict = {}
+    exec(compile(code, "docs/landing.md", "exec"), ns)
+    res = ns["result"]
+    assert res.metrics["landed"] and res.sim.stop_reason == "landed"
+    assert res.records["p"].shape[1] == 3

@@ -6,8 +6,8 @@ simulation, the 10 % thrust mismatch of the lab and the Fig. 5.3 study (9 cases,
 5°, 5 m). Everything else is a setting chosen here and stored in ``results.json``: start points,
 path sizes (sim corner radius 2 m -> 0.72 m/s² in the corners, plus the 0.6 m/s² start ramp),
 the lab target speed (0.3 m/s, turtlebot-like), sensor noise levels (sim 0.5°, 1 cm; lab
-(MOCAP-mimicked) 0.2°, 5 mm), the attitude-estimate noise (0.2°) and the time of converged
-tracking before the landing command (``tracking_duration``: a round 20 s of ours; the thesis
+(MOCAP-mimicked) 0.2°, 5 mm), the attitude-estimate noise (0.2°) and the time in tracking
+before the landing command (``tracking_duration``: a round 20 s of ours; the thesis
 does not say why it landed when it did, see ``docs/errata.md#landing-mission-not-printed``).
 """
 
@@ -46,7 +46,8 @@ class LandingConfig:
                                   f"Ts = {_TS:g} s")
     backend: str = setting("auto", doc="NMPC backend (auto, casadi, acados, ...)")
     tracking_duration: float = setting(20.0, **_POS,
-                                       doc="converged tracking before the landing command [s]")
+                                       doc="time in tracking before the landing command, "
+                                           "issued once converged [s]")
     stop_delay: float = setting(0.5, **_NONNEG,
                                 doc="the run ends this long after the supervisor's touchdown [s]")
     target_delay: float = setting(2.0, **_NONNEG,

@@ -127,8 +127,9 @@ def _timing_rows(ms: list[dict], S: str, cfg: LandingConfig) -> list:
     for key, tkey, q, reason in (
             ("t_track", "t_track", "tracking start t_track", unprinted),
             ("t_land_cmd", "t_landing", "landing command t_landing",
-             f"= convergence time + tracking_duration ({td:g} s, a round setting of ours: "
-             f"the thesis's end-of-tracking criterion is not printed); and {unprinted}"),
+             f"= t_track + tracking_duration ({td:g} s, a round setting of ours; later if not "
+             f"yet converged): the thesis's end-of-tracking criterion is not printed; and "
+             f"{unprinted}"),
             ("t_landed", "t_landed", "landed t_landed",
              "t_landing + the descent; inherits t_landing's reason")):
         ours, se = _mean_se(ms, key)
@@ -158,7 +159,7 @@ def _timing_rows(ms: list[dict], S: str, cfg: LandingConfig) -> list:
     if gap is not None:
         rows.append(info(f"{S}: time in tracking t_landing - t_track", "§5.4.4",
                          round(th_gap, 2), round(gap, 2), unit="s",
-                         note=f"ours: wait for convergence + tracking_duration = {td:g} s"))
+                         note=f"ours: tracking_duration = {td:g} s, or longer until converged"))
     conv = _mean_se([{"g": _diff(m, "t_converged", "t_track")} for m in ms], "g")[0]
     if conv is not None:
         rows.append(info(f"{S}: tracking start to 'tracked'", "§5.4.4",

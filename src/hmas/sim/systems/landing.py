@@ -318,8 +318,9 @@ class LandingMission:
         ``corner_radius`` (2 / 0.5 m), ``bearing_sigma_deg`` (0.5 / 0.2°), ``altitude_sigma``
         (0.01 / 0.005 m); ``attitude_sigma_deg`` [deg] white attitude noise,
         ``attitude_bias_deg`` (3,) [deg] constant bias, ``dropout_prob`` bearing loss
-        probability, ``fov_half_angle_deg`` (0: unlimited), ``tracking_duration`` [s] of
-        converged tracking before landing, ``vehicle`` replaces the kind's vehicle.
+        probability, ``fov_half_angle_deg`` (0: unlimited), ``tracking_duration`` [s] in
+        tracking before the landing command (issued once converged), ``vehicle`` replaces the
+        kind's vehicle.
         """
         sim = kind == "simulation"
         if kind not in ("simulation", "experiment"):
