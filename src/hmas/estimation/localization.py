@@ -27,6 +27,12 @@ Conventions
   updates (not converged). The returned estimate includes the last update.
 * Initialisation: the point closest to all measured lines (3.16)-(3.17) (errata of (3.15)),
   ``p0 = A^-1 y``, ``A = Σ P(b̃_i)``, ``y = Σ P(b̃_i) p_i``; or a warm start ``initial=``.
+* In front of every seeker: (3.11) uses the projectors ``P(b̃_i)``, which do not see the sign
+  of a bearing, so the iteration also "converges" when bearings point away from the target
+  (all reversed: the true target is found as if nothing were wrong). After the iteration the
+  estimate is checked to lie in front of each seeker, ``b̃_i · (p̂ - p_i) > 0``; if not,
+  :attr:`LocalizationResult.behind` lists the seekers and ``converged`` is False (batch:
+  status 7, no estimate).
 """
 
 from __future__ import annotations
@@ -72,6 +78,8 @@ STATUS: dict[int, str] = {
     4: "the estimate reached a seeker position (a seeker on the target has no bearing)",
     5: "information matrix F_S^T W F_S became singular at the estimate",
     6: "the iteration diverged (non-finite estimate)",
+    7: "the estimate lies behind a seeker (its measured bearing points away from it: "
+       "reversed or wrong bearings)",
 }
 """Per-trial status codes of :func:`localize_batch` (0 and 1 keep an estimate, >= 2 give NaN)."""
 
@@ -90,8 +98,35 @@ def _on_seeker_tol(seekers: np.ndarray) -> float:
 # ---------------------------------------------------------------------------------------------
 
 
+def _float_array(x, name: str, shape: str) -> np.ndarray:
+    """``x`` as a float array; strings, ragged lists and objects are typed errors."""
+    if isinstance(x, (str, bytes)):
+        raise InvalidInputError(f"{name} must be an array of numbers shaped {shape}, got a "
+                                f"string {x!r:.40}")
+    try:
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(
+            f"{name} must be an array of numbers shaped {shape}: {err}") from err
+
+
+def _check_scalar(value, name: str, unit: str) -> float:
+    """A finite number > 0 (``eps``), typed error otherwise."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidInputError(f"{name} must be a finite number > 0 [{unit}], got {value!r}")
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidInputError(f"{name} must be finite and > 0 [{unit}], got {value}")
+    return float(value)
+
+
+def _behind(estimate: np.ndarray, seekers: np.ndarray, bearings: np.ndarray) -> tuple:
+    """Seekers whose measured bearing points away from the estimate."""
+    ahead = np.einsum("ni,ni->n", bearings, estimate[None, :] - seekers)
+    return tuple(int(i) for i in np.flatnonzero(ahead <= 0.0))
+
+
 def _as_seekers(seekers, name: str = "seekers") -> np.ndarray:
-    p = np.asarray(seekers, dtype=float)
+    p = _float_array(seekers, name, "(n, 3) [m]")
     if p.ndim != 2 or p.shape[1] != 3:
         raise InvalidInputError(f"{name} must be shaped (n, 3) [m], got {p.shape}")
     if p.shape[0] < 2:
@@ -105,7 +140,7 @@ def _as_seekers(seekers, name: str = "seekers") -> np.ndarray:
 
 
 def _as_bearings(bearings, n: int) -> np.ndarray:
-    b = np.asarray(bearings, dtype=float)
+    b = _float_array(bearings, "bearings", f"({n}, 3)")
     if b.shape != (n, 3):
         raise InvalidInputError(
             f"bearings must be shaped (n, 3) = ({n}, 3) like the seekers, got {b.shape}"
@@ -145,7 +180,7 @@ def noise_covariances(n: int, sigma=None, cov=None) -> np.ndarray:
             "cov [rad²] (3x3 or (n, 3, 3))"
         )
     if sigma is not None:
-        s = np.asarray(sigma, dtype=float)
+        s = _float_array(sigma, "sigma", f"a scalar or ({n},) [rad]")
         if s.ndim == 0:
             s = np.full(n, float(s))
         if s.shape != (n,):
@@ -153,7 +188,7 @@ def noise_covariances(n: int, sigma=None, cov=None) -> np.ndarray:
         if not np.all(np.isfinite(s)) or np.any(s <= 0):
             raise InvalidInputError(f"sigma must be finite and > 0 [rad], got {s}")
         return s[:, None, None] ** 2 * np.eye(3)
-    C = np.asarray(cov, dtype=float)
+    C = _float_array(cov, "cov", f"(3, 3) or ({n}, 3, 3) [rad²]")
     if C.shape == (3, 3):
         C = np.broadcast_to(C, (n, 3, 3)).copy()
     if C.shape != (n, 3, 3):
@@ -436,6 +471,10 @@ class LocalizationResult:
         ``|Δp|`` of the last update [m].
     eps : float
         Stopping threshold [m].
+    behind : tuple of int
+        Seekers whose measured bearing points away from the estimate (``b̃_i · (p̂ - p_i)
+        <= 0``); not empty means the bearings are reversed or wrong, and then ``converged``
+        is False even if the iteration stopped.
     """
 
     estimate: np.ndarray
@@ -446,6 +485,12 @@ class LocalizationResult:
     last_step: float
     eps: float
     information: np.ndarray = field(repr=False)
+    behind: tuple[int, ...] = ()
+
+    @property
+    def in_front(self) -> bool:
+        """True if the estimate lies in front of every seeker (see :attr:`behind`)."""
+        return not self.behind
 
     @property
     def J(self) -> float:
@@ -467,8 +512,7 @@ def iwls(seekers, bearings, sigma=None, cov=None, *, initial=None, eps: float = 
     p_s = _as_seekers(seekers)
     n = p_s.shape[0]
     b_meas = _as_bearings(bearings, n)
-    if not (np.isfinite(eps) and eps > 0):
-        raise InvalidInputError(f"eps must be finite and > 0 [m], got {eps}")
+    eps = _check_scalar(eps, "eps", "m")
     if not isinstance(max_iter, (int, np.integer)) or isinstance(max_iter, bool) or max_iter < 1:
         raise InvalidInputError(f"max_iter must be an integer >= 1, got {max_iter!r}")
     C = noise_covariances(n, sigma, cov)
@@ -479,7 +523,7 @@ def iwls(seekers, bearings, sigma=None, cov=None, *, initial=None, eps: float = 
     if initial is None:
         p = line_initialization(p_s, b_meas)
     else:
-        p = np.asarray(initial, dtype=float)
+        p = _float_array(initial, "initial", "(3,) [m]")
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise InvalidInputError(f"initial must be a finite (3,) position [m], got {p!r}")
         p = p.copy()
@@ -517,9 +561,11 @@ def iwls(seekers, bearings, sigma=None, cov=None, *, initial=None, eps: float = 
             converged = True
             break
     Hf = information_matrix(p, p_s, cov=C)
+    behind = _behind(p, p_s, b_meas)
     return LocalizationResult(
-        estimate=p, covariance=np.linalg.inv(Hf), iterations=it, converged=converged,
-        initial=p0, last_step=step, eps=float(eps), information=Hf,
+        estimate=p, covariance=np.linalg.inv(Hf), iterations=it,
+        converged=bool(converged and not behind), initial=p0, last_step=step, eps=float(eps),
+        information=Hf, behind=behind,
     )
 
 
@@ -547,6 +593,8 @@ def localize(seekers, bearings, sigma=None, cov=None, *, initial=None, eps: floa
     Returns
     -------
     LocalizationResult
+        ``converged`` is False, and ``behind`` lists the seekers, when the estimate does not
+        lie in front of every seeker (reversed bearings; no exception).
 
     Raises
     ------
@@ -664,7 +712,7 @@ def localize_batch(seekers, bearings, sigma=None, cov=None, *, initial=None,
     InvalidInputError
         Whole-batch problems only: shapes, fewer than 2 seekers, bad noise or options.
     """
-    b = np.asarray(bearings, dtype=float)
+    b = _float_array(bearings, "bearings", "(N, n, 3)")
     if b.ndim != 3 or b.shape[2] != 3:
         raise InvalidInputError(f"bearings must be shaped (N, n, 3), got {b.shape}")
     N, n = b.shape[:2]
@@ -672,7 +720,7 @@ def localize_batch(seekers, bearings, sigma=None, cov=None, *, initial=None,
         raise InvalidInputError(
             f"at least 2 seekers are needed to localize a target from bearings, got {n}"
         )
-    s = np.asarray(seekers, dtype=float)
+    s = _float_array(seekers, "seekers", f"({n}, 3) or ({N}, {n}, 3) [m]")
     if s.shape == (n, 3):
         s = np.broadcast_to(s, (N, n, 3))
     elif s.shape != (N, n, 3):
@@ -680,8 +728,7 @@ def localize_batch(seekers, bearings, sigma=None, cov=None, *, initial=None,
             f"seekers must be shaped ({n}, 3) or ({N}, {n}, 3) to match bearings {b.shape}, "
             f"got {s.shape}"
         )
-    if not (np.isfinite(eps) and eps > 0):
-        raise InvalidInputError(f"eps must be finite and > 0 [m], got {eps}")
+    eps = _check_scalar(eps, "eps", "m")
     if not isinstance(max_iter, (int, np.integer)) or isinstance(max_iter, bool) or max_iter < 1:
         raise InvalidInputError(f"max_iter must be an integer >= 1, got {max_iter!r}")
     W = _weights(noise_covariances(n, sigma, cov))  # (n, 3, 3)
@@ -707,7 +754,7 @@ def localize_batch(seekers, bearings, sigma=None, cov=None, *, initial=None,
         good = status == 0
         p[good] = np.linalg.solve(A[good], y[good][..., None])[..., 0]
     else:
-        p0 = np.asarray(initial, dtype=float)
+        p0 = _float_array(initial, "initial", f"(3,) or ({N}, 3) [m]")
         if p0.shape == (3,):
             p0 = np.broadcast_to(p0, (N, 3))
         if p0.shape != (N, 3):
@@ -765,6 +812,11 @@ def localize_batch(seekers, bearings, sigma=None, cov=None, *, initial=None,
     if kept.size:  # the last update may itself have landed on a seeker
         d_last = np.linalg.norm(p[kept][:, None, :] - sv[kept], axis=2)
         status[kept[np.any(d_last <= tol_d, axis=1)]] = 4
+        kept = np.flatnonzero(status <= 1)
+        ahead = np.einsum("kni,kni->kn", bt[kept], p[kept][:, None, :] - sv[kept])
+        back = kept[np.any(ahead <= 0.0, axis=1)]
+        status[back] = 7  # reversed bearings: the projectors do not see the sign
+        conv[back] = False
     ok = status <= 1
     p[~ok] = np.nan
     info = np.full((N, 3, 3), np.nan)
