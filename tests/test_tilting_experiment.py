@@ -32,8 +32,9 @@ def check_config(config: dict) -> None:
 def test_default_cells_cover_tables_4_4_and_4_5_for_both_variants():
     cl = cells(_cfg())
     # per variant: 6 NMPC + 6 FL + NMPC N=50 and N=60 on id 6 (Table 4.3 weights and the
-    # authors' repository weights: fidelity question 1) + 2 controllers x 8 mismatches
-    per = 6 + 6 + 2 * 2 + 16
+    # authors' repository weights, and those on the terminal cost only: fidelity question 1)
+    # + 2 controllers x 8 mismatches
+    per = 6 + 6 + 2 * 3 + 16
     assert len(cl) == 2 * per
     # the primary (library default, physical) variant comes first, then the thesis variant
     assert [c["variant"] for c in cl] == ["physical"] * per + ["thesis"] * per
@@ -42,6 +43,7 @@ def test_default_cells_cover_tables_4_4_and_4_5_for_both_variants():
         cols = {(c["table"], c["column"]) for c in mine}
         assert ("table_4_4", "NMPC_N50") in cols and ("table_4_4", "NMPC_N60") in cols
         assert ("table_4_4", "NMPC_N50_authors_repo") in cols
+        assert ("table_4_4", "NMPC_N60_terminal_authors_repo") in cols
         keys = {c["key"] for c in mine if c["table"] == "table_4_5"}
         assert keys == {f"{p}+{k}" for p in ("m_b", "k_m") for k in (5, 10, 15, 20)}
         assert all(c["traj"] == 2 for c in mine if c["table"] == "table_4_5")

@@ -67,3 +67,16 @@ def test_bad_input_raises_typed_errors():
         TiltingPlantStep(P, dt=1e-3, interval=0.0105)
     with pytest.raises(InvalidInputError, match="length 25"):
         TiltingPlantStep(P).initial_state(np.zeros(3))
+
+
+def test_terminal_weights_change_the_terminal_cost_only():
+    from hmas.control.tilting import tilting_ocp
+    from hmas.models.tilting import AUTHORS_REPO_WEIGHTS
+
+    d = tilting_ocp(P, N=5, terminal_weights=AUTHORS_REPO_WEIGHTS)
+    base = tilting_ocp(P, N=5)
+    np.testing.assert_array_equal(d.W, base.W)
+    assert d.W_terminal[0, 0] == AUTHORS_REPO_WEIGHTS.p != base.W_terminal[0, 0]
+    np.testing.assert_array_equal(d.W_terminal[3:, 3:], base.W_terminal[3:, 3:])
+    with pytest.raises(InvalidConfigError, match="weight set"):
+        SimConfig(terminal_weights="mine")

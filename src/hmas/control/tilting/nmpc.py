@@ -53,7 +53,8 @@ def weight_vectors(w: NmpcWeights) -> tuple[np.ndarray, np.ndarray]:
 
 def tilting_ocp(params: TiltingParams, N: int = 30, Ts: float = 0.01,
                 weights: NmpcWeights | None = None, gyro: bool = False,
-                name: str | None = None) -> OcpDescription:
+                name: str | None = None,
+                terminal_weights: NmpcWeights | None = None) -> OcpDescription:
     """The NMPC problem (4.27)-(4.29) as a solver-independent :class:`OcpDescription`.
 
     Parameters
@@ -68,12 +69,17 @@ def tilting_ocp(params: TiltingParams, N: int = 30, Ts: float = 0.01,
         Defaults to ``params.weights``.
     gyro : bool
         Keep ``ω × J ω`` in the prediction model (the thesis drops it).
+    terminal_weights : NmpcWeights, optional
+        Weights of the terminal residual (default: the stage weights ``weights``, as in the
+        authors' code).
     """
     require_casadi()
     if int(N) < 1:
         raise InvalidConfigError(f"NMPC horizon N must be >= 1, got {N}")
     w = params.weights if weights is None else weights
     W, WN = weight_vectors(w)
+    if terminal_weights is not None:
+        WN = weight_vectors(terminal_weights)[1]
 
     def f(x, u, p):
         return nmpc_rhs_sx(x, u, params, gyro)
@@ -145,13 +151,16 @@ class TiltingNmpc:
         ``auto``).
     rotor_feedback : {"command", "measured"}
         Which rotor state the NMPC starts from (see module docstring).
+    weights, terminal_weights : NmpcWeights, optional
+        Stage and terminal weights (see :func:`tilting_ocp`).
     options : dict, optional
         Backend options.
     """
 
     def __init__(self, params: TiltingParams, N: int = 30, Ts: float = 0.01,
                  backend: str = "casadi", rotor_feedback: str = "command",
-                 weights: NmpcWeights | None = None, options: dict | None = None):
+                 weights: NmpcWeights | None = None, options: dict | None = None,
+                 terminal_weights: NmpcWeights | None = None):
         from hmas.control.nmpc import build_solver
 
         if rotor_feedback not in ("command", "measured"):
@@ -162,7 +171,8 @@ class TiltingNmpc:
         self.N = int(N)
         self.Ts = float(Ts)
         self.rotor_feedback = rotor_feedback
-        self.desc = tilting_ocp(params, N=self.N, Ts=self.Ts, weights=weights)
+        self.desc = tilting_ocp(params, N=self.N, Ts=self.Ts, weights=weights,
+                                terminal_weights=terminal_weights)
         self.solver = build_solver(self.desc, backend=backend, options=options)
         self.backend = getattr(self.solver, "backend", backend)
         self.sigma = np.asarray(params.sigma, dtype=float)

@@ -47,9 +47,11 @@ class TiltingConfig:
     controllers: list = setting(["NMPC", "FL"], item_choices=CONTROLLERS, doc="controllers")
     extended_N: list = setting([50, 60], minimum=1, doc="NMPCe horizons (Table 4.4)")
     extended_ids: list = setting([6], item_choices=TRAJ_IDS, doc="NMPCe trajectory ids")
-    extended_weights: list = setting(["authors_repo"], item_choices=("table_4_3", "authors_repo"),
-                                     doc="extra NMPC weight sets of the NMPCe cells "
-                                         "(diagnostic of fidelity question 1)")
+    extended_weights: list = setting(["authors_repo", "terminal_authors_repo"],
+                                     item_choices=("table_4_3", "authors_repo",
+                                                   "terminal_authors_repo"),
+                                     doc="extra NMPC weights of the NMPCe cells, terminal_*: "
+                                         "terminal cost only (fidelity question 1)")
     mismatch_traj: int = setting(2, choices=TRAJ_IDS, doc="Table 4.5 trajectory id")
     mismatch_pct: list = setting([5, 10, 15, 20], doc="plant parameter errors [%]")
     mismatch_params: list = setting(["m_b", "k_m"], item_choices=("m_b", "k_m"),

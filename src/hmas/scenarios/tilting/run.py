@@ -20,7 +20,8 @@ __all__ = ["cells", "run_one", "run_cell", "aggregate", "run"]
 
 KEEP = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason", "diverged_at_s",
         "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks", "nmpc_steps", "N",
-        "backend", "wall_time_s", "real_time_factor", "plant_params", "variant", "weights")
+        "backend", "wall_time_s", "real_time_factor", "plant_params", "variant", "weights",
+        "terminal_weights")
 """Metrics of a cell stored in ``results.json``."""
 
 
@@ -62,9 +63,7 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
     sc = SimConfig(controller=cell["controller"], duration=cfg.duration_s,
                    t_start=cfg.t_start_s, N=int(cell["N"]), backend=cfg.backend,
                    variant=cell["variant"], fl_period=cfg.fl_period_s,
-                   rotor_feedback=cfg.rotor_feedback,
-                   weights=next((w for w in ("table_4_3", "authors_repo")
-                                 if cell["column"].endswith(w)), cfg.nmpc_weights))
+                   rotor_feedback=cfg.rotor_feedback, **_weights(cfg, cell["column"]))
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
     m = dict(res.metrics)
     m.update({"cell": cell, "seed": int(seed)})
@@ -78,6 +77,15 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
         "w_rpm": np.round(x[:, 21:25] * 60 / (2 * math.pi), 1).tolist(),
     }
     return m
+
+
+def _weights(cfg: TiltingConfig, column: str) -> dict:
+    """NMPC weights of a cell: ``NMPC_N50_authors_repo`` (stage and terminal) or
+    ``NMPC_N50_terminal_authors_repo`` (terminal only); others the configured set."""
+    w = column.partition("_N")[2].partition("_")[2]
+    if w.startswith("terminal_"):
+        return {"weights": cfg.nmpc_weights, "terminal_weights": w[len("terminal_"):]}
+    return {"weights": w or cfg.nmpc_weights}
 
 
 def run_cell(config: dict, run_index: int, seed: int) -> dict:

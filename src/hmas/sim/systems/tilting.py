@@ -83,6 +83,8 @@ class SimConfig:
         What the NMPC reads as its rotor state (see :class:`TiltingNmpc`).
     weights : str
         NMPC weight set (``"table_4_3"`` or ``"authors_repo"``).
+    terminal_weights : str
+        Weight set of the terminal cost ("" = ``weights``, as in the authors' code).
     diverge_pos_m, diverge_att_rad : float
         Divergence thresholds [m], [rad].
     fault_at_step : int
@@ -102,6 +104,7 @@ class SimConfig:
     variant: str = "physical"
     rotor_feedback: str = "command"
     weights: str = "table_4_3"
+    terminal_weights: str = ""
     diverge_pos_m: float = 2.0
     diverge_att_rad: float = 1.0
     fault_at_step: int = -1
@@ -111,9 +114,10 @@ class SimConfig:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
             raise InvalidConfigError(f"controller must be 'NMPC' or 'FL', got {self.controller!r}")
-        if self.weights not in WEIGHT_SETS:
-            raise InvalidConfigError(
-                f"unknown NMPC weight set {self.weights!r}; accepted: {', '.join(WEIGHT_SETS)}")
+        for w in (self.weights, self.terminal_weights or self.weights):
+            if w not in WEIGHT_SETS:
+                raise InvalidConfigError(
+                    f"unknown NMPC weight set {w!r}; accepted: {', '.join(WEIGHT_SETS)}")
         if not 0 <= self.t_start < self.duration:
             raise InvalidConfigError(f"need 0 <= t_start < duration, got t_start = "
                                      f"{self.t_start}, duration = {self.duration}")
@@ -332,7 +336,8 @@ def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
     x0 = xs0[:25]
     if cfg.controller == "NMPC":
         ctrl = TiltingNmpc(ctrl_params, N=cfg.N, Ts=cfg.Ts, backend=cfg.backend,
-                           rotor_feedback=cfg.rotor_feedback, weights=WEIGHT_SETS[cfg.weights])
+                           rotor_feedback=cfg.rotor_feedback, weights=WEIGHT_SETS[cfg.weights],
+                           terminal_weights=WEIGHT_SETS[cfg.terminal_weights or cfg.weights])
         ctrl.reset(x0)
         ref = TrajectoryReference(traj, period, cfg.duration, horizon=cfg.N, order=1)
         command = NmpcCommand(ctrl, period, cfg.fault_at_step, cfg.fault_count)
@@ -382,7 +387,9 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams,
                      "duration_s": cfg.duration, "window_s": [cfg.t_start, cfg.duration],
                      "wall_time_s": wall, "plant_params": plant_params.name,
                      "ctrl_params": ctrl_params.name, "variant": cfg.variant,
-                     "weights": cfg.weights if is_nmpc else None}
+                     "weights": cfg.weights if is_nmpc else None,
+                     "terminal_weights": (cfg.terminal_weights or cfg.weights) if is_nmpc
+                     else None}
     finite = np.all(np.isfinite(x_arr), axis=1)
     win = (t_arr >= cfg.t_start) & finite
     if diverged or not np.any(win):
