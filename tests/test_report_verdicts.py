@@ -160,3 +160,30 @@ def test_terminal_lines_carry_the_report_status(tmp_path, declared):
     (tmp_path / "summary.json").unlink()
     with pytest.raises(InvalidConfigError, match="summary.json"):
         status_lines(tmp_path)
+
+
+def test_summary_json_is_strict_json_with_numpy_values(tmp_path):
+    import numpy as np
+
+    def rep(results, out):
+        return Section("npy", "numpy values", rows=[
+            info("vector", "", None, np.array([1.0, np.nan])),
+            number("scalar", "T", 1.0, np.float32(1.01), TOL, se=np.float64(0.01))])
+
+    register(Experiment("npy", "numpy values", lambda ctx: {}, rep))
+    try:
+        sub = tmp_path / "npy"
+        sub.mkdir()
+        (sub / "results.json").write_text("{}")
+        (tmp_path / "status.json").write_text(json.dumps({"npy": "ok"}))
+        md = build_report(tmp_path)[0].read_text()
+    finally:
+        unregister("npy")
+
+    def no_constants(name):
+        raise AssertionError(f"non-standard JSON constant {name}")
+
+    summ = json.loads((tmp_path / "summary.json").read_text(), parse_constant=no_constants)
+    assert summ["rows"][0]["ours"] == [1.0, None]
+    assert summ["rows"][1]["verdict"] == "reproduced" and summ["rows"][1]["se"] == 0.01
+    assert "| vector | – | – | [1, nan] |" in md

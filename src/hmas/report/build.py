@@ -219,8 +219,8 @@ def _fmt(v: Any, precision: int | None = None) -> str:
         return t
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(_fmt(x, precision) for x in v) + "]"
-    if hasattr(v, "dtype") and hasattr(v, "item") and getattr(v, "ndim", 1) == 0:
-        return _fmt(v.item(), precision)
+    if hasattr(v, "dtype") and hasattr(v, "tolist"):  # numpy scalars and arrays
+        return _fmt(v.tolist(), precision)
     return str(v)
 
 

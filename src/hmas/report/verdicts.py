@@ -249,6 +249,8 @@ def _jsonable(v: Any) -> Any:
         return [_jsonable(x) for x in v]
     if isinstance(v, dict):
         return {str(k): _jsonable(x) for k, x in v.items()}
+    if hasattr(v, "dtype") and hasattr(v, "tolist"):  # numpy scalars and arrays
+        return _jsonable(v.tolist())
     try:
         f = float(v)
     except (TypeError, ValueError):
