@@ -93,3 +93,28 @@ def test_every_errata_anchor_used_by_a_report_row_exists(tmp_path):
     assert not missing, "rows link to anchors that docs/errata.md lacks:\n" + "\n".join(missing)
     if not used:
         pytest.skip("no declared row links to docs/errata.md yet")
+
+
+def _resolve(dotted: str) -> bool:
+    import importlib
+
+    parts = dotted.split(".")
+    for i in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ImportError:
+            continue
+        for name in parts[i:]:
+            if not hasattr(obj, name):
+                return False
+            obj = getattr(obj, name)
+        return True
+    return False
+
+
+def test_every_library_name_the_errata_cite_exists():
+    names = set(re.findall(r"`(hmas(?:\.\w+)+)", ERRATA.read_text()))
+    assert len(names) > 10
+    assert not _resolve("hmas.geometry.no_such_function")
+    missing = sorted(n for n in names if not _resolve(n))
+    assert not missing, f"names in docs/errata.md that the library lacks: {missing}"
