@@ -21,6 +21,7 @@ __all__ = [
     "RelativeKF",
     "DecodeResult",
     "decoder_case",
+    "decoder_study",
 ]
 
 
@@ -260,3 +261,12 @@ def decoder_case(p_x: float, p_z: float, sigma: float, n: int,
         "normality_k2_y": float(k2y), "normality_p_y": float(pvaly),
         "points": P[:1000, :2].round(4).tolist(),
     }
+
+
+def decoder_study(cases: int, n: int, sigma_deg: float, seed: int,
+                  altitude: float = 5.0) -> list[dict]:
+    """Fig. 5.3: :func:`decoder_case` for the UAV at ``(2.5 k, 0, altitude)`` m, ``k = 0 ..
+    cases - 1``, ``n`` bearings each with σ = ``sigma_deg`` [deg], generator
+    ``numpy.random.default_rng([seed, k])`` per case."""
+    return [decoder_case(2.5 * k, float(altitude), np.deg2rad(sigma_deg), n,
+                         np.random.default_rng([seed, k])) for k in range(cases)]

@@ -1,14 +1,9 @@
 """Configuration of the ``landing`` experiment (thesis §5.4): one frozen dataclass.
 
-The thesis prints Table 5.1/5.2 (inside :class:`~hmas.control.landing.LandingControllerConfig`),
-the 2 m tracking altitude, the 5 s trapezoidal descent, a target speed above 1 m/s in
-simulation, the 10 % thrust mismatch of the lab and the Fig. 5.3 study (9 cases, 1000 samples,
-5°, 5 m). Everything else is a setting chosen here and stored in ``results.json``: start points,
-path sizes (sim corner radius 2 m -> 0.72 m/s² in the corners, plus the 0.6 m/s² start ramp),
-the lab target speed (0.3 m/s, turtlebot-like), sensor noise levels (sim 0.5°, 1 cm; lab
-(MOCAP-mimicked) 0.2°, 5 mm), the attitude-estimate noise (0.2°) and the time in tracking
-before the landing command (``tracking_duration``: a round 20 s of ours; the thesis
-does not say why it landed when it did, see ``docs/errata.md#landing-mission-not-printed``).
+The thesis prints Tables 5.1/5.2 (in :class:`~hmas.control.landing.LandingControllerConfig`),
+the 2 m tracking altitude, the 5 s descent, a target above 1 m/s, the 10 % thrust mismatch and
+the Fig. 5.3 study; every other setting is ours, stated here and stored in ``results.json``
+(``docs/errata.md#landing-mission-not-printed``).
 """
 
 from __future__ import annotations
@@ -21,14 +16,10 @@ from hmas.scenarios.config import setting
 
 __all__ = ["LandingConfig", "MISSIONS", "PLANTS", "QUICK", "ROTORPY_VEHICLE_NAMES"]
 
-MISSIONS = ("simulation", "experiment", "experiment_integral")
-"""The three missions of ``results.json`` (campaign runs 0, 1, 2; run 3 is the decoder study)."""
-PLANTS = ("hmas", "rotorpy")
-"""Plants of the ``simulation`` mission."""
-ROTORPY_VEHICLE_NAMES = ("hummingbird", "px4_sihsim_quadx")
-"""RotorPy vehicles (:data:`hmas.interop.rotorpy_adapter.ROTORPY_VEHICLES`)."""
-QUICK: dict = {"tracking_duration": 12.0, "repeats": 1}
-"""``--quick`` overrides."""
+MISSIONS = ("simulation", "experiment", "experiment_integral")  # missions of results.json
+PLANTS = ("hmas", "rotorpy")  # plants of the simulation mission
+ROTORPY_VEHICLE_NAMES = ("hummingbird", "px4_sihsim_quadx")  # rotorpy_adapter.ROTORPY_VEHICLES
+QUICK: dict = {"tracking_duration": 12.0, "repeats": 1}  # --quick overrides
 
 _TS = LandingControllerConfig().Ts
 _POS = dict(minimum=0.0, exclusive_minimum=True)
@@ -100,11 +91,8 @@ class LandingConfig:
                 raise InvalidConfigError(f"landing.{key} = {dt!r}; accepted: a step that divides "
                                          f"the controller period Ts = {_TS:g} s (e.g. 0.002, "
                                          "0.005, 0.01)")
-        if not self.bearing_dropout_prob < 1.0:
-            raise InvalidConfigError(f"landing.bearing_dropout_prob = "
-                                     f"{self.bearing_dropout_prob!r}; accepted: a probability "
-                                     "in [0, 1)")
-        if not self.camera_fov_half_angle_deg < 180.0:
-            raise InvalidConfigError(f"landing.camera_fov_half_angle_deg = "
-                                     f"{self.camera_fov_half_angle_deg!r}; accepted: [0, 180) "
-                                     "degrees (0 = unlimited)")
+        for key, hi, what in (("bearing_dropout_prob", 1.0, "a probability in [0, 1)"),
+                              ("camera_fov_half_angle_deg", 180.0, "[0, 180) deg, 0 = unlimited")):
+            if not getattr(self, key) < hi:
+                raise InvalidConfigError(f"landing.{key} = {getattr(self, key)!r}; accepted: "
+                                         f"{what}")

@@ -1,8 +1,5 @@
-"""Figures of the ``landing`` experiment, drawn from stored results only (cf. Figs. 5.3-5.9).
-
-The caller chooses the matplotlib backend (``hmas reproduce`` uses a non-interactive one);
-nothing here selects one.
-"""
+"""Figures of the ``landing`` experiment from stored results (cf. Figs. 5.3-5.9); the caller
+chooses the matplotlib backend."""
 
 from __future__ import annotations
 
@@ -21,71 +18,64 @@ def _save(fig, path: Path, plt) -> Path:
     return path
 
 
-def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
-    tr = r["trace"]
-    t, P, PT = np.asarray(tr["t"]), np.asarray(tr["p"]), np.asarray(tr["p_t"])
-    # Fig. 5.4: trajectories
-    fig = plt.figure(figsize=(6, 5))
-    ax = fig.add_subplot(projection="3d")
-    ax.plot(*PT.T, "C1", label="target $p_t$")
-    ax.plot(*P.T, "C0", label="UAV $p$")
-    ax.scatter(*P[0], c="k", s=60)
-    ax.scatter(*PT[0], c="k", s=60)
-    for key in ("t_track", "t_land_cmd"):
-        if r.get(key) is not None:
-            ax.scatter(*P[min(int(np.searchsorted(t, r[key])), len(t) - 1)], c="k", s=15)
-    ax.scatter(*P[-1], marker="*", c="C0", s=80)
-    ax.scatter(*PT[-1], marker="*", c="C1", s=80)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m]")
-    ax.legend()
-    ax.set_title(f"{kind}: trajectories (cf. Fig. 5.4)")
-    figs = [_save(fig, out / f"fig5_4_{kind}.png", plt)]
-    # Fig. 5.5: absolute and relative positions
-    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i, c in enumerate("rgb"):
-        axs[0].plot(t, P[:, i], c, label=f"$p_{'xyz'[i]}$")
-        axs[0].plot(t, PT[:, i], c + "--", lw=0.8)
-        axs[1].plot(t, P[:, i] - PT[:, i], c, label=f"$p_{{r,{'xyz'[i]}}}$")
+def _times(axs, r: dict) -> None:
     for key in ("t_track", "t_land_cmd", "t_landed"):
         if r.get(key) is not None:
             for a in axs:
                 a.axvline(r[key], color="k", lw=0.6, ls=":")
-    axs[0].set_ylabel("absolute [m] (dashed: target)")
-    axs[1].set_ylabel("relative $p - p_t$ [m]")
-    axs[1].set_xlabel("t [s]")
+
+
+def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
+    tr = r["trace"]
+    t, P, PT, W = (np.asarray(tr[k]) for k in ("t", "p", "p_t", "w_d"))
+    fig = plt.figure(figsize=(6, 5))  # Fig. 5.4: trajectories
+    ax = fig.add_subplot(projection="3d")
+    ax.plot(*PT.T, "C1", label="target $p_t$")
+    ax.plot(*P.T, "C0", label="UAV $p$")
+    for i in (0, *(min(int(np.searchsorted(t, r[k])), len(t) - 1)
+                   for k in ("t_track", "t_land_cmd") if r.get(k) is not None)):
+        ax.scatter(*P[i], c="k", s=60 if i == 0 else 15)
+    ax.scatter(*P[-1], marker="*", c="C0", s=80)
+    ax.scatter(*PT[-1], marker="*", c="C1", s=80)
+    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
+           title=f"{kind}: trajectories (cf. Fig. 5.4)")
+    ax.legend()
+    figs = [_save(fig, out / f"fig5_4_{kind}.png", plt)]
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 5.5: positions
+    for i, c in enumerate("rgb"):
+        axs[0].plot(t, P[:, i], c, label=f"$p_{'xyz'[i]}$")
+        axs[0].plot(t, PT[:, i], c + "--", lw=0.8)
+        axs[1].plot(t, P[:, i] - PT[:, i], c, label=f"$p_{{r,{'xyz'[i]}}}$")
+    _times(axs, r)
+    axs[0].set(ylabel="absolute [m] (dashed: target)", title=f"{kind}: positions (cf. Fig. "
+               "5.5 / 5.8)")
+    axs[1].set(ylabel="relative $p - p_t$ [m]", xlabel="t [s]")
     for a in axs:
         a.legend(loc="upper left", ncol=3)
-    axs[0].set_title(f"{kind}: positions (cf. Fig. 5.5 / 5.8)")
     figs.append(_save(fig, out / f"fig5_5_{kind}.png", plt))
-    # Fig. 5.6: NMPC outputs
-    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 5.6: NMPC outputs
     axs[0].plot(t, tr["f_z"], "k")
     if r.get("hover_thrust_n"):
         axs[0].axhline(r["hover_thrust_n"], color="k", ls="--", lw=0.8)
-    axs[0].set_ylabel("$f_z$ [N]")
-    W = np.asarray(tr["w_d"])
     for i, c in enumerate("rgb"):
         axs[1].plot(t, W[:, i], c, lw=0.8, label=f"$\\omega_{{d,{'xyz'[i]}}}$")
-    axs[1].set_ylabel("body-rate set-points [rad/s]")
-    axs[1].set_xlabel("t [s]")
+    _times(axs, r)
+    axs[0].set(ylabel="$f_z$ [N]", title=f"{kind}: NMPC outputs (cf. Fig. 5.6 / 5.9)")
+    axs[1].set(ylabel="body-rate set-points [rad/s]", xlabel="t [s]")
     axs[1].legend(ncol=3)
-    axs[0].set_title(f"{kind}: NMPC outputs (cf. Fig. 5.6 / 5.9)")
     figs.append(_save(fig, out / f"fig5_6_{kind}.png", plt))
     return figs
 
 
 def figures(results: dict, out: Path) -> list[Path]:
-    """Figs. 5.4-5.6 of every mission with a trace and Fig. 5.3 of the decoder study; the
-    paths written under ``out``."""
+    """Figs. 5.4-5.6 of every mission with a trace and Fig. 5.3 of the decoder study, written
+    under ``out``; returns their paths."""
     import matplotlib.pyplot as plt
 
     figs: list[Path] = []
     for kind in MISSIONS:
-        r = results.get(kind) or {}
-        if r.get("trace"):
-            figs += _mission_figures(kind, r, out, plt)
+        if (results.get(kind) or {}).get("trace"):
+            figs += _mission_figures(kind, results[kind], out, plt)
     ds = results.get("decoder_study") or []
     if ds:
         fig, axs = plt.subplots(3, 3, figsize=(10, 9))

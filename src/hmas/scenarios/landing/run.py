@@ -1,30 +1,24 @@
 """The runs of the ``landing`` experiment: one pure per-run function and the aggregation.
 
-Campaign runs (one campaign of ``4 + 3 (repeats - 1)`` runs, per-run seeds ``derive_seed(seed,
-i)``): 0, 1, 2 the missions of :data:`~hmas.scenarios.landing.config.MISSIONS` (a
-:class:`~hmas.sim.systems.landing.LandingMission` each; with ``plant = "rotorpy"`` the
-simulation missions fly on :class:`~hmas.interop.rotorpy_adapter.RotorPyPlant`), 3 the decoder
-study of Fig. 5.3, then the repeats: run ``4 + j`` is mission ``MISSIONS[j % 3]`` again (the
-claims of the report are tested over the repeats; every run has its own seed, so the
-experiment missions with and without integral action are paired by repeat index only).
+One campaign of ``4 + 3 (repeats - 1)`` runs (seeds ``derive_seed(seed, i)``, see
+:func:`run_kind`): runs 0-2 the :data:`MISSIONS` (a :class:`LandingMission` each; with ``plant
+= "rotorpy"`` the simulation ones fly on :class:`~hmas.interop.rotorpy_adapter.RotorPyPlant`),
+run 3 the decoder study of Fig. 5.3, runs ``4 + j`` the repeats of ``MISSIONS[j % 3]``.
 """
 
 from __future__ import annotations
 
 import json
-import math
-
-import numpy as np
 
 from hmas.campaign import run_campaign
 from hmas.errors import BackendUnavailableError
-from hmas.estimation.landing import decoder_case
+from hmas.estimation.landing import decoder_study
 from hmas.models.quadrotor import G
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.landing.config import MISSIONS, LandingConfig
 from hmas.sim.systems.landing import LandingMission
 
-__all__ = ["config_of", "decoder_study", "mission_for", "mission_run", "require_rotorpy", "run",
+__all__ = ["config_of", "mission_for", "mission_run", "require_rotorpy", "run",
            "run_kind", "TRACE_STRIDE"]
 
 TRACE_STRIDE = 2
@@ -37,22 +31,20 @@ def config_of(config) -> LandingConfig:
         from_mapping(LandingConfig, config, "landing")
 
 
+_COMMON = ("tracking_duration", "target_delay", "attitude_sigma_deg", "attitude_bias_deg",
+           "bearing_dropout_prob", "camera_fov_half_angle_deg", "thrust_mismatch",
+           "k_integral", "plant_dt", "stop_delay", "backend")
+
+
 def mission_for(cfg: LandingConfig, kind: str, vehicle=None) -> LandingMission:
-    """The :class:`LandingMission` of one of :data:`MISSIONS` (``vehicle`` replaces the
-    kind's vehicle, e.g. the RotorPy one)."""
-    sim = kind == "simulation"
-    pre = "sim_" if sim else "exp_"
-    get = lambda k: getattr(cfg, pre + k)  # noqa: E731
+    """The :class:`LandingMission` of one of :data:`MISSIONS` (``sim_*`` / ``exp_*`` settings
+    of its kind and the common ones); ``vehicle`` replaces the kind's (e.g. RotorPy's)."""
+    pre = "sim_" if kind == "simulation" else "exp_"
+    d = to_dict(cfg)
     return LandingMission.preset(
-        "simulation" if sim else "experiment", tracking_duration=cfg.tracking_duration,
-        target_delay=cfg.target_delay, start=tuple(get("start")), speed=get("speed"),
-        rect=(get("rect_x"), get("rect_y")), corner_radius=get("corner_radius"),
-        bearing_sigma_deg=get("bearing_sigma_deg"), altitude_sigma=get("altitude_sigma"),
-        attitude_sigma_deg=cfg.attitude_sigma_deg, attitude_bias_deg=cfg.attitude_bias_deg,
-        dropout_prob=cfg.bearing_dropout_prob, fov_half_angle_deg=cfg.camera_fov_half_angle_deg,
-        thrust_mismatch=cfg.thrust_mismatch, integral=kind == "experiment_integral",
-        k_integral=cfg.k_integral, plant_dt=cfg.plant_dt, stop_delay=cfg.stop_delay,
-        backend=cfg.backend, vehicle=vehicle)
+        "simulation" if pre == "sim_" else "experiment", vehicle=vehicle,
+        integral=kind == "experiment_integral", **{k: d[k] for k in _COMMON},
+        **{k[len(pre):]: v for k, v in d.items() if k.startswith(pre)})
 
 
 def _mission(cfg: LandingConfig, kind: str, seed: int) -> dict:
@@ -70,14 +62,6 @@ def _mission(cfg: LandingConfig, kind: str, seed: int) -> dict:
         out = dict(res.metrics)
     out["trace"] = res.trace(TRACE_STRIDE)
     return out
-
-
-def decoder_study(cases: int, n: int, sigma_deg: float, seed: int,
-                  altitude: float = 5.0) -> list[dict]:
-    """All Fig. 5.3 cases ``k = 0..cases-1``: UAV at ``(2.5 k, 0, altitude)`` m, ``n``
-    bearings each with σ = ``sigma_deg`` [deg] (generator ``default_rng([seed, k])``)."""
-    return [decoder_case(2.5 * k, float(altitude), math.radians(sigma_deg), n,
-                         np.random.default_rng([seed, k])) for k in range(cases)]
 
 
 def run_kind(run_index: int) -> str:

@@ -303,10 +303,11 @@ class LandingMission:
     @classmethod
     def preset(cls, kind: str, *, tracking_duration: float = 20.0, target_delay: float = 2.0,
                start: tuple | None = None, speed: float | None = None,
-               rect: tuple | None = None, corner_radius: float | None = None,
+               rect_x: float | None = None, rect_y: float | None = None,
+               corner_radius: float | None = None,
                bearing_sigma_deg: float | None = None, altitude_sigma: float | None = None,
                attitude_sigma_deg: float = 0.2, attitude_bias_deg: tuple = (0.0, 0.0, 0.0),
-               dropout_prob: float = 0.0, fov_half_angle_deg: float = 0.0,
+               bearing_dropout_prob: float = 0.0, camera_fov_half_angle_deg: float = 0.0,
                thrust_mismatch: float = 1.10, integral: bool = False, k_integral: float = 0.15,
                plant_dt: float = 0.002, stop_delay: float = 0.5, backend: str = "auto",
                vehicle: QuadrotorParams | None = None) -> LandingMission:
@@ -314,11 +315,12 @@ class LandingMission:
 
         The thesis prints the vehicles' class, the weights, the 2 m tracking altitude and the
         5 s descent; the rest is chosen here (None: the kind's default): ``start`` (sim
-        (-3, -2), lab (-1.5, -1) m), ``speed`` (1.2 / 0.3 m/s), ``rect`` (10 x 5 / 2 x 1 m),
+        (-3, -2), lab (-1.5, -1) m), ``speed`` (1.2 / 0.3 m/s), ``rect_x`` x ``rect_y`` (10 x 5
+        / 2 x 1 m),
         ``corner_radius`` (2 / 0.5 m), ``bearing_sigma_deg`` (0.5 / 0.2°), ``altitude_sigma``
         (0.01 / 0.005 m); ``attitude_sigma_deg`` [deg] white attitude noise,
-        ``attitude_bias_deg`` (3,) [deg] constant bias, ``dropout_prob`` bearing loss
-        probability, ``fov_half_angle_deg`` (0: unlimited), ``tracking_duration`` [s] in
+        ``attitude_bias_deg`` (3,) [deg] constant bias, ``bearing_dropout_prob`` bearing loss
+        probability, ``camera_fov_half_angle_deg`` (0: unlimited), ``tracking_duration`` [s] in
         tracking before the landing command (issued once converged), ``vehicle`` replaces the
         kind's vehicle.
         """
@@ -334,21 +336,22 @@ class LandingMission:
         if not sim:
             s = 1.0 / float(thrust_mismatch)
             true = veh.scaled(k_t=s, k_m=s)
-        rx, ry = pick(rect, (10.0, 5.0), (2.0, 1.0))
-        path = make_path("rounded_rectangle", speed=pick(speed, 1.2, 0.3), length_x=rx,
-                         length_y=ry, corner_radius=pick(corner_radius, 2.0, 0.5), ramp_s=2.0)
+        path = make_path("rounded_rectangle", speed=pick(speed, 1.2, 0.3),
+                         length_x=pick(rect_x, 10.0, 2.0), length_y=pick(rect_y, 5.0, 1.0),
+                         corner_radius=pick(corner_radius, 2.0, 0.5), ramp_s=2.0)
         ccfg = LandingControllerConfig(
             weights=LandingWeights.simulation() if sim else LandingWeights.experiment(),
             supervisor=SupervisorConfig(tracking_duration=float(tracking_duration)),
             integral_action=bool(integral) and not sim, k_integral=float(k_integral))
-        fov = float(fov_half_angle_deg)
+        fov = float(camera_fov_half_angle_deg)
         return cls(
             vehicle=veh, plant_vehicle=true, controller=ccfg, path=path,
             target_delay=float(target_delay),
             start=tuple(pick(start, (-3.0, -2.0), (-1.5, -1.0))),
             bearing=BearingSensorParams(
                 rate_hz=1.0 / ccfg.Ts, sigma=pick(bearing_sigma_deg, 0.5, 0.2) * DEG,
-                dropout_prob=float(dropout_prob), fov_half_angle=fov * DEG if fov > 0 else None),
+                dropout_prob=float(bearing_dropout_prob),
+                fov_half_angle=fov * DEG if fov > 0 else None),
             altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts,
                                           sigma=pick(altitude_sigma, 0.01, 0.005)),
             attitude=AttitudeEstimateParams(sigma=attitude_sigma_deg * DEG,
