@@ -5,10 +5,11 @@
   usable here). Target 1 ms.
 * ``nmpc_landing_N50_ipopt`` [ms per solve]: the same problem solved to convergence by IPOPT
   (the baseline of both; the harness reports ``baseline / median``).
-* ``landing_plant_realtime`` [x real time, higher is better]: the plant of the landing loop at
-  its rate (2 ms, the experiment's ``plant_dt``): PX4-like rate PID, thrust-priority allocation
-  through the mixer (5.4) and RK4 of (5.3) (:func:`hmas.models.quadrotor.quadrotor_step`),
-  simulated seconds per wall-clock second. Target 1 (real time); ``extra.us_per_step``.
+* ``landing_plant_realtime`` [x real time, higher is better]: the plant path of the landing
+  loop on the engine at its rate (2 ms, the experiment's ``plant_dt``): PX4-like rate PID,
+  thrust-priority allocation through the mixer (5.4) and RK4 of (5.3)
+  (:func:`hmas.models.quadrotor.quadrotor_step`), simulated seconds per wall-clock second.
+  Target 1 (real time); ``extra.us_per_step``.
 
 Each call advances a tracking-like sequence of states (the UAV oscillating around the hover
 point over the target, tilted, with a moving reference) so warm starts are realistic; the
@@ -27,11 +28,8 @@ from hmas.errors import BackendUnavailableError
 from hmas.geometry import quat_from_axis_angle
 from hmas.models.quadrotor import (
     G,
-    RateController,
     RateControllerParams,
-    allocate,
     iris,
-    quadrotor_step,
 )
 
 __all__ = ["landing_step_fn", "plant_realtime_fn"]
@@ -86,38 +84,48 @@ for _name, _backend, _target, _rep, _qrep in (
 
 
 def plant_realtime_fn(quick: bool, dt: float = 0.002):
-    """A zero-argument function simulating the landing plant (rate PID + allocation + RK4 at
-    ``dt`` [s]) for 1 s (0.25 s with ``quick``) and returning the real-time factor.
+    """A zero-argument function running the plant path of the landing loop on the engine
+    (:class:`~hmas.sim.engine.Simulation`: stage ``state``, a scripted ``landing`` command,
+    the :class:`~hmas.sim.systems.landing.Autopilot` (rate PID + allocation) and the
+    :class:`~hmas.sim.systems.landing.QuadrotorPlant` (RK4 of (5.3)-(5.4)) at ``dt`` [s]) for
+    1 s (0.25 s with ``quick``) and returning the real-time factor.
 
     The body-rate and thrust commands change every 30 ms (a pseudo-random sequence around
-    hover, seeded), as the NMPC's would; the state carries over between calls.
+    hover, seeded), as the NMPC's would; the simulation carries over between calls.
     """
     import time
 
+    from hmas.control.landing import LandingCommand
+    from hmas.models.quadrotor import AttitudeEstimateParams, AttitudeEstimator
+    from hmas.sim.engine import Simulation
+    from hmas.sim.systems.landing import Autopilot, QuadrotorPlant, state_stage
+
     veh = iris()
-    rc = RateController(RateControllerParams(), veh)
-    Finv = veh.mixer_inv
     rng = np.random.default_rng(0)
     t_sim = 0.25 if quick else 1.0
-    steps = int(round(t_sim / dt))
-    n_sub = int(round(0.03 / dt))
-    x = np.zeros(13)
-    x[2], x[6] = 2.0, 1.0
-    state = {"x": x}
+
+    class Script:
+        name, period = "landing", 0.03
+
+        def step(self, t, signals):
+            return LandingCommand(veh.hover_thrust * (1.0 + 0.05 * rng.standard_normal()),
+                                  np.clip(0.3 * rng.standard_normal(3), -1.5, 1.5),
+                                  "tracking", True)
+
+    x0 = np.zeros(13)
+    x0[2], x0[6] = 2.0, 1.0
+    att = AttitudeEstimator(AttitudeEstimateParams(), np.random.default_rng(1))
+    parts = dict(stages=[state_stage(dt)],
+                 controllers=[Script(), Autopilot(veh, RateControllerParams(), att, dt)])
+    plant, state = QuadrotorPlant(veh, dt), {"x": x0, "t": 0.0}
 
     def fn():
-        x = state["x"]
-        cmds = [(veh.hover_thrust * (1.0 + 0.05 * rng.standard_normal()),
-                 np.clip(0.3 * rng.standard_normal(3), -1.5, 1.5))
-                for _ in range(steps // n_sub + 1)]
+        sim = Simulation(plant, state["x"], t0=state["t"], **parts)
         t0 = time.perf_counter()
-        for k in range(steps):
-            f_z, w_d = cmds[k // n_sub]
-            tau = rc.torque(w_d, x[10:13], dt)
-            x = quadrotor_step(x, allocate(f_z, tau, Finv, veh), veh, dt)
+        res = sim.run(state["t"] + t_sim)
         wall = time.perf_counter() - t0
-        state["x"] = x
-        return {"value": t_sim / wall, "us_per_step": 1e6 * wall / steps}
+        state.update(x=res.x, t=res.t)
+        return {"value": t_sim / wall, "us_per_step": 1e6 * wall / max(res.steps, 1)}
 
     return fn
 
@@ -131,6 +139,6 @@ register_benchmark(Benchmark(
     repeat=10,
     quick_repeat=3,
     warmup=1,
-    description="landing plant at 2 ms: rate PID + allocation (5.4) + RK4 of (5.3), "
-                "simulated s per wall s",
+    description="landing plant path on the engine at 2 ms: rate PID + allocation (5.4) + "
+                "RK4 of (5.3), simulated s per wall s",
 ))

@@ -74,8 +74,8 @@ from hmas.sensing.landing_sensors import (
 from hmas.sim.contact import GroundContact
 from hmas.sim.engine import Event, Probe, SimResult, Simulation
 
-__all__ = ["LandingMission", "LandingResult", "MovingPlatform", "QuadrotorPlant",
-           "TRACE_KEYS"]
+__all__ = ["Autopilot", "LandingMission", "LandingResult", "MovingPlatform", "QuadrotorPlant",
+           "TRACE_KEYS", "state_stage"]
 
 DEG = math.pi / 180.0
 TRACE_KEYS = ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")
@@ -174,6 +174,11 @@ class _Stage:
         return self._fn(t, x, signals)
 
 
+def state_stage(dt: float) -> _Stage:
+    """Engine stage ``state`` every ``dt`` [s]: the true plant state (read by the autopilot)."""
+    return _Stage("state", dt, lambda t, x, s: x)
+
+
 class _LandingStep:
     """Controller ``landing``: the LandingController; starts the platform on ``tracking``."""
 
@@ -190,8 +195,12 @@ class _LandingStep:
         return cmd
 
 
-class _Autopilot:
-    """Controller ``autopilot``: rate PID + allocation (5.4) of the assumed vehicle."""
+class Autopilot:
+    """Engine controller ``autopilot`` at the plant step: PX4-like rate PID and the
+    thrust-priority allocation (5.4) of the vehicle it assumes; reads the command of the
+    ``landing`` controller and the true state of the stage ``state`` (its rate measured by
+    ``att``); returns the squared rotor speeds (4,) [rad²/s²] (zero, PID reset, when the
+    commanded thrust is <= 0)."""
 
     name = "autopilot"
 
@@ -402,8 +411,8 @@ class LandingMission:
                   _Stage("altitude", Ts, lambda t, x, s: als.measure(t, x[0:3]))]
         controllers: list = [_LandingStep(ctrl, platform, self.target_delay)]
         if hmas_plant:
-            stages.append(_Stage("state", dt, lambda t, x, s: x))
-            controllers.append(_Autopilot(self.vehicle, self.rate, att, dt))
+            stages.append(state_stage(dt))
+            controllers.append(Autopilot(self.vehicle, self.rate, att, dt))
 
         def probe(t, x, s):
             cmd = s["landing"]
