@@ -67,11 +67,11 @@ def test_lands_on_a_platform_moving_at_1_mps():
 
 @pytest.mark.slow
 def test_thesis_mission_on_rotorpy_rounded_rectangle():
-    """§5.4.3 mission shape on RotorPy: rounded rectangle at 1.2 m/s, 26.7 s of tracking (the
-    landing scenario's default), drag on. Lands on the 1 m deck (touchdown within 0.5 m);
+    """§5.4.3 mission shape on RotorPy: rounded rectangle at 1.2 m/s, 20 s of tracking (the
+    landing experiment's default), drag on. Lands on the 1 m deck (touchdown within 0.5 m);
     the tracking error is reported, not asserted against the thesis's 0.4 m: measured 0.61 m
     here (0.64 m with drag off: the corners, not the drag, dominate it)."""
     r = run_landing_mission_rotorpy({"path": "rounded_rectangle", "target_speed": 1.2,
-                                     "tracking_duration": 26.7, "t_max": 70.0}, seed=0)
+                                     "tracking_duration": 20.0, "t_max": 70.0}, seed=0)
     assert r["landed"] and r["touchdown_error_m"] < 0.5
     assert r["hover_altitude_m"] == pytest.approx(2.0, abs=0.1)
