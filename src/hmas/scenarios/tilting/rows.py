@@ -177,6 +177,23 @@ def _gap_rows(tabs: list) -> list:
     return out
 
 
+def _nmpce_text(tab: dict) -> str:
+    """What the NMPCe diagnostic cells of this run show (fidelity question 1)."""
+    t44 = tab.get("table_4_4", {})
+    parts = []
+    for n in (50, 60):
+        got = {w: t44.get(f"NMPC_N{n}{w}", {}).get("6") for w in
+               ("", "_authors_repo", "_terminal_authors_repo")}
+        if got[""] is None or not any(got[w] for w in got if w):
+            continue
+        say = {w: "not run" if c is None else "diverged" if c.get("diverged") else
+               f"tracked (ê_p {c['e_p_cm']:.3g} cm)" for w, c in got.items()}
+        parts.append(f"NMPCe N = {n} on trajectory 6: Table 4.3 weights {say['']}; authors' "
+                     f"W_p = 50 {say['_authors_repo']}; W_p = 50 on the terminal cost only "
+                     f"{say['_terminal_authors_repo']}.")
+    return " ".join(parts) + (" " if parts else "")
+
+
 def report(results: dict, out: Path) -> Section:
     """The report section of the tilting experiment from its stored ``results.json``."""
     tabs = _tables(results)
@@ -189,8 +206,8 @@ def report(results: dict, out: Path) -> Section:
             "compared at the printed precision of Tables 4.4-4.5; a run that is tracked where "
             "the thesis prints '-' (or the reverse) differs. Rows of runs whose window is not "
             f"the thesis' 5-20 s are not counted (this run: {results.get('window_s')} s). "
-            f"Divergence: {results.get('divergence')}. NMPCe on trajectory 6 and the "
-            "attitude-error gap: see docs/tilting.md (fidelity questions).")
+            f"Divergence: {results.get('divergence')}. {_nmpce_text(tabs[0][1])}"
+            "Fidelity questions (NMPCe divergence, attitude-error gap): docs/tilting.md.")
     return Section(experiment="tilting", title="Tilting quadrotor: NMPC vs FL (thesis ch. 4)",
                    rows=rows(results), figures=[out / f for f in results.get("figures", [])],
                    text=text, params={"params": results.get("params"),
