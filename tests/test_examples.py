@@ -86,8 +86,9 @@ def test_doc_page_figures_are_written_by_the_experiment(page: str):
     import re
 
     text = (DOCS / f"{page}.md").read_text(encoding="utf-8")
-    src = (Path(__file__).resolve().parents[1] / "src" / "hmas" / "scenarios"
-           / f"{page}.py").read_text(encoding="utf-8")
+    base = Path(__file__).resolve().parents[1] / "src" / "hmas" / "scenarios" / page
+    files = sorted(base.glob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
+    src = "".join(f.read_text(encoding="utf-8") for f in files)  # module or package
     examples = {p.stem for p in EXAMPLES.glob("*.py")}
     figures = {f for f in re.findall(r"`([\w]+)\.png`", text) if f not in examples}
     assert figures, f"docs/{page}.md lists no figures"
