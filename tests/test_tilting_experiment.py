@@ -128,7 +128,7 @@ def test_report_verdicts_from_stored_results(tmp_path):
     assert v["NMPC traj 6 [physical] tracked"] == "reproduced"  # '-' and diverged
     assert v["FL traj 6 [physical] tracked"] == "differs"  # '-' but tracked
     assert v["NMPC traj 1 [physical] tracked"] == "reproduced"
-    assert v["FL traj 2 [physical] ê_p, ê_θ"] == "not run"
+    assert v["FL traj 2 ê_p, ê_θ"] == "not run"  # no variant ran it: one row
     assert v["FL traj 2, k_m+20% [physical] tracked"] == "reproduced"  # '-' and diverged
     assert v["NMPC traj 2, k_m+20% [physical] ê_p"] == "differs"  # 5.0 vs 8.9
     assert rows["NMPC traj 1 [physical] ê_θ"].errata == "errata.md#rotor-model-conservation"
@@ -169,7 +169,7 @@ def test_report_puts_both_variants_beside_the_thesis_numbers(tmp_path):
     assert v["NMPC traj 6 [thesis] ê_p, ê_θ"] == "not run"
     # rotor-term share of the attitude gap: (30 - 11.9) / (30 - 7.9) = 81.9 %
     gap = rows["NMPC traj 1 ê_θ gap to Table 4.4 explained by the rotor terms"]
-    assert gap.kind == "info" and gap.ours == pytest.approx(100 * 18.1 / 22.1)
+    assert gap.kind == "info" and gap.ours == round(100 * 18.1 / 22.1) == 82
     assert "library default is **physical**" in sec.text
 
 

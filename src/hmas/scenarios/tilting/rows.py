@@ -52,12 +52,26 @@ def _tables(results: dict) -> list[tuple[str, dict]]:
             for i, v in enumerate(order)]
 
 
+def _group(tabs: list, where: tuple, thesis, source: str, label: str, ctrl: str, counted: bool,
+           note: str, errata: str = "") -> list:
+    """The rows of one cell for every variant run; one "not run" row if none ran it."""
+    table, column, key = where
+    got = [(v, tab.get(table, {}).get(column, {}).get(key)) for v, tab in tabs]
+    if all(c is None for _, c in got):
+        return [not_run(f"{label} ê_p, ê_θ", source, "-" if thesis is None else
+                        " / ".join(thesis), "cell not in this configuration (e.g. --quick)",
+                        unit="cm / mrad")]
+    return [r for v, c in got for r in _cell_rows(v, c, thesis, source, label, ctrl, counted,
+                                                  note, errata)]
+
+
 def _cell_rows(v: str, cell: dict | None, thesis, source: str, label: str, ctrl: str,
                counted: bool, note: str, errata: str = "") -> list:
     lab = f"{label} [{v}]"
     if cell is None:
         return [not_run(f"{lab} ê_p, ê_θ", source, "-" if thesis is None else " / ".join(thesis),
-                        "cell not in this configuration (e.g. --quick)", unit="cm / mrad")]
+                        f"cell not run for the {v} variant in this configuration",
+                        unit="cm / mrad")]
     if cell.get("error"):
         return [not_run(f"{lab} tracked", source, thesis is not None, f"run failed: "
                         f"{cell['error']}")]
@@ -78,7 +92,7 @@ def _cell_rows(v: str, cell: dict | None, thesis, source: str, label: str, ctrl:
                           Tolerance("printed", printed_step(printed),
                                     f"printed precision of {source}; deterministic run"),
                           unit=unit, counted=counted, reason=why, note=note, errata=errata,
-                          precision=3, key=f"{label}.{k}"))
+                          key=f"{label}.{k}"))
     return out
 
 
@@ -94,26 +108,22 @@ def rows(results: dict) -> list:
             ("" if counted else f"; window {win} s ≠ the thesis' [5, 20] s: not counted"))
     for ctrl in ("NMPC", "FL"):
         for tid in range(1, 7):
-            for v, tab in tabs:
-                out += _cell_rows(v, tab.get("table_4_4", {}).get(ctrl, {}).get(str(tid)),
-                                  THESIS_4_4[ctrl][tid], "Table 4.4", f"{ctrl} traj {tid}",
-                                  ctrl, counted, note)
+            out += _group(tabs, ("table_4_4", ctrl, str(tid)),
+                          THESIS_4_4[ctrl][tid], "Table 4.4", f"{ctrl} traj {tid}", ctrl,
+                          counted, note)
     ext = sorted({c for _, tab in tabs for c in tab.get("table_4_4", {})
                   if c.startswith("NMPC_N")} | {"NMPC_N50", "NMPC_N60"})
     for col in ext:
         n, _, w = col[6:].partition("_")
-        for v, tab in tabs:
-            out += _cell_rows(v, tab.get("table_4_4", {}).get(col, {}).get("6"),
-                              THESIS_4_4["NMPCe"][6], "Table 4.4",
-                              f"NMPCe (N={n}{', ' + w + ' weights' if w else ''}) traj 6",
-                              "NMPC", counted, note,
-                              errata="authors-code-parameters" if w else "nmpce-horizon")
+        out += _group(tabs, ("table_4_4", col, "6"),
+                      THESIS_4_4["NMPCe"][6], "Table 4.4",
+                      f"NMPCe (N={n}{', ' + w + ' weights' if w else ''}) traj 6", "NMPC",
+                      counted, note, errata="authors-code-parameters" if w else "nmpce-horizon")
     for ctrl in ("NMPC", "FL"):
         for key, th in THESIS_4_5[ctrl].items():
-            for v, tab in tabs:
-                out += _cell_rows(v, tab.get("table_4_5", {}).get(ctrl, {}).get(key), th,
-                                  "Table 4.5", f"{ctrl} traj 2, {key}%", ctrl, counted, note,
-                                  errata="mismatch-parameter-name")
+            out += _group(tabs, ("table_4_5", ctrl, key), th,
+                          "Table 4.5", f"{ctrl} traj 2, {key}%", ctrl, counted, note,
+                          errata="mismatch-parameter-name")
     out += _gap_rows(tabs)
     for tid, d in results.get("trajectory_limits", {}).items():
         for q, unit, ours, th in (("v_r,max", "m/s", d["v_max"], d["thesis"][0]),
@@ -169,7 +179,7 @@ def _gap_rows(tabs: list) -> list:
         gap = a["e_theta_mrad"] - th
         share = (a["e_theta_mrad"] - b["e_theta_mrad"]) / gap if gap else float("nan")
         out.append(info(f"NMPC traj {tid} ê_θ gap to Table 4.4 explained by the rotor terms",
-                        "Table 4.4", th, 100 * share, unit="%", precision=0,
+                        "Table 4.4", "-", round(100 * share), unit="%",
                         errata="rotor-model-conservation",
                         note=f"ê_θ physical {a['e_theta_mrad']:.3g}, thesis variant "
                              f"{b['e_theta_mrad']:.3g}, printed {th:g} mrad; the rest: "
