@@ -30,23 +30,14 @@ _NONNEG = dict(minimum=0.0)
 class LandingConfig:
     """Settings of the ``landing`` experiment (units in each doc)."""
 
-    repeats: int = setting(5, minimum=1,
-                           doc="missions of each kind (seeds); the claims are tested over them")
-    plant_dt: float = setting(0.002, maximum=_TS, **_POS,
-                              doc=f"plant / autopilot step [s], at most the controller period "
-                                  f"Ts = {_TS:g} s")
+    repeats: int = setting(5, minimum=1, doc="missions of each kind; claims are tested over them")
+    plant_dt: float = setting(0.002, maximum=_TS, **_POS, doc=f"plant step [s], divides {_TS:g} s")
     backend: str = setting("auto", doc="NMPC backend (auto, casadi, acados, ...)")
-    tracking_duration: float = setting(20.0, **_POS,
-                                       doc="time in tracking before the landing command, "
-                                           "issued once converged [s]")
-    stop_delay: float = setting(0.5, **_NONNEG,
-                                doc="the run ends this long after the supervisor's touchdown [s]")
-    target_delay: float = setting(2.0, **_NONNEG,
-                                  doc="the platform starts this long after tracking starts [s]")
+    tracking_duration: float = setting(20.0, **_POS, doc="time in tracking before landing [s]")
+    stop_delay: float = setting(0.5, **_NONNEG, doc="run end after the touchdown [s]")
+    target_delay: float = setting(2.0, **_NONNEG, doc="platform start after tracking [s]")
     attitude_sigma_deg: float = setting(0.2, **_NONNEG, doc="attitude-estimate noise [deg]")
-    attitude_bias_deg: list = setting([0.0, 0.0, 0.0], length=3,
-                                      doc="constant body-frame attitude-estimate bias, a "
-                                          "rotation vector [deg]")
+    attitude_bias_deg: list = setting([0.0, 0.0, 0.0], length=3, doc="attitude bias [deg]")
     sim_start: list = setting([-3.0, -2.0], length=2, doc="simulation UAV start (x, y) [m]")
     sim_speed: float = setting(1.2, **_POS, doc="simulation platform speed [m/s]")
     sim_rect_x: float = setting(10.0, **_POS, doc="simulation path length along x [m]")
@@ -61,24 +52,20 @@ class LandingConfig:
     exp_corner_radius: float = setting(0.5, **_POS, doc="lab path corner radius [m]")
     exp_bearing_sigma_deg: float = setting(0.2, **_NONNEG, doc="lab bearing noise [deg]")
     exp_altitude_sigma: float = setting(0.005, **_NONNEG, doc="lab altitude noise [m]")
-    thrust_mismatch: float = setting(1.10, **_POS,
-                                     doc="assumed over true propeller constant (lab effect)")
+    thrust_mismatch: float = setting(1.10, **_POS, doc="assumed / true propeller constant")
     bearing_dropout_prob: float = setting(0.0, minimum=0.0, maximum=1.0,
                                           doc="probability of losing a bearing sample, < 1")
     camera_fov_half_angle_deg: float = setting(0.0, minimum=0.0, maximum=180.0,
-                                               doc="camera half field of view [deg], < 180 "
-                                                   "(0 = unlimited)")
+                                               doc="camera half view [deg], 0 = unlimited")
     k_integral: float = setting(0.15, **_NONNEG, doc="integral-action gain [1/(m s)]")
     plant: str = setting("hmas", choices=PLANTS, doc="plant of the simulation mission")
     rotorpy_vehicle: str = setting("px4_sihsim_quadx", choices=ROTORPY_VEHICLE_NAMES,
-                                   doc="RotorPy vehicle (px4_sihsim_quadx: 1 kg, 20 N, the "
-                                       "closest to the thesis's IRIS)")
+                                   doc="RotorPy vehicle (PX4 SIH quad: 1 kg, 20 N, as IRIS)")
     rotorpy_k_w: float = setting(25.0, **_POS, doc="RotorPy cmd_ctbr body-rate gain [1/s]")
     rotorpy_aero: bool = setting(True, doc="RotorPy aerodynamic drag on")
     rotorpy_dt: float = setting(0.005, maximum=_TS, **_POS, doc="RotorPy step [s], <= Ts")
     decoder_cases: int = setting(9, minimum=1, doc="Fig. 5.3 cases k = 0..cases-1")
-    decoder_samples: int = setting(1000, minimum=20,
-                                   doc="samples per case (>= 20 for the normality test)")
+    decoder_samples: int = setting(1000, minimum=20, doc="samples per case (normality test)")
     decoder_sigma_deg: float = setting(5.0, **_POS, doc="Fig. 5.3 bearing noise [deg]")
     decoder_altitude: float = setting(5.0, **_POS, doc="Fig. 5.3 UAV altitude [m]")
 

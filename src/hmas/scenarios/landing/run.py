@@ -99,32 +99,26 @@ def require_rotorpy(cfg: LandingConfig) -> None:
 
 
 def run(ctx) -> dict:
-    """Run the three missions and the decoder study through one campaign (4 runs) and write
-    ``results.json``."""
+    """Run the missions, their repeats and the decoder study through one campaign and write
+    ``results.json`` and the figures."""
     from hmas.scenarios.landing.figures import figures
 
     cfg = config_of(ctx.config)
     if cfg.plant == "rotorpy":
         require_rotorpy(cfg)  # a clear error before any run, not a failed campaign run
-    config = to_dict(cfg)
-    runs = len(MISSIONS) + 1 + len(MISSIONS) * (cfg.repeats - 1)
+    config, runs = to_dict(cfg), len(MISSIONS) + 1 + len(MISSIONS) * (cfg.repeats - 1)
     res = run_campaign("landing", mission_run, config, runs=runs, seed=ctx.seed,
                        store=ctx.out / "campaign.db", options=ctx.campaign)
-    results: dict = {"seed": int(ctx.seed), "config": config}
-    for i, kind in enumerate(MISSIONS):
-        m = res.metrics[i]
-        if m is not None:
-            m = dict(m)
-            mass = m["mass_kg"] if m.get("plant") == "rotorpy" else \
-                mission_for(cfg, kind).vehicle.mass
-            m["hover_thrust_n"] = float(mass) * G
-        results[kind] = m
-    rep: dict = {k: [] for k in MISSIONS}
-    for i in range(len(MISSIONS) + 1, runs):
-        rep[run_kind(i)].append(res.metrics[i])
-    results["repeats"] = rep
-    dm = res.metrics[3]
-    results["decoder_study"] = dm["decoder_study"] if dm else []
+    results: dict = {"seed": int(ctx.seed), "config": config, "repeats": {k: [] for k in MISSIONS}}
+    for i, m in enumerate(res.metrics):
+        kind = run_kind(i)
+        if i > len(MISSIONS):
+            results["repeats"][kind].append(m)
+        elif kind == "decoder_study":
+            results[kind] = m["decoder_study"] if m else []
+        else:
+            mass = None if m is None else m.get("mass_kg", mission_for(cfg, kind).vehicle.mass)
+            results[kind] = None if m is None else {**m, "hover_thrust_n": float(mass) * G}
     results["errors"] = {str(k): str(v) for k, v in (res.errors or {}).items()} \
         if isinstance(res.errors, dict) else [str(e) for e in (res.errors or [])]
     results["failed_runs"] = sum(m is None for m in res.metrics)
