@@ -2,7 +2,9 @@
 outputs, closed pipes. Every fault ends in complete results (after ``--resume`` where the
 process itself died) or one line on stderr and exit code 2, never a traceback.
 
-The outcomes here are listed in ``docs/reliability.md``.
+The outcomes here are listed in ``docs/reliability.md``. ``kill -9`` of ``hmas reproduce``
+followed by ``--resume`` (equal to an uninterrupted run, row for row) is
+``tests/test_campaign_resume.py``.
 """
 
 from __future__ import annotations
@@ -358,58 +360,6 @@ def test_out_in_a_folder_without_write_permission(tmp_path, capsys, toy, monkeyp
     monkeypatch.setattr(builtins, "open", deny)
     code, _, err = _cli(capsys, *_toy_cli(tmp_path / "o"))
     assert "permission denied" in _one_line_exit_2(code, err)
-
-
-# ----------------------------------------------------------------------------- kill -9 of the CLI
-
-
-def _env() -> dict:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = str(TESTS) + os.pathsep + env.get("PYTHONPATH", "")
-    env["MPLBACKEND"] = "Agg"
-    return env
-
-
-def _toy_argv(out: Path, cfg: Path, *extra: str) -> list[str]:
-    return [sys.executable, str(TESTS / "campaign_toys.py"), "reproduce", "toy", "--out",
-            str(out), "--config", str(cfg), "--workers", "2", "--no-progress", *extra]
-
-
-def _rows_or_empty(db: Path) -> list[tuple]:
-    try:
-        return _rows(db) if db.is_file() else []
-    except sqlite3.OperationalError:  # table not created yet
-        return []
-
-
-def test_kill_9_of_the_main_process_then_resume_equals_an_uninterrupted_run(tmp_path):
-    import time
-
-    runs = 40
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(f"[toy]\nruns = {runs}\nsleep = 0.03\nfigure = false\n")
-    out = tmp_path / "run"
-    db = out / "toy" / "campaign.db"
-    proc = subprocess.Popen(_toy_argv(out, cfg), env=_env(), start_new_session=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 60
-    while len(_rows_or_empty(db)) < 10 and time.time() < deadline and proc.poll() is None:
-        time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)  # driver and workers, no clean-up at all
-    proc.wait(timeout=30)
-    before = _rows_or_empty(db)
-    assert proc.returncode == -signal.SIGKILL and 10 <= len(before) < runs
-    res = subprocess.run(_toy_argv(out, cfg, "--resume"), env=_env(), capture_output=True,
-                         text=True, timeout=120)
-    assert res.returncode == 0 and "Traceback" not in res.stderr, res.stderr
-    ref = tmp_path / "ref"
-    r2 = subprocess.run(_toy_argv(ref, cfg), env=_env(), capture_output=True, text=True,
-                        timeout=120)
-    assert r2.returncode == 0, r2.stderr
-    after = _rows(db)
-    assert [r[0] for r in after] == list(range(runs))  # none lost, none duplicated
-    assert after == _rows(ref / "toy" / "campaign.db")  # row for row
-    assert not list((out / "toy").glob(".*.prev")) and not list(out.rglob("*.tmp"))
 
 
 # ----------------------------------------------------------------------------- closed pipe

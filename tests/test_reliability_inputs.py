@@ -502,11 +502,12 @@ def test_docs_table_is_generated_from_the_cases():
 
 
 def test_docs_fault_rows_name_existing_tests():
+    import test_campaign_resume as resume
     import test_reliability_faults as faults
 
     names = set(re.findall(r"`(test_[a-z0-9_]+)`", DOCS.read_text()))
     assert names, "the fault table names no tests"
-    here = {n for n in dir(faults) if n.startswith("test_")} | {
+    here = {n for mod in (faults, resume) for n in dir(mod) if n.startswith("test_")} | {
         n for n in globals() if n.startswith("test_")}
     assert names <= here, sorted(names - here)
 

@@ -37,7 +37,34 @@ import numpy as np
 
 from hmas.errors import InvalidConfigError
 
-__all__ = ["ResultStore", "StoreError", "config_hash", "describe_os_error", "to_jsonable"]
+__all__ = ["ResultStore", "StoreError", "check_writable_folder", "config_hash",
+           "describe_os_error", "to_jsonable"]
+
+
+def check_writable_folder(folder: str | Path, what: str) -> None:
+    """Create ``folder`` if needed and write, fsync and remove a probe file in it, before any
+    work that would write there.
+
+    Raises
+    ------
+    InvalidConfigError
+        ``"<what>: cannot write there (<reason>)"``: a path component is a file, the folder is
+        read-only or not permitted, the disk is full.
+    """
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / f".hmas-write-test.{os.getpid()}"
+        try:
+            with open(probe, "wb") as fh:
+                fh.write(b"0")
+                fh.flush()
+                os.fsync(fh.fileno())
+        finally:
+            probe.unlink(missing_ok=True)
+    except OSError as err:
+        raise InvalidConfigError(f"{what}: cannot write there ({describe_os_error(err, folder)})"
+                                 "; give a path in a writable folder") from err
 
 
 class StoreError(InvalidConfigError):

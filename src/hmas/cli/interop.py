@@ -53,9 +53,7 @@ def _check_output_files(args: argparse.Namespace) -> None:
     InvalidConfigError
         If a path is a folder, lies under a file, or its folder cannot be written.
     """
-    import os
-
-    from hmas.campaign.store import describe_os_error
+    from hmas.campaign.store import check_writable_folder
 
     for flag, value in (("--summary", args.summary), ("--log-mcap", args.log_mcap)):
         if value is None:
@@ -63,17 +61,7 @@ def _check_output_files(args: argparse.Namespace) -> None:
         path = Path(value)
         if path.is_dir():
             raise InvalidConfigError(f"{flag} {value} is a directory; give a file path")
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            probe = path.parent / f".hmas-write-test.{os.getpid()}"
-            try:
-                probe.write_bytes(b"0")
-            finally:
-                probe.unlink(missing_ok=True)
-        except OSError as err:
-            raise InvalidConfigError(
-                f"{flag} {value}: cannot write there ({describe_os_error(err)}); give a file "
-                "path in a writable folder (checked before the run starts)") from err
+        check_writable_folder(path.parent, f"{flag} {value} (checked before the run starts)")
 
 
 def _write_text(flag: str, path: Path, text: str) -> None:

@@ -44,7 +44,12 @@ from typing import Any
 
 from hmas import __version__
 from hmas.campaign.runner import CampaignOptions, record_campaigns, shared_executor
-from hmas.campaign.store import StoreError, describe_os_error, to_jsonable
+from hmas.campaign.store import (
+    StoreError,
+    check_writable_folder,
+    describe_os_error,
+    to_jsonable,
+)
 from hmas.errors import InvalidConfigError
 from hmas.rigidity.io import read_structured_file
 from hmas.scenarios.registry import (
@@ -193,20 +198,7 @@ def check_out_dir(out: Path) -> None:
     """
     if out.exists() and not out.is_dir():
         raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        probe = out / f".hmas-write-test.{os.getpid()}"
-        try:
-            with open(probe, "wb") as fh:
-                fh.write(b"0")
-                fh.flush()
-                os.fsync(fh.fileno())
-        finally:
-            probe.unlink(missing_ok=True)
-    except OSError as err:
-        raise InvalidConfigError(
-            f"--out {out}: cannot write there ({describe_os_error(err)}); give a writable "
-            "folder") from err
+    check_writable_folder(out, f"--out {out}")
 
 
 def _backup_previous(sub: Path) -> None:
@@ -331,9 +323,11 @@ def reproduce(
         cfg = experiment_config(exp, quick, r, user_cfg.get(n), f"[{n}]")
         plan.append((n, exp, cfg))
     out = (Path(out) if out is not None else default_out_dir()).resolve()
-    check_out_dir(out)  # before any work: a file, under a file, read-only, full
+    if out.exists() and not out.is_dir():  # before connecting to anything
+        raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
     status: dict[str, str] = {}
     with shared_executor(options):  # one pool / Dask cluster for all campaigns
+        check_out_dir(out)  # before any work: under a file, read-only, full
         for n, exp, cfg in plan:
             if exp is None:
                 status[n] = f"skipped: {avail[n]}"
