@@ -164,10 +164,11 @@ def _dynamics_by_hand(x, w2, veh):
 @pytest.mark.parametrize("veh", VEHICLES, ids=lambda v: v.name)
 def test_fast_dynamics_and_step_match_generic_implementations(veh):
     """The scalar right-hand side equals the matrix form of (5.3) to rounding (1e-12 relative:
-    only the order of floating-point operations differs), and quadrotor_step equals the generic
-    hmas.sim.rk4_step on it (plus the quaternion renormalisation)."""
-    from hmas.models.quadrotor import quadrotor_step
+    only the order of floating-point operations differs), and quadrotor_step is the one RK4
+    (hmas.models.integrators.rk4_step) on it, bit for bit (plus the quaternion
+    renormalisation)."""
     from hmas.models.integrators import rk4_step
+    from hmas.models.quadrotor import quadrotor_step
 
     rng = np.random.default_rng(4)
     for _ in range(50):
@@ -177,8 +178,8 @@ def test_fast_dynamics_and_step_match_generic_implementations(veh):
         ref = _dynamics_by_hand(x, w2, veh)
         assert np.allclose(quadrotor_dynamics(x, w2, veh), ref, rtol=1e-12, atol=1e-12)
         step = rk4_step(quadrotor_dynamics, x, w2, veh, 0.002)
-        assert np.allclose(quadrotor_step(x, w2, veh, 0.002, normalize=False), step,
-                           rtol=1e-12, atol=1e-12)
+        # the same integrator on the same arithmetic (mixer once per step): bit-identical
+        assert np.array_equal(quadrotor_step(x, w2, veh, 0.002, normalize=False), step)
         step[6:10] /= np.linalg.norm(step[6:10])
         assert np.allclose(quadrotor_step(x, w2, veh, 0.002), step, rtol=1e-12, atol=1e-12)
     with pytest.raises(InvalidInputError):
