@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from hmas.campaign import CampaignOptions, run_campaign
+from hmas.control.formation.tuning import tune_gain, tune_in_stages
 from hmas.report.verdicts import VERDICTS, evaluate
 from hmas.rigidity import load_framework
 from hmas.scenarios.comparison import Section
 from hmas.scenarios.config import to_dict
-from hmas.scenarios.formation import FormationConfig, report, run, run_config, run_one, tune_gain
+from hmas.scenarios.formation import FormationConfig, report, run, run_config, run_one
 from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
 from hmas.sim.systems.formation import sample_start, thesis_edges, thesis_team
 
@@ -121,6 +122,21 @@ def test_tune_gain_on_known_monotone_laws():
     n = tune_gain(lambda k: None if k > 5 else 25.0 * k**0.1, 27.0, 8.0, 0.1, 20.0, 0.02, 10,
                   slope_guess=0.05)
     assert n["converged"] and n["gain"] < 5
+
+
+def test_tune_in_stages_starts_each_stage_from_the_last_gain():
+    """A coarse stage (batch of 10: biased by +10 %), then a refinement on 100 runs."""
+    calls = []
+
+    def evaluate(k, runs):
+        calls.append((k, runs))
+        return 60.0 / k * (1.1 if runs == 10 else 1.0)
+
+    t = tune_in_stages(evaluate, [(10, 25.0, 8), (100, 25.0, 5)], 1.0, 0.1, 20.0, 0.01, -1.0)
+    assert [s["runs"] for s in t["stages"]] == [10, 100] and t["converged"]
+    first = t["stages"][0]["gain"]
+    assert calls[len(t["stages"][0]["history"])] == (first, 100)  # stage 2 starts there
+    assert abs(first - 2.64) < 0.03 and abs(t["gain"] - 2.4) < 0.03
 
 
 def _golden_metrics(folder: Path) -> dict:

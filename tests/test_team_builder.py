@@ -166,3 +166,30 @@ def test_doc_snippet_runs():
     exec(compile(code, "docs/formation.md", "exec"), ns)
     assert ns["run"].t_s is not None and ns["run"].E_s > 0
     assert ns["ma"].ugv.tolist() == [0, 1, 2] and ns["ma"].uav.tolist() == [3, 4]
+
+
+def test_collision_ends_the_run_unsettled():
+    """A controller that drives agent 0 into agent 1 at 1 m/s: the run stops at the sample
+    where they meet (t = 1 s at dt = 0.05 s), nothing is recorded there, ``collided`` is set."""
+    from hmas.control.formation import FormationCommand
+    from hmas.models.kinematics import selection_arrays
+
+    team = Team.build(["point3"] * 3, [[0, 0, 0], [1, 0, 0], [0, 1, 0]], "complete")
+
+    class Ram:
+        graph, sel = team.graph, selection_arrays(team.desired.actuation)
+
+        def reset(self):
+            pass
+
+        def step(self, b, d, rel, p, q, dt):
+            v = np.zeros((3, 3))
+            v[0, 0] = 1.0
+            return FormationCommand(v, np.zeros((3, 3)), v, np.zeros((3, 3)))
+
+    start = Start(np.array([[0.0, 0, 0], [1, 0, 0], [0.5, -1, 0]]), np.tile([1.0, 0, 0, 0], (3, 1)))
+    run = simulate(team, Ram(), start, np.random.default_rng(0),
+                   SimSettings(dt=0.05, horizon=5.0, sigma=0.0))
+    assert run.collided and run.t_s is None and run.engine.stop_reason == "collision"
+    assert len(run.alpha) == 20 and run.engine.steps == 20  # samples t = 0 .. 0.95 s
+    assert run.E_total == pytest.approx(20 * 0.05)  # ‖δ‖ = 1 for 1 s

@@ -2,7 +2,8 @@
 
 * :mod:`~hmas.control.formation.sa`: the single-action law (2.13)/(2.25);
 * :mod:`~hmas.control.formation.ma`: the hierarchical multi-action baseline of §2.5;
-* :mod:`~hmas.control.formation.metrics`: α(t) (2.30), settling, ECDFs.
+* :mod:`~hmas.control.formation.metrics`: α(t) (2.30), settling, ECDFs;
+* :mod:`~hmas.control.formation.tuning`: gain matching for the SA/MA comparisons.
 
 The closed loop (noisy bearings, plant, metrics) is :mod:`hmas.sim.systems.formation`.
 """
@@ -43,6 +44,7 @@ from hmas.control.formation.sa import (
     sa_command_matrix,
     validate_bearings,
 )
+from hmas.control.formation.tuning import tune_gain
 
 __all__ = [
     "ALPHA_THRESHOLD_DEG",
@@ -71,6 +73,7 @@ __all__ = [
     "settling_index",
     "trivial_twist_velocities",
     "true_bearings",
+    "tune_gain",
     "validate_bearings",
     "zelazo_se2_command",
 ]

@@ -1,15 +1,7 @@
-"""The ``formation`` experiment's runs: one pure per-run function and the aggregation.
-
-* :func:`run_one` ``(config, run_index, seed) -> metrics``: one closed loop of the §2.5 team
-  (:func:`hmas.sim.systems.formation.thesis_team`) from a seeded random start. The seed
-  spawns two streams, initial state and bearing noise, so SA and MA runs with the same index
-  start from the same configuration and see the same noise draws (paired runs).
-* :func:`run_experiment`: the MA batch, then for each test the SA gain ``k_c`` tuned so that
-  the SA mean of the matched metric (``E_s``, ``t_s`` or ``E2_s``) equals the MA one
-  (:func:`tune_gain`, a bracketed secant search in ``log k_c``), on the first ``n_cal`` seeds
-  and then refined on all runs; every batch is a campaign (:func:`hmas.campaign.run_campaign`)
-  on one shared executor.
-"""
+"""The ``formation`` runs: a pure per-run function :func:`run_one` (one closed loop of the §2.5
+team; its seed spawns the start and the noise streams, so SA and MA runs of one index are
+paired) and the aggregation :func:`run_experiment` (the MA batch, then the SA gain tuned per
+test on campaigns sharing one executor)."""
 
 from __future__ import annotations
 
@@ -20,6 +12,7 @@ import numpy as np
 
 from hmas.campaign import run_campaign, shared_executor
 from hmas.control.formation.ma import MAParams, PIDGains
+from hmas.control.formation.tuning import tune_in_stages
 from hmas.errors import InvalidConfigError
 from hmas.scenarios.formation.config import SCENARIO_KEYS, FormationConfig
 from hmas.sim.systems.formation import (
@@ -27,14 +20,14 @@ from hmas.sim.systems.formation import (
     SimSettings,
     Team,
     ma_controller,
-    run_closed_loop,
     sa_controller,
     sample_start,
+    simulate,
     thesis_team,
 )
 
-__all__ = ["run_config", "run_one", "simulate_run", "batch_stats", "tune_gain",
-           "run_experiment", "team_of"]
+__all__ = ["run_config", "run_one", "simulate_run", "batch_stats", "run_experiment",
+           "team_of"]
 
 
 def run_config(cfg: FormationConfig | dict, controller: str, gain: float) -> dict:
@@ -44,9 +37,7 @@ def run_config(cfg: FormationConfig | dict, controller: str, gain: float) -> dic
             "scenario": {k: c[k] for k in SCENARIO_KEYS}}
 
 
-@lru_cache(maxsize=8)
-def _team(ugv_side: float, uav_radius: float, uav_height: float, ugv_graph: str) -> Team:
-    return thesis_team(ugv_side, uav_radius, uav_height, ugv_graph)
+_team = lru_cache(maxsize=8)(thesis_team)
 
 
 def team_of(s: dict) -> Team:
@@ -76,12 +67,7 @@ def simulate_run(config: dict, seed: int, record: bool = False) -> tuple[Formati
                      noise_model=s["noise_model"], threshold=math.radians(s["threshold_deg"]),
                      record=record)
     ctl = _controller(s, team, config["controller"], float(config["gain"]))
-    groups = team.edge_groups()
-    res = run_closed_loop(ctl, start.positions, start.quaternions, team.graph, team.b_star,
-                          rng_noise, st, {"ugv": groups["ground"], "uav": groups["aerial"]},
-                          {"ugv": team.agent_groups()["ground"],
-                           "uav": team.agent_groups()["aerial"]})
-    return res, start.redraws
+    return simulate(team, ctl, start, rng_noise, st), start.redraws
 
 
 def run_one(config: dict, run_index: int, seed: int) -> dict:
@@ -91,8 +77,8 @@ def run_one(config: dict, run_index: int, seed: int) -> dict:
     return {
         "t_s": res.t_s, "E_s": res.E_s, "E_total": res.E_total,
         "E2_s": res.E2_s, "E2_total": res.E2_total,
-        "t_s_uav": res.t_s_groups.get("uav"), "t_s_ugv": res.t_s_groups.get("ugv"),
-        "E_s_uav": eg.get("uav"), "E_s_ugv": eg.get("ugv"),
+        "t_s_uav": res.t_s_groups.get("aerial"), "t_s_ugv": res.t_s_groups.get("ground"),
+        "E_s_uav": eg.get("aerial"), "E_s_ugv": eg.get("ground"),
         "collided": res.collided, "steps": res.steps, "redraws": redraws,
         "alpha_end_deg": float(np.degrees(res.alpha[-1])),
     }
@@ -113,83 +99,14 @@ def batch_stats(metrics: list, gain: float) -> dict:
                  "unsettled": int(np.sum(~np.isfinite(col("t_s")))) + len(metrics) - len(ok),
                  "collided": int(np.sum(col("collided") > 0))}
     for k in ("t_s", "E_s", "E2_s"):
-        out[f"{k}_mean"], out[f"{k}_median"] = agg(np.nanmean, k), agg(np.nanmedian, k)
-        out[k] = col(k).tolist()
+        out |= {f"{k}_mean": agg(np.nanmean, k), f"{k}_median": agg(np.nanmedian, k),
+                k: col(k).tolist()}
     for g in ("uav", "ugv"):
-        out[f"t_s_mean_{g}"], out[f"t_s_median_{g}"] = (agg(np.nanmean, f"t_s_{g}"),
-                                                        agg(np.nanmedian, f"t_s_{g}"))
-        out[f"E_s_mean_{g}"] = agg(np.nanmean, f"E_s_{g}")
-        out[f"unsettled_{g}"] = int(np.sum(~np.isfinite(col(f"t_s_{g}"))))
-        out[f"t_s_{g}_all"], out[f"E_s_{g}_all"] = (col(f"t_s_{g}").tolist(),
-                                                    col(f"E_s_{g}").tolist())
+        t, e = f"t_s_{g}", f"E_s_{g}"
+        out |= {f"t_s_mean_{g}": agg(np.nanmean, t), f"t_s_median_{g}": agg(np.nanmedian, t),
+                f"E_s_mean_{g}": agg(np.nanmean, e), f"{t}_all": col(t).tolist(),
+                f"unsettled_{g}": int(np.sum(~np.isfinite(col(t)))), f"{e}_all": col(e).tolist()}
     return out
-
-
-def tune_gain(evaluate, target: float, k0: float, k_min: float, k_max: float, tol: float,
-              max_iter: int, slope_guess: float) -> dict:
-    """Find a gain ``k`` with ``evaluate(k) ≈ target`` (relative ``tol``).
-
-    ``evaluate`` must be monotone in ``k``; ``slope_guess`` is the expected
-    ``d log v / d log k`` (its sign says whether the quantity grows with the gain). ``None``
-    (no run settled) counts as "too large". A bracketed secant search on ``(log k, log v)``,
-    bisection whenever the secant leaves the bracket; before a bracket exists, steps of
-    ``|residual / slope|`` clipped to [×1.25, ×4].
-
-    Returns
-    -------
-    dict
-        ``gain`` and ``value`` of the evaluation closest to the target, its relative
-        ``mismatch``, ``converged`` (within ``tol``), ``history`` [(k, value)].
-    """
-    if not (target is not None and np.isfinite(target) and target > 0):
-        return {"gain": float(k0), "value": None, "mismatch": None, "converged": False,
-                "history": [], "reason": "no valid target"}
-    sgn = 1.0 if slope_guess > 0 else -1.0
-    slope = float(slope_guess)
-    hist: list[tuple[float, float | None]] = []
-    lo = hi = None  # (log k, h) with h = sgn * residual < 0 / > 0
-    k = float(np.clip(k0, k_min, k_max))
-    for _ in range(max_iter):
-        v = evaluate(k)
-        v = None if v is None or not np.isfinite(v) or v <= 0 else float(v)
-        hist.append((k, v))
-        r = math.inf if v is None else math.log(v / target)
-        if v is not None and abs(v / target - 1.0) <= tol:
-            break
-        x = math.log(k)
-        h = sgn * r if math.isfinite(r) else (math.inf if sgn > 0 else -math.inf)
-        if h < 0:
-            lo = (x, h)
-        else:
-            hi = (x, h)
-        if lo is not None and hi is not None:
-            if math.isfinite(lo[1]) and math.isfinite(hi[1]) and hi[1] != lo[1]:
-                nxt = lo[0] - lo[1] * (hi[0] - lo[0]) / (hi[1] - lo[1])
-                if not min(lo[0], hi[0]) < nxt < max(lo[0], hi[0]):
-                    nxt = 0.5 * (lo[0] + hi[0])
-            else:
-                nxt = 0.5 * (lo[0] + hi[0])
-        else:
-            fin = [(math.log(kk), math.log(vv)) for kk, vv in hist if vv is not None]
-            if len(fin) >= 2 and fin[-1][0] != fin[-2][0]:
-                est = (fin[-1][1] - fin[-2][1]) / (fin[-1][0] - fin[-2][0])
-                if est * sgn > 0 and abs(est) > 1e-3:
-                    slope = est
-            step = abs(r / slope) if math.isfinite(r) else math.log(2.0)
-            step = min(max(step, math.log(1.25)), math.log(4.0))
-            nxt = x + step if h < 0 else x - step
-        k_new = float(np.clip(math.exp(nxt), k_min, k_max))
-        if abs(k_new - k) <= 1e-9 * k:
-            break  # stuck at a bound: the target is out of reach
-        k = k_new
-    valid = [(kk, vv) for kk, vv in hist if vv is not None]
-    if not valid:
-        return {"gain": k, "value": None, "mismatch": None, "converged": False,
-                "history": hist}
-    kb, vb = min(valid, key=lambda t: abs(t[1] / target - 1.0))
-    mis = vb / target - 1.0
-    return {"gain": kb, "value": vb, "mismatch": mis, "converged": abs(mis) <= tol,
-            "history": hist}
 
 
 SLOPES = {"t_s": -1.0, "E_s": 0.05, "E2_s": 1.0}
@@ -222,17 +139,12 @@ def run_experiment(c: FormationConfig, seed: int, store, campaign) -> tuple[dict
                     cache[(k, runs)] = batch(f"{test}/SA/n={runs}/k={k:.6g}", "SA", k, runs)
                 return batch_stats(cache[(k, runs)].metrics, k)[f"{key}_mean"]
 
-            tune = tune_gain(lambda k: evaluate(k, n_cal), ma_cal[f"{key}_mean"], c.k_c_init,
-                             c.k_c_min, c.k_c_max, c.match_tol, c.max_iter, SLOPES[key])
-            stages = [{**tune, "runs": n_cal, "target": ma_cal[f"{key}_mean"]}]
-            if n_cal < N:  # refine on the whole test batch, from the calibrated gain
-                tune = tune_gain(lambda k: evaluate(k, N), ma_stats[f"{key}_mean"],
-                                 tune["gain"], c.k_c_min, c.k_c_max, c.match_tol,
-                                 c.max_refine, SLOPES[key])
-                stages.append({**tune, "runs": N, "target": ma_stats[f"{key}_mean"]})
-            k_best = tune["gain"]
+            plan_t = [(n_cal, ma_cal[f"{key}_mean"], c.max_iter)] + (
+                [(N, ma_stats[f"{key}_mean"], c.max_refine)] if n_cal < N else [])
+            tuning[test] = tune_in_stages(evaluate, plan_t, c.k_c_init, c.k_c_min, c.k_c_max,
+                                          c.match_tol, SLOPES[key])
+            k_best = tuning[test]["gain"]
             evaluate(k_best, N)
-            tuning[test] = {"gain": k_best, "converged": tune["converged"], "stages": stages}
             wall[f"{test}/SA"] = float(sum(r.wall_time_s for r in cache.values()))
             sa_stats = batch_stats(cache[(k_best, N)].metrics, k_best)
             a, b = sa_stats[f"{key}_mean"], ma_stats[f"{key}_mean"]

@@ -551,8 +551,11 @@ class _Geometry:
         R = rotations(q)
         diff = p[self.dst] - p[self.src]
         d = np.sqrt(np.einsum("ki,ki->k", diff, diff))
+        if np.min(d) <= 1e-9:  # a collision: bearings undefined, the event stops the run
+            k = int(np.argmin(d))
+            return {"collided": f"agents {self.src[k]} and {self.dst[k]} collided"}
         b = np.einsum("kji,kj->ki", R[self.src], diff) / d[:, None]
-        return {"R": R, "d": d, "b": b, "p": p, "q": q}
+        return {"R": R, "d": d, "b": b, "p": p, "q": q, "collided": None}
 
 
 @dataclass
@@ -566,7 +569,9 @@ class _Bearings:
     name: str = "bearings"
     period: float = 0.05
 
-    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray | None:
+        if signals["geometry"]["collided"]:
+            return None
         return measure_bearings(signals["geometry"]["b"][self.k_ctl], self.sigma, self.rng,
                                 self.model)
 
@@ -585,6 +590,8 @@ class _Control:
 
     def step(self, t: float, signals: dict) -> Any:
         g = signals["geometry"]
+        if g["collided"]:
+            return None  # never applied: the collision event stops the run first
         if self.relative_state is None:
             d_c = g["d"][self.k_ctl]
             R = g["R"]
@@ -608,8 +615,10 @@ class _Settling:
         self.k_g: dict = {g: None for g in groups}
         self.k = 0
 
-    def probe(self, t: float, x: np.ndarray, signals: dict) -> dict:
+    def probe(self, t: float, x: np.ndarray, signals: dict) -> dict | None:
         g = signals["geometry"]
+        if g["collided"]:
+            return None
         c = np.clip(np.einsum("ki,ki->k", g["b"][self.k_met], self.bstar), -1.0, 1.0)
         err = np.arccos(c)
         a = float(err.sum()) / self.n_met
@@ -636,21 +645,6 @@ class _Settling:
     def settled(self, t: float, x: Any, signals: dict) -> str | None:
         if self.t_s is not None and all(v is not None for v in self.t_g.values()):
             return f"α and every group α below {np.degrees(self.threshold):.4g}°"
-        return None
-
-
-class _Collision:
-    """Step event: two agents of an edge at the same point."""
-
-    def __init__(self, src: np.ndarray, dst: np.ndarray) -> None:
-        self.src, self.dst = src, dst
-
-    def __call__(self, t: float, x: np.ndarray, signals: dict) -> str | None:
-        diff = x[self.dst, :3] - x[self.src, :3]
-        d = np.sqrt(np.einsum("ki,ki->k", diff, diff))
-        if np.min(d) <= 1e-9:
-            k = int(np.argmin(d))
-            return f"agents {self.src[k]} and {self.dst[k]} collided"
         return None
 
 
@@ -732,7 +726,7 @@ def run_closed_loop(controller: Any, positions0: np.ndarray, quaternions0: np.nd
                               period=dt)],
         probes=[Probe(tracker.probe)],
         events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
-                Event("collision", _Collision(src, dst), when="step")],
+                Event("collision", lambda t, x, sig: sig["geometry"]["collided"])],
         final_sample=True)
     rec = res.records
     collided = res.stop_reason == "collision"
@@ -789,12 +783,12 @@ def simulate(team: Team, controller: Any, start: Start, rng: np.random.Generator
     """
     if getattr(controller, "graph", None) is None or controller.graph.n != team.n:
         raise InvalidInputError(f"the controller is not built for this team of {team.n} agents")
-    p, q = check_start(team, start)
+    p, _ = check_start(team, start)  # run_closed_loop normalises the quaternions itself
     eg = team.edge_groups()
     ag = team.agent_groups()
-    return run_closed_loop(controller, p, q, team.graph, team.b_star, rng, settings,
-                           eg if len(ag) == 2 else None, ag if len(ag) == 2 else None,
-                           relative_state)
+    two = len(ag) == 2
+    return run_closed_loop(controller, p, start.quaternions, team.graph, team.b_star, rng,
+                           settings, eg if two else None, ag if two else None, relative_state)
 
 
 # ---------------------------------------------------------------------- the §2.5 preset
