@@ -444,6 +444,7 @@ def _total_cells(reps: list[ExperimentReport]) -> list[str]:
 def _params(r: ExperimentReport) -> list[tuple[str, Any]]:
     items = _flatten(r.meta.get("config") or {})
     known = {k: _fmt(v) for k, v in items}
+    known.update({k: _fmt(v) for k, v in r.meta.items() if k in ("seed", "quick")})
     if r.section is not None and r.section.params:
         # a parameter the section repeats from meta.json's configuration is listed once
         items += [(f"(report) {k}", v) for k, v in _flatten(r.section.params)
