@@ -30,7 +30,8 @@ from hmas.scenarios.comparison import (
     paired_test,
     printed_step,
 )
-from hmas.scenarios.landing.config import MISSIONS
+from hmas.scenarios.config import to_dict
+from hmas.scenarios.landing.config import MISSIONS, LandingConfig
 
 __all__ = ["THESIS", "ALPHA", "report"]
 
@@ -213,7 +214,7 @@ def _decoder_rows(ds: list[dict]) -> list:
 
 def report(results: dict, out: Path) -> Section:
     """Thesis (§5.4.4-5.4.5, Fig. 5.3) vs. this run, from stored results only."""
-    cfg = {"tracking_duration": 20.0, **(results.get("config") or {})}
+    cfg = {**to_dict(LandingConfig()), **(results.get("config") or {})}
     ms = {k: [m for m in [results.get(k), *(results.get("repeats") or {}).get(k, [])] if m]
           for k in MISSIONS}
     lab = {k: _label(ms[k], k) for k in MISSIONS}
