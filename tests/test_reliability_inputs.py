@@ -112,6 +112,10 @@ def _prepare(d: Path) -> None:
     media_list = d / "media_list" / "landing"
     media_list.mkdir(parents=True, exist_ok=True)
     (media_list / "results.json").write_text("[1, 2]")
+    n = 100_000  # hmas rigidity on 10^5 agents: refused from the counts, before building
+    (d / "huge_n.json").write_text(json.dumps({
+        "agents": [{"kind": "uav", "position": [k, 0, 0]} for k in range(n)],
+        "edges": [[k, k + 1] for k in range(n - 1)]}))
     media_trace = d / "media_trace" / "landing"
     media_trace.mkdir(parents=True, exist_ok=True)
     (media_trace / "results.json").write_text(json.dumps({"simulation": {"trace": {"t": 1}}}))
@@ -257,6 +261,10 @@ CASES: list[Case] = [
     Case("rig-coincident", "cli", "two agents at one position",
          ("rigidity", "{d}/coincident.json"), "same position"),
     Case("rig-huge", "cli", "coordinate 1e308", ("rigidity", "{d}/huge.json"), "coordinate"),
+    Case("rig-1e5", "cli", "`hmas rigidity` on 10^5 agents (600 000 command dofs)",
+         ("rigidity", "{d}/huge_n.json"), "accepts up to 15000 command dofs"),
+    Case("rig-dense-big", "cli", "`--method dense` on 10^5 agents",
+         ("rigidity", "{d}/huge_n.json", "--method", "dense"), "method='dense'"),
     Case("rig-nan", "cli", "NaN position (TOML `nan`)", ("rigidity", "{d}/nan.toml"), "NaN"),
     # --- hmas reproduce (toy experiment)
     Case("rep-unknown", "cli", "unknown experiment", ("reproduce", "nosuch", *TOY),

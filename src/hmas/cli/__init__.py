@@ -24,9 +24,20 @@ __all__ = ["main", "build_parser", "EXIT_BROKEN_PIPE"]
 
 
 def _cmd_rigidity(args: argparse.Namespace) -> int:
-    from hmas.rigidity import analyze, load_framework
+    from hmas.rigidity import analyze
+    from hmas.rigidity.analysis import check_problem_size
+    from hmas.rigidity.io import (
+        command_dofs_of,
+        framework_from_dict,
+        read_structured_file,
+        resolve_framework_path,
+    )
 
-    fw = load_framework(args.file)
+    data = read_structured_file(resolve_framework_path(args.file))
+    size = command_dofs_of(data)
+    if size is not None:  # refuse a framework too large before building it
+        check_problem_size(*size, method=args.method)
+    fw = framework_from_dict(data)
     rep = analyze(fw, method=args.method)
     if args.json:
         print(json.dumps(rep.to_dict(with_motions=args.motions), indent=2))

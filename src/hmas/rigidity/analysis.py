@@ -76,6 +76,7 @@ __all__ = [
     "RANK_RTOL",
     "NEAR_FACTOR",
     "collinearity_ratio",
+    "check_problem_size",
     "DENSE_MAX_COLUMNS",
     "DENSE_METHOD_MAX_COLUMNS",
     "SPARSE_MAX_COLUMNS",
@@ -317,6 +318,36 @@ class RigidityReport:
                 lines.append(f"  {k + 1}: " + ", ".join(
                     f"{labels[t] if t < len(labels) else f'[{t}]'} {v[t]:+.3f}" for t in top))
         return "\n".join(lines)
+
+
+def check_problem_size(n_agents: int, n_commands: int, method: str = "auto") -> bool:
+    """Refuse, before any work, a problem larger than ``method`` accepts.
+
+    Returns True when ``method`` (``auto`` resolved by size) is the dense one. ``hmas
+    rigidity`` calls it on the counts of a file before building the framework.
+
+    Raises
+    ------
+    InvalidConfigError
+        Above :data:`DENSE_METHOD_MAX_COLUMNS` (dense) or :data:`SPARSE_MAX_COLUMNS` command
+        dofs, naming the limit and the reason.
+    """
+    use_dense = method == "dense" or (method == "auto" and n_commands <= DENSE_MAX_COLUMNS)
+    if use_dense and n_commands > DENSE_METHOD_MAX_COLUMNS:
+        raise InvalidConfigError(
+            f"method='dense' on {n_commands} command dofs: accepted up to "
+            f"{DENSE_METHOD_MAX_COLUMNS} (the c x c SVD needs "
+            f"~{3 * 8 * n_commands**2 / 1e9:.1f} GB and O(c^3) time); use method='sparse' or "
+            "'auto'")
+    if not use_dense and n_commands > SPARSE_MAX_COLUMNS:
+        raise InvalidConfigError(
+            f"{n_agents} agents with {n_commands} command dofs is too large: the rigidity "
+            f"analysis accepts up to {SPARSE_MAX_COLUMNS} command dofs (about "
+            f"{SPARSE_MAX_COLUMNS // 6} fully actuated agents) because the sparse "
+            "factorisation of B^T B fills in about as c^2.7 on random sensing graphs (85 s at "
+            "18 000 dofs; this size would take hours and far more than 2 GB); analyse "
+            "sub-formations separately")
+    return use_dense
 
 
 def _svd_kernel(A: np.ndarray, tau: float) -> tuple[int, np.ndarray, np.ndarray]:
@@ -564,20 +595,7 @@ def analyze(
             np.isfinite(rtol) and 0.0 < rtol <= 1e-2):
         raise InvalidConfigError(f"rel_tol must be a number in (0, 1e-2], got {rel_tol!r}")
     rtol = float(rtol)
-    use_dense = method == "dense" or (method == "auto" and fw.c <= DENSE_MAX_COLUMNS)
-    if use_dense and fw.c > DENSE_METHOD_MAX_COLUMNS:
-        raise InvalidConfigError(
-            f"method='dense' on {fw.c} command dofs: accepted up to "
-            f"{DENSE_METHOD_MAX_COLUMNS} (the c x c SVD needs ~{3 * 8 * fw.c**2 / 1e9:.1f} GB "
-            "and O(c^3) time); use method='sparse' or 'auto'")
-    if not use_dense and fw.c > SPARSE_MAX_COLUMNS:
-        raise InvalidConfigError(
-            f"{fw.n} agents with {fw.c} command dofs is too large: the rigidity analysis "
-            f"accepts up to {SPARSE_MAX_COLUMNS} command dofs (about "
-            f"{SPARSE_MAX_COLUMNS // 6} fully actuated agents) because the sparse "
-            "factorisation of B^T B fills in about as c^2.7 on random sensing graphs (85 s at "
-            "18 000 dofs; this size would take hours and far more than 2 GB); analyse "
-            "sub-formations separately")
+    use_dense = check_problem_size(fw.n, fw.c, method)
     fw.graph.require_connected()
     pair = coincident_pair(fw.positions)
     if pair is not None:

@@ -28,7 +28,12 @@ import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry.quaternion import quat_from_axis_angle
-from hmas.rigidity.framework import GeneralizedFramework, actuation_of
+from hmas.rigidity.framework import (
+    AGENT_KINDS,
+    DOMAIN_KINDS,
+    GeneralizedFramework,
+    actuation_of,
+)
 from hmas.rigidity.graph import SensingGraph
 
 if sys.version_info >= (3, 11):
@@ -38,6 +43,7 @@ else:  # pragma: no cover
 
 __all__ = [
     "bundled_frameworks",
+    "command_dofs_of",
     "framework_from_dict",
     "load_framework",
     "read_structured_file",
@@ -91,6 +97,34 @@ def _vec(value, n: tuple[int, ...], where: str) -> np.ndarray:
     return a
 
 
+def command_dofs_of(data: Mapping) -> tuple[int, int] | None:
+    """``(agents, command dofs)`` of a parsed description, counted cheaply (no validation),
+    or None when the description is malformed (:func:`framework_from_dict` then says how).
+
+    Lets ``hmas rigidity`` refuse a framework too large to analyse before building it.
+    """
+    agents = data.get("agents") if isinstance(data, Mapping) else None
+    if not isinstance(agents, list):
+        return None
+    c = 0
+    for a in agents:
+        if not isinstance(a, Mapping):
+            return None
+        if "S_p" in a:
+            try:
+                c += sum(int(np.shape(a[key])[1]) if np.ndim(a[key]) == 2 else 0
+                         for key in ("S_p", "S_o") if key in a)
+            except (TypeError, ValueError, IndexError):
+                return None
+            continue
+        kind = a.get("kind", "uav")
+        act = AGENT_KINDS.get(DOMAIN_KINDS.get(kind, kind)) if isinstance(kind, str) else None
+        if act is None:
+            return None
+        c += act.c_p + act.c_o
+    return len(agents), c
+
+
 def framework_from_dict(data: Mapping) -> GeneralizedFramework:
     """Build a framework from a parsed description (see module docstring)."""
     unknown = set(data) - _TOP_KEYS
@@ -129,7 +163,7 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
                     yaw):
                 raise InvalidConfigError(f"{where}.yaw must be a finite number [rad], "
                                          f"got {yaw!r}")
-            q = quat_from_axis_angle([0.0, 0.0, 1.0], float(yaw))
+            q = float(yaw)  # converted below, all agents at once (10^5 agents: 36 s -> 0.1 s)
         quats.append(q)
         if "kind" in a and ("S_p" in a or "S_o" in a):
             extra = "S_p" if "S_p" in a else "S_o"
@@ -186,6 +220,12 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
                 edges.append((j, i))
     if not edges:
         raise InvalidConfigError("the framework has no edges; give 'edges' or 'undirected_edges'")
+    yaws = [k for k, q in enumerate(quats) if isinstance(q, float)]
+    if yaws:
+        qz = quat_from_axis_angle(np.tile([0.0, 0.0, 1.0], (len(yaws), 1)),
+                                  np.array([quats[k] for k in yaws]))
+        for row, k in enumerate(yaws):
+            quats[k] = qz[row]
     try:
         graph = SensingGraph.from_edges(len(names), edges)
         return GeneralizedFramework(graph, np.array(pos), np.array(quats), tuple(acts),
