@@ -51,18 +51,14 @@ def _tests(E: np.ndarray, tr_target: float, tr_est: float) -> dict:
 def run_validation(runs: int, seed: int, sigma: float, eps: float = 1e-4, max_iter: int = 50,
                    noise_model: str = "exp") -> dict:
     """Monte Carlo validation of §3.5.1-3.5.2: :meth:`SeekerTeam.monte_carlo` for S_a, S_b, S_c
-    (σ [rad]) plus the claim tests (``tests``); ``_estimates`` (not stored) and
-    ``_wall_time_s`` as extra keys."""
+    (σ [rad]); the trials' estimates under ``_estimates`` (not stored) and ``_wall_time_s``."""
     t0 = time.perf_counter()
     out: dict = {}
     for j, (name, pos) in enumerate(SCENARIOS.items()):
         rng = np.random.default_rng(derive_seed(seed, j, STREAM))
         r = SeekerTeam(pos, sigma=sigma).monte_carlo(TARGET, rng, runs, eps=eps,
                                                      max_iter=max_iter, model=noise_model)
-        E = r.pop("estimates")
-        r["tests"] = _tests(E[np.all(np.isfinite(E), axis=1)], r["trace_theoretical"],
-                            r["trace_theoretical_at_estimates"])
-        out[name] = {**r, "_estimates": E}
+        out[name] = {**r, "_estimates": r.pop("estimates")}
     out["_wall_time_s"] = time.perf_counter() - t0
     return out
 
@@ -101,8 +97,10 @@ def compute(cfg: LocalizationConfig, seed: int) -> tuple[dict, ActiveSensingResu
     sigma = float(np.deg2rad(cfg.sigma_deg))
     scen = run_validation(cfg.runs, seed, sigma, cfg.eps, cfg.max_iter, cfg.noise_model)
     wall_val = scen.pop("_wall_time_s")
-    for v in scen.values():
-        v.pop("_estimates")
+    for v in scen.values():  # the claim tests of the report rows, from the trials' estimates
+        E = v.pop("_estimates")
+        v["tests"] = _tests(E[np.all(np.isfinite(E), axis=1)], v["trace_theoretical"],
+                            v["trace_theoretical_at_estimates"])
     t0 = time.perf_counter()
     act = run_active(cfg, seed)
     p = _params(cfg)
