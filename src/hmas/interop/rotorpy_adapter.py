@@ -92,8 +92,8 @@ def rotorpy_params(name: str) -> dict:
         mod = importlib.import_module(ROTORPY_VEHICLES[name])
     except ModuleNotFoundError as err:
         raise BackendUnavailableError(
-            "the RotorPy plant needs rotorpy: pip install 'hmas[interop]' (or pip install "
-            "rotorpy)") from err
+            f"the RotorPy plant needs RotorPy: pip install \"hmas[interop]\" (or pip install "
+            f"rotorpy); import failed: {err}") from err
 
     def cp(v):
         if isinstance(v, dict):

@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 
 from hmas.campaign import run_campaign
-from hmas.errors import BackendUnavailableError
 from hmas.estimation.landing import decoder_study
 from hmas.models.quadrotor import G
 from hmas.scenarios.config import from_mapping, to_dict
@@ -48,20 +47,16 @@ def mission_for(cfg: LandingConfig, kind: str, vehicle=None) -> LandingMission:
 
 
 def _mission(cfg: LandingConfig, kind: str, seed: int) -> dict:
-    plant = None
-    if kind == "simulation" and cfg.plant == "rotorpy":
-        from hmas.interop.rotorpy_adapter import rotorpy_metrics, rotorpy_plant
-
-        plant, veh = rotorpy_plant(cfg.rotorpy_vehicle, cfg.rotorpy_k_w, cfg.rotorpy_aero,
-                                   cfg.rotorpy_dt)
-        res = mission_for(cfg, kind, vehicle=veh).run(seed, plant=plant)
-        out = dict(res.metrics)
-        out.update(rotorpy_metrics(res, plant, cfg.rotorpy_vehicle, cfg.rotorpy_aero))
-    else:
+    if kind != "simulation" or cfg.plant != "rotorpy":
         res = mission_for(cfg, kind).run(seed)
-        out = dict(res.metrics)
-    out["trace"] = res.trace(TRACE_STRIDE)
-    return out
+        return {**res.metrics, "trace": res.trace(TRACE_STRIDE)}
+    from hmas.interop.rotorpy_adapter import rotorpy_metrics, rotorpy_plant
+
+    plant, veh = rotorpy_plant(cfg.rotorpy_vehicle, cfg.rotorpy_k_w, cfg.rotorpy_aero,
+                               cfg.rotorpy_dt)
+    res = mission_for(cfg, kind, vehicle=veh).run(seed, plant=plant)
+    return {**res.metrics, **rotorpy_metrics(res, plant, cfg.rotorpy_vehicle, cfg.rotorpy_aero),
+            "trace": res.trace(TRACE_STRIDE)}
 
 
 def run_kind(run_index: int) -> str:
@@ -90,12 +85,9 @@ def mission_run(config: dict, run_index: int, seed: int) -> dict:
 def require_rotorpy(cfg: LandingConfig) -> None:
     """Raise :class:`~hmas.errors.BackendUnavailableError` (with the install command) when
     RotorPy is not importable."""
-    try:
-        import rotorpy.vehicles.multirotor  # noqa: F401
-    except ModuleNotFoundError as err:
-        raise BackendUnavailableError(
-            "[landing] plant = 'rotorpy' needs RotorPy: pip install \"hmas[interop]\" (or "
-            f"pip install rotorpy); import failed: {err}") from err
+    from hmas.interop.rotorpy_adapter import rotorpy_params
+
+    rotorpy_params(cfg.rotorpy_vehicle)
 
 
 def run(ctx) -> dict:
