@@ -106,7 +106,8 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
         ours, se = _mean_se(ms, key)
         if key != "t_track" and abs(td - gap) < 0.01:
             rows.append(by_construction(f"{S}: {q}", "§5.4.4", _th(tk), ours, f"tracking_"
-                                        f"duration = {td:g} s is the thesis's 44.19 - 17.46",
+                                        f"duration = {td:g} s is the thesis's "
+                                        f"{THESIS['t_landing']} - {THESIS['t_track']}",
                                         unit="s", errata=ERRATA))
         else:
             rows.append(number(f"{S}: {q}", "§5.4.4", _th(tk), ours,
@@ -135,9 +136,12 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
                        f"rectangle {cfg.get('sim_rect_x')} x {cfg.get('sim_rect_y')} m at "
                        f"{cfg.get('sim_speed')} m/s (not printed, ours)"))
     h, se = _mean_se(ms, "hover_altitude_m")
-    rows.append(number(f"{S}: hover altitude", "§5.4.4, Fig. 5.6a", _th("z_track"), h,
-                       Tolerance("absolute", 0.03, "3 x the altitude-sensor σ of 1 cm: 'almost "
-                                 "zero error'"), unit="m", se=se, precision=3,
+    sz = float(cfg.get("sim_altitude_sigma") or 0.0)
+    tol = Tolerance("absolute", 3 * sz, f"3 x the altitude-sensor σ ({sz * 100:g} cm): "
+                    "'almost zero error'") if sz > 0 else \
+        Tolerance("printed", printed_step(THESIS["z_track"]), "noise-free altitude: as printed")
+    rows.append(number(f"{S}: hover altitude", "§5.4.4, Fig. 5.6a", _th("z_track"), h, tol,
+                       unit="m", se=se, precision=3,
                        note="median true relative altitude once tracked"))
     rows.append(_lands(ms, f"{S}: lands on the moving target", "§5.4.4"))
     for key, q in (("max_xy_error_tracking_after_start_m", "max xy error from tracking start"),
