@@ -42,7 +42,9 @@ def test_reproduce_runs_and_reports(tmp_path, toy):
     assert meta["versions"]["numpy"]
     assert json.loads((out / "status.json").read_text()) == {toy: "ok"}
     md = (out / "report.md").read_text()
-    assert "## Toy experiment" in md and "| toy | ok | 1 | 0 | 1 | 0 | 0 |" in md
+    assert "## Toy experiment" in md
+    status_row = next(ln for ln in md.splitlines() if ln.startswith("| toy | "))
+    assert "reproduced 1" in status_row and "| 1 | 0 | 1 | 0 | 0 |" in status_row
     assert f"{results['mean_x']:.4g}" in md  # the number comes from results.json
     assert "toy/main" in md and "Parameters" in md
     summ = json.loads((out / "summary.json").read_text())
