@@ -56,6 +56,13 @@ def test_every_entry_says_what_the_library_does():
     assert not no_evidence, f"entries without an *Evidence* paragraph: {no_evidence}"
 
 
+def test_every_entry_names_its_test_or_says_there_is_none():
+    entries = errata_entries(ERRATA)
+    bare = [s for s, (_, body) in entries.items()
+            if "test_" not in body and "no test" not in body.lower()]
+    assert not bare, f"entries that neither name a test nor say there is none: {bare}"
+
+
 def _defined_tests() -> set[str]:
     names = set()
     for p in TESTS.glob("test_*.py"):
