@@ -125,3 +125,20 @@ def test_every_library_name_the_errata_cite_exists():
     assert not _resolve("hmas.geometry.no_such_function")
     missing = sorted(n for n in names if not _resolve(n))
     assert not missing, f"names in docs/errata.md that the library lacks: {missing}"
+
+
+def test_the_numbers_errata_derives_are_what_the_arithmetic_gives():
+    import numpy as np
+
+    from hmas.estimation.localization import reward_J_closed_form
+    from hmas.scenarios.localization import SCENARIOS
+
+    text = ERRATA.read_text()
+    # formation-energy-definition: E_s * t_s of the two printed SA rows of Table 2.1
+    assert f"({round(1220 * 22.1)} and {round(829 * 30.9)})" in text
+    # bearing-noise-variance: J ~ sigma^-6, so the two readings differ by (180/pi)^3
+    assert f"(180/π)³ ≈ {(180 / np.pi) ** 3:.1e}".replace("e+05", "e5") in text
+    J = reward_J_closed_form(np.zeros(3), np.asarray(SCENARIOS["S_a"]), np.sqrt(np.pi / 180))
+    assert "gives `J` of order 1e-3 for S_a" in text and 1e-3 <= J < 1e-2
+    # authors-code-parameters: motors at (±0.2, ±0.2, 0) m are 0.283 m from the centre
+    assert f"({np.hypot(0.2, 0.2):.3f} m from the centre)" in text
