@@ -430,6 +430,40 @@ def test_no_counted_row_is_decided_by_a_constant(name, tmp_path):
                     "(hmas.report.types.Row)")
 
 
+def _untested_claims(rows: list) -> list[str]:
+    """Counted claim rows not decided by a test at a conventional level: no test and no
+    reason, N = 0 without a reason, or α above 0.1."""
+    bad = []
+    for r in rows:
+        if not isinstance(r, Comparison) or r.kind != "claim" or not r.counted:
+            continue
+        if (r.test is None or r.test.n == 0) and not r.reason.strip():
+            bad.append(f"{r.quantity!r} ({r.source}): no test and no reason why")
+        elif r.test is not None and r.test.alpha > 0.1:
+            bad.append(f"{r.quantity!r} ({r.source}): α = {r.test.alpha:g} > 0.1")
+    return bad
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_counted_claims_are_decided_by_a_test(name, tmp_path):
+    rows, _ = _declared_rows(name, tmp_path)
+    new, legacy = _split(name, rows)
+    bad = _untested_claims(new)
+    assert not bad, f"{name}: claims not decided by a test:\n" + "\n".join(bad)
+    if legacy:
+        pytest.skip(f"{name}: converted rows checked; {len(legacy)} legacy rows remain "
+                    "(hmas.report.types.Row)")
+
+
+def test_the_claim_check_names_untested_and_lax_claims():
+    rows = [claim("eyeballed", "§2.5", "SA < MA", "26.5 vs 28", None),
+            claim("lax", "§2.5", "SA < MA", "x", ClaimTest("t", 8, 1.0, 0.3, 0.7, 0.5)),
+            claim("explained", "§2.5", "SA < MA", "x", None, reason="needs repeats >= 2"),
+            claim("tested", "§2.5", "SA < MA", "x", ClaimTest("t", 8, 1.0, 0.01, 0.9, 0.05))]
+    bad = _untested_claims(rows)
+    assert len(bad) == 2 and "'eyeballed'" in bad[0] and "'lax'" in bad[1]
+
+
 def test_the_constant_detector_names_echoes_and_configured_differences():
     rows = [number("landing duration", "§5.4.4", 5.0, 5.0, REL5),
             number("t_track", "§5.4.4", 17.46, 17.0, REL5, unit="s"),
