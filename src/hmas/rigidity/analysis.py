@@ -100,11 +100,17 @@ DENSE_MAX_COLUMNS = 600  # dense SVD: 0.5 s at c = 600, 4.5 s at c = 1200 (spars
 DENSE_MAX_AGENTS_FOR_BK = 80
 
 
+def _require_framework(fw, where: str) -> None:
+    if not isinstance(fw, GeneralizedFramework):
+        raise InvalidInputError(f"{where} needs a GeneralizedFramework, got {type(fw).__name__}")
+
+
 def ambient_trivial_basis(fw: GeneralizedFramework) -> np.ndarray:
     """The 7 similarity motions as body velocities ``u`` (6n, 7), world axes, about the centroid.
 
     Columns: translations along world x, y, z; scaling; rotations about world x, y, z.
     """
+    _require_framework(fw, "ambient_trivial_basis")
     n = fw.n
     R = fw.rotations
     Rt = np.swapaxes(R, 1, 2)
@@ -174,6 +180,7 @@ def trivial_motions(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
     when every agent's body velocity lies in the range of its selection matrices,
     ``(I - S S^+) T_i a = 0`` (to ``1e-9 ||T||``); then ``δ = S^+ T a``.
     """
+    _require_framework(fw, "trivial_motions")
     n = fw.n
     T = ambient_trivial_basis(fw)
     off_p, off_o = command_offsets(fw)
@@ -586,8 +593,7 @@ def analyze(
         On an unknown method, a tolerance outside (0, 1e-2], or a problem larger than the
         method accepts (:data:`DENSE_METHOD_MAX_COLUMNS`, :data:`SPARSE_MAX_COLUMNS`).
     """
-    if not isinstance(fw, GeneralizedFramework):
-        raise InvalidInputError(f"analyze needs a GeneralizedFramework, got {type(fw).__name__}")
+    _require_framework(fw, "analyze")
     if method not in ("auto", "dense", "sparse"):
         raise InvalidConfigError(f"unknown rank method {method!r}; accepted: auto, dense, sparse")
     rtol = RANK_RTOL if rel_tol is None else rel_tol
@@ -695,6 +701,8 @@ def require_rigid(fw: GeneralizedFramework, what: str = "framework") -> Rigidity
 
 
 def _check_same_agents(a: GeneralizedFramework, b: GeneralizedFramework) -> None:
+    _require_framework(a, "bearing equivalence/congruence")
+    _require_framework(b, "bearing equivalence/congruence")
     if a.n != b.n:
         raise InvalidInputError(
             f"bearing equivalence/congruence compares frameworks on the same agents; got "
