@@ -332,6 +332,18 @@ def _split(name, rows):
     return new, legacy
 
 
+def _check(name: str, tmp_path: Path, find, what: str) -> None:
+    """Run ``find(rows, results)`` on the experiment's converted rows; skip (after checking
+    the converted ones) while legacy rows remain."""
+    rows, results = _declared_rows(name, tmp_path)
+    new, legacy = _split(name, rows)
+    bad = find(new, results)
+    assert not bad, f"{name}: {what}:\n" + "\n".join(bad)
+    if legacy:
+        pytest.skip(f"{name}: converted rows checked; {len(legacy)} legacy rows remain "
+                    "(hmas.report.types.Row)")
+
+
 def _perturbations(row: Comparison) -> list[tuple[str, float]]:
     thesis, ours = float(row.thesis), row.ours
     out = []
@@ -346,7 +358,7 @@ def _perturbations(row: Comparison) -> list[tuple[str, float]]:
     return out
 
 
-def _loose_rows(rows: list) -> list[str]:
+def _loose_rows(rows: list, results: dict | None = None) -> list[str]:
     """Counted number rows whose verdict stays ``reproduced`` under a perturbation."""
     bad = []
     for row in rows:
@@ -410,27 +422,15 @@ def _constant_rows(rows: list, results: dict) -> list[str]:
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_every_counted_number_row_can_fail(name, tmp_path):
-    rows, _ = _declared_rows(name, tmp_path)
-    new, legacy = _split(name, rows)
-    bad = _loose_rows(new)
-    assert not bad, f"{name}: tolerances that cannot fail:\n" + "\n".join(bad)
-    if legacy:
-        pytest.skip(f"{name}: converted rows checked; {len(legacy)} legacy rows remain "
-                    "(hmas.report.types.Row)")
+    _check(name, tmp_path, _loose_rows, "tolerances that cannot fail")
 
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_no_counted_row_is_decided_by_a_constant(name, tmp_path):
-    rows, results = _declared_rows(name, tmp_path)
-    new, legacy = _split(name, rows)
-    bad = _constant_rows(new, results)
-    assert not bad, f"{name}: counted rows decided by a constant:\n" + "\n".join(bad)
-    if legacy:
-        pytest.skip(f"{name}: converted rows checked; {len(legacy)} legacy rows remain "
-                    "(hmas.report.types.Row)")
+    _check(name, tmp_path, _constant_rows, "counted rows decided by a constant")
 
 
-def _untested_claims(rows: list) -> list[str]:
+def _untested_claims(rows: list, results: dict | None = None) -> list[str]:
     """Counted claim rows not decided by a test at a conventional level: no test and no
     reason, N = 0 without a reason, or α above 0.1."""
     bad = []
@@ -446,13 +446,7 @@ def _untested_claims(rows: list) -> list[str]:
 
 @pytest.mark.parametrize("name", EXPERIMENTS)
 def test_counted_claims_are_decided_by_a_test(name, tmp_path):
-    rows, _ = _declared_rows(name, tmp_path)
-    new, legacy = _split(name, rows)
-    bad = _untested_claims(new)
-    assert not bad, f"{name}: claims not decided by a test:\n" + "\n".join(bad)
-    if legacy:
-        pytest.skip(f"{name}: converted rows checked; {len(legacy)} legacy rows remain "
-                    "(hmas.report.types.Row)")
+    _check(name, tmp_path, _untested_claims, "claims not decided by a test")
 
 
 def test_the_claim_check_names_untested_and_lax_claims():
