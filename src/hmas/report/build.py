@@ -3,8 +3,12 @@
 Numbers come only from the stored files of each experiment (``results.json`` through the
 experiment's ``report`` function, ``meta.json`` for seeds, configuration, versions and
 campaign wall times, ``status.json`` for skipped/failed experiments); nothing is typed in
-here and nothing is rerun. The HTML page is self-contained: figures are embedded as data URIs,
-the style sheet is inline, and there are no scripts, fonts or external links.
+here and nothing is rerun. Every row's verdict comes from :func:`hmas.report.verdicts.evaluate`
+and each experiment's status from its verdict counts (:func:`hmas.report.verdicts.status`);
+``summary.json`` holds every row and, per experiment, ``{status, counts}``. The HTML page is
+self-contained: figures are embedded as data URIs, the style sheet is inline, Markdown in texts
+and notes is rendered (links only to anchors inside the page), the errata entries that rows link
+to are appended, and there are no scripts, fonts or external links.
 """
 
 from __future__ import annotations
