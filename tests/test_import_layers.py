@@ -8,7 +8,8 @@ Layers, lowest first (a module may import its own layer and the layers below it)
     3 sensing
     4 estimation, control
     5 sim
-    6 campaign, interop        (generic infrastructure: runner/store, plant adapters, bridges)
+    6 campaign, interop, envs  (generic infrastructure: runner/store, plant adapters, bridges,
+                               Gymnasium/PettingZoo environments)
     7 scenarios                (the experiments)
     8 report                   (evaluates the experiments' rows, renders the report)
     9 cli, bench, doctor       (the command line and orchestration)
@@ -33,7 +34,7 @@ LAYERS: dict[str, int] = {
     "sensing": 3,
     "estimation": 4, "control": 4,
     "sim": 5,
-    "campaign": 6, "interop": 6,
+    "campaign": 6, "interop": 6, "envs": 6,
     "scenarios": 7,
     "report": 8,
     "cli": 9, "bench": 9, "doctor": 9, "__main__": 9,
