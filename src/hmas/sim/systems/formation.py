@@ -57,7 +57,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -528,8 +528,7 @@ class PosePlant:
         return np.concatenate([p, q], axis=1)
 
 
-@dataclass(frozen=True)
-class Held:
+class Held(NamedTuple):
     """The command of one period and the rotations ``R(q)`` (n, 3, 3) of the state it was
     computed at (the plant reuses them instead of recomputing them)."""
 
@@ -622,7 +621,7 @@ class _Settling:
         c = np.clip(np.einsum("ki,ki->k", g["b"][self.k_met], self.bstar), -1.0, 1.0)
         err = np.arccos(c)
         a = float(err.sum()) / self.n_met
-        out: dict = {"t": t, "alpha": a}
+        out: dict = {"alpha": a}
         if self.t_s is None and a < self.threshold:
             self.t_s, self.k_s = t, self.k
         for name, idx in self.groups.items():
