@@ -208,7 +208,9 @@ def quat_to_axis_angle(q) -> tuple[np.ndarray, np.ndarray]:
 
 
 def quat_M(q) -> np.ndarray:
-    """The 4x3 matrix ``M(q) = [-eps^T; eta I + [eps]_x]`` of (2.4) (docs/errata.md#quaternion-kinematics-matrix).
+    """The 4x3 matrix ``M(q) = [-eps^T; eta I + [eps]_x]`` of (2.4).
+
+    The thesis prints a 4x4 matrix; see docs/errata.md#quaternion-kinematics-matrix.
 
     ``q̇ = ½ M(q) ω`` for ``ω`` the angular velocity in the body frame; ``M(q) ω`` equals the
     quaternion product ``q ∘ [0, ω]``.

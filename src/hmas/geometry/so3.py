@@ -41,8 +41,8 @@ def vee(S) -> np.ndarray:
 def projector(x) -> np.ndarray:
     """Orthogonal projector ``P(x) = I - x x^T / (x^T x)`` onto the plane normal to ``x``.
 
-    This is (2.20) as corrected in docs/errata.md#projector-formula. ``P(x) x = 0``, ``P`` is symmetric and
-    idempotent.
+    This is (2.20) as corrected in docs/errata.md#projector-formula. ``P(x) x = 0``, ``P`` is
+    symmetric and idempotent.
 
     Parameters
     ----------
