@@ -201,7 +201,7 @@ def _huge_framework():
     from hmas.bench.bench_rigidity import large_random_framework
     from hmas.rigidity import analyze
 
-    return analyze(large_random_framework(3000))
+    return analyze(large_random_framework(20_000))
 
 
 def _garbage_store(tmp: Path):
@@ -262,7 +262,7 @@ CASES: list[Case] = [
          ("rigidity", "{d}/coincident.json"), "same position"),
     Case("rig-huge", "cli", "coordinate 1e308", ("rigidity", "{d}/huge.json"), "coordinate"),
     Case("rig-1e5", "cli", "`hmas rigidity` on 10^5 agents (600 000 command dofs)",
-         ("rigidity", "{d}/huge_n.json"), "accepts up to 15000 command dofs"),
+         ("rigidity", "{d}/huge_n.json"), "accepts up to 100000 command dofs"),
     Case("rig-dense-big", "cli", "`--method dense` on 10^5 agents",
          ("rigidity", "{d}/huge_n.json", "--method", "dense"), "method='dense'"),
     Case("rig-nan", "cli", "NaN position (TOML `nan`)", ("rigidity", "{d}/nan.toml"), "NaN"),
@@ -376,7 +376,7 @@ CASES: list[Case] = [
          _lazy(lambda: _call(_rig("GeneralizedFramework.homogeneous"), "R3", _fw().graph,
                              np.zeros((4, 3)))), "positions must be shaped",
          E.InvalidInputError),
-    Case("api-huge", "api", "`analyze` on 3000 fully actuated agents (18000 dofs)",
+    Case("api-huge", "api", "`analyze` on 20 000 fully actuated agents (120 000 dofs)",
          _huge_framework, "accepts up to", E.InvalidConfigError),
     Case("api-dense-huge", "api", "`analyze(method=\"dense\")` above its limit",
          _lazy(lambda: _call(_rig("analyze"), __import__(

@@ -5,10 +5,12 @@ factorised by SuperLU in symmetric mode, deflated Lanczos for the kernel) and re
 verdict beside the time; a run whose framework is not found rigid raises, so a benchmark
 cannot pass by computing the wrong answer fast. Target: 5 s at n = 1000 (issue 2).
 
-Scale (issue 15): ``rigidity_refusal_n10000`` / ``rigidity_refusal_n100000`` build 10^4 and
-10^5 agents (out-degree 6) and time ``analyze`` until its up-front refusal (the frameworks
-exceed :data:`hmas.rigidity.analysis.SPARSE_MAX_COLUMNS`); a run that does not refuse with a
-message naming the limit raises, so the row shows that the refusal costs no work.
+Scale (issue 15): ``rigidity_sparse_knn_n10000`` analyses 10^4 fully actuated agents, each
+sensing its 6 nearest neighbours (a formation-like graph; target 60 s), and must find them
+rigid; ``rigidity_refusal_n100000`` builds 10^5 agents (random out-degree 6) and times
+``analyze`` until its up-front refusal (above
+:data:`hmas.rigidity.analysis.SPARSE_MAX_COLUMNS`); a run that does not refuse with a message
+naming the limit raises, so the row shows that the refusal costs no work.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from hmas.bench.harness import Benchmark, register_benchmark
 from hmas.errors import InvalidConfigError, SolverError
 from hmas.rigidity import GeneralizedFramework, SensingGraph, analyze
 
-__all__ = ["random_sparse_framework", "large_random_framework"]
+__all__ = ["random_sparse_framework", "large_random_framework", "knn_framework"]
 
 
 def random_sparse_framework(n: int, degree: int = 4, seed: int = 0) -> GeneralizedFramework:
@@ -53,6 +55,37 @@ def large_random_framework(n: int, degree: int = 6, seed: int = 0) -> Generalize
     q = rng.standard_normal((n, 4))
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     return GeneralizedFramework(SensingGraph(n, edges), p, q, ("uav",) * n)
+
+
+def knn_framework(n: int, k: int = 6, seed: int = 0) -> GeneralizedFramework:
+    """``n`` fully actuated agents uniform in a cube of volume ``n`` m³ (unit density), each
+    sensing its ``k`` nearest neighbours (out-degree ``k``), random attitudes."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(seed)
+    p = rng.uniform(0.0, n ** (1.0 / 3.0), (n, 3))
+    _, idx = cKDTree(p).query(p, k=k + 1)
+    edges = np.column_stack([np.repeat(np.arange(n), k), idx[:, 1:].ravel()])
+    q = rng.standard_normal((n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return GeneralizedFramework(SensingGraph(n, edges), p, q, ("uav",) * n)
+
+
+def _setup_knn(n: int):
+    def setup(quick: bool):
+        fw = knn_framework(n)
+
+        def run() -> dict:
+            t0 = time.perf_counter()
+            rep = analyze(fw)
+            dt = time.perf_counter() - t0
+            if not rep.infinitesimally_rigid or rep.kernel_dim != 7:
+                raise SolverError(f"benchmark framework knn n={n} analysed as "
+                                  f"{rep.reason or 'not rigid'}; expected IBR")
+            return {"value": dt, "commands": rep.n_commands, "method": rep.method}
+
+        return run
+    return setup
 
 
 def _setup_refusal(n: int):
@@ -101,10 +134,14 @@ for _n, _target, _rep in ((10, None, 20), (100, None, 10), (1000, 5.0, 3)):
         description=f"IBR test (sparse method) of {_n} fully actuated agents, out-degree 4",
     ))
 
-for _n in (10_000, 100_000):
-    register_benchmark(Benchmark(
-        name=f"rigidity_refusal_n{_n}", setup=_setup_refusal(_n), unit="s", target=1.0,
-        repeat=3, quick_repeat=1, warmup=0,
-        description=f"{_n} fully actuated agents, out-degree 6: time to the up-front refusal "
-                    "(above SPARSE_MAX_COLUMNS)",
-    ))
+register_benchmark(Benchmark(
+    name="rigidity_sparse_knn_n10000", setup=_setup_knn(10_000), unit="s", target=60.0,
+    repeat=1, quick_repeat=1, warmup=0,
+    description="IBR test of 10^4 fully actuated agents, each sensing its 6 nearest neighbours",
+))
+register_benchmark(Benchmark(
+    name="rigidity_refusal_n100000", setup=_setup_refusal(100_000), unit="s", target=1.0,
+    repeat=3, quick_repeat=1, warmup=0,
+    description="10^5 fully actuated agents, out-degree 6: time to the up-front refusal "
+                "(above SPARSE_MAX_COLUMNS)",
+))

@@ -35,11 +35,11 @@ Two rank methods, chosen by problem size (``method="auto"``):
   eigenvalues of ``B_G^T B_G`` (eigenvalue threshold ``τ²``) by deflated shift-invert Lanczos
   on a SuperLU factorisation of ``B^T B + s I``. Squaring limits what it resolves to about
   ``3e-8 σ_max`` (the default ``τ`` is three times larger). Its cost grows with the fill-in of
-  the factorisation, about ``c^2.7`` on random sensing graphs (4 s at 6 000 command dofs,
-  85 s at 18 000), so frameworks above :data:`SPARSE_MAX_COLUMNS` command dofs are refused
-  up front with a message that names the limit (10^5 agents would need hours and far more
-  than 2 GB). On degenerate frameworks the sparse method counts only the similarity motions
-  as trivial (the verdict, "degenerate", is the same).
+  the factorisation: about linearly on near-neighbour sensing graphs (10^4 agents in ~20 s),
+  about as ``c^2.7`` on random graphs (4 s at 6 000 command dofs, 85 s at 18 000); frameworks
+  above :data:`SPARSE_MAX_COLUMNS` command dofs (10^5 agents) are refused up front with a
+  message that names the limit. On degenerate frameworks the sparse method counts only the
+  similarity motions as trivial (the verdict, "degenerate", is the same).
 
 Def. 2.12 read with the errata: a framework is reported IBR only if it is also
 non-degenerate (Def. 2.2); the report says which condition failed.
@@ -351,9 +351,8 @@ def check_problem_size(n_agents: int, n_commands: int, method: str = "auto") -> 
             f"{n_agents} agents with {n_commands} command dofs is too large: the rigidity "
             f"analysis accepts up to {SPARSE_MAX_COLUMNS} command dofs (about "
             f"{SPARSE_MAX_COLUMNS // 6} fully actuated agents) because the sparse "
-            "factorisation of B^T B fills in about as c^2.7 on random sensing graphs (85 s at "
-            "18 000 dofs; this size would take hours and far more than 2 GB); analyse "
-            "sub-formations separately")
+            "factorisation of B^T B fills in: this size would take hours and far more than "
+            "2 GB; analyse sub-formations separately")
     return use_dense
 
 
@@ -401,11 +400,13 @@ LANCZOS_MAX_BLOCK = 256
 (ARPACK's cost grows with the square of the Krylov basis; a kernel this large means a very
 flexible framework)."""
 
-SPARSE_MAX_COLUMNS = 15_000
-"""Largest number of command dofs the sparse method accepts (2 500 fully actuated agents):
-the fill-in of the sparse factorisation of ``B^T B`` grows about as ``c^2.7`` on random
-sensing graphs (4 s at c = 6 000, 85 s at c = 18 000 on one core), so above this a run would
-exceed a minute and several GB; such frameworks are refused before any work."""
+SPARSE_MAX_COLUMNS = 100_000
+"""Largest number of command dofs the sparse method accepts (about 16 000 fully actuated
+agents). Its cost is the fill-in of the factorisation of ``B^T B``: on sensing graphs between
+near neighbours (formations) it grows about linearly (10^4 agents with 6 nearest neighbours:
+60 000 dofs, about 20 s), on random graphs without small separators about as ``c^2.7``
+(4 s at 6 000 dofs, 85 s at 18 000). 10^5 agents (600 000 dofs) would need hours or far
+more than 2 GB, so such frameworks are refused before any work."""
 
 DENSE_METHOD_MAX_COLUMNS = 3000
 """Largest ``method="dense"`` problem: its SVD takes O(rows c^2) time and the dense ``B``
