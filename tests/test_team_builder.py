@@ -109,6 +109,7 @@ def test_team_from_the_rigidity_file_format(tmp_path):
     (lambda: Team.build(["ugv", "uav"], [[0, 0, 1.0], [1, 0, 1]]), InvalidInputError,
      "ground z = 0"),
     (lambda: Team.build(["uav"], [[0, 0, 0], [1, 0, 1]]), InvalidInputError, r"\(n, 3\)"),
+    (lambda: Team.build(["uav"] * 3, np.eye(3), [(0, 1.5)]), InvalidInputError, "integers"),
 ])
 def test_bad_team_is_a_typed_error(build, err, text):
     with pytest.raises(err, match=text):

@@ -180,7 +180,12 @@ class Team:
                                          "(i, j) pairs")
             e = [(i, j) for i in range(n) for j in range(n) if i != j]
         else:
-            e = [tuple(int(v) for v in pair) for pair in edges]
+            raw = [tuple(pair) for pair in edges]
+            frac = [pair for pair in raw if any(isinstance(v, bool) or not isinstance(
+                v, (int, np.integer, float, np.floating)) or float(v) != int(v) for v in pair)]
+            if frac:
+                raise InvalidInputError(f"edge {frac[0]}: agent indices must be integers")
+            e = [tuple(int(v) for v in pair) for pair in raw]
             bad = [pair for pair in e if len(pair) != 2 or min(pair) < 0 or max(pair) >= n]
             if bad:
                 raise InvalidInputError(f"edge {bad[0]} names a missing agent; agents are "
