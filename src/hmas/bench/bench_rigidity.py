@@ -7,8 +7,8 @@ cannot pass by computing the wrong answer fast. Target: 5 s at n = 1000 (issue 2
 
 Scale (issue 15): ``rigidity_sparse_knn_n10000`` analyses 10^4 fully actuated agents, each
 sensing its 6 nearest neighbours (a formation-like graph; target 60 s), and must find them
-rigid; ``rigidity_refusal_n100000`` builds 10^5 agents (random out-degree 6) and times
-``analyze`` until its up-front refusal (above
+rigid (full set only, skipped by ``--quick``); ``rigidity_refusal_n100000`` builds 10^5
+agents (random out-degree 6) and times ``analyze`` until its up-front refusal (above
 :data:`hmas.rigidity.analysis.SPARSE_MAX_COLUMNS`); a run that does not refuse with a message
 naming the limit raises, so the row shows that the refusal costs no work.
 """
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from hmas.bench.harness import Benchmark, register_benchmark
+from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
 from hmas.errors import InvalidConfigError, SolverError
 from hmas.rigidity import GeneralizedFramework, SensingGraph, analyze
 
@@ -73,6 +73,9 @@ def knn_framework(n: int, k: int = 6, seed: int = 0) -> GeneralizedFramework:
 
 def _setup_knn(n: int):
     def setup(quick: bool):
+        if quick:  # about 20 s: the full set only
+            raise SkipBenchmark(f"n={n} takes ~20 s; in the full set only (hmas bench "
+                                "without --quick)")
         fw = knn_framework(n)
 
         def run() -> dict:
