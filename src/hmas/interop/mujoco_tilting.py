@@ -535,7 +535,8 @@ def flight_comparison(traj_ids: Sequence[int] = (1, 2, 3), controllers: Sequence
         One per (trajectory, controller): ``traj``, ``controller``, ``hmas`` and ``mujoco``
         metrics (``e_p_cm``, ``e_theta_mrad``, ``e_p_max_cm``, ``stop_reason``) and
         ``max_dp_cm``, the largest distance between the two flown positions at the logged
-        times [cm].
+        times [cm], and ``x_mujoco`` (K, 25) the states flown on MuJoCo (for
+        :func:`render_gif`).
     """
     rows = []
     for k in traj_ids:
@@ -547,7 +548,7 @@ def flight_comparison(traj_ids: Sequence[int] = (1, 2, 3), controllers: Sequence
             keep = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "stop_reason")
             rows.append({"traj": k, "controller": c, "hmas": {q: a[q] for q in keep},
                          "mujoco": {q: b[q] for q in keep}, "max_dp_cm": dp,
-                         "_x_mujoco": b["x"]})
+                         "x_mujoco": b["x"]})
     return rows
 
 
@@ -644,7 +645,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{f(m['e_p_cm']):>11s} {f(h['e_theta_mrad']):>10s} "
                   f"{f(m['e_theta_mrad']):>12s} {r['max_dp_cm']:12.4f}")
         if a.gif:
-            x = next(r["_x_mujoco"] for r in fr if r["controller"] == "NMPC")
+            x = next(r["x_mujoco"] for r in fr if r["controller"] == "NMPC")
             print("gif:", render_gif(a.gif, x, a.params))
     return 0
 
