@@ -30,6 +30,7 @@ from hmas.errors import BackendUnavailableError
 
 __all__ = [
     "LANDING_ENV_ID",
+    "CachedStage",
     "INSTALL_HINT",
     "BearingLandingEnv",
     "NMPCLandingPolicy",
@@ -78,6 +79,35 @@ def register_envs() -> bool:
         gymnasium.register(id=LANDING_ENV_ID, entry_point="hmas.envs.landing:BearingLandingEnv",
                            disable_env_checker=False)
     return True
+
+
+class CachedStage:
+    """An engine stage (:class:`hmas.sim.engine.Stage`) measured at most once per time.
+
+    An environment reads its observation at the end of a step, at the time the engine's next
+    tick samples its stages again; the tick then reuses the same sample (one noise draw, as in
+    the library's own loops).
+
+    Parameters
+    ----------
+    name : str
+        Signal name.
+    period : float
+        [s].
+    fn : callable
+        ``fn(t, x, signals) -> value``.
+    """
+
+    def __init__(self, name: str, period: float, fn: Any) -> None:
+        self.name, self.period, self._fn = name, period, fn
+        self._t: float | None = None
+        self._v: Any = None
+
+    def measure(self, t: float, x: Any, signals: dict) -> Any:
+        """``fn(t, x, signals)``, or the value already measured at ``t``."""
+        if self._t is None or t != self._t:
+            self._t, self._v = t, self._fn(t, x, signals)
+        return self._v
 
 
 def __getattr__(name: str) -> Any:

@@ -43,11 +43,10 @@ noise, in the order the library's closed loop draws them: ``reset(seed=s)`` repr
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
-from hmas.envs import require_backend
+from hmas.envs import CachedStage, require_backend
 
 require_backend("gymnasium")
 require_backend("pettingzoo")
@@ -81,21 +80,6 @@ class BodyCommand:
     def __init__(self, delta_p: np.ndarray, delta_o: np.ndarray, v: np.ndarray,
                  w: np.ndarray) -> None:
         self.delta_p, self.delta_o, self.v, self.w = delta_p, delta_o, v, w
-
-
-class _Cached:
-    """An engine stage measured at most once per time (the env reads the observation at the
-    end of a step; the engine's next tick reuses the same sample and noise draw)."""
-
-    def __init__(self, name: str, period: float, fn) -> None:
-        self.name, self.period, self._fn = name, period, fn
-        self._t: float | None = None
-        self._v: Any = None
-
-    def measure(self, t: float, x: Any, signals: dict) -> Any:
-        if self._t is None or t != self._t:
-            self._t, self._v = t, self._fn(t, x, signals)
-        return self._v
 
 
 class _Hold:
@@ -319,8 +303,8 @@ class BearingFormationEnv(ParallelEnv):
         q = np.asarray(start.quaternions, float)
         q = q / np.linalg.norm(q, axis=1, keepdims=True)
         dt = self.settings.dt
-        self._stages = [_Cached("geometry", dt, self._geometry),
-                        _Cached("bearings", dt, self._bearings)]
+        self._stages = [CachedStage("geometry", dt, self._geometry),
+                        CachedStage("bearings", dt, self._bearings)]
         self._hold = _Hold(dt)
         self._sim = Simulation(
             PosePlant(dt, self._sel.planar), np.concatenate([p, q], axis=1),

@@ -63,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from hmas.envs import INSTALL_HINT, require_backend
+from hmas.envs import INSTALL_HINT, CachedStage, require_backend
 
 gym = require_backend("gymnasium")
 from gymnasium import spaces  # noqa: E402
@@ -133,21 +133,6 @@ class WindQuadrotorPlant:
         xn = rk4_step(self._f, x, np.asarray(u, float), self.params, self.dt)
         xn[6:10] /= np.linalg.norm(xn[6:10])
         return xn
-
-
-class _CachedStage:
-    """An engine stage measured at most once per time: the env reads the observation at the
-    end of a period and the engine's next tick reuses the same sample (one RNG draw)."""
-
-    def __init__(self, name: str, period: float, fn) -> None:
-        self.name, self.period, self._fn = name, period, fn
-        self._t: float | None = None
-        self._v: Any = None
-
-    def measure(self, t: float, x: Any, signals: dict) -> Any:
-        if self._t is None or t != self._t:
-            self._t, self._v = t, self._fn(t, x, signals)
-        return self._v
 
 
 class _ActionHold:
@@ -338,10 +323,10 @@ class BearingLandingEnv(gym.Env):
             return bs.measure(t, x[0:3], x[6:10], p_t) if np.linalg.norm(x[0:3] - p_t) > 1e-6 \
                 else None
 
-        stages = [_CachedStage("target", Ts, lambda t, x, s: platform.state(t)),
-                  _CachedStage("attitude", Ts, lambda t, x, s: att.attitude(x[6:10])),
-                  _CachedStage("bearing", Ts, bearing),
-                  _CachedStage("altitude", Ts, lambda t, x, s: als.measure(t, x[0:3]))]
+        stages = [CachedStage("target", Ts, lambda t, x, s: platform.state(t)),
+                  CachedStage("attitude", Ts, lambda t, x, s: att.attitude(x[6:10])),
+                  CachedStage("bearing", Ts, bearing),
+                  CachedStage("altitude", Ts, lambda t, x, s: als.measure(t, x[0:3]))]
         if self.observe_estimate:
             kf = RelativeKF(m.controller.kf)
             min_vertical = m.controller.min_vertical
@@ -359,7 +344,7 @@ class BearingLandingEnv(gym.Env):
                     kf.update_altitude(z)
                 return kf.p_r.copy(), kf.v_r.copy(), bool(kf.initialized)
 
-            stages.append(_CachedStage("estimate", Ts, estimate))
+            stages.append(CachedStage("estimate", Ts, estimate))
         stages.append(state_stage(plant.dt))
         self._hold = _ActionHold(Ts)
         controllers = [self._hold, Autopilot(m.vehicle, m.rate, att, plant.dt)]
