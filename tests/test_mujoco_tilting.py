@@ -22,6 +22,7 @@ from hmas.errors import BackendUnavailableError, InvalidConfigError, InvalidInpu
 from hmas.interop import mujoco_tilting as mt  # noqa: E402
 from hmas.models.tilting import accurate_dynamics, angular_momentum, get_params  # noqa: E402
 from hmas.sim.engine import Plant  # noqa: E402
+from hmas.sim.systems.tilting import fly  # noqa: E402
 
 # Round-off bound for the relative acceleration error (max |err| / rms value). Observed at
 # most 2e-11 (tilt: J_x = 1.35e-5 kg m² against J_B ~ 0.03 amplifies round-off in both
@@ -129,6 +130,9 @@ def test_short_fl_flight_matches_the_hmas_plant():
     assert row["max_dp_cm"] < 0.01
     assert m["e_p_cm"] == pytest.approx(h["e_p_cm"], rel=0.05)
     assert m["e_theta_mrad"] == pytest.approx(h["e_theta_mrad"], rel=0.02)
+    # the "hmas" column is the library's own closed loop and metrics
+    ref = fly(1, "FL", duration=1.0, t_start=0.0).metrics
+    assert h["e_p_cm"] == ref["e_p_cm"] and h["e_theta_mrad"] == ref["e_theta_mrad"]
 
 
 def test_invalid_inputs():

@@ -395,9 +395,13 @@ class AccelerationRow:
 
 
 def acceleration_table(params: TiltingParams | str = "authors_code", n_states: int = 200,
-                       seed: int = 0, rotor_mass: float = 0.05) -> list[AccelerationRow]:
-    """MuJoCo against hmas's accurate model (physical variant) at ``n_states`` random states
-    and inputs (:func:`random_state_input`), one row per component of :data:`COMPONENTS`.
+                       seed: int = 0, rotor_mass: float = 0.05,
+                       variant: str = "physical") -> list[AccelerationRow]:
+    """MuJoCo against hmas's accurate model at ``n_states`` random states and inputs
+    (:func:`random_state_input`), one row per component of :data:`COMPONENTS`.
+
+    ``variant="physical"`` is the model hmas flies; ``"thesis"`` (the terms as printed in
+    §4.3.2) is offered to show what a wrong gyroscopic/frame-rate term looks like here.
 
     Returns
     -------
@@ -413,7 +417,7 @@ def acceleration_table(params: TiltingParams | str = "authors_code", n_states: i
     for _ in range(int(n_states)):
         x, u = random_state_input(rng, params)
         a_mj = sim.accelerations(x, u)
-        a_h = accurate_dynamics(x, u, params, "physical")
+        a_h = accurate_dynamics(x, u, params, variant)
         for k, sl in COMPONENTS.items():
             err[k].append(np.abs(a_mj[sl] - a_h[sl]))
             val[k].append(a_h[sl])
@@ -608,28 +612,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--states", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--flights", action="store_true", help="also fly trajectories 1-3")
+    ap.add_argument("--traj", type=int, nargs="+", default=[1, 2, 3],
+                    help="trajectories flown with --flights")
+    ap.add_argument("--controllers", nargs="+", default=["NMPC", "FL"],
+                    choices=["NMPC", "FL"], help="controllers flown with --flights")
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--substeps", type=int, default=1,
                     help="MuJoCo RK4 steps per 1 ms plant step in the flights")
-    ap.add_argument("--gif", default="", help="write a GIF of the MuJoCo NMPC flight of "
-                    "trajectory 1 to this path (needs --flights and MUJOCO_GL=egl)")
+    ap.add_argument("--gif", default="", help="write a GIF of the first MuJoCo flight to "
+                    "this path (needs --flights and MUJOCO_GL=egl)")
     a = ap.parse_args(argv)
-    rows = acceleration_table(a.params, a.states, a.seed)
-    print(f"accelerations, MuJoCo vs hmas accurate model (physical), {a.states} random "
-          f"states, params {a.params}, seed {a.seed}")
-    print(f"{'component':36s} {'max |err|':>11s} {'rms value':>11s} {'max rel':>10s}")
-    for r in rows:
-        print(f"{r.component:36s} {r.max_abs_err:11.3e} {r.rms_value:11.3e} "
-              f"{r.max_rel_err:10.2e}")
-    print("\nopen-loop drift after 1 s, same held command (hmas RK4 vs MuJoCo RK4 with "
+    for variant in ("physical", "thesis"):
+        rows = acceleration_table(a.params, a.states, a.seed, variant=variant)
+        print(f"accelerations, MuJoCo vs hmas accurate model ({variant} variant), {a.states} "
+              f"random states, params {a.params}, seed {a.seed}")
+        print(f"{'component':36s} {'max |err|':>11s} {'rms value':>11s} {'max rel':>10s}")
+        for r in rows:
+            print(f"{r.component:36s} {r.max_abs_err:11.3e} {r.rms_value:11.3e} "
+                  f"{r.max_rel_err:10.2e}")
+        print()
+    print("open-loop drift after 1 s, same held command (hmas RK4 vs MuJoCo RK4 with "
           "thrust/drag held per MuJoCo step)")
     for h in hold_convergence(a.params):
         print(f"  substeps {h['substeps']}: |dp| {h['max_dp_m']:.3e} m, |d omega| "
               f"{h['max_domega']:.3e} rad/s, |d w| {h['max_dw']:.3e} rad/s")
     if a.flights:
         t_start = min(5.0, a.duration / 2)
-        fr = flight_comparison(params=a.params, duration=a.duration, t_start=t_start,
-                               substeps=a.substeps)
+        fr = flight_comparison(a.traj, a.controllers, params=a.params, duration=a.duration,
+                               t_start=t_start, substeps=a.substeps)
         print(f"\nflights, {a.duration:g} s, MuJoCo substeps {a.substeps}, errors over "
               f"[{t_start:g}, {a.duration:g}] s "
               "(e_p mean position error [cm], e_theta mean attitude error [mrad])")
@@ -645,7 +655,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"{f(m['e_p_cm']):>11s} {f(h['e_theta_mrad']):>10s} "
                   f"{f(m['e_theta_mrad']):>12s} {r['max_dp_cm']:12.4f}")
         if a.gif:
-            x = next(r["x_mujoco"] for r in fr if r["controller"] == "NMPC")
+            x = next(r["x_mujoco"] for r in fr)
             print("gif:", render_gif(a.gif, x, a.params))
     return 0
 
