@@ -71,26 +71,6 @@ def knn_framework(n: int, k: int = 6, seed: int = 0) -> GeneralizedFramework:
     return GeneralizedFramework(SensingGraph(n, edges), p, q, ("uav",) * n)
 
 
-def _setup_knn(n: int):
-    def setup(quick: bool):
-        if quick:  # about 20 s: the full set only
-            raise SkipBenchmark(f"n={n} takes ~20 s; in the full set only (hmas bench "
-                                "without --quick)")
-        fw = knn_framework(n)
-
-        def run() -> dict:
-            t0 = time.perf_counter()
-            rep = analyze(fw)
-            dt = time.perf_counter() - t0
-            if not rep.infinitesimally_rigid or rep.kernel_dim != 7:
-                raise SolverError(f"benchmark framework knn n={n} analysed as "
-                                  f"{rep.reason or 'not rigid'}; expected IBR")
-            return {"value": dt, "commands": rep.n_commands, "method": rep.method}
-
-        return run
-    return setup
-
-
 def _setup_refusal(n: int):
     def setup(quick: bool):
         fw = large_random_framework(n)
@@ -109,9 +89,14 @@ def _setup_refusal(n: int):
     return setup
 
 
-def _setup(n: int):
+def _setup(n: int, build=random_sparse_framework, full_only: bool = False):
+    """Time ``analyze(build(n), method="sparse")``; raise unless it is IBR with 7 trivial
+    motions. ``full_only`` rows are skipped by ``hmas bench --quick``."""
     def setup(quick: bool):
-        fw = random_sparse_framework(n)
+        if quick and full_only:
+            raise SkipBenchmark(f"n={n} takes ~20 s; in the full set only (hmas bench "
+                                "without --quick)")
+        fw = build(n)
 
         def run() -> dict:
             t0 = time.perf_counter()
@@ -138,7 +123,8 @@ for _n, _target, _rep in ((10, None, 20), (100, None, 10), (1000, 5.0, 3)):
     ))
 
 register_benchmark(Benchmark(
-    name="rigidity_sparse_knn_n10000", setup=_setup_knn(10_000), unit="s", target=60.0,
+    name="rigidity_sparse_knn_n10000", setup=_setup(10_000, knn_framework, full_only=True),
+    unit="s", target=60.0,
     repeat=1, quick_repeat=1, warmup=0,
     description="IBR test of 10^4 fully actuated agents, each sensing its 6 nearest neighbours",
 ))
