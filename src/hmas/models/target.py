@@ -27,6 +27,10 @@ __all__ = [
     "RandomAccelerationPath",
     "make_path",
     "PATH_KINDS",
+    "TARGET_MOTIONS",
+    "cv_transition",
+    "cv_process_noise",
+    "MovingTarget3D",
 ]
 
 
@@ -289,3 +293,81 @@ def make_path(kind: str, **kwargs) -> TargetPath:
         return PATH_KINDS[kind](**kwargs)
     except TypeError as err:
         raise InvalidInputError(f"bad parameters for path {kind!r}: {err}") from err
+
+
+# ---------------------------------------------------------------------------------------------
+# free-flying target for bearing-only tracking (issue 17): constant velocity, bounded manoeuvres
+# ---------------------------------------------------------------------------------------------
+
+TARGET_MOTIONS = ("constant_velocity", "maneuvering")
+"""Motions of :class:`MovingTarget3D`."""
+
+
+def cv_transition(dt: float) -> np.ndarray:
+    """Constant-velocity transition ``F`` (6, 6) of ``x = [p, v]`` over ``dt`` [s]."""
+    F = np.eye(6)
+    F[:3, 3:] = dt * np.eye(3)
+    return F
+
+
+def cv_process_noise(dt: float, q: float) -> np.ndarray:
+    """Discretised white-noise-acceleration covariance ``Q`` (6, 6) over ``dt`` [s] for the
+    acceleration noise intensity ``q`` [m²/s³] (per axis): blocks ``q dt³/3``, ``q dt²/2``,
+    ``q dt``."""
+    I3 = np.eye(3)
+    return q * np.block([[dt**3 / 3 * I3, dt**2 / 2 * I3], [dt**2 / 2 * I3, dt * I3]])
+
+
+@dataclass(frozen=True)
+class MovingTarget3D:
+    """A point target in 3D with state ``x = [p (3), v (3), a (3)]`` [m, m/s, m/s²].
+
+    Attributes
+    ----------
+    motion : {"constant_velocity", "maneuvering"}
+        ``constant_velocity``: ``x_{k+1} = F x_k + w_k``, ``w_k ~ N(0, Q(dt, q))`` (the
+        nearly-constant-velocity model; ``q = 0`` is an exact straight line);
+        ``maneuvering``: a piecewise-constant acceleration, redrawn every ``hold_s`` seconds
+        uniformly in the ball of radius ``a_max`` (bounded manoeuvres), integrated exactly.
+    q : float
+        Acceleration noise intensity [m²/s³] of ``constant_velocity``.
+    a_max : float
+        Acceleration bound [m/s²] of ``maneuvering``.
+    hold_s : float
+        Time between acceleration draws [s] of ``maneuvering``.
+    """
+
+    motion: str = "constant_velocity"
+    q: float = 0.0
+    a_max: float = 1.0
+    hold_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.motion not in TARGET_MOTIONS:
+            raise InvalidConfigError(f"unknown target motion {self.motion!r}; accepted: "
+                                     f"{', '.join(TARGET_MOTIONS)}")
+        for name, low in (("q", 0.0), ("a_max", 0.0), ("hold_s", 0.0)):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= low) or (name == "hold_s" and v <= 0):
+                raise InvalidConfigError(f"MovingTarget3D.{name} must be finite and "
+                                         f"{'> 0' if name == 'hold_s' else '>= 0'}, got {v!r}")
+
+    def initial_state(self, p0, v0) -> np.ndarray:
+        """``[p0, v0, 0]`` (9,) from a position [m] and a velocity [m/s]."""
+        return np.concatenate([np.asarray(p0, float), np.asarray(v0, float), np.zeros(3)])
+
+    def step(self, x: np.ndarray, t: float, dt: float, rng: np.random.Generator) -> np.ndarray:
+        """State after ``dt`` [s] from ``x`` (9,) at time ``t`` [s], drawing with ``rng``."""
+        x = np.asarray(x, dtype=float)
+        p, v, a = x[:3], x[3:6], x[6:9]
+        if self.motion == "constant_velocity":
+            pv = cv_transition(dt) @ x[:6]
+            if self.q > 0:
+                pv = pv + np.linalg.cholesky(cv_process_noise(dt, self.q)) @ rng.standard_normal(6)
+            return np.concatenate([pv, np.zeros(3)])
+        k_now = int(math.floor(t / self.hold_s + 1e-9))
+        k_prev = int(math.floor((t - dt) / self.hold_s + 1e-9)) if t > 0 else -1
+        if k_now != k_prev:  # a new manoeuvre: uniform in the ball of radius a_max
+            u = rng.normal(size=3)
+            a = self.a_max * rng.uniform() ** (1 / 3) * u / np.linalg.norm(u)
+        return np.concatenate([p + dt * v + 0.5 * dt * dt * a, v + dt * a, a])
