@@ -583,7 +583,7 @@ def render_gif(path, states: np.ndarray, params: TiltingParams | str = "authors_
         ) from exc
     cam = mj.MjvCamera()
     cam.type = mj.mjtCamera.mjCAMERA_FREE
-    cam.distance, cam.elevation, cam.azimuth = 3.0, -25.0, 135.0
+    cam.distance, cam.elevation, cam.azimuth = 1.6, -20.0, 135.0
     idx = np.unique(np.linspace(0, len(states) - 1, min(max_frames, len(states))).astype(int))
     frames = []
     spin = np.zeros(4)
