@@ -35,8 +35,8 @@ when it is a *success* (on the platform, horizontal error <= ``success_radius`` 
 speed <= ``max_touchdown_speed``), ``-failure_penalty`` otherwise, minus ``10 * xy_error``.
 Termination: touchdown, leaving ``max_distance`` of the platform, or a non-finite state
 (``-failure_penalty``); truncation at the mission's ``t_max``. ``info`` carries ``t`` [s],
-``phase`` (``flying``/``touchdown``/``out_of_bounds``/``diverged``), the true relative
-position ``p_rel`` [m] and at the end ``touchdown`` (``xy_error`` [m], ``vz`` [m/s],
+``phase`` (``flying``/``touchdown``/``out_of_bounds``/``diverged``), the true position of the
+UAV relative to the platform ``p_rel = p - p_t`` [m] (the convention of the KF's ``p_r``) and at the end ``touchdown`` (``xy_error`` [m], ``vz`` [m/s],
 ``on_platform``) and ``success``.
 
 Options: the mission (``mission=`` or ``kind=`` ``"simulation"``/``"experiment"`` presets of
@@ -227,8 +227,9 @@ class BearingLandingEnv(gym.Env):
         bchanges: dict = {}
         if bearing_dropout_prob is not None:
             p = _check_nonneg("bearing_dropout_prob", bearing_dropout_prob)
-            if p > 1:
-                raise InvalidConfigError(f"bearing_dropout_prob = {p}; accepted: [0, 1]")
+            if p >= 1:
+                raise InvalidConfigError(f"bearing_dropout_prob = {p}; accepted: [0, 1) (use "
+                                         "bearing_dropouts intervals to lose every sample)")
             bchanges["dropout_prob"] = p
         if bearing_dropouts is not None:
             bchanges["dropouts"] = tuple(tuple(float(v) for v in iv) for iv in bearing_dropouts)
@@ -386,7 +387,7 @@ class BearingLandingEnv(gym.Env):
     def _info(self, phase: str) -> dict:
         sim = self._sim
         p_t = self._platform.position(sim.t)
-        return {"t": sim.t, "phase": phase, "p_rel": (p_t - sim.x[0:3]).copy()}
+        return {"t": sim.t, "phase": phase, "p_rel": (sim.x[0:3] - p_t).copy()}
 
     def reset(self, *, seed: int | None = None, options: dict | None = None
               ) -> tuple[np.ndarray, dict]:

@@ -1,0 +1,150 @@
+"""hmas/BearingLanding-v0: Gymnasium API, seeding, options, and the NMPC as reference policy."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+import numpy as np
+import pytest
+
+gym = pytest.importorskip("gymnasium")
+
+import hmas.envs  # noqa: E402  (registers hmas/BearingLanding-v0)
+from hmas.envs import INSTALL_HINT, LANDING_ENV_ID, require_backend  # noqa: E402
+from hmas.envs.landing import OBS_BASE, OBS_ESTIMATE, BearingLandingEnv  # noqa: E402
+from hmas.errors import BackendUnavailableError, InvalidConfigError, InvalidInputError  # noqa: E402
+from hmas.sim.systems.landing import LandingMission  # noqa: E402
+
+
+
+def _thrust_action(env: BearingLandingEnv, over: float) -> np.ndarray:
+    """Level action with ``over`` x the true vehicle's weight as collective thrust."""
+    m = env.mission
+    veh = m.plant_vehicle or m.vehicle
+    return env.command_to_action(over * veh.mass * 9.81 * m.vehicle.k_t / veh.k_t, np.zeros(3))
+
+
+def test_registered_and_check_env_passes():
+    from gymnasium.utils.env_checker import check_env
+
+    assert LANDING_ENV_ID in gym.registry
+    env = gym.make(LANDING_ENV_ID, kind="experiment")
+    check_env(env.unwrapped)
+    check_env(BearingLandingEnv(kind="experiment", observe_estimate=True))
+    assert env.observation_space.shape == (OBS_BASE,)
+    assert env.action_space.shape == (4,)
+
+
+def test_same_seed_same_episode_other_seed_other_noise():
+    env = BearingLandingEnv(kind="experiment")
+    acts = np.random.default_rng(0).uniform(-0.2, 0.2, (40, 4)).astype(np.float32)
+    acts[:, 0] += 0.3
+
+    def roll(seed):
+        obs = [env.reset(seed=seed)[0]]
+        for a in acts:
+            obs.append(env.step(a)[0])
+        return np.array(obs)
+
+    a, b, c = roll(7), roll(7), roll(8)
+    assert np.array_equal(a, b)
+    assert not np.allclose(a, c)
+
+
+def test_action_scaling_and_bad_input():
+    env = BearingLandingEnv(kind="simulation")
+    f, w = env.action_to_command([1.0, -1.0, 0.5, 2.0])  # 2.0 is clipped to 1
+    assert f == pytest.approx(env.thrust_max) and env.thrust_max == 20.0  # Table 5.2 (sim)
+    assert np.allclose(w, [-1.5, 0.75, 1.5])  # rate_max 1.5 rad/s, Table 5.1
+    env.reset(seed=0)
+    with pytest.raises(InvalidInputError):
+        env.step(np.zeros(3))
+    with pytest.raises(InvalidInputError):
+        env.step(np.array([np.nan, 0, 0, 0]))
+    for bad in ({"wind_force": (1.0, 2.0)}, {"bearing_dropout_prob": 1.5},
+                {"success_radius": 0.0}, {"path": 3}, {"kind": "lab"}):
+        with pytest.raises(InvalidConfigError):
+            BearingLandingEnv(**bad)
+    with pytest.raises(InvalidConfigError):
+        BearingLandingEnv().step(np.zeros(4))  # before reset
+
+
+def test_dropouts_truncation_and_missing_backend(monkeypatch):
+    env = BearingLandingEnv(kind="experiment", bearing_dropouts=[(0.0, 10.0)], t_max=0.3)
+    env.reset(seed=1)
+    a = _thrust_action(env, 1.3)
+    flags, n, trunc = [], 0, False
+    while not trunc:
+        obs, _, term, trunc, info = env.step(a)
+        flags.append(obs[3])
+        n += 1
+        assert not term
+    assert n == 10 and info["success"] is False  # 0.3 s / Ts = 30 ms
+    assert not any(flags)  # every bearing sample lost
+    with pytest.raises(BackendUnavailableError, match="hmas\\[envs\\]"):
+        require_backend("hmas_no_such_package")
+    monkeypatch.setitem(sys.modules, "gymnasium", None)
+    monkeypatch.delitem(sys.modules, "hmas.envs.landing")
+    with pytest.raises(BackendUnavailableError) as err:
+        importlib.import_module("hmas.envs.landing")
+    assert INSTALL_HINT in str(err.value)
+
+
+def test_wind_drift_matches_constant_force():
+    """A steady 0.5 N wind along x: the drift relative to the calm run is F t² / (2 m)."""
+    calm = BearingLandingEnv(kind="experiment")
+    windy = BearingLandingEnv(kind="experiment", wind_force=(0.5, 0.0, 0.0))
+    a = _thrust_action(calm, 1.2)
+    calm.reset(seed=2)
+    windy.reset(seed=2)
+    for _ in range(34):  # 1.02 s
+        _, _, _, _, ic = calm.step(a)
+        _, _, _, _, iw = windy.step(a)
+    drift = iw["p_rel"][0] - ic["p_rel"][0]  # p_rel = UAV - platform
+    m = (windy.mission.plant_vehicle or windy.mission.vehicle).mass
+    t = iw["t"]
+    assert drift == pytest.approx(0.5 * 0.5 / m * t * t, rel=0.05)
+
+
+def test_kf_estimate_follows_true_relative_position():
+    env = BearingLandingEnv(kind="experiment", observe_estimate=True)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (OBS_ESTIMATE,)
+    a = _thrust_action(env, 1.15)
+    for _ in range(40):
+        obs, _, _, _, info = env.step(a)
+    est = env.decode_observation(obs)
+    assert est["p_r"] is not None
+    assert np.linalg.norm(est["p_r"] - info["p_rel"]) < 0.05  # decoded at 0.2° bearing noise
+
+
+def test_nmpc_reference_policy_lands_like_the_mission():
+    """The hmas NMPC through the env API lands as LandingMission does (§5.4.5 lab preset).
+
+    The env starts the platform at the time the mission's supervisor started it (the env has
+    no supervisor) and sees the same sensor streams (same seed); the one remaining difference
+    is the float32 rounding of the normalised actions (~1e-7 relative), so the two flights
+    should agree closely (measured: touchdown errors equal to 1e-10 m). Tolerance: touchdown
+    errors within 1 cm of each other and both below the 5 cm misalignment printed in §5.4.5;
+    touchdown times within 0.1 s (about 3 control periods).
+    """
+    pytest.importorskip("casadi")
+    from hmas.envs.landing import NMPCLandingPolicy
+
+    mission = LandingMission.thesis_experiment(tracking_duration=4.0)
+    ref = mission.run(seed=1).metrics
+    assert ref["landed"]
+    env = BearingLandingEnv(mission, platform_start_s=ref["t_track"] + mission.target_delay)
+    pol = NMPCLandingPolicy(env)
+    obs, info = env.reset(seed=1)
+    pol.reset()
+    done = False
+    while not done:
+        obs, _, term, trunc, info = env.step(pol.act(obs, info["t"]))
+        done = term or trunc
+    assert term and info["phase"] == "touchdown" and info["success"]
+    td = info["touchdown"]
+    assert td["xy_error"] < 0.05 and ref["touchdown_error_m"] < 0.05
+    assert abs(td["xy_error"] - ref["touchdown_error_m"]) < 0.01
+    assert abs(td["t"] - ref["t_touchdown"]) < 0.1
