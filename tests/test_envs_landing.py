@@ -10,12 +10,11 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 
-import hmas.envs  # noqa: E402  (registers hmas/BearingLanding-v0)
+# importing hmas.envs registers hmas/BearingLanding-v0
 from hmas.envs import INSTALL_HINT, LANDING_ENV_ID, require_backend  # noqa: E402
 from hmas.envs.landing import OBS_BASE, OBS_ESTIMATE, BearingLandingEnv  # noqa: E402
 from hmas.errors import BackendUnavailableError, InvalidConfigError, InvalidInputError  # noqa: E402
 from hmas.sim.systems.landing import LandingMission  # noqa: E402
-
 
 
 def _thrust_action(env: BearingLandingEnv, over: float) -> np.ndarray:

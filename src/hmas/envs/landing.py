@@ -36,7 +36,8 @@ speed <= ``max_touchdown_speed``), ``-failure_penalty`` otherwise, minus ``10 * 
 Termination: touchdown, leaving ``max_distance`` of the platform, or a non-finite state
 (``-failure_penalty``); truncation at the mission's ``t_max``. ``info`` carries ``t`` [s],
 ``phase`` (``flying``/``touchdown``/``out_of_bounds``/``diverged``), the true position of the
-UAV relative to the platform ``p_rel = p - p_t`` [m] (the convention of the KF's ``p_r``) and at the end ``touchdown`` (``xy_error`` [m], ``vz`` [m/s],
+UAV relative to the platform ``p_rel = p - p_t`` [m] (the convention of the KF's ``p_r``)
+and at the end ``touchdown`` (``xy_error`` [m], ``vz`` [m/s],
 ``on_platform``) and ``success``.
 
 Options: the mission (``mission=`` or ``kind=`` ``"simulation"``/``"experiment"`` presets of
