@@ -165,9 +165,20 @@ def _check_value(where: str, key: str, value: Any, meta: dict) -> None:
             continue
         if lo is not None and (x <= lo if meta.get("exclusive_minimum") else x < lo):
             rel = ">" if meta.get("exclusive_minimum") else ">="
-            raise InvalidConfigError(f"{name}: must be {rel} {lo}{doc}, got {x!r}")
+            raise InvalidConfigError(f"{name}: must be {rel} {lo}{doc}, got {x!r}; accepted: "
+                                     f"{_range_text(lo, hi, meta)}")
         if hi is not None and x > hi:
-            raise InvalidConfigError(f"{name}: must be <= {hi}{doc}, got {x!r}")
+            raise InvalidConfigError(f"{name}: must be <= {hi}{doc}, got {x!r}; accepted: "
+                                     f"{_range_text(lo, hi, meta)}")
+
+
+def _range_text(lo: float | None, hi: float | None, meta: dict) -> str:
+    parts = []
+    if lo is not None:
+        parts.append(f"{'>' if meta.get('exclusive_minimum') else '>='} {lo}")
+    if hi is not None:
+        parts.append(f"<= {hi}")
+    return "values " + " and ".join(parts)
 
 
 def _fields(cls: type) -> list[dataclasses.Field]:
