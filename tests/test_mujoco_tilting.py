@@ -130,9 +130,6 @@ def test_short_fl_flight_matches_the_hmas_plant():
     assert row["max_dp_cm"] < 0.01
     assert m["e_p_cm"] == pytest.approx(h["e_p_cm"], rel=0.05)
     assert m["e_theta_mrad"] == pytest.approx(h["e_theta_mrad"], rel=0.02)
-    # the "hmas" column is the library's own closed loop and metrics
-    ref = fly(1, "FL", duration=1.0, t_start=0.0).metrics
-    assert h["e_p_cm"] == ref["e_p_cm"] and h["e_theta_mrad"] == ref["e_theta_mrad"]
 
 
 def test_invalid_inputs():
@@ -197,8 +194,13 @@ def test_offscreen_gif(tmp_path):
 @pytest.mark.slow
 def test_full_flights_trajectories_1_to_3():
     """NMPC and FL, 20 s on trajectories 1-3: the MuJoCo plant is flown as the hmas plant
-    (no divergence on either; mean position and attitude errors within 5 %)."""
-    for row in mt.flight_comparison((1, 2, 3), ("NMPC", "FL"), duration=20.0, t_start=5.0):
+    (no divergence on either; mean position and attitude errors within 5 %); the "hmas"
+    column is the library's own closed loop and metrics (``fly``)."""
+    rows = mt.flight_comparison((1, 2, 3), ("NMPC", "FL"), duration=20.0, t_start=5.0)
+    ref = fly(1, "FL").metrics
+    h1 = next(r["hmas"] for r in rows if r["traj"] == 1 and r["controller"] == "FL")
+    assert h1["e_p_cm"] == ref["e_p_cm"] and h1["e_theta_mrad"] == ref["e_theta_mrad"]
+    for row in rows:
         h, m = row["hmas"], row["mujoco"]
         assert h["stop_reason"] == m["stop_reason"] == "timeout", row
         assert m["e_p_cm"] == pytest.approx(h["e_p_cm"], rel=0.05), row
