@@ -355,9 +355,10 @@ class MujocoTiltingPlant:
 def random_state_input(rng: np.random.Generator, params: TiltingParams) -> tuple[np.ndarray,
                                                                                  np.ndarray]:
     """A random state (25,) and input (8,) well inside the flight envelope but far from hover:
-    attitude uniform on SO(3), ``|v| <= 5`` m/s, ``|ω_B| <= 3`` rad/s per axis, ``|α| <= α_max``,
-    ``|α̇| <= 5`` rad/s, ``|w| ∈ [w_min, w_max]`` with the set's spin signs, ``|τ_x| <= 0.05``,
-    ``τ_z`` within ±50 % of the hover drag around it."""
+    position uniform in ±5 m per axis, attitude uniform on SO(3), ``|v| <= 5`` m/s,
+    ``|ω_B| <= 3`` rad/s per axis, ``|α| <= α_max``, ``|α̇| <= 5`` rad/s,
+    ``|w| ∈ [w_min, w_max]`` with the set's spin signs, ``|τ_x| <= 0.05`` N m, ``τ_z``
+    within ±50 % of the hover drag around it."""
     x = np.zeros(NX_ACCURATE)
     x[0:3] = rng.uniform(-5, 5, 3)
     q = rng.normal(size=4)
