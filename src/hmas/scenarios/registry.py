@@ -62,6 +62,8 @@ EXPERIMENT_MODULES: dict[str, str] = {
     "localization": "hmas.scenarios.localization",
     "tilting": "hmas.scenarios.tilting",
     "landing": "hmas.scenarios.landing",
+    "localization_distributed": "hmas.scenarios.localization_distributed",
+    "localization_moving": "hmas.scenarios.localization_moving",
 }
 """Experiment name -> module that registers it (in thesis chapter order)."""
 

@@ -1,0 +1,68 @@
+"""Figures of the ``localization_distributed`` experiment.
+
+``matplotlib.pyplot`` is imported inside :func:`figures` only; the backend is the caller's.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["figures"]
+
+_MARK = {"complete": "o", "path": "s", "ring": "^", "knn": "v", "random_geometric": "D"}
+
+
+def _save(plt, fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path.name
+
+
+def figures(out: Path, results: dict) -> list[str]:
+    """Error vs algebraic connectivity, J(t)/c_Σ(t) centralized vs distributed, final geometry;
+    PNG files in ``out``; their names."""
+    import matplotlib.pyplot as plt
+
+    files = []
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    floor = 1e-16
+    for c in results["cases"]:
+        if c["max_abs_diff_to_centralized_m"] is None:
+            continue
+        ax.scatter(max(c["algebraic_connectivity"], 1e-3),
+                   max(c["max_abs_diff_to_centralized_m"], floor),
+                   marker=_MARK.get(c["graph"], "x"), s=40,
+                   label=f"{c['graph']}, n={c['n_seekers']}" + (
+                       f" ({c['team']})" if c["team"] != "shell" else ""))
+    ax.set(xscale="log", yscale="log", xlabel="algebraic connectivity λ₂ of the graph",
+           ylabel="max |p̂_i - p̂_centralized| [m]",
+           title=f"distributed IWLS, {results['config']['rounds']} consensus rounds per sum")
+    ax.legend(fontsize=6, ncol=2)
+    files.append(_save(plt, fig, out / "distributed_error_vs_connectivity.png"))
+    a = results["active_sensing"]
+    s = a["series"]
+    fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for axx, key, lab in zip(axes, ("J", "cond"), ("J = det Σ⁻¹ at p_t", "c_Σ at p_t")):
+        axx.plot(s["t"], s[f"{key}_centralized"], lw=2, label="centralized (§3.4)")
+        axx.plot(s["t"], s[f"{key}_distributed"], "--", lw=1.5,
+                 label=f"distributed ({a['graph']} graph)")
+        axx.set(ylabel=lab, yscale="log" if key == "cond" else "linear")
+        axx.legend()
+    axes[1].set_xlabel("t [s]")
+    fig.suptitle(f"active sensing, {a['n_seekers']} seekers")
+    files.append(_save(plt, fig, out / "distributed_active_J_cond.png"))
+    fig = plt.figure(figsize=(6, 5))
+    ax = fig.add_subplot(1, 1, 1, projection="3d")
+    for key, style in (("seekers_centralized", "-"), ("seekers_distributed", ":")):
+        S = np.asarray(s[key])
+        for i in range(S.shape[1]):
+            ax.plot(*S[:, i].T, style, lw=1.2)
+            ax.scatter(*S[-1, i], marker="^", s=20)
+    ax.scatter(0, 0, 0, color="r", marker="*", s=60)
+    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
+    ax.set_title("final geometry: centralized (solid), distributed (dotted)", fontsize=9)
+    files.append(_save(plt, fig, out / "distributed_active_geometry.png"))
+    return files
