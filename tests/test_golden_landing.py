@@ -14,6 +14,15 @@ in-process through the experiment's per-run function with the campaign's per-run
   12 s`` explicitly, so the issue-13 change of the *default* tracking end does not touch it.)
 * the decoder study (Fig. 5.3): bit-identical (pure NumPy/SciPy from the same seed).
 
+Issue 14 added keys to every mission's metrics (the typed outcome and the innovation gate's
+counts): they are not in the golden file and are checked here by value instead
+(``ADDED``): the three thesis missions land (``outcome == "landed"``) and refuse no sample.
+The thesis presets (:meth:`LandingMission.preset`) keep the thesis' KF without an innovation
+gate (``gate_prob = 1.0``, a named option): with the library's default gate (0.9999) the
+simulation mission refuses 5 decoded positions and its metrics change. Every metric that
+existed before stays bit-identical: the new supervisor timeouts and the touchdown detection in
+every phase do not fire in these runs.
+
 Never compared: ``solve_ms_median`` / ``solve_ms_p99`` (wall time of the solver) and
 ``backend`` (``"auto"`` resolves to what is installed).
 """
@@ -31,6 +40,9 @@ MACHINE = {"solve_ms_median", "solve_ms_p99", "backend"}
 # results.json adds these in the aggregation, not in the per-run function
 AGGREGATED = {"hover_thrust_n"}
 MISSIONS = ("simulation", "experiment", "experiment_integral")
+# issue 14: keys the golden file predates, with the values the thesis missions must have
+ADDED = {"outcome": "landed", "outcome_kind": "landed", "abort_reason": None,
+         "rejected_position": 0, "rejected_altitude": 0}
 
 
 def _config() -> dict:
@@ -49,7 +61,9 @@ def test_quick_mission_matches_golden(index, mission):
     assert seed == gold["seed"]
     got = mission_run(_config(), index, seed)
     got = {k: v for k, v in got.items() if k != "trace"}
-    keys = (set(gold) | set(got)) - MACHINE - AGGREGATED
+    assert {k: got.get(k) for k in ADDED} == ADDED
+    assert isinstance(got["success"], bool)
+    keys = (set(gold) | set(got)) - MACHINE - AGGREGATED - set(ADDED) - {"success"}
     diff = {k: (got.get(k), gold.get(k)) for k in sorted(keys)
             if json.loads(json.dumps(got.get(k))) != gold.get(k)}
     assert not diff, diff

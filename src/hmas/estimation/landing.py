@@ -130,6 +130,14 @@ class RelativeKFParams:
         Measurement noise of an altitude-only update [m²] (not in the thesis; same as r_meas).
     p0_pos, p0_vel : float
         Initial covariance [m², m²/s²].
+    gate_prob : float
+        Innovation gate (not in the thesis): a measurement whose normalised innovation
+        squared ``y^T S^-1 y`` exceeds the chi-square quantile of this probability (3 degrees
+        of freedom for ``p_r'``, 1 for the altitude) is rejected as an outlier; 1.0 disables
+        the gate. Default 0.9999: a correct sample is rejected once in 10 000.
+    gate_max_rejects : int
+        After this many consecutive rejections of one kind the next sample is accepted and
+        re-initialises that part of the state (the estimate, not the sensor, was wrong).
     """
 
     Ts: float = 0.03
@@ -139,12 +147,21 @@ class RelativeKFParams:
     r_alt: float = 1e-6
     p0_pos: float = 1.0
     p0_vel: float = 1.0
+    gate_prob: float = 0.9999
+    gate_max_rejects: int = 10
 
     def __post_init__(self) -> None:
         for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):
-                raise InvalidConfigError(f"KF parameter {k} must be > 0, got {v}")
+                raise InvalidConfigError(f"KF parameter {k} must be a finite number > 0, "
+                                         f"got {v}")
+        if not (np.isfinite(self.gate_prob) and 0.5 < self.gate_prob <= 1.0):
+            raise InvalidConfigError(f"KF gate_prob must be in (0.5, 1] (1: no gate), got "
+                                     f"{self.gate_prob}")
+        if not (isinstance(self.gate_max_rejects, int) and self.gate_max_rejects >= 1):
+            raise InvalidConfigError(f"KF gate_max_rejects must be an int >= 1, got "
+                                     f"{self.gate_max_rejects!r}")
 
 
 class RelativeKF:
@@ -157,6 +174,13 @@ class RelativeKF:
 
     def __init__(self, params: RelativeKFParams | None = None) -> None:
         self.p = params or RelativeKFParams()
+        if self.p.gate_prob < 1.0:
+            from scipy.stats import chi2
+
+            self._gate = {3: float(chi2.ppf(self.p.gate_prob, 3)),
+                          1: float(chi2.ppf(self.p.gate_prob, 1))}
+        else:
+            self._gate = {3: np.inf, 1: np.inf}
         self.reset()
 
     def reset(self) -> None:
@@ -164,9 +188,12 @@ class RelativeKF:
         self.P = np.diag([self.p.p0_pos] * 3 + [self.p.p0_vel] * 3)
         self.initialized = False
         self.z_initialized = False
+        self.rejected = {3: 0, 1: 0}  # rejected samples by kind (3: p_r', 1: altitude)
+        self._run = {3: 0, 1: 0}
 
-    def predict(self, dt: float) -> None:
-        """Propagate over ``dt`` [s] (5.9)."""
+    def predict(self, dt: float, accel=None) -> None:
+        """Propagate over ``dt`` [s] (5.9); ``accel`` (3,) [m/s²], optional: a known relative
+        acceleration over the step (used by the safe hover, which knows its own thrust)."""
         if not (np.isfinite(dt) and dt >= 0):
             raise InvalidInputError(f"KF step dt must be finite and >= 0, got {dt}")
         if dt == 0:
@@ -176,38 +203,64 @@ class RelativeKF:
         s = dt / self.p.Ts
         Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3)
         self.x = F @ self.x
+        if accel is not None:
+            a = _vec(accel, 3, "KF acceleration input")
+            self.x[0:3] += 0.5 * dt * dt * a
+            self.x[3:6] += dt * a
         self.P = F @ self.P @ F.T + Q
 
-    def _update(self, H: np.ndarray, z: np.ndarray, R: np.ndarray) -> None:
+    def _update(self, H: np.ndarray, z: np.ndarray, R: np.ndarray) -> bool:
         y = z - H @ self.x
         S = H @ self.P @ H.T + R
+        n = len(z)
+        nis = float(y @ np.linalg.solve(S, y))
+        if nis > self._gate[n] and self._run[n] < self.p.gate_max_rejects:
+            self._run[n] += 1
+            self.rejected[n] += 1
+            return False
+        if self._run[n] >= self.p.gate_max_rejects:
+            # the estimate, not the sensor, drifted away: restart from the measurement
+            self._run[n] = 0
+            idx = [0, 1, 2] if n == 3 else [2]
+            self.x[idx] = z
+            self.x[[i + 3 for i in idx]] = 0.0
+            for i in idx:
+                self.P[i, :] = self.P[:, i] = 0.0
+                self.P[i + 3, :] = self.P[:, i + 3] = 0.0
+                self.P[i, i] = R[0, 0]
+                self.P[i + 3, i + 3] = self.p.p0_vel
+            return True
+        self._run[n] = 0
         K = np.linalg.solve(S, H @ self.P).T
         self.x = self.x + K @ y
         I_KH = np.eye(6) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+        return True
 
-    def update(self, p_meas) -> None:
-        """Update with a decoded relative position ``p_r'`` (3,) [m]."""
+    def update(self, p_meas) -> bool:
+        """Update with a decoded relative position ``p_r'`` (3,) [m]; False when the
+        innovation gate rejected it."""
         z = _vec(p_meas, 3, "relative position measurement")
         if not self.initialized:
             self.x[:3] = z
             self.x[3:] = 0.0 if not self.z_initialized else np.array([0, 0, self.x[5]])
             self.P = np.diag([self.p.r_meas] * 3 + [self.p.p0_vel] * 3)
             self.initialized = self.z_initialized = True
-            return
+            return True
         H = np.hstack([np.eye(3), np.zeros((3, 3))])
-        self._update(H, z, self.p.r_meas * np.eye(3))
+        return self._update(H, z, self.p.r_meas * np.eye(3))
 
-    def update_altitude(self, p_z: float) -> None:
-        """Update ``p_r,z`` alone from a measured altitude [m]."""
+    def update_altitude(self, p_z: float) -> bool:
+        """Update ``p_r,z`` alone from a measured altitude [m]; False when the innovation gate
+        rejected it."""
         z = _vec([p_z], 1, "altitude")
         if not self.z_initialized:
             self.x[2] = z[0]
             self.z_initialized = True
-            return
+            return True
         H = np.zeros((1, 6))
         H[0, 2] = 1.0
-        self._update(H, z, np.array([[self.p.r_alt]]))
+        return self._update(H, z, np.array([[self.p.r_alt]]))
 
     @property
     def p_r(self) -> np.ndarray:

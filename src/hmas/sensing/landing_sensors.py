@@ -4,6 +4,13 @@ rate, with an optional camera field of view and dropouts.
 
 A sensor's :meth:`measure` returns ``None`` when it produces no sample at that time (not due
 yet, outside the field of view, or dropped out); otherwise the measurement.
+
+Injected faults (issue 14), deterministic time windows that draw nothing from the generator
+(so a faulted run shares its noise with the fault-free run of the same seed): ``dropouts``
+(no sample), ``corrupt`` ``(t_start, t_end, value)`` (the sample is replaced: ``value`` for
+the altitude, e.g. NaN bursts or a 1e6 m outlier; for the bearing a NaN vector when
+``value`` is NaN, otherwise the true bearing rotated by ``value`` [rad] about the body x
+axis, an outlier).
 """
 
 from __future__ import annotations
@@ -78,6 +85,9 @@ class BearingSensorParams:
         Intervals [s] with no samples.
     dropout_prob : float
         Probability that a due sample is lost (independent per sample).
+    corrupt : tuple of (t_start, t_end, value)
+        Windows [s] whose samples are replaced (module docstring): NaN, or a rotation by
+        ``value`` [rad].
     """
 
     rate_hz: float = 30.0
@@ -86,8 +96,10 @@ class BearingSensorParams:
     camera_axis: tuple = (0.0, 0.0, -1.0)
     dropouts: tuple = ()
     dropout_prob: float = 0.0
+    corrupt: tuple = ()
 
     def __post_init__(self) -> None:
+        _check_corrupt(self.corrupt)
         _check_rate(self.rate_hz, "bearing sensor")
         _check_sigma(self.sigma, "bearing", "rad")
         if not 0 <= self.dropout_prob < 1:
@@ -117,14 +129,18 @@ class AltitudeSensorParams:
     bias : float
         Constant offset [m].
     dropouts : tuple of (t_start, t_end)
+    corrupt : tuple of (t_start, t_end, value)
+        Windows [s] whose samples are ``value`` [m] (NaN bursts, outliers).
     """
 
     rate_hz: float = 30.0
     sigma: float = 0.0
     bias: float = 0.0
     dropouts: tuple = field(default=())
+    corrupt: tuple = field(default=())
 
     def __post_init__(self) -> None:
+        _check_corrupt(self.corrupt)
         _check_rate(self.rate_hz, "altitude sensor")
         _check_sigma(self.sigma, "altitude", "m")
         if not np.isfinite(self.bias):
@@ -146,6 +162,22 @@ class _Sampler:
 
 def _in_dropout(t: float, intervals) -> bool:
     return any(a <= t < b for a, b in intervals)
+
+
+def _check_corrupt(corrupt) -> None:
+    for iv in corrupt:
+        if (len(iv) != 3 or not np.all(np.isfinite(iv[:2])) or iv[1] < iv[0]
+                or np.isinf(iv[2])):
+            raise InvalidConfigError(
+                f"corrupt window {iv!r} must be (t_start, t_end, value) with t_start <= t_end "
+                "finite [s] and value a finite number or NaN")
+
+
+def _corrupt_value(t: float, corrupt) -> float | None:
+    for a, b, v in corrupt:
+        if a <= t < b:
+            return float(v)
+    return None
 
 
 class BearingSensor:
@@ -184,6 +216,12 @@ class BearingSensor:
             return None
         if self.p.sigma > 0:
             b = perturb_bearings(b, self._cov, self.rng, model="exp")
+        v = _corrupt_value(t, self.p.corrupt) if self.p.corrupt else None
+        if v is not None:
+            if np.isnan(v):
+                return np.full(3, np.nan)
+            c, s_ = np.cos(v), np.sin(v)
+            b = np.array([b[0], c * b[1] - s_ * b[2], s_ * b[1] + c * b[2]])
         return b
 
 
@@ -207,4 +245,5 @@ class AltitudeSensor:
         z = float(p[2]) + self.p.bias
         if self.p.sigma > 0:
             z += self.p.sigma * float(self.rng.standard_normal())
-        return z
+        v = _corrupt_value(t, self.p.corrupt) if self.p.corrupt else None
+        return z if v is None else v

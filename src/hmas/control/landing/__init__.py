@@ -8,17 +8,20 @@ from hmas.control.landing.controller import (
     LandingControllerConfig,
     build_landing_solver,
 )
-from hmas.control.landing.metrics import mission_metrics
+from hmas.control.landing.metrics import OUTCOMES, mission_metrics, mission_outcome
 from hmas.control.landing.ocp import LandingWeights, landing_ocp, stage_weight, terminal_weight
 from hmas.control.landing.supervisor import (
     PHASES,
+    TERMINAL_PHASES,
     MissionSupervisor,
     SupervisorConfig,
     trapezoid_profile,
 )
 
 __all__ = [
+    "OUTCOMES",
     "PHASES",
+    "TERMINAL_PHASES",
     "LandingCommand",
     "LandingController",
     "LandingControllerConfig",
@@ -28,6 +31,7 @@ __all__ = [
     "build_landing_solver",
     "landing_ocp",
     "mission_metrics",
+    "mission_outcome",
     "stage_weight",
     "terminal_weight",
     "trapezoid_profile",

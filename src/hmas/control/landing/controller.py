@@ -16,8 +16,9 @@ Contract (kept stable for the interop bridges: PX4/MAVLink, RotorPy)::
 * ``q_att`` (4,): attitude estimate ``[w, x, y, z]`` body->world (world frame z up).
 * returns :class:`LandingCommand`: ``thrust_n`` collective thrust [N], ``body_rates`` (3,)
   [rad/s] body frame, ``phase`` (one of ``takeoff, approach, tracking, landing, landed,
-  hover_safe``), ``valid`` (False when the command is not based on a trusted estimate: before
-  the first altitude sample and in ``hover_safe``; the command is still safe to send), and
+  hover_safe, aborted``), ``valid`` (False when the command is not based on a trusted
+  estimate: before the first altitude sample, in ``hover_safe`` and ``aborted``; the command is
+  still safe to send), and
   ``info`` (``solve_ms``, ``fallback``, ``status``, ``p_r``/``v_r`` estimate, ``p_ref``/``v_ref``,
   ``decode_valid``, ``decode_reason``, ``thrust_correction``, ``converged``).
 
@@ -26,11 +27,25 @@ samples are treated as missing (and counted in :attr:`LandingController.counters
 predicts through gaps, a failed NMPC step falls back to the shifted previous solution, and
 after ``supervisor.estimate_timeout`` seconds without a valid relative measurement the
 controller commands a safe level hover. Only a malformed ``q_att`` raises
-:class:`~hmas.errors.MeasurementError` (the attitude is the autopilot's own estimate).
+:class:`~hmas.errors.MeasurementError` (the attitude is the autopilot's own estimate), and a
+time ``t`` that is not finite or goes backwards raises :class:`~hmas.errors.InvalidInputError`
+(the controller's state is left as it was, so the next good step works).
+
+Outliers: the KF's chi-square innovation gate
+(:class:`~hmas.estimation.landing.RelativeKFParams` ``gate_prob``) rejects a decoded position
+or an altitude far from the prediction; a rejected sample counts as not measured
+(``counters["rejected_position"]``, ``counters["rejected_altitude"]``).
+
+Safe hover (``hover_safe``, ``aborted``): level attitude, thrust holding the altitude the
+estimate had when the phase was entered (``hover_climb`` m above it), with feedback on the
+KF estimate; while the altitude is not measured the KF's vertical prediction uses the
+commanded thrust (a dead-reckoned vertical model), so an altitude dropout in the descent is
+braked instead of flown open loop into the ground.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,7 +58,12 @@ from hmas.control.landing.ocp import (
     terminal_weight,
 )
 from hmas.control.landing.supervisor import MissionSupervisor, SupervisorConfig
-from hmas.errors import BackendUnavailableError, InvalidConfigError, MeasurementError
+from hmas.errors import (
+    BackendUnavailableError,
+    InvalidConfigError,
+    InvalidInputError,
+    MeasurementError,
+)
 from hmas.estimation.landing import RelativeKF, RelativeKFParams, try_decode
 from hmas.models.quadrotor import G, QuadrotorParams
 
@@ -82,6 +102,10 @@ class LandingControllerConfig:
         Decoder guard (see :func:`hmas.estimation.landing.decode_relative_position`).
     hover_gain : float
         Levelling gain of the safe hover [1/s].
+    hover_climb : float
+        Height above the last estimated altitude the safe hover holds [m] (ours: 0).
+    hover_kp, hover_kd : float
+        Altitude PD gains of the safe hover [1/s², 1/s] (ours: 2, 2, as before issue 14).
     backend_options : dict
         Passed to the NMPC backend.
     """
@@ -97,15 +121,40 @@ class LandingControllerConfig:
     integral_limit: float = 0.3
     min_vertical: float = 0.05
     hover_gain: float = 2.0
+    hover_climb: float = 0.0
+    hover_kp: float = 2.0
+    hover_kd: float = 2.0
     backend_options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not isinstance(self.weights, LandingWeights):
             raise InvalidConfigError("weights must be a LandingWeights")
-        if int(self.N) < 1 or not self.Ts > 0 or not self.rate_max > 0:
-            raise InvalidConfigError("need N >= 1, Ts > 0 and rate_max > 0")
-        if self.k_integral < 0 or self.integral_limit < 0:
-            raise InvalidConfigError("k_integral and integral_limit must be >= 0")
+        if not (isinstance(self.N, int) and self.N >= 1):
+            raise InvalidConfigError(f"LandingControllerConfig.N must be an int >= 1, got "
+                                     f"{self.N!r}")
+
+        def num(k: str, lo: float, lo_open: bool, hi: float = math.inf) -> None:
+            v = getattr(self, k)
+            ok = (isinstance(v, (int, float)) and math.isfinite(v)
+                  and (v > lo if lo_open else v >= lo) and v < hi)
+            if not ok:
+                rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g})"
+                raise InvalidConfigError(f"LandingControllerConfig.{k} must be a finite number "
+                                         f"in {rng}, got {v!r}")
+
+        num("Ts", 0.0, True)
+        num("rate_max", 0.0, True)
+        num("k_integral", 0.0, False)
+        num("integral_limit", 0.0, False, 1.0)
+        num("min_vertical", 0.0, True, 1.0)
+        num("hover_gain", 0.0, True)
+        num("hover_climb", 0.0, False)
+        num("hover_kp", 0.0, True)
+        num("hover_kd", 0.0, True)
+        if not isinstance(self.supervisor, SupervisorConfig):
+            raise InvalidConfigError("supervisor must be a SupervisorConfig")
+        if not isinstance(self.kf, RelativeKFParams):
+            raise InvalidConfigError("kf must be a RelativeKFParams")
 
 
 @dataclass
@@ -203,8 +252,10 @@ class LandingController:
         self.delta = 0.0
         self.t_prev: float | None = None
         self.counters = {"steps": 0, "invalid_bearing": 0, "missing_bearing": 0,
-                         "missing_altitude": 0, "fallbacks": 0, "hover_safe_steps": 0}
+                         "missing_altitude": 0, "fallbacks": 0, "hover_safe_steps": 0,
+                         "rejected_position": 0, "rejected_altitude": 0}
         self._hover_z: float | None = None
+        self._hover_acc: float | None = None
 
     # ---------------------------------------------------------------- the step
     @staticmethod
@@ -226,12 +277,24 @@ class LandingController:
         if q is None or np.linalg.norm(q) < 1e-6:
             raise MeasurementError("q_att must be 4 finite numbers [w, x, y, z], not all zero")
         q = q / np.linalg.norm(q)
-        t = float(t)
+        try:
+            t = float(t)
+        except (TypeError, ValueError) as err:
+            raise InvalidInputError(f"t must be a time in seconds, got {t!r}") from err
+        if not math.isfinite(t):
+            raise InvalidInputError(f"t must be a finite time [s], got {t}")
+        if self.t_prev is not None and t < self.t_prev - 1e-9:
+            raise InvalidInputError(f"t = {t} s goes backwards (previous step at "
+                                    f"{self.t_prev} s); accepted: t >= the previous t")
         dt = c.Ts if self.t_prev is None else max(t - self.t_prev, 0.0)
         self.t_prev = t
         self.counters["steps"] += 1
         if self.kf.z_initialized:
-            self.kf.predict(dt)
+            acc = None
+            if self._hover_acc is not None:
+                acc = np.array([0.0, 0.0, self._hover_acc])
+            self.kf.predict(dt, acc)
+        self._hover_acc = None
 
         b = self._clean(bearing_body, 3)
         z = self._clean(None if altitude is None else [altitude], 1)
@@ -243,10 +306,13 @@ class LandingController:
         dec = try_decode(b, z, q, min_vertical=c.min_vertical)
         if b is not None and z is not None and not dec.valid:
             self.counters["invalid_bearing"] += 1
+        measured = False
         if dec.valid:
-            self.kf.update(dec.p_r)
+            measured = self.kf.update(dec.p_r)
+            self.counters["rejected_position"] += int(not measured)
         elif z is not None and z > -1.0:
-            self.kf.update_altitude(z)
+            ok = self.kf.update_altitude(z)
+            self.counters["rejected_altitude"] += int(not ok)
 
         sup = self.supervisor
         if sup.phase == "landed":
@@ -255,7 +321,7 @@ class LandingController:
                                    "v_r": self.kf.v_r, "decode_valid": dec.valid,
                                    "decode_reason": dec.reason})
         est_ok = self.kf.initialized if sup.phase != "takeoff" else self.kf.z_initialized
-        phase = sup.update(t, self.kf.p_r, self.kf.v_r, dec.valid, est_ok)
+        phase = sup.update(t, self.kf.p_r, self.kf.v_r, measured, est_ok)
         p_r, v_r = self.kf.p_r, self.kf.v_r
         base_info = {"p_r": p_r, "v_r": v_r, "decode_valid": dec.valid,
                      "decode_reason": dec.reason, "converged": sup.converged,
@@ -268,9 +334,11 @@ class LandingController:
             # nothing known yet (on the ground, no altitude): idle
             return LandingCommand(0.0, np.zeros(3), phase, False,
                                   {**base_info, "solve_ms": 0.0, "fallback": False})
-        if phase == "hover_safe":
-            self.counters["hover_safe_steps"] += 1
-            return self._safe_hover(q, z, base_info)
+        if phase in ("hover_safe", "aborted"):
+            self.counters["hover_safe_steps"] += int(phase == "hover_safe")
+            info = {**base_info, "abort_reason": sup.abort_reason} if phase == "aborted" \
+                else base_info
+            return self._safe_hover(q, phase, info)
         self._hover_z = None
 
         # references over the horizon
@@ -304,9 +372,11 @@ class LandingController:
                 "v_ref": yref[0, 3:6].copy()}
         return LandingCommand(thrust, rates, phase, True, info)
 
-    def _safe_hover(self, q: np.ndarray, z: float | None, info: dict) -> LandingCommand:
-        """Level hover at the current altitude: thrust compensating gravity over the tilt,
-        body rates rotating the body z axis onto the world vertical."""
+    def _safe_hover(self, q: np.ndarray, phase: str, info: dict) -> LandingCommand:
+        """Level hover holding the altitude estimated on entry (plus ``hover_climb``): thrust
+        compensating gravity over the tilt with PD feedback on the KF's altitude estimate,
+        body rates rotating the body z axis onto the world vertical. The resulting vertical
+        acceleration feeds the next KF prediction (dead reckoning through altitude gaps)."""
         c = self.config
         from hmas.geometry import quat_to_rotation
 
@@ -315,14 +385,13 @@ class LandingController:
         rates = c.hover_gain * np.cross(np.array([0.0, 0.0, 1.0]), up_body)
         rates = np.clip(rates, -c.rate_max, c.rate_max)
         cos_tilt = max(float(R[2, 2]), 0.5)
-        thrust = self.vehicle.mass * G / (1.0 + self.delta) / cos_tilt
-        zk = self.kf.p_r[2] if self.kf.z_initialized else None
-        if z is not None:
-            if self._hover_z is None:
-                self._hover_z = z
-            vz = self.kf.v_r[2]
-            thrust += self.vehicle.mass * (2.0 * (self._hover_z - (zk if zk is not None else z))
-                                           - 2.0 * vz)
+        m = self.vehicle.mass
+        zk, vz = float(self.kf.p_r[2]), float(self.kf.v_r[2])
+        if self._hover_z is None:
+            self._hover_z = max(zk, 0.0) + c.hover_climb
+        acc = c.hover_kp * (self._hover_z - zk) - c.hover_kd * vz
+        thrust = m * (G + acc) / (1.0 + self.delta) / cos_tilt
         thrust = float(np.clip(thrust, 0.0, self.weights.f_z_max))
-        return LandingCommand(thrust, rates, "hover_safe", False,
+        self._hover_acc = thrust * (1.0 + self.delta) * float(R[2, 2]) / m - G
+        return LandingCommand(thrust, rates, phase, False,
                               {**info, "solve_ms": 0.0, "fallback": False})

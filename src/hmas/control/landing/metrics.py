@@ -10,10 +10,63 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["FLYING_PHASES", "mission_metrics"]
+__all__ = ["FLYING_PHASES", "OUTCOMES", "mission_metrics", "mission_outcome"]
 
 #: Phases in which the NMPC is solved; solve-time statistics use only these samples.
 FLYING_PHASES = ("takeoff", "approach", "tracking", "landing")
+
+#: The kinds of mission outcome (issue 14): every mission ends in exactly one.
+OUTCOMES = ("landed", "aborted", "crashed", "timeout")
+
+
+def mission_outcome(phase: str, abort_reason: str | None, touchdown: dict | None,
+                    crash_vz: float = 1.0, success_xy: float = 0.25,
+                    success_vz: float = 0.5) -> dict:
+    """The typed outcome of one mission.
+
+    Parameters
+    ----------
+    phase : str
+        The supervisor's phase at the end of the run.
+    abort_reason : str or None
+        The supervisor's reason when ``phase == "aborted"``.
+    touchdown : dict or None
+        The contact rule's first ground contact after take-off (``xy_error`` [m], ``vz``
+        [m/s]).
+    crash_vz : float
+        A ground contact faster than this [m/s] is a crash (issue 14: 1 m/s).
+    success_xy, success_vz : float
+        A success is a ``landed`` outcome within ``success_xy`` [m] of the platform centre at
+        ``|v_z| <= success_vz`` [m/s] (issue 14: 0.25 m, 0.5 m/s).
+
+    Returns
+    -------
+    dict
+        ``outcome`` (``"landed"``, ``"aborted: <reason>"``, ``"crashed"`` or ``"timeout"``),
+        ``outcome_kind`` (one of :data:`OUTCOMES`), ``success`` (bool), ``abort_reason``.
+
+    Rules, in order: a contact faster than ``crash_vz`` is ``crashed``; the supervisor's
+    ``landed`` (motors cut) is ``landed``; a contact the supervisor did not declare is
+    ``crashed``; ``aborted`` is ``aborted: <reason>``; otherwise the time limit ended the run
+    (``timeout``).
+    """
+    fast = touchdown is not None and abs(float(touchdown["vz"])) > crash_vz
+    if fast:
+        kind = "crashed"
+    elif phase == "landed":
+        kind = "landed"
+    elif touchdown is not None:
+        kind = "crashed"
+    elif phase == "aborted":
+        kind = "aborted"
+    else:
+        kind = "timeout"
+    text = f"aborted: {abort_reason}" if kind == "aborted" else kind
+    success = bool(kind == "landed" and touchdown is not None
+                   and float(touchdown["xy_error"]) <= success_xy
+                   and abs(float(touchdown["vz"])) <= success_vz)
+    return {"outcome": text, "outcome_kind": kind, "success": success,
+            "abort_reason": abort_reason if kind == "aborted" else None}
 
 
 def _first(transitions: Sequence[Sequence], phase: str) -> float | None:

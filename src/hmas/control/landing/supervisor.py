@@ -12,19 +12,44 @@ seconds, and ``hover_safe`` -> ``approach`` once measurements are back. ``landin
 only from ``tracking`` and only while tracking has *converged* (horizontal error below
 ``converge_xy`` and altitude error below ``converge_z`` continuously for ``converge_dwell``
 seconds) — never before.
+
+The mission always ends (issue 14): two terminal phases, ``landed`` (motors cut) and
+``aborted`` (the controller holds a level hover at the last estimated altitude; the reason is
+:attr:`MissionSupervisor.abort_reason`). Every phase has an exit on time:
+
+=============  =====================================================================
+phase          exit on time (``SupervisorConfig`` field) -> where
+=============  =====================================================================
+takeoff        ``takeoff_timeout`` -> aborted ("takeoff timeout")
+approach       ``1.25 d0 / approach_speed + approach_timeout_margin`` -> aborted
+tracking       ``converge_timeout`` after the landing is due without convergence, or
+               ``tracking_timeout`` in total -> aborted
+landing        ``landing_duration + landing_timeout_margin`` -> tracking (an attempt)
+hover_safe     ``hover_safe_timeout`` without a valid measurement -> aborted
+any            ``mission_timeout`` since :meth:`MissionSupervisor.reset` -> aborted
+=============  =====================================================================
+
+A landing that is aborted back to tracking (``abort_xy`` or its timeout) counts as an attempt;
+after ``max_landing_attempts`` the mission is aborted. Touchdown (estimated altitude below
+``touchdown_alt`` with ``|v_z| < touchdown_vz``, once the vehicle has been above
+``airborne_alt``) is detected in every flying phase, not only in ``landing``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from hmas.errors import InvalidConfigError
 
-__all__ = ["SupervisorConfig", "MissionSupervisor", "trapezoid_profile", "PHASES"]
+__all__ = ["SupervisorConfig", "MissionSupervisor", "trapezoid_profile", "PHASES",
+           "TERMINAL_PHASES"]
 
-PHASES = ("takeoff", "approach", "tracking", "landing", "landed", "hover_safe")
+PHASES = ("takeoff", "approach", "tracking", "landing", "landed", "hover_safe", "aborted")
+#: Phases in which the mission is over.
+TERMINAL_PHASES = ("landed", "aborted")
 
 
 def trapezoid_profile(tau: float, z0: float, z1: float, duration: float,
@@ -97,6 +122,27 @@ class SupervisorConfig:
         ``inf`` disables aborts).
     estimate_timeout : float
         Time without a valid relative measurement before ``hover_safe`` [s] (ours: 1 s).
+    airborne_alt : float
+        Estimated altitude above which the vehicle counts as airborne; touchdown is detected
+        only after that [m] (ours).
+    takeoff_timeout : float
+        Longest take-off [s] (ours: 15 s, four times the 3.3 s ramp to 2 m at 0.6 m/s).
+    approach_timeout_margin : float
+        Time allowed beyond the approach ramp ``1.25 d0 / approach_speed`` [s] (ours).
+    converge_timeout : float
+        Time tracking may wait for convergence once the landing is due [s] (ours).
+    tracking_timeout : float
+        Longest stay in tracking [s] (ours).
+    landing_timeout_margin : float
+        Time allowed beyond ``landing_duration`` before the descent is given up [s] (ours).
+    max_landing_attempts : int
+        Descents started before the mission is aborted (ours).
+    hover_safe_timeout : float
+        Longest safe hover without a valid measurement before the mission is aborted [s]
+        (ours).
+    mission_timeout : float
+        Longest mission [s] (ours); every other timeout is finite too, so the supervisor
+        always reaches ``landed`` or ``aborted``.
     """
 
     z_track: float = 2.0
@@ -114,14 +160,46 @@ class SupervisorConfig:
     touchdown_vz: float = 0.6
     abort_xy: float = 1.0
     estimate_timeout: float = 1.0
+    airborne_alt: float = 0.3
+    takeoff_timeout: float = 15.0
+    approach_timeout_margin: float = 15.0
+    converge_timeout: float = 20.0
+    tracking_timeout: float = 120.0
+    landing_timeout_margin: float = 5.0
+    max_landing_attempts: int = 3
+    hover_safe_timeout: float = 5.0
+    mission_timeout: float = 300.0
 
     def __post_init__(self) -> None:
-        for k in ("z_track", "takeoff_speed", "approach_speed", "landing_duration",
-                  "estimate_timeout", "touchdown_alt", "converge_xy", "converge_z"):
-            if not getattr(self, k) > 0:
-                raise InvalidConfigError(f"supervisor {k} must be > 0, got {getattr(self, k)}")
-        if self.converge_dwell < 0 or self.tracking_duration < 0:
-            raise InvalidConfigError("converge_dwell and tracking_duration must be >= 0")
+        finite_pos = ("z_track", "takeoff_speed", "approach_speed", "landing_duration",
+                      "estimate_timeout", "touchdown_alt", "converge_xy", "converge_z",
+                      "takeoff_tol", "approach_tol_xy", "touchdown_vz", "airborne_alt",
+                      "takeoff_timeout", "approach_timeout_margin", "converge_timeout",
+                      "tracking_timeout", "landing_timeout_margin", "hover_safe_timeout",
+                      "mission_timeout")
+        for k in finite_pos:
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise InvalidConfigError(f"SupervisorConfig.{k} must be a finite number > 0, "
+                                         f"got {v!r}")
+        for k in ("converge_dwell", "tracking_duration"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and not math.isnan(v) and v >= 0):
+                raise InvalidConfigError(f"SupervisorConfig.{k} must be >= 0 (inf allowed for "
+                                         f"tracking_duration), got {v!r}")
+        if math.isinf(self.converge_dwell):
+            raise InvalidConfigError("SupervisorConfig.converge_dwell must be finite")
+        if not (isinstance(self.abort_xy, (int, float)) and not math.isnan(self.abort_xy)
+                and self.abort_xy > 0):
+            raise InvalidConfigError(f"SupervisorConfig.abort_xy must be > 0 (inf disables "
+                                     f"aborts), got {self.abort_xy!r}")
+        if not (isinstance(self.z_land_end, (int, float)) and math.isfinite(self.z_land_end)
+                and 0 <= self.z_land_end < self.z_track):
+            raise InvalidConfigError(f"SupervisorConfig.z_land_end must be in [0, z_track), "
+                                     f"got {self.z_land_end!r}")
+        if not (isinstance(self.max_landing_attempts, int) and self.max_landing_attempts >= 1):
+            raise InvalidConfigError(f"SupervisorConfig.max_landing_attempts must be an int "
+                                     f">= 1, got {self.max_landing_attempts!r}")
 
 
 class MissionSupervisor:
@@ -142,6 +220,11 @@ class MissionSupervisor:
         self._xy0 = np.zeros(2)
         self._last_valid = t0
         self.t_converged: float | None = None
+        self.t0 = t0
+        self.abort_reason: str | None = None
+        self.airborne = False
+        self.landing_attempts = 0
+        self._t_due: float | None = None
 
     # ---------------------------------------------------------------- events
     def request_landing(self) -> None:
@@ -154,6 +237,7 @@ class MissionSupervisor:
         self.t_phase = t
         self._z0 = float(p_r[2])
         self._xy0 = np.array(p_r[:2], float)
+        self._t_due = None
         if phase != "tracking":
             self.converged = False
             self._conv_since = None
@@ -190,8 +274,17 @@ class MissionSupervisor:
         if measured:
             self._last_valid = t
         ph = self.phase
-        if ph == "landed":
+        if ph in TERMINAL_PHASES:
             return ph
+        if estimate_ok and p_r[2] > c.airborne_alt:
+            self.airborne = True
+        if (self.airborne and estimate_ok and p_r[2] < c.touchdown_alt
+                and abs(v_r[2]) < c.touchdown_vz):
+            self._go(t, "landed", p_r)
+            return self.phase
+        if t - self.t0 > c.mission_timeout:
+            return self.abort(t, f"mission time limit {c.mission_timeout:g} s", p_r)
+        tau = t - self.t_phase
         lost = (t - self._last_valid) > c.estimate_timeout or not estimate_ok
         if ph in ("approach", "tracking", "landing") and lost:
             self._go(t, "hover_safe", p_r)
@@ -199,16 +292,23 @@ class MissionSupervisor:
         if ph == "hover_safe":
             if not lost and measured:
                 self._go(t, "approach", p_r)
+            elif t - self._last_valid > c.hover_safe_timeout + c.estimate_timeout:
+                self.abort(t, f"estimate lost for {t - self._last_valid:.1f} s", p_r)
             return self.phase
         if ph == "takeoff":
+            if tau > c.takeoff_timeout:
+                return self.abort(t, f"takeoff timeout {c.takeoff_timeout:g} s", p_r)
             if not estimate_ok:
                 return ph
             if abs(p_r[2] - c.z_track) < c.takeoff_tol and abs(v_r[2]) < 0.2:
                 self._go(t, "approach", p_r)
         elif ph == "approach":
-            tau = t - self.t_phase
             d0 = float(np.linalg.norm(self._xy0))
-            if (tau >= 1.25 * d0 / c.approach_speed
+            ramp = 1.25 * d0 / c.approach_speed
+            if tau > ramp + c.approach_timeout_margin:
+                return self.abort(t, f"approach timeout {ramp + c.approach_timeout_margin:.1f} "
+                                  f"s", p_r)
+            if (tau >= ramp
                     and np.linalg.norm(p_r[:2]) < c.approach_tol_xy
                     and np.linalg.norm(v_r) < 0.3):
                 self._go(t, "tracking", p_r)
@@ -224,15 +324,35 @@ class MissionSupervisor:
             else:
                 self._conv_since = None
                 self.converged = False
-            due = self._land_requested or (t - self.t_phase) >= c.tracking_duration
+            due = self._land_requested or tau >= c.tracking_duration
+            if due and self._t_due is None:
+                self._t_due = t
             if due and self.converged:
                 self._land_requested = False
+                self._t_due = None
+                self.landing_attempts += 1
                 self._go(t, "landing", p_r)
+            elif self._t_due is not None and t - self._t_due > c.converge_timeout:
+                self.abort(t, f"tracking did not converge within {c.converge_timeout:g} s", p_r)
+            elif tau > c.tracking_timeout:
+                self.abort(t, f"tracking timeout {c.tracking_timeout:g} s", p_r)
         elif ph == "landing":
-            if np.linalg.norm(p_r[:2]) > c.abort_xy and p_r[2] > 0.3:
-                self._go(t, "tracking", p_r)
-            elif p_r[2] < c.touchdown_alt and abs(v_r[2]) < c.touchdown_vz:
-                self._go(t, "landed", p_r)
+            far = np.linalg.norm(p_r[:2]) > c.abort_xy and p_r[2] > 0.3
+            late = tau > c.landing_duration + c.landing_timeout_margin
+            if far or late:
+                why = "off the platform" if far else "landing timeout"
+                if self.landing_attempts >= c.max_landing_attempts:
+                    self.abort(t, f"{why} after {self.landing_attempts} landing attempts", p_r)
+                else:
+                    self._land_requested = True
+                    self._go(t, "tracking", p_r)
+        return self.phase
+
+    def abort(self, t: float, reason: str, p_r: np.ndarray | None = None) -> str:
+        """End the mission in ``aborted`` with ``reason`` (no effect once it has ended)."""
+        if self.phase not in TERMINAL_PHASES:
+            self.abort_reason = str(reason)
+            self._go(t, "aborted", np.zeros(3) if p_r is None else p_r)
         return self.phase
 
     # ---------------------------------------------------------------- references

@@ -31,8 +31,13 @@ Parts of the loop (engine names; all stages and the landing controller every ``T
 * contact: :class:`hmas.sim.contact.GroundContact` carrying the platform;
 * probe (every ``Ts``): ``t, p, p_t, p_r_hat, f_z, w_d, w, phase, solve_ms``; ``phase`` is the
   supervisor's phase name;
-* events: ``touchdown`` (the contact rule's first contact after take-off) and ``landed`` (the
-  supervisor declared the touchdown and cut the motors; terminal after ``stop_delay`` s).
+* events: ``touchdown`` (the contact rule's first contact after take-off), ``landed`` (the
+  supervisor declared the touchdown and cut the motors; terminal after ``stop_delay`` s) and
+  ``aborted`` (the supervisor gave the mission up; terminal after ``stop_delay`` s).
+
+Every run ends with a typed outcome (:func:`hmas.control.landing.metrics.mission_outcome`):
+``landed``, ``aborted: <reason>``, ``crashed`` (contact faster than ``crash_vz`` or a contact
+the supervisor did not declare) or ``timeout`` (``t_max`` reached first).
 
 The three sensor streams and the attitude noise come from
 :func:`hmas.sensing.landing_sensors.sensor_generators` ``(seed)``: the same seed gives the same
@@ -48,9 +53,10 @@ from typing import Any
 import numpy as np
 
 from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
-from hmas.control.landing.metrics import mission_metrics
+from hmas.control.landing.metrics import mission_metrics, mission_outcome
 from hmas.control.landing.supervisor import SupervisorConfig
 from hmas.errors import InvalidConfigError, InvalidInputError
+from hmas.estimation.landing import RelativeKFParams
 from hmas.models.quadrotor import (
     AttitudeEstimateParams,
     AttitudeEstimator,
@@ -251,6 +257,11 @@ class LandingMission:
         The run stops this long after the supervisor declared ``landed`` [s].
     backend : str
         NMPC backend (``"auto"``, ``"casadi"``, ``"acados"``, ...).
+    crash_vz : float
+        A ground contact faster than this is ``crashed`` [m/s] (issue 14: 1).
+    success_xy, success_vz : float
+        Success: ``landed`` within ``success_xy`` [m] of the platform centre at ``|v_z| <=
+        success_vz`` [m/s] (issue 14: 0.25 m, 0.5 m/s).
     """
 
     vehicle: QuadrotorParams
@@ -267,6 +278,9 @@ class LandingMission:
     t_max: float = 80.0
     stop_delay: float = 0.5
     backend: str = "auto"
+    crash_vz: float = 1.0
+    success_xy: float = 0.25
+    success_vz: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, QuadrotorParams):
@@ -276,7 +290,7 @@ class LandingMission:
             if not (math.isfinite(v) and v >= 0):
                 raise InvalidConfigError(f"LandingMission.{k} must be a finite time >= 0 [s], "
                                          f"got {v}")
-        for k in ("plant_dt", "t_max"):
+        for k in ("plant_dt", "t_max", "crash_vz", "success_xy", "success_vz"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v > 0):
                 raise InvalidConfigError(f"LandingMission.{k} must be a finite time > 0 [s], "
@@ -319,7 +333,8 @@ class LandingMission:
                bearing_dropout_prob: float = 0.0, camera_fov_half_angle_deg: float = 0.0,
                thrust_mismatch: float = 1.10, integral: bool = False, k_integral: float = 0.15,
                plant_dt: float = 0.002, stop_delay: float = 0.5, backend: str = "auto",
-               vehicle: QuadrotorParams | None = None) -> LandingMission:
+               vehicle: QuadrotorParams | None = None, gate_prob: float = 1.0
+               ) -> LandingMission:
         """The mission ``kind`` (``"simulation"`` or ``"experiment"``) with its settings.
 
         The thesis prints the vehicles' class, the weights, the 2 m tracking altitude and the
@@ -331,7 +346,10 @@ class LandingMission:
         ``attitude_bias_deg`` (3,) [deg] constant bias, ``bearing_dropout_prob`` bearing loss
         probability, ``camera_fov_half_angle_deg`` (0: unlimited), ``tracking_duration`` [s] in
         tracking before the landing command (issued once converged), ``vehicle`` replaces the
-        kind's vehicle.
+        kind's vehicle, ``gate_prob`` the KF's innovation gate
+        (:class:`~hmas.estimation.landing.RelativeKFParams`; the thesis has none: 1.0, which
+        keeps these presets bit-identical to the thesis reproduction; the library default of
+        a bare :class:`~hmas.estimation.landing.RelativeKFParams` is 0.9999).
         """
         sim = kind == "simulation"
         if kind not in ("simulation", "experiment"):
@@ -351,6 +369,7 @@ class LandingMission:
         ccfg = LandingControllerConfig(
             weights=LandingWeights.simulation() if sim else LandingWeights.experiment(),
             supervisor=SupervisorConfig(tracking_duration=float(tracking_duration)),
+            kf=RelativeKFParams(gate_prob=float(gate_prob)),
             integral_action=bool(integral) and not sim, k_integral=float(k_integral))
         fov = float(camera_fov_half_angle_deg)
         return cls(
@@ -430,6 +449,11 @@ class LandingMission:
             cut.update(t=t, vz=float(x[5]))
             return "supervisor: touchdown, motors cut"
 
+        def aborted(t, x, s):
+            if s["landing"].phase != "aborted":
+                return None
+            return f"supervisor: {ctrl.supervisor.abort_reason}"
+
         def touchdown(t, x, s):
             td = contact.touchdown
             if td is None:
@@ -443,7 +467,8 @@ class LandingMission:
         sim = Simulation(plant, x0, stages=stages, controllers=controllers,
                          probes=[Probe(probe, Ts)], contact=contact,
                          events=[Event("touchdown", touchdown, when="step", terminal=False),
-                                 Event("landed", landed, delay=self.stop_delay)],
+                                 Event("landed", landed, delay=self.stop_delay),
+                                 Event("aborted", aborted, delay=self.stop_delay)],
                          command="autopilot" if hmas_plant else "landing")
         parts = {"controller": ctrl, "bearing_sensor": bs, "contact": contact,
                  "platform": platform, "cut": cut, "plant": plant}
@@ -460,7 +485,9 @@ class LandingMission:
         ``hover_altitude_m``, ``thrust_over_nominal``; ``solve_ms_median``, ``solve_ms_p99``
         [ms]; ``fallbacks``, ``dropouts``, ``hover_safe_steps``, ``invalid_bearing``,
         ``transitions``, ``backend``, ``plant``, ``vehicle``, ``target_max_speed_mps``,
-        ``seed``.
+        ``seed``; the typed outcome (:func:`~hmas.control.landing.metrics.mission_outcome`):
+        ``outcome``, ``outcome_kind``, ``success``, ``abort_reason``; ``rejected_position``,
+        ``rejected_altitude`` (samples refused by the KF's innovation gate).
         """
         sim, parts = self.simulation(seed, plant)
         t_end = int(self.t_max / sim.dt) * sim.dt
@@ -483,5 +510,9 @@ class LandingMission:
             "vehicle": self.vehicle.name,
             "target_max_speed_mps": float(self.path.speed),
             "seed": int(seed),
+            "rejected_position": int(ctrl.counters["rejected_position"]),
+            "rejected_altitude": int(ctrl.counters["rejected_altitude"]),
         })
+        out.update(mission_outcome(sup.phase, sup.abort_reason, td, self.crash_vz,
+                                   self.success_xy, self.success_vz))
         return LandingResult(metrics=out, records=rec, sim=res, platform=parts["platform"])
