@@ -24,10 +24,11 @@ def _mixed_team() -> Team:
                       positions=[[0, 0, 0], [3, 0, 2], [0, 3, 2], [3, 3, 1]], edges="complete")
 
 
-def test_parallel_api_test_passes():
-    from pettingzoo.test import parallel_api_test
+def test_parallel_api_and_seed_tests_pass():
+    from pettingzoo.test import parallel_api_test, parallel_seed_test
 
     parallel_api_test(BearingFormationEnv(), num_cycles=50)
+    parallel_seed_test(BearingFormationEnv, num_cycles=20)
     parallel_api_test(BearingFormationEnv(_mixed_team(), observe_relative_state=False),
                       num_cycles=50)
 
