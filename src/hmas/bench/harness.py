@@ -44,6 +44,7 @@ BENCH_MODULES = (
     "hmas.bench.bench_tilting",
     "hmas.bench.bench_landing",
     "hmas.bench.bench_campaign",
+    "hmas.bench.bench_distributed",
 )
 
 

@@ -95,6 +95,7 @@ class BearingEKF:
     x: np.ndarray | None = None
     P: np.ndarray | None = None
     updates: int = field(default=0)
+    _model: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.q) and self.q >= 0):
@@ -128,9 +129,11 @@ class BearingEKF:
 
     def predict(self, dt: float) -> None:
         """Propagate ``x``, ``P`` over ``dt`` [s] with the constant-velocity model."""
-        F = cv_transition(dt)
+        if self._model is None or self._model[0] != dt:
+            self._model = (dt, cv_transition(dt), cv_process_noise(dt, self.q))
+        _, F, Q = self._model
         self.x = F @ self.x
-        self.P = F @ self.P @ F.T + cv_process_noise(dt, self.q)
+        self.P = F @ self.P @ F.T + Q
 
     def update(self, seekers, bearings) -> TrackUpdate:
         """EKF update with the bearings (n, 3) of seekers at ``seekers`` (n, 3) [m]; rows that
@@ -139,14 +142,17 @@ class BearingEKF:
         Information form of the update of the module docstring: with ``E_i E_iᵀ = P(f_i)``,
         ``Hᵀ R^-1 H`` adds ``Σ P(f_i) / (σ_i² d_i²)`` to the position block of ``P^-1`` (the
         (3.24) sum) and ``Hᵀ R^-1 z = Σ P(f_i) b̃_i / (σ_i² d_i)``; no tangent basis is needed.
+        The new covariance is computed by the Woodbury identity (one 3x3 solve, no inverse of
+        ``P``).
         """
         p_s = np.asarray(seekers, float)
         b = np.asarray(bearings, float)
         n = p_s.shape[0]
-        s2 = np.broadcast_to(np.asarray(self.sigma, float) ** 2, (n,))
+        s2 = np.asarray(self.sigma, float) ** 2
+        s2 = s2 if s2.ndim else np.full(n, float(s2))
         r = self.x[:3] - p_s
         d = np.sqrt((r * r).sum(axis=1))
-        used = np.isfinite(b).all(axis=1) & (d > 1e-9)
+        used = np.isfinite(b.sum(axis=1)) & (d > 1e-9)
         if not used.any():
             return TrackUpdate(used, float("nan"), 0)
         du, bu, s2u = d[used], b[used], s2[used]
@@ -156,9 +162,9 @@ class BearingEKF:
         w = 1.0 / (s2u * du * du)
         Hinfo = np.eye(3) * w.sum() - (f * w[:, None]).T @ f
         h = (1.0 / (s2u * du)) @ Pb
-        Y = np.linalg.inv(self.P)
-        Y[:3, :3] += Hinfo
-        Pn = np.linalg.inv(Y)
+        # (P^-1 + U Hinfo Uᵀ)^-1 with U = [I3; 0] (Woodbury): one 3x3 solve
+        P = self.P
+        Pn = P - P[:, :3] @ Hinfo @ np.linalg.solve(np.eye(3) + P[:3, :3] @ Hinfo, P[:3, :])
         Pn = 0.5 * (Pn + Pn.T)
         dx = Pn[:, :3] @ h
         nis = float((1.0 / s2u) @ (Pb * Pb).sum(axis=1) - h @ dx[:3])
