@@ -49,6 +49,10 @@ def test_same_seed_same_episode_other_seed_other_noise():
     a, b, c = roll(7), roll(7), roll(8)
     assert np.array_equal(a, b)
     assert not np.allclose(a, c)
+    env = BearingLandingEnv(kind="experiment", start_jitter=0.5)
+    starts = [env.reset(seed=s)[1]["p_rel"][:2] for s in (7, 7, 8)]
+    assert np.array_equal(starts[0], starts[1]) and not np.allclose(starts[0], starts[2])
+    assert np.all(np.abs(starts[2] - np.asarray(env.mission.start)) <= 0.5)
 
 
 def test_action_scaling_and_bad_input():

@@ -195,6 +195,9 @@ class BearingLandingEnv(gym.Env):
         Reward terms (module docstring).
     t_max : float, optional
         Episode length [s] (truncation); None: the mission's ``t_max``.
+    start_jitter : float
+        [m] the start on the ground is drawn uniformly in the mission's ``start`` ± this along
+        x and y (from ``np_random``); 0: always the mission's start.
 
     Raises
     ------
@@ -212,7 +215,7 @@ class BearingLandingEnv(gym.Env):
                  max_touchdown_speed: float = 1.0, max_distance: float = 30.0,
                  distance_weight: float = 0.1, success_reward: float = 100.0,
                  failure_penalty: float = 100.0, t_max: float | None = None,
-                 render_mode: str | None = None) -> None:
+                 start_jitter: float = 0.0, render_mode: str | None = None) -> None:
         if mission is None:
             mission = LandingMission.preset(kind)
         if not isinstance(mission, LandingMission):
@@ -257,6 +260,7 @@ class BearingLandingEnv(gym.Env):
         self.success_reward = _check_nonneg("success_reward", success_reward)
         self.failure_penalty = _check_nonneg("failure_penalty", failure_penalty)
         self.t_max = mission.t_max if t_max is None else _check_nonneg("t_max", t_max, True)
+        self.start_jitter = _check_nonneg("start_jitter", start_jitter)
         self.Ts = float(mission.controller.Ts)
         self.ticks = ticks_per_period(self.Ts, mission.plant_dt, "controller Ts")
         self.thrust_max = float(mission.controller.weights.f_z_max)
@@ -306,7 +310,7 @@ class BearingLandingEnv(gym.Env):
         return out
 
     # ------------------------------------------------------------------ the loop
-    def _build(self, stream_seed: int) -> None:
+    def _build(self, stream_seed: int, start: np.ndarray) -> None:
         m = self.mission
         r_b, r_a, r_q = sensor_generators(stream_seed)
         bs = BearingSensor(m.bearing, r_b)
@@ -355,7 +359,7 @@ class BearingLandingEnv(gym.Env):
             return "touchdown" if contact.touchdown is not None else None
 
         x0 = np.zeros(13)
-        x0[0:2] = m.start
+        x0[0:2] = start
         x0[6] = 1.0
         self._sim = Simulation(plant, x0, stages=stages, controllers=controllers,
                                contact=contact, command="autopilot",
@@ -392,7 +396,8 @@ class BearingLandingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None
               ) -> tuple[np.ndarray, dict]:
-        """Start a new episode on the ground at the mission's start; returns ``(obs, info)``.
+        """Start a new episode on the ground at the mission's start (± ``start_jitter``);
+        returns ``(obs, info)``.
 
         ``seed`` seeds ``np_random`` and the sensor streams; ``options`` is not used (None or
         an empty mapping)."""
@@ -401,7 +406,10 @@ class BearingLandingEnv(gym.Env):
             raise InvalidConfigError(f"BearingLandingEnv.reset options {sorted(options)}: none "
                                      "are accepted (give options to the constructor)")
         stream = int(seed) if seed is not None else int(self.np_random.integers(0, 2**62))
-        self._build(stream)
+        start = np.asarray(self.mission.start, dtype=float)
+        if self.start_jitter > 0:
+            start = start + self.np_random.uniform(-self.start_jitter, self.start_jitter, 2)
+        self._build(stream, start)
         self._done = False
         return self._observe(), self._info("flying")
 
