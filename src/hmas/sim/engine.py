@@ -32,7 +32,10 @@ With ``final_sample=True`` one last sample is taken at the end time (stages, pro
 events, no controller), as in a discrete-time loop that stores ``K + 1`` samples.
 
 The engine is shape-agnostic: a state may be one world's array or a batch ``(B, ...)`` of worlds
-stepped by one vectorised plant function.
+stepped by one vectorised plant function. :class:`BatchSimulation` (:func:`simulate_batch`) adds
+what independent worlds need on top of a shape: per-world stop masks (a stopped world's state
+freezes), per-world events and per-world record rows; each world follows the tick order above
+on one common clock.
 """
 
 from __future__ import annotations
@@ -59,6 +62,10 @@ __all__ = [
     "Simulation",
     "simulate",
     "ticks_per_period",
+    "BatchSimulation",
+    "BatchResult",
+    "simulate_batch",
+    "WORLDS_KEY",
 ]
 
 _INTEGRATORS: dict[str, Callable] = {"rk4": rk4_step, "euler": euler_step}
@@ -461,4 +468,260 @@ def simulate(plant: Plant, x0: Any, t_end: float, *, stages: Iterable[Stage] = (
     sim = Simulation(plant, x0, stages=list(stages), controllers=list(controllers),
                      probes=list(probes), events=list(events), contact=contact,
                      command=command, u0=u0, t0=t0, signals=signals, check_finite=check_finite)
+    return sim.run(t_end, final_sample=final_sample)
+
+
+# ---------------------------------------------------------------------------- batched worlds
+WORLDS_KEY = "__worlds__"
+"""Reserved key of a batched probe's mapping: a bool mask (B,) of the worlds whose values are
+valid this time (default: every active world)."""
+
+
+@dataclass
+class BatchResult:
+    """What a batched run returns (:class:`BatchSimulation`).
+
+    Attributes
+    ----------
+    t : float
+        Common clock at the end [s].
+    x : Any
+        States of all worlds at the end, shaped ``(B, ...)`` (a stopped world frozen at its
+        stop).
+    steps : ndarray of int, shape (B,)
+        Plant steps taken by each world.
+    stop_reason : list of str, length B
+        Per world: ``"timeout"``, ``"divergence"`` or the name of its terminal event.
+    stop_time : ndarray, shape (B,)
+        Time [s] at which each world stopped.
+    events : list of list of (float, str, str)
+        Per world, ``(time, name, reason)`` of its triggered events in order.
+    records : dict
+        Channel -> array ``(S, B, ...)`` of the rows appended at each recording.
+    masks : dict
+        Channel -> bool ``(S, B)``: which worlds each row is valid for.
+    signals : dict
+        The last value of every signal (batched values).
+    """
+
+    t: float
+    x: Any
+    steps: np.ndarray
+    stop_reason: list
+    stop_time: np.ndarray
+    events: list
+    records: dict
+    masks: dict
+    signals: dict = field(default_factory=dict)
+
+    @property
+    def n_worlds(self) -> int:
+        return len(self.stop_reason)
+
+    def world(self, b: int) -> SimResult:
+        """World ``b`` as the :class:`SimResult` of a one-world run (records sliced, time of
+        its own stop, ``signals`` left batched)."""
+        if not 0 <= int(b) < self.n_worlds:
+            raise InvalidInputError(f"world {b} out of range 0..{self.n_worlds - 1}")
+        b = int(b)
+        rec = {k: v[self.masks[k][:, b], b] for k, v in self.records.items()}
+        return SimResult(t=float(self.stop_time[b]), x=self.x[b], steps=int(self.steps[b]),
+                         stop_reason=self.stop_reason[b], events=list(self.events[b]),
+                         records=rec, signals=self.signals)
+
+
+def _row_finite(x: np.ndarray) -> np.ndarray:
+    if x.dtype.kind not in "fc":
+        return np.ones(x.shape[0], dtype=bool)
+    return np.isfinite(x.reshape(x.shape[0], -1)).all(axis=1)
+
+
+class BatchSimulation:
+    """``B`` independent closed loops of the same structure advanced in lock step.
+
+    The state is an array ``x`` shaped ``(B, ...)``; the plant, stages, controllers, contact
+    rule and probes are the batched (vectorised) versions of one world's parts and see the
+    whole batch. The engine adds what a batch needs beyond a shape:
+
+    * ``signals["active"]``: bool ``(B,)``, the worlds still running at this sample (a stage
+      that draws noise draws only for them, so each world's generator sees the draws of the
+      one-world run);
+    * per-world stop: a world stops at its own terminal event, divergence or the end; its
+      state then freezes (the plant output is discarded for it) and it is no longer sampled;
+    * per-world events: ``Event.check`` returns a per-world value (a bool array ``(B,)`` or a
+      sequence of reasons / None), logged per world with the same ``once``/``delay`` rules as
+      one world;
+    * probes return ``channel -> (B, ...)`` arrays (optionally with :data:`WORLDS_KEY`); each
+      world's series is the rows recorded while it was active (:meth:`BatchResult.world`).
+
+    Tick order and end rules are those of :class:`Simulation` (module docstring), world by
+    world, on one common clock. Parameters as :class:`Simulation`; ``x0`` must be an array
+    with a leading world axis.
+    """
+
+    def __init__(self, plant: Plant, x0: np.ndarray, *, stages: Sequence[Stage] = (),
+                 controllers: Sequence[Controller] = (), probes: Sequence[Probe] = (),
+                 events: Sequence[Event] = (), contact: Any = None, command: str | None = None,
+                 u0: Any = None, t0: float = 0.0, signals: dict | None = None,
+                 check_finite: bool = True) -> None:
+        if not isinstance(x0, np.ndarray) or x0.ndim < 1 or x0.shape[0] < 1:
+            raise InvalidInputError("a batched state must be an array shaped (B, ...) with "
+                                    "B >= 1 worlds")
+        # reuse the one-world validation of periods, command and plant
+        self._one = Simulation(plant, x0, stages=stages, controllers=controllers,
+                               probes=probes, events=events, contact=contact, command=command,
+                               u0=u0, t0=t0, signals=signals, check_finite=check_finite)
+        o = self._one
+        self.plant, self.dt, self.t0, self.x = o.plant, o.dt, o.t0, o.x
+        self.stages, self.controllers, self.probes = o.stages, o.controllers, o.probes
+        self.events, self.contact, self.command, self.u = o.events, o.contact, o.command, o.u
+        self.check_finite = o.check_finite
+        self.signals = o.signals
+        B = x0.shape[0]
+        self.B = B
+        self.k = 0
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.done = np.zeros(B, dtype=bool)
+        self.reason: list = [None] * B
+        self.stop_time = np.full(B, np.nan)
+        self.log: list = [[] for _ in range(B)]
+        self._fired = np.zeros((len(self.events), B), dtype=bool)
+        self._stop_at = np.full(B, np.nan)
+        self._pending: list = [None] * B
+        self._rows: dict[str, list] = {}
+        self._masks: dict[str, list] = {}
+
+    @property
+    def t(self) -> float:
+        """Common clock [s] (``t0 + k dt``)."""
+        return self.t0 + self.k * self.dt
+
+    def _stop(self, mask: np.ndarray, reason: Any, t: float) -> None:
+        for b in np.flatnonzero(mask & ~self.done):
+            self.reason[b] = reason if isinstance(reason, str) else reason[b]
+            self.stop_time[b] = t
+        self.done |= mask
+
+    def _sample(self, t: float, with_controllers: bool) -> None:
+        act = ~self.done
+        k, x, sig = self.k, self.x, self.signals
+        sig["active"] = act
+        for s, m in self.stages:
+            if k % m == 0:
+                sig[s.name] = s.measure(t, x, sig)
+        if with_controllers:
+            for c, m in self.controllers:
+                if k % m == 0:
+                    out = c.step(t, sig)
+                    sig[c.name] = out
+                    if c.name == self.command:
+                        self.u = out
+        for p, m in self.probes:
+            if k % m == 0:
+                vals = p.fn(t, x, sig)
+                if vals:
+                    valid = act & np.asarray(vals.get(WORLDS_KEY, act), dtype=bool)
+                    for name, v in vals.items():
+                        if name != WORLDS_KEY:
+                            self._rows.setdefault(name, []).append(v)
+                            self._masks.setdefault(name, []).append(valid)
+        self._check_events("sample", t, act)
+
+    def _check_events(self, when: str, t: float, act: np.ndarray) -> None:
+        for i, ev in enumerate(self.events):
+            if ev.when != when:
+                continue
+            live = act & ~self._fired[i] if ev.once else act
+            if not live.any():
+                continue
+            r = ev.check(t, self.x, self.signals)
+            if r is None:
+                continue
+            if isinstance(r, np.ndarray) and r.dtype == bool:
+                hit = np.flatnonzero(r & live)
+                reasons = None
+            else:
+                reasons = list(r)
+                hit = [b for b in np.flatnonzero(live) if reasons[b] is not None
+                       and bool(reasons[b])]
+            for b in hit:
+                self._fired[i, b] = True
+                rb = reasons[b] if reasons is not None else ""
+                self.log[b].append((t, ev.name, rb if isinstance(rb, str) else ""))
+                if ev.terminal and math.isnan(self._stop_at[b]):
+                    self._stop_at[b], self._pending[b] = t + ev.delay, ev.name
+        due = act & ~np.isnan(self._stop_at) & (t >= self._stop_at - 1e-12)
+        if due.any():
+            self._stop(due, self._pending, t)
+
+    def tick(self) -> bool:
+        """One tick of every running world; False once every world has stopped."""
+        if self.done.all():
+            return False
+        self._sample(self.t, True)
+        act = ~self.done
+        if not act.any():
+            return False
+        if self.command is not None and self.u is None:
+            raise InvalidConfigError("the plant must step before its controller has run: "
+                                     "give u0 or a controller period that divides its start")
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            xn = self.plant.step(self.x, self.u, self.t)
+        self.k += 1
+        t = self.t
+        if self.contact is not None:
+            xn = self.contact.apply(t, xn, self.signals)
+        x = self.x.copy()
+        x[act] = xn[act]
+        self.x = x
+        self.steps[act] += 1
+        if self.check_finite:
+            bad = act & ~_row_finite(x)
+            if bad.any():
+                for b in np.flatnonzero(bad):
+                    self.log[b].append((t, "divergence", "non-finite state"))
+                self._stop(bad, "divergence", t)
+        self._check_events("step", t, ~self.done)
+        return not self.done.all()
+
+    def run(self, t_end: float, *, final_sample: bool = False) -> BatchResult:
+        """Tick until ``t_end`` [s] or until every world has stopped (see the class doc)."""
+        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end)):
+            raise InvalidConfigError(f"t_end must be a finite time [s], got {t_end!r}")
+        n_end = int(math.ceil((float(t_end) - self.t0) / self.dt - 1e-9))
+        while self.k < n_end and self.tick():
+            pass
+        if not self.done.all():
+            if final_sample:
+                self._sample(self.t, False)
+            self._stop(~self.done, "timeout", self.t)
+        return self.result()
+
+    def result(self) -> BatchResult:
+        """The batched run so far."""
+        rec, masks = {}, {}
+        for name, rows in self._rows.items():
+            try:
+                rec[name] = np.asarray(rows)
+            except ValueError:
+                rec[name] = np.asarray(rows, dtype=object)
+            masks[name] = np.asarray(self._masks[name], dtype=bool).reshape(len(rows), self.B)
+        stop_t = np.where(np.isnan(self.stop_time), self.t, self.stop_time)
+        return BatchResult(t=self.t, x=self.x, steps=self.steps.copy(),
+                           stop_reason=[r or "running" for r in self.reason],
+                           stop_time=stop_t, events=[list(v) for v in self.log],
+                           records=rec, masks=masks, signals=dict(self.signals))
+
+
+def simulate_batch(plant: Plant, x0: np.ndarray, t_end: float, *,
+                   stages: Iterable[Stage] = (), controllers: Iterable[Controller] = (),
+                   probes: Iterable[Probe] = (), events: Iterable[Event] = (),
+                   contact: Any = None, command: str | None = None, u0: Any = None,
+                   t0: float = 0.0, signals: dict | None = None, final_sample: bool = False,
+                   check_finite: bool = True) -> BatchResult:
+    """Build a :class:`BatchSimulation` of ``B = len(x0)`` worlds and run it to ``t_end``."""
+    sim = BatchSimulation(plant, x0, stages=list(stages), controllers=list(controllers),
+                          probes=list(probes), events=list(events), contact=contact,
+                          command=command, u0=u0, t0=t0, signals=signals,
+                          check_finite=check_finite)
     return sim.run(t_end, final_sample=final_sample)

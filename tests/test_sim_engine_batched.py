@@ -1,0 +1,107 @@
+"""Batched worlds of the engine (hmas.sim.engine.BatchSimulation): each world of a batch is the
+one-world run of the same parts (stop masks, per-world events and records, frozen states)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hmas.errors import InvalidInputError
+from hmas.sim.engine import Event, OdePlant, Probe, simulate, simulate_batch
+
+
+def _dyn(x, u, p):
+    return p * x + u
+
+
+class _Gain:
+    """``u = -a x`` (per world ``a``): works on one world (1,) or a batch (B, 1)."""
+
+    name, period = "ctl", 0.02
+
+    def __init__(self, a):
+        self.a = a
+
+    def step(self, t, signals):
+        return -self.a * signals["meas"]
+
+
+class _Meas:
+    name, period = "meas", 0.02
+
+    def measure(self, t, x, signals):
+        return x.copy()
+
+
+def _parts(a, threshold):
+    """The parts of one loop: a world with gain ``a`` decays, slower ones time out, a
+    negative gain diverges (the plant produces inf past 1e6)."""
+    plant = OdePlant(_dyn, 0.5, 0.01, method="euler",
+                     post=lambda x: np.where(np.abs(x) > 1e6, np.inf, x))
+
+    def probe(t, x, sig):
+        return {"x": x[..., 0].copy(), "u2": (sig["ctl"][..., 0] ** 2)}
+
+    def small(t, x, sig):
+        v = np.abs(x[..., 0]) < threshold
+        return v if v.ndim else (f"|x| below {threshold}" if v else None)
+
+    def half(t, x, sig):
+        v = np.abs(x[..., 0]) < 0.5
+        return v if v.ndim else bool(v)
+
+    events = [Event("half", half, terminal=False),
+              Event("small", small, delay=0.05)]
+    return plant, _Meas(), _Gain(a), [Probe(probe, 0.02)], events
+
+
+def test_each_world_of_a_batch_is_its_one_world_run():
+    """Worlds stopping at different times (delayed terminal event), a timeout and a diverging
+    world: steps, stop reason, events (times and names), records and final state agree
+    exactly with the one-world engine."""
+    a = np.array([3.0, 1.5, 0.6, -6.0, 5.0])
+    x0 = np.array([[1.0], [2.0], [1.0], [0.5], [-1.5]])
+    plant, meas, ctl, probes, events = _parts(a[:, None], 0.05)
+    bres = simulate_batch(plant, x0, 4.0, stages=[meas], controllers=[ctl], probes=probes,
+                          events=events, final_sample=True)
+    reasons = set()
+    for b in range(len(a)):
+        plant1, meas1, ctl1, probes1, events1 = _parts(a[b], 0.05)
+        one = simulate(plant1, x0[b], 4.0, stages=[meas1], controllers=[ctl1],
+                       probes=probes1, events=events1, final_sample=True)
+        w = bres.world(b)
+        assert w.steps == one.steps and w.stop_reason == one.stop_reason
+        assert [(round(t, 12), n) for t, n, _ in w.events] == \
+            [(round(t, 12), n) for t, n, _ in one.events]
+        assert w.t == pytest.approx(one.t, abs=1e-12)
+        np.testing.assert_array_equal(w.x, one.x)
+        for ch in ("x", "u2"):
+            np.testing.assert_array_equal(w.records[ch], one.records[ch])
+        reasons.add(one.stop_reason)
+    assert reasons == {"small", "timeout", "divergence"}
+    assert len(set(bres.steps.tolist())) >= 3  # the worlds really stopped at different times
+
+
+def test_stopped_world_freezes_and_is_not_sampled():
+    """After its stop a world's state no longer changes and its controller output is not
+    recorded for it."""
+    a = np.array([[20.0], [0.1]])
+    plant, meas, ctl, probes, events = _parts(a, 0.2)
+    bres = simulate_batch(plant, np.array([[1.0], [1.0]]), 1.0, stages=[meas],
+                          controllers=[ctl], probes=probes, events=events)
+    assert bres.stop_reason == ["small", "timeout"]
+    assert bres.steps[0] < bres.steps[1]
+    fast = bres.world(0)
+    assert len(fast.records["x"]) < len(bres.world(1).records["x"])
+    longer = simulate_batch(plant, np.array([[1.0], [1.0]]), 3.0, stages=[meas],
+                            controllers=[ctl], probes=probes, events=events)
+    np.testing.assert_array_equal(longer.x[0], bres.x[0])
+    assert longer.steps[0] == bres.steps[0] and longer.steps[1] > bres.steps[1]
+
+
+def test_batch_needs_a_world_axis():
+    plant = OdePlant(_dyn, 0.5, 0.01)
+    with pytest.raises(InvalidInputError):
+        simulate_batch(plant, 1.0, 1.0)
+    with pytest.raises(InvalidInputError):
+        simulate_batch(plant, np.zeros((0, 1)), 1.0)
