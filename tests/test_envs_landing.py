@@ -73,6 +73,22 @@ def test_action_scaling_and_bad_input():
         BearingLandingEnv().step(np.zeros(4))  # before reset
 
 
+def test_path_option_replaces_the_platform_path():
+    from hmas.models.target import StillPath
+
+    moving = BearingLandingEnv(kind="experiment", platform_start_s=0.0)
+    still = BearingLandingEnv(kind="experiment", platform_start_s=0.0, path="still")
+    assert isinstance(still.mission.path, StillPath)
+    a = np.zeros(4, np.float32)  # half thrust: stays on the ground (the contact rule holds it)
+    moving.reset(seed=0)
+    still.reset(seed=0)
+    for _ in range(100):  # 3 s
+        _, _, _, _, im = moving.step(a)
+        _, _, _, _, is_ = still.step(a)
+    assert np.allclose(is_["p_rel"][:2], still.mission.start)  # platform still at the origin
+    assert not np.allclose(im["p_rel"][:2], moving.mission.start, atol=0.1)
+
+
 def test_dropouts_truncation_and_missing_backend(monkeypatch):
     env = BearingLandingEnv(kind="experiment", bearing_dropouts=[(0.0, 10.0)], t_max=0.3)
     env.reset(seed=1)
