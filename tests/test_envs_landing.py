@@ -151,7 +151,7 @@ def test_nmpc_reference_policy_lands_like_the_mission():
     pytest.importorskip("casadi")
     from hmas.envs.landing import NMPCLandingPolicy
 
-    mission = LandingMission.thesis_experiment(tracking_duration=4.0)
+    mission = LandingMission.thesis_experiment(tracking_duration=2.0)
     ref = mission.run(seed=1).metrics
     assert ref["landed"]
     env = BearingLandingEnv(mission, platform_start_s=ref["t_track"] + mission.target_delay)
