@@ -48,8 +48,9 @@ def localization_trial(config: dict, run_index: int, seed: int) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
-                    help="folder for the SQLite store (default: next to this script)")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the SQLite store (default: hmas-results/examples/ in the "
+                         "working directory)")
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--backend", default="process", choices=["process", "serial", "dask"])

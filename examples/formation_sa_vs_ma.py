@@ -46,8 +46,9 @@ from hmas.sim.systems.formation import (
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
-                    help="folder for the PNG (default: next to this script)")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the PNG (default: hmas-results/examples/ in the "
+                         "working directory)")
     ap.add_argument("--seed", type=int, default=7, help="seed of the start and of the noise")
     ap.add_argument("--horizon", type=float, default=80.0, help="simulated time [s]")
     ap.add_argument("--k-c", type=float, default=4.0,

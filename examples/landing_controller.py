@@ -57,8 +57,9 @@ class ToyQuadrotor:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
-                    help="folder for the PNG (default: next to this script)")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the PNG (default: hmas-results/examples/ in the "
+                         "working directory)")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--tracking", type=float, default=6.0,
                     help="seconds of converged tracking before the landing command")

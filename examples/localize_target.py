@@ -33,8 +33,9 @@ SIGMA = np.deg2rad(1.0)  # bearing noise standard deviation [rad]
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
-                    help="folder for the PNG (default: next to this script)")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the PNG (default: hmas-results/examples/ in the "
+                         "working directory)")
     ap.add_argument("--seed", type=int, default=3)
     ap.add_argument("--duration", type=float, default=5.0, help="active sensing time [s]")
     args = ap.parse_args(argv)

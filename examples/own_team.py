@@ -54,7 +54,9 @@ def build_team() -> Team:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path.cwd(), help="folder for own_team.png")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the PNG (default: hmas-results/examples/ in the "
+                         "working directory)")
     ap.add_argument("--seed", type=int, default=3, help="seed of the start and of the noise")
     ap.add_argument("--horizon", type=float, default=60.0, help="longest simulated time [s]")
     args = ap.parse_args(argv)

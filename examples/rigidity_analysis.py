@@ -11,7 +11,8 @@ Run::
     MPLBACKEND=Agg python examples/rigidity_analysis.py --out /tmp/rigidity
 
 It prints the two reports and saves ``rigidity_analysis.png`` (the framework, its sensing edges
-and the flexible motion as arrows) into ``--out`` (default: next to this script).
+and the flexible motion as arrows) into ``--out`` (default:
+``hmas-results/examples/`` in the working directory).
 """
 
 from __future__ import annotations
@@ -99,8 +100,9 @@ def plot(fw: GeneralizedFramework, flexible: np.ndarray, added, path: Path) -> N
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
-                    help="folder for the PNG (default: next to this script)")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the PNG (default: hmas-results/examples/ in the "
+                         "working directory)")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
 
