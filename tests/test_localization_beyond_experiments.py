@@ -48,12 +48,15 @@ def test_distributed_experiment_schema_report_and_reproducibility(tmp_path):
     assert stored["seed"] == 3 and stored["failed_runs"] == 0
     keys = {"graph", "n_seekers", "algebraic_connectivity", "rounds", "messages",
             "max_abs_diff_to_centralized_m", "rmse_m"}
-    assert len(stored["cases"]) == 3 * 2 + 2
+    assert len(stored["cases"]) == 3 * 2 + 2 + 2  # S_x x 2 graphs, 8 seekers x 2, partial x 2
     for c in stored["cases"]:
         assert keys <= set(c)
         if c["graph"] == "complete":  # one Metropolis round is the exact average
             assert c["max_abs_diff_to_centralized_m"] <= 1e-10
             assert c["rmse_m"] == pytest.approx(c["rmse_centralized_m"], abs=1e-10)
+    part = [c for c in stored["cases"] if c["partial_sensing"]]
+    assert [c["graph"] for c in part] == ["ring", "complete"]
+    assert all(2 <= c["seeing_mean"] <= 8 for c in part)
     ring = next(c for c in stored["cases"] if c["graph"] == "ring")
     comp = next(c for c in stored["cases"] if c["graph"] == "complete" and c["n_seekers"] == 8)
     assert ring["algebraic_connectivity"] < comp["algebraic_connectivity"]

@@ -44,6 +44,10 @@ class DistributedConfig:
     knn_k: int = setting(4, minimum=1, doc="neighbours per seeker of the knn graph")
     radio_range_m: float = setting(18.0, minimum=0.0, exclusive_minimum=True,
                                    doc="range of the random_geometric graph [m]")
+    blind_fraction: float = setting(0.25, minimum=0.0, maximum=0.9,
+                                    doc="partial-sensing cases (first team size, ring and "
+                                        "complete graphs): each seeker misses the target "
+                                        "with this probability and only relays")
     rounds: int = setting(30, minimum=1, doc="consensus rounds per sum (fixed, so the "
                                              "difference to the centralized estimate shows "
                                              "the graph's connectivity)")

@@ -35,8 +35,10 @@ def figures(out: Path, results: dict) -> list[str]:
         ax.scatter(max(c["algebraic_connectivity"], 1e-3),
                    max(c["max_abs_diff_to_centralized_m"], floor),
                    marker=_MARK.get(c["graph"], "x"), s=40,
+                   alpha=0.45 if c.get("partial_sensing") else 1.0,
                    label=f"{c['graph']}, n={c['n_seekers']}" + (
-                       f" ({c['team']})" if c["team"] != "shell" else ""))
+                       f" ({c['team']})" if c["team"] != "shell" else "") + (
+                       ", partial sensing" if c.get("partial_sensing") else ""))
     ax.set(xscale="log", yscale="log", xlabel="algebraic connectivity λ₂ of the graph",
            ylabel="max |p̂_i - p̂_centralized| [m]",
            title=f"distributed IWLS, {results['config']['rounds']} consensus rounds per sum")

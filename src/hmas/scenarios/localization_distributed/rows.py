@@ -15,7 +15,9 @@ _REF = "centralized Algorithm 1 (this project)"
 
 def _case_rows(k: int, c: dict) -> list:
     name = (f"{c['team']} " if c["team"] != "shell" else "") + \
-        f"n = {c['n_seekers']}, {c['graph']} graph"
+        f"n = {c['n_seekers']}, {c['graph']} graph" + (
+            f", partial sensing ({c['seeing_mean']:.1f} see on average)"
+            if c.get("partial_sensing") else "")
     key = f"cases[{k}]"
     if c["rmse_m"] is None:
         return [not_run(f"{name}: distributed estimate", _REF, "",

@@ -42,17 +42,21 @@ from hmas.sim.systems.distributed_sensing import (
 __all__ = ["cases", "trial", "aggregate", "run_active", "compute", "run_experiment"]
 
 
-def cases(cfg: dict) -> list[tuple[str, int, str]]:
-    """``(team, n_seekers, graph)`` of every case, in run order (team ``"S_a"``... or
-    ``"shell"``)."""
-    out = [(name, 3, g) for name in SCENARIOS for g in SMALL_GRAPHS]
-    return out + [("shell", int(n), g) for n in cfg["n_seekers"] for g in cfg["graphs"]]
+def cases(cfg: dict) -> list[tuple[str, int, str, bool]]:
+    """``(team, n_seekers, graph, partial)`` of every case, in run order (team ``"S_a"``...
+    or ``"shell"``; ``partial``: a random ``blind_fraction`` of the seekers do not see the
+    target)."""
+    out = [(name, 3, g, False) for name in SCENARIOS for g in SMALL_GRAPHS]
+    out += [("shell", int(n), g, False) for n in cfg["n_seekers"] for g in cfg["graphs"]]
+    if cfg["blind_fraction"] > 0 and cfg["n_seekers"]:
+        out += [("shell", int(cfg["n_seekers"][0]), g, True) for g in ("ring", "complete")]
+    return out
 
 
 def trial(config: dict, index: int, seed: int) -> dict:
     """Campaign run: one trial of case ``index % len(cases)`` (module docstring)."""
     cs = cases(config)
-    team, n, graph = cs[index % len(cs)]
+    team, n, graph, partial = cs[index % len(cs)]
     rng = np.random.default_rng(seed)
     pt = np.asarray(TARGET)
     if team == "shell":
@@ -63,14 +67,19 @@ def trial(config: dict, index: int, seed: int) -> dict:
     sigma = float(np.deg2rad(config["sigma_deg"]))
     B = perturb_bearings(bearing_function(pt, P), isotropic_cov(sigma), rng)
     g = make_graph(graph, P, radius=config["radio_range_m"], k=min(config["knn_k"], n - 1))
-    c = localize(P, B, sigma=sigma, eps=config["eps"], max_iter=config["max_iter"])
-    d = distributed_localize(P, B, g, sigma=sigma, rounds=config["rounds"],
+    vis = np.ones(n, dtype=bool)
+    if partial:  # at least 2 seekers see it; the others only relay
+        vis = rng.uniform(size=n) >= config["blind_fraction"]
+        vis[rng.choice(n, 2, replace=False)] = True
+    c = localize(P[vis], B[vis], sigma=sigma, eps=config["eps"], max_iter=config["max_iter"])
+    d = distributed_localize(P, B, g, sigma=sigma, visible=vis, rounds=config["rounds"],
                              eps=config["eps"], max_iter=config["max_iter"])
     ok = d.ok
     diff = float(np.max(np.abs(d.estimates[ok] - c.estimate))) if ok.all() else None
     cov_diff = float(np.max(np.abs(d.covariances[ok] - c.covariance))
                      / np.max(np.abs(c.covariance))) if ok.all() else None
     return {"case": index % len(cs), "graph": graph, "team": team, "n_seekers": n,
+            "partial_sensing": partial, "seeing": int(vis.sum()),
             "algebraic_connectivity": g.algebraic_connectivity, "connected": g.connected,
             "status": d.status, "rounds": d.rounds, "messages": d.messages,
             "iterations": d.iterations, "iterations_centralized": c.iterations,
@@ -92,7 +101,7 @@ def aggregate(cfg: dict, metrics: list) -> list[dict]:
     """One row per case: the ``cases`` of ``results.json`` (schema of issue 17, plus the
     centralized reference and the counts)."""
     out = []
-    for k, (team, n, graph) in enumerate(cases(cfg)):
+    for k, (team, n, graph, partial) in enumerate(cases(cfg)):
         ms = [m for m in metrics if m is not None and m["case"] == k]
         good = [m for m in ms if m["max_abs_diff_to_centralized_m"] is not None]
         sq = np.array([m["sq_err_m2"] for m in good])
@@ -101,7 +110,8 @@ def aggregate(cfg: dict, metrics: list) -> list[dict]:
         rmse_c, rmse_c_se = _rmse_and_se(sq_c) if sq_c.size else (None, None)
         diffs = [m["max_abs_diff_to_centralized_m"] for m in good]
         out.append({
-            "graph": graph, "team": team, "n_seekers": n,
+            "graph": graph, "team": team, "n_seekers": n, "partial_sensing": partial,
+            "seeing_mean": float(np.mean([m["seeing"] for m in ms])) if ms else None,
             "algebraic_connectivity": float(np.mean([m["algebraic_connectivity"] for m in ms]))
             if ms else None,
             "rounds": float(np.mean([m["rounds"] for m in good])) if good else None,
