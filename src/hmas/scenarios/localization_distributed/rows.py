@@ -28,8 +28,9 @@ def _case_rows(k: int, c: dict) -> list:
                 c["max_abs_diff_to_centralized_m"], unit="m",
                 key=f"{key}.max_abs_diff_to_centralized_m",
                 note=f"λ₂ = {c['algebraic_connectivity']:.3g}, {c['rounds']:.0f} rounds, "
-                     f"{c['messages']:.0f} messages per localization; statuses "
-                     f"{c['statuses']}")]
+                     f"{c['messages']:.0f} messages, {c['iterations']:.1f} iterations per "
+                     f"localization; covariance (3.19) relative difference "
+                     f"{c['cov_rel_diff_to_centralized']:.2g}; statuses {c['statuses']}")]
     if c["graph"] == "complete":
         out.append(number(
             f"{name}: distributed RMSE", _REF, c["rmse_centralized_m"], c["rmse_m"],
