@@ -38,6 +38,7 @@ __all__ = [
     "Selection",
     "selection_arrays",
     "commands_to_body",
+    "commands_to_body_batch",
     "body_to_commands",
     "project_body",
     "pack_commands",
@@ -120,6 +121,14 @@ def commands_to_body(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
     """Body velocities ``v = S_p δ_p``, ``ω = S_o δ_o`` (2.7) from padded commands (n, 3)."""
     v = np.einsum("nij,nj->ni", sel.S_p, delta_p)
     w = np.einsum("nij,nj->ni", sel.S_o, delta_o)
+    return v, w
+
+
+def commands_to_body_batch(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
+                           ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`commands_to_body` for ``B`` worlds of the same agents: commands (B, n, 3)."""
+    v = np.einsum("nij,bnj->bni", sel.S_p, delta_p)
+    w = np.einsum("nij,bnj->bni", sel.S_o, delta_o)
     return v, w
 
 

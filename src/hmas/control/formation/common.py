@@ -29,6 +29,7 @@ __all__ = [
     "relative_geometry",
     "true_bearings",
     "measure_bearings",
+    "measure_bearings_batch",
     "check_distinct",
 ]
 
@@ -145,3 +146,42 @@ def measure_bearings(b_true: np.ndarray, sigma: float, rng: np.random.Generator,
     t = np.sqrt(np.einsum("ki,ki->k", v, v))[:, None]
     out = np.cos(t) * b_true + np.sinc(t / np.pi) * v
     return out / np.sqrt(np.einsum("ki,ki->k", out, out))[:, None]
+
+
+def measure_bearings_batch(b_true: np.ndarray, sigma: float, rngs, active: np.ndarray,
+                           model: str = "exp") -> np.ndarray:
+    """:func:`measure_bearings` for ``B`` worlds, each with its own generator.
+
+    Parameters
+    ----------
+    b_true : ndarray, shape (B, k, 3)
+        True unit bearings of every world.
+    sigma : float
+        Noise std per tangent axis [rad].
+    rngs : sequence of numpy.random.Generator, length B
+    active : ndarray of bool, shape (B,)
+        Worlds that measure now: only their generators draw, in the order and amount of the
+        one-world :func:`measure_bearings` (inactive worlds get their true bearings).
+
+    Returns
+    -------
+    ndarray, shape (B, k, 3)
+    """
+    if sigma == 0:
+        return b_true
+    idx = np.flatnonzero(active)
+    if model != "exp":
+        out = b_true.copy()
+        for b in idx:
+            out[b] = perturb_bearings(b_true[b], isotropic_cov(sigma), rngs[b], model)
+        return out
+    z = np.zeros(b_true.shape)
+    shape = b_true.shape[1:]
+    for b in idx:
+        z[b] = rngs[b].standard_normal(shape)
+    n = sigma * z
+    v = n - np.einsum("bki,bki->bk", n, b_true)[..., None] * b_true
+    v = v - np.einsum("bki,bki->bk", v, b_true)[..., None] * b_true
+    t = np.sqrt(np.einsum("bki,bki->bk", v, v))[..., None]
+    out = np.cos(t) * b_true + np.sinc(t / np.pi) * v
+    return out / np.sqrt(np.einsum("bki,bki->bk", out, out))[..., None]

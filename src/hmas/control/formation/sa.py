@@ -32,6 +32,7 @@ from hmas.geometry.quaternion import quat_to_rotation
 from hmas.models.kinematics import (
     Selection,
     commands_to_body,
+    commands_to_body_batch,
     cross,
     pack_commands,
     selection_arrays,
@@ -48,6 +49,7 @@ __all__ = [
     "SAController",
     "sa_command",
     "sa_command_matrix",
+    "sa_command_batch",
     "check_feasible_shape",
     "validate_bearings",
 ]
@@ -220,6 +222,44 @@ def sa_command(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray, b_star: n
     return dp, do
 
 
+def _apply_op(op, x: np.ndarray) -> np.ndarray:
+    """``op @ x[b]`` for every world: op (n, m) dense or sparse, x (B, m, 3) -> (B, n, 3)."""
+    if isinstance(op, np.ndarray):
+        return np.matmul(op, x)
+    B, m, c = x.shape
+    y = op @ x.transpose(1, 0, 2).reshape(m, B * c)
+    return np.asarray(y).reshape(op.shape[0], B, c).transpose(1, 0, 2)
+
+
+def sa_command_batch(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray,
+                     b_star: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray,
+                     k_c: float, scaling: str = "inverse") -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sa_command` for ``B`` worlds at once (same graph, gain and ``b*``).
+
+    Parameters
+    ----------
+    b_meas : ndarray, shape (B, m, 3)
+    b_star : ndarray, shape (m, 3)
+    distances : ndarray, shape (B, m)
+    rel_rot : ndarray, shape (B, m, 3, 3)
+
+    Returns
+    -------
+    delta_p, delta_o : ndarray, shape (B, n, 3)
+        Each world's padded commands (equal to :func:`sa_command` of that world up to the
+        rounding of the incidence products).
+    """
+    wgt = 1.0 / distances if scaling == "inverse" else distances
+    dots = np.einsum("bki,ki->bk", b_meas, b_star)
+    g = wgt[..., None] * (b_star - dots[..., None] * b_meas)
+    t = np.einsum("bkji,bkj->bki", rel_rot, g)
+    u_p = k_c * (_apply_op(topo.in_op, t) - _apply_op(topo.out_op, g))
+    u_o = k_c * _apply_op(topo.out_op, cross(b_star, b_meas))
+    dp = np.einsum("nji,bnj->bni", sel.S_p, u_p)
+    do = np.einsum("nji,bnj->bni", sel.S_o, u_o)
+    return dp, do
+
+
 def sa_command_matrix(fw: GeneralizedFramework, b_star: np.ndarray, k_c: float) -> np.ndarray:
     """Reference form of (2.13): ``k_c B_G(x)^T b*`` with the sparse rigidity matrix (c,).
 
@@ -286,6 +326,15 @@ class SAController:
              dt: float | None = None) -> FormationCommand:
         """Closed-loop interface shared with the MA controller (the state is not used)."""
         return self.command(b_meas, distances, rel_rot)
+
+    def step_batch(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Commands of ``B`` worlds (:func:`sa_command_batch`): ``(δ_p, δ_o, v, w)``, each
+        (B, n, 3)."""
+        dp, do = sa_command_batch(self.topo, self.sel, b_meas, self.b_star, distances,
+                                  rel_rot, self.params.k_c, self.params.scaling)
+        v, w = commands_to_body_batch(self.sel, dp, do)
+        return dp, do, v, w
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""

@@ -23,10 +23,11 @@ from hmas.sim.systems.formation import (
     sa_controller,
     sample_start,
     simulate,
+    simulate_batch,
     thesis_team,
 )
 
-__all__ = ["run_config", "run_one", "simulate_run", "batch_stats", "run_experiment",
+__all__ = ["run_config", "run_one", "run_batch", "simulate_run", "batch_stats", "run_experiment",
            "team_of"]
 
 
@@ -55,24 +56,31 @@ def _controller(s: dict, team: Team, which: str, gain: float):
     raise InvalidConfigError(f"unknown controller {which!r}; accepted: SA, MA")
 
 
-def simulate_run(config: dict, seed: int, record: bool = False) -> tuple[FormationRun, int]:
-    """One closed loop of ``config`` (see :func:`run_config`): ``(run, redraws)``."""
-    s = config["scenario"]
-    team = team_of(s)
+def _streams(s: dict, team: Team, seed: int) -> tuple:
+    """The start and the noise generator of one run (its seed spawns both)."""
     rng_init, rng_noise = (np.random.default_rng(x)
                            for x in np.random.SeedSequence(seed).spawn(2))
     start = sample_start(team, rng_init, s["init_half_width"], s["yaw0_deg"],
                          s["min_separation"])
-    st = SimSettings(dt=s["dt"], horizon=s["horizon"], sigma=math.radians(s["sigma_deg"]),
-                     noise_model=s["noise_model"], threshold=math.radians(s["threshold_deg"]),
-                     record=record)
+    return start, rng_noise
+
+
+def _settings(s: dict, record: bool = False) -> SimSettings:
+    return SimSettings(dt=s["dt"], horizon=s["horizon"], sigma=math.radians(s["sigma_deg"]),
+                       noise_model=s["noise_model"],
+                       threshold=math.radians(s["threshold_deg"]), record=record)
+
+
+def simulate_run(config: dict, seed: int, record: bool = False) -> tuple[FormationRun, int]:
+    """One closed loop of ``config`` (see :func:`run_config`): ``(run, redraws)``."""
+    s = config["scenario"]
+    team = team_of(s)
+    start, rng_noise = _streams(s, team, seed)
     ctl = _controller(s, team, config["controller"], float(config["gain"]))
-    return simulate(team, ctl, start, rng_noise, st), start.redraws
+    return simulate(team, ctl, start, rng_noise, _settings(s, record)), start.redraws
 
 
-def run_one(config: dict, run_index: int, seed: int) -> dict:
-    """Campaign run function: one closed-loop run -> JSON metrics (times [s], energies)."""
-    res, redraws = simulate_run(config, seed)
+def _metrics(res: FormationRun, redraws: int) -> dict:
     eg = res.E_s_groups
     return {
         "t_s": res.t_s, "E_s": res.E_s, "E_total": res.E_total,
@@ -82,6 +90,34 @@ def run_one(config: dict, run_index: int, seed: int) -> dict:
         "collided": res.collided, "steps": res.steps, "redraws": redraws,
         "alpha_end_deg": float(np.degrees(res.alpha[-1])),
     }
+
+
+def run_one(config: dict, run_index: int, seed: int) -> dict:
+    """Campaign run function: one closed-loop run -> JSON metrics (times [s], energies)."""
+    res, redraws = simulate_run(config, seed)
+    return _metrics(res, redraws)
+
+
+def run_batch(config: dict, items) -> list[dict]:
+    """Batch entry point of :func:`run_one` (``run_one.batch``): the runs ``(index, seed)``
+    of ``items`` in one batched engine call
+    (:func:`hmas.sim.systems.formation.simulate_batch`); entry ``b`` equals
+    ``run_one(config, *items[b])`` (same starts and noise draws; floats to ~1e-15)."""
+    items = [(int(i), int(sd)) for i, sd in items]
+    if not items:
+        return []
+    s = config["scenario"]
+    team = team_of(s)
+    streams = [_streams(s, team, sd) for _, sd in items]
+    which, gain = config["controller"], float(config["gain"])
+    ctl = _controller(s, team, which, gain) if which == "SA" else \
+        [_controller(s, team, which, gain) for _ in items]
+    runs = simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams],
+                          _settings(s))
+    return [_metrics(r, st.redraws) for r, (st, _) in zip(runs, streams)]
+
+
+run_one.batch = run_batch  # type: ignore[attr-defined]
 
 
 def batch_stats(metrics: list, gain: float) -> dict:

@@ -57,11 +57,16 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from hmas.control.formation.common import check_distinct, measure_bearings
+from hmas.control.formation.common import (
+    check_distinct,
+    measure_bearings,
+    measure_bearings_batch,
+)
 from hmas.control.formation.ma import MAController, MAParams
 from hmas.control.formation.sa import SAController, SAParams
 from hmas.errors import InvalidConfigError, InvalidInputError
@@ -73,8 +78,9 @@ from hmas.rigidity.framework import GeneralizedFramework, actuation_of
 from hmas.rigidity.graph import SensingGraph
 from hmas.rigidity.io import framework_from_dict, load_framework
 from hmas.rigidity.matrix import bearings
-from hmas.sim.engine import Event, Probe, SimResult
+from hmas.sim.engine import WORLDS_KEY, Event, Probe, SimResult
 from hmas.sim.engine import simulate as engine_simulate
+from hmas.sim.engine import simulate_batch as engine_simulate_batch
 
 __all__ = [
     "Team",
@@ -87,6 +93,9 @@ __all__ = [
     "ma_controller",
     "simulate",
     "run_closed_loop",
+    "run_closed_loop_batch",
+    "simulate_batch",
+    "BatchCommand",
     "PosePlant",
     "Held",
     "THESIS_GRAPHS",
@@ -652,6 +661,19 @@ class _Settling:
         return None
 
 
+def _edge_union(metric_graph: SensingGraph, control_graph: SensingGraph
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Union of the metric and control edges: ``(src, dst, k_met, k_ctl)`` (indices into it)."""
+    union: dict = {}
+    for e in list(map(tuple, metric_graph.edges)) + list(map(tuple, control_graph.edges)):
+        union.setdefault((int(e[0]), int(e[1])), len(union))
+    U = np.array(list(union), dtype=np.int64)
+    k_met = np.array([union[(int(i), int(j))] for i, j in metric_graph.edges], dtype=np.int64)
+    k_ctl = np.array([union[(int(i), int(j))] for i, j in control_graph.edges],
+                     dtype=np.int64)
+    return U[:, 0], U[:, 1], k_met, k_ctl
+
+
 def _energy_upto(cum: np.ndarray, k: int | None) -> float | None:
     """Sum of the first ``k`` terms of a cumulative sum (None for None, 0.0 for k = 0)."""
     if k is None:
@@ -708,14 +730,7 @@ def run_closed_loop(controller: Any, positions0: np.ndarray, quaternions0: np.nd
             f"{p.shape} and {q.shape}")
     check_distinct(p)
     q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    union: dict = {}
-    for e in list(map(tuple, metric_graph.edges)) + list(map(tuple, controller.graph.edges)):
-        union.setdefault((int(e[0]), int(e[1])), len(union))
-    U = np.array(list(union), dtype=np.int64)
-    src, dst = U[:, 0], U[:, 1]
-    k_met = np.array([union[(int(i), int(j))] for i, j in metric_graph.edges], dtype=np.int64)
-    k_ctl = np.array([union[(int(i), int(j))] for i, j in controller.graph.edges],
-                     dtype=np.int64)
+    src, dst, k_met, k_ctl = _edge_union(metric_graph, controller.graph)
     groups = {g: np.asarray(v) for g, v in (groups or {}).items()}
     agent_groups = {g: np.asarray(v) for g, v in (agent_groups or {}).items() if g in groups}
     tracker = _Settling(k_met, np.asarray(metric_b_star, dtype=float), groups, agent_groups,
@@ -732,6 +747,12 @@ def run_closed_loop(controller: Any, positions0: np.ndarray, quaternions0: np.nd
         events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
                 Event("collision", lambda t, x, sig: sig["geometry"]["collided"])],
         final_sample=True)
+    return _finish(res, tracker, dt, groups, agent_groups, st.record)
+
+
+def _finish(res: SimResult, tracker: Any, dt: float, groups: Mapping, agent_groups: Mapping,
+            record: bool) -> FormationRun:
+    """The metrics of one world's engine result (``tracker``: ``t_s, k_s, t_g, k_g``)."""
     rec = res.records
     collided = res.stop_reason == "collision"
     applied = res.steps  # commands applied: one per plant step
@@ -753,8 +774,8 @@ def run_closed_loop(controller: Any, positions0: np.ndarray, quaternions0: np.nd
         time=np.arange(K) * dt, alpha=alpha,
         alpha_groups={g: np.asarray(rec[f"alpha_{g}"]) for g in groups},
         final_positions=x[:, :3].copy(), final_quaternions=x[:, 3:].copy(),
-        positions=np.asarray(rec["positions"]) if st.record else None,
-        quaternions=np.asarray(rec["quaternions"]) if st.record else None,
+        positions=np.asarray(rec["positions"]) if record else None,
+        quaternions=np.asarray(rec["quaternions"]) if record else None,
         collided=collided, steps=max(applied - 1, 0) if collided else applied, engine=res)
 
 
@@ -793,6 +814,286 @@ def simulate(team: Team, controller: Any, start: Start, rng: np.random.Generator
     two = len(ag) == 2
     return run_closed_loop(controller, p, start.quaternions, team.graph, team.b_star, rng,
                            settings, eg if two else None, ag if two else None, relative_state)
+
+
+# ---------------------------------------------------------------------- batched worlds
+class BatchCommand(NamedTuple):
+    """Commands of ``B`` worlds for one period: padded ``delta_p``, ``delta_o`` and body
+    velocities ``v``, ``w`` (B, n, 3), ``norms`` ‖δ‖ per world (B,), and the rotations ``R``
+    (B, n, 3, 3) of the state they were computed at (zeros for worlds not commanded)."""
+
+    delta_p: np.ndarray
+    delta_o: np.ndarray
+    v: np.ndarray
+    w: np.ndarray
+    norms: np.ndarray
+    R: np.ndarray
+
+
+@dataclass(frozen=True)
+class _BatchPosePlant:
+    """:class:`PosePlant` of ``B`` worlds: state (B, n, 7), command a :class:`BatchCommand`."""
+
+    dt: float
+    planar: np.ndarray
+
+    def step(self, x: np.ndarray, u: BatchCommand, t: float) -> np.ndarray:
+        B, n, _ = x.shape
+        p, q = step_poses(x[..., :3].reshape(B * n, 3), x[..., 3:].reshape(B * n, 4),
+                          u.v.reshape(B * n, 3), u.w.reshape(B * n, 3), self.dt,
+                          np.tile(self.planar, B), u.R.reshape(B * n, 3, 3))
+        return np.concatenate([p.reshape(B, n, 3), q.reshape(B, n, 4)], axis=2)
+
+
+@dataclass
+class _BatchGeometry:
+    """:class:`_Geometry` of ``B`` worlds; ``collided`` is a bool mask (B,), ``reasons`` the
+    collision messages (None for the others)."""
+
+    src: np.ndarray
+    dst: np.ndarray
+    name: str = "geometry"
+    period: float = 0.05
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> dict:
+        B, n, _ = x.shape
+        p, q = x[..., :3], x[..., 3:]
+        R = rotations(q.reshape(B * n, 4)).reshape(B, n, 3, 3)
+        diff = p[:, self.dst] - p[:, self.src]
+        d = np.sqrt(np.einsum("bki,bki->bk", diff, diff))
+        coll = d.min(axis=1) <= 1e-9
+        reasons: list = [None] * B
+        if coll.any():
+            for b in np.flatnonzero(coll):
+                k = int(np.argmin(d[b]))
+                reasons[b] = f"agents {self.src[k]} and {self.dst[k]} collided"
+            d = np.where(coll[:, None], 1.0, d)  # placeholder: those worlds stop now
+        b = np.einsum("bkji,bkj->bki", R[:, self.src], diff) / d[..., None]
+        return {"R": R, "d": d, "b": b, "p": p, "q": q, "collided": coll, "reasons": reasons}
+
+
+@dataclass
+class _BatchBearings:
+    """:class:`_Bearings` of ``B`` worlds: each running world draws from its own generator."""
+
+    k_ctl: np.ndarray
+    sigma: float
+    rngs: Sequence[np.random.Generator]
+    model: str
+    name: str = "bearings"
+    period: float = 0.05
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        g = signals["geometry"]
+        return measure_bearings_batch(g["b"][:, self.k_ctl], self.sigma, self.rngs,
+                                      signals["active"] & ~g["collided"], self.model)
+
+
+@dataclass
+class _BatchControl:
+    """:class:`_Control` of ``B`` worlds: one vectorised call of a stateless controller with
+    ``step_batch`` (SA), or one stateful controller per world (MA) stepped in turn."""
+
+    controllers: Sequence[Any]
+    k_ctl: np.ndarray
+    c_src: np.ndarray
+    c_dst: np.ndarray
+    name: str = "formation"
+    period: float = 0.05
+
+    def step(self, t: float, signals: dict) -> BatchCommand:
+        g = signals["geometry"]
+        act = signals["active"] & ~g["collided"]
+        d_c = g["d"][:, self.k_ctl]
+        R = g["R"]
+        rel = np.einsum("bkji,bkjl->bkil", R[:, self.c_src], R[:, self.c_dst])
+        bm = signals["bearings"]
+        if len(self.controllers) == 1:
+            dp, do, v, w = self.controllers[0].step_batch(bm, d_c, rel)
+            for a in (dp, do, v, w):
+                a[~act] = 0.0
+        else:
+            dp, do, v, w = (np.zeros(R.shape[:2] + (3,)) for _ in range(4))
+            for b in np.flatnonzero(act):
+                cmd = self.controllers[b].step(bm[b], d_c[b], rel[b], g["p"][b], g["q"][b],
+                                               self.period)
+                dp[b], do[b], v[b], w[b] = cmd.delta_p, cmd.delta_o, cmd.v, cmd.w
+        norms = np.sqrt(np.sum(dp ** 2, axis=(1, 2)) + np.sum(do ** 2, axis=(1, 2)))
+        return BatchCommand(dp, do, v, w, norms, R)
+
+
+class _BatchSettling:
+    """:class:`_Settling` of ``B`` worlds (per-world settling times and sample counters)."""
+
+    def __init__(self, B, k_met, bstar, groups, agent_groups, threshold, record):
+        self.k_met, self.bstar, self.groups = k_met, bstar, groups
+        self.agent_groups, self.threshold, self.record = agent_groups, threshold, record
+        self.n_met = len(k_met)
+        self.t_s = np.full(B, np.nan)
+        self.k_s = np.zeros(B, dtype=np.int64)
+        self.t_g = {g: np.full(B, np.nan) for g in groups}
+        self.k_g = {g: np.zeros(B, dtype=np.int64) for g in groups}
+        self.k = np.zeros(B, dtype=np.int64)
+
+    def probe(self, t: float, x: np.ndarray, signals: dict) -> dict:
+        g = signals["geometry"]
+        ok = signals["active"] & ~g["collided"]
+        c = np.clip(np.einsum("bki,ki->bk", g["b"][:, self.k_met], self.bstar), -1.0, 1.0)
+        err = np.arccos(c)
+        a = err.sum(axis=1) / self.n_met
+        out: dict = {"alpha": a, WORLDS_KEY: ok}
+        new = ok & np.isnan(self.t_s) & (a < self.threshold)
+        self.t_s[new], self.k_s[new] = t, self.k[new]
+        for name, idx in self.groups.items():
+            ag = err[:, idx].sum(axis=1) / len(idx)
+            out[f"alpha_{name}"] = ag
+            new = ok & np.isnan(self.t_g[name]) & (ag < self.threshold)
+            self.t_g[name][new], self.k_g[name][new] = t, self.k[new]
+        held = signals.get("formation")
+        if held is not None:
+            out["norm"] = held.norms
+            for name, idx in self.agent_groups.items():
+                out[f"norm_{name}"] = np.sqrt(np.sum(held.delta_p[:, idx] ** 2, axis=(1, 2))
+                                              + np.sum(held.delta_o[:, idx] ** 2, axis=(1, 2)))
+        if self.record:
+            out["positions"], out["quaternions"] = g["p"].copy(), g["q"].copy()
+        self.k[ok] += 1
+        return out
+
+    def settled(self, t: float, x: Any, signals: dict) -> np.ndarray:
+        done = ~np.isnan(self.t_s)
+        for v in self.t_g.values():
+            done &= ~np.isnan(v)
+        return done
+
+    def world(self, b: int) -> SimpleNamespace:
+        """World ``b``'s settling memory in the form of :class:`_Settling`."""
+        def t_of(v):
+            return None if np.isnan(v[b]) else float(v[b])
+
+        ts = t_of(self.t_s)
+        return SimpleNamespace(
+            t_s=ts, k_s=None if ts is None else int(self.k_s[b]),
+            t_g={g: t_of(v) for g, v in self.t_g.items()},
+            k_g={g: None if np.isnan(self.t_g[g][b]) else int(self.k_g[g][b])
+                 for g in self.t_g})
+
+
+def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0: np.ndarray,
+                          metric_graph: SensingGraph, metric_b_star: np.ndarray,
+                          rngs: Sequence[np.random.Generator],
+                          settings: SimSettings | None = None,
+                          groups: Mapping[str, np.ndarray] | None = None,
+                          agent_groups: Mapping[str, np.ndarray] | None = None
+                          ) -> list[FormationRun]:
+    """:func:`run_closed_loop` of ``B`` worlds in one batched engine run.
+
+    World ``b`` gives the :class:`FormationRun` of ``run_closed_loop(controller_b,
+    positions0[b], quaternions0[b], ..., rngs[b], ...)`` (same draws from ``rngs[b]``, metrics
+    equal up to the rounding of the vectorised sums, ~1e-15 relative), with its own stop
+    (settled, collision, horizon).
+
+    Parameters
+    ----------
+    controllers : controller or sequence of B controllers
+        One controller with ``step_batch`` (stateless: :class:`SAController`) used for every
+        world in one vectorised call, or one controller per world (stateful ones such as
+        :class:`MAController`: distinct objects, stepped world by world). All on one graph.
+    positions0 : ndarray, shape (B, n, 3)
+    quaternions0 : ndarray, shape (B, n, 4)
+    metric_graph, metric_b_star, settings, groups, agent_groups
+        As :func:`run_closed_loop` (shared by all worlds).
+    rngs : sequence of numpy.random.Generator, length B
+        Each world's noise source.
+
+    Raises
+    ------
+    InvalidInputError
+        Wrong shapes, generators or controllers (a shared stateful controller).
+    DegenerateGeometryError
+        If two agents of a world start at the same point.
+    """
+    st = settings or SimSettings()
+    p = np.array(positions0, dtype=float)
+    q = np.array(quaternions0, dtype=float)
+    n = metric_graph.n
+    if p.ndim != 3 or p.shape[1:] != (n, 3) or q.shape != p.shape[:2] + (4,) or len(p) < 1:
+        raise InvalidInputError(
+            f"batched initial states must be positions (B, {n}, 3) and quaternions "
+            f"(B, {n}, 4), got {p.shape} and {q.shape}")
+    B = len(p)
+    rngs = list(rngs)
+    if len(rngs) != B or not all(isinstance(r, np.random.Generator) for r in rngs):
+        raise InvalidInputError(f"need one numpy.random.Generator per world ({B})")
+    ctls = list(controllers) if isinstance(controllers, (list, tuple)) else [controllers]
+    if len(ctls) == 1 and not hasattr(ctls[0], "step_batch"):
+        if B > 1:
+            raise InvalidInputError(
+                "a controller without step_batch (a stateful one, e.g. MA) cannot be shared "
+                "by the worlds of a batch: give one controller per world")
+    elif len(ctls) not in (1, B) or len({id(c) for c in ctls}) != len(ctls):
+        raise InvalidInputError(f"give one controller, or {B} distinct ones (one per world)")
+    graph = ctls[0].graph
+    if any(c.graph.n != n or not np.array_equal(c.graph.edges, graph.edges) for c in ctls):
+        raise InvalidInputError("every controller of a batch must use the same graph")
+    for b in range(B):
+        check_distinct(p[b])
+    q = q / np.linalg.norm(q, axis=2, keepdims=True)
+    src, dst, k_met, k_ctl = _edge_union(metric_graph, graph)
+    groups = {g: np.asarray(v) for g, v in (groups or {}).items()}
+    agent_groups = {g: np.asarray(v) for g, v in (agent_groups or {}).items() if g in groups}
+    tracker = _BatchSettling(B, k_met, np.asarray(metric_b_star, dtype=float), groups,
+                             agent_groups, st.threshold, st.record)
+    for c in ctls:
+        c.reset()
+    dt = st.dt
+    res = engine_simulate_batch(
+        _BatchPosePlant(dt, ctls[0].sel.planar), np.concatenate([p, q], axis=2), st.horizon,
+        stages=[_BatchGeometry(src, dst, period=dt),
+                _BatchBearings(k_ctl, st.sigma, rngs, st.noise_model, period=dt)],
+        controllers=[_BatchControl(ctls, k_ctl, src[k_ctl], dst[k_ctl], period=dt)],
+        probes=[Probe(tracker.probe)],
+        events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
+                Event("collision", lambda t, x, sig: sig["geometry"]["reasons"])],
+        final_sample=True)
+    return [_finish(res.world(b), tracker.world(b), dt, groups, agent_groups, st.record)
+            for b in range(B)]
+
+
+def simulate_batch(team: Team, controllers: Any, starts: Sequence[Start],
+                   rngs: Sequence[np.random.Generator],
+                   settings: SimSettings | None = None) -> list[FormationRun]:
+    """:func:`simulate` of ``B = len(starts)`` runs on ``team`` in one batched engine call.
+
+    Parameters
+    ----------
+    team : Team
+    controllers : controller or sequence of B controllers
+        See :func:`run_closed_loop_batch` (one :func:`sa_controller` for all worlds, or one
+        :func:`ma_controller` per world).
+    starts : sequence of Start
+    rngs : sequence of numpy.random.Generator
+        One noise generator per run.
+    settings : SimSettings, optional
+
+    Returns
+    -------
+    list of FormationRun
+        Run ``b`` equals ``simulate(team, controller_b, starts[b], rngs[b], settings)``.
+    """
+    ctls = list(controllers) if isinstance(controllers, (list, tuple)) else [controllers]
+    if any(getattr(c, "graph", None) is None or c.graph.n != team.n for c in ctls):
+        raise InvalidInputError(f"the controller is not built for this team of {team.n} agents")
+    if len(starts) < 1:
+        raise InvalidInputError("need at least one start")
+    checked = [check_start(team, s) for s in starts]
+    p = np.stack([c[0] for c in checked])
+    q = np.stack([np.array(s.quaternions, dtype=float) for s in starts])
+    eg = team.edge_groups()
+    ag = team.agent_groups()
+    two = len(ag) == 2
+    return run_closed_loop_batch(controllers, p, q, team.graph, team.b_star, rngs, settings,
+                                 eg if two else None, ag if two else None)
 
 
 # ---------------------------------------------------------------------- the §2.5 preset

@@ -1,0 +1,116 @@
+"""Batched formation runs (hmas.sim.systems.formation.simulate_batch and the formation
+scenario's run_one.batch): every world equals its one-world run (same seeds) to 1e-12."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hmas.control.formation.sa import FormationCommand
+from hmas.errors import InvalidInputError
+from hmas.models.kinematics import selection_arrays
+from hmas.rigidity.graph import SensingGraph
+from hmas.scenarios.formation import FormationConfig, run_config, run_one
+from hmas.scenarios.formation.run import _controller, run_batch, team_of
+from hmas.sim.systems.formation import (
+    SimSettings,
+    run_closed_loop,
+    run_closed_loop_batch,
+    simulate_batch,
+)
+
+SEEDS = [11, 12, 13, 14]
+
+
+def _close(a, b, what):
+    if a is None or b is None or isinstance(a, bool):
+        assert a == b, what
+    else:
+        assert abs(a - b) <= 1e-12 * max(1.0, abs(a)), (what, a, b)
+
+
+def _config(which, horizon, threshold_deg):
+    c = FormationConfig()
+    cfg = run_config(c, which, c.k_c_init if which == "SA" else 1.0)
+    cfg["scenario"] |= {"horizon": horizon, "threshold_deg": threshold_deg}
+    return cfg
+
+
+@pytest.mark.parametrize("which,horizon,threshold", [("SA", 20.0, 0.75), ("MA", 16.0, 3.0)])
+def test_batch_entry_point_equals_run_one(which, horizon, threshold):
+    """SA (one vectorised controller) and MA (a controller per world): the metrics of the
+    batched chunk equal those of run_one seed by seed; the worlds settle at different times
+    and some reach the horizon unsettled."""
+    cfg = _config(which, horizon, threshold)
+    items = [(i, sd) for i, sd in enumerate(SEEDS)]
+    batch = run_batch(cfg, items)
+    assert run_one.batch is run_batch
+    ones = [run_one(cfg, i, sd) for i, sd in items]
+    for one, bat in zip(ones, batch):
+        assert set(one) == set(bat)
+        for k in one:
+            _close(one[k], bat[k], k)
+    t_s = [m["t_s"] for m in ones]
+    assert None in t_s and len({t for t in t_s if t is not None}) >= 2, t_s
+
+
+class _Rammer:
+    """A stub controller on three point agents: agent 0 flies at agent ``target`` with the
+    speed that puts it exactly on it after ``n_hit`` steps (a collision), or stays still."""
+
+    def __init__(self, n_hit, dt):
+        self.graph = SensingGraph.from_edges(3, [(i, j) for i in range(3) for j in range(3)
+                                                 if i != j])
+        self.sel = selection_arrays(["point3"] * 3)
+        self.n_hit, self.dt = n_hit, dt
+
+    def reset(self):
+        pass
+
+    def step(self, b, d, rel, p, q, dt):
+        v = np.zeros((3, 3))
+        if self.n_hit:
+            v[0] = (np.array([1.0, 0.0, 0.0]) - np.array([-1.0, 0.0, 0.0])) / (self.n_hit * dt)
+        return FormationCommand(v.copy(), np.zeros((3, 3)), v, np.zeros((3, 3)))
+
+
+def test_collisions_at_different_times_match_the_one_world_path():
+    """Worlds whose agent 0 hits agent 1 after 12 or 30 steps stop with collided = True at
+    that step, the third reaches the horizon; every metric equals the one-world run."""
+    dt = 0.05
+    p0 = np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0]])
+    q0 = np.tile([1.0, 0.0, 0.0, 0.0], (3, 1))
+    b_star = np.array([[1.0, 0, 0], [0, 1.0, 0], [-1.0, 0, 0], [0, 1.0, 0], [0, -1.0, 0],
+                       [1.0, 0, 0]])
+    st = SimSettings(dt=dt, horizon=3.0, sigma=0.01)
+    hits = [12, 30, 0]
+    ctls = [_Rammer(h, dt) for h in hits]
+    g = ctls[0].graph
+    batch = run_closed_loop_batch(ctls, np.stack([p0] * 3), np.stack([q0] * 3), g, b_star,
+                                  [np.random.default_rng(s) for s in range(3)], st)
+    for h, ctl, s, bat in zip(hits, ctls, range(3), batch):
+        one = run_closed_loop(ctl, p0, q0, g, b_star, np.random.default_rng(s), st)
+        assert one.collided == bat.collided == (h > 0)
+        assert one.steps == bat.steps and one.engine.stop_reason == bat.engine.stop_reason
+        for k in ("E_total", "E2_total"):
+            _close(getattr(one, k), getattr(bat, k), k)
+        np.testing.assert_allclose(bat.alpha, one.alpha, rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(bat.final_positions, one.final_positions)
+    assert [b.steps for b in batch] == [11, 29, 60]
+
+
+def test_batch_rejects_a_shared_stateful_controller_and_bad_rngs():
+    cfg = _config("MA", 5.0, 3.0)
+    s = cfg["scenario"]
+    team = team_of(s)
+    ma = _controller(s, team, "MA", 1.0)
+    from hmas.scenarios.formation.run import _streams
+
+    st = [_streams(s, team, sd)[0] for sd in (1, 2)]
+    rngs = [np.random.default_rng(1), np.random.default_rng(2)]
+    with pytest.raises(InvalidInputError):
+        simulate_batch(team, ma, st, rngs)
+    with pytest.raises(InvalidInputError):
+        simulate_batch(team, [ma, ma], st, rngs)
+    with pytest.raises(InvalidInputError):
+        simulate_batch(team, _controller(s, team, "SA", 1.0), st, rngs[:1])
