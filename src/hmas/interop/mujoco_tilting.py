@@ -158,10 +158,12 @@ def mjcf_xml(params: TiltingParams, *, rotor_mass: float = 0.05, timestep: float
         '  </option>',
         '  <visual><global offwidth="640" offheight="480"/></visual>',
         '  <default><geom contype="0" conaffinity="0"/></default>',
+        '  <asset><texture name="grid" type="2d" builtin="checker" rgb1="0.85 0.85 0.85" '
+        'rgb2="0.6 0.6 0.6" width="64" height="64"/>',
+        '    <material name="grid" texture="grid" texrepeat="20 20"/></asset>',
         '  <worldbody>',
         '    <light pos="0 0 6" dir="0 0 -1" directional="true"/>',
-        '    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 -1.5" '
-        'rgba="0.85 0.85 0.85 1"/>',
+        '    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 -1.5" material="grid"/>',
         '    <body name="body" pos="0 0 0">',
         '      <freejoint name="root"/>',
         f'      <inertial pos="{_fmt(c_body)}" mass="{m_body!r}" fullinertia="{_fmt(full)}"/>',
