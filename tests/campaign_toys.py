@@ -86,6 +86,7 @@ def _toy_run(ctx) -> dict:
                        cfg["runs"], ctx.seed, ctx.out / "campaign.db", ctx.campaign)
     x = res.column("x")
     results = {"mean_x": float(np.mean(x)) if len(x) else None, "n_ok": len(x),
+               "xs": [float(v) for v in x],
                "failed_runs": res.n_failed, "seed": ctx.seed, "config": cfg}
     figures = []
     if cfg["figure"]:
@@ -106,15 +107,25 @@ def _toy_run(ctx) -> dict:
 
 
 def _toy_report(results: dict, out: Path):
-    from hmas.report import Row, Section
+    from hmas.scenarios.comparison import (
+        Section,
+        Tolerance,
+        claim,
+        info,
+        number,
+        one_sample_test,
+    )
 
     ours = results["mean_x"]
+    xs = results.get("xs") or []
     rows = [
-        Row("mean of x", 0.0, ours, "", "|d| < 0.5", "reproduced"
-            if ours is not None and abs(ours) < 0.5 else "differs", source="Toy 1.1"),
-        Row("runs ok", None, results["n_ok"], "", "", "info"),
-        Row("claim: finite", "yes", "yes" if ours is not None else "no", "", "",
-            "holds" if ours is not None else "fails"),
+        number("mean of x", "Toy 1.1", 0.0, ours,
+               Tolerance("absolute", 0.5, "the toy draws x around mu = 0 (a test band)"),
+               precision=4),
+        info("runs ok", "", None, results["n_ok"]),
+        claim("claim: x above -10", "Toy 1.2", "x > -10", ours,
+              one_sample_test(xs, -10.0, "greater") if len(xs) >= 2 else None,
+              reason="" if len(xs) >= 2 else "fewer than 2 runs"),
     ]
     return Section(TOY_NAME, "Toy experiment", rows=rows,
                    figures=[out / f for f in results["figures"]],

@@ -56,7 +56,8 @@ def test_verdict_counts():
 def test_a_broken_report_function_does_not_break_the_report(tmp_path, registered):
     _folder(tmp_path, "boomrep", {"x": 1})
     _folder(tmp_path, "badv", {"x": 1})
-    toy_results = {"mean_x": 0.25, "n_ok": 3, "figures": [], "config": {"mu": 0.0}}
+    toy_results = {"mean_x": 0.25, "n_ok": 3, "xs": [0.2, 0.25, 0.3], "figures": [],
+                   "config": {"mu": 0.0}}
     _folder(tmp_path, "toy", toy_results, meta={
         "seed": 5, "quick": True, "wall_time_s": 1.0, "config": {"runs": 3, "noise": {"sigma": 1}},
         "campaigns": [{"name": "toy/main", "runs": 3, "failed": 0, "computed": 3, "seed": 5,

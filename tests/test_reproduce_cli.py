@@ -56,7 +56,8 @@ def test_cli_exit_codes_and_output(tmp_path, toy, capsys):
     d = tmp_path / "c"
     assert main(_quiet("reproduce", toy, "--out", str(d), "--runs", "5")) == 0
     text = capsys.readouterr().out
-    assert "toy: ok  (1 reproduced, 1 holds, 1 info)" in text
+    line = next(ln for ln in text.splitlines() if ln.startswith("toy: "))
+    assert line == "toy: reproduced 1 · claims held 1 · info 1", line
     assert f"results: {d.resolve()}" in text
     assert json.loads((d / toy / "meta.json").read_text())["config"]["runs"] == 5
 
@@ -140,7 +141,8 @@ def test_resume_needs_out_and_unknown_names_are_errors(toy, capsys):
     with pytest.raises(InvalidConfigError, match="accepted: formation, localization"):
         resolve_names(["formaton"])
     names = resolve_names(["all", toy])
-    assert names[:4] == list(EXPERIMENT_MODULES) and toy in names and len(set(names)) == len(names)
+    assert names[:len(EXPERIMENT_MODULES)] == list(EXPERIMENT_MODULES)
+    assert toy in names and len(set(names)) == len(names)
 
 
 def test_resume_through_reproduce_reuses_stored_runs(tmp_path, toy):

@@ -66,22 +66,34 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         runs=args.runs, options=_campaign_options(args), config_file=args.config,
         overrides={"landing": {"plant": args.plant}} if args.plant else None,
     )
-    verdicts = {}
-    try:
-        verdicts = json.loads((out / "summary.json").read_text())["experiments"]
-    except (OSError, ValueError, KeyError):
-        pass
-    for name, st in status.items():
-        c = verdicts.get(name, {}).get("verdicts")
-        counts = "" if not c or st.startswith("skipped") else (
-            "  (" + ", ".join(f"{v} {k}" for k, v in c.items() if v) + ")")
-        print(f"{name}: {st}{counts}")
+    for line in _status_lines(out, status):
+        print(line)
     if args.log_mcap or args.media:
         for path in _write_media(out, mcap=args.log_mcap, animation=args.media):
             print(f"media:   {path}")
     print(f"results: {out.resolve()}")
     print(f"report:  {(out / 'report.html').resolve()}")
     return 1 if any_failed(status) else 0
+
+
+def _status_lines(out: Path, status: dict) -> list[str]:
+    """One line per experiment: the report's status (verdict counts, ``damaged: ...``; never a
+    bare "ok" beside a failed claim) for experiments that ran, the run status otherwise."""
+    from hmas.errors import HmasError
+    from hmas.report.build import status_lines
+
+    try:
+        rep = dict(line.split(": ", 1) for line in status_lines(out, list(status)))
+    except HmasError:
+        rep = {}
+    lines = []
+    for name, st in status.items():
+        r = rep.get(name, "")
+        if st == "ok" and r and not r.startswith("no report"):
+            lines.append(f"{name}: {r}")
+        else:
+            lines.append(f"{name}: {st}")
+    return lines
 
 
 def _write_media(out: Path, mcap: bool, animation: bool) -> list:
