@@ -20,7 +20,7 @@ Conventions
 * Noise: either ``sigma`` [rad] (scalar or one per seeker, ``Σ_v̄_i = σ_i² I``) or ``cov``
   ``Σ_v̄`` [rad²] (3x3, or one 3x3 per seeker). Following (3.25) the weight is
   ``W = blockdiag(Σ_v̄_i)^-1``, and the covariance reported is (3.19) with ``Σ_n ≈ Σ_v̄``.
-  Errata (REFERENCE.md, §3.5.1): σ = 1° means ``Σ_v̄ = (π/180)² I``.
+  σ = 1° means ``Σ_v̄ = (π/180)² I`` (docs/errata.md#bearing-noise-variance).
 * Iterations (Algorithm 1, with the errata of line 3: ``Δb = b̃_S - f_S(p̂)``): the count is the
   number of updates ``p̂ <- p̂ + Δp̂`` performed, *including* the last one, whose norm is below
   ``eps``. Stopping rule: stop as soon as ``|Δp̂| <= eps`` (converged) or after ``max_iter``
