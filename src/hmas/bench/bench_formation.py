@@ -8,8 +8,14 @@
 * ``formation_sa_run_cpu``: CPU milliseconds per *simulated* second of one noisy 7-agent SA
   run of the ``formation`` experiment (target 10 ms: "milliseconds, not seconds").
 * ``formation_sa_campaign_100``: wall time of 100 SA runs of the ``formation`` experiment on
-  2 worker processes (target 30 s). ``--quick`` runs 10 and reports the time scaled ×10
-  (labelled in the result's ``extra``).
+  2 worker processes through the run function's batch entry point (``run_one.batch``: one
+  batched engine call per chunk, one chunk of 50 per worker; target 1 s), beside its baseline
+  ``formation_sa_campaign_100_one_world`` (the same campaign one world per run). ``--quick``
+  runs 10 and reports the time scaled ×10 (labelled in the result's ``extra``; batches of 5
+  gain less than batches of 50).
+* ``formation_sa_batch_inproc``: the same runs in this process, one world at a time and then
+  batched, interleaved in each repetition (``extra``: both times and their ratio), the
+  comparison least exposed to the load of a shared machine.
 """
 
 from __future__ import annotations
@@ -102,27 +108,66 @@ def _run_cpu_setup(quick: bool):
     return run
 
 
-def _campaign_setup(quick: bool):
-    from hmas.campaign import CampaignOptions, run_campaign
+def one_world_run(config: dict, run_index: int, seed: int) -> dict:
+    """The formation run function without its batch entry point (the one-world baseline)."""
     from hmas.scenarios.formation import run_one
 
-    runs = 10 if quick else 100
+    return run_one(config, run_index, seed)
+
+
+def _campaign(fn, runs: int, chunk: int | None):
+    from hmas.campaign import CampaignOptions, run_campaign
+
     cfg = _scenario_config()
     tmp = tempfile.TemporaryDirectory(prefix="hmas-bench-formation-")
-    opts = CampaignOptions(workers=2, backend="process", progress=False)
+    opts = CampaignOptions(workers=2, backend="process", progress=False, chunk_size=chunk)
     counter = [0]
 
     def run() -> dict:
         counter[0] += 1
         t0 = time.perf_counter()
-        res = run_campaign("bench/formation_sa", run_one, cfg, runs, 1000 + counter[0],
+        res = run_campaign("bench/formation_sa", fn, cfg, runs, 1000 + counter[0],
                            Path(tmp.name) / f"b{counter[0]}.db", opts)
         wall = time.perf_counter() - t0
         return {"value": wall * 100.0 / runs, "runs_measured": runs,
                 "scaled_to_100": runs != 100, "failed": res.n_failed,
-                "k_c": cfg["gain"]}
+                "k_c": cfg["gain"], "chunk_size": chunk}
 
     run.close = tmp.cleanup  # type: ignore[attr-defined]
+    return run
+
+
+def _campaign_one_world_setup(quick: bool):
+    return _campaign(one_world_run, 10 if quick else 100, None)
+
+
+def _campaign_setup(quick: bool):
+    from hmas.scenarios.formation import run_one
+
+    runs = 10 if quick else 100
+    return _campaign(run_one, runs, runs // 2)  # one batched chunk per worker
+
+
+def _interleaved_setup(quick: bool):
+    """Same runs, in this process: one-world loop then one batched call, alternately."""
+    from hmas.scenarios.formation.run import run_batch
+
+    cfg = _scenario_config()
+    runs = 6 if quick else 20
+    items = [(i, 500 + i) for i in range(runs)]
+    one_s: list[float] = []
+
+    def run() -> dict:
+        t0 = time.perf_counter()
+        for i, sd in items:
+            one_world_run(cfg, i, sd)
+        t1 = time.perf_counter()
+        run_batch(cfg, items)
+        t2 = time.perf_counter()
+        one_s.append(t1 - t0)
+        return {"value": t2 - t1, "one_world_s": t1 - t0, "ratio": (t1 - t0) / (t2 - t1),
+                "one_world_all_s": list(one_s), "runs": runs}
+
     return run
 
 
@@ -142,7 +187,19 @@ register_benchmark(Benchmark(
     description="CPU ms per simulated second, noisy 7-agent SA run of the formation experiment",
 ))
 register_benchmark(Benchmark(
-    name="formation_sa_campaign_100", setup=_campaign_setup, unit="s", target=30.0, repeat=1,
+    name="formation_sa_campaign_100_one_world", setup=_campaign_one_world_setup, unit="s",
+    repeat=1, quick_repeat=1, warmup=0,
+    description="100 SA runs, one world per run, on 2 workers (quick: 10 runs, x10)",
+))
+register_benchmark(Benchmark(
+    name="formation_sa_campaign_100", setup=_campaign_setup, unit="s", target=1.0, repeat=1,
+    quick_repeat=1, warmup=0, baseline="formation_sa_campaign_100_one_world",
+    description="100 SA runs through the campaign's batch entry point (one batched chunk "
+                "per worker, 2 workers; quick: 10 runs, x10)",
+))
+register_benchmark(Benchmark(
+    name="formation_sa_batch_inproc", setup=_interleaved_setup, unit="s", repeat=3,
     quick_repeat=1, warmup=0,
-    description="100 SA runs of the formation experiment on 2 workers (quick: 10 runs, x10)",
+    description="20 SA runs in this process, batched; extra: the same runs one world at a "
+                "time measured interleaved with it, and the ratio (quick: 6 runs)",
 ))

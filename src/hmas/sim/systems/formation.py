@@ -818,10 +818,11 @@ def simulate(team: Team, controller: Any, start: Start, rng: np.random.Generator
 
 # ---------------------------------------------------------------------- batched worlds
 class BatchCommand(NamedTuple):
-    """Commands of ``B`` worlds for one period: padded ``delta_p``, ``delta_o`` and body
-    velocities ``v``, ``w`` (B, n, 3), ``norms`` ‖δ‖ per world (B,), and the rotations ``R``
-    (B, n, 3, 3) of the state they were computed at (zeros for worlds not commanded)."""
+    """Commands of the worlds ``idx`` (k,) of a batch for one period: padded ``delta_p``,
+    ``delta_o`` and body velocities ``v``, ``w`` (k, n, 3), ``norms`` ‖δ‖ per world (k,), and
+    the rotations ``R`` (k, n, 3, 3) of the state they were computed at."""
 
+    idx: np.ndarray
     delta_p: np.ndarray
     delta_o: np.ndarray
     v: np.ndarray
@@ -832,23 +833,28 @@ class BatchCommand(NamedTuple):
 
 @dataclass(frozen=True)
 class _BatchPosePlant:
-    """:class:`PosePlant` of ``B`` worlds: state (B, n, 7), command a :class:`BatchCommand`."""
+    """:class:`PosePlant` of ``B`` worlds: state (B, n, 7); only the worlds of the
+    :class:`BatchCommand` move (the others are stopped: the engine freezes them)."""
 
     dt: float
     planar: np.ndarray
 
     def step(self, x: np.ndarray, u: BatchCommand, t: float) -> np.ndarray:
-        B, n, _ = x.shape
-        p, q = step_poses(x[..., :3].reshape(B * n, 3), x[..., 3:].reshape(B * n, 4),
-                          u.v.reshape(B * n, 3), u.w.reshape(B * n, 3), self.dt,
-                          np.tile(self.planar, B), u.R.reshape(B * n, 3, 3))
-        return np.concatenate([p.reshape(B, n, 3), q.reshape(B, n, 4)], axis=2)
+        k, n = len(u.idx), x.shape[1]
+        xa = x[u.idx]
+        p, q = step_poses(xa[..., :3].reshape(k * n, 3), xa[..., 3:].reshape(k * n, 4),
+                          u.v.reshape(k * n, 3), u.w.reshape(k * n, 3), self.dt,
+                          np.tile(self.planar, k), u.R.reshape(k * n, 3, 3))
+        out = x.copy()
+        out[u.idx] = np.concatenate([p.reshape(k, n, 3), q.reshape(k, n, 4)], axis=2)
+        return out
 
 
 @dataclass
 class _BatchGeometry:
-    """:class:`_Geometry` of ``B`` worlds; ``collided`` is a bool mask (B,), ``reasons`` the
-    collision messages (None for the others)."""
+    """:class:`_Geometry` of the running worlds ``idx`` of a batch (compact arrays, k worlds);
+    ``collided`` is a bool mask (k,), ``reasons`` the collision messages per world of the
+    batch (None for the others)."""
 
     src: np.ndarray
     dst: np.ndarray
@@ -856,25 +862,28 @@ class _BatchGeometry:
     period: float = 0.05
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> dict:
-        B, n, _ = x.shape
-        p, q = x[..., :3], x[..., 3:]
-        R = rotations(q.reshape(B * n, 4)).reshape(B, n, 3, 3)
+        idx = np.flatnonzero(signals["active"])
+        xa = x[idx]
+        k, n, _ = xa.shape
+        p, q = xa[..., :3], xa[..., 3:]
+        R = rotations(q.reshape(k * n, 4)).reshape(k, n, 3, 3)
         diff = p[:, self.dst] - p[:, self.src]
         d = np.sqrt(np.einsum("bki,bki->bk", diff, diff))
         coll = d.min(axis=1) <= 1e-9
-        reasons: list = [None] * B
+        reasons: list = [None] * x.shape[0]
         if coll.any():
-            for b in np.flatnonzero(coll):
-                k = int(np.argmin(d[b]))
-                reasons[b] = f"agents {self.src[k]} and {self.dst[k]} collided"
+            for c in np.flatnonzero(coll):
+                e = int(np.argmin(d[c]))
+                reasons[idx[c]] = f"agents {self.src[e]} and {self.dst[e]} collided"
             d = np.where(coll[:, None], 1.0, d)  # placeholder: those worlds stop now
         b = np.einsum("bkji,bkj->bki", R[:, self.src], diff) / d[..., None]
-        return {"R": R, "d": d, "b": b, "p": p, "q": q, "collided": coll, "reasons": reasons}
+        return {"idx": idx, "R": R, "d": d, "b": b, "p": p, "q": q, "collided": coll,
+                "reasons": reasons}
 
 
 @dataclass
 class _BatchBearings:
-    """:class:`_Bearings` of ``B`` worlds: each running world draws from its own generator."""
+    """:class:`_Bearings` of the running worlds: each draws from its own generator."""
 
     k_ctl: np.ndarray
     sigma: float
@@ -885,14 +894,15 @@ class _BatchBearings:
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         g = signals["geometry"]
-        return measure_bearings_batch(g["b"][:, self.k_ctl], self.sigma, self.rngs,
-                                      signals["active"] & ~g["collided"], self.model)
+        return measure_bearings_batch(g["b"][:, self.k_ctl], self.sigma,
+                                      [self.rngs[i] for i in g["idx"]], ~g["collided"],
+                                      self.model)
 
 
 @dataclass
 class _BatchControl:
-    """:class:`_Control` of ``B`` worlds: one vectorised call of a stateless controller with
-    ``step_batch`` (SA), or one stateful controller per world (MA) stepped in turn."""
+    """:class:`_Control` of the running worlds: one vectorised call of a stateless
+    controller with ``step_batch`` (SA), or one stateful controller per world (MA)."""
 
     controllers: Sequence[Any]
     k_ctl: np.ndarray
@@ -903,7 +913,7 @@ class _BatchControl:
 
     def step(self, t: float, signals: dict) -> BatchCommand:
         g = signals["geometry"]
-        act = signals["active"] & ~g["collided"]
+        ok = ~g["collided"]
         d_c = g["d"][:, self.k_ctl]
         R = g["R"]
         rel = np.einsum("bkji,bkjl->bkil", R[:, self.c_src], R[:, self.c_dst])
@@ -911,22 +921,22 @@ class _BatchControl:
         if len(self.controllers) == 1:
             dp, do, v, w = self.controllers[0].step_batch(bm, d_c, rel)
             for a in (dp, do, v, w):
-                a[~act] = 0.0
+                a[~ok] = 0.0
         else:
             dp, do, v, w = (np.zeros(R.shape[:2] + (3,)) for _ in range(4))
-            for b in np.flatnonzero(act):
-                cmd = self.controllers[b].step(bm[b], d_c[b], rel[b], g["p"][b], g["q"][b],
-                                               self.period)
-                dp[b], do[b], v[b], w[b] = cmd.delta_p, cmd.delta_o, cmd.v, cmd.w
+            for c in np.flatnonzero(ok):
+                cmd = self.controllers[g["idx"][c]].step(bm[c], d_c[c], rel[c], g["p"][c],
+                                                         g["q"][c], self.period)
+                dp[c], do[c], v[c], w[c] = cmd.delta_p, cmd.delta_o, cmd.v, cmd.w
         norms = np.sqrt(np.sum(dp ** 2, axis=(1, 2)) + np.sum(do ** 2, axis=(1, 2)))
-        return BatchCommand(dp, do, v, w, norms, R)
+        return BatchCommand(g["idx"], dp, do, v, w, norms, R)
 
 
 class _BatchSettling:
     """:class:`_Settling` of ``B`` worlds (per-world settling times and sample counters)."""
 
     def __init__(self, B, k_met, bstar, groups, agent_groups, threshold, record):
-        self.k_met, self.bstar, self.groups = k_met, bstar, groups
+        self.B, self.k_met, self.bstar, self.groups = B, k_met, bstar, groups
         self.agent_groups, self.threshold, self.record = agent_groups, threshold, record
         self.n_met = len(k_met)
         self.t_s = np.full(B, np.nan)
@@ -935,28 +945,36 @@ class _BatchSettling:
         self.k_g = {g: np.zeros(B, dtype=np.int64) for g in groups}
         self.k = np.zeros(B, dtype=np.int64)
 
+    def _full(self, idx: np.ndarray, v: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.B)
+        out[idx] = v
+        return out
+
     def probe(self, t: float, x: np.ndarray, signals: dict) -> dict:
         g = signals["geometry"]
-        ok = signals["active"] & ~g["collided"]
+        idx = g["idx"]
+        ok = np.zeros(self.B, dtype=bool)
+        ok[idx] = ~g["collided"]
         c = np.clip(np.einsum("bki,ki->bk", g["b"][:, self.k_met], self.bstar), -1.0, 1.0)
         err = np.arccos(c)
-        a = err.sum(axis=1) / self.n_met
+        a = self._full(idx, err.sum(axis=1) / self.n_met)
         out: dict = {"alpha": a, WORLDS_KEY: ok}
         new = ok & np.isnan(self.t_s) & (a < self.threshold)
         self.t_s[new], self.k_s[new] = t, self.k[new]
-        for name, idx in self.groups.items():
-            ag = err[:, idx].sum(axis=1) / len(idx)
+        for name, e_idx in self.groups.items():
+            ag = self._full(idx, err[:, e_idx].sum(axis=1) / len(e_idx))
             out[f"alpha_{name}"] = ag
             new = ok & np.isnan(self.t_g[name]) & (ag < self.threshold)
             self.t_g[name][new], self.k_g[name][new] = t, self.k[new]
         held = signals.get("formation")
         if held is not None:
-            out["norm"] = held.norms
-            for name, idx in self.agent_groups.items():
-                out[f"norm_{name}"] = np.sqrt(np.sum(held.delta_p[:, idx] ** 2, axis=(1, 2))
-                                              + np.sum(held.delta_o[:, idx] ** 2, axis=(1, 2)))
+            out["norm"] = self._full(held.idx, held.norms)
+            for name, a_idx in self.agent_groups.items():
+                out[f"norm_{name}"] = self._full(held.idx, np.sqrt(
+                    np.sum(held.delta_p[:, a_idx] ** 2, axis=(1, 2))
+                    + np.sum(held.delta_o[:, a_idx] ** 2, axis=(1, 2))))
         if self.record:
-            out["positions"], out["quaternions"] = g["p"].copy(), g["q"].copy()
+            out["positions"], out["quaternions"] = x[..., :3].copy(), x[..., 3:].copy()
         self.k[ok] += 1
         return out
 
