@@ -60,11 +60,15 @@ def test_distributed_experiment_schema_report_and_reproducibility(tmp_path):
     ring = next(c for c in stored["cases"] if c["graph"] == "ring")
     comp = next(c for c in stored["cases"] if c["graph"] == "complete" and c["n_seekers"] == 8)
     assert ring["algebraic_connectivity"] < comp["algebraic_connectivity"]
+    st = stored["rounds_study"]  # tolerance against rounds: enough rounds reach centralized
+    for kind in ("ring", "knn"):
+        diffs = st[kind]["max_abs_diff_m"]
+        assert diffs[-1] <= 1e-8 < diffs[0] and st[kind]["status"][-1] == "ok"
     for f in stored["figures"]:
         assert (tmp_path / "a" / "localization_distributed" / f).stat().st_size > 0
     sec = get_experiment("localization_distributed").report(
         stored, tmp_path / "a" / "localization_distributed")
-    assert isinstance(sec, Section) and len(sec.figures) == 3
+    assert isinstance(sec, Section) and len(sec.figures) == 4
     assert any(row.kind == "number" for row in sec.rows)
     assert r["cases"] == stored["cases"]
     from hmas.scenarios.localization_distributed import trial

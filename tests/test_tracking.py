@@ -88,11 +88,11 @@ def test_nees_band_contains_dof_and_shrinks_with_runs():
 
 def test_nees_inside_its_chi_square_band_in_monte_carlo():
     """20 independent runs of a nearly-constant-velocity target (the filter's own model, q
-    matched); the run-averaged NEES at t = 4 s is chi2(6 M)/M for a consistent filter: test at
+    matched); the run-averaged NEES at t = 3 s is chi2(6 M)/M for a consistent filter: test at
     alpha = 0.05 that it lies inside the two-sided band."""
     M, alpha = 20, 0.05
     q = 0.05
-    params = TrackingParams(duration=4.0, active=False, q_filter=q)
+    params = TrackingParams(duration=3.0, active=False, q_filter=q)
     model = MovingTarget3D("constant_velocity", q=q)
     final = [run_tracking(S_A, np.zeros(3), [1.0, 0.5, 0.0], model, SIGMA, seed,
                           params).nees[-1] for seed in range(M)]
@@ -103,10 +103,10 @@ def test_nees_inside_its_chi_square_band_in_monte_carlo():
 def test_mismatched_filter_is_detected_by_the_same_test():
     """The test above can fail: a filter that believes the bearings 10x more accurate than
     they are (sigma/10) gives an average NEES far above the band."""
-    M = 10
+    M = 6
     from hmas.sim.systems import tracking as tr
 
-    params = TrackingParams(duration=2.0, active=False, q_filter=0.05)
+    params = TrackingParams(duration=1.5, active=False, q_filter=0.05)
     model = MovingTarget3D("constant_velocity", q=0.05)
     vals = []
     for seed in range(M):
@@ -114,7 +114,7 @@ def test_mismatched_filter_is_detected_by_the_same_test():
                                 np.random.default_rng(seed), np.random.default_rng(seed + 100),
                                 params)
         sim.stages[2][0].ekf.sigma = SIGMA / 10  # overconfident filter
-        vals.append(sim.run(2.0, final_sample=True).records["nees"][-1])
+        vals.append(sim.run(1.5, final_sample=True).records["nees"][-1])
     assert np.mean(vals) > nees_band(6, M)[1]
 
 

@@ -44,6 +44,21 @@ def figures(out: Path, results: dict) -> list[str]:
            title=f"distributed IWLS, {results['config']['rounds']} consensus rounds per sum")
     ax.legend(fontsize=6, ncol=2)
     files.append(_save(plt, fig, out / "distributed_error_vs_connectivity.png"))
+    st = results.get("rounds_study")
+    if st:
+        fig, ax = plt.subplots(figsize=(7, 4.5))
+        for kind, col in (("ring", "tab:blue"), ("knn", "tab:orange")):
+            k = st[kind]
+            y = [np.nan if v is None else max(v, floor) for v in k["max_abs_diff_m"]]
+            ax.plot(st["rounds"], y, "o-", color=col,
+                    label=f"{kind}: max |p̂_i - p̂_c| (λ₂ = {k['algebraic_connectivity']:.3g})")
+            ax.plot(st["rounds"], np.maximum(k["bound"], floor), ":", color=col,
+                    label=f"{kind}: consensus bound ρ^r (ρ = {k['mixing_rate']:.4g})")
+        ax.set(xscale="log", yscale="log", xlabel="consensus rounds per sum r",
+               ylabel="[m] / relative", title=f"tolerance against rounds, "
+                                               f"n = {st['n_seekers']}")
+        ax.legend(fontsize=7)
+        files.append(_save(plt, fig, out / "distributed_error_vs_rounds.png"))
     a = results["active_sensing"]
     s = a["series"]
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)

@@ -55,6 +55,17 @@ def rows(results: dict) -> list:
     out: list = []
     for k, c in enumerate(results["cases"]):
         out += _case_rows(k, c)
+    st = results.get("rounds_study")
+    if st:
+        for kind in ("ring", "knn"):
+            k = st[kind]
+            out.append(info(
+                f"n = {st['n_seekers']}, {kind} graph: max |distributed - centralized| with "
+                f"{st['rounds'][-1]} rounds per sum", _REF, 0.0, k["max_abs_diff_m"][-1],
+                unit="m", key=f"rounds_study.{kind}.max_abs_diff_m",
+                note="rounds " + ", ".join(str(r) for r in st["rounds"]) + " give " + ", ".join(
+                    "–" if v is None else f"{v:.2g}" for v in k["max_abs_diff_m"])
+                     + f" m; bound ρ^r with ρ = {k['mixing_rate']:.4g}"))
     a = results["active_sensing"]
     src = "centralized active sensing §3.4 (this project)"
     out += [

@@ -39,7 +39,11 @@ from hmas.sim.systems.distributed_sensing import (
     run_distributed_sensing,
 )
 
-__all__ = ["cases", "trial", "aggregate", "run_active", "compute", "run_experiment"]
+__all__ = ["cases", "trial", "aggregate", "rounds_study", "run_active", "compute",
+           "run_experiment"]
+
+STUDY_ROUNDS = (1, 3, 10, 30, 100, 300, 1000)
+"""Consensus rounds per sum of :func:`rounds_study`."""
 
 
 def cases(cfg: dict) -> list[tuple[str, int, str, bool]]:
@@ -128,6 +132,34 @@ def aggregate(cfg: dict, metrics: list) -> list[dict]:
     return out
 
 
+def rounds_study(cfg: DistributedConfig, seed: int) -> dict:
+    """Tolerance against rounds: one bearing set of the first team size on the ring and the
+    knn graph, solved with each of :data:`STUDY_ROUNDS` rounds per sum; the difference to the
+    centralized estimate beside the consensus bound ``ρ^r``."""
+    n = int(cfg.n_seekers[0])
+    rng = np.random.default_rng(derive_seed(seed, 1, STREAM + 1))
+    u = rng.normal(size=(n, 3))
+    pt = np.asarray(TARGET)
+    P = pt + cfg.shell_radius_m * u / np.linalg.norm(u, axis=1, keepdims=True)
+    sigma = float(np.deg2rad(cfg.sigma_deg))
+    B = perturb_bearings(bearing_function(pt, P), isotropic_cov(sigma), rng)
+    c = localize(P, B, sigma=sigma, eps=cfg.eps, max_iter=cfg.max_iter)
+    out: dict = {"n_seekers": n, "rounds": list(STUDY_ROUNDS)}
+    for kind in ("ring", "knn"):
+        g = make_graph(kind, P, k=min(cfg.knn_k, n - 1))
+        diffs, status = [], []
+        for r in STUDY_ROUNDS:
+            d = distributed_localize(P, B, g, sigma=sigma, rounds=r, eps=cfg.eps,
+                                     max_iter=cfg.max_iter)
+            diffs.append(float(np.max(np.abs(d.estimates - c.estimate))) if d.ok.all()
+                         else None)
+            status.append(d.status)
+        out[kind] = {"algebraic_connectivity": g.algebraic_connectivity,
+                     "mixing_rate": g.mixing_rate, "max_abs_diff_m": diffs, "status": status,
+                     "bound": [g.mixing_rate ** r for r in STUDY_ROUNDS]}
+    return out
+
+
 def run_active(cfg: DistributedConfig, seed: int) -> tuple:
     """Centralized and distributed active sensing from :data:`ACTIVE_START`, one seed."""
     a_seed = derive_seed(seed, 0, STREAM + 1)
@@ -173,13 +205,14 @@ def compute(cfg: DistributedConfig, seed: int, store, options=None) -> dict:
     res = run_campaign("localization_distributed", trial, c, runs=cfg.runs * n_cases,
                        seed=seed, store=store, options=options, stream=STREAM)
     wall = time.perf_counter() - t0
+    study = rounds_study(cfg, seed)
     t1 = time.perf_counter()
     cen, dis = run_active(cfg, seed)
     return to_jsonable({
         "seed": int(seed), "config": c, "trials": cfg.runs, "sigma_rad": np.deg2rad(cfg.sigma_deg),
         "cases": aggregate(c, res.metrics), "failed_runs": res.n_failed,
         "errors": {str(k): v for k, v in list(res.errors.items())[:5]},
-        "monte_carlo_wall_time_s": wall,
+        "monte_carlo_wall_time_s": wall, "rounds_study": study,
         "active_sensing": {**_active_summary(cen, dis), "graph": cfg.active_graph,
                            "wall_time_s": time.perf_counter() - t1},
     })
