@@ -127,8 +127,8 @@ def commands_to_body(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
 def commands_to_body_batch(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray]:
     """:func:`commands_to_body` for ``B`` worlds of the same agents: commands (B, n, 3)."""
-    v = np.einsum("nij,bnj->bni", sel.S_p, delta_p)
-    w = np.einsum("nij,bnj->bni", sel.S_o, delta_o)
+    v = np.matmul(sel.S_p, delta_p[..., None])[..., 0]
+    w = np.matmul(sel.S_o, delta_o[..., None])[..., 0]
     return v, w
 
 

@@ -252,11 +252,11 @@ def sa_command_batch(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray,
     wgt = 1.0 / distances if scaling == "inverse" else distances
     dots = np.einsum("bki,ki->bk", b_meas, b_star)
     g = wgt[..., None] * (b_star - dots[..., None] * b_meas)
-    t = np.einsum("bkji,bkj->bki", rel_rot, g)
+    t = np.matmul(rel_rot.swapaxes(-1, -2), g[..., None])[..., 0]
     u_p = k_c * (_apply_op(topo.in_op, t) - _apply_op(topo.out_op, g))
     u_o = k_c * _apply_op(topo.out_op, cross(b_star, b_meas))
-    dp = np.einsum("nji,bnj->bni", sel.S_p, u_p)
-    do = np.einsum("nji,bnj->bni", sel.S_o, u_o)
+    dp = np.matmul(sel.S_p.swapaxes(-1, -2), u_p[..., None])[..., 0]
+    do = np.matmul(sel.S_o.swapaxes(-1, -2), u_o[..., None])[..., 0]
     return dp, do
 
 

@@ -876,7 +876,7 @@ class _BatchGeometry:
                 e = int(np.argmin(d[c]))
                 reasons[idx[c]] = f"agents {self.src[e]} and {self.dst[e]} collided"
             d = np.where(coll[:, None], 1.0, d)  # placeholder: those worlds stop now
-        b = np.einsum("bkji,bkj->bki", R[:, self.src], diff) / d[..., None]
+        b = np.matmul(R[:, self.src].swapaxes(-1, -2), diff[..., None])[..., 0] / d[..., None]
         return {"idx": idx, "R": R, "d": d, "b": b, "p": p, "q": q, "collided": coll,
                 "reasons": reasons}
 
@@ -916,7 +916,7 @@ class _BatchControl:
         ok = ~g["collided"]
         d_c = g["d"][:, self.k_ctl]
         R = g["R"]
-        rel = np.einsum("bkji,bkjl->bkil", R[:, self.c_src], R[:, self.c_dst])
+        rel = np.matmul(R[:, self.c_src].swapaxes(-1, -2), R[:, self.c_dst])
         bm = signals["bearings"]
         if len(self.controllers) == 1:
             dp, do, v, w = self.controllers[0].step_batch(bm, d_c, rel)
