@@ -494,7 +494,8 @@ def fly_on(plant: str, traj_id: int, controller: str, params: TiltingParams | st
     -------
     dict
         ``e_p_cm``, ``e_theta_mrad``, ``e_p_max_cm`` over ``[t_start, duration]`` (None when
-        the run stopped early), ``stop_reason``, ``t`` (K,), ``x`` (K, 25), ``p_ref`` (K, 3).
+        the run stopped early), ``stop_reason``, ``t_stop`` [s] (end of the run),
+        ``t`` (K,), ``x`` (K, 25), ``p_ref`` (K, 3).
     """
     from hmas.control.tilting.trajectory import trajectory
     from hmas.sim.systems.tilting import SimConfig, build_loop
@@ -512,7 +513,8 @@ def fly_on(plant: str, traj_id: int, controller: str, params: TiltingParams | st
         sim.plant = mp
     res = sim.run(cfg.duration, final_sample=True)
     rec = res.records
-    out = {"stop_reason": res.stop_reason, "t": rec["t"], "x": rec["x"], "p_ref": rec["p_ref"]}
+    out = {"stop_reason": res.stop_reason, "t_stop": float(res.t), "t": rec["t"], "x": rec["x"],
+           "p_ref": rec["p_ref"]}
     if res.stop_reason in ("diverged", "divergence"):
         out.update(e_p_cm=None, e_theta_mrad=None, e_p_max_cm=None)
     else:
@@ -540,7 +542,7 @@ def flight_comparison(traj_ids: Sequence[int] = (1, 2, 3), controllers: Sequence
     -------
     list of dict
         One per (trajectory, controller): ``traj``, ``controller``, ``hmas`` and ``mujoco``
-        metrics (``e_p_cm``, ``e_theta_mrad``, ``e_p_max_cm``, ``stop_reason``) and
+        metrics (``e_p_cm``, ``e_theta_mrad``, ``e_p_max_cm``, ``stop_reason``, ``t_stop``) and
         ``max_dp_cm``, the largest distance between the two flown positions at the logged
         times [cm], and ``x_mujoco`` (K, 25) the states flown on MuJoCo (for
         :func:`render_gif`).
@@ -552,7 +554,7 @@ def flight_comparison(traj_ids: Sequence[int] = (1, 2, 3), controllers: Sequence
             b = fly_on("mujoco", k, c, params, substeps=substeps, **settings)
             n = min(len(a["t"]), len(b["t"]))
             dp = float(100 * np.max(np.linalg.norm(a["x"][:n, 0:3] - b["x"][:n, 0:3], axis=1)))
-            keep = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "stop_reason")
+            keep = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "stop_reason", "t_stop")
             rows.append({"traj": k, "controller": c, "hmas": {q: a[q] for q in keep},
                          "mujoco": {q: b[q] for q in keep}, "max_dp_cm": dp,
                          "x_mujoco": b["x"]})
@@ -647,7 +649,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"[{t_start:g}, {a.duration:g}] s "
               "(e_p mean position error [cm], e_theta mean attitude error [mrad])")
         print(f"{'traj':>4s} {'ctrl':>5s} {'e_p hmas':>9s} {'e_p mujoco':>11s} "
-              f"{'e_th hmas':>10s} {'e_th mujoco':>12s} {'max |dp| cm':>12s}")
+              f"{'e_th hmas':>10s} {'e_th mujoco':>12s} {'max |dp| cm':>12s}  stop hmas / mujoco")
         for r in fr:
             h, m = r["hmas"], r["mujoco"]
 
@@ -656,7 +658,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             print(f"{r['traj']:4d} {r['controller']:>5s} {f(h['e_p_cm']):>9s} "
                   f"{f(m['e_p_cm']):>11s} {f(h['e_theta_mrad']):>10s} "
-                  f"{f(m['e_theta_mrad']):>12s} {r['max_dp_cm']:12.4f}")
+                  f"{f(m['e_theta_mrad']):>12s} {r['max_dp_cm']:12.4f}  "
+                  f"{h['stop_reason']} {h['t_stop']:.3f} s / {m['stop_reason']} "
+                  f"{m['t_stop']:.3f} s")
         if a.gif:
             x = next(r["x_mujoco"] for r in fr)
             print("gif:", render_gif(a.gif, x, a.params))
