@@ -114,3 +114,15 @@ def test_batch_rejects_a_shared_stateful_controller_and_bad_rngs():
         simulate_batch(team, [ma, ma], st, rngs)
     with pytest.raises(InvalidInputError):
         simulate_batch(team, _controller(s, team, "SA", 1.0), st, rngs[:1])
+
+
+def test_batch_result_does_not_depend_on_the_chunk():
+    """A world's metrics are the same bit for bit whether it runs alone or with others (the
+    campaign's chunking never changes stored results)."""
+    cfg = _config("SA", 6.0, 3.0)
+    items = [(0, 21), (1, 22), (2, 23)]
+    together = run_batch(cfg, items)
+    alone = [run_batch(cfg, [it])[0] for it in items]
+    reordered = run_batch(cfg, items[::-1])[::-1]
+    assert [repr(m) for m in together] == [repr(m) for m in alone] == \
+        [repr(m) for m in reordered]
