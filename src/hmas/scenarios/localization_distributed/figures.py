@@ -15,7 +15,6 @@ _MARK = {"complete": "o", "path": "s", "ring": "^", "knn": "v", "random_geometri
 
 
 def _save(plt, fig, path: Path) -> str:
-    fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
     return path.name

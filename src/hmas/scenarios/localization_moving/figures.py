@@ -30,7 +30,6 @@ def figures(out: Path, results: dict) -> list[str]:
     ax.set(xlabel="t [s]", ylabel="RMSE of the position [m]", yscale="log",
            title=f"bearing-only EKF tracking, {results['cases'][0]['runs']} runs")
     ax.legend(fontsize=8)
-    fig.tight_layout()
     fig.savefig(out / "moving_rmse.png", dpi=90)
     plt.close(fig)
     files.append("moving_rmse.png")
@@ -46,7 +45,6 @@ def figures(out: Path, results: dict) -> list[str]:
         ax.set(xlabel="t [s]", yscale="log", title=motion.replace("_", " "))
         ax.legend(fontsize=7)
     axes[0].set_ylabel("NEES (6 dof), average over runs")
-    fig.tight_layout()
     fig.savefig(out / "moving_nees.png", dpi=90)
     plt.close(fig)
     files.append("moving_nees.png")
