@@ -238,7 +238,7 @@ def test_controller_config_rejects(field, value):
 @pytest.mark.parametrize("field, value", [
     ("takeoff_timeout", math.inf), ("mission_timeout", math.nan), ("hover_safe_timeout", 0.0),
     ("touchdown_alt", -0.01), ("abort_xy", math.nan), ("max_landing_attempts", 0),
-    ("z_land_end", 3.0), ("converge_dwell", math.inf), ("tracking_duration", math.nan)])
+    ("z_land_end", -3.0), ("converge_dwell", math.inf), ("tracking_duration", math.nan)])
 def test_supervisor_config_rejects(field, value):
     with pytest.raises(InvalidConfigError, match=field):
         SupervisorConfig(**{field: value})

@@ -35,10 +35,12 @@ from hmas.models.quadrotor import (
 __all__ = ["landing_step_fn", "plant_realtime_fn"]
 
 
-def landing_step_fn(backend: str):
-    """A zero-argument function doing one NMPC step and returning its time [ms]."""
+def landing_step_fn(backend: str, disturbance: bool = False):
+    """A zero-argument function doing one NMPC step and returning its time [ms];
+    ``disturbance``: the offset-free OCP of issue 14 (parameters ``[δ, d]``, a 0.5 m/s²
+    disturbance)."""
     veh = iris()
-    desc = landing_ocp(veh.mass, LandingWeights.simulation())
+    desc = landing_ocp(veh.mass, LandingWeights.simulation(), disturbance=disturbance)
     try:
         solver = build_landing_solver(desc, backend)
     except BackendUnavailableError as err:
@@ -46,7 +48,9 @@ def landing_step_fn(backend: str):
     N = desc.N
     yref = np.zeros((N, desc.ny))
     yref[:, 7] = veh.mass * G
-    params = np.zeros((N + 1, 1))
+    params = np.zeros((N + 1, desc.n_params))
+    if disturbance:
+        params[:, 1] = 0.5
     state = {"k": 0}
 
     def fn():
@@ -80,6 +84,22 @@ for _name, _backend, _target, _rep, _qrep in (
         quick_repeat=_qrep,
         warmup=3,
         description=f"landing NMPC (5.10)-(5.12), N=50, Ts=30 ms, one step, backend {_backend}",
+    ))
+
+for _name, _backend, _target in (
+    ("nmpc_landing_offset_free_N50_casadi", "casadi", 3.0),
+    ("nmpc_landing_offset_free_N50_acados", "acados", 1.0),
+):
+    register_benchmark(Benchmark(
+        name=_name,
+        setup=lambda quick, b=_backend: landing_step_fn(b, disturbance=True),
+        unit="ms",
+        target=_target,
+        repeat=200,
+        quick_repeat=40,
+        warmup=3,
+        description=f"offset-free landing NMPC (issue 14: disturbance parameters), N=50, "
+                    f"backend {_backend}",
     ))
 
 

@@ -138,6 +138,8 @@ class RelativeKFParams:
     gate_max_rejects : int
         After this many consecutive rejections of one kind the next sample is accepted and
         re-initialises that part of the state (the estimate, not the sensor, was wrong).
+    q_dist : float
+        Process noise of the disturbance state (``disturbance=True`` only) [m²/s⁴ per Ts].
     """
 
     Ts: float = 0.03
@@ -149,9 +151,10 @@ class RelativeKFParams:
     p0_vel: float = 1.0
     gate_prob: float = 0.9999
     gate_max_rejects: int = 10
+    q_dist: float = 5e-3
 
     def __post_init__(self) -> None:
-        for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel"):
+        for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel", "q_dist"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):
                 raise InvalidConfigError(f"KF parameter {k} must be a finite number > 0, "
@@ -170,10 +173,17 @@ class RelativeKF:
     The filter starts uninitialised; the first full measurement sets ``p_r`` (and ``v_r = 0``).
     An altitude-only update (``H = e3`` on the position) keeps ``p_r,z`` observed when the
     bearing is lost (an addition to the thesis, which always has both).
+
+    With ``disturbance=True`` (issue 14) the state is ``[p_r, v_r, d]`` (9,): ``d`` [m/s²] is
+    an unmodelled relative acceleration (drag, wind, minus the platform's acceleration), a
+    random walk (``q_dist``), and :meth:`predict` takes the known commanded acceleration:
+    ``v̇_r = a + d``. ``d`` is observable from the positions once ``a`` is given.
     """
 
-    def __init__(self, params: RelativeKFParams | None = None) -> None:
+    def __init__(self, params: RelativeKFParams | None = None,
+                 disturbance: bool = False) -> None:
         self.p = params or RelativeKFParams()
+        self.n = 9 if disturbance else 6
         if self.p.gate_prob < 1.0:
             from scipy.stats import chi2
 
@@ -184,8 +194,8 @@ class RelativeKF:
         self.reset()
 
     def reset(self) -> None:
-        self.x = np.zeros(6)
-        self.P = np.diag([self.p.p0_pos] * 3 + [self.p.p0_vel] * 3)
+        self.x = np.zeros(self.n)
+        self.P = np.diag([self.p.p0_pos] * 3 + [self.p.p0_vel] * 3 + [self.p.p0_vel] * (self.n - 6))
         self.initialized = False
         self.z_initialized = False
         self.rejected = {3: 0, 1: 0}  # rejected samples by kind (3: p_r', 1: altitude)
@@ -198,10 +208,16 @@ class RelativeKF:
             raise InvalidInputError(f"KF step dt must be finite and >= 0, got {dt}")
         if dt == 0:
             return
-        F = np.eye(6)
+        F = np.eye(self.n)
         F[0:3, 3:6] = dt * np.eye(3)
         s = dt / self.p.Ts
-        Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3)
+        if self.n == 9:
+            F[0:3, 6:9] = 0.5 * dt * dt * np.eye(3)
+            F[3:6, 6:9] = dt * np.eye(3)
+            Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3
+                        + [self.p.q_dist * s] * 3)
+        else:
+            Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3)
         self.x = F @ self.x
         if accel is not None:
             a = _vec(accel, 3, "KF acceleration input")
@@ -233,7 +249,7 @@ class RelativeKF:
         self._run[n] = 0
         K = np.linalg.solve(S, H @ self.P).T
         self.x = self.x + K @ y
-        I_KH = np.eye(6) - K @ H
+        I_KH = np.eye(self.n) - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         return True
 
@@ -243,11 +259,13 @@ class RelativeKF:
         z = _vec(p_meas, 3, "relative position measurement")
         if not self.initialized:
             self.x[:3] = z
-            self.x[3:] = 0.0 if not self.z_initialized else np.array([0, 0, self.x[5]])
-            self.P = np.diag([self.p.r_meas] * 3 + [self.p.p0_vel] * 3)
+            self.x[3:6] = 0.0 if not self.z_initialized else np.array([0, 0, self.x[5]])
+            self.x[6:] = 0.0
+            self.P = np.diag([self.p.r_meas] * 3 + [self.p.p0_vel] * 3
+                             + [self.p.p0_vel] * (self.n - 6))
             self.initialized = self.z_initialized = True
             return True
-        H = np.hstack([np.eye(3), np.zeros((3, 3))])
+        H = np.hstack([np.eye(3), np.zeros((3, self.n - 3))])
         return self._update(H, z, self.p.r_meas * np.eye(3))
 
     def update_altitude(self, p_z: float) -> bool:
@@ -258,7 +276,7 @@ class RelativeKF:
             self.x[2] = z[0]
             self.z_initialized = True
             return True
-        H = np.zeros((1, 6))
+        H = np.zeros((1, self.n))
         H[0, 2] = 1.0
         return self._update(H, z, np.array([[self.p.r_alt]]))
 
@@ -268,7 +286,12 @@ class RelativeKF:
 
     @property
     def v_r(self) -> np.ndarray:
-        return self.x[3:].copy()
+        return self.x[3:6].copy()
+
+    @property
+    def d(self) -> np.ndarray:
+        """Disturbance estimate (3,) [m/s²]; zeros without the disturbance state."""
+        return self.x[6:9].copy() if self.n == 9 else np.zeros(3)
 
 
 def decoder_case(p_x: float, p_z: float, sigma: float, n: int,

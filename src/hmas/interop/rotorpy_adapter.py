@@ -52,6 +52,7 @@ __all__ = [
 ]
 
 ROTORPY_VEHICLES = {
+    "crazyflie": "rotorpy.vehicles.crazyflie_params",
     "hummingbird": "rotorpy.vehicles.hummingbird_params",
     "px4_sihsim_quadx": "rotorpy.vehicles.px4_sihsim_quadx_params",
 }
@@ -169,16 +170,25 @@ class RotorPyPlant:
         RotorPy's aerodynamics (drag, rotor drag, induced inflow, translational lift).
     dt : float
         Step [s].
+    wind : object, optional
+        A wind profile with ``update(t, position) -> (3,)`` [m/s] (RotorPy's
+        ``rotorpy.wind`` profiles, or :class:`hmas.models.quadrotor.ConstantWind` /
+        :class:`hmas.models.quadrotor.GustWind`); None: still air. RotorPy's aerodynamics
+        act on the airspeed ``v - wind`` (so ``aero=False`` ignores the wind).
     """
 
     name = "rotorpy"
 
-    def __init__(self, quad_params: dict, aero: bool = True, dt: float = 0.005) -> None:
+    def __init__(self, quad_params: dict, aero: bool = True, dt: float = 0.005,
+                 wind: Any = None) -> None:
         from rotorpy.vehicles.multirotor import Multirotor
 
         if not (math.isfinite(dt) and dt > 0):
             raise InvalidConfigError(f"RotorPy step dt must be a finite time > 0 [s], got {dt}")
+        if wind is not None and not callable(getattr(wind, "update", None)):
+            raise InvalidConfigError("wind must have update(t, position) -> (3,) [m/s]")
         self.dt = float(dt)
+        self.wind = wind
         self.rotor_speeds = np.zeros(4)
         state = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
                  "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": self.rotor_speeds}
@@ -187,8 +197,9 @@ class RotorPyPlant:
 
     def step(self, x: np.ndarray, u: Any, t: float) -> np.ndarray:
         """The state (13,) one RotorPy step after ``x`` with the command ``u`` held."""
+        w = np.zeros(3) if self.wind is None else np.asarray(self.wind.update(t, x[0:3]), float)
         state = {"x": x[0:3].copy(), "v": x[3:6].copy(), "q": quat_to_xyzw(x[6:10]),
-                 "w": x[10:13].copy(), "wind": np.zeros(3), "rotor_speeds": self.rotor_speeds}
+                 "w": x[10:13].copy(), "wind": w, "rotor_speeds": self.rotor_speeds}
         control = {"cmd_thrust": float(u.thrust_n),
                    "cmd_w": np.asarray(u.body_rates, dtype=float)}
         s = self.quad.step(state, control, self.dt)
@@ -197,17 +208,21 @@ class RotorPyPlant:
 
 
 def rotorpy_plant(vehicle: str = "px4_sihsim_quadx", k_w: float | None = 25.0,
-                  aero: bool = True, dt: float = 0.005):
+                  aero: bool = True, dt: float = 0.005, wind: Any = None):
     """``(plant, params)``: a :class:`RotorPyPlant` of the RotorPy ``vehicle`` (body-rate gain
-    ``k_w`` [1/s] on a copy of RotorPy's parameters; None keeps RotorPy's) and this library's
+    ``k_w`` [1/s] on a copy of RotorPy's parameters; None keeps RotorPy's; ``wind`` a profile,
+    see :class:`RotorPyPlant`) and this library's
     :class:`~hmas.models.quadrotor.QuadrotorParams` of the same vehicle (for the controller).
-    Fly it with ``LandingMission(..., vehicle=params).run(seed, plant=plant)``."""
+    Fly it with ``LandingMission(..., vehicle=params).run(seed, plant=plant)``.
+
+    Vehicles with real rotor drag (RotorPy's ``k_d``; ``px4_sihsim_quadx`` has none):
+    ``crazyflie`` (30 g, ``k_d`` 1.0e-6 kg/rad) and ``hummingbird`` (0.5 kg, 1.19e-4)."""
     qp = rotorpy_params(vehicle)
     if k_w is not None:
         if not (math.isfinite(k_w) and k_w > 0):
             raise InvalidConfigError(f"rotorpy k_w must be > 0 [1/s] or None, got {k_w}")
         qp["k_w"] = float(k_w)
-    plant = RotorPyPlant(qp, aero=aero, dt=dt)
+    plant = RotorPyPlant(qp, aero=aero, dt=dt, wind=wind)
     plant.k_w = float(qp.get("k_w", 1.0))
     return plant, quadrotor_params_from_rotorpy(qp, vehicle)
 

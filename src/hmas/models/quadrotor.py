@@ -47,6 +47,10 @@ __all__ = [
     "AttitudeEstimateParams",
     "AttitudeEstimator",
     "quat_exp_small",
+    "AeroParams",
+    "ConstantWind",
+    "GustWind",
+    "aero_force",
 ]
 
 G = 9.81  # gravity [m/s^2]
@@ -589,3 +593,112 @@ class AttitudeEstimator:
         if self.p.gyro_sigma:
             return w_true + self.p.gyro_sigma * self.rng.standard_normal(3)
         return np.array(w_true, float)
+
+
+# ---------------------------------------------------------------------- drag and wind
+@dataclass(frozen=True)
+class AeroParams:
+    """Aerodynamic drag of a quadrotor (issue 14), the model of RotorPy's ``Multirotor``
+    (rotor drag and induced inflow linear in the body airspeed and the rotor speeds,
+    parasitic drag quadratic)::
+
+        v_a = R^T (v - w)                                    body airspeed [m/s]
+        F_b = -(Σ_i ω_i) diag(k_d, k_d, k_z) v_a - diag(c_dx, c_dy, c_dz) |v_a| v_a
+
+    Attributes
+    ----------
+    k_d : float
+        Rotor drag coefficient [kg/rad] (RotorPy's ``k_d``).
+    k_z : float
+        Induced inflow coefficient [kg/rad] (RotorPy's ``k_z``).
+    c_d : tuple (3,)
+        Parasitic drag coefficients [N/(m/s)²] (RotorPy's ``c_Dx, c_Dy, c_Dz``).
+    """
+
+    k_d: float = 0.0
+    k_z: float = 0.0
+    c_d: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        c = np.asarray(self.c_d, float)
+        if (not (math.isfinite(self.k_d) and self.k_d >= 0 and math.isfinite(self.k_z)
+                 and self.k_z >= 0) or c.shape != (3,) or not np.all(np.isfinite(c))
+                or np.any(c < 0)):
+            raise InvalidConfigError(f"AeroParams need finite k_d, k_z >= 0 [kg/rad] and three "
+                                     f"finite c_d >= 0 [N s²/m²], got {self}")
+
+    @classmethod
+    def from_rotorpy(cls, quad_params: dict) -> AeroParams:
+        """The coefficients of a RotorPy parameter dict."""
+        return cls(k_d=float(quad_params.get("k_d", 0.0)), k_z=float(quad_params.get("k_z", 0.0)),
+                   c_d=(float(quad_params.get("c_Dx", 0.0)), float(quad_params.get("c_Dy", 0.0)),
+                        float(quad_params.get("c_Dz", 0.0))))
+
+
+def aero_force(x: np.ndarray, w2: np.ndarray, wind: np.ndarray, aero: AeroParams) -> np.ndarray:
+    """World-frame drag force (3,) [N] of :class:`AeroParams` at the state ``x`` (13,) with
+    squared rotor speeds ``w2`` (4,) [rad²/s²] in the wind ``wind`` (3,) [m/s]."""
+    from hmas.geometry import quat_to_rotation
+
+    R = quat_to_rotation(x[6:10])
+    va = R.T @ (x[3:6] - np.asarray(wind, float))
+    om = float(np.sum(np.sqrt(np.maximum(np.asarray(w2, float), 0.0))))
+    fb = -om * np.array([aero.k_d, aero.k_d, aero.k_z]) * va
+    fb -= np.asarray(aero.c_d, float) * np.linalg.norm(va) * va
+    return R @ fb
+
+
+class ConstantWind:
+    """A steady wind ``(3,)`` [m/s] (world frame); ``update(t, position)`` as RotorPy's
+    wind profiles, so either plant takes it."""
+
+    def __init__(self, velocity) -> None:
+        v = np.asarray(velocity, float).reshape(-1)
+        if v.shape != (3,) or not np.all(np.isfinite(v)):
+            raise InvalidConfigError(f"wind velocity must be 3 finite numbers [m/s], got "
+                                     f"{velocity!r}")
+        self.velocity = v
+
+    def update(self, t: float, position=None) -> np.ndarray:
+        """The wind [m/s] at time ``t`` [s]."""
+        return self.velocity.copy()
+
+
+class GustWind(ConstantWind):
+    """A mean wind plus gusts: a sum of ``n`` sinusoids per axis with periods between
+    ``period_min`` and ``period_max`` [s] and random phases, scaled so that each horizontal
+    axis' gust has standard deviation ``gust`` [m/s] along the mean direction and ``gust / 2``
+    across it and vertically (a stationary, smooth, reproducible stand-in for turbulence).
+
+    Parameters
+    ----------
+    velocity : array_like (3,)
+        Mean wind [m/s].
+    gust : float
+        Gust standard deviation along the mean wind [m/s].
+    rng : numpy.random.Generator
+        Draws the phases and periods (record its seed).
+    n, period_min, period_max : int, float, float
+    """
+
+    def __init__(self, velocity, gust: float, rng: np.random.Generator, n: int = 6,
+                 period_min: float = 1.0, period_max: float = 10.0) -> None:
+        super().__init__(velocity)
+        if not isinstance(rng, np.random.Generator):
+            raise InvalidInputError("GustWind needs a numpy.random.Generator")
+        if not (math.isfinite(gust) and gust >= 0) or int(n) < 1 or not (
+                0 < period_min <= period_max < math.inf):
+            raise InvalidConfigError(f"GustWind needs gust >= 0 [m/s], n >= 1 and 0 < "
+                                     f"period_min <= period_max finite [s], got {gust}, {n}, "
+                                     f"{period_min}, {period_max}")
+        self.gust = float(gust)
+        self._om = 2 * np.pi / rng.uniform(period_min, period_max, size=(3, int(n)))
+        self._ph = rng.uniform(0, 2 * np.pi, size=(3, int(n)))
+        h = self.velocity[:2]
+        e = h / np.linalg.norm(h) if np.linalg.norm(h) > 1e-9 else np.array([1.0, 0.0])
+        self._axes = np.array([[e[0], e[1], 0.0], [-e[1], e[0], 0.0], [0.0, 0.0, 1.0]])
+        self._amp = np.array([1.0, 0.5, 0.5]) * self.gust * np.sqrt(2.0 / int(n))
+
+    def update(self, t: float, position=None) -> np.ndarray:
+        g = self._amp * np.sum(np.sin(self._om * float(t) + self._ph), axis=1)
+        return self.velocity + self._axes.T @ g

@@ -7,6 +7,7 @@ from hmas.control.landing.controller import (
     LandingController,
     LandingControllerConfig,
     build_landing_solver,
+    outdoor_config,
 )
 from hmas.control.landing.metrics import OUTCOMES, mission_metrics, mission_outcome
 from hmas.control.landing.ocp import LandingWeights, landing_ocp, stage_weight, terminal_weight
@@ -15,6 +16,7 @@ from hmas.control.landing.supervisor import (
     TERMINAL_PHASES,
     MissionSupervisor,
     SupervisorConfig,
+    sensor_derived,
     trapezoid_profile,
 )
 
@@ -32,6 +34,8 @@ __all__ = [
     "landing_ocp",
     "mission_metrics",
     "mission_outcome",
+    "outdoor_config",
+    "sensor_derived",
     "stage_weight",
     "terminal_weight",
     "trapezoid_profile",

@@ -68,6 +68,7 @@ from hmas.estimation.landing import RelativeKF, RelativeKFParams, try_decode
 from hmas.models.quadrotor import G, QuadrotorParams
 
 __all__ = [
+    "outdoor_config",
     "LandingControllerConfig",
     "LandingCommand",
     "LandingController",
@@ -106,6 +107,12 @@ class LandingControllerConfig:
         Height above the last estimated altitude the safe hover holds [m] (ours: 0).
     hover_kp, hover_kd : float
         Altitude PD gains of the safe hover [1/s², 1/s] (ours: 2, 2, as before issue 14).
+    disturbance_estimate : bool
+        Offset-free tracking (issue 14): the KF estimates an unmodelled relative
+        acceleration ``d`` (drag, wind, platform acceleration) from the commanded
+        acceleration, and the NMPC model adds it over the horizon
+        (:func:`~hmas.control.landing.ocp.landing_ocp` ``disturbance=True``). Off in the
+        thesis.
     backend_options : dict
         Passed to the NMPC backend.
     """
@@ -124,6 +131,7 @@ class LandingControllerConfig:
     hover_climb: float = 0.0
     hover_kp: float = 2.0
     hover_kd: float = 2.0
+    disturbance_estimate: bool = False
     backend_options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -155,6 +163,48 @@ class LandingControllerConfig:
             raise InvalidConfigError("supervisor must be a SupervisorConfig")
         if not isinstance(self.kf, RelativeKFParams):
             raise InvalidConfigError("kf must be a RelativeKFParams")
+
+
+def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
+                   bearing_sigma: float = float(np.deg2rad(1.0)), integral: bool = True,
+                   supervisor: dict | None = None, **changes) -> LandingControllerConfig:
+    """The vehicle- and sensor-aware configuration (issue 14; the thesis configuration stays
+    :class:`LandingControllerConfig` ``()`` and the presets of
+    :class:`~hmas.sim.systems.landing.LandingMission`).
+
+    Weights and thrust bound from the vehicle
+    (:meth:`~hmas.control.landing.LandingWeights.for_vehicle`); supervisor gates from the
+    sensor noise (:func:`~hmas.control.landing.supervisor.sensor_derived`); KF noise from the
+    sensors (``r_meas = max((z_track σ_b)², σ_z²)``, ``r_alt = σ_z²``; process noise ours:
+    ``q_pos`` 1e-5, ``q_vel`` 1e-3, ``q_dist`` 5e-3 per Ts), innovation gate on (0.9999),
+    disturbance estimate fed to the NMPC (offset-free), integral action on (``k_integral``
+    0.15, ``integral_limit`` 0.5).
+
+    Parameters
+    ----------
+    vehicle : QuadrotorParams
+    altitude_sigma : float
+        [m] (issue 14: 2 cm).
+    bearing_sigma : float
+        [rad] (issue 14: 1°).
+    integral : bool
+    supervisor : dict, optional
+        Further :class:`SupervisorConfig` fields.
+    **changes
+        Further :class:`LandingControllerConfig` fields.
+    """
+    from hmas.control.landing.supervisor import sensor_derived
+
+    sup = {**sensor_derived(altitude_sigma, bearing_sigma), **(supervisor or {})}
+    z = float(sup.get("z_track", 2.0))
+    r_meas = max((z * bearing_sigma) ** 2, altitude_sigma ** 2, 1e-8)
+    kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=5e-3,
+                          r_meas=r_meas, r_alt=max(altitude_sigma ** 2, 1e-8))
+    kw = dict(weights=LandingWeights.for_vehicle(vehicle), supervisor=SupervisorConfig(**sup),
+              kf=kf, integral_action=bool(integral), integral_limit=0.5,
+              disturbance_estimate=True)
+    kw.update(changes)
+    return LandingControllerConfig(**kw)
 
 
 @dataclass
@@ -210,10 +260,10 @@ class LandingController:
         self.config = config
         self.vehicle = vehicle
         self.desc = landing_ocp(vehicle.mass, config.weights, config.rate_max, config.N,
-                                config.Ts)
+                                config.Ts, disturbance=bool(config.disturbance_estimate))
         self.solver = build_landing_solver(self.desc, backend, config.backend_options)
         self.backend = getattr(self.solver, "backend", backend)
-        self.kf = RelativeKF(config.kf)
+        self.kf = RelativeKF(config.kf, disturbance=bool(config.disturbance_estimate))
         self.supervisor = MissionSupervisor(config.supervisor)
         self.reset()
 
@@ -256,6 +306,7 @@ class LandingController:
                          "rejected_position": 0, "rejected_altitude": 0}
         self._hover_z: float | None = None
         self._hover_acc: float | None = None
+        self._cmd_acc: np.ndarray | None = None
 
     # ---------------------------------------------------------------- the step
     @staticmethod
@@ -293,8 +344,11 @@ class LandingController:
             acc = None
             if self._hover_acc is not None:
                 acc = np.array([0.0, 0.0, self._hover_acc])
+            if c.disturbance_estimate:
+                acc = self._cmd_acc if self._cmd_acc is not None else np.zeros(3)
             self.kf.predict(dt, acc)
         self._hover_acc = None
+        self._cmd_acc = None
 
         b = self._clean(bearing_body, 3)
         z = self._clean(None if altitude is None else [altitude], 1)
@@ -345,6 +399,9 @@ class LandingController:
         N = c.N
         yref = np.zeros((N, NY))
         hover_f = self.vehicle.mass * G / (1.0 + self.delta)
+        d_hat = self.kf.d
+        if c.disturbance_estimate:
+            hover_f = self.vehicle.mass * max(G - d_hat[2], 0.2 * G) / (1.0 + self.delta)
         for k in range(N):
             pd, vd = sup.reference(t + k * c.Ts, p_r)
             yref[k, 0:3] = pd
@@ -360,17 +417,30 @@ class LandingController:
             ez = yref[0, 2] - p_r[2]
             self.delta = float(np.clip(self.delta - c.k_integral * ez * dt,
                                        -c.integral_limit, c.integral_limit))
-        params = np.full((N + 1, 1), self.delta)
+        if c.disturbance_estimate:
+            params = np.tile(np.concatenate([[self.delta], d_hat]), (N + 1, 1))
+        else:
+            params = np.full((N + 1, 1), self.delta)
         x0 = np.concatenate([p_r, v_r, q])
         res = self.solver.step(x0, yref, yref_N, params)
         self.counters["fallbacks"] += int(res.fallback)
         u = np.asarray(res.u0, float)
         thrust = float(np.clip(u[0], 0.0, self.weights.f_z_max))
         rates = np.clip(u[1:4], -c.rate_max, c.rate_max)
+        if c.disturbance_estimate:
+            self._cmd_acc = self._thrust_acc(q, thrust)
         info = {**base_info, "solve_ms": 1e3 * res.solve_time_s, "fallback": bool(res.fallback),
                 "status": int(res.status), "p_ref": yref[0, 0:3].copy(),
                 "v_ref": yref[0, 3:6].copy()}
         return LandingCommand(thrust, rates, phase, True, info)
+
+    def _thrust_acc(self, q: np.ndarray, thrust: float) -> np.ndarray:
+        """World acceleration (3,) [m/s²] of the collective ``thrust`` [N] at attitude ``q``
+        with gravity, as the NMPC model has it (``δ`` included)."""
+        from hmas.geometry import quat_to_rotation
+
+        R = quat_to_rotation(q)
+        return (1.0 + self.delta) * thrust / self.vehicle.mass * R[:, 2] - np.array([0, 0, G])
 
     def _safe_hover(self, q: np.ndarray, phase: str, info: dict) -> LandingCommand:
         """Level hover holding the altitude estimated on entry (plus ``hover_climb``): thrust
@@ -393,5 +463,7 @@ class LandingController:
         thrust = m * (G + acc) / (1.0 + self.delta) / cos_tilt
         thrust = float(np.clip(thrust, 0.0, self.weights.f_z_max))
         self._hover_acc = thrust * (1.0 + self.delta) * float(R[2, 2]) / m - G
+        if c.disturbance_estimate:
+            self._cmd_acc = self._thrust_acc(q, thrust)
         return LandingCommand(thrust, rates, phase, False,
                               {**info, "solve_ms": 0.0, "fallback": False})

@@ -75,13 +75,55 @@ class LandingWeights:
             v = np.asarray(getattr(self, k), float)
             if v.shape != (3,) or np.any(~np.isfinite(v)) or np.any(v < 0):
                 raise InvalidConfigError(f"weight {k} must be three finite values >= 0, got {v}")
-        if not (self.e_q >= 0 and self.e_fz >= 0 and self.f_z_max > 0):
-            raise InvalidConfigError("e_q, e_fz must be >= 0 and f_z_max > 0")
+        if not (np.isfinite(self.e_q) and np.isfinite(self.e_fz) and np.isfinite(self.f_z_max)
+                and self.e_q >= 0 and self.e_fz >= 0 and self.f_z_max > 0):
+            raise InvalidConfigError(f"e_q, e_fz must be finite >= 0 and f_z_max finite > 0 [N], "
+                                     f"got {self.e_q}, {self.e_fz}, {self.f_z_max}")
 
     @classmethod
     def simulation(cls) -> LandingWeights:
         """Table 5.2, simulation column (IRIS-like vehicle)."""
         return cls()
+
+    @classmethod
+    def for_vehicle(cls, vehicle, base: LandingWeights | None = None,
+                    thrust_fraction: float = 0.9, reference_mass: float = 1.5
+                    ) -> LandingWeights:
+        """``base`` (default: Table 5.2 simulation) scaled to ``vehicle`` (issue 14).
+
+        * ``f_z_max = thrust_fraction * vehicle.f_z_max`` (``4 k_t w_max²``): the bound the
+          rotors can deliver, with headroom for the attitude torques of the thrust-priority
+          allocation; Table 5.2's 20 N is an absolute number (above a 30 g vehicle's 0.6 N
+          limit, and so unreachable for it).
+        * ``e_fz = base.e_fz (m_ref / m)²``: the thrust deviation is weighted in units of the
+          vehicle's weight, so the cost balance of Table 5.2 (tuned on the 1.5 kg IRIS,
+          ``reference_mass``) holds for any mass.
+
+        Parameters
+        ----------
+        vehicle : QuadrotorParams
+        base : LandingWeights, optional
+        thrust_fraction : float
+            In (0, 1].
+        reference_mass : float
+            Mass [kg] the ``base`` weights were tuned for.
+        """
+        from hmas.models.quadrotor import QuadrotorParams
+
+        if not isinstance(vehicle, QuadrotorParams):
+            raise InvalidConfigError("for_vehicle needs a QuadrotorParams")
+        if not (np.isfinite(thrust_fraction) and 0 < thrust_fraction <= 1):
+            raise InvalidConfigError(f"thrust_fraction must be in (0, 1], got {thrust_fraction}")
+        if not (np.isfinite(reference_mass) and reference_mass > 0):
+            raise InvalidConfigError(f"reference_mass must be > 0 [kg], got {reference_mass}")
+        b = base or cls.simulation()
+        f_max = thrust_fraction * vehicle.f_z_max
+        if f_max <= vehicle.mass * G:
+            raise InvalidConfigError(
+                f"vehicle {vehicle.name!r} cannot hover: {thrust_fraction:g} x its thrust limit "
+                f"{vehicle.f_z_max:.3g} N is below its weight {vehicle.mass * G:.3g} N")
+        return cls(p_r=b.p_r, v_r=b.v_r, e_q=b.e_q, e_w=b.e_w,
+                   e_fz=b.e_fz * (reference_mass / vehicle.mass) ** 2, f_z_max=f_max)
 
     @classmethod
     def experiment(cls) -> LandingWeights:
@@ -100,8 +142,15 @@ def terminal_weight(w: LandingWeights) -> np.ndarray:
 
 
 def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: float = 1.5,
-                N: int = 50, Ts: float = 0.03, name: str = "landing") -> OcpDescription:
+                N: int = 50, Ts: float = 0.03, name: str = "landing",
+                disturbance: bool = False) -> OcpDescription:
     """Build the landing OCP (5.10)-(5.12).
+
+    With ``disturbance`` (issue 14, offset-free tracking) the per-stage parameters are
+    ``[δ, d_x, d_y, d_z]`` and the model is ``v̇_r = (1 + δ) f_z / m R(q) e3 - g e3 + d``: ``d``
+    [m/s²] is the estimated unmodelled relative acceleration (drag, wind, platform
+    acceleration) of :class:`hmas.estimation.landing.RelativeKF` with ``disturbance=True``,
+    held over the horizon. Without it (the thesis) the one parameter is ``δ``.
 
     Parameters
     ----------
@@ -130,6 +179,8 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
         r3 = ca.vertcat(2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx),
                         1 - 2 * (qx * qx + qy * qy))
         acc = (1 + p[0]) * u[0] / m * r3 - ca.vertcat(0, 0, G)
+        if disturbance:
+            acc = acc + ca.vertcat(p[1], p[2], p[3])
         wx, wy, wz = u[1], u[2], u[3]
         qdot = 0.5 * ca.vertcat(-qx * wx - qy * wy - qz * wz,
                                 qw * wx + qy * wz - qz * wy,
@@ -146,7 +197,7 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
         return ca.vertcat(x[0:6], ca.dot(q, q) - 1)
 
     return OcpDescription(
-        name=name, nx=NX, nu=NU, n_params=1,
+        name=name, nx=NX, nu=NU, n_params=4 if disturbance else 1,
         dynamics=dynamics, residual=residual, residual_terminal=residual_terminal,
         ny=NY, ny_terminal=NY_N, W=stage_weight(w), W_terminal=terminal_weight(w),
         lbu=np.array([0.0, -rate_max, -rate_max, -rate_max]),

@@ -45,7 +45,7 @@ import numpy as np
 from hmas.errors import InvalidConfigError
 
 __all__ = ["SupervisorConfig", "MissionSupervisor", "trapezoid_profile", "PHASES",
-           "TERMINAL_PHASES"]
+           "TERMINAL_PHASES", "sensor_derived"]
 
 PHASES = ("takeoff", "approach", "tracking", "landing", "landed", "hover_safe", "aborted")
 #: Phases in which the mission is over.
@@ -194,12 +194,60 @@ class SupervisorConfig:
             raise InvalidConfigError(f"SupervisorConfig.abort_xy must be > 0 (inf disables "
                                      f"aborts), got {self.abort_xy!r}")
         if not (isinstance(self.z_land_end, (int, float)) and math.isfinite(self.z_land_end)
-                and 0 <= self.z_land_end < self.z_track):
-            raise InvalidConfigError(f"SupervisorConfig.z_land_end must be in [0, z_track), "
-                                     f"got {self.z_land_end!r}")
+                and -self.z_track < self.z_land_end < self.z_track):
+            raise InvalidConfigError(f"SupervisorConfig.z_land_end must be in (-z_track, "
+                                     f"z_track) [m], got {self.z_land_end!r}")
         if not (isinstance(self.max_landing_attempts, int) and self.max_landing_attempts >= 1):
             raise InvalidConfigError(f"SupervisorConfig.max_landing_attempts must be an int "
                                      f">= 1, got {self.max_landing_attempts!r}")
+
+
+def sensor_derived(altitude_sigma: float, bearing_sigma: float, z_track: float = 2.0,
+                   success_xy: float = 0.25) -> dict:
+    """Gates of the supervisor derived from the sensor noise they must beat (issue 14).
+
+    ``σ_xy = z_track σ_b`` is the horizontal noise of the decoded position (5.8) under the
+    vehicle at the tracking altitude (``σ_b`` [rad] the bearing noise).
+
+    * ``touchdown_alt = 3 σ_z``: a vehicle resting on the deck reads below it with 99.87 %
+      probability per sample (one-sided normal); the thesis' 1.5 cm is below a 2 cm noise;
+    * ``z_land_end = -3 σ_z``: the descent profile ends that far *below* the deck, so the
+      vehicle reaches the deck under thrust at the profile's final speed (a motor cut at
+      ``h`` above the deck would add ``sqrt(2 g h)``: 1.1 m/s from 6 cm);
+    * ``touchdown_vz = 0.15``: the cut waits until the estimated vertical speed says the
+      vehicle has stopped (on the deck) [m/s] (ours);
+    * ``converge_xy = approach_tol_xy = success_xy - 2 σ_xy``: converged means inside the success
+      radius with a two-sigma margin of the measurement;
+    * ``abort_xy = success_xy + 3 σ_xy``: a descent farther off than the noise explains is
+      aborted (was 1 m, which let descents start 0.6-0.9 m off).
+
+    Parameters
+    ----------
+    altitude_sigma : float
+        [m].
+    bearing_sigma : float
+        [rad].
+    z_track, success_xy : float
+        [m].
+
+    Returns
+    -------
+    dict
+        The :class:`SupervisorConfig` fields above.
+    """
+    for k, v in (("altitude_sigma", altitude_sigma), ("bearing_sigma", bearing_sigma)):
+        if not (math.isfinite(v) and v >= 0):
+            raise InvalidConfigError(f"{k} must be a finite number >= 0, got {v}")
+    s_xy = z_track * bearing_sigma
+    conv = success_xy - 2.0 * s_xy
+    if conv <= 0:
+        raise InvalidConfigError(
+            f"bearing noise {bearing_sigma:.3g} rad at {z_track:g} m ({s_xy:.3g} m) is too large "
+            f"for a {success_xy:g} m success radius")
+    return {"touchdown_alt": float(max(3.0 * altitude_sigma, 0.005)), "touchdown_vz": 0.15,
+            "z_land_end": -float(max(3.0 * altitude_sigma, 0.005)),
+            "converge_xy": float(conv), "approach_tol_xy": float(conv),
+            "abort_xy": float(success_xy + 3.0 * s_xy)}
 
 
 class MissionSupervisor:

@@ -58,12 +58,14 @@ from hmas.control.landing.supervisor import SupervisorConfig
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.estimation.landing import RelativeKFParams
 from hmas.models.quadrotor import (
+    AeroParams,
     AttitudeEstimateParams,
     AttitudeEstimator,
     G,
     QuadrotorParams,
     RateController,
     RateControllerParams,
+    aero_force,
     allocate,
     iris,
     qav250,
@@ -99,15 +101,31 @@ class QuadrotorPlant:
         The true vehicle.
     dt : float
         Step [s].
+    aero : AeroParams, optional
+        Drag (issue 14); None: the thesis' drag-free model.
+    wind : object, optional
+        Wind profile (``update(t, position)``), used with ``aero``.
     """
 
     params: QuadrotorParams
     dt: float = 0.002
     name: str = "hmas"
+    aero: AeroParams | None = None
+    wind: Any = None
 
     def step(self, x: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
-        """State (13,) after one step from ``x`` with the rotor speeds ``u`` held."""
-        return quadrotor_step(x, u, self.params, self.dt)
+        """State (13,) after one step from ``x`` with the rotor speeds ``u`` held; with
+        ``aero`` (and ``wind``, a profile ``update(t, position) -> (3,)`` [m/s]) the drag force
+        of :func:`~hmas.models.quadrotor.aero_force` at the start of the step is held over it
+        (added exactly: it enters only the translational acceleration)."""
+        if self.aero is None:
+            return quadrotor_step(x, u, self.params, self.dt)
+        w = np.zeros(3) if self.wind is None else np.asarray(self.wind.update(t, x[0:3]), float)
+        a = aero_force(x, u, w, self.aero) / self.params.mass
+        out = quadrotor_step(x, u, self.params, self.dt)
+        out[0:3] += 0.5 * self.dt * self.dt * a
+        out[3:6] += self.dt * a
+        return out
 
 
 class MovingPlatform:
@@ -262,6 +280,11 @@ class LandingMission:
     success_xy, success_vz : float
         Success: ``landed`` within ``success_xy`` [m] of the platform centre at ``|v_z| <=
         success_vz`` [m/s] (issue 14: 0.25 m, 0.5 m/s).
+    aero : AeroParams, optional
+        Drag of the hmas plant (None: drag-free, the thesis).
+    wind : object, optional
+        Wind profile of the hmas plant (``update(t, position) -> (3,)`` [m/s]); a RotorPy
+        plant takes its own (:class:`hmas.interop.rotorpy_adapter.RotorPyPlant`).
     """
 
     vehicle: QuadrotorParams
@@ -281,6 +304,8 @@ class LandingMission:
     crash_vz: float = 1.0
     success_xy: float = 0.25
     success_vz: float = 0.5
+    aero: AeroParams | None = None
+    wind: Any = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.vehicle, QuadrotorParams):
@@ -387,6 +412,42 @@ class LandingMission:
             plant_dt=float(plant_dt), backend=str(backend), stop_delay=float(stop_delay),
             t_max=float(tracking_duration) + 45.0)
 
+    @classmethod
+    def outdoor(cls, vehicle: QuadrotorParams, path: TargetPath, *, wind: Any = None,
+                aero: AeroParams | None = None, bearing_sigma_deg: float = 1.0,
+                altitude_sigma: float = 0.02, integral: bool = True,
+                tracking_duration: float = 8.0, target_delay: float = 1.0,
+                start: tuple = (-1.5, -1.0), plant_vehicle: QuadrotorParams | None = None,
+                bearing_dropouts: tuple = (), altitude_dropouts: tuple = (),
+                bearing_corrupt: tuple = (), altitude_corrupt: tuple = (),
+                camera_fov_half_angle_deg: float = 0.0, plant_dt: float = 0.005,
+                t_max: float = 90.0, backend: str = "auto") -> LandingMission:
+        """An outdoor mission (issue 14): the vehicle- and sensor-aware controller
+        (:func:`~hmas.control.landing.controller.outdoor_config`: thrust bound and weight
+        from the vehicle, gates from the noise, innovation gate and integral action on),
+        issue 14's sensors (1° bearing, 2 cm altitude at 1/Ts), optional drag and wind of the
+        hmas plant, fault windows of the sensors (see
+        :mod:`hmas.sensing.landing_sensors`)."""
+        from hmas.control.landing.controller import outdoor_config
+
+        ccfg = outdoor_config(vehicle, altitude_sigma=float(altitude_sigma),
+                              bearing_sigma=float(bearing_sigma_deg) * DEG,
+                              integral=bool(integral),
+                              supervisor={"tracking_duration": float(tracking_duration)})
+        fov = float(camera_fov_half_angle_deg)
+        return cls(
+            vehicle=vehicle, plant_vehicle=plant_vehicle, controller=ccfg, path=path,
+            target_delay=float(target_delay), start=tuple(start),
+            bearing=BearingSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=bearing_sigma_deg * DEG,
+                                        dropouts=tuple(bearing_dropouts),
+                                        corrupt=tuple(bearing_corrupt),
+                                        fov_half_angle=fov * DEG if fov > 0 else None),
+            altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=float(altitude_sigma),
+                                          dropouts=tuple(altitude_dropouts),
+                                          corrupt=tuple(altitude_corrupt)),
+            plant_dt=float(plant_dt), t_max=float(t_max), backend=str(backend), aero=aero,
+            wind=wind)
+
     def with_(self, **changes: Any) -> LandingMission:
         """A copy with some attributes replaced (``dataclasses.replace``)."""
         return replace(self, **changes)
@@ -416,7 +477,8 @@ class LandingMission:
         Ts = self.controller.Ts
         hmas_plant = plant is None
         if hmas_plant:
-            plant = QuadrotorPlant(self.plant_vehicle or self.vehicle, self.plant_dt)
+            plant = QuadrotorPlant(self.plant_vehicle or self.vehicle, self.plant_dt,
+                                   aero=self.aero, wind=self.wind)
         dt = float(plant.dt)
 
         def bearing(t, x, s):
