@@ -30,6 +30,7 @@ from hmas.interop.mavlink_sim import (  # noqa: E402
 )
 
 HOVER = 0.5
+DT = 0.004  # plant step of the simulated-time tests (the default 2 ms doubles their cost)
 
 
 def _roll_pitch(sim):
@@ -48,7 +49,7 @@ def _run(sim, seconds, setpoint=None):
 
 def _airborne(z=2.0):
     """Armed, taken off to ``z`` and holding (AUTO.LOITER)."""
-    sim = VehicleSim(VehicleSimConfig(path="still", target_origin=(5.0, 5.0)))
+    sim = VehicleSim(VehicleSimConfig(path="still", target_origin=(5.0, 5.0), dt=DT))
     sim.set_param("MIS_TAKEOFF_ALT", z)
     assert sim.command(mv.MAV_CMD_COMPONENT_ARM_DISARM, [1]) == 0
     assert sim.command(mv.MAV_CMD_NAV_TAKEOFF, [0] * 6 + [float("nan")]) == 0
@@ -121,7 +122,7 @@ def test_velocity_and_position_setpoints_through_the_position_loop():
     def sp_pos():
         sim.apply_position_target(1, pmask, [0.0, 3.0, -2.5], [0, 0, 0], 0.0, 0.0, 0.0)
 
-    _run(sim, 10.0, sp_pos)
+    _run(sim, 8.0, sp_pos)
     assert np.allclose(sim.p, [3.0, 0.0, 2.5], atol=0.1)
     # unsupported frame and all-ignored masks are refused
     n = sim.setpoints_applied

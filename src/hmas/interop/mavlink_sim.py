@@ -6,18 +6,29 @@ IRIS-like or QAV250-like) with its PX4-like body-rate PID and mixer, the moving 
 speaks the subset of PX4's MAVLink that :mod:`hmas.interop.mavlink` uses:
 
 sent
-    ``HEARTBEAT`` (1 Hz; ``MAV_TYPE_QUADROTOR``, ``MAV_AUTOPILOT_PX4``, armed flag, PX4 main
-    mode in ``custom_mode``), ``ATTITUDE_QUATERNION`` (NED/FRD), ``DISTANCE_SENSOR`` (downward,
-    cm, the range along the body axis), ``LANDING_TARGET`` (angles in ``MAV_FRAME_BODY_FRD`` or
-    the FRD position, when the target is in view), ``COMMAND_ACK``.
-received
-    ``SET_ATTITUDE_TARGET`` (body rates + normalised thrust, mapped to newtons with the same
-    :class:`~hmas.interop.frames.ThrustModel`), ``COMMAND_LONG`` ``DO_SET_MODE`` (OFFBOARD is
-    accepted only while setpoints stream, as PX4 does) and ``COMPONENT_ARM_DISARM``.
+    ``HEARTBEAT`` (1 Hz; ``MAV_TYPE_QUADROTOR``, ``MAV_AUTOPILOT_PX4``, PX4 mode flags in
+    ``base_mode``, main and sub mode in ``custom_mode``), ``SYS_STATUS``,
+    ``EXTENDED_SYS_STATE`` (landed state), ``HOME_POSITION`` (1 Hz), ``LOCAL_POSITION_NED``,
+    ``GLOBAL_POSITION_INT``, ``ATTITUDE``, ``ODOMETRY`` (30 Hz), ``ATTITUDE_QUATERNION``
+    (NED/FRD), ``DISTANCE_SENSOR`` (downward, cm, the range along the body axis),
+    ``LANDING_TARGET`` (angles in ``MAV_FRAME_BODY_FRD`` or the FRD position, when the target is
+    in view); on request ``AUTOPILOT_VERSION``, ``PARAM_VALUE``, ``COMMAND_ACK`` (to the
+    sender's system and component).
+received (only when addressed to system 1 / component 1 or broadcast)
+    ``SET_ATTITUDE_TARGET`` honouring ``type_mask`` (body rates, or the attitude through the
+    attitude loop; thrust normalised, mapped to newtons with the same
+    :class:`~hmas.interop.frames.ThrustModel`), ``SET_POSITION_TARGET_LOCAL_NED`` (position
+    and/or velocity through the position loop), ``COMMAND_LONG``/``COMMAND_INT``
+    (``COMPONENT_ARM_DISARM``, ``NAV_TAKEOFF``, ``NAV_LAND``, ``NAV_LOITER_UNLIM``,
+    ``DO_SET_MODE`` with PX4 sub-modes (OFFBOARD is accepted only while setpoints stream, as
+    PX4 does), ``REQUEST_MESSAGE``, ``REQUEST_AUTOPILOT_CAPABILITIES``,
+    ``SET_MESSAGE_INTERVAL``), the parameter protocol for :data:`PARAMETERS`.
 
-Vehicle-side behaviour (PX4-like, simplified): setpoints act only when armed in OFFBOARD
-(``auto_arm`` starts it so); when they stop for ``offboard_timeout_s`` while flying the vehicle
-lands by itself (level, 0.5 m/s down, using its true state). The physics is an engine
+Vehicle-side behaviour (PX4-like, simplified): offboard setpoints act only when armed in
+OFFBOARD (``auto_arm`` starts it so); when they stop for ``COM_OF_LOSS_T`` while flying the
+vehicle lands by itself (AUTO.LAND: position held, ``MPC_LAND_SPEED`` down, using its true
+state). The outer loops (attitude, position/velocity) are this module's, on top of the
+engine autopilot's rate interface. The physics is an engine
 :class:`~hmas.sim.engine.Simulation` with the one ground-contact rule of hmas,
 :class:`hmas.sim.contact.GroundContact` (ground plane z = 0, the platform's square deck at the
 same height carries a vehicle that touched down on it; touchdown is the first contact after
