@@ -4,12 +4,15 @@ The MJCF model is generated from a :class:`~hmas.models.tilting.params.TiltingPa
 (:func:`mjcf_xml`), never typed by hand::
 
     world
-    └── body "body"      free joint; mass m_b - 4 m_r, inertia so that the whole vehicle has
-        │                 J_B about its CoM (the rotors' point masses are part of J_B in hmas)
-        ├── body "arm_i"  at P_i, oriented R_Z(β_i); hinge "tilt_i" about its x axis (α_i);
-        │                 massless (hmas gives the tilting frame no inertia of its own)
-        │   └── body "rotor_i"  hinge "spin_i" about z (w_i); mass m_r at its origin,
-        │                       diagonal inertia J_r; sites "thrust_i" at its origin
+    └── body "body"       free joint; mass m_b - 4 m_r, inertia so that the whole vehicle has
+        │                  J_B about its CoM (the rotors' point masses are part of J_B in hmas)
+        └── body "rotor_i" (x4) at P_i, oriented R_Z(β_i); hinge "tilt_i" about its x axis
+                           (α_i), then hinge "spin_i" about the tilted z axis (w_i); mass m_r
+                           at its origin, diagonal inertia J_r; site "site_i" at its origin
+
+The tilt and spin joints sit in one body (MuJoCo applies a body's joints in order, giving
+``R_Z(β_i) R_X(α_i) R_Z(θ_i)``) because hmas gives the tilting arm/motor frame no inertia of its
+own and MuJoCo refuses a massless moving body.
 
 Conventions (both sides): world z up, gravity ``-g e_z``; the free joint's ``qpos[3:7]`` is the
 body-to-world quaternion scalar first (as hmas's ``q``), ``qvel[0:3]`` the world velocity of the
@@ -24,7 +27,7 @@ Inputs, all MuJoCo actuators (``ctrl``, ``gear`` 1):
 * ``tau_x_i``: motor on joint ``tilt_i``, ``ctrl = τ_x,i`` [N m] (servo torque; its reaction
   acts on the body through the joint, as ``-^B R_i τ_x e1`` in (4.7));
 * ``tau_z_i``: motor on joint ``spin_i``, ``ctrl = τ_z,i`` [N m] (motor torque, reaction on
-  the arm and through it on the body);
+  the body through the joint);
 * ``thrust_i``: site force along the rotor's ``z`` at ``P_i``, ``ctrl = σ_i k_t w_i|w_i|`` [N]
   (an external force: no reaction on another body);
 * ``drag_i``: site torque about the rotor's ``z``, ``ctrl = -k_m w_i|w_i|`` [N m] (external
@@ -32,8 +35,8 @@ Inputs, all MuJoCo actuators (``ctrl``, ``gear`` 1):
 
 The thrust and drag controls depend on the state: :meth:`MujocoTilting.set_input` sets them
 from the current ``w``, and the plant resets them before every MuJoCo step (MuJoCo holds
-``ctrl`` over its RK4 step, hmas re-evaluates ``w|w|`` at the RK4 stages: the difference is
-second order in the step, see :func:`flight_comparison`).
+``ctrl`` over its RK4 step, hmas re-evaluates ``w|w|`` at the RK4 stages: a local error of second
+order, a drift of first order in the step, see :func:`hold_convergence`).
 
 What is compared:
 
