@@ -20,6 +20,7 @@ from hmas.geometry.sphere import sphere_exp
 __all__ = ["NOISE_MODELS", "tangent_covariance", "perturb_bearings", "isotropic_cov"]
 
 NOISE_MODELS = ("additive", "tangent", "exp")
+"""Names of the bearing noise models accepted by :func:`perturb_bearings` ((3.5)-(3.7))."""
 
 
 def isotropic_cov(sigma: float) -> np.ndarray:
