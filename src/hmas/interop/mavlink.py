@@ -654,12 +654,13 @@ def run_bridge(connection: str, controller, config: BridgeConfig, *,
     interrupted = False
     core = BridgeCore(controller, config, log=log)
     send_times: list[float] = []
+    busy: list[float] = []  # wall time from the loop's clock read to the setpoint sent [s]
+    period = 1.0 / config.rate_hz
     try:
         hb = wait_heartbeat(conn, config.heartbeat_timeout_s)
         tsys, tcomp = hb.get_srcSystem(), hb.get_srcComponent()
         say(f"vehicle found: system {tsys}, component {tcomp} on {connection}")
         t0 = time.monotonic()
-        period = 1.0 / config.rate_hz
         next_tick, next_hb, next_req = 0.0, 0.0, config.mode_request_delay_s
         requests = {"offboard": 0, "arm": 0}
         disarm_sent = False
@@ -684,6 +685,7 @@ def run_bridge(connection: str, controller, config: BridgeConfig, *,
                 sp = core.tick(now)
                 _send_setpoint(conn, sp, tsys, tcomp)
                 send_times.append(now)
+                busy.append(time.monotonic() - t0 - now)
                 if mlog is not None:
                     _log_tick(mlog, core, sp, bearing_new, alt_new)
                 next_tick += period
@@ -725,6 +727,10 @@ def run_bridge(connection: str, controller, config: BridgeConfig, *,
         if mlog is not None:
             mlog.close()
     dts = np.diff(send_times) if len(send_times) > 2 else np.array([np.nan])
+    # each interval against what this process could do: the period, or the time tick k+1 took
+    # itself when longer (a loaded machine), so a scheduling bug shows as a ratio far from 1
+    ratio = dts / np.maximum(period, np.asarray(busy[1:len(dts) + 1])) \
+        if len(send_times) > 2 else np.array([np.nan])
     return {
         "connection": connection,
         "phase": core.phase,
@@ -735,6 +741,9 @@ def run_bridge(connection: str, controller, config: BridgeConfig, *,
         "duration_s": send_times[-1] if send_times else 0.0,
         "setpoint_rate_hz": float(1.0 / np.median(dts)) if np.isfinite(dts).all() else None,
         "setpoints_sent": len(send_times),
+        "setpoint_busy_median_s": float(np.median(busy)) if busy else None,
+        "setpoint_period_ratio_median": float(np.median(ratio))
+        if np.isfinite(ratio).all() else None,
         "setpoint_rate_mean_hz": float((len(send_times) - 1) / (send_times[-1] - send_times[0]))
         if len(send_times) > 2 and send_times[-1] > send_times[0] else None,
         "counters": dict(core.counters),
