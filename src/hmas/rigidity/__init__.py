@@ -22,7 +22,7 @@ from hmas.rigidity.framework import (
     coincident_pair,
     is_collinear,
 )
-from hmas.rigidity.graph import SensingGraph, complete_graph
+from hmas.rigidity.graph import MEASURE_KINDS, MixedSensing, SensingGraph, complete_graph
 from hmas.rigidity.io import framework_from_dict, load_framework
 from hmas.rigidity.matrix import (
     bearings,
@@ -34,9 +34,25 @@ from hmas.rigidity.matrix import (
     selection_matrix,
     velocity_rigidity_matrix,
 )
+from hmas.rigidity.mixed import (
+    angle_jacobian,
+    angles,
+    distance_jacobian,
+    distances,
+    mixed_rigidity_matrix,
+    mixed_trivial_motions,
+)
 
 __all__ = [
     "AGENT_KINDS",
+    "MEASURE_KINDS",
+    "MixedSensing",
+    "angle_jacobian",
+    "angles",
+    "distance_jacobian",
+    "distances",
+    "mixed_rigidity_matrix",
+    "mixed_trivial_motions",
     "AMBIENT_LABELS",
     "DOMAIN_KINDS",
     "Actuation",

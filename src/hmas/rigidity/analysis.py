@@ -55,6 +55,7 @@ import scipy.sparse.linalg as spla
 
 from hmas.errors import (
     DegenerateGeometryError,
+    DisconnectedGraphError,
     InvalidConfigError,
     InvalidInputError,
     NotRigidError,
@@ -65,6 +66,7 @@ from hmas.rigidity.matrix import bearings, command_labels, command_offsets, rigi
 
 __all__ = [
     "RigidityReport",
+    "admissible_motions",
     "analyze",
     "trivial_motions",
     "ambient_trivial_basis",
@@ -181,12 +183,21 @@ def trivial_motions(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
     ``(I - S S^+) T_i a = 0`` (to ``1e-9 ||T||``); then ``δ = S^+ T a``.
     """
     _require_framework(fw, "trivial_motions")
+    return admissible_motions(fw, ambient_trivial_basis(fw))
+
+
+def admissible_motions(fw: GeneralizedFramework, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The motions in the span of the body velocities ``T`` (6n, t0) that every agent's
+    selection matrices admit.
+
+    Returns an orthonormal basis ``(c, t)`` of them in command space and their coefficients
+    ``(t0, t)`` on the columns of ``T`` (orthonormal columns); see :func:`trivial_motions`.
+    """
     n = fw.n
-    T = ambient_trivial_basis(fw)
     off_p, off_o = command_offsets(fw)
     cache: dict[int, tuple] = {}
     Q = np.empty_like(T)
-    D = np.zeros((fw.c, 7))
+    D = np.zeros((fw.c, T.shape[1]))
     for i, a in enumerate(fw.actuation):
         key = id(a)
         if key not in cache:
@@ -250,6 +261,25 @@ class RigidityReport:
     command_labels: tuple[str, ...] = field(default=(), repr=False)
     rel_tol: float = 0.0
     sv_margin: float = float("inf")
+    rows_by_measure: dict = field(default_factory=dict)
+    framework: GeneralizedFramework | None = field(default=None, repr=False, compare=False)
+
+    def redundant_edges(self) -> list[dict] | None:
+        """Measurements whose removal keeps the framework infinitesimally rigid.
+
+        Each entry is ``{"measure": "bearing" | "distance" | "angle", "agents": [i, j(, k)]}``;
+        ``[]`` when the framework is not rigid (nothing can be removed). Computed on first call
+        by re-analysing the framework without each measurement in turn (same method and
+        tolerance), then cached; None when that is too costly (more than
+        :data:`REDUNDANT_MAX_MEASUREMENTS` measurements or more than
+        :data:`DENSE_MAX_COLUMNS` command dofs) or the report has no framework attached.
+        """
+        cached = self.__dict__.get("_redundant_cache", False)
+        if cached is not False:
+            return cached
+        out = _redundant_measurements(self)
+        object.__setattr__(self, "_redundant_cache", out)
+        return out
 
     @property
     def near_degenerate(self) -> bool:
@@ -265,7 +295,11 @@ class RigidityReport:
         return int(self.kernel_dim - self.trivial_dim)
 
     def to_dict(self, with_motions: bool = False) -> dict:
-        """JSON-serialisable summary (motions included only if asked)."""
+        """JSON-serialisable summary (motions included only if asked).
+
+        ``rows_by_measure`` gives the rows of the (generalized) rigidity matrix each
+        measurement kind contributes; ``redundant_edges`` is :meth:`redundant_edges`.
+        """
         d = {
             "infinitesimally_rigid": bool(self.infinitesimally_rigid),
             "rank": int(self.rank),
@@ -285,6 +319,8 @@ class RigidityReport:
             "sv_margin": None if not np.isfinite(self.sv_margin) else float(self.sv_margin),
             "trivial_motions": list(self.trivial_labels),
             "reason": self.reason,
+            "rows_by_measure": {k: int(v) for k, v in self.rows_by_measure.items()},
+            "redundant_edges": self.redundant_edges(),
         }
         if self.rank_complete is not None:
             d["rank_complete"] = int(self.rank_complete)
@@ -296,8 +332,10 @@ class RigidityReport:
 
     def summary(self) -> str:
         """Human-readable multi-line summary."""
-        verdict = "infinitesimally bearing RIGID" if self.infinitesimally_rigid else (
-            "infinitesimally bearing FLEXIBLE")
+        kinds = [k for k, v in self.rows_by_measure.items() if v] or ["bearing"]
+        what = "bearing" if kinds == ["bearing"] else " + ".join(kinds)
+        verdict = f"infinitesimally {what} RIGID" if self.infinitesimally_rigid else (
+            f"infinitesimally {what} FLEXIBLE")
         lines = [
             f"framework: {self.n_agents} agents, {self.n_edges} directed edges, "
             f"{self.n_commands} command dofs",
@@ -557,6 +595,31 @@ def _project_out(B, Tb: np.ndarray) -> np.ndarray:
     return Bd - (Bd @ Tb) @ Tb.T
 
 
+def _distinct_and_nondegenerate(fw: GeneralizedFramework, rtol: float, need: str
+                                ) -> tuple[bool, list[float]]:
+    """Raise on coincident agents; return (not collinear, [collinearity margin])."""
+    pair = coincident_pair(fw.positions)
+    if pair is not None:
+        i, j = pair
+        raise DegenerateGeometryError(
+            f"agents {i} ({fw.names[i]}) and {j} ({fw.names[j]}) are at the same position "
+            f"{np.round(fw.positions[i], 6).tolist()}; {need} distinct positions (Def. 2.2)")
+    col_ratio = collinearity_ratio(fw.positions)
+    nondeg = fw.n >= 3 and col_ratio > rtol
+    margins = [col_ratio / rtol if col_ratio > rtol else (
+        rtol / col_ratio if col_ratio > 0 else float("inf"))] if fw.n >= 3 else []
+    return nondeg, margins
+
+
+def _flexible_basis(K: np.ndarray, Tb: np.ndarray, nflex: int, c: int) -> np.ndarray:
+    """Orthonormal ``(c, nflex)`` basis of the kernel ``K`` beyond the trivial motions ``Tb``."""
+    if nflex <= 0:
+        return np.zeros((c, 0))
+    F = K - Tb @ (Tb.T @ K) if Tb.shape[1] else K
+    u, _, _ = np.linalg.svd(F, full_matrices=False)
+    return u[:, :nflex].copy()
+
+
 def analyze(
     fw: GeneralizedFramework, method: str = "auto", rel_tol: float | None = None
 ) -> RigidityReport:
@@ -603,20 +666,11 @@ def analyze(
         raise InvalidConfigError(f"rel_tol must be a number in (0, 1e-2], got {rel_tol!r}")
     rtol = float(rtol)
     use_dense = check_problem_size(fw.n, fw.c, method)
+    if fw.sensing is not None and not fw.sensing.empty:
+        return _analyze_mixed(fw, use_dense, rtol)
     fw.graph.require_connected()
-    pair = coincident_pair(fw.positions)
-    if pair is not None:
-        i, j = pair
-        raise DegenerateGeometryError(
-            f"agents {i} ({fw.names[i]}) and {j} ({fw.names[j]}) are at the same position "
-            f"{np.round(fw.positions[i], 6).tolist()}; bearings need distinct positions "
-            "(Def. 2.2)"
-        )
-    reason = []
-    col_ratio = collinearity_ratio(fw.positions)
-    nondeg = fw.n >= 3 and col_ratio > rtol
-    margins = [col_ratio / rtol if col_ratio > rtol else (
-        rtol / col_ratio if col_ratio > 0 else float("inf"))] if fw.n >= 3 else []
+    reason: list[str] = []
+    nondeg, margins = _distinct_and_nondegenerate(fw, rtol, "bearings need")
     B = rigidity_matrix(fw)
     Tb, coeffs = trivial_motions(fw)
     rank_k = None
@@ -651,13 +705,9 @@ def analyze(
                       "degenerate: all agents collinear (Def. 2.2)")
     kdim = fw.c - rank
     nflex = kdim - t  # >= 0 by construction: the trivial motions are removed exactly
+    F = _flexible_basis(K, Tb, nflex, fw.c)
     if nflex > 0:
-        F = K - Tb @ (Tb.T @ K) if t else K
-        u, _, _ = np.linalg.svd(F, full_matrices=False)
-        F = u[:, :nflex].copy()
         reason.append(f"{nflex} non-trivial infinitesimal motion(s)")
-    else:
-        F = np.zeros((fw.c, 0))
     margin = float(min(margins)) if margins else float("inf")
     return RigidityReport(
         infinitesimally_rigid=bool(nflex == 0 and nondeg),
@@ -682,6 +732,142 @@ def analyze(
         command_labels=command_labels(fw),
         rel_tol=rtol,
         sv_margin=margin,
+        rows_by_measure={"bearing": 3 * fw.graph.m},
+        framework=fw,
+    )
+
+
+REDUNDANT_MAX_MEASUREMENTS = 200
+"""Above this many measurements :meth:`RigidityReport.redundant_edges` is not computed."""
+
+
+def _measurement_list(fw: GeneralizedFramework) -> list[tuple[str, int]]:
+    from hmas.rigidity.mixed import sensing_of
+
+    s = sensing_of(fw)
+    return ([("bearing", k) for k in range(fw.graph.m)]
+            + [("distance", k) for k in range(s.m_distance)]
+            + [("angle", k) for k in range(s.m_angle)])
+
+
+def _without(fw: GeneralizedFramework, kind: str, k: int) -> GeneralizedFramework:
+    from hmas.rigidity.graph import MixedSensing, SensingGraph
+    from hmas.rigidity.mixed import sensing_of
+
+    s = sensing_of(fw)
+    if kind == "bearing":
+        return fw.with_graph(SensingGraph(fw.n, np.delete(fw.graph.edges, k, axis=0)))
+    d, a = s.distance_edges, s.angle_edges
+    if kind == "distance":
+        d = np.delete(d, k, axis=0)
+    else:
+        a = np.delete(a, k, axis=0)
+    rest = MixedSensing(fw.n, d, a)
+    return fw.with_sensing(None if rest.empty else rest)
+
+
+def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
+    from hmas.rigidity.mixed import sensing_of
+
+    fw = rep.framework
+    if fw is None:
+        return None
+    if not rep.infinitesimally_rigid:
+        return []
+    meas = _measurement_list(fw)
+    if len(meas) > REDUNDANT_MAX_MEASUREMENTS or fw.c > DENSE_MAX_COLUMNS:
+        return None
+    s = sensing_of(fw)
+    rows = {"bearing": fw.graph.edges, "distance": s.distance_edges, "angle": s.angle_edges}
+    out = []
+    for kind, k in meas:
+        sub = _without(fw, kind, k)
+        try:
+            ok = analyze(sub, method=rep.method, rel_tol=rep.rel_tol).infinitesimally_rigid
+        except (DisconnectedGraphError, InvalidConfigError):
+            ok = False  # e.g. the last edge to an agent, or no measurement left
+        if ok:
+            out.append({"measure": kind, "agents": [int(v) for v in rows[kind][k]]})
+    return out
+
+
+def _analyze_mixed(fw: GeneralizedFramework, use_dense: bool, rtol: float) -> RigidityReport:
+    """:func:`analyze` of a framework with distance and/or angle measurements (same tolerance
+    rules; trivial motions of :func:`hmas.rigidity.mixed.mixed_trivial_motions`)."""
+    from hmas.rigidity.mixed import (
+        _ambient_mixed_basis,
+        measures_present,
+        mixed_rigidity_matrix,
+        union_graph,
+    )
+
+    union_graph(fw).require_connected()
+    reason: list[str] = []
+    nondeg, margins = _distinct_and_nondegenerate(fw, rtol,
+                                                  "bearings, distances and angles need")
+    B, rows = mixed_rigidity_matrix(fw)
+    kinds = measures_present(fw)
+    Tb, coeffs = admissible_motions(fw, _ambient_mixed_basis(fw, kinds))
+    t = Tb.shape[1]
+    if use_dense:
+        Bd = B.toarray()
+        smax = float(np.linalg.norm(Bd, 2)) if Bd.size else 0.0
+        tau = rtol * smax
+        rank, K, sv = _svd_kernel(_project_out(Bd, Tb), tau)
+        margins.append(_margin(sv, tau, skip=t))
+        pos = sv[sv > tau]
+        index = float(pos[-1] / smax) if pos.size and smax > 0 else 0.0
+        mname = "dense"
+    else:
+        rank, K, tau, index, margin = _sparse_kernel(B, Tb, rtol)
+        margins.append(margin)
+        mname = "sparse"
+    if not nondeg:
+        reason.append("degenerate: fewer than 3 agents (Def. 2.13)" if fw.n < 3 else
+                      "degenerate: all agents collinear (Def. 2.2)")
+    kdim = fw.c - rank
+    nflex = kdim - t
+    F = _flexible_basis(K, Tb, nflex, fw.c)
+    if nflex > 0:
+        reason.append(f"{nflex} non-trivial infinitesimal motion(s)")
+    keep = [0, 1, 2] + ([] if "distance" in kinds else [3]) + [4, 5, 6]
+    if "bearing" in kinds:
+        c7 = np.zeros((7, coeffs.shape[1]))
+        c7[keep] = coeffs
+        labels = _describe(c7)
+    else:  # positions move rigidly (or by a similarity); every attitude is free
+        Tpos = ambient_trivial_basis(fw)[:, keep]
+        Tpos[3 * fw.n:] = 0.0
+        _, cpos = admissible_motions(fw, Tpos)
+        c7 = np.zeros((7, cpos.shape[1]))
+        c7[keep] = cpos
+        labels = [f"{lab} (positions)" for lab in _describe(c7)]
+        n_att = int(fw.c_o.sum())
+        if n_att:
+            labels.append(f"{n_att} attitude rotation(s) of single agents (no bearings)")
+    return RigidityReport(
+        infinitesimally_rigid=bool(nflex == 0 and nondeg),
+        rank=int(rank),
+        kernel_dim=int(kdim),
+        trivial_dim=int(t),
+        n_agents=fw.n,
+        n_edges=len(_measurement_list(fw)),
+        n_commands=fw.c,
+        nondegenerate=bool(nondeg),
+        connected=True,
+        method=mname,
+        tolerance=float(tau),
+        rigidity_index=float(index),
+        trivial_basis=Tb,
+        flexible_basis=F,
+        trivial_labels=tuple(labels),
+        reason="; ".join(reason),
+        rank_complete=None,
+        command_labels=command_labels(fw),
+        rel_tol=rtol,
+        sv_margin=float(min(margins)) if margins else float("inf"),
+        rows_by_measure={k: rows[k].stop - rows[k].start for k in rows},
+        framework=fw,
     )
 
 

@@ -25,7 +25,7 @@ from scipy.spatial import cKDTree
 
 from hmas.errors import DegenerateGeometryError, InvalidConfigError, InvalidInputError
 from hmas.geometry.quaternion import is_unit_quaternion, quat_from_axis_angle, quat_to_rotation
-from hmas.rigidity.graph import SensingGraph
+from hmas.rigidity.graph import MixedSensing, SensingGraph
 
 __all__ = [
     "AGENT_KINDS",
@@ -225,6 +225,9 @@ class GeneralizedFramework:
         Selection matrices of each agent (its instantaneous variation domain).
     names : tuple of str, optional
         Agent labels used in messages and reports.
+    sensing : MixedSensing, optional
+        Distance and angle measurements beside the bearings of ``graph`` (heterogeneous
+        sensing, :mod:`hmas.rigidity.mixed`); None (the default) means bearings only.
     """
 
     graph: SensingGraph
@@ -232,6 +235,7 @@ class GeneralizedFramework:
     quaternions: np.ndarray
     actuation: tuple[Actuation, ...]
     names: tuple[str, ...] = field(default=())
+    sensing: MixedSensing | None = None
 
     def __post_init__(self) -> None:
         n = self.graph.n
@@ -276,6 +280,15 @@ class GeneralizedFramework:
         object.__setattr__(self, "quaternions", q)
         object.__setattr__(self, "actuation", act)
         object.__setattr__(self, "names", names)
+        if self.sensing is not None:
+            if not isinstance(self.sensing, MixedSensing):
+                raise InvalidInputError(
+                    f"sensing must be a MixedSensing (distance/angle edges) or None, got "
+                    f"{type(self.sensing).__name__}")
+            if self.sensing.n != n:
+                raise InvalidInputError(
+                    f"the distance/angle measurements are on {self.sensing.n} agents but the "
+                    f"framework has {n}")
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -328,12 +341,18 @@ class GeneralizedFramework:
     def with_configuration(self, positions, quaternions=None) -> GeneralizedFramework:
         """Same graph and actuation, another configuration."""
         q = self.quaternions if quaternions is None else quaternions
-        return GeneralizedFramework(self.graph, positions, q, self.actuation, self.names)
+        return GeneralizedFramework(self.graph, positions, q, self.actuation, self.names,
+                                    self.sensing)
 
     def with_graph(self, graph: SensingGraph) -> GeneralizedFramework:
         """Same configuration and actuation, another graph (e.g. the complete one)."""
         return GeneralizedFramework(graph, self.positions, self.quaternions, self.actuation,
-                                    self.names)
+                                    self.names, self.sensing)
+
+    def with_sensing(self, sensing: MixedSensing | None) -> GeneralizedFramework:
+        """Same bearing graph and configuration, other distance/angle measurements."""
+        return GeneralizedFramework(self.graph, self.positions, self.quaternions,
+                                    self.actuation, self.names, sensing)
 
     def check_nondegenerate(self) -> None:
         """Raise :class:`DegenerateGeometryError` unless Def. 2.2 holds."""

@@ -11,7 +11,7 @@ from scipy.sparse.csgraph import connected_components
 
 from hmas.errors import DisconnectedGraphError, InvalidInputError
 
-__all__ = ["SensingGraph", "complete_graph"]
+__all__ = ["MEASURE_KINDS", "MixedSensing", "SensingGraph", "complete_graph"]
 
 
 def _edge_array(edges) -> np.ndarray:
@@ -146,3 +146,93 @@ def complete_graph(n: int) -> SensingGraph:
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     mask = i != j
     return SensingGraph(n, np.column_stack([i[mask], j[mask]]))
+
+
+MEASURE_KINDS = ("bearing", "distance", "angle")
+"""Measurement kinds a framework edge may carry (see :class:`MixedSensing`)."""
+
+
+def _index_array(rows, width: int, n: int, what: str) -> np.ndarray:
+    """``rows`` as an ``(k, width)`` int64 array of agent indices in ``0..n-1``, all distinct
+    within a row and no row twice."""
+    try:
+        raw = np.asarray(rows)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"{what} must be a ({'k'}, {width}) array of agent indices: "
+                                f"{err}") from err
+    if raw.size == 0:
+        return np.zeros((0, width), dtype=np.int64)
+    if raw.ndim != 2 or raw.shape[1] != width:
+        raise InvalidInputError(
+            f"{what} must be shaped (k, {width}) "
+            f"({'[i, j] pairs' if width == 2 else '[i, j, k] triples: the angle at i'}), "
+            f"got {raw.shape}")
+    if raw.dtype == bool or raw.dtype.kind not in "iuf" or (
+            raw.dtype.kind == "f" and np.any(~np.isfinite(raw) | (raw != np.round(raw)))):
+        raise InvalidInputError(f"{what}: endpoints must be integer agent indices")
+    e = raw.astype(np.int64)
+    if e.min() < 0 or e.max() >= n:
+        bad = int(np.flatnonzero((e < 0).any(axis=1) | (e >= n).any(axis=1))[0])
+        raise InvalidInputError(
+            f"{what}[{bad}] = {e[bad].tolist()} names an agent outside 0..{n - 1}; every "
+            "endpoint must be an existing agent")
+    for a in range(width):
+        for b in range(a + 1, width):
+            same = np.flatnonzero(e[:, a] == e[:, b])
+            if same.size:
+                raise InvalidInputError(
+                    f"{what}[{int(same[0])}] = {e[same[0]].tolist()} repeats an agent; the "
+                    "agents of a measurement must be distinct")
+    if len(np.unique(e, axis=0)) != len(e):
+        raise InvalidInputError(f"duplicate rows in {what}; list each measurement once")
+    e.setflags(write=False)
+    return e
+
+
+@dataclass(frozen=True)
+class MixedSensing:
+    """Distance and angle measurements of a framework, beside its bearing graph.
+
+    Parameters
+    ----------
+    n : int
+        Number of agents.
+    distance_edges : ndarray of int, shape (k_d, 2)
+        Row ``(i, j)``: agent ``i`` measures the distance ``d_ij = ||p_j - p_i||`` [m].
+    angle_edges : ndarray of int, shape (k_a, 3)
+        Row ``(i, j, k)``: agent ``i`` measures the angle ``θ_ijk ∈ [0, π]`` [rad] between
+        the directions to ``j`` and to ``k``.
+    """
+
+    n: int
+    distance_edges: np.ndarray
+    angle_edges: np.ndarray
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
+            raise InvalidInputError(f"the number of agents n must be a positive integer, got "
+                                    f"{self.n!r}")
+        object.__setattr__(self, "distance_edges",
+                           _index_array(self.distance_edges, 2, int(self.n), "distance_edges"))
+        object.__setattr__(self, "angle_edges",
+                           _index_array(self.angle_edges, 3, int(self.n), "angle_edges"))
+
+    @property
+    def m_distance(self) -> int:
+        """Number of distance measurements."""
+        return int(self.distance_edges.shape[0])
+
+    @property
+    def m_angle(self) -> int:
+        """Number of angle measurements."""
+        return int(self.angle_edges.shape[0])
+
+    @property
+    def empty(self) -> bool:
+        """True when there are no distance and no angle measurements."""
+        return self.m_distance == 0 and self.m_angle == 0
+
+    def pairs(self) -> np.ndarray:
+        """Agent pairs linked by a distance or an angle measurement, shape (k, 2)."""
+        a = self.angle_edges
+        return np.concatenate([self.distance_edges, a[:, [0, 1]], a[:, [0, 2]]]).reshape(-1, 2)

@@ -15,6 +15,16 @@ Schema (TOML shown; JSON has the same keys)::
     # undirected_edges = [[0, 1]]     # shorthand for both directions
 
 Agents are referenced in ``edges`` by index (0-based) or by name.
+
+Heterogeneous sensing (:mod:`hmas.rigidity.mixed`): an edge measures a bearing unless it says
+otherwise. An edge may be a table with the kinds it measures,
+``{from = 0, to = 1, measures = ["bearing", "distance"]}`` (kinds: ``"bearing"``,
+``"distance"``; ``measures`` defaults to ``["bearing"]``), and two extra lists are accepted::
+
+    distance_edges = [[0, 1]]         # i measures its distance to j
+    angle_edges = [[0, 1, 2]]         # i measures the angle between j and k
+
+A file without these keys means exactly what it meant before (bearings only).
 """
 
 from __future__ import annotations
@@ -34,7 +44,7 @@ from hmas.rigidity.framework import (
     GeneralizedFramework,
     actuation_of,
 )
-from hmas.rigidity.graph import SensingGraph
+from hmas.rigidity.graph import MixedSensing, SensingGraph
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -50,7 +60,10 @@ __all__ = [
     "resolve_framework_path",
 ]
 
-_TOP_KEYS = {"name", "description", "agents", "edges", "undirected_edges"}
+_TOP_KEYS = {"name", "description", "agents", "edges", "undirected_edges", "distance_edges",
+             "angle_edges"}
+_EDGE_KEYS = {"from", "to", "measures"}
+_EDGE_MEASURES = ("bearing", "distance")
 _AGENT_KEYS = {"name", "kind", "position", "quaternion", "yaw", "S_p", "S_o"}
 
 
@@ -206,20 +219,64 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
             raise InvalidConfigError(f"{where}: agent index {v} out of range 0..{len(names)-1}")
         return int(v)
 
-    edges = []
+    edges, dist = [], []
     for key, both in (("edges", False), ("undirected_edges", True)):
         lst = data.get(key, [])
         if not isinstance(lst, list):
             raise InvalidConfigError(f"'{key}' must be a list of [i, j] pairs")
         for k, e in enumerate(lst):
+            measures: list = ["bearing"]
+            if isinstance(e, Mapping):
+                bad = sorted(set(map(str, e)) - _EDGE_KEYS)
+                if bad or "from" not in e or "to" not in e:
+                    raise InvalidConfigError(
+                        f"{key}[{k}]: an edge table needs 'from' and 'to' and accepts "
+                        f"{sorted(_EDGE_KEYS)}" + (f"; unknown key(s) {bad}" if bad else ""))
+                measures = e.get("measures", ["bearing"])
+                if (not isinstance(measures, list) or not measures
+                        or not all(isinstance(x, str) for x in measures)):
+                    raise InvalidConfigError(
+                        f"{key}[{k}].measures must be a non-empty list of measurement kinds "
+                        f"{list(_EDGE_MEASURES)}, got {measures!r}")
+                for x in measures:
+                    if x not in _EDGE_MEASURES:
+                        hint = (" (an angle needs three agents: list it in angle_edges = "
+                                "[[i, j, k]])" if x == "angle" else "")
+                        raise InvalidConfigError(
+                            f"{key}[{k}]: unknown measurement kind {x!r}{hint}; accepted on "
+                            f"an edge: {list(_EDGE_MEASURES)}")
+                if len(set(measures)) != len(measures):
+                    raise InvalidConfigError(f"{key}[{k}].measures lists a kind twice")
+                e = [e["from"], e["to"]]
             if not isinstance(e, (list, tuple)) or len(e) != 2:
-                raise InvalidConfigError(f"{key}[{k}] must be a pair [i, j], got {e!r}")
+                raise InvalidConfigError(f"{key}[{k}] must be a pair [i, j] or a table "
+                                         f"{{from, to, measures}}, got {e!r}")
             i, j = resolve(e[0], f"{key}[{k}]"), resolve(e[1], f"{key}[{k}]")
-            edges.append((i, j))
-            if both:
-                edges.append((j, i))
-    if not edges:
-        raise InvalidConfigError("the framework has no edges; give 'edges' or 'undirected_edges'")
+            pairs = [(i, j), (j, i)] if both else [(i, j)]
+            if "bearing" in measures:
+                edges += pairs
+            if "distance" in measures:
+                dist += pairs
+    lst = data.get("distance_edges", [])
+    if not isinstance(lst, list):
+        raise InvalidConfigError("'distance_edges' must be a list of [i, j] pairs")
+    for k, e in enumerate(lst):
+        if not isinstance(e, (list, tuple)) or len(e) != 2:
+            raise InvalidConfigError(f"distance_edges[{k}] must be a pair [i, j], got {e!r}")
+        dist.append((resolve(e[0], f"distance_edges[{k}]"), resolve(e[1], f"distance_edges[{k}]")))
+    ang = []
+    lst = data.get("angle_edges", [])
+    if not isinstance(lst, list):
+        raise InvalidConfigError("'angle_edges' must be a list of [i, j, k] triples")
+    for k, e in enumerate(lst):
+        if not isinstance(e, (list, tuple)) or len(e) != 3:
+            raise InvalidConfigError(
+                f"angle_edges[{k}] must be a triple [i, j, k] (the angle at agent i between "
+                f"agents j and k), got {e!r}")
+        ang.append(tuple(resolve(v, f"angle_edges[{k}]") for v in e))
+    if not edges and not dist and not ang:
+        raise InvalidConfigError("the framework has no edges; give 'edges' or "
+                                 "'undirected_edges' (or 'distance_edges' / 'angle_edges')")
     yaws = [k for k, q in enumerate(quats) if isinstance(q, float)]
     if yaws:
         qz = quat_from_axis_angle(np.tile([0.0, 0.0, 1.0], (len(yaws), 1)),
@@ -228,8 +285,12 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
             quats[k] = qz[row]
     try:
         graph = SensingGraph.from_edges(len(names), edges)
+        sensing = None
+        if dist or ang:
+            sensing = MixedSensing(len(names), np.array(dist, dtype=np.int64).reshape(-1, 2),
+                                   np.array(ang, dtype=np.int64).reshape(-1, 3))
         return GeneralizedFramework(graph, np.array(pos), np.array(quats), tuple(acts),
-                                    tuple(names))
+                                    tuple(names), sensing)
     except InvalidInputError as err:
         raise InvalidConfigError(str(err)) from err
 
