@@ -53,3 +53,24 @@ def test_doctor_cli(capsys):
 
     assert main(["doctor"]) == 0
     assert "doctor: casadi backend works" in capsys.readouterr().out
+
+
+def test_repair_command_pins_the_recorded_casadi(monkeypatch):
+    """The repair restores the casadi release pip recorded, not whatever is newest."""
+    import importlib.metadata as md
+
+    assert doctor.repair_command() == \
+        f"pip install --force-reinstall --no-deps casadi=={md.version('casadi')}"
+
+    def missing(name):
+        raise md.PackageNotFoundError(name)
+
+    monkeypatch.setattr(doctor.md, "version", missing)
+    assert doctor.repair_command() == "pip install --force-reinstall --no-deps casadi"
+
+
+def test_slim_fix_line_names_the_pinned_repair(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(doctor, "slim_casadi_in_place", lambda: True)
+    checks = doctor.run_checks(cache_dir=tmp_path)
+    slim = [c for c in checks if c.name == "slim casadi"]
+    assert slim and slim[0].ok is False and slim[0].fix == doctor.repair_command()

@@ -19,7 +19,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Check", "run_checks", "run_doctor", "slim_casadi_in_place"]
+__all__ = ["Check", "repair_command", "run_checks", "run_doctor", "slim_casadi_in_place"]
 
 _REPAIR = "pip install --force-reinstall --no-deps casadi"
 
@@ -33,6 +33,16 @@ class Check:
     text: str
     fix: str = ""
     detail: str = ""
+
+
+def repair_command() -> str:
+    """The command that puts PyPI casadi's files back over the slim copy.
+
+    Pinned to the version the ``casadi`` distribution records (its metadata survives the
+    overwrite), so the repair restores the same release instead of upgrading it.
+    """
+    v = _version("casadi")
+    return f"{_REPAIR}=={v}" if v else _REPAIR
 
 
 def _version(dist: str) -> str | None:
@@ -76,7 +86,7 @@ def _tool(name: str) -> Check:
 
 
 def _plugin_fix(needed: bool) -> str:
-    return _REPAIR if needed else "optional (pip install casadi ships it)"
+    return repair_command() if needed else "optional (pip install casadi ships it)"
 
 
 def _casadi_checks() -> list[Check]:
@@ -104,12 +114,12 @@ def _casadi_checks() -> list[Check]:
     if slim:
         out.append(Check("slim casadi", False,
                          "casadi's files are not PyPI casadi's (the slim copy vendored by "
-                         "comma-deps-acados overwrote them)", _REPAIR))
+                         "comma-deps-acados overwrote them)", repair_command()))
     elif acados_v is not None:
         out.append(Check("slim casadi", True,
                          "PyPI casadi's files are in place despite comma-deps-acados "
                          "(note: uninstalling comma-deps-acados deletes casadi files; "
-                         f"run '{_REPAIR}' afterwards)"))
+                         f"run '{repair_command()}' afterwards)"))
     return out
 
 
@@ -142,7 +152,7 @@ def _backend_checks(cache_dir: Path | None) -> list[Check]:
     out = []
     desc = double_integrator(N=5)
     x0, yref, yN = np.array([1.0, 0.0]), np.zeros((5, 3)), np.zeros(2)
-    fixes = {"casadi": _REPAIR, "ipopt": _REPAIR,
+    fixes = {"casadi": repair_command(), "ipopt": repair_command(),
              "acados": "see the acados lines above (docs/nmpc.md)"}
     u_ref = None
     for backend in ("casadi", "ipopt", "acados"):
