@@ -267,3 +267,11 @@ def test_parameter_protocol(link):
     assert m is not None and math.isclose(m.param_value, 4.0)
     gcs.mav.param_request_read_send(9, 1, b"MIS_TAKEOFF_ALT", -1)  # another system's
     assert _recv(gcs, "PARAM_VALUE", 1.0) is None
+
+
+def test_mission_list_is_empty(link):
+    gcs, _ = link
+    _ping(gcs)
+    gcs.mav.mission_request_list_send(1, 1, 0)
+    m = _recv(gcs, "MISSION_COUNT", 3.0)
+    assert m is not None and m.count == 0 and (m.target_system, m.target_component) == (42, 190)

@@ -22,7 +22,8 @@ received (only when addressed to system 1 / component 1 or broadcast)
     (``COMPONENT_ARM_DISARM``, ``NAV_TAKEOFF``, ``NAV_LAND``, ``NAV_LOITER_UNLIM``,
     ``DO_SET_MODE`` with PX4 sub-modes (OFFBOARD is accepted only while setpoints stream, as
     PX4 does), ``REQUEST_MESSAGE``, ``REQUEST_AUTOPILOT_CAPABILITIES``,
-    ``SET_MESSAGE_INTERVAL``), the parameter protocol for :data:`PARAMETERS`.
+    ``SET_MESSAGE_INTERVAL``), the parameter protocol for :data:`PARAMETERS`,
+    ``MISSION_REQUEST_LIST`` (answered with an empty ``MISSION_COUNT``).
 
 Vehicle-side behaviour (PX4-like, simplified): offboard setpoints act only when armed in
 OFFBOARD (``auto_arm`` starts it so); when they stop for ``COM_OF_LOSS_T`` while flying the
@@ -811,6 +812,10 @@ class _Link:
                     (self.names.index(name) if name in self.names else -1)
                 if 0 <= i < len(self.names):
                     self.send_param(i)
+        elif mt == "MISSION_REQUEST_LIST":
+            if self._for_me(msg):  # no mission storage: an empty list (QGC asks at connection)
+                mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                       getattr(msg, "mission_type", 0))
         elif mt == "PARAM_SET":
             if self._for_me(msg):
                 name = _param_id(msg)
