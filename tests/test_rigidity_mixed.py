@@ -271,3 +271,18 @@ def test_bearing_only_frameworks_unchanged():
     M, rows = mixed_rigidity_matrix(fw, dense=True)
     np.testing.assert_array_equal(M, rigidity_matrix(fw, dense=True))
     assert rows["distance"] == slice(15, 15)
+
+
+@pytest.mark.parametrize("name", ["mixed_two_triangles", "fig2_2d", "fig2_2f"])
+def test_redundant_edges_agree_with_reanalysis(name):
+    from hmas.rigidity.analysis import _measurement_list, _without
+
+    fw = load_framework(name)
+    rep = analyze(fw)
+    fast = {(e["measure"], tuple(e["agents"])) for e in rep.redundant_edges()}
+    s = fw.sensing if fw.sensing is not None else MixedSensing(fw.n, np.zeros((0, 2)),
+                                                               np.zeros((0, 3)))
+    rows = {"bearing": fw.graph.edges, "distance": s.distance_edges}
+    slow = {(k, tuple(int(v) for v in rows[k][i])) for k, i in _measurement_list(fw)
+            if analyze(_without(fw, k, i)).infinitesimally_rigid}
+    assert fast == slow

@@ -777,15 +777,32 @@ def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
     meas = _measurement_list(fw)
     if len(meas) > REDUNDANT_MAX_MEASUREMENTS or fw.c > DENSE_MAX_COLUMNS:
         return None
+    from hmas.rigidity.mixed import mixed_rigidity_matrix
+
     s = sensing_of(fw)
     rows = {"bearing": fw.graph.edges, "distance": s.distance_edges, "angle": s.angle_edges}
+    counts = {"bearing": fw.graph.m, "distance": s.m_distance, "angle": s.m_angle}
+    # Removing rows keeps the rank iff the self-stresses (left kernel W of B (I - T T^T) at
+    # the report's tolerance) restricted to those rows have full row rank: rank(B_-e) =
+    # rank(B) - |e| + rank(W_e). While the kinds present (so the trivial motions) stay the
+    # same, the same rank means still rigid (rigid implies connected).
+    M, sl = mixed_rigidity_matrix(fw, dense=True)
+    U, sv, _ = np.linalg.svd(_project_out(M, rep.trivial_basis), full_matrices=True)
+    W = U[:, int(np.sum(sv > rep.tolerance)):]
+    width = {"bearing": 3, "distance": 1, "angle": 1}
     out = []
     for kind, k in meas:
-        sub = _without(fw, kind, k)
-        try:
-            ok = analyze(sub, method=rep.method, rel_tol=rep.rel_tol).infinitesimally_rigid
-        except (DisconnectedGraphError, InvalidConfigError):
-            ok = False  # e.g. the last edge to an agent, or no measurement left
+        if counts[kind] > 1:
+            r0 = sl[kind].start + width[kind] * k
+            We = W[r0:r0 + width[kind]]
+            ok = bool(We.shape[1] >= We.shape[0] and
+                      np.linalg.svd(We, compute_uv=False).min() > np.sqrt(rep.rel_tol))
+        else:
+            try:
+                ok = analyze(_without(fw, kind, k), method=rep.method,
+                             rel_tol=rep.rel_tol).infinitesimally_rigid
+            except (DisconnectedGraphError, InvalidConfigError):
+                ok = False  # e.g. the last edge to an agent, or no measurement left
         if ok:
             out.append({"measure": kind, "agents": [int(v) for v in rows[kind][k]]})
     return out
