@@ -10,8 +10,8 @@ the rotational dynamics once more gives (4.36)::
     ω̇ = J^-1 τ(α, ū),             ω̈ = J^-1(∂τ/∂ū ū̇ + ∂τ/∂α α̇)
 
 The control (4.37) is ``[ū̇; α̇] = A^+(ν - b) + (I - A^+ A) z`` with the linear outer loop
-(the authors' gains, REFERENCE: ``K_p = 28.5/271/857``, ``K_o = 45/675/3375``, i.e. triple
-poles at -9.5 and -15)::
+(the authors' gains, docs/errata.md#fl-gains-not-printed: ``K_p = 28.5/271/857``,
+``K_o = 45/675/3375``, i.e. triple poles at -9.5 and -15)::
 
     ν_p = p⃛_r + K_p1 (p̈_r - p̈) + K_p2 (v_r - v) + K_p3 (p_r - p)
     ν_o = ω̈_r + K_o1 (ω̇_r - ω̇) + K_o2 (ω_r - ω) + K_o3 e_o,   e_o = 2 vec(q^-1 ∘ q_r)
@@ -45,7 +45,8 @@ __all__ = ["FlGains", "fl_potential_gradient", "fl_model_function", "FeedbackLin
 
 @dataclass(frozen=True)
 class FlGains:
-    """Outer-loop gains (authors' code, REFERENCE) and potential parameters (4.38)."""
+    """Outer-loop gains (authors' code, docs/errata.md#fl-gains-not-printed) and the potential
+    parameters of (4.38)."""
 
     K_p: tuple[float, float, float] = (28.5, 271.0, 857.0)
     K_o: tuple[float, float, float] = (45.0, 675.0, 3375.0)

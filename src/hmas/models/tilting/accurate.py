@@ -19,7 +19,7 @@ thrust ``T_i = [0, 0, σ_i k_t w|w|]`` (4.9); the body obeys (4.7) with the thru
 (4.8). The four reaction torques solve the 4x4 system ``A τ_y = b`` of (4.17)-(4.21) that
 enforces the joint constraint (4.12) (zero relative angular acceleration about ``y_i``).
 
-Variants (REFERENCE errata of (4.13)-(4.16)):
+Variants (docs/errata.md#rotor-model-conservation, on (4.13)-(4.16)):
 
 ``"physical"`` (default)
     frame-rate term ``^B Ṙ_i^T ω_B = -[α̇_i e1]_x ^B R_i^T ω_B`` and gyroscopic term

@@ -1,7 +1,7 @@
-"""Parameters of the tilting quadrotor (thesis Tables 4.1-4.2, REFERENCE "authors' code").
+"""Parameters of the tilting quadrotor (thesis Tables 4.1-4.2 and the authors' code).
 
 Two named sets are offered, because the published simulations were run with values that
-differ from the printed tables (see ``REFERENCE.md``, chapter 4):
+differ from the printed tables (see docs/errata.md#authors-code-parameters):
 
 ``thesis_text``
     Tables 4.1-4.2 and (4.32) as printed: arms of 20 cm along ``β_i``, ``J_B = diag(0.03,
@@ -85,7 +85,8 @@ WEIGHT_SETS = {"table_4_3": NmpcWeights(), "authors_repo": AUTHORS_REPO_WEIGHTS}
 class TiltingParams:
     """Physical and actuator parameters of a 1-dof tilting quadrotor.
 
-    Source: thesis Tables 4.1-4.2, (4.32); the ``authors_code`` set from REFERENCE.md.
+    Source: thesis Tables 4.1-4.2, (4.32); the ``authors_code`` set
+    (docs/errata.md#authors-code-parameters).
 
     Attributes
     ----------
@@ -250,8 +251,8 @@ def with_mismatch(params: TiltingParams, m_b: float = 0.0, k_m: float = 0.0,
     """A copy with the mass, the drag coefficient and the thrust coefficient scaled by
     ``1 + m_b``, ``1 + k_m``, ``1 + k_t`` (fractions, e.g. 0.05 for +5 %), as in Table 4.5
     (the plant differs, the controller keeps the nominal values). Table 4.5 names ``k_m``
-    (REFERENCE); the text calls it a "thrust coefficient", so ``k_t`` is offered too. The
-    saturation ``τ_z,max`` is kept (it is a motor property)."""
+    (docs/errata.md#mismatch-parameter-name); the text calls it a "thrust coefficient", so
+    ``k_t`` is offered too. The saturation ``τ_z,max`` is kept (it is a motor property)."""
     if m_b <= -1 or k_m <= -1 or k_t <= -1:
         raise InvalidConfigError("mismatch fractions must be > -1")
     return replace(params, m_b=params.m_b * (1 + m_b), k_m=params.k_m * (1 + k_m),

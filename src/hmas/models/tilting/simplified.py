@@ -14,10 +14,11 @@ NMPC model (4.29)-(4.30), state (21,) and input (8,)::
     x_mpc = [p (3), q (4), v (3), ω_B (3), α (4), w̄ (4)]   u_mpc = [w̄̇ (4), α̇ (4)]
 
 with the normalised squared spin rates ``w̄_i = w_i² / w_max²`` of the authors' code (the
-text divides by ``w_max`` only; REFERENCE), so the thrust is ``k_t w_max² w̄_i`` along
+text divides by ``w_max`` only; docs/errata.md#nmpc-rotor-state-and-input-order), so the
+thrust is ``k_t w_max² w̄_i`` along
 ``z_i`` and the drag torque on the body ``-σ_i k_m w_max² w̄_i`` along ``z_i``. The input
 order ``(w̄̇, α̇)`` follows the authors' code and the weight order of §4.4.2 (the text lists
-``(α̇_r, w̄̇_r)``; REFERENCE says either is fine).
+``(α̇_r, w̄̇_r)``; either order works, docs/errata.md#nmpc-rotor-state-and-input-order).
 """
 
 from __future__ import annotations
