@@ -15,11 +15,11 @@ in-process through the experiment's per-run function with the campaign's per-run
 * the decoder study (Fig. 5.3): bit-identical (pure NumPy/SciPy from the same seed).
 
 Issue 14 added keys to every mission's metrics (the typed outcome and the innovation gate's
-counts): they are not in the golden file and are checked here by value instead
-(``ADDED``): the three thesis missions land (``outcome == "landed"``) and refuse no sample.
-The thesis presets (:meth:`LandingMission.preset`) keep the thesis' KF without an innovation
-gate (``gate_prob = 1.0``, a named option): with the library's default gate (0.9999) the
-simulation mission refuses 5 decoded positions and its metrics change. Every metric that
+counts, the field-of-view counts): they are not in the golden file and are checked here by
+value instead (``ADDED``): the three thesis missions land (``outcome == "landed"``) and refuse
+no sample. The thesis presets (:meth:`LandingMission.preset`) keep the thesis' KF without an
+innovation gate (``gate_prob = 1.0``, a named option): with the library's default gate (0.9999)
+the simulation mission refuses 5 decoded positions and its metrics change. Every metric that
 existed before stays bit-identical: the new supervisor timeouts and the touchdown detection in
 every phase do not fire in these runs.
 
@@ -42,7 +42,8 @@ AGGREGATED = {"hover_thrust_n"}
 MISSIONS = ("simulation", "experiment", "experiment_integral")
 # issue 14: keys the golden file predates, with the values the thesis missions must have
 ADDED = {"outcome": "landed", "outcome_kind": "landed", "abort_reason": None,
-         "rejected_position": 0, "rejected_altitude": 0}
+         "rejected_position": 0, "rejected_altitude": 0, "fov_exits": 0, "fov_recoveries": 0,
+         "fov_samples_lost": 0}
 
 
 def _config() -> dict:

@@ -318,3 +318,18 @@ def test_sensor_corrupt_validation():
         AltitudeSensorParams(corrupt=((1.0, 0.5, 0.0),))
     with pytest.raises(InvalidConfigError, match="corrupt"):
         AltitudeSensorParams(corrupt=((0.0, 1.0, math.inf),))
+
+
+def test_bearing_sensor_counts_field_of_view_exits_and_returns():
+    """Issue 14: how often the view is lost and recovered (a 30° cone looking down)."""
+    from hmas.sensing.landing_sensors import BearingSensor, BearingSensorParams
+
+    s = BearingSensor(BearingSensorParams(rate_hz=10.0, fov_half_angle=math.radians(30)),
+                      np.random.default_rng(0))
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    p_t = np.zeros(3)
+    # above the platform, then 2 m off at 2 m height (45° > 30°), then back, then off again
+    xs = [0.0] * 5 + [2.0] * 5 + [0.0] * 5 + [2.0] * 3
+    got = [s.measure(0.1 * k, np.array([x, 0.0, 2.0]), q, p_t) for k, x in enumerate(xs)]
+    assert [g is None for g in got] == [x > 0 for x in xs]
+    assert (s.fov_exits, s.fov_recoveries, s.fov_samples_lost) == (2, 1, 8)

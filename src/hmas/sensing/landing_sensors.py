@@ -193,10 +193,20 @@ class BearingSensor:
         ax = np.asarray(params.camera_axis, float)
         self._axis = ax / np.linalg.norm(ax)
         self.n_lost = 0
+        self._fov_reset()
+
+    def _fov_reset(self) -> None:
+        # field-of-view statistics (issue 14): exits from and returns into the view, and
+        # due samples outside it
+        self.fov_exits = 0
+        self.fov_recoveries = 0
+        self.fov_samples_lost = 0
+        self._out = False
 
     def reset(self, t0: float = 0.0) -> None:
         self._s.next_t = t0
         self.n_lost = 0
+        self._fov_reset()
 
     def in_fov(self, b_body: np.ndarray) -> bool:
         """Whether the body-frame bearing lies inside the camera's field of view."""
@@ -209,7 +219,13 @@ class BearingSensor:
         if not self._s.due(t):
             return None
         b = true_bearing_body(p, q, p_t)
-        lost = (_in_dropout(t, self.p.dropouts) or not self.in_fov(b)
+        out = not self.in_fov(b)
+        if out != self._out:
+            self.fov_exits += int(out)
+            self.fov_recoveries += int(not out)
+            self._out = out
+        self.fov_samples_lost += int(out)
+        lost = (_in_dropout(t, self.p.dropouts) or out
                 or (self.p.dropout_prob > 0 and self.rng.uniform() < self.p.dropout_prob))
         if lost:
             self.n_lost += 1

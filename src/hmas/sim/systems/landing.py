@@ -549,7 +549,9 @@ class LandingMission:
         ``transitions``, ``backend``, ``plant``, ``vehicle``, ``target_max_speed_mps``,
         ``seed``; the typed outcome (:func:`~hmas.control.landing.metrics.mission_outcome`):
         ``outcome``, ``outcome_kind``, ``success``, ``abort_reason``; ``rejected_position``,
-        ``rejected_altitude`` (samples refused by the KF's innovation gate).
+        ``rejected_altitude`` (samples refused by the KF's innovation gate); ``fov_exits``,
+        ``fov_recoveries``, ``fov_samples_lost`` (the platform leaving and re-entering the
+        camera's field of view, due samples outside it).
         """
         sim, parts = self.simulation(seed, plant)
         t_end = int(self.t_max / sim.dt) * sim.dt
@@ -574,6 +576,9 @@ class LandingMission:
             "seed": int(seed),
             "rejected_position": int(ctrl.counters["rejected_position"]),
             "rejected_altitude": int(ctrl.counters["rejected_altitude"]),
+            "fov_exits": int(parts["bearing_sensor"].fov_exits),
+            "fov_recoveries": int(parts["bearing_sensor"].fov_recoveries),
+            "fov_samples_lost": int(parts["bearing_sensor"].fov_samples_lost),
         })
         out.update(mission_outcome(sup.phase, sup.abort_reason, td, self.crash_vz,
                                    self.success_xy, self.success_vz))
