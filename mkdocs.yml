@@ -5,6 +5,7 @@ site_description: >-
   Heterogeneous multi-agent systems that sense each other by bearings: rigidity, formation
   control, localization, tilting-quadrotor NMPC and bearing-based landing.
 docs_dir: docs
+site_dir: build/site   # ignored by git (build/); CI passes -d
 strict: true
 use_directory_urls: true
 exclude_docs: |
@@ -81,6 +82,7 @@ nav:
       - "Ch. 5: landing": landing.md
       - Errata: errata.md
   - Beyond the thesis:
+      - Mixed sensing rigidity: rigidity_mixed.md
       - Localization beyond ch. 3: localization_beyond.md
       - Landing outdoors: landing_outdoor.md
       - NMPC backends: nmpc.md
