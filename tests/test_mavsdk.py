@@ -58,6 +58,8 @@ async def _fly(drone, port, log):
     assert math.isclose(await drone.param.get_param_float("MPC_THR_HOVER"), 0.5)
     names = {p.name for p in (await drone.param.get_all_params()).float_params}
     assert {"MPC_THR_HOVER", "MIS_TAKEOFF_ALT", "COM_OF_LOSS_T"} <= names, names
+    await drone.param.set_param_float("COM_DISARM_LAND", -1.0)  # no auto-disarm: we disarm
+    assert await drone.param.get_param_float("COM_DISARM_LAND") == -1.0
     await drone.action.set_takeoff_altitude(2.0)
     assert math.isclose(await drone.action.get_takeoff_altitude(), 2.0, abs_tol=1e-6)
     log.append("parameters")
@@ -94,10 +96,12 @@ async def _fly(drone, port, log):
     log.append("velocity setpoint flown")
     await drone.offboard.set_velocity_ned(offboard.VelocityNedYaw(0.0, 0.0, 0.0, 0.0))
     await drone.offboard.stop()
-    # land, disarm (PX4 disarms by itself once landed; the explicit request is then a no-op)
+    # land, disarm (auto-disarm is off, so the disarm request is what disarms it)
     await drone.action.land()
     await _until(tel.in_air(), lambda a: not a, 20, "landed (not in air)")
     log.append("landed")
+    await asyncio.sleep(1.0)
+    assert await _until(tel.armed(), lambda a: True, 3, "armed state"), "disarmed by itself"
     await drone.action.disarm()
     await _until(tel.armed(), lambda a: not a, 5, "disarmed")
     log.append("disarmed")

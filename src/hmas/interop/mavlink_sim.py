@@ -34,7 +34,7 @@ engine autopilot's rate interface. The physics is an engine
 :class:`hmas.sim.contact.GroundContact` (ground plane z = 0, the platform's square deck at the
 same height carries a vehicle that touched down on it; touchdown is the first contact after
 having flown above 0.3 m, its error the horizontal distance to the platform centre); the
-vehicle disarms after 0.5 s on the ground with low thrust.
+vehicle disarms after ``COM_DISARM_LAND`` (0.5 s) on the ground with low thrust.
 
 The simulation runs in real time (plant step ``dt``, telemetry at their rates) and writes a
 JSON summary: landed, on the platform, touchdown error, setpoint count and rate.
@@ -122,6 +122,8 @@ PARAMETERS = {
     "MPC_Z_VEL_MAX_DN": (1.0, 0.5, 4.0, "descent speed limit of the position loop [m/s]"),
     "MPC_TILTMAX_AIR": (35.0, 20.0, 60.0, "tilt limit of the position loop [deg]"),
     "COM_OF_LOSS_T": (0.5, 0.1, 60.0, "offboard setpoint loss time before AUTO.LAND [s]"),
+    "COM_DISARM_LAND": (0.5, -1.0, 20.0, "auto-disarm time on the ground after landing [s] "
+                        "(-1: never)"),
 }
 """The parameter set of the simulator (``PARAM_REQUEST_LIST``/``READ``/``SET``), PX4 names:
 name -> (default, min, max, meaning). ``MPC_THR_HOVER`` and ``COM_OF_LOSS_T`` start at the
@@ -544,6 +546,8 @@ class VehicleSim:
                     self._event("disarm refused: flying (param2 21196 forces it)")
                     return MAV_RESULT_DENIED
                 self.armed = False
+                if self.t_touchdown is not None and self.contact.in_contact:
+                    self.t_disarmed_landed = self.t  # landed, disarmed on request
                 self._event("disarmed")
             return MAV_RESULT_ACCEPTED
         if cmd == MAV_CMD_NAV_TAKEOFF:
@@ -660,7 +664,8 @@ class VehicleSim:
         self.max_altitude = max(self.max_altitude, float(x[2]))
         if self.in_contact and self.armed and self.f_z < 0.3 * weight:
             self._ground_low_thrust += dt
-            if self._ground_low_thrust > 0.5 and self.t_touchdown is not None:
+            t_dis = self.params_values["COM_DISARM_LAND"]
+            if t_dis >= 0 and self._ground_low_thrust > t_dis and self.t_touchdown is not None:
                 self.armed = False
                 self.t_disarmed_landed = self.t
                 self._event("landed: auto-disarm")
@@ -929,6 +934,7 @@ def run_vehicle_sim(connection: str, config: VehicleSimConfig, *, summary_path=N
     n_events = 0
     interrupted = False
     lag_max = 0.0
+    shown: tuple = ()
     t0 = time.monotonic()
     try:
         while stop is None or not stop.is_set():
@@ -982,9 +988,11 @@ def run_vehicle_sim(connection: str, config: VehicleSimConfig, *, summary_path=N
                                     body_rates_flu=sim.cmd_rates, armed=sim.armed,
                                     main_mode=sim.main_mode)
             lag_max = max(lag_max, wall - sim.t)
-            if sim.t >= next_hb:
-                next_hb += 1.0
-                link.send_slow()
+            if sim.t >= next_hb or (sim.armed, sim.main_mode, sim.sub_mode) != shown:
+                if sim.t >= next_hb:
+                    next_hb += 1.0
+                shown = (sim.armed, sim.main_mode, sim.sub_mode)
+                link.send_slow()  # at 1 Hz and at once on an arming or mode change
             while n_events < len(sim.events):
                 te, text = sim.events[n_events]
                 say(f"[sim {te:7.2f} s] {text}")
