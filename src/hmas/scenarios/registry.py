@@ -64,6 +64,7 @@ EXPERIMENT_MODULES: dict[str, str] = {
     "landing": "hmas.scenarios.landing",
     "localization_distributed": "hmas.scenarios.localization_distributed",
     "localization_moving": "hmas.scenarios.localization_moving",
+    "formation_autonomous": "hmas.scenarios.formation_autonomous",
 }
 """Experiment name -> module that registers it (in thesis chapter order)."""
 

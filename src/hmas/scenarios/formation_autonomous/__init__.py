@@ -1,0 +1,55 @@
+"""Experiment ``formation_autonomous``: the SA formation law fed by bearing-only
+self-localization vs the true-state SA (issue 16; an extension the thesis names in its
+Conclusions). Split into :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`; see
+docs/rigidity_mixed.md for the localization law.
+"""
+
+from __future__ import annotations
+
+import json
+
+from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
+from hmas.scenarios.formation_autonomous.rows import report
+from hmas.scenarios.formation_autonomous.run import run_experiment, run_one
+from hmas.scenarios.registry import Experiment, ExperimentContext, register
+
+__all__ = ["AutonomousConfig", "QUICK", "check", "report", "run", "run_one"]
+
+
+def check(config: dict) -> AutonomousConfig:
+    """The checked configuration (:func:`hmas.scenarios.config.from_mapping`)."""
+    return from_mapping(AutonomousConfig, config, "formation_autonomous")
+
+
+def run(ctx: ExperimentContext) -> dict:
+    """Check that the network can localize, run both modes per noise level, write
+    ``results.json`` and the figure."""
+    from hmas.campaign.store import to_jsonable
+    from hmas.scenarios.formation_autonomous.figures import figures
+    from hmas.scenarios.formation_autonomous.run import check_localizable
+
+    c = check(ctx.config)
+    seed = int(ctx.seed)
+    loc = check_localizable(c)  # NotRigidError: nothing runs on a graph that cannot localize
+    metrics = run_experiment(c, seed, ctx.out / "campaign.db", ctx.campaign)
+    cfg = to_dict(c)
+    results = {"runs": c.runs, "seed": seed, "config": cfg, "localizability": loc,
+               "metrics": metrics}
+    scen = {k: cfg[k] for k in ("horizon", "dt", "threshold_deg", "k_c", "init_half_width",
+                                "yaw0_deg", "min_separation", "iterations", "anchors")}
+    results["figures"] = figures(ctx.out, scen, float(c.sigma_deg[-1]), seed)
+    (ctx.out / "results.json").write_text(json.dumps(to_jsonable(results), indent=2))
+    return results
+
+
+register(Experiment(
+    name="formation_autonomous",
+    title="Self-localized bearing formation control vs true-state SA (extension of ch. 2)",
+    run=run,
+    report=report,
+    defaults=to_dict(AutonomousConfig()),
+    quick=QUICK,
+    chapter="2",
+    check=check,
+))

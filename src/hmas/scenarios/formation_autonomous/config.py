@@ -1,0 +1,51 @@
+"""Configuration of the ``formation_autonomous`` experiment: one frozen dataclass."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from hmas.errors import InvalidConfigError
+from hmas.scenarios.config import setting
+
+__all__ = ["AutonomousConfig", "QUICK"]
+
+QUICK: dict = {"runs": 3, "horizon": 40.0, "sigma_deg": [1.0]}
+"""``--quick`` overrides."""
+
+_POS = dict(minimum=0.0, exclusive_minimum=True)
+
+
+@dataclass(frozen=True)
+class AutonomousConfig:
+    """Settings of ``formation_autonomous`` (units in each doc)."""
+
+    runs: int = setting(20, minimum=1, doc="paired Monte Carlo runs per noise level")
+    horizon: float = setting(150.0, **_POS, doc="longest simulated time [s]")
+    dt: float = setting(0.05, **_POS, doc="control period [s], < horizon")
+    sigma_deg: list = setting([0.5, 1.0, 2.0], doc="bearing noise levels [deg], each >= 0")
+    threshold_deg: float = setting(3.0, **_POS, doc="settling threshold on α [deg], < 180")
+    k_c: float = setting(2.0, **_POS, doc="SA gain (both controllers)")
+    anchors: list = setting([0, 4], doc="agents that know their position (>= 2 distinct)")
+    iterations: int = setting(20, minimum=1, doc="localization updates per control period")
+    init_half_width: float = setting(6.0, **_POS, doc="half width of the start square [m]")
+    yaw0_deg: float = setting(30.0, minimum=0.0, maximum=180.0, doc="start yaw spread [deg]")
+    min_separation: float = setting(0.3, minimum=0.0, doc="least start distance [m]")
+
+    def check(self) -> None:
+        """Cross-key constraints: ``dt < horizon``, ``threshold_deg < 180``, noise levels
+        finite and ``>= 0`` (at least one), two or more distinct anchors among the 7 agents."""
+        sig = list(self.sigma_deg)
+        for bad, key, msg in (
+                (self.dt >= self.horizon, "dt", f"{self.dt!r} with horizon {self.horizon!r}; "
+                 "accepted: 0 < dt < horizon"),
+                (self.threshold_deg >= 180.0, "threshold_deg",
+                 f"{self.threshold_deg!r}; accepted: 0 < threshold_deg < 180"),
+                (not sig or any(not isinstance(s, (int, float)) or isinstance(s, bool)
+                                or s < 0 for s in sig), "sigma_deg",
+                 f"{sig!r}; accepted: a non-empty list of numbers >= 0"),
+                (len(set(self.anchors)) < 2 or any(
+                    not isinstance(a, int) or isinstance(a, bool) or not 0 <= a < 7
+                    for a in self.anchors), "anchors",
+                 f"{list(self.anchors)!r}; accepted: two or more distinct agent indices 0..6")):
+            if bad:
+                raise InvalidConfigError(f"formation_autonomous.{key}: got {msg}")
