@@ -45,6 +45,7 @@ BENCH_MODULES = (
     "hmas.bench.bench_landing",
     "hmas.bench.bench_campaign",
     "hmas.bench.bench_distributed",
+    "hmas.bench.bench_mixed",
 )
 
 

@@ -32,6 +32,7 @@ from hmas.rigidity import GeneralizedFramework, RigidityReport, SensingGraph, an
 
 __all__ = [
     "BearingLocalizer",
+    "LocalizationOperator",
     "NetworkLocalizationProblem",
     "NetworkLocalizationResult",
     "bearing_laplacian",
@@ -218,8 +219,16 @@ def centralized_solution(problem: NetworkLocalizationProblem) -> np.ndarray:
     return out
 
 
-class _Operator:
-    """The distributed update as sparse products (neighbour-only by the graph's sparsity)."""
+class LocalizationOperator:
+    """The distributed update of :func:`localization_step`, built once: ``op(x)`` maps the
+    stacked estimates ``x`` (3n,) to the next ones with one sparse product (``L`` has the
+    graph's sparsity, so each agent's row reads its neighbours only).
+
+    Raises
+    ------
+    NotRigidError
+        When a free agent has no sensing neighbour.
+    """
 
     def __init__(self, problem: NetworkLocalizationProblem) -> None:
         self.L = bearing_laplacian(problem)
@@ -241,7 +250,7 @@ def localization_step(problem: NetworkLocalizationProblem, estimate) -> np.ndarr
     x = np.asarray(estimate, dtype=float)
     if x.shape != (problem.n, 3):
         raise InvalidInputError(f"estimate must be shaped ({problem.n}, 3), got {x.shape}")
-    return _Operator(problem)(x.ravel()).reshape(-1, 3)
+    return LocalizationOperator(problem)(x.ravel()).reshape(-1, 3)
 
 
 @dataclass(frozen=True)
@@ -262,7 +271,7 @@ def localize_network(problem: NetworkLocalizationProblem, initial=None, tol: flo
     ``initial`` (n, 3) defaults to the anchors' centroid for every free agent (anchors always
     start at their known positions). ``scale`` is the anchors' extent (at least 1 m).
     """
-    op = _Operator(problem)
+    op = LocalizationOperator(problem)
     n = problem.n
     x = np.empty((n, 3))
     x[:] = problem.anchor_positions.mean(axis=0) if initial is None else np.asarray(
@@ -319,7 +328,7 @@ class BearingLocalizer:
 
         prob = problem_from_positions(positions, self.edges, self.anchors, self.rng,
                                       self.noise_std)
-        op = _Operator(prob)
+        op = LocalizationOperator(prob)
         x = (np.repeat(prob.anchor_positions.mean(axis=0)[None], prob.n, axis=0)
              if self.estimate is None else self.estimate.copy())
         x[prob.anchors] = prob.anchor_positions
