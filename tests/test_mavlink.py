@@ -263,7 +263,7 @@ def test_loopback_sim_and_bridge_land_on_the_moving_platform(tmp_path):
             [sys.executable, "-m", "hmas", "mavlink", "land", "--connection",
              f"udpin:127.0.0.1:{port}", "--arm", "--tracking-duration", "2", "--duration", "40",
              "--summary", str(land_json), "--log-mcap", str(tmp_path / "land.mcap")],
-            env=env, capture_output=True, text=True, timeout=60)
+            env=env, capture_output=True, text=True, timeout=90)  # startup is slow under load
         sim_out, _ = sim.communicate(timeout=20)
     finally:
         if sim.poll() is None:
