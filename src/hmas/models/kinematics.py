@@ -39,6 +39,8 @@ __all__ = [
     "selection_arrays",
     "commands_to_body",
     "commands_to_body_batch",
+    "einsum_rows",
+    "sum_rows",
     "body_to_commands",
     "project_body",
     "pack_commands",
@@ -124,12 +126,31 @@ def commands_to_body(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
     return v, w
 
 
+def einsum_rows(spec: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """A one-world row-wise ``np.einsum(spec, a, b)`` (rows ``k`` first in both operands) on
+    stacks ``(B, k, ...)`` of worlds (``b`` with the same leading ``(B, k)``): the worlds are
+    flattened into rows, so every value comes from the same arithmetic as in the one-world
+    call (bit for bit); result ``(B, k, ...)``."""
+    B, k = a.shape[:2]
+    out = np.einsum(spec, a.reshape((B * k,) + a.shape[2:]),
+                    np.ascontiguousarray(b).reshape((B * k,) + b.shape[2:]))
+    return out.reshape((B, k) + out.shape[1:])
+
+
+def sum_rows(a: np.ndarray) -> np.ndarray:
+    """``np.sum`` of each world's whole array, ``(B, ...) -> (B,)``, as the one-world flat sum
+    (the same summation order, bit for bit)."""
+    return np.array([np.sum(x) for x in a]) if len(a) else np.zeros(0)
+
+
 def commands_to_body_batch(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
                            ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`commands_to_body` for ``B`` worlds of the same agents: commands (B, n, 3)."""
-    v = np.matmul(sel.S_p, delta_p[..., None])[..., 0]
-    w = np.matmul(sel.S_o, delta_o[..., None])[..., 0]
-    return v, w
+    """:func:`commands_to_body` for ``B`` worlds of the same agents: commands (B, n, 3)
+    (the same arithmetic per agent as the one-world call)."""
+    B = delta_p.shape[0]
+    Sp = np.broadcast_to(sel.S_p, (B,) + sel.S_p.shape)
+    So = np.broadcast_to(sel.S_o, (B,) + sel.S_o.shape)
+    return einsum_rows("nij,nj->ni", Sp, delta_p), einsum_rows("nij,nj->ni", So, delta_o)
 
 
 def body_to_commands(sel: Selection, v: np.ndarray, w: np.ndarray

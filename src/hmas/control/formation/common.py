@@ -21,6 +21,7 @@ import scipy.sparse as sp
 from hmas.errors import DegenerateGeometryError, InvalidInputError
 from hmas.geometry.noise import isotropic_cov, perturb_bearings
 from hmas.geometry.quaternion import quat_to_rotation
+from hmas.models.kinematics import einsum_rows
 from hmas.rigidity.graph import SensingGraph
 
 __all__ = [
@@ -180,8 +181,8 @@ def measure_bearings_batch(b_true: np.ndarray, sigma: float, rngs, active: np.nd
     for b in idx:
         z[b] = rngs[b].standard_normal(shape)
     n = sigma * z
-    v = n - np.einsum("bki,bki->bk", n, b_true)[..., None] * b_true
-    v = v - np.einsum("bki,bki->bk", v, b_true)[..., None] * b_true
-    t = np.sqrt(np.einsum("bki,bki->bk", v, v))[..., None]
+    v = n - einsum_rows("ki,ki->k", n, b_true)[..., None] * b_true
+    v = v - einsum_rows("ki,ki->k", v, b_true)[..., None] * b_true
+    t = np.sqrt(einsum_rows("ki,ki->k", v, v))[..., None]
     out = np.cos(t) * b_true + np.sinc(t / np.pi) * v
-    return out / np.sqrt(np.einsum("bki,bki->bk", out, out))[..., None]
+    return out / np.sqrt(einsum_rows("ki,ki->k", out, out))[..., None]

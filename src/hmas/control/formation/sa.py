@@ -34,6 +34,7 @@ from hmas.models.kinematics import (
     commands_to_body,
     commands_to_body_batch,
     cross,
+    einsum_rows,
     pack_commands,
     selection_arrays,
 )
@@ -223,12 +224,9 @@ def sa_command(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray, b_star: n
 
 
 def _apply_op(op, x: np.ndarray) -> np.ndarray:
-    """``op @ x[b]`` for every world: op (n, m) dense or sparse, x (B, m, 3) -> (B, n, 3)."""
-    if isinstance(op, np.ndarray):
-        return np.matmul(op, x)
-    B, m, c = x.shape
-    y = op @ x.transpose(1, 0, 2).reshape(m, B * c)
-    return np.asarray(y).reshape(op.shape[0], B, c).transpose(1, 0, 2)
+    """``op @ x[b]`` for every world: op (n, m) dense or sparse, x (B, m, 3) -> (B, n, 3)
+    (one product per world, as in the one-world law, so the results are the same bits)."""
+    return np.stack([op @ xb for xb in x]) if len(x) else np.zeros((0, op.shape[0], 3))
 
 
 def sa_command_batch(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray,
@@ -246,17 +244,18 @@ def sa_command_batch(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray,
     Returns
     -------
     delta_p, delta_o : ndarray, shape (B, n, 3)
-        Each world's padded commands (equal to :func:`sa_command` of that world up to the
-        rounding of the incidence products).
+        Each world's padded commands (those of :func:`sa_command`, bit for bit).
     """
     wgt = 1.0 / distances if scaling == "inverse" else distances
-    dots = np.einsum("bki,ki->bk", b_meas, b_star)
+    bs = np.broadcast_to(b_star, b_meas.shape)
+    dots = einsum_rows("ki,ki->k", b_meas, bs)
     g = wgt[..., None] * (b_star - dots[..., None] * b_meas)
-    t = np.matmul(rel_rot.swapaxes(-1, -2), g[..., None])[..., 0]
+    t = einsum_rows("kji,kj->ki", rel_rot, g)
     u_p = k_c * (_apply_op(topo.in_op, t) - _apply_op(topo.out_op, g))
     u_o = k_c * _apply_op(topo.out_op, cross(b_star, b_meas))
-    dp = np.matmul(sel.S_p.swapaxes(-1, -2), u_p[..., None])[..., 0]
-    do = np.matmul(sel.S_o.swapaxes(-1, -2), u_o[..., None])[..., 0]
+    B = b_meas.shape[0]
+    dp = einsum_rows("nji,nj->ni", np.broadcast_to(sel.S_p, (B,) + sel.S_p.shape), u_p)
+    do = einsum_rows("nji,nj->ni", np.broadcast_to(sel.S_o, (B,) + sel.S_o.shape), u_o)
     return dp, do
 
 

@@ -6,11 +6,12 @@ test on campaigns sharing one executor)."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 
-from hmas.campaign import run_campaign, shared_executor
+from hmas.campaign import CampaignOptions, default_workers, run_campaign, shared_executor
 from hmas.control.formation.ma import MAParams, PIDGains
 from hmas.control.formation.tuning import tune_in_stages
 from hmas.errors import InvalidConfigError
@@ -102,7 +103,7 @@ def run_batch(config: dict, items) -> list[dict]:
     """Batch entry point of :func:`run_one` (``run_one.batch``): the runs ``(index, seed)``
     of ``items`` in one batched engine call
     (:func:`hmas.sim.systems.formation.simulate_batch`); entry ``b`` equals
-    ``run_one(config, *items[b])`` (same starts and noise draws; floats to ~1e-15)."""
+    ``run_one(config, *items[b])`` (same starts, noise draws and arithmetic: bit for bit)."""
     items = [(int(i), int(sd)) for i, sd in items]
     if not items:
         return []
@@ -149,6 +150,22 @@ SLOPES = {"t_s": -1.0, "E_s": 0.05, "E2_s": 1.0}
 """Expected ``d log(metric) / d log k_c`` of each matched metric (sign: direction)."""
 
 
+BATCH_MAX = 64
+"""Largest chunk of runs sent to the batched path in one call (:func:`batched_options`)."""
+
+
+def batched_options(campaign: CampaignOptions | None, runs: int) -> CampaignOptions:
+    """Campaign options whose chunks feed :func:`run_batch`: one chunk of about
+    ``runs / workers`` runs per worker (at most :data:`BATCH_MAX`), unless the caller fixed
+    ``chunk_size``. The chunking never changes a stored metric (a world's result does not
+    depend on its batch)."""
+    opts = campaign or CampaignOptions()
+    if opts.chunk_size is not None:
+        return opts
+    workers = opts.workers or default_workers()
+    return replace(opts, chunk_size=max(1, min(BATCH_MAX, math.ceil(runs / workers))))
+
+
 def run_experiment(c: FormationConfig, seed: int, store, campaign) -> tuple[dict, dict, dict]:
     """Both (or three) Monte Carlo tests: ``(tests, tuning, wall_times)``."""
     N = int(c.runs)
@@ -156,7 +173,7 @@ def run_experiment(c: FormationConfig, seed: int, store, campaign) -> tuple[dict
 
     def batch(name, which, gain, runs):
         return run_campaign(f"formation/{name}", run_one, run_config(c, which, gain), runs,
-                            seed, store, campaign, stream=0)
+                            seed, store, batched_options(campaign, runs), stream=0)
 
     tests: dict = {}
     tuning: dict = {}

@@ -72,7 +72,13 @@ from hmas.control.formation.sa import SAController, SAParams
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry.noise import NOISE_MODELS
 from hmas.geometry.quaternion import quat_from_axis_angle, quat_multiply
-from hmas.models.kinematics import rotations, selection_arrays, step_poses
+from hmas.models.kinematics import (
+    einsum_rows,
+    rotations,
+    selection_arrays,
+    step_poses,
+    sum_rows,
+)
 from hmas.rigidity.analysis import require_rigid
 from hmas.rigidity.framework import GeneralizedFramework, actuation_of
 from hmas.rigidity.graph import SensingGraph
@@ -868,7 +874,8 @@ class _BatchGeometry:
         p, q = xa[..., :3], xa[..., 3:]
         R = rotations(q.reshape(k * n, 4)).reshape(k, n, 3, 3)
         diff = p[:, self.dst] - p[:, self.src]
-        d = np.sqrt(np.einsum("bki,bki->bk", diff, diff))
+        mu = diff.shape[1]
+        d = np.sqrt(einsum_rows("ki,ki->k", diff, diff))
         coll = d.min(axis=1) <= 1e-9
         reasons: list = [None] * x.shape[0]
         if coll.any():
@@ -876,7 +883,7 @@ class _BatchGeometry:
                 e = int(np.argmin(d[c]))
                 reasons[idx[c]] = f"agents {self.src[e]} and {self.dst[e]} collided"
             d = np.where(coll[:, None], 1.0, d)  # placeholder: those worlds stop now
-        b = np.matmul(R[:, self.src].swapaxes(-1, -2), diff[..., None])[..., 0] / d[..., None]
+        b = einsum_rows("kji,kj->ki", R[:, self.src], diff).reshape(k, mu, 3) / d[..., None]
         return {"idx": idx, "R": R, "d": d, "b": b, "p": p, "q": q, "collided": coll,
                 "reasons": reasons}
 
@@ -916,7 +923,7 @@ class _BatchControl:
         ok = ~g["collided"]
         d_c = g["d"][:, self.k_ctl]
         R = g["R"]
-        rel = np.matmul(R[:, self.c_src].swapaxes(-1, -2), R[:, self.c_dst])
+        rel = einsum_rows("kji,kjl->kil", R[:, self.c_src], R[:, self.c_dst])
         bm = signals["bearings"]
         if len(self.controllers) == 1:
             dp, do, v, w = self.controllers[0].step_batch(bm, d_c, rel)
@@ -928,7 +935,7 @@ class _BatchControl:
                 cmd = self.controllers[g["idx"][c]].step(bm[c], d_c[c], rel[c], g["p"][c],
                                                          g["q"][c], self.period)
                 dp[c], do[c], v[c], w[c] = cmd.delta_p, cmd.delta_o, cmd.v, cmd.w
-        norms = np.sqrt(np.sum(dp ** 2, axis=(1, 2)) + np.sum(do ** 2, axis=(1, 2)))
+        norms = np.sqrt(sum_rows(dp ** 2) + sum_rows(do ** 2))
         return BatchCommand(g["idx"], dp, do, v, w, norms, R)
 
 
@@ -955,14 +962,15 @@ class _BatchSettling:
         idx = g["idx"]
         ok = np.zeros(self.B, dtype=bool)
         ok[idx] = ~g["collided"]
-        c = np.clip(np.einsum("bki,ki->bk", g["b"][:, self.k_met], self.bstar), -1.0, 1.0)
+        bk = g["b"][:, self.k_met]
+        c = np.clip(einsum_rows("ki,ki->k", bk, np.broadcast_to(self.bstar, bk.shape)), -1.0, 1.0)
         err = np.arccos(c)
-        a = self._full(idx, err.sum(axis=1) / self.n_met)
+        a = self._full(idx, sum_rows(err) / self.n_met)
         out: dict = {"alpha": a, WORLDS_KEY: ok}
         new = ok & np.isnan(self.t_s) & (a < self.threshold)
         self.t_s[new], self.k_s[new] = t, self.k[new]
         for name, e_idx in self.groups.items():
-            ag = self._full(idx, err[:, e_idx].sum(axis=1) / len(e_idx))
+            ag = self._full(idx, sum_rows(err[:, e_idx]) / len(e_idx))
             out[f"alpha_{name}"] = ag
             new = ok & np.isnan(self.t_g[name]) & (ag < self.threshold)
             self.t_g[name][new], self.k_g[name][new] = t, self.k[new]
@@ -971,8 +979,8 @@ class _BatchSettling:
             out["norm"] = self._full(held.idx, held.norms)
             for name, a_idx in self.agent_groups.items():
                 out[f"norm_{name}"] = self._full(held.idx, np.sqrt(
-                    np.sum(held.delta_p[:, a_idx] ** 2, axis=(1, 2))
-                    + np.sum(held.delta_o[:, a_idx] ** 2, axis=(1, 2))))
+                    sum_rows(held.delta_p[:, a_idx] ** 2)
+                    + sum_rows(held.delta_o[:, a_idx] ** 2)))
         if self.record:
             out["positions"], out["quaternions"] = x[..., :3].copy(), x[..., 3:].copy()
         self.k[ok] += 1
@@ -1007,9 +1015,9 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
     """:func:`run_closed_loop` of ``B`` worlds in one batched engine run.
 
     World ``b`` gives the :class:`FormationRun` of ``run_closed_loop(controller_b,
-    positions0[b], quaternions0[b], ..., rngs[b], ...)`` (same draws from ``rngs[b]``, metrics
-    equal up to the rounding of the vectorised sums, ~1e-15 relative), with its own stop
-    (settled, collision, horizon).
+    positions0[b], quaternions0[b], ..., rngs[b], ...)`` (same draws from ``rngs[b]``, the same
+    arithmetic per row, so the same metrics bit for bit), with its own stop (settled,
+    collision, horizon).
 
     Parameters
     ----------
