@@ -63,3 +63,37 @@ def test_unlocalizable_anchors_are_refused():
     p = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
     with pytest.raises(NotRigidError):
         localizability(problem_from_positions(p, [(0, 1), (1, 2), (2, 3)], [0, 3]), p)
+
+
+def test_generalized_sa_is_the_gradient_of_the_mixed_matrix():
+    from hmas.control.formation.generalized import GeneralizedSAController
+    from hmas.control.formation.sa import SAController, SAParams
+    from hmas.rigidity import MixedSensing, distances, load_framework, mixed_rigidity_matrix
+    from hmas.rigidity.matrix import bearings, command_offsets
+
+    des = load_framework("formation_sec2_5")
+    rng = np.random.default_rng(0)
+    planar = np.array([[1.0, 1.0, 0.0]] * 4 + [[1.0, 1.0, 1.0]] * 3)
+    cur = des.with_configuration(des.positions + 0.3 * rng.standard_normal((7, 3)) * planar)
+    ctl = GeneralizedSAController(des, [0, 5], SAParams(2.0), k_d=0.7)
+    e = des.graph.edges
+    R = cur.rotations
+    rel = np.einsum("kji,kjl->kil", R[e[:, 0]], R[e[:, 1]])
+    d = np.linalg.norm(cur.positions[e[:, 1]] - cur.positions[e[:, 0]], axis=1)
+    cmd = ctl.command(bearings(cur), d, rel)
+    fw = cur.with_sensing(MixedSensing(7, e[[0, 5]], np.zeros((0, 3))))
+    M, rows = mixed_rigidity_matrix(fw, dense=True)
+    want = 2.0 * (M[rows["bearing"]].T @ bearings(des).ravel()
+                  - 0.7 * M[rows["distance"]].T @ np.log(distances(fw) / ctl.d_star))
+    op, oo = command_offsets(cur)
+    got = np.zeros(cur.c)
+    for a, act in enumerate(cur.actuation):
+        got[op[a]:op[a] + act.c_p] = cmd.delta_p[a, :act.c_p]
+        got[oo[a]:oo[a] + act.c_o] = cmd.delta_o[a, :act.c_o]
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    # k_d = 0 is the SA law
+    sa = GeneralizedSAController(des, [0, 5], SAParams(2.0), k_d=0.0).command(
+        bearings(cur), d, rel)
+    plain = SAController.from_framework(des, SAParams(2.0), False)
+    np.testing.assert_array_equal(sa.delta_p, plain.command(bearings(cur), d, rel).delta_p)
+    assert np.abs(sa.delta_p - cmd.delta_p).max() > 1e-3
