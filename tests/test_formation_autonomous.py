@@ -16,7 +16,7 @@ from hmas.scenarios.registry import EXPERIMENT_MODULES, get_experiment
 def _config(mode: str, sigma: float) -> dict:
     c = to_dict(AutonomousConfig())
     scen = {k: c[k] for k in ("horizon", "dt", "threshold_deg", "k_c", "init_half_width",
-                              "yaw0_deg", "min_separation", "iterations", "anchors")}
+                              "yaw0_deg", "min_separation", "iterations", "anchors", "k_d")}
     scen["horizon"] = 40.0
     return {"mode": mode, "sigma_deg": sigma, "scenario": scen}
 
@@ -48,8 +48,14 @@ def test_rows_from_results():
          for k in range(6)]
     t = [{"t_s": 9.0 + k, "E_s": 5.0, "alpha_end_deg": 1.0, "loc_error_end": None}
          for k in range(6)]
-    res = {"metrics": {"1": {"true": t, "estimated": m}}}
+    bd = [{"t_s": 8.0 + k, "E_s": 5.0, "alpha_end_deg": 1.0, "scale_error": 0.1 + 0.01 * k}
+          for k in range(6)]
+    for k, r in enumerate(t):
+        r["scale_error"] = 0.3 + 0.02 * k
+    res = {"metrics": {"1": {"true": t, "estimated": m, "bearing_distance": bd}}}
     out = rows(res)
+    scale = [r for r in out if "scale error of SA" in r.quantity]
+    assert len(scale) == 1 and scale[0].test.p_value < 0.05
     assert all(not r.counted for r in out)
     kinds = {r.kind for r in out}
     assert kinds <= {"info", "claim"}

@@ -37,7 +37,7 @@ def run(ctx: ExperimentContext) -> dict:
     results = {"runs": c.runs, "seed": seed, "config": cfg, "localizability": loc,
                "metrics": metrics}
     scen = {k: cfg[k] for k in ("horizon", "dt", "threshold_deg", "k_c", "init_half_width",
-                                "yaw0_deg", "min_separation", "iterations", "anchors")}
+                                "yaw0_deg", "min_separation", "iterations", "anchors", "k_d")}
     results["figures"] = figures(ctx.out, scen, float(c.sigma_deg[-1]), seed)
     (ctx.out / "results.json").write_text(json.dumps(to_jsonable(results), indent=2))
     return results

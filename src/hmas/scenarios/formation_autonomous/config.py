@@ -9,7 +9,7 @@ from hmas.scenarios.config import setting
 
 __all__ = ["AutonomousConfig", "QUICK"]
 
-QUICK: dict = {"runs": 3, "horizon": 40.0, "sigma_deg": [1.0]}
+QUICK: dict = {"runs": 2, "horizon": 40.0, "sigma_deg": [1.0]}
 """``--quick`` overrides."""
 
 _POS = dict(minimum=0.0, exclusive_minimum=True)
@@ -26,6 +26,7 @@ class AutonomousConfig:
     threshold_deg: float = setting(3.0, **_POS, doc="settling threshold on α [deg], < 180")
     k_c: float = setting(2.0, **_POS, doc="SA gain (both controllers)")
     anchors: list = setting([0, 4], doc="agents that know their position (>= 2 distinct)")
+    k_d: float = setting(1.0, minimum=0.0, doc="distance weight of the bearing_distance law")
     iterations: int = setting(20, minimum=1, doc="localization updates per control period")
     init_half_width: float = setting(6.0, **_POS, doc="half width of the start square [m]")
     yaw0_deg: float = setting(30.0, minimum=0.0, maximum=180.0, doc="start yaw spread [deg]")

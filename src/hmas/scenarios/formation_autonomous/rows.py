@@ -53,6 +53,21 @@ def rows(results: dict) -> list[Comparison]:
             out.append(cmp.info(f"σ = {sig}°: {mode} SA runs that did not settle", _SRC, None,
                                 f"{fail} / {len(ms)}", note="unsettled within the horizon or "
                                 "collided"))
+        bd = by_mode.get("bearing_distance")
+        if bd is not None:
+            for key, unit, what in (("scale_error", "", "scale error median |d/d* - 1|"),
+                                    ("t_s", "s", "settling time"), ("E_s", "", "effort")):
+                out.append(cmp.info(
+                    f"σ = {sig}°: mean {what}, bearing + distances / bearing-only SA", _SRC,
+                    None, f"{_mean(_col(bd, key))} / {_mean(_col(tru, key))}", unit=unit,
+                    key=f"metrics.{sig}.{{bearing_distance,true}}.{key}"))
+            out.append(cmp.claim(
+                f"σ = {sig}°: a few distances reduce the final scale error of SA", _SRC,
+                "no thesis number (extension)", None,
+                cmp.paired_test(_col(bd, "scale_error"), _col(tru, "scale_error"), "less",
+                                ALPHA, labels=("bearing+distance", "bearing")),
+                counted=False, key=f"metrics.{sig}.{{bearing_distance,true}}.scale_error",
+                note="paired by seed, errors when the run stops (settled or horizon)"))
         err = _col(est, "loc_error_end")
         out.append(cmp.info(f"σ = {sig}°: largest localization error at the end (mean over "
                             "runs)", _SRC, None, _mean(err), unit="m"))

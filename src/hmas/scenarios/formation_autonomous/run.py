@@ -11,6 +11,8 @@ import math
 import numpy as np
 
 from hmas.campaign import run_campaign, shared_executor
+from hmas.control.formation.generalized import GeneralizedSAController
+from hmas.control.formation.sa import SAParams
 from hmas.estimation.network_localization import (
     BearingLocalizer,
     localizability,
@@ -20,10 +22,17 @@ from hmas.scenarios.formation_autonomous.config import AutonomousConfig
 from hmas.sim.systems.formation import SimSettings, sa_controller, sample_start, simulate
 from hmas.sim.systems.formation import thesis_team as _thesis_team
 
-__all__ = ["MODES", "check_localizable", "run_experiment", "run_one", "simulate_one"]
+__all__ = ["DISTANCE_EDGES", "MODES", "check_localizable", "run_experiment", "run_one",
+           "scale_error", "simulate_one"]
 
-MODES = ("true", "estimated")
-"""Distances given to the SA law: the true ones, or those of the self-localization."""
+MODES = ("true", "estimated", "bearing_distance")
+"""``true``: SA (2.13) with the true distances; ``estimated``: SA with the distances of the
+self-localization; ``bearing_distance``: the generalized law
+(:class:`hmas.control.formation.generalized.GeneralizedSAController`, true distances) with
+distance terms on the edges :data:`DISTANCE_EDGES` of ``G``."""
+
+DISTANCE_EDGES = (0, 10, 20)
+"""Edges of ``G`` (indices) that also measure a distance in mode ``bearing_distance``."""
 
 
 def _edges(team) -> np.ndarray:
@@ -51,11 +60,22 @@ def simulate_one(config: dict, seed: int, record: bool = False):
     settings = SimSettings(dt=s["dt"], horizon=s["horizon"], sigma=sigma,
                            threshold=math.radians(s["threshold_deg"]), record=record)
     loc = None
+    ctl = sa_controller(team, s["k_c"])
     if config["mode"] == "estimated":
         loc = BearingLocalizer(_edges(team), s["anchors"], rng_loc, sigma, s["iterations"])
-    res = simulate(team, sa_controller(team, s["k_c"]), start, rng_noise, settings,
-                   relative_state=loc)
+    elif config["mode"] == "bearing_distance":
+        ctl = GeneralizedSAController(team.desired, DISTANCE_EDGES, SAParams(s["k_c"]),
+                                      s["k_d"])
+    res = simulate(team, ctl, start, rng_noise, settings, relative_state=loc)
     return res, loc
+
+
+def scale_error(team, positions: np.ndarray) -> float:
+    """``median_ij |d_ij / d*_ij - 1|`` over the edges of ``G`` (0 at the desired scale)."""
+    e = _edges(team)
+    p, q = np.asarray(positions), team.desired.positions
+    d = np.linalg.norm(p[e[:, 1]] - p[e[:, 0]], axis=1)
+    return float(np.median(np.abs(d / np.linalg.norm(q[e[:, 1]] - q[e[:, 0]], axis=1) - 1.0)))
 
 
 def run_one(config: dict, run_index: int, seed: int) -> dict:
@@ -63,6 +83,7 @@ def run_one(config: dict, run_index: int, seed: int) -> dict:
     res, loc = simulate_one(config, seed)
     return {"t_s": res.t_s, "E_s": res.E_s, "E_total": res.E_total, "collided": res.collided,
             "alpha_end_deg": float(np.degrees(res.alpha[-1])),
+            "scale_error": scale_error(_thesis_team(), res.final_positions),
             "loc_error_end": None if loc is None or not loc.errors else loc.errors[-1]}
 
 
@@ -70,7 +91,7 @@ def run_experiment(c: AutonomousConfig, seed: int, store, campaign) -> dict:
     """Both modes at every noise level: ``{sigma: {mode: metrics list}}``."""
     scen = {k: getattr(c, k) for k in ("horizon", "dt", "threshold_deg", "k_c",
                                        "init_half_width", "yaw0_deg", "min_separation",
-                                       "iterations")}
+                                       "iterations", "k_d")}
     scen["anchors"] = list(c.anchors)
     out: dict = {}
     with shared_executor(campaign):
