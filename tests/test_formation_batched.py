@@ -50,6 +50,7 @@ def test_batch_entry_point_equals_run_one(which, horizon, threshold):
         assert set(one) == set(bat)
         for k in one:
             _close(one[k], bat[k], k)
+        assert repr(one) == repr(bat)  # in fact the same bits (same arithmetic per row)
     t_s = [m["t_s"] for m in ones]
     assert None in t_s and len({t for t in t_s if t is not None}) >= 2, t_s
 
@@ -126,3 +127,25 @@ def test_batch_result_does_not_depend_on_the_chunk():
     reordered = run_batch(cfg, items[::-1])[::-1]
     assert [repr(m) for m in together] == [repr(m) for m in alone] == \
         [repr(m) for m in reordered]
+
+
+def test_campaign_chunks_go_through_the_batch_entry_point(tmp_path, monkeypatch):
+    """run_campaign with the formation run function calls run_one.batch once per chunk and
+    stores the metrics of run_one (the chunk size changes nothing)."""
+    from hmas.campaign import CampaignOptions, derive_seed, run_campaign
+
+    cfg = _config("SA", 6.0, 3.0)
+    calls = []
+
+    def spy(config, items):
+        calls.append(len(items))
+        return run_batch(config, items)
+
+    monkeypatch.setattr(run_one, "batch", spy)
+    res = run_campaign("t/formation", run_one, cfg, 5, 3, tmp_path / "c.db",
+                       CampaignOptions(backend="serial", progress=False, chunk_size=3))
+    assert calls == [3, 2]
+    ref = [run_one(cfg, i, derive_seed(3, i, 0)) for i in range(5)]
+    for one, stored in zip(ref, res.metrics):
+        for k in one:
+            _close(one[k], stored[k], k)

@@ -475,7 +475,29 @@ def _guarded(fn: RunFn, config: dict, index: int, seed: int) -> tuple:
 
 
 def _run_chunk(fn: RunFn, config: dict, items: tuple[tuple[int, int], ...]) -> list[tuple]:
-    """Executor task: run the ``(index, seed)`` items of one chunk in order."""
+    """Executor task: run the ``(index, seed)`` items of one chunk in order.
+
+    A run function may declare a batch entry point ``fn.batch(config, items) -> list of
+    metrics`` (one per item, each what ``fn(config, i, seed)`` returns): the whole chunk then
+    goes through it in one call, its wall time shared equally by the runs. If it raises, the
+    chunk's runs are redone one by one with ``fn``, so each error is stored with its run.
+    """
+    batch = getattr(fn, "batch", None)
+    if callable(batch):
+        t0 = time.time()
+        try:
+            outs = list(batch(config, items))
+            if len(outs) != len(items):
+                raise ValueError(f"batch returned {len(outs)} results for {len(items)} runs")
+        except Exception:  # noqa: BLE001 - redone run by run below, errors stored per run
+            outs = None
+        if outs is not None:
+            step = (time.time() - t0) / max(len(items), 1)
+            done = []
+            for k, ((i, s), out) in enumerate(zip(items, outs)):
+                r = _guarded(lambda c, i_, s_, out=out: out, config, i, s)
+                done.append(r[:7] + (t0 + k * step, t0 + (k + 1) * step) + r[9:])
+            return done
     return [_guarded(fn, config, i, s) for i, s in items]
 
 
