@@ -149,3 +149,16 @@ def test_campaign_chunks_go_through_the_batch_entry_point(tmp_path, monkeypatch)
     for one, stored in zip(ref, res.metrics):
         for k in one:
             _close(one[k], stored[k], k)
+
+
+def test_sum_rows_is_numpy_sum_bit_for_bit():
+    """The vectorised per-world sum replays numpy's flat summation order exactly."""
+    from hmas.models.kinematics import sum_rows
+
+    rng = np.random.default_rng(0)
+    for n in [1, 3, 7, 8, 9, 12, 21, 30, 64, 127, 128, 129, 300]:
+        a = rng.standard_normal((50, n)) * 10.0 ** rng.uniform(-6, 6, (50, n))
+        ref = np.array([np.sum(x) for x in a])
+        assert np.array_equal(sum_rows(a), ref), n
+    b = rng.standard_normal((20, 7, 3)) ** 2
+    assert np.array_equal(sum_rows(b), np.array([np.sum(x) for x in b]))

@@ -138,9 +138,33 @@ def einsum_rows(spec: str, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def sum_rows(a: np.ndarray) -> np.ndarray:
-    """``np.sum`` of each world's whole array, ``(B, ...) -> (B,)``, as the one-world flat sum
-    (the same summation order, bit for bit)."""
-    return np.array([np.sum(x) for x in a]) if len(a) else np.zeros(0)
+    """``np.sum`` of each world's whole array, ``(B, ...) -> (B,)``, bit for bit.
+
+    For up to 128 numbers per world numpy's flat sum is a sequential loop (fewer than 8) or 8
+    interleaved partial sums combined pairwise, then the remainder; that order is replayed
+    here on all worlds at once (checked against ``np.sum`` in the tests). Longer worlds are
+    summed one by one.
+    """
+    B = a.shape[0]
+    x = a.reshape(B, -1)
+    n = x.shape[1]
+    if B == 0 or n > 128:
+        return np.array([np.sum(r) for r in x]) if B else np.zeros(0)
+    if n < 8:
+        res = np.zeros(B)
+        for i in range(n):
+            res = res + x[:, i]
+        return res
+    m = n - n % 8
+    r = x[:, :m].reshape(B, m // 8, 8)
+    acc = r[:, 0].copy()
+    for i in range(1, m // 8):
+        acc += r[:, i]
+    res = ((acc[:, 0] + acc[:, 1]) + (acc[:, 2] + acc[:, 3])) + \
+        ((acc[:, 4] + acc[:, 5]) + (acc[:, 6] + acc[:, 7]))
+    for i in range(m, n):
+        res = res + x[:, i]
+    return res
 
 
 def commands_to_body_batch(sel: Selection, delta_p: np.ndarray, delta_o: np.ndarray
