@@ -9,8 +9,9 @@ Input: squared rotor speeds ``w² (4,)`` [rad²/s²] (the mixer (5.4) maps them 
 
 Frames: world z up, gravity ``-g e3``; body x forward, y left, z up (thrust along ``+e3``).
 Rotor ``i`` sits at ``p_i`` (body frame) and spins counter-clockwise about ``+e3`` when
-``spin[i] = +1``; its drag torque on the body is ``-spin[i] k_m w_i² e3`` (REFERENCE errata of
-(5.4): ``τ = Σ (k_t p_i × e3 + k_m,i e3) w_i²`` with ``k_m,i = -spin_i k_m``).
+``spin[i] = +1``; its drag torque on the body is ``-spin[i] k_m w_i² e3``
+(docs/errata.md#mixer-matrix, on (5.4): ``τ = Σ (k_t p_i × e3 + k_m,i e3) w_i²`` with
+``k_m,i = -spin_i k_m``).
 
 Performance: everything that depends only on the parameters (the mixer ``F``, ``F^{-1}``,
 ``J_B^{-1}``) is computed once when a :class:`QuadrotorParams` is built and kept on it
@@ -221,7 +222,7 @@ def _compute_mixer(params: QuadrotorParams) -> np.ndarray:
 
 
 def mixer_matrix(params: QuadrotorParams) -> np.ndarray:
-    """The mixer ``F`` of (5.4) (REFERENCE errata): ``[f_z; τ] = F w²``, shape (4, 4).
+    """The mixer ``F`` of (5.4) (docs/errata.md#mixer-matrix): ``[f_z; τ] = F w²``, shape (4, 4).
 
     Row 0: ``k_t`` for each rotor; rows 1-3: ``k_t p_i × e3 + k_m,i e3`` with
     ``k_m,i = -spin_i k_m``. Computed once per :class:`QuadrotorParams` (cached on it); this

@@ -1,4 +1,4 @@
-"""Actuation classification of §1 (Table 1.1, with the REFERENCE errata).
+"""Actuation classification of §1 (Table 1.1; docs/errata.md#actuation-classes).
 
 The allocation matrix ``F = [F_1; F_2] ∈ R^{6×m}`` maps inputs to body force and torque
 (1.3). With ``r = rank F`` and nullity ``m - r``:

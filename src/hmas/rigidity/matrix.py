@@ -7,9 +7,10 @@ Conventions
 * Command vector ``δ = [δ_p,1 .. δ_p,n, δ_o,1 .. δ_o,n]`` as in (2.10); its length is
   ``c = Σ c_p,i + Σ c_o,i``.
 * Body velocities ``u = [v_1 .. v_n, ω_1 .. ω_n] = S δ`` as in (2.9).
-* ``ḃ_G = B_G(x) δ``, with the rows of (2.24) as corrected in REFERENCE.md: for edge
-  ``(i, j)`` the block on ``δ_p,i`` is ``-(1/d) P(b) S_p,i``, on ``δ_p,j`` it is
-  ``(1/d) P(b) R_i^T R_j S_p,j``, on ``δ_o,i`` it is ``[b]_x S_o,i`` and zero on ``δ_o,j``.
+* ``ḃ_G = B_G(x) δ``, with the rows of (2.24) as derived in
+  docs/errata.md#bearing-rigidity-matrix-rows: for edge ``(i, j)`` the block on ``δ_p,i`` is
+  ``-(1/d) P(b) S_p,i``, on ``δ_p,j`` it is ``(1/d) P(b) R_i^T R_j S_p,j``, on ``δ_o,i`` it
+  is ``[b]_x S_o,i`` and zero on ``δ_o,j``.
 """
 
 from __future__ import annotations
