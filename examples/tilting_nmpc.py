@@ -29,8 +29,9 @@ import numpy as np
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent,
-                    help="folder for the PNG (default: next to this script)")
+    ap.add_argument("--out", type=Path, default=Path("hmas-results") / "examples",
+                    help="folder for the PNG (default: hmas-results/examples/ in the "
+                         "working directory)")
     ap.add_argument("--duration", type=float, default=3.0, help="simulated time [s]")
     ap.add_argument("--t-start", type=float, default=1.0,
                     help="start of the error window [s]")

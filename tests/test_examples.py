@@ -1,11 +1,14 @@
 """Every script in ``examples/`` runs headless and succeeds (DESIGN.md habit 8).
 
 Each example is started as a subprocess with this interpreter, ``MPLBACKEND=Agg`` and a
-temporary ``--out`` folder. A non-zero exit code FAILS the test (it is not skipped); the only
-skip is an example that needs an optional extra (CasADi for the NMPC examples) when that extra
-is not installed. Besides the exit code, each test checks that the example printed what it
-computed and wrote its figure / store, so an example that silently does nothing also fails.
-The examples are small on purpose: all six take about 15-20 s together on a 2-core machine.
+temporary working directory, without ``--out``: it must write into ``hmas-results/examples/``
+there and leave ``examples/`` untouched (issue 19). A non-zero exit code FAILS the test (it is
+not skipped); the only skip is an example that needs an optional extra (CasADi for the NMPC
+examples) when that extra is not installed. Besides the exit code, each test checks that the
+example printed what it computed and wrote its figure / store, so an example that silently
+does nothing also fails. The examples are small on purpose: run one after the other from the
+repository root on the shared 2-core machine (loaded by other jobs) the six without
+tilting_nmpc took 1-45 s each, about 100 s together.
 """
 
 from __future__ import annotations
@@ -42,23 +45,48 @@ def test_every_example_is_covered():
         f"{sorted(scripts ^ set(CASES))}"
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
-def test_example_runs(name: str, tmp_path: Path):
-    extra, artefact, expected = CASES[name]
-    if extra is not None and importlib.util.find_spec(extra) is None:
-        pytest.skip(f"{name} needs the optional dependency {extra!r} (pip install 'hmas[nmpc]')")
+def _tree(folder: Path) -> dict[str, tuple[int, int]]:
+    """Every file under ``folder`` (relative path -> size, mtime in ns), ``__pycache__`` aside."""
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in folder.rglob("*") if p.is_file() and "__pycache__" not in p.parts}
+
+
+def _run(name: str, args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "MPLBACKEND": "Agg"}
     proc = subprocess.run(
-        [sys.executable, str(EXAMPLES / f"{name}.py"), "--out", str(tmp_path)],
-        capture_output=True, text=True, timeout=TIMEOUT_S, env=env, cwd=tmp_path,
+        [sys.executable, str(EXAMPLES / f"{name}.py"), *args],
+        capture_output=True, text=True, timeout=TIMEOUT_S, env=env, cwd=cwd,
     )
     assert proc.returncode == 0, (
         f"examples/{name}.py exited with {proc.returncode}\n--- stdout\n{proc.stdout}\n"
         f"--- stderr\n{proc.stderr}")
+    return proc
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_example_runs(name: str, tmp_path: Path):
+    """Run without ``--out``: the output lands in ``hmas-results/examples/`` of the working
+    directory, and nothing in ``examples/`` is created or changed."""
+    extra, artefact, expected = CASES[name]
+    if extra is not None and importlib.util.find_spec(extra) is None:
+        pytest.skip(f"{name} needs the optional dependency {extra!r} (pip install 'hmas[nmpc]')")
+    before = _tree(EXAMPLES)
+    proc = _run(name, [], cwd=tmp_path)
     for s in expected:
         assert s in proc.stdout, f"examples/{name}.py did not print {s!r}:\n{proc.stdout}"
-    out = tmp_path / artefact
+    out = tmp_path / "hmas-results" / "examples" / artefact
     assert out.is_file() and out.stat().st_size > 0, f"examples/{name}.py did not write {out}"
+    after = _tree(EXAMPLES)
+    changed = sorted(k for k in before.keys() | after.keys() if before.get(k) != after.get(k))
+    assert not changed, f"examples/{name}.py wrote into the source tree: {changed}"
+
+
+def test_example_out_option(tmp_path: Path):
+    """``--out DIR`` is honoured (and created), the default folder is then not used."""
+    target = tmp_path / "a" / "b"
+    _run("rigidity_analysis", ["--out", str(target)], cwd=tmp_path)
+    assert (target / "rigidity_analysis.png").is_file()
+    assert not (tmp_path / "hmas-results").exists()
 
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
