@@ -310,7 +310,8 @@ def _divergence(ref: TrajectoryReference, cfg: SimConfig) -> Event:
 
 def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
                plant_params: TiltingParams | None = None,
-               cfg: SimConfig = SimConfig()) -> tuple[Simulation, dict]:
+               cfg: SimConfig = SimConfig(), *,
+               plant_step=None) -> tuple[Simulation, dict]:
     """Assemble the closed loop (module docstring) without running it.
 
     Parameters
@@ -322,6 +323,11 @@ def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
     plant_params : TiltingParams, optional
         Parameters of the plant (default: ``ctrl_params``).
     cfg : SimConfig
+    plant_step : engine plant, optional
+        Another plant with the state layout and command of :class:`TiltingPlantStep`, its
+        ``dt`` the controller period and an ``initial_state()`` (e.g.
+        :class:`hmas.interop.mujoco_tilting.MujocoTiltingPlant`); default
+        ``TiltingPlantStep(plant_params, cfg.variant, cfg.dt, cfg.period)``.
 
     Returns
     -------
@@ -331,7 +337,13 @@ def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
     """
     plant_params = ctrl_params if plant_params is None else plant_params
     period = cfg.period
-    plant = TiltingPlantStep(plant_params, cfg.variant, cfg.dt, period)
+    if plant_step is None:
+        plant = TiltingPlantStep(plant_params, cfg.variant, cfg.dt, period)
+    elif abs(float(plant_step.dt) - period) > 1e-12:
+        raise InvalidConfigError(f"plant_step.dt = {plant_step.dt} s must be the controller "
+                                 f"period {period} s")
+    else:
+        plant = plant_step
     xs0 = plant.initial_state()
     x0 = xs0[:25]
     if cfg.controller == "NMPC":
