@@ -18,11 +18,12 @@ import pytest
 
 mujoco = pytest.importorskip("mujoco")
 
+from hmas.control.tilting.trajectory import trajectory  # noqa: E402
 from hmas.errors import BackendUnavailableError, InvalidConfigError, InvalidInputError  # noqa: E402
 from hmas.interop import mujoco_tilting as mt  # noqa: E402
 from hmas.models.tilting import accurate_dynamics, angular_momentum, get_params  # noqa: E402
 from hmas.sim.engine import Plant  # noqa: E402
-from hmas.sim.systems.tilting import fly  # noqa: E402
+from hmas.sim.systems.tilting import SimConfig, build_loop, fly  # noqa: E402
 
 # Round-off bound for the relative acceleration error (max |err| / rms value). Observed at
 # most 2e-11 (tilt: J_x = 1.35e-5 kg m² against J_B ~ 0.03 amplifies round-off in both
@@ -149,6 +150,9 @@ def test_invalid_inputs():
         mt.acceleration_table(p, n_states=0)
     with pytest.raises(InvalidConfigError):
         mt.fly_on("gazebo", 1, "FL")
+    with pytest.raises(InvalidConfigError):  # FL runs at 1 ms, the plant steps 10 ms
+        build_loop(trajectory(1), p, p, SimConfig(controller="FL"),
+                   plant_step=mt.MujocoTiltingPlant(p, 1e-3, 0.01))
 
 
 def test_missing_mujoco_raises_backend_unavailable(monkeypatch):

@@ -489,9 +489,9 @@ def fly_on(plant: str, traj_id: int, controller: str, params: TiltingParams | st
     """One closed loop of :func:`hmas.sim.systems.tilting.build_loop` on the engine with the
     hmas plant (``plant="hmas"``) or the MuJoCo plant (``"mujoco"``).
 
-    The loop is the engine's; for ``"mujoco"`` the built loop's plant is replaced by a
-    :class:`MujocoTiltingPlant` with the same ``dt`` and interval (same state layout and
-    command), before the first step; ``substeps`` MuJoCo steps per 1 ms plant step.
+    The loop is the engine's; for ``"mujoco"`` its plant is a :class:`MujocoTiltingPlant`
+    (``build_loop(..., plant_step=...)``) with the same ``dt`` and interval, state layout and
+    command; ``substeps`` MuJoCo steps per 1 ms plant step.
 
     Returns
     -------
@@ -507,13 +507,9 @@ def fly_on(plant: str, traj_id: int, controller: str, params: TiltingParams | st
         raise InvalidConfigError(f"plant must be 'hmas' or 'mujoco', got {plant!r}")
     params = get_params(params) if isinstance(params, str) else params
     cfg = SimConfig(controller=controller, **settings)
-    sim, parts = build_loop(trajectory(traj_id), params, params, cfg)
-    if plant == "mujoco":
-        mp = MujocoTiltingPlant(params, cfg.dt, cfg.period, substeps=substeps)
-        if mp.dt != sim.plant.dt:
-            raise InvalidConfigError("MuJoCo plant interval differs from the loop's")
-        mp.sim.set_state(sim.x[:25])
-        sim.plant = mp
+    mp = (MujocoTiltingPlant(params, cfg.dt, cfg.period, substeps=substeps)
+          if plant == "mujoco" else None)
+    sim, _parts = build_loop(trajectory(traj_id), params, params, cfg, plant_step=mp)
     res = sim.run(cfg.duration, final_sample=True)
     rec = res.records
     out = {"stop_reason": res.stop_reason, "t_stop": float(res.t), "t": rec["t"], "x": rec["x"],
