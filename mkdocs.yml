@@ -91,6 +91,7 @@ nav:
       - Gymnasium and PettingZoo: envs.md
       - MuJoCo cross-check: mujoco.md
       - Reliability: reliability.md
+      - Performance: performance.md
   - Benchmarks: bench.md
   - API reference:
       - api/index.md
