@@ -4,8 +4,11 @@
 tilting --quick --seed 7`` taken before the closed loop moved onto :mod:`hmas.sim`. Each quick
 cell is rerun in-process through the experiment's per-run function and its metrics compared:
 
-* ``diverged``, ``diverged_at_s``, ``diverged_reason``, ``fallbacks``, ``nmpc_steps``, ``N``,
-  ``variant``, ``plant_params``: exactly (discrete outcomes);
+* ``diverged``, ``diverged_at_s``, ``fallbacks``, ``nmpc_steps``, ``N``, ``variant``,
+  ``plant_params``: exactly (discrete outcomes);
+* ``diverged_reason``: the same quantity and value to the golden file's two printed decimals (the
+  wording changed on purpose: "attitude error 1.00 rad > 1.0 rad" read as a contradiction, the
+  message now prints 4 significant digits and names the limit);
 * ``e_p_cm``, ``e_p_max_cm``, ``e_theta_mrad``: bit-identical. The arithmetic is unchanged: the
   same CasADi plant function (RK4 of the accurate model built from the same expression, one
   call per controller interval), the same controller calls with the same inputs in the same
@@ -20,6 +23,7 @@ the remaining quick cells are ``slow``.
 """
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -28,8 +32,8 @@ pytest.importorskip("casadi")
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "tilting_reproduce_quick.json")
                     .read_text())
-EXACT = ("diverged", "diverged_at_s", "diverged_reason", "fallbacks", "nmpc_steps", "N",
-         "variant", "plant_params")
+EXACT = ("diverged", "diverged_at_s", "fallbacks", "nmpc_steps", "N", "variant",
+         "plant_params")
 BITWISE = ("e_p_cm", "e_p_max_cm", "e_theta_mrad")
 FAST = {("table_4_4", "FL", "3"), ("table_4_4", "NMPC", "1")}
 
@@ -67,6 +71,16 @@ def test_quick_cell_matches_golden(table, column, key):
     for k in BITWISE:
         if k in want:
             assert got.get(k) == want[k], (k, got.get(k), want[k])
+    if want.get("diverged_reason"):
+        assert _reason(got["diverged_reason"]) == _reason(want["diverged_reason"]), \
+            (got["diverged_reason"], want["diverged_reason"])
+
+
+def _reason(text: str) -> tuple[str, float]:
+    """("attitude error", 1.0) from "attitude error 1.003 rad > limit 1 rad" (either wording)."""
+    m = re.match(r"(position error|attitude error) ([0-9.eE+-]+)", text)
+    assert m, text
+    return m.group(1), round(float(m.group(2)), 2)
 
 
 def test_golden_covers_every_quick_cell():

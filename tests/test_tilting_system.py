@@ -41,7 +41,8 @@ def test_divergence_event_stops_the_run_with_its_reason():
     res = fly(3, "FL", duration=6.0, t_start=3.0, fl_period=0.01, diverge_att_rad=0.3)
     m = res.metrics
     assert m["diverged"] and m["e_p_cm"] is None
-    assert m["diverged_reason"].startswith("attitude error") and "> 0.3 rad" in m["diverged_reason"]
+    assert m["diverged_reason"].startswith("attitude error") \
+        and "> limit 0.3 rad" in m["diverged_reason"]
     assert res.t[-1] == pytest.approx(m["diverged_at_s"]) and m["diverged_at_s"] < 6.0
 
 

@@ -89,14 +89,14 @@ def rows(results: dict) -> list[Comparison]:
             "print; shown, compared only through the ratios")
     out = [cmp.info(f"{test.replace('_', ' ')}: {ctl} mean {k}", "Table 2.1", th[test][ctl][k],
                 tests[test][ctl][f"{k}_mean"], unit="s" if k == "t_s" else "", note=note,
-                errata=_SETUP if k == "t_s" else _ENERGY, precision=3)
+                errata=_SETUP if k == "t_s" else _ENERGY)
            for test, ctl, k in (("same_effort", "SA", "t_s"), ("same_effort", "MA", "t_s"),
                                 ("same_effort", "SA", "E_s"), ("same_effort", "MA", "E_s"),
                                 ("same_settling", "SA", "E_s"))]
     out.append(cmp.by_construction(
         "same settling: SA mean t_s", "Table 2.1", th["same_settling"]["SA"]["t_s"],
         ss["SA"]["t_s_mean"], f"SA k_c tuned so that its mean t_s equals MA's "
-        f"({_g(ss['MA']['t_s_mean'])} s here)", unit="s", errata=_SETUP, precision=3))
+        f"({_g(ss['MA']['t_s_mean'])} s here)", unit="s", errata=_SETUP))
     out += [_tuned(n, tests[k], tuning.get(k, {}), tol) for n, k in
             (("same effort", "same_effort"), ("same settling", "same_settling"))]
     thr = round(th["same_effort"]["SA"]["t_s"] / th["same_effort"]["MA"]["t_s"], 3)

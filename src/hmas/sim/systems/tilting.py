@@ -299,10 +299,10 @@ def _divergence(ref: TrajectoryReference, cfg: SimConfig) -> Event:
     def check(t: float, xs: np.ndarray, signals: dict) -> str | None:
         ep = float(np.linalg.norm(xs[0:3] - ref.position(t)))
         if ep > cfg.diverge_pos_m:
-            return f"position error {ep:.2f} m > {cfg.diverge_pos_m} m"
+            return f"position error {ep:.4g} m > limit {cfg.diverge_pos_m:g} m"
         ea = float(attitude_error_angle(xs[3:7]))
         if ea > cfg.diverge_att_rad:
-            return f"attitude error {ea:.2f} rad > {cfg.diverge_att_rad} rad"
+            return f"attitude error {ea:.4g} rad > limit {cfg.diverge_att_rad:g} rad"
         return None
 
     return Event("diverged", check, when="step")
