@@ -300,6 +300,23 @@ def _finite(x: Any) -> bool:
     return True
 
 
+def _stages_and_controllers(sim: Any, t: float, with_controllers: bool) -> None:
+    """The stages, then the controllers due at tick ``sim.k`` (shared by :class:`Simulation`
+    and :class:`BatchSimulation`): outputs go to ``sim.signals``; the output of the controller
+    named ``sim.command`` becomes the held plant input ``sim.u``."""
+    k, x, sig = sim.k, sim.x, sim.signals
+    for s, m in sim.stages:
+        if k % m == 0:
+            sig[s.name] = s.measure(t, x, sig)
+    if with_controllers:
+        for c, m in sim.controllers:
+            if k % m == 0:
+                out = c.step(t, sig)
+                sig[c.name] = out
+                if c.name == sim.command:
+                    sim.u = out
+
+
 class Simulation:
     """One closed loop, advanced tick by tick (:meth:`tick`) or to an end time (:meth:`run`).
 
@@ -379,16 +396,7 @@ class Simulation:
     # ------------------------------------------------------------------ parts of a tick
     def _sample(self, t: float, with_controllers: bool) -> None:
         k, x, sig = self.k, self.x, self.signals
-        for s, m in self.stages:
-            if k % m == 0:
-                sig[s.name] = s.measure(t, x, sig)
-        if with_controllers:
-            for c, m in self.controllers:
-                if k % m == 0:
-                    out = c.step(t, sig)
-                    sig[c.name] = out
-                    if c.name == self.command:
-                        self.u = out
+        _stages_and_controllers(self, t, with_controllers)
         for p, m in self.probes:
             if k % m == 0:
                 vals = p.fn(t, x, sig)
@@ -606,16 +614,7 @@ class BatchSimulation:
         act = ~self.done
         k, x, sig = self.k, self.x, self.signals
         sig["active"] = act
-        for s, m in self.stages:
-            if k % m == 0:
-                sig[s.name] = s.measure(t, x, sig)
-        if with_controllers:
-            for c, m in self.controllers:
-                if k % m == 0:
-                    out = c.step(t, sig)
-                    sig[c.name] = out
-                    if c.name == self.command:
-                        self.u = out
+        _stages_and_controllers(self, t, with_controllers)
         for p, m in self.probes:
             if k % m == 0:
                 vals = p.fn(t, x, sig)
