@@ -44,16 +44,10 @@ KNOWN_UNDOCUMENTED = {
     "hmas.control.nmpc": {"BACKENDS"},
     "hmas.scenarios.landing": {"DEFAULTS", "QUICK", "MISSIONS", "PLANTS", "THESIS", "run"},
     "hmas.campaign": {"BACKENDS"},
-    "hmas.interop.mavlink": {"PX4_MAIN_MODE_OFFBOARD"},
-    "hmas.interop.mavlink_sim": {"COMPONENT_ID", "SYSTEM_ID", "VEHICLES"},
-    "hmas.interop.results_media": {"LANDING_MISSIONS"},
     "hmas.scenarios.formation": {"THESIS", "run"},
     "hmas.scenarios.tilting": {"THESIS_4_4", "THESIS_4_5", "rows", "run"},
     "hmas.rigidity": {"AMBIENT_LABELS"},
     "hmas.models": {"PATH_KINDS"},
-    "hmas.models.tilting": {"NU_ACCURATE", "NX_ACCURATE", "STATE_LABELS", "VARIANTS",
-                            "MPC_INPUT_LABELS", "MPC_STATE_LABELS", "NU_MPC", "NX_MPC",
-                            "NX_SIMPLIFIED"},
 }
 
 

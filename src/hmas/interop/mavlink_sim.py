@@ -78,7 +78,11 @@ __all__ = ["VehicleSimConfig", "VehicleSim", "run_vehicle_sim", "VEHICLES", "PAR
            "SYSTEM_ID", "COMPONENT_ID"]
 
 VEHICLES = ("iris", "qav250")
-SYSTEM_ID, COMPONENT_ID = 1, 1  # MAV_COMP_ID_AUTOPILOT1
+"""Vehicles ``hmas mavlink sim --vehicle`` accepts (the simulation and lab vehicles)."""
+SYSTEM_ID = 1
+"""MAVLink system id of the simulated vehicle (commands addressed to another system are ignored)."""
+COMPONENT_ID = 1
+"""MAVLink component id of the simulated autopilot (``MAV_COMP_ID_AUTOPILOT1``)."""
 PX4_MAIN_MODE_MANUAL = 1
 PX4_MAIN_MODE_ALTCTL = 2
 PX4_MAIN_MODE_POSCTL = 3

@@ -35,6 +35,7 @@ __all__ = ["landing_media", "tilting_media", "formation_media", "localization_me
            "write_media", "LANDING_MISSIONS"]
 
 LANDING_MISSIONS = ("simulation", "experiment", "experiment_integral", "rotorpy")
+"""Landing missions of a results folder that ``hmas media`` can animate."""
 
 
 def _phase_names(phase) -> list[str]:

@@ -69,13 +69,18 @@ __all__ = [
 ]
 
 NX_ACCURATE = 25
+"""State size of the accurate multibody model."""
 NU_ACCURATE = 8
+"""Input size of the accurate model: four rotor-speed and four tilt-angle references."""
 VARIANTS = ("physical", "thesis")
+"""Accurate-model variants: ``physical`` (energy-consistent rotor terms, the default)
+and ``thesis`` (the rotor terms as printed)."""
 STATE_LABELS = (
     [f"p_{c}" for c in "xyz"] + [f"q_{c}" for c in "wxyz"] + [f"v_{c}" for c in "xyz"]
     + [f"omega_{c}" for c in "xyz"] + [f"alpha_{i}" for i in range(1, 5)]
     + [f"alpha_dot_{i}" for i in range(1, 5)] + [f"w_{i}" for i in range(1, 5)]
 )
+"""Names of the NX_ACCURATE accurate-model states, in order."""
 
 _E1 = np.array([1.0, 0.0, 0.0])
 _E2 = np.array([0.0, 1.0, 0.0])

@@ -52,15 +52,20 @@ __all__ = [
 ]
 
 NX_SIMPLIFIED = 17
+"""State size of the simplified model (4.23): p, q, v, ω_B, α."""
 NX_MPC = 21
+"""State size of the NMPC model (4.29): the simplified state plus the four w̄."""
 NU_MPC = 8
+"""Input size of the NMPC model: the rates of the four w̄ and of the four tilt angles."""
 MPC_STATE_LABELS = (
     [f"p_{c}" for c in "xyz"] + [f"q_{c}" for c in "wxyz"] + [f"v_{c}" for c in "xyz"]
     + [f"omega_{c}" for c in "xyz"] + [f"alpha_{i}" for i in range(1, 5)]
     + [f"wbar_{i}" for i in range(1, 5)]
 )
+"""Names of the NX_MPC states in order (units: m, -, m/s, rad/s, rad, - for w̄)."""
 MPC_INPUT_LABELS = [f"wbar_dot_{i}" for i in range(1, 5)] + [f"alpha_dot_{i}" for i in
                                                               range(1, 5)]
+"""Names of the NU_MPC NMPC inputs, in order."""
 
 
 def wrench_sx(alpha, u_sq, params: TiltingParams):
