@@ -226,8 +226,10 @@ class GeneralizedFramework:
     names : tuple of str, optional
         Agent labels used in messages and reports.
     sensing : MixedSensing, optional
-        Distance and angle measurements beside the bearings of ``graph`` (heterogeneous
-        sensing, :mod:`hmas.rigidity.mixed`); None (the default) means bearings only.
+        Distance, angle and relative-heading measurements beside the bearings of ``graph``
+        (heterogeneous sensing, :mod:`hmas.rigidity.mixed`); None (the default) means
+        bearings only. A heading edge on an agent without rotational dof raises
+        :class:`~hmas.errors.InvalidInputError`.
     """
 
     graph: SensingGraph
@@ -289,6 +291,18 @@ class GeneralizedFramework:
                 raise InvalidInputError(
                     f"the distance/angle measurements are on {self.sensing.n} agents but the "
                     f"framework has {n}")
+            h = self.sensing.heading_edges
+            if h.size:
+                c_o = np.array([a.c_o for a in act])
+                bad = np.flatnonzero((c_o[h] == 0).any(axis=1))
+                if bad.size:
+                    i, j = (int(v) for v in h[bad[0]])
+                    k = i if c_o[i] == 0 else j
+                    raise InvalidInputError(
+                        f"heading measurement ({i}, {j}): agent {k} ({names[k]}, "
+                        f"{act[k].kind}) has no orientation (no rotational dof); a relative "
+                        "heading needs agents with orientation (SE2 / ugv, R3xS1 / uav_4dof, "
+                        "R3xS3 / uav, or a custom S_o)")
 
     # ------------------------------------------------------------------ constructors
     @classmethod

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -148,7 +148,7 @@ def complete_graph(n: int) -> SensingGraph:
     return SensingGraph(n, np.column_stack([i[mask], j[mask]]))
 
 
-MEASURE_KINDS = ("bearing", "distance", "angle")
+MEASURE_KINDS = ("bearing", "distance", "angle", "heading")
 """Measurement kinds a framework edge may carry (see :class:`MixedSensing`)."""
 
 
@@ -202,11 +202,16 @@ class MixedSensing:
     angle_edges : ndarray of int, shape (k_a, 3)
         Row ``(i, j, k)``: agent ``i`` measures the angle ``θ_ijk ∈ [0, π]`` [rad] between
         the directions to ``j`` and to ``k``.
+    heading_edges : ndarray of int, shape (k_h, 2), optional
+        Row ``(i, j)``: agent ``i`` measures the relative heading ``ψ_ij`` [rad] of ``j``,
+        the yaw of ``R_i^T R_j`` (:func:`hmas.rigidity.mixed.headings`); both agents need an
+        orientation (``c_o >= 1``). Default: none.
     """
 
     n: int
     distance_edges: np.ndarray
     angle_edges: np.ndarray
+    heading_edges: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
         if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
@@ -216,6 +221,10 @@ class MixedSensing:
                            _index_array(self.distance_edges, 2, int(self.n), "distance_edges"))
         object.__setattr__(self, "angle_edges",
                            _index_array(self.angle_edges, 3, int(self.n), "angle_edges"))
+        h = np.zeros((0, 2), dtype=np.int64) if self.heading_edges is None else (
+            self.heading_edges)
+        object.__setattr__(self, "heading_edges",
+                           _index_array(h, 2, int(self.n), "heading_edges"))
 
     @property
     def m_distance(self) -> int:
@@ -228,11 +237,17 @@ class MixedSensing:
         return int(self.angle_edges.shape[0])
 
     @property
+    def m_heading(self) -> int:
+        """Number of relative-heading measurements."""
+        return int(self.heading_edges.shape[0])
+
+    @property
     def empty(self) -> bool:
-        """True when there are no distance and no angle measurements."""
-        return self.m_distance == 0 and self.m_angle == 0
+        """True when there are no distance, angle or heading measurements."""
+        return self.m_distance == 0 and self.m_angle == 0 and self.m_heading == 0
 
     def pairs(self) -> np.ndarray:
-        """Agent pairs linked by a distance or an angle measurement, shape (k, 2)."""
+        """Agent pairs linked by a distance, an angle or a heading measurement, shape (k, 2)."""
         a = self.angle_edges
-        return np.concatenate([self.distance_edges, a[:, [0, 1]], a[:, [0, 2]]]).reshape(-1, 2)
+        return np.concatenate([self.distance_edges, a[:, [0, 1]], a[:, [0, 2]],
+                               self.heading_edges]).reshape(-1, 2)

@@ -19,10 +19,15 @@ Agents are referenced in ``edges`` by index (0-based) or by name.
 Heterogeneous sensing (:mod:`hmas.rigidity.mixed`): an edge measures a bearing unless it says
 otherwise. An edge may be a table with the kinds it measures,
 ``{from = 0, to = 1, measures = ["bearing", "distance"]}`` (kinds: ``"bearing"``,
-``"distance"``; ``measures`` defaults to ``["bearing"]``), and two extra lists are accepted::
+``"distance"``, ``"heading"``; ``measures`` defaults to ``["bearing"]``), and three extra
+lists are accepted::
 
     distance_edges = [[0, 1]]         # i measures its distance to j
     angle_edges = [[0, 1, 2]]         # i measures the angle between j and k
+    heading_edges = [[0, 1]]          # i measures the relative heading of j (yaw of R_i^T R_j)
+
+A heading needs both agents to have an orientation (a rotational dof: ``ugv``, ``uav_4dof``,
+``uav`` or a custom ``S_o``); on a point agent it is refused.
 
 A file without these keys means exactly what it meant before (bearings only).
 """
@@ -61,9 +66,9 @@ __all__ = [
 ]
 
 _TOP_KEYS = {"name", "description", "agents", "edges", "undirected_edges", "distance_edges",
-             "angle_edges"}
+             "angle_edges", "heading_edges"}
 _EDGE_KEYS = {"from", "to", "measures"}
-_EDGE_MEASURES = ("bearing", "distance")
+_EDGE_MEASURES = ("bearing", "distance", "heading")
 _AGENT_KEYS = {"name", "kind", "position", "quaternion", "yaw", "S_p", "S_o"}
 
 
@@ -219,7 +224,7 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
             raise InvalidConfigError(f"{where}: agent index {v} out of range 0..{len(names)-1}")
         return int(v)
 
-    edges, dist = [], []
+    edges, dist, head = [], [], []
     for key, both in (("edges", False), ("undirected_edges", True)):
         lst = data.get(key, [])
         if not isinstance(lst, list):
@@ -257,13 +262,16 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
                 edges += pairs
             if "distance" in measures:
                 dist += pairs
-    lst = data.get("distance_edges", [])
-    if not isinstance(lst, list):
-        raise InvalidConfigError("'distance_edges' must be a list of [i, j] pairs")
-    for k, e in enumerate(lst):
-        if not isinstance(e, (list, tuple)) or len(e) != 2:
-            raise InvalidConfigError(f"distance_edges[{k}] must be a pair [i, j], got {e!r}")
-        dist.append((resolve(e[0], f"distance_edges[{k}]"), resolve(e[1], f"distance_edges[{k}]")))
+            if "heading" in measures:
+                head += pairs
+    for key, out in (("distance_edges", dist), ("heading_edges", head)):
+        lst = data.get(key, [])
+        if not isinstance(lst, list):
+            raise InvalidConfigError(f"'{key}' must be a list of [i, j] pairs")
+        for k, e in enumerate(lst):
+            if not isinstance(e, (list, tuple)) or len(e) != 2:
+                raise InvalidConfigError(f"{key}[{k}] must be a pair [i, j], got {e!r}")
+            out.append((resolve(e[0], f"{key}[{k}]"), resolve(e[1], f"{key}[{k}]")))
     ang = []
     lst = data.get("angle_edges", [])
     if not isinstance(lst, list):
@@ -274,9 +282,10 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
                 f"angle_edges[{k}] must be a triple [i, j, k] (the angle at agent i between "
                 f"agents j and k), got {e!r}")
         ang.append(tuple(resolve(v, f"angle_edges[{k}]") for v in e))
-    if not edges and not dist and not ang:
+    if not edges and not dist and not ang and not head:
         raise InvalidConfigError("the framework has no edges; give 'edges' or "
-                                 "'undirected_edges' (or 'distance_edges' / 'angle_edges')")
+                                 "'undirected_edges' (or 'distance_edges' / 'angle_edges' / "
+                                 "'heading_edges')")
     yaws = [k for k, q in enumerate(quats) if isinstance(q, float)]
     if yaws:
         qz = quat_from_axis_angle(np.tile([0.0, 0.0, 1.0], (len(yaws), 1)),
@@ -286,9 +295,10 @@ def framework_from_dict(data: Mapping) -> GeneralizedFramework:
     try:
         graph = SensingGraph.from_edges(len(names), edges)
         sensing = None
-        if dist or ang:
+        if dist or ang or head:
             sensing = MixedSensing(len(names), np.array(dist, dtype=np.int64).reshape(-1, 2),
-                                   np.array(ang, dtype=np.int64).reshape(-1, 3))
+                                   np.array(ang, dtype=np.int64).reshape(-1, 3),
+                                   np.array(head, dtype=np.int64).reshape(-1, 2))
         return GeneralizedFramework(graph, np.array(pos), np.array(quats), tuple(acts),
                                     tuple(names), sensing)
     except InvalidInputError as err:

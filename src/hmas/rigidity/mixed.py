@@ -5,15 +5,21 @@ Measurements (agent ``i`` measures; ``R_i`` body to world; ``g_ij = (p_j - p_i) 
 * bearing ``b_ij = R_i^T g_ij`` (3 rows per edge, :func:`hmas.rigidity.matrix.rigidity_matrix`);
 * distance ``d_ij = ||p_j - p_i||`` [m] (1 row);
 * angle ``θ_ijk = atan2(||g_ij × g_ik||, g_ij · g_ik) ∈ [0, π]`` [rad] at ``i`` between ``j``
-  and ``k`` (1 row).
+  and ``k`` (1 row);
+* relative heading ``ψ_ij = atan2(Q_10, Q_00) ∈ (-π, π]`` [rad], the yaw of
+  ``Q = R_i^T R_j`` (1 row; agents with orientation only). In SE(2) and R³×S¹
+  (``R_a = R_z(ψ_a)``) it is ``ψ_j - ψ_i``; in R³×S³ it is the yaw part of the attitude of
+  ``j`` seen in the frame of ``i``.
 
 Jacobians are over the selected commands ``δ`` of (2.10): an agent moves as
 ``ṗ_a = R_a S_p,a δ_p,a`` and ``Ṙ_a = R_a [S_o,a δ_o,a]_×``. Distances and angles do not depend
-on attitudes, so their columns on ``δ_o`` are zero.
+on attitudes, so their columns on ``δ_o`` are zero; headings do not depend on positions, so
+their columns on ``δ_p`` are zero.
 
 The generalized rigidity matrix (:func:`mixed_rigidity_matrix`) stacks the bearing rows,
-the distance rows divided by ``d_ij`` (the Jacobian of ``ln d_ij``) and the angle rows. Every
-row then scales as 1 / length, so the one relative tolerance ``RANK_RTOL`` of
+the distance rows divided by ``d_ij`` (the Jacobian of ``ln d_ij``), the angle rows and the
+heading rows. Every position row then scales as 1 / length (heading rows do not scale), so the
+one relative tolerance ``RANK_RTOL`` of
 :mod:`hmas.rigidity.analysis` gives a verdict that does not change when the framework is
 scaled; dividing a row by ``d_ij > 0`` does not change the rank.
 
@@ -22,7 +28,11 @@ Trivial motions
 The motions that keep every measurement of the kinds present, on the complete graph of each
 kind: bearings keep the similarities (translations, scaling, rotations that turn positions and
 frames together); distances keep the Euclidean motions of the positions and any attitude of
-any agent; angles keep the similarities of the positions and any attitude. The trivial motions
+any agent; angles keep the similarities of the positions and any attitude; headings keep any
+motion of the positions and a rotation of all frames together (``Q = R_i^T R_j`` does not
+change when every ``R_a`` becomes ``G R_a``). Headings therefore leave the trivial motions of
+bearings unchanged; without bearings they replace "any attitude" by "a common rotation of the
+frames of the agents with orientation". The trivial motions
 of a mixed framework are the intersection, restricted to what every agent's selection matrices
 admit (as :func:`hmas.rigidity.analysis.trivial_motions`).
 """
@@ -42,15 +52,21 @@ from hmas.rigidity.matrix import command_offsets, rigidity_matrix
 __all__ = [
     "ANGLE_SIN_MIN",
     "MEASURE_KINDS",
+    "HEADING_NORM_MIN",
     "angle_jacobian",
     "angles",
     "distance_jacobian",
     "distances",
+    "heading_jacobian",
+    "heading_rate_gradients",
+    "headings",
+    "measurement_list",
     "measures_present",
     "mixed_rigidity_matrix",
     "mixed_trivial_motions",
     "sensing_of",
     "union_graph",
+    "without_measurement",
 ]
 
 ANGLE_SIN_MIN = 1e-9
@@ -63,8 +79,14 @@ def _require(fw, where: str) -> None:
         raise InvalidInputError(f"{where} needs a GeneralizedFramework, got {type(fw).__name__}")
 
 
+HEADING_NORM_MIN = 1e-9
+"""A heading measurement with ``sqrt(Q_00² + Q_10²) <= HEADING_NORM_MIN`` (relative pitch of
+±90°, where the yaw of ``Q = R_i^T R_j`` is undefined) is refused."""
+
+
 def sensing_of(fw: GeneralizedFramework) -> MixedSensing:
-    """The framework's distance/angle measurements (empty when it has bearings only)."""
+    """The framework's distance/angle/heading measurements (empty when it has bearings
+    only)."""
     if fw.sensing is not None:
         return fw.sensing
     return MixedSensing(fw.n, np.zeros((0, 2), dtype=np.int64), np.zeros((0, 3), dtype=np.int64))
@@ -73,8 +95,33 @@ def sensing_of(fw: GeneralizedFramework) -> MixedSensing:
 def measures_present(fw: GeneralizedFramework) -> tuple[str, ...]:
     """The measurement kinds of :data:`MEASURE_KINDS` the framework has at least one of."""
     s = sensing_of(fw)
-    have = {"bearing": fw.graph.m > 0, "distance": s.m_distance > 0, "angle": s.m_angle > 0}
+    have = {"bearing": fw.graph.m > 0, "distance": s.m_distance > 0, "angle": s.m_angle > 0,
+            "heading": s.m_heading > 0}
     return tuple(k for k in MEASURE_KINDS if have[k])
+
+
+def measurement_list(fw: GeneralizedFramework) -> list[tuple[str, int]]:
+    """Every measurement as ``(kind, index in its kind's edge list)``: bearings, distances,
+    angles, headings (the order of the rows of :func:`mixed_rigidity_matrix`)."""
+    s = sensing_of(fw)
+    return ([("bearing", k) for k in range(fw.graph.m)]
+            + [("distance", k) for k in range(s.m_distance)]
+            + [("angle", k) for k in range(s.m_angle)]
+            + [("heading", k) for k in range(s.m_heading)])
+
+
+def without_measurement(fw: GeneralizedFramework, kind: str, k: int) -> GeneralizedFramework:
+    """The framework without measurement ``k`` of ``kind`` (every other one kept)."""
+    s = sensing_of(fw)
+    if kind == "bearing":
+        return fw.with_graph(SensingGraph(fw.n, np.delete(fw.graph.edges, k, axis=0)))
+    if kind not in MEASURE_KINDS:
+        raise InvalidInputError(f"unknown measurement kind {kind!r}; accepted: "
+                                f"{list(MEASURE_KINDS)}")
+    parts = {"distance": s.distance_edges, "angle": s.angle_edges, "heading": s.heading_edges}
+    parts[kind] = np.delete(parts[kind], k, axis=0)
+    rest = MixedSensing(fw.n, parts["distance"], parts["angle"], parts["heading"])
+    return fw.with_sensing(None if rest.empty else rest)
 
 
 def union_graph(fw: GeneralizedFramework) -> SensingGraph:
@@ -99,8 +146,11 @@ def _pair_geometry(fw: GeneralizedFramework, edges: np.ndarray, what: str
 
 
 def _as_edges(fw: GeneralizedFramework, edges, width: int, what: str) -> np.ndarray:
+    s = sensing_of(fw)
+    if what == "heading_edges":
+        return s.heading_edges if edges is None else MixedSensing(
+            fw.n, np.zeros((0, 2)), np.zeros((0, 3)), edges).heading_edges
     if edges is None:
-        s = sensing_of(fw)
         return s.distance_edges if width == 2 else s.angle_edges
     if width == 2:
         return MixedSensing(fw.n, edges, np.zeros((0, 3))).distance_edges
@@ -202,16 +252,104 @@ def angle_jacobian(fw: GeneralizedFramework, triples=None, dense: bool = False):
     return J.toarray() if dense else J
 
 
+def _heading_parts(fw: GeneralizedFramework, edges) -> tuple[np.ndarray, np.ndarray]:
+    """Heading edges (k, 2) and ``Q = R_i^T R_j`` (k, 3, 3), after the orientation check."""
+    e = _as_edges(fw, edges, 2, "heading_edges")
+    c_o = fw.c_o
+    bad = np.flatnonzero((c_o[e] == 0).any(axis=1)) if len(e) else np.zeros(0, dtype=int)
+    if bad.size:
+        i, j = (int(v) for v in e[bad[0]])
+        k = i if c_o[i] == 0 else j
+        raise InvalidInputError(
+            f"heading measurement ({i}, {j}): agent {k} ({fw.names[k]}) has no orientation "
+            "(no rotational dof); a relative heading needs agents with orientation")
+    R = fw.rotations
+    return e, np.einsum("kji,kjl->kil", R[e[:, 0]], R[e[:, 1]])
+
+
+def headings(fw: GeneralizedFramework, edges=None) -> np.ndarray:
+    """Relative headings ``ψ_ij = atan2(Q_10, Q_00)``, ``Q = R_i^T R_j``, in (-π, π] [rad]
+    of the heading edges (default: the framework's), shape (k,)."""
+    _require(fw, "headings")
+    _, Q = _heading_parts(fw, edges)
+    return np.arctan2(Q[:, 1, 0], Q[:, 0, 0])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """``[v]_×`` of every row of ``v`` (k, 3) -> (k, 3, 3)."""
+    z = np.zeros(len(v))
+    return np.stack([np.stack([z, -v[:, 2], v[:, 1]], 1), np.stack([v[:, 2], z, -v[:, 0]], 1),
+                     np.stack([-v[:, 1], v[:, 0], z], 1)], 1)
+
+
+def heading_rate_gradients(Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Gradients ``a_i, a_j`` (k, 3) of ``ψ̇ = a_i · ω_i + a_j · ω_j`` (body rates).
+
+    From ``Q̇ = -[ω_i]_× Q + Q [ω_j]_×`` and ``ψ̇ = (Q_00 Q̇_10 - Q_10 Q̇_00) / (Q_00² + Q_10²)``.
+
+    Raises
+    ------
+    DegenerateGeometryError
+        When ``sqrt(Q_00² + Q_10²) <=`` :data:`HEADING_NORM_MIN` (yaw undefined).
+    """
+    c, s = Q[:, 0, 0], Q[:, 1, 0]
+    r2 = c * c + s * s
+    bad = np.flatnonzero(np.sqrt(r2) <= HEADING_NORM_MIN)
+    if bad.size:
+        raise DegenerateGeometryError(
+            f"heading measurement {int(bad[0])}: the relative attitude R_i^T R_j has a pitch "
+            "of ±90°, where its yaw is undefined; measure it at another attitude")
+    K = _skew(Q[:, :, 0])            # d Q̇[:, 0] / d ω_i = [Q e_1]_×
+    a_i = (c[:, None] * K[:, 1] - s[:, None] * K[:, 0]) / r2[:, None]
+    E = _skew(np.tile([1.0, 0.0, 0.0], (len(Q), 1)))
+    QE = np.einsum("kij,kjl->kil", Q, E)  # d Q̇[:, 0] / d ω_j = -Q [e_1]_×
+    a_j = (-c[:, None] * QE[:, 1] + s[:, None] * QE[:, 0]) / r2[:, None]
+    return a_i, a_j
+
+
+def heading_jacobian(fw: GeneralizedFramework, edges=None, dense: bool = False):
+    """Jacobian ``∂ψ / ∂δ`` of the headings (:func:`headings`), shape (k, c) [rad per command].
+
+    Zero on every ``δ_p``; on ``δ_o,a`` the row is ``a^T S_o,a`` with ``a`` from
+    :func:`heading_rate_gradients`.
+
+    Raises
+    ------
+    InvalidInputError
+        When an agent of a heading edge has no rotational dof.
+    DegenerateGeometryError
+        When a relative attitude has a pitch of ±90°.
+    """
+    _require(fw, "heading_jacobian")
+    e, Q = _heading_parts(fw, edges)
+    k = len(e)
+    a_i, a_j = heading_rate_gradients(Q) if k else (np.zeros((0, 3)), np.zeros((0, 3)))
+    _, off_o = command_offsets(fw)
+    rows, cols, vals = [], [], []
+    for agents, grad in ((e[:, 0], a_i), (e[:, 1], a_j)):
+        for r, (a, g) in enumerate(zip(agents, grad)):
+            act = fw.actuation[a]
+            rows += [r] * act.c_o
+            cols += list(range(off_o[a], off_o[a] + act.c_o))
+            vals += list(g @ act.S_o)
+    J = sp.csr_matrix((vals, (rows, cols)), shape=(k, fw.c))
+    J.sum_duplicates()
+    return J.toarray() if dense else J
+
+
 def mixed_rigidity_matrix(fw: GeneralizedFramework, dense: bool = False
                           ) -> tuple[sp.csr_matrix | np.ndarray, dict[str, slice]]:
     """Generalized rigidity matrix of all measurements and the rows of each kind.
 
     Returns
     -------
-    M : csr_matrix or ndarray, shape (3 m_b + m_d + m_a, c)
-        Bearing rows (2.24), then distance rows ``∂ ln d / ∂δ``, then angle rows ``∂θ / ∂δ``.
+    M : csr_matrix or ndarray, shape (3 m_b + m_d + m_a + m_h, c)
+        Bearing rows (2.24), then distance rows ``∂ ln d / ∂δ``, then angle rows ``∂θ / ∂δ``,
+        then heading rows ``∂ψ / ∂δ``.
     rows : dict
-        ``{"bearing": slice, "distance": slice, "angle": slice}`` into the rows of ``M``.
+        ``{"bearing": slice, "distance": slice, "angle": slice}`` into the rows of ``M``, and
+        ``"heading": slice`` when the framework has heading measurements (so a framework
+        without them reports exactly the keys it did before headings existed).
     """
     _require(fw, "mixed_rigidity_matrix")
     s = sensing_of(fw)
@@ -222,9 +360,13 @@ def mixed_rigidity_matrix(fw: GeneralizedFramework, dense: bool = False
     else:
         blocks.append(sp.csr_matrix((0, fw.c)))
     blocks.append(angle_jacobian(fw) if s.m_angle else sp.csr_matrix((0, fw.c)))
+    kinds = list(MEASURE_KINDS[:3])
+    if s.m_heading:
+        blocks.append(heading_jacobian(fw))
+        kinds.append("heading")
     sizes = [b.shape[0] for b in blocks]
     ends = np.cumsum(sizes)
-    rows = {k: slice(int(e - z), int(e)) for k, z, e in zip(MEASURE_KINDS, sizes, ends)}
+    rows = {k: slice(int(e - z), int(e)) for k, z, e in zip(kinds, sizes, ends)}
     M = sp.vstack(blocks, format="csr")
     return (M.toarray() if dense else M), rows
 
@@ -241,9 +383,16 @@ def _ambient_mixed_basis(fw: GeneralizedFramework, kinds: Sequence[str]) -> np.n
     if "bearing" in kinds:
         return T[:, keep + [4, 5, 6]]
     n = fw.n
-    # no bearings: positions rotate without the frames, and every attitude is free
+    # no bearings: positions rotate without the frames, and every attitude is free (or, with
+    # headings, the frames of the agents with orientation rotate together)
     Tpos = T[:, keep + [4, 5, 6]].copy()
     Tpos[3 * n:] = 0.0
+    if "heading" in kinds:
+        att = T[:, [4, 5, 6]].copy()
+        att[:3 * n] = 0.0
+        still = np.repeat(fw.c_o == 0, 3)
+        att[3 * n:][still] = 0.0
+        return np.hstack([Tpos, att])
     free = np.zeros((6 * n, 3 * n))
     free[3 * n:] = np.eye(3 * n)
     return np.hstack([Tpos, free])
@@ -259,6 +408,6 @@ def mixed_trivial_motions(fw: GeneralizedFramework) -> np.ndarray:
     _require(fw, "mixed_trivial_motions")
     kinds = measures_present(fw)
     if not kinds:
-        raise InvalidConfigError("the framework has no measurements (no bearing, distance or "
-                                 "angle edges)")
+        raise InvalidConfigError("the framework has no measurements (no bearing, distance, "
+                                 "angle or heading edges)")
     return admissible_motions(fw, _ambient_mixed_basis(fw, kinds))[0]
