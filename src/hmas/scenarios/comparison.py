@@ -47,8 +47,11 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
+from functools import cache
+from importlib import resources
 from numbers import Real
 from pathlib import Path
 from typing import Any
@@ -57,6 +60,11 @@ import numpy as np
 from scipy import stats
 
 from hmas.errors import InvalidInputError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 __all__ = [
     "VERDICTS",
@@ -70,7 +78,9 @@ __all__ = [
     "paired_test",
     "one_sample_test",
     "printed_step",
+    "thesis_values",
     "number",
+    "printed",
     "claim",
     "by_construction",
     "info",
@@ -204,6 +214,24 @@ def printed_step(printed: str | float | int) -> float:
     return float(Decimal(1).scaleb(d.as_tuple().exponent))
 
 
+@cache
+def _reference() -> dict:
+    return tomllib.loads((resources.files("hmas") / "data" / "thesis_reference.toml")
+                         .read_text(encoding="utf-8"))
+
+
+def thesis_values(experiment: str) -> dict:
+    """The thesis reference values of ``experiment`` as printed (``hmas/data/
+    thesis_reference.toml``: strings keep the printed digits, ``"-"`` a cell printed '-'; each
+    table there cites its table or figure of the thesis). A fresh copy on every call."""
+    import copy
+
+    if experiment not in _reference():
+        raise InvalidInputError(f"no thesis reference values for {experiment!r}; accepted: "
+                                f"{', '.join(_reference())}")
+    return copy.deepcopy(_reference()[experiment])
+
+
 @dataclass(frozen=True)
 class ClaimTest:
     """The outcome of a statistical test of a thesis claim.
@@ -254,6 +282,11 @@ class ClaimTest:
                 "alpha": float(self.alpha),
                 "ci": None if self.ci is None else [float(self.ci[0]), float(self.ci[1])],
                 "detail": self.detail}
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> ClaimTest | None:
+        """The test stored by :meth:`to_dict` (None for None or an empty dict)."""
+        return cls(**{**d, "ci": None if d.get("ci") is None else tuple(d["ci"])}) if d else None
 
     def describe(self) -> str:
         """One line: test, N, statistic, p-values (and CI)."""
@@ -597,6 +630,15 @@ def number(quantity: str, source: str, thesis: float, ours: Any, tolerance: Tole
     """
     return Comparison(quantity, source, thesis, ours, unit, "number", tolerance, se, counted,
                       None, reason, note, errata, precision, key, exact_match_why)
+
+
+def printed(quantity: str, source: str, text: str, ours: Any, why: str = "",
+            **kw: Any) -> Comparison:
+    """:func:`number` for a thesis number printed as ``text`` (e.g. ``"0.755e3"``), compared at
+    its printed precision (:func:`printed_step`); ``why`` justifies the band (default
+    ``"printed as <text>"``); the keywords of :func:`number` pass through."""
+    return number(quantity, source, float(text), ours,
+                  Tolerance("printed", printed_step(text), why or f"printed as {text}"), **kw)
 
 
 def claim(quantity: str, source: str, thesis: Any, ours: Any, test: ClaimTest | None, *,

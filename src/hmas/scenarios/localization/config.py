@@ -31,16 +31,16 @@ TARGET = (0.0, 0.0, 0.0)
 STREAM = 3
 """``derive_seed`` stream of this experiment (keeps its draws apart from other experiments)."""
 
+_POS = dict(minimum=0.0, exclusive_minimum=True)
+
 
 @dataclass(frozen=True)
 class ActiveSensingSettings:
     """``[localization.active_sensing]``: the §3.5.3 closed loop from S_a."""
 
-    gain: float = setting(0.002, minimum=0.0, exclusive_minimum=True, doc="k of (3.21) [-]")
-    period: float = setting(0.1, minimum=0.0, exclusive_minimum=True,
-                            doc="sampling period T [s]")
-    duration: float = setting(30.0, minimum=0.0, exclusive_minimum=True,
-                              doc="simulated time [s]")
+    gain: float = setting(0.002, **_POS, doc="k of (3.21) [-]")
+    period: float = setting(0.1, **_POS, doc="sampling period T [s]")
+    duration: float = setting(30.0, **_POS, doc="simulated time [s]")
     reward: str = setting("det", choices=REWARDS, doc="reward of §3.4")
 
     def check(self) -> None:
@@ -57,10 +57,9 @@ class LocalizationConfig:
 
     runs: int = setting(1000, minimum=2, doc="Monte Carlo trials per scenario, thesis N = 1000; "
                                              "(3.27) needs N - 1 >= 1")
-    sigma_deg: float = setting(1.0, minimum=0.0, exclusive_minimum=True, maximum=180.0,
+    sigma_deg: float = setting(1.0, **_POS, maximum=180.0,
                                doc="bearing noise standard deviation [deg]")
-    eps: float = setting(1e-4, minimum=0.0, exclusive_minimum=True,
-                         doc="Algorithm 1 stopping threshold [m]")
+    eps: float = setting(1e-4, **_POS, doc="Algorithm 1 stopping threshold [m]")
     max_iter: int = setting(50, minimum=1, doc="Algorithm 1 iteration cap")
     noise_model: str = setting("exp", choices=NOISE_MODELS, doc="bearing perturbation (3.3)")
     active_sensing: dict = setting(to_dict(ActiveSensingSettings()),

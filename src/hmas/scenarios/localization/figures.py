@@ -1,8 +1,5 @@
-"""Figures of the ``localization`` experiment (Fig. 3.2-3.5 of the thesis).
-
-``matplotlib.pyplot`` is imported inside :func:`figures` only; the backend is the caller's
-(``hmas reproduce`` runs headless with ``MPLBACKEND=Agg`` or matplotlib's own fallback).
-"""
+"""Figures of the ``localization`` experiment (Fig. 3.2-3.5 of the thesis); the caller chooses
+the matplotlib backend (:mod:`hmas.scenarios.plots`)."""
 
 from __future__ import annotations
 
@@ -11,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from hmas.scenarios.localization.config import SCENARIOS, TARGET
+from hmas.scenarios.plots import XYZ, pyplot, save
 from hmas.sim.systems.active_sensing import ActiveSensingResult
 
 __all__ = ["figures"]
@@ -24,19 +22,10 @@ def _ellipsoid(C: np.ndarray, c: np.ndarray, scale: float, m: int = 24):
     return pts[..., 0], pts[..., 1], pts[..., 2]
 
 
-def _save(plt, fig, path: Path) -> str:
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path.name
-
-
 def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]:
     """Fig. 3.2-3.5 as PNG files in the folder ``out`` from the ``scenarios`` part of
     ``results.json`` and the active-sensing run (None: Fig. 3.4, 3.5 skipped); their names."""
-    import matplotlib.pyplot as plt
-
-    pt = np.asarray(TARGET)
-    xyz = {"xlabel": "x [m]", "ylabel": "y [m]", "zlabel": "z [m]"}
+    plt, pt = pyplot(), np.asarray(TARGET)
     fig = plt.figure(figsize=(15, 5))  # Fig. 3.2: 3σ ellipsoids (3.19) at p_t and (3.27)
     for k, name in enumerate(SCENARIOS):
         r = scen[name]
@@ -50,13 +39,13 @@ def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]
         for p in np.asarray(r["seekers"]):
             b = (pt - p) / np.linalg.norm(pt - p)
             ax.plot(*np.stack([pt - 2 * half * b, pt + 0.3 * half * b]).T, "k-", lw=1)
-        ax.set(xlim=(-half, half), ylim=(-half, half), zlim=(-half, half), **xyz)
+        ax.set(xlim=(-half, half), ylim=(-half, half), zlim=(-half, half), **XYZ)
         ax.set_title(f"{name}: θ_M={r['theta_M']:.2f} rad, J={r['J']:.3g}, c={r['cond']:.3g}",
                      fontsize=9)
         if k == 0:
             ax.legend(fontsize=7, loc="upper left")
     fig.suptitle("Fig. 3.2: 3σ covariance ellipsoids, bearings in black (towards p_t)")
-    files = [_save(plt, fig, out / "fig3_2_ellipsoids.png")]
+    files = [save(fig, out / "fig3_2_ellipsoids.png", dpi=90).name]
     fig, ax = plt.subplots(figsize=(6, 4))  # Fig. 3.3
     for k, name in enumerate(SCENARIOS):
         h = np.asarray(scen[name]["iterations_histogram"])
@@ -64,7 +53,7 @@ def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]
     ax.set(xlabel="iterations of Algorithm 1 (last update below ε included)", ylabel="trials",
            title="Fig. 3.3: iterations of Algorithm 1")
     ax.legend()
-    files.append(_save(plt, fig, out / "fig3_3_iterations.png"))
+    files.append(save(fig, out / "fig3_3_iterations.png", dpi=90).name)
     if act is None:
         return files
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)  # Fig. 3.4
@@ -76,7 +65,7 @@ def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]
         a.legend()
     axes[1].set_xlabel("t [s]")
     fig.suptitle("Fig. 3.4: estimation reward and condition number")
-    files.append(_save(plt, fig, out / "fig3_4_reward.png"))
+    files.append(save(fig, out / "fig3_4_reward.png", dpi=90).name)
     fig = plt.figure(figsize=(11, 5))  # Fig. 3.5
     ax = fig.add_subplot(1, 2, 1, projection="3d")
     a2 = fig.add_subplot(1, 2, 2)
@@ -89,11 +78,10 @@ def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]
         a2.plot(act.t, act.distance_to_estimate[:, i], lw=0.8, label=f"{i}: to estimate")
         a2.plot(act.t, act.distance_to_target[:, i], "--", lw=1.2, label=f"{i}: to target")
     ax.scatter(*pt, color="r", marker="*", s=60, label="target")
-    ax.set(**xyz)
+    ax.set(**XYZ)
     ax.set_title("Fig. 3.5: seeker trajectories (final bearings dashed)", fontsize=9)
     a2.set(xlabel="t [s]", ylabel="distance [m]")
     for a in (ax, a2):
         a.legend(fontsize=7)
-    fig.tight_layout()
-    files.append(_save(plt, fig, out / "fig3_5_trajectories.png"))
+    files.append(save(fig, out / "fig3_5_trajectories.png", dpi=90, layout=True).name)
     return files

@@ -18,12 +18,7 @@ from hmas.scenarios.comparison import one_sample_test
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.localization.config import SCENARIOS, STREAM, TARGET, LocalizationConfig
 from hmas.scenarios.registry import ExperimentContext
-from hmas.sim.systems.active_sensing import (
-    ActiveSensingParams,
-    ActiveSensingResult,
-    SeekerTeam,
-    run_active_sensing,
-)
+from hmas.sim.systems import active_sensing as sensing
 
 __all__ = ["ALPHA", "run_validation", "run_active", "active_traces",
            "compute", "run_experiment"]
@@ -56,42 +51,42 @@ def run_validation(runs: int, seed: int, sigma: float, eps: float = 1e-4, max_it
     out: dict = {}
     for j, (name, pos) in enumerate(SCENARIOS.items()):
         rng = np.random.default_rng(derive_seed(seed, j, STREAM))
-        r = SeekerTeam(pos, sigma=sigma).monte_carlo(TARGET, rng, runs, eps=eps,
+        r = sensing.SeekerTeam(pos, sigma=sigma).monte_carlo(TARGET, rng, runs, eps=eps,
                                                      max_iter=max_iter, model=noise_model)
         out[name] = {**r, "_estimates": r.pop("estimates")}
     out["_wall_time_s"] = time.perf_counter() - t0
     return out
 
 
-def _params(cfg: LocalizationConfig) -> ActiveSensingParams:
+def _params(cfg: LocalizationConfig) -> sensing.ActiveSensingParams:
     ac = cfg.active
-    return ActiveSensingParams(gain=ac.gain, period=ac.period, duration=ac.duration,
+    return sensing.ActiveSensingParams(gain=ac.gain, period=ac.period, duration=ac.duration,
                                reward=ac.reward, noise_model=cfg.noise_model, eps=cfg.eps,
                                max_iter=cfg.max_iter)
 
 
-def run_active(cfg: LocalizationConfig, seed: int) -> ActiveSensingResult:
+def run_active(cfg: LocalizationConfig, seed: int) -> sensing.ActiveSensingResult:
     """The §3.5.3 active-sensing run from S_a (seed index 3 of the experiment seed)."""
     a_seed = derive_seed(seed, len(SCENARIOS), STREAM)
-    return run_active_sensing(np.asarray(SCENARIOS["S_a"]), np.asarray(TARGET),
+    return sensing.run_active_sensing(np.asarray(SCENARIOS["S_a"]), np.asarray(TARGET),
                               np.random.default_rng(a_seed), sigma=np.deg2rad(cfg.sigma_deg),
                               params=_params(cfg), seed=a_seed)
 
 
-def active_traces(act: ActiveSensingResult, sigma: float, max_samples: int = 200) -> dict:
-    """``traces.json``: :meth:`ActiveSensingResult.traces` plus ``target`` (3,) [m] and
-    ``sigma_rad``."""
+def active_traces(act: sensing.ActiveSensingResult, sigma: float,
+                  max_samples: int = 200) -> dict:
+    """``traces.json``: ``act.traces(max_samples)`` plus ``target`` (3,) [m] and ``sigma_rad``."""
     return {**act.traces(max_samples), "target": np.asarray(TARGET), "sigma_rad": sigma}
 
 
-def compute(cfg: LocalizationConfig, seed: int) -> tuple[dict, ActiveSensingResult]:
+def compute(cfg: LocalizationConfig, seed: int) -> tuple[dict, sensing.ActiveSensingResult]:
     """The whole experiment for one seed, without writing anything.
 
     Returns
     -------
     results : dict
         The content of ``results.json`` (JSON-able; without ``figures``).
-    act : ActiveSensingResult
+    act : hmas.sim.systems.active_sensing.ActiveSensingResult
         The active-sensing run (for the figures and ``traces.json``).
     """
     sigma = float(np.deg2rad(cfg.sigma_deg))
@@ -104,28 +99,21 @@ def compute(cfg: LocalizationConfig, seed: int) -> tuple[dict, ActiveSensingResu
     t0 = time.perf_counter()
     act = run_active(cfg, seed)
     p = _params(cfg)
-    active = {"start": "S_a", "params": {"gain": p.gain, "period": p.period,
-                                         "duration": p.duration, "reward": p.reward},
+    active = {"start": "S_a", "params": {k: getattr(p, k) for k in ("gain", "period",
+                                                                     "duration", "reward")},
               "seed": act.seed, **act.summary(TARGET),
               "series": {k: getattr(act, k) for k in (
                   "t", "J_true", "J_estimate", "cond_true", "cond_estimate",
                   "distance_to_estimate", "distance_to_target", "seekers")},
               "wall_time_s": time.perf_counter() - t0}
     results = {
-        "trials": cfg.runs,
-        "seed": int(seed),
-        "config": to_dict(cfg),
-        "sigma_rad": sigma,
-        "eps": cfg.eps,
-        "alpha": ALPHA,
+        "trials": cfg.runs, "seed": int(seed), "config": to_dict(cfg), "sigma_rad": sigma,
+        "eps": cfg.eps, "alpha": ALPHA,
         "iteration_convention": "every update counted, the last one (|Δp| <= eps) included",
         "theoretical_cov_note": "theoretical_cov: (3.19) at the true target; "
                                 "theoretical_cov_at_estimates: mean over trials of (3.19) at "
                                 "each trial's estimate",
-        "validation_wall_time_s": wall_val,
-        "scenarios": scen,
-        "active_sensing": active,
-    }
+        "validation_wall_time_s": wall_val, "scenarios": scen, "active_sensing": active}
     return to_jsonable(results), act
 
 

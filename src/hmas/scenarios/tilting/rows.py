@@ -14,26 +14,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hmas.scenarios.comparison import Section, Tolerance, info, not_run, number, printed_step
+from hmas.scenarios import comparison as cmp
+from hmas.scenarios.comparison import Section, Tolerance, info, not_run, number
 
 __all__ = ["THESIS_4_4", "THESIS_4_5", "rows", "report"]
 
-# Table 4.4 (ê_p [cm], ê_θ [mrad]) as printed; None = '-' (not tracked).
-THESIS_4_4 = {
-    "NMPC": {1: ("1.5", "7.9"), 2: ("3.0", "11.4"), 3: ("7.9", "25.5"), 4: ("17", "42.5"),
-             5: ("58", "33.7"), 6: None},
-    "FL": {1: ("0.9", "7.0"), 2: ("2.5", "90"), 3: None, 4: None, 5: None, 6: None},
-    "NMPCe": {6: ("10", "216")},
-}
-# Table 4.5, trajectory 2, per plant mismatch: (ê_p [cm], ê_θ [mrad]); None = '-'.
-THESIS_4_5 = {
-    "NMPC": {"m_b+5": ("9.7", "12"), "m_b+10": ("18", "11"), "m_b+15": ("26", "11"),
-             "m_b+20": ("33", "10"), "k_m+5": ("3.4", "17.4"), "k_m+10": ("3.7", "29.2"),
-             "k_m+15": ("4.2", "42"), "k_m+20": ("8.9", "59")},
-    "FL": {"m_b+5": ("2.9", "81"), "m_b+10": ("4.0", "71"), "m_b+15": ("5.5", "63"),
-           "m_b+20": ("7.2", "56"), "k_m+5": ("2.7", "104"), "k_m+10": None, "k_m+15": None,
-           "k_m+20": None},
-}
+_REF = cmp.thesis_values("tilting")
+# Table 4.4 (ê_p [cm], ê_θ [mrad]) per trajectory id, Table 4.5 (trajectory 2) per plant
+# mismatch, as printed; None = '-' (not tracked).
+THESIS_4_4 = {c: {int(t): None if v == "-" else tuple(v) for t, v in d.items()}
+              for c, d in _REF["table_4_4"].items()}
+THESIS_4_5 = {c: {k: None if v == "-" else tuple(v) for k, v in d.items()}
+              for c, d in _REF["table_4_5"].items()}
 TRACKED = Tolerance("absolute", 0.5, "a discrete outcome (tracked = 1, '-' = 0): exact")
 _WHY = {
     "physical": ("plant with the corrected rotor terms; the published tables were computed "
@@ -57,42 +49,36 @@ def _group(tabs: list, where: tuple, thesis, source: str, label: str, ctrl: str,
     """The rows of one cell for every variant run; one "not run" row if none ran it."""
     table, column, key = where
     got = [(v, tab.get(table, {}).get(column, {}).get(key)) for v, tab in tabs]
+    printed = "-" if thesis is None else " / ".join(thesis)
     if all(c is None for _, c in got):
-        return [not_run(f"{label} ê_p, ê_θ", source, "-" if thesis is None else
-                        " / ".join(thesis), "cell not in this configuration (e.g. --quick)",
-                        unit="cm / mrad")]
-    return [r for v, c in got for r in _cell_rows(v, c, thesis, source, label, ctrl, counted,
-                                                  note, errata)]
-
-
-def _cell_rows(v: str, cell: dict | None, thesis, source: str, label: str, ctrl: str,
-               counted: bool, note: str, errata: str = "") -> list:
-    lab = f"{label} [{v}]"
-    if cell is None:
-        return [not_run(f"{lab} ê_p, ê_θ", source, "-" if thesis is None else " / ".join(thesis),
-                        f"cell not run for the {v} variant in this configuration",
-                        unit="cm / mrad")]
-    if cell.get("error"):
-        return [not_run(f"{lab} tracked", source, thesis is not None, f"run failed: "
-                        f"{cell['error']}")]
-    why, anchor = _WHY["FL" if ctrl == "FL" else v]
-    errata = errata or anchor
-    div = bool(cell.get("diverged"))
-    ours_txt = (f"diverged at {cell.get('diverged_at_s')} s: {cell.get('diverged_reason')}"
-                if div else f"ê_p {cell['e_p_cm']:.3g} cm, ê_θ {cell['e_theta_mrad']:.3g} mrad")
-    out = [number(f"{lab} tracked", source, 0 if thesis is None else 1, 0 if div else 1,
-                  TRACKED, counted=counted, note=f"{ours_txt}; {note}", errata=errata,
-                  reason=why, exact_match_why="decided by the closed-loop run, not configured",
-                  key=f"{cell.get('variant', v)}:{label}.diverged")]
-    if thesis is None or div:
-        return out
-    for q, unit, k, printed in (("ê_p", "cm", "e_p_cm", thesis[0]),
-                                ("ê_θ", "mrad", "e_theta_mrad", thesis[1])):
-        out.append(number(f"{lab} {q}", source, float(printed), cell[k],
-                          Tolerance("printed", printed_step(printed),
-                                    f"printed precision of {source}; deterministic run"),
-                          unit=unit, counted=counted, reason=why, note=note, errata=errata,
-                          key=f"{label}.{k}"))
+        return [not_run(f"{label} ê_p, ê_θ", source, printed, "cell not in this configuration "
+                        "(e.g. --quick)", unit="cm / mrad")]
+    out = []
+    for v, cell in got:
+        lab = f"{label} [{v}]"
+        if cell is None:
+            out.append(not_run(f"{lab} ê_p, ê_θ", source, printed, f"cell not run for the {v} "
+                               "variant in this configuration", unit="cm / mrad"))
+            continue
+        if cell.get("error"):
+            out.append(not_run(f"{lab} tracked", source, thesis is not None,
+                               f"run failed: {cell['error']}"))
+            continue
+        why, anchor = _WHY["FL" if ctrl == "FL" else v]
+        kw = dict(counted=counted, reason=why, errata=errata or anchor)
+        div = bool(cell.get("diverged"))
+        ours = (f"diverged at {cell.get('diverged_at_s')} s: {cell.get('diverged_reason')}" if div
+                else f"ê_p {cell['e_p_cm']:.3g} cm, ê_θ {cell['e_theta_mrad']:.3g} mrad")
+        out.append(number(f"{lab} tracked", source, 0 if thesis is None else 1, 0 if div else 1,
+                          TRACKED, note=f"{ours}; {note}", key=f"{cell.get('variant', v)}:"
+                          f"{label}.diverged", exact_match_why="decided by the closed-loop run, "
+                          "not configured", **kw))
+        if thesis is not None and not div:
+            out += [cmp.printed(f"{lab} {q}", source, th, cell[k], f"printed precision of "
+                                f"{source}; deterministic run", unit=unit, note=note,
+                                key=f"{label}.{k}", **kw)
+                    for q, unit, k, th in (("ê_p", "cm", "e_p_cm", thesis[0]),
+                                           ("ê_θ", "mrad", "e_theta_mrad", thesis[1]))]
     return out
 
 
@@ -108,21 +94,19 @@ def rows(results: dict) -> list:
             ("" if counted else f"; window {win} s ≠ the thesis' [5, 20] s: not counted"))
     for ctrl in ("NMPC", "FL"):
         for tid in range(1, 7):
-            out += _group(tabs, ("table_4_4", ctrl, str(tid)),
-                          THESIS_4_4[ctrl][tid], "Table 4.4", f"{ctrl} traj {tid}", ctrl,
-                          counted, note)
+            out += _group(tabs, ("table_4_4", ctrl, str(tid)), THESIS_4_4[ctrl][tid],
+                          "Table 4.4", f"{ctrl} traj {tid}", ctrl, counted, note)
     ext = sorted({c for _, tab in tabs for c in tab.get("table_4_4", {})
                   if c.startswith("NMPC_N")} | {"NMPC_N50", "NMPC_N60"})
     for col in ext:
         n, _, w = col[6:].partition("_")
-        out += _group(tabs, ("table_4_4", col, "6"),
-                      THESIS_4_4["NMPCe"][6], "Table 4.4",
+        out += _group(tabs, ("table_4_4", col, "6"), THESIS_4_4["NMPCe"][6], "Table 4.4",
                       f"NMPCe (N={n}{', ' + w + ' weights' if w else ''}) traj 6", "NMPC",
                       counted, note, errata="authors-code-parameters" if w else "nmpce-horizon")
     for ctrl in ("NMPC", "FL"):
         for key, th in THESIS_4_5[ctrl].items():
-            out += _group(tabs, ("table_4_5", ctrl, key), th,
-                          "Table 4.5", f"{ctrl} traj 2, {key}%", ctrl, counted, note,
+            out += _group(tabs, ("table_4_5", ctrl, key), th, "Table 4.5",
+                          f"{ctrl} traj 2, {key}%", ctrl, counted, note,
                           errata="mismatch-parameter-name")
     out += _gap_rows(tabs)
     for tid, d in results.get("trajectory_limits", {}).items():
@@ -130,7 +114,7 @@ def rows(results: dict) -> list:
                                   ("a_r,max", "m/s²", d["a_max"], d["thesis"][1])):
             txt = f"{th:g}" if th != int(th) else f"{th:.0f}"
             out.append(number(f"traj {tid} {q}", "Table 4.4", th, ours,
-                              Tolerance("printed", printed_step(txt), "printed precision"),
+                              Tolerance("printed", cmp.printed_step(txt), "printed precision"),
                               unit=unit, precision=2, note="smoothed reference, t in [0, 4π]"))
     t44 = tabs[0][1].get("table_4_4", {})
     sm = sorted(c["solve_ms_median"] for c in t44.get("NMPC", {}).values()
