@@ -6,7 +6,9 @@
 * ``distributed_iwls_100_knn`` [ms]: a whole distributed localization of 100 seekers on a
   k-nearest (k = 4) graph, rounds from the bound ``ρ^r <= 1e-6``.
 * ``tracker_update_10`` [ms]: one :class:`~hmas.estimation.tracking.BearingEKF` predict + update
-  with 10 seekers; the time of 500 cycles divided by 500 (quick: 100). Target 0.2 ms.
+  with 10 seekers; the time of 500 cycles divided by 500 (quick: 100). Target 0.2 ms. The
+  process CPU time per cycle is reported beside it (``cpu_ms``: on a loaded machine the wall
+  time mostly measures waiting for a core).
 """
 
 from __future__ import annotations
@@ -64,12 +66,13 @@ def _setup_tracker(quick: bool):
     ekf.initialize(P, B, v_sigma=2.0)
     m = 100 if quick else 500
 
-    def run() -> float:
-        t0 = time.perf_counter()
+    def run() -> dict:
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(m):
             ekf.predict(0.1)
             ekf.update(P, B)
-        return (time.perf_counter() - t0) * 1e3 / m
+        return {"value": (time.perf_counter() - t0) * 1e3 / m,
+                "cpu_ms": (time.process_time() - c0) * 1e3 / m}
 
     return run
 

@@ -25,6 +25,7 @@ Consistency. :func:`nees` is the normalised estimation error squared
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,6 +97,7 @@ class BearingEKF:
     P: np.ndarray | None = None
     updates: int = field(default=0)
     _model: tuple | None = field(default=None, repr=False)
+    _s2_cache: tuple | None = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.q) and self.q >= 0):
@@ -128,47 +130,167 @@ class BearingEKF:
         self.P[3:, 3:] = v_sigma**2 * np.eye(3)
 
     def predict(self, dt: float) -> None:
-        """Propagate ``x``, ``P`` over ``dt`` [s] with the constant-velocity model."""
-        if self._model is None or self._model[0] != dt:
-            self._model = (dt, cv_transition(dt), cv_process_noise(dt, self.q))
-        _, F, Q = self._model
-        self.x = F @ self.x
-        self.P = F @ self.P @ F.T + Q
+        """Propagate ``x``, ``P`` over ``dt`` [s] with the constant-velocity model
+        (``F``, ``Fᵀ`` and ``Q`` kept for the last ``dt``)."""
+        m = self._model
+        if m is None or m[0] != dt:
+            F = cv_transition(dt)
+            m = self._model = (dt, F, cv_process_noise(dt, self.q), F.T.copy())
+        self.x = m[1] @ self.x
+        self.P = m[1] @ self.P @ m[3] + m[2]
+
+    def _inv_s2(self, n: int) -> np.ndarray:
+        """``1 / σ_i²`` (n,), cached while ``sigma`` is the same float object (a replaced
+        ``sigma`` is seen; an array ``sigma`` is read at every update)."""
+        c = self._s2_cache
+        if c is not None and c[0] is self.sigma and c[1] == n:
+            return c[2]
+        s2 = np.asarray(self.sigma, float) ** 2
+        inv = 1.0 / (s2 if s2.ndim else np.full(n, float(s2)))
+        if isinstance(self.sigma, float):
+            self._s2_cache = (self.sigma, n, inv)
+        return inv
 
     def update(self, seekers, bearings) -> TrackUpdate:
         """EKF update with the bearings (n, 3) of seekers at ``seekers`` (n, 3) [m]; rows that
-        are NaN/inf (not seen) are skipped.
+        are NaN/inf or zero (not seen), or whose seeker is NaN or sits on the estimate, are
+        skipped.
 
         Information form of the update of the module docstring: with ``E_i E_iᵀ = P(f_i)``,
-        ``Hᵀ R^-1 H`` adds ``Σ P(f_i) / (σ_i² d_i²)`` to the position block of ``P^-1`` (the
-        (3.24) sum) and ``Hᵀ R^-1 z = Σ P(f_i) b̃_i / (σ_i² d_i)``; no tangent basis is needed.
-        The new covariance is computed by the Woodbury identity (one 3x3 solve, no inverse of
-        ``P``).
+        ``Hᵀ R^-1 H`` adds ``Hinfo = Σ P(f_i) / (σ_i² d_i²)`` to the position block of ``P^-1``
+        (the (3.24) sum) and ``h = Hᵀ R^-1 z = Σ P(f_i) b̃_i / (σ_i² d_i)``; no tangent basis
+        is needed. The new covariance is the Woodbury identity: with ``U = [I3; 0]``,
+        ``(P^-1 + U Hinfo Uᵀ)^-1 = P - P U G Uᵀ P``, ``G = Hinfo (I + P_pp Hinfo)^-1``
+        (3, 3; ``I + P_pp Hinfo`` has eigenvalues >= 1, its inverse is taken in closed form).
+        No inverse of ``P``.
+
+        Speed (the update is the inner loop of every tracking run): up to
+        :data:`SCALAR_ROWS` seekers the per-seeker sums are accumulated with Python floats
+        (:func:`_sums_scalar`), above with arrays (:func:`_sums_vector`); both give the same
+        numbers to rounding (tested), and neither re-validates the inputs.
         """
-        p_s = np.asarray(seekers, float)
-        b = np.asarray(bearings, float)
-        n = p_s.shape[0]
-        s2 = np.asarray(self.sigma, float) ** 2
-        s2 = s2 if s2.ndim else np.full(n, float(s2))
-        r = self.x[:3] - p_s
-        d = np.sqrt((r * r).sum(axis=1))
-        used = np.isfinite(b.sum(axis=1)) & (d > 1e-9)
-        if not used.any():
+        x = self.x
+        inv_s2 = self._inv_s2(len(seekers))
+        if len(seekers) <= SCALAR_ROWS:
+            sums = _sums_scalar(x, seekers, bearings, inv_s2)
+        else:
+            sums = _sums_vector(x, seekers, bearings, inv_s2)
+        used, m, Hl, h, sn = sums
+        if m == 0:
             return TrackUpdate(used, float("nan"), 0)
-        du, bu, s2u = d[used], b[used], s2[used]
-        f = r[used] / du[:, None]
-        bu = bu / np.sqrt((bu * bu).sum(axis=1))[:, None]
-        Pb = bu - (f * bu).sum(axis=1)[:, None] * f  # P(f_i) b̃_i = E_i z_i
-        w = 1.0 / (s2u * du * du)
-        Hinfo = np.eye(3) * w.sum() - (f * w[:, None]).T @ f
-        h = (1.0 / (s2u * du)) @ Pb
-        # (P^-1 + U Hinfo Uᵀ)^-1 with U = [I3; 0] (Woodbury): one 3x3 solve
         P = self.P
-        Pn = P - P[:, :3] @ Hinfo @ np.linalg.solve(np.eye(3) + P[:3, :3] @ Hinfo, P[:3, :])
-        Pn = 0.5 * (Pn + Pn.T)
+        G = _gain3(Hl, P[:3, :3].ravel().tolist())
+        Pn = P - (P[:, :3] @ G) @ P[:3, :]
+        Pn += Pn.T
+        Pn *= 0.5
         dx = Pn[:, :3] @ h
-        nis = float((1.0 / s2u) @ (Pb * Pb).sum(axis=1) - h @ dx[:3])
-        self.x = self.x + dx
+        self.x = x + dx
         self.P = Pn
         self.updates += 1
-        return TrackUpdate(used, nis, 2 * int(used.sum()))
+        return TrackUpdate(used, float(sn - h @ dx[:3]), 2 * m)
+
+
+SCALAR_ROWS = 24
+"""Up to this many seekers :meth:`BearingEKF.update` sums with Python floats (fewer array
+calls, faster for a handful of seekers); above it uses arrays."""
+
+
+def _sums_scalar(x: np.ndarray, seekers, bearings, inv_s2: np.ndarray) -> tuple:
+    """Per-seeker sums of the update with Python floats.
+
+    Returns ``(used (n,) bool, m, Hinfo as 9 floats row-major, h (3,), Σ_i |P(f_i) b̂_i|²/σ_i²)``
+    with ``m`` the number of used rows.
+    """
+    ps = np.asarray(seekers, float).tolist()
+    bs = np.asarray(bearings, float).tolist()
+    inv = inv_s2.tolist()
+    x0, x1, x2 = x[:3].tolist()
+    used = [False] * len(ps)
+    m = 0
+    s0 = sn = hx = hy = hz = a00 = a01 = a02 = a11 = a12 = a22 = 0.0
+    sqrt, inf = math.sqrt, math.inf
+    for i, ((px, py, pz), (bx, by, bz)) in enumerate(zip(ps, bs)):
+        rx, ry, rz = x0 - px, x1 - py, x2 - pz
+        d2 = rx * rx + ry * ry + rz * rz
+        bb = bx * bx + by * by + bz * bz
+        if not (0.0 < bb < inf and d2 > 1e-18):  # False for NaN too
+            continue
+        used[i] = True
+        m += 1
+        iv = inv[i]
+        d, nb = sqrt(d2), sqrt(bb)
+        c = iv / d  # 1 / (σ² d)
+        w = c / d  # 1 / (σ² d²)
+        cos = (rx * bx + ry * by + rz * bz) / (d * nb)  # f·b̂
+        cb, cr = c / nb, c * cos / d
+        hx += cb * bx - cr * rx
+        hy += cb * by - cr * ry
+        hz += cb * bz - cr * rz
+        s0 += w
+        ux, uy, uz = ry * bz - rz * by, rz * bx - rx * bz, rx * by - ry * bx
+        sn += iv * (ux * ux + uy * uy + uz * uz) / (d2 * bb)  # |P(f) b̂|² = |f × b̂|²
+        a = w / d2
+        arx, ary = a * rx, a * ry
+        a00 += arx * rx
+        a01 += arx * ry
+        a02 += arx * rz
+        a11 += ary * ry
+        a12 += ary * rz
+        a22 += a * rz * rz
+    Hl = [s0 - a00, -a01, -a02, -a01, s0 - a11, -a12, -a02, -a12, s0 - a22]
+    return np.array(used), m, Hl, np.array([hx, hy, hz]), sn
+
+
+def _sums_vector(x: np.ndarray, seekers, bearings, inv_s2: np.ndarray) -> tuple:
+    """The sums of :func:`_sums_scalar` with arrays (rows as columns: no broadcasting)."""
+    rT = x[:3, None] - np.asarray(seekers, float).T
+    bT = np.asarray(bearings, float).T
+    d2 = (rT * rT).sum(axis=0)
+    bb = (bT * bT).sum(axis=0)
+    with np.errstate(invalid="ignore"):
+        used = np.isfinite(bb) & (bb > 0.0) & (d2 > 1e-18)
+    m = int(np.count_nonzero(used))
+    if m == 0:
+        return used, 0, None, None, 0.0
+    if m < used.shape[0]:
+        rT, bT, d2, bb, inv_s2 = rT[:, used], bT[:, used], d2[used], bb[used], inv_s2[used]
+    d, nb = np.sqrt(d2), np.sqrt(bb)
+    c = inv_s2 / d
+    w = c / d
+    cos = (rT * bT).sum(axis=0) / (d * nb)
+    h = bT @ (c / nb) - rT @ (c * cos / d)
+    Hl = (-((rT * (w / d2)) @ rT.T)).ravel().tolist()
+    s0 = float(w.sum())
+    Hl[0] += s0
+    Hl[4] += s0
+    Hl[8] += s0
+    rx, ry, rz = rT
+    bx, by, bz = bT
+    u2 = (ry * bz - rz * by) ** 2 + (rz * bx - rx * bz) ** 2 + (rx * by - ry * bx) ** 2
+    return used, m, Hl, h, float(inv_s2 @ (u2 / (d2 * bb)))
+
+
+def _gain3(Hl: list, Al: list) -> np.ndarray:
+    """``G = H (I + A H)^-1`` (3, 3) from the 9 floats (row-major) of ``H`` and ``A``, the
+    inverse by the adjugate (``I + A H`` has eigenvalues >= 1 for ``A``, ``H`` PSD)."""
+    h0, h1, h2, h3, h4, h5, h6, h7, h8 = Hl
+    a0, a1, a2, a3, a4, a5, a6, a7, a8 = Al
+    m0 = 1.0 + a0 * h0 + a1 * h3 + a2 * h6
+    m1 = a0 * h1 + a1 * h4 + a2 * h7
+    m2 = a0 * h2 + a1 * h5 + a2 * h8
+    m3 = a3 * h0 + a4 * h3 + a5 * h6
+    m4 = 1.0 + a3 * h1 + a4 * h4 + a5 * h7
+    m5 = a3 * h2 + a4 * h5 + a5 * h8
+    m6 = a6 * h0 + a7 * h3 + a8 * h6
+    m7 = a6 * h1 + a7 * h4 + a8 * h7
+    m8 = 1.0 + a6 * h2 + a7 * h5 + a8 * h8
+    c0, c3, c6 = m4 * m8 - m5 * m7, m5 * m6 - m3 * m8, m3 * m7 - m4 * m6
+    s = 1.0 / (m0 * c0 + m1 * c3 + m2 * c6)
+    i0, i1, i2 = c0 * s, (m2 * m7 - m1 * m8) * s, (m1 * m5 - m2 * m4) * s
+    i3, i4, i5 = c3 * s, (m0 * m8 - m2 * m6) * s, (m2 * m3 - m0 * m5) * s
+    i6, i7, i8 = c6 * s, (m1 * m6 - m0 * m7) * s, (m0 * m4 - m1 * m3) * s
+    return np.array([h0 * i0 + h1 * i3 + h2 * i6, h0 * i1 + h1 * i4 + h2 * i7,
+                     h0 * i2 + h1 * i5 + h2 * i8, h3 * i0 + h4 * i3 + h5 * i6,
+                     h3 * i1 + h4 * i4 + h5 * i7, h3 * i2 + h4 * i5 + h5 * i8,
+                     h6 * i0 + h7 * i3 + h8 * i6, h6 * i1 + h7 * i4 + h8 * i7,
+                     h6 * i2 + h7 * i5 + h8 * i8]).reshape(3, 3)
