@@ -15,6 +15,7 @@ class Toy:
     runs: int = setting(10, minimum=1, doc="Monte Carlo runs")
     sigma_deg: float = setting(0.5, minimum=0.0, doc="bearing noise [deg]")
     gain: float = setting(1.0, minimum=0.0, exclusive_minimum=True)
+    prob: float = setting(0.5, minimum=0.0, maximum=1.0, exclusive_maximum=True)
     method: str = setting("iwls", choices=("iwls", "ls"))
     start: list = setting([0.0, 1.0], length=2)
     kinds: list = setting(["uav"], item_choices=("uav", "ugv"))
@@ -43,11 +44,12 @@ def test_defaults_are_not_shared_between_instances():
 
 
 @pytest.mark.parametrize("user, match", [
-    ({"rnus": 3}, r"unknown key 'rnus'; accepted: gain, kinds, limit, method, plot, runs"),
+    ({"rnus": 3}, r"unknown key 'rnus'; accepted: gain, kinds, limit, method, plot, prob, runs"),
     ({"runs": 2.5}, r"toy.runs: expected an integer, got float"),
     ({"runs": True}, r"toy.runs: expected an integer"),
     ({"runs": 0}, r"toy.runs: must be >= 1 \(Monte Carlo runs\), got 0"),
     ({"gain": 0.0}, r"toy.gain: must be > 0"),
+    ({"prob": 1.0}, r"toy.prob: must be < 1.0, got 1.0; accepted: values >= 0.0 and < 1.0"),
     ({"sigma_deg": float("nan")}, r"finite number"),
     ({"sigma_deg": "big"}, r"expected a number, got str"),
     ({"method": "ekf"}, r"'ekf' is not accepted; accepted: 'iwls', 'ls'"),
@@ -68,4 +70,5 @@ def test_not_a_mapping_or_not_a_dataclass():
     with pytest.raises(InvalidConfigError, match="not a configuration dataclass"):
         from_mapping(dict, {}, "toy")
     assert from_mapping(Toy, {"limit": None}, "toy").limit is None
+    assert from_mapping(Toy, {"prob": 0.999}, "toy").prob == 0.999
     assert from_mapping(Toy, {"limit": 2}, "toy").limit == 2

@@ -41,8 +41,9 @@ _META = "hmas_setting"
 
 def setting(default: Any, *, doc: str = "", minimum: float | None = None,
             maximum: float | None = None, exclusive_minimum: bool = False,
-            choices: Sequence[Any] | None = None, item_choices: Sequence[Any] | None = None,
-            length: int | None = None, nullable: bool = False) -> Any:
+            exclusive_maximum: bool = False, choices: Sequence[Any] | None = None,
+            item_choices: Sequence[Any] | None = None, length: int | None = None,
+            nullable: bool = False) -> Any:
     """A dataclass field with its checks.
 
     Parameters
@@ -53,8 +54,8 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
     doc : str
         One line with the unit, shown by :func:`describe` and in error messages.
     minimum, maximum : float, optional
-        Inclusive bounds of a number (or of every number of a list); ``exclusive_minimum``
-        makes the lower bound strict.
+        Inclusive bounds of a number (or of every number of a list); ``exclusive_minimum`` /
+        ``exclusive_maximum`` make the lower / upper bound strict.
     choices : sequence, optional
         The accepted values.
     item_choices : sequence, optional
@@ -65,7 +66,7 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
         ``None`` is accepted too.
     """
     meta = {_META: dict(doc=doc, minimum=minimum, maximum=maximum,
-                        exclusive_minimum=exclusive_minimum,
+                        exclusive_minimum=exclusive_minimum, exclusive_maximum=exclusive_maximum,
                         choices=None if choices is None else tuple(choices),
                         item_choices=None if item_choices is None else tuple(item_choices),
                         length=length, nullable=nullable)}
@@ -167,8 +168,9 @@ def _check_value(where: str, key: str, value: Any, meta: dict) -> None:
             rel = ">" if meta.get("exclusive_minimum") else ">="
             raise InvalidConfigError(f"{name}: must be {rel} {lo}{doc}, got {x!r}; accepted: "
                                      f"{_range_text(lo, hi, meta)}")
-        if hi is not None and x > hi:
-            raise InvalidConfigError(f"{name}: must be <= {hi}{doc}, got {x!r}; accepted: "
+        if hi is not None and (x >= hi if meta.get("exclusive_maximum") else x > hi):
+            rel = "<" if meta.get("exclusive_maximum") else "<="
+            raise InvalidConfigError(f"{name}: must be {rel} {hi}{doc}, got {x!r}; accepted: "
                                      f"{_range_text(lo, hi, meta)}")
 
 
@@ -177,7 +179,7 @@ def _range_text(lo: float | None, hi: float | None, meta: dict) -> str:
     if lo is not None:
         parts.append(f"{'>' if meta.get('exclusive_minimum') else '>='} {lo}")
     if hi is not None:
-        parts.append(f"<= {hi}")
+        parts.append(f"{'<' if meta.get('exclusive_maximum') else '<='} {hi}")
     return "values " + " and ".join(parts)
 
 

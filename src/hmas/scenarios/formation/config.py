@@ -35,7 +35,8 @@ class FormationConfig:
     dt: float = setting(0.05, **_POS, doc="control period [s], < horizon")
     sigma_deg: float = setting(0.5, **_NONNEG, doc="bearing noise per tangent axis [deg]")
     noise_model: str = setting("exp", choices=NOISE_MODELS, doc="bearing noise model")
-    threshold_deg: float = setting(0.75, **_POS, doc="settling threshold on α [deg], < 180")
+    threshold_deg: float = setting(0.75, **_POS, maximum=180.0, exclusive_maximum=True,
+                                   doc="settling threshold on α [deg]")
     ugv_side: float = setting(4.0, **_POS, doc="side of the UGV square [m]")
     uav_radius: float = setting(2.0, **_POS, doc="circumradius of the UAV triangle [m]")
     uav_height: float = setting(3.0, **_POS, doc="height of the UAV triangle [m]")
@@ -54,31 +55,27 @@ class FormationConfig:
     ma_i_limit: float = setting(2.0, **_NONNEG, doc="PID integral clamp")
     ma_ugv_law: str = setting("chordal", choices=UGV_LAWS, doc="MA UGV sub-formation law")
     ugv_graph: str = setting("complete", choices=THESIS_GRAPHS, doc="UGV sensing graph G_G")
-    match_tol: float = setting(0.03, **_POS, doc="relative tolerance of the matching, < 1")
+    match_tol: float = setting(0.03, **_POS, maximum=1.0, exclusive_maximum=True,
+                               doc="relative tolerance of the matching")
     max_iter: int = setting(8, minimum=1, doc="tuning batches on the calibration runs")
     figure_runs: int = setting(3, minimum=0, doc="runs drawn in the α(t) figure")
     squared_effort_test: bool = setting(True, doc="also match E2_s = ∫‖δ‖² dt")
 
     def check(self) -> None:
-        """Cross-key constraints: ``dt < horizon``, ``threshold_deg < 180``, ``match_tol < 1``,
-        ``k_c_min <= k_c_init <= k_c_max``, and ``min_separation <= init_half_width / 2`` (the
-        start is redrawn until all 21 pairs are that far apart: at ``w / 2`` about 4 pairs are
-        expected too close, a draw succeeds with probability ≈ e⁻⁴, so the 1000 allowed
-        redraws suffice; at ``w`` it is ≈ 1e-7)."""
+        """Cross-key constraints: ``dt < horizon``, ``k_c_min <= k_c_init <= k_c_max``, and
+        ``min_separation <= init_half_width / 2`` (the start is redrawn until all 21 pairs are
+        that far apart: at ``w / 2`` about 4 pairs are expected too close, a draw succeeds with
+        probability ≈ e⁻⁴, so the 1000 allowed redraws suffice; at ``w`` it is ≈ 1e-7)."""
         k = f"[{self.k_c_min!r}, {self.k_c_max!r}]; accepted: 0 < k_c_min <= k_c_init <= k_c_max"
         for bad, key, msg in (
                 (self.dt >= self.horizon, "dt", f"{self.dt!r} with horizon = {self.horizon!r}; "
                  "accepted: 0 < dt < horizon"),
-                (self.threshold_deg >= 180.0, "threshold_deg", f"{self.threshold_deg!r}; "
-                 "accepted: 0 < threshold_deg < 180"),
                 (self.min_separation > 0.5 * self.init_half_width, "min_separation",
                  f"{self.min_separation!r} with init_half_width = {self.init_half_width!r}; "
                  "accepted: 0 <= min_separation <= init_half_width / 2"),
                 (self.k_c_min > self.k_c_max, "k_c_min", f"{self.k_c_min!r} > k_c_max in {k}"),
                 (not self.k_c_min <= self.k_c_init <= self.k_c_max, "k_c_init",
-                 f"{self.k_c_init!r} outside {k}"),
-                (self.match_tol >= 1.0, "match_tol", f"{self.match_tol!r}; accepted: "
-                 "0 < match_tol < 1")):
+                 f"{self.k_c_init!r} outside {k}")):
             if bad:
                 raise InvalidConfigError(f"formation.{key}: got {msg}")
 

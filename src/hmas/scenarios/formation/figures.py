@@ -1,7 +1,5 @@
-"""Figures of the ``formation`` experiment: Fig. 2.6 (trajectories), Fig. 2.7 (ECDFs), α(t).
-
-``matplotlib.pyplot`` is imported inside :func:`figures`; the backend is the caller's choice.
-"""
+"""Figures of the ``formation`` experiment: Fig. 2.6 (trajectories), Fig. 2.7 (ECDFs), α(t);
+the caller chooses the matplotlib backend."""
 
 from __future__ import annotations
 
@@ -15,25 +13,15 @@ from hmas.campaign.store import to_jsonable
 from hmas.control.formation.metrics import ecdf
 from hmas.scenarios.formation.config import FormationConfig
 from hmas.scenarios.formation.run import run_config, simulate_run, team_of
+from hmas.scenarios.plots import XYZ, ecdf_step, pyplot, save
 
 __all__ = ["figures"]
-
-
-def _save(fig, path: Path) -> str:
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path.name
 
 
 def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
     """Write the three figures and ``traces.json`` (run 0 of each controller, at most 200
     samples, for ``hmas media``) into ``out``; returns the figure file names."""
-    import matplotlib.pyplot as plt
-
-    k_sa = tests["same_effort"]["SA"]["gain"]
+    plt, k_sa = pyplot(), tests["same_effort"]["SA"]["gain"]
     team = team_of(run_config(c, "SA", k_sa)["scenario"])
     gains = {"SA": k_sa, "MA": 1.0}
     sims = {w: simulate_run(run_config(c, w, g), derive_seed(seed, 0, 0), record=True)[0]
@@ -50,15 +38,14 @@ def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
         ax.scatter(*P[-1].T, color="black", s=15)
         ts = "unsettled" if res.t_s is None else f"t_s = {res.t_s:.1f} s"
         gain = f" k_c = {k_sa:.3g}" if which == "SA" else ""
-        ax.set(title=f"({'ab'[k]}) {which}{gain}, {ts}", xlabel="x [m]", ylabel="y [m]",
-               zlabel="z [m]")
+        ax.set(title=f"({'ab'[k]}) {which}{gain}, {ts}", **XYZ)
         sl = np.unique(np.round(np.linspace(0, len(res.time) - 1, min(len(res.time), 200)))
                        .astype(int))
         traces[which] = {"t": res.time[sl], "positions": P[sl], "t_s": res.t_s,
                          "quaternions": res.quaternions[sl],
                          "alpha_deg": np.degrees(res.alpha[sl])}
     (out / "traces.json").write_text(json.dumps(to_jsonable(traces)))
-    names = [_save(fig, out / "fig2_6_trajectories.png")]
+    names = [save(fig, out / "fig2_6_trajectories.png", layout=True).name]
     shown = [k for k in ("same_effort", "same_settling", "same_effort_squared") if k in tests]
     fig, axes = plt.subplots(len(shown), 2, figsize=(11, 4 * len(shown)), squeeze=False)
     for r, test in enumerate(shown):
@@ -72,14 +59,12 @@ def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
                                        dict(color="gold", ls="--")),
                                       (t["MA"].get(f"{key}_ugv_all", []), "MA: UGVs",
                                        dict(color="purple", ls="--"))):
-                x, F = ecdf(data)
-                if len(x):
-                    ax.step(np.r_[0.0, x], np.r_[0.0, F], where="post", label=name, **style)
+                ecdf_step(ax, *ecdf(data), label=name, **style)
             ax.set(xlabel=lab, ylabel="ECDF",
                    title=f"{test.replace('_', ' ')} (matched {t['matched']})")
             ax.grid(alpha=0.3)
             ax.legend(loc="lower right", fontsize=8)
-    names.append(_save(fig, out / "fig2_7_ecdf.png"))
+    names.append(save(fig, out / "fig2_7_ecdf.png", layout=True).name)
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i in range(int(c.figure_runs)):
         for which, col in (("SA", "tab:blue"), ("MA", "tab:red")):
@@ -92,5 +77,5 @@ def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
            title="mean bearing error (2.30), same-effort gains")
     ax.legend()
     ax.grid(alpha=0.3, which="both")
-    names.append(_save(fig, out / "alpha_runs.png"))
+    names.append(save(fig, out / "alpha_runs.png", layout=True).name)
     return names

@@ -17,10 +17,7 @@ from hmas.scenarios.comparison import Comparison, Section, Tolerance
 
 __all__ = ["THESIS", "ALPHA", "report", "rows", "ratio_se"]
 
-THESIS = {  # Table 2.1 (averages over N = 100 runs)
-    "same_effort": {"SA": {"t_s": 22.1, "E_s": 1220.0}, "MA": {"t_s": 32.6, "E_s": 1212.0}},
-    "same_settling": {"SA": {"t_s": 30.9, "E_s": 829.0}},
-}
+THESIS = cmp.thesis_values("formation")  # Table 2.1 (averages over N = 100 runs)
 ALPHA = 0.05
 """Significance level of every claim."""
 
@@ -65,19 +62,18 @@ def _tuned(name: str, t: dict, tuning: dict, tol: float) -> Comparison:
         f"{key}) holds only approximately")
 
 
-def _faster(q: str, src: str, t: dict, horizon: float, counted: bool = True) -> Comparison:
-    a, b = (np.where(np.isfinite(x), x, horizon) for x in (_arr(t["SA"]["t_s"]),
-                                                            _arr(t["MA"]["t_s"])))
-    return cmp.claim(q, src, "SA t_s < MA t_s", f"{_g(t['SA']['t_s_mean'])} s vs "
-                 f"{_g(t['MA']['t_s_mean'])} s (means)", cmp.paired_test(a, b, "less", ALPHA),
-                 counted=counted, note="unsettled runs enter at the horizon (a lower bound)")
-
-
-def _cheaper(q: str, src: str, t: dict, key: str, counted: bool = True) -> Comparison:
-    return cmp.claim(q, src, f"SA {key} < MA {key}", f"{_g(t['SA'][f'{key}_mean'])} vs "
-                 f"{_g(t['MA'][f'{key}_mean'])} (means)",
-                 cmp.paired_test(t["SA"][key], t["MA"][key], "less", ALPHA), counted=counted,
-                 note="pairs with an unsettled run dropped")
+def _less(q: str, src: str, t: dict, key: str, horizon: float | None = None,
+          counted: bool = True) -> Comparison:
+    """The claim SA ``key`` < MA ``key``, paired by seed; with ``horizon`` unsettled runs enter
+    at the horizon, otherwise pairs with an unsettled run are dropped."""
+    a, b = (_arr(t[c][key]) for c in ("SA", "MA"))
+    if horizon is not None:
+        a, b = (np.where(np.isfinite(x), x, horizon) for x in (a, b))
+    u, test = " s" if key == "t_s" else "", cmp.paired_test(a, b, "less", ALPHA)
+    return cmp.claim(q, src, f"SA {key} < MA {key}", f"{_g(t['SA'][f'{key}_mean'])}{u} vs "
+                     f"{_g(t['MA'][f'{key}_mean'])}{u} (means)", test, counted=counted,
+                     note="pairs with an unsettled run dropped" if horizon is None else
+                     "unsettled runs enter at the horizon (a lower bound)")
 
 
 def rows(results: dict) -> list[Comparison]:
@@ -112,10 +108,10 @@ def rows(results: dict) -> list[Comparison]:
         note="thesis MA value from the same-effort row (cell lost; our MA gains are the same "
         "in both tests)", reason=f"the printed energy behaves like a quadratic effort "
         f"(errata.md#{_ENERGY})", key="tests.same_settling.{SA,MA}.E_s"))
-    out.append(_faster("at equal effort SA settles faster than MA", "Fig. 2.7a, §2.5.2", se,
-                       horizon))
-    out.append(_cheaper("at equal settling SA needs less energy than MA", "Fig. 2.7b, §2.5.2",
-                        ss, "E_s"))
+    out += [_less("at equal effort SA settles faster than MA", "Fig. 2.7a, §2.5.2", se, "t_s",
+                  horizon),
+            _less("at equal settling SA needs less energy than MA", "Fig. 2.7b, §2.5.2", ss,
+                  "E_s")]
     lr = np.log(_arr(se["MA"]["t_s_ugv_all"]) / _arr(se["MA"]["t_s_uav_all"]))
     gm = float(np.exp(np.nanmean(lr))) if np.isfinite(lr).any() else None
     out.append(cmp.claim(
@@ -131,10 +127,10 @@ def rows(results: dict) -> list[Comparison]:
         out.append(cmp.info("same quadratic effort: t_s(SA) / t_s(MA)", "Table 2.1 "
                         "(supplementary)", thr, ratio_se(sq["SA"]["t_s"], sq["MA"]["t_s"])[0],
                         precision=3, errata=_ENERGY, note="effort as E2_s = ∫‖δ‖²dt"))
-        out.append(_faster("(quadratic effort) at equal E2_s SA settles faster than MA",
-                           "Fig. 2.7a (supplementary)", sq, horizon, counted=False))
-        out.append(_cheaper("(quadratic effort) at equal settling SA needs less E2_s",
-                            "Fig. 2.7b (supplementary)", ss, "E2_s", counted=False))
+        out += [_less("(quadratic effort) at equal E2_s SA settles faster than MA",
+                      "Fig. 2.7a (supplementary)", sq, "t_s", horizon, counted=False),
+                _less("(quadratic effort) at equal settling SA needs less E2_s",
+                      "Fig. 2.7b (supplementary)", ss, "E2_s", counted=False)]
     out += [cmp.info(f"{n}: {ctl} unsettled runs", "", None, f"{t[ctl]['unsettled']} / "
                  f"{results['runs']}", note=f"horizon {horizon:g} s")
             for n, t in (("same effort", se), ("same settling", ss)) for ctl in ("SA", "MA")]

@@ -8,25 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from hmas.scenarios.landing.config import MISSIONS
+from hmas.scenarios.plots import XYZ, pyplot, save, vlines
 
 __all__ = ["figures"]
 
 
-def _save(fig, path: Path, plt) -> Path:
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
-
-
-def _times(axs, r: dict) -> None:
-    for key in ("t_track", "t_land_cmd", "t_landed"):
-        if r.get(key) is not None:
-            for a in axs:
-                a.axvline(r[key], color="k", lw=0.6, ls=":")
-
-
 def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
-    tr = r["trace"]
+    tr, times = r["trace"], [r.get(k) for k in ("t_track", "t_land_cmd", "t_landed")]
     t, P, PT, W = (np.asarray(tr[k]) for k in ("t", "p", "p_t", "w_d"))
     fig = plt.figure(figsize=(6, 5))  # Fig. 5.4: trajectories
     ax = fig.add_subplot(projection="3d")
@@ -37,42 +25,39 @@ def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
         ax.scatter(*P[i], c="k", s=60 if i == 0 else 15)
     ax.scatter(*P[-1], marker="*", c="C0", s=80)
     ax.scatter(*PT[-1], marker="*", c="C1", s=80)
-    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]",
-           title=f"{kind}: trajectories (cf. Fig. 5.4)")
+    ax.set(**XYZ, title=f"{kind}: trajectories (cf. Fig. 5.4)")
     ax.legend()
-    figs = [_save(fig, out / f"fig5_4_{kind}.png", plt)]
+    figs = [save(fig, out / f"fig5_4_{kind}.png", tight=True)]
     fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 5.5: positions
     for i, c in enumerate("rgb"):
         axs[0].plot(t, P[:, i], c, label=f"$p_{'xyz'[i]}$")
         axs[0].plot(t, PT[:, i], c + "--", lw=0.8)
         axs[1].plot(t, P[:, i] - PT[:, i], c, label=f"$p_{{r,{'xyz'[i]}}}$")
-    _times(axs, r)
+    vlines(axs, times, color="k", lw=0.6, ls=":")
     axs[0].set(ylabel="absolute [m] (dashed: target)", title=f"{kind}: positions (cf. Fig. "
                "5.5 / 5.8)")
     axs[1].set(ylabel="relative $p - p_t$ [m]", xlabel="t [s]")
     for a in axs:
         a.legend(loc="upper left", ncol=3)
-    figs.append(_save(fig, out / f"fig5_5_{kind}.png", plt))
+    figs.append(save(fig, out / f"fig5_5_{kind}.png", tight=True))
     fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)  # Fig. 5.6: NMPC outputs
     axs[0].plot(t, tr["f_z"], "k")
     if r.get("hover_thrust_n"):
         axs[0].axhline(r["hover_thrust_n"], color="k", ls="--", lw=0.8)
     for i, c in enumerate("rgb"):
         axs[1].plot(t, W[:, i], c, lw=0.8, label=f"$\\omega_{{d,{'xyz'[i]}}}$")
-    _times(axs, r)
+    vlines(axs, times, color="k", lw=0.6, ls=":")
     axs[0].set(ylabel="$f_z$ [N]", title=f"{kind}: NMPC outputs (cf. Fig. 5.6 / 5.9)")
     axs[1].set(ylabel="body-rate set-points [rad/s]", xlabel="t [s]")
     axs[1].legend(ncol=3)
-    figs.append(_save(fig, out / f"fig5_6_{kind}.png", plt))
+    figs.append(save(fig, out / f"fig5_6_{kind}.png", tight=True))
     return figs
 
 
 def figures(results: dict, out: Path) -> list[Path]:
     """Figs. 5.4-5.6 of every mission with a trace and Fig. 5.3 of the decoder study, written
     under ``out``; returns their paths."""
-    import matplotlib.pyplot as plt
-
-    figs: list[Path] = []
+    plt, figs = pyplot(), []
     for kind in MISSIONS:
         if (results.get(kind) or {}).get("trace"):
             figs += _mission_figures(kind, results[kind], out, plt)
@@ -86,5 +71,5 @@ def figures(results: dict, out: Path) -> list[Path]:
             a.set_title(f"p_x = {case['p_x']:.1f} m, K²={case['normality_k2']:.0f}", fontsize=9)
             a.set_aspect("equal", adjustable="datalim")
         fig.suptitle("Decoded target position $p'_t$ (cf. Fig. 5.3), σ_b = 5°")
-        figs.append(_save(fig, out / "fig5_3_decoder.png", plt))
+        figs.append(save(fig, out / "fig5_3_decoder.png", tight=True))
     return figs

@@ -17,28 +17,14 @@ import numpy as np
 from scipy import stats
 
 from hmas.control.landing.supervisor import SupervisorConfig
-from hmas.scenarios.comparison import (
-    ClaimTest,
-    Section,
-    Tolerance,
-    by_construction,
-    claim,
-    info,
-    not_run,
-    number,
-    one_sample_test,
-    paired_test,
-    printed_step,
-)
+from hmas.scenarios import comparison as cmp
+from hmas.scenarios.comparison import ClaimTest, Section, Tolerance, by_construction, claim, info
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.landing.config import MISSIONS, LandingConfig
 
 __all__ = ["THESIS", "ALPHA", "report"]
 
-# §5.4.3-5.4.5 and Figs. 5.6-5.9 as printed [s, m, -]
-THESIS = {"t_track": "17.46", "t_landing": "44.19", "t_landed": "49.68", "t_tracked": "20",
-          "sim_xy_max": "0.4", "lab_xy_max": "0.15", "lab_touchdown": "0.05",
-          "lab_thrust": "1.10", "lab_hover": "1.9", "z_track": "2", "descent_s": "5"}
+THESIS = cmp.thesis_values("landing")  # §5.4.3-5.4.5 and Figs. 5.8-5.9 as printed [s, m, -]
 ALPHA = 0.05
 ERRATA = "landing-mission-not-printed"
 
@@ -73,8 +59,8 @@ def _lands(ms: list[dict], q: str, source: str):
 def _bound(ms: list[dict], q: str, source: str, key: str, bound: str, note: str):
     v = _vals(ms, "max_xy_error_tracking_m")
     if v.size == 0:
-        return not_run(f"{q}: max xy error once tracked", source, f"< {bound}", "not reached")
-    test = one_sample_test(v, float(bound), claim="less", alpha=ALPHA) if v.size > 1 else \
+        return cmp.not_run(f"{q}: max xy error once tracked", source, f"< {bound}", "not reached")
+    test = cmp.one_sample_test(v, float(bound), claim="less", alpha=ALPHA) if v.size > 1 else \
         _few("one-sample t-test", float(v[0]), f"one mission ({v[0]:.3g} vs {bound})")
     return claim(f"{q}: max xy error once tracked < {bound} m", source, f"< {bound}",
                  f"{v.mean():.3g}", test, unit="m", note=note, key=key)
@@ -110,10 +96,9 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
                                         f"{THESIS['t_landing']} - {THESIS['t_track']}",
                                         unit="s", errata=ERRATA))
         else:
-            rows.append(number(f"{S}: {q}", "§5.4.4", _th(tk), ours,
-                               Tolerance("printed", printed_step(THESIS[tk]), "printed to "
-                                         "0.01 s"), unit="s", se=se, reason=reasons[key],
-                               errata=ERRATA, precision=2, key=f"simulation.{key}"))
+            rows.append(cmp.printed(f"{S}: {q}", "§5.4.4", THESIS[tk], ours, "printed to 0.01 s",
+                                    unit="s", se=se, reason=reasons[key], errata=ERRATA,
+                                    precision=2, key=f"simulation.{key}"))
     rows.append(by_construction(
         f"{S}: landing duration t_landed - t_landing", "§5.4.3-5.4.4",
         round(_th("t_landed") - _th("t_landing"), 2), _mean_se(ms, "landing_duration_s")[0],
@@ -139,8 +124,9 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
     sz = float(cfg.get("sim_altitude_sigma") or 0.0)
     tol = Tolerance("absolute", 3 * sz, f"3 x the altitude-sensor σ ({sz * 100:g} cm): "
                     "'almost zero error'") if sz > 0 else \
-        Tolerance("printed", printed_step(THESIS["z_track"]), "noise-free altitude: as printed")
-    rows.append(number(f"{S}: hover altitude", "§5.4.4, Fig. 5.6a", _th("z_track"), h, tol,
+        Tolerance("printed", cmp.printed_step(THESIS["z_track"]), "noise-free altitude: as "
+                  "printed")
+    rows.append(cmp.number(f"{S}: hover altitude", "§5.4.4, Fig. 5.6a", _th("z_track"), h, tol,
                        unit="m", se=se, precision=3,
                        note="median true relative altitude once tracked"))
     rows.append(_lands(ms, f"{S}: lands on the moving target", "§5.4.4"))
@@ -160,30 +146,29 @@ def _lab_rows(ms: list[dict], mi: list[dict], E: str, EI: str, cfg: dict) -> lis
     rows = [_bound(ms, E, "§5.4.5, Fig. 5.8", "experiment.max_xy_error_tracking_m",
                    THESIS["lab_xy_max"], lab)]
     v, se = _mean_se(ms, "touchdown_error_m")
-    rows.append(number(f"{E}: touchdown misalignment", "§5.4.5", _th("lab_touchdown"), v,
-                       Tolerance("printed", printed_step(THESIS["lab_touchdown"]), "printed as "
-                                 "5 cm (one landing in the thesis)"), unit="m", se=se,
-                       precision=3, reason="depends on the lab path, speed and sensors; " + lab))
+    rows.append(cmp.printed(f"{E}: touchdown misalignment", "§5.4.5", THESIS["lab_touchdown"],
+                            v, "printed as 5 cm (one landing in the thesis)", unit="m", se=se,
+                            precision=3, reason="depends on the lab path, speed and sensors; "
+                            + lab))
     rows.append(by_construction(
         f"{E}: thrust over nominal (k mismatch)", "§5.4.5, Fig. 5.9a", _th("lab_thrust"),
         _mean_se(ms, "thrust_over_nominal")[0], f"the mismatch is an input (thrust_mismatch = "
         f"{cfg.get('thrust_mismatch')}): the loop settles at the thrust it needs", precision=3))
     v, se = _mean_se(ms, "hover_altitude_m")
-    rows.append(number(f"{E}: hover altitude without integral action", "§5.4.5, Fig. 5.8b",
-                       _th("lab_hover"), v, Tolerance("printed", printed_step(
-                           THESIS["lab_hover"]), "read off Fig. 5.8b to one decimal"),
-                       unit="m", se=se, precision=3, note="a consequence of the mismatch and "
-                       "of the e_fz vs p_z weights of Table 5.2"))
+    rows.append(cmp.printed(f"{E}: hover altitude without integral action", "§5.4.5, Fig. 5.8b",
+                            THESIS["lab_hover"], v, "read off Fig. 5.8b to one decimal",
+                            unit="m", se=se, precision=3, note="a consequence of the mismatch "
+                            "and of the e_fz vs p_z weights of Table 5.2"))
     rows.append(_lands(ms, f"{E}: lands", "§5.4.5"))
     q = f"{EI}: integral action reduces the hover offset |z - {THESIS['z_track']} m|"
     pairs = [(abs(b["hover_altitude_m"] - 2.0), abs(a["hover_altitude_m"] - 2.0))
              for a, b in zip(ms, mi) if a.get("hover_altitude_m") is not None
              and b.get("hover_altitude_m") is not None]
     if not pairs:
-        rows.append(not_run(q, "§5.4.5", "proposed (future work)", "no hover altitudes"))
+        rows.append(cmp.not_run(q, "§5.4.5", "proposed (future work)", "no hover altitudes"))
         return rows
     on, off = np.array(pairs).T
-    test = paired_test(on, off, claim="less", alpha=ALPHA) if len(pairs) > 1 else \
+    test = cmp.paired_test(on, off, claim="less", alpha=ALPHA) if len(pairs) > 1 else \
         _few("paired Wilcoxon signed-rank", float(on[0] - off[0]), "one pair of missions")
     rows.append(claim(q, "§5.4.5", "proposed (future work)",
                       f"{on.mean():.3f} m with, {off.mean():.3f} m without", test, unit="m",
@@ -193,7 +178,7 @@ def _lab_rows(ms: list[dict], mi: list[dict], E: str, EI: str, cfg: dict) -> lis
 
 def _decoder_rows(ds: list[dict]) -> list:
     if len(ds) < 3:
-        return [not_run("decoder (Fig. 5.3)", "Fig. 5.3", "spread grows, not Gaussian",
+        return [cmp.not_run("decoder (Fig. 5.3)", "Fig. 5.3", "spread grows, not Gaussian",
                         "fewer than 3 decoder cases")]
     px, spread = [c["p_x"] for c in ds], [c["spread_m"] for c in ds]
     kt = [stats.kendalltau(px, spread, alternative=a) for a in ("greater", "less")]

@@ -1,6 +1,5 @@
 """Figures of the tilting experiment (Figs. 4.3-4.6, Table 4.4 per variant, §4.2.1), drawn
-from stored results and traces only. Matplotlib is imported inside the functions; no backend
-is selected here."""
+from stored results and traces only; the caller chooses the matplotlib backend."""
 
 from __future__ import annotations
 
@@ -9,14 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.scenarios.plots import legend_once, pyplot, save
+
 __all__ = ["figures"]
-
-
-def _save(fig, out: Path, name: str, plt) -> Path:
-    f = out / name
-    fig.savefig(f, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return f
 
 
 def _error_panel(ax, series) -> None:
@@ -35,12 +29,10 @@ def _error_panel(ax, series) -> None:
 
 def figures(results: dict, traces: dict, out: Path) -> list[Path]:
     """Write every figure under ``out``; returns their paths."""
-    import matplotlib.pyplot as plt
-
     from hmas.control.tilting.trajectory import TRAJECTORIES, trajectory
     from hmas.models.tilting.params import get_params
 
-    figs, p = [], get_params(results["params"])
+    plt, figs, p = pyplot(), [], get_params(results["params"])
     order = results.get("variants_run") or [results.get("variant", "physical")]
     xy = trajectory(2).position(np.linspace(0, 4 * math.pi, 2000))
     fig, ax = plt.subplots(figsize=(5, 3.2))
@@ -50,7 +42,7 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
            "a_y = 1.5 m")
     ax.axis("equal")
     ax.legend(loc="upper right", fontsize=8)
-    figs.append(_save(fig, out, "fig4_3_reference.png", plt))
+    figs.append(save(fig, out / "fig4_3_reference.png", tight=True))
 
     def cell(table, col, key, v=order[0]):
         tab = results if v == order[0] else results["variants"][v]
@@ -85,14 +77,13 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
             ax.set_xlabel("t [s]")
         for ax in axs[:, 0]:
             ax.set_ylabel("‖e_p‖ [cm]")
-        leg = {lab: h for ax in axs.flat[:len(panels)]
-               for h, lab in zip(*ax.get_legend_handles_labels())}
+        leg = legend_once(axs.flat[:len(panels)])
         fig.legend(list(leg.values()), list(leg), loc="lower center", ncol=5, fontsize=8,
                    bbox_to_anchor=(0.5, -0.02))
         fig.suptitle("Fig. 4.4: position error (× = diverged, run stopped; axis clipped at the "
                      "tracked runs' peak)", fontsize=10)
         fig.tight_layout(rect=(0, 0.05, 1, 0.97 if nrow > 1 else 0.93))
-        figs.append(_save(fig, out, "fig4_4_position_error.png", plt))
+        figs.append(save(fig, out / "fig4_4_position_error.png", tight=True))
     key = next((t for t in (4, 3, 2, 1) if f"table_4_4/NMPC/{t}" in traces), None)
     if key is not None:
         tr = traces[f"table_4_4/NMPC/{key}"]
@@ -109,7 +100,7 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
                    "dotted")
         axs[1].set(ylabel="|w| [rpm]", xlabel="t [s]")
         axs[0].legend(fontsize=7, ncol=4)
-        figs.append(_save(fig, out, "fig4_5_tilt_spin.png", plt))
+        figs.append(save(fig, out / "fig4_5_tilt_spin.png", tight=True))
     t45 = results.get("table_4_5", {})
     pars = [q for q in ("k_m", "m_b") if any(k.startswith(q) for c in t45.values() for k in c)]
     if pars:
@@ -135,7 +126,7 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
         fig.suptitle(f"Fig. 4.6: trajectory 2 with plant parameter mismatch [{order[0]}] "
                      "(× = diverged)", fontsize=10)
         fig.tight_layout(rect=(0, 0, 1, 0.95))
-        figs.append(_save(fig, out, "fig4_6_mismatch.png", plt))
+        figs.append(save(fig, out / "fig4_6_mismatch.png", tight=True))
     figs += _variant_figure(results, order, out, plt)
     al = results.get("allocation")
     if al:
@@ -163,7 +154,7 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
             a_.set_xticklabels(names, rotation=45, ha="right", fontsize=7)
         fig.suptitle("§4.2.1: tilting quadrotor (optimal tilts, (4.26)) vs fixed-tilt "
                      "hexarotors", fontsize=10, y=1.1)
-        figs.append(_save(fig, out, "allocation_comparison.png", plt))
+        figs.append(save(fig, out / "allocation_comparison.png", tight=True))
     return figs
 
 
@@ -197,9 +188,9 @@ def _variant_figure(results: dict, order: list, out: Path, plt) -> list[Path]:
         ax.set_xticklabels([f"{c}\ntraj {t}" for c, t in cats], fontsize=8)
         ax.set(ylabel=f"{q} [{unit}]", xlim=(-0.6, len(cats) - 0.4))
         ax.grid(axis="y", alpha=0.3, which="both")
-    keep = dict(zip(*reversed(axs[0].get_legend_handles_labels())))
+    keep = legend_once([axs[0]])
     axs[0].legend(keep.values(), keep.keys(), fontsize=7, loc="upper left")
     fig.suptitle("Table 4.4 (black) vs this run per accurate-model variant; '-' = not tracked",
                  fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.94))
-    return [_save(fig, out, "table_4_4_variants.png", plt)]
+    return [save(fig, out / "table_4_4_variants.png", tight=True)]
