@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hmas.errors import InvalidConfigError, MeasurementError
-from hmas.estimation.tracking import BearingEKF, nees_band, observable_now
+from hmas.errors import InvalidConfigError, InvalidInputError, MeasurementError
+from hmas.estimation.tracking import BearingEKF, matched_maneuver_q, nees_band, observable_now
 from hmas.models.target import MovingTarget3D, cv_process_noise, cv_transition
 from hmas.scenarios.localization.config import SCENARIOS
 from hmas.sim.systems.tracking import TrackingParams, run_tracking
@@ -146,3 +146,30 @@ def test_same_seed_same_run_and_seed_recorded():
     b = run_tracking(S_A, np.zeros(3), [1.0, 0, 0], model, SIGMA, 5, params)
     assert a.seed == 5 and np.array_equal(a.error_m, b.error_m)
     assert np.array_equal(a.seekers, b.seekers)
+
+
+def _final_nees_maneuvering(q: float, seeds) -> float:
+    model = MovingTarget3D("maneuvering", a_max=0.5, hold_s=2.0)
+    params = TrackingParams(duration=5.0, active=False, q_filter=q)
+    return float(np.mean([run_tracking(S_A, np.zeros(3), [1.0, 0.5, 0.0], model, SIGMA, s,
+                                       params).nees[-1] for s in seeds]))
+
+
+def test_nees_of_the_maneuvering_target_inside_its_band_with_the_matched_q():
+    """Bounded manoeuvres (|a| <= 0.5 m/s², redrawn every 2 s): the constant-velocity EKF with
+    q = matched_maneuver_q (calibrated on seeds 0-19) is consistent on 16 other runs: their
+    average NEES at t = 5 s lies inside the two-sided chi-square band (alpha = 0.05)."""
+    M = 16
+    q = matched_maneuver_q(0.5, 2.0)
+    assert q == pytest.approx(0.05)
+    lo, hi = nees_band(6, M)
+    assert lo <= _final_nees_maneuvering(q, range(100, 100 + M)) <= hi
+
+
+def test_an_over_cautious_q_on_the_maneuvering_target_falls_below_the_band():
+    """The same test on the same 16 runs fails for q = 0.25 (the value used before the
+    calibration): the NEES is below the band (the filter claims less than it knows)."""
+    M = 16
+    assert _final_nees_maneuvering(0.25, range(100, 100 + M)) < nees_band(6, M)[0]
+    with pytest.raises(InvalidInputError, match="a_max"):
+        matched_maneuver_q(0.0, 2.0)

@@ -35,7 +35,8 @@ from hmas.errors import InvalidInputError, MeasurementError
 from hmas.estimation.localization import localize
 from hmas.models.target import cv_process_noise, cv_transition
 
-__all__ = ["BearingEKF", "TrackUpdate", "nees", "nees_band", "observable_now"]
+__all__ = ["BearingEKF", "TrackUpdate", "nees", "nees_band", "observable_now",
+           "matched_maneuver_q"]
 
 
 def nees(x_true, x_est, P) -> float:
@@ -53,6 +54,26 @@ def nees_band(dof: int, runs: int, alpha: float = 0.05) -> tuple[float, float]:
     k = dof * runs
     return (float(stats.chi2.ppf(alpha / 2, k) / runs),
             float(stats.chi2.ppf(1 - alpha / 2, k) / runs))
+
+
+def matched_maneuver_q(a_max: float, hold_s: float) -> float:
+    """Acceleration noise intensity [m²/s³] of the constant-velocity filter for a target whose
+    acceleration is redrawn every ``hold_s`` [s] uniformly in the ball of radius ``a_max``
+    [m/s²] (:class:`hmas.models.target.MovingTarget3D` "maneuvering"): ``σ_a² hold_s / 2``
+    with ``σ_a² = a_max² / 5`` the per-axis variance of that acceleration.
+
+    ``σ_a² hold_s`` is the white-noise intensity with the same long-run velocity spread; the
+    filter's memory (about a second with bearings of 1° from ~15 m) is shorter than a hold,
+    over which the acceleration acts as a bias rather than as white noise, and the factor
+    1/2 was chosen by NEES calibration (runs with seeds 0-19, 10 s, S_a, a_max = 0.5 m/s²,
+    hold_s = 2 s; the run-averaged NEES sat below the band with the full ``σ_a² hold_s`` and
+    above it with a fifth of it). The consistency test uses other seeds. For other geometries
+    or noise levels check the NEES (the experiment reports it).
+    """
+    if not (math.isfinite(a_max) and a_max > 0 and math.isfinite(hold_s) and hold_s > 0):
+        raise InvalidInputError(f"a_max [m/s²] and hold_s [s] must be finite and > 0, got "
+                                f"{a_max!r}, {hold_s!r}")
+    return a_max * a_max / 5.0 * hold_s / 2.0
 
 
 def observable_now(seekers, bearings, used=None, tol: float = 1e-6) -> bool:

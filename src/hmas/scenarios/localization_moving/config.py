@@ -41,10 +41,11 @@ class MovingConfig:
                            doc="manoeuvring target: acceleration bound [m/s²]")
     hold_s: float = setting(2.0, minimum=0.0, exclusive_minimum=True,
                             doc="manoeuvring target: time between acceleration draws [s]")
-    q_filter_maneuvering: float = setting(0.25, minimum=0.0, exclusive_minimum=True,
+    q_filter_maneuvering: float = setting(0.05, minimum=0.0, exclusive_minimum=True,
                                           doc="filter's q for the manoeuvring target "
-                                              "[m²/s³] (the constant-velocity case uses "
-                                              "q_target: matched)")
+                                              "[m²/s³]; 0.05 = matched_maneuver_q(a_max, "
+                                              "hold_s) at the defaults (the constant-"
+                                              "velocity case uses q_target: matched)")
     v_sigma: float = setting(2.0, minimum=0.0, exclusive_minimum=True,
                              doc="filter's prior velocity standard deviation [m/s]")
     gain: float = setting(0.002, minimum=0.0, exclusive_minimum=True, doc="k of (3.21) [-]")
