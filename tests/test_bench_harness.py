@@ -75,3 +75,56 @@ def test_benchmark_definitions_are_validated(kw):
     args = {"name": "b", "setup": lambda quick: (lambda: None), **kw}
     with pytest.raises(InvalidConfigError):
         Benchmark(**args)
+
+
+def test_memory_is_recorded_per_row_and_outside_the_timed_calls():
+    """peak_mem_mb sees a 40 MB NumPy array made by the call (tracemalloc, in one extra call
+    after the timed ones); the RSS growth sees it too; trace_memory=False skips the extra call."""
+    import numpy as np
+
+    calls = []
+
+    def setup(quick):
+        def fn():
+            import tracemalloc
+
+            calls.append(tracemalloc.is_tracing())
+            a = np.ones(5_000_000)  # 40 MB, touched so that it is resident
+            return float(a.sum() * 0.0 + 1.0)
+        return fn
+
+    harness.register_benchmark(Benchmark("t_mem", setup, unit="x", repeat=2, quick_repeat=2,
+                                         warmup=0))
+    harness.register_benchmark(Benchmark("t_nomem", setup, unit="x", repeat=2, quick_repeat=2,
+                                         warmup=0, trace_memory=False))
+    try:
+        rep = run_benchmarks(only=["t_mem", "t_nomem"], quick=True)
+    finally:
+        harness._BENCH.pop("t_mem", None)
+        harness._BENCH.pop("t_nomem", None)
+    by = {r["name"]: r for r in rep["benchmarks"]}
+    assert calls == [False, False, True, False, False]  # traced call last, timed ones untraced
+    assert 39.0 < by["t_mem"]["peak_mem_mb"] < 60.0
+    assert by["t_nomem"]["peak_mem_mb"] is None
+    if by["t_mem"]["rss_peak_reset"]:  # Linux with clear_refs: the growth is this call's
+        assert 35.0 < by["t_mem"]["rss_growth_mb"] < 200.0
+    assert "pyMB" in format_table(rep) and rep["date_utc"]
+
+
+def test_target_ratio_is_checked_and_validated():
+    from hmas.errors import InvalidConfigError
+
+    with pytest.raises(InvalidConfigError, match="baseline"):
+        Benchmark("b", lambda q: (lambda: None), target_ratio=2.0)
+    harness.register_benchmark(Benchmark("t_base", lambda q: (lambda: 8.0), unit="s",
+                                         warmup=0, trace_memory=False))
+    harness.register_benchmark(Benchmark("t_fast", lambda q: (lambda: 2.0), unit="s",
+                                         baseline="t_base", target=1.0, target_ratio=3.0,
+                                         warmup=0, trace_memory=False))
+    try:
+        rep = run_benchmarks(only=["t_fast"], quick=True)
+    finally:
+        harness._BENCH.pop("t_base", None)
+        harness._BENCH.pop("t_fast", None)
+    r = {r["name"]: r for r in rep["benchmarks"]}["t_fast"]
+    assert r["ratio"] == 4.0 and r["meets_target_ratio"] is True and r["meets_target"] is False

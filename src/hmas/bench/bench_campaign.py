@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
+from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark, reset_peak_rss, rss_mb
 from hmas.campaign import CampaignOptions, default_workers, run_campaign
 
 __all__ = ["noop_run", "cpu_run", "rss_mb"]
@@ -38,27 +38,6 @@ def cpu_run(config: dict, i: int, seed: int) -> dict:
     for k in range(int(config["n"])):
         acc = (acc * 31 + k) % 1_000_003
     return {"acc": acc}
-
-
-def rss_mb(field: str = "VmRSS") -> float:
-    """Resident (``VmRSS``) or peak resident (``VmHWM``) memory of this process (MB)."""
-    try:
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith(field + ":"):
-                return float(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def _reset_peak() -> bool:
-    try:
-        Path("/proc/self/clear_refs").write_text("5")
-        return True
-    except OSError:
-        return False
 
 
 class _Job:
@@ -88,7 +67,7 @@ class _Job:
         self.k += 1
         db = self.tmp / f"c{self.k}.db"
         before = rss_mb()
-        exact = _reset_peak() if self.memory else False
+        exact = reset_peak_rss() if self.memory else False
         t0 = time.perf_counter()
         res = run_campaign("bench", noop_run, {}, self.runs, self.k, db, self.options,
                            executor=self.executor)

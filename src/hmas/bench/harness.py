@@ -12,6 +12,22 @@ entries (e.g. peak memory) are reported as ``extra`` (from the last repetition).
 has a ``close`` attribute it is called once after the measurement (to stop a cluster, remove
 a temporary folder). ``setup`` may raise :class:`SkipBenchmark` when an optional dependency is
 missing: the benchmark is then reported as skipped, not as an error.
+
+Memory (every row, two numbers, see ``docs/bench.md``)
+------------------------------------------------------
+* ``peak_rss_mb`` / ``rss_growth_mb``: the process's peak resident set size (Linux ``VmHWM``)
+  during the timed repetitions, and its growth over the resident size before the call (the
+  largest over the repetitions). Before each call the peak is reset (``/proc/self/clear_refs``
+  ``5``, a few microseconds, so this costs the timing nothing); where that is not allowed
+  (not Linux, or a locked-down kernel) ``VmHWM`` / ``ru_maxrss`` is monotonic over the whole
+  process and the row says ``rss_peak_reset: false`` (the number is then an upper bound that
+  includes earlier rows). It counts everything resident in *this* process, native
+  allocations of SuperLU, BLAS, CasADi or acados included, but not worker processes of a pool.
+* ``peak_mem_mb``: the peak of Python-tracked allocations (:mod:`tracemalloc`, which sees
+  NumPy arrays and every Python object, not the native heap of compiled solvers) over one
+  extra, untimed call after the timed ones (tracing slows Python code several times, so it
+  never runs inside a timed repetition). ``Benchmark(trace_memory=False)`` skips that call
+  for rows too long to run twice; the field is then None.
 """
 
 from __future__ import annotations
@@ -22,6 +38,7 @@ import json
 import os
 import platform
 import time
+import tracemalloc
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +48,8 @@ import numpy as np
 from hmas.errors import InvalidConfigError
 
 __all__ = ["Benchmark", "register_benchmark", "run_benchmarks", "machine_facts",
-           "BENCH_MODULES", "format_table", "write_json", "SkipBenchmark"]
+           "BENCH_MODULES", "format_table", "write_json", "SkipBenchmark", "rss_mb",
+           "reset_peak_rss", "meets"]
 
 
 class SkipBenchmark(Exception):
@@ -68,6 +86,14 @@ class Benchmark:
         Name of the benchmark this one is compared with.
     repeat, quick_repeat, warmup : int
         Timed repetitions (full / quick) and untimed warm-up calls.
+    description : str
+        One line saying what is measured (shown in the tables).
+    target_ratio : float or None
+        Target for ``ratio = baseline median / median`` (at least this many times faster
+        than the baseline), reported beside ``target``; needs ``baseline``.
+    trace_memory : bool
+        Run one extra untimed call under :mod:`tracemalloc` for ``peak_mem_mb`` (see the
+        module docstring); False for rows too long to run twice.
     """
 
     name: str
@@ -80,6 +106,8 @@ class Benchmark:
     quick_repeat: int = 3
     warmup: int = 1
     description: str = ""
+    target_ratio: float | None = None
+    trace_memory: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -96,6 +124,11 @@ class Benchmark:
             raise InvalidConfigError(
                 f"benchmark {self.name!r}: target must be a finite number or None, got "
                 f"{self.target!r}")
+        if self.target_ratio is not None and (self.baseline is None or not (
+                np.isfinite(self.target_ratio) and self.target_ratio > 0)):
+            raise InvalidConfigError(
+                f"benchmark {self.name!r}: target_ratio needs a baseline and a finite positive "
+                f"number, got target_ratio={self.target_ratio!r}, baseline={self.baseline!r}")
 
 
 _BENCH: dict[str, Benchmark] = {}
@@ -152,17 +185,69 @@ def machine_facts() -> dict:
     return facts
 
 
+def rss_mb(field: str = "VmRSS") -> float:
+    """Resident (``VmRSS``) or peak resident (``VmHWM``) memory of this process (MB).
+
+    Off Linux both fall back to ``ru_maxrss`` (the peak since the process started).
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(field + ":"):
+                return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024.0 * 1024.0 if platform.system() == "Darwin" else 1024.0)
+
+
+def reset_peak_rss() -> bool:
+    """Reset this process's peak resident size (``VmHWM``) to its current size.
+
+    Returns False where that is not possible (then ``VmHWM`` is the peak since start).
+    """
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        return True
+    except OSError:
+        return False
+
+
+def _traced_peak_mb(fn: Callable[[], object]) -> float:
+    """Peak of the Python-tracked allocations (MB) during one call of ``fn``."""
+    was = tracemalloc.is_tracing()
+    if not was:
+        tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        base = tracemalloc.get_traced_memory()[0]
+        fn()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        if not was:
+            tracemalloc.stop()
+    return max(peak - base, 0) / 1e6
+
+
 def _measure(b: Benchmark, quick: bool) -> dict:
     fn = b.setup(quick)
+    peak_rss = growth = 0.0
+    exact = True
+    traced = None
     try:
         for _ in range(b.warmup):
             fn()
         vals = []
         extra: dict = {}
         for _ in range(max(b.quick_repeat if quick else b.repeat, 1)):
+            before = rss_mb()
+            exact = reset_peak_rss() and exact
             t0 = time.perf_counter()
             r = fn()
             dt = time.perf_counter() - t0
+            peak = rss_mb("VmHWM")
+            peak_rss, growth = max(peak_rss, peak), max(growth, peak - before)
             if isinstance(r, dict):
                 extra = {k: v for k, v in r.items() if k != "value"}
                 r = r["value"]
@@ -170,6 +255,8 @@ def _measure(b: Benchmark, quick: bool) -> dict:
                 vals.append(float(r))
             else:
                 vals.append(dt * (1e3 if b.unit == "ms" else 1.0))
+        if b.trace_memory:
+            traced = _traced_peak_mb(fn)
     finally:
         close = getattr(fn, "close", None)
         if callable(close):
@@ -177,10 +264,19 @@ def _measure(b: Benchmark, quick: bool) -> dict:
     a = np.asarray(vals)
     out = {"name": b.name, "unit": b.unit, "median": float(np.median(a)),
            "p10": float(np.percentile(a, 10)), "p90": float(np.percentile(a, 90)),
-           "max": float(a.max()), "samples": len(a), "description": b.description}
+           "max": float(a.max()), "samples": len(a), "description": b.description,
+           "peak_mem_mb": traced, "peak_rss_mb": peak_rss, "rss_growth_mb": growth,
+           "rss_peak_reset": exact}
     if extra:
         out["extra"] = extra
     return out
+
+
+def meets(value: float | None, target: float | None, higher_is_better: bool) -> bool | None:
+    """Whether ``value`` meets ``target`` (None when either is missing)."""
+    if value is None or target is None:
+        return None
+    return bool(value >= target if higher_is_better else value <= target)
 
 
 def run_benchmarks(only: list[str] | None = None, quick: bool = False,
@@ -216,20 +312,24 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
         r["ratio"] = (base["median"] / r["median"]) if base and "median" in base and \
             r.get("median") else None
         r["target"] = b.target
-        if b.target is not None and "median" in r:
-            r["meets_target"] = bool(r["median"] >= b.target if b.higher_is_better
-                                     else r["median"] <= b.target)
-        else:
-            r["meets_target"] = None
+        r["higher_is_better"] = b.higher_is_better
+        r["meets_target"] = meets(r.get("median"), b.target, b.higher_is_better)
+        r["target_ratio"] = b.target_ratio
+        r["meets_target_ratio"] = meets(r["ratio"], b.target_ratio, True)
         out.append(r)
-    return {"machine": machine_facts(), "quick": quick, "benchmarks": out,
+    date = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
+    return {"machine": machine_facts(), "quick": quick, "date_utc": date, "benchmarks": out,
             "import_errors": dict(_ERRORS)}
 
 
 def format_table(report: dict) -> str:
-    """Plain-text table of a :func:`run_benchmarks` report."""
+    """Plain-text table of a :func:`run_benchmarks` report.
+
+    ``pyMB`` is ``peak_mem_mb`` (tracemalloc peak of one call), ``rssMB`` is ``rss_growth_mb``
+    (growth of the process's peak resident size during a timed call), both in MB.
+    """
     hdr = f"{'name':34s} {'median':>10s} {'p10':>10s} {'p90':>10s} {'max':>10s} {'unit':>5s} " \
-          f"{'baseline':>10s} {'ratio':>7s} {'target':>8s} status"
+          f"{'baseline':>10s} {'ratio':>7s} {'target':>8s} {'pyMB':>7s} {'rssMB':>7s} status"
     lines = [hdr, "-" * len(hdr)]
     for mod, err in (report.get("import_errors") or {}).items():
         lines.append(f"{mod:34s} IMPORT ERROR {err}")
@@ -245,11 +345,19 @@ def format_table(report: dict) -> str:
         ratio = "" if r["ratio"] is None else f"{r['ratio']:7.2f}"
         target = "" if r["target"] is None else f"{r['target']:8.4g}"
         base = "" if bm is None else f"{bm:10.4g}"
+        if r.get("target_ratio") is not None:
+            ok = r.get("meets_target_ratio")
+            st = (st + " " if st else "") + (
+                f"ratio>={r['target_ratio']:g}:" + ("?" if ok is None else
+                                                    ("pass" if ok else "short")))
+        py = "" if r.get("peak_mem_mb") is None else f"{r['peak_mem_mb']:7.1f}"
+        rss = "" if r.get("rss_growth_mb") is None else f"{r['rss_growth_mb']:7.1f}"
         extra = "".join(f" {k}={v:.4g}" if isinstance(v, float) else f" {k}={v}"
                         for k, v in (r.get("extra") or {}).items())
         lines.append(
             f"{r['name']:34s} {r['median']:10.4g} {r['p10']:10.4g} {r['p90']:10.4g} "
-            f"{r['max']:10.4g} {r['unit']:>5s} {base:>10s} {ratio:>7s} {target:>8s} {st}"
+            f"{r['max']:10.4g} {r['unit']:>5s} {base:>10s} {ratio:>7s} {target:>8s} {py:>7s} "
+            f"{rss:>7s} {st}"
             f"{extra}"
         )
     return "\n".join(lines)
