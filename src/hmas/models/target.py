@@ -25,6 +25,8 @@ __all__ = [
     "CirclePath",
     "FigureEightPath",
     "RandomAccelerationPath",
+    "SpikedPath",
+    "spike_offset",
     "make_path",
     "PATH_KINDS",
     "TARGET_MOTIONS",
@@ -275,6 +277,89 @@ class RandomAccelerationPath(TargetPath):
                 np.array([*vk, 0.0]), np.array([*a[k], 0.0]))
 
 
+def spike_offset(tau: float, spikes: tuple) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Added ``(Δp, Δv, Δa)`` (3,) of acceleration spikes ``tau`` [s] after the path start.
+
+    Each spike ``(t_s, duration_s, a_x, a_y)`` [s, s, m/s², m/s²] is a doublet: the platform
+    accelerates by ``(a_x, a_y)`` for ``duration_s`` from ``t_s``, then by the opposite for
+    as long, so its speed comes back to the path's (peak change ``|a| duration_s``) and it ends
+    ``a duration_s²`` off the path.
+    """
+    dp, dv, da = np.zeros(3), np.zeros(3), np.zeros(3)
+    for t_s, d, ax, ay in spikes:
+        a = np.array([ax, ay, 0.0])
+        u = tau - t_s
+        if u <= 0:
+            continue
+        if u <= d:
+            dp += 0.5 * a * u * u
+            dv += a * u
+            da += a
+        elif u <= 2 * d:
+            w = u - d
+            dp += a * (0.5 * d * d + d * w - 0.5 * w * w)
+            dv += a * (d - w)
+            da -= a
+        else:
+            dp += a * d * d
+    return dp, dv, da
+
+
+def _check_spikes(spikes) -> tuple:
+    out = []
+    for sp in spikes:
+        try:
+            vals = tuple(float(x) for x in sp)
+        except (TypeError, ValueError):
+            vals = ()
+        if len(vals) != 4 or not all(math.isfinite(x) for x in vals) or vals[0] < 0 \
+                or vals[1] <= 0:
+            raise InvalidConfigError(
+                f"acceleration spike {sp!r} must be (t_s >= 0 [s], duration_s > 0 [s], a_x, "
+                "a_y [m/s²]), all finite")
+        out.append(vals)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class SpikedPath(TargetPath):
+    """A path with platform acceleration spikes (issue 14's fault): ``base`` plus the doublets
+    of :func:`spike_offset`, timed from the moment the platform starts moving.
+
+    Attributes
+    ----------
+    base : TargetPath
+        The path without spikes; its ``speed``, ``t_start``, ``ramp_s`` and ``origin`` are
+        this path's (the fields of the same name given here are ignored).
+    spikes : tuple of (t_s, duration_s, a_x, a_y)
+        [s] after the start, [s], [m/s²] (world frame).
+    """
+
+    base: TargetPath | None = None
+    spikes: tuple = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.base, TargetPath):
+            raise InvalidConfigError(f"SpikedPath.base must be a TargetPath, got {self.base!r}")
+        object.__setattr__(self, "spikes", _check_spikes(self.spikes))
+        for k in ("speed", "t_start", "ramp_s", "origin"):
+            object.__setattr__(self, k, getattr(self.base, k))
+        super().__post_init__()
+
+    def with_start(self, t_start: float) -> SpikedPath:
+        """A copy whose base path (and the spikes) start at ``t_start``."""
+        return SpikedPath(base=self.base.with_start(t_start), spikes=self.spikes)
+
+    def geometry(self, s):  # pragma: no cover - the state is the base's plus the spikes
+        raise NotImplementedError
+
+    def state(self, t):
+        """``(p, v, a)`` of the base path plus the spikes at ``t`` [s]."""
+        p, v, a = self.base.state(t)
+        dp, dv, da = spike_offset(t - self.t_start, self.spikes)
+        return p + dp, v + dv, a + da
+
+
 PATH_KINDS = {
     "still": StillPath,
     "straight": StraightPath,
@@ -285,14 +370,16 @@ PATH_KINDS = {
 }
 
 
-def make_path(kind: str, **kwargs) -> TargetPath:
-    """Build a path by name (one of :data:`PATH_KINDS`)."""
+def make_path(kind: str, spikes: tuple = (), **kwargs) -> TargetPath:
+    """Build a path by name (one of :data:`PATH_KINDS`); ``spikes`` (optional, see
+    :class:`SpikedPath`) adds platform acceleration spikes."""
     if kind not in PATH_KINDS:
         raise InvalidConfigError(f"unknown target path {kind!r}; accepted: {', '.join(PATH_KINDS)}")
     try:
-        return PATH_KINDS[kind](**kwargs)
+        path = PATH_KINDS[kind](**kwargs)
     except TypeError as err:
         raise InvalidInputError(f"bad parameters for path {kind!r}: {err}") from err
+    return SpikedPath(base=path, spikes=tuple(spikes)) if spikes else path
 
 
 # ---------------------------------------------------------------------------------------------

@@ -65,6 +65,7 @@ EXPERIMENT_MODULES: dict[str, str] = {
     "localization_distributed": "hmas.scenarios.localization_distributed",
     "localization_moving": "hmas.scenarios.localization_moving",
     "formation_autonomous": "hmas.scenarios.formation_autonomous",
+    "landing_outdoor": "hmas.scenarios.landing_outdoor",
 }
 """Experiment name -> module that registers it (in thesis chapter order)."""
 
