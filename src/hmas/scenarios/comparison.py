@@ -66,26 +66,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-__all__ = [
-    "VERDICTS",
-    "KINDS",
-    "TOLERANCE_KINDS",
-    "UNCOUNTED_KINDS",
-    "Tolerance",
-    "ClaimTest",
-    "Comparison",
-    "Section",
-    "paired_test",
-    "one_sample_test",
-    "printed_step",
-    "thesis_values",
-    "number",
-    "printed",
-    "claim",
-    "by_construction",
-    "info",
-    "not_run",
-]
+__all__ = ["VERDICTS", "KINDS", "TOLERANCE_KINDS", "UNCOUNTED_KINDS", "Tolerance", "ClaimTest",
+           "Comparison", "Section", "paired_test", "one_sample_test", "printed_step",
+           "thesis_values", "number", "printed", "claim", "by_construction", "info", "not_run"]
 
 VERDICTS = ("reproduced", "differs", "claim holds", "claim fails", "inconclusive",
             "by construction", "not run", "info")

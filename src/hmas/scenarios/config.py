@@ -87,20 +87,12 @@ def _is_num(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+_TYPE_NAMES = ((bool, "true/false"), (float, "a number"), (int, "an integer"), (str, "a string"),
+               ((list, tuple), "a list"), (Mapping, "a table"))  # bool before int
+
+
 def _type_name(d: Any) -> str:
-    if isinstance(d, bool):
-        return "true/false"
-    if isinstance(d, float):
-        return "a number"
-    if isinstance(d, int):
-        return "an integer"
-    if isinstance(d, str):
-        return "a string"
-    if isinstance(d, (list, tuple)):
-        return "a list"
-    if isinstance(d, Mapping):
-        return "a table"
-    return type(d).__name__
+    return next((name for t, name in _TYPE_NAMES if isinstance(d, t)), type(d).__name__)
 
 
 def _coerce(where: str, key: str, value: Any, default: Any, meta: dict) -> Any:

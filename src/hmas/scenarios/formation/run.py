@@ -16,17 +16,7 @@ from hmas.control.formation.ma import MAParams, PIDGains
 from hmas.control.formation.tuning import tune_in_stages
 from hmas.errors import InvalidConfigError
 from hmas.scenarios.formation.config import SCENARIO_KEYS, FormationConfig
-from hmas.sim.systems.formation import (
-    FormationRun,
-    SimSettings,
-    Team,
-    ma_controller,
-    sa_controller,
-    sample_start,
-    simulate,
-    simulate_batch,
-    thesis_team,
-)
+from hmas.sim.systems import formation as fsys
 
 __all__ = ["run_config", "run_one", "run_batch", "simulate_run", "batch_stats", "run_experiment",
            "team_of"]
@@ -39,49 +29,48 @@ def run_config(cfg: FormationConfig | dict, controller: str, gain: float) -> dic
             "scenario": {k: c[k] for k in SCENARIO_KEYS}}
 
 
-_team = lru_cache(maxsize=8)(thesis_team)
+_team = lru_cache(maxsize=8)(fsys.thesis_team)
 
 
-def team_of(s: dict) -> Team:
+def team_of(s: dict) -> fsys.Team:
     """The §2.5 team of a scenario mapping (cached per process)."""
     return _team(s["ugv_side"], s["uav_radius"], s["uav_height"], s["ugv_graph"])
 
 
-def _controller(s: dict, team: Team, which: str, gain: float):
+def _controller(s: dict, team: fsys.Team, which: str, gain: float):
     if which == "SA":
-        return sa_controller(team, gain, s["sa_scaling"])
+        return fsys.sa_controller(team, gain, s["sa_scaling"])
     if which == "MA":
         pid = PIDGains(s["ma_kp"], s["ma_ki"], s["ma_kd"], s["ma_i_limit"])
-        return ma_controller(team, MAParams(s["ma_k_ugv"], s["ma_k_uav"], pid, pid, pid,
+        return fsys.ma_controller(team, MAParams(s["ma_k_ugv"], s["ma_k_uav"], pid, pid, pid,
                                             gain, s["ma_ugv_law"]), check_rigidity=False)
     raise InvalidConfigError(f"unknown controller {which!r}; accepted: SA, MA")
 
 
-def _streams(s: dict, team: Team, seed: int) -> tuple:
+def _streams(s: dict, team: fsys.Team, seed: int) -> tuple:
     """The start and the noise generator of one run (its seed spawns both)."""
     rng_init, rng_noise = (np.random.default_rng(x)
                            for x in np.random.SeedSequence(seed).spawn(2))
-    start = sample_start(team, rng_init, s["init_half_width"], s["yaw0_deg"],
+    start = fsys.sample_start(team, rng_init, s["init_half_width"], s["yaw0_deg"],
                          s["min_separation"])
     return start, rng_noise
 
 
-def _settings(s: dict, record: bool = False) -> SimSettings:
-    return SimSettings(dt=s["dt"], horizon=s["horizon"], sigma=math.radians(s["sigma_deg"]),
-                       noise_model=s["noise_model"],
-                       threshold=math.radians(s["threshold_deg"]), record=record)
+def _settings(s: dict, record: bool = False) -> fsys.SimSettings:
+    return fsys.SimSettings(dt=s["dt"], horizon=s["horizon"], sigma=math.radians(s["sigma_deg"]),
+                            noise_model=s["noise_model"], record=record,
+                            threshold=math.radians(s["threshold_deg"]))
 
 
-def simulate_run(config: dict, seed: int, record: bool = False) -> tuple[FormationRun, int]:
+def simulate_run(config: dict, seed: int, record: bool = False) -> tuple[fsys.FormationRun, int]:
     """One closed loop of ``config`` (see :func:`run_config`): ``(run, redraws)``."""
-    s = config["scenario"]
-    team = team_of(s)
+    s, team = config["scenario"], team_of(config["scenario"])
     start, rng_noise = _streams(s, team, seed)
     ctl = _controller(s, team, config["controller"], float(config["gain"]))
-    return simulate(team, ctl, start, rng_noise, _settings(s, record)), start.redraws
+    return fsys.simulate(team, ctl, start, rng_noise, _settings(s, record)), start.redraws
 
 
-def _metrics(res: FormationRun, redraws: int) -> dict:
+def _metrics(res: fsys.FormationRun, redraws: int) -> dict:
     eg = res.E_s_groups
     return {
         "t_s": res.t_s, "E_s": res.E_s, "E_total": res.E_total,
@@ -107,14 +96,13 @@ def run_batch(config: dict, items) -> list[dict]:
     items = [(int(i), int(sd)) for i, sd in items]
     if not items:
         return []
-    s = config["scenario"]
-    team = team_of(s)
+    s, team = config["scenario"], team_of(config["scenario"])
     streams = [_streams(s, team, sd) for _, sd in items]
     which, gain = config["controller"], float(config["gain"])
     ctl = _controller(s, team, which, gain) if which == "SA" else \
         [_controller(s, team, which, gain) for _ in items]
-    runs = simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams],
-                          _settings(s))
+    runs = fsys.simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams],
+                               _settings(s))
     return [_metrics(r, st.redraws) for r, (st, _) in zip(runs, streams)]
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from hmas.scenarios.plots import legend_once, pyplot, save
+from hmas.scenarios.tilting.rows import THESIS_4_4, _tables
 
 __all__ = ["figures"]
 
@@ -33,7 +34,8 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
     from hmas.models.tilting.params import get_params
 
     plt, figs, p = pyplot(), [], get_params(results["params"])
-    order = results.get("variants_run") or [results.get("variant", "physical")]
+    tabs = dict(_tables(results))
+    order = list(tabs)
     xy = trajectory(2).position(np.linspace(0, 4 * math.pi, 2000))
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.plot(xy[:, 0], xy[:, 1], lw=1.2)
@@ -45,8 +47,7 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
     figs.append(save(fig, out / "fig4_3_reference.png", tight=True))
 
     def cell(table, col, key, v=order[0]):
-        tab = results if v == order[0] else results["variants"][v]
-        return tab.get(table, {}).get(col, {}).get(key, {})
+        return tabs[v].get(table, {}).get(col, {}).get(key, {})
 
     panels = [t for t in range(1, 7) if any(f"table_4_4/{c}/{t}" in traces for c in ("NMPC", "FL"))]
     if panels:
@@ -127,7 +128,7 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
                      "(× = diverged)", fontsize=10)
         fig.tight_layout(rect=(0, 0, 1, 0.95))
         figs.append(save(fig, out / "fig4_6_mismatch.png", tight=True))
-    figs += _variant_figure(results, order, out, plt)
+    figs += _variant_figure(list(tabs.items()), out, plt)
     al = results.get("allocation")
     if al:
         rows = [al["tilting_quad"]] + list(al["hexarotor"].values())
@@ -158,11 +159,9 @@ def figures(results: dict, traces: dict, out: Path) -> list[Path]:
     return figs
 
 
-def _variant_figure(results: dict, order: list, out: Path, plt) -> list[Path]:
-    """Table 4.4 (black bars) vs each variant (markers), log axes; '-' = not tracked."""
-    from hmas.scenarios.tilting.rows import THESIS_4_4
-
-    tabs = [(v, results if v == order[0] else results["variants"][v]) for v in order]
+def _variant_figure(tabs: list, out: Path, plt) -> list[Path]:
+    """Table 4.4 (black bars) vs each variant ``(name, table)`` of ``tabs`` (markers), log
+    axes; '-' = not tracked."""
     cats = [c for c in [("NMPC", t) for t in range(1, 6)] + [("FL", 1), ("FL", 2)]
             if any(str(c[1]) in tab["table_4_4"].get(c[0], {}) for _, tab in tabs)]
     if not cats:

@@ -56,17 +56,14 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
     from hmas.sim.systems.tilting import SimConfig, simulate
 
     nominal = get_params(cfg.params)
-    plant = nominal
-    if cell["mismatch"]:
-        par, pct = cell["mismatch"]
-        plant = with_mismatch(nominal, **{par: pct / 100.0})
+    par, pct = cell["mismatch"] or (None, 0)
+    plant = with_mismatch(nominal, **{par: pct / 100.0}) if par else nominal
     sc = SimConfig(controller=cell["controller"], duration=cfg.duration_s,
                    t_start=cfg.t_start_s, N=int(cell["N"]), backend=cfg.backend,
                    variant=cell["variant"], fl_period=cfg.fl_period_s,
                    rotor_feedback=cfg.rotor_feedback, **_weights(cfg, cell["column"]))
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
-    m = dict(res.metrics)
-    m.update({"cell": cell, "seed": int(seed)})
+    m = {**res.metrics, "cell": cell, "seed": int(seed)}
     idx = np.arange(0, res.t.size, max(1, int(round(cfg.trace_period_s / sc.Ts))))
     x = res.x[idx]
     m["trace"] = {
@@ -122,11 +119,9 @@ def aggregate(cfg: TiltingConfig, cl: list[dict], metrics: list, seed: int) -> t
     if used:  # the concrete backend ("auto" resolves to acados when it works here)
         results["backend"] = ",".join(used)
     results["failed_runs"] = int(sum(m is None for m in metrics))
-    results["trajectory_limits"] = {}
-    for tid in cfg.trajectories:
-        v, a = trajectory(tid).peak_speed_accel()
-        results["trajectory_limits"][str(tid)] = {"v_max": v, "a_max": a,
-                                                  "thesis": list(TABLE_4_4_LIMITS[tid])}
+    peaks = {tid: trajectory(tid).peak_speed_accel() for tid in cfg.trajectories}
+    results["trajectory_limits"] = {str(t): {"v_max": v, "a_max": a, "thesis": list(
+        TABLE_4_4_LIMITS[t])} for t, (v, a) in peaks.items()}
     return results, traces
 
 
