@@ -103,3 +103,56 @@ def test_generalized_sa_is_the_gradient_of_the_mixed_matrix():
     plain = SAController.from_framework(des, SAParams(2.0), False)
     np.testing.assert_array_equal(sa.delta_p, plain.command(bearings(cur), d, rel).delta_p)
     assert np.abs(sa.delta_p - cmd.delta_p).max() > 1e-3
+
+
+def test_team_of_20_is_rigid_and_starts_are_valid():
+    from hmas.rigidity import analyze
+    from hmas.scenarios.formation_autonomous.run import (
+        DISTANCE_EDGES,
+        distance_edges_of,
+        perturbed_start,
+        team_of,
+    )
+
+    t20 = team_of(20)
+    rep = analyze(t20.desired)
+    assert t20.n == 20 and rep.infinitesimally_rigid and t20.graph.m == 94
+    assert distance_edges_of(team_of(7)) == DISTANCE_EDGES
+    st = perturbed_start(t20, np.random.default_rng(1), (0.6, 1.5), 2.5, 30.0)
+    assert np.all(st.positions[t20.planar, 2] == 0.0)
+    assert np.allclose(np.linalg.norm(st.quaternions, axis=1), 1.0)
+    with pytest.raises(InvalidConfigError, match=r"accepted: \[7, 20\]"):
+        team_of(8)
+    with pytest.raises(InvalidConfigError, match="scale_teams"):
+        check({"scale_teams": [7, 12]})
+    with pytest.raises(InvalidConfigError, match="start_scale"):
+        check({"start_scale": [1.5, 0.6]})
+
+
+def test_scale_study_run_is_fixed_time_and_deterministic():
+    c = to_dict(AutonomousConfig())
+    scen = {k: c[k] for k in ("dt", "threshold_deg", "k_c", "yaw0_deg", "init_perturbation",
+                              "start_scale")}
+    scen.update(scale_horizon=3.0, k_d=c["scale_k_d"])
+    cfg = {"mode": "bearing_distance", "sigma_deg": 1.0, "scenario": scen, "team": 20,
+           "start": "perturbed"}
+    a = run_one(cfg, 0, 7)
+    assert a == run_one(cfg, 0, 7)
+    b = run_one({**cfg, "mode": "true"}, 0, 7)
+    # same start and noise, runs not stopped at settling: both ran the same time
+    assert a["E_total"] > 0 and b["E_total"] > 0 and a["scale_error"] != b["scale_error"]
+
+
+def test_scale_rows_from_results():
+    from hmas.scenarios.formation_autonomous.rows import scale_rows
+
+    bo = [{"t_s": 6.0 + k, "E_s": 5.0, "scale_error": 0.3 + 0.02 * k} for k in range(6)]
+    bd = [{"t_s": 6.0 + k, "E_s": 5.1, "scale_error": 0.1 + 0.01 * k} for k in range(6)]
+    bd[0]["t_s"] = None
+    out = scale_rows({"7": {"true": bo, "bearing_distance": bd},
+                      "20": {"true": bo, "bearing_distance": bd}})
+    scale = [r for r in out if "scale error of SA" in r.quantity]
+    assert len(scale) == 2 and all(r.test.p_value < 0.05 for r in scale)
+    assert all(not r.counted for r in out)
+    fails = [r.ours for r in out if "did not settle" in r.quantity]
+    assert fails == ["1 / 6", "0 / 6", "1 / 6", "0 / 6"]

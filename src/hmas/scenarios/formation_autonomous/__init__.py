@@ -23,11 +23,11 @@ def check(config: dict) -> AutonomousConfig:
 
 
 def run(ctx: ExperimentContext) -> dict:
-    """Check that the network can localize, run both modes per noise level, write
-    ``results.json`` and the figure."""
+    """Check that the network can localize, run the three modes per noise level and the
+    team-size study (7 and 20 agents), write ``results.json`` and the figures."""
     from hmas.campaign.store import to_jsonable
-    from hmas.scenarios.formation_autonomous.figures import figures
-    from hmas.scenarios.formation_autonomous.run import check_localizable
+    from hmas.scenarios.formation_autonomous.figures import figures, scale_figure
+    from hmas.scenarios.formation_autonomous.run import check_localizable, run_scale_study
 
     c = check(ctx.config)
     seed = int(ctx.seed)
@@ -38,7 +38,10 @@ def run(ctx: ExperimentContext) -> dict:
                "metrics": metrics}
     scen = {k: cfg[k] for k in ("horizon", "dt", "threshold_deg", "k_c", "init_half_width",
                                 "yaw0_deg", "min_separation", "iterations", "anchors", "k_d")}
+    results["scale_study"] = run_scale_study(c, seed, ctx.out / "campaign.db", ctx.campaign)
     results["figures"] = figures(ctx.out, scen, float(c.sigma_deg[-1]), seed)
+    results["figures"] += scale_figure(ctx.out, results["scale_study"],
+                                       float(c.scale_sigma_deg))
     (ctx.out / "results.json").write_text(json.dumps(to_jsonable(results), indent=2))
     return results
 

@@ -12,7 +12,7 @@ import numpy as np
 from hmas.scenarios import comparison as cmp
 from hmas.scenarios.comparison import Comparison, Section
 
-__all__ = ["ALPHA", "report", "rows"]
+__all__ = ["ALPHA", "report", "rows", "scale_rows"]
 
 ALPHA = 0.05
 """Significance level of the paired tests."""
@@ -71,6 +71,39 @@ def rows(results: dict) -> list[Comparison]:
         err = _col(est, "loc_error_end")
         out.append(cmp.info(f"σ = {sig}°: largest localization error at the end (mean over "
                             "runs)", _SRC, None, _mean(err), unit="m"))
+    out += scale_rows(results.get("scale_study") or {})
+    return out
+
+
+def scale_rows(study: dict) -> list[Comparison]:
+    """Rows of the team-size study: bearing-only SA vs SA with a few distances."""
+    out: list[Comparison] = []
+    for n, by_mode in study.items():
+        bo, bd = by_mode["true"], by_mode["bearing_distance"]
+        key = f"scale_study.{n}.{{bearing_distance,true}}"
+        for k, unit, what in (("scale_error", "", "scale error median |d/d* - 1|"),
+                              ("t_s", "s", "settling time"), ("E_s", "", "effort ∫‖δ‖dt")):
+            out.append(cmp.info(f"{n} agents: mean {what}, bearing + distances / bearing-only "
+                                "SA", _SRC, None, f"{_mean(_col(bd, k))} / {_mean(_col(bo, k))}",
+                                unit=unit, key=f"{key}.{k}"))
+        out.append(cmp.claim(
+            f"{n} agents: a few distances reduce the final scale error of SA", _SRC,
+            "no thesis number (extension)", None,
+            cmp.paired_test(_col(bd, "scale_error"), _col(bo, "scale_error"), "less", ALPHA,
+                            labels=("bearing+distance", "bearing")),
+            counted=False, key=f"{key}.scale_error",
+            note="paired by seed, perturbed starts, errors when the run stops"))
+        for k, what in (("t_s", "settling time"), ("E_s", "effort")):
+            out.append(cmp.claim(
+                f"{n} agents: SA with a few distances has a smaller {what} than bearing-only "
+                "SA", _SRC, "no thesis number (extension)", None,
+                cmp.paired_test(_col(bd, k), _col(bo, k), "less", ALPHA,
+                                labels=("bearing+distance", "bearing")),
+                counted=False, key=f"{key}.{k}", note="paired by seed; unsettled runs dropped"))
+        for mode, ms in (("bearing + distances", bd), ("bearing-only", bo)):
+            fail = int(np.sum(~np.isfinite(_col(ms, "t_s"))))
+            out.append(cmp.info(f"{n} agents: {mode} SA runs that did not settle", _SRC, None,
+                                f"{fail} / {len(ms)}"))
     return out
 
 
@@ -81,7 +114,11 @@ def report(results: dict, out: Path) -> Section:
             "with its distances from bearing-only network self-localization (distributed "
             f"bearing-Laplacian law, anchors {cfg['anchors']}, {cfg['iterations']} updates per "
             "control period, warm-started) instead of the true ones; compared with the "
-            "true-state SA on paired runs. The thesis has no numbers for this extension.")
+            "true-state SA on paired runs. Second study: bearing-only SA vs the generalized "
+            "gradient law with three distances on teams of "
+            f"{' and '.join(str(n) for n in cfg.get('scale_teams', []))} agents from "
+            "perturbed starts (scale fixed, settling time, effort). The thesis has no numbers "
+            "for this extension.")
     return Section("formation_autonomous",
                    "Self-localized bearing formation control (extension of ch. 2)",
                    rows(results), [out / f for f in results.get("figures", [])], text,
