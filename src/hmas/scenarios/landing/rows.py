@@ -127,8 +127,8 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
         Tolerance("printed", cmp.printed_step(THESIS["z_track"]), "noise-free altitude: as "
                   "printed")
     rows.append(cmp.number(f"{S}: hover altitude", "§5.4.4, Fig. 5.6a", _th("z_track"), h, tol,
-                       unit="m", se=se, precision=3,
-                       note="median true relative altitude once tracked"))
+                           unit="m", se=se, precision=3,
+                           note="median true relative altitude once tracked"))
     rows.append(_lands(ms, f"{S}: lands on the moving target", "§5.4.4"))
     for key, q in (("max_xy_error_tracking_after_start_m", "max xy error from tracking start"),
                    ("thrust_over_nominal", "thrust over nominal once tracked (thesis ≈ 1)"),
