@@ -163,3 +163,36 @@ if __name__ == "__main__":  # pragma: no cover - used by the SIGKILL test
 
     register_toy()
     sys.exit(main(sys.argv[1:]))
+
+
+class CountedUnpickle(dict):
+    """A config (a dict) that counts, per process, how often it is unpickled."""
+
+    loads = 0
+
+    def __reduce__(self):
+        return (_counted_unpickle, (dict(self),))
+
+
+def _counted_unpickle(d: dict) -> CountedUnpickle:
+    CountedUnpickle.loads += 1
+    return CountedUnpickle(d)
+
+
+def toy_worker_facts(config: dict, i: int, seed: int) -> dict:
+    """The worker's pid, how often it unpickled the config, and its OpenBLAS threads."""
+    import ctypes
+
+    from hmas.campaign.blas import _openblas_libraries
+
+    threads = []
+    for path in _openblas_libraries():
+        lib = ctypes.CDLL(path)
+        for name in ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+                     "openblas_get_num_threads64_", "openblas_get_num_threads"):
+            getter = getattr(lib, name, None)
+            if getter is not None:
+                threads.append(int(getter()))
+                break
+    return {"pid": os.getpid(), "loads": CountedUnpickle.loads, "blas_threads": threads,
+            "env": os.environ.get("OPENBLAS_NUM_THREADS")}

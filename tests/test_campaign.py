@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 import sqlite3
 from concurrent.futures import Executor, Future, ThreadPoolExecutor
 
@@ -307,3 +308,24 @@ def test_local_worker_count_is_bounded_and_retry_needs_resume():
     assert CampaignOptions(workers=max_local_workers()).workers == max_local_workers()
     with pytest.raises(InvalidConfigError, match="needs resume"):
         CampaignOptions(retry_failed=True)
+
+
+def test_workers_pin_blas_and_unpickle_the_config_once(tmp_path):
+    """Issue 18: every pool worker runs BLAS on one thread and unpickles (fn, config) once,
+    however many chunks it runs; the driver's own BLAS pool is left alone."""
+    import numpy  # noqa: F401 - the OpenBLAS libraries are mapped
+
+    from hmas.campaign import CampaignOptions, run_campaign
+
+    cfg = toys.CountedUnpickle(big=list(range(1000)))
+    env_before = os.environ.get("OPENBLAS_NUM_THREADS")
+    res = run_campaign("facts", toys.toy_worker_facts, cfg, 12, 0, tmp_path / "f.db",
+                       CampaignOptions(backend="process", workers=2, chunk_size=1,
+                                       progress=False))
+    rows = res.ok()
+    assert len(rows) == 12
+    assert all(r["loads"] == 1 for r in rows), [r["loads"] for r in rows]
+    assert all(r["env"] == "1" for r in rows)
+    assert all(r["blas_threads"] and set(r["blas_threads"]) == {1} for r in rows), rows
+    assert os.getpid() not in {r["pid"] for r in rows}
+    assert os.environ.get("OPENBLAS_NUM_THREADS") == env_before

@@ -4,8 +4,11 @@
   (ms/run) for near-empty runs, local process pool (2 workers) and a Dask ``LocalCluster``
   (2 worker processes, started outside the timing). Target < 5 ms/run for the pool.
 * ``campaign_speedup_2w``: wall time with 1 worker / with 2 workers on CPU-bound runs
-  (about 40 ms of pure Python each), pool start-up included. Target about 2x (>= 1.8); on a
-  machine shared with other jobs the measured ratio is lower.
+  (about 100 ms of pure Python each, 24 runs; quick: 8), pool start-up included, chunk sizes
+  adapted by the runner; the workers run BLAS on one thread each and unpickle the run
+  function and config once (issue 18). Target >= 1.9x. The load average before and after is
+  in ``extra``: on a machine shared with other jobs (load above the core count) the ratio
+  cannot reach 2 whatever the runner does.
 * ``campaign_10k_pool`` / ``campaign_10k_dask``: a campaign of 10 000 short runs (quick mode:
   2 000 / 1 000) with the driver's peak resident memory (``VmHWM``, reset before the run where
   Linux allows it) and its growth over the resident size before the run. Memory stays bounded
@@ -102,10 +105,9 @@ class _Speedup:
 
     def _time(self, workers: int) -> float:
         self.k += 1
-        opts = CampaignOptions(backend="process", workers=workers, progress=False,
-                               chunk_size=1)
+        opts = CampaignOptions(backend="process", workers=workers, progress=False)
         t0 = time.perf_counter()
-        res = run_campaign("speedup", cpu_run, {"n": 400_000}, self.runs, self.k,
+        res = run_campaign("speedup", cpu_run, {"n": 1_000_000}, self.runs, self.k,
                            self.tmp / f"s{self.k}.db", opts)
         if res.n_ok != self.runs:
             raise RuntimeError(res.summary())
@@ -117,8 +119,10 @@ class _Speedup:
         t2 = self._time(2)
         # the load average says how many cores other jobs were using: on a busy 2-core
         # machine the ratio cannot reach 2 whatever the runner does
+        after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         return {"value": t1 / t2, "t_1worker_s": t1, "t_2workers_s": t2, "runs": self.runs,
-                "cpus": default_workers(), "loadavg_1min_before": load}
+                "cpus": default_workers(), "loadavg_1min_before": load,
+                "loadavg_1min_after": after}
 
     def close(self) -> None:
         shutil.rmtree(self.tmp, ignore_errors=True)
@@ -133,9 +137,10 @@ register_benchmark(Benchmark(
     target=None, repeat=3, quick_repeat=1, warmup=0,
     description="runner + store per near-empty run, Dask LocalCluster (2 processes)"))
 register_benchmark(Benchmark(
-    name="campaign_speedup_2w", setup=lambda quick: _Speedup(8 if quick else 16),
-    unit="x", target=1.8, higher_is_better=True, repeat=3, quick_repeat=1, warmup=0,
-    description="t(1 worker) / t(2 workers), CPU-bound runs of ~40 ms, pool start included"))
+    name="campaign_speedup_2w", setup=lambda quick: _Speedup(8 if quick else 24),
+    unit="x", target=1.9, higher_is_better=True, repeat=3, quick_repeat=1, warmup=0,
+    trace_memory=False,
+    description="t(1 worker) / t(2 workers), CPU-bound runs of ~100 ms, pool start included"))
 register_benchmark(Benchmark(
     name="campaign_10k_pool", setup=_overhead(False, 10_000, 2000, memory=True),
     unit="ms/run", target=5.0, repeat=1, quick_repeat=1, warmup=0,

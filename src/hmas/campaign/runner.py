@@ -15,6 +15,10 @@ How a campaign executes
   measured run time (about ``CHUNK_TARGET_S`` of work per chunk, never more than
   ``MAX_CHUNK`` runs, and small enough to keep every worker busy until the end) unless
   ``CampaignOptions.chunk_size`` fixes it.
+* On the process and Dask backends the driver pickles ``(fn, config)`` once per campaign;
+  each worker process unpickles it once (cached by its hash) and, on its first task, runs
+  BLAS on one thread (:func:`hmas.campaign.blas.limit_blas_threads`: two workers on two cores
+  with a BLAS pool each oversubscribe the cores).
 * Memory is bounded: at most ``2 x workers`` chunks are in flight, the run indices are
   produced lazily, and each finished run is written to the store in its own transaction as
   soon as its chunk arrives; the driver holds nothing else per run until the final read-back.
@@ -45,6 +49,7 @@ no shared file system: only the driver writes the store. Inside :func:`shared_ex
 from __future__ import annotations
 
 import functools
+import hashlib
 import os
 import pickle
 import socket
@@ -501,6 +506,50 @@ def _run_chunk(fn: RunFn, config: dict, items: tuple[tuple[int, int], ...]) -> l
     return [_guarded(fn, config, i, s) for i, s in items]
 
 
+_PAYLOADS: dict[str, tuple] = {}   # worker side: token -> (fn, config), unpickled once
+_PAYLOADS_MAX = 4
+_BLAS_PINNED = False
+
+
+def _run_chunk_payload(token: str, payload: bytes, items: tuple[tuple[int, int], ...],
+                       driver_pid: int) -> list[tuple]:
+    """Executor task of the process and Dask backends: :func:`_run_chunk` on the ``(fn,
+    config)`` pickled once by the driver (``payload``), unpickled once per worker process
+    (cached under ``token``, the payload's hash); on its first task in a process other than
+    the driver's, BLAS is pinned to one thread (:func:`hmas.campaign.blas.limit_blas_threads`).
+    """
+    global _BLAS_PINNED
+    if not _BLAS_PINNED and os.getpid() != driver_pid:
+        from hmas.campaign.blas import limit_blas_threads
+
+        limit_blas_threads(1)
+        _BLAS_PINNED = True
+    got = _PAYLOADS.get(token)
+    if got is None:
+        got = pickle.loads(payload)
+        if len(_PAYLOADS) >= _PAYLOADS_MAX:
+            _PAYLOADS.pop(next(iter(_PAYLOADS)))
+        _PAYLOADS[token] = got
+    fn, config = got
+    return _run_chunk(fn, config, items)
+
+
+def _task_maker(ex: Executor, fn: RunFn, config: dict) -> Callable[[tuple], tuple]:
+    """``items -> (task, *args)`` for ``ex.submit``: through :func:`_run_chunk_payload`
+    (pickled once, BLAS pinned in the worker) unless the executor runs in this process or
+    the run function only pickles with the executor's own serializer."""
+    if not isinstance(ex, _SerialExecutor):
+        try:
+            payload = pickle.dumps((fn, config), protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:  # noqa: BLE001 - e.g. a closure sent by Dask's cloudpickle
+            payload = None
+        if payload is not None:
+            token = hashlib.sha1(payload).hexdigest()
+            pid = os.getpid()
+            return lambda items: (_run_chunk_payload, token, payload, items, pid)
+    return lambda items: (_run_chunk, fn, config, items)
+
+
 # --------------------------------------------------------------------------- driver
 
 
@@ -723,6 +772,7 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
     slots = _executor_slots(options, ex)
     window = max(2 * slots, 2)
     chunker = _Chunker(options.chunk_size, slots)
+    task = _task_maker(ex, fn, config)
 
     def store_error(i: int, msg: str, tb: str) -> None:
         now = time.time()
@@ -745,7 +795,7 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
                     remaining -= len(idx)
                 items = tuple((i, derive_seed(seed, i, stream)) for i in idx)
                 try:
-                    pending[ex.submit(_run_chunk, fn, config, items)] = idx
+                    pending[ex.submit(*task(items))] = idx
                 except BrokenProcessPool as err:  # the pool broke since the last wait
                     retry.extend(idx)
                     broken = err

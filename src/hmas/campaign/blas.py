@@ -1,0 +1,77 @@
+"""Pin the BLAS thread pools of a worker process (one BLAS thread per worker).
+
+Two worker processes on two cores that each let OpenBLAS start one thread per core run four
+busy threads on two cores: small matrix products then spin-wait on each other (measured on
+the build machine under load: a 300 x 144 SVD took 0.32 s with the default pool and 8 ms with
+one thread). Campaign workers therefore run BLAS single-threaded.
+
+Environment variables (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``)
+only act on libraries loaded after they are set, and a forked worker has NumPy's OpenBLAS
+loaded already, so :func:`limit_blas_threads` also changes the running pools: through
+``threadpoolctl`` when it is installed, else by calling ``*openblas_set_num_threads*`` of
+each OpenBLAS library mapped into the process (NumPy's and SciPy's wheels each bundle one).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+from pathlib import Path
+
+__all__ = ["limit_blas_threads", "BLAS_ENV_VARS"]
+
+BLAS_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                 "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+_SETTERS = ("openblas_set_num_threads", "openblas_set_num_threads64_",
+            "scipy_openblas_set_num_threads", "scipy_openblas_set_num_threads64_")
+_KEEP: list = []  # threadpoolctl limiters stay alive for the life of the worker
+
+
+def _openblas_libraries() -> list[str]:
+    """Paths of the OpenBLAS shared libraries mapped into this process (Linux)."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return []
+    return sorted(set(re.findall(r"(/\S*openblas\S*\.so\S*)", maps)))
+
+
+def limit_blas_threads(n: int = 1) -> list[str]:
+    """Set ``n`` BLAS threads for this process, now and for libraries loaded later.
+
+    Parameters
+    ----------
+    n : int
+        Threads per BLAS pool (>= 1).
+
+    Returns
+    -------
+    list of str
+        What was pinned: ``"threadpoolctl"`` or the paths of the OpenBLAS libraries whose
+        setter was called (empty when only the environment could be set).
+    """
+    n = max(int(n), 1)
+    for var in BLAS_ENV_VARS:
+        os.environ[var] = str(n)
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        pass
+    else:
+        _KEEP.append(threadpool_limits(limits=n))
+        return ["threadpoolctl"]
+    done = []
+    for path in _openblas_libraries():
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _SETTERS:
+            setter = getattr(lib, name, None)
+            if setter is not None:
+                setter.argtypes = [ctypes.c_int]
+                setter(n)
+                done.append(path)
+                break
+    return done
