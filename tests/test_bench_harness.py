@@ -128,3 +128,30 @@ def test_target_ratio_is_checked_and_validated():
         harness._BENCH.pop("t_fast", None)
     r = {r["name"]: r for r in rep["benchmarks"]}["t_fast"]
     assert r["ratio"] == 4.0 and r["meets_target_ratio"] is True and r["meets_target"] is False
+
+
+def test_reproduce_rows_are_long_rows_and_read_the_wall_times(tmp_path):
+    import json
+
+    from hmas.bench import bench_reproduce
+
+    for name in ("reproduce_quick_all", "reproduce_all"):
+        r = run_benchmarks(only=[name], quick=True)["benchmarks"][0]
+        assert "skipped" in r and "full set" in r["skipped"]
+    (tmp_path / "formation").mkdir()
+    (tmp_path / "formation" / "meta.json").write_text(json.dumps({"wall_time_s": 12.5}))
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "meta.json").write_text("{not json")
+    assert bench_reproduce.reproduce_wall_times(tmp_path) == {"formation": 12.5}
+
+
+@pytest.mark.slow
+def test_reproduce_row_runs_one_quick_experiment():
+    from hmas.bench import bench_reproduce
+
+    job = bench_reproduce._Reproduce(True, ("localization",))
+    try:
+        out = job()
+    finally:
+        job.close()
+    assert out["exit_code"] == 0 and out["value"] > out["wall_localization_s"] > 0

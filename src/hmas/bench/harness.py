@@ -64,6 +64,7 @@ BENCH_MODULES = (
     "hmas.bench.bench_campaign",
     "hmas.bench.bench_distributed",
     "hmas.bench.bench_mixed",
+    "hmas.bench.bench_reproduce",
 )
 
 
