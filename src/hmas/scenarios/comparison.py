@@ -620,8 +620,8 @@ def printed(quantity: str, source: str, text: str, ours: Any, why: str = "",
     """:func:`number` for a thesis number printed as ``text`` (e.g. ``"0.755e3"``), compared at
     its printed precision (:func:`printed_step`); ``why`` justifies the band (default
     ``"printed as <text>"``); the keywords of :func:`number` pass through."""
-    return number(quantity, source, float(text), ours,
-                  Tolerance("printed", printed_step(text), why or f"printed as {text}"), **kw)
+    tol = Tolerance("printed", printed_step(text), why or f"printed as {text}")  # checks text
+    return number(quantity, source, float(text), ours, tol, **kw)
 
 
 def claim(quantity: str, source: str, thesis: Any, ours: Any, test: ClaimTest | None, *,
