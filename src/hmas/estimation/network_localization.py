@@ -17,6 +17,12 @@ too. ``L_ff`` is non-singular — the network can localize — when the framewor
 points in R³ (attitudes known) with this graph is infinitesimally bearing rigid and at least
 two anchors are at distinct positions; :func:`localizability` checks it with
 :func:`hmas.rigidity.analyze` before anything runs.
+
+With 0 or 1 anchors bearings fix the configuration only up to its trivial motions:
+translations and scaling (0 anchors) or scaling about the anchor (1 anchor).
+:func:`localize_up_to_trivial` returns the least-squares configuration in a documented gauge
+(:data:`GAUGES`), :func:`aligned_error` compares an estimate with the truth after the best
+trivial motion, and :func:`localizability_summary` says what is undetermined.
 """
 
 from __future__ import annotations
@@ -31,15 +37,21 @@ from hmas.errors import InvalidConfigError, InvalidInputError, NotRigidError
 from hmas.rigidity import GeneralizedFramework, RigidityReport, SensingGraph, analyze
 
 __all__ = [
+    "GAUGES",
     "BearingLocalizer",
     "LocalizationOperator",
     "NetworkLocalizationProblem",
     "NetworkLocalizationResult",
+    "TrivialLocalization",
+    "aligned_error",
     "bearing_laplacian",
     "centralized_solution",
     "localizability",
+    "localizability_summary",
     "localization_step",
     "localize_network",
+    "localize_up_to_trivial",
+    "undetermined_motions",
     "problem_from_positions",
 ]
 
@@ -173,7 +185,9 @@ def localizability(problem: NetworkLocalizationProblem, positions=None) -> Rigid
             initial=0.0) <= 1e-12:
         raise NotRigidError(
             f"{len(problem.anchors)} anchor(s) at distinct positions: bearing-only localization "
-            "needs at least 2 (bearings leave the translation and the scale free)")
+            "needs at least 2 (bearings leave the translation and the scale free); "
+            "localize_up_to_trivial solves it up to those motions and localizability_summary "
+            "says which stay undetermined")
     if positions is None:
         raise InvalidConfigError("localizability needs positions (true or nominal) to test "
                                  "the rigidity of the sensing framework")
@@ -341,3 +355,156 @@ class BearingLocalizer:
         d = np.linalg.norm(self.estimate[dst] - self.estimate[src], axis=1)
         R = quat_to_rotation(np.asarray(quaternions, dtype=float))
         return np.maximum(d, 1e-9), np.einsum("kji,kjl->kil", R[src], R[dst])
+
+
+GAUGES = {
+    0: "centroid at the origin, root-mean-square distance to the centroid 1 m, bearings "
+       "pointing from i to j (sum of g_ij . (p_j - p_i) > 0)",
+    1: "the anchor at its known position, root-mean-square distance to the anchor 1 m, "
+       "bearings pointing from i to j",
+}
+"""Normalisation of :func:`localize_up_to_trivial` by number of anchors (0 or 1)."""
+
+
+def _anchor_count(problem: NetworkLocalizationProblem) -> int:
+    """Anchors that count: 0, 1, or 2 when at least two are at distinct positions."""
+    a = len(problem.anchors)
+    if a >= 2 and np.ptp(problem.anchor_positions, axis=0).max(initial=0.0) > 1e-12:
+        return 2
+    return min(a, 1)
+
+
+def undetermined_motions(problem: NetworkLocalizationProblem) -> tuple[str, ...]:
+    """What bearings and anchors leave free (on an infinitesimally rigid graph): translations
+    and scaling with 0 anchors, scaling about the anchor with 1, nothing with 2 or more at
+    distinct positions (anchors at one position count as one)."""
+    k = _anchor_count(problem)
+    if k == 0:
+        return ("translation x", "translation y", "translation z", "scaling")
+    if k == 1:
+        return (f"scaling about anchor {int(problem.anchors[0])}",)
+    return ()
+
+
+def localizability_summary(problem: NetworkLocalizationProblem, positions) -> dict:
+    """Rigidity verdict and what stays undetermined, for any number of anchors.
+
+    Returns ``{"infinitesimally_rigid", "anchors", "undetermined", "gauge", "reason"}``:
+    ``undetermined`` lists the trivial motions the anchors leave free
+    (:func:`undetermined_motions`), ``gauge`` how :func:`localize_up_to_trivial` fixes them
+    (None with two or more anchors).
+    """
+    graph = SensingGraph.undirected(problem.n, problem.edges.tolist())
+    p = np.asarray(positions, dtype=float)
+    if p.ndim == 2 and p.shape[1] == 2:
+        p = np.column_stack([p, np.zeros(len(p))])
+    rep = analyze(GeneralizedFramework.homogeneous("R3", graph, p))
+    k = _anchor_count(problem)
+    return {"infinitesimally_rigid": bool(rep.infinitesimally_rigid),
+            "anchors": int(len(problem.anchors)),
+            "undetermined": list(undetermined_motions(problem)),
+            "gauge": GAUGES.get(k), "reason": rep.reason}
+
+
+@dataclass(frozen=True)
+class TrivialLocalization:
+    """Positions (n, 3) [m] in the gauge ``gauge`` (:data:`GAUGES`; None when the anchors fix
+    everything) and the motions left ``undetermined``."""
+
+    positions: np.ndarray
+    undetermined: tuple[str, ...]
+    gauge: str | None
+
+
+DENSE_EIGEN_MAX = 900
+"""Up to this many unknowns :func:`localize_up_to_trivial` uses a dense eigensolver, beyond
+it sparse shift-invert Lanczos (``scipy.sparse.linalg.eigsh``)."""
+
+
+def _smallest_eigvecs(A: sp.spmatrix, k: int) -> np.ndarray:
+    """Eigenvectors (N, k) of the ``k`` smallest eigenvalues of the PSD matrix ``A``."""
+    N = A.shape[0]
+    if N <= DENSE_EIGEN_MAX or k >= N - 1:
+        _, V = np.linalg.eigh(A.toarray())
+        return V[:, :k]
+    shift = 1e-8 * max(float(abs(A).sum(axis=1).max()), 1e-300)
+    _, V = spla.eigsh(A.tocsc(), k=k, sigma=-shift, which="LM")
+    return V
+
+
+def _orient(problem: NetworkLocalizationProblem, x: np.ndarray) -> np.ndarray:
+    """``x`` or ``-x``: the one whose edges point along their bearings."""
+    e, g = problem.edges, problem.world_bearings
+    return x if np.einsum("ki,ki->", g, x[e[:, 1]] - x[e[:, 0]]) >= 0 else -x
+
+
+def localize_up_to_trivial(problem: NetworkLocalizationProblem) -> TrivialLocalization:
+    """Least-squares configuration from bearings with any number of anchors.
+
+    With two or more anchors (at distinct positions) it is :func:`centralized_solution`.
+    With 0 or 1 it minimises ``Σ_edges ‖P(g_ij)(x_j - x_i)‖²`` in the gauge of
+    :data:`GAUGES`: the eigenvector of the smallest eigenvalue of the bearing Laplacian on
+    the centred configurations (0 anchors; translations are exact null vectors of ``L``, so
+    the centred subspace is invariant) or of ``L_ff`` (1 anchor), scaled to a root-mean-square
+    radius of 1 m and oriented along the bearings. Centralized (an eigensolver), unlike
+    :func:`localize_network`. Check the graph with :func:`localizability_summary` first: on a
+    flexible graph the result is one of many minimisers.
+
+    Raises
+    ------
+    NotRigidError
+        With 2+ anchors, when ``L_ff`` is singular (see :func:`centralized_solution`).
+    InvalidInputError
+        With fewer than 2 agents to localize.
+    """
+    k = _anchor_count(problem)
+    if k == 2:
+        return TrivialLocalization(centralized_solution(problem), (), None)
+    n = problem.n
+    if n < 2:
+        raise InvalidInputError("localization up to the trivial motions needs at least 2 "
+                                "agents")
+    L = bearing_laplacian(problem).tocsr()
+    if k == 0:
+        V = _smallest_eigvecs(L, 4).reshape(n, 3, 4)
+        V = V - V.mean(axis=0, keepdims=True)  # project out the translations
+        U, _, _ = np.linalg.svd(V.reshape(3 * n, 4), full_matrices=False)
+        x = U[:, 0].reshape(n, 3)
+        x = x - x.mean(axis=0)
+        x *= np.sqrt(n) / np.linalg.norm(x)
+        return TrivialLocalization(_orient(problem, x), undetermined_motions(problem),
+                                   GAUGES[0])
+    a = int(problem.anchors[0])
+    pa = problem.anchor_positions[0]
+    free = np.setdiff1d(np.arange(n), [a])
+    fi = (3 * free[:, None] + np.arange(3)).ravel()
+    y = _smallest_eigvecs(L[fi][:, fi], 1)[:, 0]
+    y *= np.sqrt(n) / np.linalg.norm(y)
+    x = np.zeros((n, 3))
+    x[free] = y.reshape(-1, 3)
+    x = _orient(problem, x) + pa
+    x[a] = pa
+    return TrivialLocalization(x, undetermined_motions(problem), GAUGES[1])
+
+
+def aligned_error(estimate, truth, anchors=()) -> float:
+    """Largest per-agent distance [m] between ``estimate`` and ``truth`` (n, 3) after the
+    least-squares trivial motion the anchors leave free: translation + scaling (0 anchors),
+    scaling about the anchor (1 anchor), none (2 or more).
+
+    The scale factor is kept ``>= 0`` (bearings fix the orientation), so an estimate mirrored
+    through its centre (or the anchor) is not aligned away: its error stays large.
+    """
+    x = np.asarray(estimate, dtype=float)
+    p = np.asarray(truth, dtype=float)
+    if x.shape != p.shape or x.ndim != 2:
+        raise InvalidInputError(f"estimate and truth must have the same (n, 3) shape, got "
+                                f"{x.shape} and {p.shape}")
+    a = np.asarray(anchors, dtype=np.int64).reshape(-1)
+    if len(a) >= 2:
+        return float(np.linalg.norm(x - p, axis=1).max())
+    cx, cp = (x.mean(axis=0), p.mean(axis=0)) if len(a) == 0 else (x[a[0]], p[a[0]])
+    dx, dp = x - cx, p - cp
+    nx = float(np.sum(dx * dx))
+    s = max(float(np.sum(dx * dp)) / nx, 0.0) if nx > 0 else 0.0
+    return float(np.linalg.norm(cp + s * dx - p, axis=1).max())
