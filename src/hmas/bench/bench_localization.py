@@ -12,6 +12,11 @@
 * ``active_sensing_30s`` [s]: the §3.5.3 closed loop from S_a (T = 0.1 s, k = 0.002, reward
   det, 30 s = 301 samples of measure / re-estimate / move), as run by
   ``hmas reproduce localization``.
+* ``active_sensing_one_world_100`` [s]: 100 closed loops of ``active_sensing_30s`` shortened
+  to 5 s (51 samples; quick: 1 s), seeds 0-99, one world at a time;
+* ``active_sensing_batch_100`` [s]: the same 100 loops in one batched run
+  (:func:`hmas.sim.systems.active_sensing.run_active_sensing_batch`, same results to 1e-12);
+  baseline the row above, the ratio is the batching speed-up.
 """
 
 from __future__ import annotations
@@ -105,6 +110,30 @@ def _setup_active_sensing(quick: bool):
     return run
 
 
+def _setup_active_sensing_100(batched: bool):
+    def setup(quick: bool):
+        from hmas.sim.systems.active_sensing import (
+            ActiveSensingParams,
+            run_active_sensing,
+            run_active_sensing_batch,
+        )
+
+        params = ActiveSensingParams(duration=1.0 if quick else 5.0)
+        seeds = range(100)
+
+        def run() -> None:
+            rngs = [np.random.default_rng(s) for s in seeds]
+            if batched:
+                run_active_sensing_batch(_S_A, np.zeros(3), rngs, sigma=_SIGMA, params=params)
+            else:
+                for g in rngs:
+                    run_active_sensing(_S_A, np.zeros(3), g, sigma=_SIGMA, params=params)
+
+        return run
+
+    return setup
+
+
 register_benchmark(Benchmark(
     name="iwls_scipy_least_squares_1000", setup=_setup_scipy, unit="ms", repeat=3,
     quick_repeat=1, warmup=0,
@@ -125,4 +154,14 @@ register_benchmark(Benchmark(
     name="active_sensing_30s", setup=_setup_active_sensing, unit="s", repeat=5,
     quick_repeat=2,
     description="§3.5.3 active sensing from S_a, 30 s (301 samples: measure, IWLS, move)",
+))
+register_benchmark(Benchmark(
+    name="active_sensing_one_world_100", setup=_setup_active_sensing_100(False), unit="s",
+    repeat=3, quick_repeat=1, warmup=0, trace_memory=False,
+    description="100 active-sensing loops from S_a, 5 s each (quick: 1 s), one at a time",
+))
+register_benchmark(Benchmark(
+    name="active_sensing_batch_100", setup=_setup_active_sensing_100(True), unit="s",
+    baseline="active_sensing_one_world_100", repeat=3, quick_repeat=1,
+    description="the same 100 loops as one batched run (B = 100 worlds, same results)",
 ))

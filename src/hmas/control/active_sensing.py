@@ -53,6 +53,7 @@ __all__ = [
     "reward_matrix_gradient",
     "reward_gradient",
     "active_sensing_control",
+    "active_sensing_control_batch",
 ]
 
 REWARDS = ("det", "trace", "max_eig")
@@ -158,3 +159,63 @@ def active_sensing_control(estimate, seekers, gain: float, sigma=None, cov=None,
     g = reward_gradient(estimate, seekers, sigma, cov, reward)
     _, b, _ = _geometry(estimate, seekers)
     return gain * (g - np.sum(g * b, axis=1, keepdims=True) * b)
+
+
+def active_sensing_control_batch(estimates, seekers, gain: float, sigma=None, cov=None,
+                                 reward: str = "det") -> np.ndarray:
+    """:func:`active_sensing_control` of ``B`` independent worlds at once, shape (B, n, 3).
+
+    Parameters
+    ----------
+    estimates : array_like (B, 3)
+        Each world's estimated target [m].
+    seekers : array_like (B, n, 3)
+        Each world's seeker positions [m].
+    gain, sigma, cov, reward
+        As in :func:`active_sensing_control` (one noise description for all worlds).
+
+    The same formulas with a leading world axis (closed form for isotropic noise, the general
+    one otherwise); each world's command equals the one-world command to rounding (tested).
+    """
+    if not (np.isfinite(gain) and gain > 0):
+        raise InvalidInputError(f"gain must be finite and > 0, got {gain}")
+    _check_reward(reward)
+    p = np.asarray(estimates, dtype=float)
+    s = np.asarray(seekers, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3 or s.ndim != 3 or s.shape[2] != 3 \
+            or s.shape[0] != p.shape[0]:
+        raise InvalidInputError(f"estimates must be (B, 3) and seekers (B, n, 3), got "
+                                f"{p.shape} and {s.shape}")
+    b = bearing_function(p, s)  # (B, n, 3); raises on a seeker
+    d = np.linalg.norm(p[:, None, :] - s, axis=2)
+    C = noise_covariances(s.shape[1], sigma, cov)
+    H = information_matrix(p, s, cov=C)  # (B, 3, 3)
+    M = _reward_matrix_gradient_batch(H, reward)
+    sig = isotropic_sigmas(C)
+    if sig is not None:
+        Mb = b @ M  # (B, n, 3): M b_i (M symmetric)
+        bMb = np.sum(b * Mb, axis=2)
+        coef = 2.0 / (sig**2 * d**3)
+        g = coef[..., None] * (Mb + (np.trace(M, axis1=1, axis2=2)[:, None] - 2.0 * bMb)[..., None]
+                               * b)
+    else:
+        W = np.linalg.inv(C)  # (n, 3, 3)
+        P = np.eye(3) - b[..., :, None] * b[..., None, :]  # (B, n, 3, 3)
+        Mw = M[:, None]
+        inner = Mw @ P @ W + W @ P @ Mw
+        tang = np.einsum("bnij,bnjk,bnk->bni", P, inner, b)
+        radial = np.trace(Mw @ P @ W @ P, axis1=2, axis2=3)
+        g = (2.0 / d**3)[..., None] * (tang + radial[..., None] * b)
+    return gain * (g - np.sum(g * b, axis=2, keepdims=True) * b)
+
+
+def _reward_matrix_gradient_batch(H: np.ndarray, reward: str) -> np.ndarray:
+    """:func:`reward_matrix_gradient` of a stack ``H`` (B, 3, 3)."""
+    G = np.linalg.inv(H)
+    if reward == "det":
+        return np.linalg.det(H)[:, None, None] * G
+    if reward == "trace":
+        return G @ G
+    w, V = np.linalg.eigh(H)
+    v = V[:, :, 0]
+    return v[:, :, None] * v[:, None, :] / (w[:, 0] ** 2)[:, None, None]

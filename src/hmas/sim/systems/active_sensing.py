@@ -39,9 +39,16 @@ from typing import Any
 
 import numpy as np
 
-from hmas.control.active_sensing import REWARDS, active_sensing_control, reward_value
+from hmas.control.active_sensing import (
+    REWARDS,
+    active_sensing_control,
+    active_sensing_control_batch,
+    reward_value,
+)
+from hmas.control.formation.common import NoiseBlocks
 from hmas.errors import DegenerateGeometryError, InvalidConfigError, InvalidInputError
 from hmas.estimation.localization import (
+    BatchLocalizationResult,
     LocalizationResult,
     bearing_function,
     condition_number,
@@ -52,8 +59,8 @@ from hmas.estimation.localization import (
     reward_J_closed_form,
     theta_M,
 )
-from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings
-from hmas.sim.engine import Event, OdePlant, Probe, Simulation
+from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings, sphere_exp
+from hmas.sim.engine import BatchSimulation, Event, OdePlant, Probe, Simulation
 
 __all__ = [
     "ActiveSensingParams",
@@ -66,6 +73,11 @@ __all__ = [
     "single_integrator",
     "build_active_sensing",
     "run_active_sensing",
+    "BatchBearingSensor",
+    "BatchIWLSEstimator",
+    "BatchActiveSensingController",
+    "build_active_sensing_batch",
+    "run_active_sensing_batch",
 ]
 
 
@@ -404,7 +416,12 @@ def run_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sig
     params = params or ActiveSensingParams()
     sim = build_active_sensing(seekers0, target, rng, sigma, cov, params)
     out = sim.run(params.steps * params.period, final_sample=True)
-    r = out.records
+    return _result(out.records, target, seed, out.stop_reason, sigma, cov)
+
+
+def _result(r: dict, target: Any, seed: int | None, stop_reason: str, sigma: Any,
+            cov: Any) -> ActiveSensingResult:
+    """:class:`ActiveSensingResult` from the probe channels of one world."""
     P, E = r["seekers"], r["estimate"]
     pt = np.asarray(target, dtype=float)
     return ActiveSensingResult(
@@ -416,9 +433,200 @@ def run_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, sig
         distance_to_target=np.linalg.norm(P - pt, axis=2),
         motion_distance_change=(np.linalg.norm(P[1:] - E[:-1, None, :], axis=2)
                                 - np.linalg.norm(P[:-1] - E[:-1, None, :], axis=2)),
-        seed=seed, stop_reason=out.stop_reason,
+        seed=seed, stop_reason=stop_reason,
         noise_cov=noise_covariances(P.shape[1], sigma, cov),
     )
+
+
+# ---------------------------------------------------------------------------- batched worlds
+
+
+def _perturb_drawn(b: np.ndarray, L: np.ndarray, z: np.ndarray, model: str) -> np.ndarray:
+    """The perturbation of :func:`hmas.geometry.perturb_bearings` with its standard normal
+    draw ``z`` (..., n, 3) given (``L`` (n, 3, 3): ``Σ_v̄ = L Lᵀ`` from its eigh, as there)."""
+    v = np.einsum("...ij,...j->...i", L, z)
+    if model == "additive":
+        out = b + v
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    vt = v - np.sum(v * b, axis=-1, keepdims=True) * b
+    if model == "tangent":
+        out = b + vt
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+    return sphere_exp(b, vt)
+
+
+@dataclass
+class BatchBearingSensor:
+    """Stage ``"bearings"`` of ``B`` worlds, (B, n, 3): :class:`BearingSensor` world by world.
+
+    Each running world (``signals["active"]``) draws from its own generator the values its
+    one-world sensor would draw, in order (blocks of steps per generator call,
+    :class:`~hmas.control.formation.common.NoiseBlocks`); stopped worlds get noise-free
+    bearings (never recorded). Call :meth:`finish` after the run to leave every generator as
+    the one-world run leaves it.
+    """
+
+    period: float
+    target: np.ndarray
+    cov: np.ndarray
+    rngs: Sequence[np.random.Generator]
+    model: str = "exp"
+    name: str = "bearings"
+
+    def __post_init__(self) -> None:
+        if self.model not in NOISE_MODELS:
+            raise InvalidConfigError(f"unknown noise model {self.model!r}; accepted: "
+                                     f"{', '.join(NOISE_MODELS)}")
+        self._blocks = NoiseBlocks(self.rngs, (self.cov.shape[0], 3))
+        w, V = np.linalg.eigh(self.cov)
+        self._L = V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        idx = np.flatnonzero(signals["active"])
+        b = bearing_function(self.target, x)
+        z = self._blocks.draw3(idx).transpose(1, 2, 0)  # (k, n, 3)
+        b[idx] = _perturb_drawn(b[idx], self._L, z, self.model)
+        return b
+
+    def finish(self) -> None:
+        """Generators back to the state of the draws consumed."""
+        self._blocks.finish()
+
+
+@dataclass
+class BatchIWLSEstimator(IWLSEstimator):
+    """Stage ``"estimate"`` of ``B`` worlds: Algorithm 1 on the running worlds in one
+    :func:`~hmas.estimation.localization.localize_batch` call, each warm-started at its own
+    previous estimate (the first sample: line initialisation). Returns a
+    :class:`~hmas.estimation.localization.BatchLocalizationResult` over all ``B`` worlds
+    (stopped worlds: NaN, status 0). A world whose localization fails has ``status >= 2``
+    (the one-world loop raises there); :func:`build_active_sensing_batch` stops it. Fields
+    as :class:`IWLSEstimator` (``last``: (B, 3))."""
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> BatchLocalizationResult:
+        idx = np.flatnonzero(signals["active"])
+        B = x.shape[0]
+        init = None if self.last is None else self.last[idx]
+        r = localize_batch(signals["positions"][idx], signals["bearings"][idx], cov=self.cov,
+                           initial=init, eps=self.eps, max_iter=self.max_iter)
+        est, info = np.full((B, 3), np.nan), np.full((B, 3, 3), np.nan)
+        its, conv = np.zeros(B, np.int64), np.zeros(B, bool)
+        status, p0 = np.zeros(B, np.int64), np.full((B, 3), np.nan)
+        est[idx], info[idx], its[idx], conv[idx] = r.estimate, r.information, r.iterations, \
+            r.converged
+        status[idx], p0[idx] = r.status, r.initial
+        if self.last is None:
+            self.last = np.full((B, 3), np.nan)
+        ok = idx[r.ok]
+        self.last[ok] = est[ok]
+        return BatchLocalizationResult(estimate=est, information=info, iterations=its,
+                                       converged=conv, status=status, initial=p0)
+
+
+@dataclass
+class BatchActiveSensingController(ActiveSensingController):
+    """Controller ``"velocity"`` of ``B`` worlds (B, n, 3) [m/s]:
+    :func:`~hmas.control.active_sensing.active_sensing_control_batch` on the running worlds
+    with an estimate; zero for the others. Fields as :class:`ActiveSensingController`."""
+
+    def step(self, t: float, signals: dict) -> np.ndarray:
+        est: BatchLocalizationResult = signals["estimate"]
+        x = signals["positions"]
+        u = np.zeros_like(x)
+        idx = np.flatnonzero(signals["active"] & est.ok)
+        if idx.size:
+            u[idx] = active_sensing_control_batch(est.estimate[idx], x[idx], self.gain,
+                                                  cov=self.cov, reward=self.reward)
+        return u
+
+
+def _check_batch_inputs(seekers0: Any, target: Any, rngs: Any) -> tuple[np.ndarray, np.ndarray]:
+    rngs = list(rngs)
+    if not rngs or not all(isinstance(g, np.random.Generator) for g in rngs):
+        raise InvalidInputError("rngs must be a non-empty sequence of numpy.random.Generator, "
+                                "one per world")
+    p = np.array(seekers0, dtype=float)
+    if p.ndim == 2:
+        p = np.broadcast_to(p, (len(rngs),) + p.shape).copy()
+    if p.ndim != 3 or p.shape[0] != len(rngs) or p.shape[2] != 3 or p.shape[1] < 2:
+        raise InvalidInputError(f"seekers0 must be shaped (n, 3) or (B, n, 3) with n >= 2 and "
+                                f"B = len(rngs) = {len(rngs)}, got {np.shape(seekers0)}")
+    _check_inputs(p[0], target, rngs[0])
+    if not np.all(np.isfinite(p)):
+        raise InvalidInputError("seekers0 must be finite positions [m]")
+    return p, np.asarray(target, dtype=float)
+
+
+def build_active_sensing_batch(seekers0: Any, target: Any, rngs: Sequence[np.random.Generator],
+                               sigma: Any = None, cov: Any = None,
+                               params: ActiveSensingParams | None = None) -> BatchSimulation:
+    """``B = len(rngs)`` independent active-sensing loops as one
+    :class:`~hmas.sim.engine.BatchSimulation` (not yet run).
+
+    World ``b`` is the loop of :func:`build_active_sensing` with ``rngs[b]`` and
+    ``seekers0[b]`` (or the same ``seekers0`` (n, 3) for all): state (B, n, 3), one
+    vectorised step of sensing, estimation and control for all running worlds. A world whose
+    Algorithm 1 fails stops with the event ``"localization_failed"`` (the one-world loop raises
+    there). Probe channels as :func:`build_active_sensing`, rows per world.
+    """
+    params = params or ActiveSensingParams()
+    p, pt = _check_batch_inputs(seekers0, target, rngs)
+    B, n = p.shape[:2]
+    C = noise_covariances(n, sigma, cov)
+    T = params.period
+
+    def probe(t: float, x: np.ndarray, sig: dict) -> dict:
+        res: BatchLocalizationResult = sig["estimate"]
+        ok = np.flatnonzero(sig["active"] & res.ok)
+        H = res.information
+        J, cond, rew = np.full(B, np.nan), np.full(B, np.nan), np.full(B, np.nan)
+        if ok.size:
+            J[ok] = np.linalg.det(H[ok])
+            cond[ok] = condition_number(np.linalg.inv(H[ok]))
+            rew[ok] = reward_value(H[ok], params.reward)
+        Ht = information_matrix(pt, x, cov=C)
+        with np.errstate(divide="ignore", invalid="ignore"):  # a failed world's singular Ht
+            Jt, ct = np.linalg.det(Ht), condition_number(Ht)
+        return {"t": np.full(B, t), "seekers": x, "estimate": res.estimate,
+                "bearings": sig["bearings"], "J_estimate": J, "cond_estimate": cond,
+                "reward": rew, "iterations": res.iterations, "converged": res.converged,
+                "J_true": Jt, "cond_true": ct}
+
+    return BatchSimulation(
+        OdePlant(single_integrator, None, T, method="euler"), p,
+        stages=[SeekerPositions(T), BatchBearingSensor(T, pt, C, list(rngs), params.noise_model),
+                BatchIWLSEstimator(T, C, params.eps, params.max_iter)],
+        controllers=[BatchActiveSensingController(T, params.gain, C, params.reward)],
+        probes=[Probe(probe, T)],
+        events=[Event("localization_failed", lambda t, x, sig: sig["estimate"].status >= 2)])
+
+
+def run_active_sensing_batch(seekers0: Any, target: Any, rngs: Sequence[np.random.Generator],
+                             sigma: Any = None, cov: Any = None,
+                             params: ActiveSensingParams | None = None,
+                             seeds: Sequence[int] | None = None) -> list[ActiveSensingResult]:
+    """``B`` closed loops of :func:`run_active_sensing` in one batched run.
+
+    Parameters are those of :func:`build_active_sensing_batch`; ``seeds`` (length B) are
+    recorded in the results. World ``b`` gives the result of
+    ``run_active_sensing(seekers0[b], target, rngs[b], ...)`` to rounding (Algorithm 1 sums
+    its normal equations per seeker instead of the stacked 3n x 3n product; tested to 1e-12)
+    and leaves ``rngs[b]`` in the same state. A failed world's result ends at its stop
+    (``stop_reason`` ``"localization_failed"``).
+    """
+    params = params or ActiveSensingParams()
+    if seeds is not None and len(seeds) != len(rngs):
+        raise InvalidInputError(f"seeds must have one entry per world ({len(rngs)}), got "
+                                f"{len(seeds)}")
+    sim = build_active_sensing_batch(seekers0, target, rngs, sigma, cov, params)
+    out = sim.run(params.steps * params.period, final_sample=True)
+    sim.stages[1][0].finish()
+    results = []
+    for b in range(out.n_worlds):
+        w = out.world(b)
+        results.append(_result(w.records, target, None if seeds is None else int(seeds[b]),
+                               w.stop_reason, sigma, cov))
+    return results
 
 
 @dataclass(frozen=True)
