@@ -53,8 +53,8 @@ def count_test(count: int, n: int, alpha: float = ALPHA) -> ClaimTest | None:
     return ClaimTest("observed count over every run (target 0)", int(n), float(count),
                      0.0 if count == 0 else 1.0, 1.0 if count == 0 else 0.0, alpha,
                      ci=(float(ci.low), float(ci.high)),
-                     detail=f"{count} of {n} runs; any occurrence fails the target; rate "
-                            f"CI {1 - alpha:g} (Clopper-Pearson) [{ci.low:.3g}, {ci.high:.3g}]")
+                     detail=f"{count} of {n} runs; any occurrence fails the target; CI: "
+                            f"the rate's two-sided Clopper-Pearson interval at {1 - alpha:g}")
 
 
 def _nominal(c: dict) -> bool:
@@ -130,7 +130,8 @@ def _info_rows(results: dict) -> list:
                             "thesis controller): success rate", "§5.4.4 conditions",
                             "", c["success_rate"], key=f"cells[{k}].success_rate",
                             note=f"{c['successes']}/{c['runs']}; touchdown error mean "
-                                 f"{_g(c['touchdown_error_m_mean'])} m; outcomes "
+                                 f"{_g(c['touchdown_error_m_mean'])} m, fastest touchdown "
+                                 f"{_g(c['touchdown_speed_mps_max'])} m/s; outcomes "
                                  f"{c['outcomes']}"))
     groups: dict[str, list] = {}
     for c in results["cells"]:
@@ -141,9 +142,11 @@ def _info_rows(results: dict) -> list:
         k, n, m = pooled(cs, lambda c: True)
         o = {key: sum(c["outcomes"][key] for c in cs) for key in cs[0]["outcomes"]}
         what = "fault-free cells" if cs[0]["fault"] == "none" else "fault cell(s)"
+        vz = [c["touchdown_speed_mps_max"] for c in cs if c["touchdown_speed_mps_max"]]
         out.append(info(f"{label}: success rate over its {what}", _SRC, "", k / n if n else None,
                         note=f"{k}/{n} in {m} cells; outcomes {o}; untyped "
-                             f"{sum(c['untyped'] for c in cs)}"))
+                             f"{sum(c['untyped'] for c in cs)}; fastest touchdown "
+                             f"{_g(max(vz) if vz else None)} m/s"))
     ex = sum(c["fov_exits"] for c in results["cells"])
     rec = sum(c["fov_recoveries"] for c in results["cells"])
     out.append(info("camera field of view: exits / recoveries over every run", _SRC, "",
