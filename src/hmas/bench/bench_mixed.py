@@ -5,6 +5,9 @@ mixed measurements (:func:`mixed_framework`: bearings on out-degree 4, a distanc
 edge in four, an angle at every agent); a run whose framework is not found rigid raises, so
 the row cannot pass by computing the wrong answer fast. Target 5 s.
 
+``rigidity_mixed_heading_n1000``: the same with a relative heading on every fourth edge
+(offset by two from the distances), so all four kinds are present; target 5 s.
+
 ``network_localization_step_n1000``: one distributed bearing-only localization update
 (:func:`hmas.estimation.network_localization.localization_step` with the operator built once)
 for 1000 agents on the same graph; target 10 ms.
@@ -25,21 +28,23 @@ from hmas.rigidity import GeneralizedFramework, MixedSensing, analyze
 __all__ = ["mixed_framework"]
 
 
-def mixed_framework(n: int, seed: int = 0) -> GeneralizedFramework:
+def mixed_framework(n: int, seed: int = 0, headings: bool = False) -> GeneralizedFramework:
     """:func:`hmas.bench.bench_rigidity.random_sparse_framework` (bearings, out-degree 4)
     with a distance on every fourth edge and, at every agent, the angle between its first two
-    sensed neighbours."""
+    sensed neighbours; with ``headings``, a relative heading on every fourth edge from the
+    third."""
     fw = random_sparse_framework(n, 4, seed)
     e = fw.graph.edges
     dist = e[::4]
     first = np.flatnonzero(np.r_[True, e[1:, 0] != e[:-1, 0]])
     ang = np.column_stack([e[first, 0], e[first, 1], e[first + 1, 1]])
-    return fw.with_sensing(MixedSensing(n, dist, ang))
+    head = e[2::4] if headings else None
+    return fw.with_sensing(MixedSensing(n, dist, ang, head))
 
 
-def _setup_rigidity(n: int):
+def _setup_rigidity(n: int, headings: bool = False):
     def setup(quick: bool):
-        fw = mixed_framework(n)
+        fw = mixed_framework(n, headings=headings)
 
         def run() -> dict:
             t0 = time.perf_counter()
@@ -73,6 +78,12 @@ register_benchmark(Benchmark(
     repeat=3, quick_repeat=1, warmup=0,
     description="IBR test (sparse) of 1000 fully actuated agents: bearings (out-degree 4), "
                 "distances on 1/4 of the edges, one angle per agent",
+))
+register_benchmark(Benchmark(
+    name="rigidity_mixed_heading_n1000", setup=_setup_rigidity(1000, True), unit="s",
+    target=5.0, repeat=3, quick_repeat=1, warmup=0,
+    description="the same IBR test with a relative heading on 1/4 of the edges (bearing, "
+                "distance, angle and heading rows)",
 ))
 register_benchmark(Benchmark(
     name="network_localization_step_n1000", setup=_setup_step(1000), unit="s", target=0.01,

@@ -325,14 +325,15 @@ def heading_jacobian(fw: GeneralizedFramework, edges=None, dense: bool = False):
     k = len(e)
     a_i, a_j = heading_rate_gradients(Q) if k else (np.zeros((0, 3)), np.zeros((0, 3)))
     _, off_o = command_offsets(fw)
-    rows, cols, vals = [], [], []
-    for agents, grad in ((e[:, 0], a_i), (e[:, 1], a_j)):
-        for r, (a, g) in enumerate(zip(agents, grad)):
-            act = fw.actuation[a]
-            rows += [r] * act.c_o
-            cols += list(range(off_o[a], off_o[a] + act.c_o))
-            vals += list(g @ act.S_o)
-    J = sp.csr_matrix((vals, (rows, cols)), shape=(k, fw.c))
+    So = np.zeros((fw.n, 3, 3))  # S_o padded to 3 columns
+    for a, act in enumerate(fw.actuation):
+        So[a, :, :act.c_o] = act.S_o
+    agents = np.concatenate([e[:, 0], e[:, 1]])
+    vals = np.einsum("ki,kij->kj", np.concatenate([a_i, a_j]), So[agents])
+    cols = off_o[agents][:, None] + np.arange(3)[None, :]
+    valid = np.arange(3)[None, :] < fw.c_o[agents][:, None]
+    rows = np.broadcast_to(np.concatenate([np.arange(k), np.arange(k)])[:, None], vals.shape)
+    J = sp.csr_matrix((vals[valid], (rows[valid], cols[valid])), shape=(k, fw.c))
     J.sum_duplicates()
     return J.toarray() if dense else J
 
