@@ -142,3 +142,25 @@ def test_file_heading_syntax_and_cli_json(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["rows_by_measure"] == {"bearing": 0, "distance": 3, "angle": 0, "heading": 2}
     assert out["infinitesimally_rigid"] and out["trivial_dim"] == 4
+
+
+def test_heading_jacobian_with_custom_selection_matrices():
+    from hmas.rigidity.framework import Actuation
+
+    rng = np.random.default_rng(9)
+    acts = (Actuation(np.eye(3), np.eye(3)[:, [0, 2]]), Actuation(np.eye(3)[:, :2],
+                                                                  np.eye(3)[:, [1]]),
+            Actuation(np.eye(3), np.eye(3)), Actuation(np.eye(3), np.eye(3)[:, [2]]))
+    q = rng.standard_normal((4, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    s = MixedSensing(4, np.zeros((0, 2)), np.zeros((0, 3)), [[0, 1], [1, 2], [3, 0], [2, 3]])
+    fw = GeneralizedFramework(SensingGraph.from_edges(4, [(0, 1), (1, 2), (2, 3)]),
+                              rng.uniform(-2, 2, (4, 3)), q, acts, sensing=s)
+    J = heading_jacobian(fw, dense=True)
+    for _ in range(3):
+        delta = rng.standard_normal(fw.c)
+        fd = (headings(_moved(fw, delta, 1e-6)) - headings(_moved(fw, -delta, 1e-6))) / 2e-6
+        np.testing.assert_allclose(J @ delta, fd, rtol=1e-6, atol=1e-8)
+    M, _ = mixed_rigidity_matrix(fw, dense=True)
+    T = mixed_trivial_motions(fw)
+    assert np.linalg.norm(M @ T) <= 1e-9 * np.linalg.norm(M)
