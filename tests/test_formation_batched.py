@@ -162,3 +162,103 @@ def test_sum_rows_is_numpy_sum_bit_for_bit():
         assert np.array_equal(sum_rows(a), ref), n
     b = rng.standard_normal((20, 7, 3)) ** 2
     assert np.array_equal(sum_rows(b), np.array([np.sum(x) for x in b]))
+
+
+def _bits(a):
+    return np.ascontiguousarray(a).view(np.int64)
+
+
+def test_component_first_helpers_equal_their_one_world_twins_bit_for_bit():
+    """dot3 / matvec3 / matTvec3 / matTmat3 / cross3 / rotations3 / sinc / step_poses3 give
+    the bits of the einsum / row-major functions the one-world loop uses (signed zeros,
+    tiny and huge magnitudes included)."""
+    from hmas.models.kinematics import (
+        cross,
+        cross3,
+        dot3,
+        matTmat3,
+        matTvec3,
+        matvec3,
+        rotations,
+        rotations3,
+        sinc,
+        step_poses,
+        step_poses3,
+    )
+
+    rng = np.random.default_rng(5)
+    K = 20000
+    a = rng.standard_normal((K, 3)) * 10.0 ** rng.uniform(-8, 8, (K, 3))
+    b = rng.standard_normal((K, 3)) * 10.0 ** rng.uniform(-8, 8, (K, 3))
+    a[:50] = rng.choice([0.0, -0.0, 1.0], (50, 3))
+    M = rng.standard_normal((K, 3, 3)) * 10.0 ** rng.uniform(-4, 4, (K, 3, 3))
+    N = rng.standard_normal((K, 3, 3))
+    a3, b3 = a.T.copy(), b.T.copy()
+    M3, N3 = M.transpose(1, 2, 0).copy(), N.transpose(1, 2, 0).copy()
+    assert np.array_equal(_bits(dot3(a3, b3)), _bits(np.einsum("ki,ki->k", a, b)))
+    assert np.array_equal(_bits(matvec3(M3, a3).T), _bits(np.einsum("nij,nj->ni", M, a)))
+    assert np.array_equal(_bits(matTvec3(M3, a3).T), _bits(np.einsum("nji,nj->ni", M, a)))
+    assert np.array_equal(_bits(matTmat3(M3, N3).transpose(2, 0, 1)),
+                          _bits(np.einsum("kji,kjl->kil", M, N)))
+    assert np.array_equal(_bits(cross3(a3, b3).T), _bits(cross(a, b)))
+    q = rng.standard_normal((K, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[:40] = rng.choice([0.0, -0.0, 1.0, -1.0], (40, 4))
+    assert np.array_equal(_bits(rotations3(q.T.copy()).transpose(2, 0, 1)),
+                          _bits(rotations(q)))
+    x = np.concatenate([[0.0, -0.0], rng.uniform(-3, 3, 1000)])
+    assert np.array_equal(_bits(sinc(x)), _bits(np.sinc(x)))
+    n = 300
+    p = rng.uniform(-5, 5, (n, 3))
+    q = q[100:100 + n].copy()
+    v = rng.standard_normal((n, 3))
+    w = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-6, 1, (n, 1))  # small angles too
+    planar = rng.random(n) < 0.3
+    R = rotations(q)
+    p1, q1 = step_poses(p, q, v, w, 0.05, planar, R)
+    p3, q3 = step_poses3(p.T.copy(), q.T.copy(), v.T.copy(), w.T.copy(), 0.05, planar,
+                         R.transpose(1, 2, 0).copy())
+    assert np.array_equal(_bits(p3.T), _bits(p1)) and np.array_equal(_bits(q3.T), _bits(q1))
+
+
+def test_noise_blocks_serve_the_step_by_step_draws_and_restore_the_generators():
+    """NoiseBlocks gives each world the normals of its own step-by-step calls and, after
+    finish(), leaves each generator where the step-by-step calls would have."""
+    from hmas.control.formation.common import NoiseBlocks
+
+    m, steps = 5, [3, 70, 129]
+    rngs = [np.random.default_rng(s) for s in range(3)]
+    ref = [np.random.default_rng(s) for s in range(3)]
+    nb = NoiseBlocks(rngs, (m, 3), block=64)
+    for k in range(max(steps)):
+        idx = np.array([b for b in range(3) if k < steps[b]])
+        z = nb.draw3(idx)
+        assert z.shape == (3, len(idx), m)
+        for c, b in enumerate(idx):
+            assert np.array_equal(z[:, c].T, ref[b].standard_normal((m, 3)))
+    nb.finish()
+    for r, rr in zip(rngs, ref):
+        assert r.bit_generator.state == rr.bit_generator.state
+        assert r.standard_normal() == rr.standard_normal()
+    with pytest.raises(InvalidInputError):
+        NoiseBlocks(rngs, (m,))
+
+
+def test_batch_leaves_each_generator_as_the_one_world_run():
+    """After a batched run each world's noise generator is in the state its one-world run
+    leaves (the draws of a block beyond the world's stop are undone)."""
+    cfg = _config("SA", 6.0, 3.0)
+    from hmas.scenarios.formation.run import _settings, _streams
+
+    s = cfg["scenario"]
+    team = team_of(s)
+    ctl = _controller(s, team, "SA", float(cfg["gain"]))
+    streams = [_streams(s, team, sd) for sd in (31, 32)]
+    ones = [_streams(s, team, sd) for sd in (31, 32)]
+    from hmas.sim.systems.formation import simulate
+
+    simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams], _settings(s))
+    for st, r in ones:
+        simulate(team, ctl, st, r, _settings(s))
+    for (_, rb), (_, ro) in zip(streams, ones):
+        assert rb.bit_generator.state == ro.bit_generator.state

@@ -41,6 +41,14 @@ __all__ = [
     "commands_to_body_batch",
     "einsum_rows",
     "sum_rows",
+    "dot3",
+    "cross3",
+    "matvec3",
+    "matTvec3",
+    "matTmat3",
+    "rotations3",
+    "sinc",
+    "step_poses3",
     "body_to_commands",
     "project_body",
     "pack_commands",
@@ -156,12 +164,12 @@ def sum_rows(a: np.ndarray) -> np.ndarray:
             res = res + x[:, i]
         return res
     m = n - n % 8
-    r = x[:, :m].reshape(B, m // 8, 8)
-    acc = r[:, 0].copy()
-    for i in range(1, m // 8):
-        acc += r[:, i]
-    res = ((acc[:, 0] + acc[:, 1]) + (acc[:, 2] + acc[:, 3])) + \
-        ((acc[:, 4] + acc[:, 5]) + (acc[:, 6] + acc[:, 7]))
+    acc = x[:, :8] + x[:, 8:16] if m > 8 else x[:, :8].copy()
+    for i in range(16, m, 8):
+        acc += x[:, i:i + 8]
+    acc = acc[:, 0::2] + acc[:, 1::2]  # (a0 + a1), (a2 + a3), (a4 + a5), (a6 + a7)
+    acc = acc[:, 0::2] + acc[:, 1::2]
+    res = acc[:, 0] + acc[:, 1]
     for i in range(m, n):
         res = res + x[:, i]
     return res
@@ -229,6 +237,17 @@ def network_rates(sel: Selection, quaternions: np.ndarray, delta: np.ndarray
     return pose_rates(quaternions, v, w)
 
 
+def _jacobian_coefficients(th2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(1 - cos θ)/θ²`` and ``(θ - sin θ)/θ³`` of the left Jacobian for ``θ² = th2``
+    (series for small ``θ``)."""
+    th = np.sqrt(th2)
+    small = th2 < 1e-8
+    ths = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    return a, b
+
+
 def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
     """Left Jacobian ``J(φ) = I + (1-cos θ)/θ² [φ]x + (θ - sin θ)/θ³ [φ]x²`` (..., 3, 3).
 
@@ -238,11 +257,7 @@ def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
     """
     phi = np.asarray(phi, dtype=float)
     th2 = np.sum(phi * phi, axis=-1)
-    th = np.sqrt(th2)
-    small = th2 < 1e-8
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
-    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    a, b = _jacobian_coefficients(th2)
     K = np.zeros(phi.shape[:-1] + (3, 3))
     K[..., 0, 1] = -phi[..., 2]
     K[..., 0, 2] = phi[..., 1]
@@ -312,11 +327,7 @@ def step_poses(positions: np.ndarray, quaternions: np.ndarray, v: np.ndarray, w:
         R = rotations(quaternions)
     phi = w * dt
     th2 = np.einsum("ki,ki->k", phi, phi)
-    th = np.sqrt(th2)
-    small = th2 < 1e-8
-    ths = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(ths)) / ths**2)
-    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (ths - np.sin(ths)) / ths**3)
+    a, b = _jacobian_coefficients(th2)
     pv = cross(phi, v)
     Jv = v + a[:, None] * pv + b[:, None] * cross(phi, pv)  # J(φ) v
     p_new = positions + dt * np.einsum("nij,nj->ni", R, Jv)
@@ -324,3 +335,131 @@ def step_poses(positions: np.ndarray, quaternions: np.ndarray, v: np.ndarray, w:
         p_new[planar, 2] = positions[planar, 2]
     q_new = quat_integrate(quaternions, w, dt)  # q ∘ exp(ω dt / 2), unit norm
     return p_new, q_new
+
+
+# ------------------------------------------------------- component-first arrays (batched loops)
+# The batched closed loops keep vectors component-first, ``(3, ...)`` (and 3 x 3 matrices as
+# ``(3, 3, ...)``), so that every operation runs over all agents or edges of all worlds in one
+# long loop. Each function below evaluates, element by element, the same IEEE operations in
+# the same order as its one-world (row-major) twin, so both give the same bits.
+
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Dot products of component-first vectors ``(3, ...) -> (...)``, summed
+    ``(a0 b0 + a2 b2) + a1 b1`` onto +0: the order in which numpy's ``einsum("ki,ki->k")``
+    adds the three products of a contiguous row (two SIMD lanes), so the result equals that
+    einsum's (checked bit for bit in the tests)."""
+    p = a * b
+    out = (p[0] + p[2]) + p[1]
+    out += 0.0  # einsum accumulates onto +0: a sum of three -0 is +0 there
+    return out
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products ``a x b`` of component-first vectors (3, ...) (the arithmetic of
+    :func:`cross`)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    np.subtract(a[1] * b[2], a[2] * b[1], out=out[0])
+    np.subtract(a[2] * b[0], a[0] * b[2], out=out[1])
+    np.subtract(a[0] * b[1], a[1] * b[0], out=out[2])
+    return out
+
+
+def matvec3(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M v`` for component-first matrices (3, 3, ...) and vectors (3, ...), each entry
+    summed ``(M_i0 v0 + M_i2 v2) + M_i1 v1`` (numpy's ``einsum("nij,nj->ni")`` order)."""
+    out = (M[:, 0] * v[0] + M[:, 2] * v[2]) + M[:, 1] * v[1]
+    out += 0.0  # as einsum, which accumulates onto +0
+    return out
+
+
+def matTvec3(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``M^T v`` for component-first matrices (3, 3, ...) and vectors (3, ...), summed in
+    order ``j = 0, 1, 2`` (numpy's ``einsum("nji,nj->ni")`` order)."""
+    out = (M[0] * v[0] + M[1] * v[1]) + M[2] * v[2]
+    out += 0.0  # as einsum, which accumulates onto +0
+    return out
+
+
+def matTmat3(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``A^T B`` for component-first matrices (3, 3, ...), summed in order ``j = 0, 1, 2``
+    (numpy's ``einsum("kji,kjl->kil")`` order)."""
+    out = (A[0][:, None] * B[0][None] + A[1][:, None] * B[1][None]) + \
+        A[2][:, None] * B[2][None]
+    out += 0.0  # as einsum, which accumulates onto +0
+    return out
+
+
+# rotations3: R_ab = c_ab (q_u q_v + s_ab q_u' q_v') (+ 1 on the diagonal), components w x y z
+_ROT_IA = np.array([2, 1, 1, 1, 1, 2, 1, 2, 1])
+_ROT_JA = np.array([2, 2, 3, 2, 1, 3, 3, 3, 1])
+_ROT_IB = np.array([3, 0, 0, 0, 3, 0, 0, 0, 2])
+_ROT_JB = np.array([3, 3, 2, 3, 3, 1, 2, 1, 2])
+_ROT_S = np.array([1.0, -1.0, 1.0, 1.0, 1.0, -1.0, -1.0, 1.0, 1.0])
+_ROT_C = np.array([-2.0, 2.0, 2.0, 2.0, -2.0, 2.0, 2.0, 2.0, -2.0])
+_ROT_DIAG = np.array([0, 4, 8])
+
+
+def rotations3(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (3, 3, ...) of component-first unit quaternions (4, ...): the
+    arithmetic of :func:`rotations` (``a - b`` as ``a + (-1) b`` and ``1 - 2 s`` as
+    ``1 + (-2) s``, the same IEEE results) on all nine entries at once."""
+    tail = (1,) * (q.ndim - 1)
+    R = q[_ROT_IA] * q[_ROT_JA]
+    R += q[_ROT_IB] * q[_ROT_JB] * _ROT_S.reshape((9,) + tail)
+    R *= _ROT_C.reshape((9,) + tail)
+    R[_ROT_DIAG] += 1.0
+    return R.reshape((3, 3) + q.shape[1:])
+
+
+def sinc(x: np.ndarray) -> np.ndarray:
+    """``numpy.sinc`` (``sin(π x) / (π x)``) with numpy's own arithmetic, without its
+    generic-input handling."""
+    y = np.pi * x
+    y = np.where(y, y, np.finfo(float).eps)
+    return np.sin(y) / y
+
+
+_QM_SIGN = np.array([1.0, -1.0, -1.0, -1.0, 1.0, 1.0, 1.0, -1.0, 1.0, -1.0, 1.0, 1.0,
+                     1.0, 1.0, -1.0, 1.0])
+# quat_multiply: component c = ((t0 + t1) + t2) + t3 with t = ± p_u q_v (u, v below)
+_QM_P = np.array([[0, 1, 2, 3], [0, 1, 2, 3], [0, 1, 2, 3], [0, 1, 2, 3]])
+_QM_Q = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+
+
+def step_poses3(positions: np.ndarray, quaternions: np.ndarray, v: np.ndarray, w: np.ndarray,
+                dt: float, planar: np.ndarray | None, R: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`step_poses` on component-first arrays: positions, ``v``, ``w`` (3, ...),
+    quaternions (4, ...), ``R`` (3, 3, ...), ``planar`` a bool mask broadcast against the
+    trailing axes; the same arithmetic element by element (the flow of
+    :func:`hmas.geometry.quat_integrate` included). Returns new ``(positions, quaternions)``.
+
+    Raises
+    ------
+    InvalidInputError
+        A non-finite ``dt`` or body rate (as :func:`hmas.geometry.quat_integrate`).
+    """
+    if not dt > 0:
+        raise InvalidInputError(f"time step dt must be > 0, got {dt}")
+    if not (np.isfinite(dt) and np.isfinite(w).all()):
+        raise InvalidInputError(
+            f"quat_integrate needs a finite dt [s] and body rate [rad/s]; got dt={dt!r}")
+    phi = w * dt
+    th2 = dot3(phi, phi)
+    a, b = _jacobian_coefficients(th2)
+    pv = cross3(phi, v)
+    Jv = v + a * pv + b * cross3(phi, pv)
+    p_new = positions + dt * matvec3(R, Jv)
+    if planar is not None:
+        p_new[2] = np.where(planar, positions[2], p_new[2])
+    # quat_integrate: q ∘ [cos(θ/2), (dt/2) sinc(θ/2π) ω], renormalised
+    ww = w * w
+    theta = np.sqrt((ww[0] + ww[1]) + ww[2]) * dt
+    half = 0.5 * theta
+    k = 0.5 * dt * sinc(half / np.pi)
+    dq = np.concatenate([np.cos(half)[None], k * w])
+    t = quaternions[_QM_P] * dq[_QM_Q]
+    t *= _QM_SIGN.reshape((4, 4) + (1,) * (w.ndim - 1))
+    out = ((t[:, 0] + t[:, 1]) + t[:, 2]) + t[:, 3]
+    o2 = out * out
+    return p_new, out / np.sqrt(((o2[0] + o2[1]) + o2[2]) + o2[3])

@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from hmas.errors import DegenerateGeometryError, InvalidInputError
 from hmas.geometry.noise import isotropic_cov, perturb_bearings
 from hmas.geometry.quaternion import quat_to_rotation
-from hmas.models.kinematics import einsum_rows
+from hmas.models.kinematics import dot3, einsum_rows, sinc
 from hmas.rigidity.graph import SensingGraph
 
 __all__ = [
@@ -31,6 +31,8 @@ __all__ = [
     "true_bearings",
     "measure_bearings",
     "measure_bearings_batch",
+    "NoiseBlocks",
+    "measure_bearings3",
     "check_distinct",
 ]
 
@@ -186,3 +188,82 @@ def measure_bearings_batch(b_true: np.ndarray, sigma: float, rngs, active: np.nd
     t = np.sqrt(einsum_rows("ki,ki->k", v, v))[..., None]
     out = np.cos(t) * b_true + np.sinc(t / np.pi) * v
     return out / np.sqrt(einsum_rows("ki,ki->k", out, out))[..., None]
+
+
+class NoiseBlocks:
+    """Standard normal draws of ``B`` generators, ``block`` steps at a time.
+
+    A batched loop draws, at each step, one array of ``shape`` from the generator of every
+    running world. Calling each generator at each step costs one Python call per world and
+    step; here each generator fills ``block`` steps in one call (numpy's normal sampler
+    fills an array value by value from the bit stream, so the values are those of the
+    step-by-step calls, in order) and the steps are served from the buffer.
+    :meth:`finish` puts every generator back in the state the step-by-step calls would have
+    left (the draws beyond those consumed are undone by restoring the state saved before the
+    block and drawing only what was used), so a generator used after the loop continues as
+    after the one-world loop.
+
+    Parameters
+    ----------
+    rngs : sequence of numpy.random.Generator, length B
+    shape : (int, int)
+        Shape ``(m, c)`` of one step's draw of one world, e.g. ``(m, 3)`` for ``m`` bearings.
+    block : int
+        Steps drawn per generator call.
+    """
+
+    def __init__(self, rngs, shape: tuple, block: int = 64) -> None:
+        self.rngs = list(rngs)
+        self.shape = tuple(int(v) for v in shape)
+        if len(self.shape) != 2:
+            raise InvalidInputError(f"NoiseBlocks draws (m, c) arrays per step, got shape "
+                                    f"{shape!r}")
+        self.block = int(block)
+        B = len(self.rngs)
+        # buffer (block, 3, B, m) for shape (m, 3): a step's draw is component-first
+        self._buf = np.empty((self.block, self.shape[-1], B) + self.shape[:-1])
+        self._pos = np.full(B, self.block, dtype=np.int64)
+        self._used = np.zeros(B, dtype=np.int64)
+        self._saved: list = [None] * B
+
+    def draw3(self, idx: np.ndarray) -> np.ndarray:
+        """The next draw of the worlds ``idx`` (k,), component-first: ``(c, k, m)``."""
+        pos = self._pos[idx]
+        for b in idx[pos >= self.block]:
+            r = self.rngs[b]
+            self._saved[b] = r.bit_generator.state
+            z = r.standard_normal((self.block,) + self.shape)
+            self._buf[:, :, b] = z.transpose(0, 2, 1)
+            self._pos[b] = 0
+            self._used[b] = 0
+        pos = self._pos[idx]
+        if len(idx) and (pos == pos[0]).all():
+            out = self._buf[pos[0]][:, idx]
+        else:
+            out = self._buf[pos, :, idx].transpose(1, 0, 2)
+        self._pos[idx] += 1
+        self._used[idx] += 1
+        return np.ascontiguousarray(out)
+
+    def finish(self) -> None:
+        """Leave every generator as if it had drawn only the consumed steps, one by one."""
+        n1 = int(np.prod(self.shape))
+        for b, st in enumerate(self._saved):
+            if st is not None:
+                r = self.rngs[b]
+                r.bit_generator.state = st
+                r.standard_normal(int(self._used[b]) * n1)
+                self._saved[b] = None
+        self._pos[:] = self.block
+
+
+def measure_bearings3(b_true: np.ndarray, sigma: float, z: np.ndarray) -> np.ndarray:
+    """:func:`measure_bearings` (exp model) on component-first bearings ``(3, ...)`` with the
+    standard normal draws ``z`` of the same layout (those the generator would give
+    ``measure_bearings``): the same arithmetic element by element, so the same bits."""
+    n = sigma * z
+    v = n - dot3(n, b_true) * b_true
+    v = v - dot3(v, b_true) * b_true
+    t = np.sqrt(dot3(v, v))
+    out = np.cos(t) * b_true + sinc(t / np.pi) * v
+    return out / np.sqrt(dot3(out, out))

@@ -34,7 +34,11 @@ from hmas.models.kinematics import (
     commands_to_body,
     commands_to_body_batch,
     cross,
+    cross3,
+    dot3,
     einsum_rows,
+    matTvec3,
+    matvec3,
     pack_commands,
     selection_arrays,
 )
@@ -51,6 +55,7 @@ __all__ = [
     "sa_command",
     "sa_command_matrix",
     "sa_command_batch",
+    "sa_command3",
     "check_feasible_shape",
     "validate_bearings",
 ]
@@ -225,8 +230,49 @@ def sa_command(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray, b_star: n
 
 def _apply_op(op, x: np.ndarray) -> np.ndarray:
     """``op @ x[b]`` for every world: op (n, m) dense or sparse, x (B, m, 3) -> (B, n, 3)
-    (one product per world, as in the one-world law, so the results are the same bits)."""
+    (one product per world, as in the one-world law, so the results are the same bits; a
+    dense ``op`` is broadcast by ``matmul``, which makes the same BLAS call per world)."""
+    if isinstance(op, np.ndarray):
+        return np.matmul(op, x)
     return np.stack([op @ xb for xb in x]) if len(x) else np.zeros((0, op.shape[0], 3))
+
+
+def _apply_op3(op, x: np.ndarray) -> np.ndarray:
+    """``op @ x`` of every world on component-first edge vectors: op (n, m), x (3, k, m) ->
+    (3, k, n), by the one-world product of each world (:func:`_apply_op` on the row-major
+    ``(k, m, 3)`` copy: the same BLAS call per world, so the same bits; one product over all
+    worlds at once would let BLAS pick other kernels for other sizes)."""
+    out = _apply_op(op, np.ascontiguousarray(x.transpose(1, 2, 0)))
+    return out.transpose(2, 0, 1)
+
+
+def sa_command3(topo: EdgeTopology, S_p3: np.ndarray, S_o3: np.ndarray, b_meas: np.ndarray,
+                b_star3: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray, k_c: float,
+                scaling: str = "inverse") -> tuple[np.ndarray, np.ndarray]:
+    """:func:`sa_command` of ``k`` worlds on component-first arrays (the batched loop's
+    layout), the same arithmetic element by element.
+
+    Parameters
+    ----------
+    topo : EdgeTopology
+    S_p3, S_o3 : ndarray, shape (3, 3, 1, n)
+        Padded selection matrices, component-first (``sel.S_p.transpose(1, 2, 0)[:, :, None]``).
+    b_meas : ndarray, shape (3, k, m)
+    b_star3 : ndarray, shape (3, 1, m)
+    distances : ndarray, shape (k, m)
+    rel_rot : ndarray, shape (3, 3, k, m)
+
+    Returns
+    -------
+    delta_p, delta_o : ndarray, shape (3, k, n)
+    """
+    wgt = 1.0 / distances if scaling == "inverse" else distances
+    dots = dot3(b_meas, b_star3)
+    g = wgt * (b_star3 - dots * b_meas)
+    t = matTvec3(rel_rot, g)
+    u_p = k_c * (_apply_op3(topo.in_op, t) - _apply_op3(topo.out_op, g))
+    u_o = k_c * _apply_op3(topo.out_op, cross3(b_star3, b_meas))
+    return matTvec3(S_p3, u_p), matTvec3(S_o3, u_o)
 
 
 def sa_command_batch(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray,
@@ -334,6 +380,24 @@ class SAController:
                                   rel_rot, self.params.k_c, self.params.scaling)
         v, w = commands_to_body_batch(self.sel, dp, do)
         return dp, do, v, w
+
+    def step_batch3(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step_batch` on component-first arrays (:func:`sa_command3`): bearings
+        (3, k, m), distances (k, m), ``R_i^T R_j`` (3, 3, k, m) -> ``(δ_p, δ_o, v, w)``, each
+        (3, k, n)."""
+        S_p3, S_o3 = self._sel3()
+        dp, do = sa_command3(self.topo, S_p3, S_o3, b_meas, self.b_star.T[:, None, :],
+                             distances, rel_rot, self.params.k_c, self.params.scaling)
+        return dp, do, matvec3(S_p3, dp), matvec3(S_o3, do)
+
+    def _sel3(self) -> tuple[np.ndarray, np.ndarray]:
+        c = getattr(self, "_sel3_cache", None)
+        if c is None:
+            c = self._sel3_cache = (
+                np.ascontiguousarray(self.sel.S_p.transpose(1, 2, 0)[:, :, None]),
+                np.ascontiguousarray(self.sel.S_o.transpose(1, 2, 0)[:, :, None]))
+        return c
 
     def reset(self) -> None:
         """Stateless: nothing to reset."""

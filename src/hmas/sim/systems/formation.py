@@ -63,8 +63,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from hmas.control.formation.common import (
+    NoiseBlocks,
     check_distinct,
     measure_bearings,
+    measure_bearings3,
     measure_bearings_batch,
 )
 from hmas.control.formation.ma import MAController, MAParams
@@ -73,10 +75,14 @@ from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry.noise import NOISE_MODELS
 from hmas.geometry.quaternion import quat_from_axis_angle, quat_multiply
 from hmas.models.kinematics import (
-    einsum_rows,
+    dot3,
+    matTmat3,
+    matTvec3,
     rotations,
+    rotations3,
     selection_arrays,
     step_poses,
+    step_poses3,
     sum_rows,
 )
 from hmas.rigidity.analysis import require_rigid
@@ -826,7 +832,9 @@ def simulate(team: Team, controller: Any, start: Start, rng: np.random.Generator
 class BatchCommand(NamedTuple):
     """Commands of the worlds ``idx`` (k,) of a batch for one period: padded ``delta_p``,
     ``delta_o`` and body velocities ``v``, ``w`` (k, n, 3), ``norms`` ‖δ‖ per world (k,), and
-    the rotations ``R`` (k, n, 3, 3) of the state they were computed at."""
+    the rotations ``R`` (k, n, 3, 3) of the state they were computed at. The arrays are views
+    of the batched loop's component-first arrays (``delta_p.transpose(2, 0, 1)`` is the
+    contiguous (3, k, n) array)."""
 
     idx: np.ndarray
     delta_p: np.ndarray
@@ -835,6 +843,20 @@ class BatchCommand(NamedTuple):
     w: np.ndarray
     norms: np.ndarray
     R: np.ndarray
+
+
+def _aos(a: np.ndarray) -> np.ndarray:
+    """Component-first (c, k, ...) -> the row-major view (k, ..., c)."""
+    return a.transpose(_AOS[a.ndim])
+
+
+def _soa(a: np.ndarray) -> np.ndarray:
+    """Row-major (k, ..., c) -> the component-first view (c, k, ...)."""
+    return a.transpose(_SOA[a.ndim])
+
+
+_AOS = {d: tuple(range(1, d)) + (0,) for d in range(2, 6)}
+_SOA = {d: (d - 1,) + tuple(range(d - 1)) for d in range(2, 6)}
 
 
 @dataclass(frozen=True)
@@ -846,21 +868,28 @@ class _BatchPosePlant:
     planar: np.ndarray
 
     def step(self, x: np.ndarray, u: BatchCommand, t: float) -> np.ndarray:
-        k, n = len(u.idx), x.shape[1]
-        xa = x[u.idx]
-        p, q = step_poses(xa[..., :3].reshape(k * n, 3), xa[..., 3:].reshape(k * n, 4),
-                          u.v.reshape(k * n, 3), u.w.reshape(k * n, 3), self.dt,
-                          np.tile(self.planar, k), u.R.reshape(k * n, 3, 3))
+        X = np.ascontiguousarray(_soa(x[u.idx]))  # (7, k, n)
+        R = u.R.transpose(2, 3, 0, 1)
+        p, q = step_poses3(X[:3], X[3:], _soa(u.v), _soa(u.w), self.dt,
+                           self.planar if self.planar.any() else None, R)
         out = x.copy()
-        out[u.idx] = np.concatenate([p.reshape(k, n, 3), q.reshape(k, n, 4)], axis=2)
+        out[u.idx] = _aos(np.concatenate([p, q]))
         return out
+
+
+def _sum_flat(a: np.ndarray) -> np.ndarray:
+    """``np.sum`` of each world's (n, c) rows of a component-first (c, k, n) array, (k,)."""
+    c, k, n = a.shape
+    return sum_rows(np.ascontiguousarray(_aos(a)).reshape(k, n * c))
 
 
 @dataclass
 class _BatchGeometry:
-    """:class:`_Geometry` of the running worlds ``idx`` of a batch (compact arrays, k worlds);
-    ``collided`` is a bool mask (k,), ``reasons`` the collision messages per world of the
-    batch (None for the others)."""
+    """:class:`_Geometry` of the running worlds ``idx`` of a batch, component-first: ``R3``
+    (3, 3, k, n), ``b3`` (3, k, mu), ``d`` (k, mu), ``X`` the states (7, k, n); ``collided``
+    a bool mask (k,), ``reasons`` the collision messages per world of the batch (None for
+    the others). ``R``, ``b``, ``p``, ``q``: row-major views (k, n, 3, 3), (k, mu, 3),
+    (k, n, 3), (k, n, 4)."""
 
     src: np.ndarray
     dst: np.ndarray
@@ -870,12 +899,11 @@ class _BatchGeometry:
     def measure(self, t: float, x: np.ndarray, signals: dict) -> dict:
         idx = np.flatnonzero(signals["active"])
         xa = x[idx]
-        k, n, _ = xa.shape
-        p, q = xa[..., :3], xa[..., 3:]
-        R = rotations(q.reshape(k * n, 4)).reshape(k, n, 3, 3)
-        diff = p[:, self.dst] - p[:, self.src]
-        mu = diff.shape[1]
-        d = np.sqrt(einsum_rows("ki,ki->k", diff, diff))
+        X = np.ascontiguousarray(_soa(xa))
+        P, Q = X[:3], X[3:]
+        R3 = rotations3(Q)
+        diff = P[:, :, self.dst] - P[:, :, self.src]
+        d = np.sqrt(dot3(diff, diff))
         coll = d.min(axis=1) <= 1e-9
         reasons: list = [None] * x.shape[0]
         if coll.any():
@@ -883,33 +911,52 @@ class _BatchGeometry:
                 e = int(np.argmin(d[c]))
                 reasons[idx[c]] = f"agents {self.src[e]} and {self.dst[e]} collided"
             d = np.where(coll[:, None], 1.0, d)  # placeholder: those worlds stop now
-        b = einsum_rows("kji,kj->ki", R[:, self.src], diff).reshape(k, mu, 3) / d[..., None]
-        return {"idx": idx, "R": R, "d": d, "b": b, "p": p, "q": q, "collided": coll,
-                "reasons": reasons}
+        b3 = matTvec3(R3[:, :, :, self.src], diff) / d
+        return {"idx": idx, "R3": R3, "d": d, "b3": b3, "X": X, "collided": coll,
+                "reasons": reasons, "R": R3.transpose(2, 3, 0, 1), "b": _aos(b3),
+                "p": xa[..., :3], "q": xa[..., 3:]}
 
 
-@dataclass
 class _BatchBearings:
-    """:class:`_Bearings` of the running worlds: each draws from its own generator."""
+    """:class:`_Bearings` of the running worlds, component-first (3, k, m): each world draws
+    from its own generator (blocks of steps, :class:`NoiseBlocks`), the draws of the
+    one-world run."""
 
-    k_ctl: np.ndarray
-    sigma: float
-    rngs: Sequence[np.random.Generator]
-    model: str
-    name: str = "bearings"
-    period: float = 0.05
+    name = "bearings"
+
+    def __init__(self, k_ctl, sigma, rngs, model, period=0.05):
+        self.k_ctl, self.sigma, self.rngs, self.model = k_ctl, sigma, list(rngs), model
+        self.period = period
+        self.blocks = NoiseBlocks(self.rngs, (len(k_ctl), 3)) if model == "exp" else None
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         g = signals["geometry"]
-        return measure_bearings_batch(g["b"][:, self.k_ctl], self.sigma,
-                                      [self.rngs[i] for i in g["idx"]], ~g["collided"],
-                                      self.model)
+        bt = g["b3"][:, :, self.k_ctl]
+        if self.sigma == 0:
+            return bt
+        live = np.flatnonzero(~g["collided"])
+        if self.blocks is None:
+            out = measure_bearings_batch(_aos(bt), self.sigma,
+                                         [self.rngs[i] for i in g["idx"]], ~g["collided"],
+                                         self.model)
+            return np.ascontiguousarray(_soa(out))
+        if len(live) == len(g["idx"]):
+            return measure_bearings3(bt, self.sigma, self.blocks.draw3(g["idx"]))
+        out = bt.copy()
+        out[:, live] = measure_bearings3(bt[:, live], self.sigma,
+                                         self.blocks.draw3(g["idx"][live]))
+        return out
+
+    def finish(self) -> None:
+        """Generators back to the state of the draws consumed (:meth:`NoiseBlocks.finish`)."""
+        if self.blocks is not None:
+            self.blocks.finish()
 
 
 @dataclass
 class _BatchControl:
     """:class:`_Control` of the running worlds: one vectorised call of a stateless
-    controller with ``step_batch`` (SA), or one stateful controller per world (MA)."""
+    controller with ``step_batch3`` (SA), or one stateful controller per world (MA)."""
 
     controllers: Sequence[Any]
     k_ctl: np.ndarray
@@ -922,21 +969,36 @@ class _BatchControl:
         g = signals["geometry"]
         ok = ~g["collided"]
         d_c = g["d"][:, self.k_ctl]
-        R = g["R"]
-        rel = einsum_rows("kji,kjl->kil", R[:, self.c_src], R[:, self.c_dst])
+        R3 = g["R3"]
+        rel3 = matTmat3(R3[:, :, :, self.c_src], R3[:, :, :, self.c_dst])
         bm = signals["bearings"]
-        if len(self.controllers) == 1:
-            dp, do, v, w = self.controllers[0].step_batch(bm, d_c, rel)
-            for a in (dp, do, v, w):
-                a[~ok] = 0.0
+        if len(self.controllers) == 1 and hasattr(self.controllers[0], "step_batch3"):
+            dp, do, v, w = self.controllers[0].step_batch3(bm, d_c, rel3)
+            if not ok.all():
+                for a in (dp, do, v, w):
+                    a[:, ~ok] = 0.0
+        elif len(self.controllers) == 1:  # a step_batch of row-major arrays
+            out = self.controllers[0].step_batch(
+                np.ascontiguousarray(_aos(bm)), d_c,
+                np.ascontiguousarray(rel3.transpose(2, 3, 0, 1)))
+            dp, do, v, w = (np.ascontiguousarray(_soa(a)) for a in out)
+            if not ok.all():
+                for a in (dp, do, v, w):
+                    a[:, ~ok] = 0.0
         else:
-            dp, do, v, w = (np.zeros(R.shape[:2] + (3,)) for _ in range(4))
+            shape = (3,) + R3.shape[2:]
+            dp, do, v, w = (np.zeros(shape) for _ in range(4))
+            rel = np.ascontiguousarray(rel3.transpose(2, 3, 0, 1))
+            bmr = np.ascontiguousarray(_aos(bm))
             for c in np.flatnonzero(ok):
-                cmd = self.controllers[g["idx"][c]].step(bm[c], d_c[c], rel[c], g["p"][c],
+                cmd = self.controllers[g["idx"][c]].step(bmr[c], d_c[c], rel[c], g["p"][c],
                                                          g["q"][c], self.period)
-                dp[c], do[c], v[c], w[c] = cmd.delta_p, cmd.delta_o, cmd.v, cmd.w
-        norms = np.sqrt(sum_rows(dp ** 2) + sum_rows(do ** 2))
-        return BatchCommand(g["idx"], dp, do, v, w, norms, R)
+                dp[:, c], do[:, c], v[:, c], w[:, c] = cmd.delta_p.T, cmd.delta_o.T, \
+                    cmd.v.T, cmd.w.T
+        k = dp.shape[1]
+        sq = _sum_flat(np.concatenate([dp * dp, do * do], axis=1))
+        norms = np.sqrt(sq[:k] + sq[k:])
+        return BatchCommand(g["idx"], _aos(dp), _aos(do), _aos(v), _aos(w), norms, g["R"])
 
 
 class _BatchSettling:
@@ -944,6 +1006,7 @@ class _BatchSettling:
 
     def __init__(self, B, k_met, bstar, groups, agent_groups, threshold, record):
         self.B, self.k_met, self.bstar, self.groups = B, k_met, bstar, groups
+        self.bstar3 = np.ascontiguousarray(np.asarray(bstar, dtype=float).T[:, None, :])
         self.agent_groups, self.threshold, self.record = agent_groups, threshold, record
         self.n_met = len(k_met)
         self.t_s = np.full(B, np.nan)
@@ -952,35 +1015,42 @@ class _BatchSettling:
         self.k_g = {g: np.zeros(B, dtype=np.int64) for g in groups}
         self.k = np.zeros(B, dtype=np.int64)
 
-    def _full(self, idx: np.ndarray, v: np.ndarray) -> np.ndarray:
-        out = np.zeros(self.B)
-        out[idx] = v
-        return out
-
     def probe(self, t: float, x: np.ndarray, signals: dict) -> dict:
         g = signals["geometry"]
         idx = g["idx"]
         ok = np.zeros(self.B, dtype=bool)
         ok[idx] = ~g["collided"]
-        bk = g["b"][:, self.k_met]
-        c = np.clip(einsum_rows("ki,ki->k", bk, np.broadcast_to(self.bstar, bk.shape)), -1.0, 1.0)
-        err = np.arccos(c)
-        a = self._full(idx, sum_rows(err) / self.n_met)
-        out: dict = {"alpha": a, WORLDS_KEY: ok}
-        new = ok & np.isnan(self.t_s) & (a < self.threshold)
-        self.t_s[new], self.k_s[new] = t, self.k[new]
-        for name, e_idx in self.groups.items():
-            ag = self._full(idx, sum_rows(err[:, e_idx]) / len(e_idx))
-            out[f"alpha_{name}"] = ag
-            new = ok & np.isnan(self.t_g[name]) & (ag < self.threshold)
-            self.t_g[name][new], self.k_g[name][new] = t, self.k[new]
+        err = np.arccos(np.clip(dot3(g["b3"][:, :, self.k_met], self.bstar3), -1.0, 1.0))
+        names = ["alpha"] + [f"alpha_{name}" for name in self.groups]
+        cols = [sum_rows(err) / self.n_met] + [sum_rows(err[:, e_idx]) / len(e_idx)
+                                               for e_idx in self.groups.values()]
         held = signals.get("formation")
         if held is not None:
-            out["norm"] = self._full(held.idx, held.norms)
+            names.append("norm")
+            cols.append(held.norms)
+            hidx = held.idx
+            dp, do = _soa(held.delta_p), _soa(held.delta_o)
             for name, a_idx in self.agent_groups.items():
-                out[f"norm_{name}"] = self._full(held.idx, np.sqrt(
-                    sum_rows(held.delta_p[:, a_idx] ** 2)
-                    + sum_rows(held.delta_o[:, a_idx] ** 2)))
+                k = dp.shape[1]
+                sq = _sum_flat(np.concatenate([dp[:, :, a_idx] ** 2, do[:, :, a_idx] ** 2],
+                                              axis=1))
+                names.append(f"norm_{name}")
+                cols.append(np.sqrt(sq[:k] + sq[k:]))
+        vals = np.zeros((len(cols), self.B))
+        n_alpha = 1 + len(self.groups)
+        vals[:n_alpha, idx] = cols[:n_alpha]
+        if held is not None:
+            vals[n_alpha:, hidx] = cols[n_alpha:]
+        out: dict = dict(zip(names, vals))
+        out[WORLDS_KEY] = ok
+        a = vals[0]
+        new = ok & np.isnan(self.t_s) & (a < self.threshold)
+        if new.any():
+            self.t_s[new], self.k_s[new] = t, self.k[new]
+        for i, name in enumerate(self.groups):
+            new = ok & np.isnan(self.t_g[name]) & (vals[1 + i] < self.threshold)
+            if new.any():
+                self.t_g[name][new], self.k_g[name][new] = t, self.k[new]
         if self.record:
             out["positions"], out["quaternions"] = x[..., :3].copy(), x[..., 3:].copy()
         self.k[ok] += 1
@@ -1003,6 +1073,13 @@ class _BatchSettling:
             t_g={g: t_of(v) for g, v in self.t_g.items()},
             k_g={g: None if np.isnan(self.t_g[g][b]) else int(self.k_g[g][b])
                  for g in self.t_g})
+
+
+def _batch_collisions(t: float, x: Any, signals: dict) -> list | None:
+    """The ``collision`` event of a batch: the per-world reasons, None when no world of this
+    sample collided (the common case, checked without a per-world loop)."""
+    g = signals["geometry"]
+    return g["reasons"] if g["collided"].any() else None
 
 
 def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0: np.ndarray,
@@ -1073,15 +1150,19 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
     for c in ctls:
         c.reset()
     dt = st.dt
-    res = engine_simulate_batch(
-        _BatchPosePlant(dt, ctls[0].sel.planar), np.concatenate([p, q], axis=2), st.horizon,
-        stages=[_BatchGeometry(src, dst, period=dt),
-                _BatchBearings(k_ctl, st.sigma, rngs, st.noise_model, period=dt)],
-        controllers=[_BatchControl(ctls, k_ctl, src[k_ctl], dst[k_ctl], period=dt)],
-        probes=[Probe(tracker.probe)],
-        events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
-                Event("collision", lambda t, x, sig: sig["geometry"]["reasons"])],
-        final_sample=True)
+    noise = _BatchBearings(k_ctl, st.sigma, rngs, st.noise_model, period=dt)
+    try:
+        res = engine_simulate_batch(
+            _BatchPosePlant(dt, ctls[0].sel.planar), np.concatenate([p, q], axis=2),
+            st.horizon,
+            stages=[_BatchGeometry(src, dst, period=dt), noise],
+            controllers=[_BatchControl(ctls, k_ctl, src[k_ctl], dst[k_ctl], period=dt)],
+            probes=[Probe(tracker.probe)],
+            events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
+                    Event("collision", _batch_collisions)],
+            final_sample=True)
+    finally:
+        noise.finish()
     return [_finish(res.world(b), tracker.world(b), dt, groups, agent_groups, st.record)
             for b in range(B)]
 
