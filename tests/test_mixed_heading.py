@@ -6,6 +6,8 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from hmas.cli import main
 from hmas.errors import DegenerateGeometryError, InvalidConfigError, InvalidInputError
@@ -164,3 +166,25 @@ def test_heading_jacobian_with_custom_selection_matrices():
     M, _ = mixed_rigidity_matrix(fw, dense=True)
     T = mixed_trivial_motions(fw)
     assert np.linalg.norm(M @ T) <= 1e-9 * np.linalg.norm(M)
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), domain=st.sampled_from(ORIENTED),
+       bear=st.booleans(), dist=st.booleans())
+def test_random_heading_frameworks_keep_their_trivial_motions(seed, domain, bear, dist):
+    rng = np.random.default_rng(seed)
+    fw = _random(domain, int(rng.integers(3, 7)), rng, bear, dist)
+    M, rows = mixed_rigidity_matrix(fw, dense=True)
+    T = mixed_trivial_motions(fw)
+    assert np.linalg.norm(M @ T) <= 1e-9 * np.linalg.norm(M)
+    rep = analyze(fw)
+    assert rep.kernel_dim >= rep.trivial_dim == T.shape[1]
+    assert rep.rows_by_measure["heading"] == rows["heading"].stop - rows["heading"].start
+
+
+def test_headings_alone_leave_every_position_motion_trivial():
+    fw = _fw("SE2", [[0, 0], [2, 0], [0.5, 1.5]], head=[(0, 1), (1, 2)])
+    rep = analyze(fw)
+    # 6 position dofs + 1 common rotation trivial; the two headings pin the rest
+    assert (rep.trivial_dim, rep.kernel_dim, rep.rank, rep.infinitesimally_rigid) == (
+        7, 7, 2, True)

@@ -32,7 +32,8 @@ any agent; angles keep the similarities of the positions and any attitude; headi
 motion of the positions and a rotation of all frames together (``Q = R_i^T R_j`` does not
 change when every ``R_a`` becomes ``G R_a``). Headings therefore leave the trivial motions of
 bearings unchanged; without bearings they replace "any attitude" by "a common rotation of the
-frames of the agents with orientation". The trivial motions
+frames of the agents with orientation" (and with headings alone every position motion is
+trivial). The trivial motions
 of a mixed framework are the intersection, restricted to what every agent's selection matrices
 admit (as :func:`hmas.rigidity.analysis.trivial_motions`).
 """
@@ -388,6 +389,9 @@ def _ambient_mixed_basis(fw: GeneralizedFramework, kinds: Sequence[str]) -> np.n
     # headings, the frames of the agents with orientation rotate together)
     Tpos = T[:, keep + [4, 5, 6]].copy()
     Tpos[3 * n:] = 0.0
+    if tuple(kinds) == ("heading",):  # headings alone say nothing about positions
+        Tpos = np.zeros((6 * n, 3 * n))
+        Tpos[:3 * n] = np.eye(3 * n)
     if "heading" in kinds:
         att = T[:, [4, 5, 6]].copy()
         att[:3 * n] = 0.0
