@@ -29,7 +29,7 @@ import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry import quat_multiply
-from hmas.models.integrators import rk4_step
+from hmas.models.integrators import on_lists, rk4_step
 
 __all__ = [
     "G",
@@ -285,9 +285,11 @@ def rotor_speeds_from_wrench(f_z: float, tau, params: QuadrotorParams,
     return allocate(f_z, tau, Finv, params)
 
 
-def _rhs(s: list, f_m: float, tx: float, ty: float, tz: float, J: tuple, Ji: tuple) -> list:
-    """(5.3) on Python floats: ``s`` the 13 state values, ``f_m = f_z / m`` [m/s²], torque
-    ``(tx, ty, tz)`` [N m], ``J``/``Ji`` the inertia and its inverse as nested tuples."""
+def _rhs(s: list, u: tuple, _params: object = None) -> list:
+    """(5.3) on Python floats: ``s`` the 13 state values, ``u = (f_m, tx, ty, tz, J, Ji)``
+    with ``f_m = f_z / m`` [m/s²], torque ``(tx, ty, tz)`` [N m], ``J``/``Ji`` the inertia
+    and its inverse as nested tuples (the ``f(x, u, params)`` form of the integrators)."""
+    f_m, tx, ty, tz, J, Ji = u
     _, _, _, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = s
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
     if not 1e-24 < n2 < np.inf:
@@ -351,8 +353,8 @@ def rigid_body_dynamics(x: np.ndarray, wrench: np.ndarray,
     ndarray (13,)
     """
     f, tx, ty, tz = _wrench_list(wrench)
-    return np.array(_rhs(_state_list(x), f / params.mass, tx, ty, tz,
-                         params._J_t, params._Jinv_t))
+    return np.array(_rhs(_state_list(x), (f / params.mass, tx, ty, tz,
+                                          params._J_t, params._Jinv_t)))
 
 
 def quadrotor_dynamics(x: np.ndarray, u: np.ndarray, params: QuadrotorParams) -> np.ndarray:
@@ -376,13 +378,17 @@ def quadrotor_dynamics(x: np.ndarray, u: np.ndarray, params: QuadrotorParams) ->
     return rigid_body_dynamics(x, params.mixer @ u, params)
 
 
+_RK4_LISTS = on_lists(rk4_step)
+
+
 def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams, dt: float,
                    *, wrench: np.ndarray | None = None, normalize: bool = True) -> np.ndarray:
     """One classical RK4 step of (5.3)-(5.4) with the rotor speeds held over the step.
 
-    :func:`hmas.models.integrators.rk4_step` (the one RK4 of hmas) on a fused right-hand side
-    (:func:`_fused_rhs`) that applies the mixer once per step instead of once per stage; the
-    same result as ``rk4_step`` on :func:`quadrotor_dynamics`.
+    :func:`hmas.models.integrators.rk4_step` (the one RK4 of hmas), traced onto Python float
+    lists by :func:`hmas.models.integrators.on_lists`, on the right-hand side (5.3) written on
+    floats with the mixer applied once per step instead of once per stage; the same result
+    as ``rk4_step`` on :func:`quadrotor_dynamics`.
 
     Parameters
     ----------
@@ -412,7 +418,7 @@ def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams
         wrench = params.mixer @ u
     f, tx, ty, tz = _wrench_list(wrench)
     u = (f / params.mass, tx, ty, tz, params._J_t, params._Jinv_t)
-    out = rk4_step(_fused_rhs, np.array(_state_list(x)), u, None, float(dt)).tolist()
+    out = _RK4_LISTS(_rhs, _state_list(x), u, None, float(dt))
     if normalize:
         n = (out[6] ** 2 + out[7] ** 2 + out[8] ** 2 + out[9] ** 2) ** 0.5
         out[6] /= n
@@ -420,13 +426,6 @@ def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams
         out[8] /= n
         out[9] /= n
     return np.array(out)
-
-
-def _fused_rhs(x: np.ndarray, u: tuple, _params: object) -> np.ndarray:
-    """(5.3) for :func:`~hmas.models.integrators.rk4_step`: ``x`` (13,) array, ``u = (f_z/m,
-    τx, τy, τz, J, J⁻¹)`` the wrench and inertia on Python floats, fixed over the step (the
-    mixer is applied once per step, not once per stage)."""
-    return np.array(_rhs(x.tolist(), *u))
 
 
 @dataclass(frozen=True)
