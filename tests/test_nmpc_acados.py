@@ -99,3 +99,34 @@ def test_code_is_cached_and_rebuilt_on_change(cache):
     other = build_solver(double_integrator(N=9), "acados", cache_dir=cache)
     assert other.folder != first.folder and other.rebuilt
     assert str(first.folder).startswith(str(cache))
+
+
+def test_c_step_loop_matches_the_per_stage_path(cache):
+    # The compiled loop (one C call per step) and the per-stage ctypes path set the same
+    # data in the same order, so the iterates are bit for bit the same.
+    d, x0, yref, yN, P = unicycle_case()
+    fast = build_solver(d, "acados", cache_dir=cache)
+    slow = build_solver(d, "acados", cache_dir=cache, options={"c_loop": False})
+    assert fast.c_loop and not slow.c_loop
+    for _ in range(6):
+        sf, ss = fast.step(x0, yref, yN, P), slow.step(x0, yref, yN, P)
+        assert sf.status == 0 and ss.status == 0
+        np.testing.assert_array_equal(sf.X, ss.X)
+        np.testing.assert_array_equal(sf.U, ss.U)
+        x0 = sf.X[1] + 0.01
+    # QP iterations come from acados' statistics table, the same on both paths, > 0
+    assert fast.stats["iterations"] == slow.stats["iterations"]
+    assert min(fast.stats["iterations"]) >= 1
+
+
+def test_solver_options_are_baked_and_checked(cache):
+    from hmas.errors import InvalidConfigError
+
+    d = double_integrator(N=5)
+    with pytest.raises(InvalidConfigError, match="accepted"):
+        build_solver(d, "acados", cache_dir=cache, options={"qp_warm": 1})
+    a = build_solver(d, "acados", cache_dir=cache)
+    b = build_solver(d, "acados", cache_dir=cache, options={"qp_solver_warm_start": 1})
+    assert a.folder != b.folder  # an option baked into the code gets its own folder
+    c = build_solver(d, "acados", cache_dir=cache, options={"c_loop": False})
+    assert c.folder == a.folder  # the step loop is not part of the generated code

@@ -241,7 +241,7 @@ class NmpcSolver:
         else:
             P = as_matrix(params, (d.N + 1, d.n_params), "params", finite=False)
         bad = [name for name, a in (("x0", x0), ("yref", yref), ("yref_N", yref_N),
-                                    ("params", P)) if not np.all(np.isfinite(a))]
+                                    ("params", P)) if not np.isfinite(a).all()]
 
         if not self._initialized:
             if bad:  # nothing to start from yet: a guess with the NaN entries zeroed
@@ -263,9 +263,7 @@ class NmpcSolver:
                 out = self._solve(x0, yref, yref_N, P)
             except Exception as exc:  # noqa: BLE001 - a solver failure must never crash a loop
                 out = SolveOutcome(self.X, self.U, 3, f"exception: {exc}")
-            if out.status == 0 and not (
-                np.all(np.isfinite(out.X)) and np.all(np.isfinite(out.U))
-            ):
+            if out.status == 0 and not (np.isfinite(out.X).all() and np.isfinite(out.U).all()):
                 out = SolveOutcome(self.X, self.U, 2, "NaN in the solution")
 
         fallback = out.status != 0

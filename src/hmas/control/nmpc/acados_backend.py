@@ -57,7 +57,8 @@ INSTALL_HINT = (
 _LIBS = ("libblasfeo.so", "libhpipm.so", "libqpOASES_e.so", "libacados.so")
 _INFTY = 1e9  # acados' ACADOS_INFTY: bounds at or beyond it are inactive
 _OPTIONS = {"shift", "hpipm_mode", "qp_solver_cond_N", "qp_solver_iter_max", "qp_tol",
-            "levenberg_marquardt"}
+            "levenberg_marquardt", "qp_solver_warm_start", "qp_solver_ric_alg",
+            "ext_fun_compile_flags", "c_loop"}
 _loaded: list = []
 _status_cache: tuple[bool, str] | None = None
 
@@ -180,7 +181,18 @@ class AcadosSolver(NmpcSolver):
         ``shift`` (bool, True); ``hpipm_mode`` ("SPEED_ABS" | "SPEED" | "BALANCE" | "ROBUST",
         default "SPEED_ABS"); ``qp_solver_cond_N`` (int, default N: no condensing);
         ``qp_solver_iter_max`` (int, 50); ``qp_tol`` (float, 1e-10);
-        ``levenberg_marquardt`` (float, 0).
+        ``levenberg_marquardt`` (float, 0); ``qp_solver_warm_start`` (0 | 1 | 2, default 0:
+        HPIPM cold-starts each QP); ``qp_solver_ric_alg`` (0 classical | 1 square-root
+        Riccati, default 1); ``ext_fun_compile_flags`` (str, default "-O2": flags of the
+        generated model functions); ``c_loop`` (bool, default True: one C call per step does
+        the per-stage setters, the solve and the getters, see
+        :mod:`hmas.control.nmpc._acados_loop`; False, or no compiler, uses one ctypes call
+        per stage and field).
+
+    Attributes
+    ----------
+    c_loop : bool
+        Whether steps go through the compiled loop.
     """
 
     backend = "acados"
@@ -194,10 +206,12 @@ class AcadosSolver(NmpcSolver):
         from hmas.control.nmpc.casadi_backend import default_cache_dir
 
         root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+        self._cache_root = root
         # the folder name covers the description and every option baked into the code
         import hashlib
 
-        extra = repr(sorted((k, repr(v)) for k, v in opts.items() if k != "shift"))
+        extra = repr(sorted((k, repr(v)) for k, v in opts.items()
+                            if k not in ("shift", "c_loop")))
         extra += _acados_version()
         self._hash = hashlib.sha256(
             (description_hash(desc) + extra).encode()).hexdigest()[:16]
@@ -277,6 +291,9 @@ class AcadosSolver(NmpcSolver):
         # CasADi backend's by as much (measured on examples.double_integrator)
         so.qp_tol = float(self._opts.get("qp_tol", 1e-10))
         so.levenberg_marquardt = float(self._opts.get("levenberg_marquardt", 0.0))
+        so.qp_solver_warm_start = int(self._opts.get("qp_solver_warm_start", 0))
+        so.qp_solver_ric_alg = int(self._opts.get("qp_solver_ric_alg", 1))
+        so.ext_fun_compile_flags = str(self._opts.get("ext_fun_compile_flags", "-O2"))
         so.print_level = 0
         ocp.code_export_directory = str(self.folder / "c_generated_code")
         return ocp
@@ -327,6 +344,45 @@ class AcadosSolver(NmpcSolver):
         self._cfg, self._dims = s.nlp_config, s.nlp_dims
         self._in, self._out = s.nlp_in, s.nlp_out
         self._capsule = s.capsule
+        self._nlp_get = lib.ocp_nlp_get
+        self._nlp_get.argtypes = [c_void_p, c_void_p, c_char_p, c_void_p]
+        self._nlp_solver = s.nlp_solver
+        m, n = self._get_int(b"stat_m"), self._get_int(b"stat_n")
+        self._stat_shape = (n + 1, m)
+        self._stat_buf = np.zeros((n + 1) * max(m, 1))
+        self._loop = None
+        if self._opts.get("c_loop", True):
+            from hmas.control.nmpc._acados_loop import load_rti_loop
+
+            self._loop = load_rti_loop(self._cache_root)
+        self.c_loop = self._loop is not None
+        if self._loop is not None:
+            def addr(f):
+                return ctypes.cast(f, c_void_p).value
+
+            self._loop_fn = (c_void_p * 6)(
+                addr(self._cons_set), addr(self._cost_set), addr(self._out_set),
+                addr(self._out_get), addr(self._upd_p), addr(self._solve_c))
+            self._loop_ctx = (c_void_p * 5)(
+                self._cfg, self._dims, self._in, self._out, self._capsule)
+            d = self.desc
+            self._loop_dim = (c_int * 6)(d.N, d.nx, d.nu, d.ny, d.ny_terminal, d.n_params)
+            self._p_dummy = np.zeros(1)
+
+    def _get_int(self, field: bytes) -> int:
+        buf = np.zeros(1, dtype=np.int64)
+        self._nlp_get(self._cfg, self._nlp_solver, field, buf.ctypes.data)
+        return int(buf[0])
+
+    def _qp_iterations(self) -> int:
+        """QP (HPIPM) iterations of the last solve, from acados' statistics table."""
+        rows, m = self._stat_shape
+        used = min(m, self._get_int(b"sqp_iter") + 1)
+        if rows < 3 or used < 1:
+            return 0
+        self._nlp_get(self._cfg, self._nlp_solver, b"statistics", self._stat_buf.ctypes.data)
+        row = self._stat_buf[2 * used: 3 * used].tolist()
+        return int(sum(v for v in row if v == v))  # NaN-free sum (unused entries are NaN)
 
     # ------------------------------------------------------------------ solve
     def _set(self, fn, target, k: int, field: bytes, arr: np.ndarray) -> None:
@@ -343,10 +399,8 @@ class AcadosSolver(NmpcSolver):
     def _solve(self, x0, yref, yref_N, P) -> SolveOutcome:
         d = self.desc
         N = d.N
-        cin, cout = self._in, self._out
+        cin = self._in
         x0c = np.ascontiguousarray(x0, dtype=float)
-        self._set(self._cons_set, cin, 0, b"lbx", x0c)
-        self._set(self._cons_set, cin, 0, b"ubx", x0c)
         if self._dirty_w:
             Wc = np.asfortranarray(self.W / d.Ts).ravel(order="F")
             WNc = np.asfortranarray(self.W_terminal).ravel(order="F")
@@ -365,22 +419,37 @@ class AcadosSolver(NmpcSolver):
                     self._set(self._cons_set, cin, k, b"lbx", lbx)
                     self._set(self._cons_set, cin, k, b"ubx", ubx)
             self._dirty_b = False
-        self._set_rows(self._cost_set, cin, 0, b"yref", np.ascontiguousarray(yref, dtype=float))
-        self._set(self._cost_set, cin, N, b"yref", np.ascontiguousarray(yref_N, dtype=float))
+        yref_c = np.ascontiguousarray(yref, dtype=float)
+        yref_Nc = np.ascontiguousarray(yref_N, dtype=float)
+        Pc = np.ascontiguousarray(P, dtype=float) if d.n_params else self._p_dummy
+        Xn = np.array(self.X, dtype=float, order="C")
+        Un = np.array(self.U, dtype=float, order="C")
+        if self._loop is not None:
+            status = int(self._loop(self._loop_fn, self._loop_ctx, self._loop_dim,
+                                    x0c.ctypes.data, yref_c.ctypes.data, yref_Nc.ctypes.data,
+                                    Pc.ctypes.data, Xn.ctypes.data, Un.ctypes.data))
+        else:
+            status = self._solve_stagewise(x0c, yref_c, yref_Nc, Pc, Xn, Un)
+        iters = self._qp_iterations()
+        if status != 0:
+            return SolveOutcome(self.X, self.U, 1, f"acados status {status}", iters)
+        return SolveOutcome(Xn, Un, 0, "success (acados status 0)", iters)
+
+    def _solve_stagewise(self, x0, yref, yref_N, P, X, U) -> int:
+        """The per-stage path (one ctypes call per stage and field); ``X``, ``U`` in/out."""
+        d = self.desc
+        cin, cout = self._in, self._out
+        self._set(self._cons_set, cin, 0, b"lbx", x0)
+        self._set(self._cons_set, cin, 0, b"ubx", x0)
+        self._set_rows(self._cost_set, cin, 0, b"yref", yref)
+        self._set(self._cost_set, cin, d.N, b"yref", yref_N)
         if d.n_params:
-            Pc = np.ascontiguousarray(P, dtype=float)
-            for k in range(N + 1):
-                self._upd_p(self._capsule, k, Pc[k].ctypes.data_as(POINTER(c_double)),
+            for k in range(d.N + 1):
+                self._upd_p(self._capsule, k, P[k].ctypes.data_as(POINTER(c_double)),
                             d.n_params)
-        X = np.ascontiguousarray(self.X, dtype=float)
-        U = np.ascontiguousarray(self.U, dtype=float)
         self._set_rows(self._out_set, cout, 0, b"x", X)
         self._set_rows(self._out_set, cout, 0, b"u", U)
         status = int(self._solve_c(self._capsule))
-        Xn = np.empty_like(X)
-        Un = np.empty_like(U)
-        self._set_rows(self._out_get, cout, 0, b"x", Xn)
-        self._set_rows(self._out_get, cout, 0, b"u", Un)
-        if status != 0:
-            return SolveOutcome(self.X, self.U, 1, f"acados status {status}")
-        return SolveOutcome(Xn, Un, 0, "success (acados status 0)", 1)
+        self._set_rows(self._out_get, cout, 0, b"x", X)
+        self._set_rows(self._out_get, cout, 0, b"u", U)
+        return status
