@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 ca = pytest.importorskip("casadi")
@@ -74,3 +76,26 @@ def test_slim_fix_line_names_the_pinned_repair(tmp_path, capsys, monkeypatch):
     checks = doctor.run_checks(cache_dir=tmp_path)
     slim = [c for c in checks if c.name == "slim casadi"]
     assert slim and slim[0].ok is False and slim[0].fix == doctor.repair_command()
+
+
+def test_slim_copy_is_explained_with_one_repair_command(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(doctor, "slim_casadi_in_place", lambda: True)
+    doctor.run_doctor(verbose=False, cache_dir=tmp_path)
+    out = capsys.readouterr().out
+    assert doctor.SLIM_EXPLANATION in out
+    assert f"repair: {doctor.repair_command()}" in out
+
+
+@pytest.mark.skipif(os.environ.get("HMAS_EXPECT_ACADOS") != "1",
+                    reason="set HMAS_EXPECT_ACADOS=1 where the install is meant to give acados "
+                           "(CI's acados stage: a fresh venv with the README's install)")
+def test_one_install_gives_working_acados(tmp_path):
+    # the claim of docs/nmpc.md: a fresh `pip install ".[all]"` leaves PyPI casadi's files
+    # in place and acados usable, without the repair command
+    assert doctor.slim_casadi_in_place() is False
+    checks = {c.name: c for c in doctor.run_checks(cache_dir=tmp_path)}
+    for name in ("casadi", "plugin ipopt", "plugin hpipm", "acados libraries",
+                 "backend casadi", "backend ipopt", "backend acados"):
+        assert checks[name].ok is True, (name, checks[name].text)
+    assert "one C call per step" in checks["backend acados"].text
+    assert "resolves to 'acados'" in checks["auto"].text

@@ -19,9 +19,18 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Check", "repair_command", "run_checks", "run_doctor", "slim_casadi_in_place"]
+__all__ = ["Check", "SLIM_EXPLANATION", "repair_command", "run_checks", "run_doctor",
+           "slim_casadi_in_place"]
 
 _REPAIR = "pip install --force-reinstall --no-deps casadi"
+
+#: Printed when the slim casadi is detected (what happened, before the repair command).
+SLIM_EXPLANATION = (
+    "doctor: the casadi files in site-packages are the slim copy vendored by "
+    "comma-deps-acados (it overwrites PyPI casadi when it is installed into an environment "
+    "that already has casadi, e.g. `pip install \".[all]\"` over an older install; a fresh "
+    "environment gets PyPI's files). One command repairs casadi, ipopt and acados:"
+)
 
 
 @dataclass
@@ -139,6 +148,8 @@ def _acados_checks() -> list[Check]:
                          "found", detail=str(paths["lib"])))
     else:
         text, _, fix = why.partition("; fix: ")
+        if "slim copy" in text:
+            fix = repair_command()
         out.append(Check("acados libraries", False, text, fix or INSTALL_HINT))
     return out
 
@@ -172,10 +183,13 @@ def _backend_checks(cache_dir: Path | None) -> list[Check]:
                              fixes[backend]))
             continue
         agree = ""
+        if getattr(solver, "c_loop", None) is not None:
+            agree += (", one C call per step" if solver.c_loop
+                      else ", per-stage Python calls (the C step loop did not compile)")
         if u_ref is None:
             u_ref = step.u0
         else:
-            agree = f", u0 differs from casadi's by {float(np.abs(step.u0 - u_ref).max()):.1e}"
+            agree += f", u0 differs from casadi's by {float(np.abs(step.u0 - u_ref).max()):.1e}"
         out.append(Check(f"backend {backend}", True,
                          f"backend {backend}: built in {t1 - t0:.2f} s, solved in "
                          f"{1e3 * step.solve_time_s:.2f} ms{agree}"))
@@ -216,6 +230,9 @@ def run_doctor(verbose: bool = False, cache_dir: Path | None = None) -> int:
             print(f"       {c.detail}")
     works = any(c.name == "backend casadi" and c.ok for c in checks)
     fails = sum(1 for c in checks if c.ok is False)
+    if any(c.name == "slim casadi" and c.ok is False for c in checks):
+        print(SLIM_EXPLANATION)
+        print(f"       repair: {repair_command()}")
     print(f"doctor: {'casadi backend works' if works else 'casadi backend does NOT work'}; "
           f"{fails} failure(s)")
     return 0 if works else 1
