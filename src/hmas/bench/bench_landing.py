@@ -2,7 +2,7 @@
 
 * ``nmpc_landing_N50_casadi`` [ms per step]: CasADi Gauss-Newton RTI + HPIPM. Target 3 ms.
 * ``nmpc_landing_N50_acados`` [ms per step]: acados SQP_RTI (skipped when acados is not
-  usable here). Target 1 ms.
+  usable here). Target 0.5 ms (issue 18).
 * ``nmpc_landing_N50_ipopt`` [ms per solve]: the same problem solved to convergence by IPOPT
   (the baseline of both; the harness reports ``baseline / median``).
 * ``landing_plant_realtime`` [x real time, higher is better]: the plant path of the landing
@@ -14,7 +14,8 @@
 Each call advances a tracking-like sequence of states (the UAV oscillating around the hover
 point over the target, tilted, with a moving reference) so warm starts are realistic; the
 reported value is the solver's own step time (``NmpcStep.solve_time_s``), references built
-outside the timing.
+outside the timing. The NMPC rows' ``extra`` has ``qp_iter``, ``mflop_qp`` and ``gflop_s``
+(estimated QP flops and rate, see :func:`hmas.control.nmpc.flops.step_flop_summary`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ import numpy as np
 from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
 from hmas.control.landing.controller import build_landing_solver
 from hmas.control.landing.ocp import LandingWeights, landing_ocp
+from hmas.control.nmpc.flops import qp_flops_per_iteration, step_flop_summary
 from hmas.errors import BackendUnavailableError
 from hmas.geometry import quat_from_axis_angle
 from hmas.models.quadrotor import (
@@ -46,6 +48,9 @@ def landing_step_fn(backend: str, disturbance: bool = False):
     except BackendUnavailableError as err:
         raise SkipBenchmark(str(err)) from err
     N = desc.N
+    fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, solver.backend)
+           if solver.backend in ("acados", "casadi") else None)
+    times: list[float] = []
     yref = np.zeros((N, desc.ny))
     yref[:, 7] = veh.mass * G
     params = np.zeros((N + 1, desc.n_params))
@@ -64,14 +69,18 @@ def landing_step_fn(backend: str, disturbance: bool = False):
         yref[:, 2] = 2.0
         yN = np.array([0, 0, 2.0, 0, 0, 0, 0.0])
         st = solver.step(x0, yref, yN, params)
-        return 1e3 * st.solve_time_s
+        if fpi is None:
+            return 1e3 * st.solve_time_s
+        times.append(1e3 * st.solve_time_s)
+        its = solver.stats["iterations"][-len(times):]
+        return {"value": 1e3 * st.solve_time_s, **step_flop_summary(times, its, fpi)}
 
     return fn
 
 
 for _name, _backend, _target, _rep, _qrep in (
     ("nmpc_landing_N50_casadi", "casadi", 3.0, 200, 40),
-    ("nmpc_landing_N50_acados", "acados", 1.0, 200, 40),
+    ("nmpc_landing_N50_acados", "acados", 0.5, 200, 40),
     ("nmpc_landing_N50_ipopt", "ipopt", None, 10, 3),
 ):
     register_benchmark(Benchmark(

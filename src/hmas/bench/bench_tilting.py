@@ -4,7 +4,13 @@ same OCP solved to convergence by IPOPT, and the real-time factor of the plant +
 The NMPC steps are timed inside a closed loop on trajectory 2 (the state, references and
 warm start change every sample, as in the experiment): ``setup`` builds the solver and the
 plant and runs 50 warm-up samples; each timed call advances one 10 ms sample and returns the
-wall time of the solver step alone [ms].
+wall time of the solver step alone [ms]. Each NMPC row's ``extra`` has ``qp_iter`` (mean QP
+iterations per step), ``mflop_qp`` (estimated flops of the step's QP,
+:func:`hmas.control.nmpc.flops.step_flop_summary`) and ``gflop_s``
+(``mflop_qp`` over the median step time so far; the step also linearizes, so this is a lower
+bound of the rate inside the QP). ``matmul_peak_gflops_1thread`` measures the machine's
+single-thread float64 matrix-product rate (NumPy's BLAS, one thread, in a subprocess), the
+limit to compare the NMPC rows with (the solvers are single-threaded).
 """
 
 from __future__ import annotations
@@ -15,11 +21,56 @@ import numpy as np
 
 from hmas.bench.harness import Benchmark, register_benchmark
 
-__all__ = ["nmpc_step_setup", "plant_realtime_setup"]
+__all__ = ["nmpc_step_setup", "plant_realtime_setup", "matmul_peak_setup"]
 
 
-def nmpc_step_setup(N: int, backend: str):
+_MATMUL_CODE = """
+import json, sys, time
+import numpy as np
+n, reps = int(sys.argv[1]), int(sys.argv[2])
+rng = np.random.default_rng(0)
+a, b = rng.standard_normal((n, n)), rng.standard_normal((n, n))
+a @ b
+out = []
+for _ in range(reps):
+    t0 = time.perf_counter(); a @ b; dt = time.perf_counter() - t0
+    out.append(2.0 * n**3 / dt / 1e9)
+print(json.dumps(out))
+"""
+
+
+def matmul_peak_setup(quick: bool, n: int = 1024):
+    """Single-thread float64 matrix product rate [GFLOP/s], ``2 n³`` flops per product.
+
+    The products run in a subprocess started with every BLAS thread variable set to 1 (the
+    pools of this process are left alone); ``setup`` measures all repetitions there and each
+    call returns the next one.
+    """
+    import itertools
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from hmas.campaign.blas import BLAS_ENV_VARS
+
+    reps = 5 if quick else 20
+    env = dict(os.environ, **{v: "1" for v in BLAS_ENV_VARS})
+    out = subprocess.run([sys.executable, "-c", _MATMUL_CODE, str(n), str(reps + 2)],
+                         env=env, capture_output=True, text=True, timeout=600, check=True)
+    values = itertools.cycle(json.loads(out.stdout.strip().splitlines()[-1]))
+
+    def fn() -> dict:
+        return {"value": next(values), "n": n, "threads": 1}
+
+    return fn
+
+
+def nmpc_step_setup(N: int, backend: str, options: dict | None = None):
+    """``setup(quick)`` of an NMPC row: horizon ``N``, ``backend`` and its ``options``."""
+
     def setup(quick: bool):
+        from hmas.control.nmpc.flops import qp_flops_per_iteration, step_flop_summary
         from hmas.control.tilting.limits import actuator_limits
         from hmas.control.tilting.nmpc import TiltingNmpc, nmpc_references
         from hmas.control.tilting.plant import TiltingPlant
@@ -28,12 +79,16 @@ def nmpc_step_setup(N: int, backend: str):
 
         p = get_params("authors_code")
         plant = TiltingPlant(p)
-        ctrl = TiltingNmpc(p, N=N, backend=backend)
+        ctrl = TiltingNmpc(p, N=N, backend=backend, options=options)
         ctrl.reset(plant.x)
         tr = trajectory(2)
         state = {"k": 0}
+        desc = ctrl.desc
+        fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, ctrl.backend)
+               if ctrl.backend in ("acados", "casadi") else None)
+        times: list[float] = []
 
-        def sample() -> float:
+        def sample() -> float | dict:
             k = state["k"]
             t = (k + np.arange(N + 1)) * 0.01
             d = tr.derivatives(t, 1)
@@ -44,10 +99,15 @@ def nmpc_step_setup(N: int, backend: str):
             ad, wr = actuator_limits(ad, wr, plant.x, p)
             plant.advance(ad, wr)
             state["k"] = k + 1
-            return 1e3 * dt
+            if fpi is None:
+                return 1e3 * dt
+            times.append(1e3 * dt)
+            its = ctrl.solver.stats["iterations"][-len(times):]
+            return {"value": 1e3 * dt, **step_flop_summary(times, its, fpi)}
 
         for _ in range(10 if quick else 50):
             sample()
+        times.clear()
         return sample
 
     return setup
@@ -89,19 +149,33 @@ register_benchmark(Benchmark(
     repeat=10, quick_repeat=2,
     description="tilting NMPC (N=30) solved to convergence by IPOPT, warm-started, in the loop",
 ))
+# targets of issue 18: CasADi N = 30 <= 4 ms; acados N = 30 <= 0.7 ms, N = 60 <= 1.5 ms
 for _N, _target in ((30, 4.0), (60, None)):
     register_benchmark(Benchmark(
         name=f"nmpc_tilting_N{_N}_casadi", setup=nmpc_step_setup(_N, "casadi"), unit="ms",
         target=_target, baseline="nmpc_tilting_N30_ipopt", repeat=100, quick_repeat=20,
         description=f"tilting NMPC RTI step (N={_N}), CasADi GN-RTI + HPIPM, closed loop",
     ))
+register_benchmark(Benchmark(
+    name="nmpc_tilting_N30_casadi_codegen",
+    setup=nmpc_step_setup(30, "casadi", {"codegen": True}), unit="ms", target=4.0,
+    baseline="nmpc_tilting_N30_casadi", repeat=100, quick_repeat=20,
+    description="as nmpc_tilting_N30_casadi with option codegen=True (QP data compiled with "
+                "gcc -O2 into the cache; the first build compiles, later ones load it)",
+))
 if _acados_ok():
-    for _N, _target in ((30, 1.5), (60, 3.0)):
+    for _N, _target in ((30, 0.7), (60, 1.5)):
         register_benchmark(Benchmark(
             name=f"nmpc_tilting_N{_N}_acados", setup=nmpc_step_setup(_N, "acados"), unit="ms",
             target=_target, baseline="nmpc_tilting_N30_ipopt", repeat=100, quick_repeat=20,
             description=f"tilting NMPC SQP_RTI step (N={_N}), acados, closed loop",
         ))
+register_benchmark(Benchmark(
+    name="matmul_peak_gflops_1thread", setup=matmul_peak_setup, unit="GFLOP/s",
+    higher_is_better=True, repeat=20, quick_repeat=5, warmup=2,
+    description="float64 1024x1024 matrix product, one BLAS thread: the single-core rate the "
+                "NMPC rows' gflop_s compare with",
+))
 register_benchmark(Benchmark(
     name="tilting_plant_realtime", setup=plant_realtime_setup, unit="x real time",
     target=1.0, higher_is_better=True, repeat=5, quick_repeat=2,
