@@ -37,6 +37,7 @@ Conventions
 
 from __future__ import annotations
 
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -174,6 +175,8 @@ def noise_covariances(n: int, sigma=None, cov=None) -> np.ndarray:
     InvalidInputError
         Neither or both given, wrong shape, non-finite, not symmetric positive definite.
     """
+    if sigma is None and _trusted(cov, n):
+        return cov
     if (sigma is None) == (cov is None):
         raise InvalidInputError(
             "give exactly one noise description: sigma [rad] (scalar or one per seeker) or "
@@ -203,7 +206,21 @@ def noise_covariances(n: int, sigma=None, cov=None) -> np.ndarray:
             "cov must be positive definite (W = Σ_v̄^-1 is the weight of (3.11)); smallest "
             f"eigenvalue {w.min():.3g}"
         )
+    if C is cov and not C.flags.writeable:
+        _CHECKED[id(C)] = C
     return C
+
+
+_CHECKED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+"""Read-only ``(n, 3, 3)`` covariance arrays that passed :func:`noise_covariances` (by id;
+an entry dies with its array). A read-only array cannot change, so it is not checked again:
+the closed loops pass the same ``Σ_v̄`` to every call of every sample."""
+
+
+def _trusted(cov, n: int) -> bool:
+    """``cov`` is a read-only array of shape (n, 3, 3) already checked."""
+    return (isinstance(cov, np.ndarray) and _CHECKED.get(id(cov)) is cov
+            and not cov.flags.writeable and cov.shape == (n, 3, 3))
 
 
 def isotropic_sigmas(C: np.ndarray) -> np.ndarray | None:
@@ -246,15 +263,20 @@ def bearing_function(p, seekers) -> np.ndarray:
     InvalidInputError
         If ``p`` or a seeker position is NaN or inf.
     """
+    return _checked_bearings(p, seekers)[0]
+
+
+def _checked_bearings(p, seekers) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`bearing_function` and the distances ``|p - p_i|`` (..., n) of one computation."""
     b, d = _bearings_and_distances(p, seekers)
-    if not np.all(np.isfinite(d)):
+    if not np.isfinite(d).all():
         raise InvalidInputError(
             "bearing function needs finite positions: the point or a seeker is NaN or inf")
-    if np.any(d <= 1e-12):
+    if (d <= 1e-12).any():
         raise DegenerateGeometryError(
             "bearing function undefined: the point coincides with a seeker position"
         )
-    return b
+    return b, d
 
 
 def bearing_jacobian(p, seekers) -> np.ndarray:
@@ -270,8 +292,11 @@ def bearing_jacobian(p, seekers) -> np.ndarray:
     ndarray, shape (..., 3n, 3)
         Rows ``3i:3i+3`` are ``∂f_i/∂p`` [1/m].
     """
-    b = bearing_function(p, seekers)
-    _, d = _bearings_and_distances(p, seekers)
+    return _jacobian_from(*_checked_bearings(p, seekers))
+
+
+def _jacobian_from(b: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """(3.12) from the bearings (..., n, 3) and distances (..., n) at ``p``."""
     P = np.eye(3) - b[..., :, None] * b[..., None, :]
     F = P / d[..., None, None]
     return F.reshape(F.shape[:-3] + (3 * F.shape[-3], 3))
@@ -326,7 +351,22 @@ def line_initialization(seekers, bearings) -> np.ndarray:
 
 
 def _weights(C: np.ndarray) -> np.ndarray:
+    """``W_i = Σ_v̄_i^-1`` (n, 3, 3); kept for a checked read-only ``C`` (same numbers)."""
+    if _trusted(C, C.shape[0]):
+        W = _WEIGHTS.get(id(C))
+        if W is not None and W[0]() is C:
+            return W[1]
+        Wc = np.linalg.inv(C)
+        Wc.setflags(write=False)
+        _WEIGHTS[id(C)] = (weakref.ref(C), Wc)
+        weakref.finalize(C, _WEIGHTS.pop, id(C), None)
+        return Wc
     return np.linalg.inv(C)
+
+
+_WEIGHTS: dict = {}
+"""``id(C) -> (weak reference to C, inv(C))`` for the arrays of :data:`_CHECKED` (removed
+with ``C``)."""
 
 
 def information_matrix(p, seekers, sigma=None, cov=None) -> np.ndarray:
@@ -348,8 +388,7 @@ def information_matrix(p, seekers, sigma=None, cov=None) -> np.ndarray:
     """
     s = np.asarray(seekers, dtype=float)
     C = noise_covariances(s.shape[-2], sigma, cov)
-    b = bearing_function(p, s)
-    _, d = _bearings_and_distances(p, s)
+    b, d = _checked_bearings(p, s)
     P = np.eye(3) - b[..., :, None] * b[..., None, :]
     return np.sum(P @ _weights(C) @ P / (d**2)[..., None, None], axis=-3)
 
@@ -541,8 +580,9 @@ def iwls(seekers, bearings, sigma=None, cov=None, *, initial=None, eps: float = 
                 f"{p_s[i].tolist()}: a seeker on the target has no bearing; move that seeker "
                 "or drop its measurement"
             )
-        F = bearing_jacobian(p, p_s)  # (3n, 3), (3.12)
-        db = b_tilde - bearing_function(p, p_s).reshape(-1)  # line 3 (errata: f_S, not F_S)
+        f_p, d_p = _checked_bearings(p, p_s)  # f_S(p) and |p - p_i|, once per iteration
+        F = _jacobian_from(f_p, d_p)  # (3n, 3), (3.12)
+        db = b_tilde - f_p.reshape(-1)  # line 3 (errata: f_S, not F_S)
         H = F.T @ W @ F
         w = np.linalg.eigvalsh(H)
         if w[0] <= _SINGULAR_TOL * w[-1]:

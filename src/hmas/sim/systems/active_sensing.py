@@ -291,8 +291,16 @@ class BearingSensor:
     model: str = "exp"
     name: str = "bearings"
 
+    def __post_init__(self) -> None:
+        # Σ_v̄ = L Lᵀ once (perturb_bearings factors it at every call; same numbers)
+        c = np.asarray(self.cov, dtype=float)
+        self._L = _noise_factor(c) if c.ndim == 3 and c.shape[1:] == (3, 3) else None
+
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
-        return perturb_bearings(bearing_function(self.target, x), self.cov, self.rng, self.model)
+        b = bearing_function(self.target, x)
+        if self._L is None or self._L.shape[0] != b.shape[0] or self.model not in NOISE_MODELS:
+            return perturb_bearings(b, self.cov, self.rng, self.model)
+        return _perturb_drawn(b, self._L, self.rng.standard_normal(b.shape), self.model)
 
 
 @dataclass
@@ -331,6 +339,14 @@ class ActiveSensingController:
     def step(self, t: float, signals: dict) -> np.ndarray:
         return active_sensing_control(signals["estimate"].estimate, signals["positions"],
                                       self.gain, cov=self.cov, reward=self.reward)
+
+
+def _frozen(C: np.ndarray) -> np.ndarray:
+    """A read-only checked copy of ``C``: the estimator, controller and probes of every sample
+    then skip re-checking it (:func:`hmas.estimation.localization.noise_covariances`)."""
+    C = np.array(C, dtype=float)
+    C.setflags(write=False)
+    return noise_covariances(C.shape[0], cov=C)
 
 
 def _check_inputs(seekers0: Any, target: Any, rng: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -380,7 +396,7 @@ def build_active_sensing(seekers0: Any, target: Any, rng: np.random.Generator, s
     """
     params = params or ActiveSensingParams()
     p, pt = _check_inputs(seekers0, target, rng)
-    C = noise_covariances(p.shape[0], sigma, cov)
+    C = _frozen(noise_covariances(p.shape[0], sigma, cov))
     T = params.period
 
     def probe(t: float, x: np.ndarray, sig: dict) -> dict:
@@ -441,6 +457,17 @@ def _result(r: dict, target: Any, seed: int | None, stop_reason: str, sigma: Any
 # ---------------------------------------------------------------------------- batched worlds
 
 
+def _noise_factor(C: np.ndarray) -> np.ndarray:
+    """``L`` (n, 3, 3) with ``Σ_v̄ = L Lᵀ`` as :func:`hmas.geometry.perturb_bearings` builds it
+    (eigh), after its checks (symmetric, positive semi-definite)."""
+    if not np.allclose(C, np.swapaxes(C, -1, -2), atol=1e-12):
+        raise InvalidInputError("noise covariance must be symmetric")
+    w, V = np.linalg.eigh(C)
+    if np.any(w < -1e-12):
+        raise InvalidInputError("noise covariance must be positive semi-definite")
+    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+
+
 def _perturb_drawn(b: np.ndarray, L: np.ndarray, z: np.ndarray, model: str) -> np.ndarray:
     """The perturbation of :func:`hmas.geometry.perturb_bearings` with its standard normal
     draw ``z`` (..., n, 3) given (``L`` (n, 3, 3): ``Σ_v̄ = L Lᵀ`` from its eigh, as there)."""
@@ -478,8 +505,7 @@ class BatchBearingSensor:
             raise InvalidConfigError(f"unknown noise model {self.model!r}; accepted: "
                                      f"{', '.join(NOISE_MODELS)}")
         self._blocks = NoiseBlocks(self.rngs, (self.cov.shape[0], 3))
-        w, V = np.linalg.eigh(self.cov)
-        self._L = V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+        self._L = _noise_factor(self.cov)
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         idx = np.flatnonzero(signals["active"])
@@ -572,7 +598,7 @@ def build_active_sensing_batch(seekers0: Any, target: Any, rngs: Sequence[np.ran
     params = params or ActiveSensingParams()
     p, pt = _check_batch_inputs(seekers0, target, rngs)
     B, n = p.shape[:2]
-    C = noise_covariances(n, sigma, cov)
+    C = _frozen(noise_covariances(n, sigma, cov))
     T = params.period
 
     def probe(t: float, x: np.ndarray, sig: dict) -> dict:
