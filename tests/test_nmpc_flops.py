@@ -38,6 +38,8 @@ def test_horizon_sum_and_first_stage_convention():
 def test_summary_and_bad_input():
     s = step_flop_summary([1.0, 2.0, 3.0], [3, 4, 5], 1e6)
     assert s == {"qp_iter": 4.0, "mflop_qp": 4.0, "gflop_s": 2.0}
+    c = step_flop_summary([1.0, 2.0, 3.0], [3, 4, 5], 1e6, cpu_ms=[0.5, 1.0, 4.0])
+    assert c["cpu_ms"] == 1.0 and c["gflop_s_cpu"] == 4.0 and c["gflop_s"] == 2.0
     assert step_flop_summary([], [], 1e6)["gflop_s"] is None
     with pytest.raises(InvalidInputError, match="N >= 1"):
         riccati_flops(3, 1, 0)

@@ -20,6 +20,8 @@ outside the timing. The NMPC rows' ``extra`` has ``qp_iter``, ``mflop_qp`` and `
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
@@ -51,6 +53,7 @@ def landing_step_fn(backend: str, disturbance: bool = False):
     fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, solver.backend)
            if solver.backend in ("acados", "casadi") else None)
     times: list[float] = []
+    cpu: list[float] = []
     yref = np.zeros((N, desc.ny))
     yref[:, 7] = veh.mass * G
     params = np.zeros((N + 1, desc.n_params))
@@ -68,12 +71,15 @@ def landing_step_fn(backend: str, disturbance: bool = False):
         x0 = np.concatenate([p, v, q])
         yref[:, 2] = 2.0
         yN = np.array([0, 0, 2.0, 0, 0, 0, 0.0])
+        c0 = time.thread_time()
         st = solver.step(x0, yref, yN, params)
+        dc = time.thread_time() - c0
         if fpi is None:
             return 1e3 * st.solve_time_s
         times.append(1e3 * st.solve_time_s)
+        cpu.append(1e3 * dc)
         its = solver.stats["iterations"][-len(times):]
-        return {"value": 1e3 * st.solve_time_s, **step_flop_summary(times, its, fpi)}
+        return {"value": 1e3 * st.solve_time_s, **step_flop_summary(times, its, fpi, cpu)}
 
     return fn
 
@@ -122,7 +128,6 @@ def plant_realtime_fn(quick: bool, dt: float = 0.002):
     The body-rate and thrust commands change every 30 ms (a pseudo-random sequence around
     hover, seeded), as the NMPC's would; the simulation carries over between calls.
     """
-    import time
 
     from hmas.control.landing import LandingCommand
     from hmas.models.quadrotor import AttitudeEstimateParams, AttitudeEstimator

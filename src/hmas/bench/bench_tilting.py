@@ -8,9 +8,11 @@ wall time of the solver step alone [ms]. Each NMPC row's ``extra`` has ``qp_iter
 iterations per step), ``mflop_qp`` (estimated flops of the step's QP,
 :func:`hmas.control.nmpc.flops.step_flop_summary`) and ``gflop_s``
 (``mflop_qp`` over the median step time so far; the step also linearizes, so this is a lower
-bound of the rate inside the QP). ``matmul_peak_gflops_1thread`` measures the machine's
-single-thread float64 matrix-product rate (NumPy's BLAS, one thread, in a subprocess), the
-limit to compare the NMPC rows with (the solvers are single-threaded).
+bound of the rate inside the QP); ``cpu_ms`` and ``gflop_s_cpu`` use the thread CPU time of
+the step instead (less inflated by other jobs on a shared machine).
+``matmul_peak_gflops_1thread`` measures the machine's single-thread float64 matrix-product
+rate (NumPy's BLAS, one thread, in a subprocess), the limit to compare the NMPC rows with
+(the solvers are single-threaded).
 """
 
 from __future__ import annotations
@@ -87,27 +89,30 @@ def nmpc_step_setup(N: int, backend: str, options: dict | None = None):
         fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, ctrl.backend)
                if ctrl.backend in ("acados", "casadi") else None)
         times: list[float] = []
+        cpu: list[float] = []
 
         def sample() -> float | dict:
             k = state["k"]
             t = (k + np.arange(N + 1)) * 0.01
             d = tr.derivatives(t, 1)
             Y, YN, P = nmpc_references(d[0], d[1])
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             ad, wr = ctrl.control(plant.x, Y, YN, P)
-            dt = time.perf_counter() - t0
+            dt, dc = time.perf_counter() - t0, time.thread_time() - c0
             ad, wr = actuator_limits(ad, wr, plant.x, p)
             plant.advance(ad, wr)
             state["k"] = k + 1
             if fpi is None:
                 return 1e3 * dt
             times.append(1e3 * dt)
+            cpu.append(1e3 * dc)
             its = ctrl.solver.stats["iterations"][-len(times):]
-            return {"value": 1e3 * dt, **step_flop_summary(times, its, fpi)}
+            return {"value": 1e3 * dt, **step_flop_summary(times, its, fpi, cpu)}
 
         for _ in range(10 if quick else 50):
             sample()
         times.clear()
+        cpu.clear()
         return sample
 
     return setup

@@ -114,26 +114,39 @@ def qp_flops_per_iteration(nx: int, nu: int, N: int, backend: str) -> float:
     return riccati_flops(nx, nu, N, nx0=nx if backend == "acados" else 0)
 
 
-def step_flop_summary(times_ms: list[float], iterations: list[int], flops_per_iter: float) -> dict:
+def step_flop_summary(times_ms: list[float], iterations: list[int], flops_per_iter: float,
+                      cpu_ms: list[float] | None = None) -> dict:
     """The flop columns of an NMPC benchmark row.
 
     Parameters
     ----------
     times_ms : list of float
-        Step times so far [ms].
+        Wall times of the steps so far [ms].
     iterations : list of int
         QP iterations of the same steps.
     flops_per_iter : float
         Estimated flops of one QP iteration.
+    cpu_ms : list of float, optional
+        Thread CPU times of the same steps [ms] (a machine shared with other jobs inflates
+        them much less than wall times).
 
     Returns
     -------
     dict
-        ``qp_iter`` (mean), ``mflop_qp`` (flops of the mean step's QP / 1e6) and ``gflop_s``
-        (those flops over the median step time).
+        ``qp_iter`` (mean), ``mflop_qp`` (flops of the mean step's QP / 1e6), ``gflop_s``
+        (those flops over the median wall time) and, with ``cpu_ms``, ``cpu_ms`` (median)
+        and ``gflop_s_cpu`` (over the median CPU time).
     """
     it = float(np.mean(iterations)) if len(iterations) else 0.0
     flops = flops_per_iter * it
-    med = float(np.median(times_ms)) if len(times_ms) else float("nan")
-    return {"qp_iter": round(it, 2), "mflop_qp": round(flops / 1e6, 3),
-            "gflop_s": round(flops / (med * 1e6), 3) if med > 0 else None}
+
+    def rate(values) -> float | None:
+        med = float(np.median(values)) if len(values) else float("nan")
+        return round(flops / (med * 1e6), 3) if med > 0 else None
+
+    out = {"qp_iter": round(it, 2), "mflop_qp": round(flops / 1e6, 3),
+           "gflop_s": rate(times_ms)}
+    if cpu_ms is not None:
+        out["cpu_ms"] = round(float(np.median(cpu_ms)), 4) if len(cpu_ms) else None
+        out["gflop_s_cpu"] = rate(cpu_ms)
+    return out
