@@ -39,9 +39,8 @@ def _vals(ms: list[dict], key: str) -> np.ndarray:
 
 def _mean_se(ms: list[dict], key: str) -> tuple[float | None, float | None]:
     v = _vals(ms, key)
-    if v.size == 0:
-        return None, None
-    return float(v.mean()), (float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else None)
+    se = float(v.std(ddof=1) / math.sqrt(v.size)) if v.size > 1 else None
+    return (float(v.mean()) if v.size else None), se
 
 
 def _few(name: str, stat: float, what: str) -> ClaimTest:
@@ -110,8 +109,8 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
              f"ours: tracking_duration = {td:g} s, or longer until converged"),
             ("tracking start to 'tracked'", "t_converged", "t_track",
              round(_th("t_tracked") - _th("t_track"), 2),
-             f"thesis 'approximately at 20 s'; ours: xy < {sup.converge_xy} m, z within "
-             f"{sup.converge_z} m, held {sup.converge_dwell:g} s")):
+             f"thesis 'approximately at {THESIS['t_tracked']} s'; ours: xy < "
+             f"{sup.converge_xy} m, z within {sup.converge_z} m, held {sup.converge_dwell:g} s")):
         d = [m[a] - m[b] for m in ms if m.get(a) is not None and m.get(b) is not None]
         if d:
             rows.append(info(f"{S}: {q}", "§5.4.4", th, round(float(np.mean(d)), 2), unit="s",

@@ -155,9 +155,9 @@ def _gap_rows(tabs: list) -> list:
                         "needs both accurate-model variants on the same cells")]
     out = []
     for tid in range(1, 6):
-        a = by["physical"].get("table_4_4", {}).get("NMPC", {}).get(str(tid))
-        b = by["thesis"].get("table_4_4", {}).get("NMPC", {}).get(str(tid))
-        if not a or not b or a.get("e_theta_mrad") is None or b.get("e_theta_mrad") is None:
+        a, b = (by[v].get("table_4_4", {}).get("NMPC", {}).get(str(tid)) or {}
+                for v in ("physical", "thesis"))
+        if a.get("e_theta_mrad") is None or b.get("e_theta_mrad") is None:
             continue
         th = float(THESIS_4_4["NMPC"][tid][1])
         gap = a["e_theta_mrad"] - th
