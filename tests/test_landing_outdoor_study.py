@@ -218,6 +218,7 @@ def test_tiny_study_writes_the_issue_schema(tmp_path):
     assert nom["fault"] == "none" and spk["fault"] == "spike_landing"
     assert nom["seeds"] == spk["seeds"]  # common random numbers across cells
     runs = stored["runs"]["landing_outdoor/hmas/iris/wind0/straight1/spike_landing"]
+    assert any(m["fault_applied"] for m in runs)
     for m, n in zip(runs, stored["runs"]["landing_outdoor/hmas/iris/wind0/straight1/none"]):
         if m["fault_applied"]:  # placed in its phase; identical to the fault-free run before
             assert m["fault_phase"] == "landing"
