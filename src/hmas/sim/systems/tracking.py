@@ -27,11 +27,17 @@ import numpy as np
 
 from hmas.control.active_sensing import active_sensing_control
 from hmas.errors import InvalidConfigError, InvalidInputError
-from hmas.estimation.localization import bearing_function, condition_number, information_matrix
+from hmas.estimation.localization import (
+    bearing_function,
+    condition_number,
+    information_matrix,
+    noise_covariances,
+)
 from hmas.estimation.tracking import BearingEKF, nees
-from hmas.geometry import isotropic_cov, perturb_bearings
+from hmas.geometry import isotropic_cov
 from hmas.models.target import MovingTarget3D
 from hmas.sim.engine import Probe, Simulation
+from hmas.sim.systems.active_sensing import _frozen, _noise_factor, _perturb_drawn
 from hmas.sim.systems.distributed_sensing import check_loop_settings
 
 __all__ = ["TrackingParams", "TrackingResult", "SeekersAndTarget", "TrackerStage",
@@ -138,10 +144,13 @@ class _Bearings:
     sensing_range: float | None
     name: str = "bearings"
 
+    def __post_init__(self) -> None:
+        self._L = _noise_factor(isotropic_cov(self.sigma))  # once, as perturb_bearings does
+
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         pt = x[self.n]
-        b = perturb_bearings(bearing_function(pt, x[:self.n]), isotropic_cov(self.sigma),
-                             self.rng)
+        b = bearing_function(pt, x[:self.n])
+        b = _perturb_drawn(b, self._L, self.rng.standard_normal(b.shape), "exp")
         if self.sensing_range is not None:
             b[np.linalg.norm(x[:self.n] - pt, axis=1) > self.sensing_range] = np.nan
         return b
@@ -180,6 +189,7 @@ class FollowController:
     active: bool
     n: int
     name: str = "velocity"
+    _cov: np.ndarray | None = field(default=None, repr=False)  # checked once, read-only
 
     def step(self, t: float, signals: dict) -> np.ndarray:
         ekf: BearingEKF = signals["track"]
@@ -187,8 +197,10 @@ class FollowController:
             return np.zeros((self.n, 3))
         u = np.broadcast_to(ekf.x[3:], (self.n, 3)).copy()
         if self.active:
+            if self._cov is None:
+                self._cov = _frozen(noise_covariances(self.n, sigma=self.sigma))
             u += active_sensing_control(ekf.x[:3], signals["positions"], self.gain,
-                                        sigma=self.sigma)
+                                        cov=self._cov)
         return u
 
 
@@ -217,7 +229,7 @@ def build_tracking(seekers0: Any, target0: Any, velocity0: Any, model: MovingTar
     x0 = np.vstack([p, model.initial_state(target0, velocity0).reshape(3, 3)])
     T = params.period
     ekf = BearingEKF(params.q_filter, sigma)
-    C = isotropic_cov(sigma)
+    C = _frozen(noise_covariances(n, sigma=sigma))  # checked once: the probe runs every T
 
     def probe(t: float, x: np.ndarray, sig: dict) -> dict:
         f: BearingEKF = sig["track"]
