@@ -5,12 +5,19 @@ factorised by SuperLU in symmetric mode, deflated Lanczos for the kernel) and re
 verdict beside the time; a run whose framework is not found rigid raises, so a benchmark
 cannot pass by computing the wrong answer fast. Target: 5 s at n = 1000 (issue 2).
 
-Scale (issue 15): ``rigidity_sparse_knn_n10000`` analyses 10^4 fully actuated agents, each
-sensing its 6 nearest neighbours (a formation-like graph; target 60 s), and must find them
-rigid (full set only, skipped by ``--quick``); ``rigidity_refusal_n100000`` builds 10^5
-agents (random out-degree 6) and times ``analyze`` until its up-front refusal (above
-:data:`hmas.rigidity.analysis.SPARSE_MAX_COLUMNS`); a run that does not refuse with a message
-naming the limit raises, so the row shows that the refusal costs no work.
+Scale (issues 15 and 18): ``rigidity_sparse_knn_n10000`` (target 2 s) and
+``rigidity_sparse_knn_n100000`` (target 30 s, full set only) analyse 10^4 / 10^5 fully
+actuated agents, each sensing its 6 nearest neighbours (a formation-like graph), and must
+find them rigid; ``analyze`` proves it with the local certificate (seed clusters grown agent
+by agent and merged, see :func:`hmas.rigidity.analysis._local_certificate`), ``O(m)`` work,
+so the rows report ``method`` in ``extra``. They run with BLAS pinned to one thread
+(:func:`hmas.campaign.blas.blas_threads`; the certificate's dense blocks are at most a few
+hundred columns, where a second BLAS thread only adds contention); ``extra`` also has the
+time of the same call with the default BLAS pool (``seconds_default_blas``) for the 10^4 row.
+``rigidity_refusal_n100000`` builds 10^5 agents on a *random* graph (out-degree 6, no local
+rigid structure) and times ``analyze`` until it refuses (the certificate stops, and the
+global method accepts up to :data:`hmas.rigidity.analysis.SPARSE_MAX_COLUMNS`); a run that
+does not refuse with a message naming the limit raises.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import time
 import numpy as np
 
 from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
+from hmas.campaign.blas import blas_threads
 from hmas.errors import InvalidConfigError, SolverError
 from hmas.rigidity import GeneralizedFramework, SensingGraph, analyze
 
@@ -89,26 +97,41 @@ def _setup_refusal(n: int):
     return setup
 
 
-def _setup(n: int, build=random_sparse_framework, full_only: bool = False):
+def _setup(n: int, build=random_sparse_framework, full_only: bool = False,
+           pin_blas: bool = False, compare_default: bool = False):
     """Time ``analyze(build(n), method="sparse")``; raise unless it is IBR with 7 trivial
-    motions. ``full_only`` rows are skipped by ``hmas bench --quick``."""
+    motions. ``full_only`` rows are skipped by ``hmas bench --quick``; ``pin_blas`` runs the
+    call with one BLAS thread, ``compare_default`` also times it once with the default pool."""
     def setup(quick: bool):
         if quick and full_only:
-            raise SkipBenchmark(f"n={n} takes ~20 s; in the full set only (hmas bench "
-                                "without --quick)")
+            raise SkipBenchmark(f"n={n} takes tens of seconds; in the full set only (hmas "
+                                "bench without --quick)")
         fw = build(n)
 
-        def run() -> dict:
+        def once():
             t0 = time.perf_counter()
             rep = analyze(fw, method="sparse")
-            dt = time.perf_counter() - t0
+            return rep, time.perf_counter() - t0
+
+        def run() -> dict:
+            if pin_blas:
+                with blas_threads(1):
+                    rep, dt = once()
+            else:
+                rep, dt = once()
             if not rep.infinitesimally_rigid or rep.kernel_dim != 7:
                 raise SolverError(
                     f"benchmark framework n={n} analysed as {rep.reason or 'not rigid'} "
                     f"(kernel {rep.kernel_dim}); expected IBR with 7 trivial motions"
                 )
-            return {"value": dt, "commands": rep.n_commands, "rank": rep.rank,
-                    "kernel_dim": rep.kernel_dim, "rigidity_index": rep.rigidity_index}
+            out = {"value": dt, "commands": rep.n_commands, "rank": rep.rank,
+                   "kernel_dim": rep.kernel_dim, "method": rep.method,
+                   "sv_margin": rep.sv_margin}
+            if np.isfinite(rep.rigidity_index):
+                out["rigidity_index"] = rep.rigidity_index
+            if compare_default:
+                out["seconds_default_blas"] = once()[1]
+            return out
 
         return run
     return setup
@@ -122,15 +145,18 @@ for _n, _target, _rep in ((10, None, 20), (100, None, 10), (1000, 5.0, 3)):
         description=f"IBR test (sparse method) of {_n} fully actuated agents, out-degree 4",
     ))
 
+for _n, _target, _full, _rep in ((10_000, 2.0, False, 3), (100_000, 30.0, True, 1)):
+    register_benchmark(Benchmark(
+        name=f"rigidity_sparse_knn_n{_n}",
+        setup=_setup(_n, knn_framework, full_only=_full, pin_blas=True,
+                     compare_default=not _full),
+        unit="s", target=_target, repeat=_rep, quick_repeat=1, warmup=0, trace_memory=False,
+        description=f"IBR test of {_n} fully actuated agents, each sensing its 6 nearest "
+                    "neighbours (local certificate, BLAS 1 thread)",
+    ))
 register_benchmark(Benchmark(
-    name="rigidity_sparse_knn_n10000", setup=_setup(10_000, knn_framework, full_only=True),
-    unit="s", target=60.0,
-    repeat=1, quick_repeat=1, warmup=0,
-    description="IBR test of 10^4 fully actuated agents, each sensing its 6 nearest neighbours",
-))
-register_benchmark(Benchmark(
-    name="rigidity_refusal_n100000", setup=_setup_refusal(100_000), unit="s", target=1.0,
-    repeat=3, quick_repeat=1, warmup=0,
-    description="10^5 fully actuated agents, out-degree 6: time to the up-front refusal "
-                "(above SPARSE_MAX_COLUMNS)",
+    name="rigidity_refusal_n100000", setup=_setup_refusal(100_000), unit="s", target=None,
+    repeat=1, quick_repeat=1, warmup=0, trace_memory=False,
+    description="10^5 fully actuated agents on a random graph (out-degree 6): time until "
+                "analyze refuses (no local certificate, above SPARSE_MAX_COLUMNS)",
 ))

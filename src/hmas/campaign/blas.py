@@ -17,9 +17,11 @@ from __future__ import annotations
 import ctypes
 import os
 import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["limit_blas_threads", "BLAS_ENV_VARS"]
+__all__ = ["limit_blas_threads", "blas_threads", "BLAS_ENV_VARS"]
 
 BLAS_ENV_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                  "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
@@ -61,7 +63,15 @@ def limit_blas_threads(n: int = 1) -> list[str]:
     else:
         _KEEP.append(threadpool_limits(limits=n))
         return ["threadpoolctl"]
-    done = []
+    pools = _openblas_pools()
+    for _, set_, _ in pools:
+        set_(n)
+    return [path for path, _, _ in pools]
+
+
+def _openblas_pools() -> list[tuple[str, object, object]]:
+    """``(path, setter, getter)`` of every mapped OpenBLAS library that exports both."""
+    pools = []
     for path in _openblas_libraries():
         try:
             lib = ctypes.CDLL(path)
@@ -69,9 +79,30 @@ def limit_blas_threads(n: int = 1) -> list[str]:
             continue
         for name in _SETTERS:
             setter = getattr(lib, name, None)
-            if setter is not None:
+            getter = getattr(lib, name.replace("set_num", "get_num"), None)
+            if setter is not None and getter is not None:
                 setter.argtypes = [ctypes.c_int]
-                setter(n)
-                done.append(path)
+                pools.append((path, setter, getter))
                 break
-    return done
+    return pools
+
+
+@contextmanager
+def blas_threads(n: int = 1) -> Iterator[None]:
+    """Run the block with ``n`` BLAS threads, then restore the previous counts (this process
+    only; ``threadpoolctl`` when installed, else the OpenBLAS setters)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        pools = _openblas_pools()
+        before = [int(get()) for _, _, get in pools]
+        for _, set_, _ in pools:
+            set_(max(int(n), 1))
+        try:
+            yield
+        finally:
+            for (_, set_, _), k in zip(pools, before):
+                set_(k)
+    else:
+        with threadpool_limits(limits=max(int(n), 1)):
+            yield

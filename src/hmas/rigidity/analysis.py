@@ -36,10 +36,18 @@ Two rank methods, chosen by problem size (``method="auto"``):
   on a SuperLU factorisation of ``B^T B + s I``. Squaring limits what it resolves to about
   ``3e-8 σ_max`` (the default ``τ`` is three times larger). Its cost grows with the fill-in of
   the factorisation: about linearly on near-neighbour sensing graphs (10^4 agents in ~20 s),
-  about as ``c^2.7`` on random graphs (4 s at 6 000 command dofs, 85 s at 18 000); frameworks
-  above :data:`SPARSE_MAX_COLUMNS` command dofs (10^5 agents) are refused up front with a
-  message that names the limit. On degenerate frameworks the sparse method counts only the
-  similarity motions as trivial (the verdict, "degenerate", is the same).
+  about as ``c^2.7`` on random graphs (4 s at 6 000 command dofs, 85 s at 18 000). On
+  degenerate frameworks the sparse method counts only the similarity motions as trivial (the
+  verdict, "degenerate", is the same).
+* ``certificate`` (tried first by ``sparse``/``auto`` from :data:`CERTIFICATE_MIN_COLUMNS`
+  command dofs, bearings only, all agents fully actuated): a local proof of rigidity in
+  ``O(m)`` (:func:`_local_certificate`: rigid seed clusters grown agent by agent and merged,
+  every local rank test at a threshold at least the global ``τ``). Sufficient, not
+  necessary: without local rigid structure (random graphs) it gives no verdict and the global
+  method runs; a flexible framework always goes to the global method. It does not compute
+  the global smallest singular value (``rigidity_index`` is NaN). Frameworks the certificate
+  does not prove are refused above :data:`SPARSE_MAX_COLUMNS` command dofs, and every
+  framework above :data:`CERTIFICATE_MAX_COLUMNS`, with a message that names the limit.
 
 Def. 2.12 read with the errata: a framework is reported IBR only if it is also
 non-degenerate (Def. 2.2); the report says which condition failed.
@@ -51,6 +59,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.csgraph  # noqa: F401 - sp.csgraph
 import scipy.sparse.linalg as spla
 
 from hmas.errors import (
@@ -61,8 +70,16 @@ from hmas.errors import (
     NotRigidError,
     SolverError,
 )
+from hmas.geometry.so3 import skew
 from hmas.rigidity.framework import GeneralizedFramework, coincident_pair
-from hmas.rigidity.matrix import bearings, command_labels, command_offsets, rigidity_matrix
+from hmas.rigidity.matrix import (
+    _actuation_groups,
+    bearings,
+    command_labels,
+    command_offsets,
+    edge_geometry,
+    rigidity_matrix,
+)
 
 __all__ = [
     "RigidityReport",
@@ -86,6 +103,10 @@ __all__ = [
     "SPARSE_DENSE_FALLBACK",
     "SHIFT_REL",
     "LANCZOS_MAX_BLOCK",
+    "CERTIFICATE_MIN_COLUMNS",
+    "CERTIFICATE_MAX_COLUMNS",
+    "CERTIFICATE_SEED_MAX",
+    "CERTIFICATE_SEED_TRIES",
 ]
 
 AMBIENT_LABELS = (
@@ -195,19 +216,19 @@ def admissible_motions(fw: GeneralizedFramework, T: np.ndarray) -> tuple[np.ndar
     """
     n = fw.n
     off_p, off_o = command_offsets(fw)
-    cache: dict[int, tuple] = {}
+    t0 = T.shape[1]
     Q = np.empty_like(T)
-    D = np.zeros((fw.c, T.shape[1]))
-    for i, a in enumerate(fw.actuation):
-        key = id(a)
-        if key not in cache:
-            cache[key] = (_selection_pinv(a.S_p), _selection_pinv(a.S_o))
-        (Pp, Np), (Po, No) = cache[key]
-        Tp, To = T[3 * i:3 * i + 3], T[3 * n + 3 * i:3 * n + 3 * i + 3]
-        Q[3 * i:3 * i + 3] = Np @ Tp
-        Q[3 * n + 3 * i:3 * n + 3 * i + 3] = No @ To
-        D[off_p[i]:off_p[i] + Pp.shape[0]] = Pp @ Tp
-        D[off_o[i]:off_o[i] + Po.shape[0]] = Po @ To
+    D = np.zeros((fw.c, t0))
+    Tp, To = T[:3 * n].reshape(n, 3, t0), T[3 * n:].reshape(n, 3, t0)
+    Qp, Qo = Q[:3 * n].reshape(n, 3, t0), Q[3 * n:].reshape(n, 3, t0)
+    for a, idx in _actuation_groups(fw):  # one einsum per actuation, not per agent
+        (Pp, Np), (Po, No) = _selection_pinv(a.S_p), _selection_pinv(a.S_o)
+        Qp[idx] = np.einsum("rk,nkt->nrt", Np, Tp[idx])
+        Qo[idx] = np.einsum("rk,nkt->nrt", No, To[idx])
+        for P_, off, Tx in ((Pp, off_p, Tp), (Po, off_o, To)):
+            if P_.shape[0]:
+                rows = (off[idx][:, None] + np.arange(P_.shape[0])[None, :]).ravel()
+                D[rows] = np.einsum("rk,nkt->nrt", P_, Tx[idx]).reshape(-1, t0)
     scale = max(float(np.linalg.norm(T, 2)), 1.0)
     A = _null_space(Q, atol=1e-9 * scale)
     Dt = D @ A
@@ -313,7 +334,8 @@ class RigidityReport:
             "connected": bool(self.connected),
             "method": self.method,
             "tolerance": float(self.tolerance),
-            "rigidity_index": float(self.rigidity_index),
+            "rigidity_index": (float(self.rigidity_index) if np.isfinite(self.rigidity_index)
+                               else None),
             "rel_tol": float(self.rel_tol),
             "near_degenerate": self.near_degenerate,
             "sv_margin": None if not np.isfinite(self.sv_margin) else float(self.sv_margin),
@@ -344,7 +366,9 @@ class RigidityReport:
             f"trivial motions = {self.trivial_dim}, flexible motions = {self.flexible_dim}",
             f"trivial:   {', '.join(self.trivial_labels) or 'none'}",
             f"method:    {self.method} (tolerance {self.tolerance:.2e} = {self.rel_tol:.0e} "
-            f"sigma_max), rigidity index {self.rigidity_index:.3e}",
+            f"sigma_max), rigidity index " + (
+                f"{self.rigidity_index:.3e}" if np.isfinite(self.rigidity_index) else
+                "not computed (local certificate)"),
         ]
         if self.near_degenerate:
             lines.append(
@@ -384,13 +408,13 @@ def check_problem_size(n_agents: int, n_commands: int, method: str = "auto") -> 
             f"{DENSE_METHOD_MAX_COLUMNS} (the c x c SVD needs "
             f"~{3 * 8 * n_commands**2 / 1e9:.1f} GB and O(c^3) time); use method='sparse' or "
             "'auto'")
-    if not use_dense and n_commands > SPARSE_MAX_COLUMNS:
+    if not use_dense and n_commands > CERTIFICATE_MAX_COLUMNS:
         raise InvalidConfigError(
             f"{n_agents} agents with {n_commands} command dofs is too large: the rigidity "
-            f"analysis accepts up to {SPARSE_MAX_COLUMNS} command dofs (about "
-            f"{SPARSE_MAX_COLUMNS // 6} fully actuated agents) because the sparse "
-            "factorisation of B^T B fills in: this size would take hours and far more than "
-            "2 GB; analyse sub-formations separately")
+            f"analysis accepts up to {CERTIFICATE_MAX_COLUMNS} command dofs with the local "
+            f"certificate (about {CERTIFICATE_MAX_COLUMNS // 6} fully actuated agents) and up "
+            f"to {SPARSE_MAX_COLUMNS} with the global sparse method, whose factorisation of "
+            "B^T B fills in; analyse sub-formations separately")
     return use_dense
 
 
@@ -439,12 +463,14 @@ LANCZOS_MAX_BLOCK = 256
 flexible framework)."""
 
 SPARSE_MAX_COLUMNS = 100_000
-"""Largest number of command dofs the sparse method accepts (about 16 000 fully actuated
-agents). Its cost is the fill-in of the factorisation of ``B^T B``: on sensing graphs between
-near neighbours (formations) it grows about linearly (10^4 agents with 6 nearest neighbours:
-60 000 dofs, about 20 s), on random graphs without small separators about as ``c^2.7``
-(4 s at 6 000 dofs, 85 s at 18 000). 10^5 agents (600 000 dofs) would need hours or far
-more than 2 GB, so such frameworks are refused before any work."""
+"""Largest number of command dofs the global sparse method accepts (about 16 000 fully
+actuated agents). Its cost is the fill-in of the factorisation of ``B^T B``: on sensing
+graphs between near neighbours it grows faster than linearly (10^4 agents with 6 nearest
+neighbours, 60 000 dofs: about 80 s on a loaded 2-core machine, where the local certificate
+needs seconds), on random graphs without small separators about as ``c^2.7`` (4 s at 6 000
+dofs, 85 s at 18 000). Larger frameworks are analysed only when the local certificate proves
+them rigid; otherwise they are refused (10^5 agents would need hours and far more than 2 GB
+here)."""
 
 DENSE_METHOD_MAX_COLUMNS = 3000
 """Largest ``method="dense"`` problem: its SVD takes O(rows c^2) time and the dense ``B``
@@ -611,6 +637,276 @@ def _distinct_and_nondegenerate(fw: GeneralizedFramework, rtol: float, need: str
     return nondeg, margins
 
 
+# --------------------------------------------------------------------------- local certificate
+
+CERTIFICATE_MIN_COLUMNS = 3000
+"""``method="sparse"`` (and ``auto``) tries the local certificate first from this many
+command dofs (below it the global method is fast enough)."""
+
+CERTIFICATE_MAX_COLUMNS = 1_200_000
+"""Largest problem (command dofs) the local certificate accepts (2 x 10^5 fully actuated
+agents); above :data:`SPARSE_MAX_COLUMNS` only frameworks it certifies can be analysed."""
+
+CERTIFICATE_SEED_MAX = 60
+"""Largest seed sub-framework (agents) analysed densely by the certificate."""
+
+CERTIFICATE_SEED_TRIES = 8
+"""The certificate gives up after ``4 x`` this many seeds that are not rigid."""
+
+
+def _certificate_applies(fw: GeneralizedFramework) -> bool:
+    """Bearing-only sensing and every agent fully actuated (``c_p = c_o = 3``)."""
+    if fw.sensing is not None and not fw.sensing.empty:
+        return False
+    return all(a.c_p == 3 and a.c_o == 3 for a, _ in _actuation_groups(fw))
+
+
+def _edge_blocks(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``B_G`` edge by edge on the commands of each endpoint: ``(blk_i, blk_j)``,
+    each (m, 3, 6) (``[δ_p, δ_o]`` of the sensing agent ``i`` / the sensed agent ``j``), the
+    blocks of :func:`hmas.rigidity.matrix.rigidity_matrix` without building the matrix.
+    Fully actuated agents only."""
+    E = fw.graph.edges
+    i, j = E[:, 0], E[:, 1]
+    R = fw.rotations
+    b, d = edge_geometry(E, fw.positions, R)
+    Pd = (np.eye(3) - b[:, :, None] * b[:, None, :]) / d[:, None, None]
+    Sp = np.empty((fw.n, 3, 3))
+    So = np.empty((fw.n, 3, 3))
+    for a, idx in _actuation_groups(fw):
+        Sp[idx], So[idx] = a.S_p, a.S_o
+    blk_i = np.zeros((len(E), 3, 6))
+    blk_j = np.zeros((len(E), 3, 6))
+    blk_i[:, :, :3] = -Pd @ Sp[i]
+    blk_i[:, :, 3:] = skew(b) @ So[i]
+    blk_j[:, :, :3] = Pd @ (np.swapaxes(R[i], 1, 2) @ R[j]) @ Sp[j]
+    return blk_i, blk_j
+
+
+def _sigma_max_bound(fw: GeneralizedFramework, blk_i: np.ndarray, blk_j: np.ndarray) -> float:
+    """``sqrt(||B||_1 ||B||_inf) >= σ_max(B_G)`` from the edge blocks (O(m))."""
+    E = fw.graph.edges
+    col = np.zeros((fw.n, 6))
+    np.add.at(col, E[:, 0], np.abs(blk_i).sum(axis=1))
+    np.add.at(col, E[:, 1], np.abs(blk_j).sum(axis=1))
+    row = np.abs(blk_i).sum(axis=2) + np.abs(blk_j).sum(axis=2)
+    return float(np.sqrt(col.max() * row.max())) if len(E) else 0.0
+
+
+def _group_sv(E: np.ndarray, blk_i: np.ndarray, blk_j: np.ndarray, members: np.ndarray,
+              n: int, edges: np.ndarray) -> np.ndarray:
+    """Singular values (ascending, missing rows counted as zeros) of the rows of ``edges`` on
+    the commands of ``members`` (the other agents' commands held at zero)."""
+    loc = np.full(n, -1)
+    loc[members] = np.arange(members.size)
+    A = np.zeros((3 * edges.size, 6 * members.size))
+    r = 3 * np.arange(edges.size)
+    for blk, end in ((blk_i, E[edges, 0]), (blk_j, E[edges, 1])):
+        li = loc[end]
+        for k in np.flatnonzero(li >= 0):
+            A[r[k]:r[k] + 3, 6 * li[k]:6 * li[k] + 6] = blk[edges[k]]
+    sv = np.linalg.svd(A, compute_uv=False) if A.size else np.zeros(0)
+    return np.sort(np.concatenate([sv, np.zeros(max(A.shape[1] - sv.size, 0))]))
+
+
+def _incident(E: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR-like incidence: edges touching agent ``a`` are ``eid[ptr[a]:ptr[a + 1]]``."""
+    ends = np.concatenate([E[:, 0], E[:, 1]])
+    eid = np.concatenate([np.arange(len(E))] * 2)
+    order = np.argsort(ends, kind="stable")
+    ptr = np.concatenate([[0], np.cumsum(np.bincount(ends, minlength=n))])
+    return eid[order], ptr
+
+
+def _seed_piece(E: np.ndarray, eid: np.ndarray, ptr: np.ndarray, s: int, n: int,
+                free: np.ndarray) -> np.ndarray:
+    """Free agents near ``s``: its neighbours and the agents with >= 3 edges into them,
+    pruned of agents with fewer than 2 out-edges or 3 edges inside (at most
+    :data:`CERTIFICATE_SEED_MAX`)."""
+    def nbrs(a):
+        e = eid[ptr[a]:ptr[a + 1]]
+        o = np.where(E[e, 0] == a, E[e, 1], E[e, 0])
+        return o[free[o]]
+
+    ball = np.unique(np.concatenate([[s], nbrs(s)]))
+    inb = np.zeros(n, bool)
+    inb[ball] = True
+    near = np.concatenate([nbrs(a) for a in ball])
+    cnt = np.bincount(near[~inb[near]], minlength=n)
+    extra = np.flatnonzero(cnt >= 3)
+    extra = extra[np.argsort(-cnt[extra], kind="stable")][:max(CERTIFICATE_SEED_MAX - ball.size,
+                                                               0)]
+    inp = inb.copy()
+    inp[extra] = True
+    while True:
+        inside = inp[E[:, 0]] & inp[E[:, 1]]
+        outd = np.bincount(E[inside, 0], minlength=n)
+        deg = outd + np.bincount(E[inside, 1], minlength=n)
+        bad = inp & ((outd < 2) | (deg < 3))
+        if not bad.any():
+            return np.flatnonzero(inp)
+        inp[bad] = False
+
+
+def _grow(E, eid, ptr, Gi, Gj, cl, k, start, tau2, Gacc) -> float:
+    """Add to cluster ``k`` (labels ``cl``, -1 = no cluster) every free agent whose edges into
+    it have full column rank on its own commands (6 x 6 Gram eigenvalue ``> τ²``), starting
+    from the members ``start``; returns the smallest accepted ``sqrt(λ) / τ``."""
+    n = cl.size
+    touched: list[np.ndarray] = []
+    margin = np.inf
+    new = start
+    while new.size:
+        mark = np.zeros(n, bool)
+        mark[new] = True
+        e = (np.unique(np.concatenate([eid[ptr[a]:ptr[a + 1]] for a in new]))
+             if new.size < 64 else np.flatnonzero(mark[E[:, 0]] | mark[E[:, 1]]))
+        ci, cj = cl[E[e, 0]], cl[E[e, 1]]
+        to_j = e[(ci == k) & (cj < 0)]  # sensed agent j free, sensing agent i in k
+        to_i = e[(cj == k) & (ci < 0)]
+        np.add.at(Gacc, E[to_j, 1], Gj[to_j])
+        np.add.at(Gacc, E[to_i, 0], Gi[to_i])
+        cand = np.unique(np.concatenate([E[to_j, 1], E[to_i, 0]]))
+        touched.append(cand)
+        if cand.size == 0:
+            break
+        lam = np.linalg.eigvalsh(Gacc[cand])[:, 0]
+        ok = lam > tau2
+        new = cand[ok]
+        if new.size:
+            margin = min(margin, float(np.sqrt(lam[ok].min() / tau2)))
+            cl[new] = k
+    for t in touched:  # reset for the next cluster
+        Gacc[t] = 0.0
+    return margin
+
+
+def _local_certificate(fw: GeneralizedFramework, rtol: float
+                       ) -> tuple[float, float, int] | None:
+    """Prove infinitesimal rigidity by local rank tests, or return None (no verdict).
+
+    Clusters are grown and merged; each is a set ``C`` of agents on which every motion of
+    the framework is a similarity:
+
+    * a *seed* (a few dozen agents, :data:`CERTIFICATE_SEED_MAX`) whose dense rigidity
+      matrix has exactly the 7 similarity motions in its kernel;
+    * an agent joins ``C`` when the rows of its edges into ``C``, on its own commands, have
+      full column rank. Proof: all agents are fully actuated, so every similarity is a motion
+      of the whole framework; subtract from a motion ``δ`` the similarity it has on ``C``;
+      the rest vanishes on ``C``, so the rows of the edges between ``C`` and the new agent
+      act on the new agent's commands alone, and full column rank forces them to zero;
+    * two clusters merge when the rows of the edges between them have full column rank on
+      the 7 similarity parameters of one of them (relative to the other), same argument.
+
+    When one cluster holds every agent, every motion is a similarity: the framework is IBR
+    (non-degeneracy is checked separately). Rank decisions use ``τ = rel_tol ·
+    sqrt(||B||_1 ||B||_∞)``, a bound above ``rel_tol σ_max(B_G)``, so each local test is at
+    least as strict as the global threshold on its block (single agents: the eigenvalues of
+    the 6 x 6 Gram matrix of their rows, ``> τ²``). The certificate is sufficient, not
+    necessary: on frameworks without local rigid structure (random expander graphs) it stops
+    and returns None, and the caller runs the global method.
+
+    Returns ``(τ, margin, clusters merged)`` or None.
+    """
+    n = fw.n
+    E = fw.graph.edges
+    if n < 3 or len(E) == 0:
+        return None
+    blk_i, blk_j = _edge_blocks(fw)
+    tau = rtol * _sigma_max_bound(fw, blk_i, blk_j)
+    if tau <= 0:
+        return None
+    eid, ptr = _incident(E, n)
+    deg = np.diff(ptr)
+    Gi = np.swapaxes(blk_i, 1, 2) @ blk_i
+    Gj = np.swapaxes(blk_j, 1, 2) @ blk_j
+    Gacc = np.zeros((n, 6, 6))
+    tau2 = tau * tau
+    cl = np.full(n, -1)
+    margin = np.inf
+    k = 0
+    tried = np.zeros(n, bool)
+    fails = 0
+    while (cl < 0).any() and fails < 4 * CERTIFICATE_SEED_TRIES:
+        free = np.flatnonzero((cl < 0) & ~tried)
+        if free.size == 0:
+            break
+        s = int(free[np.argmax(deg[free])])
+        tried[s] = True
+        piece = _seed_piece(E, eid, ptr, s, n, cl < 0)
+        if piece.size < 3 or collinearity_ratio(fw.positions[piece]) <= rtol:
+            fails += 1
+            continue
+        inp = np.zeros(n, bool)
+        inp[piece] = True
+        edges = np.flatnonzero(inp[E[:, 0]] & inp[E[:, 1]])
+        sv = _group_sv(E, blk_i, blk_j, piece, n, edges)
+        if not (sv.size > 7 and sv[6] <= tau < sv[7]):
+            fails += 1
+            continue
+        cl[piece] = k
+        margin = min(margin, sv[7] / tau)
+        margin = min(margin, _grow(E, eid, ptr, Gi, Gj, cl, k, piece, tau2, Gacc))
+        k += 1
+    if (cl < 0).any() or k == 0:
+        return None
+    merged = _merge_clusters(fw, E, blk_i, blk_j, cl, k, tau)
+    if merged is None:
+        return None
+    return tau, float(min(margin, merged[0])), merged[1]
+
+
+def _merge_clusters(fw: GeneralizedFramework, E: np.ndarray, blk_i: np.ndarray,
+                    blk_j: np.ndarray, cl: np.ndarray, k: int, tau: float
+                    ) -> tuple[float, int] | None:
+    """Merge the ``k`` clusters of ``cl`` (see :func:`_local_certificate`) into one, or None."""
+    if k == 1:
+        return np.inf, 0
+    n = fw.n
+    T = ambient_trivial_basis(fw)  # body velocities = commands (S = I for "uav"); general S:
+    Tag = np.concatenate([T[:3 * n].reshape(n, 3, 7), T[3 * n:].reshape(n, 3, 7)], axis=1)
+    for a, idx in _actuation_groups(fw):  # δ = S^-1 u for invertible 3 x 3 selections
+        Tag[idx, :3] = np.linalg.solve(a.S_p, Tag[idx, :3])
+        Tag[idx, 3:] = np.linalg.solve(a.S_o, Tag[idx, 3:])
+    parent = np.arange(k)
+    margin = np.inf
+    merges = 0
+    changed = True
+    while changed:
+        changed = False
+        root = parent[cl]
+        ci, cj = root[E[:, 0]], root[E[:, 1]]
+        cross = np.flatnonzero(ci != cj)
+        if cross.size == 0:
+            break
+        pairs = np.unique(np.column_stack([np.minimum(ci[cross], cj[cross]),
+                                           np.maximum(ci[cross], cj[cross])]), axis=0)
+        for a, b in pairs:
+            if parent[a] != a or parent[b] != b:
+                continue  # merged in this pass already; retried in the next
+            members = np.flatnonzero(root == b)
+            Q, _ = np.linalg.qr(Tag[members].reshape(-1, 7))  # orthonormal similarities on b
+            loc = np.full(n, -1)
+            loc[members] = np.arange(members.size)
+            e = cross[((ci[cross] == a) & (cj[cross] == b)) | ((ci[cross] == b) &
+                                                                (cj[cross] == a))]
+            Qa = Q.reshape(members.size, 6, 7)
+            on_j = cj[e] == b  # the sensed agent is in b: its block is blk_j
+            A = np.where(on_j[:, None, None], blk_j[e] @ Qa[loc[E[e, 1]].clip(0)],
+                         blk_i[e] @ Qa[loc[E[e, 0]].clip(0)]).reshape(-1, 7)
+            sv = np.linalg.svd(A, compute_uv=False)
+            if sv.size == 7 and sv[-1] > tau:
+                parent[b] = a
+                margin = min(margin, float(sv[-1] / tau))
+                merges += 1
+                changed = True
+        parent = parent[parent]  # one level suffices: roots only point to roots here
+        while np.any(parent[parent] != parent):
+            parent = parent[parent]
+    roots = np.unique(parent[cl])
+    return (margin, merges) if roots.size == 1 else None
+
+
 def _flexible_basis(K: np.ndarray, Tb: np.ndarray, nflex: int, c: int) -> np.ndarray:
     """Orthonormal ``(c, nflex)`` basis of the kernel ``K`` beyond the trivial motions ``Tb``."""
     if nflex <= 0:
@@ -665,15 +961,39 @@ def analyze(
             np.isfinite(rtol) and 0.0 < rtol <= 1e-2):
         raise InvalidConfigError(f"rel_tol must be a number in (0, 1e-2], got {rel_tol!r}")
     rtol = float(rtol)
-    use_dense = check_problem_size(fw.n, fw.c, method)
+    c = fw.c
+    use_dense = check_problem_size(fw.n, c, method)
     if fw.sensing is not None and not fw.sensing.empty:
         return _analyze_mixed(fw, use_dense, rtol)
     fw.graph.require_connected()
     reason: list[str] = []
     nondeg, margins = _distinct_and_nondegenerate(fw, rtol, "bearings need")
-    B = rigidity_matrix(fw)
+    cert = None
+    if not use_dense and nondeg and c >= CERTIFICATE_MIN_COLUMNS and \
+            _certificate_applies(fw):
+        cert = _local_certificate(fw, rtol)
+    if cert is None and not use_dense and c > SPARSE_MAX_COLUMNS:
+        raise InvalidConfigError(
+            f"{fw.n} agents with {c} command dofs: the local certificate found no proof of "
+            f"rigidity (it needs fully actuated agents, bearings only, and local rigid "
+            f"structure such as near-neighbour sensing), and the global sparse method "
+            f"accepts up to {SPARSE_MAX_COLUMNS} command dofs (its factorisation of B^T B "
+            "fills in); analyse sub-formations separately")
     Tb, coeffs = trivial_motions(fw)
     rank_k = None
+    if cert is not None:
+        tau, cmargin, _ = cert
+        t = Tb.shape[1]
+        return RigidityReport(
+            infinitesimally_rigid=True, rank=c - t, kernel_dim=t, trivial_dim=t,
+            n_agents=fw.n, n_edges=fw.graph.m, n_commands=c, nondegenerate=True,
+            connected=True, method="certificate", tolerance=float(tau),
+            rigidity_index=float("nan"), trivial_basis=Tb, flexible_basis=np.zeros((c, 0)),
+            trivial_labels=tuple(_describe(coeffs)), reason="", rank_complete=None,
+            command_labels=command_labels(fw), rel_tol=rtol,
+            sv_margin=float(min(margins + [cmargin])), rows_by_measure={"bearing": 3 * fw.graph.m},
+            framework=fw)
+    B = rigidity_matrix(fw)
     if use_dense:
         Bd = B.toarray()
         smax = float(np.linalg.norm(Bd, 2)) if Bd.size else 0.0
@@ -703,9 +1023,9 @@ def analyze(
     if not nondeg and not reason:
         reason.append("degenerate: fewer than 3 agents (Def. 2.13)" if fw.n < 3 else
                       "degenerate: all agents collinear (Def. 2.2)")
-    kdim = fw.c - rank
+    kdim = c - rank
     nflex = kdim - t  # >= 0 by construction: the trivial motions are removed exactly
-    F = _flexible_basis(K, Tb, nflex, fw.c)
+    F = _flexible_basis(K, Tb, nflex, c)
     if nflex > 0:
         reason.append(f"{nflex} non-trivial infinitesimal motion(s)")
     margin = float(min(margins)) if margins else float("inf")
@@ -716,7 +1036,7 @@ def analyze(
         trivial_dim=int(t),
         n_agents=fw.n,
         n_edges=fw.graph.m,
-        n_commands=fw.c,
+        n_commands=c,
         nondegenerate=bool(nondeg),
         connected=True,
         method=mname,

@@ -85,7 +85,9 @@ def formation_shape(fw: GeneralizedFramework) -> np.ndarray:
 
 def command_offsets(fw: GeneralizedFramework) -> tuple[np.ndarray, np.ndarray]:
     """Start index of ``δ_p,i`` and ``δ_o,i`` in ``δ`` for every agent, each shape (n,)."""
-    cp, co = fw.c_p, fw.c_o
+    cp, co = np.zeros(fw.n, dtype=np.int64), np.zeros(fw.n, dtype=np.int64)
+    for a, idx in _actuation_groups(fw):  # per actuation object, not per agent
+        cp[idx], co[idx] = a.c_p, a.c_o
     off_p = np.concatenate([[0], np.cumsum(cp)[:-1]])
     off_o = cp.sum() + np.concatenate([[0], np.cumsum(co)[:-1]])
     return off_p.astype(np.int64), off_o.astype(np.int64)
@@ -131,19 +133,45 @@ def command_labels(fw: GeneralizedFramework) -> tuple[str, ...]:
     return tuple(labels)
 
 
+_GROUPS_CACHE: list = [None, None]  # [the actuation tuple last grouped, its groups]
+
+
+def _actuation_groups(fw: GeneralizedFramework) -> list[tuple[object, np.ndarray]]:
+    """``[(actuation, agent indices)]``: agents sharing one :class:`Actuation` object.
+
+    The last framework's grouping is kept (keyed by its actuation tuple, which a frozen
+    framework never changes), since one analysis asks for it several times.
+    """
+    act = fw.actuation
+    if _GROUPS_CACHE[0] is act:
+        return _GROUPS_CACHE[1]
+    ids = np.fromiter((id(a) for a in act), dtype=np.int64, count=len(act))
+    uniq, first, inv = np.unique(ids, return_index=True, return_inverse=True)
+    order = np.argsort(inv, kind="stable")
+    bounds = np.concatenate([[0], np.cumsum(np.bincount(inv, minlength=uniq.size))])
+    groups = [(act[int(first[g])], order[bounds[g]:bounds[g + 1]].astype(np.int64))
+              for g in np.argsort(first)]
+    _GROUPS_CACHE[0], _GROUPS_CACHE[1] = act, groups
+    return groups
+
+
 def selection_matrix(fw: GeneralizedFramework) -> sp.csr_matrix:
-    """Block-diagonal ``S = diag(S_p, S_o)`` of (2.10), shape (6n, c), sparse."""
+    """Block-diagonal ``S = diag(S_p, S_o)`` of (2.10), shape (6n, c), sparse.
+
+    Built per group of agents sharing an actuation (one ``nonzero`` per group, broadcast over
+    its agents), so its cost is ``O(n)`` array work, not ``n`` Python iterations.
+    """
     n = fw.n
     rows, cols, vals = [], [], []
     off_p, off_o = command_offsets(fw)
-    for i, a in enumerate(fw.actuation):
-        for blk, r0, c0 in ((a.S_p, 3 * i, off_p[i]), (a.S_o, 3 * n + 3 * i, off_o[i])):
+    for a, idx in _actuation_groups(fw):
+        for blk, r0, c0 in ((a.S_p, 3 * idx, off_p[idx]), (a.S_o, 3 * n + 3 * idx, off_o[idx])):
             if blk.shape[1] == 0:
                 continue
             rr, cc = np.nonzero(blk)
-            rows.append(rr + r0)
-            cols.append(cc + c0)
-            vals.append(blk[rr, cc])
+            rows.append((r0[:, None] + rr[None, :]).ravel())
+            cols.append((c0[:, None] + cc[None, :]).ravel())
+            vals.append(np.broadcast_to(blk[rr, cc], (idx.size, rr.size)).ravel())
     if rows:
         r, c, v = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
     else:
