@@ -53,10 +53,9 @@ class LandingConfig:
     exp_bearing_sigma_deg: float = setting(0.2, **_NONNEG, doc="lab bearing noise [deg]")
     exp_altitude_sigma: float = setting(0.005, **_NONNEG, doc="lab altitude noise [m]")
     thrust_mismatch: float = setting(1.10, **_POS, doc="assumed / true propeller constant")
-    bearing_dropout_prob: float = setting(0.0, **_NONNEG, maximum=1.0, exclusive_maximum=True,
-                                          doc="probability of losing a bearing sample")
-    camera_fov_half_angle_deg: float = setting(0.0, **_NONNEG, maximum=180.0,
-                                               exclusive_maximum=True,
+    bearing_dropout_prob: float = setting(0.0, minimum=0.0, maximum=1.0,
+                                          doc="probability of losing a bearing sample, < 1")
+    camera_fov_half_angle_deg: float = setting(0.0, minimum=0.0, maximum=180.0,
                                                doc="camera half view [deg], 0 = unlimited")
     k_integral: float = setting(0.15, **_NONNEG, doc="integral-action gain [1/(m s)]")
     plant: str = setting("hmas", choices=PLANTS, doc="plant of the simulation mission")
@@ -71,7 +70,7 @@ class LandingConfig:
     decoder_altitude: float = setting(5.0, **_POS, doc="Fig. 5.3 UAV altitude [m]")
 
     def check(self) -> None:
-        """Cross-key constraints: the plant steps divide the controller period."""
+        """Cross-key and open-interval constraints."""
         for key in ("plant_dt", "rotorpy_dt"):
             dt = getattr(self, key)
             m = round(_TS / dt)
@@ -79,3 +78,8 @@ class LandingConfig:
                 raise InvalidConfigError(f"landing.{key} = {dt!r}; accepted: a step that divides "
                                          f"the controller period Ts = {_TS:g} s (e.g. 0.002, "
                                          "0.005, 0.01)")
+        for key, hi, what in (("bearing_dropout_prob", 1.0, "a probability in [0, 1)"),
+                              ("camera_fov_half_angle_deg", 180.0, "[0, 180) deg, 0 = unlimited")):
+            if not getattr(self, key) < hi:
+                raise InvalidConfigError(f"landing.{key} = {getattr(self, key)!r}; accepted: "
+                                         f"{what}")
