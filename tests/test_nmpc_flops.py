@@ -45,3 +45,24 @@ def test_summary_and_bad_input():
         riccati_flops(3, 1, 0)
     with pytest.raises(InvalidInputError, match="acados"):
         qp_flops_per_iteration(3, 1, 5, "ipopt")
+
+
+def test_nmpc_bench_row_reports_its_flops():
+    from hmas.bench.harness import run_benchmarks
+
+    rep = run_benchmarks(only=["nmpc_landing_N50_casadi"], quick=True)
+    row = next(r for r in rep["benchmarks"] if r["name"] == "nmpc_landing_N50_casadi")
+    extra = row["extra"]
+    assert extra["qp_iter"] >= 1
+    per_iter = qp_flops_per_iteration(10, 4, 50, "casadi")
+    assert extra["mflop_qp"] == pytest.approx(per_iter * extra["qp_iter"] / 1e6, rel=1e-2)
+    assert extra["gflop_s"] > 0 and extra["gflop_s_cpu"] > 0 and extra["cpu_ms"] > 0
+
+
+def test_matmul_peak_row_runs_single_threaded():
+    from hmas.bench.harness import run_benchmarks
+
+    rep = run_benchmarks(only=["matmul_peak_gflops_1thread"], quick=True)
+    row = rep["benchmarks"][0]
+    assert row["name"] == "matmul_peak_gflops_1thread" and row["unit"] == "GFLOP/s"
+    assert row["median"] > 0 and row["extra"] == {"n": 1024, "threads": 1}
