@@ -31,14 +31,17 @@ from hmas.estimation.distributed import (
     make_graph,
 )
 from hmas.estimation.localization import (
-    bearing_function,
     condition_number,
     information_matrix,
     noise_covariances,
 )
-from hmas.geometry import perturb_bearings
 from hmas.sim.engine import OdePlant, Probe, Simulation
-from hmas.sim.systems.active_sensing import SeekerPositions, single_integrator
+from hmas.sim.systems.active_sensing import (
+    BearingSensor,
+    SeekerPositions,
+    _frozen,
+    single_integrator,
+)
 
 __all__ = ["check_loop_settings", "DistributedSensingParams", "DistributedSensingResult",
            "RangeBearingSensor", "DistributedIWLSStage", "DistributedActiveSensingController",
@@ -133,19 +136,16 @@ class DistributedSensingResult:
 
 
 @dataclass
-class RangeBearingSensor:
-    """Stage ``"bearings"``: noisy bearings (n, 3) to a static target; NaN rows for seekers
-    farther than ``sensing_range`` [m] (None: every seeker sees it)."""
+class RangeBearingSensor(BearingSensor):
+    """Stage ``"bearings"``: noisy bearings (n, 3) to a static target
+    (:class:`~hmas.sim.systems.active_sensing.BearingSensor`, model "exp"); NaN rows for
+    seekers farther than ``sensing_range`` [m] (None: every seeker sees it; give it by
+    keyword)."""
 
-    period: float
-    target: np.ndarray
-    cov: np.ndarray
-    rng: np.random.Generator
     sensing_range: float | None = None
-    name: str = "bearings"
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
-        b = perturb_bearings(bearing_function(self.target, x), self.cov, self.rng)
+        b = super().measure(t, x, signals)
         if self.sensing_range is not None:
             far = np.linalg.norm(x - self.target, axis=1) > self.sensing_range
             b[far] = np.nan
@@ -217,7 +217,7 @@ def build_distributed_sensing(seekers0: Any, target: Any, rng: np.random.Generat
     pt = np.asarray(target, dtype=float)
     if pt.shape != (3,) or not np.all(np.isfinite(pt)):
         raise InvalidInputError(f"target must be a finite (3,) position, got {pt!r}")
-    C = noise_covariances(p.shape[0], sigma, cov)
+    C = _frozen(noise_covariances(p.shape[0], sigma, cov))  # checked once
     T = params.period
     graph = None if params.graph in ("random_geometric", "knn") else make_graph(
         params.graph, p, radius=params.radius, k=params.k)
@@ -234,7 +234,8 @@ def build_distributed_sensing(seekers0: Any, target: Any, rng: np.random.Generat
 
     return Simulation(
         OdePlant(single_integrator, None, T, method="euler"), p,
-        stages=[SeekerPositions(T), RangeBearingSensor(T, pt, C, rng, params.sensing_range),
+        stages=[SeekerPositions(T),
+                RangeBearingSensor(T, pt, C, rng, sensing_range=params.sensing_range),
                 DistributedIWLSStage(T, params, C, graph)],
         controllers=[DistributedActiveSensingController(T, params.gain, C)],
         probes=[Probe(probe, T)])
