@@ -367,7 +367,14 @@ class AcadosSolver(NmpcSolver):
                 self._cfg, self._dims, self._in, self._out, self._capsule)
             d = self.desc
             self._loop_dim = (c_int * 6)(d.N, d.nx, d.nu, d.ny, d.ny_terminal, d.n_params)
-            self._p_dummy = np.zeros(1)
+            # persistent C-contiguous buffers, their addresses taken once (creating a
+            # ``.ctypes`` view per array and step costs more than copying into them)
+            self._bufs = {"x0": np.zeros(d.nx), "yref": np.zeros((d.N, d.ny)),
+                          "yref_N": np.zeros(d.ny_terminal),
+                          "P": np.zeros((d.N + 1, max(d.n_params, 1))),
+                          "X": np.zeros((d.N + 1, d.nx)), "U": np.zeros((d.N, d.nu))}
+            self._buf_addr = tuple(b.ctypes.data for b in self._bufs.values())
+        self._stat_addr = self._stat_buf.ctypes.data
 
     def _get_int(self, field: bytes) -> int:
         buf = np.zeros(1, dtype=np.int64)
@@ -380,7 +387,7 @@ class AcadosSolver(NmpcSolver):
         used = min(m, self._get_int(b"sqp_iter") + 1)
         if rows < 3 or used < 1:
             return 0
-        self._nlp_get(self._cfg, self._nlp_solver, b"statistics", self._stat_buf.ctypes.data)
+        self._nlp_get(self._cfg, self._nlp_solver, b"statistics", self._stat_addr)
         row = self._stat_buf[2 * used: 3 * used].tolist()
         return int(sum(v for v in row if v == v))  # NaN-free sum (unused entries are NaN)
 
@@ -419,17 +426,24 @@ class AcadosSolver(NmpcSolver):
                     self._set(self._cons_set, cin, k, b"lbx", lbx)
                     self._set(self._cons_set, cin, k, b"ubx", ubx)
             self._dirty_b = False
-        yref_c = np.ascontiguousarray(yref, dtype=float)
-        yref_Nc = np.ascontiguousarray(yref_N, dtype=float)
-        Pc = np.ascontiguousarray(P, dtype=float) if d.n_params else self._p_dummy
-        Xn = np.array(self.X, dtype=float, order="C")
-        Un = np.array(self.U, dtype=float, order="C")
         if self._loop is not None:
+            b = self._bufs
+            b["x0"][:] = x0c
+            b["yref"][:] = yref
+            b["yref_N"][:] = yref_N
+            if d.n_params:
+                b["P"][:] = P
+            b["X"][:] = self.X
+            b["U"][:] = self.U
             status = int(self._loop(self._loop_fn, self._loop_ctx, self._loop_dim,
-                                    x0c.ctypes.data, yref_c.ctypes.data, yref_Nc.ctypes.data,
-                                    Pc.ctypes.data, Xn.ctypes.data, Un.ctypes.data))
+                                    *self._buf_addr))
+            Xn, Un = b["X"].copy(), b["U"].copy()
         else:
-            status = self._solve_stagewise(x0c, yref_c, yref_Nc, Pc, Xn, Un)
+            Xn = np.array(self.X, dtype=float, order="C")
+            Un = np.array(self.U, dtype=float, order="C")
+            status = self._solve_stagewise(x0c, np.ascontiguousarray(yref, dtype=float),
+                                           np.ascontiguousarray(yref_N, dtype=float),
+                                           np.ascontiguousarray(P, dtype=float), Xn, Un)
         iters = self._qp_iterations()
         if status != 0:
             return SolveOutcome(self.X, self.U, 1, f"acados status {status}", iters)
