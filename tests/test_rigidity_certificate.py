@@ -90,3 +90,14 @@ def test_large_random_graphs_are_refused_after_the_certificate_gives_up(monkeypa
     monkeypatch.setattr(an, "SPARSE_MAX_COLUMNS", 3000)
     with pytest.raises(InvalidConfigError, match="accepts up to 3000"):
         analyze(random_sparse_framework(600, degree=6, seed=1))
+
+
+def test_mixed_sensing_above_the_global_limit_is_refused_before_any_work(monkeypatch):
+    from hmas.rigidity import MixedSensing
+
+    fw = knn_framework(600, seed=9)
+    d = fw.graph.edges[:10]
+    mixed = fw.with_sensing(MixedSensing(fw.n, d, np.zeros((0, 3), dtype=int)))
+    monkeypatch.setattr(an, "SPARSE_MAX_COLUMNS", 3000)
+    with pytest.raises(InvalidConfigError, match="distance/angle sensing"):
+        analyze(mixed)

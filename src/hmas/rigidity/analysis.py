@@ -418,6 +418,15 @@ def check_problem_size(n_agents: int, n_commands: int, method: str = "auto") -> 
     return use_dense
 
 
+def _too_large_for_global(n: int, c: int, why: str) -> str:
+    """Message of the refusal of a framework the certificate did not prove (``why``)."""
+    return (f"{n} agents with {c} command dofs: the local certificate gives no verdict "
+            f"({why}; it needs bearings only, fully actuated agents and local rigid "
+            f"structure such as near-neighbour sensing), and the global sparse method accepts "
+            f"up to {SPARSE_MAX_COLUMNS} command dofs (its factorisation of B^T B fills in); "
+            "analyse sub-formations separately")
+
+
 def _svd_kernel(A: np.ndarray, tau: float) -> tuple[int, np.ndarray, np.ndarray]:
     """Rank (singular values above the absolute ``tau``), kernel basis and all singular values
     (descending, length ``c``) of a dense matrix."""
@@ -781,6 +790,15 @@ def _grow(E, eid, ptr, Gi, Gj, cl, k, start, tau2, Gacc) -> float:
     return margin
 
 
+def _enough_equations(E: np.ndarray, piece: np.ndarray) -> bool:
+    """At least 3 agents and ``2 m >= 6 a - 7`` on the edges inside ``piece`` (``a`` agents)."""
+    if piece.size < 3:
+        return False
+    inp = np.zeros(int(max(E.max(), piece.max())) + 1, bool)
+    inp[piece] = True
+    return 2 * int(np.sum(inp[E[:, 0]] & inp[E[:, 1]])) >= 6 * piece.size - 7
+
+
 def _local_certificate(fw: GeneralizedFramework, rtol: float
                        ) -> tuple[float, float, int] | None:
     """Prove infinitesimal rigidity by local rank tests, or return None (no verdict).
@@ -812,15 +830,19 @@ def _local_certificate(fw: GeneralizedFramework, rtol: float
     E = fw.graph.edges
     if n < 3 or len(E) == 0:
         return None
+    eid, ptr = _incident(E, n)
+    deg = np.diff(ptr)
+    # structural pre-test, before any numerics: some seed of the best connected agents must
+    # have at least as many bearing equations (2 per edge) as non-trivial unknowns (6 a - 7)
+    free0 = np.ones(n, bool)
+    if not any(_enough_equations(E, _seed_piece(E, eid, ptr, int(s), n, free0))
+               for s in np.argsort(-deg, kind="stable")[:CERTIFICATE_SEED_TRIES]):
+        return None
     blk_i, blk_j = _edge_blocks(fw)
     tau = rtol * _sigma_max_bound(fw, blk_i, blk_j)
     if tau <= 0:
         return None
-    eid, ptr = _incident(E, n)
-    deg = np.diff(ptr)
-    Gi = np.swapaxes(blk_i, 1, 2) @ blk_i
-    Gj = np.swapaxes(blk_j, 1, 2) @ blk_j
-    Gacc = np.zeros((n, 6, 6))
+    Gi = Gj = Gacc = None  # built when the first seed is rigid (random graphs have none)
     tau2 = tau * tau
     cl = np.full(n, -1)
     margin = np.inf
@@ -846,6 +868,10 @@ def _local_certificate(fw: GeneralizedFramework, rtol: float
             continue
         cl[piece] = k
         margin = min(margin, sv[7] / tau)
+        if Gi is None:
+            Gi = np.swapaxes(blk_i, 1, 2) @ blk_i
+            Gj = np.swapaxes(blk_j, 1, 2) @ blk_j
+            Gacc = np.zeros((n, 6, 6))
         margin = min(margin, _grow(E, eid, ptr, Gi, Gj, cl, k, piece, tau2, Gacc))
         k += 1
     if (cl < 0).any() or k == 0:
@@ -964,6 +990,8 @@ def analyze(
     c = fw.c
     use_dense = check_problem_size(fw.n, c, method)
     if fw.sensing is not None and not fw.sensing.empty:
+        if not use_dense and c > SPARSE_MAX_COLUMNS:
+            raise InvalidConfigError(_too_large_for_global(fw.n, c, "distance/angle sensing"))
         return _analyze_mixed(fw, use_dense, rtol)
     fw.graph.require_connected()
     reason: list[str] = []
@@ -973,12 +1001,7 @@ def analyze(
             _certificate_applies(fw):
         cert = _local_certificate(fw, rtol)
     if cert is None and not use_dense and c > SPARSE_MAX_COLUMNS:
-        raise InvalidConfigError(
-            f"{fw.n} agents with {c} command dofs: the local certificate found no proof of "
-            f"rigidity (it needs fully actuated agents, bearings only, and local rigid "
-            f"structure such as near-neighbour sensing), and the global sparse method "
-            f"accepts up to {SPARSE_MAX_COLUMNS} command dofs (its factorisation of B^T B "
-            "fills in); analyse sub-formations separately")
+        raise InvalidConfigError(_too_large_for_global(fw.n, c, "no proof found"))
     Tb, coeffs = trivial_motions(fw)
     rank_k = None
     if cert is not None:
