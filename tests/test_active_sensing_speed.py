@@ -20,6 +20,9 @@ def test_read_only_covariance_checked_once_writable_always():
     assert not loc._trusted(C, 4)  # another seeker count is checked again (and fails)
     with pytest.raises(InvalidInputError, match="shaped"):
         loc.noise_covariances(4, cov=C)
+    V = np.array(C)[:]  # a read-only view of a writable array is checked at every call
+    V.setflags(write=False)
+    assert loc.noise_covariances(3, cov=V) is V and not loc._trusted(V, 3)
     W = np.array(C)  # writable: checked at every call, so a later bad edit is caught
     assert loc.noise_covariances(3, cov=W) is W and not loc._trusted(W, 3)
     W[0, 0, 1] = 1.0

@@ -206,15 +206,16 @@ def noise_covariances(n: int, sigma=None, cov=None) -> np.ndarray:
             "cov must be positive definite (W = Σ_v̄^-1 is the weight of (3.11)); smallest "
             f"eigenvalue {w.min():.3g}"
         )
-    if C is cov and not C.flags.writeable:
+    if C is cov and not C.flags.writeable and C.base is None:  # owns its data: cannot change
         _CHECKED[id(C)] = C
     return C
 
 
 _CHECKED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
-"""Read-only ``(n, 3, 3)`` covariance arrays that passed :func:`noise_covariances` (by id;
-an entry dies with its array). A read-only array cannot change, so it is not checked again:
-the closed loops pass the same ``Σ_v̄`` to every call of every sample."""
+"""Read-only ``(n, 3, 3)`` covariance arrays owning their data that passed
+:func:`noise_covariances` (by id; an entry dies with its array). Such an array cannot change,
+so it is not checked again: the closed loops pass the same ``Σ_v̄`` to every call of every
+sample."""
 
 
 def _trusted(cov, n: int) -> bool:
