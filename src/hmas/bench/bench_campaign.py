@@ -130,11 +130,11 @@ class _Speedup:
 
 register_benchmark(Benchmark(
     name="campaign_overhead_pool", setup=_overhead(False, 5000, 1000), unit="ms/run",
-    target=5.0, repeat=3, quick_repeat=1, warmup=0,
+    target=5.0, repeat=3, quick_repeat=1, warmup=0, trace_memory=False,
     description="runner + SQLite store per near-empty run, process pool, 2 workers"))
 register_benchmark(Benchmark(
     name="campaign_overhead_dask", setup=_overhead(True, 3000, 500), unit="ms/run",
-    target=None, repeat=3, quick_repeat=1, warmup=0,
+    target=None, repeat=3, quick_repeat=1, warmup=0, trace_memory=False,
     description="runner + store per near-empty run, Dask LocalCluster (2 processes)"))
 register_benchmark(Benchmark(
     name="campaign_speedup_2w", setup=lambda quick: _Speedup(8 if quick else 24),
@@ -143,9 +143,9 @@ register_benchmark(Benchmark(
     description="t(1 worker) / t(2 workers), CPU-bound runs of ~100 ms, pool start included"))
 register_benchmark(Benchmark(
     name="campaign_10k_pool", setup=_overhead(False, 10_000, 2000, memory=True),
-    unit="ms/run", target=5.0, repeat=1, quick_repeat=1, warmup=0,
+    unit="ms/run", target=5.0, repeat=1, quick_repeat=1, warmup=0, trace_memory=False,
     description="10 000 short runs (quick: 2 000), process pool; extra: driver peak RSS"))
 register_benchmark(Benchmark(
     name="campaign_10k_dask", setup=_overhead(True, 10_000, 1000, memory=True),
-    unit="ms/run", target=None, repeat=1, quick_repeat=1, warmup=0,
+    unit="ms/run", target=None, repeat=1, quick_repeat=1, warmup=0, trace_memory=False,
     description="10 000 short runs (quick: 1 000), Dask LocalCluster; extra: driver peak RSS"))
