@@ -72,7 +72,7 @@ def test_gates_from_sensor_noise():
 
 def test_outdoor_config():
     c = outdoor_config(_tiny())
-    assert c.integral_action and c.kf.gate_prob < 1.0
+    assert c.disturbance_estimate and not c.integral_action and c.kf.gate_prob < 1.0
     assert c.weights.f_z_max < 1.0  # 0.9 x 0.575 N, not Table 5.2's 20 N
     assert c.supervisor.touchdown_alt == pytest.approx(0.06)
 

@@ -140,6 +140,9 @@ class RelativeKFParams:
         re-initialises that part of the state (the estimate, not the sensor, was wrong).
     q_dist : float
         Process noise of the disturbance state (``disturbance=True`` only) [m²/s⁴ per Ts].
+    q_dist_rate : float
+        Process noise of the disturbance rate state (``disturbance_rate=True`` only)
+        [m²/s⁶ per Ts].
     """
 
     Ts: float = 0.03
@@ -152,9 +155,11 @@ class RelativeKFParams:
     gate_prob: float = 0.9999
     gate_max_rejects: int = 10
     q_dist: float = 5e-3
+    q_dist_rate: float = 1e-3
 
     def __post_init__(self) -> None:
-        for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel", "q_dist"):
+        for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel", "q_dist",
+                  "q_dist_rate"):
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):
                 raise InvalidConfigError(f"KF parameter {k} must be a finite number > 0, "
@@ -178,12 +183,20 @@ class RelativeKF:
     an unmodelled relative acceleration (drag, wind, minus the platform's acceleration), a
     random walk (``q_dist``), and :meth:`predict` takes the known commanded acceleration:
     ``v̇_r = a + d``. ``d`` is observable from the positions once ``a`` is given.
+
+    With ``disturbance_rate=True`` as well the state is ``[p_r, v_r, d, ḋ]`` (12,): ``d``
+    is integrated from its rate ``ḋ`` [m/s³], a random walk (``q_dist_rate``). A disturbance
+    that changes at a steady rate (a platform accelerating along a circle: its acceleration
+    turns at the angular speed of the circle) is then followed without a steady lag, and
+    ``ḋ`` extrapolates ``d`` along the NMPC horizon (issue 14, circles).
     """
 
     def __init__(self, params: RelativeKFParams | None = None,
-                 disturbance: bool = False) -> None:
+                 disturbance: bool = False, disturbance_rate: bool = False) -> None:
         self.p = params or RelativeKFParams()
-        self.n = 9 if disturbance else 6
+        if disturbance_rate and not disturbance:
+            raise InvalidConfigError("RelativeKF: disturbance_rate needs disturbance=True")
+        self.n = 12 if disturbance_rate else 9 if disturbance else 6
         if self.p.gate_prob < 1.0:
             from scipy.stats import chi2
 
@@ -201,21 +214,36 @@ class RelativeKF:
         self.rejected = {3: 0, 1: 0}  # rejected samples by kind (3: p_r', 1: altitude)
         self._run = {3: 0, 1: 0}
 
-    def predict(self, dt: float, accel=None) -> None:
+    def predict(self, dt: float, accel=None, drag=None) -> None:
         """Propagate over ``dt`` [s] (5.9); ``accel`` (3,) [m/s²], optional: a known relative
-        acceleration over the step (used by the safe hover, which knows its own thrust)."""
+        acceleration over the step (used by the safe hover, which knows its own thrust);
+        ``drag`` (3, 3) [1/s], optional: a linear drag ``v̇_r = ... - drag v_r`` (the change of
+        the vehicle's drag with its velocity relative to the platform; the rest of the drag is
+        in ``d``), integrated to first order in ``dt``."""
         if not (np.isfinite(dt) and dt >= 0):
             raise InvalidInputError(f"KF step dt must be finite and >= 0, got {dt}")
         if dt == 0:
             return
         F = np.eye(self.n)
         F[0:3, 3:6] = dt * np.eye(3)
+        if drag is not None:
+            D = np.asarray(drag, float)
+            if D.shape != (3, 3) or not np.all(np.isfinite(D)):
+                raise InvalidInputError(f"KF drag must be a finite (3, 3) matrix [1/s], got "
+                                        f"shape {D.shape}")
+            F[0:3, 3:6] -= 0.5 * dt * dt * D
+            F[3:6, 3:6] -= dt * D
         s = dt / self.p.Ts
-        if self.n == 9:
+        if self.n >= 9:
             F[0:3, 6:9] = 0.5 * dt * dt * np.eye(3)
             F[3:6, 6:9] = dt * np.eye(3)
-            Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3
-                        + [self.p.q_dist * s] * 3)
+            qd = [self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3 + [self.p.q_dist * s] * 3
+            if self.n == 12:
+                F[0:3, 9:12] = dt ** 3 / 6.0 * np.eye(3)
+                F[3:6, 9:12] = 0.5 * dt * dt * np.eye(3)
+                F[6:9, 9:12] = dt * np.eye(3)
+                qd += [self.p.q_dist_rate * s] * 3
+            Q = np.diag(qd)
         else:
             Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3)
         self.x = F @ self.x
@@ -291,7 +319,12 @@ class RelativeKF:
     @property
     def d(self) -> np.ndarray:
         """Disturbance estimate (3,) [m/s²]; zeros without the disturbance state."""
-        return self.x[6:9].copy() if self.n == 9 else np.zeros(3)
+        return self.x[6:9].copy() if self.n >= 9 else np.zeros(3)
+
+    @property
+    def d_rate(self) -> np.ndarray:
+        """Disturbance rate estimate (3,) [m/s³]; zeros without the rate state."""
+        return self.x[9:12].copy() if self.n == 12 else np.zeros(3)
 
 
 def decoder_case(p_x: float, p_z: float, sigma: float, n: int,

@@ -51,7 +51,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hmas.control.landing.ocp import (
-    NY,
     LandingWeights,
     landing_ocp,
     stage_weight,
@@ -68,6 +67,7 @@ from hmas.estimation.landing import RelativeKF, RelativeKFParams, try_decode
 from hmas.models.quadrotor import G, QuadrotorParams
 
 __all__ = [
+    "OUTDOOR_WEIGHTS",
     "outdoor_config",
     "LandingControllerConfig",
     "LandingCommand",
@@ -113,6 +113,28 @@ class LandingControllerConfig:
         acceleration, and the NMPC model adds it over the horizon
         (:func:`~hmas.control.landing.ocp.landing_ocp` ``disturbance=True``). Off in the
         thesis.
+    disturbance_rate : bool
+        With ``disturbance_estimate``: the KF also estimates the disturbance's rate ``ḋ``
+        (:class:`~hmas.estimation.landing.RelativeKF` ``disturbance_rate``) and the NMPC's
+        per-stage disturbance is extrapolated along the horizon, ``d_k = d + ḋ min(k Ts,
+        feedforward_horizon)``: the feed-forward of a platform accelerating along a circle
+        (its acceleration turns with it). Off in the thesis and by default.
+    feedforward_horizon : float
+        Longest extrapolation of ``d`` along the horizon [s] (ours: 0.6 s).
+    drag : tuple (3,)
+        Linear body-frame drag of the prediction models [1/s] (KF and NMPC,
+        :func:`~hmas.control.landing.ocp.linear_drag`; zeros: the thesis, no drag). Used with
+        ``disturbance_estimate``.
+    fov_half_angle : float or None
+        Half angle [rad] of the camera cone the NMPC keeps the platform in (a soft
+        constraint, :func:`~hmas.control.landing.ocp.landing_ocp` ``fov_half_angle``; weight
+        ``weights.e_fov``). None (the thesis): no view constraint.
+    camera_axis : tuple (3,)
+        The camera's optical axis in the body frame (default: straight down).
+    fov_phases : tuple of str
+        Phases in which the view constraint is weighted (elsewhere its weight is 0: on the
+        ground and in the climb the platform is seen near the horizon whatever the
+        controller does).
     backend_options : dict
         Passed to the NMPC backend.
     """
@@ -132,6 +154,12 @@ class LandingControllerConfig:
     hover_kp: float = 2.0
     hover_kd: float = 2.0
     disturbance_estimate: bool = False
+    disturbance_rate: bool = False
+    feedforward_horizon: float = 0.6
+    drag: tuple = (0.0, 0.0, 0.0)
+    fov_half_angle: float | None = None
+    camera_axis: tuple = (0.0, 0.0, -1.0)
+    fov_phases: tuple = ("approach", "tracking", "landing")
     backend_options: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -159,15 +187,47 @@ class LandingControllerConfig:
         num("hover_climb", 0.0, False)
         num("hover_kp", 0.0, True)
         num("hover_kd", 0.0, True)
+        num("feedforward_horizon", 0.0, False)
+        dg = np.asarray(self.drag, float).reshape(-1) if isinstance(self.drag, (tuple, list)) \
+            else None
+        if dg is None or dg.shape != (3,) or not np.all(np.isfinite(dg)) or np.any(dg < 0):
+            raise InvalidConfigError(f"LandingControllerConfig.drag must be three finite "
+                                     f"values >= 0 [1/s], got {self.drag!r}")
+        if np.any(dg > 0) and not self.disturbance_estimate:
+            raise InvalidConfigError("LandingControllerConfig.drag needs "
+                                     "disturbance_estimate=True")
+        if self.disturbance_rate and not self.disturbance_estimate:
+            raise InvalidConfigError("LandingControllerConfig.disturbance_rate needs "
+                                     "disturbance_estimate=True")
+        a = self.fov_half_angle
+        if a is not None and not (isinstance(a, (int, float)) and math.isfinite(a)
+                                  and 0 < a < math.pi / 2):
+            raise InvalidConfigError(f"LandingControllerConfig.fov_half_angle must be None or "
+                                     f"in (0, π/2) rad, got {a!r}")
+        bad = set(self.fov_phases) - {"takeoff", "approach", "tracking", "landing"}
+        if bad:
+            raise InvalidConfigError(f"LandingControllerConfig.fov_phases: {sorted(bad)} are "
+                                     f"not NMPC phases; accepted: takeoff, approach, tracking, "
+                                     f"landing")
         if not isinstance(self.supervisor, SupervisorConfig):
             raise InvalidConfigError("supervisor must be a SupervisorConfig")
         if not isinstance(self.kf, RelativeKFParams):
             raise InvalidConfigError("kf must be a RelativeKFParams")
 
 
+OUTDOOR_WEIGHTS = LandingWeights(p_r=(4.0, 4.0, 8.0), v_r=(0.4, 0.4, 0.5))
+"""Base weights of :func:`outdoor_config` (before :meth:`LandingWeights.for_vehicle`):
+Table 5.2's simulation column with four times its position weights (the experiment column's)
+and four to five times its velocity weights (ours). Measured, IRIS with drag, seed 0: on a 3 m
+circle at 1.5 m/s the mean offset to the outside of the circle fell from 0.215 m to 0.073 m
+with these weights and the KF's faster disturbance (``q_dist`` 5e-2, ``q_dist_rate`` 1e-2, from
+5e-3 and 1e-3), 0.144 m with the weights alone and 0.126 m with the KF alone."""
+
+
 def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
-                   bearing_sigma: float = float(np.deg2rad(1.0)), integral: bool = True,
-                   supervisor: dict | None = None, **changes) -> LandingControllerConfig:
+                   bearing_sigma: float = float(np.deg2rad(1.0)), integral: bool = False,
+                   supervisor: dict | None = None, aero=None, **changes
+                   ) -> LandingControllerConfig:
     """The vehicle- and sensor-aware configuration (issue 14; the thesis configuration stays
     :class:`LandingControllerConfig` ``()`` and the presets of
     :class:`~hmas.sim.systems.landing.LandingMission`).
@@ -176,9 +236,24 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     (:meth:`~hmas.control.landing.LandingWeights.for_vehicle`); supervisor gates from the
     sensor noise (:func:`~hmas.control.landing.supervisor.sensor_derived`); KF noise from the
     sensors (``r_meas = max((z_track σ_b)², σ_z²)``, ``r_alt = σ_z²``; process noise ours:
-    ``q_pos`` 1e-5, ``q_vel`` 1e-3, ``q_dist`` 5e-3 per Ts), innovation gate on (0.9999),
-    disturbance estimate fed to the NMPC (offset-free), integral action on (``k_integral``
-    0.15, ``integral_limit`` 0.5).
+    ``q_pos`` 1e-5, ``q_vel`` 1e-3, ``q_dist`` 5e-2, ``q_dist_rate`` 1e-2 per Ts), innovation
+    gate on (0.9999), disturbance estimate fed to the NMPC (offset-free: this is the integral
+    action), position and velocity weights of :data:`OUTDOOR_WEIGHTS` (four times Table
+    5.2's position weights: a stiffer loop against gusts), the take-off ending within 0.2 m
+    of the tracking altitude (the tracking phase's ``converge_z``; the thesis' 0.1 m band
+    times out in gusts), a 7 s descent (measured with the 5 s one, a few seeds: touchdowns
+    at 0.19-0.67 m/s, up to 0.51 m/s in 4 m/s wind on the hmas plant and 0.67 m/s on
+    RotorPy, against the 0.5 m/s of a success), a touchdown declared after 0.5 s below
+    ``touchdown_alt`` (measured without: IRIS, line at 3 m/s, 2 m/s wind, seed 0, the motors
+    were cut 0.08 s before the contact, descending at 0.08 m/s a few cm above the deck, and
+    the vehicle hit it at 0.86 m/s).
+
+    The thrust-effectiveness integral ``δ`` (``integral``) is off by default: with the
+    disturbance state both integrate the same vertical error and drift along their
+    unobservable sum ``δ f_z / m + d_z``, and ``δ`` scales the horizontal model too. Measured
+    (IRIS with drag, 4 m/s wind with 1 m/s gusts, seed 0, 25 s): ``δ`` reached +0.46 and the
+    RMS error of ``d`` against the true drag acceleration was (1.9, 0.45, 3.2) m/s² with it,
+    (0.86, 0.31, 0.58) without it.
 
     Parameters
     ----------
@@ -188,21 +263,32 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     bearing_sigma : float
         [rad] (issue 14: 1°).
     integral : bool
+        Adapt ``δ`` as well (``k_integral`` 0.15, ``integral_limit`` 0.5).
     supervisor : dict, optional
         Further :class:`SupervisorConfig` fields.
+    aero : AeroParams, optional
+        The vehicle's drag as the controller models it: the linear drag of the prediction
+        (``drag``, :func:`~hmas.control.landing.ocp.linear_drag`); None: no drag model.
     **changes
         Further :class:`LandingControllerConfig` fields.
     """
     from hmas.control.landing.supervisor import sensor_derived
 
-    sup = {**sensor_derived(altitude_sigma, bearing_sigma), **(supervisor or {})}
+    sup = {"takeoff_tol": 0.2, "landing_duration": 7.0, "touchdown_dwell": 0.5,
+           **sensor_derived(altitude_sigma, bearing_sigma), **(supervisor or {})}
     z = float(sup.get("z_track", 2.0))
     r_meas = max((z * bearing_sigma) ** 2, altitude_sigma ** 2, 1e-8)
-    kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=5e-3,
-                          r_meas=r_meas, r_alt=max(altitude_sigma ** 2, 1e-8))
-    kw = dict(weights=LandingWeights.for_vehicle(vehicle), supervisor=SupervisorConfig(**sup),
+    kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=5e-2,
+                          q_dist_rate=1e-2, r_meas=r_meas,
+                          r_alt=max(altitude_sigma ** 2, 1e-8))
+    kw = dict(weights=LandingWeights.for_vehicle(vehicle, base=OUTDOOR_WEIGHTS),
+              supervisor=SupervisorConfig(**sup),
               kf=kf, integral_action=bool(integral), integral_limit=0.5,
               disturbance_estimate=True)
+    if aero is not None:
+        from hmas.control.landing.ocp import linear_drag
+
+        kw["drag"] = tuple(float(v) for v in linear_drag(vehicle, aero))
     kw.update(changes)
     return LandingControllerConfig(**kw)
 
@@ -259,11 +345,16 @@ class LandingController:
             raise InvalidConfigError("vehicle must be a QuadrotorParams")
         self.config = config
         self.vehicle = vehicle
+        self._fov = config.fov_half_angle is not None
         self.desc = landing_ocp(vehicle.mass, config.weights, config.rate_max, config.N,
-                                config.Ts, disturbance=bool(config.disturbance_estimate))
+                                config.Ts, disturbance=bool(config.disturbance_estimate),
+                                fov_half_angle=config.fov_half_angle,
+                                camera_axis=config.camera_axis, drag=config.drag)
+        self._drag = np.asarray(config.drag, float)
         self.solver = build_landing_solver(self.desc, backend, config.backend_options)
         self.backend = getattr(self.solver, "backend", backend)
-        self.kf = RelativeKF(config.kf, disturbance=bool(config.disturbance_estimate))
+        self.kf = RelativeKF(config.kf, disturbance=bool(config.disturbance_estimate),
+                             disturbance_rate=bool(config.disturbance_rate))
         self.supervisor = MissionSupervisor(config.supervisor)
         self.reset()
 
@@ -272,15 +363,16 @@ class LandingController:
         """Change the NMPC weights and thrust bound at run time (no rebuild), Table 5.2."""
         if not isinstance(weights, LandingWeights):
             raise InvalidConfigError("weights must be a LandingWeights")
-        self.solver.set_weights(stage_weight(weights), terminal_weight(weights))
+        self.solver.set_weights(stage_weight(weights, self._fov), terminal_weight(weights))
+        self._fov_on = True
         r = self.config.rate_max
         self.solver.set_bounds(lbu=np.array([0.0, -r, -r, -r]),
                                ubu=np.array([weights.f_z_max, r, r, r]))
         self.weights = weights
 
     def set_weight_matrices(self, W, W_terminal=None) -> None:
-        """Set raw weight matrices ((11, 11) and (7, 7)); wrong shapes raise
-        :class:`~hmas.errors.InvalidConfigError`."""
+        """Set raw weight matrices ((11, 11), (12, 12) with the view constraint, and (7, 7));
+        wrong shapes raise :class:`~hmas.errors.InvalidConfigError`."""
         self.solver.set_weights(W, W_terminal)
 
     def request_landing(self) -> None:
@@ -299,6 +391,9 @@ class LandingController:
         self.supervisor.reset(t0)
         self.solver.reset()
         self.weights = self.config.weights
+        if self._fov:
+            self.solver.set_weights(stage_weight(self.weights, True))
+        self._fov_on = True
         self.delta = 0.0
         self.t_prev: float | None = None
         self.counters = {"steps": 0, "invalid_bearing": 0, "missing_bearing": 0,
@@ -344,9 +439,15 @@ class LandingController:
             acc = None
             if self._hover_acc is not None:
                 acc = np.array([0.0, 0.0, self._hover_acc])
+            D = None
             if c.disturbance_estimate:
                 acc = self._cmd_acc if self._cmd_acc is not None else np.zeros(3)
-            self.kf.predict(dt, acc)
+                if np.any(self._drag > 0):
+                    from hmas.geometry import quat_to_rotation
+
+                    R = quat_to_rotation(q)
+                    D = R @ np.diag(self._drag) @ R.T
+            self.kf.predict(dt, acc, D)
         self._hover_acc = None
         self._cmd_acc = None
 
@@ -397,7 +498,7 @@ class LandingController:
 
         # references over the horizon
         N = c.N
-        yref = np.zeros((N, NY))
+        yref = np.zeros((N, self.desc.ny))
         hover_f = self.vehicle.mass * G / (1.0 + self.delta)
         d_hat = self.kf.d
         if c.disturbance_estimate:
@@ -417,8 +518,13 @@ class LandingController:
             ez = yref[0, 2] - p_r[2]
             self.delta = float(np.clip(self.delta - c.k_integral * ez * dt,
                                        -c.integral_limit, c.integral_limit))
+        if self._fov:
+            self._fov_weight(phase in c.fov_phases)
         if c.disturbance_estimate:
             params = np.tile(np.concatenate([[self.delta], d_hat]), (N + 1, 1))
+            if c.disturbance_rate:
+                tau = np.minimum(np.arange(N + 1) * c.Ts, c.feedforward_horizon)
+                params[:, 1:4] += tau[:, None] * self.kf.d_rate[None, :]
         else:
             params = np.full((N + 1, 1), self.delta)
         x0 = np.concatenate([p_r, v_r, q])
@@ -433,6 +539,15 @@ class LandingController:
                 "status": int(res.status), "p_ref": yref[0, 0:3].copy(),
                 "v_ref": yref[0, 3:6].copy()}
         return LandingCommand(thrust, rates, phase, True, info)
+
+    def _fov_weight(self, on: bool) -> None:
+        """Weight the view constraint's slack (``weights.e_fov``) or not (0)."""
+        if on != self._fov_on:
+            W = stage_weight(self.weights, True)
+            if not on:
+                W[-1, -1] = 0.0
+            self.solver.set_weights(W)
+            self._fov_on = on
 
     def _thrust_acc(self, q: np.ndarray, thrust: float) -> np.ndarray:
         """World acceleration (3,) [m/s²] of the collective ``thrust`` [N] at attitude ``q``

@@ -17,6 +17,14 @@ so that ``y - yref = [-e_p, -e_v, e_q, e_fz, e_w]`` (signs do not matter in a le
 cost). Terminal residual ``y_N = [p_r, v_r, qᵀq - 1]`` (ny_N = 7) with the stage weights of
 those entries (the thesis does not print a terminal weight).
 Bounds (5.12) / Table 5.1: ``0 <= f_z <= f_z^max``, ``|ω_d,i| <= 1.5 rad/s``.
+
+Camera field of view (issue 14, not in the thesis; ``fov_half_angle`` set): the platform must
+stay inside the camera's cone, ``c(x) = cos α - (R(q) a)ᵀ (-p_r) / |p_r| <= 0`` (``a`` the
+camera axis in the body frame, ``α`` the cone's half angle). It is a *soft* constraint with an
+L2 penalty on its slack: ``min e_fov s²`` s.t. ``c(x) <= s``, ``s >= 0`` has the solution
+``s = max(0, c(x))``, so the slack is eliminated and ``max(0, c(x))`` is one more entry of the
+least-squares residual (ny = 12, weight ``e_fov``) — it needs no inequality constraint from the
+backend (the Gauss-Newton Hessian of the hinge is exact on either side of the cone's edge).
 """
 
 from __future__ import annotations
@@ -38,6 +46,8 @@ __all__ = [
     "NU",
     "NY",
     "NY_N",
+    "fov_violation",
+    "linear_drag",
 ]
 
 NX, NU, NY, NY_N = 10, 4, 11, 7
@@ -61,6 +71,9 @@ class LandingWeights:
         Thrust-deviation weight [1/N²].
     f_z_max : float
         Thrust bound of (5.12) [N] (printed with unit "N m" in Table 5.2).
+    e_fov : float
+        Weight of the field-of-view slack [-] (used only by an OCP built with
+        ``fov_half_angle``; not in the thesis).
     """
 
     p_r: tuple = (1.0, 1.0, 2.0)
@@ -69,6 +82,7 @@ class LandingWeights:
     e_w: tuple = (1.0, 1.0, 1.0)
     e_fz: float = 0.1
     f_z_max: float = 20.0
+    e_fov: float = 1e4
 
     def __post_init__(self) -> None:
         for k in ("p_r", "v_r", "e_w"):
@@ -76,9 +90,11 @@ class LandingWeights:
             if v.shape != (3,) or np.any(~np.isfinite(v)) or np.any(v < 0):
                 raise InvalidConfigError(f"weight {k} must be three finite values >= 0, got {v}")
         if not (np.isfinite(self.e_q) and np.isfinite(self.e_fz) and np.isfinite(self.f_z_max)
-                and self.e_q >= 0 and self.e_fz >= 0 and self.f_z_max > 0):
-            raise InvalidConfigError(f"e_q, e_fz must be finite >= 0 and f_z_max finite > 0 [N], "
-                                     f"got {self.e_q}, {self.e_fz}, {self.f_z_max}")
+                and self.e_q >= 0 and self.e_fz >= 0 and self.f_z_max > 0
+                and np.isfinite(self.e_fov) and self.e_fov >= 0):
+            raise InvalidConfigError(f"e_q, e_fz, e_fov must be finite >= 0 and f_z_max finite > 0 "
+                                     f"[N], got {self.e_q}, {self.e_fz}, {self.e_fov}, "
+                                     f"{self.f_z_max}")
 
     @classmethod
     def simulation(cls) -> LandingWeights:
@@ -123,7 +139,8 @@ class LandingWeights:
                 f"vehicle {vehicle.name!r} cannot hover: {thrust_fraction:g} x its thrust limit "
                 f"{vehicle.f_z_max:.3g} N is below its weight {vehicle.mass * G:.3g} N")
         return cls(p_r=b.p_r, v_r=b.v_r, e_q=b.e_q, e_w=b.e_w,
-                   e_fz=b.e_fz * (reference_mass / vehicle.mass) ** 2, f_z_max=f_max)
+                   e_fz=b.e_fz * (reference_mass / vehicle.mass) ** 2, f_z_max=f_max,
+                   e_fov=b.e_fov)
 
     @classmethod
     def experiment(cls) -> LandingWeights:
@@ -131,9 +148,40 @@ class LandingWeights:
         return cls(p_r=(4.0, 4.0, 8.0), v_r=(0.2, 0.2, 0.5), f_z_max=15.0)
 
 
-def stage_weight(w: LandingWeights) -> np.ndarray:
-    """Diagonal (11, 11) stage weight of (5.11)."""
-    return np.diag([*w.p_r, *w.v_r, w.e_q, w.e_fz, *w.e_w]).astype(float)
+def stage_weight(w: LandingWeights, fov: bool = False) -> np.ndarray:
+    """Diagonal (11, 11) stage weight of (5.11); (12, 12) with the field-of-view slack's
+    weight ``e_fov`` last when ``fov``."""
+    return np.diag([*w.p_r, *w.v_r, w.e_q, w.e_fz, *w.e_w, *([w.e_fov] if fov else [])]
+                   ).astype(float)
+
+
+def linear_drag(vehicle, aero) -> tuple[float, float, float]:
+    """Body-frame linear drag ``(k_x, k_y, k_z)`` [1/s] of ``aero``
+    (:class:`~hmas.models.quadrotor.AeroParams`) at hover of ``vehicle``: the rotor drag
+    ``k_d Σ ω_i`` and induced inflow ``k_z Σ ω_i`` per unit body airspeed, over the mass, with
+    the four rotors at the hover speed ``sqrt(m g / (4 k_t))`` (the parasitic drag, quadratic,
+    is left out)."""
+    om = 4.0 * float(np.sqrt(vehicle.mass * G / (4.0 * vehicle.k_t)))
+    return (aero.k_d * om / vehicle.mass, aero.k_d * om / vehicle.mass,
+            aero.k_z * om / vehicle.mass)
+
+
+def fov_violation(p_r, q, cos_half_angle: float, camera_axis=(0.0, 0.0, -1.0), eps=1e-4):
+    """Field-of-view constraint value ``c = cos α - (R(q) a)ᵀ (-p_r) / |p_r|`` [-]: <= 0 when
+    the platform is inside the camera's cone (``p_r`` (3,) [m] the UAV minus the platform,
+    ``q`` (4,) ``[w, x, y, z]`` body->world, ``a`` the camera axis in the body frame, unit).
+    Works on numbers and on CasADi symbols; ``eps`` [m²] regularises ``|p_r|`` at 0."""
+    import casadi as ca
+
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    R = [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+         [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+         [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]]
+    a = [float(v) for v in camera_axis]
+    ax = [R[i][0] * a[0] + R[i][1] * a[1] + R[i][2] * a[2] for i in range(3)]
+    dot = -(ax[0] * p_r[0] + ax[1] * p_r[1] + ax[2] * p_r[2])
+    n = ca.sqrt(p_r[0] * p_r[0] + p_r[1] * p_r[1] + p_r[2] * p_r[2] + eps)
+    return cos_half_angle - dot / n
 
 
 def terminal_weight(w: LandingWeights) -> np.ndarray:
@@ -143,14 +191,26 @@ def terminal_weight(w: LandingWeights) -> np.ndarray:
 
 def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: float = 1.5,
                 N: int = 50, Ts: float = 0.03, name: str = "landing",
-                disturbance: bool = False) -> OcpDescription:
+                disturbance: bool = False, fov_half_angle: float | None = None,
+                camera_axis=(0.0, 0.0, -1.0), drag=(0.0, 0.0, 0.0)) -> OcpDescription:
     """Build the landing OCP (5.10)-(5.12).
 
     With ``disturbance`` (issue 14, offset-free tracking) the per-stage parameters are
     ``[δ, d_x, d_y, d_z]`` and the model is ``v̇_r = (1 + δ) f_z / m R(q) e3 - g e3 + d``: ``d``
     [m/s²] is the estimated unmodelled relative acceleration (drag, wind, platform
     acceleration) of :class:`hmas.estimation.landing.RelativeKF` with ``disturbance=True``,
-    held over the horizon. Without it (the thesis) the one parameter is ``δ``.
+    given per stage (held, or extrapolated by :class:`~hmas.control.landing.LandingController`
+    along the horizon). Without it (the thesis) the one parameter is ``δ``.
+
+    ``drag`` (3,) [1/s] (issue 14; zeros: the thesis) adds the linear body-frame drag of the
+    velocity relative to the platform, ``- R(q) diag(drag) R(q)ᵀ v_r`` (the rotor drag and
+    induced inflow of :class:`~hmas.models.quadrotor.AeroParams` linearised at hover, see
+    :func:`linear_drag`): the part of the drag that changes along the horizon as the vehicle
+    changes its velocity; the drag of the mean airspeed stays in ``d``.
+
+    With ``fov_half_angle`` [rad] (issue 14) the stage residual gets the field-of-view slack
+    ``max(0, c(x))`` of :func:`fov_violation` (ny = 12, weight ``weights.e_fov``); the cone is
+    the camera's around ``camera_axis`` (body frame; default straight down, ``-z``).
 
     Parameters
     ----------
@@ -169,6 +229,20 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
         raise InvalidConfigError(f"mass must be > 0 kg, got {mass}")
     if not (np.isfinite(rate_max) and rate_max > 0):
         raise InvalidConfigError(f"rate_max must be > 0 rad/s, got {rate_max}")
+    fov = fov_half_angle is not None
+    if fov and not (np.isfinite(fov_half_angle) and 0 < fov_half_angle < np.pi / 2):
+        raise InvalidConfigError(f"fov_half_angle must be in (0, π/2) rad or None, got "
+                                 f"{fov_half_angle}")
+    axis = np.asarray(camera_axis, float).reshape(-1)
+    if axis.shape != (3,) or not np.all(np.isfinite(axis)) or np.linalg.norm(axis) < 1e-9:
+        raise InvalidConfigError(f"camera_axis must be 3 finite numbers, not zero, got "
+                                 f"{camera_axis!r}")
+    axis = axis / np.linalg.norm(axis)
+    cos_fov = float(np.cos(fov_half_angle)) if fov else 1.0
+    kdrag = np.asarray(drag, float).reshape(-1)
+    if kdrag.shape != (3,) or not np.all(np.isfinite(kdrag)) or np.any(kdrag < 0):
+        raise InvalidConfigError(f"drag must be three finite values >= 0 [1/s], got {drag!r}")
+    has_drag = bool(np.any(kdrag > 0))
     w = weights or LandingWeights.simulation()
     m = float(mass)
 
@@ -179,6 +253,18 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
         r3 = ca.vertcat(2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx),
                         1 - 2 * (qx * qx + qy * qy))
         acc = (1 + p[0]) * u[0] / m * r3 - ca.vertcat(0, 0, G)
+        if has_drag:
+            v = x[3:6]
+            if kdrag[0] == kdrag[1]:
+                # R diag(k, k, k_z) R^T = k I + (k_z - k) r3 r3^T
+                acc = acc - kdrag[0] * v - (kdrag[2] - kdrag[0]) * ca.dot(r3, v) * r3
+            else:
+                r1 = ca.vertcat(1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz),
+                                2 * (qx * qz - qw * qy))
+                r2 = ca.vertcat(2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz),
+                                2 * (qy * qz + qw * qx))
+                acc = acc - (kdrag[0] * ca.dot(r1, v) * r1 + kdrag[1] * ca.dot(r2, v) * r2
+                             + kdrag[2] * ca.dot(r3, v) * r3)
         if disturbance:
             acc = acc + ca.vertcat(p[1], p[2], p[3])
         wx, wy, wz = u[1], u[2], u[3]
@@ -190,6 +276,9 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
 
     def residual(x, u, p):
         q = x[6:10]
+        if fov:
+            c = fov_violation(x[0:3], q, cos_fov, axis)
+            return ca.vertcat(x[0:6], ca.dot(q, q) - 1, u, ca.fmax(c, 0))
         return ca.vertcat(x[0:6], ca.dot(q, q) - 1, u)
 
     def residual_terminal(x, p):
@@ -199,7 +288,7 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
     return OcpDescription(
         name=name, nx=NX, nu=NU, n_params=4 if disturbance else 1,
         dynamics=dynamics, residual=residual, residual_terminal=residual_terminal,
-        ny=NY, ny_terminal=NY_N, W=stage_weight(w), W_terminal=terminal_weight(w),
+        ny=NY + int(fov), ny_terminal=NY_N, W=stage_weight(w, fov), W_terminal=terminal_weight(w),
         lbu=np.array([0.0, -rate_max, -rate_max, -rate_max]),
         ubu=np.array([w.f_z_max, rate_max, rate_max, rate_max]),
         Ts=float(Ts), N=int(N),

@@ -31,8 +31,9 @@ any            ``mission_timeout`` since :meth:`MissionSupervisor.reset` -> abor
 
 A landing that is aborted back to tracking (``abort_xy`` or its timeout) counts as an attempt;
 after ``max_landing_attempts`` the mission is aborted. Touchdown (estimated altitude below
-``touchdown_alt`` with ``|v_z| < touchdown_vz``, once the vehicle has been above
-``airborne_alt``) is detected in every flying phase, not only in ``landing``.
+``touchdown_alt`` with ``|v_z| < touchdown_vz`` for ``touchdown_dwell`` seconds, once the
+vehicle has been above ``airborne_alt``) is detected in every flying phase, not only in
+``landing``.
 """
 
 from __future__ import annotations
@@ -117,6 +118,11 @@ class SupervisorConfig:
         Altitude below which touchdown is declared and the motors are cut [m] (ours).
     touchdown_vz : float
         Largest vertical speed [m/s] for a touchdown declaration (ours).
+    touchdown_dwell : float
+        Time the touchdown condition must hold before the motors are cut [s] (ours: 0, the
+        thesis' immediate cut; the outdoor configuration waits 0.5 s, so that a vehicle
+        still a few cm above the deck, read below ``touchdown_alt`` through the altitude
+        noise, is not dropped from there).
     abort_xy : float
         Horizontal error above which a landing is aborted back to tracking [m] (ours;
         ``inf`` disables aborts).
@@ -158,6 +164,7 @@ class SupervisorConfig:
     z_land_end: float = 0.0
     touchdown_alt: float = 0.015
     touchdown_vz: float = 0.6
+    touchdown_dwell: float = 0.0
     abort_xy: float = 1.0
     estimate_timeout: float = 1.0
     airborne_alt: float = 0.3
@@ -182,13 +189,14 @@ class SupervisorConfig:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise InvalidConfigError(f"SupervisorConfig.{k} must be a finite number > 0, "
                                          f"got {v!r}")
-        for k in ("converge_dwell", "tracking_duration"):
+        for k in ("converge_dwell", "tracking_duration", "touchdown_dwell"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and not math.isnan(v) and v >= 0):
                 raise InvalidConfigError(f"SupervisorConfig.{k} must be >= 0 (inf allowed for "
                                          f"tracking_duration), got {v!r}")
-        if math.isinf(self.converge_dwell):
-            raise InvalidConfigError("SupervisorConfig.converge_dwell must be finite")
+        if math.isinf(self.converge_dwell) or math.isinf(self.touchdown_dwell):
+            raise InvalidConfigError("SupervisorConfig.converge_dwell and touchdown_dwell must "
+                                     "be finite")
         if not (isinstance(self.abort_xy, (int, float)) and not math.isnan(self.abort_xy)
                 and self.abort_xy > 0):
             raise InvalidConfigError(f"SupervisorConfig.abort_xy must be > 0 (inf disables "
@@ -273,6 +281,7 @@ class MissionSupervisor:
         self.airborne = False
         self.landing_attempts = 0
         self._t_due: float | None = None
+        self._td_since: float | None = None
 
     # ---------------------------------------------------------------- events
     def request_landing(self) -> None:
@@ -328,8 +337,13 @@ class MissionSupervisor:
             self.airborne = True
         if (self.airborne and estimate_ok and p_r[2] < c.touchdown_alt
                 and abs(v_r[2]) < c.touchdown_vz):
-            self._go(t, "landed", p_r)
-            return self.phase
+            if self._td_since is None:
+                self._td_since = t
+            if t - self._td_since >= c.touchdown_dwell:
+                self._go(t, "landed", p_r)
+                return self.phase
+        else:
+            self._td_since = None
         if t - self.t0 > c.mission_timeout:
             return self.abort(t, f"mission time limit {c.mission_timeout:g} s", p_r)
         tau = t - self.t_phase

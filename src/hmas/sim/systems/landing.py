@@ -415,26 +415,56 @@ class LandingMission:
     @classmethod
     def outdoor(cls, vehicle: QuadrotorParams, path: TargetPath, *, wind: Any = None,
                 aero: AeroParams | None = None, bearing_sigma_deg: float = 1.0,
-                altitude_sigma: float = 0.02, integral: bool = True,
+                altitude_sigma: float = 0.02, integral: bool = False,
                 tracking_duration: float = 8.0, target_delay: float = 1.0,
                 start: tuple = (-1.5, -1.0), plant_vehicle: QuadrotorParams | None = None,
                 bearing_dropouts: tuple = (), altitude_dropouts: tuple = (),
                 bearing_corrupt: tuple = (), altitude_corrupt: tuple = (),
                 camera_fov_half_angle_deg: float = 0.0, plant_dt: float = 0.005,
-                t_max: float = 90.0, backend: str = "auto") -> LandingMission:
+                t_max: float = 90.0, backend: str = "auto", fov_constraint: bool = True,
+                fov_margin_deg: float | None = None, disturbance_rate: bool = True,
+                model_aero: Any = "plant", controller_changes: dict | None = None
+                ) -> LandingMission:
         """An outdoor mission (issue 14): the vehicle- and sensor-aware controller
         (:func:`~hmas.control.landing.controller.outdoor_config`: thrust bound and weight
-        from the vehicle, gates from the noise, innovation gate and integral action on),
+        from the vehicle, gates from the noise, innovation gate, disturbance estimate; the
+        thrust-effectiveness integral ``integral`` off, see there),
         issue 14's sensors (1° bearing, 2 cm altitude at 1/Ts), optional drag and wind of the
         hmas plant, fault windows of the sensors (see
-        :mod:`hmas.sensing.landing_sensors`)."""
+        :mod:`hmas.sensing.landing_sensors`).
+
+        With a camera field of view (``camera_fov_half_angle_deg`` > 0) and
+        ``fov_constraint`` (default) the NMPC keeps the platform inside a cone
+        ``fov_margin_deg`` narrower than the camera's (default: 3 bearing sigmas, so that the
+        noise does not carry the measured bearing out); ``fov_constraint=False`` flies the
+        same camera without it. ``disturbance_rate`` (default on) extrapolates the
+        disturbance estimate along the horizon (platform acceleration on circles);
+        ``model_aero`` the drag the controller's prediction models
+        (:class:`~hmas.models.quadrotor.AeroParams`, linearised at hover; ``"plant"``, the
+        default: ``aero``; None: no drag model; for a RotorPy plant pass
+        ``AeroParams.from_rotorpy(params)``); ``controller_changes``: further
+        :class:`~hmas.control.landing.LandingControllerConfig` fields."""
         from hmas.control.landing.controller import outdoor_config
 
+        fov = float(camera_fov_half_angle_deg)
+        if not (math.isfinite(fov) and 0.0 <= fov < 90.0):
+            raise InvalidConfigError(f"camera_fov_half_angle_deg must be in [0, 90) deg (0: "
+                                     f"unlimited), got {camera_fov_half_angle_deg}")
+        margin = 3.0 * float(bearing_sigma_deg) if fov_margin_deg is None else \
+            float(fov_margin_deg)
+        changes = {"disturbance_rate": bool(disturbance_rate)}
+        if fov > 0 and fov_constraint:
+            if not (math.isfinite(margin) and 0.0 <= margin < fov):
+                raise InvalidConfigError(f"fov_margin_deg must be in [0, {fov:g}) deg, got "
+                                         f"{margin}")
+            changes["fov_half_angle"] = (fov - margin) * DEG
+        changes.update(controller_changes or {})
         ccfg = outdoor_config(vehicle, altitude_sigma=float(altitude_sigma),
                               bearing_sigma=float(bearing_sigma_deg) * DEG,
                               integral=bool(integral),
-                              supervisor={"tracking_duration": float(tracking_duration)})
-        fov = float(camera_fov_half_angle_deg)
+                              supervisor={"tracking_duration": float(tracking_duration)},
+                              aero=aero if isinstance(model_aero, str) and model_aero == "plant"
+                              else model_aero, **changes)
         return cls(
             vehicle=vehicle, plant_vehicle=plant_vehicle, controller=ccfg, path=path,
             target_delay=float(target_delay), start=tuple(start),
