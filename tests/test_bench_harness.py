@@ -155,3 +155,25 @@ def test_reproduce_row_runs_one_quick_experiment():
     finally:
         job.close()
     assert out["exit_code"] == 0 and out["value"] > out["wall_localization_s"] > 0
+
+
+def test_blas_threads_option_pins_and_restores():
+    from hmas.campaign.blas import _openblas_pools
+    from hmas.errors import InvalidConfigError
+
+    seen = []
+
+    def setup(quick):
+        return lambda: seen.append([int(g()) for _, _, g in _openblas_pools()]) or 1.0
+
+    harness.register_benchmark(Benchmark("t_blas", setup, unit="x", warmup=0,
+                                         trace_memory=False))
+    before = [int(g()) for _, _, g in _openblas_pools()]
+    try:
+        rep = run_benchmarks(only=["t_blas"], quick=True, blas_threads=1)
+        with pytest.raises(InvalidConfigError, match="blas_threads"):
+            run_benchmarks(only=["t_blas"], quick=True, blas_threads=0)
+    finally:
+        harness._BENCH.pop("t_blas", None)
+    assert rep["blas_threads"] == 1 and all(set(s) <= {1} for s in seen)
+    assert [int(g()) for _, _, g in _openblas_pools()] == before

@@ -281,8 +281,27 @@ def meets(value: float | None, target: float | None, higher_is_better: bool) -> 
 
 
 def run_benchmarks(only: list[str] | None = None, quick: bool = False,
-                   log: Callable[[str], None] | None = None) -> dict:
-    """Run the registered benchmarks (all, or those in ``only`` plus their baselines)."""
+                   log: Callable[[str], None] | None = None,
+                   blas_threads: int | None = None) -> dict:
+    """Run the registered benchmarks (all, or those in ``only`` plus their baselines).
+
+    ``blas_threads`` runs every row with that many BLAS threads (restored afterwards; None:
+    the libraries' default). On a machine whose cores are busy with other jobs, a BLAS pool
+    of one thread per core makes small dense operations tens of times slower (threads
+    spin-waiting on each other), so measurements under load are more comparable with 1; the
+    report records the setting.
+    """
+    if blas_threads is not None and (isinstance(blas_threads, bool) or not isinstance(
+            blas_threads, int) or blas_threads < 1):
+        raise InvalidConfigError(f"blas_threads must be an integer >= 1 or None, got "
+                                 f"{blas_threads!r}")
+    if blas_threads is not None:
+        from hmas.campaign.blas import blas_threads as _pinned
+
+        with _pinned(blas_threads):
+            rep = run_benchmarks(only, quick, log)
+        rep["blas_threads"] = blas_threads
+        return rep
     _load_all()
     names = list(_BENCH)
     if only:
@@ -319,8 +338,8 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
         r["meets_target_ratio"] = meets(r["ratio"], b.target_ratio, True)
         out.append(r)
     date = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
-    return {"machine": machine_facts(), "quick": quick, "date_utc": date, "benchmarks": out,
-            "import_errors": dict(_ERRORS)}
+    return {"machine": machine_facts(), "quick": quick, "date_utc": date, "blas_threads": None,
+            "benchmarks": out, "import_errors": dict(_ERRORS)}
 
 
 def format_table(report: dict) -> str:

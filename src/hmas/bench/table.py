@@ -83,7 +83,9 @@ def render_markdown(report: dict) -> str:
     facts = ", ".join(f"{k} {m[k]}" for k in keys if m.get(k) is not None)
     when = f"on {report['date_utc']} (UTC)" if report.get("date_utc") else "(date not recorded)"
     lines = [
-        f"Measured {when}{' with --quick' if report.get('quick') else ''} on: {facts}.",
+        f"Measured {when}{' with --quick' if report.get('quick') else ''}"
+        + (f", BLAS pinned to {report['blas_threads']} thread(s)"
+           if report.get("blas_threads") else "") + f" on: {facts}.",
         "",
         "| benchmark | median | unit | baseline median | ratio | target | meets target "
         "| peak RSS growth (MB) | peak Python heap (MB) |",
