@@ -301,6 +301,23 @@ def test_codegen_cache_outside_source(tmp_path):
     np.testing.assert_allclose(a.U, b.U, atol=1e-10)
 
 
+def test_codegen_leaves_only_the_library_and_reuses_it(tmp_path):
+    # per-process source/temporary names, atomic rename, sources removed: a folder shared by
+    # parallel workers only ever holds complete libraries; a second build loads, not compiles
+    import shutil
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    d = double_integrator(N=4)
+    build_solver(d, "casadi", cache_dir=tmp_path, options={"codegen": True})
+    files = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert len(files) == 1 and files[0].suffix == ".so", files
+    stamp = files[0].stat().st_mtime_ns
+    build_solver(d, "casadi", cache_dir=tmp_path, options={"codegen": True})
+    assert [p for p in tmp_path.rglob("*") if p.is_file()] == files
+    assert files[0].stat().st_mtime_ns == stamp
+
+
 def test_auto_falls_back_to_casadi_when_acados_fails(monkeypatch):
     import hmas.control.nmpc as nmpc
     from hmas.control.nmpc import acados_backend

@@ -218,16 +218,21 @@ class CasadiRtiSolver(NmpcSolver):
         folder.mkdir(parents=True, exist_ok=True)
         lib = folder / f"{fn.name()}.so"
         if not lib.exists():
-            src = f"{fn.name()}.c"
+            # per-process source and library names, then an atomic rename: parallel workers
+            # building the same problem never read each other's half-written files
+            src = f"{fn.name()}_{os.getpid()}.c"
             cg = ca.CodeGenerator(src, {"with_header": False})
             cg.add(fn)
             cg.generate(str(folder) + os.sep)
             tmp = folder / f"{fn.name()}.{os.getpid()}.so"
-            subprocess.run(
-                [cc, "-O2", "-fPIC", "-shared", str(folder / src), "-o", str(tmp)],
-                check=True, capture_output=True,
-            )
-            os.replace(tmp, lib)
+            try:
+                subprocess.run(
+                    [cc, "-O2", "-fPIC", "-shared", str(folder / src), "-o", str(tmp)],
+                    check=True, capture_output=True,
+                )
+                os.replace(tmp, lib)
+            finally:
+                (folder / src).unlink(missing_ok=True)
         return ca.external(fn.name(), str(lib))
 
     # ------------------------------------------------------------------ solve
