@@ -1085,28 +1085,15 @@ REDUNDANT_MAX_MEASUREMENTS = 200
 
 
 def _measurement_list(fw: GeneralizedFramework) -> list[tuple[str, int]]:
-    from hmas.rigidity.mixed import sensing_of
+    from hmas.rigidity.mixed import measurement_list
 
-    s = sensing_of(fw)
-    return ([("bearing", k) for k in range(fw.graph.m)]
-            + [("distance", k) for k in range(s.m_distance)]
-            + [("angle", k) for k in range(s.m_angle)])
+    return measurement_list(fw)
 
 
 def _without(fw: GeneralizedFramework, kind: str, k: int) -> GeneralizedFramework:
-    from hmas.rigidity.graph import MixedSensing, SensingGraph
-    from hmas.rigidity.mixed import sensing_of
+    from hmas.rigidity.mixed import without_measurement
 
-    s = sensing_of(fw)
-    if kind == "bearing":
-        return fw.with_graph(SensingGraph(fw.n, np.delete(fw.graph.edges, k, axis=0)))
-    d, a = s.distance_edges, s.angle_edges
-    if kind == "distance":
-        d = np.delete(d, k, axis=0)
-    else:
-        a = np.delete(a, k, axis=0)
-    rest = MixedSensing(fw.n, d, a)
-    return fw.with_sensing(None if rest.empty else rest)
+    return without_measurement(fw, kind, k)
 
 
 def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
@@ -1123,8 +1110,10 @@ def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
     from hmas.rigidity.mixed import mixed_rigidity_matrix
 
     s = sensing_of(fw)
-    rows = {"bearing": fw.graph.edges, "distance": s.distance_edges, "angle": s.angle_edges}
-    counts = {"bearing": fw.graph.m, "distance": s.m_distance, "angle": s.m_angle}
+    rows = {"bearing": fw.graph.edges, "distance": s.distance_edges, "angle": s.angle_edges,
+            "heading": s.heading_edges}
+    counts = {"bearing": fw.graph.m, "distance": s.m_distance, "angle": s.m_angle,
+              "heading": s.m_heading}
     # Removing rows keeps the rank iff the self-stresses (left kernel W of B (I - T T^T) at
     # the report's tolerance) restricted to those rows have full row rank: rank(B_-e) =
     # rank(B) - |e| + rank(W_e). While the kinds present (so the trivial motions) stay the
@@ -1132,7 +1121,7 @@ def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
     M, sl = mixed_rigidity_matrix(fw, dense=True)
     U, sv, _ = np.linalg.svd(_project_out(M, rep.trivial_basis), full_matrices=True)
     W = U[:, int(np.sum(sv > rep.tolerance)):]
-    width = {"bearing": 3, "distance": 1, "angle": 1}
+    width = {"bearing": 3, "distance": 1, "angle": 1, "heading": 1}
     out = []
     for kind, k in meas:
         if counts[kind] > 1:
@@ -1202,8 +1191,10 @@ def _analyze_mixed(fw: GeneralizedFramework, use_dense: bool, rtol: float) -> Ri
         c7 = np.zeros((7, cpos.shape[1]))
         c7[keep] = cpos
         labels = [f"{lab} (positions)" for lab in _describe(c7)]
-        n_att = int(fw.c_o.sum())
-        if n_att:
+        n_att = t - cpos.shape[1]
+        if n_att and "heading" in kinds:
+            labels.append(f"{n_att} common rotation(s) of the frames (headings, no bearings)")
+        elif n_att:
             labels.append(f"{n_att} attitude rotation(s) of single agents (no bearings)")
     return RigidityReport(
         infinitesimally_rigid=bool(nflex == 0 and nondeg),
