@@ -224,3 +224,34 @@ def test_disturbance_rate_feedforward_reduces_the_circle_offset():
         off[rate] = _circle_offset(res, 3.0)
     assert off[True] < 0.75 * off[False]
     assert off[True] < 0.1
+
+
+def _wind_mission(vehicle: str, wind: float, seed: int, speed: float = 1.0):
+    """The measured outdoor case: line at ``speed``, mean wind ``wind`` across it with gusts
+    of 0.25 x the mean (generator ``[seed, 7]``), the vehicle's drag on the hmas plant."""
+    from hmas.interop.rotorpy_adapter import quadrotor_params_from_rotorpy, rotorpy_params
+    from hmas.models.quadrotor import GustWind
+    from hmas.models.target import make_path
+    from hmas.sim.systems.landing import LandingMission
+
+    if vehicle == "iris":
+        veh, aero = iris(), IRIS_AERO
+    else:
+        pytest.importorskip("rotorpy")
+        qp = rotorpy_params(vehicle)
+        veh, aero = quadrotor_params_from_rotorpy(qp, vehicle), AeroParams.from_rotorpy(qp)
+    gust = GustWind([0.0, wind, 0.0], gust=0.25 * wind, rng=np.random.default_rng([seed, 7]))
+    return LandingMission.outdoor(veh, make_path("straight", speed=speed, ramp_s=2.0),
+                                  wind=gust, aero=aero).run(seed).metrics
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vehicle", ["iris", "hummingbird"])
+def test_lands_in_4_mps_wind(vehicle):
+    """Before the changes of this module the IRIS and the hummingbird did not land in 4 m/s
+    wind with 1 m/s gusts on the hmas plant (measured 0 of 3 seeds each: approach and
+    tracking timeouts, a crash at 1.1 m/s); after them seed 0 lands within the success
+    radius (measured 0.148 m at 0.37 m/s and 0.100 m at 0.09 m/s)."""
+    m = _wind_mission(vehicle, 4.0, 0)
+    assert m["outcome"] == "landed" and m["success"]
+    assert m["touchdown_error_m"] < 0.25 and abs(m["contact_vz_mps"]) < 0.5

@@ -3,6 +3,7 @@
 :class:`LandingController`."""
 
 from hmas.control.landing.controller import (
+    OUTDOOR_WEIGHTS,
     LandingCommand,
     LandingController,
     LandingControllerConfig,
@@ -10,7 +11,14 @@ from hmas.control.landing.controller import (
     outdoor_config,
 )
 from hmas.control.landing.metrics import OUTCOMES, mission_metrics, mission_outcome
-from hmas.control.landing.ocp import LandingWeights, landing_ocp, stage_weight, terminal_weight
+from hmas.control.landing.ocp import (
+    LandingWeights,
+    fov_violation,
+    landing_ocp,
+    linear_drag,
+    stage_weight,
+    terminal_weight,
+)
 from hmas.control.landing.supervisor import (
     PHASES,
     TERMINAL_PHASES,
@@ -21,6 +29,7 @@ from hmas.control.landing.supervisor import (
 )
 
 __all__ = [
+    "OUTDOOR_WEIGHTS",
     "OUTCOMES",
     "PHASES",
     "TERMINAL_PHASES",
@@ -31,7 +40,9 @@ __all__ = [
     "MissionSupervisor",
     "SupervisorConfig",
     "build_landing_solver",
+    "fov_violation",
     "landing_ocp",
+    "linear_drag",
     "mission_metrics",
     "mission_outcome",
     "outdoor_config",
