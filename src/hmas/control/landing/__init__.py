@@ -3,7 +3,6 @@
 :class:`LandingController`."""
 
 from hmas.control.landing.controller import (
-    OUTDOOR_WEIGHTS,
     LandingCommand,
     LandingController,
     LandingControllerConfig,
@@ -29,7 +28,6 @@ from hmas.control.landing.supervisor import (
 )
 
 __all__ = [
-    "OUTDOOR_WEIGHTS",
     "OUTCOMES",
     "PHASES",
     "TERMINAL_PHASES",
