@@ -293,8 +293,15 @@ def ticks_per_period(period: float, dt: float, what: str = "period") -> int:
 
 
 def _finite(x: Any) -> bool:
+    """Whether every entry of a float state is finite. Fast path: one sum (a NaN or inf
+    entry makes it non-finite); only when the sum is not finite (a non-finite entry, or
+    finite entries near the float limit whose sum overflows) are the entries checked one
+    by one, so the answer is exact."""
     if isinstance(x, np.ndarray):
-        return bool(np.isfinite(x).all()) if x.dtype.kind in "fc" else True
+        k = x.dtype.kind
+        if k == "f":
+            return math.isfinite(np.add.reduce(x, axis=None)) or bool(np.isfinite(x).all())
+        return bool(np.isfinite(x).all()) if k == "c" else True
     if isinstance(x, float):
         return math.isfinite(x)
     return True
@@ -379,6 +386,8 @@ class Simulation:
         self.probes = [(p, 1 if p.period is None else
                         ticks_per_period(p.period, self.dt, "probe period")) for p in probes]
         self.events = list(events)
+        self._by_when = {w: [(i, ev) for i, ev in enumerate(self.events) if ev.when == w]
+                         for w in ("sample", "step")}
         self._fired: set[int] = set()
         self.contact = contact
         self.check_finite = bool(check_finite)
@@ -405,8 +414,8 @@ class Simulation:
         self._check_events("sample", t)
 
     def _check_events(self, when: str, t: float) -> None:
-        for i, ev in enumerate(self.events):
-            if ev.when != when or (ev.once and i in self._fired):
+        for i, ev in self._by_when[when]:
+            if ev.once and i in self._fired:
                 continue
             r = ev.check(t, self.x, self.signals)
             if r is None or not bool(r):
@@ -424,17 +433,18 @@ class Simulation:
 
         Returns False (and takes no step) once the run has stopped.
         """
-        if self.stopped:
+        if self.stop_reason is not None:
             return False
-        self._sample(self.t, True)
-        if self.stopped:
+        t = self.t0 + self.k * self.dt
+        self._sample(t, True)
+        if self.stop_reason is not None:
             return False
-        if self.command is not None and self.u is None:
+        if self.u is None and self.command is not None:
             raise InvalidConfigError("the plant must step before its controller has run: "
                                      "give u0 or a controller period that divides its start")
-        x = self.plant.step(self.x, self.u, self.t)
+        x = self.plant.step(self.x, self.u, t)
         self.k += 1
-        t = self.t
+        t = self.t0 + self.k * self.dt
         if self.contact is not None:
             x = self.contact.apply(t, x, self.signals)
         self.x = x
@@ -442,8 +452,9 @@ class Simulation:
             self.events_log.append((t, "divergence", "non-finite state"))
             self.stop_reason = "divergence"
             return False
-        self._check_events("step", t)
-        return not self.stopped
+        if self._by_when["step"] or self._stop_at is not None:
+            self._check_events("step", t)
+        return self.stop_reason is None
 
     def run(self, t_end: float, *, final_sample: bool = False) -> SimResult:
         """Tick until ``t_end`` [s] (``timeout``) or an earlier stop; see the module docstring."""
