@@ -8,7 +8,7 @@ one thread). Campaign workers therefore run BLAS single-threaded.
 Environment variables (``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``)
 only act on libraries loaded after they are set, and a forked worker has NumPy's OpenBLAS
 loaded already, so :func:`limit_blas_threads` also changes the running pools: through
-``threadpoolctl`` when it is installed, else by calling ``*openblas_set_num_threads*`` of
+``threadpoolctl`` (a dependency of hmas) and by calling ``*openblas_set_num_threads*`` of
 each OpenBLAS library mapped into the process (NumPy's and SciPy's wheels each bundle one).
 """
 
@@ -50,23 +50,24 @@ def limit_blas_threads(n: int = 1) -> list[str]:
     Returns
     -------
     list of str
-        What was pinned: ``"threadpoolctl"`` or the paths of the OpenBLAS libraries whose
-        setter was called (empty when only the environment could be set).
+        What was pinned: ``"threadpoolctl"`` (when installed) and the paths of the OpenBLAS
+        libraries whose setter was called (empty when only the environment could be set).
     """
     n = max(int(n), 1)
     for var in BLAS_ENV_VARS:
         os.environ[var] = str(n)
+    pinned: list[str] = []
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
         pass
-    else:
+    else:  # every pool threadpoolctl knows (OpenMP, MKL, BLIS, OpenBLAS)
         _KEEP.append(threadpool_limits(limits=n))
-        return ["threadpoolctl"]
-    pools = _openblas_pools()
+        pinned.append("threadpoolctl")
+    pools = _openblas_pools()  # and each mapped OpenBLAS directly (vendored copies too)
     for _, set_, _ in pools:
         set_(n)
-    return [path for path, _, _ in pools]
+    return pinned + [path for path, _, _ in pools]
 
 
 def _openblas_pools() -> list[tuple[str, object, object]]:
@@ -90,12 +91,18 @@ def _openblas_pools() -> list[tuple[str, object, object]]:
 @contextmanager
 def blas_threads(n: int = 1) -> Iterator[None]:
     """Run the block with ``n`` BLAS threads, then restore the previous counts (this process
-    only; ``threadpoolctl`` when installed, else the OpenBLAS setters)."""
+    only; ``threadpoolctl`` when installed, and the setters of each mapped OpenBLAS)."""
+    from contextlib import nullcontext
+
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
-        pools = _openblas_pools()
-        before = [int(get()) for _, _, get in pools]
+        limits = nullcontext()
+    else:
+        limits = threadpool_limits(limits=max(int(n), 1))
+    pools = _openblas_pools()
+    before = [int(get()) for _, _, get in pools]
+    with limits:
         for _, set_, _ in pools:
             set_(max(int(n), 1))
         try:
@@ -103,6 +110,3 @@ def blas_threads(n: int = 1) -> Iterator[None]:
         finally:
             for (_, set_, _), k in zip(pools, before):
                 set_(k)
-    else:
-        with threadpool_limits(limits=max(int(n), 1)):
-            yield

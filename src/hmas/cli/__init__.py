@@ -135,7 +135,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if not target.parent.is_dir():
             raise InvalidConfigError(
                 f"--json {target}: folder {target.parent} does not exist; create it first")
-    rep = run_benchmarks(only=args.only, quick=args.quick,
+    rep = run_benchmarks(only=args.only, quick=args.quick, blas_threads=args.blas_threads,
                          log=lambda s: print(s, file=sys.stderr, flush=True))
     print(format_table(rep))
     if args.json:
@@ -215,6 +215,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", default=None, help="write the results to this JSON file")
     b.add_argument("--only", nargs="+", default=None, metavar="NAME",
                    help="run only these benchmarks (an unknown name lists the accepted ones)")
+    b.add_argument("--blas-threads", type=int, default=None, metavar="N",
+                   help="run every row with N BLAS threads (default: the libraries' own; 1 "
+                        "gives comparable numbers on a machine busy with other jobs)")
     b.set_defaults(func=_cmd_bench)
 
     d = sub.add_parser("doctor", help="check optional backends (acados, CasADi plugins, ...)")

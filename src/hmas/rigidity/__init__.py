@@ -39,6 +39,8 @@ from hmas.rigidity.mixed import (
     angles,
     distance_jacobian,
     distances,
+    heading_jacobian,
+    headings,
     mixed_rigidity_matrix,
     mixed_trivial_motions,
 )
@@ -51,6 +53,8 @@ __all__ = [
     "angles",
     "distance_jacobian",
     "distances",
+    "heading_jacobian",
+    "headings",
     "mixed_rigidity_matrix",
     "mixed_trivial_motions",
     "AMBIENT_LABELS",

@@ -16,6 +16,7 @@ from hmas.control.formation.common import (
     relative_geometry,
     true_bearings,
 )
+from hmas.control.formation.generalized import GeneralizedSAController
 from hmas.control.formation.ma import (
     UGV_LAWS,
     MAController,
@@ -52,6 +53,7 @@ __all__ = [
     "UGV_LAWS",
     "EdgeTopology",
     "FormationCommand",
+    "GeneralizedSAController",
     "MAController",
     "MAParams",
     "MAState",
