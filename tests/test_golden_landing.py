@@ -24,7 +24,8 @@ existed before stays bit-identical: the new supervisor timeouts and the touchdow
 every phase do not fire in these runs.
 
 Never compared: ``solve_ms_median`` / ``solve_ms_p99`` (wall time of the solver) and
-``backend`` (``"auto"`` resolves to what is installed).
+``backend`` (``"auto"`` resolves to what is installed; the reruns pin ``"casadi"``, the
+backend the golden file was taken with).
 """
 
 import json
@@ -47,7 +48,9 @@ ADDED = {"outcome": "landed", "outcome_kind": "landed", "abort_reason": None,
 
 
 def _config() -> dict:
-    return dict(GOLDEN["config"])
+    # the golden file was taken where "auto" resolved to CasADi; with acados installed (it is in
+    # the ``all`` extra) "auto" picks acados, whose solver agrees only to ~1e-11: pin CasADi
+    return {**GOLDEN["config"], "backend": "casadi"}
 
 
 @pytest.mark.parametrize("index, mission", [
