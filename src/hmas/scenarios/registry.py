@@ -123,6 +123,26 @@ def register(exp: Experiment) -> Experiment:
     return exp
 
 
+def register_config(name: str, title: str, config_cls: type, *,
+                    run: Callable[[ExperimentContext], dict],
+                    report: Callable[[dict, Path], Any] | None, quick: Mapping[str, Any],
+                    chapter: str) -> Experiment:
+    """Register an experiment whose settings are the frozen dataclass ``config_cls`` (the one
+    dialect of :mod:`hmas.scenarios.config`): its defaults are the dataclass' defaults and a
+    configuration is checked by :func:`hmas.scenarios.config.from_mapping`.
+
+    Returns
+    -------
+    Experiment
+        The registered entry (its ``defaults`` is the experiment's default table).
+    """
+    from hmas.scenarios.config import from_mapping, to_dict
+
+    return register(Experiment(
+        name=name, title=title, run=run, report=report, defaults=to_dict(config_cls()),
+        quick=quick, chapter=chapter, check=lambda c: from_mapping(config_cls, c, name)))
+
+
 def unregister(name: str) -> None:
     """Remove an experiment registered outside :data:`EXPERIMENT_MODULES` (tests)."""
     _REGISTRY.pop(name, None)

@@ -4,7 +4,6 @@ Parts: :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`. For your own 
 :class:`hmas.sim.systems.active_sensing.SeekerTeam`; this package only reproduces the thesis.
 """
 
-from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.localization.config import (
     QUICK,
     SCENARIOS,
@@ -20,22 +19,14 @@ from hmas.scenarios.localization.run import (
     run_experiment,
     run_validation,
 )
-from hmas.scenarios.registry import Experiment, register
+from hmas.scenarios.registry import register_config
 
 __all__ = ["SCENARIOS", "STREAM", "TARGET", "QUICK", "DEFAULTS", "ActiveSensingSettings",
            "LocalizationConfig", "run_validation", "active_traces", "compute",
            "run_experiment", "report"]
 
-DEFAULTS = to_dict(LocalizationConfig())
+EXPERIMENT = register_config(
+    "localization", "Ch. 3: bearing-only target localization and active sensing",
+    LocalizationConfig, run=run_experiment, report=report, quick=QUICK, chapter="3")
+DEFAULTS = EXPERIMENT.defaults
 """Default ``[localization]`` table (the registry defaults)."""
-
-register(Experiment(
-    name="localization",
-    title="Ch. 3: bearing-only target localization and active sensing",
-    run=run_experiment,
-    report=report,
-    defaults=DEFAULTS,
-    quick=QUICK,
-    chapter="3",
-    check=lambda c: from_mapping(LocalizationConfig, c, "localization"),
-))

@@ -6,25 +6,17 @@ Parts: :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`. For your own 
 :func:`hmas.sim.systems.distributed_sensing.run_distributed_sensing`.
 """
 
-from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.localization_distributed.config import QUICK, DistributedConfig
 from hmas.scenarios.localization_distributed.rows import report
 from hmas.scenarios.localization_distributed.run import compute, run_experiment, trial
-from hmas.scenarios.registry import Experiment, register
+from hmas.scenarios.registry import register_config
 
 __all__ = ["QUICK", "DEFAULTS", "DistributedConfig", "compute", "trial", "run_experiment",
            "report"]
 
-DEFAULTS = to_dict(DistributedConfig())
+EXPERIMENT = register_config(
+    "localization_distributed",
+    "Beyond Ch. 3: distributed localization and active sensing on partial graphs",
+    DistributedConfig, run=run_experiment, report=report, quick=QUICK, chapter="3")
+DEFAULTS = EXPERIMENT.defaults
 """Default ``[localization_distributed]`` table."""
-
-register(Experiment(
-    name="localization_distributed",
-    title="Beyond Ch. 3: distributed localization and active sensing on partial graphs",
-    run=run_experiment,
-    report=report,
-    defaults=DEFAULTS,
-    quick=QUICK,
-    chapter="3",
-    check=lambda c: from_mapping(DistributedConfig, c, "localization_distributed"),
-))
