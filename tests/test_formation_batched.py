@@ -262,3 +262,25 @@ def test_batch_leaves_each_generator_as_the_one_world_run():
         simulate(team, ctl, st, r, _settings(s))
     for (_, rb), (_, ro) in zip(streams, ones):
         assert rb.bit_generator.state == ro.bit_generator.state
+
+
+def test_a_subclass_with_its_own_step_batch_is_not_run_with_the_plain_sa_law():
+    """A controller derived from SAController that overrides step_batch (e.g. one whose law
+    has no batched form and raises) is served by its own step_batch in the batched loop."""
+    from hmas.control.formation.sa import SAController
+    from hmas.errors import InvalidConfigError
+
+    class NoBatch(SAController):
+        def step_batch(self, *args, **kwargs):
+            raise InvalidConfigError("no batched step")
+
+    cfg = _config("SA", 2.0, 3.0)
+    from hmas.scenarios.formation.run import _settings, _streams
+
+    s = cfg["scenario"]
+    team = team_of(s)
+    base = _controller(s, team, "SA", 1.0)
+    ctl = NoBatch(base.graph, team.desired.actuation, base.b_star, base.params)
+    st, r = _streams(s, team, 5)
+    with pytest.raises(InvalidConfigError):
+        simulate_batch(team, ctl, [st], [r], _settings(s))

@@ -385,7 +385,12 @@ class SAController:
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step_batch` on component-first arrays (:func:`sa_command3`): bearings
         (3, k, m), distances (k, m), ``R_i^T R_j`` (3, 3, k, m) -> ``(δ_p, δ_o, v, w)``, each
-        (3, k, n)."""
+        (3, k, n). A subclass that overrides :meth:`step_batch` (another law, or none) is
+        served by its own :meth:`step_batch`, on row-major copies."""
+        if type(self).step_batch is not SAController.step_batch:
+            out = self.step_batch(np.ascontiguousarray(b_meas.transpose(1, 2, 0)), distances,
+                                  np.ascontiguousarray(rel_rot.transpose(2, 3, 0, 1)))
+            return tuple(np.ascontiguousarray(a.transpose(2, 0, 1)) for a in out)
         S_p3, S_o3 = self._sel3()
         dp, do = sa_command3(self.topo, S_p3, S_o3, b_meas, self.b_star.T[:, None, :],
                              distances, rel_rot, self.params.k_c, self.params.scaling)
