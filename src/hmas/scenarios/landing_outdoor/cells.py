@@ -245,14 +245,16 @@ class ThrustScaledPlant:
 
 
 def _vehicle(name: str, plant: str, s: dict, mass: float, thrust: float, wind: Any):
-    """``(controller vehicle, true vehicle or None, aero or None, plant or None)``."""
+    """``(controller vehicle, true vehicle or None, aero or None, plant or None, drag of the
+    controller's model)``."""
     from hmas.models.quadrotor import AeroParams, iris
 
     if name == "iris":
         veh = iris()
         true = veh.scaled(k_t=thrust, k_m=thrust, mass=mass) if (mass, thrust) != (1, 1) \
             else None
-        return veh, true, AeroParams(**IRIS_AERO), None
+        aero = AeroParams(**IRIS_AERO)
+        return veh, true, aero, None, aero
     from hmas.interop.rotorpy_adapter import (
         RotorPyPlant,
         quadrotor_params_from_rotorpy,
@@ -264,13 +266,15 @@ def _vehicle(name: str, plant: str, s: dict, mass: float, thrust: float, wind: A
     if plant == "hmas":
         true = veh.scaled(k_t=thrust, k_m=thrust, mass=mass) if (mass, thrust) != (1, 1) \
             else None
-        return veh, true, AeroParams.from_rotorpy(qp), None
+        aero = AeroParams.from_rotorpy(qp)
+        return veh, true, aero, None, aero
+    model = AeroParams.from_rotorpy(qp)  # the nominal vehicle's drag, for the controller
     qp["k_w"] = float(s["rotorpy_k_w"])
     qp["mass"] = float(qp["mass"]) * mass
     qp["k_eta"] = float(qp["k_eta"]) * thrust
     qp["k_m"] = float(qp["k_m"]) * thrust
     rp = RotorPyPlant(qp, aero=True, dt=s["plant_dt"], wind=wind)
-    return veh, None, None, (ThrustScaledPlant(rp, thrust) if thrust != 1.0 else rp)
+    return veh, None, None, (ThrustScaledPlant(rp, thrust) if thrust != 1.0 else rp), model
 
 
 def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
@@ -294,7 +298,7 @@ def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
         wind = GustWind([cell["wind_mps"] * math.cos(th), cell["wind_mps"] * math.sin(th), 0.0],
                         cell["gust_mps"], rng)
     kw, info = fault_settings(cell["fault"], s, times, target_delay)
-    veh, true, aero, plant = _vehicle(cell["vehicle"], cell["plant"], s, kw["mass"],
+    veh, true, aero, plant, model = _vehicle(cell["vehicle"], cell["plant"], s, kw["mass"],
                                       kw["thrust"], wind)
     extra = {"radius": s["circle_radius_m"]} if cell["path"] == "circle" else {}
     path = make_path(cell["path"], speed=cell["platform_speed_mps"], ramp_s=2.0,
@@ -307,5 +311,5 @@ def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
         altitude_dropouts=kw["altitude_dropouts"], bearing_corrupt=kw["bearing_corrupt"],
         altitude_corrupt=kw["altitude_corrupt"],
         camera_fov_half_angle_deg=s["camera_fov_half_angle_deg"], plant_dt=s["plant_dt"],
-        t_max=s["t_max_s"], backend=s["backend"])
+        t_max=s["t_max_s"], backend=s["backend"], model_aero=model)
     return m, plant, info
