@@ -248,10 +248,12 @@ def _wind_mission(vehicle: str, wind: float, seed: int, speed: float = 1.0):
 @pytest.mark.slow
 @pytest.mark.parametrize("vehicle", ["iris", "hummingbird"])
 def test_lands_in_4_mps_wind(vehicle):
-    """Before the changes of this module the IRIS and the hummingbird did not land in 4 m/s
-    wind with 1 m/s gusts on the hmas plant (measured 0 of 3 seeds each: approach and
-    tracking timeouts, a crash at 1.1 m/s); after them seed 0 lands within the success
-    radius (measured 0.148 m at 0.37 m/s and 0.100 m at 0.09 m/s)."""
+    """4 m/s wind with 1 m/s gusts on the hmas plant. Measured before the outdoor controller
+    changes: IRIS 0 of 2 seeds (tracking never converged; estimate lost), hummingbird 0 of 3
+    (a crash at 1.1 m/s, two tracking timeouts). After: the hummingbird 3 of 3, the IRIS 1 of
+    3 (seeds 1 and 2 still never converge in tracking: documented in
+    docs/landing_outdoor.md). Seed 0 lands within the success radius on both (measured
+    0.148 m at 0.37 m/s and 0.100 m at 0.09 m/s)."""
     m = _wind_mission(vehicle, 4.0, 0)
     assert m["outcome"] == "landed" and m["success"]
     assert m["touchdown_error_m"] < 0.25 and abs(m["contact_vz_mps"]) < 0.5
