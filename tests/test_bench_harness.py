@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from hmas.bench import harness
@@ -168,7 +170,7 @@ def test_blas_threads_option_pins_and_restores():
 
     harness.register_benchmark(Benchmark("t_blas", setup, unit="x", warmup=0,
                                          trace_memory=False))
-    before = [int(g()) for _, _, g in _openblas_pools()]
+    before = {p: int(g()) for p, _, g in _openblas_pools()}
     try:
         rep = run_benchmarks(only=["t_blas"], quick=True, blas_threads=1)
         with pytest.raises(InvalidConfigError, match="blas_threads"):
@@ -176,4 +178,8 @@ def test_blas_threads_option_pins_and_restores():
     finally:
         harness._BENCH.pop("t_blas", None)
     assert rep["blas_threads"] == 1 and all(set(s) <= {1} for s in seen)
-    assert [int(g()) for _, _, g in _openblas_pools()] == before
+    after = {p: int(g()) for p, _, g in _openblas_pools()}
+    assert {p: after[p] for p in before} == before  # the pools there before: restored
+    # a BLAS first loaded inside the run (CasADi's, SciPy's) is left at OpenBLAS's default
+    if "OPENBLAS_NUM_THREADS" not in os.environ:
+        assert all(after[p] == (os.cpu_count() or 1) for p in set(after) - set(before))

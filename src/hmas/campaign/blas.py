@@ -56,18 +56,24 @@ def limit_blas_threads(n: int = 1) -> list[str]:
     n = max(int(n), 1)
     for var in BLAS_ENV_VARS:
         os.environ[var] = str(n)
-    pinned: list[str] = []
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        pass
-    else:  # every pool threadpoolctl knows (OpenMP, MKL, BLIS, OpenBLAS)
-        _KEEP.append(threadpool_limits(limits=n))
-        pinned.append("threadpoolctl")
+    limiter = _threadpoolctl_limits(n)
+    if limiter is not None:  # every pool threadpoolctl knows (OpenMP, MKL, BLIS, OpenBLAS)
+        _KEEP.append(limiter)
     pools = _openblas_pools()  # and each mapped OpenBLAS directly (vendored copies too)
     for _, set_, _ in pools:
         set_(n)
+    pinned = ["threadpoolctl"] if limiter is not None else []
     return pinned + [path for path, _, _ in pools]
+
+
+def _threadpoolctl_limits(n: int):
+    """``threadpoolctl.threadpool_limits(n)`` (applied now, restored on exit), or None
+    without threadpoolctl."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        return None
+    return threadpool_limits(limits=n)
 
 
 def _openblas_pools() -> list[tuple[str, object, object]]:
@@ -91,22 +97,29 @@ def _openblas_pools() -> list[tuple[str, object, object]]:
 @contextmanager
 def blas_threads(n: int = 1) -> Iterator[None]:
     """Run the block with ``n`` BLAS threads, then restore the previous counts (this process
-    only; ``threadpoolctl`` when installed, and the setters of each mapped OpenBLAS)."""
+    only; ``threadpoolctl`` when installed, the setters of each mapped OpenBLAS, and the
+    environment variables for a BLAS library first loaded inside the block)."""
     from contextlib import nullcontext
 
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        limits = nullcontext()
-    else:
-        limits = threadpool_limits(limits=max(int(n), 1))
+    n = max(int(n), 1)
+    env = {var: os.environ.get(var) for var in BLAS_ENV_VARS}
+    os.environ.update({var: str(n) for var in BLAS_ENV_VARS})  # libraries loaded inside
     pools = _openblas_pools()
     before = [int(get()) for _, _, get in pools]
-    with limits:
+    with _threadpoolctl_limits(n) or nullcontext():
         for _, set_, _ in pools:
-            set_(max(int(n), 1))
+            set_(n)
         try:
             yield
         finally:
             for (_, set_, _), k in zip(pools, before):
                 set_(k)
+            known = {path for path, _, _ in pools}
+            for path, set_, _ in _openblas_pools():  # loaded inside: OpenBLAS's own default
+                if path not in known and env["OPENBLAS_NUM_THREADS"] is None:
+                    set_(os.cpu_count() or 1)
+            for var, value in env.items():
+                if value is None:
+                    os.environ.pop(var, None)
+                else:
+                    os.environ[var] = value

@@ -1,6 +1,12 @@
 """Pure array geometry: quaternions (scalar-first), SO(3), the sphere S², bearing noise."""
 
-from hmas.geometry.noise import NOISE_MODELS, isotropic_cov, perturb_bearings, tangent_covariance
+from hmas.geometry.noise import (
+    NOISE_MODELS,
+    apply_bearing_noise,
+    isotropic_cov,
+    perturb_bearings,
+    tangent_covariance,
+)
 from hmas.geometry.quaternion import (
     is_unit_quaternion,
     quat_conjugate,
@@ -30,6 +36,7 @@ __all__ = [
     "isotropic_cov",
     "normalize",
     "perturb_bearings",
+    "apply_bearing_noise",
     "projector",
     "quat_M",
     "quat_conjugate",

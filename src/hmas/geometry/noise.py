@@ -17,7 +17,8 @@ from hmas.geometry._checks import as_array
 from hmas.geometry.so3 import projector
 from hmas.geometry.sphere import sphere_exp
 
-__all__ = ["NOISE_MODELS", "tangent_covariance", "perturb_bearings", "isotropic_cov"]
+__all__ = ["NOISE_MODELS", "tangent_covariance", "perturb_bearings", "apply_bearing_noise",
+           "isotropic_cov"]
 
 NOISE_MODELS = ("additive", "tangent", "exp")
 """Names of the bearing noise models accepted by :func:`perturb_bearings` ((3.5)-(3.7))."""
@@ -81,7 +82,24 @@ def perturb_bearings(b, cov_bar, rng: np.random.Generator, model: str = "exp") -
     if model not in NOISE_MODELS:
         raise InvalidConfigError(f"unknown noise model {model!r}; accepted: {NOISE_MODELS}")
     b = as_array(b, 3, "b")
-    n = _sample(b.shape[:-1], cov_bar, rng)
+    return apply_bearing_noise(b, _sample(b.shape[:-1], cov_bar, rng), model)
+
+
+def apply_bearing_noise(b: np.ndarray, n: np.ndarray, model: str = "exp") -> np.ndarray:
+    """Unit bearings ``b`` perturbed by given ambient noise vectors ``n`` under ``model``.
+
+    The deterministic half of :func:`perturb_bearings`, for callers that draw the noise
+    themselves (in blocks, or per world of a batch) and need the same numbers.
+
+    Parameters
+    ----------
+    b : numpy.ndarray, shape (..., 3)
+        True unit bearings (not checked: the caller's hot loop checked them).
+    n : numpy.ndarray, shape (..., 3)
+        Ambient noise vectors ``v̄`` [rad], drawn with covariance ``Σ_v̄``.
+    model : {"additive", "tangent", "exp"}
+        As in :func:`perturb_bearings` (not checked here).
+    """
     if model == "additive":
         out = b + n
         return out / np.linalg.norm(out, axis=-1, keepdims=True)

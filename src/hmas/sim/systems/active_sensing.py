@@ -59,7 +59,7 @@ from hmas.estimation.localization import (
     reward_J_closed_form,
     theta_M,
 )
-from hmas.geometry import NOISE_MODELS, isotropic_cov, perturb_bearings, sphere_exp
+from hmas.geometry import NOISE_MODELS, apply_bearing_noise, isotropic_cov, perturb_bearings
 from hmas.sim.engine import BatchSimulation, Event, OdePlant, Probe, Simulation
 
 __all__ = [
@@ -471,15 +471,7 @@ def _noise_factor(C: np.ndarray) -> np.ndarray:
 def _perturb_drawn(b: np.ndarray, L: np.ndarray, z: np.ndarray, model: str) -> np.ndarray:
     """The perturbation of :func:`hmas.geometry.perturb_bearings` with its standard normal
     draw ``z`` (..., n, 3) given (``L`` (n, 3, 3): ``Σ_v̄ = L Lᵀ`` from its eigh, as there)."""
-    v = np.einsum("...ij,...j->...i", L, z)
-    if model == "additive":
-        out = b + v
-        return out / np.linalg.norm(out, axis=-1, keepdims=True)
-    vt = v - np.sum(v * b, axis=-1, keepdims=True) * b
-    if model == "tangent":
-        out = b + vt
-        return out / np.linalg.norm(out, axis=-1, keepdims=True)
-    return sphere_exp(b, vt)
+    return apply_bearing_noise(b, np.einsum("...ij,...j->...i", L, z), model)
 
 
 @dataclass
