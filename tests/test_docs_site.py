@@ -45,6 +45,8 @@ KNOWN_UNDOCUMENTED = {
     "hmas.scenarios.landing": {"DEFAULTS", "QUICK", "MISSIONS", "PLANTS", "THESIS", "run"},
     "hmas.campaign": {"BACKENDS"},
     "hmas.scenarios.formation": {"THESIS", "run"},
+    # ``run`` is also the name of the experiment's submodule (run.py), which the API page shows
+    "hmas.scenarios.formation_autonomous": {"run"},
     "hmas.scenarios.tilting": {"THESIS_4_4", "THESIS_4_5", "rows", "run"},
     "hmas.rigidity": {"AMBIENT_LABELS"},
     "hmas.models": {"PATH_KINDS"},
@@ -178,4 +180,8 @@ def test_bench_page_is_generated(site: Path):
         "docs/bench.md must hold the marker, not a typed table"
     for b in data["benchmarks"]:
         assert f"<code>{b['name']}</code>" in html, f"benchmark {b['name']} not on the page"
-        assert f"{b['median']:.4g}" in html, f"median of {b['name']} not on the page"
+        if "median" in b:  # a skipped row has its reason instead
+            assert f"{b['median']:.4g}" in html, f"median of {b['name']} not on the page"
+        else:
+            reason = str(b["skipped"]).split(";")[0].replace("&", "&amp;")
+            assert reason in html, f"skip reason of {b['name']} not on the page"
