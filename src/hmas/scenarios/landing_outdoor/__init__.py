@@ -9,25 +9,16 @@ Parts: :mod:`.config`, :mod:`.cells` (the grid, the fault windows, the mission o
 :meth:`hmas.sim.systems.landing.LandingMission.outdoor`.
 """
 
-from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.landing_outdoor.config import QUICK, OutdoorConfig
 from hmas.scenarios.landing_outdoor.rows import report
 from hmas.scenarios.landing_outdoor.run import compute, one_run, run_experiment
-from hmas.scenarios.registry import Experiment, register
+from hmas.scenarios.registry import register_config
 
 __all__ = ["QUICK", "DEFAULTS", "OutdoorConfig", "compute", "one_run", "run_experiment",
            "report"]
 
-DEFAULTS = to_dict(OutdoorConfig())
+EXPERIMENT = register_config(
+    "landing_outdoor", "Beyond Ch. 5: landing outdoors (wind, drag, fast platforms, faults)",
+    OutdoorConfig, run=run_experiment, report=report, quick=QUICK, chapter="5")
+DEFAULTS = EXPERIMENT.defaults
 """Default ``[landing_outdoor]`` table (the issue's full study)."""
-
-register(Experiment(
-    name="landing_outdoor",
-    title="Beyond Ch. 5: landing outdoors (wind, drag, fast platforms, faults)",
-    run=run_experiment,
-    report=report,
-    defaults=DEFAULTS,
-    quick=QUICK,
-    chapter="5",
-    check=lambda c: from_mapping(OutdoorConfig, c, "landing_outdoor"),
-))
