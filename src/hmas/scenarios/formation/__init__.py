@@ -13,7 +13,7 @@ from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.formation.config import QUICK, FormationConfig
 from hmas.scenarios.formation.rows import THESIS, report
 from hmas.scenarios.formation.run import batch_stats, run_config, run_one
-from hmas.scenarios.registry import Experiment, ExperimentContext, register
+from hmas.scenarios.registry import ExperimentContext, register_config
 
 __all__ = ["FormationConfig", "QUICK", "THESIS", "batch_stats", "check", "report", "run",
            "run_config", "run_one"]
@@ -50,13 +50,7 @@ def run(ctx: ExperimentContext) -> dict:
     return results
 
 
-register(Experiment(
-    name="formation",
-    title="SA vs MA heterogeneous bearing formation control, Monte Carlo (§2.5)",
-    run=run,
-    report=report,
-    defaults=to_dict(FormationConfig()),
-    quick=QUICK,
-    chapter="2",
-    check=check,
-))
+register_config(
+    "formation",
+    "SA vs MA heterogeneous bearing formation control, Monte Carlo (§2.5)",
+    FormationConfig, run=run, report=report, quick=QUICK, chapter="2")

@@ -12,7 +12,7 @@ from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
 from hmas.scenarios.formation_autonomous.rows import report
 from hmas.scenarios.formation_autonomous.run import run_experiment, run_one
-from hmas.scenarios.registry import Experiment, ExperimentContext, register
+from hmas.scenarios.registry import ExperimentContext, register_config
 
 __all__ = ["AutonomousConfig", "QUICK", "check", "report", "run", "run_one"]
 
@@ -46,13 +46,7 @@ def run(ctx: ExperimentContext) -> dict:
     return results
 
 
-register(Experiment(
-    name="formation_autonomous",
-    title="Self-localized bearing formation control vs true-state SA (extension of ch. 2)",
-    run=run,
-    report=report,
-    defaults=to_dict(AutonomousConfig()),
-    quick=QUICK,
-    chapter="2",
-    check=check,
-))
+register_config(
+    "formation_autonomous",
+    "Self-localized bearing formation control vs true-state SA (extension of ch. 2)",
+    AutonomousConfig, run=run, report=report, quick=QUICK, chapter="2")
