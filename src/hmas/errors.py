@@ -18,6 +18,7 @@ __all__ = [
     "SolverError",
     "BackendUnavailableError",
     "MeasurementError",
+    "StoreError",
 ]
 
 
@@ -59,3 +60,11 @@ class BackendUnavailableError(HmasError, RuntimeError):
 
 class MeasurementError(HmasError, ValueError):
     """A measurement is NaN, zero-length, or otherwise unusable."""
+
+
+class StoreError(InvalidConfigError):
+    """A results store cannot be read or written (damaged file, full disk, read-only folder).
+
+    The runs committed before the fault stay in the database; fix the cause (or give another
+    path) and resume.
+    """

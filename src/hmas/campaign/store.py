@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from hmas.errors import InvalidConfigError
+from hmas.errors import InvalidConfigError, StoreError
 
 __all__ = ["ResultStore", "StoreError", "check_writable_folder", "config_hash",
            "describe_os_error", "to_jsonable"]
@@ -65,14 +65,6 @@ def check_writable_folder(folder: str | Path, what: str) -> None:
     except OSError as err:
         raise InvalidConfigError(f"{what}: cannot write there ({describe_os_error(err, folder)})"
                                  "; give a path in a writable folder") from err
-
-
-class StoreError(InvalidConfigError):
-    """A campaign store cannot be read or written (damaged file, full disk, read-only folder).
-
-    The runs committed before the fault stay in the database; fix the cause (or give another
-    path) and resume.
-    """
 
 
 _LOW_SPACE_BYTES = 256 * 1024

@@ -16,7 +16,7 @@ previous ``results.json`` / ``meta.json`` / ``config.json`` is copied aside
 (``.results.json.prev``) before an experiment runs again and put back if the new run fails, so
 a failed ``--resume`` (damaged store, full disk, an exception) never loses the previous
 results; every JSON file here is written to a temporary name beside it and renamed. A damaged
-or unwritable store (:class:`~hmas.campaign.store.StoreError`) or an OS error on the output
+or unwritable store (:class:`~hmas.errors.StoreError`) or an OS error on the output
 folder (full disk, read-only) stops ``hmas reproduce`` with one line and exit code 2, after
 recording the experiment as failed in ``status.json``.
 
