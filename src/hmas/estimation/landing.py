@@ -22,7 +22,12 @@ __all__ = [
     "DecodeResult",
     "decoder_case",
     "decoder_study",
+    "decoder_covariance",
+    "MEAS_MODELS",
 ]
+
+MEAS_MODELS = ("constant", "decoder")
+"""Measurement-noise models of :class:`RelativeKFParams` ``meas_model``."""
 
 
 def _vec(x, n: int, name: str) -> np.ndarray:
@@ -89,6 +94,60 @@ def decode_relative_position(b_body, p_z: float, q_hat, min_vertical: float = 0.
     return z * bw / bw[2]
 
 
+def decoder_covariance(b_world, p_z: float, bearing_sigma: float,
+                       altitude_sigma: float) -> np.ndarray:
+    """Covariance (3, 3) [m²] of the decoded relative position (5.8) from the sensor noise.
+
+    First-order propagation through ``p = p_z w / w_z`` (``w`` the unit world-frame bearing,
+    ``w_z = e3^T w < 0``): a bearing rotated by a small isotropic rotation of standard
+    deviation ``σ_b`` per axis moves ``w`` by ``δw ~ N(0, σ_b² (I - w w^T))``, and the
+    altitude error ``δz ~ N(0, σ_z²)`` scales the whole vector::
+
+        J_w = p_z (I - w e3^T / w_z) / w_z,    J_z = w / w_z,
+        C = σ_b² J_w J_w^T + σ_z² J_z J_z^T     (J_w w = 0, so the projector drops out).
+
+    Under the vehicle (``w = -e3``) the horizontal standard deviation is ``p_z σ_b`` and the
+    vertical one ``σ_z``; at a horizontal offset ``ρ`` it grows as ``(p_z² + ρ²) σ_b / p_z``
+    along the offset and ``ρ σ_z / p_z`` from the altitude: near the ground (take-off) or far
+    off (approach) the decoded position is much noisier than under the vehicle, and a filter
+    that assumes the nadir value there trusts metres of noise (issue 14, the diverging take-off
+    of seed 6299652978260562529).
+
+    Parameters
+    ----------
+    b_world : array_like (3,)
+        Bearing in the world frame (normalised here), pointing below the horizon.
+    p_z : float
+        Altitude [m], > 0.
+    bearing_sigma : float
+        Bearing noise [rad] per axis (the attitude estimate's noise adds to it).
+    altitude_sigma : float
+        Altitude noise [m].
+
+    Returns
+    -------
+    ndarray (3, 3)
+    """
+    w = _vec(b_world, 3, "world bearing")
+    nw = float(np.linalg.norm(w))
+    if nw < 1e-9:
+        raise MeasurementError("world bearing must be non-zero")
+    w = w / nw
+    if not (w[2] < -1e-6):
+        raise MeasurementError(f"world bearing must point below the horizon, got e3^T w = "
+                               f"{w[2]:.4g}")
+    z = float(p_z)
+    if not (np.isfinite(z) and z > 0):
+        raise MeasurementError(f"altitude must be a finite number > 0 [m], got {p_z!r}")
+    for k, v in (("bearing_sigma", bearing_sigma), ("altitude_sigma", altitude_sigma)):
+        if not (np.isfinite(v) and v >= 0):
+            raise InvalidInputError(f"{k} must be a finite number >= 0, got {v!r}")
+    e3 = np.array([0.0, 0.0, 1.0])
+    Jw = z * (np.eye(3) - np.outer(w, e3) / w[2]) / w[2]
+    Jz = w / w[2]
+    return bearing_sigma ** 2 * (Jw @ Jw.T) + altitude_sigma ** 2 * np.outer(Jz, Jz)
+
+
 @dataclass(frozen=True)
 class DecodeResult:
     """Flagged output of :func:`try_decode`: ``p_r`` is ``None`` when ``valid`` is False."""
@@ -137,12 +196,23 @@ class RelativeKFParams:
         the gate. Default 0.9999: a correct sample is rejected once in 10 000.
     gate_max_rejects : int
         After this many consecutive rejections of one kind the next sample is accepted and
-        re-initialises that part of the state (the estimate, not the sensor, was wrong).
+        re-initialises that part of the state (the estimate, not the sensor, was wrong); a
+        restart of the position restarts the disturbance states too (``x[6:] = 0``,
+        covariance ``p0_vel``).
     q_dist : float
         Process noise of the disturbance state (``disturbance=True`` only) [m²/s⁴ per Ts].
     q_dist_rate : float
         Process noise of the disturbance rate state (``disturbance_rate=True`` only)
         [m²/s⁶ per Ts].
+    meas_model : str
+        Noise of a decoded position: ``"constant"`` (the thesis: ``r_meas I``) or
+        ``"decoder"`` (its covariance propagated from the sensor noise through the decoder,
+        :func:`decoder_covariance` with ``bearing_sigma`` and ``altitude_sigma``, plus
+        ``r_meas I`` as a floor; the caller passes it to :meth:`RelativeKF.update`).
+    bearing_sigma : float
+        Bearing noise [rad] of the ``"decoder"`` model.
+    altitude_sigma : float
+        Altitude noise [m] of the ``"decoder"`` model.
     """
 
     Ts: float = 0.03
@@ -156,8 +226,19 @@ class RelativeKFParams:
     gate_max_rejects: int = 10
     q_dist: float = 5e-3
     q_dist_rate: float = 1e-3
+    meas_model: str = "constant"
+    bearing_sigma: float = 0.0
+    altitude_sigma: float = 0.0
 
     def __post_init__(self) -> None:
+        if self.meas_model not in MEAS_MODELS:
+            raise InvalidConfigError(f"KF meas_model {self.meas_model!r}; accepted: "
+                                     f"{', '.join(MEAS_MODELS)}")
+        for k in ("bearing_sigma", "altitude_sigma"):
+            v = getattr(self, k)
+            if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
+                raise InvalidConfigError(f"KF parameter {k} must be a finite number >= 0, "
+                                         f"got {v!r}")
         for k in ("Ts", "q_pos", "q_vel", "r_meas", "r_alt", "p0_pos", "p0_vel", "q_dist",
                   "q_dist_rate"):
             v = getattr(self, k)
@@ -213,6 +294,7 @@ class RelativeKF:
         self.z_initialized = False
         self.rejected = {3: 0, 1: 0}  # rejected samples by kind (3: p_r', 1: altitude)
         self._run = {3: 0, 1: 0}
+        self.restarts = {3: 0, 1: 0}  # restarts from a measurement after gate_max_rejects
 
     def predict(self, dt: float, accel=None, drag=None) -> None:
         """Propagate over ``dt`` [s] (5.9); ``accel`` (3,) [m/s²], optional: a known relative
@@ -271,8 +353,16 @@ class RelativeKF:
             for i in idx:
                 self.P[i, :] = self.P[:, i] = 0.0
                 self.P[i + 3, :] = self.P[:, i + 3] = 0.0
-                self.P[i, i] = R[0, 0]
+                self.P[i, i] = R[idx.index(i), idx.index(i)]
                 self.P[i + 3, i + 3] = self.p.p0_vel
+            if n == 3 and self.n > 6:
+                # the disturbance (and its rate) was estimated along the wrong track: restart
+                # it too, or the model pushes the vehicle with it after the restart
+                self.x[6:] = 0.0
+                self.P[6:, :] = 0.0
+                self.P[:, 6:] = 0.0
+                self.P[6:, 6:] = self.p.p0_vel * np.eye(self.n - 6)
+            self.restarts[n] += 1
             return True
         self._run[n] = 0
         K = np.linalg.solve(S, H @ self.P).T
@@ -281,20 +371,30 @@ class RelativeKF:
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         return True
 
-    def update(self, p_meas) -> bool:
+    def update(self, p_meas, cov=None) -> bool:
         """Update with a decoded relative position ``p_r'`` (3,) [m]; False when the
-        innovation gate rejected it."""
+        innovation gate rejected it. ``cov`` (3, 3) [m²], optional: the measurement's own
+        covariance (the ``"decoder"`` model, :func:`decoder_covariance`), used instead of
+        ``r_meas I`` (``r_meas I`` is added to it as a floor)."""
         z = _vec(p_meas, 3, "relative position measurement")
+        R = self.p.r_meas * np.eye(3)
+        if cov is not None:
+            C = np.asarray(cov, float)
+            if C.shape != (3, 3) or not np.all(np.isfinite(C)):
+                raise InvalidInputError(f"KF measurement covariance must be a finite (3, 3) "
+                                        f"matrix [m²], got shape {C.shape}")
+            R = 0.5 * (C + C.T) + R
         if not self.initialized:
             self.x[:3] = z
             self.x[3:6] = 0.0 if not self.z_initialized else np.array([0, 0, self.x[5]])
             self.x[6:] = 0.0
-            self.P = np.diag([self.p.r_meas] * 3 + [self.p.p0_vel] * 3
-                             + [self.p.p0_vel] * (self.n - 6))
+            P = np.diag([0.0] * 3 + [self.p.p0_vel] * 3 + [self.p.p0_vel] * (self.n - 6))
+            P[:3, :3] = R
+            self.P = P
             self.initialized = self.z_initialized = True
             return True
         H = np.hstack([np.eye(3), np.zeros((3, self.n - 3))])
-        return self._update(H, z, self.p.r_meas * np.eye(3))
+        return self._update(H, z, R)
 
     def update_altitude(self, p_z: float) -> bool:
         """Update ``p_r,z`` alone from a measured altitude [m]; False when the innovation gate

@@ -63,7 +63,12 @@ from hmas.errors import (
     InvalidInputError,
     MeasurementError,
 )
-from hmas.estimation.landing import RelativeKF, RelativeKFParams, try_decode
+from hmas.estimation.landing import (
+    RelativeKF,
+    RelativeKFParams,
+    decoder_covariance,
+    try_decode,
+)
 from hmas.models.quadrotor import G, QuadrotorParams
 
 __all__ = [
@@ -235,7 +240,12 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     Weights and thrust bound from the vehicle
     (:meth:`~hmas.control.landing.LandingWeights.for_vehicle`); supervisor gates from the
     sensor noise (:func:`~hmas.control.landing.supervisor.sensor_derived`); KF noise from the
-    sensors (``r_meas = max((z_track σ_b)², σ_z²)``, ``r_alt = σ_z²``; process noise ours:
+    sensors (each decoded position with its own covariance propagated from ``σ_b`` and
+    ``σ_z`` through the decoder, ``meas_model="decoder"``,
+    :func:`~hmas.estimation.landing.decoder_covariance`: near the ground and far off the
+    decoded position is metres noisier than under the vehicle, and the nadir value that was
+    used before made the filter, its disturbance estimate and the vehicle diverge in the
+    take-off of some seeds; ``r_alt = σ_z²``; process noise ours:
     ``q_pos`` 1e-5, ``q_vel`` 1e-3, ``q_dist`` 5e-2, ``q_dist_rate`` 1e-2 per Ts), innovation
     gate on (0.9999), disturbance estimate fed to the NMPC (offset-free: this is the integral
     action), position and velocity weights of :data:`OUTDOOR_WEIGHTS` (four times Table
@@ -276,10 +286,10 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
 
     sup = {"takeoff_tol": 0.2, "landing_duration": 7.0, "touchdown_dwell": 0.5,
            **sensor_derived(altitude_sigma, bearing_sigma), **(supervisor or {})}
-    z = float(sup.get("z_track", 2.0))
-    r_meas = max((z * bearing_sigma) ** 2, altitude_sigma ** 2, 1e-8)
     kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=5e-2,
-                          q_dist_rate=1e-2, r_meas=r_meas,
+                          q_dist_rate=1e-2, r_meas=1e-6, meas_model="decoder",
+                          bearing_sigma=float(bearing_sigma),
+                          altitude_sigma=float(altitude_sigma),
                           r_alt=max(altitude_sigma ** 2, 1e-8))
     kw = dict(weights=LandingWeights.for_vehicle(vehicle, base=OUTDOOR_WEIGHTS),
               supervisor=SupervisorConfig(**sup),
@@ -463,7 +473,7 @@ class LandingController:
             self.counters["invalid_bearing"] += 1
         measured = False
         if dec.valid:
-            measured = self.kf.update(dec.p_r)
+            measured = self.kf.update(dec.p_r, self._meas_cov(b, z, q))
             self.counters["rejected_position"] += int(not measured)
         elif z is not None and z > -1.0:
             ok = self.kf.update_altitude(z)
@@ -539,6 +549,18 @@ class LandingController:
                 "status": int(res.status), "p_ref": yref[0, 0:3].copy(),
                 "v_ref": yref[0, 3:6].copy()}
         return LandingCommand(thrust, rates, phase, True, info)
+
+    def _meas_cov(self, b: np.ndarray, z: float, q: np.ndarray) -> np.ndarray | None:
+        """Covariance (3, 3) [m²] of a decoded position under the KF's ``"decoder"`` noise
+        model (:func:`~hmas.estimation.landing.decoder_covariance`); None under
+        ``"constant"`` (the thesis)."""
+        kp = self.config.kf
+        if kp.meas_model != "decoder":
+            return None
+        from hmas.geometry import quat_to_rotation
+
+        w = quat_to_rotation(q) @ (b / np.linalg.norm(b))
+        return decoder_covariance(w, z, kp.bearing_sigma, kp.altitude_sigma)
 
     def _fov_weight(self, on: bool) -> None:
         """Weight the view constraint's slack (``weights.e_fov``) or not (0)."""

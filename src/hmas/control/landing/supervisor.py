@@ -25,7 +25,9 @@ approach       ``1.25 d0 / approach_speed + approach_timeout_margin`` -> aborted
 tracking       ``converge_timeout`` after the landing is due without convergence, or
                ``tracking_timeout`` in total -> aborted
 landing        ``landing_duration + landing_timeout_margin`` -> tracking (an attempt)
-hover_safe     ``hover_safe_timeout`` without a valid measurement -> aborted
+hover_safe     ``hover_safe_timeout`` without a valid measurement -> aborted; entered
+               more than ``max_hover_safe`` times -> aborted (an estimate that keeps
+               being lost and re-acquired is not trusted for a landing)
 any            ``mission_timeout`` since :meth:`MissionSupervisor.reset` -> aborted
 =============  =====================================================================
 
@@ -146,6 +148,11 @@ class SupervisorConfig:
     hover_safe_timeout : float
         Longest safe hover without a valid measurement before the mission is aborted [s]
         (ours).
+    max_hover_safe : int
+        Entries into ``hover_safe`` allowed; the next one aborts the mission (ours: 10; a
+        bounded number of ``approach`` <-> ``hover_safe`` cycles: measured before the
+        decoder noise model of the outdoor KF, seed 6299652978260562529 cycled three times
+        while the vehicle drifted 20 m off and then touched down in ``hover_safe``).
     mission_timeout : float
         Longest mission [s] (ours); every other timeout is finite too, so the supervisor
         always reaches ``landed`` or ``aborted``.
@@ -175,6 +182,7 @@ class SupervisorConfig:
     landing_timeout_margin: float = 5.0
     max_landing_attempts: int = 3
     hover_safe_timeout: float = 5.0
+    max_hover_safe: int = 10
     mission_timeout: float = 300.0
 
     def __post_init__(self) -> None:
@@ -205,9 +213,11 @@ class SupervisorConfig:
                 and -self.z_track < self.z_land_end < self.z_track):
             raise InvalidConfigError(f"SupervisorConfig.z_land_end must be in (-z_track, "
                                      f"z_track) [m], got {self.z_land_end!r}")
-        if not (isinstance(self.max_landing_attempts, int) and self.max_landing_attempts >= 1):
-            raise InvalidConfigError(f"SupervisorConfig.max_landing_attempts must be an int "
-                                     f">= 1, got {self.max_landing_attempts!r}")
+        for k in ("max_landing_attempts", "max_hover_safe"):
+            v = getattr(self, k)
+            if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
+                raise InvalidConfigError(f"SupervisorConfig.{k} must be an int >= 1, got "
+                                         f"{v!r}")
 
 
 def sensor_derived(altitude_sigma: float, bearing_sigma: float, z_track: float = 2.0,
@@ -280,6 +290,7 @@ class MissionSupervisor:
         self.abort_reason: str | None = None
         self.airborne = False
         self.landing_attempts = 0
+        self.hover_safe_entries = 0
         self._t_due: float | None = None
         self._td_since: float | None = None
 
@@ -349,6 +360,10 @@ class MissionSupervisor:
         tau = t - self.t_phase
         lost = (t - self._last_valid) > c.estimate_timeout or not estimate_ok
         if ph in ("approach", "tracking", "landing") and lost:
+            if self.hover_safe_entries >= c.max_hover_safe:
+                return self.abort(t, f"estimate lost {self.hover_safe_entries + 1} times "
+                                  f"(max_hover_safe {c.max_hover_safe})", p_r)
+            self.hover_safe_entries += 1
             self._go(t, "hover_safe", p_r)
             return self.phase
         if ph == "hover_safe":
