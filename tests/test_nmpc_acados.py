@@ -130,3 +130,26 @@ def test_solver_options_are_baked_and_checked(cache):
     assert a.folder != b.folder  # an option baked into the code gets its own folder
     c = build_solver(d, "acados", cache_dir=cache, options={"c_loop": False})
     assert c.folder == a.folder  # the step loop is not part of the generated code
+
+
+def test_discrete_rk4_matches_acados_erk(cache):
+    # Default integrator DISCRETE: CasADi's RK4 map and its Jacobian as acados' discrete
+    # dynamics; acados' own ERK (4 stages, the same steps) integrates the same map, so the
+    # iterates agree to rounding (observed ~1e-14 on the quadrotor).
+    from hmas.errors import InvalidConfigError
+
+    dq = rate_quadrotor(N=20)
+    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
+    xq = np.zeros(10)
+    xq[2], xq[6] = 1.0, 1.0
+    disc = build_solver(dq, "acados", cache_dir=cache)
+    erk = build_solver(dq, "acados", cache_dir=cache, options={"integrator": "ERK"})
+    assert disc.folder != erk.folder
+    for _ in range(5):
+        sd, se = disc.step(xq, yr, yNq), erk.step(xq, yr, yNq)
+        assert sd.status == 0 and se.status == 0
+        np.testing.assert_allclose(sd.X, se.X, atol=1e-10)
+        np.testing.assert_allclose(sd.U, se.U, atol=1e-10)
+        xq = sd.X[1]
+    with pytest.raises(InvalidConfigError, match="DISCRETE, ERK"):
+        build_solver(dq, "acados", cache_dir=cache, options={"integrator": "IRK"})
