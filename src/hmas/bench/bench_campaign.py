@@ -8,7 +8,11 @@
   adapted by the runner; the workers run BLAS on one thread each and unpickle the run
   function and config once (issue 18). Target >= 1.9x. The load average before and after is
   in ``extra``: on a machine shared with other jobs (load above the core count) the ratio
-  cannot reach 2 whatever the runner does.
+  cannot reach 2 whatever the runner does. ``extra`` also holds a pure-CPU control measured
+  in the same repetition (:func:`cpu_control`): the same runs split over 1 and over 2 bare
+  forked processes (no runner, no store, no pool), ``control_ratio`` = t(1) / t(2), the
+  speed-up the machine itself gives to two CPU-bound processes at that moment, and
+  ``runner_efficiency`` = value / control_ratio.
 * ``campaign_10k_pool`` / ``campaign_10k_dask``: a campaign of 10 000 short runs (quick mode:
   2 000 / 1 000) with the driver's peak resident memory (``VmHWM``, reset before the run where
   Linux allows it) and its growth over the resident size before the run. Memory stays bounded
@@ -27,7 +31,7 @@ from pathlib import Path
 from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark, reset_peak_rss, rss_mb
 from hmas.campaign import CampaignOptions, default_workers, run_campaign
 
-__all__ = ["noop_run", "cpu_run", "rss_mb"]
+__all__ = ["noop_run", "cpu_run", "cpu_control", "rss_mb"]
 
 
 def noop_run(config: dict, i: int, seed: int) -> dict:
@@ -41,6 +45,31 @@ def cpu_run(config: dict, i: int, seed: int) -> dict:
     for k in range(int(config["n"])):
         acc = (acc * 31 + k) % 1_000_003
     return {"acc": acc}
+
+
+def _cpu_slice(n: int, seeds: list[int]) -> None:
+    for s in seeds:
+        cpu_run({"n": n}, 0, s)
+
+
+def cpu_control(n: int, runs: int, procs: int) -> float:
+    """Wall time [s] of ``runs`` calls of :func:`cpu_run` (``n`` iterations each) split over
+    ``procs`` bare processes (``fork`` where available, else ``spawn``; process start
+    included): the machine's own parallel speed-up, without the campaign runner."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    seeds = list(range(runs))
+    t0 = time.perf_counter()
+    ps = [ctx.Process(target=_cpu_slice, args=(n, seeds[k::procs])) for k in range(procs)]
+    for p in ps:
+        p.start()
+    for p in ps:
+        p.join()
+    wall = time.perf_counter() - t0
+    if any(p.exitcode != 0 for p in ps):
+        raise RuntimeError(f"a control process failed: exit codes {[p.exitcode for p in ps]}")
+    return wall
 
 
 class _Job:
@@ -97,6 +126,9 @@ def _overhead(dask: bool, full: int, quick_n: int, memory: bool = False):
     return setup
 
 
+_CPU_N = 1_000_000  # iterations of one CPU-bound run of campaign_speedup_2w (~0.1-0.2 s)
+
+
 class _Speedup:
     def __init__(self, runs: int) -> None:
         self.runs = runs
@@ -107,7 +139,7 @@ class _Speedup:
         self.k += 1
         opts = CampaignOptions(backend="process", workers=workers, progress=False)
         t0 = time.perf_counter()
-        res = run_campaign("speedup", cpu_run, {"n": 1_000_000}, self.runs, self.k,
+        res = run_campaign("speedup", cpu_run, {"n": _CPU_N}, self.runs, self.k,
                            self.tmp / f"s{self.k}.db", opts)
         if res.n_ok != self.runs:
             raise RuntimeError(res.summary())
@@ -115,12 +147,16 @@ class _Speedup:
 
     def __call__(self) -> dict:
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
+        c1 = cpu_control(_CPU_N, self.runs, 1)
         t1 = self._time(1)
         t2 = self._time(2)
+        c2 = cpu_control(_CPU_N, self.runs, 2)
         # the load average says how many cores other jobs were using: on a busy 2-core
         # machine the ratio cannot reach 2 whatever the runner does
         after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         return {"value": t1 / t2, "t_1worker_s": t1, "t_2workers_s": t2, "runs": self.runs,
+                "control_1proc_s": c1, "control_2procs_s": c2, "control_ratio": c1 / c2,
+                "runner_efficiency": (t1 / t2) / (c1 / c2),
                 "cpus": default_workers(), "loadavg_1min_before": load,
                 "loadavg_1min_after": after}
 
