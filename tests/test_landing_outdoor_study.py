@@ -24,7 +24,7 @@ from hmas.scenarios.landing_outdoor.cells import (
     nominal_cells,
     phase_times,
 )
-from hmas.scenarios.landing_outdoor.rows import count_test, rate_test, target_rows
+from hmas.scenarios.landing_outdoor.rows import cells_table, count_test, rate_test, target_rows
 from hmas.scenarios.registry import (
     EXPERIMENT_MODULES,
     ExperimentContext,
@@ -188,6 +188,20 @@ def test_target_claims_hold_fail_or_stay_inconclusive_on_crafted_cells():
     v = _verdicts([_crafted(20, 20, 0.0, 1.0)], runs=2)
     assert v["hmas plant: success rate up to 2 m/s wind and 2 m/s platforms"] == \
         ("inconclusive", False)  # and fewer than 20 seeds a cell: not counted
+
+
+def test_cells_table_prints_every_cell_from_its_counts():
+    a = _crafted(17, 20, 2.0, 1.0)
+    b = _crafted(5, 20, 2.0, 1.0, "bearing_dropout_landing_5s", crashed=2)
+    for c, err, vz in ((a, 0.05, 0.31), (b, None, None)):
+        c.update(touchdown_error_m_mean=err, touchdown_speed_mps_max=vz,
+                 tracking_error_m_mean=0.1, abort_reasons={"approach timeout 12.0 s": 3})
+    lines = cells_table({"cells": [a, b]}).splitlines()
+    assert len(lines) == 4 and lines[1].count("---") == 11
+    assert "| hmas | iris | 2 | line 1 | none | 17/20 | 17 / 3 / 0 / 0 | 0.050 | 0.31 |" \
+        in lines[2]
+    assert "| bearing_dropout_landing_5s | 5/20 | 5 / 13 / 2 / 0 | – | – |" in lines[3]
+    assert lines[3].endswith("approach timeout 12.0 s (3) |")
 
 
 def test_rate_and_count_tests():

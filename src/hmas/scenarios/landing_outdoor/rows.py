@@ -19,7 +19,8 @@ from scipy import stats
 from hmas.scenarios.comparison import ClaimTest, Section, claim, info, not_run
 from hmas.scenarios.landing_outdoor.config import MIN_RUNS_FOR_TARGETS
 
-__all__ = ["ALPHA", "rate_test", "count_test", "pooled", "target_rows", "rows", "report"]
+__all__ = ["ALPHA", "rate_test", "count_test", "pooled", "target_rows", "rows", "report",
+           "cells_table"]
 
 ALPHA = 0.05
 """Level of every claim."""
@@ -163,6 +164,39 @@ def _g(v) -> str:
     return "–" if v is None else f"{v:.3g}"
 
 
+def _f(v, fmt: str) -> str:
+    return "–" if v is None else format(v, fmt)
+
+
+def cells_table(results: dict) -> str:
+    """The ``cells`` of a stored ``results.json`` as a Markdown table (the tables of the
+    documentation are printed by this function, not typed): one row per cell with its
+    successes, outcome counts, touchdown error mean, fastest touchdown, tracking error and
+    abort reasons.
+
+    Command line: ``python -m hmas.scenarios.landing_outdoor.rows results.json``.
+    """
+    head = ("| plant | vehicle | wind [m/s] | platform [m/s] | fault | success | landed / "
+            "aborted / crashed / timeout | touchdown error mean [m] | fastest touchdown "
+            "[m/s] | tracking error RMS [m] | abort reasons |")
+    out = [head, "|" + "---|" * 11]
+    for c in results["cells"]:
+        o = c["outcomes"]
+        if c["reference"]:
+            plat, fault = f"rounded rectangle {c['platform_speed_mps']:g}", "thesis conditions"
+        else:
+            name = "line" if c["path"] == "straight" else c["path"]
+            plat, fault = f"{name} {c['platform_speed_mps']:g}", c["fault"]
+        why = "; ".join(f"{k} ({v})" for k, v in sorted(c.get("abort_reasons", {}).items()))
+        out.append(
+            f"| {c['plant']} | {c['vehicle']} | {c['wind_mps']:g} | {plat} | {fault} | "
+            f"{c['successes']}/{c['runs']} | {o['landed']} / {o['aborted']} / {o['crashed']} "
+            f"/ {o['timeout']} | {_f(c['touchdown_error_m_mean'], '.3f')} | "
+            f"{_f(c['touchdown_speed_mps_max'], '.2f')} | "
+            f"{_f(c.get('tracking_error_m_mean'), '.2f')} | {why or '–'} |")
+    return "\n".join(out)
+
+
 def rows(results: dict) -> list:
     """Every row of the stored ``results``."""
     if not results["cells"]:
@@ -185,3 +219,11 @@ def report(results: dict, out: Path) -> Section:
              "mean wind. Success: landed within 0.25 m of the platform centre at |v_z| <= "
              "0.5 m/s. See [landing_outdoor](landing_outdoor.md).",
         params={"cells": len(results["cells"]), "runs_per_cell": cfg["runs"]})
+
+
+if __name__ == "__main__":  # pragma: no cover - a printing helper
+    import json
+    import sys
+
+    for f in sys.argv[1:]:
+        print(cells_table(json.loads(Path(f).read_text())))
