@@ -11,13 +11,14 @@ from hmas.errors import InvalidInputError
 from hmas.models.kinematics import selection_arrays
 from hmas.rigidity.graph import SensingGraph
 from hmas.scenarios.formation import FormationConfig, run_config, run_one
-from hmas.scenarios.formation.run import _controller, run_batch, team_of
+from hmas.scenarios.formation.run import run_batch, team_of
 from hmas.sim.systems.formation import (
     SimSettings,
     run_closed_loop,
     run_closed_loop_batch,
     simulate_batch,
 )
+from hmas.sim.systems.formation_runs import PairedRuns
 
 SEEDS = [11, 12, 13, 14]
 
@@ -103,18 +104,17 @@ def test_collisions_at_different_times_match_the_one_world_path():
 def test_batch_rejects_a_shared_stateful_controller_and_bad_rngs():
     cfg = _config("MA", 5.0, 3.0)
     s = cfg["scenario"]
+    pr = PairedRuns(**s)
     team = team_of(s)
-    ma = _controller(s, team, "MA", 1.0)
-    from hmas.scenarios.formation.run import _streams
-
-    st = [_streams(s, team, sd)[0] for sd in (1, 2)]
+    ma = pr.controller("MA", 1.0)
+    st = [pr.streams(sd)[0] for sd in (1, 2)]
     rngs = [np.random.default_rng(1), np.random.default_rng(2)]
     with pytest.raises(InvalidInputError):
         simulate_batch(team, ma, st, rngs)
     with pytest.raises(InvalidInputError):
         simulate_batch(team, [ma, ma], st, rngs)
     with pytest.raises(InvalidInputError):
-        simulate_batch(team, _controller(s, team, "SA", 1.0), st, rngs[:1])
+        simulate_batch(team, pr.controller("SA", 1.0), st, rngs[:1])
 
 
 def test_batch_result_does_not_depend_on_the_chunk():
@@ -248,18 +248,17 @@ def test_batch_leaves_each_generator_as_the_one_world_run():
     """After a batched run each world's noise generator is in the state its one-world run
     leaves (the draws of a block beyond the world's stop are undone)."""
     cfg = _config("SA", 6.0, 3.0)
-    from hmas.scenarios.formation.run import _settings, _streams
-
     s = cfg["scenario"]
+    pr = PairedRuns(**s)
     team = team_of(s)
-    ctl = _controller(s, team, "SA", float(cfg["gain"]))
-    streams = [_streams(s, team, sd) for sd in (31, 32)]
-    ones = [_streams(s, team, sd) for sd in (31, 32)]
+    ctl = pr.controller("SA", float(cfg["gain"]))
+    streams = [pr.streams(sd) for sd in (31, 32)]
+    ones = [pr.streams(sd) for sd in (31, 32)]
     from hmas.sim.systems.formation import simulate
 
-    simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams], _settings(s))
+    simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams], pr.settings())
     for st, r in ones:
-        simulate(team, ctl, st, r, _settings(s))
+        simulate(team, ctl, st, r, pr.settings())
     for (_, rb), (_, ro) in zip(streams, ones):
         assert rb.bit_generator.state == ro.bit_generator.state
 
@@ -275,12 +274,11 @@ def test_a_subclass_with_its_own_step_batch_is_not_run_with_the_plain_sa_law():
             raise InvalidConfigError("no batched step")
 
     cfg = _config("SA", 2.0, 3.0)
-    from hmas.scenarios.formation.run import _settings, _streams
-
     s = cfg["scenario"]
+    pr = PairedRuns(**s)
     team = team_of(s)
-    base = _controller(s, team, "SA", 1.0)
+    base = pr.controller("SA", 1.0)
     ctl = NoBatch(base.graph, team.desired.actuation, base.b_star, base.params)
-    st, r = _streams(s, team, 5)
+    st, r = pr.streams(5)
     with pytest.raises(InvalidConfigError):
-        simulate_batch(team, ctl, [st], [r], _settings(s))
+        simulate_batch(team, ctl, [st], [r], pr.settings())

@@ -50,6 +50,8 @@ __all__ = [
     "Experiment",
     "ExperimentContext",
     "register",
+    "register_config",
+    "config_run",
     "unregister",
     "get_experiment",
     "available_experiments",
@@ -124,12 +126,18 @@ def register(exp: Experiment) -> Experiment:
 
 
 def register_config(name: str, title: str, config_cls: type, *,
-                    run: Callable[[ExperimentContext], dict],
+                    run: Callable[[ExperimentContext], dict] | None = None,
                     report: Callable[[dict, Path], Any] | None, quick: Mapping[str, Any],
-                    chapter: str) -> Experiment:
+                    chapter: str, compute: Callable[[Any, ExperimentContext], dict] | None = None,
+                    figures: Callable[[Any, dict, Path], list] | None = None,
+                    indent: int = 2) -> Experiment:
     """Register an experiment whose settings are the frozen dataclass ``config_cls`` (the one
     dialect of :mod:`hmas.scenarios.config`): its defaults are the dataclass' defaults and a
     configuration is checked by :func:`hmas.scenarios.config.from_mapping`.
+
+    Give either ``run`` (the whole :class:`Experiment` ``run``) or ``compute`` (and optionally
+    ``figures``) for the usual shape, :func:`config_run`: check, compute, draw, write
+    ``results.json`` with ``indent``.
 
     Returns
     -------
@@ -138,9 +146,41 @@ def register_config(name: str, title: str, config_cls: type, *,
     """
     from hmas.scenarios.config import from_mapping, to_dict
 
+    if (run is None) == (compute is None):
+        raise InvalidConfigError(f"register_config({name!r}): give exactly one of run, compute")
+    if run is None:
+        run = config_run(config_cls, name, compute, figures, indent)
     return register(Experiment(
         name=name, title=title, run=run, report=report, defaults=to_dict(config_cls()),
         quick=quick, chapter=chapter, check=lambda c: from_mapping(config_cls, c, name)))
+
+
+def config_run(config_cls: type, name: str, compute: Callable[[Any, ExperimentContext], dict],
+               figures: Callable[[Any, dict, Path], list] | None = None,
+               indent: int = 2) -> Callable[[ExperimentContext], dict]:
+    """The ``run`` of an experiment of the usual shape.
+
+    The returned ``run(ctx)`` checks ``ctx.config`` into ``cfg = config_cls(...)``
+    (:func:`hmas.scenarios.config.from_mapping`), calls ``results = compute(cfg, ctx)``, then
+    ``figures(cfg, results, ctx.out)`` (a list of the written files; their names are stored as
+    ``results["figures"]``, ``[]`` without ``figures``), writes ``ctx.out / "results.json"``
+    (:func:`hmas.campaign.store.to_jsonable`, JSON indent ``indent``) and returns the results.
+    """
+    import json
+
+    from hmas.campaign.store import to_jsonable
+    from hmas.scenarios.config import from_mapping
+
+    def run(ctx: ExperimentContext) -> dict:
+        cfg = from_mapping(config_cls, ctx.config, name)
+        results = compute(cfg, ctx)
+        results["figures"] = [Path(f).name for f in figures(cfg, results, ctx.out)] \
+            if figures is not None else []
+        results = to_jsonable(results)
+        (ctx.out / "results.json").write_text(json.dumps(results, indent=indent))
+        return results
+
+    return run
 
 
 def unregister(name: str) -> None:

@@ -7,16 +7,15 @@ split into :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`. See docs/
 
 from __future__ import annotations
 
-import json
-
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.formation.config import QUICK, FormationConfig
+from hmas.scenarios.formation.figures import figures
 from hmas.scenarios.formation.rows import THESIS, report
 from hmas.scenarios.formation.run import batch_stats, run_config, run_one
 from hmas.scenarios.registry import ExperimentContext, register_config
 
-__all__ = ["FormationConfig", "QUICK", "THESIS", "batch_stats", "check", "report", "run",
-           "run_config", "run_one"]
+__all__ = ["FormationConfig", "QUICK", "THESIS", "batch_stats", "check", "compute", "report",
+           "run", "run_config", "run_one"]
 
 
 def check(config: dict) -> FormationConfig:
@@ -24,19 +23,16 @@ def check(config: dict) -> FormationConfig:
     return from_mapping(FormationConfig, config, "formation")
 
 
-def run(ctx: ExperimentContext) -> dict:
-    """Run the tests (module docstring), write ``results.json`` and the figures."""
-    from hmas.campaign.store import to_jsonable
-    from hmas.scenarios.formation.figures import figures
+def compute(c: FormationConfig, ctx: ExperimentContext) -> dict:
+    """Run the tests (module docstring) of the checked configuration ``c``; the results."""
     from hmas.scenarios.formation.run import run_experiment, team_of
 
-    c = check(ctx.config)
     seed = int(ctx.seed)
     team = team_of(run_config(c, "SA", 1.0)["scenario"])
     rig = team.check_rigid()  # raises NotRigidError: nothing is run on a flexible graph
     tests, tuning, wall = run_experiment(c, seed, ctx.out / "campaign.db", ctx.campaign)
     g = team.agent_groups()
-    results = {
+    return {
         "runs": c.runs, "seed": seed, "rigidity": rig, "tests": tests, "tuning": tuning,
         "wall_time_s": wall, "config": to_dict(c), "thesis": THESIS,
         "choices": {"ugv": g["ground"].tolist(), "uav": g["aerial"].tolist(),
@@ -45,12 +41,11 @@ def run(ctx: ExperimentContext) -> dict:
                     "excluded from means, counted in 'unsettled'", "tuning": "MA gains fixed, "
                     "SA k_c tuned on the first n_cal seeds, then refined on all runs"},
     }
-    results["figures"] = figures(ctx.out, c, seed, tests)
-    (ctx.out / "results.json").write_text(json.dumps(to_jsonable(results), indent=2))
-    return results
 
 
-register_config(
-    "formation",
-    "SA vs MA heterogeneous bearing formation control, Monte Carlo (§2.5)",
-    FormationConfig, run=run, report=report, quick=QUICK, chapter="2")
+EXPERIMENT = register_config(
+    "formation", "SA vs MA heterogeneous bearing formation control, Monte Carlo (§2.5)",
+    FormationConfig, compute=compute, figures=figures, report=report, quick=QUICK, chapter="2")
+run = EXPERIMENT.run
+"""Registry ``run``: :func:`compute`, the figures, ``results.json``
+(:func:`hmas.scenarios.registry.config_run`)."""

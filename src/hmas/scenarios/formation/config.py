@@ -6,7 +6,7 @@ are stored in ``results.json``; cross-key bounds are explained in :meth:`Formati
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 from hmas.control.formation.ma import UGV_LAWS
 from hmas.control.formation.sa import SCALINGS
@@ -14,6 +14,7 @@ from hmas.errors import InvalidConfigError
 from hmas.geometry.noise import NOISE_MODELS
 from hmas.scenarios.config import setting
 from hmas.sim.systems.formation import THESIS_GRAPHS
+from hmas.sim.systems.formation_runs import PairedRuns
 
 __all__ = ["FormationConfig", "QUICK", "SCENARIO_KEYS"]
 
@@ -80,8 +81,5 @@ class FormationConfig:
                 raise InvalidConfigError(f"formation.{key}: got {msg}")
 
 
-SCENARIO_KEYS = ("horizon", "dt", "sigma_deg", "noise_model", "threshold_deg", "ugv_side",
-                 "uav_radius", "uav_height", "init_half_width", "yaw0_deg", "min_separation",
-                 "sa_scaling", "ma_k_ugv", "ma_k_uav", "ma_kp", "ma_ki", "ma_kd", "ma_i_limit",
-                 "ma_ugv_law", "ugv_graph")
+SCENARIO_KEYS = tuple(f.name for f in fields(PairedRuns))
 """The settings one run depends on (the rest steer the tuning)."""

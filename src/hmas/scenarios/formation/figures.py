@@ -14,13 +14,15 @@ from hmas.control.formation.metrics import ecdf
 from hmas.scenarios.formation.config import FormationConfig
 from hmas.scenarios.formation.run import run_config, simulate_run, team_of
 from hmas.scenarios.plots import XYZ, ecdf_step, pyplot, save
+from hmas.sim.systems.formation_runs import trace
 
 __all__ = ["figures"]
 
 
-def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
+def figures(c: FormationConfig, results: dict, out: Path) -> list[Path]:
     """Write the three figures and ``traces.json`` (run 0 of each controller, at most 200
-    samples, for ``hmas media``) into ``out``; returns the figure file names."""
+    samples, for ``hmas media``) into ``out``; returns the figure files."""
+    seed, tests = results["seed"], results["tests"]
     plt, k_sa = pyplot(), tests["same_effort"]["SA"]["gain"]
     team = team_of(run_config(c, "SA", k_sa)["scenario"])
     gains = {"SA": k_sa, "MA": 1.0}
@@ -39,13 +41,9 @@ def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
         ts = "unsettled" if res.t_s is None else f"t_s = {res.t_s:.1f} s"
         gain = f" k_c = {k_sa:.3g}" if which == "SA" else ""
         ax.set(title=f"({'ab'[k]}) {which}{gain}, {ts}", **XYZ)
-        sl = np.unique(np.round(np.linspace(0, len(res.time) - 1, min(len(res.time), 200)))
-                       .astype(int))
-        traces[which] = {"t": res.time[sl], "positions": P[sl], "t_s": res.t_s,
-                         "quaternions": res.quaternions[sl],
-                         "alpha_deg": np.degrees(res.alpha[sl])}
+        traces[which] = trace(res, 200)
     (out / "traces.json").write_text(json.dumps(to_jsonable(traces)))
-    names = [save(fig, out / "fig2_6_trajectories.png", layout=True).name]
+    paths = [save(fig, out / "fig2_6_trajectories.png", layout=True)]
     shown = [k for k in ("same_effort", "same_settling", "same_effort_squared") if k in tests]
     fig, axes = plt.subplots(len(shown), 2, figsize=(11, 4 * len(shown)), squeeze=False)
     for r, test in enumerate(shown):
@@ -64,7 +62,7 @@ def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
                    title=f"{test.replace('_', ' ')} (matched {t['matched']})")
             ax.grid(alpha=0.3)
             ax.legend(loc="lower right", fontsize=8)
-    names.append(save(fig, out / "fig2_7_ecdf.png", layout=True).name)
+    paths.append(save(fig, out / "fig2_7_ecdf.png", layout=True))
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for i in range(int(c.figure_runs)):
         for which, col in (("SA", "tab:blue"), ("MA", "tab:red")):
@@ -77,5 +75,5 @@ def figures(out: Path, c: FormationConfig, seed: int, tests: dict) -> list[str]:
            title="mean bearing error (2.30), same-effort gains")
     ax.legend()
     ax.grid(alpha=0.3, which="both")
-    names.append(save(fig, out / "alpha_runs.png", layout=True).name)
-    return names
+    paths.append(save(fig, out / "alpha_runs.png", layout=True))
+    return paths

@@ -12,10 +12,11 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.campaign.stats import as_floats, ratio_se
 from hmas.scenarios import comparison as cmp
 from hmas.scenarios.comparison import Comparison, Section, Tolerance
 
-__all__ = ["THESIS", "ALPHA", "report", "rows", "ratio_se"]
+__all__ = ["THESIS", "ALPHA", "report", "rows"]
 
 THESIS = cmp.thesis_values("formation")  # Table 2.1 (averages over N = 100 runs)
 ALPHA = 0.05
@@ -24,24 +25,6 @@ ALPHA = 0.05
 _SETUP, _ENERGY = "formation-setup-not-printed", "formation-energy-definition"
 _SE_TOL = Tolerance("se", 2.0, "two standard errors of our ratio of means (delta method on "
                     "the paired runs); the thesis prints 3 significant digits, far finer")
-
-
-def _arr(v) -> np.ndarray:
-    return np.array([np.nan if x is None else x for x in v], dtype=float)
-
-
-def ratio_se(a, b) -> tuple[float | None, float | None]:
-    """``mean(a) / mean(b)`` and its delta-method standard error over the pairs where both are
-    finite (None, None with fewer than two such pairs)."""
-    a, b = _arr(a), _arr(b)
-    ok = np.isfinite(a) & np.isfinite(b)
-    n = int(ok.sum())
-    if n < 2:
-        return None, None
-    ma, mb = a[ok].mean(), b[ok].mean()
-    C = np.cov(a[ok], b[ok], ddof=1)
-    var = (C[0, 0] / ma**2 + C[1, 1] / mb**2 - 2 * C[0, 1] / (ma * mb)) * (ma / mb) ** 2 / n
-    return float(ma / mb), float(math.sqrt(max(var, 0.0)))
 
 
 def _g(x) -> str:
@@ -66,7 +49,7 @@ def _less(q: str, src: str, t: dict, key: str, horizon: float | None = None,
           counted: bool = True) -> Comparison:
     """The claim SA ``key`` < MA ``key``, paired by seed; with ``horizon`` unsettled runs enter
     at the horizon, otherwise pairs with an unsettled run are dropped."""
-    a, b = (_arr(t[c][key]) for c in ("SA", "MA"))
+    a, b = (as_floats(t[c][key]) for c in ("SA", "MA"))
     if horizon is not None:
         a, b = (np.where(np.isfinite(x), x, horizon) for x in (a, b))
     u, test = " s" if key == "t_s" else "", cmp.paired_test(a, b, "less", ALPHA)
@@ -112,7 +95,7 @@ def rows(results: dict) -> list[Comparison]:
                   horizon),
             _less("at equal settling SA needs less energy than MA", "Fig. 2.7b, §2.5.2", ss,
                   "E_s")]
-    lr = np.log(_arr(se["MA"]["t_s_ugv_all"]) / _arr(se["MA"]["t_s_uav_all"]))
+    lr = np.log(as_floats(se["MA"]["t_s_ugv_all"]) / as_floats(se["MA"]["t_s_uav_all"]))
     gm = float(np.exp(np.nanmean(lr))) if np.isfinite(lr).any() else None
     out.append(cmp.claim(
         "in MA the UAVs settle about 10x faster than the UGVs", "Fig. 2.7a, §2.5.2",

@@ -1,22 +1,20 @@
 """The ``formation`` runs: a pure per-run function :func:`run_one` (one closed loop of the §2.5
-team; its seed spawns the start and the noise streams, so SA and MA runs of one index are
-paired) and the aggregation :func:`run_experiment` (the MA batch, then the SA gain tuned per
-test on campaigns sharing one executor)."""
+team, :class:`hmas.sim.systems.formation_runs.PairedRuns`: its seed spawns the start and the
+noise streams, so SA and MA runs of one index are paired) and the aggregation
+:func:`run_experiment` (the MA batch, then the SA gain tuned per test on campaigns sharing one
+executor)."""
 
 from __future__ import annotations
 
-import math
-from dataclasses import replace
-from functools import lru_cache
-
 import numpy as np
 
-from hmas.campaign import CampaignOptions, default_workers, run_campaign, shared_executor
-from hmas.control.formation.ma import MAParams, PIDGains
+from hmas.campaign import run_campaign, shared_executor
+from hmas.campaign.batching import batched_options
+from hmas.campaign.stats import column, finite_stat
 from hmas.control.formation.tuning import tune_in_stages
-from hmas.errors import InvalidConfigError
 from hmas.scenarios.formation.config import SCENARIO_KEYS, FormationConfig
 from hmas.sim.systems import formation as fsys
+from hmas.sim.systems.formation_runs import PairedRuns
 
 __all__ = ["run_config", "run_one", "run_batch", "simulate_run", "batch_stats", "run_experiment",
            "team_of"]
@@ -29,45 +27,16 @@ def run_config(cfg: FormationConfig | dict, controller: str, gain: float) -> dic
             "scenario": {k: c[k] for k in SCENARIO_KEYS}}
 
 
-_team = lru_cache(maxsize=8)(fsys.thesis_team)
-
-
 def team_of(s: dict) -> fsys.Team:
     """The §2.5 team of a scenario mapping (cached per process)."""
-    return _team(s["ugv_side"], s["uav_radius"], s["uav_height"], s["ugv_graph"])
-
-
-def _controller(s: dict, team: fsys.Team, which: str, gain: float):
-    if which == "SA":
-        return fsys.sa_controller(team, gain, s["sa_scaling"])
-    if which == "MA":
-        pid = PIDGains(s["ma_kp"], s["ma_ki"], s["ma_kd"], s["ma_i_limit"])
-        return fsys.ma_controller(team, MAParams(s["ma_k_ugv"], s["ma_k_uav"], pid, pid, pid,
-                                            gain, s["ma_ugv_law"]), check_rigidity=False)
-    raise InvalidConfigError(f"unknown controller {which!r}; accepted: SA, MA")
-
-
-def _streams(s: dict, team: fsys.Team, seed: int) -> tuple:
-    """The start and the noise generator of one run (its seed spawns both)."""
-    rng_init, rng_noise = (np.random.default_rng(x)
-                           for x in np.random.SeedSequence(seed).spawn(2))
-    start = fsys.sample_start(team, rng_init, s["init_half_width"], s["yaw0_deg"],
-                         s["min_separation"])
-    return start, rng_noise
-
-
-def _settings(s: dict, record: bool = False) -> fsys.SimSettings:
-    return fsys.SimSettings(dt=s["dt"], horizon=s["horizon"], sigma=math.radians(s["sigma_deg"]),
-                            noise_model=s["noise_model"], record=record,
-                            threshold=math.radians(s["threshold_deg"]))
+    return PairedRuns(**s).team()
 
 
 def simulate_run(config: dict, seed: int, record: bool = False) -> tuple[fsys.FormationRun, int]:
     """One closed loop of ``config`` (see :func:`run_config`): ``(run, redraws)``."""
-    s, team = config["scenario"], team_of(config["scenario"])
-    start, rng_noise = _streams(s, team, seed)
-    ctl = _controller(s, team, config["controller"], float(config["gain"]))
-    return fsys.simulate(team, ctl, start, rng_noise, _settings(s, record)), start.redraws
+    res, start = PairedRuns(**config["scenario"]).run(config["controller"],
+                                                      float(config["gain"]), seed, record)
+    return res, start.redraws
 
 
 def _metrics(res: fsys.FormationRun, redraws: int) -> dict:
@@ -90,20 +59,11 @@ def run_one(config: dict, run_index: int, seed: int) -> dict:
 
 def run_batch(config: dict, items) -> list[dict]:
     """Batch entry point of :func:`run_one` (``run_one.batch``): the runs ``(index, seed)``
-    of ``items`` in one batched engine call
-    (:func:`hmas.sim.systems.formation.simulate_batch`); entry ``b`` equals
+    of ``items`` in one batched engine call (:meth:`PairedRuns.run_batch`); entry ``b`` equals
     ``run_one(config, *items[b])`` (same starts, noise draws and arithmetic: bit for bit)."""
-    items = [(int(i), int(sd)) for i, sd in items]
-    if not items:
-        return []
-    s, team = config["scenario"], team_of(config["scenario"])
-    streams = [_streams(s, team, sd) for _, sd in items]
-    which, gain = config["controller"], float(config["gain"])
-    ctl = _controller(s, team, which, gain) if which == "SA" else \
-        [_controller(s, team, which, gain) for _ in items]
-    runs = fsys.simulate_batch(team, ctl, [st for st, _ in streams], [r for _, r in streams],
-                               _settings(s))
-    return [_metrics(r, st.redraws) for r, (st, _) in zip(runs, streams)]
+    runs = PairedRuns(**config["scenario"]).run_batch(
+        config["controller"], float(config["gain"]), [int(sd) for _, sd in items])
+    return [_metrics(r, st.redraws) for r, st in runs]
 
 
 run_one.batch = run_batch  # type: ignore[attr-defined]
@@ -114,11 +74,10 @@ def batch_stats(metrics: list, gain: float) -> dict:
     ok = [m for m in metrics if m is not None]
 
     def col(k):
-        return np.array([np.nan if m.get(k) is None else m[k] for m in ok], dtype=float)
+        return column(ok, k)
 
     def agg(f, k):
-        v = col(k)
-        return float(f(v)) if np.isfinite(v).any() else None
+        return finite_stat(f, col(k))
 
     out: dict = {"gain": float(gain), "n": len(ok), "failed": len(metrics) - len(ok),
                  "unsettled": int(np.sum(~np.isfinite(col("t_s")))) + len(metrics) - len(ok),
@@ -136,22 +95,6 @@ def batch_stats(metrics: list, gain: float) -> dict:
 
 SLOPES = {"t_s": -1.0, "E_s": 0.05, "E2_s": 1.0}
 """Expected ``d log(metric) / d log k_c`` of each matched metric (sign: direction)."""
-
-
-BATCH_MAX = 64
-"""Largest chunk of runs sent to the batched path in one call (:func:`batched_options`)."""
-
-
-def batched_options(campaign: CampaignOptions | None, runs: int) -> CampaignOptions:
-    """Campaign options whose chunks feed :func:`run_batch`: one chunk of about
-    ``runs / workers`` runs per worker (at most :data:`BATCH_MAX`), unless the caller fixed
-    ``chunk_size``. The chunking never changes a stored metric (a world's result does not
-    depend on its batch)."""
-    opts = campaign or CampaignOptions()
-    if opts.chunk_size is not None:
-        return opts
-    workers = opts.workers or default_workers()
-    return replace(opts, chunk_size=max(1, min(BATCH_MAX, math.ceil(runs / workers))))
 
 
 def run_experiment(c: FormationConfig, seed: int, store, campaign) -> tuple[dict, dict, dict]:

@@ -8,14 +8,19 @@ settings use :func:`hmas.sim.systems.tilting.fly` (this package only reproduces 
 
 from hmas.scenarios.registry import register_config
 from hmas.scenarios.tilting.config import QUICK, VARIANT_NAMES, TiltingConfig
+from hmas.scenarios.tilting.figures import figures
 from hmas.scenarios.tilting.rows import THESIS_4_4, THESIS_4_5, report, rows
-from hmas.scenarios.tilting.run import aggregate, cells, run, run_cell, run_one
+from hmas.scenarios.tilting.run import aggregate, cells, compute, run_cell, run_one
 
 __all__ = ["DEFAULTS", "QUICK", "VARIANT_NAMES", "TiltingConfig", "THESIS_4_4", "THESIS_4_5",
-           "cells", "run_one", "run_cell", "aggregate", "run", "rows", "report"]
+           "cells", "run_one", "run_cell", "aggregate", "compute", "run", "rows", "report"]
 
 EXPERIMENT = register_config(
     "tilting", "Tilting quadrotor: motor-level NMPC vs feedback linearisation (thesis ch. 4)",
-    TiltingConfig, run=run, report=report, quick=QUICK, chapter="4")
+    TiltingConfig, compute=compute, figures=figures, indent=1, report=report, quick=QUICK,
+    chapter="4")
 DEFAULTS = EXPERIMENT.defaults
 """Default ``[tilting]`` table (the registry defaults)."""
+run = EXPERIMENT.run
+"""``hmas reproduce tilting``: :func:`compute`, :func:`figures`, ``results.json``
+(:func:`hmas.scenarios.registry.config_run`)."""

@@ -3,6 +3,7 @@ from stored results and traces only; the caller chooses the matplotlib backend."
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -28,8 +29,10 @@ def _error_panel(ax, series) -> None:
     ax.grid(alpha=0.3)
 
 
-def figures(results: dict, traces: dict, out: Path) -> list[Path]:
-    """Write every figure under ``out``; returns their paths."""
+def figures(cfg, results: dict, out: Path) -> list[Path]:
+    """Write every figure of the stored ``results`` and ``out / "traces.json"`` under ``out``
+    (``cfg``, the checked configuration, is not needed); returns their paths."""
+    traces = json.loads((out / "traces.json").read_text())
     from hmas.control.tilting.trajectory import TRAJECTORIES, trajectory
     from hmas.models.tilting.params import get_params
 

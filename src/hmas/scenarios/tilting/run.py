@@ -8,15 +8,12 @@ has no noise: the seed is recorded, not used.
 from __future__ import annotations
 
 import json
-import math
-
-import numpy as np
 
 from hmas.campaign import run_campaign
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.tilting.config import TiltingConfig
 
-__all__ = ["cells", "run_one", "run_cell", "aggregate", "run"]
+__all__ = ["cells", "run_one", "run_cell", "aggregate", "compute"]
 
 KEEP = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason", "diverged_at_s",
         "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks", "nmpc_steps", "N",
@@ -53,7 +50,7 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
     decimated to ``trace_period_s`` (deterministic; ``seed`` is only recorded)."""
     from hmas.control.tilting.trajectory import trajectory
     from hmas.models.tilting.params import get_params, with_mismatch
-    from hmas.sim.systems.tilting import SimConfig, simulate
+    from hmas.sim.systems.tilting import SimConfig, simulate, trace
 
     nominal = get_params(cfg.params)
     par, pct = cell["mismatch"] or (None, 0)
@@ -63,17 +60,8 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
                    variant=cell["variant"], fl_period=cfg.fl_period_s,
                    rotor_feedback=cfg.rotor_feedback, **_weights(cfg, cell["column"]))
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
-    m = {**res.metrics, "cell": cell, "seed": int(seed)}
-    idx = np.arange(0, res.t.size, max(1, int(round(cfg.trace_period_s / sc.Ts))))
-    x = res.x[idx]
-    m["trace"] = {
-        "t": np.round(res.t[idx], 4).tolist(),
-        "e_p_cm": np.round(100 * np.linalg.norm(x[:, 0:3] - res.p_ref[idx], axis=1), 4).tolist(),
-        "xy": np.round(x[:, 0:2], 4).tolist(),
-        "alpha": np.round(x[:, 13:17], 4).tolist(),
-        "w_rpm": np.round(x[:, 21:25] * 60 / (2 * math.pi), 1).tolist(),
-    }
-    return m
+    return {**res.metrics, "cell": cell, "seed": int(seed),
+            "trace": trace(res, cfg.trace_period_s, sc.Ts)}
 
 
 def _weights(cfg: TiltingConfig, column: str) -> dict:
@@ -125,12 +113,9 @@ def aggregate(cfg: TiltingConfig, cl: list[dict], metrics: list, seed: int) -> t
     return results, traces
 
 
-def run(ctx) -> dict:
-    """``hmas reproduce tilting``: every cell through one campaign, the allocation study,
-    ``results.json``, ``traces.json`` and the figures."""
-    from hmas.scenarios.tilting.figures import figures
-
-    cfg = from_mapping(TiltingConfig, ctx.config, "tilting")
+def compute(cfg: TiltingConfig, ctx) -> dict:
+    """Every cell through one campaign and the allocation study; writes ``traces.json``;
+    returns the results (:func:`aggregate`)."""
     cl = cells(cfg)
     res = run_campaign("tilting", run_cell, to_dict(cfg), runs=len(cl), seed=ctx.seed,
                        store=ctx.out / "campaign.db", options=ctx.campaign)
@@ -143,6 +128,4 @@ def run(ctx) -> dict:
 
         results["allocation"] = compare_platforms(get_params(cfg.params))
     (ctx.out / "traces.json").write_text(json.dumps(traces))
-    results["figures"] = [p.name for p in figures(results, traces, ctx.out)]
-    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
     return results

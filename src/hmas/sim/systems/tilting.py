@@ -36,6 +36,7 @@ the identity).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field, fields
 
@@ -51,7 +52,8 @@ from hmas.models.tilting.params import WEIGHT_SETS, TiltingParams, get_params
 from hmas.sim.engine import Event, Probe, Simulation, ticks_per_period
 
 __all__ = ["SimConfig", "SimResult", "TiltingPlantStep", "TrajectoryReference", "FullState",
-           "NmpcCommand", "FlCommand", "ActuatorLimiter", "build_loop", "simulate", "fly"]
+           "NmpcCommand", "FlCommand", "ActuatorLimiter", "build_loop", "simulate", "fly",
+           "trace"]
 
 CONTROLLERS = ("NMPC", "FL")
 
@@ -430,6 +432,38 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams,
     metrics["simulated_s"] = sim_time
     metrics["real_time_factor"] = sim_time / wall if wall > 0 else None
     return SimResult(metrics=metrics, t=t_arr, x=x_arr, p_ref=pr_arr, solve_s=solve)
+
+
+def trace(result: SimResult, period: float, log_period: float = 0.01) -> dict:
+    """A run's log thinned to one sample every ``period`` [s], as plain rounded lists.
+
+    Parameters
+    ----------
+    result : SimResult
+        A run of :func:`simulate` (its log holds one state every ``log_period``).
+    period : float
+        Wanted spacing [s]; the stride is ``round(period / log_period)`` logged samples (at
+        least 1), from the first sample (the last is kept only when it falls on the stride).
+    log_period : float
+        Spacing of the log [s]: ``SimConfig.Ts`` (NMPC with ``log_every = 1``, or FL).
+
+    Returns
+    -------
+    dict
+        ``t`` (K,) [s] and ``e_p_cm`` (K,) position error norm [cm] to 4 decimals, ``xy``
+        (K, 2) [m] and ``alpha`` (K, 4) tilt angles [rad] to 4 decimals, ``w_rpm`` (K, 4)
+        rotor speeds [rpm] to 1 decimal.
+    """
+    idx = np.arange(0, result.t.size, max(1, int(round(period / log_period))))
+    x = result.x[idx]
+    return {
+        "t": np.round(result.t[idx], 4).tolist(),
+        "e_p_cm": np.round(100 * np.linalg.norm(x[:, 0:3] - result.p_ref[idx], axis=1),
+                           4).tolist(),
+        "xy": np.round(x[:, 0:2], 4).tolist(),
+        "alpha": np.round(x[:, 13:17], 4).tolist(),
+        "w_rpm": np.round(x[:, 21:25] * 60 / (2 * math.pi), 1).tolist(),
+    }
 
 
 def fly(traj: int | InfinityTrajectory = 1, controller: str = "NMPC",
