@@ -344,3 +344,31 @@ def test_timing_helper_reports_statistics():
                    warmup=2)
     assert r.backend == "casadi" and r.steps == 12 and r.fallbacks == 0
     assert 0 < r.median_ms <= r.max_ms and r.cpu_median_ms >= 0
+
+
+def test_diagonal_weight_path_matches_dense_weights():
+    # A description with diagonal weights gets QP data built from weight vectors (sparser
+    # Gauss-Newton products); a full weight matrix (at build or later through set_weights)
+    # uses the dense formula. Both are the same QP: same iterates to rounding.
+    from dataclasses import replace
+
+    d, x0, yref, yN, P = unicycle_case()
+    Wfull = np.diag(d.W).copy() * np.eye(d.ny)
+    Wfull[0, 1] = Wfull[1, 0] = 0.3 * min(Wfull[0, 0], Wfull[1, 1])
+    a = build_solver(d, "casadi", options={"shift": False})
+    b = build_solver(replace(d, W=Wfull), "casadi", options={"shift": False})
+    assert a._diag_weights and not b._diag_weights
+    b.set_weights(W=d.W)  # diagonal values, dense formula
+    for _ in range(4):
+        sa, sb = a.step(x0, yref, yN, P), b.step(x0, yref, yN, P)
+        assert sa.status == sb.status == 0
+        np.testing.assert_allclose(sa.U, sb.U, atol=1e-12)
+    a.set_weights(W=Wfull)  # leaves the diagonal path: rebuilt with dense weights
+    c = build_solver(replace(d, W=Wfull), "casadi", options={"shift": False})
+    assert not a._diag_weights
+    a.reset()
+    for _ in range(4):
+        sa, sc = a.step(x0, yref, yN, P), c.step(x0, yref, yN, P)
+        assert sa.status == sc.status == 0
+        np.testing.assert_allclose(sa.U, sc.U, atol=1e-12)
+    assert np.abs(sa.U - sb.U).max() > 1e-6  # the off-diagonal weight changed the solution

@@ -53,6 +53,25 @@ _OPTIONS = {"shift", "qp_solver", "hpipm", "regularization", "codegen", "qp_opti
 HPIPM_DEFAULTS = {"mode": "speed_abs", "res_m_max": 1e-11, "iter_max": 50}
 
 
+def _is_diagonal(W: np.ndarray) -> bool:
+    """Whether the square matrix ``W`` has no off-diagonal entry."""
+    return not np.any(W - np.diag(np.diag(W)))
+
+
+def _gauss_newton(J, W, r, diag: bool):
+    """Gauss-Newton Hessian ``Jᵀ W J`` and gradient ``Jᵀ W r`` (SX).
+
+    ``diag``: ``W`` is the vector of a diagonal weight; the products then keep the sparsity
+    of ``J`` (a residual that selects states has a nearly diagonal Hessian), where a dense
+    symbolic ``W`` makes every ``(nx+nu)²`` entry a sum over ``ny²`` terms.
+    """
+    ca = import_casadi()
+    if diag:
+        WJ = ca.diag(W) @ J
+        return J.T @ WJ, WJ.T @ r
+    return J.T @ W @ J, J.T @ (W @ r)
+
+
 def default_cache_dir() -> Path:
     """``$HMAS_CACHE_DIR`` or ``~/.cache/hmas`` (generated code never goes to the source)."""
     env = os.environ.get("HMAS_CACHE_DIR")
@@ -101,7 +120,17 @@ class CasadiRtiSolver(NmpcSolver):
         self._qp_extra = dict(opts.get("qp_options", {}))
         self._cache_dir = Path(cache_dir) if cache_dir is not None else None
         super().__init__(desc, {"shift": opts.get("shift", True)})
+        self._diag_weights = _is_diagonal(self.W) and _is_diagonal(self.W_terminal)
         self._build()
+
+    def set_weights(self, W=None, W_terminal=None) -> None:  # noqa: D401 - same as base
+        super().set_weights(W, W_terminal)
+        if self._diag_weights and not (_is_diagonal(self.W) and _is_diagonal(self.W_terminal)):
+            # built for diagonal weights: rebuild once with dense weight matrices
+            self._diag_weights = False
+            self._build()
+
+    set_weights.__doc__ = NmpcSolver.set_weights.__doc__
 
     # ------------------------------------------------------------------ build
     def _build(self) -> None:
@@ -112,21 +141,21 @@ class CasadiRtiSolver(NmpcSolver):
         x, u, p = sym["x"], sym["u"], sym["p"]
         xn = discrete_dynamics(d, sym)
         yr = ca.SX.sym("yr", d.ny)
-        W = ca.SX.sym("W", d.ny, d.ny)
+        diag = self._diag_weights
+        W = ca.SX.sym("W", d.ny) if diag else ca.SX.sym("W", d.ny, d.ny)
         r = sym["y"] - yr
         J = ca.jacobian(sym["y"], ca.vertcat(x, u))
-        Hk = J.T @ W @ J
-        gk = J.T @ (W @ r)
+        Hk, gk = _gauss_newton(J, W, r, diag)
         stage = ca.Function(
             "stage", [x, u, p, yr, W],
             [ca.jacobian(xn, x), ca.jacobian(xn, u), xn, Hk, gk],
         )
         yrN = ca.SX.sym("yrN", d.ny_terminal)
-        WN = ca.SX.sym("WN", d.ny_terminal, d.ny_terminal)
+        WN = (ca.SX.sym("WN", d.ny_terminal) if diag
+              else ca.SX.sym("WN", d.ny_terminal, d.ny_terminal))
         JN = ca.jacobian(sym["yN"], x)
-        term = ca.Function(
-            "term", [x, p, yrN, WN], [JN.T @ WN @ JN, JN.T @ (WN @ (sym["yN"] - yrN))]
-        )
+        term = ca.Function("term", [x, p, yrN, WN],
+                           list(_gauss_newton(JN, WN, sym["yN"] - yrN, diag)))
 
         # Whole-horizon QP data: an MX graph that calls the (SX) stage function N times
         # through a serial map, so the stage code exists once (small, quick to compile with
@@ -135,9 +164,9 @@ class CasadiRtiSolver(NmpcSolver):
         Us = ca.MX.sym("U", nu, N)
         Ps = ca.MX.sym("P", npar, N + 1)
         YR = ca.MX.sym("YR", d.ny, N)
-        Wm = ca.MX.sym("W", d.ny, d.ny)
+        Wm = ca.MX.sym("W", *W.shape)
         yrNm = ca.MX.sym("yrN", d.ny_terminal)
-        WNm = ca.MX.sym("WN", d.ny_terminal, d.ny_terminal)
+        WNm = ca.MX.sym("WN", *WN.shape)
         mapped = stage.map("stages", "serial", N, [4], [])
         A_all, B_all, F_all, H_all, g_all = mapped(Xs[:, :N], Us, Ps[:, :N], YR, Wm)
         As = ca.horzsplit(A_all, nx)
@@ -214,6 +243,7 @@ class CasadiRtiSolver(NmpcSolver):
             return fn
         base = self._cache_dir or default_cache_dir() / "casadi"
         tag = description_hash(self.desc) + (f"-reg{self._reg:g}" if self._reg else "")
+        tag += "-diagW" if self._diag_weights else ""
         folder = base / f"{self.desc.name}-{tag}"
         folder.mkdir(parents=True, exist_ok=True)
         lib = folder / f"{fn.name()}.so"
@@ -238,7 +268,11 @@ class CasadiRtiSolver(NmpcSolver):
     # ------------------------------------------------------------------ solve
     def _solve(self, x0, yref, yref_N, P) -> SolveOutcome:
         X, U = self.X, self.U
-        H, g, A, b = self._data(X.T, U.T, P.T, yref.T, yref_N, self.W, self.W_terminal)
+        if self._diag_weights:
+            W, WN = np.diag(self.W), np.diag(self.W_terminal)
+        else:
+            W, WN = self.W, self.W_terminal
+        H, g, A, b = self._data(X.T, U.T, P.T, yref.T, yref_N, W, WN)
         lbw = np.full(self._nw, -np.inf)
         ubw = np.full(self._nw, np.inf)
         lbw[self._iu] = self.lbu - U
