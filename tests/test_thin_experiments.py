@@ -69,3 +69,17 @@ def test_tilting_trace_takes_every_kth_logged_sample_rounded():
     assert tr["e_p_cm"][0] == 12.3457 and tr["xy"][0] == [0.1235, 0.0]
     assert tr["alpha"][3] == [0.5] * 4 and tr["w_rpm"][0] == [60.0] * 4
     assert len(trace(res, 0.001, 0.01)["t"]) == 101  # never finer than the log
+
+
+def test_item_type_accepts_only_items_of_that_type():
+    from hmas.scenarios.config import from_mapping
+
+    @dataclass(frozen=True)
+    class Horizons:
+        N: list = setting([50], minimum=1, item_type=int, doc="horizons")
+        pct: list = setting([5], doc="percent")  # no item_type: floats accepted
+
+    assert from_mapping(Horizons, {"N": [3, 4], "pct": [7.5]}, "h") == Horizons([3, 4], [7.5])
+    with pytest.raises(InvalidConfigError, match=r"h.N: \[2.5\] not accepted \(horizons\); "
+                                                 r"each item an integer"):
+        from_mapping(Horizons, {"N": [3, 2.5]}, "h")

@@ -42,8 +42,8 @@ _META = "hmas_setting"
 def setting(default: Any, *, doc: str = "", minimum: float | None = None,
             maximum: float | None = None, exclusive_minimum: bool = False,
             exclusive_maximum: bool = False, choices: Sequence[Any] | None = None,
-            item_choices: Sequence[Any] | None = None, length: int | None = None,
-            nullable: bool = False) -> Any:
+            item_choices: Sequence[Any] | None = None, item_type: type | None = None,
+            length: int | None = None, nullable: bool = False) -> Any:
     """A dataclass field with its checks.
 
     Parameters
@@ -60,6 +60,8 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
         The accepted values.
     item_choices : sequence, optional
         The accepted values of each item of a list.
+    item_type : type, optional
+        The accepted type of each item of a list (``int``: integers only, bools rejected).
     length : int, optional
         Required length of a list.
     nullable : bool
@@ -69,6 +71,7 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
                         exclusive_minimum=exclusive_minimum, exclusive_maximum=exclusive_maximum,
                         choices=None if choices is None else tuple(choices),
                         item_choices=None if item_choices is None else tuple(item_choices),
+                        item_type=item_type,
                         length=length, nullable=nullable)}
     if isinstance(default, (list, dict)):
         return dataclasses.field(default_factory=lambda d=default: _copy(d), metadata=meta)
@@ -149,6 +152,12 @@ def _check_value(where: str, key: str, value: Any, meta: dict) -> None:
         if bad:
             raise InvalidConfigError(f"{name}: {bad!r} not accepted{doc}; each item one of "
                                      f"{', '.join(map(repr, ic))}")
+    it = meta.get("item_type")
+    if it is not None and isinstance(value, list):
+        bad = [x for x in value if isinstance(x, bool) or not isinstance(x, it)]
+        if bad:
+            raise InvalidConfigError(f"{name}: {bad!r} not accepted{doc}; each item "
+                                     f"{_type_name(it())}")
     if meta.get("length") is not None and isinstance(value, list) \
             and len(value) != meta["length"]:
         raise InvalidConfigError(f"{name}: expected {meta['length']} values, got {len(value)}")

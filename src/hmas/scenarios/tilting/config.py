@@ -45,7 +45,8 @@ class TiltingConfig:
     trajectories: list = setting([1, 2, 3, 4, 5, 6], item_choices=TRAJ_IDS,
                                  doc="Table 4.4 trajectory ids")
     controllers: list = setting(["NMPC", "FL"], item_choices=CONTROLLERS, doc="controllers")
-    extended_N: list = setting([50, 60], minimum=1, doc="NMPCe horizons (Table 4.4)")
+    extended_N: list = setting([50, 60], minimum=1, item_type=int,
+                               doc="NMPCe horizons (Table 4.4)")
     extended_ids: list = setting([6], item_choices=TRAJ_IDS, doc="NMPCe trajectory ids")
     extended_weights: list = setting(["authors_repo", "terminal_authors_repo"],
                                      item_choices=("table_4_3", "authors_repo",
@@ -68,14 +69,10 @@ class TiltingConfig:
     allocation: bool = setting(True, doc="run the §4.2.1 allocation comparison")
 
     def check(self) -> None:
-        """Cross-key constraints: the error window lies inside the run; horizons are ints."""
+        """Cross-key constraint: the error window lies inside the run."""
         if not self.t_start_s < self.duration_s:
             raise InvalidConfigError(f"tilting.t_start_s: must be < duration_s "
                                      f"({self.duration_s}), got {self.t_start_s}")
-        bad = [n for n in self.extended_N if isinstance(n, bool) or not isinstance(n, int)]
-        if bad:
-            raise InvalidConfigError(f"tilting.extended_N: horizons must be integers >= 1, "
-                                     f"got {bad!r}")
 
     def variant_order(self) -> list[str]:
         """The primary variant, then the other names of ``variants`` (duplicates dropped)."""
