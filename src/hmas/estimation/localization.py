@@ -65,6 +65,7 @@ __all__ = [
     "reward_J",
     "reward_J_closed_form",
     "condition_number",
+    "covariance_ellipsoid",
     "theta_M",
     "iwls",
     "localize",
@@ -463,6 +464,54 @@ def condition_number(Sigma) -> np.ndarray:
     """``c_Σ = λ_max / λ_min`` of a symmetric positive definite matrix (..., 3, 3)."""
     w = np.linalg.eigvalsh(np.asarray(Sigma, dtype=float))
     return w[..., -1] / w[..., 0]
+
+
+def covariance_ellipsoid(C, center, scale: float = 3.0, m: int = 24
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Surface points of the ``scale``-σ ellipsoid of a 3-D covariance, for plotting.
+
+    The points ``center + scale * V diag(sqrt(λ)) u`` for unit vectors ``u`` on an
+    (azimuth, polar) grid, with ``C = V diag(λ) V^T`` (negative round-off eigenvalues are
+    clipped to 0, so a singular ``C`` gives a flat ellipsoid).
+
+    Parameters
+    ----------
+    C : array_like, shape (3, 3)
+        Symmetric covariance [m²] (e.g. (3.19) or (3.27)).
+    center : array_like, shape (3,)
+        Ellipsoid centre [m].
+    scale : float
+        Number of standard deviations along each principal axis (> 0).
+    m : int
+        Azimuth samples (>= 4); ``m // 2`` polar samples.
+
+    Returns
+    -------
+    x, y, z : numpy.ndarray, each shape (m // 2, m)
+        Grid of surface points [m], as ``Axes3D.plot_wireframe`` / ``plot_surface`` take them.
+
+    Raises
+    ------
+    InvalidInputError
+        ``C`` not a finite symmetric 3x3 matrix, ``center`` not a finite 3-vector, ``scale``
+        not > 0 or ``m`` not an integer >= 4.
+    """
+    Ca = _float_array(C, "C", "(3, 3)")
+    c = _float_array(center, "center", "(3,)")
+    if Ca.shape != (3, 3) or not np.all(np.isfinite(Ca)) or not np.allclose(
+            Ca, Ca.T, rtol=1e-9, atol=1e-12 * float(np.max(np.abs(Ca)))):
+        raise InvalidInputError(f"C must be a finite symmetric 3x3 covariance, got "
+                                f"{Ca.tolist() if Ca.size <= 9 else Ca.shape}")
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise InvalidInputError(f"center must be a finite 3-vector, got {c.tolist()}")
+    scale = _check_scalar(scale, "scale", "standard deviations")
+    if isinstance(m, bool) or not isinstance(m, (int, np.integer)) or m < 4:
+        raise InvalidInputError(f"m must be an integer >= 4 (azimuth samples), got {m!r}")
+    w, V = np.linalg.eigh(Ca)
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, m), np.linspace(0, np.pi, m // 2))
+    xyz = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
+    pts = (xyz * (scale * np.sqrt(np.clip(w, 0, None)))) @ V.T + c
+    return pts[..., 0], pts[..., 1], pts[..., 2]
 
 
 def theta_M(bearings) -> np.ndarray:

@@ -7,19 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.estimation.localization import covariance_ellipsoid
 from hmas.scenarios.localization.config import SCENARIOS, TARGET
 from hmas.scenarios.plots import XYZ, pyplot, save
 from hmas.sim.systems.active_sensing import ActiveSensingResult
 
 __all__ = ["figures"]
-
-
-def _ellipsoid(C: np.ndarray, c: np.ndarray, scale: float, m: int = 24):
-    w, V = np.linalg.eigh(C)
-    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, m), np.linspace(0, np.pi, m // 2))
-    xyz = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
-    pts = (xyz * (scale * np.sqrt(np.clip(w, 0, None)))) @ V.T + c
-    return pts[..., 0], pts[..., 1], pts[..., 2]
 
 
 def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]:
@@ -32,9 +25,9 @@ def figures(out: Path, scen: dict, act: ActiveSensingResult | None) -> list[str]
         ax = fig.add_subplot(1, 3, k + 1, projection="3d")
         Ct, Ce = np.asarray(r["theoretical_cov"]), np.asarray(r["empirical_cov"])
         half = 3.2 * float(np.sqrt(max(np.linalg.eigvalsh(Ct)[-1], np.linalg.eigvalsh(Ce)[-1])))
-        ax.plot_wireframe(*_ellipsoid(Ct, pt, 3.0), color="goldenrod", lw=0.5,
+        ax.plot_wireframe(*covariance_ellipsoid(Ct, pt, 3.0), color="goldenrod", lw=0.5,
                           label="theoretical (3.19) at p_t")
-        ax.plot_wireframe(*_ellipsoid(Ce, np.asarray(r["empirical_mean"]), 3.0),
+        ax.plot_wireframe(*covariance_ellipsoid(Ce, np.asarray(r["empirical_mean"]), 3.0),
                           color="tab:blue", lw=0.5, label="empirical (3.27)")
         for p in np.asarray(r["seekers"]):
             b = (pt - p) / np.linalg.norm(pt - p)
