@@ -100,4 +100,6 @@ def test_format_versus_marks_per_run_rows():
                                        "runs_new": 13}}}
     table = format_versus(res)
     assert "s/run (10 vs 13 runs)" in table and "| tilting |" in table
-    assert f"{c.ratio:.3f}" in table
+    assert f"{c.ratio:.3f}" in table and "CPU time" not in table
+    res["cpu"] = res["experiments"]
+    assert format_versus(res).count("| tilting |") == 2

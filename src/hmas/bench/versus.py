@@ -24,7 +24,11 @@ outliers; this is what makes a machine that drifts by +-30 % usable.
 The time compared is the experiment's own wall time, ``wall_time_s`` of
 ``<out>/<exp>/meta.json`` (written by both old and new ``hmas reproduce``: the time spent in
 the experiment, without the interpreter start, the imports of the CLI and the report build).
-The subprocess's wall time is recorded beside it. When the two sides ran a different number
+A second table compares the CPU time (user + system, ``RUSAGE_CHILDREN``) of the whole
+``hmas reproduce`` process and its worker processes: on a machine shared with other jobs the
+wall time of a run grows with the load, its CPU time much less, so this table is the sharper
+one there (it also counts the imports, the report build and the pool's overhead). The
+subprocess's wall time is recorded beside both. When the two sides ran a different number
 of runs (``total_runs`` of ``meta.json``; the tilting quick campaign grew from 10 to 13 runs)
 the comparison is **per run**: each sample is ``wall_time_s / total_runs``, and the table
 says so.
@@ -46,6 +50,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -254,9 +259,12 @@ def _reproduce_once(tree: Path, exp: str, out: Path, seed: int, extra: Sequence[
                     cwd: Path) -> dict:
     cmd = [sys.executable, "-m", "hmas", "reproduce", exp, "--quick", "--out", str(out),
            "--seed", str(seed), "--no-progress", *extra]
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=_env(tree), cwd=cwd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (ru1.ru_utime - ru0.ru_utime) + (ru1.ru_stime - ru0.ru_stime)
     meta_file = out / exp / "meta.json"
     try:
         meta = json.loads(meta_file.read_text(encoding="utf-8"))
@@ -266,7 +274,7 @@ def _reproduce_once(tree: Path, exp: str, out: Path, seed: int, extra: Sequence[
         raise InvalidConfigError(f"{' '.join(cmd)} (PYTHONPATH={tree / 'src'}) failed, exit "
                                  f"{proc.returncode}: {(proc.stderr or proc.stdout)[-600:]}")
     shutil.rmtree(out, ignore_errors=True)
-    return {"wall_time_s": float(meta["wall_time_s"]), "process_s": wall,
+    return {"wall_time_s": float(meta["wall_time_s"]), "process_s": wall, "cpu_s": cpu,
             "total_runs": int(meta.get("total_runs") or 0)}
 
 
@@ -347,43 +355,49 @@ def run_versus(old_rev: str, experiments: Sequence[str] = DEFAULT_EXPERIMENTS,
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     rng = np.random.default_rng(boot_seed)
-    rows = {}
+    rows: dict = {"wall_time_s": {}, "cpu_s": {}}
     for e in exps:
         old, new = samples[e]["old"], samples[e]["new"]
         runs = [r["total_runs"] for r in old + new]
         per_run = min(runs) > 0 and len(set(runs)) > 1
+        for key in rows:
+            def value(r: dict, key: str = key, per_run: bool = per_run) -> float:
+                return r[key] / r["total_runs"] if per_run else r[key]
 
-        def value(r: dict, per_run: bool = per_run) -> float:
-            return r["wall_time_s"] / r["total_runs"] if per_run else r["wall_time_s"]
-
-        c = compare([value(r) for r in old], [value(r) for r in new], rng)
-        rows[e] = {**asdict(c), "per_run": per_run,
-                   "runs_old": old[0]["total_runs"], "runs_new": new[0]["total_runs"]}
+            c = compare([value(r) for r in old], [value(r) for r in new], rng)
+            rows[key][e] = {**asdict(c), "per_run": per_run, "runs_old": old[0]["total_runs"],
+                            "runs_new": new[0]["total_runs"]}
     return {"old_rev": old_rev, "old_commit": old_sha, "new_commit": new_sha,
             "repeats": repeats, "seed": seed, "boot_seed": boot_seed,
             "extra_args": list(extra_args), "thread_vars": list(THREAD_VARS),
             "import_hmas_s": imports, "loadavg_before": list(load_before),
             "loadavg_after": list(load_after), "cpu_count": os.cpu_count(),
-            "samples": samples, "experiments": rows}
+            "samples": samples, "experiments": rows["wall_time_s"], "cpu": rows["cpu_s"]}
 
 
 def format_versus(result: dict) -> str:
-    """A Markdown table of :func:`run_versus`'s result (one row per experiment)."""
+    """Markdown tables of :func:`run_versus`'s result: the experiments' own wall time, then
+    the CPU time (user + system) of the whole ``hmas reproduce`` process tree, when present."""
+    level = int(round(100 * next(iter(result["experiments"].values()))["level"]))
     lines = [f"old {result['old_commit'][:10]} vs new {result['new_commit'][:10]}, "
              f"K = {result['repeats']} interleaved pairs, seed {result['seed']}, load "
              f"{result['loadavg_before'][0]:.2f} -> {result['loadavg_after'][0]:.2f} "
-             f"({result['cpu_count']} CPUs)", "",
-             "| experiment | unit | median old | median new | new/old | "
-             f"{int(round(100 * next(iter(result['experiments'].values()))['level']))} % "
-             "bootstrap CI | Mann-Whitney p | pairs old slower | verdict |",
-             "|---|---|---:|---:|---:|---|---:|---:|---|"]
-    for e, r in result["experiments"].items():
-        unit = (f"s/run ({r['runs_old']} vs {r['runs_new']} runs)" if r["per_run"]
-                else "s")
-        lines.append(f"| {e} | {unit} | {r['median_old']:.3g} | {r['median_new']:.3g} | "
-                     f"{r['ratio']:.3f} | [{r['ci_low']:.3f}, {r['ci_high']:.3f}] | "
-                     f"{r['p_value']:.2f} | {r['n_old_slower']}/{result['repeats']} | "
-                     f"{r['verdict']} |")
+             f"({result['cpu_count']} CPUs)"]
+    for key, what in (("experiments", "wall time of the experiment (meta.json wall_time_s)"),
+                      ("cpu", "CPU time of the whole process tree (user + system)")):
+        if key not in result:
+            continue
+        lines += ["", f"{what}:", "",
+                  f"| experiment | unit | median old | median new | new/old | {level} % "
+                  "bootstrap CI | Mann-Whitney p | pairs old slower | verdict |",
+                  "|---|---|---:|---:|---:|---|---:|---:|---|"]
+        for e, r in result[key].items():
+            unit = (f"s/run ({r['runs_old']} vs {r['runs_new']} runs)" if r["per_run"]
+                    else "s")
+            lines.append(f"| {e} | {unit} | {r['median_old']:.3g} | {r['median_new']:.3g} | "
+                         f"{r['ratio']:.3f} | [{r['ci_low']:.3f}, {r['ci_high']:.3f}] | "
+                         f"{r['p_value']:.2f} | {r['n_old_slower']}/{result['repeats']} | "
+                         f"{r['verdict']} |")
     return "\n".join(lines)
 
 
