@@ -49,6 +49,11 @@ def test_compare_equal_distributions_show_no_difference():
     assert c.p_value > 0.05
 
 
+def test_compare_gives_no_verdict_below_three_pairs():
+    c = compare([1.0, 1.1], [2.0, 2.1], np.random.default_rng(0))
+    assert c.verdict.startswith("too few pairs") and c.ratio == pytest.approx(2.05 / 1.05)
+
+
 def test_compare_three_pairs_cannot_reach_p_below_one_tenth():
     c = compare([1.0, 1.1, 1.2], [2.0, 2.1, 2.2], np.random.default_rng(0))
     assert c.p_value == pytest.approx(0.1)

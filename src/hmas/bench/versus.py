@@ -94,7 +94,8 @@ class Comparison:
     n_old_slower : int
         Number of interleaved pairs in which the old sample was the larger.
     verdict : str
-        ``"slower"`` (interval above 1), ``"faster"`` (below 1) or ``"no difference shown"``.
+        ``"slower"`` (interval above 1), ``"faster"`` (below 1), ``"no difference shown"``, or
+        ``"too few pairs (K < 3)"``.
     """
 
     median_old: float
@@ -166,7 +167,10 @@ def compare(old: Sequence[float], new: Sequence[float], rng: np.random.Generator
         p = float(mannwhitneyu(n, o, alternative="two-sided", method="exact").pvalue)
     else:
         p = 1.0
-    verdict = "slower" if lo > 1.0 else "faster" if hi < 1.0 else "no difference shown"
+    if o.size < 3:  # one or two pairs: the "interval" is the pairs themselves
+        verdict = "too few pairs (K < 3)"
+    else:
+        verdict = "slower" if lo > 1.0 else "faster" if hi < 1.0 else "no difference shown"
     return Comparison(median_old=float(np.median(o)), median_new=float(np.median(n)),
                       ratio=ratio, ci_low=lo, ci_high=hi, level=level, p_value=p,
                       n_old_slower=int(np.sum(o > n)), verdict=verdict)
