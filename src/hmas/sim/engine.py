@@ -605,8 +605,11 @@ class BatchSimulation:
         self.stop_time = np.full(B, np.nan)
         self.log: list = [[] for _ in range(B)]
         self._fired = np.zeros((len(self.events), B), dtype=bool)
+        self._by_when = {w: [(i, ev) for i, ev in enumerate(self.events) if ev.when == w]
+                         for w in ("sample", "step")}
         self._stop_at = np.full(B, np.nan)
         self._pending: list = [None] * B
+        self._n_pending = 0  # worlds with a terminal event waiting for its delay
         self._rows: dict[str, list] = {}
         self._masks: dict[str, list] = {}
 
@@ -638,9 +641,7 @@ class BatchSimulation:
         self._check_events("sample", t, act)
 
     def _check_events(self, when: str, t: float, act: np.ndarray) -> None:
-        for i, ev in enumerate(self.events):
-            if ev.when != when:
-                continue
+        for i, ev in self._by_when[when]:
             live = act & ~self._fired[i] if ev.once else act
             if not live.any():
                 continue
@@ -660,9 +661,12 @@ class BatchSimulation:
                 self.log[b].append((t, ev.name, rb if isinstance(rb, str) else ""))
                 if ev.terminal and math.isnan(self._stop_at[b]):
                     self._stop_at[b], self._pending[b] = t + ev.delay, ev.name
-        due = act & ~np.isnan(self._stop_at) & (t >= self._stop_at - 1e-12)
-        if due.any():
-            self._stop(due, self._pending, t)
+                    self._n_pending += 1
+        if self._n_pending:
+            due = act & ~np.isnan(self._stop_at) & (t >= self._stop_at - 1e-12)
+            if due.any():
+                self._n_pending -= int(np.count_nonzero(due & ~self.done))
+                self._stop(due, self._pending, t)
 
     def tick(self) -> bool:
         """One tick of every running world; False once every world has stopped."""
@@ -681,8 +685,11 @@ class BatchSimulation:
         t = self.t
         if self.contact is not None:
             xn = self.contact.apply(t, xn, self.signals)
-        x = self.x.copy()
-        x[act] = xn[act]
+        if xn is not self.x and act.all():
+            x = xn  # as the one-world loop, the state is the plant's output
+        else:
+            x = self.x.copy()
+            x[act] = xn[act]
         self.x = x
         self.steps[act] += 1
         if self.check_finite:
@@ -691,7 +698,8 @@ class BatchSimulation:
                 for b in np.flatnonzero(bad):
                     self.log[b].append((t, "divergence", "non-finite state"))
                 self._stop(bad, "divergence", t)
-        self._check_events("step", t, ~self.done)
+        if self._by_when["step"] or self._n_pending:
+            self._check_events("step", t, ~self.done)
         return not self.done.all()
 
     def run(self, t_end: float, *, final_sample: bool = False) -> BatchResult:

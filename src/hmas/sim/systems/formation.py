@@ -56,6 +56,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, NamedTuple
@@ -117,6 +118,13 @@ __all__ = [
 
 GROUPS = ("ground", "aerial")
 """Sub-formations of a team derived from the kinds: planar agents / all the others."""
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``a`` (a cached value callers cannot change by accident)."""
+    a = np.array(a)
+    a.flags.writeable = False
+    return a
 
 
 def _level(q: np.ndarray) -> np.ndarray:
@@ -250,15 +258,17 @@ class Team:
         """Kind name of every agent (``"custom"`` for explicit matrices)."""
         return tuple(a.kind for a in self.desired.actuation)
 
-    @property
+    @cached_property
     def planar(self) -> np.ndarray:
-        """Boolean (n,): agents that stay on their plane (``ugv``, ``point2``)."""
-        return selection_arrays(self.desired.actuation).planar
+        """Boolean (n,): agents that stay on their plane (``ugv``, ``point2``); read-only,
+        computed once per team (every start check reads it)."""
+        return _read_only(selection_arrays(self.desired.actuation).planar)
 
-    @property
+    @cached_property
     def b_star(self) -> np.ndarray:
-        """Desired local bearings (m, 3) on the edges of ``G`` (bearings of ``x*``)."""
-        return bearings(self.desired)
+        """Desired local bearings (m, 3) on the edges of ``G`` (bearings of ``x*``);
+        read-only, computed once per team."""
+        return _read_only(bearings(self.desired))
 
     def agent_groups(self) -> dict[str, np.ndarray]:
         """Agent indices of the ``ground`` (planar) and ``aerial`` groups (non-empty ones)."""
@@ -831,18 +841,29 @@ def simulate(team: Team, controller: Any, start: Start, rng: np.random.Generator
 # ---------------------------------------------------------------------- batched worlds
 class BatchCommand(NamedTuple):
     """Commands of the worlds ``idx`` (k,) of a batch for one period: padded ``delta_p``,
-    ``delta_o`` and body velocities ``v``, ``w`` (k, n, 3), ``norms`` ‖δ‖ per world (k,), and
-    the rotations ``R`` (k, n, 3, 3) of the state they were computed at. The arrays are views
-    of the batched loop's component-first arrays (``delta_p.transpose(2, 0, 1)`` is the
-    contiguous (3, k, n) array)."""
+    ``delta_o`` and body velocities ``v``, ``w`` (k, n, 3), and the rotations ``R``
+    (k, n, 3, 3) of the state they were computed at. The arrays are views of the batched
+    loop's component-first arrays (``delta_p.transpose(2, 0, 1)`` is the contiguous
+    (3, k, n) array); :attr:`norms` (k,) is computed on demand."""
 
     idx: np.ndarray
     delta_p: np.ndarray
     delta_o: np.ndarray
     v: np.ndarray
     w: np.ndarray
-    norms: np.ndarray
     R: np.ndarray
+
+    @property
+    def norms(self) -> np.ndarray:
+        """‖δ‖ per world (k,), the arithmetic of ``FormationCommand.norm`` row by row."""
+        return _command_norms(self.delta_p, self.delta_o)
+
+
+def _command_norms(dp: np.ndarray, do: np.ndarray) -> np.ndarray:
+    """``sqrt(sum(dp_r**2) + sum(do_r**2))`` for each row ``r`` of padded commands
+    ``(K, n_a, 3)`` (any layout), each sum numpy's flat sum of that row (bit for bit)."""
+    return np.sqrt(sum_rows(np.ascontiguousarray(dp) ** 2)
+                   + sum_rows(np.ascontiguousarray(do) ** 2))
 
 
 def _aos(a: np.ndarray) -> np.ndarray:
@@ -875,12 +896,6 @@ class _BatchPosePlant:
         out = x.copy()
         out[u.idx] = _aos(np.concatenate([p, q]))
         return out
-
-
-def _sum_flat(a: np.ndarray) -> np.ndarray:
-    """``np.sum`` of each world's (n, c) rows of a component-first (c, k, n) array, (k,)."""
-    c, k, n = a.shape
-    return sum_rows(np.ascontiguousarray(_aos(a)).reshape(k, n * c))
 
 
 @dataclass
@@ -995,14 +1010,21 @@ class _BatchControl:
                                                          g["q"][c], self.period)
                 dp[:, c], do[:, c], v[:, c], w[:, c] = cmd.delta_p.T, cmd.delta_o.T, \
                     cmd.v.T, cmd.w.T
-        k = dp.shape[1]
-        sq = _sum_flat(np.concatenate([dp * dp, do * do], axis=1))
-        norms = np.sqrt(sq[:k] + sq[k:])
-        return BatchCommand(g["idx"], _aos(dp), _aos(do), _aos(v), _aos(w), norms, g["R"])
+        return BatchCommand(g["idx"], _aos(dp), _aos(do), _aos(v), _aos(w), g["R"])
 
 
 class _BatchSettling:
-    """:class:`_Settling` of ``B`` worlds (per-world settling times and sample counters)."""
+    """:class:`_Settling` of ``B`` worlds (per-world settling times and sample counters).
+
+    α and the group α are evaluated at every sample (the ``settled`` event needs them).
+    The command norms (channels ``norm`` and ``norm_<group>``) are not needed during the
+    run: each sample keeps a reference to the held :class:`BatchCommand` and the worlds it
+    is valid for, and every ``block`` samples their norms are computed for all rows at once
+    (:func:`_command_norms`: each row's sums in numpy's flat order, as the one-world probe);
+    :meth:`norms_of` gives a world's series after :meth:`finish_norms`.
+    """
+
+    block = 64
 
     def __init__(self, B, k_met, bstar, groups, agent_groups, threshold, record):
         self.B, self.k_met, self.bstar, self.groups = B, k_met, bstar, groups
@@ -1014,37 +1036,32 @@ class _BatchSettling:
         self.t_g = {g: np.full(B, np.nan) for g in groups}
         self.k_g = {g: np.zeros(B, dtype=np.int64) for g in groups}
         self.k = np.zeros(B, dtype=np.int64)
+        self.names = ["alpha"] + [f"alpha_{name}" for name in groups]
+        self.norm_names = ["norm"] + [f"norm_{name}" for name in agent_groups]
+        self._cmds: list = []       # (held command, worlds it is recorded for) not reduced yet
+        self._reduced: list = []    # (world ids (r,), norms (channels, r)) per block
+        self._split: tuple | None = None
 
     def probe(self, t: float, x: np.ndarray, signals: dict) -> dict:
         g = signals["geometry"]
         idx = g["idx"]
+        coll = g["collided"]
         ok = np.zeros(self.B, dtype=bool)
-        ok[idx] = ~g["collided"]
+        live = idx[~coll] if coll.any() else idx
+        ok[live] = True
         err = np.arccos(np.clip(dot3(g["b3"][:, :, self.k_met], self.bstar3), -1.0, 1.0))
-        names = ["alpha"] + [f"alpha_{name}" for name in self.groups]
-        cols = [sum_rows(err) / self.n_met] + [sum_rows(err[:, e_idx]) / len(e_idx)
-                                               for e_idx in self.groups.values()]
+        vals = np.zeros((len(self.names), self.B))
+        vals[0, idx] = sum_rows(err) / self.n_met
+        for i, e_idx in enumerate(self.groups.values()):
+            vals[1 + i, idx] = sum_rows(err[:, e_idx]) / len(e_idx)
         held = signals.get("formation")
         if held is not None:
-            names.append("norm")
-            cols.append(held.norms)
-            hidx = held.idx
-            dp, do = _soa(held.delta_p), _soa(held.delta_o)
-            for name, a_idx in self.agent_groups.items():
-                k = dp.shape[1]
-                sq = _sum_flat(np.concatenate([dp[:, :, a_idx] ** 2, do[:, :, a_idx] ** 2],
-                                              axis=1))
-                names.append(f"norm_{name}")
-                cols.append(np.sqrt(sq[:k] + sq[k:]))
-        vals = np.zeros((len(cols), self.B))
-        n_alpha = 1 + len(self.groups)
-        vals[:n_alpha, idx] = cols[:n_alpha]
-        if held is not None:
-            vals[n_alpha:, hidx] = cols[n_alpha:]
-        out: dict = dict(zip(names, vals))
+            self._cmds.append((held, live))
+            if len(self._cmds) >= self.block:
+                self._reduce()
+        out: dict = dict(zip(self.names, vals))
         out[WORLDS_KEY] = ok
-        a = vals[0]
-        new = ok & np.isnan(self.t_s) & (a < self.threshold)
+        new = ok & np.isnan(self.t_s) & (vals[0] < self.threshold)
         if new.any():
             self.t_s[new], self.k_s[new] = t, self.k[new]
         for i, name in enumerate(self.groups):
@@ -1055,6 +1072,45 @@ class _BatchSettling:
             out["positions"], out["quaternions"] = x[..., :3].copy(), x[..., 3:].copy()
         self.k[ok] += 1
         return out
+
+    def _reduce(self) -> None:
+        """Norms of the kept samples' commands, for the worlds each sample is valid for."""
+        cmds, self._cmds = self._cmds, []
+        dps, dos, ids, pos = [], [], [], []
+        off, last, base, hidx = 0, None, 0, None
+        for held, live in cmds:
+            if held is not last:  # the final sample holds the last period's command again
+                last, base, hidx = held, off, held.idx
+                dps.append(held.delta_p)
+                dos.append(held.delta_o)
+                off += len(hidx)
+            ids.append(live)
+            pos.append(base + (np.arange(len(hidx)) if len(live) == len(hidx)
+                               else np.searchsorted(hidx, live)))
+        DP, DO = np.concatenate(dps), np.concatenate(dos)
+        cols = [_command_norms(DP, DO)] + [_command_norms(DP[:, a], DO[:, a])
+                                           for a in self.agent_groups.values()]
+        self._reduced.append((np.concatenate(ids), np.stack(cols)[:, np.concatenate(pos)]))
+
+    def finish_norms(self) -> None:
+        """Reduce what is left and sort the command norms by world (time order kept)."""
+        if self._cmds:
+            self._reduce()
+        if not self._reduced:
+            return
+        w = np.concatenate([r[0] for r in self._reduced])
+        v = np.concatenate([r[1] for r in self._reduced], axis=1)
+        order = np.argsort(w, kind="stable")
+        self._split = (np.searchsorted(w[order], np.arange(self.B + 1)), v[:, order])
+        self._reduced = []
+
+    def norms_of(self, b: int) -> dict:
+        """World ``b``'s command-norm channels (empty when no command was recorded)."""
+        if self._split is None:
+            return {}
+        bounds, v = self._split
+        lo, hi = bounds[b], bounds[b + 1]
+        return {name: v[i, lo:hi] for i, name in enumerate(self.norm_names)}
 
     def settled(self, t: float, x: Any, signals: dict) -> np.ndarray:
         done = ~np.isnan(self.t_s)
@@ -1163,8 +1219,13 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
             final_sample=True)
     finally:
         noise.finish()
-    return [_finish(res.world(b), tracker.world(b), dt, groups, agent_groups, st.record)
-            for b in range(B)]
+    tracker.finish_norms()
+    out = []
+    for b in range(B):
+        r = res.world(b)
+        r.records.update(tracker.norms_of(b))
+        out.append(_finish(r, tracker.world(b), dt, groups, agent_groups, st.record))
+    return out
 
 
 def simulate_batch(team: Team, controllers: Any, starts: Sequence[Start],
