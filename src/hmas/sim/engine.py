@@ -610,6 +610,8 @@ class BatchSimulation:
         self._stop_at = np.full(B, np.nan)
         self._pending: list = [None] * B
         self._n_pending = 0  # worlds with a terminal event waiting for its delay
+        self._act = ~self.done  # running worlds (a new array at each change: callers keep it)
+        self._n_act = B
         self._rows: dict[str, list] = {}
         self._masks: dict[str, list] = {}
 
@@ -619,13 +621,17 @@ class BatchSimulation:
         return self.t0 + self.k * self.dt
 
     def _stop(self, mask: np.ndarray, reason: Any, t: float) -> None:
-        for b in np.flatnonzero(mask & ~self.done):
+        new = np.flatnonzero(mask & ~self.done)
+        for b in new:
             self.reason[b] = reason if isinstance(reason, str) else reason[b]
             self.stop_time[b] = t
-        self.done |= mask
+        if len(new):
+            self.done[new] = True
+            self._act = ~self.done
+            self._n_act -= len(new)
 
     def _sample(self, t: float, with_controllers: bool) -> None:
-        act = ~self.done
+        act = self._act
         k, x, sig = self.k, self.x, self.signals
         sig["active"] = act
         _stages_and_controllers(self, t, with_controllers)
@@ -633,7 +639,8 @@ class BatchSimulation:
             if k % m == 0:
                 vals = p.fn(t, x, sig)
                 if vals:
-                    valid = act & np.asarray(vals.get(WORLDS_KEY, act), dtype=bool)
+                    w = vals.get(WORLDS_KEY)
+                    valid = act if w is None else act & np.asarray(w, dtype=bool)
                     for name, v in vals.items():
                         if name != WORLDS_KEY:
                             self._rows.setdefault(name, []).append(v)
@@ -670,11 +677,11 @@ class BatchSimulation:
 
     def tick(self) -> bool:
         """One tick of every running world; False once every world has stopped."""
-        if self.done.all():
+        if not self._n_act:
             return False
         self._sample(self.t, True)
-        act = ~self.done
-        if not act.any():
+        act = self._act
+        if not self._n_act:
             return False
         if self.command is not None and self.u is None:
             raise InvalidConfigError("the plant must step before its controller has run: "
@@ -685,22 +692,26 @@ class BatchSimulation:
         t = self.t
         if self.contact is not None:
             xn = self.contact.apply(t, xn, self.signals)
-        if xn is not self.x and act.all():
+        every = self._n_act == self.B
+        if every and xn is not self.x:
             x = xn  # as the one-world loop, the state is the plant's output
         else:
             x = self.x.copy()
             x[act] = xn[act]
         self.x = x
-        self.steps[act] += 1
-        if self.check_finite:
+        if every:
+            self.steps += 1
+        else:
+            self.steps[act] += 1
+        if self.check_finite and not _finite(x):  # one sum; rows only when not finite
             bad = act & ~_row_finite(x)
             if bad.any():
                 for b in np.flatnonzero(bad):
                     self.log[b].append((t, "divergence", "non-finite state"))
                 self._stop(bad, "divergence", t)
         if self._by_when["step"] or self._n_pending:
-            self._check_events("step", t, ~self.done)
-        return not self.done.all()
+            self._check_events("step", t, self._act)
+        return self._n_act > 0
 
     def run(self, t_end: float, *, final_sample: bool = False) -> BatchResult:
         """Tick until ``t_end`` [s] or until every world has stopped (see the class doc)."""
@@ -709,7 +720,7 @@ class BatchSimulation:
         n_end = int(math.ceil((float(t_end) - self.t0) / self.dt - 1e-9))
         while self.k < n_end and self.tick():
             pass
-        if not self.done.all():
+        if self._n_act:
             if final_sample:
                 self._sample(self.t, False)
             self._stop(~self.done, "timeout", self.t)

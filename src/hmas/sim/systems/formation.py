@@ -940,7 +940,7 @@ class _BatchBearings:
     name = "bearings"
 
     def __init__(self, k_ctl, sigma, rngs, model, period=0.05):
-        self.k_ctl, self.sigma, self.rngs, self.model = k_ctl, sigma, list(rngs), model
+        self.k_ctl, self.sigma, self.rngs, self.model = _as_slice(k_ctl), sigma, list(rngs), model
         self.period = period
         self.blocks = NoiseBlocks(self.rngs, (len(k_ctl), 3)) if model == "exp" else None
 
@@ -979,6 +979,9 @@ class _BatchControl:
     c_dst: np.ndarray
     name: str = "formation"
     period: float = 0.05
+
+    def __post_init__(self) -> None:
+        self.k_ctl = _as_slice(self.k_ctl)
 
     def step(self, t: float, signals: dict) -> BatchCommand:
         g = signals["geometry"]
@@ -1031,10 +1034,15 @@ class _BatchSettling:
         self.bstar3 = np.ascontiguousarray(np.asarray(bstar, dtype=float).T[:, None, :])
         self.agent_groups, self.threshold, self.record = agent_groups, threshold, record
         self.n_met = len(k_met)
-        self.t_s = np.full(B, np.nan)
-        self.k_s = np.zeros(B, dtype=np.int64)
-        self.t_g = {g: np.full(B, np.nan) for g in groups}
-        self.k_g = {g: np.zeros(B, dtype=np.int64) for g in groups}
+        self.met = _as_slice(k_met)
+        # settling times / sample counters of α (row 0) and each group α (rows 1..), NaN/0
+        # until settled; t_s, t_g[...] are views of the rows
+        self._T = np.full((1 + len(groups), B), np.nan)
+        self._K = np.zeros((1 + len(groups), B), dtype=np.int64)
+        self.t_s, self.k_s = self._T[0], self._K[0]
+        self.t_g = {g: self._T[1 + i] for i, g in enumerate(groups)}
+        self.k_g = {g: self._K[1 + i] for i, g in enumerate(groups)}
+        self._gsize = np.array([self.n_met] + [len(e) for e in groups.values()], dtype=float)
         self.k = np.zeros(B, dtype=np.int64)
         self.names = ["alpha"] + [f"alpha_{name}" for name in groups]
         self.norm_names = ["norm"] + [f"norm_{name}" for name in agent_groups]
@@ -1049,11 +1057,10 @@ class _BatchSettling:
         ok = np.zeros(self.B, dtype=bool)
         live = idx[~coll] if coll.any() else idx
         ok[live] = True
-        err = np.arccos(np.clip(dot3(g["b3"][:, :, self.k_met], self.bstar3), -1.0, 1.0))
+        err = np.arccos(np.clip(dot3(g["b3"][:, :, self.met], self.bstar3), -1.0, 1.0))
         vals = np.zeros((len(self.names), self.B))
-        vals[0, idx] = sum_rows(err) / self.n_met
-        for i, e_idx in enumerate(self.groups.values()):
-            vals[1 + i, idx] = sum_rows(err[:, e_idx]) / len(e_idx)
+        vals[:, idx] = np.stack([sum_rows(err)] + [sum_rows(err[:, e_idx]) for e_idx in
+                                                   self.groups.values()]) / self._gsize[:, None]
         held = signals.get("formation")
         if held is not None:
             self._cmds.append((held, live))
@@ -1061,13 +1068,10 @@ class _BatchSettling:
                 self._reduce()
         out: dict = dict(zip(self.names, vals))
         out[WORLDS_KEY] = ok
-        new = ok & np.isnan(self.t_s) & (vals[0] < self.threshold)
+        new = (vals < self.threshold) & np.isnan(self._T) & ok
         if new.any():
-            self.t_s[new], self.k_s[new] = t, self.k[new]
-        for i, name in enumerate(self.groups):
-            new = ok & np.isnan(self.t_g[name]) & (vals[1 + i] < self.threshold)
-            if new.any():
-                self.t_g[name][new], self.k_g[name][new] = t, self.k[new]
+            rows, worlds = np.nonzero(new)
+            self._T[rows, worlds], self._K[rows, worlds] = t, self.k[worlds]
         if self.record:
             out["positions"], out["quaternions"] = x[..., :3].copy(), x[..., 3:].copy()
         self.k[ok] += 1
@@ -1113,10 +1117,7 @@ class _BatchSettling:
         return {name: v[i, lo:hi] for i, name in enumerate(self.norm_names)}
 
     def settled(self, t: float, x: Any, signals: dict) -> np.ndarray:
-        done = ~np.isnan(self.t_s)
-        for v in self.t_g.values():
-            done &= ~np.isnan(v)
-        return done
+        return ~np.isnan(self._T).any(axis=0)
 
     def world(self, b: int) -> SimpleNamespace:
         """World ``b``'s settling memory in the form of :class:`_Settling`."""
@@ -1129,6 +1130,14 @@ class _BatchSettling:
             t_g={g: t_of(v) for g, v in self.t_g.items()},
             k_g={g: None if np.isnan(self.t_g[g][b]) else int(self.k_g[g][b])
                  for g in self.t_g})
+
+
+def _as_slice(k: np.ndarray) -> np.ndarray | slice:
+    """``k`` as a slice when it is a run of consecutive indices (a view instead of a copy)."""
+    k = np.asarray(k)
+    if len(k) and np.array_equal(k, np.arange(k[0], k[0] + len(k))):
+        return slice(int(k[0]), int(k[0]) + len(k))
+    return k
 
 
 def _batch_collisions(t: float, x: Any, signals: dict) -> list | None:
