@@ -5,9 +5,11 @@ from hmas.scenarios.registry import (
     Experiment,
     ExperimentContext,
     available_experiments,
+    config_run,
     get_experiment,
     known_experiments,
     register,
+    register_config,
     unregister,
     validate_config,
 )
@@ -17,9 +19,11 @@ __all__ = [
     "Experiment",
     "ExperimentContext",
     "available_experiments",
+    "config_run",
     "get_experiment",
     "known_experiments",
     "register",
+    "register_config",
     "unregister",
     "validate_config",
 ]

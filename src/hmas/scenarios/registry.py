@@ -21,6 +21,11 @@ Contract of an experiment
     :class:`~hmas.errors.InvalidConfigError` naming the key and the accepted values. It runs
     before anything is created, so ``hmas reproduce`` stops with exit code 2.
 
+Most experiments are registered with :func:`register_config`: the settings are one frozen
+dataclass (defaults and checks derived from it), and ``run`` is either given or built by
+:func:`config_run` from ``compute(cfg, ctx) -> results`` and ``figures(cfg, results, out)``
+(check, compute, draw, write ``results.json``).
+
 Failed runs
 -----------
 ``hmas reproduce`` counts the failed runs of every :func:`hmas.campaign.run_campaign` call made
