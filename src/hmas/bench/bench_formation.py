@@ -10,7 +10,9 @@
 * ``formation_sa_campaign_100``: wall time of 100 SA runs of the ``formation`` experiment on
   2 worker processes through the run function's batch entry point (``run_one.batch``: one
   batched engine call per chunk, one chunk of 50 per worker; target 1 s), beside its baseline
-  ``formation_sa_campaign_100_one_world`` (the same campaign one world per run). ``--quick``
+  ``formation_sa_campaign_100_one_world`` (the same campaign one world per run); both without
+  the extra tracemalloc call (the runs are in the worker processes, where the driver's
+  tracemalloc sees nothing: it would only repeat the campaign). ``--quick``
   runs 10 and reports the time scaled ×10 (labelled in the result's ``extra``; batches of 5
   gain less than batches of 50).
 * ``formation_sa_batch_inproc``: the same runs in this process, one world at a time and then
@@ -188,12 +190,13 @@ register_benchmark(Benchmark(
 ))
 register_benchmark(Benchmark(
     name="formation_sa_campaign_100_one_world", setup=_campaign_one_world_setup, unit="s",
-    repeat=1, quick_repeat=1, warmup=0,
+    repeat=1, quick_repeat=1, warmup=0, trace_memory=False,
     description="100 SA runs, one world per run, on 2 workers (quick: 10 runs, x10)",
 ))
 register_benchmark(Benchmark(
     name="formation_sa_campaign_100", setup=_campaign_setup, unit="s", target=1.0, repeat=1,
     quick_repeat=1, warmup=0, baseline="formation_sa_campaign_100_one_world",
+    trace_memory=False,
     description="100 SA runs through the campaign's batch entry point (one batched chunk "
                 "per worker, 2 workers; quick: 10 runs, x10)",
 ))

@@ -887,15 +887,34 @@ class _BatchPosePlant:
 
     dt: float
     planar: np.ndarray
+    cache: dict = field(default_factory=dict, compare=False, repr=False)
+    """Component-first states shared with :class:`_BatchGeometry` (same dict): ``"in"`` the
+    state the geometry stage read this tick, ``"out"`` the plant's last output, each
+    ``(batch state, worlds, (7, k, n) array)``, so neither transposes a state the other has
+    just transposed."""
 
     def step(self, x: np.ndarray, u: BatchCommand, t: float) -> np.ndarray:
-        X = np.ascontiguousarray(_soa(x[u.idx]))  # (7, k, n)
+        X = _cached_soa(self.cache.get("in"), x, u.idx)  # (7, k, n)
         R = u.R.transpose(2, 3, 0, 1)
         p, q = step_poses3(X[:3], X[3:], _soa(u.v), _soa(u.w), self.dt,
                            self.planar if self.planar.any() else None, R)
-        out = x.copy()
-        out[u.idx] = _aos(np.concatenate([p, q]))
+        Xn = np.concatenate([p, q])
+        if len(u.idx) == len(x):
+            out = np.ascontiguousarray(_aos(Xn))
+        else:
+            out = x.copy()
+            out[u.idx] = _aos(Xn)
+        self.cache["out"] = (out, u.idx, Xn)
         return out
+
+
+def _cached_soa(entry: tuple | None, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """The (7, k, n) component-first states of the worlds ``idx`` of the batch ``x``: the
+    cached ``entry`` when it is of this very array and these worlds, else a new copy."""
+    if entry is not None and entry[0] is x and len(entry[1]) == len(idx) \
+            and (entry[1] is idx or np.array_equal(entry[1], idx)):
+        return entry[2]
+    return np.ascontiguousarray(_soa(x if len(idx) == len(x) else x[idx]))
 
 
 @dataclass
@@ -904,17 +923,25 @@ class _BatchGeometry:
     (3, 3, k, n), ``b3`` (3, k, mu), ``d`` (k, mu), ``X`` the states (7, k, n); ``collided``
     a bool mask (k,), ``reasons`` the collision messages per world of the batch (None for
     the others). ``R``, ``b``, ``p``, ``q``: row-major views (k, n, 3, 3), (k, mu, 3),
-    (k, n, 3), (k, n, 4)."""
+    (k, n, 3), (k, n, 4). ``cache``: the plant's (:class:`_BatchPosePlant`)."""
 
     src: np.ndarray
     dst: np.ndarray
     name: str = "geometry"
     period: float = 0.05
+    cache: dict = field(default_factory=dict, repr=False)
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> dict:
-        idx = np.flatnonzero(signals["active"])
-        xa = x[idx]
-        X = np.ascontiguousarray(_soa(xa))
+        act = signals["active"]
+        last = self.cache.get("active")
+        if last is not None and last[0] is act:  # the engine keeps the mask until a stop
+            idx = last[1]
+        else:
+            idx = np.flatnonzero(act)
+            self.cache["active"] = (act, idx)
+        xa = x if len(idx) == len(x) else x[idx]
+        X = _cached_soa(self.cache.get("out"), x, idx)
+        self.cache["in"] = (x, idx, X)
         P, Q = X[:3], X[3:]
         R3 = rotations3(Q)
         diff = P[:, :, self.dst] - P[:, :, self.src]
@@ -1216,11 +1243,11 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
         c.reset()
     dt = st.dt
     noise = _BatchBearings(k_ctl, st.sigma, rngs, st.noise_model, period=dt)
+    plant = _BatchPosePlant(dt, ctls[0].sel.planar)
     try:
         res = engine_simulate_batch(
-            _BatchPosePlant(dt, ctls[0].sel.planar), np.concatenate([p, q], axis=2),
-            st.horizon,
-            stages=[_BatchGeometry(src, dst, period=dt), noise],
+            plant, np.concatenate([p, q], axis=2), st.horizon,
+            stages=[_BatchGeometry(src, dst, period=dt, cache=plant.cache), noise],
             controllers=[_BatchControl(ctls, k_ctl, src[k_ctl], dst[k_ctl], period=dt)],
             probes=[Probe(tracker.probe)],
             events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
