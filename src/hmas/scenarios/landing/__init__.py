@@ -5,24 +5,23 @@ Parts: :mod:`.config`, :mod:`.run` (per-run function, aggregation), :mod:`.figur
 :mod:`.rows` (the comparison rows).
 """
 
-from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.config import from_mapping
 from hmas.scenarios.landing.config import MISSIONS, PLANTS, QUICK, LandingConfig
+from hmas.scenarios.landing.figures import figures
 from hmas.scenarios.landing.rows import THESIS, report
 from hmas.scenarios.landing.run import (
+    compute,
     config_of,
     mission_for,
     mission_run,
     require_rotorpy,
-    run,
     run_kind,
 )
-from hmas.scenarios.registry import Experiment, register
+from hmas.scenarios.registry import register_config
 
 __all__ = ["DEFAULTS", "QUICK", "MISSIONS", "PLANTS", "THESIS", "LandingConfig", "check_config",
-           "config_of", "mission_for", "mission_run", "require_rotorpy", "run",
+           "compute", "config_of", "mission_for", "mission_run", "require_rotorpy", "run",
            "run_kind", "report"]
-
-DEFAULTS = to_dict(LandingConfig())  # results.json records the settings used
 
 
 def check_config(config: dict) -> None:
@@ -31,8 +30,11 @@ def check_config(config: dict) -> None:
     from_mapping(LandingConfig, config, "landing")
 
 
-register(Experiment(
-    name="landing",
-    title="Bearing-based landing on a moving platform (thesis ch. 5)",
-    run=run, report=report, defaults=DEFAULTS, quick=QUICK, chapter="5", check=check_config,
-))
+EXPERIMENT = register_config(
+    "landing", "Bearing-based landing on a moving platform (thesis ch. 5)", LandingConfig,
+    compute=compute, figures=figures, indent=1, report=report, quick=QUICK, chapter="5")
+DEFAULTS = EXPERIMENT.defaults
+"""Default ``[landing]`` table (the registry defaults; ``results.json`` records the settings)."""
+run = EXPERIMENT.run
+"""Registry ``run``: :func:`compute`, the figures, ``results.json``
+(:func:`hmas.scenarios.registry.config_run`)."""

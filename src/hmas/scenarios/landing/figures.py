@@ -54,9 +54,10 @@ def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
     return figs
 
 
-def figures(results: dict, out: Path) -> list[Path]:
+def figures(cfg, results: dict, out: Path) -> list[Path]:
     """Figs. 5.4-5.6 of every mission with a trace and Fig. 5.3 of the decoder study, written
-    under ``out``; returns their paths."""
+    under ``out``; returns their paths (``cfg``, the checked configuration, is not needed:
+    everything is read from ``results``)."""
     plt, figs = pyplot(), []
     for kind in MISSIONS:
         if (results.get(kind) or {}).get("trace"):

@@ -14,7 +14,6 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from hmas.control.landing.supervisor import SupervisorConfig
 from hmas.scenarios import comparison as cmp
@@ -49,6 +48,8 @@ def _few(name: str, stat: float, what: str) -> ClaimTest:
 
 
 def _lands(ms: list[dict], q: str, source: str):
+    from scipy import stats  # lazily: importing scipy.stats costs every process ~0.6 s
+
     k, n = sum(bool(m.get("landed")) for m in ms), len(ms)
     p = [float(stats.binomtest(k, n, 0.5, alternative=a).pvalue) for a in ("greater", "less")]
     return claim(q, source, "yes", f"{k} of {n} landed",
@@ -179,6 +180,8 @@ def _decoder_rows(ds: list[dict]) -> list:
     if len(ds) < 3:
         return [cmp.not_run("decoder (Fig. 5.3)", "Fig. 5.3", "spread grows, not Gaussian",
                         "fewer than 3 decoder cases")]
+    from scipy import stats
+
     px, spread = [c["p_x"] for c in ds], [c["spread_m"] for c in ds]
     kt = [stats.kendalltau(px, spread, alternative=a) for a in ("greater", "less")]
     far, near = ds[-1], ds[0]

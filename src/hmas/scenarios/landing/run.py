@@ -8,8 +8,6 @@ run 3 the decoder study of Fig. 5.3, runs ``4 + j`` the repeats of ``MISSIONS[j 
 
 from __future__ import annotations
 
-import json
-
 from hmas.campaign import run_campaign
 from hmas.estimation.landing import decoder_study
 from hmas.models.quadrotor import G
@@ -17,7 +15,7 @@ from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.landing.config import MISSIONS, LandingConfig
 from hmas.sim.systems.landing import LandingMission
 
-__all__ = ["config_of", "mission_for", "mission_run", "require_rotorpy", "run",
+__all__ = ["compute", "config_of", "mission_for", "mission_run", "require_rotorpy",
            "run_kind", "TRACE_STRIDE"]
 
 TRACE_STRIDE = 2
@@ -90,12 +88,9 @@ def require_rotorpy(cfg: LandingConfig) -> None:
     rotorpy_params(cfg.rotorpy_vehicle)
 
 
-def run(ctx) -> dict:
-    """Run the missions, their repeats and the decoder study through one campaign and write
-    ``results.json`` and the figures."""
-    from hmas.scenarios.landing.figures import figures
-
-    cfg = config_of(ctx.config)
+def compute(cfg: LandingConfig, ctx) -> dict:
+    """Run the missions, their repeats and the decoder study of the checked ``cfg`` through
+    one campaign (store ``ctx.out / "campaign.db"``); the results (without ``figures``)."""
     if cfg.plant == "rotorpy":
         require_rotorpy(cfg)  # a clear error before any run, not a failed campaign run
     config, runs = to_dict(cfg), len(MISSIONS) + 1 + len(MISSIONS) * (cfg.repeats - 1)
@@ -114,6 +109,4 @@ def run(ctx) -> dict:
     results["errors"] = {str(k): str(v) for k, v in (res.errors or {}).items()} \
         if isinstance(res.errors, dict) else [str(e) for e in (res.errors or [])]
     results["failed_runs"] = sum(m is None for m in res.metrics)
-    results["figures"] = [p.name for p in figures(results, ctx.out)]
-    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
     return results
