@@ -112,10 +112,9 @@ def rows(results: dict) -> list:
     for tid, d in results.get("trajectory_limits", {}).items():
         for q, unit, ours, th in (("v_r,max", "m/s", d["v_max"], d["thesis"][0]),
                                   ("a_r,max", "m/s²", d["a_max"], d["thesis"][1])):
-            txt = f"{th:g}" if th != int(th) else f"{th:.0f}"
-            out.append(number(f"traj {tid} {q}", "Table 4.4", th, ours,
-                              Tolerance("printed", cmp.printed_step(txt), "printed precision"),
-                              unit=unit, precision=2, note="smoothed reference, t in [0, 4π]"))
+            out.append(cmp.printed(f"traj {tid} {q}", "Table 4.4", f"{th:g}", ours,
+                                   "printed precision", unit=unit, precision=2,
+                                   note="smoothed reference, t in [0, 4π]"))
     t44 = tabs[0][1].get("table_4_4", {})
     sm = sorted(c["solve_ms_median"] for c in t44.get("NMPC", {}).values()
                 if c.get("solve_ms_median") is not None)
