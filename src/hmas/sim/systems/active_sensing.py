@@ -64,6 +64,7 @@ from hmas.sim.engine import BatchSimulation, Event, OdePlant, Probe, Simulation
 
 __all__ = [
     "ActiveSensingParams",
+    "check_loop_settings",
     "ActiveSensingResult",
     "SeekerTeam",
     "SeekerPositions",
@@ -79,6 +80,32 @@ __all__ = [
     "build_active_sensing_batch",
     "run_active_sensing_batch",
 ]
+
+
+def check_loop_settings(params: Any, positive: tuple[str, ...]) -> None:
+    """Check the settings of a sampled closed loop.
+
+    Parameters
+    ----------
+    params : object
+        Has the attributes named in ``positive``, ``duration`` and ``period`` [s] and a
+        ``steps`` property (control steps, ``round(duration / period)``).
+    positive : tuple of str
+        Attributes that must be finite numbers > 0 (booleans are not numbers here).
+
+    Raises
+    ------
+    InvalidConfigError
+        A ``positive`` field is not a finite number > 0, or ``steps < 1`` (the duration is
+        shorter than one period).
+    """
+    for name in positive:
+        v = getattr(params, name)
+        if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
+            raise InvalidConfigError(f"{name} must be finite and > 0, got {v!r}")
+    if params.steps < 1:
+        raise InvalidConfigError(f"duration {params.duration} s is shorter than one period "
+                                 f"{params.period} s; accepted: duration >= period")
 
 
 @dataclass(frozen=True)
@@ -112,16 +139,10 @@ class ActiveSensingParams:
             raise InvalidConfigError(
                 f"unknown noise model {self.noise_model!r}; accepted: {', '.join(NOISE_MODELS)}"
             )
-        for name in ("gain", "period", "duration", "eps"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise InvalidConfigError(f"{name} must be finite and > 0, got {v}")
         if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) \
                 or self.max_iter < 1:
             raise InvalidConfigError(f"max_iter must be an integer >= 1, got {self.max_iter!r}")
-        if self.steps < 1:
-            raise InvalidConfigError(f"duration {self.duration} s is shorter than one period "
-                                     f"{self.period} s; accepted: duration >= period")
+        check_loop_settings(self, ("gain", "period", "duration", "eps"))
 
     @property
     def steps(self) -> int:
