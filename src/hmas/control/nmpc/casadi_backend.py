@@ -53,6 +53,11 @@ _OPTIONS = {"shift", "qp_solver", "hpipm", "regularization", "codegen", "qp_opti
 HPIPM_DEFAULTS = {"mode": "speed_abs", "res_m_max": 1e-11, "iter_max": 50}
 
 
+#: Version of the QP-data function's signature, part of the codegen cache tag (a library
+#: compiled for another signature is never loaded).
+_DATA_LAYOUT = "-z1"
+
+
 def _is_diagonal(W: np.ndarray) -> bool:
     """Whether the square matrix ``W`` has no off-diagonal entry."""
     return not np.any(W - np.diag(np.diag(W)))
@@ -202,12 +207,22 @@ class CasadiRtiSolver(NmpcSolver):
         g = ca.vertcat(*gblocks)
         A = ca.vertcat(*rows)
         b = ca.vec(Xs[:, 1:] - F_all)
-        W, yrN, WN = Wm, yrNm, WNm
-        data = ca.Function(
-            "qpdata_" + d.name, [Xs, Us, Ps, YR, yrN, W, WN], [H, g, A, b],
-            ["X", "U", "P", "YR", "YRN", "W", "WN"], ["H", "g", "A", "b"],
-        )
+        # bounds of the deviations: [lbu; lbx over all states] minus the guess, per stage
+        LB, UB = ca.MX.sym("LB", nu + nx), ca.MX.sym("UB", nu + nx)
+        guess = ca.vertcat(Us, Xs[:, 1:])
+        lbw, ubw = ca.vec(ca.repmat(LB, 1, N) - guess), ca.vec(ca.repmat(UB, 1, N) - guess)
+        # one flat numeric input (one conversion per step instead of one per argument);
+        # layout of _pack: X, U, P, YR row by row (= the transposes column-major), W, WN, LB, UB
+        ins = [Xs, Us, Ps, YR, yrNm, Wm, WNm, LB, UB]
+        sizes = [v.numel() for v in ins]
+        z = ca.MX.sym("z", sum(sizes))
+        pieces = ca.vertsplit(z, list(np.cumsum([0] + sizes)))
+        inner = ca.Function("qpdata_inner", ins, [H, g, A, b, lbw, ubw])
+        outs = inner(*[ca.reshape(pc, *v.shape) for pc, v in zip(pieces, ins)])
+        data = ca.Function("qpdata_" + d.name, [z], outs, ["z"],
+                           ["H", "g", "A", "b", "lbw", "ubw"])
         self._data = self._maybe_compile(data)
+        self._bounds_key = None
         qp_struct = {"h": H.sparsity(), "a": A.sparsity()}
         qp_opts = {"error_on_fail": False}
         if self._qp_solver == "hpipm":
@@ -231,7 +246,7 @@ class CasadiRtiSolver(NmpcSolver):
         self._ix = np.array([[k * (nx + nu) - nx + j for j in range(nx)]
                              for k in range(1, N + 1)])
         self._nw = nw
-        self._w0 = np.zeros(nw)
+        self._w0 = ca.DM.zeros(nw)
 
     def _maybe_compile(self, fn):
         """Compile ``fn`` to a shared library in the cache when ``codegen`` is on."""
@@ -243,7 +258,7 @@ class CasadiRtiSolver(NmpcSolver):
             return fn
         base = self._cache_dir or default_cache_dir() / "casadi"
         tag = description_hash(self.desc) + (f"-reg{self._reg:g}" if self._reg else "")
-        tag += "-diagW" if self._diag_weights else ""
+        tag += ("-diagW" if self._diag_weights else "") + _DATA_LAYOUT
         folder = base / f"{self.desc.name}-{tag}"
         folder.mkdir(parents=True, exist_ok=True)
         lib = folder / f"{fn.name()}.so"
@@ -266,25 +281,32 @@ class CasadiRtiSolver(NmpcSolver):
         return ca.external(fn.name(), str(lib))
 
     # ------------------------------------------------------------------ solve
+    def _bound_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """``[lbu; lbx]`` and ``[ubu; ubx]`` over all states (±inf where unbounded), cached
+        until :meth:`set_bounds` replaces the arrays."""
+        key = (self.lbu, self.ubu, self.lbx, self.ubx)
+        if self._bounds_key is None or any(a is not b for a, b in zip(key, self._bounds_key)):
+            d = self.desc
+            lb = np.concatenate([self.lbu, np.full(d.nx, -np.inf)])
+            ub = np.concatenate([self.ubu, np.full(d.nx, np.inf)])
+            lb[d.nu + d.idxbx] = self.lbx
+            ub[d.nu + d.idxbx] = self.ubx
+            self._bounds_key, self._bounds = key, (lb, ub)
+        return self._bounds
+
     def _solve(self, x0, yref, yref_N, P) -> SolveOutcome:
         X, U = self.X, self.U
         if self._diag_weights:
             W, WN = np.diag(self.W), np.diag(self.W_terminal)
         else:
-            W, WN = self.W, self.W_terminal
-        H, g, A, b = self._data(X.T, U.T, P.T, yref.T, yref_N, W, WN)
-        lbw = np.full(self._nw, -np.inf)
-        ubw = np.full(self._nw, np.inf)
-        lbw[self._iu] = self.lbu - U
-        ubw[self._iu] = self.ubu - U
-        idx = self.desc.idxbx
-        if idx.size:
-            cols = self._ix[:, idx]
-            lbw[cols] = self.lbx - X[1:, idx]
-            ubw[cols] = self.ubx - X[1:, idx]
+            W, WN = self.W.ravel(order="F"), self.W_terminal.ravel(order="F")
+        lb, ub = self._bound_columns()
+        z = np.concatenate([X.ravel(), U.ravel(), P.ravel(), yref.ravel(), yref_N, W, WN,
+                            lb, ub])
+        H, g, A, b, lbw, ubw = self._data(z)
         sol = self._qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
         st = self._qp.stats()
-        w = np.asarray(sol["x"]).reshape(-1)
+        w = sol["x"].full().reshape(-1)
         ok = bool(st.get("success", False))
         iters = int(st.get("iter_count", 0) or 0)
         msg = str(st.get("return_status", ""))
