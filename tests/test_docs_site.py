@@ -42,7 +42,7 @@ KNOWN_UNDOCUMENTED = {
     "hmas.control.formation": {"SCALINGS"},
     "hmas.control.landing": {"OUTCOMES", "PHASES", "TERMINAL_PHASES"},
     "hmas.control.nmpc": {"BACKENDS"},
-    "hmas.scenarios.landing": {"DEFAULTS", "QUICK", "MISSIONS", "PLANTS", "THESIS", "run"},
+    "hmas.scenarios.landing": {"QUICK", "MISSIONS", "PLANTS", "THESIS", "run"},
     "hmas.campaign": {"BACKENDS"},
     "hmas.scenarios.formation": {"THESIS", "run"},
     # ``run`` is also the name of the experiment's submodule (run.py), which the API page shows

@@ -40,24 +40,13 @@ from hmas.sim.systems.active_sensing import (
     BearingSensor,
     SeekerPositions,
     _frozen,
+    check_loop_settings,
     single_integrator,
 )
 
-__all__ = ["check_loop_settings", "DistributedSensingParams", "DistributedSensingResult",
+__all__ = ["DistributedSensingParams", "DistributedSensingResult",
            "RangeBearingSensor", "DistributedIWLSStage", "DistributedActiveSensingController",
            "build_distributed_sensing", "run_distributed_sensing"]
-
-
-def check_loop_settings(params: Any, positive: tuple[str, ...]) -> None:
-    """Raise :class:`InvalidConfigError` unless every ``positive`` field of ``params`` is a
-    finite number > 0 and ``params.steps >= 1`` (duration at least one period)."""
-    for name in positive:
-        v = getattr(params, name)
-        if isinstance(v, bool) or not (np.isfinite(v) and v > 0):
-            raise InvalidConfigError(f"{name} must be finite and > 0, got {v!r}")
-    if params.steps < 1:
-        raise InvalidConfigError(f"duration {params.duration} s is shorter than one period "
-                                 f"{params.period} s; accepted: duration >= period")
 
 
 @dataclass(frozen=True)

@@ -37,8 +37,12 @@ from hmas.estimation.tracking import BearingEKF, nees
 from hmas.geometry import isotropic_cov
 from hmas.models.target import MovingTarget3D
 from hmas.sim.engine import Probe, Simulation
-from hmas.sim.systems.active_sensing import _frozen, _noise_factor, _perturb_drawn
-from hmas.sim.systems.distributed_sensing import check_loop_settings
+from hmas.sim.systems.active_sensing import (
+    _frozen,
+    _noise_factor,
+    _perturb_drawn,
+    check_loop_settings,
+)
 
 __all__ = ["TrackingParams", "TrackingResult", "SeekersAndTarget", "TrackerStage",
            "FollowController", "build_tracking", "run_tracking"]
