@@ -153,3 +153,22 @@ def test_discrete_rk4_matches_acados_erk(cache):
         xq = sd.X[1]
     with pytest.raises(InvalidConfigError, match="DISCRETE, ERK"):
         build_solver(dq, "acados", cache_dir=cache, options={"integrator": "IRK"})
+
+
+def test_qp_at_its_iteration_limit_falls_back_like_casadi(cache):
+    # SQP_RTI reports success when HPIPM stops at qp_solver_iter_max; hmas counts that QP as
+    # not solved (fallback), as the casadi backend does with HPIPM's max-iteration status.
+    # A cold first QP of the rate quadrotor needs more than 2 interior-point iterations.
+    dq = rate_quadrotor(N=20)
+    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
+    xq = np.zeros(10)
+    xq[2], xq[6] = 1.0, 1.0
+    a = build_solver(dq, "acados", cache_dir=cache, options={"qp_solver_iter_max": 2})
+    c = build_solver(dq, "casadi", options={"hpipm": {"iter_max": 2}})
+    sa, sc = a.step(xq, yr, yNq), c.step(xq, yr, yNq)
+    assert sa.fallback and sc.fallback
+    assert "iteration" in sa.message and a.stats["iterations"][-1] == 2
+    assert a.stats["fallbacks"] == c.stats["fallbacks"] == 1
+    full = build_solver(dq, "acados", cache_dir=cache)
+    ok = full.step(xq, yr, yNq)
+    assert not ok.fallback and 2 < full.stats["iterations"][-1] < 50

@@ -185,7 +185,8 @@ class AcadosSolver(NmpcSolver):
     options : dict, optional
         ``shift`` (bool, True); ``hpipm_mode`` ("SPEED_ABS" | "SPEED" | "BALANCE" | "ROBUST",
         default "SPEED_ABS"); ``qp_solver_cond_N`` (int, default N: no condensing);
-        ``qp_solver_iter_max`` (int, 50); ``qp_tol`` (float, 1e-10);
+        ``qp_solver_iter_max`` (int, 50; a QP that reaches it is not solved: the step falls
+        back, as in the casadi backend); ``qp_tol`` (float, 1e-10);
         ``levenberg_marquardt`` (float, 0); ``qp_solver_warm_start`` (0 | 1 | 2, default 0:
         HPIPM cold-starts each QP); ``qp_solver_ric_alg`` (0 classical | 1 square-root
         Riccati, default 1); ``ext_fun_compile_flags`` (str, default "-O2": flags of the
@@ -306,7 +307,8 @@ class AcadosSolver(NmpcSolver):
         so.tf = d.N * d.Ts
         so.hpipm_mode = str(self._opts.get("hpipm_mode", "SPEED_ABS"))
         so.qp_solver_cond_N = int(self._opts.get("qp_solver_cond_N", d.N))
-        so.qp_solver_iter_max = int(self._opts.get("qp_solver_iter_max", 50))
+        self._qp_iter_max = int(self._opts.get("qp_solver_iter_max", 50))
+        so.qp_solver_iter_max = self._qp_iter_max
         # default QP tolerance 1e-10: with acados' default (1e-8 complementarity in
         # SPEED_ABS) an active bound is only met to ~1e-5 and the solution differs from the
         # CasADi backend's by as much (measured on examples.double_integrator)
@@ -469,6 +471,11 @@ class AcadosSolver(NmpcSolver):
         iters = self._qp_iterations()
         if status != 0:
             return SolveOutcome(self.X, self.U, 1, f"acados status {status}", iters)
+        if iters >= self._qp_iter_max:
+            # SQP_RTI returns 0 when HPIPM stops at its iteration limit: the QP is not solved
+            # (the casadi backend reports the same case as a failure); fall back as there
+            return SolveOutcome(self.X, self.U, 1, f"QP not solved in {iters} HPIPM "
+                                "iterations (qp_solver_iter_max; acados status 0)", iters)
         return SolveOutcome(Xn, Un, 0, "success (acados status 0)", iters)
 
     def _solve_stagewise(self, x0, yref, yref_N, P, X, U) -> int:
