@@ -2,7 +2,8 @@
 and the tests that decide a claim on paired or single samples.
 
 Everything here works on plain numbers (lists of per-run metric dicts as a campaign returns
-them, or arrays) and imports nothing from hmas but :mod:`hmas.errors`.
+them, or arrays) and imports nothing from hmas but :mod:`hmas.errors`; :mod:`scipy.stats` is
+imported by the tests that need it, on first use.
 
 * :func:`as_floats`, :func:`column`, :func:`finite_stat`: per-run values as a float array
   (a missing value or a failed run's ``None`` as NaN) and a statistic of the finite ones;
@@ -31,7 +32,6 @@ from numbers import Real
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 from hmas.errors import InvalidInputError
 
@@ -176,6 +176,8 @@ def _paired_arrays(a: Any, b: Any) -> tuple[np.ndarray, np.ndarray, int]:
 
 
 def _wilcoxon_p(d: np.ndarray, alternative: str) -> tuple[float, float]:
+    from scipy import stats  # imported on first use (it is slow to import)
+
     res = stats.wilcoxon(d, alternative=alternative, zero_method="wilcox")
     return float(res.statistic), float(res.pvalue)
 
@@ -336,6 +338,8 @@ def one_sample_test(x: Any, value: float, claim: str = "less", alpha: float = 0.
     name = ("one-sample t-test" if method == "t" else "Wilcoxon signed-rank (one sample)")
     if claim == "two-sided-equal":
         name += " (TOST)"
+
+    from scipy import stats  # imported on first use (it is slow to import)
 
     def one(shift: float, alt: str) -> tuple[float, float] | None:
         d = x - shift
