@@ -117,6 +117,7 @@ def test_c_step_loop_matches_the_per_stage_path(cache):
     # QP iterations come from acados' statistics table, the same on both paths, > 0
     assert fast.stats["iterations"] == slow.stats["iterations"]
     assert min(fast.stats["iterations"]) >= 1
+    assert fast._qp_iterations() == fast._qp_iterations_table() == fast.stats["iterations"][-1]
 
 
 def test_solver_options_are_baked_and_checked(cache):

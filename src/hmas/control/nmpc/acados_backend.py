@@ -399,6 +399,8 @@ class AcadosSolver(NmpcSolver):
                           "X": np.zeros((d.N + 1, d.nx)), "U": np.zeros((d.N, d.nu))}
             self._buf_addr = tuple(b.ctypes.data for b in self._bufs.values())
         self._stat_addr = self._stat_buf.ctypes.data
+        self._int_buf = np.zeros(1, dtype=np.int32)  # acados writes a C int
+        self._int_addr = self._int_buf.ctypes.data
 
     def _get_int(self, field: bytes) -> int:
         buf = np.zeros(1, dtype=np.int64)
@@ -406,7 +408,14 @@ class AcadosSolver(NmpcSolver):
         return int(buf[0])
 
     def _qp_iterations(self) -> int:
-        """QP (HPIPM) iterations of the last solve, from acados' statistics table."""
+        """QP (HPIPM) iterations of the last solve (acados' ``qp_iter``; one ctypes call
+        into a preallocated buffer)."""
+        self._nlp_get(self._cfg, self._nlp_solver, b"qp_iter", self._int_addr)
+        return int(self._int_buf[0])
+
+    def _qp_iterations_table(self) -> int:
+        """The same count summed from acados' statistics table (two calls; kept to check
+        :meth:`_qp_iterations`)."""
         rows, m = self._stat_shape
         used = min(m, self._get_int(b"sqp_iter") + 1)
         if rows < 3 or used < 1:
