@@ -12,7 +12,7 @@ from hmas.campaign import CampaignOptions
 from hmas.cli import main
 from hmas.cli.reproduce import load_config_file, reproduce, resolve_names
 from hmas.errors import InvalidConfigError
-from hmas.scenarios.registry import EXPERIMENT_MODULES, unregister
+from hmas.scenarios.registry import EXPERIMENT_MODULES, get_experiment, unregister
 
 SERIAL = CampaignOptions(backend="serial", progress=False)
 
@@ -143,6 +143,13 @@ def test_resume_needs_out_and_unknown_names_are_errors(toy, capsys):
     names = resolve_names(["all", toy])
     assert names[:len(EXPERIMENT_MODULES)] == list(EXPERIMENT_MODULES)
     assert toy in names and len(set(names)) == len(names)
+
+
+def test_thesis_names_the_four_chapter_experiments_in_order():
+    assert resolve_names(["landing_outdoor", "thesis", "landing"]) == [
+        "landing_outdoor", "formation", "localization", "tilting", "landing"]
+    chapters = {n: get_experiment(n).chapter for n in resolve_names(["thesis"])}
+    assert sorted(chapters.values()) == ["2", "3", "4", "5"]
 
 
 def test_resume_through_reproduce_reuses_stored_runs(tmp_path, toy):

@@ -2,7 +2,9 @@
 
 * ``reproduce_quick_all``: ``hmas reproduce --quick all`` in a subprocess (a fresh
   interpreter, as a user runs it), into a temporary folder.
-* ``reproduce_all``: the same at thesis size (target 180 s, issue 18).
+* ``reproduce_all``: ``hmas reproduce thesis`` at thesis size: the four thesis chapters'
+  experiments (target 180 s, issue 18). The beyond-the-thesis studies are left out: the full
+  ``landing_outdoor`` study alone runs for hours (docs/landing_outdoor.md).
 
 The value is the subprocess's wall time (s); ``extra`` holds each experiment's own wall time
 as recorded in its ``meta.json`` (``wall_<experiment>_s``, the figure the report shows), the
@@ -73,7 +75,7 @@ def _setup(quick_size: bool):
         if quick:
             raise SkipBenchmark("runs hmas reproduce end to end (minutes); in the full set "
                                 "only (hmas bench without --quick)")
-        return _Reproduce(quick_size)
+        return _Reproduce(quick_size, ("all",) if quick_size else ("thesis",))
     return setup
 
 
@@ -84,5 +86,5 @@ register_benchmark(Benchmark(
 register_benchmark(Benchmark(
     name="reproduce_all", setup=_setup(False), unit="s", target=180.0,
     repeat=1, quick_repeat=1, warmup=0, trace_memory=False,
-    description="hmas reproduce all (thesis size) in a subprocess; extra: wall time per "
-                "experiment"))
+    description="hmas reproduce thesis (the four chapters, thesis size) in a subprocess; "
+                "extra: wall time per experiment"))

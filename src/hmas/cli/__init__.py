@@ -177,7 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("reproduce", help="reproduce thesis experiments and build the report")
     rp.add_argument("experiments", nargs="*",
-                    help="formation, localization, tilting, landing or all (default: all)")
+                    help="experiment names (formation, localization, tilting, landing and the "
+                         "beyond-the-thesis ones; an unknown name lists them all), thesis "
+                         "(the four thesis chapters) or all (default: all)")
     rp.add_argument("--quick", action="store_true", help="small sizes (a few minutes in all)")
     rp.add_argument("--runs", type=int, default=None,
                     help="Monte Carlo runs per test (default: thesis size, or --quick size)")

@@ -60,8 +60,8 @@ from hmas.scenarios.registry import (
     validate_config,
 )
 
-__all__ = ["reproduce", "default_out_dir", "resolve_names", "load_config_file",
-           "experiment_config", "versions", "any_failed"]
+__all__ = ["THESIS_EXPERIMENTS", "reproduce", "default_out_dir", "resolve_names",
+           "load_config_file", "experiment_config", "versions", "any_failed"]
 
 
 def default_out_dir() -> Path:
@@ -86,17 +86,22 @@ def versions() -> dict[str, str | None]:
     return v
 
 
+THESIS_EXPERIMENTS = ("formation", "localization", "tilting", "landing")
+"""The experiments of the four thesis chapters (2-5), the name ``thesis`` expands to."""
+
+
 def resolve_names(names: list[str] | None) -> list[str]:
-    """Expand ``all`` (or nothing) and check the names; keep order, drop duplicates."""
+    """Expand ``all`` (or nothing) and ``thesis`` (:data:`THESIS_EXPERIMENTS`) and check the
+    names; keep order, drop duplicates."""
     known = known_experiments()
     names = list(names or ["all"])
     out: list[str] = []
     for n in names:
-        todo = known if n == "all" else [n]
+        todo = known if n == "all" else list(THESIS_EXPERIMENTS) if n == "thesis" else [n]
         for m in todo:
             if m not in known:
                 raise InvalidConfigError(
-                    f"unknown experiment {m!r}; accepted: {', '.join(known)}, all")
+                    f"unknown experiment {m!r}; accepted: {', '.join(known)}, thesis, all")
             if m not in out:
                 out.append(m)
     return out
@@ -304,7 +309,7 @@ def reproduce(
     options = options or CampaignOptions()
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InvalidConfigError(f"--seed must be an integer >= 0, got {seed!r}")
-    explicit = [n for n in (names or []) if n != "all"]
+    explicit = [n for n in (names or []) if n not in ("all", "thesis")]
     names = resolve_names(names)
     user_cfg = load_config_file(config_file)
     for n, table in (overrides or {}).items():
