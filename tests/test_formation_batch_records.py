@@ -48,3 +48,18 @@ def test_batch_command_norms_are_the_one_world_command_norms():
     cmd = BatchCommand(np.arange(5), dp, do, dp, do, np.zeros((5, 7, 3, 3)))
     ref = [FormationCommand(dp[c].copy(), do[c].copy(), dp[c], do[c]).norm for c in range(5)]
     assert cmd.norms.tolist() == ref
+
+
+def test_row_sums_are_numpy_flat_sums_bit_for_bit():
+    """The batch's one-call row sums equal ``np.sum`` of each row (the one-world probe's
+    sums), for the lengths of the pairwise summation's branches and many worlds."""
+    from hmas.sim.systems.formation import _row_sums
+
+    rng = np.random.default_rng(7)
+    for n in (1, 5, 7, 8, 9, 12, 16, 21, 30, 64, 127, 128, 129, 300):
+        for k in (1, 3, 50, 2000):
+            a = rng.standard_normal((k, n)) * 10.0 ** rng.uniform(-8, 8, (k, n))
+            assert np.array_equal(_row_sums(a), [np.sum(r) for r in a]), (n, k)
+    c = rng.standard_normal((3, 40, 7))  # a component-first command, rows (7, 3) per world
+    rows = c.transpose(1, 2, 0)  # the one-world command of world r is the C-order rows[r]
+    assert np.array_equal(_row_sums(rows), [np.sum(np.ascontiguousarray(r)) for r in rows])

@@ -607,6 +607,7 @@ class BatchSimulation:
         self._fired = np.zeros((len(self.events), B), dtype=bool)
         self._by_when = {w: [(i, ev) for i, ev in enumerate(self.events) if ev.when == w]
                          for w in ("sample", "step")}
+        self._live_cache: list = [None] * len(self.events)
         self._stop_at = np.full(B, np.nan)
         self._pending: list = [None] * B
         self._n_pending = 0  # worlds with a terminal event waiting for its delay
@@ -647,10 +648,19 @@ class BatchSimulation:
                             self._masks.setdefault(name, []).append(valid)
         self._check_events("sample", t, act)
 
+    def _live(self, i: int, ev: Event, act: np.ndarray) -> tuple:
+        """``(act, worlds event i is checked for, any)``, kept until ``act`` changes or the
+        event fires."""
+        c = self._live_cache[i]
+        if c is None or c[0] is not act:
+            live = act & ~self._fired[i] if ev.once else act
+            c = self._live_cache[i] = (act, live, bool(live.any()))
+        return c
+
     def _check_events(self, when: str, t: float, act: np.ndarray) -> None:
         for i, ev in self._by_when[when]:
-            live = act & ~self._fired[i] if ev.once else act
-            if not live.any():
+            _, live, some = self._live(i, ev, act)
+            if not some:
                 continue
             r = ev.check(t, self.x, self.signals)
             if r is None:
@@ -662,6 +672,8 @@ class BatchSimulation:
                 reasons = list(r)
                 hit = [b for b in np.flatnonzero(live) if reasons[b] is not None
                        and bool(reasons[b])]
+            if len(hit):
+                self._live_cache[i] = None
             for b in hit:
                 self._fired[i, b] = True
                 rb = reasons[b] if reasons is not None else ""

@@ -84,7 +84,6 @@ from hmas.models.kinematics import (
     selection_arrays,
     step_poses,
     step_poses3,
-    sum_rows,
 )
 from hmas.rigidity.analysis import require_rigid
 from hmas.rigidity.framework import GeneralizedFramework, actuation_of
@@ -862,8 +861,16 @@ class BatchCommand(NamedTuple):
 def _command_norms(dp: np.ndarray, do: np.ndarray) -> np.ndarray:
     """``sqrt(sum(dp_r**2) + sum(do_r**2))`` for each row ``r`` of padded commands
     ``(K, n_a, 3)`` (any layout), each sum numpy's flat sum of that row (bit for bit)."""
-    return np.sqrt(sum_rows(np.ascontiguousarray(dp) ** 2)
-                   + sum_rows(np.ascontiguousarray(do) ** 2))
+    return np.sqrt(_row_sums(dp ** 2) + _row_sums(do ** 2))
+
+
+def _row_sums(a: np.ndarray) -> np.ndarray:
+    """``np.sum`` of each world's whole array, ``(k, ...) -> (k,)``, bit for bit: one
+    reduction of the contiguous ``(k, N)`` rows, which numpy sums row by row with the
+    pairwise order of its flat sum (checked against ``np.sum`` per row in the tests; one
+    call instead of :func:`hmas.models.kinematics.sum_rows`' replay of that order)."""
+    a = np.ascontiguousarray(a)
+    return np.add.reduce(a.reshape(a.shape[0], -1), axis=1)
 
 
 def _aos(a: np.ndarray) -> np.ndarray:
@@ -1071,6 +1078,7 @@ class _BatchSettling:
         self.k_g = {g: self._K[1 + i] for i, g in enumerate(groups)}
         self._gsize = np.array([self.n_met] + [len(e) for e in groups.values()], dtype=float)
         self.k = np.zeros(B, dtype=np.int64)
+        self._fresh = False  # some α or group α settled at the last sample
         self.names = ["alpha"] + [f"alpha_{name}" for name in groups]
         self.norm_names = ["norm"] + [f"norm_{name}" for name in agent_groups]
         self._cmds: list = []       # (held command, worlds it is recorded for) not reduced yet
@@ -1086,8 +1094,8 @@ class _BatchSettling:
         ok[live] = True
         err = np.arccos(np.clip(dot3(g["b3"][:, :, self.met], self.bstar3), -1.0, 1.0))
         vals = np.zeros((len(self.names), self.B))
-        vals[:, idx] = np.stack([sum_rows(err)] + [sum_rows(err[:, e_idx]) for e_idx in
-                                                   self.groups.values()]) / self._gsize[:, None]
+        vals[:, idx] = np.stack([_row_sums(err)] + [_row_sums(err[:, e_idx]) for e_idx in
+                                                    self.groups.values()]) / self._gsize[:, None]
         held = signals.get("formation")
         if held is not None:
             self._cmds.append((held, live))
@@ -1096,7 +1104,8 @@ class _BatchSettling:
         out: dict = dict(zip(self.names, vals))
         out[WORLDS_KEY] = ok
         new = (vals < self.threshold) & np.isnan(self._T) & ok
-        if new.any():
+        self._fresh = bool(new.any())
+        if self._fresh:
             rows, worlds = np.nonzero(new)
             self._T[rows, worlds], self._K[rows, worlds] = t, self.k[worlds]
         if self.record:
@@ -1143,7 +1152,9 @@ class _BatchSettling:
         lo, hi = bounds[b], bounds[b + 1]
         return {name: v[i, lo:hi] for i, name in enumerate(self.norm_names)}
 
-    def settled(self, t: float, x: Any, signals: dict) -> np.ndarray:
+    def settled(self, t: float, x: Any, signals: dict) -> np.ndarray | None:
+        if not self._fresh:  # nothing settled at this sample: no world can become done
+            return None
         return ~np.isnan(self._T).any(axis=0)
 
     def world(self, b: int) -> SimpleNamespace:
