@@ -5,7 +5,6 @@ Parts: :mod:`.config`, :mod:`.run` (per-run function, aggregation), :mod:`.figur
 :mod:`.rows` (the comparison rows).
 """
 
-from hmas.scenarios.config import from_mapping
 from hmas.scenarios.landing.config import MISSIONS, PLANTS, QUICK, LandingConfig
 from hmas.scenarios.landing.figures import figures
 from hmas.scenarios.landing.rows import THESIS, report
@@ -24,15 +23,13 @@ __all__ = ["DEFAULTS", "QUICK", "MISSIONS", "PLANTS", "THESIS", "LandingConfig",
            "run_kind", "report"]
 
 
-def check_config(config: dict) -> None:
-    """Check a landing configuration (:func:`hmas.scenarios.config.from_mapping` of
-    :class:`LandingConfig`); raises :class:`~hmas.errors.InvalidConfigError`."""
-    from_mapping(LandingConfig, config, "landing")
-
-
 EXPERIMENT = register_config(
     "landing", "Bearing-based landing on a moving platform (thesis ch. 5)", LandingConfig,
     compute=compute, figures=figures, indent=1, report=report, quick=QUICK, chapter="5")
+check_config = EXPERIMENT.check
+"""``check_config(config) -> LandingConfig``: the registry entry's check of a ``[landing]`` table
+(:func:`hmas.scenarios.config.from_mapping` of :class:`LandingConfig`); raises
+:class:`~hmas.errors.InvalidConfigError`."""
 DEFAULTS = EXPERIMENT.defaults
 """Default ``[landing]`` table (the registry defaults; ``results.json`` records the settings)."""
 run = EXPERIMENT.run
