@@ -285,7 +285,7 @@ def _reproduce_once(tree: Path, exp: str, out: Path, seed: int, extra: Sequence[
 def run_versus(old_rev: str, experiments: Sequence[str] = DEFAULT_EXPERIMENTS,
                repeats: int = 3, seed: int = 7, new_rev: str | None = None,
                extra_args: Sequence[str] = (), boot_seed: int = 0,
-               log=print) -> dict:
+               log=print, checkpoint: Path | None = None) -> dict:
     """Time ``hmas reproduce <exp> --quick`` of the old and the new tree, interleaved.
 
     Parameters
@@ -306,6 +306,9 @@ def run_versus(old_rev: str, experiments: Sequence[str] = DEFAULT_EXPERIMENTS,
         Seed of the bootstrap generator (recorded in the result).
     log : callable
         Receives one progress line per subprocess.
+    checkpoint : Path or None
+        After every repeat the raw samples so far are written there (JSON, ``"partial":
+        true``), so an interrupted comparison keeps its finished pairs.
 
     Returns
     -------
@@ -353,8 +356,12 @@ def run_versus(old_rev: str, experiments: Sequence[str] = DEFAULT_EXPERIMENTS,
                                         extra_args, work)
                     samples[e][side].append(r)
                     log(f"[{k + 1}/{repeats}] {e} {side}: {r['wall_time_s']:.2f} s "
-                        f"({r['total_runs']} runs, process {r['process_s']:.2f} s, load "
-                        f"{os.getloadavg()[0]:.2f})")
+                        f"({r['total_runs']} runs, process {r['process_s']:.2f} s, CPU "
+                        f"{r['cpu_s']:.2f} s, load {os.getloadavg()[0]:.2f})")
+            if checkpoint is not None:  # what an interrupted comparison keeps
+                Path(checkpoint).write_text(json.dumps(
+                    {"partial": True, "repeats_done": k + 1, "old_commit": old_sha,
+                     "new_commit": new_sha, "samples": samples}, indent=1), encoding="utf-8")
         load_after = os.getloadavg()
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -423,7 +430,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         res = run_versus(args.rev, args.experiments, args.repeats, args.seed, args.new,
-                         args.extra, log=lambda s: print(s, file=sys.stderr, flush=True))
+                         args.extra, log=lambda s: print(s, file=sys.stderr, flush=True),
+                         checkpoint=args.json)
     except (InvalidInputError, InvalidConfigError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
