@@ -1089,13 +1089,26 @@ class _BatchSettling:
         g = signals["geometry"]
         idx = g["idx"]
         coll = g["collided"]
-        ok = np.zeros(self.B, dtype=bool)
-        live = idx[~coll] if coll.any() else idx
-        ok[live] = True
-        err = np.arccos(np.clip(dot3(g["b3"][:, :, self.met], self.bstar3), -1.0, 1.0))
-        vals = np.zeros((len(self.names), self.B))
-        vals[:, idx] = np.stack([_row_sums(err)] + [_row_sums(err[:, e_idx]) for e_idx in
-                                                    self.groups.values()]) / self._gsize[:, None]
+        if coll.any():
+            live = idx[~coll]
+            ok = np.zeros(self.B, dtype=bool)
+            ok[live] = True
+        else:  # every running world (the engine's mask, only read)
+            live, ok = idx, signals["active"]
+        # C order (the broadcast b* may give the product another layout): the row sums are
+        # then numpy's flat sums of each world's errors (as _row_sums)
+        err = np.ascontiguousarray(
+            np.arccos(np.clip(dot3(g["b3"][:, :, self.met], self.bstar3), -1.0, 1.0)))
+        sums = np.empty((len(self.names), len(idx)))
+        np.add.reduce(err, axis=1, out=sums[0])
+        for i, e_idx in enumerate(self.groups.values()):
+            np.add.reduce(np.ascontiguousarray(err[:, e_idx]), axis=1, out=sums[1 + i])
+        sums /= self._gsize[:, None]
+        if len(idx) == self.B:
+            vals = sums
+        else:
+            vals = np.zeros((len(self.names), self.B))
+            vals[:, idx] = sums
         held = signals.get("formation")
         if held is not None:
             self._cmds.append((held, live))
