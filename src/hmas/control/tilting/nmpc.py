@@ -203,12 +203,15 @@ class TiltingNmpc:
         """One sample: returns ``(α̇_r (4), w_r (4))`` for the low-level PIDs."""
         xm = self.mpc_state(np.asarray(x, dtype=float))
         # a measured state may sit a hair outside the state bounds: clip for the QP
-        xm[13:17] = np.clip(xm[13:17], -self.params.alpha_max, self.params.alpha_max)
-        xm[17:21] = np.clip(xm[17:21], self.params.wbar_min, 1.0)
+        # (the ndarray.clip method: the same values as np.clip at half its call overhead)
+        a = float(self.params.alpha_max)
+        wmin = float(self.params.wbar_min)
+        xm[13:17].clip(-a, a, out=xm[13:17])
+        xm[17:21].clip(wmin, 1.0, out=xm[17:21])
         step = self.solver.step(xm, yref, yref_N, params)
         self.last_step = step
         u0 = np.asarray(step.u0, dtype=float)
-        self.wbar_c = np.clip(self.wbar_c + self.Ts * u0[0:4], self.params.wbar_min, 1.0)
+        self.wbar_c = (self.wbar_c + self.Ts * u0[0:4]).clip(wmin, 1.0)
         w_r = self.sigma * self.params.w_max * np.sqrt(self.wbar_c)
         return u0[4:8].copy(), w_r
 
