@@ -102,3 +102,12 @@ def test_every_se_row_leaves_reproduced_5_se_away(results):
             assert evaluate(bad).verdict != "reproduced", r.quantity
             n += 1
     assert n == 6  # the S_b and S_c mean components
+
+
+def test_report_text_states_the_configured_noise(results, tmp_path):
+    from hmas.scenarios.localization.rows import report
+
+    assert "σ = 1° (Σ_v̄ = (π/180)² I" in report(results, tmp_path).text
+    res = copy.deepcopy(results)
+    res["config"]["sigma_deg"] = 2.5
+    assert "σ = 2.5° (Σ_v̄ = (2.5π/180)² I" in report(res, tmp_path).text

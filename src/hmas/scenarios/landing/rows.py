@@ -161,7 +161,8 @@ def _lab_rows(ms: list[dict], mi: list[dict], E: str, EI: str, cfg: dict) -> lis
                             "and of the e_fz vs p_z weights of Table 5.2"))
     rows.append(_lands(ms, f"{E}: lands", "§5.4.5"))
     q = f"{EI}: integral action reduces the hover offset |z - {THESIS['z_track']} m|"
-    pairs = [(abs(b["hover_altitude_m"] - 2.0), abs(a["hover_altitude_m"] - 2.0))
+    z = _th("z_track")
+    pairs = [(abs(b["hover_altitude_m"] - z), abs(a["hover_altitude_m"] - z))
              for a, b in zip(ms, mi) if a.get("hover_altitude_m") is not None
              and b.get("hover_altitude_m") is not None]
     if not pairs:

@@ -130,12 +130,13 @@ def rows(results: dict) -> list:
 
 def report(results: dict, out: Path) -> Section:
     """Registry ``report``: the chapter-3 section, from ``results.json`` only."""
-    N = results["trials"]
+    N, sd = results["trials"], results["config"]["sigma_deg"]
+    rad = "π/180" if sd == 1 else f"{sd:g}π/180"
     return Section(
         "localization", "Ch. 3: bearing-only target localization and active sensing",
         rows=rows(results), figures=[out / f for f in results.get("figures", [])
                                      if (out / f).is_file()],
-        text=f"N = {N} trials per scenario, σ = 1° (Σ_v̄ = (π/180)² I, "
+        text=f"N = {N} trials per scenario, σ = {sd:g}° (Σ_v̄ = ({rad})² I, "
              "[errata](errata.md#bearing-noise-variance)), target at the origin, seed "
              f"{results['seed']}. Theoretical covariance (3.19) reported both at the true "
              "target and averaged over the trial estimates. Iterations: "
