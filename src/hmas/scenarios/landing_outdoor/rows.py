@@ -174,7 +174,10 @@ def cells_table(results: dict) -> str:
     successes, outcome counts, touchdown error mean, fastest touchdown, tracking error and
     abort reasons.
 
-    Command line: ``python -m hmas.scenarios.landing_outdoor.rows results.json``.
+    From a shell::
+
+        python -c "import json, sys; from hmas.scenarios.landing_outdoor.rows import \\
+        cells_table; print(cells_table(json.load(open(sys.argv[1]))))" results.json
     """
     head = ("| plant | vehicle | wind [m/s] | platform [m/s] | fault | success | landed / "
             "aborted / crashed / timeout | touchdown error mean [m] | fastest touchdown "
@@ -220,10 +223,3 @@ def report(results: dict, out: Path) -> Section:
              "0.5 m/s. See [landing_outdoor](landing_outdoor.md).",
         params={"cells": len(results["cells"]), "runs_per_cell": cfg["runs"]})
 
-
-if __name__ == "__main__":  # pragma: no cover - a printing helper
-    import json
-    import sys
-
-    for f in sys.argv[1:]:
-        print(cells_table(json.loads(Path(f).read_text())))
