@@ -564,9 +564,12 @@ class BatchSimulation:
 
     * ``signals["active"]``: bool ``(B,)``, the worlds still running at this sample (a stage
       that draws noise draws only for them, so each world's generator sees the draws of the
-      one-world run);
+      one-world run). It is one array object until a world stops (then a new one), so a part
+      may cache what it derives from it by identity; parts must not modify it;
     * per-world stop: a world stops at its own terminal event, divergence or the end; its
-      state then freezes (the plant output is discarded for it) and it is no longer sampled;
+      state then freezes (the plant output is discarded for it) and it is no longer sampled.
+      While every world runs, the plant's output array becomes the state as it is (as in
+      :class:`Simulation`), so a plant returns a new array, not a buffer it reuses;
     * per-world events: ``Event.check`` returns a per-world value (a bool array ``(B,)`` or a
       sequence of reasons / None), logged per world with the same ``once``/``delay`` rules as
       one world;
