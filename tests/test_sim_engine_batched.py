@@ -105,3 +105,28 @@ def test_batch_needs_a_world_axis():
         simulate_batch(plant, 1.0, 1.0)
     with pytest.raises(InvalidInputError):
         simulate_batch(plant, np.zeros((0, 1)), 1.0)
+
+
+def test_active_mask_is_one_object_until_a_world_stops():
+    """``signals["active"]`` keeps its identity between stops (parts may cache by it) and
+    always equals the running worlds; a stop hands out a new array, the old one unchanged."""
+    a = np.array([[3.0], [1.5], [0.6]])
+    plant, meas, ctl, probes, events = _parts(a, 0.05)
+    seen: list = []
+
+    class _Spy:
+        name, period = "spy", 0.01
+
+        def measure(self, t, x, signals):
+            act = signals["active"]
+            seen.append((act, act.copy()))
+
+    bres = simulate_batch(plant, np.array([[1.0], [2.0], [1.0]]), 4.0,
+                          stages=[meas, _Spy()], controllers=[ctl], probes=probes,
+                          events=events)
+    objs = {id(act) for act, _ in seen}
+    stops = len(set(bres.stop_time.round(9).tolist()) - {round(bres.t, 9)})
+    assert len(objs) == 1 + stops and stops >= 2
+    for act, copy in seen:
+        np.testing.assert_array_equal(act, copy)  # never modified after it was handed out
+    np.testing.assert_array_equal(seen[0][1], [True, True, True])
