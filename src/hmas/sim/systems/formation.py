@@ -928,9 +928,10 @@ def _cached_soa(entry: tuple | None, x: np.ndarray, idx: np.ndarray) -> np.ndarr
 class _BatchGeometry:
     """:class:`_Geometry` of the running worlds ``idx`` of a batch, component-first: ``R3``
     (3, 3, k, n), ``b3`` (3, k, mu), ``d`` (k, mu), ``X`` the states (7, k, n); ``collided``
-    a bool mask (k,), ``reasons`` the collision messages per world of the batch (None for
-    the others). ``R``, ``b``, ``p``, ``q``: row-major views (k, n, 3, 3), (k, mu, 3),
-    (k, n, 3), (k, n, 4). ``cache``: the plant's (:class:`_BatchPosePlant`)."""
+    a bool mask (k,) and ``any_collided`` whether any is set, ``reasons`` the collision
+    messages per world of the batch (None for the others; None when nothing collided).
+    ``R``, ``b``, ``p``, ``q``: row-major views (k, n, 3, 3), (k, mu, 3), (k, n, 3),
+    (k, n, 4). ``cache``: the plant's (:class:`_BatchPosePlant`)."""
 
     src: np.ndarray
     dst: np.ndarray
@@ -954,16 +955,18 @@ class _BatchGeometry:
         diff = P[:, :, self.dst] - P[:, :, self.src]
         d = np.sqrt(dot3(diff, diff))
         coll = d.min(axis=1) <= 1e-9
-        reasons: list = [None] * x.shape[0]
-        if coll.any():
+        any_coll = bool(coll.any())
+        reasons: list | None = None
+        if any_coll:
+            reasons = [None] * x.shape[0]
             for c in np.flatnonzero(coll):
                 e = int(np.argmin(d[c]))
                 reasons[idx[c]] = f"agents {self.src[e]} and {self.dst[e]} collided"
             d = np.where(coll[:, None], 1.0, d)  # placeholder: those worlds stop now
         b3 = matTvec3(R3[:, :, :, self.src], diff) / d
         return {"idx": idx, "R3": R3, "d": d, "b3": b3, "X": X, "collided": coll,
-                "reasons": reasons, "R": R3.transpose(2, 3, 0, 1), "b": _aos(b3),
-                "p": xa[..., :3], "q": xa[..., 3:]}
+                "any_collided": any_coll, "reasons": reasons, "R": R3.transpose(2, 3, 0, 1),
+                "b": _aos(b3), "p": xa[..., :3], "q": xa[..., 3:]}
 
 
 class _BatchBearings:
@@ -983,6 +986,8 @@ class _BatchBearings:
         bt = g["b3"][:, :, self.k_ctl]
         if self.sigma == 0:
             return bt
+        if self.blocks is not None and not g["any_collided"]:
+            return measure_bearings3(bt, self.sigma, self.blocks.draw3(g["idx"]))
         live = np.flatnonzero(~g["collided"])
         if self.blocks is None:
             out = measure_bearings_batch(_aos(bt), self.sigma,
@@ -1019,6 +1024,7 @@ class _BatchControl:
 
     def step(self, t: float, signals: dict) -> BatchCommand:
         g = signals["geometry"]
+        some = g["any_collided"]
         ok = ~g["collided"]
         d_c = g["d"][:, self.k_ctl]
         R3 = g["R3"]
@@ -1026,7 +1032,7 @@ class _BatchControl:
         bm = signals["bearings"]
         if len(self.controllers) == 1 and hasattr(self.controllers[0], "step_batch3"):
             dp, do, v, w = self.controllers[0].step_batch3(bm, d_c, rel3)
-            if not ok.all():
+            if some:
                 for a in (dp, do, v, w):
                     a[:, ~ok] = 0.0
         elif len(self.controllers) == 1:  # a step_batch of row-major arrays
@@ -1089,7 +1095,7 @@ class _BatchSettling:
         g = signals["geometry"]
         idx = g["idx"]
         coll = g["collided"]
-        if coll.any():
+        if g["any_collided"]:
             live = idx[~coll]
             ok = np.zeros(self.B, dtype=bool)
             ok[live] = True
@@ -1195,7 +1201,7 @@ def _batch_collisions(t: float, x: Any, signals: dict) -> list | None:
     """The ``collision`` event of a batch: the per-world reasons, None when no world of this
     sample collided (the common case, checked without a per-world loop)."""
     g = signals["geometry"]
-    return g["reasons"] if g["collided"].any() else None
+    return g["reasons"] if g["any_collided"] else None
 
 
 def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0: np.ndarray,
