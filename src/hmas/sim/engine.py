@@ -644,7 +644,7 @@ class BatchSimulation:
                 vals = p.fn(t, x, sig)
                 if vals:
                     w = vals.get(WORLDS_KEY)
-                    valid = act if w is None else act & np.asarray(w, dtype=bool)
+                    valid = act if w is None or w is act else act & np.asarray(w, dtype=bool)
                     for name, v in vals.items():
                         if name != WORLDS_KEY:
                             self._rows.setdefault(name, []).append(v)
