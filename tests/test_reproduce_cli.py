@@ -183,3 +183,16 @@ def test_default_out_dir_is_timestamped(tmp_path, toy, monkeypatch, capsys):
     assert len(dirs) == 1 and dirs[0].name[:8].isdigit()
     assert str(dirs[0].resolve()) in capsys.readouterr().out
     assert Path(dirs[0] / "report.html").is_file()
+
+
+def test_asking_for_one_experiment_imports_only_its_modules():
+    """A run of one experiment does not pay for importing the others (nor scipy.stats)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from hmas.scenarios.registry import available_experiments; "
+            "a = available_experiments(['tilting']); "
+            "print(a, 'hmas.scenarios.landing' in sys.modules, 'scipy.stats' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["{'tilting':", "'ok'}", "False", "False"]

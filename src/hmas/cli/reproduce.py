@@ -117,7 +117,7 @@ def load_config_file(path: Path | str | None) -> dict[str, dict]:
         return {}
     user = read_structured_file(Path(path))
     known = known_experiments()
-    avail = available_experiments()
+    avail = available_experiments(list(user))
     for name, table in user.items():
         if name not in known:
             raise InvalidConfigError(
@@ -314,7 +314,7 @@ def reproduce(
     user_cfg = load_config_file(config_file)
     for n, table in (overrides or {}).items():
         user_cfg[n] = {**user_cfg.get(n, {}), **table}
-    avail = available_experiments()
+    avail = available_experiments(names)
     # validate everything before running anything
     plan: list[tuple[str, Any, dict]] = []
     for n in names:

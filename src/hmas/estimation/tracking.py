@@ -29,7 +29,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from hmas.errors import InvalidInputError, MeasurementError
 from hmas.estimation.localization import localize
@@ -51,6 +50,8 @@ def nees_band(dof: int, runs: int, alpha: float = 0.05) -> tuple[float, float]:
     if runs < 1 or dof < 1 or not 0 < alpha < 1:
         raise InvalidInputError(f"nees_band needs dof >= 1, runs >= 1, 0 < alpha < 1; got "
                                 f"{dof}, {runs}, {alpha}")
+    from scipy import stats  # imported here: scipy.stats costs ~0.5 s of every hmas start
+
     k = dof * runs
     return (float(stats.chi2.ppf(alpha / 2, k) / runs),
             float(stats.chi2.ppf(1 - alpha / 2, k) / runs))

@@ -146,7 +146,7 @@ def collect(out: Path) -> list[ExperimentReport]:
     names = experiments_in(out)
     status = _read_json(out / "status.json")
     status = dict(status) if isinstance(status, Mapping) else {}
-    avail = available_experiments()
+    avail = available_experiments(names)
     reports = []
     for name in names:
         sub = out / name

@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -212,12 +212,18 @@ def _load(name: str) -> None:
         _IMPORT_ERRORS[name] = f"cannot be imported: {type(err).__name__}: {err}"
 
 
-def available_experiments() -> dict[str, str]:
-    """Experiment name -> "ok" or the reason it cannot run (not implemented, missing extra)."""
+def available_experiments(names: Sequence[str] | None = None) -> dict[str, str]:
+    """Experiment name -> "ok" or the reason it cannot run (not implemented, missing extra).
+
+    ``names`` limits the answer (and the imports) to those experiments: importing all of them
+    costs about a second of start-up, a run of one experiment loads only its own modules.
+    ``None`` (default) answers for every known experiment. Unknown names are left out.
+    """
+    wanted = known_experiments() if names is None else [n for n in names
+                                                         if n in known_experiments()]
     out = {}
-    for name in EXPERIMENT_MODULES:
+    for name in wanted:
         _load(name)
-    for name in known_experiments():
         out[name] = "ok" if name in _REGISTRY else _IMPORT_ERRORS.get(name, "not registered")
     return out
 
