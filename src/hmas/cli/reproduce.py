@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import copy
 import errno
-import importlib
 import json
 import os
 import platform
@@ -75,13 +74,18 @@ def default_out_dir() -> Path:
 
 
 def versions() -> dict[str, str | None]:
-    """Versions of hmas, Python and the libraries that shape the numbers."""
+    """Versions of hmas, Python and the libraries that shape the numbers (None: not installed).
+
+    Read from the installed distributions' metadata: importing Dask's ``distributed`` and
+    CasADi only to ask their version cost about a second of every run."""
+    from importlib import metadata
+
     v: dict[str, str | None] = {"hmas": __version__, "python": platform.python_version(),
                                 "platform": platform.platform()}
     for mod in ("numpy", "scipy", "matplotlib", "casadi", "distributed"):
         try:
-            v[mod] = getattr(importlib.import_module(mod), "__version__", "installed")
-        except Exception:  # noqa: BLE001 - optional
+            v[mod] = metadata.version(mod)
+        except metadata.PackageNotFoundError:
             v[mod] = None
     return v
 
