@@ -245,7 +245,6 @@ class CasadiRtiSolver(NmpcSolver):
         self._iu = np.array([[k * (nx + nu) + j for j in range(nu)] for k in range(N)])
         self._ix = np.array([[k * (nx + nu) - nx + j for j in range(nx)]
                              for k in range(1, N + 1)])
-        self._nw = nw
         self._w0 = ca.DM.zeros(nw)
 
     def _maybe_compile(self, fn):
