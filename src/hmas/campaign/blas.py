@@ -18,7 +18,7 @@ import ctypes
 import os
 import re
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 __all__ = ["limit_blas_threads", "blas_threads", "BLAS_ENV_VARS"]
@@ -99,8 +99,6 @@ def blas_threads(n: int = 1) -> Iterator[None]:
     """Run the block with ``n`` BLAS threads, then restore the previous counts (this process
     only; ``threadpoolctl`` when installed, the setters of each mapped OpenBLAS, and the
     environment variables for a BLAS library first loaded inside the block)."""
-    from contextlib import nullcontext
-
     n = max(int(n), 1)
     env = {var: os.environ.get(var) for var in BLAS_ENV_VARS}
     os.environ.update({var: str(n) for var in BLAS_ENV_VARS})  # libraries loaded inside
