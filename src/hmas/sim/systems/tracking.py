@@ -193,7 +193,12 @@ class FollowController:
     active: bool
     n: int
     name: str = "velocity"
-    _cov: np.ndarray | None = field(default=None, repr=False)  # checked once, read-only
+    _cov: np.ndarray | None = field(init=False, repr=False)  # Σ_v̄ (n, 3, 3), read-only
+
+    def __post_init__(self) -> None:
+        # checked once here, not at every step; only the active law reads it
+        self._cov = _frozen(noise_covariances(self.n, sigma=self.sigma)) if self.active \
+            else None
 
     def step(self, t: float, signals: dict) -> np.ndarray:
         ekf: BearingEKF = signals["track"]
@@ -201,8 +206,6 @@ class FollowController:
             return np.zeros((self.n, 3))
         u = np.broadcast_to(ekf.x[3:], (self.n, 3)).copy()
         if self.active:
-            if self._cov is None:
-                self._cov = _frozen(noise_covariances(self.n, sigma=self.sigma))
             u += active_sensing_control(ekf.x[:3], signals["positions"], self.gain,
                                         cov=self._cov)
         return u
