@@ -219,8 +219,8 @@ def available_experiments(names: Sequence[str] | None = None) -> dict[str, str]:
     costs about a second of start-up, a run of one experiment loads only its own modules.
     ``None`` (default) answers for every known experiment. Unknown names are left out.
     """
-    wanted = known_experiments() if names is None else [n for n in names
-                                                         if n in known_experiments()]
+    known = known_experiments()
+    wanted = known if names is None else [n for n in names if n in known]
     out = {}
     for name in wanted:
         _load(name)
