@@ -166,6 +166,15 @@ def linear_drag(vehicle, aero) -> tuple[float, float, float]:
             aero.k_z * om / vehicle.mass)
 
 
+def _rotation(q) -> list:
+    """Rows of ``R(q)`` (3 x 3 nested list) of ``q`` ``[w, x, y, z]`` body->world, entry by
+    entry, so that it works on numbers and on CasADi symbols alike."""
+    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+    return [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+            [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]]
+
+
 def fov_violation(p_r, q, cos_half_angle: float, camera_axis=(0.0, 0.0, -1.0), eps=1e-4):
     """Field-of-view constraint value ``c = cos α - (R(q) a)ᵀ (-p_r) / |p_r|`` [-]: <= 0 when
     the platform is inside the camera's cone (``p_r`` (3,) [m] the UAV minus the platform,
@@ -173,10 +182,7 @@ def fov_violation(p_r, q, cos_half_angle: float, camera_axis=(0.0, 0.0, -1.0), e
     Works on numbers and on CasADi symbols; ``eps`` [m²] regularises ``|p_r|`` at 0."""
     import casadi as ca
 
-    qw, qx, qy, qz = q[0], q[1], q[2], q[3]
-    R = [[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
-         [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
-         [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]]
+    R = _rotation(q)
     a = [float(v) for v in camera_axis]
     ax = [R[i][0] * a[0] + R[i][1] * a[1] + R[i][2] * a[2] for i in range(3)]
     dot = -(ax[0] * p_r[0] + ax[1] * p_r[1] + ax[2] * p_r[2])
@@ -249,9 +255,9 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
     def dynamics(x, u, p):
         q = x[6:10]
         qw, qx, qy, qz = q[0], q[1], q[2], q[3]
+        R = _rotation(q)
         # third column of R(q): body z axis in the world frame
-        r3 = ca.vertcat(2 * (qx * qz + qw * qy), 2 * (qy * qz - qw * qx),
-                        1 - 2 * (qx * qx + qy * qy))
+        r3 = ca.vertcat(R[0][2], R[1][2], R[2][2])
         acc = (1 + p[0]) * u[0] / m * r3 - ca.vertcat(0, 0, G)
         if has_drag:
             v = x[3:6]
@@ -259,10 +265,8 @@ def landing_ocp(mass: float, weights: LandingWeights | None = None, rate_max: fl
                 # R diag(k, k, k_z) R^T = k I + (k_z - k) r3 r3^T
                 acc = acc - kdrag[0] * v - (kdrag[2] - kdrag[0]) * ca.dot(r3, v) * r3
             else:
-                r1 = ca.vertcat(1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz),
-                                2 * (qx * qz - qw * qy))
-                r2 = ca.vertcat(2 * (qx * qy - qw * qz), 1 - 2 * (qx * qx + qz * qz),
-                                2 * (qy * qz + qw * qx))
+                r1 = ca.vertcat(R[0][0], R[1][0], R[2][0])
+                r2 = ca.vertcat(R[0][1], R[1][1], R[2][1])
                 acc = acc - (kdrag[0] * ca.dot(r1, v) * r1 + kdrag[1] * ca.dot(r2, v) * r2
                              + kdrag[2] * ca.dot(r3, v) * r3)
         if disturbance:
