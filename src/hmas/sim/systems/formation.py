@@ -915,13 +915,17 @@ class _BatchPosePlant:
         return out
 
 
-def _cached_soa(entry: tuple | None, x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+def _cached_soa(entry: tuple | None, x: np.ndarray, idx: np.ndarray,
+                rows: np.ndarray | None = None) -> np.ndarray:
     """The (7, k, n) component-first states of the worlds ``idx`` of the batch ``x``: the
-    cached ``entry`` when it is of this very array and these worlds, else a new copy."""
+    cached ``entry`` when it is of this very array and these worlds, else a new copy (of
+    ``rows``, the caller's ``x[idx]``, when given)."""
     if entry is not None and entry[0] is x and len(entry[1]) == len(idx) \
             and (entry[1] is idx or np.array_equal(entry[1], idx)):
         return entry[2]
-    return np.ascontiguousarray(_soa(x if len(idx) == len(x) else x[idx]))
+    if rows is None:
+        rows = x if len(idx) == len(x) else x[idx]
+    return np.ascontiguousarray(_soa(rows))
 
 
 @dataclass
@@ -948,7 +952,7 @@ class _BatchGeometry:
             idx = np.flatnonzero(act)
             self.cache["active"] = (act, idx)
         xa = x if len(idx) == len(x) else x[idx]
-        X = _cached_soa(self.cache.get("out"), x, idx)
+        X = _cached_soa(self.cache.get("out"), x, idx, xa)  # xa: gathered once
         self.cache["in"] = (x, idx, X)
         P, Q = X[:3], X[3:]
         R3 = rotations3(Q)
