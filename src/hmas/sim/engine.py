@@ -307,6 +307,14 @@ def _finite(x: Any) -> bool:
     return True
 
 
+def _events_by_when(events: Sequence[Event]) -> dict[str, list[tuple[int, Event]]]:
+    """``{"sample": [(i, event)], "step": [...]}``: the events checked at each point of a
+    tick with their index in ``events`` (shared by :class:`Simulation` and
+    :class:`BatchSimulation`)."""
+    return {w: [(i, ev) for i, ev in enumerate(events) if ev.when == w]
+            for w in ("sample", "step")}
+
+
 def _stages_and_controllers(sim: Any, t: float, with_controllers: bool) -> None:
     """The stages, then the controllers due at tick ``sim.k`` (shared by :class:`Simulation`
     and :class:`BatchSimulation`): outputs go to ``sim.signals``; the output of the controller
@@ -386,8 +394,7 @@ class Simulation:
         self.probes = [(p, 1 if p.period is None else
                         ticks_per_period(p.period, self.dt, "probe period")) for p in probes]
         self.events = list(events)
-        self._by_when = {w: [(i, ev) for i, ev in enumerate(self.events) if ev.when == w]
-                         for w in ("sample", "step")}
+        self._by_when = _events_by_when(self.events)
         self._fired: set[int] = set()
         self.contact = contact
         self.check_finite = bool(check_finite)
@@ -608,8 +615,7 @@ class BatchSimulation:
         self.stop_time = np.full(B, np.nan)
         self.log: list = [[] for _ in range(B)]
         self._fired = np.zeros((len(self.events), B), dtype=bool)
-        self._by_when = {w: [(i, ev) for i, ev in enumerate(self.events) if ev.when == w]
-                         for w in ("sample", "step")}
+        self._by_when = _events_by_when(self.events)
         self._live_cache: list = [None] * len(self.events)
         self._stop_at = np.full(B, np.nan)
         self._pending: list = [None] * B
