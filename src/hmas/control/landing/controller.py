@@ -69,6 +69,7 @@ from hmas.estimation.landing import (
     decoder_covariance,
     try_decode,
 )
+from hmas.geometry import quat_to_rotation
 from hmas.models.quadrotor import G, QuadrotorParams
 
 __all__ = [
@@ -453,8 +454,6 @@ class LandingController:
             if c.disturbance_estimate:
                 acc = self._cmd_acc if self._cmd_acc is not None else np.zeros(3)
                 if np.any(self._drag > 0):
-                    from hmas.geometry import quat_to_rotation
-
                     R = quat_to_rotation(q)
                     D = R @ np.diag(self._drag) @ R.T
             self.kf.predict(dt, acc, D)
@@ -557,8 +556,6 @@ class LandingController:
         kp = self.config.kf
         if kp.meas_model != "decoder":
             return None
-        from hmas.geometry import quat_to_rotation
-
         w = quat_to_rotation(q) @ (b / np.linalg.norm(b))
         return decoder_covariance(w, z, kp.bearing_sigma, kp.altitude_sigma)
 
@@ -574,8 +571,6 @@ class LandingController:
     def _thrust_acc(self, q: np.ndarray, thrust: float) -> np.ndarray:
         """World acceleration (3,) [m/s²] of the collective ``thrust`` [N] at attitude ``q``
         with gravity, as the NMPC model has it (``δ`` included)."""
-        from hmas.geometry import quat_to_rotation
-
         R = quat_to_rotation(q)
         return (1.0 + self.delta) * thrust / self.vehicle.mass * R[:, 2] - np.array([0, 0, G])
 
@@ -585,8 +580,6 @@ class LandingController:
         body rates rotating the body z axis onto the world vertical. The resulting vertical
         acceleration feeds the next KF prediction (dead reckoning through altitude gaps)."""
         c = self.config
-        from hmas.geometry import quat_to_rotation
-
         R = quat_to_rotation(q)
         up_body = R.T @ np.array([0.0, 0.0, 1.0])
         rates = c.hover_gain * np.cross(np.array([0.0, 0.0, 1.0]), up_body)
