@@ -23,6 +23,7 @@ does not refuse with a message naming the limit raises.
 from __future__ import annotations
 
 import time
+from contextlib import nullcontext
 
 import numpy as np
 
@@ -114,10 +115,7 @@ def _setup(n: int, build=random_sparse_framework, full_only: bool = False,
             return rep, time.perf_counter() - t0
 
         def run() -> dict:
-            if pin_blas:
-                with blas_threads(1):
-                    rep, dt = once()
-            else:
+            with blas_threads(1) if pin_blas else nullcontext():
                 rep, dt = once()
             if not rep.infinitesimally_rigid or rep.kernel_dim != 7:
                 raise SolverError(
