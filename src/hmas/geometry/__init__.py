@@ -4,6 +4,7 @@ from hmas.geometry.noise import (
     NOISE_MODELS,
     apply_bearing_noise,
     isotropic_cov,
+    noise_factor,
     perturb_bearings,
     tangent_covariance,
 )
@@ -34,6 +35,7 @@ __all__ = [
     "geodesic_angle",
     "is_unit_quaternion",
     "isotropic_cov",
+    "noise_factor",
     "normalize",
     "perturb_bearings",
     "apply_bearing_noise",

@@ -17,8 +17,8 @@ from hmas.geometry._checks import as_array
 from hmas.geometry.so3 import projector
 from hmas.geometry.sphere import sphere_exp
 
-__all__ = ["NOISE_MODELS", "tangent_covariance", "perturb_bearings", "apply_bearing_noise",
-           "isotropic_cov"]
+__all__ = ["NOISE_MODELS", "tangent_covariance", "noise_factor", "perturb_bearings",
+           "apply_bearing_noise", "isotropic_cov"]
 
 NOISE_MODELS = ("additive", "tangent", "exp")
 """Names of the bearing noise models accepted by :func:`perturb_bearings` ((3.5)-(3.7))."""
@@ -49,14 +49,40 @@ def tangent_covariance(b, cov_bar) -> np.ndarray:
     return P @ C @ np.swapaxes(P, -1, -2)
 
 
-def _sample(shape, cov_bar, rng: np.random.Generator) -> np.ndarray:
+def noise_factor(cov_bar) -> np.ndarray:
+    """The factor ``L`` of ``Σ_v̄ = L Lᵀ`` that :func:`perturb_bearings` draws its noise with.
+
+    ``L = V diag(sqrt(λ))`` from the eigendecomposition ``Σ_v̄ = V diag(λ) Vᵀ`` (round-off
+    negative eigenvalues clipped to 0), so ``L z`` with ``z`` standard normal has covariance
+    ``Σ_v̄``. Callers that perturb many samples with one covariance factor it once.
+
+    Parameters
+    ----------
+    cov_bar : array_like, shape (3, 3) or (..., 3, 3)
+        Ambient covariance ``Σ_v̄`` [rad²], symmetric positive semi-definite.
+
+    Returns
+    -------
+    numpy.ndarray, shape like ``cov_bar``
+        ``L`` [rad].
+
+    Raises
+    ------
+    InvalidInputError
+        ``cov_bar`` not finite, not shaped (..., 3, 3), not symmetric or not positive
+        semi-definite.
+    """
     C = as_array(cov_bar, (3, 3), "cov_bar")
     if not np.allclose(C, np.swapaxes(C, -1, -2), atol=1e-12):
         raise InvalidInputError("noise covariance must be symmetric")
     w, V = np.linalg.eigh(C)
     if np.any(w < -1e-12):
         raise InvalidInputError("noise covariance must be positive semi-definite")
-    L = V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
+
+
+def _sample(shape, cov_bar, rng: np.random.Generator) -> np.ndarray:
+    L = noise_factor(cov_bar)
     z = rng.standard_normal(tuple(shape) + (3,))
     return np.einsum("...ij,...j->...i", L, z)
 

@@ -59,7 +59,13 @@ from hmas.estimation.localization import (
     reward_J_closed_form,
     theta_M,
 )
-from hmas.geometry import NOISE_MODELS, apply_bearing_noise, isotropic_cov, perturb_bearings
+from hmas.geometry import (
+    NOISE_MODELS,
+    apply_bearing_noise,
+    isotropic_cov,
+    noise_factor,
+    perturb_bearings,
+)
 from hmas.sim.engine import BatchSimulation, Event, OdePlant, Probe, Simulation
 
 __all__ = [
@@ -315,7 +321,7 @@ class BearingSensor:
     def __post_init__(self) -> None:
         # Σ_v̄ = L Lᵀ once (perturb_bearings factors it at every call; same numbers)
         c = np.asarray(self.cov, dtype=float)
-        self._L = _noise_factor(c) if c.ndim == 3 and c.shape[1:] == (3, 3) else None
+        self._L = noise_factor(c) if c.ndim == 3 and c.shape[1:] == (3, 3) else None
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         b = bearing_function(self.target, x)
@@ -478,17 +484,6 @@ def _result(r: dict, target: Any, seed: int | None, stop_reason: str, sigma: Any
 # ---------------------------------------------------------------------------- batched worlds
 
 
-def _noise_factor(C: np.ndarray) -> np.ndarray:
-    """``L`` (n, 3, 3) with ``Σ_v̄ = L Lᵀ`` as :func:`hmas.geometry.perturb_bearings` builds it
-    (eigh), after its checks (symmetric, positive semi-definite)."""
-    if not np.allclose(C, np.swapaxes(C, -1, -2), atol=1e-12):
-        raise InvalidInputError("noise covariance must be symmetric")
-    w, V = np.linalg.eigh(C)
-    if np.any(w < -1e-12):
-        raise InvalidInputError("noise covariance must be positive semi-definite")
-    return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
-
-
 def _perturb_drawn(b: np.ndarray, L: np.ndarray, z: np.ndarray, model: str) -> np.ndarray:
     """The perturbation of :func:`hmas.geometry.perturb_bearings` with its standard normal
     draw ``z`` (..., n, 3) given (``L`` (n, 3, 3): ``Σ_v̄ = L Lᵀ`` from its eigh, as there)."""
@@ -518,7 +513,7 @@ class BatchBearingSensor:
             raise InvalidConfigError(f"unknown noise model {self.model!r}; accepted: "
                                      f"{', '.join(NOISE_MODELS)}")
         self._blocks = NoiseBlocks(self.rngs, (self.cov.shape[0], 3))
-        self._L = _noise_factor(self.cov)
+        self._L = noise_factor(self.cov)
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         idx = np.flatnonzero(signals["active"])

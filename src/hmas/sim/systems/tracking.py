@@ -34,12 +34,11 @@ from hmas.estimation.localization import (
     noise_covariances,
 )
 from hmas.estimation.tracking import BearingEKF, nees
-from hmas.geometry import isotropic_cov
+from hmas.geometry import isotropic_cov, noise_factor
 from hmas.models.target import MovingTarget3D
 from hmas.sim.engine import Probe, Simulation
 from hmas.sim.systems.active_sensing import (
     _frozen,
-    _noise_factor,
     _perturb_drawn,
     check_loop_settings,
 )
@@ -149,7 +148,7 @@ class _Bearings:
     name: str = "bearings"
 
     def __post_init__(self) -> None:
-        self._L = _noise_factor(isotropic_cov(self.sigma))  # once, as perturb_bearings does
+        self._L = noise_factor(isotropic_cov(self.sigma))  # once, as perturb_bearings does
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         pt = x[self.n]
