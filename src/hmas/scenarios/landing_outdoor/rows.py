@@ -131,8 +131,8 @@ def _info_rows(results: dict) -> list:
                             "thesis controller): success rate", "§5.4.4 conditions",
                             "", c["success_rate"], key=f"cells[{k}].success_rate",
                             note=f"{c['successes']}/{c['runs']}; touchdown error mean "
-                                 f"{_g(c['touchdown_error_m_mean'])} m, fastest touchdown "
-                                 f"{_g(c['touchdown_speed_mps_max'])} m/s; outcomes "
+                                 f"{_f(c['touchdown_error_m_mean'])} m, fastest touchdown "
+                                 f"{_f(c['touchdown_speed_mps_max'])} m/s; outcomes "
                                  f"{c['outcomes']}"))
     groups: dict[str, list] = {}
     for c in results["cells"]:
@@ -147,7 +147,7 @@ def _info_rows(results: dict) -> list:
         out.append(info(f"{label}: success rate over its {what}", _SRC, "", k / n if n else None,
                         note=f"{k}/{n} in {m} cells; outcomes {o}; untyped "
                              f"{sum(c['untyped'] for c in cs)}; fastest touchdown "
-                             f"{_g(max(vz) if vz else None)} m/s"))
+                             f"{_f(max(vz) if vz else None)} m/s"))
     ex = sum(c["fov_exits"] for c in results["cells"])
     rec = sum(c["fov_recoveries"] for c in results["cells"])
     out.append(info("camera field of view: exits / recoveries over every run", _SRC, "",
@@ -160,11 +160,7 @@ def _info_rows(results: dict) -> list:
     return out
 
 
-def _g(v) -> str:
-    return "–" if v is None else f"{v:.3g}"
-
-
-def _f(v, fmt: str) -> str:
+def _f(v, fmt: str = ".3g") -> str:
     return "–" if v is None else format(v, fmt)
 
 
@@ -222,4 +218,3 @@ def report(results: dict, out: Path) -> Section:
              "mean wind. Success: landed within 0.25 m of the platform centre at |v_z| <= "
              "0.5 m/s. See [landing_outdoor](landing_outdoor.md).",
         params={"cells": len(results["cells"]), "runs_per_cell": cfg["runs"]})
-
