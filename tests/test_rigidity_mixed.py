@@ -275,7 +275,7 @@ def test_bearing_only_frameworks_unchanged():
 
 @pytest.mark.parametrize("name", ["mixed_two_triangles", "fig2_2d", "fig2_2f"])
 def test_redundant_edges_agree_with_reanalysis(name):
-    from hmas.rigidity.analysis import _measurement_list, _without
+    from hmas.rigidity.mixed import measurement_list, without_measurement
 
     fw = load_framework(name)
     rep = analyze(fw)
@@ -283,6 +283,6 @@ def test_redundant_edges_agree_with_reanalysis(name):
     s = fw.sensing if fw.sensing is not None else MixedSensing(fw.n, np.zeros((0, 2)),
                                                                np.zeros((0, 3)))
     rows = {"bearing": fw.graph.edges, "distance": s.distance_edges}
-    slow = {(k, tuple(int(v) for v in rows[k][i])) for k, i in _measurement_list(fw)
-            if analyze(_without(fw, k, i)).infinitesimally_rigid}
+    slow = {(k, tuple(int(v) for v in rows[k][i])) for k, i in measurement_list(fw)
+            if analyze(without_measurement(fw, k, i)).infinitesimally_rigid}
     assert fast == slow

@@ -1084,27 +1084,15 @@ REDUNDANT_MAX_MEASUREMENTS = 200
 """Above this many measurements :meth:`RigidityReport.redundant_edges` is not computed."""
 
 
-def _measurement_list(fw: GeneralizedFramework) -> list[tuple[str, int]]:
-    from hmas.rigidity.mixed import measurement_list
-
-    return measurement_list(fw)
-
-
-def _without(fw: GeneralizedFramework, kind: str, k: int) -> GeneralizedFramework:
-    from hmas.rigidity.mixed import without_measurement
-
-    return without_measurement(fw, kind, k)
-
-
 def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
-    from hmas.rigidity.mixed import sensing_of
+    from hmas.rigidity.mixed import measurement_list, sensing_of, without_measurement
 
     fw = rep.framework
     if fw is None:
         return None
     if not rep.infinitesimally_rigid:
         return []
-    meas = _measurement_list(fw)
+    meas = measurement_list(fw)
     if len(meas) > REDUNDANT_MAX_MEASUREMENTS or fw.c > DENSE_MAX_COLUMNS:
         return None
     from hmas.rigidity.mixed import mixed_rigidity_matrix
@@ -1131,7 +1119,7 @@ def _redundant_measurements(rep: RigidityReport) -> list[dict] | None:
                       np.linalg.svd(We, compute_uv=False).min() > np.sqrt(rep.rel_tol))
         else:
             try:
-                ok = analyze(_without(fw, kind, k), method=rep.method,
+                ok = analyze(without_measurement(fw, kind, k), method=rep.method,
                              rel_tol=rep.rel_tol).infinitesimally_rigid
             except (DisconnectedGraphError, InvalidConfigError):
                 ok = False  # e.g. the last edge to an agent, or no measurement left
@@ -1145,6 +1133,7 @@ def _analyze_mixed(fw: GeneralizedFramework, use_dense: bool, rtol: float) -> Ri
     rules; trivial motions of :func:`hmas.rigidity.mixed.mixed_trivial_motions`)."""
     from hmas.rigidity.mixed import (
         _ambient_mixed_basis,
+        measurement_list,
         measures_present,
         mixed_rigidity_matrix,
         union_graph,
@@ -1202,7 +1191,7 @@ def _analyze_mixed(fw: GeneralizedFramework, use_dense: bool, rtol: float) -> Ri
         kernel_dim=int(kdim),
         trivial_dim=int(t),
         n_agents=fw.n,
-        n_edges=len(_measurement_list(fw)),
+        n_edges=len(measurement_list(fw)),
         n_commands=fw.c,
         nondegenerate=bool(nondeg),
         connected=True,
