@@ -53,6 +53,7 @@ import numpy as np
 from hmas.control.landing.ocp import (
     LandingWeights,
     landing_ocp,
+    linear_drag,
     stage_weight,
     terminal_weight,
 )
@@ -297,8 +298,6 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
               kf=kf, integral_action=bool(integral), integral_limit=0.5,
               disturbance_estimate=True)
     if aero is not None:
-        from hmas.control.landing.ocp import linear_drag
-
         kw["drag"] = tuple(float(v) for v in linear_drag(vehicle, aero))
     kw.update(changes)
     return LandingControllerConfig(**kw)
