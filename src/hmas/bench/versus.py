@@ -62,14 +62,15 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.campaign.blas import BLAS_ENV_VARS
 from hmas.errors import InvalidConfigError, InvalidInputError
 
 __all__ = ["Comparison", "compare", "export_revision", "run_versus", "format_versus", "main",
            "THREAD_VARS", "DEFAULT_EXPERIMENTS"]
 
-#: Environment variables set to ``"1"`` in every timed subprocess (BLAS / OpenMP threads).
-THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-               "BLIS_NUM_THREADS", "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")
+#: Environment variables set to ``"1"`` in every timed subprocess (BLAS / OpenMP threads):
+#: :data:`hmas.campaign.blas.BLAS_ENV_VARS`, the ones the campaign workers pin.
+THREAD_VARS = BLAS_ENV_VARS
 
 #: The four thesis experiments, in the order they are run inside a repeat.
 DEFAULT_EXPERIMENTS = ("formation", "localization", "tilting", "landing")
