@@ -7,7 +7,7 @@ split into :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`. See docs/
 
 from __future__ import annotations
 
-from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation.config import QUICK, FormationConfig
 from hmas.scenarios.formation.figures import figures
 from hmas.scenarios.formation.rows import THESIS, report
@@ -16,11 +16,6 @@ from hmas.scenarios.registry import ExperimentContext, register_config
 
 __all__ = ["FormationConfig", "QUICK", "THESIS", "batch_stats", "check", "compute", "report",
            "run", "run_config", "run_one"]
-
-
-def check(config: dict) -> FormationConfig:
-    """The checked configuration (:func:`hmas.scenarios.config.from_mapping`)."""
-    return from_mapping(FormationConfig, config, "formation")
 
 
 def compute(c: FormationConfig, ctx: ExperimentContext) -> dict:
@@ -46,6 +41,10 @@ def compute(c: FormationConfig, ctx: ExperimentContext) -> dict:
 EXPERIMENT = register_config(
     "formation", "SA vs MA heterogeneous bearing formation control, Monte Carlo (§2.5)",
     FormationConfig, compute=compute, figures=figures, report=report, quick=QUICK, chapter="2")
+check = EXPERIMENT.check
+"""``check(config) -> FormationConfig``: the registry entry's check of a ``[formation]`` table
+(:func:`hmas.scenarios.config.from_mapping` of :class:`FormationConfig`); raises
+:class:`~hmas.errors.InvalidConfigError`."""
 run = EXPERIMENT.run
 """Registry ``run``: :func:`compute`, the figures, ``results.json``
 (:func:`hmas.scenarios.registry.config_run`)."""
