@@ -8,18 +8,13 @@ from __future__ import annotations
 
 import json
 
-from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
 from hmas.scenarios.formation_autonomous.rows import report
 from hmas.scenarios.formation_autonomous.run import run_experiment, run_one
 from hmas.scenarios.registry import ExperimentContext, register_config
 
 __all__ = ["AutonomousConfig", "QUICK", "check", "report", "run", "run_one"]
-
-
-def check(config: dict) -> AutonomousConfig:
-    """The checked configuration (:func:`hmas.scenarios.config.from_mapping`)."""
-    return from_mapping(AutonomousConfig, config, "formation_autonomous")
 
 
 def run(ctx: ExperimentContext) -> dict:
@@ -46,7 +41,11 @@ def run(ctx: ExperimentContext) -> dict:
     return results
 
 
-register_config(
+EXPERIMENT = register_config(
     "formation_autonomous",
     "Self-localized bearing formation control vs true-state SA (extension of ch. 2)",
     AutonomousConfig, run=run, report=report, quick=QUICK, chapter="2")
+check = EXPERIMENT.check
+"""``check(config) -> AutonomousConfig``: the registry entry's check of a
+``[formation_autonomous]`` table (:func:`hmas.scenarios.config.from_mapping` of
+:class:`AutonomousConfig`); raises :class:`~hmas.errors.InvalidConfigError`."""
