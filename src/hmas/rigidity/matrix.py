@@ -133,7 +133,7 @@ def command_labels(fw: GeneralizedFramework) -> tuple[str, ...]:
     return tuple(labels)
 
 
-_GROUPS_CACHE: list = [None, None]  # [the actuation tuple last grouped, its groups]
+_GROUPS_CACHE: list = [None]  # [(the actuation tuple last grouped, its groups)]
 
 
 def _actuation_groups(fw: GeneralizedFramework) -> list[tuple[object, np.ndarray]]:
@@ -143,15 +143,16 @@ def _actuation_groups(fw: GeneralizedFramework) -> list[tuple[object, np.ndarray
     framework never changes), since one analysis asks for it several times.
     """
     act = fw.actuation
-    if _GROUPS_CACHE[0] is act:
-        return _GROUPS_CACHE[1]
+    last = _GROUPS_CACHE[0]  # one (key, value) pair: a thread never sees a half-written one
+    if last is not None and last[0] is act:
+        return last[1]
     ids = np.fromiter((id(a) for a in act), dtype=np.int64, count=len(act))
     uniq, first, inv = np.unique(ids, return_index=True, return_inverse=True)
     order = np.argsort(inv, kind="stable")
     bounds = np.concatenate([[0], np.cumsum(np.bincount(inv, minlength=uniq.size))])
     groups = [(act[int(first[g])], order[bounds[g]:bounds[g + 1]].astype(np.int64))
               for g in np.argsort(first)]
-    _GROUPS_CACHE[0], _GROUPS_CACHE[1] = act, groups
+    _GROUPS_CACHE[0] = (act, groups)
     return groups
 
 
