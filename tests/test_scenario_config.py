@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from hmas.errors import InvalidConfigError
@@ -72,3 +73,18 @@ def test_not_a_mapping_or_not_a_dataclass():
     assert from_mapping(Toy, {"limit": None}, "toy").limit is None
     assert from_mapping(Toy, {"prob": 0.999}, "toy").prob == 0.999
     assert from_mapping(Toy, {"limit": 2}, "toy").limit == 2
+
+
+def test_numpy_numbers_are_numbers_and_stored_as_python_ones():
+    c = from_mapping(Toy, {"runs": np.int64(3), "sigma_deg": np.float32(0.25),
+                           "start": [np.int64(1), np.float64(2.0)], "plot": np.bool_(False)},
+                     "toy")
+    assert (c.runs, c.sigma_deg, c.start, c.plot) == (3, 0.25, [1, 2.0], False)
+    assert [type(x) for x in (c.runs, c.sigma_deg, *c.start, c.plot)] == [int, float, int,
+                                                                          float, bool]
+    with pytest.raises(InvalidConfigError, match="toy.sigma_deg: expected a number, got bool"):
+        from_mapping(Toy, {"sigma_deg": np.bool_(True)}, "toy")
+    with pytest.raises(InvalidConfigError, match="toy.runs: must be >= 1"):
+        from_mapping(Toy, {"runs": np.int64(0)}, "toy")
+    with pytest.raises(InvalidConfigError, match="list of finite numbers"):
+        from_mapping(Toy, {"start": [1.0, np.float32("nan")]}, "toy")

@@ -7,7 +7,9 @@ about checking lives here, in one dialect:
 * :func:`from_mapping` builds the dataclass from a user mapping (a ``--config`` TOML table):
   unknown keys and wrong types are :class:`~hmas.errors.InvalidConfigError` listing the valid
   keys / the expected type; every value is checked against its range or choices; then the
-  class's own ``check(self)`` (cross-key constraints) runs, if it has one;
+  class's own ``check(self)`` (cross-key constraints) runs, if it has one; a number is what
+  :func:`hmas.campaign.stats.is_real` accepts (bools are not numbers) and numpy scalars are
+  stored as the Python ones;
 * :func:`to_dict` gives the plain mapping stored in ``results.json`` and used as the registry
   defaults (so ``hmas reproduce`` merges ``--quick`` and user overrides on top of it).
 
@@ -30,6 +32,9 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
+import numpy as np
+
+from hmas.campaign.stats import is_finite, is_real
 from hmas.errors import InvalidConfigError
 
 __all__ = ["setting", "from_mapping", "to_dict", "describe"]
@@ -86,8 +91,9 @@ def _copy(v: Any) -> Any:
     return v
 
 
-def _is_num(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
+def _plain(x: Any) -> Any:
+    """A numpy scalar as the Python scalar (``np.float32(0.5)`` -> ``0.5``); else ``x``."""
+    return x.item() if isinstance(x, np.generic) else x
 
 
 _TYPE_NAMES = ((bool, "true/false"), (float, "a number"), (int, "an integer"), (str, "a string"),
@@ -100,6 +106,7 @@ def _type_name(d: Any) -> str:
 
 def _coerce(where: str, key: str, value: Any, default: Any, meta: dict) -> Any:
     name = f"{where}.{key}"
+    value = _plain(value)
     if value is None:
         if meta.get("nullable") or default is None:
             return None
@@ -109,7 +116,7 @@ def _coerce(where: str, key: str, value: Any, default: Any, meta: dict) -> Any:
     if isinstance(default, bool):
         ok = isinstance(value, bool)
     elif isinstance(default, float):
-        ok = _is_num(value)
+        ok = is_real(value)
         if ok:
             value = float(value)
             if not math.isfinite(value):
@@ -119,9 +126,9 @@ def _coerce(where: str, key: str, value: Any, default: Any, meta: dict) -> Any:
     elif isinstance(default, (list, tuple)):
         ok = isinstance(value, (list, tuple))
         if ok:
-            value = list(value)
-            if default and all(_is_num(x) for x in default):
-                bad = [x for x in value if not (_is_num(x) and math.isfinite(x))]
+            value = [_plain(x) for x in value]
+            if default and all(is_real(x) for x in default):
+                bad = [x for x in value if not is_finite(x)]
                 if bad:
                     raise InvalidConfigError(
                         f"{name}: expected a list of finite numbers, got {value!r}")
@@ -163,7 +170,7 @@ def _check_value(where: str, key: str, value: Any, meta: dict) -> None:
         raise InvalidConfigError(f"{name}: expected {meta['length']} values, got {len(value)}")
     lo, hi = meta.get("minimum"), meta.get("maximum")
     for x in items:
-        if not _is_num(x):
+        if not is_real(x):
             continue
         if lo is not None and (x <= lo if meta.get("exclusive_minimum") else x < lo):
             rel = ">" if meta.get("exclusive_minimum") else ">="
