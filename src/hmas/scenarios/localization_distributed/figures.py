@@ -20,9 +20,10 @@ def _save(plt, fig, path: Path) -> str:
     return path.name
 
 
-def figures(out: Path, results: dict) -> list[str]:
+def figures(cfg, results: dict, out: Path) -> list[str]:
     """Error vs algebraic connectivity, J(t)/c_Σ(t) centralized vs distributed, final geometry;
-    PNG files in ``out``; their names."""
+    PNG files in ``out``; their names (``cfg``, the checked configuration, is not needed:
+    everything is read from ``results``)."""
     import matplotlib.pyplot as plt
 
     files = []

@@ -14,7 +14,6 @@ Active sensing: the six seekers of :data:`~.config.ACTIVE_START`, centralized
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
@@ -23,7 +22,7 @@ from hmas.campaign import derive_seed, run_campaign, to_jsonable
 from hmas.estimation.distributed import distributed_localize, make_graph
 from hmas.estimation.localization import bearing_function, localize
 from hmas.geometry import isotropic_cov, perturb_bearings
-from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.config import to_dict
 from hmas.scenarios.localization_distributed.config import (
     ACTIVE_START,
     SCENARIOS,
@@ -39,8 +38,7 @@ from hmas.sim.systems.distributed_sensing import (
     run_distributed_sensing,
 )
 
-__all__ = ["cases", "trial", "aggregate", "rounds_study", "run_active", "compute",
-           "run_experiment"]
+__all__ = ["cases", "trial", "aggregate", "rounds_study", "run_active", "compute"]
 
 STUDY_ROUNDS = (1, 3, 10, 30, 100, 300, 1000)
 """Consensus rounds per sum of :func:`rounds_study`."""
@@ -196,14 +194,15 @@ def _active_summary(cen, dis) -> dict:
     }
 
 
-def compute(cfg: DistributedConfig, seed: int, store, options=None) -> dict:
-    """The whole experiment for one seed (campaign into ``store``); ``results.json`` content
-    without ``figures``."""
-    c = to_dict(cfg)
+def compute(cfg: DistributedConfig, ctx: ExperimentContext) -> dict:
+    """The whole experiment for seed ``ctx.seed`` (campaign into ``ctx.out / "campaign.db"``,
+    options ``ctx.campaign``): the ``results.json`` content without ``figures``."""
+    c, seed = to_dict(cfg), ctx.seed
     n_cases = len(cases(c))
     t0 = time.perf_counter()
     res = run_campaign("localization_distributed", trial, c, runs=cfg.runs * n_cases,
-                       seed=seed, store=store, options=options, stream=STREAM)
+                       seed=seed, store=ctx.out / "campaign.db", options=ctx.campaign,
+                       stream=STREAM)
     wall = time.perf_counter() - t0
     study = rounds_study(cfg, seed)
     t1 = time.perf_counter()
@@ -216,14 +215,3 @@ def compute(cfg: DistributedConfig, seed: int, store, options=None) -> dict:
         "active_sensing": {**_active_summary(cen, dis), "graph": cfg.active_graph,
                            "wall_time_s": time.perf_counter() - t1},
     })
-
-
-def run_experiment(ctx: ExperimentContext) -> dict:
-    """Registry ``run``: compute, write ``results.json`` and the figures into ``ctx.out``."""
-    from hmas.scenarios.localization_distributed.figures import figures
-
-    cfg = from_mapping(DistributedConfig, ctx.config, "localization_distributed")
-    results = compute(cfg, ctx.seed, ctx.out / "campaign.db", ctx.campaign)
-    results["figures"] = figures(ctx.out, results)
-    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
-    return results

@@ -16,8 +16,11 @@ def _label(motion: str, active: bool) -> str:
     return f"{motion.replace('_', ' ')}, {'active sensing' if active else 'follow only'}"
 
 
-def figures(out: Path, results: dict) -> list[str]:
-    """RMSE over time and run-averaged NEES with its band; PNG files in ``out``; names."""
+def figures(cfg, results: dict, out: Path) -> list[str]:
+    """RMSE over time and run-averaged NEES with its band; PNG files in ``out``; their names
+    (none when ``results`` has no cases; ``cfg`` is not needed)."""
+    if not results["cases"]:
+        return []
     import matplotlib.pyplot as plt
 
     s = results["series"]

@@ -7,7 +7,6 @@ paired), each an engine run of :func:`hmas.sim.systems.tracking.run_tracking`.
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
@@ -16,12 +15,12 @@ from hmas.campaign import run_campaign, to_jsonable
 from hmas.estimation.tracking import nees_band
 from hmas.models.target import MovingTarget3D
 from hmas.scenarios.comparison import paired_test
-from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.config import to_dict
 from hmas.scenarios.localization_moving.config import CASES, START, STREAM, TARGET, MovingConfig
 from hmas.scenarios.registry import ExperimentContext
 from hmas.sim.systems.tracking import TrackingParams, run_tracking
 
-__all__ = ["ALPHA", "one_run", "aggregate", "compute", "run_experiment"]
+__all__ = ["ALPHA", "one_run", "aggregate", "compute"]
 
 ALPHA = 0.05
 """Level of the NEES band and of the paired tests."""
@@ -86,12 +85,14 @@ def aggregate(cfg: dict, metrics: list) -> tuple[list, dict, dict]:
     return cases, series, tests
 
 
-def compute(cfg: MovingConfig, seed: int, store, options=None) -> dict:
-    """The whole experiment for one seed; ``results.json`` content without ``figures``."""
-    c = to_dict(cfg)
+def compute(cfg: MovingConfig, ctx: ExperimentContext) -> dict:
+    """The whole experiment for seed ``ctx.seed`` (campaign into ``ctx.out / "campaign.db"``,
+    options ``ctx.campaign``): the ``results.json`` content without ``figures`` (``cases``
+    empty if fewer than two runs succeeded)."""
+    c, seed = to_dict(cfg), ctx.seed
     t0 = time.perf_counter()
-    res = run_campaign("localization_moving", one_run, c, runs=cfg.runs, seed=seed, store=store,
-                       options=options, stream=STREAM)
+    res = run_campaign("localization_moving", one_run, c, runs=cfg.runs, seed=seed,
+                       store=ctx.out / "campaign.db", options=ctx.campaign, stream=STREAM)
     wall = time.perf_counter() - t0
     if res.n_ok < 2:
         return to_jsonable({"seed": int(seed), "config": c, "cases": [], "series": {},
@@ -103,14 +104,3 @@ def compute(cfg: MovingConfig, seed: int, store, options=None) -> dict:
                         "series": series, "tests": tests, "failed_runs": res.n_failed,
                         "errors": {str(k): v for k, v in list(res.errors.items())[:5]},
                         "wall_time_s": wall})
-
-
-def run_experiment(ctx: ExperimentContext) -> dict:
-    """Registry ``run``: compute, write ``results.json`` and the figures into ``ctx.out``."""
-    from hmas.scenarios.localization_moving.figures import figures
-
-    cfg = from_mapping(MovingConfig, ctx.config, "localization_moving")
-    results = compute(cfg, ctx.seed, ctx.out / "campaign.db", ctx.campaign)
-    results["figures"] = figures(ctx.out, results) if results["cases"] else []
-    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
-    return results
