@@ -5,7 +5,9 @@ Layout of the output folder ``DIR``::
     DIR/status.json            experiment -> "ok" | "failed: ..." | "skipped: ..." (merged)
     DIR/report.html, report.md
     DIR/<name>/config.json     the validated configuration (written before the run)
-    DIR/<name>/results.json    written by the experiment
+    DIR/<name>/results.json    written by the experiment, then rewritten with the names of
+                               the figures its presenter drew from it (hmas.report.experiments)
+    DIR/<name>/figure_error.txt  traceback, if drawing the figures raised (results kept)
     DIR/<name>/meta.json       seed, config, versions, wall time, campaigns (name, runs,
                                failed, computed, wall time), failed_runs
     DIR/<name>/campaign.db     the experiment's result store (by convention)
@@ -57,6 +59,7 @@ from hmas.scenarios.registry import (
     get_experiment,
     known_experiments,
     validate_config,
+    write_results,
 )
 
 __all__ = ["THESIS_EXPERIMENTS", "reproduce", "default_out_dir", "resolve_names",
@@ -172,29 +175,20 @@ def _output_error(err: BaseException) -> bool:
                                            and err.errno in _OUTPUT_ERRNOS)
 
 
-def _write_json(path: Path, data: Any) -> None:
-    """Write JSON beside ``path`` and rename it over (no partial file; temp removed on error).
+def _write_json(path: Path, data: Any, indent: int = 2) -> None:
+    """Write JSON beside ``path`` and rename it over (no partial file; temp removed on error;
+    :func:`hmas.scenarios.registry.write_results`).
 
     Raises
     ------
     InvalidConfigError
         On an OS error (full disk, read-only folder), naming the file and the reason.
     """
-    text = json.dumps(to_jsonable(data), indent=2)  # TypeError/ValueError: not serialisable
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        write_results(path.parent, data, indent, path.name)  # TypeError: not serialisable
     except OSError as err:
-        tmp.unlink(missing_ok=True)
         raise InvalidConfigError(f"cannot write {path} ({describe_os_error(err)}); free "
                                  "space or give a writable --out folder") from err
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def check_out_dir(out: Path) -> None:
@@ -382,6 +376,30 @@ def _signature(path: Path) -> tuple | None:
     return (st.st_ino, st.st_size, st.st_mtime_ns)
 
 
+def _draw_figures(n: str, exp: Any, sub: Path) -> str | None:
+    """Draw the figures of ``n`` from its stored results (:func:`hmas.report.experiments.
+    draw_figures`, which rewrites ``results.json`` with their names); the error text if they
+    raised (traceback in ``figure_error.txt``; ``results.json`` is kept as ``run`` wrote it),
+    else None. Errors of the output folder stop ``hmas reproduce`` as for ``run``."""
+    from hmas.report.experiments import draw_figures
+
+    try:
+        draw_figures(n, sub, getattr(exp, "results_indent", 2))
+    except Exception as err:  # noqa: BLE001 - the results are stored; the others still run
+        if _output_error(err):
+            raise _OutputFault(f"{describe_os_error(err)} (while drawing the figures; "
+                               "results.json is complete)") from err
+        msg = f"figures: {type(err).__name__}: {err} (results.json kept)"
+        try:
+            (sub / "figure_error.txt").write_text(traceback.format_exc())
+        except OSError:
+            pass
+        _say(f"{n}: FAILED: {msg} (traceback in {sub / 'figure_error.txt'})")
+        return msg
+    (sub / "figure_error.txt").unlink(missing_ok=True)
+    return None
+
+
 def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
              options: CampaignOptions) -> str:
     sub = out / n
@@ -421,7 +439,6 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
             except OSError:
                 pass
             _say(f"{n}: FAILED: {error}{keep} (traceback in {sub / 'error.txt'})")
-    wall = time.perf_counter() - t0
     failed_runs = sum(int(c.get("failed", 0)) for c in log)
     total_runs = sum(int(c.get("runs", 0)) for c in log)
     if isinstance(results, Mapping):
@@ -436,6 +453,8 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
     elif error is None:
         error = (f"run() returned {type(results).__name__}, expected the results dict "
                  "(see hmas.scenarios.registry)")
+    figure_error = None if error is not None else _draw_figures(n, exp, sub)
+    wall = time.perf_counter() - t0
     meta = {
         "experiment": n, "title": exp.title, "chapter": exp.chapter, "seed": int(seed),
         "quick": quick, "config": cfg,
@@ -447,6 +466,8 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         "versions": versions(), "campaigns": log, "failed_runs": failed_runs,
         "total_runs": total_runs, "error": error,
     }
+    if figure_error is not None:
+        meta["figure_error"] = figure_error
     if error is not None:  # the run did not produce results: keep the previous ones
         kept = kept or _restore_previous(sub)
         if kept:
@@ -460,6 +481,8 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         _say(f"{n}: {failed_runs} of {total_runs} runs failed (errors stored in "
              f"{sub}/*.db)")
         return f"failed: {failed_runs} of {total_runs} runs failed"
+    if figure_error is not None:
+        return f"failed: {figure_error}"
     _say(f"{n} done in {wall:.1f} s")
     return "ok"
 

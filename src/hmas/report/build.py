@@ -1,10 +1,11 @@
 """Build ``report.md`` and ``report.html`` from an output folder of ``hmas reproduce``.
 
 Numbers come only from the stored files of each experiment (``results.json`` through the
-experiment's ``report`` function, ``meta.json`` for seeds, configuration, versions and
-campaign wall times, ``status.json`` for skipped/failed experiments); nothing is typed in
-here and nothing is rerun. Every row's verdict comes from :func:`hmas.report.verdicts.evaluate`
-and each experiment's status from its verdict counts (:func:`hmas.report.verdicts.status`);
+experiment's presenter, :func:`hmas.report.experiments.section`; ``meta.json`` for seeds,
+configuration, versions and campaign wall times; ``status.json`` for skipped/failed
+experiments); nothing is typed in here and nothing is rerun. Every row's verdict comes from
+:func:`hmas.report.verdicts.evaluate` and each experiment's status from its verdict counts
+(:func:`hmas.report.verdicts.status`);
 ``summary.json`` holds every row and, per experiment, ``{status, counts}``. The HTML page is
 self-contained: figures are embedded as data URIs, the style sheet is inline, Markdown in texts
 and notes is rendered (links only to anchors inside the page), the errata entries that rows link
@@ -30,6 +31,7 @@ import hmas
 from hmas import __version__
 from hmas.errors import InvalidConfigError
 from hmas.report import verdicts as _v
+from hmas.report.experiments import section as experiment_section
 from hmas.report.types import Row
 from hmas.report.verdicts import Verdict, evaluate
 from hmas.scenarios.comparison import Comparison, Section
@@ -171,27 +173,26 @@ def collect(out: Path) -> list[ExperimentReport]:
             problem = (f"results are stored but the experiment module is unavailable here "
                        f"({avail.get(name, 'not registered')}), so its table cannot be built")
         else:
-            exp = get_experiment(name)
-            if exp.report is None:
-                section = Section(name, exp.title, text="(this experiment has no report yet)")
+            try:
+                section = experiment_section(name, dict(results), sub)
+            except Exception as err:  # noqa: BLE001 - the rest of the report still builds
+                problem = f"its report function raised {type(err).__name__}: {err}"
+                (sub / "report_error.txt").write_text(traceback.format_exc())
             else:
-                try:
-                    section = exp.report(dict(results), sub)
-                except Exception as err:  # noqa: BLE001 - the rest of the report still builds
-                    problem = f"its report function raised {type(err).__name__}: {err}"
-                    (sub / "report_error.txt").write_text(traceback.format_exc())
+                if section is None:
+                    section = Section(name, get_experiment(name).title,
+                                      text="(this experiment has no report yet)")
+                elif not isinstance(section, Section):
+                    problem = (f"its report function returned {type(section).__name__}, "
+                               "not a hmas.report.comparison.Section")
+                    section = None
                 else:
-                    if not isinstance(section, Section):
-                        problem = (f"its report function returned {type(section).__name__}, "
-                                   "not a hmas.scenarios.comparison.Section")
+                    bad = [type(r).__name__ for r in section.rows
+                           if not isinstance(r, (Comparison, Row))]
+                    if bad:
+                        problem = (f"its report function returned rows that are not "
+                                   f"Comparison rows ({', '.join(sorted(set(bad)))})")
                         section = None
-                    else:
-                        bad = [type(r).__name__ for r in section.rows
-                               if not isinstance(r, (Comparison, Row))]
-                        if bad:
-                            problem = (f"its report function returned rows that are not "
-                                       f"Comparison rows ({', '.join(sorted(set(bad)))})")
-                            section = None
         reports.append(ExperimentReport(name, st, section, meta, problem, readable))
     return reports
 

@@ -12,6 +12,7 @@ from hmas.scenarios.registry import (
     register_config,
     unregister,
     validate_config,
+    write_results,
 )
 
 __all__ = [
@@ -26,4 +27,5 @@ __all__ = [
     "register_config",
     "unregister",
     "validate_config",
+    "write_results",
 ]

@@ -49,11 +49,8 @@ from __future__ import annotations
 
 import math
 import re
-import sys
 from dataclasses import dataclass, field
 from decimal import Decimal, InvalidOperation
-from functools import cache
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -61,11 +58,7 @@ from hmas.campaign.stats import ClaimTest, one_sample_test, paired_test
 from hmas.campaign.stats import is_finite as _finite
 from hmas.campaign.stats import is_real as _is_real
 from hmas.errors import InvalidInputError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from hmas.scenarios.reference import thesis_values
 
 __all__ = ["VERDICTS", "KINDS", "TOLERANCE_KINDS", "UNCOUNTED_KINDS", "Tolerance", "ClaimTest",
            "Comparison", "Section", "paired_test", "one_sample_test", "printed_step",
@@ -188,24 +181,6 @@ def printed_step(printed: str | float | int) -> float:
     if not d.is_finite():
         raise InvalidInputError(f"not a finite printed number: {printed!r}")
     return float(Decimal(1).scaleb(d.as_tuple().exponent))
-
-
-@cache
-def _reference() -> dict:
-    return tomllib.loads((resources.files("hmas") / "data" / "thesis_reference.toml")
-                         .read_text(encoding="utf-8"))
-
-
-def thesis_values(experiment: str) -> dict:
-    """The thesis reference values of ``experiment`` as printed (``hmas/data/
-    thesis_reference.toml``: strings keep the printed digits, ``"-"`` a cell printed '-'; each
-    table there cites its table or figure of the thesis). A fresh copy on every call."""
-    import copy
-
-    if experiment not in _reference():
-        raise InvalidInputError(f"no thesis reference values for {experiment!r}; accepted: "
-                                f"{', '.join(_reference())}")
-    return copy.deepcopy(_reference()[experiment])
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,15 @@ Contract of an experiment
 -------------------------
 ``run(ctx: ExperimentContext) -> dict``
     Runs the experiment (through :func:`hmas.campaign.run_campaign` for Monte Carlo parts),
-    writes ``ctx.out / "results.json"`` and its figures under ``ctx.out``, returns the
-    results dict (the same content as ``results.json``).
-``report(results: dict, out: Path) -> hmas.report.Section``
-    Builds the report section (thesis vs. this run) from stored results only.
+    writes ``ctx.out / "results.json"`` (and any trace files the figures read, e.g.
+    ``traces.json``) and returns the results dict (the same content as ``results.json``).
+    It draws nothing: the figures and the comparison rows of the registered experiments are
+    the presentation layer's (:mod:`hmas.report.experiments`), drawn by ``hmas reproduce``
+    from the stored files after ``run`` returned, so a figure that fails never loses the
+    results.
+``report(results: dict, out: Path) -> hmas.report.comparison.Section`` (optional)
+    For an experiment without a presenter in :mod:`hmas.report.experiments` (a user's own, a
+    toy in a test): builds its report section from stored results only.
 ``defaults`` / ``quick``
     Default configuration (key -> value; the types of the defaults are the accepted types)
     and the overrides applied by ``--quick``. Floats (and the numbers of lists whose defaults
@@ -20,11 +25,14 @@ Contract of an experiment
     Checks of values (ranges, choices) on the merged configuration; raises
     :class:`~hmas.errors.InvalidConfigError` naming the key and the accepted values. It runs
     before anything is created, so ``hmas reproduce`` stops with exit code 2.
+``results_indent``
+    JSON indent of ``results.json`` (kept when ``hmas reproduce`` adds the figure names).
 
 Most experiments are registered with :func:`register_config`: the settings are one frozen
 dataclass (defaults and checks derived from it), and ``run`` is either given or built by
-:func:`config_run` from ``compute(cfg, ctx) -> results`` and ``figures(cfg, results, out)``
-(check, compute, draw, write ``results.json``).
+:func:`config_run` from ``compute(cfg, ctx) -> results`` (check, compute, write
+``results.json`` with :func:`write_results`). A user's experiment without a presenter may also
+give ``figures(cfg, results, out)`` there; its figures are then drawn inside ``run``.
 
 Failed runs
 -----------
@@ -57,6 +65,7 @@ __all__ = [
     "register",
     "register_config",
     "config_run",
+    "write_results",
     "unregister",
     "get_experiment",
     "available_experiments",
@@ -114,6 +123,7 @@ class Experiment:
     quick: Mapping[str, Any] = field(default_factory=dict)
     chapter: str = ""
     check: Callable[[dict], None] | None = None
+    results_indent: int = 2
 
 
 _REGISTRY: dict[str, Experiment] = {}
@@ -140,9 +150,10 @@ def register_config(name: str, title: str, config_cls: type, *,
     dialect of :mod:`hmas.scenarios.config`): its defaults are the dataclass' defaults and a
     configuration is checked by :func:`hmas.scenarios.config.from_mapping`.
 
-    Give either ``run`` (the whole :class:`Experiment` ``run``) or ``compute`` (and optionally
-    ``figures``) for the usual shape, :func:`config_run`: check, compute, draw, write
-    ``results.json`` with ``indent``.
+    Give either ``run`` (the whole :class:`Experiment` ``run``) or ``compute`` (and, for an
+    experiment without a presenter in :mod:`hmas.report.experiments`, optionally ``figures``)
+    for the usual shape, :func:`config_run`: check, compute, (draw,) write ``results.json``
+    with JSON indent ``indent`` (also the entry's ``results_indent``).
 
     Returns
     -------
@@ -157,7 +168,8 @@ def register_config(name: str, title: str, config_cls: type, *,
         run = config_run(config_cls, name, compute, figures, indent)
     return register(Experiment(
         name=name, title=title, run=run, report=report, defaults=to_dict(config_cls()),
-        quick=quick, chapter=chapter, check=lambda c: from_mapping(config_cls, c, name)))
+        quick=quick, chapter=chapter, check=lambda c: from_mapping(config_cls, c, name),
+        results_indent=indent))
 
 
 def config_run(config_cls: type, name: str, compute: Callable[[Any, ExperimentContext], dict],
@@ -166,14 +178,13 @@ def config_run(config_cls: type, name: str, compute: Callable[[Any, ExperimentCo
     """The ``run`` of an experiment of the usual shape.
 
     The returned ``run(ctx)`` checks ``ctx.config`` into ``cfg = config_cls(...)``
-    (:func:`hmas.scenarios.config.from_mapping`), calls ``results = compute(cfg, ctx)``, then
-    ``figures(cfg, results, ctx.out)`` (a list of the written files; their names are stored as
-    ``results["figures"]``, ``[]`` without ``figures``), writes ``ctx.out / "results.json"``
-    (:func:`hmas.campaign.store.to_jsonable`, JSON indent ``indent``) and returns the results.
+    (:func:`hmas.scenarios.config.from_mapping`), calls ``results = compute(cfg, ctx)``, sets
+    ``results["figures"]`` (``[]``; with ``figures``, the names of the files that
+    ``figures(cfg, results, ctx.out)`` returns), writes ``ctx.out / "results.json"``
+    (:func:`write_results`, JSON indent ``indent``) and returns the results. The figures of an
+    experiment with a presenter are drawn later by ``hmas reproduce``
+    (:func:`hmas.report.experiments.draw_figures`), which fills ``results["figures"]``.
     """
-    import json
-
-    from hmas.campaign.store import to_jsonable
     from hmas.scenarios.config import from_mapping
 
     def run(ctx: ExperimentContext) -> dict:
@@ -181,11 +192,55 @@ def config_run(config_cls: type, name: str, compute: Callable[[Any, ExperimentCo
         results = compute(cfg, ctx)
         results["figures"] = [Path(f).name for f in figures(cfg, results, ctx.out)] \
             if figures is not None else []
-        results = to_jsonable(results)
-        (ctx.out / "results.json").write_text(json.dumps(results, indent=indent))
-        return results
+        return write_results(ctx.out, results, indent)
 
     return run
+
+
+def write_results(out: Path, results: Mapping[str, Any], indent: int = 2,
+                  name: str = "results.json") -> dict:
+    """Write ``results`` as JSON to ``out / name`` atomically and return what was written.
+
+    The text goes to a temporary file beside it, which is flushed and renamed over the old
+    file (:func:`os.replace`): a reader never sees a half-written file and a crash keeps the
+    previous one.
+
+    Parameters
+    ----------
+    out : Path
+        Folder of the experiment (exists).
+    results : Mapping
+        The results; converted with :func:`hmas.campaign.store.to_jsonable` (numpy values to
+        Python, NaN to null).
+    indent : int
+        JSON indent.
+    name : str
+        File name inside ``out``.
+
+    Returns
+    -------
+    dict
+        The JSON-able results (as stored).
+    """
+    import json
+    import os
+
+    from hmas.campaign.store import to_jsonable
+
+    data = to_jsonable(dict(results))
+    text = json.dumps(data, indent=indent)
+    path = Path(out) / name
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return data
 
 
 def unregister(name: str) -> None:
