@@ -130,3 +130,40 @@ def test_active_mask_is_one_object_until_a_world_stops():
     for act, copy in seen:
         np.testing.assert_array_equal(act, copy)  # never modified after it was handed out
     np.testing.assert_array_equal(seen[0][1], [True, True, True])
+
+
+def test_pending_delayed_stop_is_dropped_when_the_world_diverges_first():
+    """A world whose delayed terminal event fired and which then diverges before the delay
+    is over no longer counts as pending (the due-stop check stops running for the others),
+    and both worlds still equal their one-world runs."""
+    from hmas.sim.engine import BatchSimulation
+
+    def big(t, x, sig):
+        v = np.abs(x[..., 0]) > 100.0
+        return v if v.ndim else bool(v)
+
+    def parts(a):
+        plant = OdePlant(_dyn, 0.5, 0.01, method="euler",
+                         post=lambda x: np.where(np.abs(x) > 1e6, np.inf, x))
+        return plant, _Meas(), _Gain(a), [Event("big", big, delay=2.0)]
+
+    a = np.array([[-6.0], [0.6]])  # world 0 grows past 100 then diverges within 2 s
+    x0 = np.array([[1.0], [1.0]])
+    plant, meas, ctl, events = parts(a)
+    sim = BatchSimulation(plant, x0, stages=[meas], controllers=[ctl], events=events)
+    pending_seen = False
+    while sim.k < 400 and sim.tick():
+        pending_seen |= sim._n_pending == 1
+        if sim.done[0]:
+            break
+    assert pending_seen and sim.reason[0] == "divergence"
+    assert sim._n_pending == 0 and np.isnan(sim._stop_at).all()
+    bres = sim.run(4.0)
+    assert bres.stop_reason == ["divergence", "timeout"]
+    for b in range(2):
+        one = simulate(*parts(a[b])[:1], x0[b], 4.0, stages=[parts(a[b])[1]],
+                       controllers=[parts(a[b])[2]], events=parts(a[b])[3])
+        w = bres.world(b)
+        assert (w.steps, w.stop_reason) == (one.steps, one.stop_reason)
+        assert [n for _, n, _ in w.events] == [n for _, n, _ in one.events]
+        np.testing.assert_array_equal(w.x, one.x)

@@ -631,6 +631,9 @@ class BatchSimulation:
         return self.t0 + self.k * self.dt
 
     def _stop(self, mask: np.ndarray, reason: Any, t: float) -> None:
+        """Stop the running worlds of ``mask`` with ``reason`` (a string, or per world). A
+        stopped world's pending delayed stop is dropped (whatever stopped it: the due stop
+        itself, divergence, timeout), so ``_n_pending`` counts running worlds only."""
         new = np.flatnonzero(mask & ~self.done)
         for b in new:
             self.reason[b] = reason if isinstance(reason, str) else reason[b]
@@ -639,6 +642,10 @@ class BatchSimulation:
             self.done[new] = True
             self._act = ~self.done
             self._n_act -= len(new)
+            if self._n_pending:
+                pend = new[~np.isnan(self._stop_at[new])]
+                self._n_pending -= len(pend)
+                self._stop_at[pend] = np.nan
 
     def _sample(self, t: float, with_controllers: bool) -> None:
         act = self._act
@@ -693,8 +700,7 @@ class BatchSimulation:
         if self._n_pending:
             due = act & ~np.isnan(self._stop_at) & (t >= self._stop_at - 1e-12)
             if due.any():
-                self._n_pending -= int(np.count_nonzero(due & ~self.done))
-                self._stop(due, self._pending, t)
+                self._stop(due, self._pending, t)  # drops their pending stops
 
     def tick(self) -> bool:
         """One tick of every running world; False once every world has stopped."""
