@@ -10,42 +10,63 @@ import json
 
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
+from hmas.scenarios.formation_autonomous.figures import figures
 from hmas.scenarios.formation_autonomous.rows import report
 from hmas.scenarios.formation_autonomous.run import run_experiment, run_one
 from hmas.scenarios.registry import ExperimentContext, register_config
 
-__all__ = ["AutonomousConfig", "QUICK", "check", "report", "run", "run_one"]
+__all__ = ["AutonomousConfig", "QUICK", "SCENARIO_KEYS", "check", "compute", "report", "run",
+           "run_one", "traces"]
+
+SCENARIO_KEYS = ("horizon", "dt", "threshold_deg", "k_c", "init_half_width", "yaw0_deg",
+                 "min_separation", "iterations", "anchors", "k_d")
+"""Settings of one closed loop (the ``scenario`` of :func:`.run.simulate_one`)."""
 
 
-def run(ctx: ExperimentContext) -> dict:
+def compute(c: AutonomousConfig, ctx: ExperimentContext) -> dict:
     """Check that the network can localize, run the three modes per noise level and the
-    team-size study (7 and 20 agents), write ``results.json`` and the figures."""
+    team-size study (7 and 20 agents); write ``traces.json`` (run 0 of ``true`` and
+    ``estimated`` at the largest noise, for the figures) and return the results (without
+    ``figures``)."""
     from hmas.campaign.store import to_jsonable
-    from hmas.scenarios.formation_autonomous.figures import figures, scale_figure
     from hmas.scenarios.formation_autonomous.run import check_localizable, run_scale_study
 
-    c = check(ctx.config)
     seed = int(ctx.seed)
     loc = check_localizable(c)  # NotRigidError: nothing runs on a graph that cannot localize
     metrics = run_experiment(c, seed, ctx.out / "campaign.db", ctx.campaign)
     cfg = to_dict(c)
     results = {"runs": c.runs, "seed": seed, "config": cfg, "localizability": loc,
                "metrics": metrics}
-    scen = {k: cfg[k] for k in ("horizon", "dt", "threshold_deg", "k_c", "init_half_width",
-                                "yaw0_deg", "min_separation", "iterations", "anchors", "k_d")}
     results["scale_study"] = run_scale_study(c, seed, ctx.out / "campaign.db", ctx.campaign)
-    results["figures"] = figures(ctx.out, scen, float(c.sigma_deg[-1]), seed)
-    results["figures"] += scale_figure(ctx.out, results["scale_study"],
-                                       float(c.scale_sigma_deg))
-    (ctx.out / "results.json").write_text(json.dumps(to_jsonable(results), indent=2))
+    (ctx.out / "traces.json").write_text(json.dumps(to_jsonable(traces(cfg, seed))))
     return results
+
+
+def traces(cfg: dict, seed: int) -> dict:
+    """Run 0 (seed ``derive_seed(seed, 0, 0)``) of modes ``true`` and ``estimated`` at the
+    largest ``sigma_deg`` of the configuration ``cfg``: per mode ``alpha`` [rad] per step and
+    ``loc_error_m`` (max ‖p̂ - p‖ [m] per step; ``None`` without a localizer)."""
+    from hmas.campaign import derive_seed
+    from hmas.scenarios.formation_autonomous.run import simulate_one
+
+    scen, sigma = {k: cfg[k] for k in SCENARIO_KEYS}, float(cfg["sigma_deg"][-1])
+    out: dict = {"seed": derive_seed(seed, 0, 0), "sigma_deg": sigma}
+    for mode in ("true", "estimated"):
+        res, loc = simulate_one({"mode": mode, "sigma_deg": sigma, "scenario": scen},
+                                out["seed"])
+        out[mode] = {"alpha": res.alpha, "loc_error_m": None if loc is None else loc.errors}
+    return out
 
 
 EXPERIMENT = register_config(
     "formation_autonomous",
     "Self-localized bearing formation control vs true-state SA (extension of ch. 2)",
-    AutonomousConfig, run=run, report=report, quick=QUICK, chapter="2")
+    AutonomousConfig, compute=compute, figures=figures, report=report, quick=QUICK,
+    chapter="2")
 check = EXPERIMENT.check
 """``check(config) -> AutonomousConfig``: the registry entry's check of a
 ``[formation_autonomous]`` table (:func:`hmas.scenarios.config.from_mapping` of
 :class:`AutonomousConfig`); raises :class:`~hmas.errors.InvalidConfigError`."""
+run = EXPERIMENT.run
+"""``run(ctx) -> results``: the registry entry's ``run`` (check, :func:`compute`, figures,
+``results.json``)."""

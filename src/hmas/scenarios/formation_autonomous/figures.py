@@ -1,33 +1,41 @@
-"""Figure of ``formation_autonomous``: α(t) and the localization error of one paired run."""
+"""Figures of ``formation_autonomous`` from its stored files: α(t) and the localization error
+of one paired run (``traces.json``), the team-size study (``results.json``)."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
-from hmas.campaign import derive_seed
-
-__all__ = ["figures", "scale_figure"]
+__all__ = ["alpha_figure", "figures", "scale_figure"]
 
 
-def figures(out: Path, scenario: dict, sigma_deg: float, seed: int) -> list[str]:
-    """Write ``alpha.png`` (run 0 of both modes at noise ``sigma_deg``) into ``out``."""
+def figures(cfg, results: dict, out: Path) -> list[str]:
+    """Write ``alpha.png`` (:func:`alpha_figure`, from ``out / "traces.json"``) and
+    ``scale.png`` (:func:`scale_figure`) into ``out``; their names (``cfg`` is not needed:
+    everything is read from the stored results)."""
+    traces = json.loads((out / "traces.json").read_text())
+    c = results["config"]
+    return (alpha_figure(out, traces, c["dt"], c["threshold_deg"])
+            + scale_figure(out, results["scale_study"], float(c["scale_sigma_deg"])))
+
+
+def alpha_figure(out: Path, traces: dict, dt: float, threshold_deg: float) -> list[str]:
+    """Write ``alpha.png``: α(t) of the stored run 0 of both modes and the self-localization
+    error of the ``estimated`` one (``traces``: the experiment's ``traces.json``; ``dt`` [s],
+    ``threshold_deg`` [deg] of the configuration)."""
     import matplotlib.pyplot as plt
 
-    from hmas.scenarios.formation_autonomous.run import simulate_one
-
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(9, 3.4))
-    s0 = derive_seed(seed, 0, 0)
     for mode in ("true", "estimated"):
-        res, loc = simulate_one({"mode": mode, "sigma_deg": sigma_deg, "scenario": scenario},
-                                s0)
-        t = np.arange(len(res.alpha)) * scenario["dt"]
-        ax.semilogy(t, np.degrees(np.maximum(res.alpha, 1e-12)), label=f"SA, {mode} distances")
-        if loc is not None:
-            ax2.semilogy(np.arange(len(loc.errors)) * scenario["dt"], loc.errors)
-    ax.axhline(scenario["threshold_deg"], color="k", lw=0.6, ls="--")
-    ax.set(xlabel="t [s]", ylabel="α [deg]", title=f"σ = {sigma_deg:g}°")
+        alpha, err = np.asarray(traces[mode]["alpha"]), traces[mode]["loc_error_m"]
+        t = np.arange(len(alpha)) * dt
+        ax.semilogy(t, np.degrees(np.maximum(alpha, 1e-12)), label=f"SA, {mode} distances")
+        if err is not None:
+            ax2.semilogy(np.arange(len(err)) * dt, err)
+    ax.axhline(threshold_deg, color="k", lw=0.6, ls="--")
+    ax.set(xlabel="t [s]", ylabel="α [deg]", title=f"σ = {traces['sigma_deg']:g}°")
     ax.legend()
     ax2.set(xlabel="t [s]", ylabel="max ‖p̂ - p‖ [m]", title="self-localization error")
     fig.tight_layout()
