@@ -16,11 +16,13 @@ import pytest
 
 from hmas.campaign import CampaignOptions, run_campaign
 from hmas.control.formation.tuning import tune_gain, tune_in_stages
+from hmas.report.comparison import Section
+from hmas.report.experiments import draw_figures
+from hmas.report.experiments.formation import section
 from hmas.report.verdicts import VERDICTS, evaluate
 from hmas.rigidity import load_framework
-from hmas.scenarios.comparison import Section
 from hmas.scenarios.config import to_dict
-from hmas.scenarios.formation import FormationConfig, report, run, run_config, run_one
+from hmas.scenarios.formation import FormationConfig, run, run_config, run_one
 from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
 from hmas.sim.systems.formation import sample_start, thesis_edges, thesis_team
 
@@ -169,15 +171,18 @@ def test_golden_regression(tmp_path):
 
 
 def test_experiment_end_to_end_small(tmp_path):
-    """`run` + `report` at a tiny size: results.json shaped as the issue asks, figures exist,
-    report rows carry valid verdicts (numbers come from the stored results)."""
+    """`run`, then the presenter's figures and section at a tiny size: results.json shaped as
+    the issue asks, figures drawn from the stored files, rows with valid verdicts."""
     exp = get_experiment("formation")
     cfg = validate_config(exp.defaults, {"runs": 3, "n_cal": 0, "horizon": 100.0,
                                          "max_iter": 3, "figure_runs": 1}, "test")
     ctx = ExperimentContext(out=tmp_path, config=cfg, seed=5, quick=True,
                             campaign=CampaignOptions(backend="serial", progress=False))
-    res = run(ctx)
+    assert run(ctx)["figures"] == []  # run draws nothing
+    names = draw_figures("formation", tmp_path)
     stored = json.loads((tmp_path / "results.json").read_text())
+    assert stored["figures"] == names == ["fig2_6_trajectories.png", "fig2_7_ecdf.png",
+                                          "alpha_runs.png"]
     assert stored["runs"] == 3 and stored["seed"] == 5
     assert all(r["infinitesimally_rigid"] for r in stored["rigidity"].values())
     for test, key in (("same_effort", "E_s"), ("same_settling", "t_s")):
@@ -188,12 +193,12 @@ def test_experiment_end_to_end_small(tmp_path):
                       "gain"):
                 assert k in t[ctl], (test, ctl, k)
         assert "t_s_mean_uav" in t["MA"] and "t_s_mean_ugv" in t["MA"]
-    for f in res["figures"]:
+    for f in names:
         assert (tmp_path / f).stat().st_size > 1000
     traces = json.loads((tmp_path / "traces.json").read_text())
     assert np.asarray(traces["SA"]["positions"]).shape[1:] == (7, 3)
     assert 1 < len(traces["MA"]["t"]) <= 200  # decimated for hmas media
-    sec = report(stored, tmp_path)
+    sec = section(stored, tmp_path)
     assert isinstance(sec, Section) and len(sec.rows) >= 10
     assert all(evaluate(r).verdict in VERDICTS for r in sec.rows)
     claims = [r for r in sec.rows if r.kind == "claim"]

@@ -303,7 +303,8 @@ def _results_dir() -> Path:
 
 
 def _declared_rows(name: str, tmp_path: Path) -> tuple[list, dict]:
-    from hmas.scenarios.registry import available_experiments, get_experiment
+    from hmas.report.experiments import section as experiment_section
+    from hmas.scenarios.registry import available_experiments
 
     base = _results_dir()
     path = base / name / "results.json" if (base / name).is_dir() else base / f"{name}.json"
@@ -313,9 +314,8 @@ def _declared_rows(name: str, tmp_path: Path) -> tuple[list, dict]:
     if available_experiments().get(name) != "ok":
         pytest.skip(f"{name}: experiment not available here ({available_experiments()[name]})")
     results = json.loads(path.read_text())
-    exp = get_experiment(name)
     try:
-        section = exp.report(results, tmp_path)
+        section = experiment_section(name, results, tmp_path)
     except Exception as err:  # noqa: BLE001 - say what to do
         pytest.fail(f"{name}: its report function cannot read the stored quick results "
                     f"{path} ({type(err).__name__}: {err}); if the results format changed, "

@@ -197,7 +197,7 @@ def config_run(config_cls: type, name: str, compute: Callable[[Any, ExperimentCo
     return run
 
 
-def write_results(out: Path, results: Mapping[str, Any], indent: int = 2,
+def write_results(out: Path, results: Mapping[str, Any], indent: int | None = 2,
                   name: str = "results.json") -> dict:
     """Write ``results`` as JSON to ``out / name`` atomically and return what was written.
 
@@ -212,8 +212,8 @@ def write_results(out: Path, results: Mapping[str, Any], indent: int = 2,
     results : Mapping
         The results; converted with :func:`hmas.campaign.store.to_jsonable` (numpy values to
         Python, NaN to null).
-    indent : int
-        JSON indent.
+    indent : int or None
+        JSON indent (None: one line).
     name : str
         File name inside ``out``.
 

@@ -34,6 +34,7 @@ from hmas.scenarios.registry import get_experiment, write_results
 __all__ = ["PRESENTER_MODULES", "presenter", "draw_figures", "section"]
 
 PRESENTER_MODULES: dict[str, str] = {
+    "formation": "hmas.report.experiments.formation",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""
 

@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from hmas.campaign.stats import as_floats, ratio_se
-from hmas.scenarios import comparison as cmp
-from hmas.scenarios.comparison import Comparison, Section, Tolerance
+from hmas.report import comparison as cmp
+from hmas.report.comparison import Comparison, Section, Tolerance
+from hmas.scenarios.formation import THESIS
 
-__all__ = ["THESIS", "ALPHA", "report", "rows"]
+__all__ = ["ALPHA", "section", "rows"]
 
-THESIS = cmp.thesis_values("formation")  # Table 2.1 (averages over N = 100 runs)
 ALPHA = 0.05
 """Significance level of every claim."""
 
@@ -120,7 +120,7 @@ def rows(results: dict) -> list[Comparison]:
     return out
 
 
-def report(results: dict, out: Path) -> Section:
+def section(results: dict, out: Path) -> Section:
     """Table 2.1 and the claims of §2.5.2 beside this run (from stored results only)."""
     cfg = results["config"]
     text = ("SA (2.13) vs the hierarchical MA baseline on a 4-UGV / 3-UAV formation, bearing "
