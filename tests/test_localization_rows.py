@@ -7,10 +7,10 @@ import copy
 
 import pytest
 
+from hmas.report.experiments.localization.rows import rows
 from hmas.report.verdicts import evaluate
 from hmas.scenarios.config import from_mapping
 from hmas.scenarios.localization import LocalizationConfig, compute
-from hmas.scenarios.localization.rows import rows
 
 
 @pytest.fixture(scope="module")
@@ -105,9 +105,9 @@ def test_every_se_row_leaves_reproduced_5_se_away(results):
 
 
 def test_report_text_states_the_configured_noise(results, tmp_path):
-    from hmas.scenarios.localization.rows import report
+    from hmas.report.experiments.localization import section
 
-    assert "σ = 1° (Σ_v̄ = (π/180)² I" in report(results, tmp_path).text
+    assert "σ = 1° (Σ_v̄ = (π/180)² I" in section(results, tmp_path).text
     res = copy.deepcopy(results)
     res["config"]["sigma_deg"] = 2.5
-    assert "σ = 2.5° (Σ_v̄ = (2.5π/180)² I" in report(res, tmp_path).text
+    assert "σ = 2.5° (Σ_v̄ = (2.5π/180)² I" in section(res, tmp_path).text

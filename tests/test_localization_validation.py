@@ -10,8 +10,10 @@ import pytest
 from hmas.bench.bench_localization import benchmark_data, scipy_localize
 from hmas.campaign.runner import CampaignOptions
 from hmas.estimation.localization import localize_batch
-from hmas.scenarios.localization import DEFAULTS, QUICK, report, run_experiment, run_validation
-from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
+from hmas.report.experiments import draw_figures
+from hmas.report.experiments.localization import section
+from hmas.scenarios.localization import DEFAULTS, QUICK, run_experiment, run_validation
+from hmas.scenarios.registry import ExperimentContext, validate_config
 
 SIGMA = np.pi / 180.0
 SEED = 2024  # the default seed of `hmas reproduce`
@@ -97,13 +99,15 @@ def test_batched_path_matches_scipy_least_squares():
 
 
 def test_experiment_quick_run_writes_results_and_report(tmp_path):
-    exp = get_experiment("localization")
     cfg = validate_config(DEFAULTS, QUICK, "quick")
     cfg = validate_config(cfg, {"runs": 100, "active_sensing": {"duration": 5.0}}, "test")
     ctx = ExperimentContext(out=tmp_path, config=cfg, seed=3, quick=True,
                             campaign=CampaignOptions())
     res = run_experiment(ctx)
+    assert res["figures"] == [] and not list(tmp_path.glob("*.png"))  # run draws nothing
+    names = draw_figures("localization", tmp_path)  # from the stored files
     stored = json.loads((tmp_path / "results.json").read_text())
+    assert stored["figures"] == names and {**stored, "figures": []} == res
     assert stored["trials"] == 100 and stored["seed"] == 3
     for name in ("S_a", "S_b", "S_c"):
         s = stored["scenarios"][name]
@@ -119,10 +123,10 @@ def test_experiment_quick_run_writes_results_and_report(tmp_path):
               "fig3_5_trajectories.png"):
         assert (tmp_path / f).is_file()
     assert stored["config"]["runs"] == 100
-    sec = exp.report(stored, tmp_path)
+    sec = section(stored, tmp_path)
     assert sec.rows and len(sec.figures) == 4
     # the report is built from stored results only: same rows from the returned dict
-    assert [r.ours for r in report(res, tmp_path).rows] == [r.ours for r in sec.rows]
+    assert [r.ours for r in section(res, tmp_path).rows] == [r.ours for r in sec.rows]
 
 
 def test_reference_numbers_at_N_20000():

@@ -35,6 +35,7 @@ __all__ = ["PRESENTER_MODULES", "presenter", "draw_figures", "section"]
 
 PRESENTER_MODULES: dict[str, str] = {
     "formation": "hmas.report.experiments.formation",
+    "localization": "hmas.report.experiments.localization",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""
 

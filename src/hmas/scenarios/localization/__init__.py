@@ -1,6 +1,7 @@
 """Experiment "localization": thesis §3.5, bearing-only target localization and active sensing.
 
-Parts: :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`. For your own seekers use
+Parts: :mod:`.config`, :mod:`.run`; its figures and comparison rows are
+:mod:`hmas.report.experiments.localization`'s. For your own seekers use
 :class:`hmas.sim.systems.active_sensing.SeekerTeam`; this package only reproduces the thesis.
 """
 
@@ -12,7 +13,6 @@ from hmas.scenarios.localization.config import (
     ActiveSensingSettings,
     LocalizationConfig,
 )
-from hmas.scenarios.localization.rows import report
 from hmas.scenarios.localization.run import (
     active_traces,
     compute,
@@ -23,10 +23,10 @@ from hmas.scenarios.registry import register_config
 
 __all__ = ["SCENARIOS", "STREAM", "TARGET", "QUICK", "DEFAULTS", "ActiveSensingSettings",
            "LocalizationConfig", "run_validation", "active_traces", "compute",
-           "run_experiment", "report"]
+           "run_experiment"]
 
 EXPERIMENT = register_config(
     "localization", "Ch. 3: bearing-only target localization and active sensing",
-    LocalizationConfig, run=run_experiment, report=report, quick=QUICK, chapter="3")
+    LocalizationConfig, run=run_experiment, report=None, quick=QUICK, chapter="3")
 DEFAULTS = EXPERIMENT.defaults
 """Default ``[localization]`` table (the registry defaults)."""

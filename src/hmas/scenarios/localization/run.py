@@ -7,17 +7,16 @@ report's claims. Active sensing (Fig. 3.4, 3.5) from S_a on the engine, seed ind
 
 from __future__ import annotations
 
-import json
 import time
 
 import numpy as np
 
 from hmas.campaign.seeds import derive_seed
+from hmas.campaign.stats import one_sample_test
 from hmas.campaign.store import to_jsonable
-from hmas.scenarios.comparison import one_sample_test
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.localization.config import SCENARIOS, STREAM, TARGET, LocalizationConfig
-from hmas.scenarios.registry import ExperimentContext
+from hmas.scenarios.registry import ExperimentContext, write_results
 from hmas.sim.systems import active_sensing as sensing
 
 __all__ = ["ALPHA", "run_validation", "run_active", "active_traces",
@@ -118,14 +117,12 @@ def compute(cfg: LocalizationConfig, seed: int) -> tuple[dict, sensing.ActiveSen
 
 
 def run_experiment(ctx: ExperimentContext) -> dict:
-    """Registry ``run``: check the configuration, compute, write ``results.json``,
-    ``traces.json`` (:func:`active_traces`) and the figures into ``ctx.out``."""
-    from hmas.scenarios.localization.figures import figures
-
+    """Registry ``run``: check the configuration, compute, write ``traces.json``
+    (:func:`active_traces`) and ``results.json`` (``figures`` empty: ``hmas reproduce`` draws
+    them from these files, :mod:`hmas.report.experiments.localization`) into ``ctx.out``."""
     cfg = from_mapping(LocalizationConfig, ctx.config, "localization")
     results, act = compute(cfg, ctx.seed)
-    results["figures"] = figures(ctx.out, results["scenarios"], act)
-    (ctx.out / "traces.json").write_text(json.dumps(to_jsonable(
-        active_traces(act, results["sigma_rad"]))))
-    (ctx.out / "results.json").write_text(json.dumps(results, indent=2))
-    return results
+    results["figures"] = []
+    write_results(ctx.out, active_traces(act, results["sigma_rad"]), indent=None,
+                  name="traces.json")
+    return write_results(ctx.out, results, indent=2)

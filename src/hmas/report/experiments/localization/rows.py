@@ -7,12 +7,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.scenarios import comparison as cmp
-from hmas.scenarios.comparison import ClaimTest, Section, Tolerance
+from hmas.report import comparison as cmp
+from hmas.report.comparison import ClaimTest, Section, Tolerance
+from hmas.scenarios.reference import thesis_values
 
-__all__ = ["THESIS", "rows", "report"]
+__all__ = ["THESIS", "rows", "section"]
 
-_REF = cmp.thesis_values("localization")
+_REF = thesis_values("localization")
 THESIS = _REF["scenarios"]  # as printed in Fig. 3.2 (text of §3.5.1-3.5.2)
 _T = _REF["other"]
 _QTY = {"theta_M": ("θ_M (3.26)", "rad"), "J": ("J = det Σ⁻¹ (3.24) at p_t", "1/m⁶"),
@@ -128,8 +129,8 @@ def rows(results: dict) -> list:
     return out
 
 
-def report(results: dict, out: Path) -> Section:
-    """Registry ``report``: the chapter-3 section, from ``results.json`` only."""
+def section(results: dict, out: Path) -> Section:
+    """The chapter-3 section, from ``results.json`` only."""
     N, sd = results["trials"], results["config"]["sigma_deg"]
     rad = "π/180" if sd == 1 else f"{sd:g}π/180"
     return Section(
