@@ -8,17 +8,13 @@ import pytest
 pytest.importorskip("casadi")
 
 from hmas.errors import InvalidConfigError  # noqa: E402
+from hmas.report.experiments import draw_figures  # noqa: E402
+from hmas.report.experiments.tilting import THESIS_4_4  # noqa: E402
+from hmas.report.experiments.tilting import section as report  # noqa: E402
 from hmas.report.verdicts import evaluate  # noqa: E402
 from hmas.scenarios.config import from_mapping  # noqa: E402
 from hmas.scenarios.registry import validate_config  # noqa: E402
-from hmas.scenarios.tilting import (  # noqa: E402
-    DEFAULTS,
-    QUICK,
-    THESIS_4_4,
-    TiltingConfig,
-    cells,
-    report,
-)
+from hmas.scenarios.tilting import DEFAULTS, QUICK, TiltingConfig, cells  # noqa: E402
 
 
 def _cfg(**kw) -> TiltingConfig:
@@ -186,7 +182,8 @@ def test_tiny_run_with_both_variants_writes_compatible_results(tmp_path):
                           "tilting")
     ctx = ExperimentContext(out=tmp_path, config=cfg, seed=3, quick=False,
                             campaign=CampaignOptions(backend="serial", progress=False))
-    run(ctx)
+    assert run(ctx)["figures"] == []  # drawn from the stored files afterwards
+    draw_figures("tilting", tmp_path, indent=1)
     st = json.loads((tmp_path / "results.json").read_text())
     assert st["variant"] == "physical" and st["variants_run"] == ["physical", "thesis"]
     assert set(st["variants"]) == {"thesis"}

@@ -36,6 +36,7 @@ __all__ = ["PRESENTER_MODULES", "presenter", "draw_figures", "section"]
 PRESENTER_MODULES: dict[str, str] = {
     "formation": "hmas.report.experiments.formation",
     "localization": "hmas.report.experiments.localization",
+    "tilting": "hmas.report.experiments.tilting",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.scenarios.plots import legend_once, pyplot, save
-from hmas.scenarios.tilting.rows import THESIS_4_4, _tables
+from hmas.report.experiments.tilting.rows import THESIS_4_4, _tables
+from hmas.report.plots import legend_once, pyplot, save
 
 __all__ = ["figures"]
 
@@ -29,9 +29,9 @@ def _error_panel(ax, series) -> None:
     ax.grid(alpha=0.3)
 
 
-def figures(cfg, results: dict, out: Path) -> list[Path]:
-    """Write every figure of the stored ``results`` and ``out / "traces.json"`` under ``out``
-    (``cfg``, the checked configuration, is not needed); returns their paths."""
+def figures(results: dict, out: Path) -> list[Path]:
+    """Write every figure of the stored ``results`` and ``out / "traces.json"`` under ``out``;
+    returns their paths."""
     traces = json.loads((out / "traces.json").read_text())
     from hmas.control.tilting.trajectory import TRAJECTORIES, trajectory
     from hmas.models.tilting.params import get_params

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hmas.scenarios import comparison as cmp
-from hmas.scenarios.comparison import Section, Tolerance, info, not_run, number
+from hmas.report import comparison as cmp
+from hmas.report.comparison import Section, Tolerance, info, not_run, number
+from hmas.scenarios.reference import thesis_values
 
-__all__ = ["THESIS_4_4", "THESIS_4_5", "rows", "report"]
+__all__ = ["THESIS_4_4", "THESIS_4_5", "rows", "section"]
 
-_REF = cmp.thesis_values("tilting")
+_REF = thesis_values("tilting")
 # Table 4.4 (ê_p [cm], ê_θ [mrad]) per trajectory id, Table 4.5 (trajectory 2) per plant
 # mismatch, as printed; None = '-' (not tracked).
 THESIS_4_4 = {c: {int(t): None if v == "-" else tuple(v) for t, v in d.items()}
@@ -187,7 +188,7 @@ def _nmpce_text(tab: dict) -> str:
     return " ".join(parts) + (" " if parts else "")
 
 
-def report(results: dict, out: Path) -> Section:
+def section(results: dict, out: Path) -> Section:
     """The report section of the tilting experiment from its stored ``results.json``."""
     tabs = _tables(results)
     text = (f"Parameter set **{results.get('params')}**, NMPC backend "
