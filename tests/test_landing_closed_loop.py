@@ -12,8 +12,8 @@ from hmas.control.landing import LandingControllerConfig, SupervisorConfig
 from hmas.estimation.landing import decoder_case
 from hmas.models.quadrotor import AttitudeEstimateParams, iris
 from hmas.models.target import StraightPath
+from hmas.report.experiments.landing import section as report
 from hmas.report.verdicts import evaluate
-from hmas.scenarios.landing import report
 from hmas.sensing.landing_sensors import AltitudeSensorParams, BearingSensorParams
 from hmas.sim.systems.landing import LandingMission
 

@@ -37,6 +37,7 @@ PRESENTER_MODULES: dict[str, str] = {
     "formation": "hmas.report.experiments.formation",
     "localization": "hmas.report.experiments.localization",
     "tilting": "hmas.report.experiments.tilting",
+    "landing": "hmas.report.experiments.landing",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""
 

@@ -16,14 +16,15 @@ from pathlib import Path
 import numpy as np
 
 from hmas.control.landing.supervisor import SupervisorConfig
-from hmas.scenarios import comparison as cmp
-from hmas.scenarios.comparison import ClaimTest, Section, Tolerance, by_construction, claim, info
+from hmas.report import comparison as cmp
+from hmas.report.comparison import ClaimTest, Section, Tolerance, by_construction, claim, info
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.landing.config import MISSIONS, LandingConfig
+from hmas.scenarios.reference import thesis_values
 
-__all__ = ["THESIS", "ALPHA", "report"]
+__all__ = ["THESIS", "ALPHA", "section"]
 
-THESIS = cmp.thesis_values("landing")  # §5.4.3-5.4.5 and Figs. 5.8-5.9 as printed [s, m, -]
+THESIS = thesis_values("landing")  # §5.4.3-5.4.5 and Figs. 5.8-5.9 as printed [s, m, -]
 ALPHA = 0.05
 ERRATA = "landing-mission-not-printed"
 
@@ -204,7 +205,7 @@ def _decoder_rows(ds: list[dict]) -> list:
     return rows
 
 
-def report(results: dict, out: Path) -> Section:
+def section(results: dict, out: Path) -> Section:
     """Thesis (§5.4.4-5.4.5, Fig. 5.3) vs. this run, from stored results only."""
     cfg = {**to_dict(LandingConfig()), **(results.get("config") or {})}
     ms = {k: [m for m in [results.get(k), *(results.get("repeats") or {}).get(k, [])] if m]

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.report.plots import XYZ, pyplot, save, vlines
 from hmas.scenarios.landing.config import MISSIONS
-from hmas.scenarios.plots import XYZ, pyplot, save, vlines
 
 __all__ = ["figures"]
 
@@ -54,10 +54,9 @@ def _mission_figures(kind: str, r: dict, out: Path, plt) -> list[Path]:
     return figs
 
 
-def figures(cfg, results: dict, out: Path) -> list[Path]:
+def figures(results: dict, out: Path) -> list[Path]:
     """Figs. 5.4-5.6 of every mission with a trace and Fig. 5.3 of the decoder study, written
-    under ``out``; returns their paths (``cfg``, the checked configuration, is not needed:
-    everything is read from ``results``)."""
+    under ``out`` from the stored ``results``; returns their paths."""
     plt, figs = pyplot(), []
     for kind in MISSIONS:
         if (results.get(kind) or {}).get("trace"):
