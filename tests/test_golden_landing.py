@@ -23,6 +23,29 @@ the simulation mission refuses 5 decoded positions and its metrics change. Every
 existed before stays bit-identical: the new supervisor timeouts and the touchdown detection in
 every phase do not fire in these runs.
 
+Regenerated for issue 14's touchdown rule of the thesis presets (the presets now land under
+thrust, :func:`hmas.control.landing.supervisor.touchdown_rule`: descent to -3 σ_z, motors
+cut after 0.5 s below 3 σ_z moving by under 0.15 m/s x the dwell; the former rule, a cut at
+the first estimate below 1.5 cm, stays ``touchdown="cut"``). The new values were computed by
+this test's own reruns (``mission_run`` of each mission, backend CasADi) and written over the
+old ones, per metric and mission, only where they differed; every other metric kept its
+value bit-identical. What changed, and why:
+
+* ``t_landed``, ``landing_duration_s``, ``transitions`` (the time of ``landed``): the cut now
+  waits for the dwell on the deck (simulation 5.13 -> 5.25 s, experiment 4.32 -> 4.80 s,
+  experiment with integral action 5.10 -> 5.52 s);
+* ``t_touchdown``, ``contact_vz_mps``, ``descent_vz_at_cut_mps``: the contact is reached
+  under thrust, not in a free fall from the cut (contact speed simulation 0.61 -> 0.09 m/s,
+  experiment 0.51 -> 0.27 m/s, with integral action 0.53 -> 0.06 m/s);
+* ``touchdown_error_m``, ``max_xy_error_tracking_m`` and ``..._after_start_m`` (both end at
+  the touchdown; simulation only, 0.37397 -> 0.37403 m): the contact happens at another time;
+* ``invalid_bearing``: the vehicle stays on the deck longer under thrust, where the bearing
+  to the platform is near the horizon and the decoder refuses it.
+
+Unchanged (bit-identical) in all three: every take-off, approach and tracking metric
+(``t_track``, ``t_converged``, ``t_land_cmd``, ``hover_altitude_m``,
+``thrust_over_nominal``, ...) — the rule acts only below 3 σ_z.
+
 Never compared: ``solve_ms_median`` / ``solve_ms_p99`` (wall time of the solver) and
 ``backend`` (``"auto"`` resolves to what is installed; the reruns pin ``"casadi"``, the
 backend the golden file was taken with).

@@ -11,8 +11,10 @@ import pytest
 from hmas.control.landing import (
     LandingControllerConfig,
     LandingWeights,
+    SupervisorConfig,
     outdoor_config,
     sensor_derived,
+    touchdown_rule,
 )
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.models.quadrotor import (
@@ -24,7 +26,8 @@ from hmas.models.quadrotor import (
     iris,
     qav250,
 )
-from hmas.sim.systems.landing import QuadrotorPlant
+from hmas.models.target import make_path
+from hmas.sim.systems.landing import LandingMission, QuadrotorPlant
 
 DEG = math.pi / 180
 
@@ -68,6 +71,42 @@ def test_gates_from_sensor_noise():
     assert g["z_land_end"] == pytest.approx(-0.06)
     with pytest.raises(InvalidConfigError, match="too large"):
         sensor_derived(0.02, 5.0 * DEG)
+
+
+def test_touchdown_rule_from_altitude_noise():
+    r = touchdown_rule(0.01)
+    assert r == {"touchdown_alt": pytest.approx(0.03), "z_land_end": pytest.approx(-0.03),
+                 "touchdown_vz": 0.15, "touchdown_dwell": 0.5}
+    assert touchdown_rule(0.0)["touchdown_alt"] == pytest.approx(0.005)  # floor
+    for bad in (math.nan, -0.01, math.inf):
+        with pytest.raises(InvalidConfigError, match="altitude_sigma"):
+            touchdown_rule(bad)
+
+
+def test_thesis_presets_land_under_thrust_unless_told_to_cut():
+    sim = LandingMission.thesis_simulation().controller.supervisor
+    lab = LandingMission.thesis_experiment().controller.supervisor
+    assert (sim.touchdown_alt, sim.z_land_end, sim.touchdown_dwell) == \
+        pytest.approx((0.03, -0.03, 0.5))  # 3 sigma of the 1 cm simulation altimeter
+    assert (lab.touchdown_alt, lab.z_land_end) == pytest.approx((0.015, -0.015))  # 5 mm
+    cut = LandingMission.thesis_simulation(touchdown="cut").controller.supervisor
+    d = SupervisorConfig()
+    assert (cut.touchdown_alt, cut.z_land_end, cut.touchdown_dwell, cut.touchdown_vz) == \
+        (d.touchdown_alt, d.z_land_end, d.touchdown_dwell, d.touchdown_vz)
+    with pytest.raises(InvalidConfigError, match="accepted: thrust, cut"):
+        LandingMission.thesis_simulation(touchdown="soft")
+
+
+def test_outdoor_model_aero_must_be_plant_none_or_aero_params():
+    path = make_path("straight", speed=1.0, ramp_s=2.0)
+    for bad in ("rotorpy", "Plant", 3.0):
+        with pytest.raises(InvalidConfigError, match="model_aero.*accepted"):
+            LandingMission.outdoor(iris(), path, model_aero=bad)
+    aero = AeroParams(k_d=3.6e-4, k_z=7e-4)
+    assert LandingMission.outdoor(iris(), path, aero=aero).controller.drag == \
+        LandingMission.outdoor(iris(), path, aero=None, model_aero=aero).controller.drag
+    assert not any(LandingMission.outdoor(iris(), path, aero=aero,
+                                          model_aero=None).controller.drag)
 
 
 def test_outdoor_config():

@@ -144,6 +144,62 @@ def test_touchdown_detected_in_every_phase(phase):
     assert sup.phase == "landed"
 
 
+def _deck(sup, t, z, vz, n):
+    """Feed ``n`` samples (every TS) of estimated altitudes ``z(k)`` and speeds ``vz(k)``."""
+    for k in range(n):
+        if sup.phase in TERMINAL_PHASES:
+            break
+        sup.update(t, np.array([0.0, 0.0, z(k)]), np.array([0.0, 0.0, vz(k)]), True)
+        t += TS
+    return t
+
+
+def test_touchdown_with_dwell_reads_the_altitude_displacement_not_the_speed_estimate():
+    """With a dwell, the speed of the touchdown rule is the estimated altitude's displacement
+    over the dwell: a vehicle resting on the deck whose fast filter's v_z swings by ±0.3 m/s
+    (measured on the deck with 1-2 cm altitude noise) lands after the dwell; one still
+    descending at 0.3 m/s below the threshold does not."""
+    cfg = SupervisorConfig(tracking_duration=3.0, touchdown_alt=0.06, touchdown_vz=0.15,
+                           touchdown_dwell=0.5, z_land_end=-0.06)
+    sup, t = _at("landing", cfg)
+    rng = np.random.default_rng(3)
+    zs = 0.005 + 0.01 * rng.standard_normal(200)
+    t1 = _deck(sup, t, lambda k: zs[k], lambda k: 0.3 * (-1) ** k, 200)
+    assert sup.phase == "landed"
+    t_landed = sup.transition_time("landed")
+    assert t + 0.5 - 1e-9 <= t_landed <= t + 0.5 + 2 * TS, (t, t_landed, t1)
+    sup, t = _at("landing", cfg)
+    _deck(sup, t, lambda k: 0.05 - 0.3 * TS * k, lambda k: -0.3, 40)
+    assert sup.phase == "landing"
+    # without a dwell the instantaneous estimate decides, as before
+    cut = SupervisorConfig(tracking_duration=3.0)
+    sup, t = _at("landing", cut)
+    _deck(sup, t, lambda k: 0.01, lambda k: -0.7, 5)
+    assert sup.phase == "landing"
+    _deck(sup, t, lambda k: 0.01, lambda k: -0.5, 1)
+    assert sup.phase == "landed"
+
+
+def test_rms_convergence_lands_a_swing_inside_the_radius_and_not_one_outside():
+    """``converge_rms``: a vehicle swinging ±0.22 m about the platform (RMS 0.156 m) never
+    passes the every-sample test of a 0.18 m gate but passes its RMS over the dwell; a swing
+    of ±0.3 m (RMS 0.21 m) passes neither."""
+    def swing(cfg, amp):
+        sup, t = _at("tracking", cfg)
+        t0 = t
+        while sup.phase == "tracking" and t < t0 + 12.0:
+            x = amp * math.sin(2 * math.pi * (t - t0) / 5.0)
+            sup.update(t, np.array([x, 0.0, 2.0]), Z, True)
+            t += TS
+        return sup
+    kw = dict(tracking_duration=3.0, converge_xy=0.18, converge_timeout=8.0)
+    assert swing(SupervisorConfig(**kw), 0.22).phase == "aborted"
+    assert swing(SupervisorConfig(converge_rms=True, **kw), 0.22).phase == "landing"
+    assert swing(SupervisorConfig(converge_rms=True, **kw), 0.30).phase == "aborted"
+    with pytest.raises(InvalidConfigError, match="converge_rms"):
+        SupervisorConfig(converge_rms=1)
+
+
 def test_no_touchdown_before_airborne():
     sup = MissionSupervisor(SupervisorConfig())
     _drive(sup, 0.0, 2.0, [0.0, 0.0, 0.0])

@@ -24,6 +24,7 @@ from hmas.control.landing.supervisor import (
     MissionSupervisor,
     SupervisorConfig,
     sensor_derived,
+    touchdown_rule,
     trapezoid_profile,
 )
 
@@ -45,6 +46,7 @@ __all__ = [
     "mission_outcome",
     "outdoor_config",
     "sensor_derived",
+    "touchdown_rule",
     "stage_weight",
     "terminal_weight",
     "trapezoid_profile",

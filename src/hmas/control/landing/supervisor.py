@@ -33,14 +33,15 @@ any            ``mission_timeout`` since :meth:`MissionSupervisor.reset` -> abor
 
 A landing that is aborted back to tracking (``abort_xy`` or its timeout) counts as an attempt;
 after ``max_landing_attempts`` the mission is aborted. Touchdown (estimated altitude below
-``touchdown_alt`` with ``|v_z| < touchdown_vz`` for ``touchdown_dwell`` seconds, once the
-vehicle has been above ``airborne_alt``) is detected in every flying phase, not only in
-``landing``.
+``touchdown_alt`` for ``touchdown_dwell`` seconds, moving by at most ``touchdown_vz`` times the
+dwell over it; with no dwell, at ``|v_z| < touchdown_vz``; once the vehicle has been above
+``airborne_alt``) is detected in every flying phase, not only in ``landing``.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +49,7 @@ import numpy as np
 from hmas.errors import InvalidConfigError
 
 __all__ = ["SupervisorConfig", "MissionSupervisor", "trapezoid_profile", "PHASES",
-           "TERMINAL_PHASES", "sensor_derived"]
+           "TERMINAL_PHASES", "sensor_derived", "touchdown_rule"]
 
 PHASES = ("takeoff", "approach", "tracking", "landing", "landed", "hover_safe", "aborted")
 #: Phases in which the mission is over.
@@ -108,6 +109,12 @@ class SupervisorConfig:
         Convergence thresholds of the tracking phase [m] (ours).
     converge_dwell : float
         Time the thresholds must hold [s] (ours).
+    converge_rms : bool
+        False (ours, the thesis presets): converged when every estimate over
+        ``converge_dwell`` is within ``converge_xy``; True: when the RMS of the estimated
+        horizontal error over the last ``converge_dwell`` s of tracking is (a vehicle
+        swinging about the platform in gusts with an RMS inside the success radius
+        converges; measured in the issue-14 study, ``docs/landing_outdoor.md``).
     tracking_duration : float
         Time in tracking before the landing command is issued automatically [s] (ours, a
         round 20 s: the thesis does not print why it landed when it did); ``inf``:
@@ -119,12 +126,17 @@ class SupervisorConfig:
     touchdown_alt : float
         Altitude below which touchdown is declared and the motors are cut [m] (ours).
     touchdown_vz : float
-        Largest vertical speed [m/s] for a touchdown declaration (ours).
+        Largest vertical speed [m/s] for a touchdown declaration (ours). With
+        ``touchdown_dwell`` > 0 the speed is the estimated altitude's displacement over the
+        dwell divided by the dwell (not the instantaneous estimate ``v_z``, which a fast
+        filter makes swing by ±0.2-0.36 m/s on the deck with 1-2 cm of altitude noise:
+        the rule then did not fire for seconds, measured); with 0 the instantaneous ``v_z``.
     touchdown_dwell : float
-        Time the touchdown condition must hold before the motors are cut [s] (ours: 0, the
-        thesis' immediate cut; the outdoor configuration waits 0.5 s, so that a vehicle
-        still a few cm above the deck, read below ``touchdown_alt`` through the altitude
-        noise, is not dropped from there).
+        Time the estimated altitude must stay below ``touchdown_alt`` before the motors are
+        cut [s] (ours: 0 here, an immediate cut; :func:`touchdown_rule`, used by the thesis
+        presets and the outdoor configuration, waits 0.5 s, so that a vehicle still a few cm
+        above the deck, read below ``touchdown_alt`` through the altitude noise, is not
+        dropped from there).
     abort_xy : float
         Horizontal error above which a landing is aborted back to tracking [m] (ours;
         ``inf`` disables aborts).
@@ -166,6 +178,7 @@ class SupervisorConfig:
     converge_xy: float = 0.3
     converge_z: float = 0.2
     converge_dwell: float = 2.0
+    converge_rms: bool = False
     tracking_duration: float = 20.0
     landing_duration: float = 5.0
     z_land_end: float = 0.0
@@ -213,11 +226,52 @@ class SupervisorConfig:
                 and -self.z_track < self.z_land_end < self.z_track):
             raise InvalidConfigError(f"SupervisorConfig.z_land_end must be in (-z_track, "
                                      f"z_track) [m], got {self.z_land_end!r}")
+        if not isinstance(self.converge_rms, bool):
+            raise InvalidConfigError(f"SupervisorConfig.converge_rms must be True or False, "
+                                     f"got {self.converge_rms!r}")
         for k in ("max_landing_attempts", "max_hover_safe"):
             v = getattr(self, k)
             if not (isinstance(v, int) and not isinstance(v, bool) and v >= 1):
                 raise InvalidConfigError(f"SupervisorConfig.{k} must be an int >= 1, got "
                                          f"{v!r}")
+
+
+def touchdown_rule(altitude_sigma: float, dwell: float = 0.5) -> dict:
+    """The touchdown rule that lands under thrust, from the altitude noise it must beat.
+
+    * ``touchdown_alt = 3 σ_z``: a vehicle resting on the deck reads below it with 99.87 %
+      probability per sample (one-sided normal); a threshold below the noise (the former
+      1.5 cm with 1-2 cm of noise) is crossed by a noise sample while the vehicle is still
+      2-3 cm above the deck;
+    * ``z_land_end = -3 σ_z``: the descent profile ends that far *below* the deck, so the
+      vehicle reaches the deck under thrust at the profile's final speed (a motor cut at
+      ``h`` above the deck adds ``sqrt(2 g h)``: 0.63 m/s from 2 cm, 1.1 m/s from 6 cm);
+    * ``touchdown_vz = 0.15``: the cut waits until the estimated vertical speed says the
+      vehicle has stopped (on the deck) [m/s] (ours);
+    * ``touchdown_dwell = dwell``: the condition must hold that long [s] before the cut
+      (ours: 0.5 s), so that one noisy sample does not cut the motors.
+
+    ``σ_z`` is floored at 5/3 mm (a 5 mm threshold) for near-perfect altimeters.
+
+    Parameters
+    ----------
+    altitude_sigma : float
+        Altitude noise σ_z [m], finite, >= 0.
+    dwell : float
+        [s], finite, >= 0.
+
+    Returns
+    -------
+    dict
+        The :class:`SupervisorConfig` fields ``touchdown_alt``, ``z_land_end``,
+        ``touchdown_vz``, ``touchdown_dwell``.
+    """
+    for k, v in (("altitude_sigma", altitude_sigma), ("dwell", dwell)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise InvalidConfigError(f"{k} must be a finite number >= 0, got {v!r}")
+    h = float(max(3.0 * altitude_sigma, 0.005))
+    return {"touchdown_alt": h, "z_land_end": -h, "touchdown_vz": 0.15,
+            "touchdown_dwell": float(dwell)}
 
 
 def sensor_derived(altitude_sigma: float, bearing_sigma: float, z_track: float = 2.0,
@@ -227,13 +281,8 @@ def sensor_derived(altitude_sigma: float, bearing_sigma: float, z_track: float =
     ``σ_xy = z_track σ_b`` is the horizontal noise of the decoded position (5.8) under the
     vehicle at the tracking altitude (``σ_b`` [rad] the bearing noise).
 
-    * ``touchdown_alt = 3 σ_z``: a vehicle resting on the deck reads below it with 99.87 %
-      probability per sample (one-sided normal); the thesis' 1.5 cm is below a 2 cm noise;
-    * ``z_land_end = -3 σ_z``: the descent profile ends that far *below* the deck, so the
-      vehicle reaches the deck under thrust at the profile's final speed (a motor cut at
-      ``h`` above the deck would add ``sqrt(2 g h)``: 1.1 m/s from 6 cm);
-    * ``touchdown_vz = 0.15``: the cut waits until the estimated vertical speed says the
-      vehicle has stopped (on the deck) [m/s] (ours);
+    * ``touchdown_alt``, ``z_land_end``, ``touchdown_vz``: :func:`touchdown_rule` (3 σ_z,
+      -3 σ_z, 0.15 m/s; the dwell is set by the caller);
     * ``converge_xy = approach_tol_xy = success_xy - 2 σ_xy``: converged means inside the success
       radius with a two-sigma margin of the measurement;
     * ``abort_xy = success_xy + 3 σ_xy``: a descent farther off than the noise explains is
@@ -262,10 +311,10 @@ def sensor_derived(altitude_sigma: float, bearing_sigma: float, z_track: float =
         raise InvalidConfigError(
             f"bearing noise {bearing_sigma:.3g} rad at {z_track:g} m ({s_xy:.3g} m) is too large "
             f"for a {success_xy:g} m success radius")
-    return {"touchdown_alt": float(max(3.0 * altitude_sigma, 0.005)), "touchdown_vz": 0.15,
-            "z_land_end": -float(max(3.0 * altitude_sigma, 0.005)),
-            "converge_xy": float(conv), "approach_tol_xy": float(conv),
-            "abort_xy": float(success_xy + 3.0 * s_xy)}
+    out = {k: v for k, v in touchdown_rule(altitude_sigma).items() if k != "touchdown_dwell"}
+    out.update(converge_xy=float(conv), approach_tol_xy=float(conv),
+               abort_xy=float(success_xy + 3.0 * s_xy))
+    return out
 
 
 class MissionSupervisor:
@@ -293,6 +342,8 @@ class MissionSupervisor:
         self.hover_safe_entries = 0
         self._t_due: float | None = None
         self._td_since: float | None = None
+        self._td_z: deque = deque()
+        self._trk: deque = deque()
 
     # ---------------------------------------------------------------- events
     def request_landing(self) -> None:
@@ -306,6 +357,7 @@ class MissionSupervisor:
         self._z0 = float(p_r[2])
         self._xy0 = np.array(p_r[:2], float)
         self._t_due = None
+        self._trk.clear()
         if phase != "tracking":
             self.converged = False
             self._conv_since = None
@@ -346,15 +398,9 @@ class MissionSupervisor:
             return ph
         if estimate_ok and p_r[2] > c.airborne_alt:
             self.airborne = True
-        if (self.airborne and estimate_ok and p_r[2] < c.touchdown_alt
-                and abs(v_r[2]) < c.touchdown_vz):
-            if self._td_since is None:
-                self._td_since = t
-            if t - self._td_since >= c.touchdown_dwell:
-                self._go(t, "landed", p_r)
-                return self.phase
-        else:
-            self._td_since = None
+        if self._touchdown(t, p_r, v_r, estimate_ok):
+            self._go(t, "landed", p_r)
+            return self.phase
         if t - self.t0 > c.mission_timeout:
             return self.abort(t, f"mission time limit {c.mission_timeout:g} s", p_r)
         tau = t - self.t_phase
@@ -390,9 +436,10 @@ class MissionSupervisor:
                     and np.linalg.norm(v_r) < 0.3):
                 self._go(t, "tracking", p_r)
         elif ph == "tracking":
-            ok = (np.linalg.norm(p_r[:2]) < c.converge_xy
-                  and abs(p_r[2] - c.z_track) < c.converge_z)
-            if ok:
+            if c.converge_rms:
+                self._conv_window(t, p_r)
+            elif (np.linalg.norm(p_r[:2]) < c.converge_xy
+                  and abs(p_r[2] - c.z_track) < c.converge_z):
                 if self._conv_since is None:
                     self._conv_since = t
                 self.converged = (t - self._conv_since) >= c.converge_dwell
@@ -424,6 +471,42 @@ class MissionSupervisor:
                     self._land_requested = True
                     self._go(t, "tracking", p_r)
         return self.phase
+
+    def _conv_window(self, t: float, p_r: np.ndarray) -> None:
+        """The RMS convergence test (``converge_rms``): the RMS of the estimated horizontal
+        error over the last ``converge_dwell`` s of tracking below ``converge_xy`` and the
+        altitude error below ``converge_z`` now."""
+        c = self.c
+        self._trk.append((float(t), float(p_r[0] ** 2 + p_r[1] ** 2)))
+        while self._trk and self._trk[0][0] < t - c.converge_dwell - 1e-9:
+            self._trk.popleft()
+        full = t - self.t_phase >= c.converge_dwell - 1e-9
+        rms = math.sqrt(sum(e for _, e in self._trk) / len(self._trk))
+        self.converged = bool(full and rms < c.converge_xy
+                              and abs(p_r[2] - c.z_track) < c.converge_z)
+        if self.converged and self.t_converged is None:
+            self.t_converged = t
+
+    def _touchdown(self, t: float, p_r: np.ndarray, v_r: np.ndarray, estimate_ok: bool
+                   ) -> bool:
+        """The touchdown rule (see :class:`SupervisorConfig` ``touchdown_*``)."""
+        c = self.c
+        low = self.airborne and estimate_ok and p_r[2] < c.touchdown_alt
+        if c.touchdown_dwell <= 0.0:
+            return bool(low and abs(v_r[2]) < c.touchdown_vz)
+        if not low:
+            self._td_since = None
+            self._td_z.clear()
+            return False
+        if self._td_since is None:
+            self._td_since = t
+        self._td_z.append((float(t), float(p_r[2])))
+        while len(self._td_z) > 1 and self._td_z[1][0] <= t - c.touchdown_dwell + 1e-9:
+            self._td_z.popleft()
+        if t - self._td_since < c.touchdown_dwell - 1e-9:
+            return False
+        t0, z0 = self._td_z[0]
+        return abs(float(p_r[2]) - z0) <= c.touchdown_vz * max(t - t0, 1e-9)
 
     def abort(self, t: float, reason: str, p_r: np.ndarray | None = None) -> str:
         """End the mission in ``aborted`` with ``reason`` (no effect once it has ended)."""

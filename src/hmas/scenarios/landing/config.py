@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from hmas.control.landing import LandingControllerConfig
 from hmas.errors import InvalidConfigError
 from hmas.scenarios.config import setting
+from hmas.sim.systems.landing import TOUCHDOWN_RULES
 
 __all__ = ["LandingConfig", "MISSIONS", "PLANTS", "QUICK", "ROTORPY_VEHICLE_NAMES"]
 
@@ -58,6 +59,10 @@ class LandingConfig:
     camera_fov_half_angle_deg: float = setting(0.0, minimum=0.0, maximum=180.0,
                                                doc="camera half view [deg], 0 = unlimited")
     k_integral: float = setting(0.15, **_NONNEG, doc="integral-action gain [1/(m s)]")
+    touchdown_rule: str = setting("thrust", choices=TOUCHDOWN_RULES,
+                                  doc="thrust: land under thrust (descent to -3 sigma_z, cut "
+                                      "after 0.5 s below 3 sigma_z); cut: the former cut at "
+                                      "1.5 cm")
     plant: str = setting("hmas", choices=PLANTS, doc="plant of the simulation mission")
     rotorpy_vehicle: str = setting("px4_sihsim_quadx", choices=ROTORPY_VEHICLE_NAMES,
                                    doc="RotorPy vehicle (PX4 SIH quad: 1 kg, 20 N, as IRIS)")

@@ -40,7 +40,8 @@ def mission_for(cfg: LandingConfig, kind: str, vehicle=None) -> LandingMission:
     d = to_dict(cfg)
     return LandingMission.preset(
         "simulation" if pre == "sim_" else "experiment", vehicle=vehicle,
-        integral=kind == "experiment_integral", **{k: d[k] for k in _COMMON},
+        integral=kind == "experiment_integral", touchdown=cfg.touchdown_rule,
+        **{k: d[k] for k in _COMMON},
         **{k[len(pre):]: v for k, v in d.items() if k.startswith(pre)})
 
 

@@ -54,7 +54,7 @@ import numpy as np
 
 from hmas.control.landing import LandingController, LandingControllerConfig, LandingWeights
 from hmas.control.landing.metrics import mission_metrics, mission_outcome
-from hmas.control.landing.supervisor import SupervisorConfig
+from hmas.control.landing.supervisor import SupervisorConfig, touchdown_rule
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.estimation.landing import RelativeKFParams
 from hmas.models.quadrotor import (
@@ -83,9 +83,11 @@ from hmas.sim.contact import GroundContact
 from hmas.sim.engine import Event, Probe, SimResult, Simulation
 
 __all__ = ["Autopilot", "LandingMission", "LandingResult", "MovingPlatform", "QuadrotorPlant",
-           "TRACE_KEYS", "state_stage"]
+           "TOUCHDOWN_RULES", "TRACE_KEYS", "state_stage"]
 
 DEG = math.pi / 180.0
+TOUCHDOWN_RULES = ("thrust", "cut")
+"""Touchdown rules of the thesis presets (:meth:`LandingMission.preset`)."""
 TRACE_KEYS = ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")
 """Channels recorded every ``Ts`` (see the module docstring)."""
 
@@ -358,8 +360,8 @@ class LandingMission:
                bearing_dropout_prob: float = 0.0, camera_fov_half_angle_deg: float = 0.0,
                thrust_mismatch: float = 1.10, integral: bool = False, k_integral: float = 0.15,
                plant_dt: float = 0.002, stop_delay: float = 0.5, backend: str = "auto",
-               vehicle: QuadrotorParams | None = None, gate_prob: float = 1.0
-               ) -> LandingMission:
+               vehicle: QuadrotorParams | None = None, gate_prob: float = 1.0,
+               touchdown: str = "thrust") -> LandingMission:
         """The mission ``kind`` (``"simulation"`` or ``"experiment"``) with its settings.
 
         The thesis prints the vehicles' class, the weights, the 2 m tracking altitude and the
@@ -374,11 +376,20 @@ class LandingMission:
         kind's vehicle, ``gate_prob`` the KF's innovation gate
         (:class:`~hmas.estimation.landing.RelativeKFParams`; the thesis has none: 1.0, which
         keeps these presets bit-identical to the thesis reproduction; the library default of
-        a bare :class:`~hmas.estimation.landing.RelativeKFParams` is 0.9999).
+        a bare :class:`~hmas.estimation.landing.RelativeKFParams` is 0.9999), ``touchdown``
+        the touchdown rule (the thesis prints none and lands "with almost zero vertical
+        velocity", §5.4.4): ``"thrust"`` (default) lands under thrust with
+        :func:`~hmas.control.landing.supervisor.touchdown_rule` of the kind's altitude noise
+        (descent to ``-3 σ_z``, motors cut after 0.5 s below ``3 σ_z`` at under 0.15 m/s);
+        ``"cut"`` the former rule of ours (descent to 0, cut at the first estimate below
+        1.5 cm: a cut 2-3 cm above the deck with 1 cm of noise, contact at 0.6-0.8 m/s).
         """
         sim = kind == "simulation"
         if kind not in ("simulation", "experiment"):
             raise InvalidConfigError(f"mission kind {kind!r}; accepted: simulation, experiment")
+        if touchdown not in TOUCHDOWN_RULES:
+            raise InvalidConfigError(f"touchdown rule {touchdown!r}; accepted: "
+                                     f"{', '.join(TOUCHDOWN_RULES)}")
 
         def pick(v, s, e):
             return (s if sim else e) if v is None else v
@@ -391,9 +402,11 @@ class LandingMission:
         path = make_path("rounded_rectangle", speed=pick(speed, 1.2, 0.3),
                          length_x=pick(rect_x, 10.0, 2.0), length_y=pick(rect_y, 5.0, 1.0),
                          corner_radius=pick(corner_radius, 2.0, 0.5), ramp_s=2.0)
+        sigma_z = float(pick(altitude_sigma, 0.01, 0.005))
+        rule = touchdown_rule(sigma_z) if touchdown == "thrust" else {}
         ccfg = LandingControllerConfig(
             weights=LandingWeights.simulation() if sim else LandingWeights.experiment(),
-            supervisor=SupervisorConfig(tracking_duration=float(tracking_duration)),
+            supervisor=SupervisorConfig(tracking_duration=float(tracking_duration), **rule),
             kf=RelativeKFParams(gate_prob=float(gate_prob)),
             integral_action=bool(integral) and not sim, k_integral=float(k_integral))
         fov = float(camera_fov_half_angle_deg)
@@ -405,8 +418,7 @@ class LandingMission:
                 rate_hz=1.0 / ccfg.Ts, sigma=pick(bearing_sigma_deg, 0.5, 0.2) * DEG,
                 dropout_prob=float(bearing_dropout_prob),
                 fov_half_angle=fov * DEG if fov > 0 else None),
-            altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts,
-                                          sigma=pick(altitude_sigma, 0.01, 0.005)),
+            altitude=AltitudeSensorParams(rate_hz=1.0 / ccfg.Ts, sigma=sigma_z),
             attitude=AttitudeEstimateParams(sigma=attitude_sigma_deg * DEG,
                                             bias=np.asarray(attitude_bias_deg, float) * DEG),
             plant_dt=float(plant_dt), backend=str(backend), stop_delay=float(stop_delay),
@@ -446,6 +458,11 @@ class LandingMission:
         :class:`~hmas.control.landing.LandingControllerConfig` fields."""
         from hmas.control.landing.controller import outdoor_config
 
+        if isinstance(model_aero, str) and model_aero == "plant":
+            model_aero = aero
+        elif model_aero is not None and not isinstance(model_aero, AeroParams):
+            raise InvalidConfigError(f"model_aero = {model_aero!r}; accepted: \"plant\" (the "
+                                     f"drag of aero), None (no drag model) or an AeroParams")
         fov = float(camera_fov_half_angle_deg)
         if not (math.isfinite(fov) and 0.0 <= fov < 90.0):
             raise InvalidConfigError(f"camera_fov_half_angle_deg must be in [0, 90) deg (0: "
@@ -463,8 +480,7 @@ class LandingMission:
                               bearing_sigma=float(bearing_sigma_deg) * DEG,
                               integral=bool(integral),
                               supervisor={"tracking_duration": float(tracking_duration)},
-                              aero=aero if isinstance(model_aero, str) and model_aero == "plant"
-                              else model_aero, **changes)
+                              aero=model_aero, **changes)
         return cls(
             vehicle=vehicle, plant_vehicle=plant_vehicle, controller=ccfg, path=path,
             target_delay=float(target_delay), start=tuple(start),
