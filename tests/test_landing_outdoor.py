@@ -109,6 +109,18 @@ def test_outdoor_model_aero_must_be_plant_none_or_aero_params():
                                           model_aero=None).controller.drag)
 
 
+def test_outdoor_q_dist_scales_with_the_squared_drag():
+    from hmas.control.landing.controller import Q_DIST_MIN, Q_DIST_PER_DRAG2, outdoor_q_dist
+
+    assert outdoor_q_dist(None) == Q_DIST_MIN == outdoor_q_dist((0.0, 0.0, 0.0))
+    assert outdoor_q_dist((0.5, 0.4, 9.0)) == pytest.approx(Q_DIST_PER_DRAG2 * 0.25)
+    aero = AeroParams(k_d=3.57e-4, k_z=6.96e-4, c_d=(0.005, 0.005, 0.01))
+    q = outdoor_config(iris(), aero=aero).kf.q_dist
+    assert 0.9 < q < 1.1 and outdoor_config(iris()).kf.q_dist == Q_DIST_MIN
+    with pytest.raises(InvalidConfigError, match="drag"):
+        outdoor_q_dist((0.1, math.nan, 0.1))
+
+
 def test_outdoor_config():
     c = outdoor_config(_tiny())
     assert c.disturbance_estimate and not c.integral_action and c.kf.gate_prob < 1.0

@@ -75,7 +75,10 @@ from hmas.models.quadrotor import G, QuadrotorParams
 
 __all__ = [
     "OUTDOOR_WEIGHTS",
+    "Q_DIST_MIN",
+    "Q_DIST_PER_DRAG2",
     "outdoor_config",
+    "outdoor_q_dist",
     "LandingControllerConfig",
     "LandingCommand",
     "LandingController",
@@ -231,6 +234,31 @@ with these weights and the KF's faster disturbance (``q_dist`` 5e-2, ``q_dist_ra
 5e-3 and 1e-3), 0.144 m with the weights alone and 0.126 m with the KF alone."""
 
 
+Q_DIST_PER_DRAG2 = 1.75
+"""``q_dist`` of :func:`outdoor_config` per squared horizontal linear drag [(m²/s⁴ per Ts)
+s²]: a gust of rate ``ẇ`` changes the drag acceleration at ``k ẇ`` (``k`` the vehicle's
+linear drag [1/s], :func:`~hmas.control.landing.ocp.linear_drag`), so the disturbance
+state's process noise scales with ``k²``. The constant is measured, not derived: ``q_dist``
+1.0 on the IRIS (``k`` = 0.756 1/s) in 4 m/s wind with 1 m/s gusts brought the study's cell
+``hmas/iris/wind4/straight1`` from 3 to 8 of 10 successes (``docs/landing_outdoor.md``)."""
+Q_DIST_MIN = 5e-2
+"""Floor of the outdoor ``q_dist`` [m²/s⁴ per Ts] (the value measured for circles without a
+drag model: the platform's turning acceleration)."""
+
+
+def outdoor_q_dist(drag) -> float:
+    """The outdoor KF's ``q_dist`` [m²/s⁴ per Ts] for a linear drag ``drag`` (3,) [1/s]:
+    ``max(Q_DIST_MIN, Q_DIST_PER_DRAG2 k_xy²)``, ``k_xy`` the larger horizontal entry (None or
+    zeros: ``Q_DIST_MIN``). RotorPy's crazyflie (0.24 1/s) gets 0.105, its hummingbird (0.45)
+    0.35, the IRIS-class vehicle (0.76) 1.0."""
+    if drag is None:
+        return Q_DIST_MIN
+    d = np.asarray(drag, float).reshape(-1)
+    if d.shape != (3,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise InvalidConfigError(f"drag must be three finite numbers >= 0 [1/s], got {drag!r}")
+    return float(max(Q_DIST_MIN, Q_DIST_PER_DRAG2 * float(max(d[0], d[1])) ** 2))
+
+
 def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
                    bearing_sigma: float = float(np.deg2rad(1.0)), integral: bool = False,
                    supervisor: dict | None = None, aero=None, **changes
@@ -248,7 +276,9 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     decoded position is metres noisier than under the vehicle, and the nadir value that was
     used before made the filter, its disturbance estimate and the vehicle diverge in the
     take-off of some seeds; ``r_alt = σ_z²``; process noise ours:
-    ``q_pos`` 1e-5, ``q_vel`` 1e-3, ``q_dist`` 5e-2, ``q_dist_rate`` 1e-2 per Ts), innovation
+    ``q_pos`` 1e-5, ``q_vel`` 1e-3, ``q_dist`` :func:`outdoor_q_dist` of the drag model
+    (5e-2 without one; a disturbance that follows the gusts of a high-drag vehicle),
+    ``q_dist_rate`` 1e-2 per Ts), innovation
     gate on (0.9999), disturbance estimate fed to the NMPC (offset-free: this is the integral
     action), position and velocity weights of :data:`OUTDOOR_WEIGHTS` (four times Table
     5.2's position weights: a stiffer loop against gusts), the take-off ending within 0.2 m
@@ -288,7 +318,8 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
 
     sup = {"takeoff_tol": 0.2, "landing_duration": 7.0, "touchdown_dwell": 0.5,
            **sensor_derived(altitude_sigma, bearing_sigma), **(supervisor or {})}
-    kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=5e-2,
+    drag = None if aero is None else tuple(float(v) for v in linear_drag(vehicle, aero))
+    kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=outdoor_q_dist(drag),
                           q_dist_rate=1e-2, r_meas=1e-6, meas_model="decoder",
                           bearing_sigma=float(bearing_sigma),
                           altitude_sigma=float(altitude_sigma),
@@ -297,8 +328,8 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
               supervisor=SupervisorConfig(**sup),
               kf=kf, integral_action=bool(integral), integral_limit=0.5,
               disturbance_estimate=True)
-    if aero is not None:
-        kw["drag"] = tuple(float(v) for v in linear_drag(vehicle, aero))
+    if drag is not None:
+        kw["drag"] = drag
     kw.update(changes)
     return LandingControllerConfig(**kw)
 
