@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hmas.campaign.stats import is_finite, is_real
 from hmas.errors import InvalidConfigError
 
 __all__ = [
@@ -301,7 +302,7 @@ def _type_ok(value: Any, default: Any) -> bool:
     if isinstance(default, bool):
         return isinstance(value, bool)
     if isinstance(default, float):
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
+        return is_real(value)
     if isinstance(default, int):
         return isinstance(value, int) and not isinstance(value, bool)
     if isinstance(default, (list, tuple)):
@@ -335,14 +336,10 @@ def validate_config(defaults: Mapping[str, Any], user: Mapping[str, Any], where:
             value = float(value)
             if not math.isfinite(value):
                 raise InvalidConfigError(f"{where}.{key}: expected a finite number, got {value}")
-        elif isinstance(d, (list, tuple)) and d and all(_is_number(x) for x in d):
-            bad = [x for x in value if not (_is_number(x) and math.isfinite(x))]
+        elif isinstance(d, (list, tuple)) and d and all(is_real(x) for x in d):
+            bad = [x for x in value if not is_finite(x)]
             if bad:
                 raise InvalidConfigError(
                     f"{where}.{key}: expected a list of finite numbers, got {list(value)!r}")
         out[key] = value
     return out
-
-
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
