@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.control.landing.supervisor import SupervisorConfig
+from hmas.control.landing.supervisor import SupervisorConfig, touchdown_rule
 from hmas.report import comparison as cmp
 from hmas.report.comparison import ClaimTest, Section, Tolerance, by_construction, claim, info
 from hmas.scenarios.config import to_dict
@@ -104,8 +104,7 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
         f"{S}: landing duration t_landed - t_landing", "§5.4.3-5.4.4",
         round(_th("t_landed") - _th("t_landing"), 2), _mean_se(ms, "landing_duration_s")[0],
         f"the descent is the configured {THESIS['descent_s']} s profile (the thesis's) plus "
-        f"touchdown detection (relative altitude < {sup.touchdown_alt * 100:g} cm, ours)",
-        unit="s", precision=2))
+        f"{_touchdown_text(cfg, sup)}", unit="s", precision=2))
     for q, a, b, th, note in (
             ("time in tracking t_landing - t_track", "t_land_cmd", "t_track", round(gap, 2),
              f"ours: tracking_duration = {td:g} s, or longer until converged"),
@@ -138,7 +137,23 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
         v = _mean_se(ms, key)[0]
         if v is not None:
             rows.append(info(f"{S}: {q}", "§5.4.4", "–", round(v, 3)))
+    v = _mean_se(ms, "contact_vz_mps")[0]
+    if v is not None:
+        rows.append(info(f"{S}: |v_z| at the first ground contact", "§5.4.4", "almost zero",
+                         round(v, 3), unit="m/s", key="simulation.contact_vz_mps",
+                         note="the thesis prints no number; shown, not compared"))
     return rows
+
+
+def _touchdown_text(cfg: dict, sup: SupervisorConfig) -> str:
+    """How the run detects touchdown, from its stored ``touchdown_rule`` (results stored
+    before that setting existed used the immediate cut)."""
+    if cfg.get("touchdown_rule", "cut") != "thrust":
+        return f"touchdown detection (relative altitude < {sup.touchdown_alt * 100:g} cm, ours)"
+    rule = touchdown_rule(float(cfg.get("sim_altitude_sigma") or 0.0))
+    return (f"touchdown under thrust (descent to {-rule['z_land_end'] * 100:g} cm below the "
+            f"deck, cut after {rule['touchdown_dwell']:g} s below "
+            f"{rule['touchdown_alt'] * 100:g} cm, ours)")
 
 
 def _lab_rows(ms: list[dict], mi: list[dict], E: str, EI: str, cfg: dict) -> list:
