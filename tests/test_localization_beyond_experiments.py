@@ -1,6 +1,7 @@
 """The issue-17 experiments (localization_distributed, localization_moving): registered, run
 end to end on tiny configurations through the campaign runner, results schema of the issue,
-report sections from the stored results, same seed -> same results, bad config -> typed."""
+figures and report sections by the presenters from the stored results, same seed -> same
+results, bad config -> typed."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import pytest
 
 from hmas.campaign import CampaignOptions
 from hmas.errors import InvalidConfigError
-from hmas.scenarios.comparison import Section
+from hmas.report.comparison import Section
+from hmas.report.experiments import draw_figures, section
 from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
 
 SERIAL = CampaignOptions(backend="serial", progress=False)
@@ -38,7 +40,10 @@ def _run(name: str, out, seed: int = 3) -> dict:
     exp.check(cfg)
     d = out / name
     d.mkdir(parents=True, exist_ok=True)
-    return exp.run(ExperimentContext(d, cfg, seed, True, SERIAL))
+    r = exp.run(ExperimentContext(d, cfg, seed, True, SERIAL))
+    assert r["figures"] == []  # the run draws nothing; the presenter does, from the files
+    r["figures"] = draw_figures(name, d, exp.results_indent)
+    return r
 
 
 def test_distributed_experiment_schema_report_and_reproducibility(tmp_path):
@@ -66,8 +71,8 @@ def test_distributed_experiment_schema_report_and_reproducibility(tmp_path):
         assert diffs[-1] <= 1e-8 < diffs[0] and st[kind]["status"][-1] == "ok"
     for f in stored["figures"]:
         assert (tmp_path / "a" / "localization_distributed" / f).stat().st_size > 0
-    sec = get_experiment("localization_distributed").report(
-        stored, tmp_path / "a" / "localization_distributed")
+    assert stored["figures"] == r["figures"] and len(r["figures"]) == 4
+    sec = section("localization_distributed", stored, tmp_path / "a" / "localization_distributed")
     assert isinstance(sec, Section) and len(sec.figures) == 4
     assert any(row.kind == "number" for row in sec.rows)
     assert r["cases"] == stored["cases"]
@@ -89,8 +94,8 @@ def test_moving_experiment_schema_report_and_reproducibility(tmp_path):
         assert {"rmse_m", "nees_mean", "nees_band", "track_loss_rate"} <= set(c)
         lo, hi = c["nees_band"]
         assert 0 < lo < 6 < hi and 0 <= c["track_loss_rate"] <= 1 and c["rmse_m"] > 0
-    sec = get_experiment("localization_moving").report(
-        stored, tmp_path / "a" / "localization_moving")
+    assert stored["figures"] == r["figures"] == ["moving_rmse.png", "moving_nees.png"]
+    sec = section("localization_moving", stored, tmp_path / "a" / "localization_moving")
     assert len(sec.figures) == 2 and any(row.kind == "claim" for row in sec.rows)
     assert r["cases"] == stored["cases"]
     from hmas.scenarios.localization_moving import one_run

@@ -12,9 +12,9 @@ import time
 import numpy as np
 
 from hmas.campaign import run_campaign, to_jsonable
+from hmas.campaign.stats import paired_test
 from hmas.estimation.tracking import nees_band
 from hmas.models.target import MovingTarget3D
-from hmas.scenarios.comparison import paired_test
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.localization_moving.config import CASES, START, STREAM, TARGET, MovingConfig
 from hmas.scenarios.registry import ExperimentContext

@@ -1,5 +1,5 @@
-"""Figures of the ``localization_moving`` experiment (pyplot imported inside :func:`figures`;
-the backend is the caller's)."""
+"""Figures of the ``localization_moving`` experiment, from its stored ``results.json`` (pyplot
+imported inside :func:`figures`; the backend is the caller's)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.report.plots import pyplot, save
 from hmas.scenarios.localization_moving.config import CASES
 
 __all__ = ["figures"]
@@ -16,16 +17,14 @@ def _label(motion: str, active: bool) -> str:
     return f"{motion.replace('_', ' ')}, {'active sensing' if active else 'follow only'}"
 
 
-def figures(cfg, results: dict, out: Path) -> list[str]:
-    """RMSE over time and run-averaged NEES with its band; PNG files in ``out``; their names
-    (none when ``results`` has no cases; ``cfg`` is not needed)."""
+def figures(results: dict, out: Path) -> list[Path]:
+    """RMSE over time and run-averaged NEES with its band, from the stored ``results``; PNG
+    files written in ``out`` (none when ``results`` has no cases)."""
     if not results["cases"]:
         return []
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     s = results["series"]
     t = np.asarray(s["t"])
-    files = []
     fig, ax = plt.subplots(figsize=(7, 4))
     for motion, active in CASES:
         ax.plot(t, s[f"{motion}/{int(active)}"]["rmse_m"], "-" if active else "--",
@@ -33,9 +32,7 @@ def figures(cfg, results: dict, out: Path) -> list[str]:
     ax.set(xlabel="t [s]", ylabel="RMSE of the position [m]", yscale="log",
            title=f"bearing-only EKF tracking, {results['cases'][0]['runs']} runs")
     ax.legend(fontsize=8)
-    fig.savefig(out / "moving_rmse.png", dpi=90)
-    plt.close(fig)
-    files.append("moving_rmse.png")
+    files = [save(fig, out / "moving_rmse.png", dpi=90)]
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     lo, hi = results["cases"][0]["nees_band"]
     for ax, motion in zip(axes, ("constant_velocity", "maneuvering")):
@@ -48,7 +45,4 @@ def figures(cfg, results: dict, out: Path) -> list[str]:
         ax.set(xlabel="t [s]", yscale="log", title=motion.replace("_", " "))
         ax.legend(fontsize=7)
     axes[0].set_ylabel("NEES (6 dof), average over runs")
-    fig.savefig(out / "moving_nees.png", dpi=90)
-    plt.close(fig)
-    files.append("moving_nees.png")
-    return files
+    return files + [save(fig, out / "moving_nees.png", dpi=90)]

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hmas.scenarios.comparison import ClaimTest, Section, claim, info, not_run
+from hmas.report.comparison import ClaimTest, Section, claim, info, not_run
 
-__all__ = ["rows", "report"]
+__all__ = ["rows", "section"]
 
 _SRC = "beyond §3.4 (static target assumed there)"
 
@@ -51,8 +51,9 @@ def rows(results: dict) -> list:
     return out
 
 
-def report(results: dict, out: Path) -> Section:
-    """Registry ``report``: the section, from ``results.json`` only."""
+def section(results: dict, out: Path) -> Section:
+    """The report section, from ``results.json`` only (figures: the files of
+    ``results["figures"]`` found in ``out``)."""
     figs = [out / f for f in results.get("figures", []) if (out / f).is_file()]
     cfg = results["config"]
     n = results["cases"][0]["runs"] if results["cases"] else 0
