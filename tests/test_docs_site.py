@@ -42,12 +42,12 @@ KNOWN_UNDOCUMENTED = {
     "hmas.control.formation": {"SCALINGS"},
     "hmas.control.landing": {"OUTCOMES", "PHASES", "TERMINAL_PHASES"},
     "hmas.control.nmpc": {"BACKENDS"},
-    "hmas.scenarios.landing": {"QUICK", "MISSIONS", "PLANTS", "THESIS", "run"},
+    "hmas.scenarios.landing": {"QUICK", "MISSIONS", "PLANTS", "run"},
     "hmas.campaign": {"BACKENDS"},
-    "hmas.scenarios.formation": {"THESIS", "run"},
+    "hmas.scenarios.formation": {"run"},
     # ``run`` is also the name of the experiment's submodule (run.py), which the API page shows
     "hmas.scenarios.formation_autonomous": {"run"},
-    "hmas.scenarios.tilting": {"THESIS_4_4", "THESIS_4_5", "rows", "run"},
+    "hmas.scenarios.tilting": {"run"},
     "hmas.rigidity": {"AMBIENT_LABELS"},
     "hmas.models": {"PATH_KINDS"},
 }

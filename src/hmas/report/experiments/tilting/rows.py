@@ -21,12 +21,14 @@ from hmas.scenarios.reference import thesis_values
 __all__ = ["THESIS_4_4", "THESIS_4_5", "rows", "section"]
 
 _REF = thesis_values("tilting")
-# Table 4.4 (ê_p [cm], ê_θ [mrad]) per trajectory id, Table 4.5 (trajectory 2) per plant
-# mismatch, as printed; None = '-' (not tracked).
 THESIS_4_4 = {c: {int(t): None if v == "-" else tuple(v) for t, v in d.items()}
               for c, d in _REF["table_4_4"].items()}
+"""Table 4.4 as printed: controller -> trajectory id -> (ê_p [cm], ê_θ [mrad]) as text, None
+for '-' (not tracked)."""
 THESIS_4_5 = {c: {k: None if v == "-" else tuple(v) for k, v in d.items()}
               for c, d in _REF["table_4_5"].items()}
+"""Table 4.5 (trajectory 2) as printed: controller -> plant mismatch (``"k_m+5"``) ->
+(ê_p [cm], ê_θ [mrad]) as text, None for '-' (not tracked)."""
 TRACKED = Tolerance("absolute", 0.5, "a discrete outcome (tracked = 1, '-' = 0): exact")
 _WHY = {
     "physical": ("plant with the corrected rotor terms; the published tables were computed "
