@@ -38,6 +38,7 @@ PRESENTER_MODULES: dict[str, str] = {
     "localization": "hmas.report.experiments.localization",
     "tilting": "hmas.report.experiments.tilting",
     "landing": "hmas.report.experiments.landing",
+    "localization_distributed": "hmas.report.experiments.localization_distributed",
     "localization_moving": "hmas.report.experiments.localization_moving",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""

@@ -1,4 +1,4 @@
-"""Figures of the ``localization_distributed`` experiment.
+"""Figures of the ``localization_distributed`` experiment, from its stored ``results.json``.
 
 ``matplotlib.pyplot`` is imported inside :func:`figures` only; the backend is the caller's.
 """
@@ -9,24 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.report.plots import XYZ, pyplot, save
+
 __all__ = ["figures"]
 
 _MARK = {"complete": "o", "path": "s", "ring": "^", "knn": "v", "random_geometric": "D"}
 
 
-def _save(plt, fig, path: Path) -> str:
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path.name
-
-
-def figures(cfg, results: dict, out: Path) -> list[str]:
-    """Error vs algebraic connectivity, J(t)/c_Σ(t) centralized vs distributed, final geometry;
-    PNG files in ``out``; their names (``cfg``, the checked configuration, is not needed:
-    everything is read from ``results``)."""
-    import matplotlib.pyplot as plt
-
-    files = []
+def figures(results: dict, out: Path) -> list[Path]:
+    """Error vs algebraic connectivity and vs consensus rounds, J(t)/c_Σ(t) centralized vs
+    distributed, final geometry, from the stored ``results``; PNG files written in ``out``."""
+    plt, files = pyplot(), []
     fig, ax = plt.subplots(figsize=(7, 4.5))
     floor = 1e-16
     for c in results["cases"]:
@@ -43,7 +36,7 @@ def figures(cfg, results: dict, out: Path) -> list[str]:
            ylabel="max |p̂_i - p̂_centralized| [m]",
            title=f"distributed IWLS, {results['config']['rounds']} consensus rounds per sum")
     ax.legend(fontsize=6, ncol=2)
-    files.append(_save(plt, fig, out / "distributed_error_vs_connectivity.png"))
+    files.append(save(fig, out / "distributed_error_vs_connectivity.png", dpi=90))
     st = results.get("rounds_study")
     if st:
         fig, ax = plt.subplots(figsize=(7, 4.5))
@@ -58,7 +51,7 @@ def figures(cfg, results: dict, out: Path) -> list[str]:
                ylabel="[m] / relative", title=f"tolerance against rounds, "
                                                f"n = {st['n_seekers']}")
         ax.legend(fontsize=7)
-        files.append(_save(plt, fig, out / "distributed_error_vs_rounds.png"))
+        files.append(save(fig, out / "distributed_error_vs_rounds.png", dpi=90))
     a = results["active_sensing"]
     s = a["series"]
     fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -70,7 +63,7 @@ def figures(cfg, results: dict, out: Path) -> list[str]:
         axx.legend()
     axes[1].set_xlabel("t [s]")
     fig.suptitle(f"active sensing, {a['n_seekers']} seekers")
-    files.append(_save(plt, fig, out / "distributed_active_J_cond.png"))
+    files.append(save(fig, out / "distributed_active_J_cond.png", dpi=90))
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(1, 1, 1, projection="3d")
     for key, style in (("seekers_centralized", "-"), ("seekers_distributed", ":")):
@@ -79,7 +72,7 @@ def figures(cfg, results: dict, out: Path) -> list[str]:
             ax.plot(*S[:, i].T, style, lw=1.2)
             ax.scatter(*S[-1, i], marker="^", s=20)
     ax.scatter(0, 0, 0, color="r", marker="*", s=60)
-    ax.set(xlabel="x [m]", ylabel="y [m]", zlabel="z [m]")
+    ax.set(**XYZ)
     ax.set_title("final geometry: centralized (solid), distributed (dotted)", fontsize=9)
-    files.append(_save(plt, fig, out / "distributed_active_geometry.png"))
+    files.append(save(fig, out / "distributed_active_geometry.png", dpi=90))
     return files

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hmas.scenarios.comparison import Section, Tolerance, info, not_run, number
+from hmas.report.comparison import Section, Tolerance, info, not_run, number
 
-__all__ = ["rows", "report"]
+__all__ = ["rows", "section"]
 
 _REF = "centralized Algorithm 1 (this project)"
 
@@ -88,8 +88,9 @@ def rows(results: dict) -> list:
     return out
 
 
-def report(results: dict, out: Path) -> Section:
-    """Registry ``report``: the section, from ``results.json`` only."""
+def section(results: dict, out: Path) -> Section:
+    """The report section, from ``results.json`` only (figures: the files of
+    ``results["figures"]`` found in ``out``)."""
     figs = [out / f for f in results.get("figures", []) if (out / f).is_file()]
     cfg = results["config"]
     return Section(
