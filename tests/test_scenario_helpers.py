@@ -26,8 +26,8 @@ def test_thesis_values_keep_the_printed_digits_and_are_copies():
 
 
 def test_the_experiments_read_the_data_file():
-    from hmas.scenarios.landing import THESIS
-    from hmas.scenarios.tilting import THESIS_4_4, THESIS_4_5
+    from hmas.report.experiments.landing.rows import THESIS
+    from hmas.report.experiments.tilting import THESIS_4_4, THESIS_4_5
 
     assert THESIS_4_4["NMPC"][4] == ("17", "42.5") and THESIS_4_4["FL"][3] is None
     assert THESIS_4_5["FL"]["k_m+5"] == ("2.7", "104") and THESIS == cmp.thesis_values("landing")
