@@ -9,7 +9,10 @@
   run of the ``formation`` experiment (target 10 ms: "milliseconds, not seconds").
 * ``formation_sa_campaign_100``: wall time of 100 SA runs of the ``formation`` experiment on
   2 worker processes through the run function's batch entry point (``run_one.batch``: one
-  batched engine call per chunk, one chunk of 50 per worker; target 1 s), beside its baseline
+  batched engine call per chunk, one chunk of 50 per worker; target 1 s), with the optional
+  compiled kernels when Numba is installed (loaded in the setup, before the pool forks its
+  workers, as ``hmas reproduce formation`` does; ``extra.kernels`` says which path ran),
+  beside its baseline
   ``formation_sa_campaign_100_one_world`` (the same campaign one world per run); both without
   the extra tracemalloc call (the runs are in the worker processes, where the driver's
   tracemalloc sees nothing: it would only repeat the campaign). ``--quick``
@@ -119,6 +122,7 @@ def one_world_run(config: dict, run_index: int, seed: int) -> dict:
 
 def _campaign(fn, runs: int, chunk: int | None):
     from hmas.campaign import CampaignOptions, run_campaign
+    from hmas.sim.systems import formation_kernels as kernels
 
     cfg = _scenario_config()
     tmp = tempfile.TemporaryDirectory(prefix="hmas-bench-formation-")
@@ -133,7 +137,8 @@ def _campaign(fn, runs: int, chunk: int | None):
         wall = time.perf_counter() - t0
         return {"value": wall * 100.0 / runs, "runs_measured": runs,
                 "scaled_to_100": runs != 100, "failed": res.n_failed,
-                "k_c": cfg["gain"], "chunk_size": chunk}
+                "k_c": cfg["gain"], "chunk_size": chunk,
+                "kernels": "numba" if chunk is not None and kernels.enabled() else "numpy"}
 
     run.close = tmp.cleanup  # type: ignore[attr-defined]
     return run
@@ -145,7 +150,9 @@ def _campaign_one_world_setup(quick: bool):
 
 def _campaign_setup(quick: bool):
     from hmas.scenarios.formation import run_one
+    from hmas.sim.systems.formation import warm_up_kernels
 
+    warm_up_kernels()  # load the optional compiled kernels once; forked workers inherit them
     runs = 10 if quick else 100
     return _campaign(run_one, runs, runs // 2)  # one batched chunk per worker
 

@@ -108,6 +108,7 @@ def run_experiment(c: FormationConfig, seed: int, store, campaign) -> tuple[dict
 
     tests: dict = {}
     tuning: dict = {}
+    fsys.warm_up_kernels()  # optional compiled kernels, loaded before the workers fork
     with shared_executor(campaign):
         ma = batch("MA", "MA", 1.0, N)
         ma_stats, ma_cal = batch_stats(ma.metrics, 1.0), batch_stats(ma.metrics[:n_cal], 1.0)

@@ -93,6 +93,7 @@ from hmas.rigidity.matrix import bearings
 from hmas.sim.engine import WORLDS_KEY, Event, Probe, SimResult
 from hmas.sim.engine import simulate as engine_simulate
 from hmas.sim.engine import simulate_batch as engine_simulate_batch
+from hmas.sim.systems import formation_kernels as kernels
 
 __all__ = [
     "Team",
@@ -107,6 +108,7 @@ __all__ = [
     "run_closed_loop",
     "run_closed_loop_batch",
     "simulate_batch",
+    "warm_up_kernels",
     "BatchCommand",
     "PosePlant",
     "Held",
@@ -899,13 +901,20 @@ class _BatchPosePlant:
     state the geometry stage read this tick, ``"out"`` the plant's last output, each
     ``(batch state, worlds, (7, k, n) array)``, so neither transposes a state the other has
     just transposed."""
+    fused: bool = False
+    """Step with the compiled kernel (:mod:`hmas.sim.systems.formation_kernels`, the same
+    bits) when the body rates are finite."""
 
     def step(self, x: np.ndarray, u: BatchCommand, t: float) -> np.ndarray:
         X = _cached_soa(self.cache.get("in"), x, u.idx)  # (7, k, n)
         R = u.R.transpose(2, 3, 0, 1)
-        p, q = step_poses3(X[:3], X[3:], _soa(u.v), _soa(u.w), self.dt,
-                           self.planar if self.planar.any() else None, R)
-        Xn = np.concatenate([p, q])
+        v3, w3 = _soa(u.v), _soa(u.w)
+        if self.fused and self.dt > 0 and np.isfinite(w3).all():
+            Xn = kernels.step_poses(X, R, v3, w3, self.dt, self.planar)
+        else:  # the reference path (raises on non-finite rates)
+            p, q = step_poses3(X[:3], X[3:], v3, w3, self.dt,
+                               self.planar if self.planar.any() else None, R)
+            Xn = np.concatenate([p, q])
         if len(u.idx) == len(x):
             out = np.ascontiguousarray(_aos(Xn))
         else:
@@ -942,6 +951,11 @@ class _BatchGeometry:
     name: str = "geometry"
     period: float = 0.05
     cache: dict = field(default_factory=dict, repr=False)
+    fused: bool = False  # rotations, distances and bearings by the compiled kernel
+
+    def __post_init__(self) -> None:
+        self.src = np.ascontiguousarray(self.src, dtype=np.int64)
+        self.dst = np.ascontiguousarray(self.dst, dtype=np.int64)
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> dict:
         act = signals["active"]
@@ -954,6 +968,14 @@ class _BatchGeometry:
         xa = x if len(idx) == len(x) else x[idx]
         X = _cached_soa(self.cache.get("out"), x, idx, xa)  # xa: gathered once
         self.cache["in"] = (x, idx, X)
+        if self.fused:
+            R3, d, b3, dmin = kernels.geometry(X, self.src, self.dst)
+            coll = dmin <= 1e-9
+            if not coll.any():  # collisions (rare) take the reference path below
+                return {"idx": idx, "R3": R3, "d": d, "b3": b3, "X": X, "collided": coll,
+                        "any_collided": False, "reasons": None,
+                        "R": R3.transpose(2, 3, 0, 1), "b": _aos(b3), "p": xa[..., :3],
+                        "q": xa[..., 3:]}
         P, Q = X[:3], X[3:]
         R3 = rotations3(Q)
         diff = P[:, :, self.dst] - P[:, :, self.src]
@@ -980,10 +1002,11 @@ class _BatchBearings:
 
     name = "bearings"
 
-    def __init__(self, k_ctl, sigma, rngs, model, period=0.05):
+    def __init__(self, k_ctl, sigma, rngs, model, period=0.05, fused=False):
         self.k_ctl, self.sigma, self.rngs, self.model = _as_slice(k_ctl), sigma, list(rngs), model
         self.period = period
         self.blocks = NoiseBlocks(self.rngs, (len(k_ctl), 3)) if model == "exp" else None
+        self.fused = fused  # the exp model by the compiled kernel (the same bits)
 
     def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
         g = signals["geometry"]
@@ -991,7 +1014,10 @@ class _BatchBearings:
         if self.sigma == 0:
             return bt
         if self.blocks is not None and not g["any_collided"]:
-            return measure_bearings3(bt, self.sigma, self.blocks.draw3(g["idx"]))
+            z = self.blocks.draw3(g["idx"])
+            if self.fused:
+                return kernels.noisy_bearings(bt, self.sigma, z)
+            return measure_bearings3(bt, self.sigma, z)
         live = np.flatnonzero(~g["collided"])
         if self.blocks is None:
             out = measure_bearings_batch(_aos(bt), self.sigma,
@@ -1022,9 +1048,21 @@ class _BatchControl:
     c_dst: np.ndarray
     name: str = "formation"
     period: float = 0.05
+    fused: bool = False  # a plain SA law by the compiled kernel (the same bits)
 
     def __post_init__(self) -> None:
         self.k_ctl = _as_slice(self.k_ctl)
+        self.c_src = np.ascontiguousarray(self.c_src, dtype=np.int64)
+        self.c_dst = np.ascontiguousarray(self.c_dst, dtype=np.int64)
+        c = self.controllers[0]
+        self._law = None
+        if self.fused and len(self.controllers) == 1 and _plain_sa(c):
+            S_p3, S_o3 = c._sel3()
+            n = c.graph.n
+            self._law = (kernels.csr_lists(c.topo.dst, n), kernels.csr_lists(c.topo.src, n),
+                         np.ascontiguousarray(c.b_star.T), np.ascontiguousarray(S_p3[:, :, 0]),
+                         np.ascontiguousarray(S_o3[:, :, 0]), float(c.params.k_c),
+                         c.params.scaling == "inverse")
 
     def step(self, t: float, signals: dict) -> BatchCommand:
         g = signals["geometry"]
@@ -1032,6 +1070,11 @@ class _BatchControl:
         ok = ~g["collided"]
         d_c = g["d"][:, self.k_ctl]
         R3 = g["R3"]
+        if self._law is not None and not some:
+            ins, outs, bs, S_p, S_o, k_c, inv = self._law
+            dp, do, v, w = kernels.sa_law(signals["bearings"], d_c, R3, self.c_src, self.c_dst,
+                                          bs, ins, outs, S_p, S_o, k_c, inv)
+            return BatchCommand(g["idx"], _aos(dp), _aos(do), _aos(v), _aos(w), g["R"])
         rel3 = matTmat3(R3[:, :, :, self.c_src], R3[:, :, :, self.c_dst])
         bm = signals["bearings"]
         if len(self.controllers) == 1 and hasattr(self.controllers[0], "step_batch3"):
@@ -1073,12 +1116,21 @@ class _BatchSettling:
 
     block = 64
 
-    def __init__(self, B, k_met, bstar, groups, agent_groups, threshold, record):
+    def __init__(self, B, k_met, bstar, groups, agent_groups, threshold, record,
+                 fused=False):
         self.B, self.k_met, self.bstar, self.groups = B, k_met, bstar, groups
         self.bstar3 = np.ascontiguousarray(np.asarray(bstar, dtype=float).T[:, None, :])
         self.agent_groups, self.threshold, self.record = agent_groups, threshold, record
         self.n_met = len(k_met)
         self.met = _as_slice(k_met)
+        # α sums by the compiled kernel (the same bits) for rows numpy sums in one block
+        self.fused = fused and max(len(r) for r in [k_met, *groups.values()]) \
+            <= kernels.PAIRWISE_MAX
+        self._met_idx = np.ascontiguousarray(k_met, dtype=np.int64)
+        self._bstar_t = np.ascontiguousarray(self.bstar3[:, 0])
+        rows = [np.arange(self.n_met)] + [np.asarray(e) for e in groups.values()]
+        self._glists = (np.cumsum([0] + [len(r) for r in rows]).astype(np.int64),
+                        np.concatenate(rows).astype(np.int64))
         # settling times / sample counters of α (row 0) and each group α (rows 1..), NaN/0
         # until settled; t_s, t_g[...] are views of the rows
         self._T = np.full((1 + len(groups), B), np.nan)
@@ -1105,15 +1157,19 @@ class _BatchSettling:
             ok[live] = True
         else:  # every running world (the engine's mask, only read)
             live, ok = idx, signals["active"]
-        # C order (the broadcast b* may give the product another layout): the row sums are
-        # then numpy's flat sums of each world's errors (as _row_sums)
-        err = np.ascontiguousarray(
-            np.arccos(np.clip(dot3(g["b3"][:, :, self.met], self.bstar3), -1.0, 1.0)))
-        sums = np.empty((len(self.names), len(idx)))
-        np.add.reduce(err, axis=1, out=sums[0])
-        for i, e_idx in enumerate(self.groups.values()):
-            np.add.reduce(np.ascontiguousarray(err[:, e_idx]), axis=1, out=sums[1 + i])
-        sums /= self._gsize[:, None]
+        if self.fused:
+            sums = kernels.alpha_sums(g["b3"], self._met_idx, self._bstar_t, self._glists,
+                                      self._gsize)
+        else:
+            # C order (the broadcast b* may give the product another layout): the row sums
+            # are then numpy's flat sums of each world's errors (as _row_sums)
+            err = np.ascontiguousarray(
+                np.arccos(np.clip(dot3(g["b3"][:, :, self.met], self.bstar3), -1.0, 1.0)))
+            sums = np.empty((len(self.names), len(idx)))
+            np.add.reduce(err, axis=1, out=sums[0])
+            for i, e_idx in enumerate(self.groups.values()):
+                np.add.reduce(np.ascontiguousarray(err[:, e_idx]), axis=1, out=sums[1 + i])
+            sums /= self._gsize[:, None]
         if len(idx) == self.B:
             vals = sums
         else:
@@ -1193,6 +1249,13 @@ class _BatchSettling:
                  for g in self.t_g})
 
 
+def _plain_sa(c: Any) -> bool:
+    """Whether ``c`` is an :class:`SAController` whose batched law is the SA law itself
+    (no subclass override), which the compiled kernel evaluates."""
+    return isinstance(c, SAController) and type(c).step_batch is SAController.step_batch \
+        and type(c).step_batch3 is SAController.step_batch3
+
+
 def _as_slice(k: np.ndarray) -> np.ndarray | slice:
     """``k`` as a slice when it is a run of consecutive indices (a view instead of a copy)."""
     k = np.asarray(k)
@@ -1213,8 +1276,8 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
                           rngs: Sequence[np.random.Generator],
                           settings: SimSettings | None = None,
                           groups: Mapping[str, np.ndarray] | None = None,
-                          agent_groups: Mapping[str, np.ndarray] | None = None
-                          ) -> list[FormationRun]:
+                          agent_groups: Mapping[str, np.ndarray] | None = None,
+                          fused: bool | None = None) -> list[FormationRun]:
     """:func:`run_closed_loop` of ``B`` worlds in one batched engine run.
 
     World ``b`` gives the :class:`FormationRun` of ``run_closed_loop(controller_b,
@@ -1234,6 +1297,11 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
         As :func:`run_closed_loop` (shared by all worlds).
     rngs : sequence of numpy.random.Generator, length B
         Each world's noise source.
+    fused : bool, optional
+        Evaluate the geometry, noise, SA law, α and plant with the compiled kernels of
+        :mod:`hmas.sim.systems.formation_kernels` (the same bits as the numpy path, several
+        times faster per step); default: when Numba is installed and not disabled
+        (``HMAS_NUMBA=0``). False: the numpy reference path.
 
     Raises
     ------
@@ -1271,18 +1339,21 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
     src, dst, k_met, k_ctl = _edge_union(metric_graph, graph)
     groups = {g: np.asarray(v) for g, v in (groups or {}).items()}
     agent_groups = {g: np.asarray(v) for g, v in (agent_groups or {}).items() if g in groups}
+    fused = kernels.enabled() if fused is None else bool(fused) and kernels.available()
     tracker = _BatchSettling(B, k_met, np.asarray(metric_b_star, dtype=float), groups,
-                             agent_groups, st.threshold, st.record)
+                             agent_groups, st.threshold, st.record, fused)
     for c in ctls:
         c.reset()
     dt = st.dt
-    noise = _BatchBearings(k_ctl, st.sigma, rngs, st.noise_model, period=dt)
-    plant = _BatchPosePlant(dt, ctls[0].sel.planar)
+    noise = _BatchBearings(k_ctl, st.sigma, rngs, st.noise_model, period=dt, fused=fused)
+    plant = _BatchPosePlant(dt, np.asarray(ctls[0].sel.planar, dtype=bool), fused=fused)
     try:
         res = engine_simulate_batch(
             plant, np.concatenate([p, q], axis=2), st.horizon,
-            stages=[_BatchGeometry(src, dst, period=dt, cache=plant.cache), noise],
-            controllers=[_BatchControl(ctls, k_ctl, src[k_ctl], dst[k_ctl], period=dt)],
+            stages=[_BatchGeometry(src, dst, period=dt, cache=plant.cache, fused=fused),
+                    noise],
+            controllers=[_BatchControl(ctls, k_ctl, src[k_ctl], dst[k_ctl], period=dt,
+                                       fused=fused)],
             probes=[Probe(tracker.probe)],
             events=[Event("settled", tracker.settled, terminal=st.stop_at_settle),
                     Event("collision", _batch_collisions)],
@@ -1332,6 +1403,21 @@ def simulate_batch(team: Team, controllers: Any, starts: Sequence[Start],
     two = len(ag) == 2
     return run_closed_loop_batch(controllers, p, q, team.graph, team.b_star, rngs, settings,
                                  eg if two else None, ag if two else None)
+
+
+def warm_up_kernels() -> bool:
+    """Load the compiled kernels of the batched loop in this process (from Numba's disk cache,
+    compiling them the first time on a machine: ~0.5 s of import and ~0.7 s of loading), by
+    one short batched run of the §2.5 team; worker processes forked afterwards (the campaign's
+    process pool) inherit them instead of loading them each. Returns whether the kernels are
+    enabled (False, and nothing done, without Numba)."""
+    if not kernels.enabled():
+        return False
+    team = thesis_team()
+    rng = np.random.default_rng(0)
+    simulate_batch(team, sa_controller(team), [sample_start(team, rng)], [rng],
+                   SimSettings(horizon=0.15))
+    return True
 
 
 # ---------------------------------------------------------------------- the §2.5 preset
