@@ -18,13 +18,13 @@ compiled; the caller then uses the per-stage Python path (same results, slower).
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import hashlib
-import os
 import shutil
 import subprocess
 from ctypes import c_int, c_void_p
 from pathlib import Path
+
+from hmas.control.nmpc.native import build_library
 
 __all__ = ["RTI_LOOP_SOURCE", "load_rti_loop"]
 
@@ -88,22 +88,9 @@ def load_rti_loop(cache_root: Path):
     cc = shutil.which("gcc") or shutil.which("cc")
     if cc is None:
         return None
-    folder = Path(cache_root) / "acados"
-    lib = folder / f"_hmas_rti_loop-{tag}.so"
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with open(folder / f"_hmas_rti_loop-{tag}.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            try:
-                if not lib.is_file():
-                    src = folder / f"_hmas_rti_loop-{tag}.c"
-                    src.write_text(RTI_LOOP_SOURCE)
-                    tmp = folder / f"_hmas_rti_loop-{tag}.{os.getpid()}.so"
-                    subprocess.run([cc, "-O2", "-fPIC", "-shared", str(src), "-o", str(tmp)],
-                                   check=True, capture_output=True, timeout=120)
-                    os.replace(tmp, lib)
-            finally:
-                fcntl.flock(lock, fcntl.LOCK_UN)
+        lib = build_library(RTI_LOOP_SOURCE, Path(cache_root) / "acados",
+                            f"_hmas_rti_loop-{tag}", ("-O2", "-fPIC", "-shared"), cc)
         fn = ctypes.CDLL(str(lib)).hmas_rti_step
     except (OSError, subprocess.SubprocessError, AttributeError):
         return None

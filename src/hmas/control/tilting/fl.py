@@ -30,12 +30,12 @@ The outputs follow the same path as the NMPC's: ``α̇`` to the servo PIDs, ``ū
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from hmas.geometry import quat_conjugate, quat_multiply
 from hmas.models.tilting._sym import cross_sx, quat_to_rot_sx, require_casadi
 from hmas.models.tilting.params import TiltingParams
 from hmas.models.tilting.simplified import wrench_sx
@@ -65,10 +65,10 @@ def fl_potential_gradient(u_sq: np.ndarray, u_min: float, u_rest: float, u_max: 
     g1 = np.pi / (2.0 * (u_rest - u_min))
     g2 = -g1 * u_rest
     eps = 1e-3 * (u_rest - u_min)
-    ul = np.clip(u, u_min + eps, u_rest)
+    ul = u.clip(u_min + eps, u_rest)  # the method: np.clip's values, less call overhead
     arg = g1 * ul + g2
     low = 2.0 * k_h1 * np.tan(arg) / np.cos(arg) ** 2 * g1
-    uh = np.clip(u, u_rest, u_max - 1e-3 * (u_max - u_rest))
+    uh = u.clip(u_rest, u_max - 1e-3 * (u_max - u_rest))
     d = uh - u_rest
     den = uh - u_max
     high = 2.0 * k_h2 * d - (2.0 * d * den - d**2) / den**2
@@ -124,6 +124,9 @@ class FeedbackLinearization:
         self.gains = gains or FlGains()
         self.dt = float(dt)
         self._f = _flat_model_function(params)
+        self._nf = _native_model(params)
+        self._eye = np.eye(8)
+        self._u_lo = params.w_min**2
         self.sigma = np.asarray(params.sigma, dtype=float)
         self.u_max = params.w_max**2
         self.u_min = (0.01 * params.w_max) ** 2
@@ -143,29 +146,63 @@ class FeedbackLinearization:
         """
         x = np.asarray(x, dtype=float)
         p, q, v, om, al = x[0:3], x[3:7], x[7:10], x[10:13], x[13:17]
-        q_r = np.array([1.0, 0.0, 0.0, 0.0]) if q_r is None else np.asarray(q_r, float)
-        out = self._f(q, om, al, self.u_c).full().reshape(-1)
+        if self._nf is None:
+            out = self._f(q, om, al, self.u_c).full().reshape(-1)
+        else:
+            out = self._nf(q, om, al, self.u_c)[0]
         pdd, wd, b = out[0:3], out[3:6], out[54:60]
         A = np.ascontiguousarray(out[6:54].reshape(8, 6).T)  # vec(A) is column-major
         Kp, Ko = self.gains.K_p, self.gains.K_o
-        nu_p = ref[3] + Kp[0] * (ref[2] - pdd) + Kp[1] * (ref[1] - v) + Kp[2] * (ref[0] - p)
-        qe = quat_multiply(quat_conjugate(q), q_r)
-        e_o = 2.0 * np.sign(qe[0] if qe[0] != 0 else 1.0) * qe[1:]
-        nu_o = Ko[0] * (0.0 - wd) + Ko[1] * (0.0 - om) + Ko[2] * e_o
-        nu = np.concatenate([nu_p, nu_o])
+        nu = np.empty(6)
+        nu[0:3] = ref[3] + Kp[0] * (ref[2] - pdd) + Kp[1] * (ref[1] - v) + Kp[2] * (ref[0] - p)
+        qe = _conj_times(q.tolist(), (1.0, 0.0, 0.0, 0.0) if q_r is None else
+                         np.asarray(q_r, float).tolist())
+        e_o = 2.0 * (math.copysign(1.0, qe[0]) if qe[0] != 0 else 1.0) * np.array(qe[1:])
+        nu[3:6] = Ko[0] * (0.0 - wd) + Ko[1] * (0.0 - om) + Ko[2] * e_o
         try:
-            Ap = np.linalg.pinv(A)
+            Ap = _pinv(A)
             ud = Ap @ (nu - b)
             z = np.zeros(8)
             z[0:4] = -self.gains.potential_gain * fl_potential_gradient(
                 self.u_c, self.u_min, self.u_rest, self.u_max, self.gains.k_h1,
                 self.gains.k_h2)
-            ud = ud + (np.eye(8) - Ap @ A) @ z
-            if not np.all(np.isfinite(ud)):
+            ud = ud + (self._eye - Ap @ A) @ z
+            if not np.isfinite(ud).all():
                 raise FloatingPointError("non-finite FL input")
         except (np.linalg.LinAlgError, FloatingPointError):
             self.fallbacks += 1
             ud = np.zeros(8)
-        self.u_c = np.clip(self.u_c + self.dt * ud[0:4], self.params.w_min**2, self.u_max)
+        self.u_c = (self.u_c + self.dt * ud[0:4]).clip(self._u_lo, self.u_max)
         w_r = self.sigma * np.sqrt(self.u_c)
         return ud[4:8].copy(), w_r
+
+
+def _conj_times(q: list, r) -> tuple[float, float, float, float]:
+    """``conj(q) ∘ r`` on Python floats: the operations of
+    :func:`hmas.geometry.quat_multiply` ``(quat_conjugate(q), r)`` in the same order (the same
+    bits, without the array wrapping of two 4-vectors)."""
+    pw, px, py, pz = q[0] * 1.0, q[1] * -1.0, q[2] * -1.0, q[3] * -1.0
+    qw, qx, qy, qz = r
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)
+
+
+def _pinv(A: np.ndarray) -> np.ndarray:
+    """``np.linalg.pinv(A)`` (default ``rcond``) with its steps written out: the same SVD,
+    cutoff and products, without the wrapper's generic-shape handling."""
+    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    large = s > 1e-15 * s.max()
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(vt.T, np.multiply(s[:, None], u.T))
+
+
+@lru_cache(maxsize=32)
+def _native_model(params: TiltingParams):
+    """:func:`_flat_model_function` compiled (:mod:`hmas.control.nmpc.native`), or None."""
+    from hmas.control.nmpc.casadi_backend import default_cache_dir
+    from hmas.control.nmpc.native import native_function
+
+    return native_function(_flat_model_function(params), default_cache_dir())

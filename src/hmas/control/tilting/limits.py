@@ -58,10 +58,14 @@ def actuator_limits(alpha_dot_r, w_r, x, params: TiltingParams):
     (ndarray (4,), ndarray (4,))
         Limited tilt-rate and signed spin references.
     """
-    ad = np.clip(np.asarray(alpha_dot_r, float), -params.alpha_dot_max, params.alpha_dot_max)
+    # ndarray.clip: np.clip's values at less call overhead; the end stops only when a tilt
+    # sits at its limit (the values of the two np.where of the rule, fewer calls)
+    ad = np.asarray(alpha_dot_r, float).clip(-params.alpha_dot_max, params.alpha_dot_max)
     al = x[13:17]
-    ad = np.where((al >= params.alpha_max) & (ad > 0), 0.0, ad)
-    ad = np.where((al <= -params.alpha_max) & (ad < 0), 0.0, ad)
+    am = params.alpha_max
+    if (al >= am).any() or (al <= -am).any():
+        ad = np.where((al >= am) & (ad > 0), 0.0, ad)
+        ad = np.where((al <= -am) & (ad < 0), 0.0, ad)
     sig = np.asarray(params.sigma, dtype=float)
-    w = sig * np.clip(np.abs(np.asarray(w_r, float)), params.w_min, params.w_max)
+    w = sig * np.abs(np.asarray(w_r, float)).clip(params.w_min, params.w_max)
     return ad, w

@@ -9,6 +9,10 @@ w_max²`` with back-calculation ``K_b = 10``, ``τ_x`` unsaturated minus ``1e-4 
 Speed: one plant step (PIDs, then one RK4 step of the accurate model, then quaternion
 renormalisation) is a CasADi SX function; :func:`plant_function` wraps ``substeps`` of them
 (a controller interval) into one CasADi Function, so Python is entered once per interval.
+:func:`plant_interval` (the engine's plant) runs the same SX step compiled to C
+(:mod:`hmas.control.nmpc.native`, the same bits) ``substeps`` times on preallocated buffers:
+one compiled library per parameter set and variant serves every controller period, and a
+call costs a few microseconds of Python instead of the CasADi call's tens.
 
 PID state layout ``s`` (16,): ``[i_tilt (4), f_tilt (4), i_spin (4), f_spin (4)]``.
 Reference layout ``r`` (8,): ``[α̇_r (4), w_r (4)]`` (held over the interval).
@@ -27,8 +31,8 @@ from hmas.models.tilting._sym import require_casadi
 from hmas.models.tilting.accurate import accurate_rhs_sx
 from hmas.models.tilting.params import TiltingParams
 
-__all__ = ["pid_configs", "plant_function", "plant_step_function", "initial_pid_state",
-           "TiltingPlant", "NS_PID"]
+__all__ = ["pid_configs", "plant_function", "plant_step_function", "plant_interval",
+           "PlantInterval", "initial_pid_state", "TiltingPlant", "NS_PID"]
 
 NS_PID = 16
 
@@ -100,6 +104,59 @@ def plant_step_function(params: TiltingParams, variant: str = "physical", dt: fl
         xk, sk, _u = one(xk, sk, r)
     return ca.Function("plant_interval_stacked", [xs, r], [ca.vertcat(xk, sk)], ["xs", "r"],
                        ["xs_next"])
+
+
+class PlantInterval:
+    """``(xs (41), r (8)) -> xs' (41)``: ``substeps`` plant steps with ``r`` held.
+
+    Parameters
+    ----------
+    params : TiltingParams
+    variant : {"physical", "thesis"}
+    dt : float
+        Plant/PID step [s].
+    substeps : int
+        Plant steps per call.
+
+    Uses the compiled single step when :func:`hmas.control.nmpc.native.native_function`
+    can build it, else :func:`plant_step_function` (CasADi's virtual machine); both give
+    the same bits. :attr:`native` says which.
+    """
+
+    def __init__(self, params: TiltingParams, variant: str = "physical", dt: float = 1e-3,
+                 substeps: int = 10) -> None:
+        from hmas.control.nmpc.casadi_backend import default_cache_dir
+        from hmas.control.nmpc.native import native_function
+
+        self.substeps = int(substeps)
+        self._nf = native_function(_single_step(params, variant, float(dt)),
+                                   default_cache_dir())
+        self.native = self._nf is not None
+        if self._nf is None:
+            self._f = plant_step_function(params, variant, float(dt), self.substeps)
+
+    def __call__(self, xs: np.ndarray, r: np.ndarray) -> np.ndarray:
+        nf = self._nf
+        if nf is None:
+            return self._f(xs, r).full().reshape(-1)
+        x, s, rr = nf.inputs
+        xn, sn, _u = nf.outputs
+        x[:] = xs[0:25]
+        s[:] = xs[25:25 + NS_PID]
+        rr[:] = np.ravel(r)
+        for _ in range(self.substeps):
+            nf.call()
+            x[:] = xn
+            s[:] = sn
+        return np.concatenate([x, s])
+
+
+@lru_cache(maxsize=64)
+def plant_interval(params: TiltingParams, variant: str = "physical", dt: float = 1e-3,
+                   substeps: int = 10) -> PlantInterval:
+    """The cached :class:`PlantInterval` of these settings (its buffers are reused: call it
+    from one thread at a time)."""
+    return PlantInterval(params, variant, float(dt), int(substeps))
 
 
 def initial_pid_state(params: TiltingParams, x: np.ndarray) -> np.ndarray:

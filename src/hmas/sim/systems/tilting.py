@@ -11,8 +11,9 @@ Parts (all engine parts, no loop of their own):
 
 * **plant** :class:`TiltingPlantStep`: the accurate multibody model (one RK4 step of 1 ms,
   :func:`hmas.models.integrators.rk4_step`) with the eight low-level PIDs (4.33) in the loop,
-  advanced one *controller interval* per engine step by one CasADi call
-  (:func:`hmas.control.tilting.plant.plant_step_function`). Its state is the accurate-model state
+  advanced one *controller interval* per engine step by one call of
+  :func:`hmas.control.tilting.plant.plant_interval` (the CasADi step compiled to C when a
+  compiler is available, the same bits). Its state is the accurate-model state
   (25,) followed by the PID state (16,);
 * **stages** ``"state"`` (full-state feedback, as in the thesis: the accurate-model state) and
   ``"reference"`` (:class:`TrajectoryReference`: the smoothed trajectory (4.34)-(4.35) and its
@@ -45,7 +46,7 @@ import numpy as np
 from hmas.control.tilting.fl import FeedbackLinearization
 from hmas.control.tilting.limits import actuator_limits, attitude_error_angle
 from hmas.control.tilting.nmpc import TiltingNmpc, nmpc_references
-from hmas.control.tilting.plant import initial_pid_state, plant_step_function
+from hmas.control.tilting.plant import initial_pid_state, plant_interval
 from hmas.control.tilting.trajectory import InfinityTrajectory, trajectory
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.models.tilting.params import WEIGHT_SETS, TiltingParams, get_params
@@ -179,7 +180,7 @@ class TiltingPlantStep:
         self.variant = variant
         self.dt = float(interval)
         self.substeps = ticks_per_period(interval, dt, "controller period")
-        self._f = plant_step_function(params, variant, float(dt), self.substeps)
+        self._f = plant_interval(params, variant, float(dt), self.substeps)
 
     def initial_state(self, x0: np.ndarray | None = None) -> np.ndarray:
         """``[x0, PIDs in equilibrium with x0]`` (41,); hover at the origin by default."""
@@ -191,7 +192,7 @@ class TiltingPlantStep:
 
     def step(self, xs: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
         """Advance ``[x, s]`` by one interval with the references ``u`` (8,) held."""
-        return self._f(xs, u).full().reshape(-1)
+        return self._f(xs, u)
 
 
 class FullState:
@@ -298,10 +299,19 @@ class ActuatorLimiter:
 
 
 def _divergence(ref: TrajectoryReference, cfg: SimConfig) -> Event:
+    # attitude: |q_w| / |q| above cos(limit / 2) (with a margin far above rounding) means
+    # the angle is below the limit; only near it is the exact angle computed
+    c_safe = math.cos(0.5 * cfg.diverge_att_rad) + 1e-9
+
     def check(t: float, xs: np.ndarray, signals: dict) -> str | None:
-        ep = float(np.linalg.norm(xs[0:3] - ref.position(t)))
+        d = xs[0:3] - ref.position(t)
+        ep = math.sqrt(d.dot(d))  # np.linalg.norm of a vector: sqrt(x.dot(x)), same bits
         if ep > cfg.diverge_pos_m:
             return f"position error {ep:.4g} m > limit {cfg.diverge_pos_m:g} m"
+        qw, qx, qy, qz = xs[3:7].tolist()
+        n2 = qw * qw + qx * qx + qy * qy + qz * qz
+        if n2 > 0 and abs(qw) > c_safe * math.sqrt(n2):
+            return None
         ea = float(attitude_error_angle(xs[3:7]))
         if ea > cfg.diverge_att_rad:
             return f"attitude error {ea:.4g} rad > limit {cfg.diverge_att_rad:g} rad"
