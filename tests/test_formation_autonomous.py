@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from hmas.errors import InvalidConfigError, NotRigidError
+from hmas.report.experiments.formation_autonomous.rows import rows
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous import AutonomousConfig, check
-from hmas.scenarios.formation_autonomous.rows import rows
 from hmas.scenarios.formation_autonomous.run import check_localizable, run_one
 from hmas.scenarios.registry import EXPERIMENT_MODULES, get_experiment
 
@@ -144,7 +144,7 @@ def test_scale_study_run_is_fixed_time_and_deterministic():
 
 
 def test_scale_rows_from_results():
-    from hmas.scenarios.formation_autonomous.rows import scale_rows
+    from hmas.report.experiments.formation_autonomous.rows import scale_rows
 
     bo = [{"t_s": 6.0 + k, "E_s": 5.0, "scale_error": 0.3 + 0.02 * k} for k in range(6)]
     bd = [{"t_s": 6.0 + k, "E_s": 5.1, "scale_error": 0.1 + 0.01 * k} for k in range(6)]
@@ -156,3 +156,34 @@ def test_scale_rows_from_results():
     assert all(not r.counted for r in out)
     fails = [r.ours for r in out if "did not settle" in r.quantity]
     assert fails == ["1 / 6", "0 / 6", "1 / 6", "0 / 6"]
+
+
+def test_figures_are_drawn_from_the_stored_files_only(tmp_path):
+    import matplotlib
+
+    from hmas.report.experiments.formation_autonomous import figures
+
+    old = matplotlib.get_backend()
+    matplotlib.use("Agg")  # the test picks the backend, not the library
+    try:
+        _check_figures(figures, tmp_path)
+    finally:
+        matplotlib.use(old)
+
+
+def _check_figures(figures, tmp_path):
+    import json
+
+    alpha = [0.5 * 0.8 ** k for k in range(30)]
+    traces = {"seed": 1, "sigma_deg": 2.0, "true": {"alpha": alpha, "loc_error_m": None},
+              "estimated": {"alpha": alpha[::-1], "loc_error_m": [0.1] * 30}}
+    (tmp_path / "traces.json").write_text(json.dumps(traces))
+    runs = [{"t_s": 5.0, "scale_error": 0.1}, None, {"t_s": None, "scale_error": 0.2}]
+    results = {"config": {"dt": 0.05, "threshold_deg": 1.0, "scale_sigma_deg": 1.0},
+               "scale_study": {"7": {"true": runs, "bearing_distance": runs}}}
+    files = figures(results, tmp_path)
+    assert [f.name for f in files] == ["alpha.png", "scale.png"]
+    assert all(f.stat().st_size > 0 for f in files)
+    (tmp_path / "traces.json").unlink()  # nothing is re-run: without the traces, no figure
+    with pytest.raises(FileNotFoundError):
+        figures(results, tmp_path)

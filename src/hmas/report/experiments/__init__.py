@@ -40,6 +40,7 @@ PRESENTER_MODULES: dict[str, str] = {
     "landing": "hmas.report.experiments.landing",
     "localization_distributed": "hmas.report.experiments.localization_distributed",
     "localization_moving": "hmas.report.experiments.localization_moving",
+    "formation_autonomous": "hmas.report.experiments.formation_autonomous",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""
 

@@ -1,7 +1,8 @@
 """Experiment ``formation_autonomous``: the SA formation law fed by bearing-only
 self-localization vs the true-state SA (issue 16; an extension the thesis names in its
-Conclusions). Split into :mod:`.config`, :mod:`.run`, :mod:`.figures`, :mod:`.rows`; see
-docs/rigidity_mixed.md for the localization law.
+Conclusions). Split into :mod:`.config` and :mod:`.run`; its figures and comparison rows are
+:mod:`hmas.report.experiments.formation_autonomous`'s. See docs/rigidity_mixed.md for the
+localization law.
 """
 
 from __future__ import annotations
@@ -10,13 +11,11 @@ import json
 
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
-from hmas.scenarios.formation_autonomous.figures import figures
-from hmas.scenarios.formation_autonomous.rows import report
 from hmas.scenarios.formation_autonomous.run import run_experiment, run_one
 from hmas.scenarios.registry import ExperimentContext, register_config
 
-__all__ = ["AutonomousConfig", "QUICK", "SCENARIO_KEYS", "check", "compute", "report", "run",
-           "run_one", "traces"]
+__all__ = ["AutonomousConfig", "QUICK", "SCENARIO_KEYS", "check", "compute", "run", "run_one",
+           "traces"]
 
 SCENARIO_KEYS = ("horizon", "dt", "threshold_deg", "k_c", "init_half_width", "yaw0_deg",
                  "min_separation", "iterations", "anchors", "k_d")
@@ -61,12 +60,11 @@ def traces(cfg: dict, seed: int) -> dict:
 EXPERIMENT = register_config(
     "formation_autonomous",
     "Self-localized bearing formation control vs true-state SA (extension of ch. 2)",
-    AutonomousConfig, compute=compute, figures=figures, report=report, quick=QUICK,
-    chapter="2")
+    AutonomousConfig, compute=compute, report=None, quick=QUICK, chapter="2")
 check = EXPERIMENT.check
 """``check(config) -> AutonomousConfig``: the registry entry's check of a
 ``[formation_autonomous]`` table (:func:`hmas.scenarios.config.from_mapping` of
 :class:`AutonomousConfig`); raises :class:`~hmas.errors.InvalidConfigError`."""
 run = EXPERIMENT.run
-"""``run(ctx) -> results``: the registry entry's ``run`` (check, :func:`compute`, figures,
-``results.json``)."""
+"""``run(ctx) -> results``: the registry entry's ``run`` (check, :func:`compute`,
+``results.json``; ``hmas reproduce`` then draws the figures)."""

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hmas.scenarios import comparison as cmp
-from hmas.scenarios.comparison import Comparison, Section
+from hmas.report import comparison as cmp
+from hmas.report.comparison import Comparison, Section
 
-__all__ = ["ALPHA", "report", "rows", "scale_rows"]
+__all__ = ["ALPHA", "rows", "scale_rows", "section"]
 
 ALPHA = 0.05
 """Significance level of the paired tests."""
@@ -107,8 +107,8 @@ def scale_rows(study: dict) -> list[Comparison]:
     return out
 
 
-def report(results: dict, out: Path) -> Section:
-    """The report section of ``formation_autonomous``."""
+def section(results: dict, out: Path) -> Section:
+    """The report section of ``formation_autonomous``, from ``results.json`` only."""
     cfg = results["config"]
     text = ("A fully autonomous bearing-based regulator: the SA law (2.13) of the §2.5 team "
             "with its distances from bearing-only network self-localization (distributed "

@@ -8,26 +8,25 @@ from pathlib import Path
 
 import numpy as np
 
+from hmas.report.plots import pyplot, save
+
 __all__ = ["alpha_figure", "figures", "scale_figure"]
 
 
-def figures(cfg, results: dict, out: Path) -> list[str]:
+def figures(results: dict, out: Path) -> list[Path]:
     """Write ``alpha.png`` (:func:`alpha_figure`, from ``out / "traces.json"``) and
-    ``scale.png`` (:func:`scale_figure`) into ``out``; their names (``cfg`` is not needed:
-    everything is read from the stored results)."""
+    ``scale.png`` (:func:`scale_figure`, from the stored ``results``) into ``out``."""
     traces = json.loads((out / "traces.json").read_text())
     c = results["config"]
     return (alpha_figure(out, traces, c["dt"], c["threshold_deg"])
             + scale_figure(out, results["scale_study"], float(c["scale_sigma_deg"])))
 
 
-def alpha_figure(out: Path, traces: dict, dt: float, threshold_deg: float) -> list[str]:
+def alpha_figure(out: Path, traces: dict, dt: float, threshold_deg: float) -> list[Path]:
     """Write ``alpha.png``: α(t) of the stored run 0 of both modes and the self-localization
     error of the ``estimated`` one (``traces``: the experiment's ``traces.json``; ``dt`` [s],
     ``threshold_deg`` [deg] of the configuration)."""
-    import matplotlib.pyplot as plt
-
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig, (ax, ax2) = pyplot().subplots(1, 2, figsize=(9, 3.4))
     for mode in ("true", "estimated"):
         alpha, err = np.asarray(traces[mode]["alpha"]), traces[mode]["loc_error_m"]
         t = np.arange(len(alpha)) * dt
@@ -38,18 +37,13 @@ def alpha_figure(out: Path, traces: dict, dt: float, threshold_deg: float) -> li
     ax.set(xlabel="t [s]", ylabel="α [deg]", title=f"σ = {traces['sigma_deg']:g}°")
     ax.legend()
     ax2.set(xlabel="t [s]", ylabel="max ‖p̂ - p‖ [m]", title="self-localization error")
-    fig.tight_layout()
-    fig.savefig(out / "alpha.png", dpi=110)
-    plt.close(fig)
-    return ["alpha.png"]
+    return [save(fig, out / "alpha.png", dpi=110, layout=True)]
 
 
-def scale_figure(out: Path, study: dict, sigma_deg: float) -> list[str]:
+def scale_figure(out: Path, study: dict, sigma_deg: float) -> list[Path]:
     """Write ``scale.png``: final scale error and settling time of every run of the
     team-size study (bearing-only SA vs SA with a few distances), from stored metrics."""
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    fig, axes = pyplot().subplots(1, 2, figsize=(9, 3.4))
     labels = {"true": "bearing-only SA", "bearing_distance": "bearing + 3 distances"}
     for ax, key, ylab in ((axes[0], "scale_error", "median |d/d* - 1| at the end"),
                           (axes[1], "t_s", "settling time [s]")):
@@ -68,7 +62,4 @@ def scale_figure(out: Path, study: dict, sigma_deg: float) -> list[str]:
         ax.set(ylabel=ylab, title=f"σ = {sigma_deg:g}°, perturbed starts")
     axes[0].set_yscale("log")
     axes[0].legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "scale.png", dpi=110)
-    plt.close(fig)
-    return ["scale.png"]
+    return [save(fig, out / "scale.png", dpi=110, layout=True)]
