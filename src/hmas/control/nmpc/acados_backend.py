@@ -371,6 +371,8 @@ class AcadosSolver(NmpcSolver):
         self._nlp_get = lib.ocp_nlp_get
         self._nlp_get.argtypes = [c_void_p, c_void_p, c_char_p, c_void_p]
         self._nlp_solver = s.nlp_solver
+        self._int_buf = np.zeros(1, dtype=np.int32)  # acados writes a C int
+        self._int_addr = self._int_buf.ctypes.data
         m, n = self._get_int(b"stat_m"), self._get_int(b"stat_n")
         self._stat_shape = (n + 1, m)
         self._stat_buf = np.zeros((n + 1) * max(m, 1))
@@ -399,19 +401,16 @@ class AcadosSolver(NmpcSolver):
                           "X": np.zeros((d.N + 1, d.nx)), "U": np.zeros((d.N, d.nu))}
             self._buf_addr = tuple(b.ctypes.data for b in self._bufs.values())
         self._stat_addr = self._stat_buf.ctypes.data
-        self._int_buf = np.zeros(1, dtype=np.int32)  # acados writes a C int
-        self._int_addr = self._int_buf.ctypes.data
 
     def _get_int(self, field: bytes) -> int:
-        buf = np.zeros(1, dtype=np.int64)
-        self._nlp_get(self._cfg, self._nlp_solver, field, buf.ctypes.data)
-        return int(buf[0])
+        """An ``int`` field of ``ocp_nlp_get`` (one ctypes call into the preallocated C-int
+        buffer; no array per call)."""
+        self._nlp_get(self._cfg, self._nlp_solver, field, self._int_addr)
+        return int(self._int_buf[0])
 
     def _qp_iterations(self) -> int:
-        """QP (HPIPM) iterations of the last solve (acados' ``qp_iter``; one ctypes call
-        into a preallocated buffer)."""
-        self._nlp_get(self._cfg, self._nlp_solver, b"qp_iter", self._int_addr)
-        return int(self._int_buf[0])
+        """QP (HPIPM) iterations of the last solve (acados' ``qp_iter``)."""
+        return self._get_int(b"qp_iter")
 
     def _qp_iterations_table(self) -> int:
         """The same count summed from acados' statistics table (two calls; kept to check

@@ -3,6 +3,14 @@
 Each cell of Tables 4.4-4.5 (per accurate-model variant) is one campaign run of
 :func:`run_cell`, a closed loop of :func:`hmas.sim.systems.tilting.simulate`. The simulation
 has no noise: the seed is recorded, not used.
+
+Scheduling (issue 18): the cells are independent and of very different lengths (an FL run
+steps the plant and the controller every millisecond, an NMPC run every 10 ms with a solve
+whose cost grows with N), so the campaign takes them longest first (:func:`campaign_order`,
+an estimate from the step counts) and the workers, which take the next task when free, end
+together. The §4.2.1 allocation comparison (an SLSQP study of tens of seconds) is run 0 of
+the same campaign, so it runs on a worker beside the cells instead of after them in the
+driver. The per-cell results do not depend on the order.
 """
 
 from __future__ import annotations
@@ -13,7 +21,11 @@ from hmas.campaign import run_campaign
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.tilting.config import TiltingConfig
 
-__all__ = ["cells", "run_one", "run_cell", "aggregate", "compute"]
+__all__ = ["cells", "campaign_order", "run_one", "run_cell", "aggregate", "compute"]
+
+CAMPAIGN = "tilting/by-cost"
+"""Campaign name in ``campaign.db`` (run 0 the allocation study when enabled, then the cells
+in :func:`campaign_order`; a store of the earlier one-cell-per-index layout is not reused)."""
 
 KEEP = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason", "diverged_at_s",
         "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks", "nmpc_steps", "N",
@@ -73,10 +85,38 @@ def _weights(cfg: TiltingConfig, column: str) -> dict:
     return {"weights": w or cfg.nmpc_weights}
 
 
+def _cost(cfg: TiltingConfig, cell: dict) -> float:
+    """Estimated run time of a cell in units of one FL step (a rough model of the measured
+    per-step costs: an NMPC sample costs about 4 + N / 3 FL steps)."""
+    if cell["controller"] == "FL":
+        return cfg.duration_s / cfg.fl_period_s
+    return cfg.duration_s / 0.01 * (4.0 + int(cell["N"]) / 3.0)
+
+
+def campaign_order(cfg: TiltingConfig) -> list[int]:
+    """Indices into :func:`cells` in the order the campaign runs them: estimated cost
+    descending (ties in :func:`cells` order)."""
+    cl = cells(cfg)
+    return sorted(range(len(cl)), key=lambda i: -_cost(cfg, cl[i]))
+
+
 def run_cell(config: dict, run_index: int, seed: int) -> dict:
-    """Campaign run function: :func:`run_one` on cell ``run_index`` of :func:`cells`."""
+    """Campaign run function: with ``allocation`` on, run 0 is the allocation comparison
+    (``{"allocation": ...}``); the other runs are :func:`run_one` on the cells in
+    :func:`campaign_order`."""
     cfg = from_mapping(TiltingConfig, config, "tilting")
-    return run_one(cfg, cells(cfg)[run_index], seed)
+    if cfg.allocation:
+        if run_index == 0:
+            return {"allocation": _allocation(cfg)}
+        run_index -= 1
+    return run_one(cfg, cells(cfg)[campaign_order(cfg)[run_index]], seed)
+
+
+def _allocation(cfg: TiltingConfig) -> dict:
+    from hmas.models.tilting.allocation import compare_platforms
+    from hmas.models.tilting.params import get_params
+
+    return compare_platforms(get_params(cfg.params))
 
 
 def aggregate(cfg: TiltingConfig, cl: list[dict], metrics: list, seed: int) -> tuple[dict, dict]:
@@ -117,15 +157,20 @@ def compute(cfg: TiltingConfig, ctx) -> dict:
     """Every cell through one campaign and the allocation study; writes ``traces.json``;
     returns the results (:func:`aggregate`)."""
     cl = cells(cfg)
-    res = run_campaign("tilting", run_cell, to_dict(cfg), runs=len(cl), seed=ctx.seed,
+    order = campaign_order(cfg)
+    first = 1 if cfg.allocation else 0
+    res = run_campaign(CAMPAIGN, run_cell, to_dict(cfg), runs=len(cl) + first, seed=ctx.seed,
                        store=ctx.out / "campaign.db", options=ctx.campaign)
-    results, traces = aggregate(cfg, cl, res.metrics, ctx.seed)
+    metrics: list = [None] * len(cl)
+    for j, i in enumerate(order):
+        metrics[i] = res.metrics[j + first]
+    results, traces = aggregate(cfg, cl, metrics, ctx.seed)
     results["quick"] = bool(ctx.quick)
-    results["errors"] = {str(k): str(v)[-500:] for k, v in (res.errors or {}).items()}
+    # errors by cell index (as in cells()), the allocation run's as "allocation"
+    names = (["allocation"] if first else []) + [str(i) for i in order]
+    results["errors"] = {names[int(k)]: str(v)[-500:] for k, v in (res.errors or {}).items()}
     if cfg.allocation:
-        from hmas.models.tilting.allocation import compare_platforms
-        from hmas.models.tilting.params import get_params
-
-        results["allocation"] = compare_platforms(get_params(cfg.params))
+        alloc = res.metrics[0]
+        results["allocation"] = alloc["allocation"] if alloc else _allocation(cfg)
     (ctx.out / "traces.json").write_text(json.dumps(traces))
     return results
