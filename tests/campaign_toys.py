@@ -107,7 +107,7 @@ def _toy_run(ctx) -> dict:
 
 
 def _toy_report(results: dict, out: Path):
-    from hmas.scenarios.comparison import (
+    from hmas.report.comparison import (
         Section,
         Tolerance,
         claim,

@@ -9,7 +9,7 @@ import pytest
 from hmas.cli import main
 from hmas.errors import InvalidConfigError
 from hmas.report.build import build_report, collect, render_inline_html, status_lines
-from hmas.scenarios.comparison import (
+from hmas.report.comparison import (
     ClaimTest,
     Section,
     Tolerance,

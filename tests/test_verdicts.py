@@ -26,9 +26,7 @@ import numpy as np
 import pytest
 
 from hmas.errors import InvalidInputError
-from hmas.report.types import Row
-from hmas.report.verdicts import counts, evaluate, is_counted, status
-from hmas.scenarios.comparison import (
+from hmas.report.comparison import (
     VERDICTS,
     ClaimTest,
     Comparison,
@@ -42,6 +40,8 @@ from hmas.scenarios.comparison import (
     paired_test,
     printed_step,
 )
+from hmas.report.types import Row
+from hmas.report.verdicts import counts, evaluate, is_counted, status
 
 DATA = Path(__file__).parent / "data" / "verdicts"
 EXPERIMENTS = ("formation", "localization", "tilting", "landing")

@@ -31,10 +31,10 @@ import hmas
 from hmas import __version__
 from hmas.errors import InvalidConfigError
 from hmas.report import verdicts as _v
+from hmas.report.comparison import Comparison, Section
 from hmas.report.experiments import section as experiment_section
 from hmas.report.types import Row
 from hmas.report.verdicts import Verdict, evaluate
-from hmas.scenarios.comparison import Comparison, Section
 from hmas.scenarios.registry import available_experiments, get_experiment, known_experiments
 
 __all__ = ["build_report", "collect_sections", "ExperimentReport", "collect", "experiments_in",

@@ -1,7 +1,7 @@
 """What an experiment hands to the report (legacy module).
 
-:class:`Section` now lives in :mod:`hmas.scenarios.comparison` (re-exported here), with the
-declared :class:`~hmas.scenarios.comparison.Comparison` rows. :class:`Row`, whose verdict is
+:class:`Section` now lives in :mod:`hmas.report.comparison` (re-exported here), with the
+declared :class:`~hmas.report.comparison.Comparison` rows. :class:`Row`, whose verdict is
 set by the experiment itself, is still accepted by the report while the experiments convert;
 its ``holds``/``fails`` are shown as ``claim holds``/``claim fails``.
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from hmas.scenarios.comparison import Section
+from hmas.report.comparison import Section
 
 __all__ = ["Row", "Section", "VERDICTS"]
 
@@ -24,7 +24,7 @@ VERDICTS = ("reproduced", "differs", "holds", "fails", "not run", "info")
 @dataclass
 class Row:
     """Legacy: one line of a thesis-vs-this-run table with the verdict set by the experiment
-    (use :class:`hmas.scenarios.comparison.Comparison`). ``ours`` must come from stored results."""
+    (use :class:`hmas.report.comparison.Comparison`). ``ours`` must come from stored results."""
 
     quantity: str
     thesis: Any

@@ -1,11 +1,11 @@
 """The one place where comparison rows get their verdicts.
 
 :func:`evaluate` decides the verdict of every row an experiment declares
-(:class:`hmas.scenarios.comparison.Comparison`); :func:`counts` and :func:`status` summarise
+(:class:`hmas.report.comparison.Comparison`); :func:`counts` and :func:`status` summarise
 the rows of one experiment. Rules:
 
 * ``number`` rows: ``reproduced`` when ``|ours - thesis|`` is within the row's
-  :class:`~hmas.scenarios.comparison.Tolerance` band, else ``differs`` (with the declared
+  :class:`~hmas.report.comparison.Tolerance` band, else ``differs`` (with the declared
   reason, if any). A missing, non-numeric or non-finite ``ours`` is ``not run``, never
   ``reproduced``; an SE-based band without a finite standard error is ``inconclusive``.
 * ``claim`` rows: ``claim holds`` iff the test's ``p_value < alpha``; ``claim fails`` iff
@@ -15,7 +15,7 @@ the rows of one experiment. Rules:
 
 Legacy rows (:class:`hmas.report.types.Row`, whose verdict the experiment set itself) are
 passed through with ``holds``/``fails`` renamed ``claim holds``/``claim fails``, until every
-experiment declares :class:`~hmas.scenarios.comparison.Comparison` rows.
+experiment declares :class:`~hmas.report.comparison.Comparison` rows.
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
+from hmas.campaign.stats import is_finite as _finite
 from hmas.errors import InvalidInputError
+from hmas.report.comparison import VERDICTS, Comparison
 from hmas.report.types import VERDICTS as LEGACY_VERDICTS
 from hmas.report.types import Row
-from hmas.scenarios.comparison import VERDICTS, Comparison, _finite
 
 __all__ = ["VERDICTS", "Verdict", "evaluate", "is_counted", "is_explained", "counts", "status",
            "COUNTED_VERDICTS", "row_record"]
@@ -47,7 +48,7 @@ class Verdict:
     Attributes
     ----------
     verdict : str
-        One of :data:`hmas.scenarios.comparison.VERDICTS` (``"invalid"`` only for a legacy
+        One of :data:`hmas.report.comparison.VERDICTS` (``"invalid"`` only for a legacy
         row whose verdict is not a known one).
     reason : str
         Why: the difference against the band, the test's p-values, or the declared reason.
@@ -150,7 +151,7 @@ def evaluate(row: Comparison | Row) -> Verdict:
         if row.verdict not in LEGACY_VERDICTS or v not in VERDICTS:
             return Verdict("invalid", f"invalid verdict {row.verdict!r} set by the experiment")
         return Verdict(v, "set by the experiment (legacy row)")
-    raise InvalidInputError(f"a report row must be a hmas.scenarios.comparison.Comparison, "
+    raise InvalidInputError(f"a report row must be a hmas.report.comparison.Comparison, "
                             f"got {type(row).__name__}")
 
 
@@ -176,7 +177,7 @@ def counts(rows: Iterable[Comparison | Row]) -> dict[str, int]:
     Returns
     -------
     dict
-        One key per verdict of :data:`~hmas.scenarios.comparison.VERDICTS` (the five decided
+        One key per verdict of :data:`~hmas.report.comparison.VERDICTS` (the five decided
         verdicts count counted rows only; ``by construction``, ``not run`` and ``info`` count
         every row with that verdict), plus ``"uncounted"`` (decided rows declared
         ``counted=False``), ``"differs explained"`` (counted ``differs`` rows with a reason
