@@ -15,6 +15,13 @@ import pytest
 from hmas.campaign import CampaignOptions
 from hmas.errors import InvalidConfigError
 from hmas.models.target import SpikedPath, make_path, spike_offset
+from hmas.report.experiments import draw_figures, section
+from hmas.report.experiments.landing_outdoor.rows import (
+    cells_table,
+    count_test,
+    rate_test,
+    target_rows,
+)
 from hmas.report.verdicts import evaluate
 from hmas.scenarios.landing_outdoor.cells import (
     PHASE_OFFSET_S,
@@ -24,7 +31,6 @@ from hmas.scenarios.landing_outdoor.cells import (
     nominal_cells,
     phase_times,
 )
-from hmas.scenarios.landing_outdoor.rows import cells_table, count_test, rate_test, target_rows
 from hmas.scenarios.registry import (
     EXPERIMENT_MODULES,
     ExperimentContext,
@@ -220,7 +226,11 @@ def test_tiny_study_writes_the_issue_schema(tmp_path):
     out = tmp_path / "landing_outdoor"
     out.mkdir()
     r = exp.run(ExperimentContext(out, cfg, 3, True, SERIAL))
+    assert r["figures"] == []  # the run draws nothing; the presenter does, from the files
+    names = draw_figures("landing_outdoor", out, exp.results_indent)
     stored = json.loads((out / "results.json").read_text())
+    assert stored["figures"] == names == ["landing_outdoor_heatmap.png",
+                                          "landing_outdoor_outcomes.png"]
     assert stored["cells"] == r["cells"] and stored["failed_runs"] == 0
     assert len(stored["cells"]) == 2
     for c in stored["cells"]:
@@ -239,7 +249,7 @@ def test_tiny_study_writes_the_issue_schema(tmp_path):
             assert m["phase_times"] == n["phase_times"]
     for f in stored["figures"]:
         assert (out / f).stat().st_size > 0
-    sec = exp.report(stored, out)
+    sec = section("landing_outdoor", stored, out)
     assert len(sec.figures) == 2
     assert any(row.kind == "claim" and not row.counted for row in sec.rows)  # 2 seeds a cell
 
@@ -272,6 +282,7 @@ def test_full_study_meets_the_issue_targets(tmp_path):
     out.mkdir()
     r = exp.run(ExperimentContext(out, cfg, 1, False, CampaignOptions(progress=False)))
     assert not r["skipped"], r["skipped"]
-    verdicts = {row.quantity: evaluate(row).verdict for row in exp.report(r, out).rows
+    verdicts = {row.quantity: evaluate(row).verdict
+                for row in section("landing_outdoor", r, out).rows
                 if row.kind == "claim"}
     assert verdicts and all(v == "claim holds" for v in verdicts.values()), verdicts

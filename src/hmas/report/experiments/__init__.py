@@ -41,6 +41,7 @@ PRESENTER_MODULES: dict[str, str] = {
     "localization_distributed": "hmas.report.experiments.localization_distributed",
     "localization_moving": "hmas.report.experiments.localization_moving",
     "formation_autonomous": "hmas.report.experiments.formation_autonomous",
+    "landing_outdoor": "hmas.report.experiments.landing_outdoor",
 }
 """Experiment name -> module of its presenter (``figures`` and ``section``)."""
 

@@ -15,7 +15,6 @@ times of the fault-free run of the same seed (:mod:`.cells`).
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
 import time
 from collections import Counter
@@ -24,7 +23,7 @@ import numpy as np
 
 from hmas.campaign import CampaignOptions, run_campaign, shared_executor, to_jsonable
 from hmas.control.landing.metrics import OUTCOMES
-from hmas.scenarios.config import from_mapping, to_dict
+from hmas.scenarios.config import to_dict
 from hmas.scenarios.landing_outdoor.cells import (
     MISSION_KEYS,
     build_mission,
@@ -42,8 +41,7 @@ from hmas.scenarios.landing_outdoor.config import (
 )
 from hmas.scenarios.registry import ExperimentContext
 
-__all__ = ["one_run", "tracking_error", "summarize", "compute", "run_experiment",
-           "KEPT_METRICS"]
+__all__ = ["one_run", "tracking_error", "summarize", "compute", "KEPT_METRICS"]
 
 KEPT_METRICS = ("seed", "outcome", "outcome_kind", "success", "abort_reason",
                 "touchdown_error_m", "contact_vz_mps", "t_landed", "t_track", "t_land_cmd",
@@ -155,8 +153,10 @@ def _campaign(cell: dict, settings: dict, cfg: OutdoorConfig, seed: int, store, 
                         options=options, stream=STREAM)
 
 
-def compute(cfg: OutdoorConfig, seed: int, store, options=None) -> dict:
-    """The whole study for one seed; ``results.json`` content without ``figures``."""
+def compute(cfg: OutdoorConfig, ctx: ExperimentContext) -> dict:
+    """The whole study for seed ``ctx.seed`` (campaigns into ``ctx.out / "campaign.db"``,
+    options ``ctx.campaign``): the ``results.json`` content without ``figures``."""
+    seed, store, options = ctx.seed, ctx.out / "campaign.db", ctx.campaign
     c = to_dict(cfg)
     settings = {k: c[k] for k in MISSION_KEYS}
     t0 = time.perf_counter()
@@ -193,13 +193,3 @@ def compute(cfg: OutdoorConfig, seed: int, store, options=None) -> dict:
                         "runs": runs, "skipped": skipped, "failed_runs": failed,
                         "errors": errors, "wall_time_s": time.perf_counter() - t0})
 
-
-def run_experiment(ctx: ExperimentContext) -> dict:
-    """Registry ``run``: compute, write ``results.json`` and the figures into ``ctx.out``."""
-    from hmas.scenarios.landing_outdoor.figures import figures
-
-    cfg = from_mapping(OutdoorConfig, ctx.config, "landing_outdoor")
-    results = compute(cfg, ctx.seed, ctx.out / "campaign.db", ctx.campaign)
-    results["figures"] = figures(ctx.out, results) if results["cells"] else []
-    (ctx.out / "results.json").write_text(json.dumps(results, indent=1))
-    return results

@@ -16,10 +16,10 @@ from pathlib import Path
 
 from scipy import stats
 
-from hmas.scenarios.comparison import ClaimTest, Section, claim, info, not_run
+from hmas.report.comparison import ClaimTest, Section, claim, info, not_run
 from hmas.scenarios.landing_outdoor.config import MIN_RUNS_FOR_TARGETS
 
-__all__ = ["ALPHA", "rate_test", "count_test", "pooled", "target_rows", "rows", "report",
+__all__ = ["ALPHA", "rate_test", "count_test", "pooled", "target_rows", "rows", "section",
            "cells_table"]
 
 ALPHA = 0.05
@@ -205,8 +205,9 @@ def rows(results: dict) -> list:
     return target_rows(results) + _info_rows(results)
 
 
-def report(results: dict, out: Path) -> Section:
-    """Registry ``report``: the section, from ``results.json`` only."""
+def section(results: dict, out: Path) -> Section:
+    """The report section, from ``results.json`` only (figures: the files of
+    ``results["figures"]`` found in ``out``)."""
     figs = [out / f for f in results.get("figures", []) if (out / f).is_file()]
     cfg = results["config"]
     return Section(

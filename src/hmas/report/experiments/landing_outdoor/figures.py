@@ -1,5 +1,5 @@
-"""Figures of the ``landing_outdoor`` study (pyplot imported inside :func:`figures`; the
-backend is the caller's)."""
+"""Figures of the ``landing_outdoor`` study, from its stored ``results.json`` (pyplot imported
+inside :func:`figures`; the backend is the caller's)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
+
+from hmas.report.plots import pyplot, save
 
 __all__ = ["figures", "heatmap_grid", "outcome_groups", "OUTCOME_BARS"]
 
@@ -68,12 +70,12 @@ def outcome_groups(cells: list) -> tuple[list, np.ndarray]:
     return labels, np.array([groups[k] for k in labels]).reshape(len(labels), -1)
 
 
-def figures(out: Path, results: dict) -> list[str]:
+def figures(results: dict, out: Path) -> list[Path]:
     """The success heat map (wind x platform, one panel per plant and vehicle) and the outcome
-    bars; PNG files in ``out``; their names."""
-    import matplotlib.pyplot as plt
-
-    files = []
+    bars, from the stored ``results``; PNG files written in ``out`` (none without cells)."""
+    if not results["cells"]:
+        return []
+    plt, files = pyplot(), []
     grid = heatmap_grid(results["cells"])
     if grid:
         n = len(grid)
@@ -90,9 +92,7 @@ def figures(out: Path, results: dict) -> list[str]:
                    xlabel="platform path, speed [m/s]", ylabel="mean wind [m/s]")
             ax.set_xticklabels(labels, rotation=30, ha="right", fontsize=8)
         fig.colorbar(im, ax=axes[0].tolist(), label="success rate")
-        fig.savefig(out / "landing_outdoor_heatmap.png", dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        files.append("landing_outdoor_heatmap.png")
+        files.append(save(fig, out / "landing_outdoor_heatmap.png", dpi=90, tight=True))
     labels, counts = outcome_groups(results["cells"])
     if labels:
         fig, ax = plt.subplots(figsize=(max(6.0, 0.5 * len(labels) + 2), 4))
@@ -105,7 +105,5 @@ def figures(out: Path, results: dict) -> list[str]:
         ax.set_xticklabels(labels, rotation=60, ha="right", fontsize=7)
         ax.set(ylabel="missions", title="outcomes of the outdoor landing study")
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        fig.savefig(out / "landing_outdoor_outcomes.png", dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        files.append("landing_outdoor_outcomes.png")
+        files.append(save(fig, out / "landing_outdoor_outcomes.png", dpi=90, tight=True))
     return files
