@@ -225,9 +225,29 @@ class NoiseBlocks:
         self._pos = np.full(B, self.block, dtype=np.int64)
         self._used = np.zeros(B, dtype=np.int64)
         self._saved: list = [None] * B
+        # fast path: the same worlds (the same index array) as the last draw, all at one
+        # block position; their _pos/_used advance lazily (``_lazy`` draws not yet counted)
+        self._last: np.ndarray | None = None
+        self._at = 0
+        self._lazy = 0
+
+    def _flush(self) -> None:
+        if self._lazy:
+            self._pos[self._last] += self._lazy
+            self._used[self._last] += self._lazy
+            self._lazy = 0
+        self._last = None
 
     def draw3(self, idx: np.ndarray) -> np.ndarray:
-        """The next draw of the worlds ``idx`` (k,), component-first: ``(c, k, m)``."""
+        """The next draw of the worlds ``idx`` (k,), component-first: ``(c, k, m)`` (a new
+        array). ``idx`` must not be modified after a call: a call with the very same array
+        object takes a fast path (no per-world bookkeeping until the worlds change)."""
+        if idx is self._last and self._at + 1 < self.block:
+            self._at += 1
+            self._lazy += 1
+            z = self._buf[self._at]
+            return z.copy() if len(idx) == z.shape[1] else z[:, idx]
+        self._flush()
         pos = self._pos[idx]
         for b in idx[pos >= self.block]:
             r = self.rngs[b]
@@ -239,6 +259,7 @@ class NoiseBlocks:
         pos = self._pos[idx]
         if len(idx) and (pos == pos[0]).all():
             out = self._buf[pos[0]][:, idx]
+            self._last, self._at = idx, int(pos[0])  # the next draw of idx may be lazy
         else:
             out = self._buf[pos, :, idx].transpose(1, 0, 2)
         self._pos[idx] += 1
@@ -247,6 +268,7 @@ class NoiseBlocks:
 
     def finish(self) -> None:
         """Leave every generator as if it had drawn only the consumed steps, one by one."""
+        self._flush()
         n1 = int(np.prod(self.shape))
         for b, st in enumerate(self._saved):
             if st is not None:

@@ -1160,6 +1160,9 @@ class _BatchSettling:
         if self.fused:
             sums = kernels.alpha_sums(g["b3"], self._met_idx, self._bstar_t, self._glists,
                                       self._gsize)
+            vals, self._fresh = kernels.settle(sums, idx, ok, self.B, self.threshold, t,
+                                               self._T, self._K, self.k)
+            return self._record(vals, ok, live, x, signals)
         else:
             # C order (the broadcast b* may give the product another layout): the row sums
             # are then numpy's flat sums of each world's errors (as _row_sums)
@@ -1175,6 +1178,18 @@ class _BatchSettling:
         else:
             vals = np.zeros((len(self.names), self.B))
             vals[:, idx] = sums
+        new = (vals < self.threshold) & np.isnan(self._T) & ok
+        self._fresh = bool(new.any())
+        if self._fresh:
+            rows, worlds = np.nonzero(new)
+            self._T[rows, worlds], self._K[rows, worlds] = t, self.k[worlds]
+        self.k[ok] += 1
+        return self._record(vals, ok, live, x, signals)
+
+    def _record(self, vals: np.ndarray, ok: np.ndarray, live: np.ndarray, x: np.ndarray,
+                signals: dict) -> dict:
+        """The probe's mapping of one sample (α rows, valid worlds, poses when recorded);
+        keeps the held command for the norms."""
         held = signals.get("formation")
         if held is not None:
             self._cmds.append((held, live))
@@ -1182,14 +1197,8 @@ class _BatchSettling:
                 self._reduce()
         out: dict = dict(zip(self.names, vals))
         out[WORLDS_KEY] = ok
-        new = (vals < self.threshold) & np.isnan(self._T) & ok
-        self._fresh = bool(new.any())
-        if self._fresh:
-            rows, worlds = np.nonzero(new)
-            self._T[rows, worlds], self._K[rows, worlds] = t, self.k[worlds]
         if self.record:
             out["positions"], out["quaternions"] = x[..., :3].copy(), x[..., 3:].copy()
-        self.k[ok] += 1
         return out
 
     def _reduce(self) -> None:

@@ -29,11 +29,11 @@ import os
 import numpy as np
 
 __all__ = ["available", "enabled", "set_enabled", "csr_lists", "geometry", "noisy_bearings",
-           "sa_law", "alpha_sums", "step_poses", "PAIRWISE_MAX"]
+           "sa_law", "alpha_sums", "settle", "step_poses", "PAIRWISE_MAX"]
 
 _STATE: dict = {"loaded": False, "numba": None, "on": True}
 _PRIMITIVES = ("_dot", "_sinc", "_pairwise")
-_KERNELS = ("_geometry", "_noisy", "_sa", "_alpha", "_poses")
+_KERNELS = ("_geometry", "_noisy", "_sa", "_alpha", "_settle", "_poses")
 
 
 def _load() -> None:
@@ -281,6 +281,23 @@ def _alpha(b3, met, bstar, gptr, gidx, gsize):
     return sums
 
 
+def _settle(sums, idx, ok, B, threshold, t, T, K, count):
+    vals = np.zeros((sums.shape[0], B))
+    fresh = False
+    for c in range(idx.shape[0]):
+        b = idx[c]
+        for r in range(sums.shape[0]):
+            vals[r, b] = sums[r, c]
+        if ok[b]:
+            for r in range(sums.shape[0]):
+                if sums[r, c] < threshold and T[r, b] != T[r, b]:
+                    T[r, b] = t
+                    K[r, b] = count[b]
+                    fresh = True
+            count[b] += 1
+    return vals, fresh
+
+
 def _poses(X, R, v, w, dt, planar):
     k, n = X.shape[1], X.shape[2]
     out = np.empty((7, k, n))
@@ -363,6 +380,17 @@ def alpha_sums(b3, met, bstar3, groups, gsize) -> np.ndarray:
     must be every metric edge in order; no row longer than :data:`PAIRWISE_MAX`."""
     _load()
     return _alpha(b3, met, bstar3, groups[0], groups[1], gsize)
+
+
+def settle(sums, idx, ok, B: int, threshold: float, t: float, T, K, count
+           ) -> tuple[np.ndarray, bool]:
+    """The settling memory's update of one sample: the rows ``sums`` (G, k) of the worlds
+    ``idx`` (k,) spread to ``vals`` (G, B) (zeros elsewhere); for each world with ``ok[b]``
+    every row below ``threshold`` [rad] not settled yet (``T[r, b]`` NaN) gets ``T[r, b] = t``
+    and ``K[r, b] = count[b]``, then ``count[b] += 1`` (``T``, ``K``, ``count`` updated in
+    place). Returns ``(vals, whether anything settled)``."""
+    _load()
+    return _settle(sums, idx, ok, int(B), float(threshold), float(t), T, K, count)
 
 
 def step_poses(X, R3, v, w, dt: float, planar: np.ndarray) -> np.ndarray:
