@@ -18,6 +18,10 @@
   tracemalloc sees nothing: it would only repeat the campaign). ``--quick``
   runs 10 and reports the time scaled ×10 (labelled in the result's ``extra``; batches of 5
   gain less than batches of 50).
+* ``formation_sa_batch_kernels``: CPU time of one batched chunk of 50 SA runs with the
+  optional compiled kernels (:mod:`hmas.sim.systems.formation_kernels`) and, interleaved in
+  each repetition, with the numpy reference path (``extra``: both, their ratio, and whether
+  the metrics are equal); without Numba only the numpy path runs.
 * ``formation_sa_batch_inproc``: the same runs in this process, one world at a time and then
   batched, interleaved in each repetition (``extra``: both times and their ratio), the
   comparison least exposed to the load of a shared machine.
@@ -180,6 +184,37 @@ def _interleaved_setup(quick: bool):
     return run
 
 
+def _kernels_setup(quick: bool):
+    """One batched chunk of SA runs with the compiled kernels and with the numpy path,
+    interleaved, CPU time of each (the ratio is the kernels' gain; the metrics must agree)."""
+    from hmas.scenarios.formation.run import run_batch
+    from hmas.sim.systems import formation_kernels as kernels
+    from hmas.sim.systems.formation import warm_up_kernels
+
+    cfg = _scenario_config()
+    items = [(i, 1000 + i) for i in range(10 if quick else 50)]
+    on = warm_up_kernels()
+
+    def run() -> dict:
+        out: dict = {}
+        for fused in ((True, False) if on else (False,)):
+            old = kernels.set_enabled(fused)
+            try:
+                t0 = time.process_time()
+                res = run_batch(cfg, items)
+                out[fused] = (time.process_time() - t0, res)
+            finally:
+                kernels.set_enabled(old)
+        cpu = out[on][0]
+        extra = {"value": cpu, "runs": len(items), "kernels": "numba" if on else "numpy"}
+        if on:
+            extra |= {"numpy_cpu_s": out[False][0], "ratio": out[False][0] / cpu,
+                      "same_metrics": out[True][1] == out[False][1]}
+        return extra
+
+    return run
+
+
 register_benchmark(Benchmark(
     name="formation_sa_step_n100_matrix", setup=_matrix_setup, unit="ms", repeat=20,
     quick_repeat=5,
@@ -206,6 +241,13 @@ register_benchmark(Benchmark(
     trace_memory=False,
     description="100 SA runs through the campaign's batch entry point (one batched chunk "
                 "per worker, 2 workers; quick: 10 runs, x10)",
+))
+register_benchmark(Benchmark(
+    name="formation_sa_batch_kernels", setup=_kernels_setup, unit="s", repeat=3,
+    quick_repeat=1, warmup=0,
+    description="CPU s of one batched chunk of 50 SA runs with the optional Numba kernels; "
+                "extra: the numpy path's CPU s interleaved, the ratio and whether the "
+                "metrics agree (quick: 10 runs)",
 ))
 register_benchmark(Benchmark(
     name="formation_sa_batch_inproc", setup=_interleaved_setup, unit="s", repeat=3,
