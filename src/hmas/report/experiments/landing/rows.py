@@ -27,6 +27,7 @@ __all__ = ["THESIS", "ALPHA", "section"]
 THESIS = thesis_values("landing")
 """§5.4.3-5.4.5 and Figs. 5.8-5.9 as printed (text keeps the printed digits) [s, m, -]."""
 ALPHA = 0.05
+"""Significance level of every claim."""
 ERRATA = "landing-mission-not-printed"
 
 

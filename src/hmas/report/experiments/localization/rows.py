@@ -14,7 +14,8 @@ from hmas.scenarios.reference import thesis_values
 __all__ = ["THESIS", "rows", "section"]
 
 _REF = thesis_values("localization")
-THESIS = _REF["scenarios"]  # as printed in Fig. 3.2 (text of §3.5.1-3.5.2)
+THESIS = _REF["scenarios"]
+"""θ_M, J, c_Σ of S_a, S_b, S_c as printed in Fig. 3.2 (text of §3.5.1-3.5.2)."""
 _T = _REF["other"]
 _QTY = {"theta_M": ("θ_M (3.26)", "rad"), "J": ("J = det Σ⁻¹ (3.24) at p_t", "1/m⁶"),
         "cond": ("c_Σ at p_t", "")}
