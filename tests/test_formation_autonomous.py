@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous import AutonomousConfig, check
 from hmas.scenarios.formation_autonomous.run import check_localizable, run_one
 from hmas.scenarios.registry import EXPERIMENT_MODULES, get_experiment
+from mpl_agg import agg_backend  # noqa: F401  (Agg for this module)
 
 
 def _config(mode: str, sigma: float) -> dict:
@@ -159,20 +162,7 @@ def test_scale_rows_from_results():
 
 
 def test_figures_are_drawn_from_the_stored_files_only(tmp_path):
-    import matplotlib
-
     from hmas.report.experiments.formation_autonomous import figures
-
-    old = matplotlib.get_backend()
-    matplotlib.use("Agg")  # the test picks the backend, not the library
-    try:
-        _check_figures(figures, tmp_path)
-    finally:
-        matplotlib.use(old)
-
-
-def _check_figures(figures, tmp_path):
-    import json
 
     alpha = [0.5 * 0.8 ** k for k in range(30)]
     traces = {"seed": 1, "sigma_deg": 2.0, "true": {"alpha": alpha, "loc_error_m": None},

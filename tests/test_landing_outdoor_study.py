@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 
-import matplotlib
 import numpy as np
 import pytest
 
@@ -37,6 +36,7 @@ from hmas.scenarios.registry import (
     get_experiment,
     validate_config,
 )
+from mpl_agg import agg_backend  # noqa: F401  (Agg for this module)
 
 SERIAL = CampaignOptions(backend="serial", progress=False)
 SCHEMA = {"plant", "vehicle", "wind_mps", "gust_mps", "path", "platform_speed_mps", "fault",
@@ -46,14 +46,6 @@ TINY = {"runs": 2, "plants": ["hmas"], "vehicles": ["iris"], "winds_mps": [0.0],
         "line_speeds_mps": [1.0], "circle_speeds_mps": [], "faults": ["spike_landing"],
         "fault_wind_mps": 0.0, "tracking_duration_s": 2.0, "reference": False,
         "t_max_s": 40.0}
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _agg():
-    old = matplotlib.get_backend()
-    matplotlib.use("Agg")  # the test picks the backend, not the library
-    yield
-    matplotlib.use(old)
 
 
 def _cfg(over: dict) -> dict:

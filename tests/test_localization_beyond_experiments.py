@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 
-import matplotlib
 import numpy as np
 import pytest
 
@@ -16,6 +15,7 @@ from hmas.errors import InvalidConfigError
 from hmas.report.comparison import Section
 from hmas.report.experiments import draw_figures, section
 from hmas.scenarios.registry import ExperimentContext, get_experiment, validate_config
+from mpl_agg import agg_backend  # noqa: F401  (Agg for this module)
 
 SERIAL = CampaignOptions(backend="serial", progress=False)
 
@@ -24,14 +24,6 @@ TINY = {
                                  "active_duration": 1.0},
     "localization_moving": {"runs": 3, "duration": 1.5, "burn_in_s": 0.5},
 }
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _agg():
-    old = matplotlib.get_backend()
-    matplotlib.use("Agg")  # the test picks the backend, not the library
-    yield
-    matplotlib.use(old)
 
 
 def _run(name: str, out, seed: int = 3) -> dict:
