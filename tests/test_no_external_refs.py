@@ -51,7 +51,7 @@ def _hits(text: str) -> list[tuple[int, str, str]]:
 def test_the_scan_sees_the_repository():
     files = {p.relative_to(ROOT).as_posix() for p in _files()}
     assert "README.md" in files and "docs/errata.md" in files
-    assert "src/hmas/scenarios/comparison.py" in files
+    assert "src/hmas/report/comparison.py" in files
     assert any(f.startswith("examples/") for f in files)
 
 

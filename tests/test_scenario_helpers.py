@@ -7,22 +7,23 @@ import numpy as np
 import pytest
 
 from hmas.errors import InvalidInputError
-from hmas.scenarios import comparison as cmp
-from hmas.scenarios import plots
+from hmas.report import comparison as cmp
+from hmas.report import plots
+from hmas.scenarios.reference import thesis_values
 
 
 def test_thesis_values_keep_the_printed_digits_and_are_copies():
-    tilt = cmp.thesis_values("tilting")
+    tilt = thesis_values("tilting")
     assert tilt["table_4_4"]["NMPC"]["2"] == ["3.0", "11.4"]  # "3.0", not 3.0: step 0.1
     assert tilt["table_4_4"]["NMPC"]["6"] == "-" and tilt["table_4_5"]["FL"]["k_m+10"] == "-"
     assert list(tilt["table_4_5"]["NMPC"])[:2] == ["m_b+5", "m_b+10"]  # file order kept
-    land = cmp.thesis_values("landing")
+    land = thesis_values("landing")
     assert land["t_track"] == "17.46" and land["lab_thrust"] == "1.10"
-    assert cmp.thesis_values("formation")["same_effort"]["MA"]["E_s"] == 1212.0
+    assert thesis_values("formation")["same_effort"]["MA"]["E_s"] == 1212.0
     land["t_track"] = "0"
-    assert cmp.thesis_values("landing")["t_track"] == "17.46"
+    assert thesis_values("landing")["t_track"] == "17.46"
     with pytest.raises(InvalidInputError, match="accepted: formation, localization"):
-        cmp.thesis_values("chapter9")
+        thesis_values("chapter9")
 
 
 def test_the_experiments_read_the_data_file():
@@ -30,7 +31,7 @@ def test_the_experiments_read_the_data_file():
     from hmas.report.experiments.tilting import THESIS_4_4, THESIS_4_5
 
     assert THESIS_4_4["NMPC"][4] == ("17", "42.5") and THESIS_4_4["FL"][3] is None
-    assert THESIS_4_5["FL"]["k_m+5"] == ("2.7", "104") and THESIS == cmp.thesis_values("landing")
+    assert THESIS_4_5["FL"]["k_m+5"] == ("2.7", "104") and THESIS == thesis_values("landing")
 
 
 def test_printed_row_is_a_number_row_at_the_printed_step():
