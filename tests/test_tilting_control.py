@@ -178,3 +178,31 @@ def test_acados_and_casadi_give_the_same_first_control():
         out.append(c.control(x, Y, YN, Pq))
     assert np.abs(out[0][0] - out[1][0]).max() < 1e-5
     assert np.abs(out[0][1] - out[1][1]).max() < 1e-4
+
+
+@pytest.mark.parametrize("backend,acados_ok,want", [
+    ("casadi", True, ("casadi", True)),     # asked for casadi: compiled QP data
+    ("auto", False, ("casadi", True)),      # auto without acados resolves to casadi here
+    ("auto", True, ("auto", False)),        # auto with acados: acados, no casadi option
+    ("acados", False, ("acados", False)),
+])
+def test_casadi_codegen_reaches_only_the_casadi_solver(monkeypatch, backend, acados_ok, want):
+    import hmas.control.nmpc as nmpc
+
+    seen = []
+    monkeypatch.setattr(nmpc, "_acados_usable", lambda: (acados_ok, ""))
+    monkeypatch.setattr(nmpc, "build_solver", lambda desc, backend, options=None:
+                        seen.append((backend, bool((options or {}).get("codegen")))))
+    from hmas.control.tilting.nmpc import TiltingNmpc
+
+    TiltingNmpc(P, N=5, backend=backend, casadi_codegen=True)
+    assert seen == [want]
+
+
+@pytest.mark.slow
+def test_casadi_codegen_gives_the_same_bits_in_closed_loop():
+    # the compiled QP data is the VM's arithmetic (the golden tilting run uses it)
+    a = simulate(trajectory(1), P, P, SimConfig(duration=0.5, t_start=0.1, backend="casadi"))
+    b = simulate(trajectory(1), P, P, SimConfig(duration=0.5, t_start=0.1, backend="casadi",
+                                                codegen=True))
+    assert np.array_equal(a.x, b.x)

@@ -1,5 +1,7 @@
 """Tilting-quadrotor benchmarks: NMPC RTI step (CasADi / acados, N = 30 and 60) against the
-same OCP solved to convergence by IPOPT, and the real-time factor of the plant + PIDs.
+same OCP solved to convergence by IPOPT, the real-time factor of the plant + PIDs, and one
+second of each kind of closed-loop cell of ``hmas reproduce tilting`` (``tilting_cell_fl_1s``,
+``tilting_cell_nmpc_1s``).
 
 The NMPC steps are timed inside a closed loop on trajectory 2 (the state, references and
 warm start change every sample, as in the experiment): ``setup`` builds the solver and the
@@ -23,7 +25,7 @@ import numpy as np
 
 from hmas.bench.harness import Benchmark, register_benchmark
 
-__all__ = ["nmpc_step_setup", "plant_realtime_setup", "matmul_peak_setup"]
+__all__ = ["nmpc_step_setup", "plant_realtime_setup", "cell_setup", "matmul_peak_setup"]
 
 
 _MATMUL_CODE = """
@@ -120,24 +122,59 @@ def nmpc_step_setup(N: int, backend: str, options: dict | None = None):
 
 def plant_realtime_setup(quick: bool):
     """Real-time factor of the engine's tilting plant (:class:`TiltingPlantStep`): accurate
-    model + PIDs, one 10 ms interval per call, hover references."""
+    model + PIDs, one 10 ms interval per call, hover references.
+
+    Each call also steps the CasADi-VM interval function
+    (:func:`hmas.control.tilting.plant.plant_step_function`, what the plant called before it
+    ran compiled) over the same intervals and reports ``vm_realtime`` and ``ratio_vs_vm``
+    (the two paths interleaved in one call, so the ratio survives a loaded machine),
+    ``native`` (whether the compiled step was available) and ``same_bits_as_vm`` (the final
+    states of both paths compared bitwise).
+    """
+    from hmas.control.tilting.plant import plant_step_function
     from hmas.models.tilting.params import get_params
     from hmas.sim.systems.tilting import TiltingPlantStep
 
     p = get_params("authors_code")
     plant = TiltingPlantStep(p)
+    vm = plant_step_function(p, "physical", 1e-3, plant.substeps)
     xs0 = plant.initial_state()
     u = np.concatenate([np.zeros(4), xs0[21:25]])
     n = 100 if quick else 500
 
-    def run() -> float:
+    def run() -> dict:
         xs = xs0
         t0 = time.perf_counter()
         for k in range(n):
             xs = plant.step(xs, u, k * plant.dt)
-        return n * plant.dt / (time.perf_counter() - t0)
+        t1 = time.perf_counter()
+        xv = xs0
+        for _ in range(n):
+            xv = vm(xv, u).full().reshape(-1)
+        t2 = time.perf_counter()
+        return {"value": n * plant.dt / (t1 - t0), "vm_realtime": n * plant.dt / (t2 - t1),
+                "ratio_vs_vm": (t2 - t1) / (t1 - t0), "native": bool(plant._f.native),
+                "same_bits_as_vm": bool(np.array_equal(xs, xv))}
 
     return run
+
+
+def cell_setup(controller: str, seconds: float = 1.0):
+    """``setup(quick)`` of a closed-loop row: :func:`hmas.sim.systems.tilting.fly` on
+    trajectory 2 for ``seconds`` simulated seconds with ``controller`` (NMPC: the ``auto``
+    backend); each call is one run, timed whole (plant, controller, engine, metrics)."""
+
+    def setup(quick: bool):
+        from hmas.sim.systems.tilting import fly
+
+        fly(2, controller, duration=0.2, t_start=0.1, backend="auto")  # builds and caches
+
+        def run() -> None:
+            fly(2, controller, duration=seconds, t_start=0.5 * seconds, backend="auto")
+
+        return run
+
+    return setup
 
 
 def _acados_ok() -> bool:
@@ -184,5 +221,14 @@ register_benchmark(Benchmark(
 register_benchmark(Benchmark(
     name="tilting_plant_realtime", setup=plant_realtime_setup, unit="x real time",
     target=1.0, higher_is_better=True, repeat=5, quick_repeat=2,
-    description="accurate model RK4 1 ms + 8 PIDs, one CasADi call per 10 ms interval",
+    description="accurate model RK4 1 ms + 8 PIDs per 10 ms interval, compiled step "
+                "(extra: the CasADi-VM path in the same call and the ratio)",
 ))
+# the two kinds of cells of `hmas reproduce tilting` (FL: 1 ms control period, 20 s runs)
+for _ctrl in ("FL", "NMPC"):
+    register_benchmark(Benchmark(
+        name=f"tilting_cell_{_ctrl.lower()}_1s", setup=cell_setup(_ctrl), unit="s",
+        repeat=5, quick_repeat=2, trace_memory=False,
+        description=f"one {_ctrl} closed loop, 1 s simulated on trajectory 2 (the thesis-size "
+                    f"experiment runs 20 s cells; NMPC: backend auto)",
+    ))

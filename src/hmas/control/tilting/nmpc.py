@@ -155,13 +155,18 @@ class TiltingNmpc:
         Stage and terminal weights (see :func:`tilting_ocp`).
     options : dict, optional
         Backend options.
+    casadi_codegen : bool
+        When the solver is CasADi's (``backend="casadi"``, or ``"auto"`` where acados is not
+        usable), compile its QP-data function to C (the ``codegen`` option: the same bits as
+        CasADi's virtual machine, several times faster; the first build of a problem compiles it
+        into the cache, seconds to a minute).
     """
 
     def __init__(self, params: TiltingParams, N: int = 30, Ts: float = 0.01,
                  backend: str = "casadi", rotor_feedback: str = "command",
                  weights: NmpcWeights | None = None, options: dict | None = None,
-                 terminal_weights: NmpcWeights | None = None):
-        from hmas.control.nmpc import build_solver
+                 terminal_weights: NmpcWeights | None = None, casadi_codegen: bool = False):
+        from hmas.control.nmpc import _acados_usable, build_solver
 
         if rotor_feedback not in ("command", "measured"):
             raise InvalidConfigError(
@@ -173,6 +178,9 @@ class TiltingNmpc:
         self.rotor_feedback = rotor_feedback
         self.desc = tilting_ocp(params, N=self.N, Ts=self.Ts, weights=weights,
                                 terminal_weights=terminal_weights)
+        if casadi_codegen and (backend == "casadi"
+                               or (backend == "auto" and not _acados_usable()[0])):
+            backend, options = "casadi", {"codegen": True, **(options or {})}
         self.solver = build_solver(self.desc, backend=backend, options=options)
         self.backend = getattr(self.solver, "backend", backend)
         self.sigma = np.asarray(params.sigma, dtype=float)

@@ -39,6 +39,9 @@ class TiltingConfig:
                                         doc="controllers the other variants run")
     backend: str = setting("auto", choices=("auto", "casadi", "acados", "ipopt"),
                            doc="NMPC backend")
+    codegen: bool = setting(True, doc="CasADi NMPC (backend casadi, or auto without acados): "
+                                      "QP data compiled to C (the same bits, faster); "
+                                      "each problem compiles once into the cache")
     duration_s: float = setting(20.0, minimum=0.0, exclusive_minimum=True,
                                 doc="simulated time per run [s]")
     t_start_s: float = setting(5.0, minimum=0.0, doc="start of the error window [s]")

@@ -70,7 +70,8 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
     sc = SimConfig(controller=cell["controller"], duration=cfg.duration_s,
                    t_start=cfg.t_start_s, N=int(cell["N"]), backend=cfg.backend,
                    variant=cell["variant"], fl_period=cfg.fl_period_s,
-                   rotor_feedback=cfg.rotor_feedback, **_weights(cfg, cell["column"]))
+                   rotor_feedback=cfg.rotor_feedback, codegen=cfg.codegen,
+                   **_weights(cfg, cell["column"]))
     res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
     return {**res.metrics, "cell": cell, "seed": int(seed),
             "trace": trace(res, cfg.trace_period_s, sc.Ts)}

@@ -94,6 +94,9 @@ class SimConfig:
         Inject ``fault_count`` solver faults at this NMPC step (-1: none).
     log_every : int
         Controller samples between logged states (NMPC; FL logs every ``Ts``).
+    codegen : bool
+        CasADi NMPC (``backend="casadi"``, or ``"auto"`` without acados): QP data compiled to
+        C (:class:`hmas.control.tilting.nmpc.TiltingNmpc` ``casadi_codegen``; same bits).
     """
 
     controller: str = "NMPC"
@@ -113,6 +116,7 @@ class SimConfig:
     fault_at_step: int = -1
     fault_count: int = 1
     log_every: int = 1
+    codegen: bool = False
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -361,7 +365,8 @@ def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
     if cfg.controller == "NMPC":
         ctrl = TiltingNmpc(ctrl_params, N=cfg.N, Ts=cfg.Ts, backend=cfg.backend,
                            rotor_feedback=cfg.rotor_feedback, weights=WEIGHT_SETS[cfg.weights],
-                           terminal_weights=WEIGHT_SETS[cfg.terminal_weights or cfg.weights])
+                           terminal_weights=WEIGHT_SETS[cfg.terminal_weights or cfg.weights],
+                           casadi_codegen=cfg.codegen)
         ctrl.reset(x0)
         ref = TrajectoryReference(traj, period, cfg.duration, horizon=cfg.N, order=1)
         command = NmpcCommand(ctrl, period, cfg.fault_at_step, cfg.fault_count)
