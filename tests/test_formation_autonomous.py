@@ -10,7 +10,7 @@ import pytest
 from hmas.errors import InvalidConfigError, NotRigidError
 from hmas.report.experiments.formation_autonomous.rows import rows
 from hmas.scenarios.config import to_dict
-from hmas.scenarios.formation_autonomous import AutonomousConfig, check
+from hmas.scenarios.formation_autonomous import SCENARIO_KEYS, AutonomousConfig, check
 from hmas.scenarios.formation_autonomous.run import check_localizable, run_one
 from hmas.scenarios.registry import EXPERIMENT_MODULES, get_experiment
 from mpl_agg import agg_backend  # noqa: F401  (Agg for this module)
@@ -18,8 +18,7 @@ from mpl_agg import agg_backend  # noqa: F401  (Agg for this module)
 
 def _config(mode: str, sigma: float) -> dict:
     c = to_dict(AutonomousConfig())
-    scen = {k: c[k] for k in ("horizon", "dt", "threshold_deg", "k_c", "init_half_width",
-                              "yaw0_deg", "min_separation", "iterations", "anchors", "k_d")}
+    scen = {k: c[k] for k in SCENARIO_KEYS}
     scen["horizon"] = 40.0
     return {"mode": mode, "sigma_deg": sigma, "scenario": scen}
 
