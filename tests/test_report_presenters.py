@@ -99,3 +99,23 @@ def test_write_results_is_atomic_and_keeps_the_old_file_on_failure(tmp_path):
         write_results(tmp_path, {"a": object()})
     assert json.loads((tmp_path / "results.json").read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["results.json"]  # no temporary left
+
+
+def test_landing_rows_state_the_stored_touchdown_rule_and_the_contact_speed(tmp_path):
+    pytest.importorskip("casadi")
+    from hmas.report.experiments.landing import section
+
+    def rows(config):
+        ms = [{"landing_duration_s": 5.3, "contact_vz_mps": -0.1, "landed": True},
+              {"landing_duration_s": 5.2, "contact_vz_mps": -0.3, "landed": True}]
+        sec = section({"simulation": ms[0], "repeats": {"simulation": ms[1:]},
+                       "config": config, "figures": []}, tmp_path)
+        return {r.quantity.split(": ", 1)[-1]: r for r in sec.rows}
+
+    old = rows({})  # stored before the setting existed: landed with the cut
+    assert "relative altitude < 1.5 cm" in old["landing duration t_landed - t_landing"].reason
+    new = rows({"touchdown_rule": "thrust", "sim_altitude_sigma": 0.02})
+    assert ("descent to 6 cm below the deck, cut after 0.5 s below 6 cm"
+            in new["landing duration t_landed - t_landing"].reason)
+    contact = new["|v_z| at the first ground contact"]
+    assert contact.kind == "info" and contact.ours == 0.2  # mean of |v_z| over both missions

@@ -139,18 +139,18 @@ def _sim_rows(ms: list[dict], S: str, cfg: dict) -> list:
         v = _mean_se(ms, key)[0]
         if v is not None:
             rows.append(info(f"{S}: {q}", "§5.4.4", "–", round(v, 3)))
-    v = _mean_se(ms, "contact_vz_mps")[0]
-    if v is not None:
+    vz = np.abs(_vals(ms, "contact_vz_mps"))
+    if vz.size:
         rows.append(info(f"{S}: |v_z| at the first ground contact", "§5.4.4", "almost zero",
-                         round(v, 3), unit="m/s", key="simulation.contact_vz_mps",
-                         note="the thesis prints no number; shown, not compared"))
+                         round(float(vz.mean()), 3), unit="m/s", key="simulation.contact_vz_mps",
+                         note=f"mean over {vz.size} mission(s); the thesis prints no number: "
+                              "shown, not compared"))
     return rows
 
 
 def _touchdown_text(cfg: dict, sup: SupervisorConfig) -> str:
-    """How the run detects touchdown, from its stored ``touchdown_rule`` (results stored
-    before that setting existed used the immediate cut)."""
-    if cfg.get("touchdown_rule", "cut") != "thrust":
+    """How the run detects touchdown, from its ``touchdown_rule``."""
+    if cfg.get("touchdown_rule") != "thrust":
         return f"touchdown detection (relative altitude < {sup.touchdown_alt * 100:g} cm, ours)"
     rule = touchdown_rule(float(cfg.get("sim_altitude_sigma") or 0.0))
     return (f"touchdown under thrust (descent to {-rule['z_land_end'] * 100:g} cm below the "
@@ -224,7 +224,10 @@ def _decoder_rows(ds: list[dict]) -> list:
 
 def section(results: dict, out: Path) -> Section:
     """Thesis (§5.4.4-5.4.5, Fig. 5.3) vs. this run, from stored results only."""
-    cfg = {**to_dict(LandingConfig()), **(results.get("config") or {})}
+    stored = results.get("config") or {}
+    # results stored before the touchdown_rule setting existed were landed with the cut
+    cfg = {**to_dict(LandingConfig()), **stored,
+           "touchdown_rule": stored.get("touchdown_rule", "cut")}
     ms = {k: [m for m in [results.get(k), *(results.get("repeats") or {}).get(k, [])] if m]
           for k in MISSIONS}
     lab = {k: _label(ms[k], k) for k in MISSIONS}
