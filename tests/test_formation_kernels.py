@@ -138,3 +138,21 @@ def test_numba_can_be_switched_off_by_the_environment():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                          text=True, timeout=120, check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_fused_without_numba_is_a_config_error(monkeypatch):
+    from hmas.errors import InvalidConfigError
+
+    team = fsys.thesis_team()
+    rng = np.random.default_rng(0)
+    start = fsys.sample_start(team, rng)
+    monkeypatch.setitem(K._STATE, "loaded", True)
+    monkeypatch.setitem(K._STATE, "numba", None)  # as without Numba
+    with pytest.raises(InvalidConfigError, match="Numba"):
+        fsys.run_closed_loop_batch(fsys.sa_controller(team), start.positions[None],
+                                   start.quaternions[None], team.graph, team.b_star, [rng],
+                                   fsys.SimSettings(horizon=0.2), fused=True)
+    runs = fsys.run_closed_loop_batch(fsys.sa_controller(team), start.positions[None],
+                                      start.quaternions[None], team.graph, team.b_star, [rng],
+                                      fsys.SimSettings(horizon=0.2), fused=None)
+    assert runs[0].steps == 4  # the numpy path ran

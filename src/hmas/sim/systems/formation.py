@@ -1314,6 +1314,8 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
 
     Raises
     ------
+    InvalidConfigError
+        ``fused=True`` without the kernels (Numba missing or disabled).
     InvalidInputError
         Wrong shapes, generators or controllers (a shared stateful controller).
     DegenerateGeometryError
@@ -1348,7 +1350,11 @@ def run_closed_loop_batch(controllers: Any, positions0: np.ndarray, quaternions0
     src, dst, k_met, k_ctl = _edge_union(metric_graph, graph)
     groups = {g: np.asarray(v) for g, v in (groups or {}).items()}
     agent_groups = {g: np.asarray(v) for g, v in (agent_groups or {}).items() if g in groups}
-    fused = kernels.enabled() if fused is None else bool(fused) and kernels.available()
+    if fused and not kernels.available():
+        raise InvalidConfigError("fused=True needs the optional compiled kernels: install Numba "
+                                 "(pip install numba) and do not set HMAS_NUMBA=0; "
+                                 "fused=None uses them when available, False never")
+    fused = kernels.enabled() if fused is None else bool(fused)
     tracker = _BatchSettling(B, k_met, np.asarray(metric_b_star, dtype=float), groups,
                              agent_groups, st.threshold, st.record, fused)
     for c in ctls:
