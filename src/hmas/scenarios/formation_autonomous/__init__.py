@@ -11,16 +11,11 @@ import json
 
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
-from hmas.scenarios.formation_autonomous.run import run_experiment, run_one
+from hmas.scenarios.formation_autonomous.run import SCENARIO_KEYS, run_experiment, run_one
 from hmas.scenarios.registry import ExperimentContext, register_config
 
 __all__ = ["AutonomousConfig", "QUICK", "SCENARIO_KEYS", "check", "compute", "run", "run_one",
            "traces"]
-
-SCENARIO_KEYS = ("horizon", "dt", "threshold_deg", "k_c", "init_half_width", "yaw0_deg",
-                 "min_separation", "iterations", "anchors", "k_d")
-"""Settings of one closed loop (the ``scenario`` of :func:`.run.simulate_one`)."""
-
 
 def compute(c: AutonomousConfig, ctx: ExperimentContext) -> dict:
     """Check that the network can localize, run the three modes per noise level and the

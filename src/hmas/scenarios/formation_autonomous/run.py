@@ -40,8 +40,8 @@ from hmas.sim.systems.formation import (
 )
 from hmas.sim.systems.formation import thesis_team as _thesis_team
 
-__all__ = ["DISTANCE_EDGES", "MODES", "SCALE_MODES", "TEAM_SIZES", "check_localizable",
-           "distance_edges_of", "perturbed_start", "run_experiment", "run_one",
+__all__ = ["DISTANCE_EDGES", "MODES", "SCALE_MODES", "SCENARIO_KEYS", "TEAM_SIZES",
+           "check_localizable", "distance_edges_of", "perturbed_start", "run_experiment", "run_one",
            "run_scale_study", "scale_error", "simulate_one", "team_20", "team_of"]
 
 MODES = ("true", "estimated", "bearing_distance")
@@ -173,11 +173,14 @@ def run_one(config: dict, run_index: int, seed: int) -> dict:
             "loc_error_end": None if loc is None or not loc.errors else loc.errors[-1]}
 
 
+SCENARIO_KEYS = ("horizon", "dt", "threshold_deg", "k_c", "init_half_width", "yaw0_deg",
+                 "min_separation", "iterations", "k_d", "anchors")
+"""Settings of one closed loop (the ``scenario`` of :func:`simulate_one`)."""
+
+
 def run_experiment(c: AutonomousConfig, seed: int, store, campaign) -> dict:
     """Both modes at every noise level: ``{sigma: {mode: metrics list}}``."""
-    scen = {k: getattr(c, k) for k in ("horizon", "dt", "threshold_deg", "k_c",
-                                       "init_half_width", "yaw0_deg", "min_separation",
-                                       "iterations", "k_d")}
+    scen = {k: getattr(c, k) for k in SCENARIO_KEYS if k != "anchors"}
     scen["anchors"] = list(c.anchors)
     out: dict = {}
     with shared_executor(campaign):
