@@ -110,13 +110,15 @@ def test_doc_page_references_exist(page: str):
 
 @pytest.mark.parametrize("page", ["formation", "localization", "tilting", "landing"])
 def test_doc_page_figures_are_written_by_the_experiment(page: str):
-    """Every figure a page says ``hmas reproduce`` writes is named in the experiment's code."""
+    """Every figure a page says ``hmas reproduce`` writes is named in the code of the experiment
+    or of its presenter (``hmas.report.experiments.<page>``, which draws the figures)."""
     import re
 
     text = (DOCS / f"{page}.md").read_text(encoding="utf-8")
-    base = Path(__file__).resolve().parents[1] / "src" / "hmas" / "scenarios" / page
-    files = sorted(base.glob("*.py")) if base.is_dir() else [base.with_suffix(".py")]
-    src = "".join(f.read_text(encoding="utf-8") for f in files)  # module or package
+    root = Path(__file__).resolve().parents[1] / "src" / "hmas"
+    files = [f for base in (root / "scenarios" / page, root / "report" / "experiments" / page)
+             for f in sorted(base.glob("*.py"))]
+    src = "".join(f.read_text(encoding="utf-8") for f in files)
     examples = {p.stem for p in EXAMPLES.glob("*.py")}
     figures = {f for f in re.findall(r"`([\w]+)\.png`", text) if f not in examples}
     assert figures, f"docs/{page}.md lists no figures"
