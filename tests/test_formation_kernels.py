@@ -156,3 +156,12 @@ def test_fused_without_numba_is_a_config_error(monkeypatch):
                                       start.quaternions[None], team.graph, team.b_star, [rng],
                                       fsys.SimSettings(horizon=0.2), fused=None)
     assert runs[0].steps == 4  # the numpy path ran
+
+
+def test_kernels_stay_off_where_numpy_is_not_libm(monkeypatch):
+    """A numpy whose cos/sin/arccos/**3 are not libm's (e.g. SVML builds) keeps the numpy
+    path: the kernels' libm calls would not give its bits."""
+    monkeypatch.setitem(K._STATE, "loaded", False)
+    monkeypatch.setitem(K._STATE, "numba", None)
+    monkeypatch.setattr(K, "_numpy_uses_libm", lambda: False)
+    assert not K.available() and not K.enabled()

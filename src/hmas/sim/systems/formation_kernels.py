@@ -4,8 +4,8 @@ The batched loop of :mod:`hmas.sim.systems.formation` spends its time in numpy c
 about a hundred small numpy calls per lock step, each on arrays of a few hundred numbers, so a
 batch costs roughly (steps of its slowest world) x (fixed cost of one step). These kernels do
 the work of one stage of one step for all running worlds in one compiled call: the geometry
-(rotations, distances, bearings), the noisy bearings, the SA law, the α sums of the settling
-probe and the pose flow of the plant.
+(rotations, distances, bearings), the noisy bearings, the SA law, the α sums and the
+settling update of the probe, and the pose flow of the plant.
 
 Each kernel evaluates the *same IEEE operations in the same order* as the numpy path it
 replaces (the component-first helpers of :mod:`hmas.models.kinematics`, the SA law
@@ -13,12 +13,16 @@ replaces (the component-first helpers of :mod:`hmas.models.kinematics`, the SA l
 sequential sums of the 0/1 incidence products), with the same libm ``sin``/``cos``/``acos``/
 ``pow`` calls, so the results are the same bits; the tests compare every kernel with its numpy
 twin and whole batches with the kernels on and off. The numpy path stays the reference: it is
-used when Numba is not installed, when ``HMAS_NUMBA=0`` is set, and for the rare steps the
-kernels do not cover (a collision, a non-finite body rate).
+used when Numba is not installed, when ``HMAS_NUMBA=0`` is set, when numpy's ``cos``/``sin``/
+``arccos``/``**3`` are not libm's on this build (checked on first use), and for the rare steps
+the kernels do not cover (a collision, a non-finite body rate).
 
-Numba is an optional dependency (``pip install numba``); the kernels are compiled on first use
-and cached on disk (``cache=True``), so a process pays Numba's import (~0.5 s) and the cache
-load once.
+Numba is an optional dependency (``pip install numba``, extra ``fast``); it is imported on the
+first batched run, the kernels are compiled on first use and cached on disk (``cache=True``:
+compiling took 16 s on the 2-core build machine, loading from the cache ~0.7 s), so a process
+pays the import and the cache load once;
+:func:`hmas.sim.systems.formation.warm_up_kernels` does it before a process pool forks its
+workers, which then inherit the loaded kernels.
 """
 
 from __future__ import annotations
@@ -44,6 +48,8 @@ def _load() -> None:
     _STATE["loaded"] = True
     if os.environ.get("HMAS_NUMBA", "1").strip().lower() in ("0", "false", "no", "off"):
         return
+    if not _numpy_uses_libm():
+        return  # e.g. numpy's SIMD (SVML) sin/cos: the kernels' libm calls would differ
     try:
         import numba
     except ImportError:  # the numpy path is used
@@ -52,6 +58,19 @@ def _load() -> None:
     for name in _PRIMITIVES + _KERNELS:  # primitives first: the kernels call them
         g[name] = numba.njit(cache=True, fastmath=False, error_model="numpy")(g[name])
     _STATE["numba"] = numba
+
+
+def _numpy_uses_libm() -> bool:
+    """Whether numpy's float64 ``cos``, ``sin``, ``arccos`` and ``x ** 3`` give libm's bits
+    (those the kernels call) on a spread of arguments: true on builds without SVML (the
+    x86-64 v3 wheels of numpy 2.x); where it fails the kernels are not used."""
+    x = np.linspace(-7.0, 7.0, 257)
+    x = np.concatenate([x, x * 1e-3, x * 1e-6])
+    c = np.linspace(-1.0, 1.0, 257)
+    return (np.cos(x).tolist() == [math.cos(v) for v in x.tolist()]
+            and np.sin(x).tolist() == [math.sin(v) for v in x.tolist()]
+            and np.arccos(c).tolist() == [math.acos(v) for v in c.tolist()]
+            and (x ** 3).tolist() == [math.pow(v, 3.0) for v in x.tolist()])
 
 
 def available() -> bool:
