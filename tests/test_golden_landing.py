@@ -32,8 +32,9 @@ old ones, per metric and mission, only where they differed; every other metric k
 value bit-identical. What changed, and why:
 
 * ``t_landed``, ``landing_duration_s``, ``transitions`` (the time of ``landed``): the cut now
-  waits for the dwell on the deck (simulation 5.13 -> 5.25 s, experiment 4.32 -> 4.80 s,
-  experiment with integral action 5.10 -> 5.52 s);
+  waits for the dwell on the deck and, in the descent, for the profile's end (simulation
+  5.13 -> 5.25 s, experiment 4.32 -> 5.01 s, experiment with integral action 5.10 ->
+  5.52 s);
 * ``t_touchdown``, ``contact_vz_mps``, ``descent_vz_at_cut_mps``: the contact is reached
   under thrust, not in a free fall from the cut (contact speed simulation 0.61 -> 0.09 m/s,
   experiment 0.51 -> 0.27 m/s, with integral action 0.53 -> 0.06 m/s);

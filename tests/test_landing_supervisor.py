@@ -166,8 +166,13 @@ def test_touchdown_with_dwell_reads_the_altitude_displacement_not_the_speed_esti
     zs = 0.005 + 0.01 * rng.standard_normal(200)
     t1 = _deck(sup, t, lambda k: zs[k], lambda k: 0.3 * (-1) ** k, 200)
     assert sup.phase == "landed"
-    t_landed = sup.transition_time("landed")
-    assert t + 0.5 - 1e-9 <= t_landed <= t + 0.5 + 2 * TS, (t, t_landed, t1)
+    # in landing, not before the descent profile's end (it ends below the deck)
+    t_end = sup.transition_time("landing") + cfg.landing_duration
+    assert t + 0.5 < t_end - 1e-9 <= sup.transition_time("landed") <= t_end + 2 * TS, (t, t1)
+    # in another phase (here tracking), after the dwell
+    sup, t = _at("tracking", cfg)
+    _deck(sup, t, lambda k: zs[k], lambda k: 0.3 * (-1) ** k, 200)
+    assert t + 0.5 - 1e-9 <= sup.transition_time("landed") <= t + 0.5 + 2 * TS
     sup, t = _at("landing", cfg)
     _deck(sup, t, lambda k: 0.05 - 0.3 * TS * k, lambda k: -0.3, 40)
     assert sup.phase == "landing"

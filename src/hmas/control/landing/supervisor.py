@@ -136,7 +136,10 @@ class SupervisorConfig:
         cut [s] (ours: 0 here, an immediate cut; :func:`touchdown_rule`, used by the thesis
         presets and the outdoor configuration, waits 0.5 s, so that a vehicle still a few cm
         above the deck, read below ``touchdown_alt`` through the altitude noise, is not
-        dropped from there).
+        dropped from there). With a dwell, a touchdown in ``landing`` is declared no earlier
+        than the end of the descent profile (``landing_duration``), which ends below the deck
+        (measured without: IRIS, 4 m/s wind, run 16 of the study, the cut came 0.4 s before
+        the profile's end with the vehicle 5 cm above the deck: contact at 0.88 m/s).
     abort_xy : float
         Horizontal error above which a landing is aborted back to tracking [m] (ours;
         ``inf`` disables aborts).
@@ -505,6 +508,8 @@ class MissionSupervisor:
             self._td_z.popleft()
         if t - self._td_since < c.touchdown_dwell - 1e-9:
             return False
+        if self.phase == "landing" and t - self.t_phase < c.landing_duration - 1e-9:
+            return False  # the profile has not yet pressed the vehicle onto the deck
         t0, z0 = self._td_z[0]
         return abs(float(p_r[2]) - z0) <= c.touchdown_vz * max(t - t0, 1e-9)
 
