@@ -95,3 +95,28 @@ def test_plant_interval_native_equals_casadi_path(monkeypatch):
         a, b = nat(a, r), ref(b, r)
         assert np.array_equal(a, b)
     assert np.array_equal(nat(xs, r), want)
+
+
+def test_fl_front_is_bitwise_the_numpy_lines():
+    # the compiled FL front (model, ν, attitude error) against its numpy reference
+    from hmas.control.tilting.fl import FeedbackLinearization
+    from hmas.models.tilting.params import get_params
+
+    p = get_params("thesis_text")
+    fl = FeedbackLinearization(p, dt=1e-3)
+    _need(fl._front)
+    rng = np.random.default_rng(6)
+    x0 = p.hover_state()
+    for k in range(200):
+        x = x0 + 0.2 * rng.standard_normal(25)
+        x[3:7] /= np.linalg.norm(x[3:7])
+        if k % 5 == 0:
+            x[10:13] = 0.0  # zero body rates: the "0 - ω" terms stay exact zeros
+        fl.u_c = np.abs(x0[21:25] ** 2 * (1 + 0.3 * rng.standard_normal(4)))
+        ref = rng.standard_normal((4, 3))
+        q_r = None if k % 2 else rng.standard_normal(4)
+        out = fl._front(x, fl.u_c, ref, np.array([1.0, 0, 0, 0]) if q_r is None else q_r,
+                        np.zeros(3))[0]
+        A, b, nu = fl._front_numpy(x, ref, q_r)
+        assert np.array_equal(np.ascontiguousarray(out[0:48].reshape(8, 6).T), A)
+        assert np.array_equal(out[48:54], b) and np.array_equal(out[54:60], nu)

@@ -107,6 +107,35 @@ def _flat_model_function(params: TiltingParams):
     return ca.Function("fl_model_flat", ins, [ca.vertcat(pdd, wd, ca.vec(A), b)])
 
 
+@lru_cache(maxsize=32)
+def _front_function(params: TiltingParams, K_p: tuple, K_o: tuple):
+    """The FL step up to the pseudo-inverse as one CasADi function, written as the numpy
+    lines of :meth:`FeedbackLinearization.control` (the same operations in the same order;
+    the zero references ``zr`` and the attitude reference ``q_r`` are inputs, not constants,
+    so that CasADi does not simplify ``0 - x`` or ``x * 0``)::
+
+        (x (25), ū (4), ref (4 x 3 row-major), q_r (4), zr (3)) -> [vec(A) (48), b (6), ν (6)]
+    """
+    ca = require_casadi()
+    x, us = ca.SX.sym("x", 25), ca.SX.sym("us", 4)
+    R, qr, zr = ca.SX.sym("ref", 12), ca.SX.sym("q_r", 4), ca.SX.sym("zr", 3)
+    p, q, v, om, al = x[0:3], x[3:7], x[7:10], x[10:13], x[13:17]
+    pdd, wd, A, b = fl_model_function(params)(q, om, al, us)
+    r = [R[3 * i:3 * i + 3] for i in range(4)]
+    nu_p = r[3] + K_p[0] * (r[2] - pdd) + K_p[1] * (r[1] - v) + K_p[2] * (r[0] - p)
+    pw, px, py, pz = q[0] * 1.0, q[1] * -1.0, q[2] * -1.0, q[3] * -1.0
+    qw, qx, qy, qz = qr[0], qr[1], qr[2], qr[3]
+    e0 = pw * qw - px * qx - py * qy - pz * qz
+    qv = ca.vertcat(pw * qx + px * qw + py * qz - pz * qy,
+                    pw * qy - px * qz + py * qw + pz * qx,
+                    pw * qz + px * qy - py * qx + pz * qw)
+    sgn = ca.if_else(e0 != 0, ca.if_else(e0 < 0, -1.0, 1.0), 1.0)
+    e_o = (2.0 * sgn) * qv
+    nu_o = K_o[0] * (zr - wd) + K_o[1] * (zr - om) + K_o[2] * e_o
+    out = ca.densify(ca.vertcat(ca.vec(A), b, nu_p, nu_o))
+    return ca.Function("fl_front", [x, us, R, qr, zr], [out])
+
+
 class FeedbackLinearization:
     """The FL baseline controller (see module docstring).
 
@@ -125,6 +154,7 @@ class FeedbackLinearization:
         self.dt = float(dt)
         self._f = _flat_model_function(params)
         self._nf = _native_model(params)
+        self._front = _native_front(params, tuple(self.gains.K_p), tuple(self.gains.K_o))
         self._eye = np.eye(8)
         self._u_lo = params.w_min**2
         self.sigma = np.asarray(params.sigma, dtype=float)
@@ -145,6 +175,16 @@ class FeedbackLinearization:
         Returns ``(α̇_r (4), w_r (4))``.
         """
         x = np.asarray(x, dtype=float)
+        if self._front is not None:
+            out = self._front(x, self.u_c, ref, _IDENTITY if q_r is None else q_r, _ZERO3)[0]
+            A = np.ascontiguousarray(out[0:48].reshape(8, 6).T)  # vec(A) is column-major
+            b, nu = out[48:54], out[54:60]
+        else:
+            A, b, nu = self._front_numpy(x, ref, q_r)
+        return self._finish(A, b, nu)
+
+    def _front_numpy(self, x: np.ndarray, ref: np.ndarray, q_r) -> tuple:
+        """``A``, ``b``, ``ν`` of (4.36)-(4.37) in numpy (the compiled front's reference)."""
         p, q, v, om, al = x[0:3], x[3:7], x[7:10], x[10:13], x[13:17]
         if self._nf is None:
             out = self._f(q, om, al, self.u_c).full().reshape(-1)
@@ -159,6 +199,10 @@ class FeedbackLinearization:
                          np.asarray(q_r, float).tolist())
         e_o = 2.0 * (math.copysign(1.0, qe[0]) if qe[0] != 0 else 1.0) * np.array(qe[1:])
         nu[3:6] = Ko[0] * (0.0 - wd) + Ko[1] * (0.0 - om) + Ko[2] * e_o
+        return A, b, nu
+
+    def _finish(self, A: np.ndarray, b: np.ndarray, nu: np.ndarray) -> tuple:
+        """(4.37) from ``A``, ``b``, ``ν``: the input, the ``ū`` integrator, ``w_r``."""
         try:
             Ap = _pinv(A)
             ud = Ap @ (nu - b)
@@ -197,6 +241,19 @@ def _pinv(A: np.ndarray) -> np.ndarray:
     s = np.divide(1, s, where=large, out=s)
     s[~large] = 0
     return np.matmul(vt.T, np.multiply(s[:, None], u.T))
+
+
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+_ZERO3 = np.zeros(3)
+
+
+@lru_cache(maxsize=32)
+def _native_front(params: TiltingParams, K_p: tuple, K_o: tuple):
+    """:func:`_front_function` compiled (:mod:`hmas.control.nmpc.native`), or None."""
+    from hmas.control.nmpc.casadi_backend import default_cache_dir
+    from hmas.control.nmpc.native import native_function
+
+    return native_function(_front_function(params, K_p, K_o), default_cache_dir())
 
 
 @lru_cache(maxsize=32)
