@@ -38,6 +38,11 @@ __all__ = [
 
 _DENSE_LIMIT = 200_000  # use dense incidence matrices while n * m stays below this
 
+try:  # ``np.einsum(..., optimize=False)`` is exactly this call, minus two Python wrappers
+    from numpy._core.multiarray import c_einsum as _einsum
+except ImportError:  # pragma: no cover - other numpy layouts
+    _einsum = np.einsum
+
 
 @dataclass(frozen=True)
 class EdgeTopology:

@@ -48,13 +48,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hmas.control.formation.common import edge_topology
+from hmas.control.formation.common import _einsum, edge_topology
 from hmas.control.formation.sa import FormationCommand, sa_command, validate_bearings
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry.quaternion import quat_conjugate, quat_multiply
 from hmas.models.kinematics import (
-    body_to_commands,
-    commands_to_body,
     cross,
     rotations,
     selection_arrays,
@@ -227,12 +225,17 @@ def planar_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, n
     return float(s), psi, t
 
 
-def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Hamilton product of two single quaternions (hot path of the PIDs)."""
+def _qmul_f(p, q) -> list:
+    """Hamilton product of two single quaternions given as 4 floats each."""
     pw, px, py, pz = p
     qw, qx, qy, qz = q
-    return np.array([pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw])
+    return [pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw]
+
+
+def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Hamilton product of two single quaternions (hot path of the PIDs)."""
+    return np.array(_qmul_f(p, q))
 
 
 def _rz(psi: float) -> np.ndarray:
@@ -244,6 +247,35 @@ def _rms_radius(p: np.ndarray) -> tuple[np.ndarray, float]:
     c = p.sum(axis=0) / len(p)
     r = p - c
     return c, float(np.sqrt(np.einsum("ki,ki->", r, r) / len(p)))
+
+
+def _index(idx: np.ndarray):
+    """A slice for an ascending run of consecutive indices (a view instead of a gather: the
+    same values), else ``idx`` itself."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
+
+
+def _mean0(x: np.ndarray) -> np.ndarray:
+    """``x.mean(axis=0)`` by the two ufunc calls it makes (same bits, no wrappers)."""
+    return np.add.reduce(x, axis=0) / x.shape[0]
+
+
+def _pid_lists(g: PIDGains, scale: float, e: list, integral: list, prev: list | None,
+               dt: float) -> tuple[list, list]:
+    """:func:`pid_step` on Python floats, component by component: the same IEEE operations
+    in the same order, and the clip as ``min(max(x, lo), hi)`` (which keeps a NaN and picks
+    the same signed zero as ``np.clip``; checked in the tests), so the same bits."""
+    lo, hi = -g.i_limit, g.i_limit
+    kp, ki, kd = g.kp, g.ki, g.kd
+    out, new = [], []
+    for k, ek in enumerate(e):
+        ik = min(max(integral[k] + ek * dt, lo), hi)
+        dk = 0.0 if prev is None else (ek - prev[k]) / dt
+        out.append(scale * (kp * ek + ki * ik + kd * dk))
+        new.append(ik)
+    return out, new
 
 
 def trivial_twist_velocities(positions: np.ndarray, rotations: np.ndarray, v_bar: np.ndarray,
@@ -373,6 +405,13 @@ class MAController:
         }
         self.state = MAState()
         self.last_errors: dict = {}
+        # constants of the hot path: index slices (views), the fixed half of the Procrustes
+        # step (the desired UGV points, centred, as complex numbers) and q̄* as floats
+        self._ix = tuple(_index(i) for i in (self.kG, self.kA, self.ugv, self.uav))
+        a_star = self.refs["pG_star"][:, :2] - _mean0(self.refs["pG_star"][:, :2])
+        self._za_star = a_star[:, 0] + 1j * a_star[:, 1]
+        self._den_star = float(np.vdot(self._za_star, self._za_star).real)
+        self._qbar_star = self.refs["q_bar_star"].tolist()
 
     def reset(self) -> None:
         """Clear the PID memories."""
@@ -386,28 +425,80 @@ class MAController:
         ``positions``/``quaternions`` (true state) feed the leader-follower layer.
         """
         p = self.params
+        kG, kA, ugv, uav = self._ix
         n = self.sel.n
         v = np.zeros((n, 3))
         w = np.zeros((n, 3))
         if p.ugv_law == "angle":
-            vG, wG = zelazo_se2_command(self.topo_G, b_meas[self.kG], self.betaG_star,
-                                        distances[self.kG], rel_rot[self.kG],
-                                        p.k_ugv * p.gain_scale)
+            vG, wG = zelazo_se2_command(self.topo_G, b_meas[kG], self.betaG_star,
+                                        distances[kG], rel_rot[kG], p.k_ugv * p.gain_scale)
         else:
-            vG, wG = commands_to_body(self.sel_G, *sa_command(
-                self.topo_G, self.sel_G, b_meas[self.kG], self.bG_star, distances[self.kG],
-                rel_rot[self.kG], p.k_ugv * p.gain_scale))
-        v[self.ugv], w[self.ugv] = vG, wG
-        dpA, doA = sa_command(self.topo_A, self.sel_A, b_meas[self.kA], self.bA_star,
-                              distances[self.kA], rel_rot[self.kA], p.k_uav * p.gain_scale)
-        vA, wA = commands_to_body(self.sel_A, dpA, doA)
-        v_bar, w_bar, s_A, self.state, self.last_errors = leader_follower_twist(
-            p, self.state, self.refs, positions, quaternions, self.uav, self.ugv, self.leader,
-            dt)
-        R_A = rotations(quaternions[self.uav])
-        vt, wt = trivial_twist_velocities(positions[self.uav], R_A, v_bar, w_bar, s_A)
-        v[self.uav] = vA + vt
-        w[self.uav] = wA + wt
-        dp, do = body_to_commands(self.sel, v, w)
-        v, w = commands_to_body(self.sel, dp, do)
+            dpG, doG = sa_command(self.topo_G, self.sel_G, b_meas[kG], self.bG_star,
+                                  distances[kG], rel_rot[kG], p.k_ugv * p.gain_scale)
+            vG = _einsum("nij,nj->ni", self.sel_G.S_p, dpG)  # commands_to_body
+            wG = _einsum("nij,nj->ni", self.sel_G.S_o, doG)
+        v[ugv], w[ugv] = vG, wG
+        dpA, doA = sa_command(self.topo_A, self.sel_A, b_meas[kA], self.bA_star,
+                              distances[kA], rel_rot[kA], p.k_uav * p.gain_scale)
+        vA = _einsum("nij,nj->ni", self.sel_A.S_p, dpA)
+        wA = _einsum("nij,nj->ni", self.sel_A.S_o, doA)
+        pA = positions[uav]
+        v_bar, w_bar, s_A, r = self._leader_follower(positions[ugv], pA, quaternions, dt)
+        # (2.29) as trivial_twist_velocities, with r = pA - mean(pA) from the PID layer
+        R_A = rotations(quaternions[uav])
+        w0, w1, w2 = w_bar.tolist()
+        wxr = np.empty_like(r)
+        wxr[:, 0] = w1 * r[:, 2] - w2 * r[:, 1]
+        wxr[:, 1] = w2 * r[:, 0] - w0 * r[:, 2]
+        wxr[:, 2] = w0 * r[:, 1] - w1 * r[:, 0]
+        vw = v_bar[None, :] + s_A * r + wxr
+        v[uav] = vA + _einsum("nji,nj->ni", R_A, vw)
+        w[uav] = wA + _einsum("nji,j->ni", R_A, w_bar)
+        sel = self.sel
+        dp = _einsum("nij,nj->ni", sel.S_p_pinv, v)  # body_to_commands
+        do = _einsum("nij,nj->ni", sel.S_o_pinv, w)
+        v = _einsum("nij,nj->ni", sel.S_p, dp)  # commands_to_body
+        w = _einsum("nij,nj->ni", sel.S_o, do)
         return FormationCommand(dp, do, v, w)
+
+    def _leader_follower(self, pG: np.ndarray, pA: np.ndarray, quaternions: np.ndarray,
+                         dt: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
+        """:func:`leader_follower_twist` with the constants of ``x*`` precomputed and the
+        PIDs and quaternion products on floats (the same operations in the same order: the
+        same bits); updates ``state``/``last_errors`` and returns ``(v̄, ω̄, s_A, pA - p̄_A)``.
+        """
+        if self._den_star <= 1e-300:  # degenerate x*: the reference function raises
+            planar_similarity(self.refs["pG_star"], pG)
+        p, refs, st = self.params, self.refs, self.state
+        cG = np.add.reduce(pG, axis=0) / len(pG)  # _rms_radius (ndarray.sum is add.reduce)
+        r = pG - cG
+        rG = float(np.sqrt(_einsum("ki,ki->", r, r) / len(pG)))
+        cA = np.add.reduce(pA, axis=0) / len(pA)
+        rA_vec = pA - cA
+        rA = float(np.sqrt(_einsum("ki,ki->", rA_vec, rA_vec) / len(pA)))
+        b = pG[:, :2] - _mean0(pG[:, :2])  # planar_similarity(pG_star, pG), s and ψ only
+        c = np.vdot(self._za_star, b[:, 0] + 1j * b[:, 1])
+        s = float(abs(c) / self._den_star)
+        psi = float(np.arctan2(c.imag, c.real))  # np.angle(c)
+        e_v = s * (_rz(psi) @ refs["dp_star"]) - (cA - cG)
+        e_rho = refs["rho_star"] - rA / max(rG, 1e-12)
+        g, a = self.leader
+        q_ref = _qmul_f(quaternions[g].tolist(), self._qbar_star)
+        qa = quaternions[a].tolist()
+        q_err = _qmul_f(q_ref, (qa[0], -qa[1], -qa[2], -qa[3]))
+        if q_err[0] < 0:
+            q_err = [-x for x in q_err]
+        e_q_l = [2.0 * x for x in q_err[1:]]
+        e_q = np.array(e_q_l)
+        k = p.gain_scale
+        v_bar, i_v = _pid_lists(p.pid_v, k, e_v.tolist(), st.i_v.tolist(),
+                                None if st.e_v is None else st.e_v.tolist(), dt)
+        w_bar, i_q = _pid_lists(p.pid_q, k, e_q_l, st.i_q.tolist(),
+                                None if st.e_q is None else st.e_q.tolist(), dt)
+        e_rho = float(e_rho)
+        s_A, i_rho = _pid_lists(p.pid_rho, k, [e_rho], [st.i_rho],
+                                None if st.e_rho is None else [st.e_rho], dt)
+        self.state = MAState(np.array(i_v), np.array(i_q), i_rho[0], e_v, e_q, e_rho)
+        self.last_errors = {"e_v": float(np.sqrt(e_v.dot(e_v))),  # np.linalg.norm
+                            "e_q": float(np.sqrt(e_q.dot(e_q))), "e_rho": e_rho}
+        return np.array(v_bar), np.array(w_bar), s_A[0], rA_vec

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hmas.control.formation.common import EdgeTopology, edge_topology
+from hmas.control.formation.common import EdgeTopology, _einsum, edge_topology
 from hmas.errors import InfeasibleShapeError, InvalidConfigError, InvalidInputError
 from hmas.geometry.quaternion import quat_to_rotation
 from hmas.models.kinematics import (
@@ -218,13 +218,13 @@ def sa_command(topo: EdgeTopology, sel: Selection, b_meas: np.ndarray, b_star: n
         Padded commands.
     """
     wgt = 1.0 / distances if scaling == "inverse" else distances
-    dots = np.einsum("ki,ki->k", b_meas, b_star)
+    dots = _einsum("ki,ki->k", b_meas, b_star)
     g = wgt[:, None] * (b_star - dots[:, None] * b_meas)  # w P(b) b*, frame of i
-    t = np.einsum("kji,kj->ki", rel_rot, g)  # R_j^T R_i g: the same vector in j's frame
+    t = _einsum("kji,kj->ki", rel_rot, g)  # R_j^T R_i g: the same vector in j's frame
     u_p = k_c * (topo.in_op @ t - topo.out_op @ g)
     u_o = k_c * (topo.out_op @ cross(b_star, b_meas))  # [b]_x^T b* = b* x b
-    dp = np.einsum("nji,nj->ni", sel.S_p, u_p)
-    do = np.einsum("nji,nj->ni", sel.S_o, u_o)
+    dp = _einsum("nji,nj->ni", sel.S_p, u_p)
+    do = _einsum("nji,nj->ni", sel.S_o, u_o)
     return dp, do
 
 
