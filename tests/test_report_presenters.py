@@ -119,3 +119,22 @@ def test_landing_rows_state_the_stored_touchdown_rule_and_the_contact_speed(tmp_
             in new["landing duration t_landed - t_landing"].reason)
     contact = new["|v_z| at the first ground contact"]
     assert contact.kind == "info" and contact.ours == 0.2  # mean of |v_z| over both missions
+
+
+def test_every_experiment_has_a_presenter_and_the_scenarios_draw_nothing():
+    """Issue 12: figures and rows live in the report layer; no module of hmas.scenarios imports
+    matplotlib or keeps a figures/rows module."""
+    import re
+
+    import hmas
+    from hmas.scenarios.registry import EXPERIMENT_MODULES
+
+    assert list(pres.PRESENTER_MODULES) == list(EXPERIMENT_MODULES)
+    scen = Path(hmas.__file__).parent / "scenarios"
+    drawing = [p.relative_to(scen).as_posix() for p in sorted(scen.rglob("*.py"))
+               if p.name in ("figures.py", "rows.py")
+               or re.search(r"^\s*(import|from)\s+matplotlib", p.read_text(encoding="utf-8"), re.M)]
+    assert drawing == []
+    for name, module in pres.PRESENTER_MODULES.items():
+        assert module == f"hmas.report.experiments.{name}"
+        assert (scen.parent / "report" / "experiments" / name / "__init__.py").is_file()
