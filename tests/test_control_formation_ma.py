@@ -133,3 +133,59 @@ def test_pid_on_floats_is_numpy_pid_bit_for_bit():
                 out2, integ2 = _pid_lists(g, 1.3, [e], [i], None if prev is None else [prev],
                                           0.1)
             assert _same(out, np.array(out2)) and _same(integ, np.array(integ2)), (lim, e, i)
+
+
+@pytest.mark.parametrize("law", ["chordal", "angle"])
+def test_step_many_is_each_controllers_step_bit_for_bit(law):
+    """``MAController.step_many`` on 5 worlds whose PIDs have different histories (one
+    fresh, one with hand-made memories) == each controller's own ``step``, 6 steps in a row;
+    a controller of another setup is refused by ``same_setup``."""
+    fw = _TEAM.ma_framework()
+    groups = _TEAM.agent_groups()
+    prm = MAParams(ugv_law=law, pid_v=PIDGains(0.3, 0.4, 0.2, 0.05),
+                   pid_q=PIDGains(0.3, 0.4, 0.2, 0.05), pid_rho=PIDGains(0.3, 0.4, 0.2, 0.05))
+
+    def make():
+        return MAController(fw, groups["aerial"], groups["ground"], _TEAM.leader(), prm)
+
+    k, dt = 5, 0.05
+    many, one = [make() for _ in range(k)], [make() for _ in range(k)]
+    assert all(many[0].same_setup(c) for c in many[1:] + one)
+    assert not many[0].same_setup(MAController(fw, groups["aerial"], groups["ground"],
+                                               _TEAM.leader(), prm.with_scale(2.0)))
+    rng = np.random.default_rng(5)
+    topo = edge_topology(fw.graph)
+    P = fw.positions + rng.uniform(-1.5, 1.5, (k,) + fw.positions.shape)
+    P[:, np.asarray(groups["ground"]), 2] = 0.0
+    Q = quat_from_axis_angle(np.tile([0, 0, 1.0], (k * fw.n, 1)),
+                             np.deg2rad(rng.uniform(-40, 40, k * fw.n))).reshape(k, fw.n, 4)
+
+    def inputs(c):
+        b_true, d = true_bearings(topo, P[c], rotations(Q[c]))
+        return measure_bearings(b_true, np.deg2rad(2.0), rng), d, relative_geometry(
+            topo, P[c], Q[c])[1]
+
+    for c in range(1, k - 1):  # different histories, world by world (c = 0 stays fresh)
+        for _ in range(c):
+            b, d, rel = inputs(c)
+            many[c].step(b, d, rel, P[c], Q[c], dt)
+            one[c].step(b, d, rel, P[c], Q[c], dt)
+    hand = MAState(np.array([0.05, -0.05, 0.0]), np.array([-0.0, 0.01, -0.05]), 0.05,
+                   np.array([1.0, -2.0, 0.5]), np.array([0.1, 0.0, -0.1]), -0.3)
+    many[-1].state = one[-1].state = hand
+    for _ in range(6):
+        ins = [inputs(c) for c in range(k)]
+        b, d, rel = (np.stack([x[j] for x in ins]) for j in range(3))
+        out = MAController.step_many(many, b, d, rel, P, Q, dt)
+        for c in range(k):
+            cmd = one[c].step(b[c], d[c], rel[c], P[c], Q[c], dt)
+            for x, y in zip(out, (cmd.delta_p, cmd.delta_o, cmd.v, cmd.w)):
+                assert _same(x[c], y)
+            for f in ("i_v", "i_q", "e_v", "e_q"):
+                assert _same(getattr(many[c].state, f), getattr(one[c].state, f)), f
+            for f in ("i_rho", "e_rho"):
+                assert repr(getattr(many[c].state, f)) == repr(getattr(one[c].state, f))
+            assert repr(many[c].last_errors) == repr(one[c].last_errors)
+        P = P + dt * np.einsum("knij,knj->kni", rotations(Q.reshape(-1, 4)).reshape(
+            k, fw.n, 3, 3), out[2])
+    assert np.max(np.abs(out[2])) > 1e-3

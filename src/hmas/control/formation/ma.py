@@ -49,11 +49,18 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hmas.control.formation.common import _einsum, edge_topology
-from hmas.control.formation.sa import FormationCommand, sa_command, validate_bearings
+from hmas.control.formation.sa import (
+    FormationCommand,
+    sa_command,
+    sa_command_batch,
+    validate_bearings,
+)
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.geometry.quaternion import quat_conjugate, quat_multiply
 from hmas.models.kinematics import (
+    commands_to_body_batch,
     cross,
+    einsum_rows,
     rotations,
     selection_arrays,
 )
@@ -404,7 +411,6 @@ class MAController:
             "q_bar_star": quat_multiply(quat_conjugate(q_star[g]), q_star[a]),
         }
         self.state = MAState()
-        self.last_errors: dict = {}
         # constants of the hot path: index slices (views), the fixed half of the Procrustes
         # step (the desired UGV points, centred, as complex numbers) and q̄* as floats
         self._ix = tuple(_index(i) for i in (self.kG, self.kA, self.ugv, self.uav))
@@ -416,6 +422,16 @@ class MAController:
     def reset(self) -> None:
         """Clear the PID memories."""
         self.state = MAState()
+
+    @property
+    def last_errors(self) -> dict:
+        """Errors of the last step: ``{"e_v": ‖p̄* - p̄‖ [m], "e_q": ‖2 vec(q_err)‖ [rad],
+        "e_rho": ρ* - ρ}`` (empty before the first step); from the PID memories."""
+        st = self.state
+        if st.e_v is None or st.e_q is None:
+            return {}
+        return {"e_v": float(np.sqrt(st.e_v.dot(st.e_v))),  # np.linalg.norm
+                "e_q": float(np.sqrt(st.e_q.dot(st.e_q))), "e_rho": st.e_rho}
 
     def step(self, b_meas: np.ndarray, distances: np.ndarray, rel_rot: np.ndarray,
              positions: np.ndarray, quaternions: np.ndarray, dt: float) -> FormationCommand:
@@ -461,11 +477,90 @@ class MAController:
         w = _einsum("nij,nj->ni", sel.S_o, do)
         return FormationCommand(dp, do, v, w)
 
+    def same_setup(self, other: MAController) -> bool:
+        """True if ``other`` runs the same law (parameters, groups, graph, ``x*``): the
+        condition for stepping both in one :meth:`step_many` call."""
+        if type(other) is not type(self) or other.params != self.params:
+            return False
+        if other.leader != self.leader:
+            return False
+        mine = (self.uav, self.ugv, self.graph.edges, self.bA_star, self.bG_star,
+                self.refs["pG_star"], self.refs["dp_star"], self.refs["q_bar_star"],
+                self.sel.S_p, self.sel.S_o)
+        theirs = (other.uav, other.ugv, other.graph.edges, other.bA_star, other.bG_star,
+                  other.refs["pG_star"], other.refs["dp_star"], other.refs["q_bar_star"],
+                  other.sel.S_p, other.sel.S_o)
+        return (all(a.shape == b.shape and a.tobytes() == b.tobytes()
+                    for a, b in zip(mine, theirs))
+                and repr(other.refs["rho_star"]) == repr(self.refs["rho_star"]))
+
+    @staticmethod
+    def step_many(controllers, b_meas: np.ndarray, distances: np.ndarray,
+                  rel_rot: np.ndarray, positions: np.ndarray, quaternions: np.ndarray,
+                  dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` of ``k`` controllers with the same setup (:meth:`same_setup`), one
+        world each, in one vectorised call; each controller's PIDs are updated.
+
+        Parameters
+        ----------
+        controllers : sequence of MAController, length k
+        b_meas : ndarray, shape (k, m, 3)
+        distances : ndarray, shape (k, m)
+        rel_rot : ndarray, shape (k, m, 3, 3)
+        positions : ndarray, shape (k, n, 3)
+        quaternions : ndarray, shape (k, n, 4)
+        dt : float
+            Control period [s].
+
+        Returns
+        -------
+        delta_p, delta_o, v, w : ndarray, shape (k, n, 3)
+            Row ``c`` is ``controllers[c].step(b_meas[c], ...)``, bit for bit (the same
+            operations per world: elementwise arithmetic, row-wise einsums, one BLAS
+            product per world; the complex dot product, angle and ``cos``/``sin`` of the
+            Procrustes step stay per world).
+        """
+        c0 = controllers[0]
+        prm = c0.params
+        if prm.ugv_law == "angle":  # not batched: world by world
+            out = [c.step(b_meas[i], distances[i], rel_rot[i], positions[i], quaternions[i], dt)
+                   for i, c in enumerate(controllers)]
+            return tuple(np.stack([getattr(o, f) for o in out])  # type: ignore[return-value]
+                         for f in ("delta_p", "delta_o", "v", "w"))
+        kG, kA, ugv, uav = c0._ix
+        k, n = len(controllers), c0.sel.n
+        v = np.zeros((k, n, 3))
+        w = np.zeros((k, n, 3))
+        vG, wG = commands_to_body_batch(c0.sel_G, *sa_command_batch(
+            c0.topo_G, c0.sel_G, b_meas[:, kG], c0.bG_star, distances[:, kG], rel_rot[:, kG],
+            prm.k_ugv * prm.gain_scale))
+        v[:, ugv], w[:, ugv] = vG, wG
+        vA, wA = commands_to_body_batch(c0.sel_A, *sa_command_batch(
+            c0.topo_A, c0.sel_A, b_meas[:, kA], c0.bA_star, distances[:, kA], rel_rot[:, kA],
+            prm.k_uav * prm.gain_scale))
+        pG, pA = positions[:, ugv], positions[:, uav]
+        nA = pA.shape[1]
+        v_bar, w_bar, s_A, r = _leader_follower_many(controllers, pG, pA, quaternions, dt)
+        R_A = rotations(quaternions[:, uav].reshape(-1, 4)).reshape(k, nA, 3, 3)
+        w0, w1, w2 = (w_bar[:, j, None] for j in range(3))
+        wxr = np.empty_like(r)
+        wxr[..., 0] = w1 * r[..., 2] - w2 * r[..., 1]
+        wxr[..., 1] = w2 * r[..., 0] - w0 * r[..., 2]
+        wxr[..., 2] = w0 * r[..., 1] - w1 * r[..., 0]
+        vw = v_bar[:, None, :] + s_A[:, None, None] * r + wxr
+        v[:, uav] = vA + einsum_rows("nji,nj->ni", R_A, vw)
+        w[:, uav] = wA + np.stack([_einsum("nji,j->ni", R_A[i], w_bar[i]) for i in range(k)])
+        sel = c0.sel
+        dp = einsum_rows("nij,nj->ni", np.broadcast_to(sel.S_p_pinv, (k, n, 3, 3)), v)
+        do = einsum_rows("nij,nj->ni", np.broadcast_to(sel.S_o_pinv, (k, n, 3, 3)), w)
+        v, w = commands_to_body_batch(sel, dp, do)
+        return dp, do, v, w
+
     def _leader_follower(self, pG: np.ndarray, pA: np.ndarray, quaternions: np.ndarray,
                          dt: float) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:
         """:func:`leader_follower_twist` with the constants of ``x*`` precomputed and the
         PIDs and quaternion products on floats (the same operations in the same order: the
-        same bits); updates ``state``/``last_errors`` and returns ``(v̄, ω̄, s_A, pA - p̄_A)``.
+        same bits); updates ``state`` and returns ``(v̄, ω̄, s_A, pA - p̄_A)``.
         """
         if self._den_star <= 1e-300:  # degenerate x*: the reference function raises
             planar_similarity(self.refs["pG_star"], pG)
@@ -499,6 +594,75 @@ class MAController:
         s_A, i_rho = _pid_lists(p.pid_rho, k, [e_rho], [st.i_rho],
                                 None if st.e_rho is None else [st.e_rho], dt)
         self.state = MAState(np.array(i_v), np.array(i_q), i_rho[0], e_v, e_q, e_rho)
-        self.last_errors = {"e_v": float(np.sqrt(e_v.dot(e_v))),  # np.linalg.norm
-                            "e_q": float(np.sqrt(e_q.dot(e_q))), "e_rho": e_rho}
         return np.array(v_bar), np.array(w_bar), s_A[0], rA_vec
+
+
+def _pid_many(g: PIDGains, scale: float, e: np.ndarray, integral: np.ndarray,
+              prev: np.ndarray, has_prev: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`pid_step` of ``k`` worlds (rows): ``e``, ``integral``, ``prev`` (k, c) and
+    ``has_prev`` (k, 1) (no derivative where False), elementwise as the one-world step."""
+    integral = np.clip(integral + e * dt, -g.i_limit, g.i_limit)
+    deriv = np.where(has_prev, (e - prev) / dt, 0.0)
+    return scale * (g.kp * e + g.ki * integral + g.kd * deriv), integral
+
+
+def _previous(errs: list, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """Previous errors of ``k`` PID channels of width ``c`` (``None``: first sample, zeros
+    here) as (k, c), and (k, 1) True where there is one."""
+    has = np.array([[e is not None] for e in errs])
+    zero = np.zeros(c)
+    return np.array([zero if e is None else np.reshape(e, c) for e in errs]), has
+
+
+def _leader_follower_many(ctls, pG: np.ndarray, pA: np.ndarray, quaternions: np.ndarray,
+                          dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`MAController._leader_follower` of ``k`` controllers of one setup (positions
+    (k, n_G, 3), (k, n_A, 3), quaternions (k, n, 4)): ``(v̄, ω̄, s_A, pA - p̄_A)`` (k, 3),
+    (k, 3), (k,), (k, n_A, 3), each row that controller's, bit for bit; updates each state."""
+    c0 = ctls[0]
+    if c0._den_star <= 1e-300:  # degenerate x*: the reference function raises
+        planar_similarity(c0.refs["pG_star"], pG[0])
+    p, refs = c0.params, c0.refs
+    k, nG, nA = len(ctls), pG.shape[1], pA.shape[1]
+    cG = np.add.reduce(pG, axis=1) / nG  # row-wise: the one-world sums, in order
+    r = pG - cG[:, None]
+    rG = np.sqrt(_einsum("bj,bj->b", r.reshape(k, -1), r.reshape(k, -1)) / nG)
+    cA = np.add.reduce(pA, axis=1) / nA
+    rA_vec = pA - cA[:, None]
+    ra = rA_vec.reshape(k, -1)
+    rA = np.sqrt(_einsum("bj,bj->b", ra, ra) / nA)
+    b = pG[:, :, :2] - np.add.reduce(pG[:, :, :2], axis=1)[:, None] / nG
+    zb = b[:, :, 0] + 1j * b[:, :, 1]
+    za, den = c0._za_star, c0._den_star
+    s = np.empty(k)
+    cs = np.empty(k)
+    sn = np.empty(k)
+    for i in range(k):  # BLAS zdotc, |c| and the angle of one world, as in step
+        c = np.vdot(za, zb[i])
+        s[i] = abs(c) / den
+        psi = np.arctan2(c.imag, c.real)
+        cs[i], sn[i] = np.cos(psi), np.sin(psi)
+    Rz = np.zeros((k, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cs, -sn, sn, cs, 1.0
+    e_v = s[:, None] * (Rz @ refs["dp_star"]) - (cA - cG)
+    e_rho = refs["rho_star"] - rA / np.maximum(rG, 1e-12)
+    g, a = c0.leader
+    q_ref = _qmul_f(quaternions[:, g].T, c0._qbar_star)
+    qa = quaternions[:, a].T
+    q_err = np.array(_qmul_f(q_ref, (qa[0], -qa[1], -qa[2], -qa[3])))  # (4, k)
+    q_err = np.where(q_err[0] < 0, -q_err, q_err)
+    e_q = np.ascontiguousarray((2.0 * q_err[1:]).T)
+    sts = [c.state for c in ctls]
+    i_v0 = np.array([st.i_v for st in sts])
+    i_q0 = np.array([st.i_q for st in sts])
+    i_r0 = np.array([[st.i_rho] for st in sts])
+    pv, hv = _previous([st.e_v for st in sts], 3)
+    pq, hq = _previous([st.e_q for st in sts], 3)
+    pr, hr = _previous([st.e_rho for st in sts], 1)
+    kg = p.gain_scale
+    v_bar, i_v = _pid_many(p.pid_v, kg, e_v, i_v0, pv, hv, dt)
+    w_bar, i_q = _pid_many(p.pid_q, kg, e_q, i_q0, pq, hq, dt)
+    s_A, i_r = _pid_many(p.pid_rho, kg, e_rho[:, None], i_r0, pr, hr, dt)
+    for i, c in enumerate(ctls):
+        c.state = MAState(i_v[i], i_q[i], float(i_r[i, 0]), e_v[i], e_q[i], float(e_rho[i]))
+    return v_bar, w_bar, s_A[:, 0], rA_vec

@@ -1040,7 +1040,8 @@ class _BatchBearings:
 @dataclass
 class _BatchControl:
     """:class:`_Control` of the running worlds: one vectorised call of a stateless
-    controller with ``step_batch3`` (SA), or one stateful controller per world (MA)."""
+    controller with ``step_batch3`` (SA), or one stateful controller per world (MA): all in
+    one ``step_many`` call when they share one setup, else stepped world by world."""
 
     controllers: Sequence[Any]
     k_ctl: np.ndarray
@@ -1056,6 +1057,9 @@ class _BatchControl:
         self.c_dst = np.ascontiguousarray(self.c_dst, dtype=np.int64)
         c = self.controllers[0]
         self._law = None
+        # stateful controllers of one setup (MA): one vectorised step_many over the worlds
+        self._many = (len(self.controllers) > 1 and hasattr(c, "step_many")
+                      and all(c.same_setup(o) for o in self.controllers[1:]))
         if self.fused and len(self.controllers) == 1 and _plain_sa(c):
             S_p3, S_o3 = c._sel3()
             n = c.graph.n
@@ -1090,6 +1094,17 @@ class _BatchControl:
             if not ok.all():
                 for a in (dp, do, v, w):
                     a[:, ~ok] = 0.0
+        elif self._many:  # row c of step_many is controllers[idx[c]].step(...), bit for bit
+            shape = (3,) + R3.shape[2:]
+            dp, do, v, w = (np.zeros(shape) for _ in range(4))
+            rel = np.ascontiguousarray(rel3.transpose(2, 3, 0, 1))
+            bmr = np.ascontiguousarray(_aos(bm))
+            rows = np.flatnonzero(ok)
+            ctls = [self.controllers[j] for j in g["idx"][rows]]
+            out = type(ctls[0]).step_many(ctls, bmr[rows], d_c[rows], rel[rows], g["p"][rows],
+                                          g["q"][rows], self.period)
+            for a, o in zip((dp, do, v, w), out):
+                a[:, rows] = o.transpose(2, 0, 1)
         else:
             shape = (3,) + R3.shape[2:]
             dp, do, v, w = (np.zeros(shape) for _ in range(4))
