@@ -38,7 +38,7 @@ import numpy as np
 from hmas.errors import InvalidConfigError, StoreError
 
 __all__ = ["ResultStore", "StoreError", "check_writable_folder", "config_hash",
-           "describe_os_error", "to_jsonable"]
+           "describe_os_error", "to_jsonable", "write_atomic"]
 
 
 def check_writable_folder(folder: str | Path, what: str) -> None:
@@ -65,6 +65,28 @@ def check_writable_folder(folder: str | Path, what: str) -> None:
     except OSError as err:
         raise InvalidConfigError(f"{what}: cannot write there ({describe_os_error(err, folder)})"
                                  "; give a path in a writable folder") from err
+
+
+def write_atomic(path: str | Path, data: bytes | str) -> None:
+    """Write ``data`` to ``path`` so that a reader never sees a half-written file.
+
+    The bytes (a ``str`` as UTF-8) go to ``.<name>.<pid>.tmp`` beside ``path``, are flushed and
+    fsynced, and the temporary file is renamed over ``path`` (:func:`os.replace`): a crash
+    keeps the previous file, and on any error the temporary file is removed and the error
+    raised. The folder must exist.
+    """
+    path = Path(path)
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 _LOW_SPACE_BYTES = 256 * 1024
@@ -292,20 +314,11 @@ class ResultStore:
         """
         folder = self.arrays_dir(name, chash)
         final = folder / f"run_{int(index):06d}.npz"
-        tmp = folder / f".{final.name}.{os.getpid()}.tmp"
         buf = io.BytesIO()
         np.savez(buf, **{str(k): np.asarray(v) for k, v in arrays.items()})
         with self._guard(f"write the arrays of run {index}"):
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                with open(tmp, "wb") as fh:
-                    fh.write(buf.getvalue())
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                os.replace(tmp, final)
-            except BaseException:
-                tmp.unlink(missing_ok=True)
-                raise
+            folder.mkdir(parents=True, exist_ok=True)
+            write_atomic(final, buf.getvalue())
         return str(final.relative_to(self.path.parent))
 
     def load_arrays(self, relpath: str) -> dict[str, np.ndarray]:

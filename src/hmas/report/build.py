@@ -29,6 +29,7 @@ import numpy as np
 
 import hmas
 from hmas import __version__
+from hmas.campaign.store import write_atomic
 from hmas.errors import InvalidConfigError
 from hmas.report import verdicts as _v
 from hmas.report.comparison import Comparison, Section
@@ -811,7 +812,5 @@ def build_report(out: Path) -> tuple[Path, Path]:
     html_path = out / "report.html"
     for path, text in ((md_path, render_markdown(reps, out)), (html_path, render_html(reps, out)),
                        (out / "summary.json", json.dumps(summary(reps), indent=2))):
-        tmp = path.with_name(f".{path.name}.tmp")
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
+        write_atomic(path, text)
     return md_path, html_path

@@ -202,9 +202,9 @@ def write_results(out: Path, results: Mapping[str, Any], indent: int | None = 2,
                   name: str = "results.json") -> dict:
     """Write ``results`` as JSON to ``out / name`` atomically and return what was written.
 
-    The text goes to a temporary file beside it, which is flushed and renamed over the old
-    file (:func:`os.replace`): a reader never sees a half-written file and a crash keeps the
-    previous one.
+    The text goes to a temporary file beside it, which is flushed, fsynced and renamed over
+    the old file (:func:`hmas.campaign.store.write_atomic`): a reader never sees a half-written
+    file and a crash keeps the previous one.
 
     Parameters
     ----------
@@ -224,23 +224,11 @@ def write_results(out: Path, results: Mapping[str, Any], indent: int | None = 2,
         The JSON-able results (as stored).
     """
     import json
-    import os
 
-    from hmas.campaign.store import to_jsonable
+    from hmas.campaign.store import to_jsonable, write_atomic
 
     data = to_jsonable(dict(results))
-    text = json.dumps(data, indent=indent)
-    path = Path(out) / name
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_atomic(Path(out) / name, json.dumps(data, indent=indent))
     return data
 
 

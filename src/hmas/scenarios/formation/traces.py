@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hmas.campaign import derive_seed
-from hmas.campaign.store import to_jsonable
+from hmas.campaign.store import to_jsonable, write_atomic
 from hmas.scenarios.formation.config import FormationConfig
 from hmas.scenarios.formation.run import run_config, simulate_run, team_of
 from hmas.sim.systems.formation_runs import trace
@@ -36,8 +36,8 @@ FIGURE_RUNS = "figure_runs.npz"
 
 def write_traces(c: FormationConfig, results: dict, out: Path) -> None:
     """Simulate the recorded runs (module docstring) with the same-effort SA gain of
-    ``results`` and write ``traces.json`` and :data:`FIGURE_RUNS` into ``out`` (each to a
-    temporary name, then renamed)."""
+    ``results`` and write ``traces.json`` and :data:`FIGURE_RUNS` into ``out`` (each atomically,
+    :func:`hmas.campaign.store.write_atomic`)."""
     seed, k_sa = results["seed"], results["tests"]["same_effort"]["SA"]["gain"]
     team = team_of(run_config(c, "SA", k_sa)["scenario"])
     gains = {"SA": k_sa, "MA": 1.0}
@@ -55,11 +55,5 @@ def write_traces(c: FormationConfig, results: dict, out: Path) -> None:
             arrays |= {f"{which}_time_{i}": r.time, f"{which}_alpha_{i}": r.alpha}
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    _replace(out / "traces.json", json.dumps(to_jsonable(traces)).encode())
-    _replace(out / FIGURE_RUNS, buf.getvalue())
-
-
-def _replace(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+    write_atomic(out / "traces.json", json.dumps(to_jsonable(traces)))
+    write_atomic(out / FIGURE_RUNS, buf.getvalue())

@@ -7,12 +7,10 @@ localization law.
 
 from __future__ import annotations
 
-import json
-
 from hmas.scenarios.config import to_dict
 from hmas.scenarios.formation_autonomous.config import QUICK, AutonomousConfig
 from hmas.scenarios.formation_autonomous.run import SCENARIO_KEYS, run_experiment, run_one
-from hmas.scenarios.registry import ExperimentContext, register_config
+from hmas.scenarios.registry import ExperimentContext, register_config, write_results
 
 __all__ = ["AutonomousConfig", "QUICK", "SCENARIO_KEYS", "check", "compute", "run", "run_one",
            "traces"]
@@ -22,7 +20,6 @@ def compute(c: AutonomousConfig, ctx: ExperimentContext) -> dict:
     team-size study (7 and 20 agents); write ``traces.json`` (run 0 of ``true`` and
     ``estimated`` at the largest noise, for the figures) and return the results (without
     ``figures``)."""
-    from hmas.campaign.store import to_jsonable
     from hmas.scenarios.formation_autonomous.run import check_localizable, run_scale_study
 
     seed = int(ctx.seed)
@@ -32,7 +29,7 @@ def compute(c: AutonomousConfig, ctx: ExperimentContext) -> dict:
     results = {"runs": c.runs, "seed": seed, "config": cfg, "localizability": loc,
                "metrics": metrics}
     results["scale_study"] = run_scale_study(c, seed, ctx.out / "campaign.db", ctx.campaign)
-    (ctx.out / "traces.json").write_text(json.dumps(to_jsonable(traces(cfg, seed))))
+    write_results(ctx.out, traces(cfg, seed), indent=None, name="traces.json")
     return results
 
 
