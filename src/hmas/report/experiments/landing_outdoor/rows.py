@@ -6,8 +6,8 @@ against the target rate (the claim holds when the one-sided Clopper-Pearson lowe
 1 - α is above the target, fails when the upper bound is below it, is inconclusive otherwise).
 Zero-count targets ("0 touchdowns faster than 1 m/s") are counts over every run of the study:
 any occurrence fails them; the detail gives the Clopper-Pearson upper bound of the rate.
-With fewer than :data:`~.config.MIN_RUNS_FOR_TARGETS` seeds a cell the claims are shown but
-not counted (the issue states its targets for that size).
+With fewer than :data:`~hmas.scenarios.landing_outdoor.config.MIN_RUNS_FOR_TARGETS` seeds a
+cell the claims are shown but not counted (the issue states its targets for that size).
 """
 
 from __future__ import annotations
@@ -172,8 +172,8 @@ def cells_table(results: dict) -> str:
 
     From a shell::
 
-        python -c "import json, sys; from hmas.scenarios.landing_outdoor.rows import \\
-        cells_table; print(cells_table(json.load(open(sys.argv[1]))))" results.json
+        python -c "import json, sys; from hmas.report.experiments.landing_outdoor \\
+        import cells_table; print(cells_table(json.load(open(sys.argv[1]))))" results.json
     """
     head = ("| plant | vehicle | wind [m/s] | platform [m/s] | fault | success | landed / "
             "aborted / crashed / timeout | touchdown error mean [m] | fastest touchdown "
