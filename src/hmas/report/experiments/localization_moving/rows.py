@@ -12,11 +12,6 @@ __all__ = ["rows", "section"]
 _SRC = "beyond §3.4 (static target assumed there)"
 
 
-def _test(d: dict | None) -> ClaimTest | None:
-    """The stored :meth:`ClaimTest.to_dict` back as a ClaimTest (``ci`` a tuple again)."""
-    return ClaimTest(**{**d, "ci": tuple(d["ci"]) if d.get("ci") else None}) if d else None
-
-
 def rows(results: dict) -> list:
     """Every row of the stored ``results``."""
     if not results["cases"]:
@@ -44,7 +39,7 @@ def rows(results: dict) -> list:
     for motion, t in results["tests"].items():
         out.append(claim(f"{motion.replace('_', ' ')}: active sensing lowers the tracking "
                          "RMSE", _SRC, "the FIM kept well conditioned while following",
-                         "per-run RMSE, active vs follow only", _test(t),
+                         "per-run RMSE, active vs follow only", ClaimTest.from_dict(t),
                          key=f"tests.{motion}"))
     out.append(info("Monte Carlo wall time", "", "", results["wall_time_s"], unit="s",
                     note="machine dependent"))
