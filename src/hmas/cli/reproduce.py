@@ -376,6 +376,15 @@ def _signature(path: Path) -> tuple | None:
     return (st.st_ino, st.st_size, st.st_mtime_ns)
 
 
+def _save_traceback(path: Path) -> None:
+    """Write the traceback of the exception being handled to ``path``; best effort (an OS
+    error is ignored: the failure is reported on the console and in ``status.json``)."""
+    try:
+        path.write_text(traceback.format_exc())
+    except OSError:
+        pass
+
+
 def _draw_figures(n: str, exp: Any, sub: Path) -> str | None:
     """Draw the figures of ``n`` from its stored results (:func:`hmas.report.experiments.
     draw_figures`, which rewrites ``results.json`` with their names); the error text if they
@@ -390,10 +399,7 @@ def _draw_figures(n: str, exp: Any, sub: Path) -> str | None:
             raise _OutputFault(f"{describe_os_error(err)} (while drawing the figures; "
                                "results.json is complete)") from err
         msg = f"figures: {type(err).__name__}: {err} (results.json kept)"
-        try:
-            (sub / "figure_error.txt").write_text(traceback.format_exc())
-        except OSError:
-            pass
+        _save_traceback(sub / "figure_error.txt")
         _say(f"{n}: FAILED: {msg} (traceback in {sub / 'figure_error.txt'})")
         return msg
     (sub / "figure_error.txt").unlink(missing_ok=True)
@@ -434,10 +440,7 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
                 reason = str(err) if isinstance(err, StoreError) else describe_os_error(err)
                 raise _OutputFault(f"{reason}{keep}") from err
             error = f"{type(err).__name__}: {err}"
-            try:
-                (sub / "error.txt").write_text(traceback.format_exc())
-            except OSError:
-                pass
+            _save_traceback(sub / "error.txt")
             _say(f"{n}: FAILED: {error}{keep} (traceback in {sub / 'error.txt'})")
     failed_runs = sum(int(c.get("failed", 0)) for c in log)
     total_runs = sum(int(c.get("runs", 0)) for c in log)
