@@ -393,7 +393,7 @@ def _draw_figures(n: str, exp: Any, sub: Path) -> str | None:
     from hmas.report.experiments import draw_figures
 
     try:
-        draw_figures(n, sub, getattr(exp, "results_indent", 2))
+        draw_figures(n, sub, exp.results_indent)
     except Exception as err:  # noqa: BLE001 - the results are stored; the others still run
         if _output_error(err):
             raise _OutputFault(f"{describe_os_error(err)} (while drawing the figures; "
@@ -450,7 +450,7 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
             failed_runs = max(failed_runs, fr)
         if _signature(sub / "results.json") in (None, results_before):
             try:
-                _write_json(sub / "results.json", results)
+                _write_json(sub / "results.json", results, exp.results_indent)
             except (TypeError, ValueError) as err:
                 error = error or f"the results are not JSON-serialisable: {err}"
     elif error is None:
