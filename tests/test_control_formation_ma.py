@@ -138,7 +138,8 @@ def test_pid_on_floats_is_numpy_pid_bit_for_bit():
 @pytest.mark.parametrize("law", ["chordal", "angle"])
 def test_step_many_is_each_controllers_step_bit_for_bit(law):
     """``MAController.step_many`` on 5 worlds whose PIDs have different histories (one
-    fresh, one with hand-made memories) == each controller's own ``step``, 6 steps in a row;
+    fresh, one with hand-made memories) == each controller's own ``step``, 8 steps in a row
+    (two on a subset of the worlds);
     a controller of another setup is refused by ``same_setup``."""
     fw = _TEAM.ma_framework()
     groups = _TEAM.agent_groups()
@@ -173,19 +174,20 @@ def test_step_many_is_each_controllers_step_bit_for_bit(law):
     hand = MAState(np.array([0.05, -0.05, 0.0]), np.array([-0.0, 0.01, -0.05]), 0.05,
                    np.array([1.0, -2.0, 0.5]), np.array([0.1, 0.0, -0.1]), -0.3)
     many[-1].state = one[-1].state = hand
-    for _ in range(6):
-        ins = [inputs(c) for c in range(k)]
+    for it in range(8):  # steps 3-4 on a subset of the worlds (others stopped), then all
+        rows = [0, 2, 4] if it in (3, 4) else list(range(k))
+        ins = [inputs(c) for c in rows]
         b, d, rel = (np.stack([x[j] for x in ins]) for j in range(3))
-        out = MAController.step_many(many, b, d, rel, P, Q, dt)
-        for c in range(k):
-            cmd = one[c].step(b[c], d[c], rel[c], P[c], Q[c], dt)
+        out = MAController.step_many([many[c] for c in rows], b, d, rel, P[rows], Q[rows], dt)
+        for r, c in enumerate(rows):
+            cmd = one[c].step(b[r], d[r], rel[r], P[c], Q[c], dt)
             for x, y in zip(out, (cmd.delta_p, cmd.delta_o, cmd.v, cmd.w)):
-                assert _same(x[c], y)
+                assert _same(x[r], y)
             for f in ("i_v", "i_q", "e_v", "e_q"):
                 assert _same(getattr(many[c].state, f), getattr(one[c].state, f)), f
             for f in ("i_rho", "e_rho"):
                 assert repr(getattr(many[c].state, f)) == repr(getattr(one[c].state, f))
             assert repr(many[c].last_errors) == repr(one[c].last_errors)
-        P = P + dt * np.einsum("knij,knj->kni", rotations(Q.reshape(-1, 4)).reshape(
-            k, fw.n, 3, 3), out[2])
+        P[rows] = P[rows] + dt * np.einsum("knij,knj->kni", rotations(
+            Q[rows].reshape(-1, 4)).reshape(len(rows), fw.n, 3, 3), out[2])
     assert np.max(np.abs(out[2])) > 1e-3

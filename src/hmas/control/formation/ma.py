@@ -652,17 +652,30 @@ def _leader_follower_many(ctls, pG: np.ndarray, pA: np.ndarray, quaternions: np.
     q_err = np.array(_qmul_f(q_ref, (qa[0], -qa[1], -qa[2], -qa[3])))  # (4, k)
     q_err = np.where(q_err[0] < 0, -q_err, q_err)
     e_q = np.ascontiguousarray((2.0 * q_err[1:]).T)
-    sts = [c.state for c in ctls]
-    i_v0 = np.array([st.i_v for st in sts])
-    i_q0 = np.array([st.i_q for st in sts])
-    i_r0 = np.array([[st.i_rho] for st in sts])
-    pv, hv = _previous([st.e_v for st in sts], 3)
-    pq, hq = _previous([st.e_q for st in sts], 3)
-    pr, hr = _previous([st.e_rho for st in sts], 1)
+    # the PID memories as (k, c) arrays: those of the previous call when every controller
+    # still holds the state it set (the same values), else gathered from the states
+    cache = getattr(c0, "_many_cache", None)
+    if (cache is not None and len(cache[0]) == k
+            and all(st is c.state for st, c in zip(cache[0], ctls))):
+        i_v0, i_q0, i_r0, pv, pq, pr, has = cache[1]
+        hv = hq = hr = has
+    else:
+        sts = [c.state for c in ctls]
+        i_v0 = np.array([st.i_v for st in sts])
+        i_q0 = np.array([st.i_q for st in sts])
+        i_r0 = np.array([[st.i_rho] for st in sts])
+        pv, hv = _previous([st.e_v for st in sts], 3)
+        pq, hq = _previous([st.e_q for st in sts], 3)
+        pr, hr = _previous([st.e_rho for st in sts], 1)
     kg = p.gain_scale
     v_bar, i_v = _pid_many(p.pid_v, kg, e_v, i_v0, pv, hv, dt)
     w_bar, i_q = _pid_many(p.pid_q, kg, e_q, i_q0, pq, hq, dt)
-    s_A, i_r = _pid_many(p.pid_rho, kg, e_rho[:, None], i_r0, pr, hr, dt)
-    for i, c in enumerate(ctls):
-        c.state = MAState(i_v[i], i_q[i], float(i_r[i, 0]), e_v[i], e_q[i], float(e_rho[i]))
+    e_r = e_rho[:, None]
+    s_A, i_r = _pid_many(p.pid_rho, kg, e_r, i_r0, pr, hr, dt)
+    i_rho, e_rho_l = i_r[:, 0].tolist(), e_rho.tolist()
+    states = tuple(MAState(i_v[i], i_q[i], i_rho[i], e_v[i], e_q[i], e_rho_l[i])
+                   for i in range(k))
+    for c, st in zip(ctls, states):
+        c.state = st
+    c0._many_cache = (states, (i_v, i_q, i_r, e_v, e_q, e_r, np.ones((k, 1), dtype=bool)))
     return v_bar, w_bar, s_A[:, 0], rA_vec
