@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.optimize import linprog, minimize
@@ -51,6 +52,9 @@ __all__ = [
 ]
 
 
+_E3 = np.array([0.0, 0.0, 1.0])
+
+
 def _rz(b: float) -> np.ndarray:
     c, s = math.cos(b), math.sin(b)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -61,23 +65,89 @@ def _rx(a: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def _columns(z: np.ndarray, P: np.ndarray, sigma, params: TiltingParams) -> np.ndarray:
-    JBinv = 1.0 / np.asarray(params.J_B)
-    F = np.zeros((6, z.shape[0]))
-    for i in range(z.shape[0]):
-        F[0:3, i] = params.k_t / params.m_b * z[i]
-        F[3:6, i] = JBinv * (params.k_t * np.cross(P[i], z[i]) - sigma[i] * params.k_m * z[i])
-    return F
+def _thrust_direction(b: float, cb: float, sb: float, a: float) -> tuple[float, float, float]:
+    """``z = Rz(β) Rx(α) e3`` [-], with ``cb, sb = cos β, sin β``.
+
+    Closed form ``(sin β sin α, cos β (-sin α), cos α)``: each entry of the matrix product
+    is one of these products plus exact zeros, so it has the same bits whenever it is not
+    zero. A zero entry (``α = ±0``, ``β`` a multiple of π, an underflow) or a NaN takes the
+    matrix product, whose signed zeros depend on how the sums are taken.
+    """
+    sa, ca = math.sin(a), math.cos(a)
+    zx, zy = sb * sa, cb * -sa
+    if zx != 0.0 and zy != 0.0 and zx == zx and ca != 0.0:
+        return zx, zy, ca
+    zx, zy, zz = (_rz(b) @ _rx(a) @ _E3).tolist()
+    return zx, zy, zz
+
+
+def _columns(z, P, sigma, params: TiltingParams) -> np.ndarray:
+    """Columns ``[(k_t/m) z_i; J_B^-1 (k_t p_i × z_i - σ_i k_m z_i)]``, shape (6, n).
+
+    ``z`` and ``P`` are n thrust directions [-] and positions [m] (arrays (n, 3) or lists of
+    3-sequences); element by element the operations of ``np.cross`` and of the vector
+    expression, in the same order (same bits), on Python floats.
+    """
+    return _columns_of(z, P, [s * params.k_m for s in sigma], _scalars(params))
+
+
+def _columns_of(z, P, sig_km, consts: tuple) -> np.ndarray:
+    kt, kt_m, j0, j1, j2 = consts
+    r0, r1, r2, r3, r4, r5 = [], [], [], [], [], []
+    for (zx, zy, zz), (px, py, pz), ks in zip(z, P, sig_km):
+        r0.append(kt_m * zx)
+        r1.append(kt_m * zy)
+        r2.append(kt_m * zz)
+        r3.append(j0 * (kt * (py * zz - pz * zy) - ks * zx))
+        r4.append(j1 * (kt * (pz * zx - px * zz) - ks * zy))
+        r5.append(j2 * (kt * (px * zy - py * zx) - ks * zz))
+    return np.array([r0, r1, r2, r3, r4, r5])
+
+
+def _scalars(params: TiltingParams) -> tuple[float, float, float, float, float]:
+    """``(k_t, k_t/m_b, 1/J_x, 1/J_y, 1/J_z)`` as Python floats."""
+    jx, jy, jz = (float(j) for j in params.J_B)
+    return (params.k_t, params.k_t / params.m_b, 1.0 / jx, 1.0 / jy, 1.0 / jz)
+
+
+@lru_cache(maxsize=16)
+def _quad_constants(params: TiltingParams) -> tuple:
+    """What ``F(α)`` needs of ``params`` apart from ``α``: ``(β, cos β, sin β)`` per rotor,
+    the positions [m] and ``σ_i k_m`` as Python floats, and :func:`_scalars`."""
+    rot = tuple((float(b), math.cos(b), math.sin(b)) for b in params.beta)
+    P = tuple(tuple(row) for row in params.P.tolist())
+    sig_km = tuple(s * params.k_m for s in params.sigma)
+    return rot, P, sig_km, _scalars(params)
+
+
+def _quad_matrix(alpha, consts: tuple) -> np.ndarray:
+    """``F(α)`` (6, 4) from four tilts [rad] (any sequence) and :func:`_quad_constants`."""
+    rot, P, sig_km, scal = consts
+    z = [_thrust_direction(b, cb, sb, a) for (b, cb, sb), a in zip(rot, alpha)]
+    return _columns_of(z, P, sig_km, scal)
 
 
 def allocation_matrix(alpha, params: TiltingParams) -> np.ndarray:
-    """``F(α)`` of (4.24), shape (6, 4): maps ``w²`` [rad²/s²] to ``[v̇; ω̇]``."""
+    """``F(α)`` of (4.24), shape (6, 4): maps ``w²`` [rad²/s²] to ``[v̇; ω̇]``.
+
+    Parameters
+    ----------
+    alpha : array_like (4,)
+        Tilt angles [rad], finite.
+    params : TiltingParams
+        The airframe (positions, ``β``, ``σ``, ``k_t``, ``k_m``, ``m_b``, ``J_B``).
+
+    Returns
+    -------
+    numpy.ndarray (6, 4)
+        C-contiguous float64.
+    """
     alpha = np.asarray(alpha, dtype=float).reshape(-1)
     if alpha.shape != (4,):
         raise InvalidInputError(f"alpha must have 4 entries, got {alpha.shape}")
-    z = np.stack([_rz(params.beta[i]) @ _rx(alpha[i]) @ np.array([0.0, 0.0, 1.0])
-                  for i in range(4)])
-    return _columns(z, params.P, params.sigma, params)
+    if not np.all(np.isfinite(alpha)):
+        raise InvalidInputError(f"alpha must be finite tilt angles [rad], got {alpha}")
+    return _quad_matrix(alpha.tolist(), _quad_constants(params))
 
 
 def allocation_rank(alpha, params: TiltingParams, tol: float = 1e-9) -> int:
@@ -130,9 +200,10 @@ def min_effort_tilt(a_t, a_r, params: TiltingParams, starts: int = 6,
     wm2 = params.w_max**2
     scale = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
     rng = np.random.default_rng(seed)
+    consts = _quad_constants(params)
 
     def cons(z):
-        return scale * (allocation_matrix(z[:4], params) @ (wm2 * z[4:]) - target)
+        return scale * (_quad_matrix(z[:4].tolist(), consts) @ (wm2 * z[4:]) - target)
 
     bounds = [(-params.alpha_max, params.alpha_max)] * 4 + [(params.wbar_min, 1.0)] * 4
     best = None
@@ -162,7 +233,7 @@ def hexarotor_allocation(gamma: float, params: TiltingParams) -> np.ndarray:
     for k in range(6):
         b = k * math.pi / 3
         P.append(L * np.array([math.cos(b), math.sin(b), 0.0]))
-        z.append(_rz(b) @ _rx(gamma * (-1) ** k) @ np.array([0.0, 0.0, 1.0]))
+        z.append(_rz(b) @ _rx(gamma * (-1) ** k) @ _E3)
         sig.append((-1) ** k)
     return _columns(np.stack(z), np.stack(P), sig, params)
 
