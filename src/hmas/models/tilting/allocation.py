@@ -201,9 +201,13 @@ def min_effort_tilt(a_t, a_r, params: TiltingParams, starts: int = 6,
     scale = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
     rng = np.random.default_rng(seed)
     consts = _quad_constants(params)
+    last: list = [b"", None]  # F at the last tilts (keyed by their bytes: ±0 differ)
 
     def cons(z):
-        return scale * (_quad_matrix(z[:4].tolist(), consts) @ (wm2 * z[4:]) - target)
+        key = z[:4].tobytes()
+        if key != last[0]:  # half of a finite-difference Jacobian moves only w̄
+            last[0], last[1] = key, _quad_matrix(z[:4].tolist(), consts)
+        return scale * (last[1] @ (wm2 * z[4:]) - target)
 
     bounds = [(-params.alpha_max, params.alpha_max)] * 4 + [(params.wbar_min, 1.0)] * 4
     best = None
