@@ -5,6 +5,7 @@ from the presenter (or from ``Experiment.report`` without one)."""
 
 from __future__ import annotations
 
+import errno
 import json
 import sys
 import types
@@ -14,6 +15,7 @@ import pytest
 
 from hmas.campaign import CampaignOptions
 from hmas.cli.reproduce import reproduce
+from hmas.errors import InvalidConfigError
 from hmas.report import experiments as pres
 from hmas.report.comparison import Section, info
 from hmas.scenarios.registry import Experiment, register, unregister, write_results
@@ -31,6 +33,8 @@ def _run(ctx) -> dict:
 def _figures(results: dict, out: Path) -> list[Path]:
     if results.get("seed") == 13:
         raise RuntimeError("toy figure broke")
+    if results.get("seed") == 17:
+        raise OSError(errno.ENOSPC, "No space left on device")
     y = json.loads((out / "traces.json").read_text())["y"]  # stored traces only
     path = out / "toy_curve.txt"
     path.write_text(f"{results['value']!r} {y}")
@@ -78,6 +82,19 @@ def test_a_figure_that_raises_keeps_the_results_and_fails_the_experiment(tmp_pat
     assert "## Presented toy" in (out / "report.md").read_text()  # the rows still build
     out, status = reproduce([presented], out=out, seed=2, options=SERIAL)  # fixed: cleared
     assert status == {presented: "ok"} and not (sub / "figure_error.txt").exists()
+
+
+def test_an_output_fault_while_drawing_keeps_the_new_results_beside_their_meta(tmp_path,
+                                                                              presented):
+    out, _ = reproduce([presented], out=tmp_path / "o", seed=2, options=SERIAL)
+    with pytest.raises(InvalidConfigError, match="while drawing the figures"):
+        reproduce([presented], out=out, seed=17, options=SERIAL)
+    sub = out / presented
+    assert json.loads((sub / "results.json").read_text())["seed"] == 17
+    assert json.loads((sub / "meta.json").read_text())["seed"] == 17  # not the seed-2 meta
+    assert json.loads((sub / "config.json").read_text())["seed"] == 17
+    assert not [p.name for p in sub.iterdir() if p.name.endswith(".prev")]
+    assert json.loads((out / "status.json").read_text())[presented].startswith("failed: ")
 
 
 def test_without_a_presenter_the_registry_entry_reports(tmp_path):

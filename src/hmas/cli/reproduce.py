@@ -456,30 +456,34 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
     elif error is None:
         error = (f"run() returned {type(results).__name__}, expected the results dict "
                  "(see hmas.scenarios.registry)")
-    figure_error = None if error is not None else _draw_figures(n, exp, sub)
-    wall = time.perf_counter() - t0
-    meta = {
-        "experiment": n, "title": exp.title, "chapter": exp.chapter, "seed": int(seed),
-        "quick": quick, "config": cfg,
-        "campaign_options": {"backend": options.backend, "workers": options.workers,
-                             "address": options.address, "resume": options.resume},
-        "wall_time_s": wall, "started": started.isoformat(),
-        "finished": datetime.now(timezone.utc).isoformat(),
-        "hmas_version": __version__, "python": platform.python_version(),
-        "versions": versions(), "campaigns": log, "failed_runs": failed_runs,
-        "total_runs": total_runs, "error": error,
-    }
-    if figure_error is not None:
-        meta["figure_error"] = figure_error
+
+    def write_meta(**extra: Any) -> float:
+        wall = time.perf_counter() - t0
+        _write_json(sub / "meta.json", {
+            "experiment": n, "title": exp.title, "chapter": exp.chapter, "seed": int(seed),
+            "quick": quick, "config": cfg,
+            "campaign_options": {"backend": options.backend, "workers": options.workers,
+                                 "address": options.address, "resume": options.resume},
+            "wall_time_s": wall, "started": started.isoformat(),
+            "finished": datetime.now(timezone.utc).isoformat(),
+            "hmas_version": __version__, "python": platform.python_version(),
+            "versions": versions(), "campaigns": log, "failed_runs": failed_runs,
+            "total_runs": total_runs, "error": error, **extra})
+        return wall
+
     if error is not None:  # the run did not produce results: keep the previous ones
         kept = kept or _restore_previous(sub)
         if kept:
             return f"failed: {error} (previous {', '.join(kept)} kept)"
-        _write_json(sub / "meta.json", meta)
+        write_meta()
         return f"failed: {error}"
-    _write_json(sub / "meta.json", meta)
+    # the new results with their meta before any figure is drawn: an output fault while
+    # drawing (which stops hmas reproduce) leaves results.json beside its own meta.json
+    write_meta()
     _drop_previous(sub)
     (sub / "error.txt").unlink(missing_ok=True)
+    figure_error = _draw_figures(n, exp, sub)
+    wall = write_meta(**({} if figure_error is None else {"figure_error": figure_error}))
     if failed_runs:
         _say(f"{n}: {failed_runs} of {total_runs} runs failed (errors stored in "
              f"{sub}/*.db)")
