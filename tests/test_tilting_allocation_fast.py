@@ -9,7 +9,6 @@ them (SLSQP over ``F(α)``) the same iterates.
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -122,9 +121,17 @@ def test_bad_tilts_are_typed(bad):
 
 
 @pytest.mark.slow
-def test_study_equals_the_golden_allocation():
-    """``compare_platforms`` of the quick golden run, every float by its repr."""
-    golden = json.loads((Path(__file__).parent / "golden" / "tilting_reproduce_quick.json")
-                        .read_text())
-    got = allocation.compare_platforms(get_params(golden["config"]["params"]))
-    assert json.dumps(got, sort_keys=True) == json.dumps(golden["allocation"], sort_keys=True)
+def test_study_same_numbers_as_with_the_reference_matrices(monkeypatch):
+    """``compare_platforms`` (14 SLSQP problems, the LPs of five hexarotors) with the fast and
+    with the replaced matrices, every float compared by its repr.
+
+    Both in this process: SLSQP's iterates depend on the BLAS thread count (a campaign worker
+    pinned to one thread gives other last digits than an unpinned process), not on the matrix
+    code."""
+    p = get_params("authors_code")
+    fast = allocation.compare_platforms(p)
+    monkeypatch.setattr(allocation, "_quad_matrix", lambda alpha, consts:
+                        reference_matrix(alpha, p))
+    monkeypatch.setattr(allocation, "hexarotor_allocation", reference_hexarotor)
+    ref = allocation.compare_platforms(p)
+    assert json.dumps(fast, sort_keys=True) == json.dumps(ref, sort_keys=True)
