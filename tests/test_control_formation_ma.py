@@ -191,3 +191,25 @@ def test_step_many_is_each_controllers_step_bit_for_bit(law):
         P[rows] = P[rows] + dt * np.einsum("knij,knj->kni", rotations(
             Q[rows].reshape(-1, 4)).reshape(len(rows), fw.n, 3, 3), out[2])
     assert np.max(np.abs(out[2])) > 1e-3
+
+
+def test_step_many_honours_a_subclass_step():
+    """A subclass that overrides ``step`` is stepped through it (world by world)."""
+    fw = _TEAM.ma_framework()
+    groups = _TEAM.agent_groups()
+    calls = []
+
+    class Logged(MAController):
+        def step(self, *args):
+            calls.append(self)
+            return super().step(*args)
+
+    ctls = [Logged(fw, groups["aerial"], groups["ground"], _TEAM.leader()) for _ in range(2)]
+    topo = edge_topology(fw.graph)
+    R = rotations(fw.quaternions)
+    b, d = true_bearings(topo, fw.positions + 0.1, R)
+    rel = relative_geometry(topo, fw.positions, fw.quaternions)[1]
+    out = MAController.step_many(ctls, np.stack([b, b]), np.stack([d, d]), np.stack([rel, rel]),
+                                 np.stack([fw.positions] * 2), np.stack([fw.quaternions] * 2),
+                                 0.05)
+    assert calls == ctls and out[0].shape == (2, fw.n, 3)

@@ -518,11 +518,13 @@ class MAController:
             Row ``c`` is ``controllers[c].step(b_meas[c], ...)``, bit for bit (the same
             operations per world: elementwise arithmetic, row-wise einsums, one BLAS
             product per world; the complex dot product, angle and ``cos``/``sin`` of the
-            Procrustes step stay per world).
+            Procrustes step stay per world). The ``"angle"`` UGV law and subclasses that
+            override :meth:`step` are stepped world by world.
         """
         c0 = controllers[0]
         prm = c0.params
-        if prm.ugv_law == "angle":  # not batched: world by world
+        if prm.ugv_law == "angle" or type(c0).step is not MAController.step:
+            # not batched (the angle law; a subclass's own step): world by world
             out = [c.step(b_meas[i], distances[i], rel_rot[i], positions[i], quaternions[i], dt)
                    for i, c in enumerate(controllers)]
             return tuple(np.stack([getattr(o, f) for o in out])  # type: ignore[return-value]
