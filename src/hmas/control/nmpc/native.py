@@ -40,6 +40,12 @@ _libs: dict[str, ctypes.CDLL] = {}
 class NativeFunction:
     """A compiled CasADi function with dense vector inputs and outputs.
 
+    Calling it with one array per input (any shape with the right number of entries, copied
+    into the input buffers) evaluates the function and returns the output buffers: arrays of
+    shape ``(n_out[i],)`` that the next call of *this object* overwrites (copy what you keep).
+    Each :func:`native_function` call returns a new object with its own buffers (the library
+    is shared); one object must not be called from two threads at once.
+
     Parameters
     ----------
     lib : ctypes.CDLL
@@ -48,12 +54,6 @@ class NativeFunction:
         Name of the generated function.
     n_in, n_out : list of int
         Lengths of the inputs and outputs.
-
-    Calling it with one array per input (any shape with the right number of entries, copied
-    into the input buffers) evaluates the function and returns the output buffers: arrays of
-    shape ``(n_out[i],)`` that the next call of *this object* overwrites (copy what you keep).
-    Each :func:`native_function` call returns a new object with its own buffers (the library
-    is shared); one object must not be called from two threads at once.
     """
 
     def __init__(self, lib: ctypes.CDLL, name: str, n_in: list[int], n_out: list[int]):

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 
 from hmas.campaign import run_campaign
+from hmas.campaign.store import write_atomic
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.tilting.config import TiltingConfig
 
@@ -173,5 +174,5 @@ def compute(cfg: TiltingConfig, ctx) -> dict:
     if cfg.allocation:
         alloc = res.metrics[0]
         results["allocation"] = alloc["allocation"] if alloc else _allocation(cfg)
-    (ctx.out / "traces.json").write_text(json.dumps(traces))
+    write_atomic(ctx.out / "traces.json", json.dumps(traces))  # never a half-written file
     return results
