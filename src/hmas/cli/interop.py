@@ -65,18 +65,14 @@ def _check_output_files(args: argparse.Namespace) -> None:
 
 
 def _write_text(flag: str, path: Path, text: str) -> None:
-    """Write an output file (temporary name, then rename); OS errors are one typed line."""
-    import os
+    """Write an output file atomically (:func:`hmas.campaign.store.write_atomic`); OS errors
+    are one typed line."""
+    from hmas.campaign.store import describe_os_error, write_atomic
 
-    from hmas.campaign.store import describe_os_error
-
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        write_atomic(path, text)
     except OSError as err:
-        tmp.unlink(missing_ok=True)
         raise InvalidConfigError(f"cannot write {flag} {path} ({describe_os_error(err)})"
                                  ) from err
 
