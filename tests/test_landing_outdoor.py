@@ -116,7 +116,7 @@ def test_outdoor_q_dist_scales_with_the_squared_drag():
     assert outdoor_q_dist((0.5, 0.4, 9.0)) == pytest.approx(Q_DIST_PER_DRAG2 * 0.25)
     aero = AeroParams(k_d=3.57e-4, k_z=6.96e-4, c_d=(0.005, 0.005, 0.01))
     q = outdoor_config(iris(), aero=aero).kf.q_dist
-    assert 0.9 < q < 1.1 and outdoor_config(iris()).kf.q_dist == Q_DIST_MIN
+    assert 2.9 < q < 3.1 and outdoor_config(iris()).kf.q_dist == Q_DIST_MIN
     with pytest.raises(InvalidConfigError, match="drag"):
         outdoor_q_dist((0.1, math.nan, 0.1))
 
@@ -124,6 +124,8 @@ def test_outdoor_q_dist_scales_with_the_squared_drag():
 def test_outdoor_config():
     c = outdoor_config(_tiny())
     assert c.disturbance_estimate and not c.integral_action and c.kf.gate_prob < 1.0
+    assert c.supervisor.converge_rms and not LandingMission.thesis_simulation() \
+        .controller.supervisor.converge_rms
     assert c.weights.f_z_max < 1.0  # 0.9 x 0.575 N, not Table 5.2's 20 N
     assert c.supervisor.touchdown_alt == pytest.approx(0.06)
 

@@ -234,13 +234,15 @@ with these weights and the KF's faster disturbance (``q_dist`` 5e-2, ``q_dist_ra
 5e-3 and 1e-3), 0.144 m with the weights alone and 0.126 m with the KF alone."""
 
 
-Q_DIST_PER_DRAG2 = 1.75
+Q_DIST_PER_DRAG2 = 5.25
 """``q_dist`` of :func:`outdoor_config` per squared horizontal linear drag [(m²/s⁴ per Ts)
 s²]: a gust of rate ``ẇ`` changes the drag acceleration at ``k ẇ`` (``k`` the vehicle's
 linear drag [1/s], :func:`~hmas.control.landing.ocp.linear_drag`), so the disturbance
-state's process noise scales with ``k²``. The constant is measured, not derived: ``q_dist``
-1.0 on the IRIS (``k`` = 0.756 1/s) in 4 m/s wind with 1 m/s gusts brought the study's cell
-``hmas/iris/wind4/straight1`` from 3 to 8 of 10 successes (``docs/landing_outdoor.md``)."""
+state's process noise scales with ``k²``. The constant is measured, not derived: on the IRIS
+(``k`` = 0.756 1/s) in 4 m/s wind with 1 m/s gusts, the study's cell
+``hmas/iris/wind4/straight1`` went from 3 of 10 successes (``q_dist`` 5e-2) to 15 of 20
+(1.0) and 19 of 20 (3.0, with the RMS convergence gate, ``converge_rms``); see
+``docs/landing_outdoor.md``."""
 Q_DIST_MIN = 5e-2
 """Floor of the outdoor ``q_dist`` [m²/s⁴ per Ts] (the value measured for circles without a
 drag model: the platform's turning acceleration)."""
@@ -249,8 +251,8 @@ drag model: the platform's turning acceleration)."""
 def outdoor_q_dist(drag) -> float:
     """The outdoor KF's ``q_dist`` [m²/s⁴ per Ts] for a linear drag ``drag`` (3,) [1/s]:
     ``max(Q_DIST_MIN, Q_DIST_PER_DRAG2 k_xy²)``, ``k_xy`` the larger horizontal entry (None or
-    zeros: ``Q_DIST_MIN``). RotorPy's crazyflie (0.24 1/s) gets 0.105, its hummingbird (0.45)
-    0.35, the IRIS-class vehicle (0.76) 1.0."""
+    zeros: ``Q_DIST_MIN``). RotorPy's crazyflie (0.24 1/s) gets 0.31, its hummingbird (0.45)
+    1.05, the IRIS-class vehicle (0.76) 3.0."""
     if drag is None:
         return Q_DIST_MIN
     d = np.asarray(drag, float).reshape(-1)
@@ -281,7 +283,9 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     ``q_dist_rate`` 1e-2 per Ts), innovation
     gate on (0.9999), disturbance estimate fed to the NMPC (offset-free: this is the integral
     action), position and velocity weights of :data:`OUTDOOR_WEIGHTS` (four times Table
-    5.2's position weights: a stiffer loop against gusts), the take-off ending within 0.2 m
+    5.2's position weights: a stiffer loop against gusts), tracking converged on the RMS of
+    the estimated horizontal error over the dwell (``converge_rms``: a vehicle swinging in
+    the gusts with an RMS inside the gate converges), the take-off ending within 0.2 m
     of the tracking altitude (the tracking phase's ``converge_z``; the thesis' 0.1 m band
     times out in gusts), a 7 s descent (measured with the 5 s one, a few seeds: touchdowns
     at 0.19-0.67 m/s, up to 0.51 m/s in 4 m/s wind on the hmas plant and 0.67 m/s on
@@ -317,6 +321,7 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     from hmas.control.landing.supervisor import sensor_derived
 
     sup = {"takeoff_tol": 0.2, "landing_duration": 7.0, "touchdown_dwell": 0.5,
+           "converge_rms": True,
            **sensor_derived(altitude_sigma, bearing_sigma), **(supervisor or {})}
     drag = None if aero is None else tuple(float(v) for v in linear_drag(vehicle, aero))
     kf = RelativeKFParams(gate_prob=0.9999, q_pos=1e-5, q_vel=1e-3, q_dist=outdoor_q_dist(drag),
