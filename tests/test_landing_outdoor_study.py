@@ -243,6 +243,8 @@ def test_tiny_study_writes_the_issue_schema(tmp_path):
         assert (out / f).stat().st_size > 0
     sec = section("landing_outdoor", stored, out)
     assert len(sec.figures) == 2
+    (out / stored["figures"][0]).unlink()
+    assert len(section("landing_outdoor", stored, out).figures) == 2  # listed: missing
     assert any(row.kind == "claim" and not row.counted for row in sec.rows)  # 2 seeds a cell
 
 

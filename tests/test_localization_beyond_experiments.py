@@ -66,6 +66,9 @@ def test_distributed_experiment_schema_report_and_reproducibility(tmp_path):
     assert stored["figures"] == r["figures"] and len(r["figures"]) == 4
     sec = section("localization_distributed", stored, tmp_path / "a" / "localization_distributed")
     assert isinstance(sec, Section) and len(sec.figures) == 4
+    (tmp_path / "a" / "localization_distributed" / stored["figures"][0]).unlink()
+    lost = section("localization_distributed", stored, tmp_path / "a" / "localization_distributed")
+    assert len(lost.figures) == 4  # a lost figure stays listed: the report says it is missing
     assert any(row.kind == "number" for row in sec.rows)
     assert r["cases"] == stored["cases"]
     from hmas.scenarios.localization_distributed import trial
@@ -89,6 +92,9 @@ def test_moving_experiment_schema_report_and_reproducibility(tmp_path):
     assert stored["figures"] == r["figures"] == ["moving_rmse.png", "moving_nees.png"]
     sec = section("localization_moving", stored, tmp_path / "a" / "localization_moving")
     assert len(sec.figures) == 2 and any(row.kind == "claim" for row in sec.rows)
+    (tmp_path / "a" / "localization_moving" / stored["figures"][0]).unlink()
+    assert len(section("localization_moving", stored,
+                       tmp_path / "a" / "localization_moving").figures) == 2  # listed: missing
     assert r["cases"] == stored["cases"]
     from hmas.scenarios.localization_moving import one_run
 

@@ -111,3 +111,12 @@ def test_report_text_states_the_configured_noise(results, tmp_path):
     res = copy.deepcopy(results)
     res["config"]["sigma_deg"] = 2.5
     assert "σ = 2.5° (Σ_v̄ = (2.5π/180)² I" in section(res, tmp_path).text
+
+
+def test_a_lost_figure_stays_listed_so_the_report_says_it_is_missing(results, tmp_path):
+    from hmas.report.experiments.localization import section
+
+    names = list(results.get("figures", [])) or ["localization.png"]
+    res = {**results, "figures": names}  # tmp_path holds none of them
+    assert [p.name for p in section(res, tmp_path).figures] == names
+

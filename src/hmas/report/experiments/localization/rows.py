@@ -136,8 +136,7 @@ def section(results: dict, out: Path) -> Section:
     rad = "π/180" if sd == 1 else f"{sd:g}π/180"
     return Section(
         "localization", "Ch. 3: bearing-only target localization and active sensing",
-        rows=rows(results), figures=[out / f for f in results.get("figures", [])
-                                     if (out / f).is_file()],
+        rows=rows(results), figures=[out / f for f in results.get("figures", [])],
         text=f"N = {N} trials per scenario, σ = {sd:g}° (Σ_v̄ = ({rad})² I, "
              "[errata](errata.md#bearing-noise-variance)), target at the origin, seed "
              f"{results['seed']}. Theoretical covariance (3.19) reported both at the true "

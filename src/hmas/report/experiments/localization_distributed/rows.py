@@ -91,7 +91,7 @@ def rows(results: dict) -> list:
 def section(results: dict, out: Path) -> Section:
     """The report section, from ``results.json`` only (figures: the files of
     ``results["figures"]`` found in ``out``)."""
-    figs = [out / f for f in results.get("figures", []) if (out / f).is_file()]
+    figs = [out / f for f in results.get("figures", [])]  # a missing one is reported as missing
     cfg = results["config"]
     return Section(
         "localization_distributed",
