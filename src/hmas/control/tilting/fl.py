@@ -123,12 +123,8 @@ def _front_function(params: TiltingParams, K_p: tuple, K_o: tuple):
     pdd, wd, A, b = fl_model_function(params)(q, om, al, us)
     r = [R[3 * i:3 * i + 3] for i in range(4)]
     nu_p = r[3] + K_p[0] * (r[2] - pdd) + K_p[1] * (r[1] - v) + K_p[2] * (r[0] - p)
-    pw, px, py, pz = q[0] * 1.0, q[1] * -1.0, q[2] * -1.0, q[3] * -1.0
-    qw, qx, qy, qz = qr[0], qr[1], qr[2], qr[3]
-    e0 = pw * qw - px * qx - py * qy - pz * qz
-    qv = ca.vertcat(pw * qx + px * qw + py * qz - pz * qy,
-                    pw * qy - px * qz + py * qw + pz * qx,
-                    pw * qz + px * qy - py * qx + pz * qw)
+    e0, *qe = _conj_times([q[i] for i in range(4)], [qr[i] for i in range(4)])
+    qv = ca.vertcat(*qe)
     sgn = ca.if_else(e0 != 0, ca.if_else(e0 < 0, -1.0, 1.0), 1.0)
     e_o = (2.0 * sgn) * qv
     nu_o = K_o[0] * (zr - wd) + K_o[1] * (zr - om) + K_o[2] * e_o
@@ -221,10 +217,10 @@ class FeedbackLinearization:
         return ud[4:8].copy(), w_r
 
 
-def _conj_times(q: list, r) -> tuple[float, float, float, float]:
-    """``conj(q) ∘ r`` on Python floats: the operations of
-    :func:`hmas.geometry.quat_multiply` ``(quat_conjugate(q), r)`` in the same order (the same
-    bits, without the array wrapping of two 4-vectors)."""
+def _conj_times(q: list, r) -> tuple:
+    """``conj(q) ∘ r`` on Python floats (or CasADi scalars, for the compiled front): the
+    operations of :func:`hmas.geometry.quat_multiply` ``(quat_conjugate(q), r)`` in the same
+    order (the same bits, without the array wrapping of two 4-vectors)."""
     pw, px, py, pz = q[0] * 1.0, q[1] * -1.0, q[2] * -1.0, q[3] * -1.0
     qw, qx, qy, qz = r
     return (pw * qw - px * qx - py * qy - pz * qz,
