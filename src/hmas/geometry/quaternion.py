@@ -17,6 +17,7 @@ from hmas.geometry.so3 import skew
 __all__ = [
     "quat_identity",
     "quat_multiply",
+    "quat_product",
     "quat_conjugate",
     "quat_inverse",
     "quat_normalize",
@@ -48,17 +49,30 @@ def quat_multiply(p, q) -> np.ndarray:
     """
     p = np.asarray(p, dtype=float)
     q = np.asarray(q, dtype=float)
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack(
-        [
-            pw * qw - px * qx - py * qy - pz * qz,
+    return np.stack(quat_product(np.moveaxis(p, -1, 0), np.moveaxis(q, -1, 0)), axis=-1)
+
+
+def quat_product(p, q) -> tuple:
+    """Hamilton product ``p ∘ q`` on the four components of each, with no conversion.
+
+    Parameters
+    ----------
+    p, q : sequence of 4
+        ``[w, x, y, z]`` components: Python floats, arrays of one shape (a batch, the
+        components first) or CasADi scalars. :func:`quat_multiply` is this product on the
+        last axis of two arrays, so the results are the same bits.
+
+    Returns
+    -------
+    tuple of 4
+        The components of ``p ∘ q``, of the inputs' type.
+    """
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (pw * qw - px * qx - py * qy - pz * qz,
             pw * qx + px * qw + py * qz - pz * qy,
             pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw,
-        ],
-        axis=-1,
-    )
+            pw * qz + px * qy - py * qx + pz * qw)
 
 
 def quat_conjugate(q) -> np.ndarray:

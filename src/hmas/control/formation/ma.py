@@ -56,7 +56,7 @@ from hmas.control.formation.sa import (
     validate_bearings,
 )
 from hmas.errors import InvalidConfigError, InvalidInputError
-from hmas.geometry.quaternion import quat_conjugate, quat_multiply
+from hmas.geometry.quaternion import quat_conjugate, quat_multiply, quat_product
 from hmas.models.kinematics import (
     commands_to_body_batch,
     cross,
@@ -232,17 +232,9 @@ def planar_similarity(src: np.ndarray, dst: np.ndarray) -> tuple[float, float, n
     return float(s), psi, t
 
 
-def _qmul_f(p, q) -> list:
-    """Hamilton product of two single quaternions given as 4 floats each."""
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return [pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw]
-
-
 def _qmul(p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """Hamilton product of two single quaternions (hot path of the PIDs)."""
-    return np.array(_qmul_f(p, q))
+    return np.array(quat_product(p, q))
 
 
 def _rz(psi: float) -> np.ndarray:
@@ -580,9 +572,9 @@ class MAController:
         e_v = s * (_rz(psi) @ refs["dp_star"]) - (cA - cG)
         e_rho = refs["rho_star"] - rA / max(rG, 1e-12)
         g, a = self.leader
-        q_ref = _qmul_f(quaternions[g].tolist(), self._qbar_star)
+        q_ref = quat_product(quaternions[g].tolist(), self._qbar_star)
         qa = quaternions[a].tolist()
-        q_err = _qmul_f(q_ref, (qa[0], -qa[1], -qa[2], -qa[3]))
+        q_err = quat_product(q_ref, (qa[0], -qa[1], -qa[2], -qa[3]))
         if q_err[0] < 0:
             q_err = [-x for x in q_err]
         e_q_l = [2.0 * x for x in q_err[1:]]
@@ -649,9 +641,9 @@ def _leader_follower_many(ctls, pG: np.ndarray, pA: np.ndarray, quaternions: np.
     e_v = s[:, None] * (Rz @ refs["dp_star"]) - (cA - cG)
     e_rho = refs["rho_star"] - rA / np.maximum(rG, 1e-12)
     g, a = c0.leader
-    q_ref = _qmul_f(quaternions[:, g].T, c0._qbar_star)
+    q_ref = quat_product(quaternions[:, g].T, c0._qbar_star)
     qa = quaternions[:, a].T
-    q_err = np.array(_qmul_f(q_ref, (qa[0], -qa[1], -qa[2], -qa[3])))  # (4, k)
+    q_err = np.array(quat_product(q_ref, (qa[0], -qa[1], -qa[2], -qa[3])))  # (4, k)
     q_err = np.where(q_err[0] < 0, -q_err, q_err)
     e_q = np.ascontiguousarray((2.0 * q_err[1:]).T)
     # the PID memories as (k, c) arrays: those of the previous call when every controller

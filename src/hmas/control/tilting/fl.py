@@ -36,6 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from hmas.geometry.quaternion import quat_product
 from hmas.models.tilting._sym import cross_sx, quat_to_rot_sx, require_casadi
 from hmas.models.tilting.params import TiltingParams
 from hmas.models.tilting.simplified import wrench_sx
@@ -221,12 +222,7 @@ def _conj_times(q: list, r) -> tuple:
     """``conj(q) ∘ r`` on Python floats (or CasADi scalars, for the compiled front): the
     operations of :func:`hmas.geometry.quat_multiply` ``(quat_conjugate(q), r)`` in the same
     order (the same bits, without the array wrapping of two 4-vectors)."""
-    pw, px, py, pz = q[0] * 1.0, q[1] * -1.0, q[2] * -1.0, q[3] * -1.0
-    qw, qx, qy, qz = r
-    return (pw * qw - px * qx - py * qy - pz * qz,
-            pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx,
-            pw * qz + px * qy - py * qx + pz * qw)
+    return quat_product((q[0] * 1.0, q[1] * -1.0, q[2] * -1.0, q[3] * -1.0), r)
 
 
 def _pinv(A: np.ndarray) -> np.ndarray:
