@@ -58,7 +58,6 @@ Randomness: the three sensor streams and the attitude noise come from
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -69,6 +68,7 @@ from hmas.envs import INSTALL_HINT, CachedStage, require_backend
 gym = require_backend("gymnasium")
 from gymnasium import spaces  # noqa: E402
 
+from hmas.campaign.stats import is_finite  # noqa: E402
 from hmas.control.landing import LandingCommand, LandingController  # noqa: E402
 from hmas.errors import InvalidConfigError, InvalidInputError  # noqa: E402
 from hmas.estimation.landing import RelativeKF, try_decode  # noqa: E402
@@ -150,8 +150,7 @@ class _ActionHold:
 
 
 def _check_nonneg(name: str, v: float, strict: bool = False) -> float:
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) \
-        and (v > 0 if strict else v >= 0)
+    ok = is_finite(v) and (v > 0 if strict else v >= 0)
     if not ok:
         raise InvalidConfigError(f"BearingLandingEnv {name} = {v!r}; accepted: a finite number "
                                  f"{'> 0' if strict else '>= 0'}")
