@@ -65,22 +65,31 @@ def controllers():
                                    backend="casadi") for fov in (None, 25 * DEG)}
 
 
-def _plan_max_angle(ctrl) -> float:
-    """Largest off-axis angle [deg] along the NMPC's plan from 0.85 m beside the platform at
-    2 m (22.9° off the nadir) to above it: accelerating towards the platform tilts the camera
-    away from it."""
-    veh = ctrl.vehicle
-    ctrl.reset()
+def plan_problem(ctrl, d=(0.0, 0.0, 0.0)) -> tuple:
+    """``(x0, yref, yref_N, P)`` of the plan tests: hovering 0.85 m beside the platform at
+    2 m (22.9° off the nadir), reference above it, disturbance ``d`` (3,) [m/s²] held over
+    the horizon (hover thrust ``m (g - d_z)``); ``ctrl`` an outdoor
+    :class:`~hmas.control.landing.LandingController` (disturbance parameters)."""
     N = ctrl.config.N
     x0 = np.array([0.8, 0.3, 2.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     yref = np.zeros((N, ctrl.desc.ny))
     yref[:, 2] = 2.0
-    yref[:, 7] = veh.mass * G
+    yref[:, 7] = ctrl.vehicle.mass * (G - d[2])
     yref_N = np.zeros(7)
     yref_N[2] = 2.0
     P = np.zeros((N + 1, 4))
+    P[:, 1:4] = d
+    return x0, yref, yref_N, P
+
+
+def _plan_max_angle(ctrl) -> float:
+    """Largest off-axis angle [deg] along the NMPC's plan from 0.85 m beside the platform at
+    2 m (22.9° off the nadir) to above it: accelerating towards the platform tilts the camera
+    away from it."""
+    ctrl.reset()
+    problem = plan_problem(ctrl)
     for _ in range(15):  # RTI iterations on the same problem: the converged plan
-        res = ctrl.solver.step(x0, yref, yref_N, P)
+        res = ctrl.solver.step(*problem)
     assert res.status == 0
     return max(_angle_deg(x[0:3], x[6:10]) for x in res.X)
 

@@ -3,6 +3,14 @@
 * ``nmpc_landing_N50_casadi`` [ms per step]: CasADi Gauss-Newton RTI + HPIPM. Target 3 ms.
 * ``nmpc_landing_N50_acados`` [ms per step]: acados SQP_RTI (skipped when acados is not
   usable here). Target 0.5 ms (issue 18).
+* ``nmpc_landing_offset_free_N50_{casadi,acados}`` [ms per step]: the offset-free OCP of
+  issue 14 (parameters ``[δ, d]``, no drag, no camera). Targets 3 and 1 ms (issue 14).
+* ``nmpc_landing_outdoor_N50_{casadi,acados}`` [ms per step]: the OCP exactly as
+  :meth:`~hmas.sim.systems.landing.LandingMission.outdoor` builds it for the IRIS with the
+  study's drag and a camera (:func:`outdoor_step_fn`): disturbance parameters with their
+  rate fed forward along the horizon, linear drag in the dynamics, the camera's view
+  constraint (ny = 12). Targets 3 and 1 ms (issue 14's "with the added states");
+  ``extra.fov_active`` is the fraction of steps whose plan touches the constraint.
 * ``nmpc_landing_N50_ipopt`` [ms per solve]: the same problem solved to convergence by IPOPT
   (the baseline of both; the harness reports ``baseline / median``).
 * ``landing_plant_realtime`` [x real time, higher is better]: the plant path of the landing
@@ -36,7 +44,46 @@ from hmas.models.quadrotor import (
     iris,
 )
 
-__all__ = ["landing_step_fn", "plant_realtime_fn"]
+__all__ = ["landing_step_fn", "outdoor_step_fn", "plant_realtime_fn", "OUTDOOR_CAMERA_DEG"]
+
+
+def _tracking_state(k: int) -> np.ndarray:
+    """State (10,) of the ``k``-th step of the benchmarks' tracking-like sequence: the UAV
+    oscillating ±0.4 m around the point 2 m above the platform, tilted up to 0.1 rad."""
+    t = 0.03 * k
+    p = np.array([0.4 * np.sin(0.7 * t), 0.3 * np.cos(0.5 * t), 2.0 + 0.1 * np.sin(t)])
+    v = np.array([0.28 * np.cos(0.7 * t), -0.15 * np.sin(0.5 * t), 0.1 * np.cos(t)])
+    q = quat_from_axis_angle([np.cos(t), np.sin(t), 0.0], 0.1 * np.sin(0.9 * t))
+    return np.concatenate([p, v, q])
+
+
+def _timed_steps(solver, desc, yref, yN, params, after=None):
+    """The zero-argument function of an NMPC row: one ``solver.step`` on the next state of
+    :func:`_tracking_state`, its own solve time [ms] and (acados, CasADi) the flop columns;
+    ``after(step_result) -> dict`` adds entries computed outside the timing."""
+    fpi = (qp_flops_per_iteration(desc.nx, desc.nu, desc.N, solver.backend)
+           if solver.backend in ("acados", "casadi") else None)
+    times: list[float] = []
+    cpu: list[float] = []
+    state = {"k": 0}
+
+    def fn():
+        k = state["k"]
+        state["k"] = k + 1
+        x0 = _tracking_state(k)
+        c0 = time.thread_time()
+        st = solver.step(x0, yref, yN, params)
+        dc = time.thread_time() - c0
+        more = after(st) if after is not None else {}
+        if fpi is None:
+            return {"value": 1e3 * st.solve_time_s, **more} if more else 1e3 * st.solve_time_s
+        times.append(1e3 * st.solve_time_s)
+        cpu.append(1e3 * dc)
+        its = solver.stats["iterations"][-len(times):]
+        return {"value": 1e3 * st.solve_time_s, **step_flop_summary(times, its, fpi, cpu),
+                **more}
+
+    return fn
 
 
 def landing_step_fn(backend: str, disturbance: bool = False):
@@ -50,38 +97,79 @@ def landing_step_fn(backend: str, disturbance: bool = False):
     except BackendUnavailableError as err:
         raise SkipBenchmark(str(err)) from err
     N = desc.N
-    fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, solver.backend)
-           if solver.backend in ("acados", "casadi") else None)
-    times: list[float] = []
-    cpu: list[float] = []
     yref = np.zeros((N, desc.ny))
     yref[:, 7] = veh.mass * G
+    yref[:, 2] = 2.0
+    yN = np.array([0, 0, 2.0, 0, 0, 0, 0.0])
     params = np.zeros((N + 1, desc.n_params))
     if disturbance:
         params[:, 1] = 0.5
-    state = {"k": 0}
+    return _timed_steps(solver, desc, yref, yN, params)
 
-    def fn():
-        k = state["k"]
-        state["k"] = k + 1
-        t = 0.03 * k
-        p = np.array([0.4 * np.sin(0.7 * t), 0.3 * np.cos(0.5 * t), 2.0 + 0.1 * np.sin(t)])
-        v = np.array([0.28 * np.cos(0.7 * t), -0.15 * np.sin(0.5 * t), 0.1 * np.cos(t)])
-        q = quat_from_axis_angle([np.cos(t), np.sin(t), 0.0], 0.1 * np.sin(0.9 * t))
-        x0 = np.concatenate([p, v, q])
-        yref[:, 2] = 2.0
-        yN = np.array([0, 0, 2.0, 0, 0, 0, 0.0])
-        c0 = time.thread_time()
-        st = solver.step(x0, yref, yN, params)
-        dc = time.thread_time() - c0
-        if fpi is None:
-            return 1e3 * st.solve_time_s
-        times.append(1e3 * st.solve_time_s)
-        cpu.append(1e3 * dc)
-        its = solver.stats["iterations"][-len(times):]
-        return {"value": 1e3 * st.solve_time_s, **step_flop_summary(times, its, fpi, cpu)}
 
-    return fn
+OUTDOOR_CAMERA_DEG = 20.0
+"""Camera half angle [deg] of the outdoor rows (a 17° constraint cone with the default 3°
+margin of 1° bearing noise): narrow enough that the tracking sequence's plans reach the cone
+edge in part of the steps (``extra.fov_active``), so the hinge's both sides are timed."""
+
+
+def outdoor_step_fn(backend: str, camera_deg: float = OUTDOOR_CAMERA_DEG):
+    """A zero-argument function doing one step of the outdoor NMPC and returning its time.
+
+    The controller is the one :meth:`~hmas.sim.systems.landing.LandingMission.outdoor` gives
+    the IRIS with the study's drag (:data:`~hmas.scenarios.landing_outdoor.config.IRIS_AERO`)
+    and a camera of ``camera_deg`` half angle [deg]; its solver is stepped on the tracking
+    sequence of the other rows with the references and per-stage parameters the controller
+    builds in tracking: hover thrust over ``g - d_z``, ``d = (0.5, -0.3, 0.1)`` m/s² with a
+    rate ``(0.2, -0.1, 0)`` m/s³ fed forward over 0.6 s (``d_k = d + ḋ min(k Ts, 0.6)``).
+    """
+    from hmas.control.landing import LandingController
+    from hmas.models.quadrotor import AeroParams
+    from hmas.models.target import make_path
+    from hmas.scenarios.landing_outdoor.config import IRIS_AERO
+    from hmas.sim.systems.landing import LandingMission
+
+    veh = iris()
+    mission = LandingMission.outdoor(veh, make_path("straight", speed=1.0, ramp_s=2.0),
+                                     aero=AeroParams(**IRIS_AERO),
+                                     camera_fov_half_angle_deg=float(camera_deg),
+                                     backend=backend)
+    cfg = mission.controller
+    try:
+        ctrl = LandingController(cfg, veh, backend=backend)
+    except BackendUnavailableError as err:
+        raise SkipBenchmark(str(err)) from err
+    desc, solver = ctrl.desc, ctrl.solver
+    N = desc.N
+    d = np.array([0.5, -0.3, 0.1])
+    d_rate = np.array([0.2, -0.1, 0.0])
+    yref = np.zeros((N, desc.ny))
+    yref[:, 2] = 2.0
+    yref[:, 7] = veh.mass * (G - d[2])
+    yN = np.array([0, 0, 2.0, 0, 0, 0, 0.0])
+    tau = np.minimum(np.arange(N + 1) * cfg.Ts, cfg.feedforward_horizon)
+    params = np.concatenate([np.zeros((N + 1, 1)), d + tau[:, None] * d_rate], axis=1)
+    cos_cone = float(np.cos(cfg.fov_half_angle))
+    axis = np.asarray(cfg.camera_axis, float)
+    active: list[bool] = []
+
+    def after(st) -> dict:
+        X = np.asarray(st.X, float)
+        active.append(bool(np.any(_fov_hinge(X, axis, cos_cone) > 1e-6)))
+        return {"fov_active": round(float(np.mean(active)), 3)}
+
+    return _timed_steps(solver, desc, yref, yN, params, after)
+
+
+def _fov_hinge(X: np.ndarray, axis: np.ndarray, cos_cone: float) -> np.ndarray:
+    """``max(0, c(x))`` (K,) of :func:`~hmas.control.landing.ocp.fov_violation` on the
+    states ``X`` (K, 10), vectorised in NumPy (outside the timing)."""
+    from hmas.geometry import quat_to_rotation
+
+    cam = np.array([quat_to_rotation(x[6:10]) @ axis for x in X])
+    p = X[:, 0:3]
+    c = cos_cone + np.sum(cam * p, axis=1) / np.sqrt(np.sum(p * p, axis=1) + 1e-4)
+    return np.maximum(c, 0.0)
 
 
 for _name, _backend, _target, _rep, _qrep in (
@@ -101,20 +189,28 @@ for _name, _backend, _target, _rep, _qrep in (
         description=f"landing NMPC (5.10)-(5.12), N=50, Ts=30 ms, one step, backend {_backend}",
     ))
 
-for _name, _backend, _target in (
-    ("nmpc_landing_offset_free_N50_casadi", "casadi", 3.0),
-    ("nmpc_landing_offset_free_N50_acados", "acados", 1.0),
+for _name, _backend, _target, _setup, _what in (
+    ("nmpc_landing_offset_free_N50_casadi", "casadi", 3.0, "offset_free",
+     "offset-free landing NMPC (issue 14: disturbance parameters)"),
+    ("nmpc_landing_offset_free_N50_acados", "acados", 1.0, "offset_free",
+     "offset-free landing NMPC (issue 14: disturbance parameters)"),
+    ("nmpc_landing_outdoor_N50_casadi", "casadi", 3.0, "outdoor",
+     f"outdoor landing NMPC (issue 14: LandingMission.outdoor, IRIS: disturbance + rate, "
+     f"drag, {OUTDOOR_CAMERA_DEG:g}° camera cone)"),
+    ("nmpc_landing_outdoor_N50_acados", "acados", 1.0, "outdoor",
+     f"outdoor landing NMPC (issue 14: LandingMission.outdoor, IRIS: disturbance + rate, "
+     f"drag, {OUTDOOR_CAMERA_DEG:g}° camera cone)"),
 ):
     register_benchmark(Benchmark(
         name=_name,
-        setup=lambda quick, b=_backend: landing_step_fn(b, disturbance=True),
+        setup=(lambda quick, b=_backend: outdoor_step_fn(b)) if _setup == "outdoor" else
+        (lambda quick, b=_backend: landing_step_fn(b, disturbance=True)),
         unit="ms",
         target=_target,
         repeat=200,
         quick_repeat=40,
         warmup=3,
-        description=f"offset-free landing NMPC (issue 14: disturbance parameters), N=50, "
-                    f"backend {_backend}",
+        description=f"{_what}, N=50, backend {_backend}",
     ))
 
 
