@@ -173,3 +173,49 @@ def test_qp_at_its_iteration_limit_falls_back_like_casadi(cache):
     full = build_solver(dq, "acados", cache_dir=cache)
     ok = full.step(xq, yr, yNq)
     assert not ok.fallback and 2 < full.stats["iterations"][-1] < 50
+
+
+def _steps(solver, x0, yref, yN, P, n, drift):
+    out = []
+    for _ in range(n):
+        s = solver.step(x0, yref, yN, P)
+        out.append(s)
+        x0 = s.X[1] + drift
+    return out
+
+
+def test_partial_condensing_bypass_gives_the_same_bits(cache):
+    # With qp_solver_cond_N = N acados' partial condensing only copies the x0-reduced QP
+    # into a second QP of the same dimensions; the bypass hands HPIPM the reduced QP itself,
+    # so every iterate, multiplier-driven step and QP iteration count is the same bits.
+    # Cases: parameters (unicycle), active input and state bounds (double integrator with a
+    # velocity bound), a cold start with many HPIPM iterations (rate quadrotor).
+    d, x0, yref, yN, P = unicycle_case()
+    di = double_integrator(N=12, umax=0.4, vmax=0.3)
+    dq = rate_quadrotor(N=20)
+    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
+    xq = np.zeros(10)
+    xq[2], xq[6] = 1.0, 1.0
+    cases = ((d, x0, yref, yN, P, 0.01),
+             (di, np.array([2.0, 0.0]), np.zeros((di.N, di.ny)), np.zeros(di.ny_terminal),
+              None, 0.0),
+             (dq, xq, yr, yNq, None, 0.001))
+    for desc, x, Y, YN, PP, drift in cases:
+        fast = build_solver(desc, "acados", cache_dir=cache)
+        plain = build_solver(desc, "acados", cache_dir=cache, options={"skip_pcond": False})
+        assert fast.pcond_skipped and fast.pcond_skip_code == 1
+        assert not plain.pcond_skipped and plain.pcond_skip_code == 0
+        assert fast.folder == plain.folder  # not part of the generated code
+        a = _steps(fast, x, Y, YN, PP, 8, drift)
+        b = _steps(plain, x, Y, YN, PP, 8, drift)
+        for sa, sb in zip(a, b):
+            assert sa.status == sb.status == 0
+            np.testing.assert_array_equal(sa.X, sb.X)
+            np.testing.assert_array_equal(sa.U, sb.U)
+        assert fast.stats["iterations"] == plain.stats["iterations"]
+        if desc is di:  # the bounds were active (else this case would be unconstrained)
+            assert np.abs(a[0].U).max() > 0.4 - 1e-6
+            assert np.abs(a[-1].X[:, 1]).max() > 0.3 - 1e-6
+    # partial condensing into fewer blocks is a different QP: no bypass
+    cond = build_solver(di, "acados", cache_dir=cache, options={"qp_solver_cond_N": 4})
+    assert not cond.pcond_skipped and cond.pcond_skip_code == 0
