@@ -11,6 +11,9 @@
   rate fed forward along the horizon, linear drag in the dynamics, the camera's view
   constraint (ny = 12). Targets 3 and 1 ms (issue 14's "with the added states");
   ``extra.fov_active`` is the fraction of steps whose plan touches the constraint.
+  ``nmpc_landing_outdoor_N50_casadi_codegen``: the same with the CasADi backend option
+  ``codegen`` (``controller_changes={"backend_options": {"codegen": True}}``; the QP data
+  compiled to C, bit-identical steps; the compile is part of the setup, not timed).
 * ``nmpc_landing_N50_ipopt`` [ms per solve]: the same problem solved to convergence by IPOPT
   (the baseline of both; the harness reports ``baseline / median``).
 * ``landing_plant_realtime`` [x real time, higher is better]: the plant path of the landing
@@ -113,7 +116,8 @@ margin of 1° bearing noise): narrow enough that the tracking sequence's plans r
 edge in part of the steps (``extra.fov_active``), so the hinge's both sides are timed."""
 
 
-def outdoor_step_fn(backend: str, camera_deg: float = OUTDOOR_CAMERA_DEG):
+def outdoor_step_fn(backend: str, camera_deg: float = OUTDOOR_CAMERA_DEG,
+                    options: dict | None = None):
     """A zero-argument function doing one step of the outdoor NMPC and returning its time.
 
     The controller is the one :meth:`~hmas.sim.systems.landing.LandingMission.outdoor` gives
@@ -122,6 +126,8 @@ def outdoor_step_fn(backend: str, camera_deg: float = OUTDOOR_CAMERA_DEG):
     sequence of the other rows with the references and per-stage parameters the controller
     builds in tracking: hover thrust over ``g - d_z``, ``d = (0.5, -0.3, 0.1)`` m/s² with a
     rate ``(0.2, -0.1, 0)`` m/s³ fed forward over 0.6 s (``d_k = d + ḋ min(k Ts, 0.6)``).
+    ``options``: the controller's ``backend_options`` (``controller_changes`` of the mission),
+    e.g. ``{"codegen": True}`` (CasADi: the QP data compiled to C, same results).
     """
     from hmas.control.landing import LandingController
     from hmas.models.quadrotor import AeroParams
@@ -133,7 +139,8 @@ def outdoor_step_fn(backend: str, camera_deg: float = OUTDOOR_CAMERA_DEG):
     mission = LandingMission.outdoor(veh, make_path("straight", speed=1.0, ramp_s=2.0),
                                      aero=AeroParams(**IRIS_AERO),
                                      camera_fov_half_angle_deg=float(camera_deg),
-                                     backend=backend)
+                                     backend=backend,
+                                     controller_changes={"backend_options": dict(options or {})})
     cfg = mission.controller
     try:
         ctrl = LandingController(cfg, veh, backend=backend)
@@ -200,11 +207,17 @@ for _name, _backend, _target, _setup, _what in (
     ("nmpc_landing_outdoor_N50_acados", "acados", 1.0, "outdoor",
      f"outdoor landing NMPC (issue 14: LandingMission.outdoor, IRIS: disturbance + rate, "
      f"drag, {OUTDOOR_CAMERA_DEG:g}° camera cone)"),
+    ("nmpc_landing_outdoor_N50_casadi_codegen", "casadi", 3.0, "outdoor_codegen",
+     "outdoor landing NMPC as nmpc_landing_outdoor_N50_casadi with the backend option "
+     "codegen (QP data compiled to C)"),
 ):
     register_benchmark(Benchmark(
         name=_name,
-        setup=(lambda quick, b=_backend: outdoor_step_fn(b)) if _setup == "outdoor" else
-        (lambda quick, b=_backend: landing_step_fn(b, disturbance=True)),
+        setup={"outdoor": lambda quick, b=_backend: outdoor_step_fn(b),
+               "outdoor_codegen": lambda quick, b=_backend: outdoor_step_fn(
+                   b, options={"codegen": True}),
+               "offset_free": lambda quick, b=_backend: landing_step_fn(b, disturbance=True),
+               }[_setup],
         unit="ms",
         target=_target,
         repeat=200,
