@@ -32,7 +32,9 @@ RotorPy itself does not declare pymavlink (and this adapter does not need it).
 
 from __future__ import annotations
 
+import inspect
 import math
+import warnings
 from typing import Any
 
 import numpy as np
@@ -45,6 +47,7 @@ __all__ = [
     "ROTORPY_VEHICLES",
     "rotorpy_params",
     "quadrotor_params_from_rotorpy",
+    "ROTORPY_INTEGRATORS",
     "RotorPyPlant",
     "rotorpy_plant",
     "rotorpy_metrics",
@@ -57,6 +60,19 @@ ROTORPY_VEHICLES = {
     "px4_sihsim_quadx": "rotorpy.vehicles.px4_sihsim_quadx_params",
 }
 """Vehicle name -> RotorPy parameter module (each defines ``quad_params``)."""
+
+ROTORPY_INTEGRATORS = ("rk45", "rk23", "rk4")
+"""How :class:`RotorPyPlant` integrates RotorPy's dynamics over one plant step (the physics,
+RotorPy's ``Multirotor`` derivative and body wrench, is RotorPy's in all three):
+
+* ``"rk45"``: RotorPy's default, scipy ``solve_ivp`` RK45 (adaptive, rtol 1e-3; about 7-8
+  derivative evaluations a 5 ms step);
+* ``"rk23"``: RotorPy's public ``integrator_kwargs``: ``solve_ivp`` RK23 started at
+  ``first_step = dt`` (adaptive, about 4 evaluations a step);
+* ``"rk4"``: one classical fixed-step RK4 step of RotorPy's derivative function a plant step (4
+  evaluations, no ``solve_ivp``). It calls ``Multirotor._s_dot_fn`` and ``_pack_state``, which
+  are RotorPy's private API: if they are absent or changed the plant warns and falls back to
+  ``"rk45"`` (:attr:`RotorPyPlant.integrator` says which one runs)."""
 
 ROTORPY_DEFAULTS: dict[str, Any] = {
     "rotorpy_vehicle": "hummingbird",
@@ -74,6 +90,7 @@ ROTORPY_DEFAULTS: dict[str, Any] = {
     "altitude_sigma": 0.0,  # [m]
     "attitude_sigma_deg": 0.0,
     "plant_dt": 0.005,  # RotorPy step [s]
+    "integrator": "rk45",  # one of ROTORPY_INTEGRATORS
     "t_max": 60.0,  # [s]
     "backend": "auto",  # NMPC backend
     "keep_trace": False,
@@ -149,7 +166,37 @@ def _validate(config: dict) -> dict:
         raise InvalidConfigError("plant_dt and t_max must be > 0 [s]")
     if c["rotorpy_k_w"] is not None and c["rotorpy_k_w"] <= 0:
         raise InvalidConfigError("rotorpy_k_w must be > 0 [1/s] or None")
+    check_integrator(c["integrator"])
     return c
+
+
+def check_integrator(name: Any) -> str:
+    """``name`` if it is one of :data:`ROTORPY_INTEGRATORS`, else
+    :class:`~hmas.errors.InvalidConfigError`."""
+    if not isinstance(name, str) or name not in ROTORPY_INTEGRATORS:
+        raise InvalidConfigError(f"RotorPy integrator {name!r} unknown; accepted: "
+                                 f"{', '.join(ROTORPY_INTEGRATORS)}")
+    return name
+
+
+def _private_rk4_available(quad: Any) -> str | None:
+    """None if RotorPy's private derivative API the ``rk4`` integrator calls is there (checked
+    on one evaluation), else why not."""
+    fn = getattr(quad, "_s_dot_fn", None)
+    pack = getattr(type(quad), "_pack_state", None)
+    if not callable(fn) or not callable(pack):
+        return "Multirotor._s_dot_fn / _pack_state are absent"
+    try:
+        if list(inspect.signature(fn).parameters) != ["t", "s", "cmd_rotor_speeds"]:
+            return f"Multirotor._s_dot_fn{inspect.signature(fn)} is not (t, s, cmd_rotor_speeds)"
+        s = pack({"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
+                  "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": np.zeros(4)})
+        d = np.asarray(fn(0.0, s, np.zeros(4)), dtype=float)
+    except Exception as err:  # any failure of a private API means: do not use it
+        return f"Multirotor._s_dot_fn failed on a test state: {err!r}"
+    if d.shape != s.shape or s.shape != (20,):
+        return f"Multirotor state layout changed (state {s.shape}, derivative {d.shape})"
+    return None
 
 
 class RotorPyPlant:
@@ -175,25 +222,82 @@ class RotorPyPlant:
         ``rotorpy.wind`` profiles, or :class:`hmas.models.quadrotor.ConstantWind` /
         :class:`hmas.models.quadrotor.GustWind`); None: still air. RotorPy's aerodynamics
         act on the airspeed ``v - wind`` (so ``aero=False`` ignores the wind).
+    integrator : str
+        One of :data:`ROTORPY_INTEGRATORS` (default ``"rk45"``, RotorPy's own). ``"rk4"`` is
+        about 2.5-3x cheaper a step and stays within millimetres of ``"rk45"`` over seconds of
+        flight (measured: see :data:`ROTORPY_INTEGRATORS` and the study's documentation);
+        RotorPy's private derivative function is used only after a check, else it falls back
+        to ``"rk45"`` with a :class:`RuntimeWarning`.
+    motor_noise_rng : numpy.random.Generator, optional
+        RotorPy adds motor-speed noise (``motor_noise_std`` [rad/s] a step) from numpy's
+        *global* RNG. The adapter turns that off on its ``Multirotor`` and draws the same noise
+        from this generator instead, so a seed fixes the mission; a vehicle with
+        ``motor_noise_std != 0`` and no generator raises
+        :class:`~hmas.errors.InvalidConfigError`. The vehicles of :data:`ROTORPY_VEHICLES`
+        have no motor noise (nothing is drawn then).
+
+    Attributes
+    ----------
+    integrator : str
+        The integrator that runs (``"rk45"`` after a fallback).
     """
 
     name = "rotorpy"
 
     def __init__(self, quad_params: dict, aero: bool = True, dt: float = 0.005,
-                 wind: Any = None) -> None:
+                 wind: Any = None, integrator: str = "rk45",
+                 motor_noise_rng: np.random.Generator | None = None) -> None:
         from rotorpy.vehicles.multirotor import Multirotor
 
         if not (math.isfinite(dt) and dt > 0):
             raise InvalidConfigError(f"RotorPy step dt must be a finite time > 0 [s], got {dt}")
         if wind is not None and not callable(getattr(wind, "update", None)):
             raise InvalidConfigError("wind must have update(t, position) -> (3,) [m/s]")
+        check_integrator(integrator)
+        if motor_noise_rng is not None and not isinstance(motor_noise_rng,
+                                                          np.random.Generator):
+            raise InvalidConfigError("motor_noise_rng must be a numpy.random.Generator or None")
         self.dt = float(dt)
         self.wind = wind
         self.rotor_speeds = np.zeros(4)
         state = {"x": np.zeros(3), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
                  "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": self.rotor_speeds}
+        kwargs = {"method": "RK23", "first_step": self.dt} if integrator == "rk23" else None
         self.quad = Multirotor(quad_params, initial_state=state, control_abstraction="cmd_ctbr",
-                               aero=bool(aero), enable_ground=False)
+                               aero=bool(aero), enable_ground=False, integrator_kwargs=kwargs)
+        self.motor_noise_std = abs(float(getattr(self.quad, "motor_noise", 0.0)))
+        if self.motor_noise_std > 0 and motor_noise_rng is None:
+            raise InvalidConfigError(
+                f"this RotorPy vehicle has motor_noise_std = {self.motor_noise_std} rad/s, "
+                "which RotorPy draws from numpy's global RNG; pass motor_noise_rng (a "
+                "numpy.random.Generator) so a seed fixes the mission")
+        self.quad.motor_noise = 0.0  # this instance only; the noise is drawn here instead
+        self.motor_noise_rng = motor_noise_rng
+        self.integrator = integrator
+        if integrator == "rk4":
+            why = _private_rk4_available(self.quad)
+            if why is not None:
+                warnings.warn(f"RotorPy integrator 'rk4' unavailable ({why}); falling back to "
+                              "RotorPy's own solve_ivp RK45", RuntimeWarning, stacklevel=2)
+                self.integrator = "rk45"
+
+    def _rk4(self, state: dict, control: dict) -> dict:
+        """One classical RK4 step of RotorPy's derivative with the rotor command held (the
+        rest is what ``Multirotor.step`` does around its ``solve_ivp``: the command clipped
+        to the rotor limits, the quaternion renormalised, the rotor speeds clipped)."""
+        q = self.quad
+        cmd = np.clip(q.get_cmd_motor_speeds(state, control), q.rotor_speed_min,
+                      q.rotor_speed_max)
+        s = type(q)._pack_state(state)
+        h = self.dt
+        k1 = q._s_dot_fn(0.0, s, cmd)
+        k2 = q._s_dot_fn(0.5 * h, s + (0.5 * h) * k1, cmd)
+        k3 = q._s_dot_fn(0.5 * h, s + (0.5 * h) * k2, cmd)
+        k4 = q._s_dot_fn(h, s + h * k3, cmd)
+        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return {"x": s[0:3], "v": s[3:6], "q": s[6:10] / np.linalg.norm(s[6:10]),
+                "w": s[10:13], "rotor_speeds": np.clip(s[16:], q.rotor_speed_min,
+                                                       q.rotor_speed_max)}
 
     def step(self, x: np.ndarray, u: Any, t: float) -> np.ndarray:
         """The state (13,) one RotorPy step after ``x`` with the command ``u`` held."""
@@ -202,16 +306,25 @@ class RotorPyPlant:
                  "w": x[10:13].copy(), "wind": w, "rotor_speeds": self.rotor_speeds}
         control = {"cmd_thrust": float(u.thrust_n),
                    "cmd_w": np.asarray(u.body_rates, dtype=float)}
-        s = self.quad.step(state, control, self.dt)
-        self.rotor_speeds = np.asarray(s["rotor_speeds"], dtype=float)
+        if self.integrator == "rk4":
+            s = self._rk4(state, control)
+        else:
+            s = self.quad.step(state, control, self.dt)
+        r = np.asarray(s["rotor_speeds"], dtype=float)
+        if self.motor_noise_std > 0:
+            r = np.clip(r + self.motor_noise_rng.normal(scale=self.motor_noise_std, size=r.shape),
+                        self.quad.rotor_speed_min, self.quad.rotor_speed_max)
+        self.rotor_speeds = r
         return np.concatenate([s["x"], s["v"], quat_from_xyzw(s["q"]), s["w"]])
 
 
 def rotorpy_plant(vehicle: str = "px4_sihsim_quadx", k_w: float | None = 25.0,
-                  aero: bool = True, dt: float = 0.005, wind: Any = None):
+                  aero: bool = True, dt: float = 0.005, wind: Any = None,
+                  integrator: str = "rk45"):
     """``(plant, params)``: a :class:`RotorPyPlant` of the RotorPy ``vehicle`` (body-rate gain
-    ``k_w`` [1/s] on a copy of RotorPy's parameters; None keeps RotorPy's; ``wind`` a profile,
-    see :class:`RotorPyPlant`) and this library's
+    ``k_w`` [1/s] on a copy of RotorPy's parameters; None keeps RotorPy's; ``wind`` a profile
+    and ``integrator`` one of :data:`ROTORPY_INTEGRATORS`, see :class:`RotorPyPlant`) and this
+    library's
     :class:`~hmas.models.quadrotor.QuadrotorParams` of the same vehicle (for the controller).
     Fly it with ``LandingMission(..., vehicle=params).run(seed, plant=plant)``.
 
@@ -222,7 +335,7 @@ def rotorpy_plant(vehicle: str = "px4_sihsim_quadx", k_w: float | None = 25.0,
         if not (math.isfinite(k_w) and k_w > 0):
             raise InvalidConfigError(f"rotorpy k_w must be > 0 [1/s] or None, got {k_w}")
         qp["k_w"] = float(k_w)
-    plant = RotorPyPlant(qp, aero=aero, dt=dt, wind=wind)
+    plant = RotorPyPlant(qp, aero=aero, dt=dt, wind=wind, integrator=integrator)
     plant.k_w = float(qp.get("k_w", 1.0))
     return plant, quadrotor_params_from_rotorpy(qp, vehicle)
 
@@ -257,7 +370,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     -------
     dict
         The metrics of :meth:`hmas.sim.systems.landing.LandingMission.run`, plus
-        ``rotorpy_vehicle``, ``rotorpy_k_w``, ``aero``, ``mass_kg``,
+        ``rotorpy_vehicle``, ``rotorpy_k_w``, ``rotorpy_integrator``, ``aero``, ``mass_kg``,
         ``target_speed_at_touchdown_mps``, ``config`` and, with ``keep_trace``, ``trace``.
     """
     from hmas.control.landing import LandingControllerConfig, LandingWeights
@@ -271,7 +384,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     if c["weights"] not in ("simulation", "experiment"):
         raise InvalidConfigError("weights must be 'simulation' or 'experiment' (Table 5.2)")
     plant, veh = rotorpy_plant(c["rotorpy_vehicle"], c["rotorpy_k_w"], c["aero"],
-                               c["plant_dt"])
+                               c["plant_dt"], integrator=c["integrator"])
     ccfg = LandingControllerConfig(
         weights=getattr(LandingWeights, c["weights"])(),
         supervisor=SupervisorConfig(tracking_duration=c["tracking_duration"]))
@@ -287,6 +400,7 @@ def run_landing_mission_rotorpy(config: dict, seed: int) -> dict:
     res = mission.run(seed, plant=plant)
     out = dict(res.metrics)
     out.update(rotorpy_metrics(res, plant, c["rotorpy_vehicle"], c["aero"]))
+    out["rotorpy_integrator"] = plant.integrator
     out["config"] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in c.items()}
     if c["keep_trace"]:
         out["trace"] = res.trace()

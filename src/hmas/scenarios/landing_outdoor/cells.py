@@ -44,7 +44,7 @@ MISSION_KEYS = ("gust_fraction", "wind_direction_deg", "circle_radius_m", "beari
                 "t_max_s", "dropout_durations_s", "altitude_dropout_s", "nan_burst_s",
                 "outlier_s", "bearing_outlier_deg", "altitude_outlier_m", "spike_accel_mps2",
                 "spike_duration_s", "mass_change", "thrust_change", "reference_tracking_s",
-                "plant_dt", "rotorpy_k_w", "backend")
+                "plant_dt", "rotorpy_k_w", "rotorpy_integrator", "backend")
 """Settings a run reads (the campaign's configuration: the cell lists are not part of it, so
 adding a cell does not invalidate the stored runs of the others)."""
 
@@ -273,7 +273,8 @@ def _vehicle(name: str, plant: str, s: dict, mass: float, thrust: float, wind: A
     qp["mass"] = float(qp["mass"]) * mass
     qp["k_eta"] = float(qp["k_eta"]) * thrust
     qp["k_m"] = float(qp["k_m"]) * thrust
-    rp = RotorPyPlant(qp, aero=True, dt=s["plant_dt"], wind=wind)
+    rp = RotorPyPlant(qp, aero=True, dt=s["plant_dt"], wind=wind,
+                      integrator=s.get("rotorpy_integrator", "rk45"))
     return veh, None, None, (ThrustScaledPlant(rp, thrust) if thrust != 1.0 else rp), model
 
 

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from hmas.control.landing import LandingControllerConfig
 from hmas.errors import InvalidConfigError
+from hmas.interop.rotorpy_adapter import ROTORPY_INTEGRATORS
 from hmas.scenarios.config import setting
 
 __all__ = ["OutdoorConfig", "QUICK", "STREAM", "PLANTS", "VEHICLES", "ROTORPY_ONLY_PARAMS",
@@ -116,6 +117,10 @@ class OutdoorConfig:
     plant_dt: float = setting(0.005, **_POS, maximum=_TS,
                               doc=f"plant step [s], divides Ts = {_TS:g} s")
     rotorpy_k_w: float = setting(25.0, **_POS, doc="RotorPy cmd_ctbr body-rate gain [1/s]")
+    rotorpy_integrator: str = setting("rk4", choices=ROTORPY_INTEGRATORS,
+                                      doc="RotorPy plant step: rk4 (fixed-step RK4 of "
+                                          "RotorPy's dynamics, ~2x cheaper), rk45 (RotorPy's "
+                                          "solve_ivp default) or rk23")
     backend: str = setting("auto", doc="NMPC backend (auto, casadi, acados, ...)")
 
     def check(self) -> None:
