@@ -8,7 +8,8 @@ Layout of the output folder ``DIR``::
     DIR/<name>/results.json    written by the experiment, then rewritten with the names of
                                the figures its presenter drew from it (hmas.report.experiments)
     DIR/<name>/figure_error.txt  traceback, if drawing the figures raised (results kept)
-    DIR/<name>/meta.json       seed, config, versions, wall time, campaigns (name, runs,
+    DIR/<name>/meta.json       seed, config, versions, source identity (source_sha256,
+                               git_commit), wall time, figures_s, campaigns (name, runs,
                                failed, computed, wall time), failed_runs
     DIR/<name>/campaign.db     the experiment's result store (by convention)
     DIR/<name>/error.txt       traceback, if the experiment raised
@@ -22,6 +23,15 @@ or unwritable store (:class:`~hmas.errors.StoreError`) or an OS error on the out
 folder (full disk, read-only) stops ``hmas reproduce`` with one line and exit code 2, after
 recording the experiment as failed in ``status.json``.
 
+Figures in the background: with a process or Dask backend, an experiment's figures are drawn
+from its stored ``results.json`` by one extra process (:class:`FigureLane`) while the next
+experiment already runs on the pool, so the workers do not wait for the driver's drawing
+(issue 18). Each experiment's ``meta.json`` and ``status.json`` entry are completed when its
+figures are done; ``wall_time_s`` runs from its start to that moment (so the experiments'
+wall times overlap and add up to more than the whole command), ``figures_s`` is the drawing
+alone and ``figures_in_background`` says where it ran. The serial backend draws in the
+driver, one experiment after the other, as before.
+
 ``--resume`` with the same ``--out DIR`` and the same configuration and seed reuses every run
 stored in ``DIR/<name>/*.db``: the runner keys a campaign on the hash of (config, seed,
 stream, run function), so only missing runs are computed.
@@ -31,14 +41,19 @@ from __future__ import annotations
 
 import copy
 import errno
+import functools
+import hashlib
 import json
+import multiprocessing
 import os
 import platform
 import shutil
+import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from concurrent.futures import Future, ProcessPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -62,8 +77,8 @@ from hmas.scenarios.registry import (
     write_results,
 )
 
-__all__ = ["THESIS_EXPERIMENTS", "reproduce", "default_out_dir", "resolve_names",
-           "load_config_file", "experiment_config", "versions", "any_failed"]
+__all__ = ["THESIS_EXPERIMENTS", "FigureLane", "reproduce", "default_out_dir", "resolve_names",
+           "load_config_file", "experiment_config", "versions", "source_identity", "any_failed"]
 
 
 def default_out_dir() -> Path:
@@ -91,6 +106,49 @@ def versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             v[mod] = None
     return v
+
+
+def source_sha256(package_dir: Path | str | None = None) -> str:
+    """SHA-256 (hex) over the ``.py`` files of the hmas package (default: the imported one):
+    each file's path relative to the package folder (POSIX form, UTF-8) and its bytes, in
+    sorted path order, each field followed by a NUL byte. The same tree gives the same hash
+    whether it sits in a git checkout, an archive or a wheel."""
+    root = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for rel in sorted(p.relative_to(root).as_posix() for p in root.rglob("*.py")):
+        h.update(rel.encode() + b"\0")
+        h.update((root / rel).read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def git_commit(package_dir: Path | str | None = None, timeout: float = 2.0) -> str | None:
+    """``git rev-parse HEAD`` of the checkout the hmas package (default: the imported one) is
+    tracked in; None when it is not in one (a wheel, an archive), git is missing or slow.
+    Never raises. The commit alone does not say whether the files were changed: see
+    :func:`source_sha256`."""
+    root = Path(package_dir) if package_dir is not None else Path(__file__).resolve().parents[1]
+    try:
+        tracked = subprocess.run(["git", "-C", str(root), "ls-files", "--error-unmatch",
+                                  "__init__.py"], capture_output=True, timeout=timeout)
+        if tracked.returncode != 0:
+            return None  # not in a checkout, or in someone else's (an untracked venv)
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"],
+                              capture_output=True, text=True, timeout=timeout)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    sha = head.stdout.strip()
+    return sha if head.returncode == 0 and len(sha) in (40, 64) else None
+
+
+@functools.lru_cache(maxsize=1)
+def source_identity() -> dict[str, str | None]:
+    """``{"source_sha256": ..., "git_commit": ...}`` of the imported hmas package, computed
+    once per process (at the first experiment: the code that runs was imported by then)."""
+    try:
+        digest: str | None = source_sha256()
+    except OSError:
+        digest = None
+    return {"source_sha256": digest, "git_commit": git_commit()}
 
 
 THESIS_EXPERIMENTS = ("formation", "localization", "tilting", "landing")
@@ -329,27 +387,55 @@ def reproduce(
     if out.exists() and not out.is_dir():  # before connecting to anything
         raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
     status: dict[str, str] = {}
-    with shared_executor(options):  # one pool / Dask cluster for all campaigns
-        check_out_dir(out)  # before any work: under a file, read-only, full
-        for n, exp, cfg in plan:
-            if exp is None:
-                status[n] = f"skipped: {avail[n]}"
-                _say(f"{n}: {status[n]}")
-                _merge_status(out, {n: status[n]})
-                continue
-            try:
-                status[n] = _run_one(n, exp, cfg, out, quick, seed, options)
-            except KeyboardInterrupt:
-                _merge_status(out, {n: "failed: interrupted (continue with --resume --out "
-                                       f"{out})"})
-                raise
-            except _OutputFault as fault:
+    # figures in the background only where a pool does the runs (the driver is then idle)
+    lane = FigureLane() if options.backend != "serial" else None
+
+    def collect(wait: bool) -> None:
+        for name, st, fault in (lane.collect(wait) if lane is not None else []):
+            if fault is not None:
                 try:
-                    _merge_status(out, {n: f"failed: {fault}"})
+                    _merge_status(out, {name: f"failed: {fault}"})
                 except InvalidConfigError:
                     pass  # the disk is full: the one line below says it all
-                raise InvalidConfigError(f"{n}: {fault}") from fault.__cause__
-            _merge_status(out, {n: status[n]})
+                raise InvalidConfigError(f"{name}: {fault}")
+            status[name] = st
+            _merge_status(out, {name: st})
+
+    try:
+        with shared_executor(options):  # one pool / Dask cluster for all campaigns
+            check_out_dir(out)  # before any work: under a file, read-only, full
+            for n, exp, cfg in plan:
+                if exp is None:
+                    status[n] = f"skipped: {avail[n]}"
+                    _say(f"{n}: {status[n]}")
+                    _merge_status(out, {n: status[n]})
+                    continue
+                try:
+                    st = _run_one(n, exp, cfg, out, quick, seed, options, lane)
+                except KeyboardInterrupt:
+                    _merge_status(out, {n: "failed: interrupted (continue with --resume --out "
+                                           f"{out})"})
+                    raise
+                except _OutputFault as fault:
+                    try:
+                        _merge_status(out, {n: f"failed: {fault}"})
+                    except InvalidConfigError:
+                        pass  # the disk is full: the one line below says it all
+                    raise InvalidConfigError(f"{n}: {fault}") from fault.__cause__
+                if st is not None:
+                    status[n] = st
+                    _merge_status(out, {n: st})
+                collect(wait=False)
+            collect(wait=True)
+    except KeyboardInterrupt:
+        if lane is not None and lane.pending:
+            _merge_status(out, {n: "failed: interrupted while drawing the figures (continue "
+                                   f"with --resume --out {out})" for n in lane.pending})
+        raise
+    finally:
+        if lane is not None:
+            lane.close()
+    status = {n: status[n] for n, _, _ in plan if n in status}  # in the order asked
     if build:
         from hmas.report.build import build_report
 
@@ -385,29 +471,125 @@ def _save_traceback(path: Path) -> None:
         pass
 
 
-def _draw_figures(n: str, exp: Any, sub: Path) -> str | None:
+def _figures_outcome(n: str, sub: Path, indent: int) -> tuple[str, str | None]:
     """Draw the figures of ``n`` from its stored results (:func:`hmas.report.experiments.
-    draw_figures`, which rewrites ``results.json`` with their names); the error text if they
-    raised (traceback in ``figure_error.txt``; ``results.json`` is kept as ``run`` wrote it),
-    else None. Errors of the output folder stop ``hmas reproduce`` as for ``run``."""
+    draw_figures`, which rewrites ``results.json`` with their names). Returns ``("ok", None)``,
+    ``("error", text)`` when they raised (traceback in ``figure_error.txt``; ``results.json``
+    is kept as ``run`` wrote it) or ``("fault", text)`` on an error of the output folder
+    (full disk, read-only), which stops ``hmas reproduce`` as for ``run``. Never raises (it
+    also runs in the :class:`FigureLane` process)."""
     from hmas.report.experiments import draw_figures
 
     try:
-        draw_figures(n, sub, exp.results_indent)
+        draw_figures(n, sub, indent)
     except Exception as err:  # noqa: BLE001 - the results are stored; the others still run
         if _output_error(err):
-            raise _OutputFault(f"{describe_os_error(err)} (while drawing the figures; "
-                               "results.json is complete)") from err
+            return "fault", (f"{describe_os_error(err)} (while drawing the figures; "
+                             "results.json is complete)")
         msg = f"figures: {type(err).__name__}: {err} (results.json kept)"
         _save_traceback(sub / "figure_error.txt")
         _say(f"{n}: FAILED: {msg} (traceback in {sub / 'figure_error.txt'})")
-        return msg
-    (sub / "figure_error.txt").unlink(missing_ok=True)
-    return None
+        return "error", msg
+    try:
+        (sub / "figure_error.txt").unlink(missing_ok=True)
+    except OSError as err:
+        return "fault", f"{describe_os_error(err)} (while drawing the figures)"
+    return "ok", None
+
+
+def _figures_job(n: str, sub: str, indent: int) -> tuple[str, str | None, float, float]:
+    """The :class:`FigureLane` task: :func:`_figures_outcome` and its duration [s] and end
+    (``time.time()``, comparable across processes)."""
+    t0 = time.perf_counter()
+    kind, msg = _figures_outcome(n, Path(sub), indent)
+    return kind, msg, time.perf_counter() - t0, time.time()
+
+
+_Finish = Callable[[str | None, float, float | None, bool], str]
+"""``finish(figure_error, figures_s, end_epoch, background) -> status``: completes an
+experiment once its figures are drawn (meta.json, console line)."""
+
+
+class FigureLane:
+    """One background process drawing experiments' figures while ``hmas reproduce`` goes on
+    with the next experiment (issue 18: the pool's workers would otherwise wait for the
+    driver's drawing, several seconds per experiment).
+
+    Jobs complete in submission order (:meth:`collect`). A lane whose process cannot be
+    started or dies draws the remaining figures in this process instead (same files, same
+    outcome); the figures are always drawn from the stored ``results.json`` only.
+    """
+
+    def __init__(self) -> None:
+        self._ex: ProcessPoolExecutor | None = None
+        self._broken = False
+        self._jobs: list[tuple[str, Path, int, Future | None, _Finish]] = []
+
+    @property
+    def pending(self) -> list[str]:
+        """Names of the experiments whose figures are not collected yet, in order."""
+        return [j[0] for j in self._jobs]
+
+    def _executor(self) -> ProcessPoolExecutor | None:
+        if self._ex is None and not self._broken:
+            ctx = None
+            if "fork" in multiprocessing.get_all_start_methods():
+                ctx = multiprocessing.get_context("fork")  # what the pool's workers use here
+            try:
+                self._ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+            except (OSError, ValueError):
+                self._broken = True
+        return self._ex
+
+    def submit(self, n: str, sub: Path, indent: int, finish: _Finish) -> None:
+        """Queue the figures of ``n`` (folder ``sub``, JSON indent ``indent``)."""
+        ex, fut = self._executor(), None
+        if ex is not None:
+            try:
+                fut = ex.submit(_figures_job, n, str(sub), indent)
+            except Exception:  # noqa: BLE001 - a broken lane: drawn here at collection
+                self._broken, fut = True, None
+        self._jobs.append((n, sub, indent, fut, finish))
+
+    def collect(self, wait: bool) -> list[tuple[str, str, str | None]]:
+        """Complete the finished jobs in order (all of them with ``wait``): a list of
+        ``(name, status, fault)``; ``fault`` is the text of an output-folder error (the
+        caller stops ``hmas reproduce``), else None."""
+        done = []
+        while self._jobs:
+            n, sub, indent, fut, finish = self._jobs[0]
+            if fut is not None and not wait and not fut.done():
+                break
+            self._jobs.pop(0)
+            res = None
+            if fut is not None:
+                try:
+                    res = fut.result()
+                except Exception:  # noqa: BLE001 - the lane died: draw here instead
+                    self._broken = True
+            background = res is not None
+            if res is None:
+                t0 = time.perf_counter()
+                kind, msg = _figures_outcome(n, sub, indent)
+                res = (kind, msg, time.perf_counter() - t0, None)
+            kind, msg, secs, end = res
+            if kind == "fault":
+                done.append((n, "", msg))
+                break
+            done.append((n, finish(msg, secs, end, background), None))
+        return done
+
+    def close(self) -> None:
+        """Stop the lane's process (pending jobs are dropped)."""
+        if self._ex is not None:
+            self._ex.shutdown(wait=True, cancel_futures=True)
+            self._ex = None
 
 
 def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
-             options: CampaignOptions) -> str:
+             options: CampaignOptions, lane: FigureLane | None = None) -> str | None:
+    """Run experiment ``n``; its status, or None when its figures were queued on ``lane``
+    (the status then comes from :meth:`FigureLane.collect`)."""
     sub = out / n
     sub.mkdir(parents=True, exist_ok=True)
     cfg_file = sub / "config.json"
@@ -425,7 +607,7 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
     results_before = _signature(sub / "results.json")
     ctx = ExperimentContext(out=sub, config=cfg, seed=int(seed), quick=quick, campaign=options)
     started = datetime.now(timezone.utc)
-    t0 = time.perf_counter()
+    t0_epoch, t0 = time.time(), time.perf_counter()
     _say(f"running {n} ({exp.title}) ...")
     error = None
     kept: list[str] = []
@@ -457,18 +639,21 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
         error = (f"run() returned {type(results).__name__}, expected the results dict "
                  "(see hmas.scenarios.registry)")
 
-    def write_meta(**extra: Any) -> float:
-        wall = time.perf_counter() - t0
+    def write_meta(end: float | None = None, **extra: Any) -> float:
+        # end: time.time() of the end (figures drawn in the lane's process); None: now
+        wall = time.perf_counter() - t0 if end is None else end - t0_epoch
+        finished = datetime.now(timezone.utc) if end is None else \
+            datetime.fromtimestamp(end, timezone.utc)
         _write_json(sub / "meta.json", {
             "experiment": n, "title": exp.title, "chapter": exp.chapter, "seed": int(seed),
             "quick": quick, "config": cfg,
             "campaign_options": {"backend": options.backend, "workers": options.workers,
                                  "address": options.address, "resume": options.resume},
             "wall_time_s": wall, "started": started.isoformat(),
-            "finished": datetime.now(timezone.utc).isoformat(),
+            "finished": finished.isoformat(),
             "hmas_version": __version__, "python": platform.python_version(),
-            "versions": versions(), "campaigns": log, "failed_runs": failed_runs,
-            "total_runs": total_runs, "error": error, **extra})
+            "versions": versions(), **source_identity(), "campaigns": log,
+            "failed_runs": failed_runs, "total_runs": total_runs, "error": error, **extra})
         return wall
 
     if error is not None:  # the run did not produce results: keep the previous ones
@@ -482,14 +667,26 @@ def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
     write_meta()
     _drop_previous(sub)
     (sub / "error.txt").unlink(missing_ok=True)
-    figure_error = _draw_figures(n, exp, sub)
-    wall = write_meta(**({} if figure_error is None else {"figure_error": figure_error}))
-    if failed_runs:
-        _say(f"{n}: {failed_runs} of {total_runs} runs failed (errors stored in "
-             f"{sub}/*.db)")
-        return f"failed: {failed_runs} of {total_runs} runs failed"
-    if figure_error is not None:
-        return f"failed: {figure_error}"
-    _say(f"{n} done in {wall:.1f} s")
-    return "ok"
 
+    def finish(figure_error: str | None, figures_s: float, end: float | None,
+               background: bool) -> str:
+        wall = write_meta(end, figures_s=figures_s, figures_in_background=background,
+                          **({} if figure_error is None else {"figure_error": figure_error}))
+        if failed_runs:
+            _say(f"{n}: {failed_runs} of {total_runs} runs failed (errors stored in "
+                 f"{sub}/*.db)")
+            return f"failed: {failed_runs} of {total_runs} runs failed"
+        if figure_error is not None:
+            return f"failed: {figure_error}"
+        _say(f"{n} done in {wall:.1f} s" + (" (figures drawn in the background)"
+                                            if background else ""))
+        return "ok"
+
+    if lane is not None:
+        lane.submit(n, sub, exp.results_indent, finish)
+        return None
+    tf = time.perf_counter()
+    kind, msg = _figures_outcome(n, sub, exp.results_indent)
+    if kind == "fault":
+        raise _OutputFault(msg)
+    return finish(msg, time.perf_counter() - tf, None, False)
