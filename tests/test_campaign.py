@@ -294,6 +294,77 @@ def test_bad_store_paths_and_configs_raise_typed_errors(tmp_path):
         derive_seed(1, 1.5)
 
 
+def test_a_store_that_cannot_open_fails_typed_and_leaves_no_worker_process(tmp_path):
+    # a fresh process-pool campaign starts its workers and first chunks before it opens the
+    # store: a store that cannot be used still raises the typed error, and the pool is gone
+    import multiprocessing
+
+    junk = tmp_path / "junk.db"
+    junk.write_bytes(b"not a database " * 20)
+    with pytest.raises(InvalidConfigError, match="cannot use .* as a campaign store"):
+        run_campaign("c", toys.toy_metrics, {"mu": 1.0}, 6, 1, junk, POOL2)
+    with pytest.raises(InvalidConfigError, match="is a directory"):
+        run_campaign("c", toys.toy_metrics, {"mu": 1.0}, 6, 1, tmp_path, POOL2)
+    assert multiprocessing.active_children() == []
+    assert junk.read_bytes() == b"not a database " * 20  # nothing was written into it
+
+
+def _child_rediscoveries(queue) -> None:
+    import numpy
+
+    from hmas.campaign import blas
+
+    calls: list[int] = []
+    found = blas._openblas_pools
+    blas._openblas_pools = lambda: calls.append(1) or found()
+    threads = len(os.listdir("/proc/self/task"))
+    blas.limit_blas_threads(1)
+    counts = [int(get()) for _, _, get in found()]
+    a = numpy.arange(9.0).reshape(3, 3)
+    queue.put((len(calls), threads, len(os.listdir("/proc/self/task")), counts,
+               (a @ a).tolist()))
+
+
+def test_blas_pools_are_found_once_in_the_driver_and_reused_by_forked_workers(monkeypatch):
+    """Issue 18: the driver finds the BLAS pools before it forks (prepare_blas_pinning), a
+    forked worker pins them without looking again; a library loaded later is looked for."""
+    import ctypes
+    import multiprocessing
+    import sysconfig
+    from pathlib import Path
+
+    import numpy  # noqa: F401 - the OpenBLAS libraries are mapped
+
+    from hmas.campaign import blas
+
+    blas.prepare_blas_pinning()
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_child_rediscoveries, args=(queue,))
+    child.start()
+    calls, threads_before, threads_after, counts, product = queue.get(timeout=60)
+    assert calls == 0  # the worker used what the driver found
+    # and it started no thread: OpenBLAS's setter restarts the pool a fork took down (one
+    # spinning thread per library and extra core) before it stores the count
+    assert threads_after == threads_before and counts and set(counts) == {1}
+    a = np.arange(9.0).reshape(3, 3)
+    assert product == (a @ a).tolist()
+    child.join(60)
+    assert child.exitcode == 0
+
+    controller, pools = blas._found_pools()
+    calls: list[int] = []
+    monkeypatch.setattr(blas, "_openblas_pools", lambda: calls.append(1) or pools)
+    assert blas._found_pools()[0] is controller and calls == []  # cached
+    mapped = Path("/proc/self/maps").read_text()
+    spare = [p for p in sorted(Path(sysconfig.get_config_var("DESTSHARED")).glob("*.so"))
+             if str(p) not in mapped]
+    if not spare:
+        pytest.skip("no unloaded extension library to load")
+    ctypes.CDLL(str(spare[0]))  # a new shared object: the cache no longer applies
+    assert blas._found_pools()[0] is not controller and calls == [1]
+
+
 def test_local_worker_count_is_bounded_and_retry_needs_resume():
     # workers=99999 used to start forking a process pool of that size on this machine
     from hmas.campaign import max_local_workers

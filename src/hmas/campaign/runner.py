@@ -18,7 +18,12 @@ How a campaign executes
 * On the process and Dask backends the driver pickles ``(fn, config)`` once per campaign;
   each worker process unpickles it once (cached by its hash) and, on its first task, runs
   BLAS on one thread (:func:`hmas.campaign.blas.limit_blas_threads`: two workers on two cores
-  with a BLAS pool each oversubscribe the cores).
+  with a BLAS pool each oversubscribe the cores). The driver finds the BLAS pools before it
+  forks a local pool (:func:`hmas.campaign.blas.prepare_blas_pinning`), so a forked worker
+  only calls their setters (finding them took each worker 10-100 ms of the campaign's wall).
+* A fresh (not resumed) campaign on a local pool it creates starts the pool and submits its
+  first chunks *before* it opens and clears the store, so the pool start-up and SQLite's
+  fsyncs overlap the first runs; no result is written before the store is open and cleared.
 * Memory is bounded: at most ``2 x workers`` chunks are in flight, the run indices are
   produced lazily, and each finished run is written to the store in its own transaction as
   soon as its chunk arrives; the driver holds nothing else per run until the final read-back.
@@ -50,6 +55,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import multiprocessing
 import os
 import pickle
 import socket
@@ -401,6 +407,12 @@ def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None
     if options.backend == "serial":
         return _SerialExecutor(), lambda: None
     if options.backend == "process":
+        if multiprocessing.get_start_method() == "fork":
+            # the workers inherit the BLAS pools found here: each pins them in microseconds
+            # on its first task instead of 10-100 ms of discovery inside the campaign
+            from hmas.campaign.blas import prepare_blas_pinning
+
+            prepare_blas_pinning()
         ex = ProcessPoolExecutor(max_workers=options.workers or default_workers())
         return ex, lambda: ex.shutdown(wait=True, cancel_futures=True)
     try:
@@ -511,6 +523,16 @@ _PAYLOADS_MAX = 4
 _BLAS_PINNED = False
 
 
+def _pin_blas_once(driver_pid: int) -> None:
+    """In a worker process (not the driver ``driver_pid``), pin BLAS to one thread, once."""
+    global _BLAS_PINNED
+    if not _BLAS_PINNED and os.getpid() != driver_pid:
+        from hmas.campaign.blas import limit_blas_threads
+
+        limit_blas_threads(1)
+        _BLAS_PINNED = True
+
+
 def _run_chunk_payload(token: str, payload: bytes, items: tuple[tuple[int, int], ...],
                        driver_pid: int) -> list[tuple]:
     """Executor task of the process and Dask backends: :func:`_run_chunk` on the ``(fn,
@@ -518,12 +540,7 @@ def _run_chunk_payload(token: str, payload: bytes, items: tuple[tuple[int, int],
     (cached under ``token``, the payload's hash); on its first task in a process other than
     the driver's, BLAS is pinned to one thread (:func:`hmas.campaign.blas.limit_blas_threads`).
     """
-    global _BLAS_PINNED
-    if not _BLAS_PINNED and os.getpid() != driver_pid:
-        from hmas.campaign.blas import limit_blas_threads
-
-        limit_blas_threads(1)
-        _BLAS_PINNED = True
+    _pin_blas_once(driver_pid)
     got = _PAYLOADS.get(token)
     if got is None:
         got = pickle.loads(payload)
@@ -666,28 +683,54 @@ def run_campaign(
         raise InvalidConfigError(f"the run function must be callable, got {type(fn).__name__}")
     if executor is None:
         _check_picklable(fn, config, options.backend)
+    chash = config_hash({"config": config, "seed": int(seed), "stream": int(stream),
+                         "fn": _fn_name(fn)})
     own = not isinstance(store, ResultStore)
-    st = ResultStore(store) if own else store
-    try:
-        chash = config_hash({"config": config, "seed": int(seed), "stream": int(stream),
-                             "fn": _fn_name(fn)})
+    opened: list[ResultStore] = []
+
+    def open_store() -> ResultStore:
+        """Open the store, record the campaign, and clear it unless resuming."""
+        st = ResultStore(store) if own else store
+        opened.append(st)
         st.register_campaign(name, chash, config, seed, runs)
         if not options.resume:
             st.clear(name, chash)
-        done = st.done_indices(name, chash, ok_only=options.retry_failed)
-        n_todo = sum(1 for i in range(runs) if i not in done)
-        t0 = time.perf_counter()
-        prog = Progress(name, runs, already=runs - n_todo, enabled=options.progress,
-                        interval=options.progress_interval)
-        if n_todo:
-            _drive(st, name, chash, fn, config, runs, seed, stream, done, n_todo, options,
-                   executor, prog)
+        return st
+
+    # a fresh local-pool campaign computes every run: the pool forks its workers and gets its
+    # first chunks before the driver opens and clears the store (SQLite's fsyncs, 10-100 ms),
+    # so both overlap; results are written only once the store is open and cleared
+    early = executor is None and options.backend == "process" and not options.resume
+    source = None
+    try:
+        if early and runs:
+            t0 = time.perf_counter()
+            prog = Progress(name, runs, already=0, enabled=options.progress,
+                            interval=options.progress_interval)
+            source = _ExecutorSource(options, None)
+            _drive(open_store, name, chash, fn, config, runs, seed, stream, set(), runs,
+                   options, source, prog)
+            st, n_todo = opened[0], runs
+        else:
+            st = open_store()
+            done = st.done_indices(name, chash, ok_only=options.retry_failed)
+            n_todo = sum(1 for i in range(runs) if i not in done)
+            t0 = time.perf_counter()
+            prog = Progress(name, runs, already=runs - n_todo, enabled=options.progress,
+                            interval=options.progress_interval)
+            if n_todo:
+                source = _ExecutorSource(options, executor)
+                _drive(lambda: st, name, chash, fn, config, runs, seed, stream, done, n_todo,
+                       options, source, prog)
         wall = time.perf_counter() - t0
         prog.close(wall)
         res = _read_back(st, name, chash, runs, seed, stream, wall, n_todo)
     finally:
+        if source is not None:
+            source.close()
         if own:
-            st.close()
+            for st_ in opened:
+                st_.close()
     summary = dict(res.to_dict(), backend=options.backend if executor is None else
                    type(executor).__name__, fn=_fn_name(fn))
     for log in _LOGS:
@@ -754,15 +797,22 @@ class _ExecutorSource:
         return self.ex
 
     def close(self) -> None:
-        self._close()
+        """Shut down the executor if this source created it (idempotent)."""
+        close, self._close = self._close, lambda: None
+        close()
 
 
-def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs: int,
-           seed: int, stream: int, done: set[int], n_todo: int, options: CampaignOptions,
-           executor: Executor | None, prog: Progress) -> None:
-    """Submit the missing runs chunk by chunk and store each result as it arrives."""
-    source = _ExecutorSource(options, executor)
+def _drive(open_store: Callable[[], ResultStore], name: str, chash: str, fn: RunFn,
+           config: dict, runs: int, seed: int, stream: int, done: set[int], n_todo: int,
+           options: CampaignOptions, source: _ExecutorSource, prog: Progress) -> None:
+    """Submit the missing runs chunk by chunk and store each result as it arrives; the
+    executor of ``source`` is closed at the end (if ``source`` created it).
+
+    ``open_store`` is called once, after the first chunks are submitted and before the first
+    result is written: the driver opens the store while the workers compute.
+    """
     ex = source.ex
+    st: ResultStore | None = None
     todo = (i for i in range(runs) if i not in done)
     remaining = n_todo
     retry: deque[int] = deque()     # runs to resubmit one by one
@@ -800,6 +850,8 @@ def _drive(st: ResultStore, name: str, chash: str, fn: RunFn, config: dict, runs
                     retry.extend(idx)
                     broken = err
                     break
+            if st is None:
+                st = open_store()
             if not pending and broken is None:
                 break
             if broken is not None:  # the pool is dead: every pending future completes at once
