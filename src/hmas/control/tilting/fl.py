@@ -41,7 +41,8 @@ from hmas.models.tilting._sym import cross_sx, quat_to_rot_sx, require_casadi
 from hmas.models.tilting.params import TiltingParams
 from hmas.models.tilting.simplified import wrench_sx
 
-__all__ = ["FlGains", "fl_potential_gradient", "fl_model_function", "FeedbackLinearization"]
+__all__ = ["FlGains", "fl_potential_gradient", "fl_model_function", "FeedbackLinearization",
+           "BatchFeedbackLinearization"]
 
 
 @dataclass(frozen=True)
@@ -200,22 +201,163 @@ class FeedbackLinearization:
 
     def _finish(self, A: np.ndarray, b: np.ndarray, nu: np.ndarray) -> tuple:
         """(4.37) from ``A``, ``b``, ``ν``: the input, the ``ū`` integrator, ``w_r``."""
-        try:
-            Ap = _pinv(A)
-            ud = Ap @ (nu - b)
-            z = np.zeros(8)
-            z[0:4] = -self.gains.potential_gain * fl_potential_gradient(
-                self.u_c, self.u_min, self.u_rest, self.u_max, self.gains.k_h1,
-                self.gains.k_h2)
-            ud = ud + (self._eye - Ap @ A) @ z
-            if not np.isfinite(ud).all():
-                raise FloatingPointError("non-finite FL input")
-        except (np.linalg.LinAlgError, FloatingPointError):
+        ud = self._input(A, b, nu, self.u_c)
+        if ud is None:
             self.fallbacks += 1
             ud = np.zeros(8)
         self.u_c = (self.u_c + self.dt * ud[0:4]).clip(self._u_lo, self.u_max)
         w_r = self.sigma * np.sqrt(self.u_c)
         return ud[4:8].copy(), w_r
+
+    def _input(self, A: np.ndarray, b: np.ndarray, nu: np.ndarray,
+               u_c: np.ndarray) -> np.ndarray | None:
+        """``[ū̇; α̇]`` (8,) of (4.37) at ``ū_c`` (4,), or None when the pseudo-inverse
+        fails or the input is not finite (the caller's fallback)."""
+        try:
+            Ap = _pinv(A)
+            ud = Ap @ (nu - b)
+            z = np.zeros(8)
+            z[0:4] = -self.gains.potential_gain * fl_potential_gradient(
+                u_c, self.u_min, self.u_rest, self.u_max, self.gains.k_h1,
+                self.gains.k_h2)
+            ud = ud + (self._eye - Ap @ A) @ z
+            if not np.isfinite(ud).all():
+                raise FloatingPointError("non-finite FL input")
+        except (np.linalg.LinAlgError, FloatingPointError):
+            return None
+        return ud
+
+
+class BatchFeedbackLinearization:
+    """``n`` :class:`FeedbackLinearization` controllers of the same parameters, gains and
+    period stepped in one call (batched worlds of :mod:`hmas.sim.systems.tilting`).
+
+    World ``b`` gets the bits of a one-world controller fed the same states and references:
+    the front (model, ``ν``, attitude error) is the same compiled function called once per
+    row (:func:`hmas.control.nmpc.native.native_batch_function`), the pseudo-inverse and the
+    products are numpy's stacked SVD and matmul, which run LAPACK ``gesdd`` and the BLAS
+    products once per world as the one-world calls do, and the rest is elementwise. Without
+    a C compiler the worlds are stepped one by one through :class:`FeedbackLinearization`.
+
+    Parameters
+    ----------
+    params : TiltingParams
+        Nominal model parameters and actuator limits (all worlds).
+    n : int
+        Number of worlds.
+    gains : FlGains, optional
+    dt : float
+        Controller period [s].
+
+    Attributes
+    ----------
+    u_c : ndarray, shape (n, 4)
+        Integrated squared spin-rate commands [rad²/s²].
+    fallbacks : ndarray of int, shape (n,)
+        Steps per world where the zero input replaced a failed one.
+    """
+
+    def __init__(self, params: TiltingParams, n: int, gains: FlGains | None = None,
+                 dt: float = 0.01) -> None:
+        self.n = int(n)
+        self._one = FeedbackLinearization(params, gains, dt)
+        one = self._one
+        self.params, self.gains, self.dt = params, one.gains, one.dt
+        self._front = _native_front_batch(params, tuple(one.gains.K_p), tuple(one.gains.K_o),
+                                          self.n)
+        self._worlds = ([FeedbackLinearization(params, gains, dt) for _ in range(self.n)]
+                        if self._front is None else None)
+        self._out = np.zeros((self.n, 60))
+        self._all = np.arange(self.n, dtype=np.int64)
+        self.u_c = np.full((self.n, 4), one.u_rest)
+        self.fallbacks = np.zeros(self.n, dtype=np.int64)
+
+    def reset(self, x: np.ndarray) -> None:
+        """Start every world from its state ``x`` (n, >= 25)."""
+        x = np.asarray(x, dtype=float)
+        self.u_c = np.clip(x[:, 21:25] ** 2, self.params.w_min**2, self._one.u_max)
+        self.fallbacks = np.zeros(self.n, dtype=np.int64)
+        if self._worlds is not None:
+            for b, c in enumerate(self._worlds):
+                c.reset(x[b])
+
+    def control(self, x: np.ndarray, ref: np.ndarray, rows: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """One step of the worlds ``rows`` (all by default).
+
+        Parameters
+        ----------
+        x : ndarray, shape (n, >= 25)
+            States (rows contiguous; the first 25 entries are read).
+        ref : ndarray, shape (n, 4, 3)
+            Position reference and its first three derivatives per world.
+        rows : ndarray of int, optional
+            Worlds to step; the others keep their ``u_c`` and get zero outputs.
+
+        Returns
+        -------
+        (ndarray (n, 4), ndarray (n, 4))
+            ``α̇_r`` and ``w_r`` of every world.
+        """
+        rows = self._all if rows is None else np.asarray(rows, dtype=np.int64)
+        ad = np.zeros((self.n, 4))
+        wr = np.zeros((self.n, 4))
+        if self._worlds is not None:
+            for b in rows:
+                c = self._worlds[b]
+                ad[b], wr[b] = c.control(x[b], ref[b])
+                self.u_c[b], self.fallbacks[b] = c.u_c, c.fallbacks
+            return ad, wr
+        ref = np.ascontiguousarray(ref, dtype=float).reshape(self.n, 12)
+        every = rows.size == self.n
+        self._front(None if every else rows, [x[:, :25], self.u_c, ref, _IDENTITY, _ZERO3],
+                    [self._out])
+        out = self._out if every else self._out[rows]
+        u_c = self.u_c if every else self.u_c[rows]
+        k = rows.size
+        A = np.ascontiguousarray(out[:, 0:48].reshape(k, 8, 6).transpose(0, 2, 1))
+        ud = self._inputs(rows, A, out[:, 48:54], out[:, 54:60], u_c)
+        one = self._one
+        u_c = (u_c + self.dt * ud[:, 0:4]).clip(one._u_lo, one.u_max)
+        w = one.sigma * np.sqrt(u_c)
+        if every:
+            self.u_c = u_c
+            return ud[:, 4:8].copy(), w
+        self.u_c[rows] = u_c
+        ad[rows] = ud[:, 4:8]
+        wr[rows] = w
+        return ad, wr
+
+    def _inputs(self, rows: np.ndarray, A: np.ndarray, b: np.ndarray, nu: np.ndarray,
+                u_c: np.ndarray) -> np.ndarray:
+        """``[ū̇; α̇]`` (k, 8) of the k worlds ``rows``: A (k, 6, 8), b and ν (k, 6),
+        ``ū_c`` (k, 4); a failed world's row is zero and its fallback counted."""
+        one, g = self._one, self.gains
+        try:
+            Ap = _pinv_stack(A)
+        except np.linalg.LinAlgError:  # one world's SVD failed: each world on its own
+            return self._inputs_one_by_one(rows, A, b, nu, u_c)
+        ud = np.matmul(Ap, (nu - b)[:, :, None])[:, :, 0]
+        z = np.zeros(ud.shape)
+        z[:, 0:4] = -g.potential_gain * fl_potential_gradient(
+            u_c, one.u_min, one.u_rest, one.u_max, g.k_h1, g.k_h2)
+        ud = ud + np.matmul(one._eye - np.matmul(Ap, A), z[:, :, None])[:, :, 0]
+        bad = ~np.isfinite(ud).all(axis=1)
+        if bad.any():
+            ud[bad] = 0.0
+            self.fallbacks[rows[bad]] += 1
+        return ud
+
+    def _inputs_one_by_one(self, rows, A, b, nu, u_c) -> np.ndarray:
+        """:meth:`_inputs` world by world (the one-world arithmetic)."""
+        ud = np.zeros((A.shape[0], 8))
+        for j in range(A.shape[0]):
+            got = self._one._input(A[j], b[j], nu[j], u_c[j])
+            if got is None:
+                self.fallbacks[rows[j]] += 1
+            else:
+                ud[j] = got
+        return ud
 
 
 def _conj_times(q: list, r) -> tuple:
@@ -235,6 +377,16 @@ def _pinv(A: np.ndarray) -> np.ndarray:
     return np.matmul(vt.T, np.multiply(s[:, None], u.T))
 
 
+def _pinv_stack(A: np.ndarray) -> np.ndarray:
+    """:func:`_pinv` of a stack ``A`` (k, 6, 8): the same SVD, cutoff and products per
+    matrix (numpy's stacked ``svd`` and ``matmul`` call LAPACK and BLAS once per matrix)."""
+    u, s, vt = np.linalg.svd(A, full_matrices=False)
+    large = s > 1e-15 * s.max(axis=-1, keepdims=True)
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(vt.transpose(0, 2, 1), np.multiply(s[:, :, None], u.transpose(0, 2, 1)))
+
+
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 _ZERO3 = np.zeros(3)
 
@@ -246,6 +398,15 @@ def _native_front(params: TiltingParams, K_p: tuple, K_o: tuple):
     from hmas.control.nmpc.native import native_function
 
     return native_function(_front_function(params, K_p, K_o), default_cache_dir())
+
+
+def _native_front_batch(params: TiltingParams, K_p: tuple, K_o: tuple, n: int):
+    """:func:`_front_function` compiled, for ``n`` worlds in one call, or None."""
+    from hmas.control.nmpc.casadi_backend import default_cache_dir
+    from hmas.control.nmpc.native import native_batch_function
+
+    return native_batch_function([_front_function(params, K_p, K_o)] * n,
+                                 default_cache_dir())
 
 
 @lru_cache(maxsize=32)

@@ -12,7 +12,7 @@ import numpy as np
 
 from hmas.models.tilting.params import TiltingParams
 
-__all__ = ["actuator_limits", "attitude_error_angle"]
+__all__ = ["actuator_limits", "attitude_error_angle", "ActuatorLimitsBatch"]
 
 
 def attitude_error_angle(q: np.ndarray, q_r: np.ndarray | None = None) -> np.ndarray:
@@ -69,3 +69,45 @@ def actuator_limits(alpha_dot_r, w_r, x, params: TiltingParams):
     sig = np.asarray(params.sigma, dtype=float)
     w = sig * np.abs(np.asarray(w_r, float)).clip(params.w_min, params.w_max)
     return ad, w
+
+
+class ActuatorLimitsBatch:
+    """:func:`actuator_limits` for ``B`` worlds in one call, each with its own parameters.
+
+    Parameters
+    ----------
+    params : sequence of TiltingParams
+        Limits of each world.
+
+    The limits are per-world columns (B, 1) (one scalar where every world has the same), and
+    every operation is the one-world rule elementwise, so each row equals the one-world
+    result bit for bit.
+    """
+
+    def __init__(self, params) -> None:
+        params = list(params)
+        self.B = len(params)
+
+        def col(values):
+            v = np.asarray(values, dtype=float).reshape(self.B, -1)
+            return float(v[0, 0]) if v.shape[1] == 1 and np.all(v == v[0]) else v
+
+        self._adm = col([p.alpha_dot_max for p in params])
+        self._am = col([p.alpha_max for p in params])
+        self._wmin = col([p.w_min for p in params])
+        self._wmax = col([p.w_max for p in params])
+        sig = np.asarray([np.asarray(p.sigma, dtype=float) for p in params])
+        self._sig = sig[0] if np.all(sig == sig[0]) else sig
+
+    def __call__(self, alpha_dot_r: np.ndarray, w_r: np.ndarray, x: np.ndarray):
+        """Limited ``(α̇_r (B, 4), w_r (B, 4))`` from the references (B, 4) and the states
+        ``x`` (B, >= 17) (tilt angles ``x[:, 13:17]``)."""
+        adm, am = self._adm, self._am
+        ad = np.asarray(alpha_dot_r, float).clip(-adm, adm)
+        al = x[:, 13:17]
+        hi, lo = al >= am, al <= -am
+        if hi.any() or lo.any():
+            ad = np.where(hi & (ad > 0), 0.0, ad)
+            ad = np.where(lo & (ad < 0), 0.0, ad)
+        w = self._sig * np.abs(np.asarray(w_r, float)).clip(self._wmin, self._wmax)
+        return ad, w

@@ -70,6 +70,9 @@ class TiltingConfig:
     trace_period_s: float = setting(0.02, minimum=0.0, exclusive_minimum=True,
                                     doc="period of the stored traces [s]")
     allocation: bool = setting(True, doc="run the §4.2.1 allocation comparison")
+    fl_batch: int = setting(16, minimum=1, doc="FL cells simulated together as batched worlds "
+                                               "in one campaign run (1: one run per cell; "
+                                               "the results are the same)")
 
     def check(self) -> None:
         """Cross-key constraint: the error window lies inside the run."""

@@ -6,11 +6,15 @@ has no noise: the seed is recorded, not used.
 
 Scheduling (issue 18): the cells are independent and of very different lengths (an FL run
 steps the plant and the controller every millisecond, an NMPC run every 10 ms with a solve
-whose cost grows with N), so the campaign takes them longest first (:func:`campaign_order`,
-an estimate from the step counts) and the workers, which take the next task when free, end
-together. The §4.2.1 allocation comparison (an SLSQP study of tens of seconds) is run 0 of
-the same campaign, so it runs on a worker beside the cells instead of after them in the
-driver. The per-cell results do not depend on the order.
+whose cost grows with N). The FL cells run as batched worlds: ``fl_batch`` of them at a time
+in one engine run (:func:`hmas.sim.systems.tilting.simulate_many`, each world bit for bit
+its one-world run), one campaign run per batch; each NMPC cell is one campaign run. The
+campaign takes its runs longest first (:func:`tasks`, an estimate from the step counts) and
+the workers, which take the next task when free, end together. The §4.2.1 allocation
+comparison is run 0 of the same campaign, so it runs on a worker beside the cells instead of
+after them in the driver. The per-cell results depend neither on the order nor on the
+batching (tested), except the wall times: a batched cell's ``wall_time_s`` is its share of
+the batch's wall time.
 """
 
 from __future__ import annotations
@@ -22,11 +26,13 @@ from hmas.campaign.store import write_atomic
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.tilting.config import TiltingConfig
 
-__all__ = ["cells", "campaign_order", "run_one", "run_cell", "aggregate", "compute"]
+__all__ = ["cells", "campaign_order", "tasks", "run_one", "run_many", "run_cell", "aggregate",
+           "compute"]
 
-CAMPAIGN = "tilting/by-cost"
-"""Campaign name in ``campaign.db`` (run 0 the allocation study when enabled, then the cells
-in :func:`campaign_order`; a store of the earlier one-cell-per-index layout is not reused)."""
+CAMPAIGN = "tilting/batched"
+"""Campaign name in ``campaign.db`` (run ``j`` is ``tasks(cfg)[j]``: the allocation study,
+then batches of FL cells and single NMPC cells by cost; stores of the earlier layouts,
+one cell per run, are not reused)."""
 
 KEEP = ("e_p_cm", "e_theta_mrad", "e_p_max_cm", "diverged", "diverged_reason", "diverged_at_s",
         "solve_ms_median", "solve_ms_p99", "solve_ms_max", "fallbacks", "nmpc_steps", "N",
@@ -58,12 +64,11 @@ def cells(cfg: TiltingConfig) -> list[dict]:
     return out
 
 
-def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
-    """The pure per-run function: simulate one cell; returns its metrics and a trace
-    decimated to ``trace_period_s`` (deterministic; ``seed`` is only recorded)."""
+def _sim_args(cfg: TiltingConfig, cell: dict) -> tuple:
+    """The :func:`hmas.sim.systems.tilting.simulate` arguments of a cell."""
     from hmas.control.tilting.trajectory import trajectory
     from hmas.models.tilting.params import get_params, with_mismatch
-    from hmas.sim.systems.tilting import SimConfig, simulate, trace
+    from hmas.sim.systems.tilting import SimConfig
 
     nominal = get_params(cfg.params)
     par, pct = cell["mismatch"] or (None, 0)
@@ -73,9 +78,35 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
                    variant=cell["variant"], fl_period=cfg.fl_period_s,
                    rotor_feedback=cfg.rotor_feedback, codegen=cfg.codegen,
                    **_weights(cfg, cell["column"]))
-    res = simulate(trajectory(int(cell["traj"])), nominal, plant, sc)
+    return trajectory(int(cell["traj"])), nominal, plant, sc
+
+
+def _cell_metrics(cfg: TiltingConfig, cell: dict, seed: int, res, log_period: float) -> dict:
+    """A cell's stored metrics: the run's, the cell, the seed and its trace."""
+    from hmas.sim.systems.tilting import trace
+
     return {**res.metrics, "cell": cell, "seed": int(seed),
-            "trace": trace(res, cfg.trace_period_s, sc.Ts)}
+            "trace": trace(res, cfg.trace_period_s, log_period)}
+
+
+def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
+    """The pure per-run function: simulate one cell; returns its metrics and a trace
+    decimated to ``trace_period_s`` (deterministic; ``seed`` is only recorded)."""
+    from hmas.sim.systems.tilting import simulate
+
+    args = _sim_args(cfg, cell)
+    return _cell_metrics(cfg, cell, seed, simulate(*args), args[3].Ts)
+
+
+def run_many(cfg: TiltingConfig, cl: list[dict], seed: int) -> list[dict]:
+    """:func:`run_one` of each cell of ``cl``, the FL cells as batched worlds
+    (:func:`hmas.sim.systems.tilting.simulate_many`; the same metrics and traces, the wall
+    time shared)."""
+    from hmas.sim.systems.tilting import simulate_many
+
+    args = [_sim_args(cfg, c) for c in cl]
+    results = simulate_many(args)
+    return [_cell_metrics(cfg, c, seed, r, a[3].Ts) for c, a, r in zip(cl, args, results)]
 
 
 def _weights(cfg: TiltingConfig, column: str) -> dict:
@@ -95,23 +126,54 @@ def _cost(cfg: TiltingConfig, cell: dict) -> float:
     return cfg.duration_s / 0.01 * (4.0 + int(cell["N"]) / 3.0)
 
 
+def _batch_cost(cfg: TiltingConfig, k: int) -> float:
+    """Estimated run time of a batch of ``k`` FL cells, in FL steps (per tick about one
+    one-world step of fixed cost plus a quarter of one per world, measured at k = 14)."""
+    return cfg.duration_s / cfg.fl_period_s * (1.0 + 0.25 * k) if k > 1 else _cost(
+        cfg, {"controller": "FL"})
+
+
 def campaign_order(cfg: TiltingConfig) -> list[int]:
-    """Indices into :func:`cells` in the order the campaign runs them: estimated cost
-    descending (ties in :func:`cells` order)."""
+    """Indices into :func:`cells` by estimated one-world cost, descending (ties in
+    :func:`cells` order)."""
     cl = cells(cfg)
     return sorted(range(len(cl)), key=lambda i: -_cost(cfg, cl[i]))
 
 
+def tasks(cfg: TiltingConfig) -> list[tuple[str, tuple[int, ...]]]:
+    """The campaign's runs in order: ``("allocation", ())`` first when ``allocation`` is on,
+    then ``("cells", indices into cells(cfg))``, estimated cost descending. The FL cells
+    are split into the fewest batches of at most ``fl_batch`` cells, of sizes differing by
+    at most one (in :func:`cells` order); every NMPC cell is a task of its own."""
+    cl = cells(cfg)
+    fl = [i for i, c in enumerate(cl) if c["controller"] == "FL"]
+    groups = [(i,) for i, c in enumerate(cl) if c["controller"] != "FL"]
+    if fl:
+        n = -(-len(fl) // cfg.fl_batch)
+        size, extra = divmod(len(fl), n)
+        start = 0
+        for j in range(n):
+            end = start + size + (1 if j < extra else 0)
+            groups.append(tuple(fl[start:end]))
+            start = end
+
+    def cost(g: tuple) -> float:
+        return _batch_cost(cfg, len(g)) if len(g) > 1 else _cost(cfg, cl[g[0]])
+
+    groups.sort(key=lambda g: (-cost(g), g[0]))
+    return ([("allocation", ())] if cfg.allocation else []) + [("cells", g) for g in groups]
+
+
 def run_cell(config: dict, run_index: int, seed: int) -> dict:
-    """Campaign run function: with ``allocation`` on, run 0 is the allocation comparison
-    (``{"allocation": ...}``); the other runs are :func:`run_one` on the cells in
-    :func:`campaign_order`."""
+    """Campaign run function: run ``run_index`` of :func:`tasks`; the allocation
+    comparison returns ``{"allocation": ...}``, a group of cells ``{"cells": [metrics of
+    each cell, as run_one's]}`` (:func:`run_many`)."""
     cfg = from_mapping(TiltingConfig, config, "tilting")
-    if cfg.allocation:
-        if run_index == 0:
-            return {"allocation": _allocation(cfg)}
-        run_index -= 1
-    return run_one(cfg, cells(cfg)[campaign_order(cfg)[run_index]], seed)
+    kind, idx = tasks(cfg)[run_index]
+    if kind == "allocation":
+        return {"allocation": _allocation(cfg)}
+    cl = cells(cfg)
+    return {"cells": run_many(cfg, [cl[i] for i in idx], seed)}
 
 
 def _allocation(cfg: TiltingConfig) -> dict:
@@ -156,23 +218,27 @@ def aggregate(cfg: TiltingConfig, cl: list[dict], metrics: list, seed: int) -> t
 
 
 def compute(cfg: TiltingConfig, ctx) -> dict:
-    """Every cell through one campaign and the allocation study; writes ``traces.json``;
-    returns the results (:func:`aggregate`)."""
+    """Every cell and the allocation study through one campaign (:func:`tasks`); writes
+    ``traces.json``; returns the results (:func:`aggregate`)."""
     cl = cells(cfg)
-    order = campaign_order(cfg)
-    first = 1 if cfg.allocation else 0
-    res = run_campaign(CAMPAIGN, run_cell, to_dict(cfg), runs=len(cl) + first, seed=ctx.seed,
+    tl = tasks(cfg)
+    res = run_campaign(CAMPAIGN, run_cell, to_dict(cfg), runs=len(tl), seed=ctx.seed,
                        store=ctx.out / "campaign.db", options=ctx.campaign)
     metrics: list = [None] * len(cl)
-    for j, i in enumerate(order):
-        metrics[i] = res.metrics[j + first]
+    alloc = None
+    for (kind, idx), m in zip(tl, res.metrics):
+        if kind == "allocation":
+            alloc = m
+        elif m is not None:
+            for i, mi in zip(idx, m["cells"]):
+                metrics[i] = mi
     results, traces = aggregate(cfg, cl, metrics, ctx.seed)
     results["quick"] = bool(ctx.quick)
-    # errors by cell index (as in cells()), the allocation run's as "allocation"
-    names = (["allocation"] if first else []) + [str(i) for i in order]
+    # errors by task: "allocation", or the cell indices (as in cells()) of the failed run
+    names = ["allocation" if kind == "allocation" else ",".join(map(str, idx))
+             for kind, idx in tl]
     results["errors"] = {names[int(k)]: str(v)[-500:] for k, v in (res.errors or {}).items()}
     if cfg.allocation:
-        alloc = res.metrics[0]
         results["allocation"] = alloc["allocation"] if alloc else _allocation(cfg)
     write_atomic(ctx.out / "traces.json", json.dumps(traces))  # never a half-written file
     return results

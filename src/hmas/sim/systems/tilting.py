@@ -39,22 +39,22 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from hmas.control.tilting.fl import FeedbackLinearization
-from hmas.control.tilting.limits import actuator_limits, attitude_error_angle
+from hmas.control.tilting.fl import BatchFeedbackLinearization, FeedbackLinearization
+from hmas.control.tilting.limits import ActuatorLimitsBatch, actuator_limits, attitude_error_angle
 from hmas.control.tilting.nmpc import TiltingNmpc, nmpc_references
 from hmas.control.tilting.plant import initial_pid_state, plant_interval
 from hmas.control.tilting.trajectory import InfinityTrajectory, trajectory
 from hmas.errors import InvalidConfigError, InvalidInputError
 from hmas.models.tilting.params import WEIGHT_SETS, TiltingParams, get_params
-from hmas.sim.engine import Event, Probe, Simulation, ticks_per_period
+from hmas.sim.engine import BatchSimulation, Event, Probe, Simulation, ticks_per_period
 
 __all__ = ["SimConfig", "SimResult", "TiltingPlantStep", "TrajectoryReference", "FullState",
            "NmpcCommand", "FlCommand", "ActuatorLimiter", "build_loop", "simulate", "fly",
-           "trace"]
+           "trace", "TiltingPlantBatch", "build_fl_batch", "simulate_many"]
 
 CONTROLLERS = ("NMPC", "FL")
 
@@ -302,7 +302,8 @@ class ActuatorLimiter:
         return np.concatenate([np.asarray(ad, float).reshape(4), np.asarray(wr, float).reshape(4)])
 
 
-def _divergence(ref: TrajectoryReference, cfg: SimConfig) -> Event:
+def _divergence_check(ref: TrajectoryReference, cfg: SimConfig):
+    """``check(t, xs, signals) -> reason or None`` of the ``"diverged"`` event (one world)."""
     # attitude: |q_w| / |q| above cos(limit / 2) (with a margin far above rounding) means
     # the angle is below the limit; only near it is the exact angle computed
     c_safe = math.cos(0.5 * cfg.diverge_att_rad) + 1e-9
@@ -321,7 +322,11 @@ def _divergence(ref: TrajectoryReference, cfg: SimConfig) -> Event:
             return f"attitude error {ea:.4g} rad > limit {cfg.diverge_att_rad:g} rad"
         return None
 
-    return Event("diverged", check, when="step")
+    return check
+
+
+def _divergence(ref: TrajectoryReference, cfg: SimConfig) -> Event:
+    return Event("diverged", _divergence_check(ref, cfg), when="step")
 
 
 def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
@@ -400,13 +405,24 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams,
     wall0 = time.perf_counter()
     res = sim.run(cfg.duration, final_sample=True)
     wall = time.perf_counter() - wall0
+    ctrl = parts["controller"]
+    stats = ctrl.stats if cfg.controller == "NMPC" else {"fallbacks": ctrl.fallbacks}
+    return _sim_result(res, parts["reference"], cfg, ctrl_params, plant_params, wall, stats,
+                       ctrl.backend if cfg.controller == "NMPC" else None)
+
+
+def _sim_result(res, ref: TrajectoryReference, cfg: SimConfig, ctrl_params: TiltingParams,
+                plant_params: TiltingParams, wall: float, stats: dict,
+                backend: str | None) -> SimResult:
+    """:class:`SimResult` of a finished engine run ``res`` (one world): the log, the state
+    that crossed a divergence threshold, the window metrics and the controller's ``stats``
+    (NMPC: :attr:`TiltingNmpc.stats`; FL: ``{"fallbacks": n}``)."""
     rec = res.records
     t_arr, x_arr, pr_arr = rec["t"], rec["x"], rec["p_ref"]
     diverged = res.stop_reason in ("diverged", "divergence")
     reason, t_div = "", None
     if diverged:  # the state that crossed the threshold is logged too (figures mark it)
         t_div, _, reason = res.events[-1]
-        ref = parts["reference"]
         t_arr = np.append(t_arr, res.t)
         x_arr = np.vstack([x_arr, res.x[None, :25]])
         pr_arr = np.vstack([pr_arr, ref.position(res.t)[None]])
@@ -430,23 +446,255 @@ def simulate(traj: InfinityTrajectory, ctrl_params: TiltingParams,
         metrics["e_theta_mrad"] = float(1000.0 * attitude_error_angle(x_arr[win, 3:7]).mean())
         metrics["e_p_max_cm"] = float(100.0 * ep.max())
     solve = np.zeros(0)
-    ctrl = parts["controller"]
     if is_nmpc:
-        st = ctrl.stats
-        solve = np.asarray(st["solve_times_s"], dtype=float)
+        solve = np.asarray(stats["solve_times_s"], dtype=float)
         metrics.update({
-            "N": cfg.N, "backend": ctrl.backend,
+            "N": cfg.N, "backend": backend,
             "solve_ms_median": float(1e3 * np.median(solve)) if solve.size else None,
             "solve_ms_p99": float(1e3 * np.percentile(solve, 99)) if solve.size else None,
             "solve_ms_max": float(1e3 * solve.max()) if solve.size else None,
-            "fallbacks": int(st["fallbacks"]), "nmpc_steps": int(st["steps"]),
+            "fallbacks": int(stats["fallbacks"]), "nmpc_steps": int(stats["steps"]),
         })
     else:
-        metrics["fallbacks"] = int(ctrl.fallbacks)
+        metrics["fallbacks"] = int(stats["fallbacks"])
     sim_time = float(t_arr[-1])
     metrics["simulated_s"] = sim_time
     metrics["real_time_factor"] = sim_time / wall if wall > 0 else None
     return SimResult(metrics=metrics, t=t_arr, x=x_arr, p_ref=pr_arr, solve_s=solve)
+
+
+# ---------------------------------------------------------------------------- batched FL worlds
+class TiltingPlantBatch:
+    """Engine plant of ``B`` worlds: :class:`TiltingPlantStep` of each world in one step.
+
+    Parameters
+    ----------
+    plants : sequence of (TiltingParams, str)
+        Plant parameters and accurate-model variant of each world.
+    dt : float
+        Plant/PID step [s].
+    interval : float
+        Engine step = controller interval [s]; a whole multiple of ``dt``.
+
+    The state is ``(B, 41)``: each row ``[x (25), s (16)]`` as in :class:`TiltingPlantStep`;
+    the command ``(B, 8)``. One call steps every world through its compiled plant step
+    (:func:`hmas.control.nmpc.native.native_batch_function`: the libraries of the one-world
+    plant, so each world gets its one-world bits); without a compiler, one
+    :func:`hmas.control.tilting.plant.plant_interval` call per world.
+    """
+
+    def __init__(self, plants, dt: float = 1e-3, interval: float = 0.01) -> None:
+        from hmas.control.nmpc.casadi_backend import default_cache_dir
+        from hmas.control.nmpc.native import native_batch_function
+        from hmas.control.tilting.plant import _single_step
+
+        self.plants = [(p, str(v)) for p, v in plants]
+        if not self.plants:
+            raise InvalidInputError("a plant batch needs at least one world")
+        self.B = len(self.plants)
+        self.dt = float(interval)
+        self.substeps = ticks_per_period(interval, dt, "controller period")
+        self._nb = native_batch_function([_single_step(p, v, float(dt)) for p, v in self.plants],
+                                         default_cache_dir())
+        self._ones = None if self._nb is not None else [
+            plant_interval(p, v, float(dt), self.substeps) for p, v in self.plants]
+        self._u = np.zeros((self.B, 8))  # mean-torque output of the step, not used
+
+    def initial_state(self) -> np.ndarray:
+        """``(B, 41)``: each world's :meth:`TiltingPlantStep.initial_state` (hover)."""
+        return np.stack([np.concatenate([p.hover_state(), initial_pid_state(p, p.hover_state())])
+                         for p, _ in self.plants])
+
+    def step(self, xs: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
+        """Advance every world by one interval with its command row ``u`` held; a new
+        array."""
+        u = np.ascontiguousarray(u, dtype=float)
+        if self._nb is None:
+            return np.stack([one(xs[b], u[b]) for b, one in enumerate(self._ones)])
+        cur = xs
+        for _ in range(self.substeps):  # the one-world loop's copies are pure copies
+            nxt = np.empty_like(xs)
+            self._nb(None, [cur[:, :25], cur[:, 25:], u], [nxt[:, :25], nxt[:, 25:], self._u])
+            cur = nxt
+        return cur
+
+
+class _BatchState:
+    """Stage ``"state"`` of a batch: the accurate-model states ``(B, 25)`` (a view)."""
+
+    name = "state"
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        return x[:, :25]
+
+
+class _BatchReference:
+    """Stage ``"reference"`` of a batch: node ``k`` of each world's
+    :class:`TrajectoryReference` (horizon 0), ``(B, order + 1, 3)``."""
+
+    name = "reference"
+
+    def __init__(self, refs: list[TrajectoryReference], period: float) -> None:
+        self.period = period
+        self.refs = refs
+        self._D = np.ascontiguousarray(np.stack([r._D for r in refs]).transpose(2, 0, 1, 3))
+
+    def measure(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray:
+        return self._D[int(round(t / self.period))]
+
+
+class _BatchFlCommand:
+    """Controller ``"fl"`` of a batch: :class:`BatchFeedbackLinearization` on the running
+    worlds."""
+
+    name = "fl"
+
+    def __init__(self, fl: BatchFeedbackLinearization, period: float) -> None:
+        self.fl, self.period = fl, period
+        self._act = None
+        self._rows = None
+
+    def step(self, t: float, signals: dict):
+        act = signals["active"]
+        if act is not self._act:  # one array object until a world stops
+            self._act = act
+            self._rows = None if act.all() else np.flatnonzero(act).astype(np.int64)
+        return self.fl.control(signals["state"], signals["reference"], self._rows)
+
+
+class _BatchActuatorLimiter:
+    """Controller ``"actuators"`` of a batch: :class:`ActuatorLimitsBatch` on ``"fl"``."""
+
+    name = "actuators"
+
+    def __init__(self, limits: ActuatorLimitsBatch, period: float) -> None:
+        self.limits, self.period = limits, period
+
+    def step(self, t: float, signals: dict) -> np.ndarray:
+        ad, wr = signals["fl"]
+        ad, wr = self.limits(ad, wr, signals["state"])
+        return np.concatenate([ad, wr], axis=1)
+
+
+def _batch_divergence(refs: list[TrajectoryReference], cfg: SimConfig) -> Event:
+    """The ``"diverged"`` event of a batch: worlds clearly inside both limits (a margin of
+    1e-6 relative, far above the rounding of the vectorised sums) are skipped; every other
+    world gets the one-world check, so reasons and stop times are the one-world ones."""
+    checks = [_divergence_check(r, cfg) for r in refs]
+    P = np.stack([r._D[0] for r in refs], axis=1)  # (K, B, 3) reference positions
+    period = refs[0].period
+    pos2 = (cfg.diverge_pos_m * (1.0 - 1e-6)) ** 2
+    c2 = min(1.0, math.cos(0.5 * cfg.diverge_att_rad) + 1e-6) ** 2
+
+    def check(t: float, xs: np.ndarray, signals: dict):
+        d = xs[:, 0:3] - P[int(round(t / period))]
+        q = xs[:, 3:7]
+        n2 = (q * q).sum(axis=1)
+        near = ((d * d).sum(axis=1) >= pos2) | ~(q[:, 0] * q[:, 0] > c2 * n2)
+        near &= signals["active"]
+        if not near.any():
+            return None
+        out: list = [None] * len(checks)
+        for b in np.flatnonzero(near):
+            out[b] = checks[b](t, xs[b], signals)
+        return out
+
+    return Event("diverged", check, when="step")
+
+
+def build_fl_batch(worlds, ctrl_params: TiltingParams, cfg: SimConfig) -> tuple[
+        BatchSimulation, dict]:
+    """Assemble ``B`` FL closed loops of :func:`build_loop` as one batched engine run.
+
+    Parameters
+    ----------
+    worlds : sequence of (InfinityTrajectory, TiltingParams, str)
+        Per world: trajectory, plant parameters and accurate-model variant.
+    ctrl_params : TiltingParams
+        Parameters every world's FL believes.
+    cfg : SimConfig
+        Settings shared by the worlds (``controller`` must be ``"FL"``; ``variant`` is
+        taken from ``worlds``).
+
+    Returns
+    -------
+    (BatchSimulation, dict)
+        The engine run and its parts (``plant``, ``references`` one per world,
+        ``controller``: the :class:`BatchFeedbackLinearization`).
+    """
+    if cfg.controller != "FL":
+        raise InvalidConfigError(f"a batched run is an FL run, got controller "
+                                 f"{cfg.controller!r}")
+    worlds = list(worlds)
+    if not worlds:
+        raise InvalidInputError("a batched run needs at least one world")
+    period = cfg.period
+    plant = TiltingPlantBatch([(p, v) for _, p, v in worlds], cfg.dt, period)
+    xs0 = plant.initial_state()
+    refs = [TrajectoryReference(tr, period, cfg.duration, horizon=0, order=3)
+            for tr, _, _ in worlds]
+    fl = BatchFeedbackLinearization(ctrl_params, len(worlds), dt=period)
+    fl.reset(xs0[:, :25])
+    limits = ActuatorLimitsBatch([p for _, p, _ in worlds])
+    B = len(worlds)
+
+    def log(t: float, xs: np.ndarray, signals: dict) -> dict:
+        return {"t": np.full(B, t), "x": xs[:, :25].copy(),
+                "p_ref": signals["reference"][:, 0]}
+
+    log_every = max(1, int(round(cfg.Ts / period)))
+    sim = BatchSimulation(plant, xs0, stages=[_BatchState(period), _BatchReference(refs, period)],
+                          controllers=[_BatchFlCommand(fl, period),
+                                       _BatchActuatorLimiter(limits, period)],
+                          probes=[Probe(log, log_every * period)],
+                          events=[_batch_divergence(refs, cfg)])
+    return sim, {"plant": plant, "references": refs, "controller": fl}
+
+
+def simulate_many(runs) -> list[SimResult]:
+    """``[simulate(*run) for run in runs]``, the FL runs stepped together as batched worlds.
+
+    Parameters
+    ----------
+    runs : sequence of (InfinityTrajectory, TiltingParams, TiltingParams or None, SimConfig)
+        The arguments of :func:`simulate` per run.
+
+    Returns
+    -------
+    list of SimResult
+        In the order of ``runs``. FL runs with the same controller parameters and the same
+        settings apart from ``variant`` and ``t_start`` run as one :class:`BatchSimulation`
+        (:func:`build_fl_batch`): each world's log and metrics are those of its
+        :func:`simulate` run, bit for bit (tested), except ``wall_time_s`` and
+        ``real_time_factor``, which are the batch's wall time shared equally by its worlds.
+        NMPC runs go through :func:`simulate` one by one.
+    """
+    runs = [(tr, cp, cp if pp is None else pp, cfg) for tr, cp, pp, cfg in runs]
+    out: list = [None] * len(runs)
+    groups: dict = {}
+    for i, (_tr, cp, _pp, cfg) in enumerate(runs):
+        if cfg.controller == "FL":
+            key = (cp, replace(cfg, variant="physical", t_start=0.0))
+            groups.setdefault(key, []).append(i)
+        else:
+            out[i] = simulate(*runs[i])
+    for (cp, cfg), idx in groups.items():
+        if len(idx) == 1:
+            out[idx[0]] = simulate(*runs[idx[0]])
+            continue
+        sim, parts = build_fl_batch([(runs[i][0], runs[i][2], runs[i][3].variant)
+                                     for i in idx], cp, cfg)
+        wall0 = time.perf_counter()
+        res = sim.run(cfg.duration, final_sample=True)
+        wall = (time.perf_counter() - wall0) / len(idx)
+        fl = parts["controller"]
+        for b, i in enumerate(idx):
+            out[i] = _sim_result(res.world(b), parts["references"][b], runs[i][3], cp,
+                                 runs[i][2], wall, {"fallbacks": fl.fallbacks[b]}, None)
+    return out
 
 
 def trace(result: SimResult, period: float, log_period: float = 0.01) -> dict:
