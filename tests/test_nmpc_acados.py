@@ -184,38 +184,48 @@ def _steps(solver, x0, yref, yN, P, n, drift):
     return out
 
 
-def test_partial_condensing_bypass_gives_the_same_bits(cache):
+def test_partial_condensing_bypass_and_cast_free_rti_give_the_same_bits(cache):
     # With qp_solver_cond_N = N acados' partial condensing only copies the x0-reduced QP
-    # into a second QP of the same dimensions; the bypass hands HPIPM the reduced QP itself,
-    # so every iterate, multiplier-driven step and QP iteration count is the same bits.
-    # Cases: parameters (unicycle), active input and state bounds (double integrator with a
-    # velocity bound), a cold start with many HPIPM iterations (rate quadrotor).
+    # into a second QP of the same dimensions; the bypass hands HPIPM the reduced QP itself.
+    # fast_rti runs acados' SQP_RTI calls in the same order without re-casting the workspace.
+    # Neither changes an operation on the numbers, so every iterate and QP iteration count is
+    # the same bits as acados' own path. Cases: parameters (unicycle), active input and state
+    # bounds (double integrator with a velocity bound), a cold start with many HPIPM
+    # iterations (rate quadrotor), and a QP stopped at its iteration limit (fallback).
     d, x0, yref, yN, P = unicycle_case()
     di = double_integrator(N=12, umax=0.4, vmax=0.3)
     dq = rate_quadrotor(N=20)
     yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
     xq = np.zeros(10)
     xq[2], xq[6] = 1.0, 1.0
-    cases = ((d, x0, yref, yN, P, 0.01),
+    cases = ((d, x0, yref, yN, P, 0.01, {}),
              (di, np.array([2.0, 0.0]), np.zeros((di.N, di.ny)), np.zeros(di.ny_terminal),
-              None, 0.0),
-             (dq, xq, yr, yNq, None, 0.001))
-    for desc, x, Y, YN, PP, drift in cases:
-        fast = build_solver(desc, "acados", cache_dir=cache)
-        plain = build_solver(desc, "acados", cache_dir=cache, options={"skip_pcond": False})
-        assert fast.pcond_skipped and fast.pcond_skip_code == 1
-        assert not plain.pcond_skipped and plain.pcond_skip_code == 0
+              None, 0.0, {}),
+             (dq, xq, yr, yNq, None, 0.001, {}),
+             (dq, xq, yr, yNq, None, 0.001, {"qp_solver_iter_max": 3}))
+    off = {"skip_pcond": False, "fast_rti": False}
+    for desc, x, Y, YN, PP, drift, extra in cases:
+        fast = build_solver(desc, "acados", cache_dir=cache, options=extra or None)
+        plain = build_solver(desc, "acados", cache_dir=cache, options={**off, **extra})
+        half = build_solver(desc, "acados", cache_dir=cache,
+                            options={"fast_rti": False, **extra})
+        assert fast.pcond_skipped and fast.pcond_skip_code == 1 and fast.fast_rti
+        assert half.pcond_skipped and not half.fast_rti
+        assert not plain.pcond_skipped and plain.pcond_skip_code == 0 and not plain.fast_rti
         assert fast.folder == plain.folder  # not part of the generated code
-        a = _steps(fast, x, Y, YN, PP, 8, drift)
-        b = _steps(plain, x, Y, YN, PP, 8, drift)
-        for sa, sb in zip(a, b):
-            assert sa.status == sb.status == 0
-            np.testing.assert_array_equal(sa.X, sb.X)
-            np.testing.assert_array_equal(sa.U, sb.U)
-        assert fast.stats["iterations"] == plain.stats["iterations"]
+        runs = [_steps(s, x, Y, YN, PP, 8, drift) for s in (fast, half, plain)]
+        for sa, sh, sb in zip(*runs):
+            assert sa.status == sh.status == sb.status
+            assert extra or sa.status == 0
+            for s in (sa, sh):
+                np.testing.assert_array_equal(s.X, sb.X)
+                np.testing.assert_array_equal(s.U, sb.U)
+        assert fast.stats["iterations"] == half.stats["iterations"] == plain.stats["iterations"]
+        if extra:  # the capped QPs fell back (the cold first one at least)
+            assert fast.stats["fallbacks"] == plain.stats["fallbacks"] >= 1
         if desc is di:  # the bounds were active (else this case would be unconstrained)
-            assert np.abs(a[0].U).max() > 0.4 - 1e-6
-            assert np.abs(a[-1].X[:, 1]).max() > 0.3 - 1e-6
+            assert np.abs(runs[0][0].U).max() > 0.4 - 1e-6
+            assert np.abs(runs[0][-1].X[:, 1]).max() > 0.3 - 1e-6
     # partial condensing into fewer blocks is a different QP: no bypass
     cond = build_solver(di, "acados", cache_dir=cache, options={"qp_solver_cond_N": 4})
-    assert not cond.pcond_skipped and cond.pcond_skip_code == 0
+    assert not cond.pcond_skipped and cond.pcond_skip_code == 0 and cond.fast_rti
