@@ -152,3 +152,66 @@ def test_same_seed_same_mission_on_rotorpy():
     timing = {k for k in a if k.startswith("solve_ms")}  # wall-clock solver timings
     assert timing and {k: v for k, v in a.items() if k not in timing} == \
         {k: v for k, v in b.items() if k not in timing}
+
+
+def test_the_study_puts_the_integrator_on_rotorpy_cells_only():
+    """The setting reaches the RotorPy plant through the RotorPy cells (their campaign
+    configuration), never the hmas-plant cells (whose stored runs it must not invalidate)."""
+    from hmas.scenarios.landing_outdoor.cells import (
+        MISSION_KEYS,
+        build_mission,
+        fault_cells,
+        nominal_cells,
+    )
+    from hmas.scenarios.registry import get_experiment, validate_config
+
+    exp = get_experiment("landing_outdoor")
+    c = validate_config(exp.defaults, {"rotorpy_integrator": "rk23", "faults": ["mass_plus"],
+                                       "winds_mps": [2.0]}, "landing_outdoor")
+    cells = nominal_cells(c) + fault_cells(c)
+    assert {x.get("rotorpy_integrator") for x in cells if x["plant"] == "rotorpy"} == {"rk23"}
+    assert all("rotorpy_integrator" not in x for x in cells if x["plant"] == "hmas")
+    assert "rotorpy_integrator" not in MISSION_KEYS
+    s = {k: c[k] for k in MISSION_KEYS}
+    for x in cells:
+        if x["plant"] == "rotorpy" and x["vehicle"] == "hummingbird":
+            _, plant, _ = build_mission(x, s, 0)
+            inner = getattr(plant, "plant", plant)  # ThrustScaledPlant wraps it
+            assert inner.integrator == "rk23"
+
+
+MISSION_TD_TOL_M = 0.01
+"""Touchdown error, rk4 vs rk45: 1 cm, half the altitude noise and 1/25 of the 0.25 m success
+radius (measured: <= 6e-5 m on the hummingbird, ~1e-9 m on the crazyflie)."""
+MISSION_VZ_TOL_MPS = 0.05
+"""Contact speed, rk4 vs rk45: 0.05 m/s, a tenth of the 0.5 m/s success bound (measured:
+<= 3.3e-4 m/s)."""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("vehicle,seed", [("hummingbird", 0), ("hummingbird", 3),
+                                          ("crazyflie", 1)])
+def test_rk4_missions_match_rk45(vehicle, seed):
+    """A study mission (RotorPy with drag, 2 m/s wind with gusts, platform on a line at
+    1 m/s) flown with rk4 and with RotorPy's rk45: same outcome, touchdown error and contact
+    speed within the tolerances above (about 25 CPU-s each)."""
+    from hmas.scenarios.landing_outdoor.cells import MISSION_KEYS, nominal_cells
+    from hmas.scenarios.landing_outdoor.run import one_run
+    from hmas.scenarios.registry import get_experiment, validate_config
+
+    exp = get_experiment("landing_outdoor")
+    out = {}
+    for integ in ("rk45", "rk4"):
+        c = validate_config(exp.defaults, {"rotorpy_integrator": integ, "winds_mps": [2.0],
+                                           "faults": []}, "landing_outdoor")
+        cell = next(x for x in nominal_cells(c) if x["plant"] == "rotorpy"
+                    and x["vehicle"] == vehicle and x["path"] == "straight"
+                    and x["platform_speed_mps"] == 1.0)
+        assert cell["rotorpy_integrator"] == integ
+        out[integ] = one_run({"cell": cell, "settings": {k: c[k] for k in MISSION_KEYS}},
+                             0, seed)
+    a, b = out["rk45"], out["rk4"]
+    assert a["outcome_kind"] == b["outcome_kind"] and a["success"] == b["success"]
+    if a["touchdown_error_m"] is not None:
+        assert abs(a["touchdown_error_m"] - b["touchdown_error_m"]) < MISSION_TD_TOL_M
+        assert abs(a["contact_vz_mps"] - b["contact_vz_mps"]) < MISSION_VZ_TOL_MPS

@@ -223,9 +223,9 @@ class RotorPyPlant:
         :class:`hmas.models.quadrotor.GustWind`); None: still air. RotorPy's aerodynamics
         act on the airspeed ``v - wind`` (so ``aero=False`` ignores the wind).
     integrator : str
-        One of :data:`ROTORPY_INTEGRATORS` (default ``"rk45"``, RotorPy's own). ``"rk4"`` is
-        about 2.5-3x cheaper a step and stays within millimetres of ``"rk45"`` over seconds of
-        flight (measured: see :data:`ROTORPY_INTEGRATORS` and the study's documentation);
+        One of :data:`ROTORPY_INTEGRATORS` (default ``"rk45"``, RotorPy's own). ``"rk4"``
+        costs about half the CPU of ``"rk45"`` a step and stays within a millimetre of it
+        over seconds of closed-loop flight (measured, hummingbird and crazyflie, 5 ms steps);
         RotorPy's private derivative function is used only after a check, else it falls back
         to ``"rk45"`` with a :class:`RuntimeWarning`.
     motor_noise_rng : numpy.random.Generator, optional

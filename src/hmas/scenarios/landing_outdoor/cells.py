@@ -5,6 +5,11 @@ A *cell* is one condition, a plain dict (stored in ``results.json``)::
     {"plant", "vehicle", "wind_mps", "gust_mps", "path", "platform_speed_mps", "fault",
      "reference", "controller"}
 
+plus, on RotorPy cells only, ``"rotorpy_integrator"`` (the study's setting, see
+:data:`hmas.interop.rotorpy_adapter.ROTORPY_INTEGRATORS`): it changes the RotorPy plant's
+trajectories, so it is part of those cells' campaign configuration, and changing it re-runs
+the RotorPy cells only (the hmas-plant cells' stored runs stay valid);
+
 * the nominal grid: every plant x vehicle x wind x (line speeds, circle speeds), ``fault =
   "none"``;
 * the fault cells: every plant x vehicle x fault, at the fault condition (``fault_wind_mps``,
@@ -44,7 +49,7 @@ MISSION_KEYS = ("gust_fraction", "wind_direction_deg", "circle_radius_m", "beari
                 "t_max_s", "dropout_durations_s", "altitude_dropout_s", "nan_burst_s",
                 "outlier_s", "bearing_outlier_deg", "altitude_outlier_m", "spike_accel_mps2",
                 "spike_duration_s", "mass_change", "thrust_change", "reference_tracking_s",
-                "plant_dt", "rotorpy_k_w", "rotorpy_integrator", "backend")
+                "plant_dt", "rotorpy_k_w", "backend")
 """Settings a run reads (the campaign's configuration: the cell lists are not part of it, so
 adding a cell does not invalidate the stored runs of the others)."""
 
@@ -55,6 +60,14 @@ def _cell(plant: str, vehicle: str, wind: float, gust: float, path: str, speed: 
             "gust_mps": float(gust), "path": path, "platform_speed_mps": float(speed),
             "fault": fault, "reference": bool(reference),
             "controller": "thesis" if reference else "outdoor"}
+
+
+def _with_integrator(cells: list[dict], c: dict) -> list[dict]:
+    """``cells`` with ``rotorpy_integrator`` (from ``c``, default ``"rk45"``) on the RotorPy
+    ones."""
+    integ = c.get("rotorpy_integrator", "rk45")
+    return [{**x, "rotorpy_integrator": integ} if x["plant"] == "rotorpy" else x
+            for x in cells]
 
 
 def _pairs(c: dict) -> list[tuple[str, str]]:
@@ -70,13 +83,14 @@ def nominal_cells(c: dict) -> list[dict]:
             [("circle", s) for s in c["circle_speeds_mps"]]
     out = [_cell(p, v, w, g * w, path, s) for p, v in _pairs(c) for w in c["winds_mps"]
            for path, s in paths]
+    out = _with_integrator(out, c)
     if c["faults"]:
         keys = {condition_key(x) for x in out}
         for p, v in _pairs(c):
             x = _cell(p, v, c["fault_wind_mps"], g * c["fault_wind_mps"], c["fault_path"],
                       c["fault_speed_mps"])
             if condition_key(x) not in keys:
-                out.append(x)
+                out += _with_integrator([x], c)
     return out
 
 
@@ -97,8 +111,9 @@ def fault_names(c: dict) -> list[str]:
 def fault_cells(c: dict) -> list[dict]:
     """Every plant x vehicle x fault at the fault condition."""
     w = c["fault_wind_mps"]
-    return [_cell(p, v, w, c["gust_fraction"] * w, c["fault_path"], c["fault_speed_mps"], f)
-            for p, v in _pairs(c) for f in fault_names(c)]
+    return _with_integrator(
+        [_cell(p, v, w, c["gust_fraction"] * w, c["fault_path"], c["fault_speed_mps"], f)
+         for p, v in _pairs(c) for f in fault_names(c)], c)
 
 
 def reference_cell() -> dict:
@@ -244,7 +259,8 @@ class ThrustScaledPlant:
         return self.plant.step(x, replace(u, thrust_n=float(u.thrust_n) * self.factor), t)
 
 
-def _vehicle(name: str, plant: str, s: dict, mass: float, thrust: float, wind: Any):
+def _vehicle(name: str, plant: str, s: dict, mass: float, thrust: float, wind: Any,
+             integrator: str = "rk45"):
     """``(controller vehicle, true vehicle or None, aero or None, plant or None, drag of the
     controller's model)``."""
     from hmas.models.quadrotor import AeroParams, iris
@@ -274,7 +290,7 @@ def _vehicle(name: str, plant: str, s: dict, mass: float, thrust: float, wind: A
     qp["k_eta"] = float(qp["k_eta"]) * thrust
     qp["k_m"] = float(qp["k_m"]) * thrust
     rp = RotorPyPlant(qp, aero=True, dt=s["plant_dt"], wind=wind,
-                      integrator=s.get("rotorpy_integrator", "rk45"))
+                      integrator=integrator)
     return veh, None, None, (ThrustScaledPlant(rp, thrust) if thrust != 1.0 else rp), model
 
 
@@ -300,7 +316,8 @@ def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
                         cell["gust_mps"], rng)
     kw, info = fault_settings(cell["fault"], s, times, target_delay)
     veh, true, aero, plant, model = _vehicle(cell["vehicle"], cell["plant"], s, kw["mass"],
-                                      kw["thrust"], wind)
+                                             kw["thrust"], wind,
+                                             cell.get("rotorpy_integrator", "rk45"))
     extra = {"radius": s["circle_radius_m"]} if cell["path"] == "circle" else {}
     path = make_path(cell["path"], speed=cell["platform_speed_mps"], ramp_s=2.0,
                      spikes=kw["spikes"], **extra)
