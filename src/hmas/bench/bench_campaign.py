@@ -12,7 +12,11 @@
   in the same repetition (:func:`cpu_control`): the same runs split over 1 and over 2 bare
   forked processes (no runner, no store, no pool), ``control_ratio`` = t(1) / t(2), the
   speed-up the machine itself gives to two CPU-bound processes at that moment, and
-  ``runner_efficiency`` = value / control_ratio.
+  ``runner_efficiency`` = value / control_ratio. CPU seconds (this process and its threads
+  plus the worker processes, ``getrusage``) of each of the four are in ``extra`` too
+  (``cpu_*``): they change much less with the load than wall times, and
+  ``runner_cpu_extra_s`` = CPU(2 workers) - CPU(2 bare processes) is what the runner and the
+  store cost on top of the runs.
 * ``campaign_10k_pool`` / ``campaign_10k_dask``: a campaign of 10 000 short runs (quick mode:
   2 000 / 1 000) with the driver's peak resident memory (``VmHWM``, reset before the run where
   Linux allows it) and its growth over the resident size before the run. Memory stays bounded
@@ -129,6 +133,22 @@ def _overhead(dask: bool, full: int, quick_n: int, memory: bool = False):
 _CPU_N = 1_000_000  # iterations of one CPU-bound run of campaign_speedup_2w (~0.1-0.2 s)
 
 
+def _cpu_s() -> float:
+    """CPU seconds (user + system) of this process (all threads) and its reaped children."""
+    import resource  # POSIX
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def _with_cpu(call) -> tuple[float, float]:
+    """``(call(), CPU seconds it took)``: the worker processes are reaped when it returns."""
+    c0 = _cpu_s()
+    out = call()
+    return out, _cpu_s() - c0
+
+
 class _Speedup:
     def __init__(self, runs: int) -> None:
         self.runs = runs
@@ -147,16 +167,19 @@ class _Speedup:
 
     def __call__(self) -> dict:
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
-        c1 = cpu_control(_CPU_N, self.runs, 1)
-        t1 = self._time(1)
-        t2 = self._time(2)
-        c2 = cpu_control(_CPU_N, self.runs, 2)
+        c1, cpu_c1 = _with_cpu(lambda: cpu_control(_CPU_N, self.runs, 1))
+        t1, cpu_t1 = _with_cpu(lambda: self._time(1))
+        t2, cpu_t2 = _with_cpu(lambda: self._time(2))
+        c2, cpu_c2 = _with_cpu(lambda: cpu_control(_CPU_N, self.runs, 2))
         # the load average says how many cores other jobs were using: on a busy 2-core
         # machine the ratio cannot reach 2 whatever the runner does
         after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         return {"value": t1 / t2, "t_1worker_s": t1, "t_2workers_s": t2, "runs": self.runs,
                 "control_1proc_s": c1, "control_2procs_s": c2, "control_ratio": c1 / c2,
                 "runner_efficiency": (t1 / t2) / (c1 / c2),
+                "cpu_1worker_s": cpu_t1, "cpu_2workers_s": cpu_t2,
+                "cpu_control_1proc_s": cpu_c1, "cpu_control_2procs_s": cpu_c2,
+                "runner_cpu_extra_s": cpu_t2 - cpu_c2,
                 "cpus": default_workers(), "loadavg_1min_before": load,
                 "loadavg_1min_after": after}
 
