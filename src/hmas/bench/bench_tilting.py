@@ -11,7 +11,9 @@ iterations per step), ``mflop_qp`` (estimated flops of the step's QP,
 :func:`hmas.control.nmpc.flops.step_flop_summary`) and ``gflop_s``
 (``mflop_qp`` over the median step time so far; the step also linearizes, so this is a lower
 bound of the rate inside the QP); ``cpu_ms`` and ``gflop_s_cpu`` use the thread CPU time of
-the step instead (less inflated by other jobs on a shared machine).
+the step instead (less inflated by other jobs on a shared machine). The acados rows also say
+which of the backend's shortcuts ran (``pcond_skipped``, ``fast_rti``: see
+:class:`hmas.control.nmpc.acados_backend.AcadosSolver`).
 ``matmul_peak_gflops_1thread`` measures the machine's single-thread float64 matrix-product
 rate (NumPy's BLAS, one thread, in a subprocess), the limit to compare the NMPC rows with
 (the solvers are single-threaded).
@@ -90,6 +92,8 @@ def nmpc_step_setup(N: int, backend: str, options: dict | None = None):
         desc = ctrl.desc
         fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, ctrl.backend)
                if ctrl.backend in ("acados", "casadi") else None)
+        paths = ({"pcond_skipped": bool(ctrl.solver.pcond_skipped),
+                  "fast_rti": bool(ctrl.solver.fast_rti)} if ctrl.backend == "acados" else {})
         times: list[float] = []
         cpu: list[float] = []
 
@@ -109,7 +113,7 @@ def nmpc_step_setup(N: int, backend: str, options: dict | None = None):
             times.append(1e3 * dt)
             cpu.append(1e3 * dc)
             its = ctrl.solver.stats["iterations"][-len(times):]
-            return {"value": 1e3 * dt, **step_flop_summary(times, its, fpi, cpu)}
+            return {"value": 1e3 * dt, **step_flop_summary(times, its, fpi, cpu), **paths}
 
         for _ in range(10 if quick else 50):
             sample()
