@@ -78,7 +78,8 @@ from hmas.scenarios.registry import (
 )
 
 __all__ = ["THESIS_EXPERIMENTS", "FigureLane", "reproduce", "default_out_dir", "resolve_names",
-           "load_config_file", "experiment_config", "versions", "source_identity", "any_failed"]
+           "load_config_file", "experiment_config", "versions", "source_sha256", "git_commit",
+           "source_identity", "any_failed"]
 
 
 def default_out_dir() -> Path:
@@ -143,7 +144,7 @@ def git_commit(package_dir: Path | str | None = None, timeout: float = 2.0) -> s
 @functools.lru_cache(maxsize=1)
 def source_identity() -> dict[str, str | None]:
     """``{"source_sha256": ..., "git_commit": ...}`` of the imported hmas package, computed
-    once per process (at the first experiment: the code that runs was imported by then)."""
+    once per process (:func:`reproduce` asks before its first experiment)."""
     try:
         digest: str | None = source_sha256()
     except OSError:
@@ -386,6 +387,7 @@ def reproduce(
     out = (Path(out) if out is not None else default_out_dir()).resolve()
     if out.exists() and not out.is_dir():  # before connecting to anything
         raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
+    source_identity()  # the tree as it is now, before anything runs (cached for meta.json)
     status: dict[str, str] = {}
     # figures in the background only where a pool does the runs (the driver is then idle)
     lane = FigureLane() if options.backend != "serial" else None
