@@ -46,9 +46,9 @@ def test_each_world_of_a_batch_is_its_one_world_run():
         _same(a, b)
 
 
-def test_batched_cells_reproduce_the_golden_fl_cells():
-    """FL trajectory 3 (a divergence) and 1 of the --quick golden, as one batch of the
-    experiment's run function, bit for bit."""
+def _golden_fl_batch(keys) -> None:
+    """The --quick golden's FL cells ``(table, key)`` as one batch of the experiment's run
+    function: metrics bit for bit, discrete outcomes exactly."""
     from hmas.scenarios.config import from_mapping
     from hmas.scenarios.tilting import TiltingConfig, cells
     from hmas.scenarios.tilting.run import run_many
@@ -58,14 +58,27 @@ def test_batched_cells_reproduce_the_golden_fl_cells():
     config = dict(golden["config"], backend=golden["backend"])
     cfg = from_mapping(TiltingConfig, config, "tilting")
     want = [c for c in cells(cfg) if c["variant"] == golden["variant"]
-            and c["table"] == "table_4_4" and c["column"] == "FL" and c["key"] in ("1", "3")]
+            and c["column"] == "FL" and (c["table"], c["key"]) in keys]
+    assert len(want) == len(keys)
     got = run_many(cfg, want, golden["seed"])
     for cell, m in zip(want, got):
-        g = golden["table_4_4"]["FL"][cell["key"]]
+        g = golden[cell["table"]]["FL"][cell["key"]]
         for k in ("e_p_cm", "e_p_max_cm", "e_theta_mrad", "diverged", "diverged_at_s",
-                  "fallbacks"):
+                  "fallbacks", "plant_params", "variant"):
             if k in g:
                 assert m.get(k) == g[k], (cell["key"], k, m.get(k), g[k])
+
+
+def test_batched_cells_reproduce_the_golden_fl_cells():
+    """FL trajectory 3 (a divergence) and trajectory 1 of the --quick golden in one batch."""
+    _golden_fl_batch({("table_4_4", "1"), ("table_4_4", "3")})
+
+
+@pytest.mark.slow
+def test_every_golden_fl_cell_in_one_batch():
+    """All five FL cells of the --quick golden (two mismatched plants among them)."""
+    _golden_fl_batch({("table_4_4", "1"), ("table_4_4", "2"), ("table_4_4", "3"),
+                      ("table_4_5", "m_b+20"), ("table_4_5", "k_m+20")})
 
 
 def test_nmpc_runs_and_lone_fl_runs_take_the_one_world_path(monkeypatch):
