@@ -147,3 +147,13 @@ def test_the_source_hash_names_the_tree_and_meta_records_it(tmp_path, lane_toys)
     assert meta["source_sha256"] == source_identity()["source_sha256"]  # once per process
     assert len(meta["source_sha256"]) == 64 and int(meta["source_sha256"], 16) >= 0
     assert meta["git_commit"] == git_commit(pkg)
+
+
+def test_the_bench_row_reads_the_figure_times(tmp_path, lane_toys):
+    from hmas.bench.bench_reproduce import reproduce_wall_times
+
+    out, _ = reproduce(lane_toys, out=tmp_path / "o", seed=2, options=SERIAL)
+    figs = reproduce_wall_times(out, "figures_s")
+    assert set(figs) == set(lane_toys) and all(v >= DRAW_S for v in figs.values())
+    walls = reproduce_wall_times(out)
+    assert all(walls[n] >= figs[n] for n in lane_toys)

@@ -7,11 +7,14 @@
   ``landing_outdoor`` study alone runs for hours (docs/landing_outdoor.md).
 
 The value is the subprocess's wall time (s); ``extra`` holds each experiment's own wall time
-as recorded in its ``meta.json`` (``wall_<experiment>_s``, the figure the report shows), the
-exit code, and ``children_max_rss_mb``: the largest resident size of any child process
-waited for so far (``RUSAGE_CHILDREN``, monotonic over this process: an upper bound when other
-rows ran subprocesses before). Both rows are long and run only in the full set (``hmas bench``
-without ``--quick``); they are never traced for memory (``trace_memory=False``).
+as recorded in its ``meta.json`` (``wall_<experiment>_s``, the figure the report shows; with the
+process pool an experiment's figures are drawn in the background while the next one runs, so
+these overlap and add up to more than the value), the time its figures took
+(``figures_<experiment>_s``), the exit code, and ``children_max_rss_mb``: the largest
+resident size of any child process waited for so far (``RUSAGE_CHILDREN``, monotonic over this
+process: an upper bound when other rows ran subprocesses before). Both rows are long and run
+only in the full set (``hmas bench`` without ``--quick``); they are never traced for memory
+(``trace_memory=False``).
 """
 
 from __future__ import annotations
@@ -30,15 +33,16 @@ from hmas.bench.harness import Benchmark, SkipBenchmark, register_benchmark
 __all__ = ["reproduce_wall_times"]
 
 
-def reproduce_wall_times(out: Path) -> dict[str, float]:
-    """``{experiment: wall_time_s}`` from the ``<experiment>/meta.json`` files under ``out``."""
+def reproduce_wall_times(out: Path, key: str = "wall_time_s") -> dict[str, float]:
+    """``{experiment: meta[key]}`` (default the wall time [s]) from the
+    ``<experiment>/meta.json`` files under ``out`` that hold a number under ``key``."""
     walls = {}
     for meta in sorted(Path(out).glob("*/meta.json")):
         try:
-            w = json.loads(meta.read_text(encoding="utf-8")).get("wall_time_s")
+            w = json.loads(meta.read_text(encoding="utf-8")).get(key)
         except (OSError, json.JSONDecodeError):
             continue
-        if isinstance(w, (int, float)):
+        if isinstance(w, (int, float)) and not isinstance(w, bool):
             walls[meta.parent.name] = float(w)
     return walls
 
@@ -62,9 +66,11 @@ class _Reproduce:
         if not walls:
             raise RuntimeError(f"hmas reproduce wrote no meta.json (exit {proc.returncode}): "
                                f"{proc.stderr.strip()[-400:]}")
+        figs = reproduce_wall_times(out, "figures_s")
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
         return {"value": wall, "exit_code": proc.returncode, "children_max_rss_mb": peak,
-                **{f"wall_{k}_s": v for k, v in walls.items()}}
+                **{f"wall_{k}_s": v for k, v in walls.items()},
+                **{f"figures_{k}_s": v for k, v in figs.items()}}
 
     def close(self) -> None:
         shutil.rmtree(self.tmp, ignore_errors=True)
