@@ -389,8 +389,12 @@ def reproduce(
         raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")
     source_identity()  # the tree as it is now, before anything runs (cached for meta.json)
     status: dict[str, str] = {}
-    # figures in the background only where a pool does the runs (the driver is then idle)
-    lane = FigureLane() if options.backend != "serial" else None
+    # figures in the background where a pool does the runs (the driver is then idle) and
+    # another experiment follows (the last one's figures are waited for anyway)
+    lane = FigureLane() if options.backend != "serial" and \
+        sum(exp is not None for _, exp, _ in plan) > 1 else None
+    if lane is not None:
+        lane.start()
 
     def collect(wait: bool) -> None:
         for name, st, fault in (lane.collect(wait) if lane is not None else []):
@@ -532,6 +536,12 @@ class FigureLane:
         """Names of the experiments whose figures are not collected yet, in order."""
         return [j[0] for j in self._jobs]
 
+    def start(self) -> None:
+        """Start the lane's process now (forked where the platform can: it then knows every
+        experiment and presenter registered in this process). :func:`reproduce` calls this
+        before the pool exists, while this process runs no other thread."""
+        self._executor()
+
     def _executor(self) -> ProcessPoolExecutor | None:
         if self._ex is None and not self._broken:
             ctx = None
@@ -539,8 +549,9 @@ class FigureLane:
                 ctx = multiprocessing.get_context("fork")  # what the pool's workers use here
             try:
                 self._ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
-            except (OSError, ValueError):
-                self._broken = True
+                self._ex.submit(int).result()  # the process exists from here on
+            except Exception:  # noqa: BLE001 - no lane: the driver draws
+                self._broken, self._ex = True, None
         return self._ex
 
     def submit(self, n: str, sub: Path, indent: int, finish: _Finish) -> None:
