@@ -27,7 +27,8 @@ import numpy as np
 
 from hmas.bench.harness import Benchmark, register_benchmark
 
-__all__ = ["nmpc_step_setup", "plant_realtime_setup", "cell_setup", "matmul_peak_setup"]
+__all__ = ["nmpc_step_setup", "plant_realtime_setup", "cell_setup", "fl_batch_setup",
+           "matmul_peak_setup"]
 
 
 _MATMUL_CODE = """
@@ -181,6 +182,43 @@ def cell_setup(controller: str, seconds: float = 1.0):
     return setup
 
 
+def fl_batch_setup(worlds: int = 14, seconds: float = 1.0):
+    """``setup(quick)`` of the batched FL row: ``worlds`` FL closed loops (trajectories 1-6 on
+    the nominal plant, then trajectory 2 on the plants of Table 4.5's ``m_b`` and ``k_m``
+    mismatches of 5-20 %, as the experiment's FL batch) for ``seconds`` simulated seconds in
+    one :func:`hmas.sim.systems.tilting.simulate_many` call; each call returns the wall time
+    per world [s] (compare ``tilting_cell_fl_1s``, one world per run).
+
+    ``setup`` runs the same worlds for 0.05 s first, so the compiled plant of every parameter
+    set is built (or loaded from the cache) before anything is timed.
+    """
+
+    def setup(quick: bool):
+        from dataclasses import replace
+
+        from hmas.control.tilting.trajectory import trajectory
+        from hmas.models.tilting.params import get_params, with_mismatch
+        from hmas.sim.systems.tilting import SimConfig, simulate_many
+
+        p = get_params("authors_code")
+        plants = [p] * 6 + [with_mismatch(p, **{k: f}) for k in ("m_b", "k_m")
+                            for f in (0.05, 0.1, 0.15, 0.2)]
+        cfg = SimConfig(controller="FL", duration=seconds, t_start=0.5 * seconds)
+        runs = [(trajectory(1 + i if i < 6 else 2), p, plants[i % len(plants)], cfg)
+                for i in range(worlds)]
+        warm = replace(cfg, duration=0.05, t_start=0.025)
+        simulate_many([(tr, cp, pp, warm) for tr, cp, pp, _ in runs])
+
+        def run() -> float:
+            t0 = time.perf_counter()
+            simulate_many(runs)
+            return (time.perf_counter() - t0) / worlds
+
+        return run
+
+    return setup
+
+
 def _acados_ok() -> bool:
     try:
         from hmas.control.nmpc import available_backends
@@ -236,3 +274,9 @@ for _ctrl in ("FL", "NMPC"):
         description=f"one {_ctrl} closed loop, 1 s simulated on trajectory 2 (the thesis-size "
                     f"experiment runs 20 s cells; NMPC: backend auto)",
     ))
+register_benchmark(Benchmark(
+    name="tilting_cell_fl_batch14_1s", setup=fl_batch_setup(14), unit="s",
+    baseline="tilting_cell_fl_1s", repeat=5, quick_repeat=2, trace_memory=False,
+    description="14 FL closed loops of 1 s (trajectories 1-6, trajectory 2 with m_b/k_m "
+                "mismatches) as batched worlds in one simulate_many call: time per world",
+))
