@@ -1,7 +1,8 @@
 """Tilting-quadrotor benchmarks: NMPC RTI step (CasADi / acados, N = 30 and 60) against the
 same OCP solved to convergence by IPOPT, the real-time factor of the plant + PIDs, and one
 second of each kind of closed-loop cell of ``hmas reproduce tilting`` (``tilting_cell_fl_1s``,
-``tilting_cell_nmpc_1s``).
+``tilting_cell_nmpc_1s``), and the experiment's batch of 14 FL cells run as batched worlds
+(``tilting_cell_fl_batch14_1s``, time per world).
 
 The NMPC steps are timed inside a closed loop on trajectory 2 (the state, references and
 warm start change every sample, as in the experiment): ``setup`` builds the solver and the
