@@ -229,3 +229,21 @@ def test_partial_condensing_bypass_and_cast_free_rti_give_the_same_bits(cache):
     # partial condensing into fewer blocks is a different QP: no bypass
     cond = build_solver(di, "acados", cache_dir=cache, options={"qp_solver_cond_N": 4})
     assert not cond.pcond_skipped and cond.pcond_skip_code == 0 and cond.fast_rti
+
+
+def test_timing_helper_reports_acados_timers():
+    from hmas.control.nmpc.timing import ACADOS_TIMERS, step_times
+
+    d = double_integrator(N=10)
+    r = step_times(d, "acados", [1.0, 0.0], np.zeros((10, 3)), np.zeros(2), steps=12,
+                   warmup=2)
+    assert r.backend == "acados" and r.fallbacks == 0
+    assert set(r.acados_ms) == set(ACADOS_TIMERS)
+    t = r.acados_ms
+    assert t["time_lin"] > 0 and t["time_qp_solver_call"] > 0
+    # the parts are timed inside the total (medians of each, so compare with some slack)
+    assert t["time_qp_solver_call"] <= t["time_qp"] <= t["time_tot"] * 1.5
+    assert t["time_lin"] <= t["time_tot"] * 1.5
+    c = step_times(d, "casadi", [1.0, 0.0], np.zeros((10, 3)), np.zeros(2), steps=5,
+                   warmup=1)
+    assert c.acados_ms is None
