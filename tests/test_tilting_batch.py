@@ -199,3 +199,17 @@ def test_tasks_cover_every_cell_once_and_batching_keeps_the_cells(tmp_path):
         assert {k: v for k, v in m.items() if k not in TIMING} == want
     with pytest.raises(InvalidConfigError, match="fl_batch"):
         from_mapping(TiltingConfig, {**base, "fl_batch": 0}, "tilting")
+
+
+def test_without_the_compiled_batch_the_worlds_are_stepped_one_by_one(monkeypatch):
+    # HMAS_NO_NATIVE: no batched library (the one-world parts keep what they cached), so the
+    # batch takes its world-by-world fallbacks for the plant and the FL
+    monkeypatch.setenv("HMAS_NO_NATIVE", "1")
+    from hmas.sim.systems.tilting import build_fl_batch
+
+    cfg = SimConfig(controller="FL", duration=0.15, t_start=0.05)
+    runs = [(trajectory(1), P, P, cfg), (trajectory(4), P, with_mismatch(P, k_m=0.1), cfg)]
+    sim, parts = build_fl_batch([(r[0], r[2], "physical") for r in runs], P, cfg)
+    assert parts["plant"]._nb is None and parts["controller"]._front is None
+    for a, b in zip(simulate_many(runs), [simulate(*r) for r in runs]):
+        _same(a, b)
