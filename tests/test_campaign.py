@@ -309,6 +309,24 @@ def test_a_store_that_cannot_open_fails_typed_and_leaves_no_worker_process(tmp_p
     assert junk.read_bytes() == b"not a database " * 20  # nothing was written into it
 
 
+def test_a_chunk_is_stored_in_one_transaction_and_keeps_the_rows_before_a_failing_one(
+        tmp_path):
+    from hmas.campaign import StoreError
+
+    with ResultStore(tmp_path / "s.db") as st:
+        st.register_campaign("c", "h", {}, 1, 4)
+        rows = [(i, 10 + i, "ok", {"i": i}, None, None, 0.0, 1.0, "w", None) for i in range(2)]
+        bad = (2, 12, None, {"i": 2}, None, None, 0.0, 1.0, "w", None)  # status NOT NULL
+        with pytest.raises(StoreError, match="store runs 0-3"):
+            st.write_many("c", "h", rows + [bad, (3, 13, "ok", {"i": 3}, None, None, 0.0, 1.0,
+                                                  "w", None)])
+        got = st.rows("c", "h")
+        assert [(r["run_index"], r["seed"], r["metrics"]) for r in got] == [
+            (0, 10, {"i": 0}), (1, 11, {"i": 1})]
+        st.write_many("c", "h", [(2, 12, "error", None, "E: x", "tb", 0.0, 1.0, "w", None)])
+        assert st.counts("c", "h") == {"ok": 2, "error": 1}
+
+
 def _child_rediscoveries(queue) -> None:
     import numpy
 

@@ -7,7 +7,8 @@ database, see :class:`~hmas.campaign.store.ResultStore`).
 
 How a campaign executes
 -----------------------
-* Per-run seeds are ``derive_seed(seed, i, stream)``, computed by the driver; a run's result
+* Per-run seeds are ``derive_seed(seed, i, stream)``, computed where the run executes (the
+  worker, on the process and Dask backends) and stored with its result; a run's result
   depends only on ``(config, i, seed)``, never on the executor, the chunking or the order of
   completion, so every backend gives the same stored metrics bit for bit.
 * Work is submitted in *chunks* of consecutive run indices (one executor task per chunk) so
@@ -25,8 +26,9 @@ How a campaign executes
   first chunks *before* it opens and clears the store, so the pool start-up and SQLite's
   fsyncs overlap the first runs; no result is written before the store is open and cleared.
 * Memory is bounded: at most ``2 x workers`` chunks are in flight, the run indices are
-  produced lazily, and each finished run is written to the store in its own transaction as
-  soon as its chunk arrives; the driver holds nothing else per run until the final read-back.
+  produced lazily, and the finished runs of a chunk are written to the store in one
+  transaction as soon as the chunk arrives; the driver holds nothing else per run until the
+  final read-back.
 * A run that raises is stored with its message and traceback (status ``error``) and the
   campaign goes on. If a whole chunk fails outside the run function (a worker process died, a
   result could not be pickled, a Dask worker was lost), its runs are resubmitted one by one.
@@ -533,12 +535,15 @@ def _pin_blas_once(driver_pid: int) -> None:
         _BLAS_PINNED = True
 
 
-def _run_chunk_payload(token: str, payload: bytes, items: tuple[tuple[int, int], ...],
-                       driver_pid: int) -> list[tuple]:
+def _run_chunk_payload(token: str, payload: bytes, indices: tuple[int, ...], seed: int,
+                       stream: int, driver_pid: int) -> list[tuple]:
     """Executor task of the process and Dask backends: :func:`_run_chunk` on the ``(fn,
     config)`` pickled once by the driver (``payload``), unpickled once per worker process
-    (cached under ``token``, the payload's hash); on its first task in a process other than
-    the driver's, BLAS is pinned to one thread (:func:`hmas.campaign.blas.limit_blas_threads`).
+    (cached under ``token``, the payload's hash), for the runs ``indices`` with their seeds
+    ``derive_seed(seed, i, stream)`` derived here, in the worker (about 40 us each: on the
+    driver they were a large part of its per-run cost); on its first task in a process other
+    than the driver's, BLAS is pinned to one thread
+    (:func:`hmas.campaign.blas.limit_blas_threads`).
     """
     _pin_blas_once(driver_pid)
     got = _PAYLOADS.get(token)
@@ -548,13 +553,14 @@ def _run_chunk_payload(token: str, payload: bytes, items: tuple[tuple[int, int],
             _PAYLOADS.pop(next(iter(_PAYLOADS)))
         _PAYLOADS[token] = got
     fn, config = got
-    return _run_chunk(fn, config, items)
+    return _run_chunk(fn, config, tuple((i, derive_seed(seed, i, stream)) for i in indices))
 
 
-def _task_maker(ex: Executor, fn: RunFn, config: dict) -> Callable[[tuple], tuple]:
-    """``items -> (task, *args)`` for ``ex.submit``: through :func:`_run_chunk_payload`
-    (pickled once, BLAS pinned in the worker) unless the executor runs in this process or
-    the run function only pickles with the executor's own serializer."""
+def _task_maker(ex: Executor, fn: RunFn, config: dict, seed: int,
+                stream: int) -> Callable[[tuple[int, ...]], tuple]:
+    """``run indices -> (task, *args)`` for ``ex.submit``: through :func:`_run_chunk_payload`
+    (pickled once, seeds derived and BLAS pinned in the worker) unless the executor runs in
+    this process or the run function only pickles with the executor's own serializer."""
     if not isinstance(ex, _SerialExecutor):
         try:
             payload = pickle.dumps((fn, config), protocol=pickle.HIGHEST_PROTOCOL)
@@ -563,8 +569,9 @@ def _task_maker(ex: Executor, fn: RunFn, config: dict) -> Callable[[tuple], tupl
         if payload is not None:
             token = hashlib.sha1(payload).hexdigest()
             pid = os.getpid()
-            return lambda items: (_run_chunk_payload, token, payload, items, pid)
-    return lambda items: (_run_chunk, fn, config, items)
+            return lambda idx: (_run_chunk_payload, token, payload, idx, seed, stream, pid)
+    return lambda idx: (_run_chunk, fn, config,
+                        tuple((i, derive_seed(seed, i, stream)) for i in idx))
 
 
 # --------------------------------------------------------------------------- driver
@@ -741,20 +748,22 @@ def run_campaign(
 def _read_back(st: ResultStore, name: str, chash: str, runs: int, seed: int, stream: int,
                wall: float, computed: int) -> CampaignResult:
     metrics: list[dict | None] = [None] * runs
+    seeds: list[int | None] = [None] * runs
     errors: dict[int, str] = {}
     arrays: dict[int, str] = {}
     for r in st.iter_rows(name, chash):
         i = r["run_index"]
         if i >= runs:
             continue
+        seeds[i] = r["seed"]  # written as derive_seed(seed, i, stream) (part of the key)
         if r["status"] == "ok":
             metrics[i] = r["metrics"]
             if r["arrays"]:
                 arrays[i] = r["arrays"]
         else:
             errors[i] = r["error"]
-    seeds = [derive_seed(seed, i, stream) for i in range(runs)]
-    return CampaignResult(name, runs, int(seed), chash, metrics, seeds, errors, wall, computed,
+    full = [derive_seed(seed, i, stream) if s is None else s for i, s in enumerate(seeds)]
+    return CampaignResult(name, runs, int(seed), chash, metrics, full, errors, wall, computed,
                           st.path, arrays, int(stream))
 
 
@@ -822,7 +831,7 @@ def _drive(open_store: Callable[[], ResultStore], name: str, chash: str, fn: Run
     slots = _executor_slots(options, ex)
     window = max(2 * slots, 2)
     chunker = _Chunker(options.chunk_size, slots)
-    task = _task_maker(ex, fn, config)
+    task = _task_maker(ex, fn, config, seed, stream)
 
     def store_error(i: int, msg: str, tb: str) -> None:
         now = time.time()
@@ -843,9 +852,8 @@ def _drive(open_store: Callable[[], ResultStore], name: str, chash: str, fn: Run
                     if not idx:
                         break
                     remaining -= len(idx)
-                items = tuple((i, derive_seed(seed, i, stream)) for i in idx)
                 try:
-                    pending[ex.submit(*task(items))] = idx
+                    pending[ex.submit(*task(idx))] = idx
                 except BrokenProcessPool as err:  # the pool broke since the last wait
                     retry.extend(idx)
                     broken = err
@@ -884,15 +892,18 @@ def _drive(open_store: Callable[[], ResultStore], name: str, chash: str, fn: Run
                                     f"({type(err).__name__}: {err})",
                                     "".join(traceback.format_exception(err)))
                     continue
-                for o in outs:
-                    i, s, status, blob, arrs, err_msg, tb, t_start, t_end, worker = o
-                    rel = None
-                    if arrs:
-                        rel = st.write_arrays(name, chash, i, arrs)
-                    st.write(name, chash, i, s, status, blob, err_msg, tb, t_start, t_end,
-                             worker, rel)
-                    chunker.observe(t_end - t_start)
-                    prog.update(ok=int(status == "ok"), failed=int(status != "ok"))
+                rows = []
+                try:
+                    for o in outs:
+                        i, s, status, blob, arrs, err_msg, tb, t_start, t_end, worker = o
+                        rel = st.write_arrays(name, chash, i, arrs) if arrs else None
+                        rows.append((i, s, status, blob, err_msg, tb, t_start, t_end, worker,
+                                     rel))
+                        chunker.observe(t_end - t_start)
+                finally:  # the chunk's runs in one transaction (those before a failure too)
+                    st.write_many(name, chash, rows)
+                n_ok = sum(r[2] == "ok" for r in rows)
+                prog.update(ok=n_ok, failed=len(rows) - n_ok)
             if broken is not None:
                 if pending:  # not expected: a broken pool fails all its futures
                     finished, _ = wait(pending)

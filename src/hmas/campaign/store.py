@@ -1,4 +1,4 @@
-"""SQLite result store (WAL mode, one transaction per finished run).
+"""SQLite result store (WAL mode, one transaction per returned chunk of finished runs).
 
 Table ``runs``: ``campaign`` (name), ``run_index``, ``config_hash``, ``seed``, ``status``
 (``ok`` | ``error``), ``metrics`` (JSON), ``error`` (message), ``traceback``, ``started``,
@@ -198,6 +198,21 @@ def config_hash(config: dict) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+_INSERT_RUN = ("INSERT OR REPLACE INTO runs (campaign, run_index, config_hash, seed, status, "
+               "metrics, error, traceback, started, finished, duration_s, worker, arrays) "
+               "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)")
+
+
+def _run_params(name: str, chash: str, index: int, seed: int, status: str,
+                metrics: dict | str | None, error: str | None, tb: str | None, started: float,
+                finished: float, worker: str = "", arrays: str | None = None) -> tuple:
+    """The values of one ``runs`` row (metrics encoded as JSON unless already a string)."""
+    if metrics is not None and not isinstance(metrics, str):
+        metrics = json.dumps(to_jsonable(metrics))
+    return (name, int(index), chash, str(seed), status, metrics, error, tb, started, finished,
+            finished - started, worker or str(os.getpid()), arrays)
+
+
 class ResultStore:
     """A campaign result database at ``path`` (created if missing)."""
 
@@ -290,16 +305,33 @@ class ResultStore:
         ``metrics`` is a JSON-serialisable dict or an already encoded JSON string;
         ``arrays`` the relative path returned by :meth:`write_arrays`.
         """
-        if metrics is not None and not isinstance(metrics, str):
-            metrics = json.dumps(to_jsonable(metrics))
         with self._guard(f"store run {index}"), self._con:
-            self._con.execute(
-                "INSERT OR REPLACE INTO runs (campaign, run_index, config_hash, seed, status, "
-                "metrics, error, traceback, started, finished, duration_s, worker, arrays) "
-                "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)",
-                (name, int(index), chash, str(seed), status, metrics, error, tb, started,
-                 finished, finished - started, worker or str(os.getpid()), arrays),
-            )
+            self._con.execute(_INSERT_RUN, _run_params(name, chash, index, seed, status, metrics,
+                                                       error, tb, started, finished, worker,
+                                                       arrays))
+
+    def write_many(self, name: str, chash: str, rows: list[tuple]) -> None:
+        """Store several finished runs (e.g. one returned chunk) in one transaction.
+
+        Each row is ``(index, seed, status, metrics, error, traceback, started, finished,
+        worker, arrays)`` as the arguments of :meth:`write`. One commit instead of one per
+        run (a commit costs 0.1-0.3 ms even without an fsync). If a row cannot be stored, the
+        rows before it are still committed (a failed statement does not undo them) and the
+        error is raised, so no finished run that could be written is lost.
+        """
+        if not rows:
+            return
+        with self._guard(f"store runs {rows[0][0]}-{rows[-1][0]}"):
+            try:
+                for row in rows:
+                    self._con.execute(_INSERT_RUN, _run_params(name, chash, *row))
+            except BaseException:
+                try:
+                    self._con.commit()  # keep the rows inserted before the failing one
+                except sqlite3.Error:  # pragma: no cover - the transaction is gone
+                    pass
+                raise
+            self._con.commit()
 
     def arrays_dir(self, name: str, chash: str) -> Path:
         """Folder of the per-run array files of a campaign (not created here)."""
