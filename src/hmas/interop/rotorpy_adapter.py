@@ -28,6 +28,11 @@ it; the platform starts moving ``target_delay`` s after tracking starts; after
 ``tracking_duration`` s of converged tracking the controller lands with the 5 s trapezoidal
 profile and cuts the motors at touchdown.
 RotorPy itself does not declare pymavlink (and this adapter does not need it).
+
+How a plant step is integrated is a setting (:data:`ROTORPY_INTEGRATORS`): RotorPy's own
+``solve_ivp`` RK45 by default, or a fixed-step RK4 of RotorPy's derivative at about 40 % of its
+CPU. RotorPy's motor noise is drawn from a seeded :class:`numpy.random.Generator`, never from
+numpy's global RNG (see :class:`RotorPyPlant`).
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ __all__ = [
     "rotorpy_params",
     "quadrotor_params_from_rotorpy",
     "ROTORPY_INTEGRATORS",
+    "check_integrator",
     "RotorPyPlant",
     "rotorpy_plant",
     "rotorpy_metrics",
@@ -72,7 +78,15 @@ RotorPy's ``Multirotor`` derivative and body wrench, is RotorPy's in all three):
 * ``"rk4"``: one classical fixed-step RK4 step of RotorPy's derivative function a plant step (4
   evaluations, no ``solve_ivp``). It calls ``Multirotor._s_dot_fn`` and ``_pack_state``, which
   are RotorPy's private API: if they are absent or changed the plant warns and falls back to
-  ``"rk45"`` (:attr:`RotorPyPlant.integrator` says which one runs)."""
+  ``"rk45"`` (:attr:`RotorPyPlant.integrator` says which one runs).
+
+Measured (5 ms steps, hummingbird in 2 m/s gusty wind; CPU under load, ratios in one
+process): the plant's CPU a step is x0.38-0.40 of ``"rk45"`` with ``"rk4"`` and x0.53-0.56
+with ``"rk23"``; over 5 s of open-loop flight the position is 2.3e-5 m (``"rk4"``) and
+1.2e-4 m (``"rk23"``) from a tight-tolerance reference (``"rk45"``: 2.6e-6 m); in landing
+missions ``"rk4"`` and ``"rk45"`` end alike (touchdown error within 6e-5 m, contact speed
+within 4e-4 m/s). ``"rk4"`` is the default of the ``landing_outdoor`` study; the adapter's
+default stays ``"rk45"`` (RotorPy's own)."""
 
 ROTORPY_DEFAULTS: dict[str, Any] = {
     "rotorpy_vehicle": "hummingbird",
