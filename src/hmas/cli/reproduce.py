@@ -507,6 +507,9 @@ def _figures_job(n: str, sub: str, indent: int) -> tuple[str, str | None, float,
     """The :class:`FigureLane` task: :func:`_figures_outcome` and its duration [s] and end
     (``time.time()``, comparable across processes)."""
     t0 = time.perf_counter()
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only: this process never shows a window
     kind, msg = _figures_outcome(n, Path(sub), indent)
     return kind, msg, time.perf_counter() - t0, time.time()
 
@@ -537,15 +540,15 @@ class FigureLane:
         return [j[0] for j in self._jobs]
 
     def start(self) -> None:
-        """Start the lane's process now (forked where the platform can: it then knows every
-        experiment and presenter registered in this process). :func:`reproduce` calls this
+        """Start the lane's process now (forked on Linux: it then knows every experiment and
+        presenter registered in this process; spawned elsewhere). :func:`reproduce` calls this
         before the pool exists, while this process runs no other thread."""
         self._executor()
 
     def _executor(self) -> ProcessPoolExecutor | None:
         if self._ex is None and not self._broken:
-            ctx = None
-            if "fork" in multiprocessing.get_all_start_methods():
+            ctx = None  # elsewhere the platform's default (spawn: a fresh interpreter)
+            if sys.platform.startswith("linux"):
                 ctx = multiprocessing.get_context("fork")  # what the pool's workers use here
             try:
                 self._ex = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
