@@ -266,3 +266,70 @@ def test_lands_in_4_mps_wind(vehicle):
     m = _wind_mission(vehicle, 4.0, 0)
     assert m["outcome"] == "landed" and m["success"]
     assert m["touchdown_error_m"] < 0.25 and abs(m["contact_vz_mps"]) < 0.5
+
+
+def _airborne_view_losses(monkeypatch, mission, seed: int) -> tuple[dict, int]:
+    """Run ``mission`` and count the bearing samples outside the camera after the first one
+    inside it with the UAV more than 0.1 m above the deck (``fov_samples_lost`` also counts
+    the climb before the platform enters the camera and the samples on the deck)."""
+    from hmas.sensing.landing_sensors import BearingSensor
+
+    state = {"seen": False, "lost": 0, "h": 0.0}
+    measure, in_fov = BearingSensor.measure, BearingSensor.in_fov
+
+    def measure_(self, t, p, q, p_t):
+        state["h"] = float(p[2] - p_t[2])
+        return measure(self, t, p, q, p_t)
+
+    def in_fov_(self, b):
+        ok = in_fov(self, b)
+        state["seen"] |= bool(ok)
+        state["lost"] += int(state["seen"] and not ok and state["h"] > 0.1)
+        return ok
+
+    monkeypatch.setattr(BearingSensor, "measure", measure_)
+    monkeypatch.setattr(BearingSensor, "in_fov", in_fov_)
+    try:
+        metrics = mission.run(seed).metrics
+    finally:
+        monkeypatch.undo()
+    return metrics, state["lost"]
+
+
+SPIKES = ((2.0, 0.25, 4.0, 0.0), (5.0, 0.25, 0.0, 4.0))
+"""Platform acceleration spikes of the view test: 4 m/s² doublets of 0.25 s, 2 s (along x)
+and 5 s (along y) after the platform starts."""
+
+
+@pytest.mark.slow
+def test_view_constraint_keeps_the_platform_in_view_through_spikes(monkeypatch):
+    """The one closed-loop case found where the view constraint keeps the platform in view
+    (docs/landing_outdoor.md, "Camera field of view"): IRIS with the study's drag, no wind,
+    platform on a line at 1 m/s with :data:`SPIKES`, a 25° camera (22° constraint cone),
+    start 0.36 m from the platform, seed 0, the KF's ``q_dist`` at its floor
+    (``Q_DIST_MIN``: no wind to follow; the drag-scaled 3.0 of the IRIS makes the plans chatter
+    and the constraint then loses every mission) and the constraint weighted in approach and
+    tracking only (in the descent it drives touchdowns to 0.7-1.0 m/s). Measured (acados):
+    without the constraint 118 airborne samples outside the camera (6 exits), with it 4 (1
+    exit); both land (0.002 and 0.005 m off, 0.17 m/s). Asserted: both succeed and the
+    constraint removes at least two thirds of the losses."""
+    from dataclasses import replace
+
+    from hmas.control.landing.controller import Q_DIST_MIN
+    from hmas.models.target import make_path
+    from hmas.sim.systems.landing import LandingMission
+
+    veh = iris()
+    kf = replace(outdoor_config(veh, aero=IRIS_AERO).kf, q_dist=Q_DIST_MIN)
+    path = make_path("straight", speed=1.0, ramp_s=2.0, spikes=SPIKES)
+    lost, ok = {}, {}
+    for constraint in (False, True):
+        mission = LandingMission.outdoor(
+            veh, path, aero=IRIS_AERO, camera_fov_half_angle_deg=25.0, start=(-0.3, -0.2),
+            fov_constraint=constraint,
+            controller_changes={"kf": kf, "fov_phases": ("approach", "tracking")})
+        m, lost[constraint] = _airborne_view_losses(monkeypatch, mission, 0)
+        ok[constraint] = m["outcome"] == "landed" and bool(m["success"])
+    assert ok[False] and ok[True], ok
+    assert lost[False] >= 30, lost
+    assert lost[True] <= lost[False] / 3, lost
