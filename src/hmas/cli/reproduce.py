@@ -507,9 +507,8 @@ def _figures_job(n: str, sub: str, indent: int) -> tuple[str, str | None, float,
     """The :class:`FigureLane` task: :func:`_figures_outcome` and its duration [s] and end
     (``time.time()``, comparable across processes)."""
     t0 = time.perf_counter()
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only: this process never shows a window
+    # No backend is selected here (the library never does, tests/test_import_layers.py): the
+    # lane draws with the same backend as the serial path, the figures only save files.
     kind, msg = _figures_outcome(n, Path(sub), indent)
     return kind, msg, time.perf_counter() - t0, time.time()
 
