@@ -707,7 +707,8 @@ def run_campaign(
     # a fresh local-pool campaign computes every run: the pool forks its workers and gets its
     # first chunks before the driver opens and clears the store (SQLite's fsyncs, 10-100 ms),
     # so both overlap; results are written only once the store is open and cleared
-    early = executor is None and options.backend == "process" and not options.resume
+    early = (executor is None and options.backend == "process" and not options.resume
+             and not (own and Path(store).is_dir()))  # a folder: the typed error, no fork
     source = None
     try:
         if early and runs:
