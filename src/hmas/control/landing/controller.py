@@ -547,13 +547,11 @@ class LandingController:
         d_hat = self.kf.d
         if c.disturbance_estimate:
             hover_f = self.vehicle.mass * max(G - d_hat[2], 0.2 * G) / (1.0 + self.delta)
-        for k in range(N):
-            pd, vd = sup.reference(t + k * c.Ts, p_r)
-            yref[k, 0:3] = pd
-            yref[k, 3:6] = vd
-            yref[k, 7] = hover_f
-        pdN, vdN = sup.reference(t + N * c.Ts, p_r)
-        yref_N = np.concatenate([pdN, vdN, [0.0]])
+        P, V = sup.references([t + k * c.Ts for k in range(N + 1)], p_r)
+        yref[:, 0:3] = P[:N]
+        yref[:, 3:6] = V[:N]
+        yref[:, 7] = hover_f
+        yref_N = np.concatenate([P[N], V[N], [0.0]])
         if phase == "takeoff" and not self.kf.initialized:
             yref[:, 0:2] = p_r[:2]
             yref_N[0:2] = p_r[:2]

@@ -525,31 +525,47 @@ class MissionSupervisor:
         """Relative references ``(p_r^d, v_r^d)`` (3,) at absolute time ``tau`` [s].
 
         ``p_r_now`` is the current estimate (used by the take-off, which holds the horizontal
+        relative position where it is). One node of :meth:`references`.
+        """
+        P, V = self.references([tau], p_r_now)
+        return P[0], V[0]
+
+    def references(self, taus, p_r_now: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Relative references ``(P, V)`` (n, 3) [m], [m/s] at the absolute times ``taus``
+        (n,) [s] (the NMPC's horizon nodes): the phase's profile decided once, then the same
+        scalar formulas per node as :meth:`reference` had them (same floats).
+
+        ``p_r_now`` is the current estimate (used by the take-off, which holds the horizontal
         relative position where it is).
         """
         c = self.c
-        s = tau - self.t_phase
+        ss = [tau - self.t_phase for tau in taus]
+        n = len(ss)
+        P, V = np.zeros((n, 3)), np.zeros((n, 3))
         ph = self.phase
         if ph == "takeoff" or ph == "hover_safe":
             z0 = self._z0 if ph == "takeoff" else float(p_r_now[2])
             zt = c.z_track if ph == "takeoff" else max(float(p_r_now[2]), 0.0)
-            if ph == "takeoff":
+            P[:, 0], P[:, 1] = p_r_now[0], p_r_now[1]
+            if ph == "takeoff" and zt != z0:
                 dur = max(abs(zt - z0) / c.takeoff_speed, 1e-3)
-                z, vz = trapezoid_profile(s, z0, zt, dur, 0.25) if zt != z0 else (zt, 0.0)
+                for i, s in enumerate(ss):
+                    P[i, 2], V[i, 2] = trapezoid_profile(s, z0, zt, dur, 0.25)
             else:
-                z, vz = zt, 0.0
-            return np.array([p_r_now[0], p_r_now[1], z]), np.array([0.0, 0.0, vz])
-        if ph == "approach":
+                P[:, 2] = zt
+        elif ph == "approach":
+            P[:, 2] = c.z_track
             d0 = float(np.linalg.norm(self._xy0))
-            if d0 < 1e-9:
-                return np.array([0.0, 0.0, c.z_track]), np.zeros(3)
-            dur = d0 / c.approach_speed
-            r, dr = trapezoid_profile(s, d0, 0.0, max(dur * 1.25, 1e-3), 0.2)
-            u = self._xy0 / d0
-            return (np.array([*(r * u), c.z_track]), np.array([*(dr * u), 0.0]))
-        if ph == "tracking":
-            return np.array([0.0, 0.0, c.z_track]), np.zeros(3)
-        if ph == "landing":
-            z, vz = trapezoid_profile(s, self._z0, c.z_land_end, c.landing_duration, 0.25)
-            return np.array([0.0, 0.0, z]), np.array([0.0, 0.0, vz])
-        return np.zeros(3), np.zeros(3)
+            if d0 >= 1e-9:
+                dur = max(d0 / c.approach_speed * 1.25, 1e-3)
+                u = self._xy0 / d0
+                for i, s in enumerate(ss):
+                    r, dr = trapezoid_profile(s, d0, 0.0, dur, 0.2)
+                    P[i, 0:2], V[i, 0:2] = r * u, dr * u
+        elif ph == "tracking":
+            P[:, 2] = c.z_track
+        elif ph == "landing":
+            for i, s in enumerate(ss):
+                P[i, 2], V[i, 2] = trapezoid_profile(s, self._z0, c.z_land_end,
+                                                     c.landing_duration, 0.25)
+        return P, V
