@@ -7,6 +7,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import signal
 import sys
 import time
 import types
@@ -42,6 +43,9 @@ def _figures(results: dict, out: Path) -> list[Path]:
         raise OSError(errno.ENOSPC, "No space left on device")
     if seed == 19 and os.getpid() != PARENT:
         os._exit(3)  # the lane's process dies; the driver draws instead
+    if seed == 23 and os.getpid() != PARENT and out.name == NAMES[-1]:
+        time.sleep(2.0)  # the driver is waiting for these figures by now
+        os.kill(PARENT, signal.SIGINT)  # Ctrl-C in the driver while it waits
     time.sleep(DRAW_S)
     path = out / "toy.txt"
     path.write_text(f"{seed} {os.getpid()} {time.time()!r}")
@@ -118,6 +122,18 @@ def test_an_output_fault_in_the_lane_stops_reproduce(tmp_path, lane_toys):
     st = json.loads((tmp_path / "o" / "status.json").read_text())
     assert st[lane_toys[0]].startswith("failed: ")
     assert _meta(tmp_path / "o", lane_toys[0])["seed"] == 17  # results beside their meta
+
+
+def test_an_interrupt_while_waiting_for_the_figures_leaves_them_pending(tmp_path, lane_toys):
+    # a previous run left "ok" for both: the interrupted one must not keep it
+    out = tmp_path / "o"
+    out.mkdir()
+    (out / "status.json").write_text(json.dumps({n: "ok" for n in lane_toys}))
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(lane_toys, out=out, seed=23, options=POOL)
+    st = json.loads((out / "status.json").read_text())
+    assert st[lane_toys[-1]].startswith("failed: interrupted while drawing the figures")
+    assert st[lane_toys[0]] == "ok" and _meta(out, lane_toys[0])["figures_in_background"]
 
 
 def test_a_dead_lane_process_leaves_the_drawing_to_the_driver(tmp_path, lane_toys):

@@ -52,7 +52,7 @@ import subprocess
 import sys
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
 from datetime import datetime, timezone
 from pathlib import Path
@@ -566,16 +566,16 @@ class FigureLane:
                 self._broken, fut = True, None
         self._jobs.append((n, sub, indent, fut, finish))
 
-    def collect(self, wait: bool) -> list[tuple[str, str, str | None]]:
-        """Complete the finished jobs in order (all of them with ``wait``): a list of
-        ``(name, status, fault)``; ``fault`` is the text of an output-folder error (the
-        caller stops ``hmas reproduce``), else None."""
-        done = []
+    def collect(self, wait: bool) -> Iterator[tuple[str, str, str | None]]:
+        """Complete the finished jobs in order (all of them with ``wait``), yielding
+        ``(name, status, fault)`` for each as it completes; ``fault`` is the text of an
+        output-folder error (the caller stops ``hmas reproduce``), else None. A job stays in
+        :attr:`pending` until the caller has taken its entry (an interrupt while waiting for
+        it, drawing it or recording its status leaves it pending)."""
         while self._jobs:
             n, sub, indent, fut, finish = self._jobs[0]
             if fut is not None and not wait and not fut.done():
-                break
-            self._jobs.pop(0)
+                return
             res = None
             if fut is not None:
                 try:
@@ -589,10 +589,11 @@ class FigureLane:
                 res = (kind, msg, time.perf_counter() - t0, None)
             kind, msg, secs, end = res
             if kind == "fault":
-                done.append((n, "", msg))
-                break
-            done.append((n, finish(msg, secs, end, background), None))
-        return done
+                self._jobs.pop(0)
+                yield n, "", msg
+                return
+            yield n, finish(msg, secs, end, background), None
+            self._jobs.pop(0)
 
     def close(self) -> None:
         """Stop the lane's process (pending jobs are dropped)."""
