@@ -247,3 +247,12 @@ def test_timing_helper_reports_acados_timers():
     c = step_times(d, "casadi", [1.0, 0.0], np.zeros((10, 3)), np.zeros(2), steps=5,
                    warmup=1)
     assert c.acados_ms is None
+
+
+@pytest.mark.parametrize("text", ["{fast_rti: false}", "[1]", "3"])
+def test_timing_helper_rejects_acados_options_that_are_not_a_json_object(text):
+    from hmas.control.nmpc.timing import main
+    from hmas.errors import InvalidConfigError
+
+    with pytest.raises(InvalidConfigError, match="--acados-options"):
+        main(["--acados-options", text, "--backends", "acados", "--steps", "1"])

@@ -122,7 +122,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     import json
 
-    acados_opts = json.loads(args.acados_options)
+    try:
+        acados_opts = json.loads(args.acados_options)
+    except json.JSONDecodeError as err:
+        raise InvalidConfigError(f"--acados-options is not JSON ({err}); give a JSON object, "
+                                 "e.g. '{\"fast_rti\": false}'") from err
     if not isinstance(acados_opts, dict):
         raise InvalidConfigError("--acados-options must be a JSON object, e.g. "
                                  "'{\"fast_rti\": false}'")
