@@ -256,3 +256,19 @@ def test_timing_helper_rejects_acados_options_that_are_not_a_json_object(text):
 
     with pytest.raises(InvalidConfigError, match="--acados-options"):
         main(["--acados-options", text, "--backends", "acados", "--steps", "1"])
+
+
+def test_the_acados_shortcuts_refuse_an_acados_they_were_not_checked_against(tmp_path):
+    # hmas_sqp_rti repeats the calls of one acados version's ocp_nlp_sqp_rti: another version
+    # (or an unreadable one) keeps acados' own path instead of compiling against its headers
+    from hmas.control.nmpc._acados_loop import VERIFIED_ACADOS, load_pcond_skip
+    from hmas.control.nmpc.acados_backend import _acados_version, acados_paths
+
+    install = acados_paths()["install"]
+    for version in ("0.2.2.post91", "0.2.3", "unknown"):
+        assert version not in VERIFIED_ACADOS
+        for symbol in ("hmas_skip_pcond", "hmas_fast_rti"):
+            assert load_pcond_skip(tmp_path, install, version, symbol) is None
+    assert not list(tmp_path.rglob("*.so"))  # nothing was compiled for them
+    if _acados_version() in VERIFIED_ACADOS:
+        assert load_pcond_skip(tmp_path, install, _acados_version(), "hmas_fast_rti")

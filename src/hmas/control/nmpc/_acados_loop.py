@@ -43,7 +43,15 @@ from pathlib import Path
 
 from hmas.control.nmpc.native import build_library
 
-__all__ = ["RTI_LOOP_SOURCE", "PCOND_SKIP_SOURCE", "load_rti_loop", "load_pcond_skip"]
+__all__ = ["RTI_LOOP_SOURCE", "PCOND_SKIP_SOURCE", "VERIFIED_ACADOS", "load_rti_loop",
+           "load_pcond_skip"]
+
+#: The ``comma-deps-acados`` versions :data:`PCOND_SKIP_SOURCE` was checked against (its
+#: ``hmas_sqp_rti`` makes the calls of that acados' own ``ocp_nlp_sqp_rti``, and the bypass
+#: relies on what its condensing functions do, not only on their names and struct layouts,
+#: which the compile and the run-time checks cover). Any other version, or an acados whose
+#: version cannot be read, keeps acados' own path: :func:`load_pcond_skip` returns ``None``.
+VERIFIED_ACADOS = ("0.2.2.post92",)
 
 #: The C source of the loop (generic: every acados function arrives as a pointer).
 RTI_LOOP_SOURCE = r"""
@@ -358,12 +366,14 @@ def load_pcond_skip(cache_root: Path, install: Path, version: str,
     install : Path
         acados' install folder (``include/`` and ``cmake/`` are read).
     version : str
-        The installed acados version; part of the library's name (a different acados gets
-        its own build against its own headers).
+        The installed acados version; part of the library's name. Only the versions in
+        :data:`VERIFIED_ACADOS` get the library (``None`` for any other).
     symbol : str
         ``"hmas_skip_pcond"`` (the partial-condensing bypass) or ``"hmas_fast_rti"``
         (acados' RTI step without the per-call workspace cast).
     """
+    if version not in VERIFIED_ACADOS:
+        return None
     defines = _acados_defines(Path(install))
     if defines is None:
         return None
