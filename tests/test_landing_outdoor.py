@@ -109,6 +109,22 @@ def test_outdoor_model_aero_must_be_plant_none_or_aero_params():
                                           model_aero=None).controller.drag)
 
 
+def test_outdoor_camera_flies_without_the_view_constraint_unless_asked():
+    """A camera limits the bearing sensor; the NMPC's view constraint (measured to harm with
+    the outdoor controller's default disturbance noise) only comes with fov_constraint=True,
+    in a cone the bearing margin narrower than the camera's."""
+    path = make_path("straight", speed=1.0, ramp_s=2.0)
+    m = LandingMission.outdoor(iris(), path, camera_fov_half_angle_deg=30.0)
+    assert m.bearing.fov_half_angle == pytest.approx(math.radians(30.0))
+    assert m.controller.fov_half_angle is None
+    c = LandingMission.outdoor(iris(), path, camera_fov_half_angle_deg=30.0,
+                               fov_constraint=True, fov_margin_deg=3.0).controller
+    assert c.fov_half_angle == pytest.approx(math.radians(27.0))
+    with pytest.raises(InvalidConfigError, match="fov_margin_deg"):
+        LandingMission.outdoor(iris(), path, camera_fov_half_angle_deg=3.0,
+                               fov_constraint=True, fov_margin_deg=3.0)
+
+
 def test_outdoor_q_dist_scales_with_the_squared_drag():
     from hmas.control.landing.controller import Q_DIST_MIN, Q_DIST_PER_DRAG2, outdoor_q_dist
 

@@ -139,7 +139,7 @@ def outdoor_step_fn(backend: str, camera_deg: float = OUTDOOR_CAMERA_DEG,
     mission = LandingMission.outdoor(veh, make_path("straight", speed=1.0, ramp_s=2.0),
                                      aero=AeroParams(**IRIS_AERO),
                                      camera_fov_half_angle_deg=float(camera_deg),
-                                     backend=backend,
+                                     fov_constraint=True, backend=backend,
                                      controller_changes={"backend_options": dict(options or {})})
     cfg = mission.controller
     try:

@@ -45,8 +45,9 @@ PHASE_OFFSET_S = {"takeoff": 0.5, "approach": 0.2, "tracking": 2.0, "landing": 0
 started moving, ``target_delay`` being 1 s)."""
 
 MISSION_KEYS = ("gust_fraction", "wind_direction_deg", "circle_radius_m", "bearing_sigma_deg",
-                "altitude_sigma_m", "camera_fov_half_angle_deg", "tracking_duration_s",
-                "t_max_s", "dropout_durations_s", "altitude_dropout_s", "nan_burst_s",
+                "altitude_sigma_m", "camera_fov_half_angle_deg", "fov_constraint",
+                "tracking_duration_s", "t_max_s", "dropout_durations_s", "altitude_dropout_s",
+                "nan_burst_s",
                 "outlier_s", "bearing_outlier_deg", "altitude_outlier_m", "spike_accel_mps2",
                 "spike_duration_s", "mass_change", "thrust_change", "reference_tracking_s",
                 "plant_dt", "rotorpy_k_w", "backend")
@@ -328,6 +329,7 @@ def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
         plant_vehicle=true, bearing_dropouts=kw["bearing_dropouts"],
         altitude_dropouts=kw["altitude_dropouts"], bearing_corrupt=kw["bearing_corrupt"],
         altitude_corrupt=kw["altitude_corrupt"],
-        camera_fov_half_angle_deg=s["camera_fov_half_angle_deg"], plant_dt=s["plant_dt"],
+        camera_fov_half_angle_deg=s["camera_fov_half_angle_deg"],
+        fov_constraint=bool(s.get("fov_constraint", False)), plant_dt=s["plant_dt"],
         t_max=s["t_max_s"], backend=s["backend"], model_aero=model)
     return m, plant, info

@@ -86,6 +86,8 @@ class OutdoorConfig:
     camera_fov_half_angle_deg: float = setting(0.0, minimum=0.0, maximum=89.0,
                                                doc="camera half field of view [deg] (0: "
                                                    "unlimited)")
+    fov_constraint: bool = setting(False, doc="with a camera: the NMPC's soft view constraint "
+                                              "(off: measured to harm with this controller)")
     tracking_duration_s: float = setting(8.0, **_POS, doc="tracking before the landing "
                                                           "command [s]")
     t_max_s: float = setting(90.0, **_POS, doc="mission time limit [s]")

@@ -433,7 +433,7 @@ class LandingMission:
                 bearing_dropouts: tuple = (), altitude_dropouts: tuple = (),
                 bearing_corrupt: tuple = (), altitude_corrupt: tuple = (),
                 camera_fov_half_angle_deg: float = 0.0, plant_dt: float = 0.005,
-                t_max: float = 90.0, backend: str = "auto", fov_constraint: bool = True,
+                t_max: float = 90.0, backend: str = "auto", fov_constraint: bool = False,
                 fov_margin_deg: float | None = None, disturbance_rate: bool = True,
                 model_aero: Any = "plant", controller_changes: dict | None = None
                 ) -> LandingMission:
@@ -445,12 +445,19 @@ class LandingMission:
         hmas plant, fault windows of the sensors (see
         :mod:`hmas.sensing.landing_sensors`).
 
-        With a camera field of view (``camera_fov_half_angle_deg`` > 0) and
-        ``fov_constraint`` (default) the NMPC keeps the platform inside a cone
-        ``fov_margin_deg`` narrower than the camera's (default: 3 bearing sigmas, so that the
-        noise does not carry the measured bearing out); ``fov_constraint=False`` flies the
-        same camera without it. ``disturbance_rate`` (default on) extrapolates the
-        disturbance estimate along the horizon (platform acceleration on circles);
+        With a camera field of view (``camera_fov_half_angle_deg`` > 0) the bearing sensor
+        loses the platform outside the camera's cone. ``fov_constraint=True`` also gives the
+        NMPC a soft constraint keeping the platform inside a cone ``fov_margin_deg`` narrower
+        than the camera's (default: 3 bearing sigmas, so that the noise does not carry the
+        measured bearing out). It is off by default: with this controller's drag-scaled
+        disturbance noise it was measured to make every closed-loop case tried worse (the
+        approach stalls, since tilting towards the platform turns a body-fixed camera away
+        from it); it keeps the view through platform acceleration spikes with a calm
+        disturbance estimate and the constraint in approach and tracking only
+        (``controller_changes={"kf": replace(kf, q_dist=Q_DIST_MIN), "fov_phases":
+        ("approach", "tracking")}``; the documentation's landing-outdoors page).
+        ``disturbance_rate`` (default on) extrapolates the disturbance estimate along the
+        horizon (platform acceleration on circles);
         ``model_aero`` the drag the controller's prediction models
         (:class:`~hmas.models.quadrotor.AeroParams`, linearised at hover; ``"plant"``, the
         default: ``aero``; None: no drag model; for a RotorPy plant pass
