@@ -237,11 +237,11 @@ class RotorPyPlant:
         :class:`hmas.models.quadrotor.GustWind`); None: still air. RotorPy's aerodynamics
         act on the airspeed ``v - wind`` (so ``aero=False`` ignores the wind).
     integrator : str
-        One of :data:`ROTORPY_INTEGRATORS` (default ``"rk45"``, RotorPy's own). ``"rk4"``
-        costs about half the CPU of ``"rk45"`` a step and stays within a millimetre of it
-        over seconds of closed-loop flight (measured, hummingbird and crazyflie, 5 ms steps);
-        RotorPy's private derivative function is used only after a check, else it falls back
-        to ``"rk45"`` with a :class:`RuntimeWarning`.
+        One of :data:`ROTORPY_INTEGRATORS` (default ``"rk45"``, RotorPy's own; the measured
+        cost and accuracy of each are there: ``"rk4"`` about 40 % of the CPU of ``"rk45"`` a
+        plant step, about 0.6 of a whole mission, which also runs the controller). RotorPy's
+        private derivative function is used only after a check, else it falls back to
+        ``"rk45"`` with a :class:`RuntimeWarning`.
     motor_noise_rng : numpy.random.Generator, optional
         RotorPy adds motor-speed noise (``motor_noise_std`` [rad/s] a step) from numpy's
         *global* RNG. The adapter turns that off on its ``Multirotor`` and draws the same noise

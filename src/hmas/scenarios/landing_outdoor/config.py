@@ -121,8 +121,8 @@ class OutdoorConfig:
     rotorpy_k_w: float = setting(25.0, **_POS, doc="RotorPy cmd_ctbr body-rate gain [1/s]")
     rotorpy_integrator: str = setting("rk4", choices=ROTORPY_INTEGRATORS,
                                       doc="RotorPy plant step: rk4 (fixed-step RK4 of "
-                                          "RotorPy's dynamics, about half the CPU of a "
-                                          "mission), rk45 (RotorPy's solve_ivp default) or "
+                                          "RotorPy's dynamics, 0.54-0.66 of the CPU of "
+                                          "a mission), rk45 (RotorPy's solve_ivp default) or "
                                           "rk23 (stored on the RotorPy cells)")
     backend: str = setting("auto", doc="NMPC backend (auto, casadi, acados, ...)")
 
