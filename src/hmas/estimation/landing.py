@@ -42,6 +42,11 @@ def _vec(x, n: int, name: str) -> np.ndarray:
     return a
 
 
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
 def decode_relative_position(b_body, p_z: float, q_hat, min_vertical: float = 0.05,
                              min_altitude: float = 1e-3) -> np.ndarray:
     """Decoder (5.8): ``p_r' = p_z R(q̂) b / (e3^T R(q̂) b)``.
@@ -285,6 +290,14 @@ class RelativeKF:
                           1: float(chi2.ppf(self.p.gate_prob, 1))}
         else:
             self._gate = {3: np.inf, 1: np.inf}
+        # constant matrices of the hot path, built once (read-only): the same values the
+        # per-call construction gave, so the same floats
+        self._I = _frozen(np.eye(self.n))
+        self._H3 = _frozen(np.hstack([np.eye(3), np.zeros((3, self.n - 3))]))
+        H1 = np.zeros((1, self.n))
+        H1[0, 2] = 1.0
+        self._H1 = _frozen(H1)
+        self._fq: tuple | None = None  # (params, dt, F, Q) of the last drag-free predict
         self.reset()
 
     def reset(self) -> None:
@@ -306,6 +319,22 @@ class RelativeKF:
             raise InvalidInputError(f"KF step dt must be finite and >= 0, got {dt}")
         if dt == 0:
             return
+        fq = self._fq
+        if drag is None and fq is not None and fq[0] is self.p and fq[1] == dt:
+            F, Q = fq[2], fq[3]
+        else:
+            F, Q = self._transition(dt, drag)
+            if drag is None:
+                self._fq = (self.p, dt, _frozen(F), _frozen(Q))
+        self.x = F @ self.x
+        if accel is not None:
+            a = _vec(accel, 3, "KF acceleration input")
+            self.x[0:3] += 0.5 * dt * dt * a
+            self.x[3:6] += dt * a
+        self.P = F @ self.P @ F.T + Q
+
+    def _transition(self, dt: float, drag) -> tuple[np.ndarray, np.ndarray]:
+        """``(F, Q)`` (n, n) of :meth:`predict` over ``dt`` [s] (``drag`` (3, 3) or None)."""
         F = np.eye(self.n)
         F[0:3, 3:6] = dt * np.eye(3)
         if drag is not None:
@@ -328,12 +357,7 @@ class RelativeKF:
             Q = np.diag(qd)
         else:
             Q = np.diag([self.p.q_pos * s] * 3 + [self.p.q_vel * s] * 3)
-        self.x = F @ self.x
-        if accel is not None:
-            a = _vec(accel, 3, "KF acceleration input")
-            self.x[0:3] += 0.5 * dt * dt * a
-            self.x[3:6] += dt * a
-        self.P = F @ self.P @ F.T + Q
+        return F, Q
 
     def _update(self, H: np.ndarray, z: np.ndarray, R: np.ndarray) -> bool:
         y = z - H @ self.x
@@ -367,7 +391,7 @@ class RelativeKF:
         self._run[n] = 0
         K = np.linalg.solve(S, H @ self.P).T
         self.x = self.x + K @ y
-        I_KH = np.eye(self.n) - K @ H
+        I_KH = self._I - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
         return True
 
@@ -393,8 +417,7 @@ class RelativeKF:
             self.P = P
             self.initialized = self.z_initialized = True
             return True
-        H = np.hstack([np.eye(3), np.zeros((3, self.n - 3))])
-        return self._update(H, z, R)
+        return self._update(self._H3, z, R)
 
     def update_altitude(self, p_z: float) -> bool:
         """Update ``p_r,z`` alone from a measured altitude [m]; False when the innovation gate
@@ -404,9 +427,7 @@ class RelativeKF:
             self.x[2] = z[0]
             self.z_initialized = True
             return True
-        H = np.zeros((1, self.n))
-        H[0, 2] = 1.0
-        return self._update(H, z, np.array([[self.p.r_alt]]))
+        return self._update(self._H1, z, np.array([[self.p.r_alt]]))
 
     @property
     def p_r(self) -> np.ndarray:

@@ -136,6 +136,7 @@ class QuadrotorParams:
         # plain-float copies for the scalar hot paths
         object.__setattr__(self, "_J_t", tuple(map(tuple, J.tolist())))
         object.__setattr__(self, "_Jinv_t", tuple(map(tuple, Jinv.tolist())))
+        object.__setattr__(self, "_Finv_rows", tuple(map(tuple, Finv.tolist())))
 
     def __setstate__(self, state: dict) -> None:
         # unpickling (process pools) restores the cache; keep its arrays read-only
@@ -254,7 +255,10 @@ def allocate(f_z: float, tau, Finv: np.ndarray, params: QuadrotorParams) -> np.n
             f"tau={[t0, t1, t2]!r}")
     lo, hi = params.w_min**2, params.w_max**2
     base, dt = [], []
-    for r in np.asarray(Finv, dtype=float).tolist():
+    # the vehicle's own F^{-1} (the autopilot's case) as floats converted once
+    rows = (getattr(params, "_Finv_rows", None) if Finv is params._mixer_inv else None) \
+        or np.asarray(Finv, dtype=float).tolist()
+    for r in rows:
         b = r[0] * f
         base.append(lo if b < lo else (hi if b > hi else b))
         dt.append(r[1] * t0 + r[2] * t1 + r[3] * t2)
@@ -285,6 +289,9 @@ def rotor_speeds_from_wrench(f_z: float, tau, params: QuadrotorParams,
     return allocate(f_z, tau, Finv, params)
 
 
+_INF = math.inf
+
+
 def _rhs(s: list, u: tuple, _params: object = None) -> list:
     """(5.3) on Python floats: ``s`` the 13 state values, ``u = (f_m, tx, ty, tz, J, Ji)``
     with ``f_m = f_z / m`` [m/s²], torque ``(tx, ty, tz)`` [N m], ``J``/``Ji`` the inertia
@@ -292,7 +299,7 @@ def _rhs(s: list, u: tuple, _params: object = None) -> list:
     f_m, tx, ty, tz, J, Ji = u
     _, _, _, vx, vy, vz, qw, qx, qy, qz, wx, wy, wz = s
     n2 = qw * qw + qx * qx + qy * qy + qz * qz
-    if not 1e-24 < n2 < np.inf:
+    if not 1e-24 < n2 < _INF:
         raise InvalidInputError(
             "quaternion is zero, NaN or inf; pass finite non-zero [w, x, y, z] (normalised here)")
     # third column of R(q / |q|): the body z axis in the world
@@ -415,8 +422,9 @@ def quadrotor_step(x: np.ndarray, w2: np.ndarray | None, params: QuadrotorParams
         u = np.asarray(w2, dtype=float)
         if u.shape != (4,):
             raise InvalidInputError(f"squared rotor speeds must have shape (4,), got {u.shape}")
-        wrench = params.mixer @ u
-    f, tx, ty, tz = _wrench_list(wrench)
+        f, tx, ty, tz = (params._mixer @ u).tolist()
+    else:
+        f, tx, ty, tz = _wrench_list(wrench)
     u = (f / params.mass, tx, ty, tz, params._J_t, params._Jinv_t)
     out = _RK4_LISTS(_rhs, _state_list(x), u, None, float(dt))
     if normalize:

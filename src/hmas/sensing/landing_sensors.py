@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError
-from hmas.geometry import isotropic_cov, perturb_bearings, quat_to_rotation
+from hmas.geometry import apply_bearing_noise, isotropic_cov, noise_factor, quat_to_rotation
 
 __all__ = [
     "BearingSensorParams",
@@ -190,6 +190,9 @@ class BearingSensor:
         self.rng = rng
         self._s = _Sampler(params.rate_hz)
         self._cov = isotropic_cov(params.sigma)
+        # the noise factor of the constant covariance, once: ``perturb_bearings`` would
+        # re-factor it (symmetry check + eigh) on every sample; the draw below is its draw
+        self._L = noise_factor(self._cov)
         ax = np.asarray(params.camera_axis, float)
         self._axis = ax / np.linalg.norm(ax)
         self.n_lost = 0
@@ -231,7 +234,7 @@ class BearingSensor:
             self.n_lost += 1
             return None
         if self.p.sigma > 0:
-            b = perturb_bearings(b, self._cov, self.rng, model="exp")
+            b = self._perturb(b)
         v = _corrupt_value(t, self.p.corrupt) if self.p.corrupt else None
         if v is not None:
             if np.isnan(v):
@@ -239,6 +242,15 @@ class BearingSensor:
             c, s_ = np.cos(v), np.sin(v)
             b = np.array([b[0], c * b[1] - s_ * b[2], s_ * b[1] + c * b[2]])
         return b
+
+
+    def _perturb(self, b: np.ndarray) -> np.ndarray:
+        """``perturb_bearings(b, σ² I, rng, "exp")`` (3,) with the factor cached: the same
+        draw and the same floats."""
+        if not np.all(np.isfinite(b)):
+            raise InvalidInputError("b contains NaN or inf; only finite values are accepted")
+        n = np.einsum("...ij,...j->...i", self._L, self.rng.standard_normal(3))
+        return apply_bearing_noise(b, n, "exp")
 
 
 class AltitudeSensor:
