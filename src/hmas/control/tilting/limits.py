@@ -74,14 +74,14 @@ def actuator_limits(alpha_dot_r, w_r, x, params: TiltingParams):
 class ActuatorLimitsBatch:
     """:func:`actuator_limits` for ``B`` worlds in one call, each with its own parameters.
 
+    The limits are per-world columns (B, 1) (one scalar where every world has the same), and
+    every operation is the one-world rule elementwise, so each row equals the one-world
+    result bit for bit.
+
     Parameters
     ----------
     params : sequence of TiltingParams
         Limits of each world.
-
-    The limits are per-world columns (B, 1) (one scalar where every world has the same), and
-    every operation is the one-world rule elementwise, so each row equals the one-world
-    result bit for bit.
     """
 
     def __init__(self, params) -> None:

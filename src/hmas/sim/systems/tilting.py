@@ -164,6 +164,9 @@ class SimResult:
 class TiltingPlantStep:
     """Engine plant: accurate model + PIDs advanced one controller interval per step.
 
+    The state is ``[x (25), s (16)]``: accurate-model state and PID state; the command is
+    ``[α̇_r (4) rad/s, w_r (4) rad/s]``, held over the interval.
+
     Parameters
     ----------
     params : TiltingParams
@@ -173,9 +176,6 @@ class TiltingPlantStep:
         Plant/PID step [s].
     interval : float
         Engine step = controller interval [s]; a whole multiple of ``dt``.
-
-    The state is ``[x (25), s (16)]``: accurate-model state and PID state; the command is
-    ``[α̇_r (4) rad/s, w_r (4) rad/s]``, held over the interval.
     """
 
     def __init__(self, params: TiltingParams, variant: str = "physical", dt: float = 1e-3,
@@ -214,6 +214,9 @@ class FullState:
 class TrajectoryReference:
     """Stage ``"reference"``: derivatives of the reference over the controller's horizon.
 
+    ``measure`` returns an array (order + 1, horizon + 1, 3): derivative, node, axis. The
+    whole grid is evaluated once, at construction.
+
     Parameters
     ----------
     traj : InfinityTrajectory
@@ -225,9 +228,6 @@ class TrajectoryReference:
         Nodes after the current one (N for the NMPC, 0 for the FL).
     order : int
         Highest derivative (1 for the NMPC: position and velocity; 3 for the FL).
-
-    ``measure`` returns an array (order + 1, horizon + 1, 3): derivative, node, axis. The
-    whole grid is evaluated once, at construction.
     """
 
     name = "reference"
@@ -467,6 +467,12 @@ def _sim_result(res, ref: TrajectoryReference, cfg: SimConfig, ctrl_params: Tilt
 class TiltingPlantBatch:
     """Engine plant of ``B`` worlds: :class:`TiltingPlantStep` of each world in one step.
 
+    The state is ``(B, 41)``: each row ``[x (25), s (16)]`` as in :class:`TiltingPlantStep`;
+    the command ``(B, 8)``. One call steps every world through its compiled plant step
+    (:func:`hmas.control.nmpc.native.native_batch_function`: the libraries of the one-world
+    plant, so each world gets its one-world bits); without a compiler, one
+    :func:`hmas.control.tilting.plant.plant_interval` call per world.
+
     Parameters
     ----------
     plants : sequence of (TiltingParams, str)
@@ -475,12 +481,6 @@ class TiltingPlantBatch:
         Plant/PID step [s].
     interval : float
         Engine step = controller interval [s]; a whole multiple of ``dt``.
-
-    The state is ``(B, 41)``: each row ``[x (25), s (16)]`` as in :class:`TiltingPlantStep`;
-    the command ``(B, 8)``. One call steps every world through its compiled plant step
-    (:func:`hmas.control.nmpc.native.native_batch_function`: the libraries of the one-world
-    plant, so each world gets its one-world bits); without a compiler, one
-    :func:`hmas.control.tilting.plant.plant_interval` call per world.
     """
 
     def __init__(self, plants, dt: float = 1e-3, interval: float = 0.01) -> None:
