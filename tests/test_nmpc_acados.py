@@ -184,11 +184,10 @@ def _steps(solver, x0, yref, yN, P, n, drift):
     return out
 
 
-def test_partial_condensing_bypass_and_cast_free_rti_give_the_same_bits(cache):
+def test_partial_condensing_bypass_gives_the_same_bits(cache):
     # With qp_solver_cond_N = N acados' partial condensing only copies the x0-reduced QP
     # into a second QP of the same dimensions; the bypass hands HPIPM the reduced QP itself.
-    # fast_rti runs acados' SQP_RTI calls in the same order without re-casting the workspace.
-    # Neither changes an operation on the numbers, so every iterate and QP iteration count is
+    # It changes no operation on the numbers, so every iterate and QP iteration count is
     # the same bits as acados' own path. Cases: parameters (unicycle), active input and state
     # bounds (double integrator with a velocity bound), a cold start with many HPIPM
     # iterations (rate quadrotor), and a QP stopped at its iteration limit (fallback).
@@ -203,24 +202,20 @@ def test_partial_condensing_bypass_and_cast_free_rti_give_the_same_bits(cache):
               None, 0.0, {}),
              (dq, xq, yr, yNq, None, 0.001, {}),
              (dq, xq, yr, yNq, None, 0.001, {"qp_solver_iter_max": 3}))
-    off = {"skip_pcond": False, "fast_rti": False}
+    off = {"skip_pcond": False}
     for desc, x, Y, YN, PP, drift, extra in cases:
         fast = build_solver(desc, "acados", cache_dir=cache, options=extra or None)
         plain = build_solver(desc, "acados", cache_dir=cache, options={**off, **extra})
-        half = build_solver(desc, "acados", cache_dir=cache,
-                            options={"fast_rti": False, **extra})
-        assert fast.pcond_skipped and fast.pcond_skip_code == 1 and fast.fast_rti
-        assert half.pcond_skipped and not half.fast_rti
-        assert not plain.pcond_skipped and plain.pcond_skip_code == 0 and not plain.fast_rti
+        assert fast.pcond_skipped and fast.pcond_skip_code == 1
+        assert not plain.pcond_skipped and plain.pcond_skip_code == 0
         assert fast.folder == plain.folder  # not part of the generated code
-        runs = [_steps(s, x, Y, YN, PP, 8, drift) for s in (fast, half, plain)]
-        for sa, sh, sb in zip(*runs):
-            assert sa.status == sh.status == sb.status
+        runs = [_steps(s, x, Y, YN, PP, 8, drift) for s in (fast, plain)]
+        for sa, sb in zip(*runs):
+            assert sa.status == sb.status
             assert extra or sa.status == 0
-            for s in (sa, sh):
-                np.testing.assert_array_equal(s.X, sb.X)
-                np.testing.assert_array_equal(s.U, sb.U)
-        assert fast.stats["iterations"] == half.stats["iterations"] == plain.stats["iterations"]
+            np.testing.assert_array_equal(sa.X, sb.X)
+            np.testing.assert_array_equal(sa.U, sb.U)
+        assert fast.stats["iterations"] == plain.stats["iterations"]
         if extra:  # the capped QPs fell back (the cold first one at least)
             assert fast.stats["fallbacks"] == plain.stats["fallbacks"] >= 1
         if desc is di:  # the bounds were active (else this case would be unconstrained)
@@ -228,7 +223,7 @@ def test_partial_condensing_bypass_and_cast_free_rti_give_the_same_bits(cache):
             assert np.abs(runs[0][-1].X[:, 1]).max() > 0.3 - 1e-6
     # partial condensing into fewer blocks is a different QP: no bypass
     cond = build_solver(di, "acados", cache_dir=cache, options={"qp_solver_cond_N": 4})
-    assert not cond.pcond_skipped and cond.pcond_skip_code == 0 and cond.fast_rti
+    assert not cond.pcond_skipped and cond.pcond_skip_code == 0
 
 
 def test_timing_helper_reports_acados_timers():
@@ -249,7 +244,7 @@ def test_timing_helper_reports_acados_timers():
     assert c.acados_ms is None
 
 
-@pytest.mark.parametrize("text", ["{fast_rti: false}", "[1]", "3"])
+@pytest.mark.parametrize("text", ["{skip_pcond: false}", "[1]", "3"])
 def test_timing_helper_rejects_acados_options_that_are_not_a_json_object(text):
     from hmas.control.nmpc.timing import main
     from hmas.errors import InvalidConfigError
@@ -259,7 +254,7 @@ def test_timing_helper_rejects_acados_options_that_are_not_a_json_object(text):
 
 
 def test_the_acados_shortcuts_refuse_an_acados_they_were_not_checked_against(tmp_path):
-    # hmas_sqp_rti repeats the calls of one acados version's ocp_nlp_sqp_rti: another version
+    # the bypass relies on what one acados version's condensing functions do: another version
     # (or an unreadable one) keeps acados' own path instead of compiling against its headers
     from hmas.control.nmpc._acados_loop import VERIFIED_ACADOS, load_pcond_skip
     from hmas.control.nmpc.acados_backend import _acados_version, acados_paths
@@ -267,8 +262,7 @@ def test_the_acados_shortcuts_refuse_an_acados_they_were_not_checked_against(tmp
     install = acados_paths()["install"]
     for version in ("0.2.2.post91", "0.2.3", "unknown"):
         assert version not in VERIFIED_ACADOS
-        for symbol in ("hmas_skip_pcond", "hmas_fast_rti"):
-            assert load_pcond_skip(tmp_path, install, version, symbol) is None
+        assert load_pcond_skip(tmp_path, install, version, "hmas_skip_pcond") is None
     assert not list(tmp_path.rglob("*.so"))  # nothing was compiled for them
     if _acados_version() in VERIFIED_ACADOS:
-        assert load_pcond_skip(tmp_path, install, _acados_version(), "hmas_fast_rti")
+        assert load_pcond_skip(tmp_path, install, _acados_version(), "hmas_skip_pcond")

@@ -13,7 +13,7 @@ iterations per step), ``mflop_qp`` (estimated flops of the step's QP,
 (``mflop_qp`` over the median step time so far; the step also linearizes, so this is a lower
 bound of the rate inside the QP); ``cpu_ms`` and ``gflop_s_cpu`` use the thread CPU time of
 the step instead (less inflated by other jobs on a shared machine). The acados rows also say
-which of the backend's shortcuts ran (``pcond_skipped``, ``fast_rti``: see
+whether the backend's partial-condensing bypass ran (``pcond_skipped``: see
 :class:`hmas.control.nmpc.acados_backend.AcadosSolver`).
 ``matmul_peak_gflops_1thread`` measures the machine's single-thread float64 matrix-product
 rate (NumPy's BLAS, one thread, in a subprocess), the limit to compare the NMPC rows with
@@ -94,8 +94,8 @@ def nmpc_step_setup(N: int, backend: str, options: dict | None = None):
         desc = ctrl.desc
         fpi = (qp_flops_per_iteration(desc.nx, desc.nu, N, ctrl.backend)
                if ctrl.backend in ("acados", "casadi") else None)
-        paths = ({"pcond_skipped": bool(ctrl.solver.pcond_skipped),
-                  "fast_rti": bool(ctrl.solver.fast_rti)} if ctrl.backend == "acados" else {})
+        paths = ({"pcond_skipped": bool(ctrl.solver.pcond_skipped)}
+                 if ctrl.backend == "acados" else {})
         times: list[float] = []
         cpu: list[float] = []
 

@@ -46,11 +46,11 @@ from hmas.control.nmpc.native import build_library
 __all__ = ["RTI_LOOP_SOURCE", "PCOND_SKIP_SOURCE", "VERIFIED_ACADOS", "load_rti_loop",
            "load_pcond_skip"]
 
-#: The ``comma-deps-acados`` versions :data:`PCOND_SKIP_SOURCE` was checked against (its
-#: ``hmas_sqp_rti`` makes the calls of that acados' own ``ocp_nlp_sqp_rti``, and the bypass
-#: relies on what its condensing functions do, not only on their names and struct layouts,
-#: which the compile and the run-time checks cover). Any other version, or an acados whose
-#: version cannot be read, keeps acados' own path: :func:`load_pcond_skip` returns ``None``.
+#: The ``comma-deps-acados`` versions :data:`PCOND_SKIP_SOURCE` was checked against (the
+#: bypass relies on what that acados' condensing functions do, not only on their names and
+#: struct layouts, which the compile and the run-time checks cover). Any other version, or an
+#: acados whose version cannot be read, keeps acados' own path: :func:`load_pcond_skip`
+#: returns ``None``.
 VERIFIED_ACADOS = ("0.2.2.post92",)
 
 #: The C source of the loop (generic: every acados function arrives as a pointer).
@@ -195,103 +195,6 @@ static int same_dims(const struct d_ocp_qp_dim *a, const struct d_ocp_qp_dim *b)
     return 1;
 }
 
-/* acados' SQP_RTI step (preparation and feedback, rti_phase 0) with the same calls in the
-   same order, without re-casting the workspace: acados 0.2.2 casts it on every call
-   (pointer arithmetic and zeroing two scratch QPs used only by parameter sensitivities),
-   while its layout never changes after the solver's precompute cast it. Anything this does
-   not cover (another RTI phase, QP residuals, printing) goes to acados' own function. */
-static int hmas_sqp_rti(void *config_, void *dims_, void *nlp_in_, void *nlp_out_,
-                        void *opts_, void *mem_, void *work_)
-{
-    ocp_nlp_config *config = config_;
-    ocp_nlp_dims *dims = dims_;
-    ocp_nlp_in *nlp_in = nlp_in_;
-    ocp_nlp_out *nlp_out = nlp_out_;
-    ocp_nlp_sqp_rti_opts *opts = opts_;
-    ocp_nlp_opts *nlp_opts = opts->nlp_opts;
-    ocp_nlp_sqp_rti_memory *mem = mem_;
-    ocp_nlp_memory *nlp_mem = mem->nlp_mem;
-    ocp_nlp_sqp_rti_workspace *work = work_;
-    ocp_nlp_workspace *nlp_work = work->nlp_work;
-    ocp_qp_xcond_solver_config *qp = config->qp_solver;
-    acados_timer t0, t1;
-    int sqp_iter = 0, qp_status, qp_iter, zero = 0;
-    double tmp, alpha;
-    qp_info *info;
-
-    if (opts->rti_phase != 0 || opts->ext_qp_res || nlp_opts->print_level > 0)
-        return ocp_nlp_sqp_rti(config_, dims_, nlp_in_, nlp_out_, opts_, mem_, work_);
-    mem->time_tot = 0.0;
-    acados_tic(&t0);
-    /* preparation: linearize and build the QP matrices */
-    mem->time_lin = 0.0;
-    mem->time_reg = 0.0;
-    ocp_nlp_alias_memory_to_submodules(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem,
-                                       nlp_work);
-    ocp_nlp_initialize_submodules(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem, nlp_work);
-    nlp_mem->sqp_iter = &sqp_iter;
-    acados_tic(&t1);
-    ocp_nlp_approximate_qp_matrices(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem,
-                                    nlp_work);
-    mem->time_lin += acados_toc(&t1);
-    /* feedback: x0, QP vectors, regularization, QP, step */
-    mem->time_qp_sol = 0.0;
-    mem->time_qp_solver_call = 0.0;
-    mem->time_qp_xcond = 0.0;
-    mem->time_glob = 0.0;
-    ocp_nlp_embed_initial_value(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem, nlp_work);
-    ocp_nlp_approximate_qp_vectors_sqp(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem,
-                                       nlp_work);
-    acados_tic(&t1);
-    config->regularize->regularize_hessian(config->regularize, dims->regularize,
-                                           nlp_opts->regularize, nlp_mem->regularize_mem);
-    mem->time_reg += acados_toc(&t1);
-    if (!opts->warm_start_first_qp)
-        qp->opts_set(qp, nlp_opts->qp_solver_opts, "warm_start", &zero);
-    acados_tic(&t1);
-    qp_status = qp->evaluate(qp, dims->qp_solver, nlp_mem->qp_in, nlp_mem->qp_out,
-                             nlp_opts->qp_solver_opts, nlp_mem->qp_solver_mem,
-                             nlp_work->qp_work);
-    mem->time_qp_sol += acados_toc(&t1);
-    qp->memory_get(qp, nlp_mem->qp_solver_mem, "time_qp_solver_call", &tmp);
-    mem->time_qp_solver_call += tmp;
-    qp->memory_get(qp, nlp_mem->qp_solver_mem, "time_qp_xcond", &tmp);
-    mem->time_qp_xcond += tmp;
-    acados_tic(&t1);
-    config->regularize->correct_dual_sol(config->regularize, dims->regularize,
-                                         nlp_opts->regularize, nlp_mem->regularize_mem);
-    mem->time_reg += acados_toc(&t1);
-    ocp_qp_out_get(nlp_mem->qp_out, "qp_info", &info);
-    qp_iter = info->num_iter;
-    mem->stat[mem->stat_n + 0] = qp_status;
-    mem->stat[mem->stat_n + 1] = qp_iter;
-    if (qp_status != ACADOS_SUCCESS && qp_status != ACADOS_MAXITER) {
-        mem->status = ACADOS_QP_FAILURE;
-    } else {
-        acados_tic(&t1);
-        alpha = ocp_nlp_line_search(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem,
-                                    nlp_work, 0);
-        mem->time_glob += acados_toc(&t1);
-        ocp_nlp_update_variables_sqp(config, dims, nlp_in, nlp_out, nlp_opts, nlp_mem,
-                                     nlp_work, alpha);
-        mem->status = ACADOS_SUCCESS;
-    }
-    mem->time_tot = acados_toc(&t0);
-    return mem->status;
-}
-
-/* 1: hmas_sqp_rti installed (or already); < 0: not SQP_RTI, nothing changed */
-int hmas_fast_rti(void *solver_)
-{
-    ocp_nlp_solver *solver = solver_;
-    if (solver->config->evaluate == &hmas_sqp_rti)
-        return 1;
-    if (solver->config->evaluate != &ocp_nlp_sqp_rti)
-        return -1;
-    solver->config->evaluate = &hmas_sqp_rti;
-    return 1;
-}
-
 /* 1: installed (or already installed); < 0: a precondition failed, nothing changed */
 int hmas_skip_pcond(void *solver_)
 {
@@ -306,7 +209,7 @@ int hmas_skip_pcond(void *solver_)
     ocp_qp_partial_condensing_memory *pm;
     if (xc->condensing == &hmas_reduce_only)
         return 1;
-    if (config->evaluate != &ocp_nlp_sqp_rti && config->evaluate != &hmas_sqp_rti)
+    if (config->evaluate != &ocp_nlp_sqp_rti)
         return -1;
     if (xc->condensing != &ocp_qp_partial_condensing || xc->expansion != &ocp_qp_partial_expansion)
         return -2;
@@ -369,8 +272,7 @@ def load_pcond_skip(cache_root: Path, install: Path, version: str,
         The installed acados version; part of the library's name. Only the versions in
         :data:`VERIFIED_ACADOS` get the library (``None`` for any other).
     symbol : str
-        ``"hmas_skip_pcond"`` (the partial-condensing bypass) or ``"hmas_fast_rti"``
-        (acados' RTI step without the per-call workspace cast).
+        ``"hmas_skip_pcond"`` (the partial-condensing bypass).
     """
     if version not in VERIFIED_ACADOS:
         return None

@@ -5,8 +5,8 @@
 (landing NMPC size, N = 50) and, when :mod:`hmas.control.tilting` is importable, the tilting
 NMPC at N = 30 and 60; for acados also the medians of acados' own timers (linearization,
 QP, the partial-condensing module, the HPIPM call, total), i.e. where the C call's time
-goes. ``--acados-options`` passes backend options, e.g. ``'{"skip_pcond": false,
-"fast_rti": false}'`` for acados' own QP and RTI path.
+goes. ``--acados-options`` passes backend options, e.g. ``'{"skip_pcond": false}'`` for
+acados' own QP path.
 (The benchmarks of the tilting and landing issues live in ``hmas bench``; this is the
 backend-level view used in ``docs/nmpc.md``.)
 """
@@ -126,10 +126,10 @@ def main(argv: list[str] | None = None) -> int:
         acados_opts = json.loads(args.acados_options)
     except json.JSONDecodeError as err:
         raise InvalidConfigError(f"--acados-options is not JSON ({err}); give a JSON object, "
-                                 "e.g. '{\"fast_rti\": false}'") from err
+                                 "e.g. '{\"skip_pcond\": false}'") from err
     if not isinstance(acados_opts, dict):
         raise InvalidConfigError("--acados-options must be a JSON object, e.g. "
-                                 "'{\"fast_rti\": false}'")
+                                 "'{\"skip_pcond\": false}'")
     for label, d, x, yr, yN, P, roll in _cases():
         for be in args.backends.split(","):
             name, _, extra = be.partition("+")
