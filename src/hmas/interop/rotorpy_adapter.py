@@ -279,7 +279,8 @@ class RotorPyPlant:
         kwargs = {"method": "RK23", "first_step": self.dt} if integrator == "rk23" else None
         self.quad = Multirotor(quad_params, initial_state=state, control_abstraction="cmd_ctbr",
                                aero=bool(aero), enable_ground=False, integrator_kwargs=kwargs)
-        self.motor_noise_std = abs(float(getattr(self.quad, "motor_noise", 0.0)))
+        # the vehicle's parameter, not RotorPy's attribute name (a rename would read 0 here)
+        self.motor_noise_std = abs(float(quad_params.get("motor_noise_std", 0.0)))
         if self.motor_noise_std > 0 and motor_noise_rng is None:
             raise InvalidConfigError(
                 f"this RotorPy vehicle has motor_noise_std = {self.motor_noise_std} rad/s, "
