@@ -88,6 +88,10 @@ class BearingSensorParams:
     corrupt : tuple of (t_start, t_end, value)
         Windows [s] whose samples are replaced (module docstring): NaN, or a rotation by
         ``value`` [rad].
+    airborne_height : float
+        Height [m] of the camera above the target (``(p - p_t)·e3``) above which a sample
+        counts as airborne for the ``*_airborne`` field-of-view counters of
+        :class:`BearingSensor` (not for the sample itself).
     """
 
     rate_hz: float = 30.0
@@ -97,6 +101,7 @@ class BearingSensorParams:
     dropouts: tuple = ()
     dropout_prob: float = 0.0
     corrupt: tuple = ()
+    airborne_height: float = 0.3
 
     def __post_init__(self) -> None:
         _check_corrupt(self.corrupt)
@@ -114,6 +119,9 @@ class BearingSensorParams:
                 f"camera_axis must be a non-zero finite 3-vector (body frame), got "
                 f"{self.camera_axis!r}")
         _check_dropouts(self.dropouts)
+        if not (np.isfinite(self.airborne_height) and self.airborne_height >= 0):
+            raise InvalidConfigError(f"airborne_height must be a finite height >= 0 [m], got "
+                                     f"{self.airborne_height!r}")
 
 
 @dataclass(frozen=True)
@@ -181,7 +189,16 @@ def _corrupt_value(t: float, corrupt) -> float | None:
 
 
 class BearingSensor:
-    """Bearing sensor (5.6) with the exp-map noise of (3.7); explicit RNG."""
+    """Bearing sensor (5.6) with the exp-map noise of (3.7); explicit RNG.
+
+    Field-of-view statistics of the due samples (attributes, zeroed by :meth:`reset`):
+    ``fov_exits`` / ``fov_recoveries`` (the target leaving / re-entering the view) and
+    ``fov_samples_lost`` (due samples outside it) count every due sample, on the ground too
+    (before the climb brings the target into the view, and on the deck after contact).
+    ``fov_exits_airborne`` and ``fov_samples_lost_airborne`` count only samples after the
+    first one inside the view, taken with the camera more than
+    :attr:`BearingSensorParams.airborne_height` above the target: the losses in flight.
+    """
 
     def __init__(self, params: BearingSensorParams, rng: np.random.Generator) -> None:
         if not isinstance(rng, np.random.Generator):
@@ -205,6 +222,10 @@ class BearingSensor:
         self.fov_recoveries = 0
         self.fov_samples_lost = 0
         self._out = False
+        self.fov_exits_airborne = 0
+        self.fov_samples_lost_airborne = 0
+        self._acquired = False  # a sample inside the view was seen
+        self._out_air = False  # the last airborne sample after acquisition was outside
 
     def reset(self, t0: float = 0.0) -> None:
         self._s.next_t = t0
@@ -228,6 +249,8 @@ class BearingSensor:
             self.fov_recoveries += int(not out)
             self._out = out
         self.fov_samples_lost += int(out)
+        if self.p.fov_half_angle is not None:
+            self._count_airborne(out, float(p[2]) - float(p_t[2]))
         lost = (_in_dropout(t, self.p.dropouts) or out
                 or (self.p.dropout_prob > 0 and self.rng.uniform() < self.p.dropout_prob))
         if lost:
@@ -243,6 +266,15 @@ class BearingSensor:
             b = np.array([b[0], c * b[1] - s_ * b[2], s_ * b[1] + c * b[2]])
         return b
 
+
+    def _count_airborne(self, out: bool, height: float) -> None:
+        if not out:
+            self._acquired = True
+        if not self._acquired or not height > self.p.airborne_height:
+            return
+        self.fov_exits_airborne += int(out and not self._out_air)
+        self.fov_samples_lost_airborne += int(out)
+        self._out_air = out
 
     def _perturb(self, b: np.ndarray) -> np.ndarray:
         """``perturb_bearings(b, σ² I, rng, "exp")`` (3,) with the factor cached: the same
