@@ -114,3 +114,21 @@ def test_landing_figures_are_drawn_once_per_file(tmp_path, monkeypatch):
                                        "fig5_6_simulation.png", "fig5_3_decoder.png"]
     assert all(f.stat().st_size > 10_000 for f in files)
     assert len(draws) == len(files)
+
+
+def test_aero_force_with_cached_coefficients_is_the_formula():
+    from hmas.geometry import quat_to_rotation
+    from hmas.models.quadrotor import AeroParams, aero_force
+
+    c_d = np.array([0.5, 0.4, 1.0])
+    aero = AeroParams(k_d=1.2e-5, k_z=2.1e-5, c_d=c_d)
+    c_d[0] = 9.0  # the caller's array is neither frozen nor read back
+    assert c_d.flags.writeable
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        x, w2, wind = rng.normal(size=13), rng.uniform(0.0, 1e6, 4), rng.normal(size=3)
+        R = quat_to_rotation(x[6:10])
+        va = R.T @ (x[3:6] - wind)
+        fb = -float(np.sum(np.sqrt(w2))) * np.array([1.2e-5, 1.2e-5, 2.1e-5]) * va
+        fb -= np.array([0.5, 0.4, 1.0]) * np.linalg.norm(va) * va
+        assert np.array_equal(aero_force(x, w2, wind, aero), R @ fb)

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from hmas.errors import InvalidConfigError, InvalidInputError
-from hmas.geometry import quat_multiply
+from hmas.geometry import quat_multiply, quat_to_rotation
 from hmas.models.integrators import on_lists, rk4_step
 
 __all__ = [
@@ -634,6 +634,12 @@ class AeroParams:
                 or np.any(c < 0)):
             raise InvalidConfigError(f"AeroParams need finite k_d, k_z >= 0 [kg/rad] and three "
                                      f"finite c_d >= 0 [N s²/m²], got {self}")
+        # the coefficient vectors of aero_force, built once (not fields: no part in __eq__)
+        kv, cv = np.array([self.k_d, self.k_d, self.k_z]), np.array(c)
+        for a in (kv, cv):
+            a.setflags(write=False)
+        object.__setattr__(self, "_k_vec", kv)
+        object.__setattr__(self, "_c_vec", cv)
 
     @classmethod
     def from_rotorpy(cls, quad_params: dict) -> AeroParams:
@@ -646,13 +652,11 @@ class AeroParams:
 def aero_force(x: np.ndarray, w2: np.ndarray, wind: np.ndarray, aero: AeroParams) -> np.ndarray:
     """World-frame drag force (3,) [N] of :class:`AeroParams` at the state ``x`` (13,) with
     squared rotor speeds ``w2`` (4,) [rad²/s²] in the wind ``wind`` (3,) [m/s]."""
-    from hmas.geometry import quat_to_rotation
-
     R = quat_to_rotation(x[6:10])
     va = R.T @ (x[3:6] - np.asarray(wind, float))
     om = float(np.sum(np.sqrt(np.maximum(np.asarray(w2, float), 0.0))))
-    fb = -om * np.array([aero.k_d, aero.k_d, aero.k_z]) * va
-    fb -= np.asarray(aero.c_d, float) * np.linalg.norm(va) * va
+    fb = -om * aero._k_vec * va
+    fb -= aero._c_vec * np.linalg.norm(va) * va
     return R @ fb
 
 
