@@ -52,3 +52,27 @@ def test_cached_matrices_are_read_only():
     for a in (kf._fq[2], kf._fq[3], kf._I, kf._H3, kf._H1):
         with pytest.raises(ValueError):
             a[0, 0] = 1.0
+
+
+@pytest.mark.parametrize("disturbance, rate", [(False, False), (True, False), (True, True)])
+def test_drag_on_the_cached_transition_is_the_full_build(disturbance, rate):
+    kf = RelativeKF(RelativeKFParams(), disturbance=disturbance, disturbance_rate=rate)
+    kf.update([0.3, -0.2, 2.0])
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        D = rng.normal(scale=0.2, size=(3, 3))
+        x0, P0 = kf.x.copy(), kf.P.copy()
+        kf.predict(0.03, drag=D)
+        F, Q = kf._transition(0.03, D)
+        assert np.array_equal(kf.x, F @ x0)
+        assert np.array_equal(kf.P, F @ P0 @ F.T + Q)
+    F0, _ = kf._transition(0.03, None)
+    assert np.array_equal(kf._fq[2], F0)  # the cache kept the drag-free F
+
+
+def test_drag_is_checked():
+    from hmas.errors import InvalidInputError
+
+    kf = RelativeKF(RelativeKFParams())
+    with pytest.raises(InvalidInputError, match="drag"):
+        kf.predict(0.03, drag=np.full((3, 3), np.nan))

@@ -42,6 +42,14 @@ def _vec(x, n: int, name: str) -> np.ndarray:
     return a
 
 
+def _drag(drag) -> np.ndarray:
+    D = np.asarray(drag, float)
+    if D.shape != (3, 3) or not np.all(np.isfinite(D)):
+        raise InvalidInputError(f"KF drag must be a finite (3, 3) matrix [1/s], got shape "
+                                f"{D.shape}")
+    return D
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
@@ -320,12 +328,17 @@ class RelativeKF:
         if dt == 0:
             return
         fq = self._fq
-        if drag is None and fq is not None and fq[0] is self.p and fq[1] == dt:
-            F, Q = fq[2], fq[3]
-        else:
-            F, Q = self._transition(dt, drag)
-            if drag is None:
-                self._fq = (self.p, dt, _frozen(F), _frozen(Q))
+        if fq is None or fq[0] is not self.p or fq[1] != dt:
+            F, Q = self._transition(dt, None)
+            fq = self._fq = (self.p, dt, _frozen(F), _frozen(Q))
+        F, Q = fq[2], fq[3]
+        if drag is not None:
+            # the drag terms on a copy of the drag-free F: the blocks they touch hold
+            # ``dt I`` and ``I`` there, as in :meth:`_transition`, so the same floats
+            D = _drag(drag)
+            F = F.copy()
+            F[0:3, 3:6] -= 0.5 * dt * dt * D
+            F[3:6, 3:6] -= dt * D
         self.x = F @ self.x
         if accel is not None:
             a = _vec(accel, 3, "KF acceleration input")
@@ -334,14 +347,12 @@ class RelativeKF:
         self.P = F @ self.P @ F.T + Q
 
     def _transition(self, dt: float, drag) -> tuple[np.ndarray, np.ndarray]:
-        """``(F, Q)`` (n, n) of :meth:`predict` over ``dt`` [s] (``drag`` (3, 3) or None)."""
+        """``(F, Q)`` (n, n) of :meth:`predict` over ``dt`` [s] (``drag`` (3, 3) or None),
+        built from scratch (the reference of the cached path)."""
         F = np.eye(self.n)
         F[0:3, 3:6] = dt * np.eye(3)
         if drag is not None:
-            D = np.asarray(drag, float)
-            if D.shape != (3, 3) or not np.all(np.isfinite(D)):
-                raise InvalidInputError(f"KF drag must be a finite (3, 3) matrix [1/s], got "
-                                        f"shape {D.shape}")
+            D = _drag(drag)
             F[0:3, 3:6] -= 0.5 * dt * dt * D
             F[3:6, 3:6] -= dt * D
         s = dt / self.p.Ts
