@@ -76,3 +76,19 @@ def test_drag_is_checked():
     kf = RelativeKF(RelativeKFParams())
     with pytest.raises(InvalidInputError, match="drag"):
         kf.predict(0.03, drag=np.full((3, 3), np.nan))
+
+
+def test_decoder_covariance_is_the_first_order_formula():
+    from hmas.estimation.landing import decoder_covariance
+
+    rng = np.random.default_rng(6)
+    e3 = np.array([0.0, 0.0, 1.0])
+    for _ in range(200):
+        w = rng.normal(size=3)
+        w[2] = -abs(w[2]) - 0.05
+        w = w / np.linalg.norm(w)
+        z = float(rng.uniform(0.2, 8.0))
+        Jw = z * (np.eye(3) - np.outer(w, e3) / w[2]) / w[2]
+        Jz = w / w[2]
+        ref = 0.03 ** 2 * (Jw @ Jw.T) + 0.05 ** 2 * np.outer(Jz, Jz)
+        assert np.array_equal(decoder_covariance(w, z, 0.03, 0.05), ref)

@@ -42,6 +42,12 @@ def _vec(x, n: int, name: str) -> np.ndarray:
     return a
 
 
+_E3 = np.array([0.0, 0.0, 1.0])
+_E3.setflags(write=False)
+_I3 = np.eye(3)
+_I3.setflags(write=False)
+
+
 def _drag(drag) -> np.ndarray:
     D = np.asarray(drag, float)
     if D.shape != (3, 3) or not np.all(np.isfinite(D)):
@@ -155,8 +161,7 @@ def decoder_covariance(b_world, p_z: float, bearing_sigma: float,
     for k, v in (("bearing_sigma", bearing_sigma), ("altitude_sigma", altitude_sigma)):
         if not (np.isfinite(v) and v >= 0):
             raise InvalidInputError(f"{k} must be a finite number >= 0, got {v!r}")
-    e3 = np.array([0.0, 0.0, 1.0])
-    Jw = z * (np.eye(3) - np.outer(w, e3) / w[2]) / w[2]
+    Jw = z * (_I3 - np.outer(w, _E3) / w[2]) / w[2]
     Jz = w / w[2]
     return bearing_sigma ** 2 * (Jw @ Jw.T) + altitude_sigma ** 2 * np.outer(Jz, Jz)
 
