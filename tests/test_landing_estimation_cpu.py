@@ -86,9 +86,10 @@ def test_decoder_covariance_is_the_first_order_formula():
     for _ in range(200):
         w = rng.normal(size=3)
         w[2] = -abs(w[2]) - 0.05
-        w = w / np.linalg.norm(w)
         z = float(rng.uniform(0.2, 8.0))
+        got = decoder_covariance(w, z, 0.03, 0.05)
+        w = w / float(np.linalg.norm(w))  # as the function normalises it
         Jw = z * (np.eye(3) - np.outer(w, e3) / w[2]) / w[2]
         Jz = w / w[2]
         ref = 0.03 ** 2 * (Jw @ Jw.T) + 0.05 ** 2 * np.outer(Jz, Jz)
-        assert np.array_equal(decoder_covariance(w, z, 0.03, 0.05), ref)
+        assert np.array_equal(got, ref)
