@@ -7,7 +7,8 @@ times of the fault-free run of the same seed (:mod:`.cells`).
 
 ``results.json``: ``cells`` (issue 14's schema, plus ``reference``, ``controller``,
 ``tracking_error_m_mean``, ``touchdown_error_m_max``, ``untyped``, ``failed_runs``,
-``abort_reasons``, ``fov_exits``, ``fov_recoveries``, ``fault_phases``, ``seeds``), ``runs``
+``abort_reasons``, ``fov_exits``, ``fov_recoveries``, ``fov_exits_airborne``,
+``fov_samples_lost_airborne``, ``fault_phases``, ``seeds``), ``runs``
 (per cell, the per-run metrics without time series), ``skipped`` (cells not run and why),
 ``config``, ``seed``, ``wall_time_s``, ``failed_runs``.
 """
@@ -46,6 +47,7 @@ __all__ = ["one_run", "tracking_error", "summarize", "compute", "KEPT_METRICS"]
 KEPT_METRICS = ("seed", "outcome", "outcome_kind", "success", "abort_reason",
                 "touchdown_error_m", "contact_vz_mps", "t_landed", "t_track", "t_land_cmd",
                 "max_xy_error_tracking_m", "fov_exits", "fov_recoveries", "fov_samples_lost",
+                "fov_exits_airborne", "fov_samples_lost_airborne",
                 "hover_safe_steps", "rejected_position", "rejected_altitude", "fallbacks",
                 "solve_ms_median", "transitions", "plant", "vehicle")
 """Mission metrics kept per run (:meth:`LandingMission.run`), beside ``tracking_error_m``,
@@ -127,6 +129,9 @@ def summarize(cell: dict, metrics: list, seeds: list, errors: dict) -> dict:
                                       if m.get("outcome_kind") == "aborted")),
         "fov_exits": int(sum(m.get("fov_exits") or 0 for m in ms)),
         "fov_recoveries": int(sum(m.get("fov_recoveries") or 0 for m in ms)),
+        "fov_exits_airborne": int(sum(m.get("fov_exits_airborne") or 0 for m in ms)),
+        "fov_samples_lost_airborne": int(sum(m.get("fov_samples_lost_airborne") or 0
+                                             for m in ms)),
         "fault_phases": dict(Counter(str(m.get("fault_phase")) for m in ms
                                      if m.get("fault_applied"))),
         "faults_not_applied": int(sum(cell["fault"] != "none" and not m.get("fault_applied")

@@ -604,7 +604,10 @@ class LandingMission:
         ``outcome``, ``outcome_kind``, ``success``, ``abort_reason``; ``rejected_position``,
         ``rejected_altitude`` (samples refused by the KF's innovation gate); ``fov_exits``,
         ``fov_recoveries``, ``fov_samples_lost`` (the platform leaving and re-entering the
-        camera's field of view, due samples outside it).
+        camera's field of view, due samples outside it, counted from the start, on the
+        ground too); ``fov_exits_airborne``, ``fov_samples_lost_airborne`` (the same after
+        the first sample in view, with the camera more than ``airborne_height`` above the
+        platform: the losses in flight).
         """
         sim, parts = self.simulation(seed, plant)
         t_end = int(self.t_max / sim.dt) * sim.dt
@@ -632,6 +635,8 @@ class LandingMission:
             "fov_exits": int(parts["bearing_sensor"].fov_exits),
             "fov_recoveries": int(parts["bearing_sensor"].fov_recoveries),
             "fov_samples_lost": int(parts["bearing_sensor"].fov_samples_lost),
+            "fov_exits_airborne": int(parts["bearing_sensor"].fov_exits_airborne),
+            "fov_samples_lost_airborne": int(parts["bearing_sensor"].fov_samples_lost_airborne),
         })
         out.update(mission_outcome(sup.phase, sup.abort_reason, td, self.crash_vz,
                                    self.success_xy, self.success_vz))

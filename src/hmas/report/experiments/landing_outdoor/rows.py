@@ -150,9 +150,15 @@ def _info_rows(results: dict) -> list:
                              f"{_f(max(vz) if vz else None)} m/s"))
     ex = sum(c["fov_exits"] for c in results["cells"])
     rec = sum(c["fov_recoveries"] for c in results["cells"])
+    air = [c for c in results["cells"] if "fov_exits_airborne" in c]  # older results lack it
+    n_ex = sum(c["fov_exits_airborne"] for c in air)
+    n_lost = sum(c["fov_samples_lost_airborne"] for c in air)
+    flight = (f"; in flight (after the first sample in view): {n_ex} exits, {n_lost} samples "
+              f"lost" if air else "")
     out.append(info("camera field of view: exits / recoveries over every run", _SRC, "",
                     f"{ex} / {rec}", note=f"half-angle "
-                    f"{results['config']['camera_fov_half_angle_deg']:g}° (0: unlimited)"))
+                    f"{results['config']['camera_fov_half_angle_deg']:g}° (0: unlimited); "
+                    f"counted from the start, on the ground too{flight}"))
     for s in results.get("skipped", [])[:1]:
         out.append(not_run(f"{len(results['skipped'])} cell(s) not run", _SRC, "", s["reason"]))
     out.append(info("study wall time", "", "", results["wall_time_s"], unit="s",
