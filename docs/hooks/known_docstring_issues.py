@@ -13,8 +13,6 @@ import logging
 
 #: file (as griffe prints it) -> what is wrong there
 KNOWN: dict[str, str] = {
-    "src/hmas/sim/systems/tilting.py": "prose after the Parameters sections of TiltingPlant "
-    "and TrajectoryReference (numpy style wants it under a 'Notes' heading)",
     "src/hmas/interop/mcap_log.py": "prose after the Parameters sections of McapLogger, "
     "log_landing_run ('Returns the message count' is not a Returns section) and "
     "log_formation_run",

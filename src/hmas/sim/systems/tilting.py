@@ -164,6 +164,9 @@ class SimResult:
 class TiltingPlantStep:
     """Engine plant: accurate model + PIDs advanced one controller interval per step.
 
+    The state is ``[x (25), s (16)]``: accurate-model state and PID state; the command is
+    ``[α̇_r (4) rad/s, w_r (4) rad/s]``, held over the interval.
+
     Parameters
     ----------
     params : TiltingParams
@@ -173,9 +176,6 @@ class TiltingPlantStep:
         Plant/PID step [s].
     interval : float
         Engine step = controller interval [s]; a whole multiple of ``dt``.
-
-    The state is ``[x (25), s (16)]``: accurate-model state and PID state; the command is
-    ``[α̇_r (4) rad/s, w_r (4) rad/s]``, held over the interval.
     """
 
     def __init__(self, params: TiltingParams, variant: str = "physical", dt: float = 1e-3,
@@ -214,6 +214,9 @@ class FullState:
 class TrajectoryReference:
     """Stage ``"reference"``: derivatives of the reference over the controller's horizon.
 
+    ``measure`` returns an array (order + 1, horizon + 1, 3): derivative, node, axis. The
+    whole grid is evaluated once, at construction.
+
     Parameters
     ----------
     traj : InfinityTrajectory
@@ -225,9 +228,6 @@ class TrajectoryReference:
         Nodes after the current one (N for the NMPC, 0 for the FL).
     order : int
         Highest derivative (1 for the NMPC: position and velocity; 3 for the FL).
-
-    ``measure`` returns an array (order + 1, horizon + 1, 3): derivative, node, axis. The
-    whole grid is evaluated once, at construction.
     """
 
     name = "reference"
