@@ -46,6 +46,7 @@ import numpy as np
 
 from hmas.errors import BackendUnavailableError, InvalidConfigError
 from hmas.interop.frames import quat_from_xyzw, quat_to_xyzw
+from hmas.models.integrators import rk4_step
 
 __all__ = [
     "ROTORPY_DEFAULTS",
@@ -303,13 +304,10 @@ class RotorPyPlant:
         q = self.quad
         cmd = np.clip(q.get_cmd_motor_speeds(state, control), q.rotor_speed_min,
                       q.rotor_speed_max)
-        s = type(q)._pack_state(state)
-        h = self.dt
-        k1 = q._s_dot_fn(0.0, s, cmd)
-        k2 = q._s_dot_fn(0.5 * h, s + (0.5 * h) * k1, cmd)
-        k3 = q._s_dot_fn(0.5 * h, s + (0.5 * h) * k2, cmd)
-        k4 = q._s_dot_fn(h, s + h * k3, cmd)
-        s = s + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        # RotorPy's derivative is autonomous (its t argument is unused), so the library's
+        # one RK4 step takes it with the rotor command as the held input
+        s = rk4_step(lambda s_, cmd_, _: q._s_dot_fn(0.0, s_, cmd_),
+                     type(q)._pack_state(state), cmd, None, self.dt)
         return {"x": s[0:3], "v": s[3:6], "q": s[6:10] / np.linalg.norm(s[6:10]),
                 "w": s[10:13], "rotor_speeds": np.clip(s[16:], q.rotor_speed_min,
                                                        q.rotor_speed_max)}
