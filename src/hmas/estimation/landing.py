@@ -231,6 +231,13 @@ class RelativeKFParams:
         Bearing noise [rad] of the ``"decoder"`` model.
     altitude_sigma : float
         Altitude noise [m] of the ``"decoder"`` model.
+    gap_tau : float
+        Time constant [s] of the slow disturbance estimate held through measurement gaps
+        (disturbance state only; 0, the default: off). See :class:`RelativeKF`.
+    gap_after : float
+        An axis whose last accepted measurement is older than this [s] is in a gap (default
+        0.1 s: two missed samples at 30 ms are not a gap, three are; set it above the period
+        of the slowest sensor).
     """
 
     Ts: float = 0.03
@@ -247,12 +254,14 @@ class RelativeKFParams:
     meas_model: str = "constant"
     bearing_sigma: float = 0.0
     altitude_sigma: float = 0.0
+    gap_tau: float = 0.0
+    gap_after: float = 0.1
 
     def __post_init__(self) -> None:
         if self.meas_model not in MEAS_MODELS:
             raise InvalidConfigError(f"KF meas_model {self.meas_model!r}; accepted: "
                                      f"{', '.join(MEAS_MODELS)}")
-        for k in ("bearing_sigma", "altitude_sigma"):
+        for k in ("bearing_sigma", "altitude_sigma", "gap_tau", "gap_after"):
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise InvalidConfigError(f"KF parameter {k} must be a finite number >= 0, "
@@ -288,6 +297,27 @@ class RelativeKF:
     that changes at a steady rate (a platform accelerating along a circle: its acceleration
     turns at the angular speed of the circle) is then followed without a steady lag, and
     ``ḋ`` extrapolates ``d`` along the NMPC horizon (issue 14, circles).
+
+    Measurement gaps (``gap_tau > 0``, disturbance state only). A fast ``d`` (a large
+    ``q_dist``, as outdoors) follows the gusts but also the measurement noise: sample to sample
+    it swings by metres per second squared. Through a gap nothing corrects it, and the value
+    it had when the last sample arrived drives the dead reckoning: a frozen swing of
+    1.8 m/s² drove a vehicle from 1.8 m into the deck within 1.3 s of a 2 s altitude
+    dropout, and a frozen horizontal one put vehicles 10-28 m off after a 5 s bearing
+    dropout (issue 14's fault cells, measured). So the filter keeps a slow estimate
+    ``d_slow``, a first-order low pass of ``d`` with time constant ``gap_tau`` fed only from
+    axes measured since the previous step, and
+
+    * an axis (x, y: a decoded position; z: a position or an altitude) without an accepted
+      measurement for longer than ``gap_after`` is *held*: its ``d`` is replaced by
+      ``d_slow`` (its rate, if any, by 0) and stays there through the gap;
+    * the first accepted measurement of a held axis corrects position and velocity as usual,
+      and its ``d`` is set back to ``d_slow``: the jump the dead-reckoning error makes in the
+      innovation is not read as a disturbance (it put ``d`` at ±10 m/s² and the NMPC into its
+      thrust bounds, measured).
+
+    Without a gap nothing of this touches the state: the filter gives the same floats as
+    with ``gap_tau = 0``. :attr:`gap_holds` counts the holds by axis.
     """
 
     def __init__(self, params: RelativeKFParams | None = None,
@@ -321,6 +351,46 @@ class RelativeKF:
         self.rejected = {3: 0, 1: 0}  # rejected samples by kind (3: p_r', 1: altitude)
         self._run = {3: 0, 1: 0}
         self.restarts = {3: 0, 1: 0}  # restarts from a measurement after gate_max_rejects
+        self._since = np.zeros(3)  # time since each axis' last accepted measurement [s]
+        self._fresh = np.zeros(3, bool)  # axis measured since the previous predict
+        self._held = np.zeros(3, bool)  # axis in a gap, its d held at d_slow
+        self._d_slow: np.ndarray | None = None
+        self.gap_holds = np.zeros(3, int)
+
+    @property
+    def _gaps(self) -> bool:
+        return self.p.gap_tau > 0 and self.n >= 9
+
+    def _gap_predict(self, dt: float) -> None:
+        """The slow disturbance and the gap holds of one predict over ``dt`` (class doc)."""
+        fresh = self._fresh
+        if self._d_slow is None:
+            if fresh.any():
+                self._d_slow = self.x[6:9].copy()
+        else:
+            a = dt / (self.p.gap_tau + dt)
+            self._d_slow[fresh] += a * (self.x[6:9][fresh] - self._d_slow[fresh])
+        self._fresh = np.zeros(3, bool)
+        self._since += dt
+        start = (self._since > self.p.gap_after) & ~self._held
+        if self._d_slow is not None and start.any():
+            idx = np.flatnonzero(start)
+            self.x[6 + idx] = self._d_slow[idx]
+            if self.n == 12:
+                self.x[9 + idx] = 0.0
+            self._held[idx] = True
+            self.gap_holds[idx] += 1
+
+    def _gap_measured(self, axes: list[int]) -> None:
+        """Accepted measurement of ``axes``: end their gaps (class doc)."""
+        if not self._gaps:
+            return
+        for a in axes:
+            if self._held[a] and self._d_slow is not None:
+                self.x[6 + a] = self._d_slow[a]
+            self._held[a] = False
+            self._since[a] = 0.0
+            self._fresh[a] = True
 
     def predict(self, dt: float, accel=None, drag=None) -> None:
         """Propagate over ``dt`` [s] (5.9); ``accel`` (3,) [m/s²], optional: a known relative
@@ -332,6 +402,8 @@ class RelativeKF:
             raise InvalidInputError(f"KF step dt must be finite and >= 0, got {dt}")
         if dt == 0:
             return
+        if self._gaps:
+            self._gap_predict(dt)
         fq = self._fq
         if fq is None or fq[0] is not self.p or fq[1] != dt:
             F, Q = self._transition(dt, None)
@@ -403,12 +475,16 @@ class RelativeKF:
                 self.P[:, 6:] = 0.0
                 self.P[6:, 6:] = self.p.p0_vel * np.eye(self.n - 6)
             self.restarts[n] += 1
+            if n == 3 and self._d_slow is not None:
+                self._d_slow[:] = 0.0
+            self._gap_measured(idx)
             return True
         self._run[n] = 0
         K = np.linalg.solve(S, H @ self.P).T
         self.x = self.x + K @ y
         I_KH = self._I - K @ H
         self.P = I_KH @ self.P @ I_KH.T + K @ R @ K.T
+        self._gap_measured([0, 1, 2] if n == 3 else [2])
         return True
 
     def update(self, p_meas, cov=None) -> bool:
@@ -432,6 +508,7 @@ class RelativeKF:
             P[:3, :3] = R
             self.P = P
             self.initialized = self.z_initialized = True
+            self._gap_measured([0, 1, 2])
             return True
         return self._update(self._H3, z, R)
 
@@ -442,6 +519,7 @@ class RelativeKF:
         if not self.z_initialized:
             self.x[2] = z[0]
             self.z_initialized = True
+            self._gap_measured([2])
             return True
         return self._update(self._H1, z, np.array([[self.p.r_alt]]))
 

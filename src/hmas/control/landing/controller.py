@@ -117,6 +117,17 @@ class LandingControllerConfig:
         Height above the last estimated altitude the safe hover holds [m] (ours: 0).
     hover_kp, hover_kd : float
         Altitude PD gains of the safe hover [1/s², 1/s] (ours: 2, 2, as before issue 14).
+    hover_hold_xy : bool
+        False (the thesis presets): the safe hover is level and drifts with the wind. True
+        (:func:`outdoor_config`): it also holds the horizontal relative position estimated
+        on entry, tilting against the estimated disturbance ``d`` (held at its slow value
+        through the gap, :class:`~hmas.estimation.landing.RelativeKF` ``gap_tau``) with PD
+        feedback on the dead-reckoned estimate, so that the platform is still under the
+        vehicle when the measurement comes back. Needs ``disturbance_estimate``.
+    hover_kp_xy, hover_kd_xy : float
+        Horizontal PD gains of that hold [1/s², 1/s] (ours: 1, 2).
+    hover_tilt_max : float
+        Largest tilt of the safe hover [rad] (ours: 0.35, 20°).
     disturbance_estimate : bool
         Offset-free tracking (issue 14): the KF estimates an unmodelled relative
         acceleration ``d`` (drag, wind, platform acceleration) from the commanded
@@ -163,6 +174,10 @@ class LandingControllerConfig:
     hover_climb: float = 0.0
     hover_kp: float = 2.0
     hover_kd: float = 2.0
+    hover_hold_xy: bool = False
+    hover_kp_xy: float = 1.0
+    hover_kd_xy: float = 2.0
+    hover_tilt_max: float = 0.35
     disturbance_estimate: bool = False
     disturbance_rate: bool = False
     feedforward_horizon: float = 0.6
@@ -197,6 +212,15 @@ class LandingControllerConfig:
         num("hover_climb", 0.0, False)
         num("hover_kp", 0.0, True)
         num("hover_kd", 0.0, True)
+        num("hover_kp_xy", 0.0, False)
+        num("hover_kd_xy", 0.0, False)
+        num("hover_tilt_max", 0.0, True, math.pi / 2)
+        if not isinstance(self.hover_hold_xy, bool):
+            raise InvalidConfigError(f"LandingControllerConfig.hover_hold_xy must be True or "
+                                     f"False, got {self.hover_hold_xy!r}")
+        if self.hover_hold_xy and not self.disturbance_estimate:
+            raise InvalidConfigError("LandingControllerConfig.hover_hold_xy needs "
+                                     "disturbance_estimate=True")
         num("feedforward_horizon", 0.0, False)
         dg = np.asarray(self.drag, float).reshape(-1) if isinstance(self.drag, (tuple, list)) \
             else None
@@ -243,6 +267,9 @@ state's process noise scales with ``k²``. The constant is measured, not derived
 ``hmas/iris/wind4/straight1`` went from 3 of 10 successes (``q_dist`` 5e-2) to 15 of 20
 (1.0) and 19 of 20 (3.0, with the RMS convergence gate, ``converge_rms``); see
 ``docs/landing_outdoor.md``."""
+GAP_TAU = 1.0
+"""The outdoor KF's ``gap_tau`` [s]: the slow disturbance held through measurement gaps
+(:class:`~hmas.estimation.landing.RelativeKF`)."""
 Q_DIST_MIN = 5e-2
 """Floor of the outdoor ``q_dist`` [m²/s⁴ per Ts] (the value measured for circles without a
 drag model: the platform's turning acceleration)."""
@@ -328,11 +355,11 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
                           q_dist_rate=1e-2, r_meas=1e-6, meas_model="decoder",
                           bearing_sigma=float(bearing_sigma),
                           altitude_sigma=float(altitude_sigma),
-                          r_alt=max(altitude_sigma ** 2, 1e-8))
+                          r_alt=max(altitude_sigma ** 2, 1e-8), gap_tau=GAP_TAU)
     kw = dict(weights=LandingWeights.for_vehicle(vehicle, base=OUTDOOR_WEIGHTS),
               supervisor=SupervisorConfig(**sup),
               kf=kf, integral_action=bool(integral), integral_limit=0.5,
-              disturbance_estimate=True)
+              disturbance_estimate=True, hover_hold_xy=True)
     if drag is not None:
         kw["drag"] = drag
     kw.update(changes)
@@ -446,6 +473,7 @@ class LandingController:
                          "missing_altitude": 0, "fallbacks": 0, "hover_safe_steps": 0,
                          "rejected_position": 0, "rejected_altitude": 0}
         self._hover_z: float | None = None
+        self._hover_xy: np.ndarray | None = None
         self._hover_acc: float | None = None
         self._cmd_acc: np.ndarray | None = None
 
@@ -608,20 +636,33 @@ class LandingController:
         return (1.0 + self.delta) * thrust / self.vehicle.mass * R[:, 2] - np.array([0, 0, G])
 
     def _safe_hover(self, q: np.ndarray, phase: str, info: dict) -> LandingCommand:
-        """Level hover holding the altitude estimated on entry (plus ``hover_climb``): thrust
+        """Hover holding the altitude estimated on entry (plus ``hover_climb``): thrust
         compensating gravity over the tilt with PD feedback on the KF's altitude estimate,
-        body rates rotating the body z axis onto the world vertical. The resulting vertical
-        acceleration feeds the next KF prediction (dead reckoning through altitude gaps)."""
+        body rates rotating the body z axis onto the world vertical, or with
+        ``hover_hold_xy`` onto the thrust direction that holds the horizontal relative
+        position of the entry against the estimated disturbance (tilt at most
+        ``hover_tilt_max``). The resulting acceleration feeds the next KF prediction (dead
+        reckoning through the gap)."""
         c = self.config
         R = quat_to_rotation(q)
-        up_body = R.T @ np.array([0.0, 0.0, 1.0])
-        rates = c.hover_gain * np.cross(np.array([0.0, 0.0, 1.0]), up_body)
-        rates = np.clip(rates, -c.rate_max, c.rate_max)
-        cos_tilt = max(float(R[2, 2]), 0.5)
         m = self.vehicle.mass
         zk, vz = float(self.kf.p_r[2]), float(self.kf.v_r[2])
         if self._hover_z is None:
             self._hover_z = max(zk, 0.0) + c.hover_climb
+            self._hover_xy = self.kf.p_r[:2]
+        up = np.array([0.0, 0.0, 1.0])
+        if c.hover_hold_xy:
+            a_xy = (c.hover_kp_xy * (self._hover_xy - self.kf.p_r[:2])
+                    - c.hover_kd_xy * self.kf.v_r[:2] - self.kf.d[:2])
+            lim = G * math.tan(c.hover_tilt_max)
+            n_xy = float(np.linalg.norm(a_xy))
+            if n_xy > lim:
+                a_xy = a_xy * (lim / n_xy)
+            up = np.array([a_xy[0], a_xy[1], G])
+            up = up / np.linalg.norm(up)
+        rates = c.hover_gain * np.cross(np.array([0.0, 0.0, 1.0]), R.T @ up)
+        rates = np.clip(rates, -c.rate_max, c.rate_max)
+        cos_tilt = max(float(R[2, 2]), 0.5)
         acc = c.hover_kp * (self._hover_z - zk) - c.hover_kd * vz
         thrust = m * (G + acc) / (1.0 + self.delta) / cos_tilt
         thrust = float(np.clip(thrust, 0.0, self.weights.f_z_max))

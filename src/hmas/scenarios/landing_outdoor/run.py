@@ -48,7 +48,8 @@ KEPT_METRICS = ("seed", "outcome", "outcome_kind", "success", "abort_reason",
                 "touchdown_error_m", "contact_vz_mps", "t_landed", "t_track", "t_land_cmd",
                 "max_xy_error_tracking_m", "fov_exits", "fov_recoveries", "fov_samples_lost",
                 "fov_exits_airborne", "fov_samples_lost_airborne",
-                "hover_safe_steps", "rejected_position", "rejected_altitude", "fallbacks",
+                "hover_safe_steps", "rejected_position", "rejected_altitude", "gap_holds",
+                "fallbacks",
                 "solve_ms_median", "transitions", "plant", "vehicle")
 """Mission metrics kept per run (:meth:`LandingMission.run`), beside ``tracking_error_m``,
 ``phase_times`` and the fault's ``fault_*`` entries."""

@@ -602,7 +602,9 @@ class LandingMission:
         ``transitions``, ``backend``, ``plant``, ``vehicle``, ``target_max_speed_mps``,
         ``seed``; the typed outcome (:func:`~hmas.control.landing.metrics.mission_outcome`):
         ``outcome``, ``outcome_kind``, ``success``, ``abort_reason``; ``rejected_position``,
-        ``rejected_altitude`` (samples refused by the KF's innovation gate); ``fov_exits``,
+        ``rejected_altitude`` (samples refused by the KF's innovation gate); ``gap_holds``
+        (measurement gaps in which the KF held its slow disturbance, counted per axis,
+        :class:`~hmas.estimation.landing.RelativeKF`; 0 with ``gap_tau`` 0); ``fov_exits``,
         ``fov_recoveries``, ``fov_samples_lost`` (the platform leaving and re-entering the
         camera's field of view, due samples outside it, counted from the start, on the
         ground too); ``fov_exits_airborne``, ``fov_samples_lost_airborne`` (the same after
@@ -632,6 +634,7 @@ class LandingMission:
             "seed": int(seed),
             "rejected_position": int(ctrl.counters["rejected_position"]),
             "rejected_altitude": int(ctrl.counters["rejected_altitude"]),
+            "gap_holds": int(np.sum(ctrl.kf.gap_holds)),
             "fov_exits": int(parts["bearing_sensor"].fov_exits),
             "fov_recoveries": int(parts["bearing_sensor"].fov_recoveries),
             "fov_samples_lost": int(parts["bearing_sensor"].fov_samples_lost),

@@ -1,0 +1,172 @@
+"""Issue 14, measurement gaps: the relative KF holds a slow disturbance estimate through a gap
+(``RelativeKFParams.gap_tau``) and the safe hover holds the horizontal relative position
+against it (``LandingControllerConfig.hover_hold_xy``).
+
+Before, the frozen fast disturbance drove the dead reckoning: 22 of 1096 fault runs of the
+outdoor study crashed after 2 s altitude dropouts and 5 s bearing dropouts in 2 m/s wind.
+The closed-loop check re-flies one of them (IRIS, hmas plant, 5 s bearing dropout in
+tracking): the level hover drifted tens of metres off the platform while the estimate said it
+was over it; with the hold it stays within a few metres and lands."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from hmas.errors import InvalidConfigError
+from hmas.estimation.landing import RelativeKF, RelativeKFParams
+
+TS = 0.03
+
+
+def _kf(gap_tau: float, rate: bool = True) -> RelativeKF:
+    p = RelativeKFParams(q_pos=1e-5, q_vel=1e-3, q_dist=3.0, q_dist_rate=1e-2, gate_prob=0.9999,
+                         r_alt=1e-4, gap_tau=gap_tau)
+    return RelativeKF(p, disturbance=True, disturbance_rate=rate)
+
+
+def _noisy_track(kf: RelativeKF, rng: np.random.Generator, n: int, t0: int = 0,
+                 altitude_only: bool = False) -> None:
+    """``n`` steps of a vehicle held 2 m over a platform, measured with 1 cm position noise,
+    predicted with a varying command and drag, updated every step."""
+    D = np.diag([0.7, 0.7, 0.1])
+    for k in range(t0, t0 + n):
+        a = np.array([0.3 * math.sin(0.2 * k), -0.2, 0.1 * math.cos(0.1 * k)])
+        kf.predict(TS, a, D)
+        p = np.array([0.0, 0.1, 2.0]) + 0.01 * rng.standard_normal(3)
+        if altitude_only:
+            kf.update_altitude(float(p[2]))
+        else:
+            kf.update(p, 1e-4 * np.eye(3))
+
+
+@pytest.mark.parametrize("rate", [False, True])
+def test_without_a_gap_the_filter_gives_the_same_floats(rate):
+    """The slow estimate is only read in a gap: 400 steps measured every step give the same
+    state and covariance, bit for bit, with ``gap_tau`` 1 s and 0 (off)."""
+    on, off = _kf(1.0, rate), _kf(0.0, rate)
+    r1, r2 = np.random.default_rng(5), np.random.default_rng(5)
+    for k in range(400):
+        _noisy_track(on, r1, 1, k, altitude_only=(k % 7 == 3))
+        _noisy_track(off, r2, 1, k, altitude_only=(k % 7 == 3))
+        assert on.x.tobytes() == off.x.tobytes()
+        assert on.P.tobytes() == off.P.tobytes()
+    assert on.gap_holds.tolist() == [0, 0, 0]
+
+
+def test_a_gap_holds_the_low_passed_disturbance():
+    """Through a gap ``d`` is the first-order low pass (time constant ``gap_tau``) of the
+    posterior ``d`` of the measured steps, computed here independently; the rate is zeroed;
+    the first measurement after the gap sets ``d`` back to that value."""
+    kf = _kf(1.0)
+    rng = np.random.default_rng(1)
+    _noisy_track(kf, rng, 1)  # initialises the filter (d = 0)
+    slow = kf.d.copy()
+    for k in range(1, 200):
+        _noisy_track(kf, rng, 1, k)
+        # the low pass is advanced in the next predict, from this posterior
+        post = kf.d.copy()
+        slow = slow + TS / (1.0 + TS) * (post - slow)
+    fast = kf.d.copy()
+    assert np.max(np.abs(fast - slow)) > 1e-3  # the two differ: the test can tell them apart
+    for _ in range(3):  # 0.03, 0.06, 0.09 s since the last sample: not yet a gap
+        kf.predict(TS)
+        assert kf.gap_holds.tolist() == [0, 0, 0]
+    kf.predict(TS)  # 0.12 s > gap_after
+    assert kf.gap_holds.tolist() == [1, 1, 1]
+    np.testing.assert_allclose(kf.d, slow, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(kf.d_rate, np.zeros(3))
+    for _ in range(100):
+        kf.predict(TS)
+    np.testing.assert_allclose(kf.d, slow, rtol=0, atol=1e-12)
+    assert kf.gap_holds.tolist() == [1, 1, 1]
+    kf.update(kf.p_r + np.array([0.5, -0.3, 0.0]), 1e-4 * np.eye(3))
+    np.testing.assert_allclose(kf.d, slow, rtol=0, atol=1e-12)
+    for _ in range(4):
+        kf.predict(TS)
+    assert kf.gap_holds.tolist() == [2, 2, 2]
+
+
+def test_altitude_samples_keep_the_vertical_axis_out_of_the_gap():
+    """A bearing dropout with the altimeter still on: x and y are held, z is not."""
+    kf = _kf(1.0)
+    rng = np.random.default_rng(2)
+    _noisy_track(kf, rng, 100)
+    _noisy_track(kf, rng, 50, 100, altitude_only=True)
+    assert kf.gap_holds.tolist() == [1, 1, 0]
+
+
+@pytest.mark.parametrize("kw", [{"gap_tau": -1.0}, {"gap_tau": math.nan},
+                                {"gap_after": math.inf}])
+def test_gap_parameters_are_validated(kw):
+    with pytest.raises(InvalidConfigError):
+        RelativeKFParams(**kw)
+
+
+@pytest.mark.parametrize("kw", [{"hover_hold_xy": True}, {"hover_hold_xy": 1},
+                                {"hover_tilt_max": 0.0}, {"hover_tilt_max": 2.0},
+                                {"hover_kd_xy": -1.0}])
+def test_hover_hold_parameters_are_validated(kw):
+    from hmas.control.landing import LandingControllerConfig
+
+    with pytest.raises(InvalidConfigError):
+        LandingControllerConfig(**kw)  # hover_hold_xy needs disturbance_estimate
+
+
+def _dropout_mission(hold: bool):
+    """IRIS on the hmas plant, 2 m/s wind with 0.5 m/s gusts, platform on a line at 1 m/s,
+    a 5 s bearing dropout 2 s into tracking (run 16 of the study's cell, seed below)."""
+    from dataclasses import replace
+
+    from hmas.models.quadrotor import AeroParams, GustWind, iris
+    from hmas.models.target import make_path
+    from hmas.scenarios.landing_outdoor.config import IRIS_AERO
+    from hmas.sim.systems.landing import LandingMission
+
+    seed = 2116318962424742072
+    wind = GustWind([0.0, 2.0, 0.0], 0.5,
+                    np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,))))
+    aero = AeroParams(**IRIS_AERO)
+    changes = {}
+    if not hold:
+        from hmas.control.landing.controller import outdoor_config
+
+        kf = outdoor_config(iris(), aero=aero).kf
+        changes = {"kf": replace(kf, gap_tau=0.0), "hover_hold_xy": False}
+    m = LandingMission.outdoor(
+        iris(), make_path("straight", speed=1.0, ramp_s=2.0), wind=wind, aero=aero,
+        bearing_sigma_deg=1.0, altitude_sigma=0.02, tracking_duration=8.0, target_delay=1.0,
+        bearing_dropouts=((7.1, 12.1),), plant_dt=0.005, t_max=60.0, backend="casadi",
+        controller_changes=changes)
+    return m.run(seed)
+
+
+def _drift(res) -> float:
+    """Largest true horizontal distance [m] to the platform in ``hover_safe``."""
+    r = res.records
+    ph = np.asarray(r["phase"]).astype(str)
+    d = np.asarray(r["p"], float)[:, :2] - np.asarray(r["p_t"], float)[:, :2]
+    sel = ph == "hover_safe"
+    assert sel.any()
+    return float(np.max(np.linalg.norm(d[sel], axis=1)))
+
+
+def test_the_safe_hover_holds_over_the_platform_through_a_bearing_dropout():
+    """With the hold the vehicle stays near the platform through the 5 s dropout (3.0 m
+    measured; the gusts nobody measures in the gap bound what dead reckoning can do: a 0.5 m/s
+    gust on this vehicle's 0.76 1/s drag is 0.38 m/s², 4.7 m over 5 s) and lands on it."""
+    pytest.importorskip("casadi")
+    res = _dropout_mission(hold=True)
+    assert _drift(res) < 4.0
+    m = res.metrics
+    assert m["outcome_kind"] == "landed" and m["success"], m["outcome"]
+
+
+@pytest.mark.slow
+def test_the_level_safe_hover_drifts_off():
+    """The former level hover with the frozen fast disturbance: tens of metres off (27.8 m
+    measured; the study's run crashed 28 m away)."""
+    pytest.importorskip("casadi")
+    assert _drift(_dropout_mission(hold=False)) > 10.0
