@@ -67,9 +67,9 @@ AGGREGATED = {"hover_thrust_n"}
 MISSIONS = ("simulation", "experiment", "experiment_integral")
 # issue 14: keys the golden file predates, with the values the thesis missions must have
 ADDED = {"outcome": "landed", "outcome_kind": "landed", "abort_reason": None,
-         "rejected_position": 0, "rejected_altitude": 0, "gap_holds": 0, "fov_exits": 0,
-         "fov_recoveries": 0,
-         "fov_samples_lost": 0, "fov_exits_airborne": 0, "fov_samples_lost_airborne": 0}
+         "rejected_position": 0, "rejected_altitude": 0, "gap_holds": 0, "solver_lost": 0,
+         "fov_exits": 0, "fov_recoveries": 0, "fov_samples_lost": 0, "fov_exits_airborne": 0,
+         "fov_samples_lost_airborne": 0}
 
 
 def _config() -> dict:

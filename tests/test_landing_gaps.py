@@ -170,3 +170,65 @@ def test_the_level_safe_hover_drifts_off():
     measured; the study's run crashed 28 m away)."""
     pytest.importorskip("casadi")
     assert _drift(_dropout_mission(hold=False)) > 10.0
+
+
+# ------------------------------------------------------------------ a failing NMPC
+def test_supervisor_solver_lost_holds_then_resumes_and_is_bounded():
+    from hmas.control.landing import MissionSupervisor, SupervisorConfig
+
+    sup = MissionSupervisor(SupervisorConfig(max_hover_safe=2))
+    p, v = np.array([0.0, 0.0, 2.0]), np.zeros(3)
+    sup.phase = "tracking"
+    assert sup.solver_lost(10.0, p, hold=1.0) == "hover_safe"
+    assert sup.update(10.5, p, v, measured=True) == "hover_safe"  # held, measured or not
+    assert sup.update(11.01, p, v, measured=True) == "approach"
+    sup.solver_lost(12.0, p, hold=0.0)
+    assert sup.update(12.03, p, v, measured=True) == "approach"
+    assert sup.solver_lost(13.0, p, hold=1.0) == "aborted"  # the third entry, max 2
+    assert "NMPC failing" in sup.abort_reason
+    sup2 = MissionSupervisor()
+    assert sup2.solver_lost(1.0, p, hold=1.0) == "takeoff"  # only in the NMPC phases
+
+
+@pytest.mark.parametrize("v", [-1, 1.5, True])
+def test_max_fallback_steps_is_validated(v):
+    from hmas.control.landing import LandingControllerConfig
+
+    with pytest.raises(InvalidConfigError):
+        LandingControllerConfig(max_fallback_steps=v)
+
+
+def test_a_failing_nmpc_is_given_up_for_the_safe_hover():
+    """30 failed NMPC steps in a row injected 1 s into tracking: before, the shifted previous
+    solution ran out and its last control was repeated; now after 10 the controller flies the
+    safe hover for 1 s, clears the warm start and approaches again (three times: the
+    injected failures outlast the first two restarts), and the mission lands."""
+    pytest.importorskip("casadi")
+    from hmas.models.quadrotor import AeroParams, iris
+    from hmas.models.target import make_path
+    from hmas.scenarios.landing_outdoor.config import IRIS_AERO
+    from hmas.sim.systems.landing import LandingMission
+
+    m = LandingMission.outdoor(iris(), make_path("straight", speed=1.0, ramp_s=2.0),
+                               aero=AeroParams(**IRIS_AERO), tracking_duration=4.0,
+                               target_delay=1.0, t_max=60.0, backend="casadi")
+    sim, parts = m.simulation(3)
+    ctrl = parts["controller"]
+    step, injected = ctrl.step, []
+
+    def faulty(t, *a):
+        if not injected and ctrl.supervisor.phase == "tracking":
+            injected.append(t)
+            ctrl.solver.inject_fault(30)
+        return step(t, *a)
+
+    ctrl.step = faulty
+    sim.run(int(m.t_max / sim.dt) * sim.dt)
+    assert injected
+    assert ctrl.counters["solver_lost"] == 3
+    trans = ctrl.supervisor.transitions
+    lost = [t for t, a, b in trans if b == "hover_safe"]
+    assert len(lost) == 3 and lost[0] > injected[0]
+    back = [t for t, a, b in trans if a == "hover_safe"]
+    assert all(b - a >= 1.0 - 1e-9 for a, b in zip(lost, back))
+    assert ctrl.supervisor.phase == "landed"

@@ -128,6 +128,16 @@ class LandingControllerConfig:
         Horizontal PD gains of that hold [1/s², 1/s] (ours: 1, 2).
     hover_tilt_max : float
         Largest tilt of the safe hover [rad] (ours: 0.35, 20°).
+    max_fallback_steps : int
+        NMPC steps in a row that may fall back to the shifted previous solution before the
+        controller gives up on it: the safe hover for ``fallback_hover_s`` (the supervisor's
+        ``hover_safe``, :meth:`~hmas.control.landing.MissionSupervisor.solver_lost`), the
+        solver's warm start cleared, then ``approach`` again. 0 (the thesis presets): never.
+        A shifted solution runs out after ``N`` steps and then repeats its last control: a
+        diverged estimate (issue 14's study, before the gap holds) left the NMPC failing
+        for 28-75 s with the thrust at its bound, and the vehicle climbed to 28 m and fell.
+    fallback_hover_s : float
+        Least time of that safe hover [s] (ours: 1).
     disturbance_estimate : bool
         Offset-free tracking (issue 14): the KF estimates an unmodelled relative
         acceleration ``d`` (drag, wind, platform acceleration) from the commanded
@@ -178,6 +188,8 @@ class LandingControllerConfig:
     hover_kp_xy: float = 1.0
     hover_kd_xy: float = 2.0
     hover_tilt_max: float = 0.35
+    max_fallback_steps: int = 0
+    fallback_hover_s: float = 1.0
     disturbance_estimate: bool = False
     disturbance_rate: bool = False
     feedforward_horizon: float = 0.6
@@ -215,6 +227,11 @@ class LandingControllerConfig:
         num("hover_kp_xy", 0.0, False)
         num("hover_kd_xy", 0.0, False)
         num("hover_tilt_max", 0.0, True, math.pi / 2)
+        num("fallback_hover_s", 0.0, False)
+        v = self.max_fallback_steps
+        if not (isinstance(v, int) and not isinstance(v, bool) and v >= 0):
+            raise InvalidConfigError(f"LandingControllerConfig.max_fallback_steps must be an "
+                                     f"int >= 0 (0: off), got {v!r}")
         if not isinstance(self.hover_hold_xy, bool):
             raise InvalidConfigError(f"LandingControllerConfig.hover_hold_xy must be True or "
                                      f"False, got {self.hover_hold_xy!r}")
@@ -359,7 +376,7 @@ def outdoor_config(vehicle: QuadrotorParams, altitude_sigma: float = 0.02,
     kw = dict(weights=LandingWeights.for_vehicle(vehicle, base=OUTDOOR_WEIGHTS),
               supervisor=SupervisorConfig(**sup),
               kf=kf, integral_action=bool(integral), integral_limit=0.5,
-              disturbance_estimate=True, hover_hold_xy=True)
+              disturbance_estimate=True, hover_hold_xy=True, max_fallback_steps=10)
     if drag is not None:
         kw["drag"] = drag
     kw.update(changes)
@@ -471,9 +488,10 @@ class LandingController:
         self.t_prev: float | None = None
         self.counters = {"steps": 0, "invalid_bearing": 0, "missing_bearing": 0,
                          "missing_altitude": 0, "fallbacks": 0, "hover_safe_steps": 0,
-                         "rejected_position": 0, "rejected_altitude": 0}
+                         "rejected_position": 0, "rejected_altitude": 0, "solver_lost": 0}
         self._hover_z: float | None = None
         self._hover_xy: np.ndarray | None = None
+        self._fallback_run = 0
         self._hover_acc: float | None = None
         self._cmd_acc: np.ndarray | None = None
 
@@ -600,6 +618,16 @@ class LandingController:
         x0 = np.concatenate([p_r, v_r, q])
         res = self.solver.step(x0, yref, yref_N, params)
         self.counters["fallbacks"] += int(res.fallback)
+        self._fallback_run = self._fallback_run + 1 if res.fallback else 0
+        if c.max_fallback_steps and self._fallback_run >= c.max_fallback_steps:
+            self._fallback_run = 0
+            self.solver.reset()
+            self.counters["solver_lost"] += 1
+            phase = sup.solver_lost(t, p_r, c.fallback_hover_s)
+            if phase == "aborted":
+                base_info = {**base_info, "abort_reason": sup.abort_reason}
+            self.counters["hover_safe_steps"] += int(phase == "hover_safe")
+            return self._safe_hover(q, phase, base_info)
         u = np.asarray(res.u0, float)
         thrust = float(np.clip(u[0], 0.0, self.weights.f_z_max))
         rates = np.clip(u[1:4], -c.rate_max, c.rate_max)

@@ -27,7 +27,9 @@ tracking       ``converge_timeout`` after the landing is due without convergence
 landing        ``landing_duration + landing_timeout_margin`` -> tracking (an attempt)
 hover_safe     ``hover_safe_timeout`` without a valid measurement -> aborted; entered
                more than ``max_hover_safe`` times -> aborted (an estimate that keeps
-               being lost and re-acquired is not trusted for a landing)
+               being lost and re-acquired is not trusted for a landing); entered
+               because the NMPC kept failing (:meth:`MissionSupervisor.solver_lost`):
+               held at least the given time before ``approach``
 any            ``mission_timeout`` since :meth:`MissionSupervisor.reset` -> aborted
 =============  =====================================================================
 
@@ -347,11 +349,28 @@ class MissionSupervisor:
         self._td_since: float | None = None
         self._td_z: deque = deque()
         self._trk: deque = deque()
+        self._hold_until = -math.inf
 
     # ---------------------------------------------------------------- events
     def request_landing(self) -> None:
         """Ask for the landing; it is issued once tracking has converged."""
         self._land_requested = True
+
+    def solver_lost(self, t: float, p_r: np.ndarray, hold: float) -> str:
+        """The NMPC failed for too long (the caller decides how long): from ``approach``,
+        ``tracking`` or ``landing`` enter ``hover_safe`` for at least ``hold`` [s] (then back
+        to ``approach`` once measurements arrive), counted as a ``hover_safe`` entry; the
+        entry beyond ``max_hover_safe`` aborts. No effect in other phases."""
+        if self.phase not in ("approach", "tracking", "landing"):
+            return self.phase
+        c = self.c
+        if self.hover_safe_entries >= c.max_hover_safe:
+            return self.abort(t, f"NMPC failing, hover_safe entered {self.hover_safe_entries + 1} "
+                              f"times (max_hover_safe {c.max_hover_safe})", p_r)
+        self.hover_safe_entries += 1
+        self._go(t, "hover_safe", p_r)
+        self._hold_until = float(t) + float(hold)
+        return self.phase
 
     def _go(self, t: float, phase: str, p_r: np.ndarray) -> None:
         self.transitions.append((float(t), self.phase, phase))
@@ -416,7 +435,7 @@ class MissionSupervisor:
             self._go(t, "hover_safe", p_r)
             return self.phase
         if ph == "hover_safe":
-            if not lost and measured:
+            if not lost and measured and t >= self._hold_until:
                 self._go(t, "approach", p_r)
             elif t - self._last_valid > c.hover_safe_timeout + c.estimate_timeout:
                 self.abort(t, f"estimate lost for {t - self._last_valid:.1f} s", p_r)

@@ -49,7 +49,7 @@ KEPT_METRICS = ("seed", "outcome", "outcome_kind", "success", "abort_reason",
                 "max_xy_error_tracking_m", "fov_exits", "fov_recoveries", "fov_samples_lost",
                 "fov_exits_airborne", "fov_samples_lost_airborne",
                 "hover_safe_steps", "rejected_position", "rejected_altitude", "gap_holds",
-                "fallbacks",
+                "solver_lost", "fallbacks",
                 "solve_ms_median", "transitions", "plant", "vehicle")
 """Mission metrics kept per run (:meth:`LandingMission.run`), beside ``tracking_error_m``,
 ``phase_times`` and the fault's ``fault_*`` entries."""

@@ -604,7 +604,9 @@ class LandingMission:
         ``outcome``, ``outcome_kind``, ``success``, ``abort_reason``; ``rejected_position``,
         ``rejected_altitude`` (samples refused by the KF's innovation gate); ``gap_holds``
         (measurement gaps in which the KF held its slow disturbance, counted per axis,
-        :class:`~hmas.estimation.landing.RelativeKF`; 0 with ``gap_tau`` 0); ``fov_exits``,
+        :class:`~hmas.estimation.landing.RelativeKF`; 0 with ``gap_tau`` 0); ``solver_lost``
+        (times the NMPC was given up after ``max_fallback_steps`` fallbacks in a row);
+        ``fov_exits``,
         ``fov_recoveries``, ``fov_samples_lost`` (the platform leaving and re-entering the
         camera's field of view, due samples outside it, counted from the start, on the
         ground too); ``fov_exits_airborne``, ``fov_samples_lost_airborne`` (the same after
@@ -635,6 +637,7 @@ class LandingMission:
             "rejected_position": int(ctrl.counters["rejected_position"]),
             "rejected_altitude": int(ctrl.counters["rejected_altitude"]),
             "gap_holds": int(np.sum(ctrl.kf.gap_holds)),
+            "solver_lost": int(ctrl.counters["solver_lost"]),
             "fov_exits": int(parts["bearing_sensor"].fov_exits),
             "fov_recoveries": int(parts["bearing_sensor"].fov_recoveries),
             "fov_samples_lost": int(parts["bearing_sensor"].fov_samples_lost),
