@@ -232,3 +232,21 @@ def test_a_failing_nmpc_is_given_up_for_the_safe_hover():
     back = [t for t, a, b in trans if a == "hover_safe"]
     assert all(b - a >= 1.0 - 1e-9 for a, b in zip(lost, back))
     assert ctrl.supervisor.phase == "landed"
+
+
+def test_axes_never_measured_are_not_held():
+    """A take-off measures the altitude before the first decoded position: x and y are then
+    not in a gap (before, two holds were counted at the start of every outdoor mission, gap
+    or not), and the state is the same, bit for bit, as with ``gap_tau`` 0."""
+    on, off = _kf(1.0), _kf(0.0)
+    r1, r2 = np.random.default_rng(7), np.random.default_rng(7)
+    _noisy_track(on, r1, 30, altitude_only=True)
+    _noisy_track(off, r2, 30, altitude_only=True)
+    assert not on.initialized and on.gap_holds.tolist() == [0, 0, 0]
+    _noisy_track(on, r1, 30, 30)
+    _noisy_track(off, r2, 30, 30)
+    assert on.gap_holds.tolist() == [0, 0, 0]
+    assert on.x.tobytes() == off.x.tobytes() and on.P.tobytes() == off.P.tobytes()
+    for _ in range(4):
+        on.predict(TS)
+    assert on.gap_holds.tolist() == [1, 1, 1]  # a real gap still is one

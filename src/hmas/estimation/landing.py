@@ -308,9 +308,10 @@ class RelativeKF:
     ``d_slow``, a first-order low pass of ``d`` with time constant ``gap_tau`` fed only from
     axes measured since the previous step, and
 
-    * an axis (x, y: a decoded position; z: a position or an altitude) without an accepted
-      measurement for longer than ``gap_after`` is *held*: its ``d`` is replaced by
-      ``d_slow`` (its rate, if any, by 0) and stays there through the gap;
+    * an axis (x, y: a decoded position; z: a position or an altitude), once measured, without
+      an accepted measurement for longer than ``gap_after`` is *held*: its ``d`` is replaced
+      by ``d_slow`` (its rate, if any, by 0) and stays there through the gap; x and y before
+      the first decoded position are not in a gap;
     * the first accepted measurement of a held axis corrects position and velocity as usual,
       and its ``d`` is set back to ``d_slow``: the jump the dead-reckoning error makes in the
       innovation is not read as a disturbance (it put ``d`` at ±10 m/s² and the NMPC into its
@@ -372,7 +373,10 @@ class RelativeKF:
             self._d_slow[fresh] += a * (self.x[6:9][fresh] - self._d_slow[fresh])
         self._fresh = np.zeros(3, bool)
         self._since += dt
-        start = (self._since > self.p.gap_after) & ~self._held
+        # an axis never measured (x, y before the first decoded position) is not in a gap:
+        # its d is still the initial 0, and holding it would only count a hold
+        known = np.array([self.initialized, self.initialized, self.z_initialized])
+        start = (self._since > self.p.gap_after) & ~self._held & known
         if self._d_slow is not None and start.any():
             idx = np.flatnonzero(start)
             self.x[6 + idx] = self._d_slow[idx]
