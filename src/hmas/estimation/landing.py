@@ -310,8 +310,10 @@ class RelativeKF:
 
     * an axis (x, y: a decoded position; z: a position or an altitude), once measured, without
       an accepted measurement for longer than ``gap_after`` is *held*: its ``d`` is replaced
-      by ``d_slow`` (its rate, if any, by 0) and stays there through the gap; x and y before
-      the first decoded position are not in a gap;
+      by ``d_slow`` (its rate, if any, by 0) and, unmeasured, stays there, except that an
+      axis still measured (the altitude in a bearing dropout) moves a held ``d`` and its
+      rate a little through the cross terms of the decoded positions' covariance; x and y
+      before the first decoded position are not in a gap;
     * the first accepted measurement of a held axis corrects position and velocity as usual,
       and its ``d`` is set back to ``d_slow``: the jump the dead-reckoning error makes in the
       innovation is not read as a disturbance (it put ``d`` at ±10 m/s² and the NMPC into its
