@@ -250,3 +250,49 @@ def test_axes_never_measured_are_not_held():
     for _ in range(4):
         on.predict(TS)
     assert on.gap_holds.tolist() == [1, 1, 1]  # a real gap still is one
+
+
+def test_fallbacks_in_a_row_do_not_run_across_a_safe_hover():
+    """``max_fallback_steps`` counts NMPC steps in a row: 5 failures just before a bearing
+    dropout turns into ``hover_safe`` (no NMPC step there), 5 more after it: 10 fallbacks,
+    never 10 in a row, so the solver is not given up (before, the run went on across the
+    hover and the 10th fallback gave it up: one more ``hover_safe`` entry and 1 s hold)."""
+    pytest.importorskip("casadi")
+    from hmas.control.landing import LandingController
+    from hmas.control.landing.controller import outdoor_config
+    from hmas.models.quadrotor import iris
+
+    cfg = outdoor_config(iris())
+    assert cfg.max_fallback_steps == 10
+    ctrl = LandingController(cfg, iris(), backend="casadi")
+    level, down = np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0])
+    t = 0.0
+
+    def fly(n, bearing=True):
+        nonlocal t
+        phases = []
+        for _ in range(n):
+            phases.append(ctrl.step(t, down if bearing else None, 2.0, level).phase)
+            t += TS
+        return phases
+
+    fly(5)
+    ctrl.supervisor.phase = "tracking"
+    fly(5)
+    # NMPC steps of the dropout before the estimate counts as lost (estimate_timeout)
+    t_last, tt, k = t - TS, t, 0
+    while tt - t_last <= cfg.supervisor.estimate_timeout:
+        tt, k = tt + TS, k + 1
+    assert set(fly(k - 5, bearing=False)) == {"tracking"}
+    ctrl.solver.inject_fault(5)
+    assert set(fly(5, bearing=False)) == {"tracking"}
+    assert ctrl.counters["fallbacks"] == 5
+    assert set(fly(10, bearing=False)) == {"hover_safe"}
+    ctrl.solver.inject_fault(5)
+    back = fly(5)  # the NMPC fails from the first step back on
+    assert back[0] == "approach" and set(back) <= {"approach", "tracking"}
+    assert ctrl.counters["fallbacks"] == 10
+    assert ctrl.counters["solver_lost"] == 0
+    ctrl.solver.inject_fault(10)
+    assert fly(10)[-1] == "hover_safe"  # 10 in a row are given up
+    assert ctrl.counters["solver_lost"] == 1

@@ -580,6 +580,7 @@ class LandingController:
             return LandingCommand(0.0, np.zeros(3), phase, False,
                                   {**base_info, "solve_ms": 0.0, "fallback": False})
         if phase in ("hover_safe", "aborted"):
+            self._fallback_run = 0  # no NMPC step: a run of fallbacks ends here
             self.counters["hover_safe_steps"] += int(phase == "hover_safe")
             info = {**base_info, "abort_reason": sup.abort_reason} if phase == "aborted" \
                 else base_info
