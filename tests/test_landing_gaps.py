@@ -296,3 +296,43 @@ def test_fallbacks_in_a_row_do_not_run_across_a_safe_hover():
     ctrl.solver.inject_fault(10)
     assert fly(10)[-1] == "hover_safe"  # 10 in a row are given up
     assert ctrl.counters["solver_lost"] == 1
+
+
+def test_the_safe_hover_tilts_against_d_and_back_to_the_entry():
+    """The hold's signs, on attitude kinematics alone (the command's body rates integrated,
+    the KF state fixed): with ``d`` pushing the vehicle along +x, -y the body z axis settles
+    on the thrust direction ``(-d_xy, g)``; away from the entry position it leans back toward
+    it; a large ``d`` is met at ``hover_tilt_max``. Without ``hover_hold_xy`` it is level."""
+    pytest.importorskip("casadi")
+    from dataclasses import replace
+
+    from hmas.control.landing import LandingController
+    from hmas.control.landing.controller import outdoor_config
+    from hmas.geometry import quat_integrate, quat_to_rotation
+    from hmas.models.quadrotor import G, iris
+
+    def settle(ctrl, n=300, dt=0.01):
+        q = np.array([1.0, 0.0, 0.0, 0.0])
+        for _ in range(n):
+            q = quat_integrate(q, ctrl._safe_hover(q, "hover_safe", {}).body_rates, dt)
+        return quat_to_rotation(q)[:, 2]
+
+    cfg = outdoor_config(iris())
+    ctrl = LandingController(cfg, iris(), backend="casadi")
+    ctrl.kf.update([0.0, 0.0, 2.0])
+    assert np.allclose(settle(ctrl, 1), [0.0, 0.0, 1.0])  # the entry: (0, 0), d = 0
+    ctrl.kf.x[6:8] = [1.0, -0.5]  # m/s², the state's d
+    want = np.array([-1.0, 0.5, G]) / np.linalg.norm([-1.0, 0.5, G])
+    np.testing.assert_allclose(settle(ctrl), want, rtol=0, atol=1e-3)
+    ctrl.kf.x[6:8] = 0.0
+    ctrl.kf.x[0:2] = [0.5, 0.0]  # 0.5 m along +x of the entry: lean toward -x
+    z = settle(ctrl)
+    assert z[0] < -0.02 and abs(z[1]) < 1e-9
+    ctrl.kf.x[0:2] = 0.0
+    ctrl.kf.x[6:8] = [0.0, 30.0]
+    z = settle(ctrl)
+    assert z[1] < 0 and math.acos(z[2]) == pytest.approx(cfg.hover_tilt_max, abs=1e-3)
+    level = LandingController(replace(cfg, hover_hold_xy=False), iris(), backend="casadi")
+    level.kf.update([0.0, 0.0, 2.0])
+    level.kf.x[6:8] = [1.0, -0.5]
+    np.testing.assert_allclose(settle(level), [0.0, 0.0, 1.0], rtol=0, atol=1e-12)
