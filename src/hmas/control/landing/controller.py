@@ -26,7 +26,7 @@ The controller never raises on a bad measurement: NaN, wrongly shaped or ill-con
 samples are treated as missing (and counted in :attr:`LandingController.counters`), the KF
 predicts through gaps, a failed NMPC step falls back to the shifted previous solution, and
 after ``supervisor.estimate_timeout`` seconds without a valid relative measurement the
-controller commands a safe level hover. Only a malformed ``q_att`` raises
+controller commands the safe hover (below). Only a malformed ``q_att`` raises
 :class:`~hmas.errors.MeasurementError` (the attitude is the autopilot's own estimate), and a
 time ``t`` that is not finite or goes backwards raises :class:`~hmas.errors.InvalidInputError`
 (the controller's state is left as it was, so the next good step works).
@@ -36,11 +36,13 @@ Outliers: the KF's chi-square innovation gate
 or an altitude far from the prediction; a rejected sample counts as not measured
 (``counters["rejected_position"]``, ``counters["rejected_altitude"]``).
 
-Safe hover (``hover_safe``, ``aborted``): level attitude, thrust holding the altitude the
-estimate had when the phase was entered (``hover_climb`` m above it), with feedback on the
-KF estimate; while the altitude is not measured the KF's vertical prediction uses the
-commanded thrust (a dead-reckoned vertical model), so an altitude dropout in the descent is
-braked instead of flown open loop into the ground.
+Safe hover (``hover_safe``, ``aborted``): level attitude (with
+``LandingControllerConfig.hover_hold_xy``, the outdoor configuration: tilted to hold the
+horizontal relative position of the entry against the estimated disturbance), thrust holding
+the altitude the estimate had when the phase was entered (``hover_climb`` m above it), with
+feedback on the KF estimate; while the altitude is not measured the KF's prediction uses the
+commanded thrust (a dead-reckoned model), so an altitude dropout in the descent is braked
+instead of flown open loop into the ground.
 """
 
 from __future__ import annotations
@@ -132,7 +134,9 @@ class LandingControllerConfig:
         NMPC steps in a row that may fall back to the shifted previous solution before the
         controller gives up on it: the safe hover for ``fallback_hover_s`` (the supervisor's
         ``hover_safe``, :meth:`~hmas.control.landing.MissionSupervisor.solver_lost`), the
-        solver's warm start cleared, then ``approach`` again. 0 (the thesis presets): never.
+        solver's warm start cleared, then ``approach`` again; in ``takeoff``, which has no
+        such hover, the warm start is cleared and one safe-hover command is sent (counted in
+        ``solver_lost`` too). 0 (the thesis presets): never.
         A shifted solution runs out after ``N`` steps and then repeats its last control: a
         diverged estimate (issue 14's study, before the gap holds) left the NMPC failing
         for 28-75 s with the thrust at its bound, and the vehicle climbed to 28 m and fell.

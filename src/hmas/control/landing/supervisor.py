@@ -14,7 +14,8 @@ only from ``tracking`` and only while tracking has *converged* (horizontal error
 seconds) — never before.
 
 The mission always ends (issue 14): two terminal phases, ``landed`` (motors cut) and
-``aborted`` (the controller holds a level hover at the last estimated altitude; the reason is
+``aborted`` (the controller holds its safe hover at the last estimated altitude, level or,
+with ``hover_hold_xy``, holding the horizontal relative position; the reason is
 :attr:`MissionSupervisor.abort_reason`). Every phase has an exit on time:
 
 =============  =====================================================================
