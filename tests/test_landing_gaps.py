@@ -336,3 +336,37 @@ def test_the_safe_hover_tilts_against_d_and_back_to_the_entry():
     level.kf.update([0.0, 0.0, 2.0])
     level.kf.x[6:8] = [1.0, -0.5]
     np.testing.assert_allclose(settle(level), [0.0, 0.0, 1.0], rtol=0, atol=1e-12)
+
+
+def test_a_failing_nmpc_past_max_hover_safe_aborts_with_the_hover_command():
+    """The giving-up beyond ``max_hover_safe`` ends the mission: the command of that step is
+    already the safe hover, flagged not valid, in ``aborted`` with the reason in ``info``,
+    and it is not counted as a ``hover_safe`` step; the next steps hover the same way."""
+    pytest.importorskip("casadi")
+    from hmas.control.landing import LandingController
+    from hmas.control.landing.controller import outdoor_config
+    from hmas.models.quadrotor import iris
+
+    cfg = outdoor_config(iris())
+    ctrl = LandingController(cfg, iris(), backend="casadi")
+    q, down = np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, -1.0])
+    t = 0.0
+    for _ in range(5):
+        ctrl.step(t, down, 2.0, q)
+        t += TS
+    ctrl.supervisor.phase = "tracking"
+    ctrl.supervisor.hover_safe_entries = cfg.supervisor.max_hover_safe
+    ctrl.solver.inject_fault(cfg.max_fallback_steps)
+    cmds = []
+    for _ in range(cfg.max_fallback_steps + 3):
+        cmds.append(ctrl.step(t, down, 2.0, q))
+        t += TS
+    k = cfg.max_fallback_steps - 1
+    assert [c.phase for c in cmds[:k]] == ["tracking"] * k
+    assert all(c.info["fallback"] for c in cmds[:k])
+    for c in cmds[k:]:
+        assert c.phase == "aborted" and not c.valid
+        assert "NMPC failing" in c.info["abort_reason"]
+        assert "status" not in c.info and c.info["solve_ms"] == 0.0  # no NMPC command
+    assert ctrl.counters["solver_lost"] == 1 and ctrl.counters["hover_safe_steps"] == 0
+    assert ctrl.supervisor.abort_reason == cmds[k].info["abort_reason"]
