@@ -370,3 +370,24 @@ def test_a_failing_nmpc_past_max_hover_safe_aborts_with_the_hover_command():
         assert "status" not in c.info and c.info["solve_ms"] == 0.0  # no NMPC command
     assert ctrl.counters["solver_lost"] == 1 and ctrl.counters["hover_safe_steps"] == 0
     assert ctrl.supervisor.abort_reason == cmds[k].info["abort_reason"]
+
+
+def test_a_restart_in_a_gap_restarts_the_slow_disturbance_too():
+    """A held filter whose estimate drifted away restarts from the measurement (after
+    ``gate_max_rejects`` refused samples): ``d`` is restarted at 0 and so is ``d_slow``, the
+    holds end, and a gap right after holds 0, not the disturbance of the wrong track."""
+    kf = _kf(1.0)
+    rng = np.random.default_rng(3)
+    _noisy_track(kf, rng, 200)
+    for _ in range(10):
+        kf.predict(TS)
+    assert kf.gap_holds.tolist() == [1, 1, 1] and np.any(kf.d != 0)
+    far = kf.p_r + np.array([30.0, -30.0, 5.0])
+    for _ in range(kf.p.gate_max_rejects):
+        assert not kf.update(far, 1e-4 * np.eye(3))
+    assert kf.update(far, 1e-4 * np.eye(3)) and kf.restarts[3] == 1
+    np.testing.assert_array_equal(kf.d, np.zeros(3))
+    for _ in range(4):
+        kf.predict(TS)
+    assert kf.gap_holds.tolist() == [2, 2, 2]
+    np.testing.assert_array_equal(kf.d, np.zeros(3))
