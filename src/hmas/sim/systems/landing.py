@@ -603,8 +603,9 @@ class LandingMission:
         ``seed``; the typed outcome (:func:`~hmas.control.landing.metrics.mission_outcome`):
         ``outcome``, ``outcome_kind``, ``success``, ``abort_reason``; ``rejected_position``,
         ``rejected_altitude`` (samples refused by the KF's innovation gate); ``gap_holds``
-        (measurement gaps in which the KF held its slow disturbance, counted per axis,
-        :class:`~hmas.estimation.landing.RelativeKF`; 0 with ``gap_tau`` 0); ``solver_lost``
+        (measurement gaps in which the KF held its slow disturbance,
+        :class:`~hmas.estimation.landing.RelativeKF`, summed over the axes: a bearing dropout
+        with the altimeter on counts 2, x and y; 0 with ``gap_tau`` 0); ``solver_lost``
         (times the NMPC was given up after ``max_fallback_steps`` fallbacks in a row);
         ``fov_exits``,
         ``fov_recoveries``, ``fov_samples_lost`` (the platform leaving and re-entering the
