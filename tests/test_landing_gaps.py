@@ -391,3 +391,22 @@ def test_a_restart_in_a_gap_restarts_the_slow_disturbance_too():
         kf.predict(TS)
     assert kf.gap_holds.tolist() == [2, 2, 2]
     np.testing.assert_array_equal(kf.d, np.zeros(3))
+
+
+def test_reset_forgets_the_gap_state():
+    """After a held gap, :meth:`RelativeKF.reset` gives a filter that runs the same floats
+    and holds as a new one (the slow disturbance, the holds and their count are forgotten)."""
+    used, new = _kf(1.0), _kf(1.0)
+    _noisy_track(used, np.random.default_rng(4), 100)
+    for _ in range(10):
+        used.predict(TS)
+    assert used.gap_holds.tolist() == [1, 1, 1]
+    used.reset()
+    assert used.gap_holds.tolist() == [0, 0, 0]
+    for kf in (used, new):
+        _noisy_track(kf, np.random.default_rng(6), 100)
+        for _ in range(10):
+            kf.predict(TS)
+        _noisy_track(kf, np.random.default_rng(8), 20, 100)
+    assert used.x.tobytes() == new.x.tobytes() and used.P.tobytes() == new.P.tobytes()
+    assert used.gap_holds.tolist() == new.gap_holds.tolist() == [1, 1, 1]
