@@ -367,7 +367,11 @@ def test_a_failing_nmpc_past_max_hover_safe_aborts_with_the_hover_command():
     for c in cmds[k:]:
         assert c.phase == "aborted" and not c.valid
         assert "NMPC failing" in c.info["abort_reason"]
-        assert "status" not in c.info and c.info["solve_ms"] == 0.0  # no NMPC command
+    # the give-up step reports its failed solve; the hover steps after it solve nothing
+    assert cmds[k].info["fallback"] and cmds[k].info["solver_lost"]
+    assert cmds[k].info["status"] == 4
+    for c in cmds[k + 1:]:
+        assert "status" not in c.info and c.info["solve_ms"] == 0.0 and not c.info["fallback"]
     assert ctrl.counters["solver_lost"] == 1 and ctrl.counters["hover_safe_steps"] == 0
     assert ctrl.supervisor.abort_reason == cmds[k].info["abort_reason"]
 

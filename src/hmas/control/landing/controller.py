@@ -136,7 +136,11 @@ class LandingControllerConfig:
         ``hover_safe``, :meth:`~hmas.control.landing.MissionSupervisor.solver_lost`), the
         solver's warm start cleared, then ``approach`` again; in ``takeoff``, which has no
         such hover, the warm start is cleared and one safe-hover command is sent (counted in
-        ``solver_lost`` too). 0 (the thesis presets): never.
+        ``solver_lost`` too). The give-up step's command is the safe hover, but its ``info``
+        reports the failed solve (``fallback`` True, ``solver_lost`` True), so a bridge that
+        counts fallbacks in a row (the MAVLink bridge's ``fallback_limit``, 10 by default)
+        still reaches its own limit at that step; set that limit higher to let this recovery
+        act first. 0 (the thesis presets): never.
         A shifted solution runs out after ``N`` steps and then repeats its last control: a
         diverged estimate (issue 14's study, before the gap holds) left the NMPC failing
         for 28-75 s with the thrust at its bound, and the vehicle climbed to 28 m and fell.
@@ -632,7 +636,12 @@ class LandingController:
             if phase == "aborted":
                 base_info = {**base_info, "abort_reason": sup.abort_reason}
             self.counters["hover_safe_steps"] += int(phase == "hover_safe")
-            return self._safe_hover(q, phase, base_info)
+            cmd = self._safe_hover(q, phase, base_info)
+            # the solver did fail at this step: say so (a bridge counting fallbacks, e.g. the
+            # MAVLink bridge's fallback_limit, sees the run it would see without the give-up)
+            cmd.info.update(solve_ms=1e3 * res.solve_time_s, fallback=True,
+                            status=int(res.status), solver_lost=True)
+            return cmd
         u = np.asarray(res.u0, float)
         thrust = float(np.clip(u[0], 0.0, self.weights.f_z_max))
         rates = np.clip(u[1:4], -c.rate_max, c.rate_max)
