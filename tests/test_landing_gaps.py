@@ -414,3 +414,25 @@ def test_reset_forgets_the_gap_state():
         _noisy_track(kf, np.random.default_rng(8), 20, 100)
     assert used.x.tobytes() == new.x.tobytes() and used.P.tobytes() == new.P.tobytes()
     assert used.gap_holds.tolist() == new.gap_holds.tolist() == [1, 1, 1]
+
+
+def test_a_slow_sensor_needs_a_longer_gap_after():
+    """A 5 Hz altimeter with the outdoor KF's 0.1 s ``gap_after``: every interval between two
+    samples would be a gap, so the mission refuses it with a typed error that names the
+    accepted value; with ``gap_after`` 0.3 s it builds."""
+    from dataclasses import replace
+
+    from hmas.control.landing.controller import outdoor_config
+    from hmas.models.quadrotor import iris
+    from hmas.models.target import make_path
+    from hmas.sensing.landing_sensors import AltitudeSensorParams
+    from hmas.sim.systems.landing import LandingMission
+
+    cfg = outdoor_config(iris())
+    slow = AltitudeSensorParams(rate_hz=5.0, sigma=0.02)
+    path = make_path("straight", speed=1.0)
+    with pytest.raises(InvalidConfigError, match="gap_after >= 0.3"):
+        LandingMission(vehicle=iris(), controller=cfg, path=path, altitude=slow,
+                       plant_dt=0.005)
+    ok = replace(cfg, kf=replace(cfg.kf, gap_after=0.3))
+    LandingMission(vehicle=iris(), controller=ok, path=path, altitude=slow, plant_dt=0.005)

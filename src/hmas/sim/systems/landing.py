@@ -332,6 +332,15 @@ class LandingMission:
         if len(self.start) != 2:
             raise InvalidConfigError(f"LandingMission.start must be (x, y) [m], got "
                                      f"{self.start!r}")
+        kf = self.controller.kf
+        if kf.gap_tau > 0 and self.controller.disturbance_estimate:
+            period = 1.0 / min(self.bearing.rate_hz, self.altitude.rate_hz)
+            if kf.gap_after < 1.5 * period - 1e-9:
+                raise InvalidConfigError(
+                    f"the KF's gap_after = {kf.gap_after:g} s is shorter than 1.5 periods of "
+                    f"the slowest sensor ({period:g} s): every sample interval would be a "
+                    f"measurement gap; accepted: gap_after >= {1.5 * period:g} s "
+                    f"(RelativeKFParams.gap_after) or gap_tau = 0")
 
     # ------------------------------------------------------------------ presets
     @classmethod
