@@ -76,6 +76,7 @@ from hmas.geometry import quat_to_rotation
 from hmas.models.quadrotor import G, QuadrotorParams
 
 __all__ = [
+    "GAP_TAU",
     "OUTDOOR_WEIGHTS",
     "Q_DIST_MIN",
     "Q_DIST_PER_DRAG2",
