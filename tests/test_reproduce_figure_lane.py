@@ -43,6 +43,12 @@ def _figures(results: dict, out: Path) -> list[Path]:
         raise OSError(errno.ENOSPC, "No space left on device")
     if seed == 19 and os.getpid() != PARENT:
         os._exit(3)  # the lane's process dies; the driver draws instead
+    if seed in (29, 31) and os.getpid() != PARENT and out.name == NAMES[-1]:
+        (out / "hung_pid.txt").write_text(str(os.getpid()))
+        if seed == 31:
+            time.sleep(1.0)  # the driver is waiting for these figures by now
+            os.kill(PARENT, signal.SIGINT)  # Ctrl-C in the driver while the lane hangs
+        time.sleep(3600)  # the lane's process hangs
     if seed == 23 and os.getpid() != PARENT and out.name == NAMES[-1]:
         time.sleep(2.0)  # the driver is waiting for these figures by now
         os.kill(PARENT, signal.SIGINT)  # Ctrl-C in the driver while it waits
@@ -173,3 +179,52 @@ def test_the_bench_row_reads_the_figure_times(tmp_path, lane_toys):
     assert set(figs) == set(lane_toys) and all(v >= DRAW_S for v in figs.values())
     walls = reproduce_wall_times(out)
     assert all(walls[n] >= figs[n] for n in lane_toys)
+
+
+def _gone(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.fixture()
+def alarm():
+    """Fail (not hang) a test that would hang: SIGALRM after 60 s raises in the test."""
+    def ring(*_):
+        raise RuntimeError("the test hung for 60 s")
+
+    old = signal.signal(signal.SIGALRM, ring)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)
+
+
+def test_a_hung_lane_is_given_up_and_the_driver_draws(tmp_path, lane_toys, monkeypatch, alarm):
+    """The lane's process hangs on the last experiment's figures: past the lane's timeout (2 s
+    here) the process is killed and the driver draws them; every status is ``ok``."""
+    import hmas.cli.reproduce as rep
+
+    monkeypatch.setattr(rep, "LANE_TIMEOUT_S", 2.0)
+    t0 = time.perf_counter()
+    out, status = reproduce(lane_toys, out=tmp_path / "o", seed=29, options=POOL)
+    assert time.perf_counter() - t0 < 30.0
+    assert set(status.values()) == {"ok"}
+    last = out / lane_toys[-1]
+    assert int((last / "toy.txt").read_text().split()[1]) == os.getpid()
+    assert _meta(out, lane_toys[-1])["figures_in_background"] is False
+    assert _gone(int((last / "hung_pid.txt").read_text()))
+
+
+def test_an_interrupt_while_the_lane_hangs_does_not_hang(tmp_path, lane_toys, alarm):
+    """Ctrl-C while the driver waits for a lane that hangs: the interrupt comes through, the
+    figures stay pending in ``status.json``, and the lane's process is terminated (before,
+    closing the lane waited for it forever)."""
+    out = tmp_path / "o"
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(lane_toys, out=out, seed=31, options=POOL)
+    st = json.loads((out / "status.json").read_text())
+    assert st[lane_toys[-1]].startswith("failed: interrupted while drawing the figures")
+    assert _gone(int((out / lane_toys[-1] / "hung_pid.txt").read_text()))

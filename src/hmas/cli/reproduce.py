@@ -54,6 +54,7 @@ import time
 import traceback
 from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import TimeoutError as FutureTimeout
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -518,17 +519,31 @@ _Finish = Callable[[str | None, float, float | None, bool], str]
 experiment once its figures are drawn (meta.json, console line)."""
 
 
+LANE_TIMEOUT_S = 600.0
+"""Longest wait for one experiment's figures from the :class:`FigureLane` [s] once the
+driver waits for them; past it the lane is given up (its process killed) and the driver
+draws the figures itself. A thesis-size experiment's figures take seconds."""
+
+
 class FigureLane:
     """One background process drawing experiments' figures while ``hmas reproduce`` goes on
     with the next experiment (issue 18: the pool's workers would otherwise wait for the
     driver's drawing, several seconds per experiment).
 
     Jobs complete in submission order (:meth:`collect`). A lane whose process cannot be
-    started or dies draws the remaining figures in this process instead (same files, same
-    outcome); the figures are always drawn from the stored ``results.json`` only.
+    started, dies or hangs (no answer within ``timeout`` s of waiting for a job) draws the
+    remaining figures in this process instead (same files, same outcome); the figures are
+    always drawn from the stored ``results.json`` only. :meth:`close` never waits for a hung
+    process: it is terminated (so neither Ctrl-C nor the interpreter's exit hangs on it).
+
+    Parameters
+    ----------
+    timeout : float, optional
+        [s]; default :data:`LANE_TIMEOUT_S`.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, timeout: float | None = None) -> None:
+        self.timeout = float(LANE_TIMEOUT_S if timeout is None else timeout)
         self._ex: ProcessPoolExecutor | None = None
         self._broken = False
         self._jobs: list[tuple[str, Path, int, Future | None, _Finish]] = []
@@ -579,7 +594,10 @@ class FigureLane:
             res = None
             if fut is not None:
                 try:
-                    res = fut.result()
+                    res = fut.result(timeout=self.timeout)
+                except FutureTimeout:  # the lane hangs: give it up, draw here instead
+                    self._broken = True
+                    self._stop(grace=0.0)
                 except Exception:  # noqa: BLE001 - the lane died: draw here instead
                     self._broken = True
             background = res is not None
@@ -596,10 +614,28 @@ class FigureLane:
             self._jobs.pop(0)
 
     def close(self) -> None:
-        """Stop the lane's process (pending jobs are dropped)."""
-        if self._ex is not None:
-            self._ex.shutdown(wait=True, cancel_futures=True)
-            self._ex = None
+        """Stop the lane's process (pending jobs are dropped): it is given 5 s to exit, then
+        terminated."""
+        self._stop(grace=5.0)
+
+    def _stop(self, grace: float) -> None:
+        """Shut the executor down without waiting for its process; terminate the process if
+        it is still alive after ``grace`` [s]."""
+        ex, self._ex = self._ex, None
+        if ex is None:
+            return
+        # the executor keeps its processes in a private mapping (CPython 3.8-3.13); without
+        # it nothing can be terminated, and shutdown still does not wait
+        procs = list((getattr(ex, "_processes", None) or {}).values())
+        ex.shutdown(wait=False, cancel_futures=True)
+        for proc in procs:
+            proc.join(grace)
+            if proc.is_alive():
+                proc.terminate()
+                proc.join(2.0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join(2.0)
 
 
 def _run_one(n: str, exp: Any, cfg: dict, out: Path, quick: bool, seed: int,
