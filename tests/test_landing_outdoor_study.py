@@ -280,3 +280,18 @@ def test_full_study_meets_the_issue_targets(tmp_path):
                 for row in section("landing_outdoor", r, out).rows
                 if row.kind == "claim"}
     assert verdicts and all(v == "claim holds" for v in verdicts.values()), verdicts
+
+
+def test_a_camera_cell_starts_inside_the_camera_footprint():
+    """With a camera the start is pulled in along the default direction to half the footprint
+    radius at the 2 m tracking altitude; without one (or a camera wide enough) the mission's
+    default start stays, so the camera-free cells are unchanged."""
+    import math
+
+    from hmas.scenarios.landing_outdoor.cells import camera_start
+
+    assert camera_start(0.0) is None
+    assert camera_start(70.0) is None  # 0.5 * 2 * tan 70° = 2.7 m > 1.8 m: the default
+    x, y = camera_start(30.0)
+    assert math.hypot(x, y) == pytest.approx(0.5 * 2.0 * math.tan(math.radians(30.0)))
+    assert y / x == pytest.approx(-1.0 / -1.5)

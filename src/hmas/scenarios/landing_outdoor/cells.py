@@ -37,7 +37,8 @@ import numpy as np
 from hmas.scenarios.landing_outdoor.config import FAULT_KINDS, IRIS_AERO, PHASE_FAULTS
 
 __all__ = ["nominal_cells", "fault_cells", "reference_cell", "fault_names", "cell_key",
-           "condition_key", "fault_settings", "phase_times", "PHASE_OFFSET_S",
+           "condition_key", "fault_settings", "phase_times", "PHASE_OFFSET_S", "camera_start",
+           "CAMERA_START_FRACTION",
            "MISSION_KEYS", "build_mission", "ThrustScaledPlant"]
 
 PHASE_OFFSET_S = {"takeoff": 0.5, "approach": 0.2, "tracking": 2.0, "landing": 0.5}
@@ -320,6 +321,8 @@ def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
                                              kw["thrust"], wind,
                                              cell.get("rotorpy_integrator", "rk45"))
     extra = {"radius": s["circle_radius_m"]} if cell["path"] == "circle" else {}
+    start = camera_start(s["camera_fov_half_angle_deg"])
+    more = {} if start is None else {"start": start}
     path = make_path(cell["path"], speed=cell["platform_speed_mps"], ramp_s=2.0,
                      spikes=kw["spikes"], **extra)
     m = LandingMission.outdoor(
@@ -331,5 +334,31 @@ def build_mission(cell: dict, s: dict, seed: int, times: dict | None = None):
         altitude_corrupt=kw["altitude_corrupt"],
         camera_fov_half_angle_deg=s["camera_fov_half_angle_deg"],
         fov_constraint=bool(s.get("fov_constraint", False)), plant_dt=s["plant_dt"],
-        t_max=s["t_max_s"], backend=s["backend"], model_aero=model)
+        t_max=s["t_max_s"], backend=s["backend"], model_aero=model, **more)
     return m, plant, info
+
+
+CAMERA_START_FRACTION = 0.5
+"""With a camera, the start's distance from the platform is at most this fraction of the
+camera footprint's radius at the tracking altitude (:func:`camera_start`)."""
+
+
+def camera_start(fov_half_angle_deg: float) -> tuple[float, float] | None:
+    """The start ``(x, y)`` [m] of a mission with a camera of half angle
+    ``fov_half_angle_deg`` [deg]: :meth:`LandingMission.outdoor`'s default start
+    ``(-1.5, -1.0)``, pulled in along the same direction to at most
+    :data:`CAMERA_START_FRACTION` of the footprint radius ``z_track tan(α)`` (the default
+    start, 1.8 m off, is 42° off the nadir at the 2 m tracking altitude: outside a 30° camera
+    the platform is never seen, and every mission of such a cell ended ``aborted: estimate
+    lost``, measured). None without a camera (0) or when the default start is inside."""
+    from hmas.control.landing.supervisor import SupervisorConfig
+
+    if fov_half_angle_deg <= 0:
+        return None
+    x, y = -1.5, -1.0
+    r = CAMERA_START_FRACTION * SupervisorConfig().z_track * math.tan(
+        math.radians(fov_half_angle_deg))
+    d = math.hypot(x, y)
+    if d <= r:
+        return None
+    return (x * r / d, y * r / d)
