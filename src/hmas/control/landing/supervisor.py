@@ -364,13 +364,19 @@ class MissionSupervisor:
         entry beyond ``max_hover_safe`` aborts. No effect in other phases."""
         if self.phase not in ("approach", "tracking", "landing"):
             return self.phase
+        if self._enter_hover_safe(t, p_r, "NMPC failing, hover_safe entered") == "hover_safe":
+            self._hold_until = float(t) + float(hold)
+        return self.phase
+
+    def _enter_hover_safe(self, t: float, p_r: np.ndarray, why: str) -> str:
+        """Enter ``hover_safe``, counted; the entry beyond ``max_hover_safe`` aborts with
+        ``"<why> N times (max_hover_safe M)"``."""
         c = self.c
         if self.hover_safe_entries >= c.max_hover_safe:
-            return self.abort(t, f"NMPC failing, hover_safe entered {self.hover_safe_entries + 1} "
-                              f"times (max_hover_safe {c.max_hover_safe})", p_r)
+            return self.abort(t, f"{why} {self.hover_safe_entries + 1} times (max_hover_safe "
+                              f"{c.max_hover_safe})", p_r)
         self.hover_safe_entries += 1
         self._go(t, "hover_safe", p_r)
-        self._hold_until = float(t) + float(hold)
         return self.phase
 
     def _go(self, t: float, phase: str, p_r: np.ndarray) -> None:
@@ -429,12 +435,7 @@ class MissionSupervisor:
         tau = t - self.t_phase
         lost = (t - self._last_valid) > c.estimate_timeout or not estimate_ok
         if ph in ("approach", "tracking", "landing") and lost:
-            if self.hover_safe_entries >= c.max_hover_safe:
-                return self.abort(t, f"estimate lost {self.hover_safe_entries + 1} times "
-                                  f"(max_hover_safe {c.max_hover_safe})", p_r)
-            self.hover_safe_entries += 1
-            self._go(t, "hover_safe", p_r)
-            return self.phase
+            return self._enter_hover_safe(t, p_r, "estimate lost")
         if ph == "hover_safe":
             if not lost and measured and t >= self._hold_until:
                 self._go(t, "approach", p_r)
