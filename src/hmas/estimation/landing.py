@@ -392,7 +392,7 @@ class RelativeKF:
         if not self._gaps:
             return
         for a in axes:
-            if self._held[a] and self._d_slow is not None:
+            if self._held[a]:  # held only once d_slow exists
                 self.x[6 + a] = self._d_slow[a]
             self._held[a] = False
             self._since[a] = 0.0

@@ -346,16 +346,18 @@ camera footprint's radius at the tracking altitude (:func:`camera_start`)."""
 def camera_start(fov_half_angle_deg: float) -> tuple[float, float] | None:
     """The start ``(x, y)`` [m] of a mission with a camera of half angle
     ``fov_half_angle_deg`` [deg]: :meth:`LandingMission.outdoor`'s default start
-    ``(-1.5, -1.0)``, pulled in along the same direction to at most
+    (:data:`~hmas.sim.systems.landing.OUTDOOR_START`, ``(-1.5, -1.0)``), pulled in along the
+    same direction to at most
     :data:`CAMERA_START_FRACTION` of the footprint radius ``z_track tan(α)`` (the default
     start, 1.8 m off, is 42° off the nadir at the 2 m tracking altitude: outside a 30° camera
     the platform is never seen, and every mission of such a cell ended ``aborted: estimate
     lost``, measured). None without a camera (0) or when the default start is inside."""
     from hmas.control.landing.supervisor import SupervisorConfig
+    from hmas.sim.systems.landing import OUTDOOR_START
 
     if fov_half_angle_deg <= 0:
         return None
-    x, y = -1.5, -1.0
+    x, y = OUTDOOR_START
     r = CAMERA_START_FRACTION * SupervisorConfig().z_track * math.tan(
         math.radians(fov_half_angle_deg))
     d = math.hypot(x, y)

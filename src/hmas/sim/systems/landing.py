@@ -82,11 +82,14 @@ from hmas.sensing.landing_sensors import (
 from hmas.sim.contact import GroundContact
 from hmas.sim.engine import Event, Probe, SimResult, Simulation
 
-__all__ = ["Autopilot", "LandingMission", "LandingResult", "MovingPlatform", "QuadrotorPlant",
-           "TOUCHDOWN_RULES", "TRACE_KEYS", "state_stage"]
+__all__ = ["Autopilot", "LandingMission", "LandingResult", "MovingPlatform", "OUTDOOR_START",
+           "QuadrotorPlant", "TOUCHDOWN_RULES", "TRACE_KEYS", "state_stage"]
 
 DEG = math.pi / 180.0
 TOUCHDOWN_RULES = ("thrust", "cut")
+OUTDOOR_START = (-1.5, -1.0)
+"""Default UAV start ``(x, y)`` [m] of :meth:`LandingMission.outdoor` (the platform starts at
+the path origin)."""
 """Touchdown rules of the thesis presets (:meth:`LandingMission.preset`)."""
 TRACE_KEYS = ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")
 """Channels recorded every ``Ts`` (see the module docstring)."""
@@ -438,7 +441,7 @@ class LandingMission:
                 aero: AeroParams | None = None, bearing_sigma_deg: float = 1.0,
                 altitude_sigma: float = 0.02, integral: bool = False,
                 tracking_duration: float = 8.0, target_delay: float = 1.0,
-                start: tuple = (-1.5, -1.0), plant_vehicle: QuadrotorParams | None = None,
+                start: tuple = OUTDOOR_START, plant_vehicle: QuadrotorParams | None = None,
                 bearing_dropouts: tuple = (), altitude_dropouts: tuple = (),
                 bearing_corrupt: tuple = (), altitude_corrupt: tuple = (),
                 camera_fov_half_angle_deg: float = 0.0, plant_dt: float = 0.005,
