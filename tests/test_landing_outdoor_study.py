@@ -295,3 +295,25 @@ def test_a_camera_cell_starts_inside_the_camera_footprint():
     x, y = camera_start(30.0)
     assert math.hypot(x, y) == pytest.approx(0.5 * 2.0 * math.tan(math.radians(30.0)))
     assert y / x == pytest.approx(-1.0 / -1.5)
+
+
+# the configurations of the 20-seed runs docs/landing_outdoor.md publishes (hn, rn, hg, rg,
+# cam60, cam30): they load as `hmas reproduce landing_outdoor --config` loads them, and give
+# the cell counts the page states
+_PUBLISHED = {"hn": (45, 0), "rn": (30, 0), "hg": (3, 60), "rg": (2, 40), "cam60": (6, 0),
+              "cam30": (6, 0)}
+
+
+@pytest.mark.parametrize("name", sorted(_PUBLISHED))
+def test_the_published_study_configs_load_and_give_their_cells(name):
+    from pathlib import Path
+
+    from hmas.cli.reproduce import experiment_config
+    from hmas.rigidity.io import read_structured_file
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "landing_outdoor_configs" / \
+        f"{name}.toml"
+    user = read_structured_file(path)["landing_outdoor"]
+    cfg = experiment_config(get_experiment("landing_outdoor"), False, None, user)
+    assert cfg["runs"] == 20
+    assert (len(nominal_cells(cfg)), len(fault_cells(cfg))) == _PUBLISHED[name]
