@@ -87,10 +87,10 @@ __all__ = ["Autopilot", "LandingMission", "LandingResult", "MovingPlatform", "OU
 
 DEG = math.pi / 180.0
 TOUCHDOWN_RULES = ("thrust", "cut")
+"""Touchdown rules of the thesis presets (:meth:`LandingMission.preset`)."""
 OUTDOOR_START = (-1.5, -1.0)
 """Default UAV start ``(x, y)`` [m] of :meth:`LandingMission.outdoor` (the platform starts at
 the path origin)."""
-"""Touchdown rules of the thesis presets (:meth:`LandingMission.preset`)."""
 TRACE_KEYS = ("t", "p", "p_t", "p_r_hat", "f_z", "w_d", "w", "phase", "solve_ms")
 """Channels recorded every ``Ts`` (see the module docstring)."""
 
