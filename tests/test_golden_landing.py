@@ -47,6 +47,15 @@ Unchanged (bit-identical) in all three: every take-off, approach and tracking me
 (``t_track``, ``t_converged``, ``t_land_cmd``, ``hover_altitude_m``,
 ``thrust_over_nominal``, ...) — the rule acts only below 3 σ_z.
 
+Regenerated again for issue 18's clear-guess barrier start of the NMPC QPs
+(:mod:`hmas.control.nmpc.barrier`: HPIPM starts a QP whose warm start is clear of the bounds
+from ``mu0 = 1e-3``; the QP solution is the same to HPIPM's tolerance, the iterates are not):
+``contact_vz_mps``, ``descent_vz_at_cut_mps``, ``hover_altitude_m``, ``thrust_over_nominal``,
+``touchdown_error_m`` and the two ``max_xy_error_tracking*`` maxima of the three missions
+were replaced by this test's reruns. The largest change is 2.3e-9 relative
+(``descent_vz_at_cut_mps`` of the simulation mission); every time, transition and count is
+the original.
+
 Never compared: ``solve_ms_median`` / ``solve_ms_p99`` (wall time of the solver) and
 ``backend`` (``"auto"`` resolves to what is installed; the reruns pin ``"casadi"``, the
 backend the golden file was taken with).

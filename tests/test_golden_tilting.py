@@ -14,6 +14,14 @@ cell is rerun in-process through the experiment's per-run function and its metri
   call per controller interval), the same controller calls with the same inputs in the same
   order, the same averaging window. Any difference is a change of behaviour.
 
+Regenerated for issue 18's clear-guess barrier start of the NMPC QPs
+(:mod:`hmas.control.nmpc.barrier`): a QP whose warm start is clear of every bound starts HPIPM
+from ``mu0 = 1e-3`` instead of the default, which changes the IPM's iterates but not the QP
+solution beyond HPIPM's tolerance. The three error metrics of the five NMPC cells were
+replaced by this test's own reruns (``_run_cell``); they moved by at most 8.4e-8 relative
+(trajectory 3: ``e_p_cm`` 7.5479098 -> 7.5479105), 2e-9 or less elsewhere; every discrete
+outcome (``fallbacks``, ``diverged``, ``nmpc_steps``...) and every FL value is the original.
+
 Wall times, solve times, real-time factors and the backend actually used are machine
 dependent and never compared. The deterministic simulation has no noise; the seed is only
 recorded.

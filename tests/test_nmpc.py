@@ -372,3 +372,20 @@ def test_diagonal_weight_path_matches_dense_weights():
         assert sa.status == sc.status == 0
         np.testing.assert_allclose(sa.U, sc.U, atol=1e-12)
     assert np.abs(sa.U - sb.U).max() > 1e-6  # the off-diagonal weight changed the solution
+
+
+def test_vm_qp_data_is_expanded_with_the_same_bits(monkeypatch):
+    # Without codegen the QP-data function is expanded to one SX function (faster in
+    # CasADi's virtual machine); it must compute exactly what the MX graph computes.
+    from hmas.control.nmpc.casadi_backend import CasadiRtiSolver
+
+    d = rate_quadrotor(N=12)
+    sx = build_solver(d, "casadi")
+    assert sx._data.is_a("SXFunction")
+    monkeypatch.setattr(CasadiRtiSolver, "_maybe_compile", lambda self, fn: fn)
+    mx = build_solver(d, "casadi")
+    assert mx._data.is_a("MXFunction")
+    z = np.random.default_rng(3).standard_normal(sx._data.nnz_in(0))
+    for a, b in zip(sx._data(z), mx._data(z)):
+        assert a.sparsity() == b.sparsity()
+        np.testing.assert_array_equal(np.asarray(a.nonzeros()), np.asarray(b.nonzeros()))

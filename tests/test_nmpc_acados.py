@@ -36,6 +36,16 @@ def unicycle_case():
     return d, x0, np.zeros((d.N, d.ny)), np.zeros(d.ny_terminal), P
 
 
+def quad_case(p_ref, z0: float, N: int = 20):
+    """``rate_quadrotor`` with its hover reference at ``p_ref``, level at height ``z0``:
+    ``(desc, x0, yref, yref_N)``."""
+    d = rate_quadrotor(N=N)
+    yref, yN = rate_quadrotor_reference(d, p_ref)
+    x0 = np.zeros(10)
+    x0[2], x0[6] = z0, 1.0
+    return d, x0, yref, yN
+
+
 def test_same_first_control_as_casadi(cache):
     # Both backends linearise at the same guess and solve the same Gauss-Newton QP (acados
     # scales stage costs by Ts, compensated by passing W/Ts), so the first controls agree up
@@ -139,10 +149,7 @@ def test_discrete_rk4_matches_acados_erk(cache):
     # iterates agree to rounding (observed ~1e-14 on the quadrotor).
     from hmas.errors import InvalidConfigError
 
-    dq = rate_quadrotor(N=20)
-    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
-    xq = np.zeros(10)
-    xq[2], xq[6] = 1.0, 1.0
+    dq, xq, yr, yNq = quad_case([0.5, -0.3, 2.0], 1.0)
     disc = build_solver(dq, "acados", cache_dir=cache)
     erk = build_solver(dq, "acados", cache_dir=cache, options={"integrator": "ERK"})
     assert disc.folder != erk.folder
@@ -160,10 +167,7 @@ def test_qp_at_its_iteration_limit_falls_back_like_casadi(cache):
     # SQP_RTI reports success when HPIPM stops at qp_solver_iter_max; hmas counts that QP as
     # not solved (fallback), as the casadi backend does with HPIPM's max-iteration status.
     # A cold first QP of the rate quadrotor needs more than 2 interior-point iterations.
-    dq = rate_quadrotor(N=20)
-    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
-    xq = np.zeros(10)
-    xq[2], xq[6] = 1.0, 1.0
+    dq, xq, yr, yNq = quad_case([0.5, -0.3, 2.0], 1.0)
     a = build_solver(dq, "acados", cache_dir=cache, options={"qp_solver_iter_max": 2})
     c = build_solver(dq, "casadi", options={"hpipm": {"iter_max": 2}})
     sa, sc = a.step(xq, yr, yNq), c.step(xq, yr, yNq)
@@ -193,10 +197,7 @@ def test_partial_condensing_bypass_gives_the_same_bits(cache):
     # iterations (rate quadrotor), and a QP stopped at its iteration limit (fallback).
     d, x0, yref, yN, P = unicycle_case()
     di = double_integrator(N=12, umax=0.4, vmax=0.3)
-    dq = rate_quadrotor(N=20)
-    yr, yNq = rate_quadrotor_reference(dq, [0.5, -0.3, 2.0])
-    xq = np.zeros(10)
-    xq[2], xq[6] = 1.0, 1.0
+    dq, xq, yr, yNq = quad_case([0.5, -0.3, 2.0], 1.0)
     cases = ((d, x0, yref, yN, P, 0.01, {}),
              (di, np.array([2.0, 0.0]), np.zeros((di.N, di.ny)), np.zeros(di.ny_terminal),
               None, 0.0, {}),
@@ -266,3 +267,43 @@ def test_the_acados_shortcuts_refuse_an_acados_they_were_not_checked_against(tmp
     assert not list(tmp_path.rglob("*.so"))  # nothing was compiled for them
     if _acados_version() in VERIFIED_ACADOS:
         assert load_pcond_skip(tmp_path, install, _acados_version(), "hmas_skip_pcond")
+
+
+def test_acados_clear_guess_barrier(cache):
+    # The clear-guess rule (hmas.control.nmpc.barrier): near hover the guess is clear of
+    # the thrust and rate bounds, the QPs start from qp_mu0_clear, give the solution of
+    # the default start to HPIPM's tolerance (1e-6) in fewer IPM iterations; a failed
+    # clear-start QP is solved again from qp_mu0 instead of falling back.
+    d, x0, yref, yN = quad_case([0.3, -0.2, 2.0], 1.8)
+    on = build_solver(d, "acados", cache_dir=cache)
+    off = build_solver(d, "acados", cache_dir=cache, options={"qp_mu0_clear": None})
+    assert on.folder == off.folder  # run-time settings: the same generated solver
+    for _ in range(8):
+        s_on, s_off = on.step(x0, yref, yN), off.step(x0, yref, yN)
+        assert s_on.status == 0 and s_off.status == 0
+        np.testing.assert_allclose(s_on.U, s_off.U, atol=1e-6)
+    assert on.stats["clear_qps"] >= 6 and off.stats["clear_qps"] == 0
+    assert sum(on.stats["iterations"]) < sum(off.stats["iterations"])
+
+    real = on._run
+    calls = []
+
+    def first_fails(*args):
+        calls.append(on._mu0_now)
+        status, iters, X, U = real(*args)
+        return (4, iters, X, U) if len(calls) == 1 else (status, iters, X, U)
+
+    on._run = first_fails
+    s = on.step(x0, yref, yN)
+    assert s.status == 0 and not s.fallback
+    assert calls == [on._rule.mu0_clear, on._mu0]
+    assert on.stats["clear_retries"] == 1
+
+
+def test_acados_bad_barrier_options(cache):
+    from hmas.errors import InvalidConfigError
+
+    d = double_integrator()
+    for opts in ({"qp_mu0": 0}, {"qp_mu0_clear": float("nan")}, {"clear_margin": 0.7}):
+        with pytest.raises(InvalidConfigError):
+            build_solver(d, "acados", cache_dir=cache, options=opts)

@@ -198,7 +198,16 @@ class NmpcSolver:
             "solve_times_s": [],
             "statuses": [],
             "iterations": [],
+            "clear_qps": 0,
+            "clear_retries": 0,
         }
+
+    def _count(self, key: str) -> None:
+        """Add one to the integer statistic ``key`` (backend counters such as
+        ``clear_qps``: QPs started from the small barrier of
+        :class:`hmas.control.nmpc.barrier.ClearGuessRule`, ``clear_retries``: those that
+        failed and were solved again from the default one)."""
+        self.stats[key] = self.stats.get(key, 0) + 1
 
     # ------------------------------------------------------------------ the step
     def step(self, x0, yref, yref_N, params=None) -> NmpcStep:

@@ -35,6 +35,7 @@ from hmas.control.nmpc._symbolic import (
     require_plugin,
     stage_symbols,
 )
+from hmas.control.nmpc.barrier import CLEAR_MARGIN, MU0_CLEAR, ClearGuessRule
 from hmas.control.nmpc.problem import OcpDescription
 from hmas.errors import InvalidConfigError
 
@@ -43,7 +44,8 @@ __all__ = ["CasadiRtiSolver", "QP_SOLVERS", "HPIPM_DEFAULTS", "default_cache_dir
 #: QP solvers accepted by the ``qp_solver`` option (hpipm exploits the OCP structure).
 QP_SOLVERS = ("hpipm", "qrqp", "osqp")
 
-_OPTIONS = {"shift", "qp_solver", "hpipm", "regularization", "codegen", "qp_options", "qp_inf"}
+_OPTIONS = {"shift", "qp_solver", "hpipm", "regularization", "codegen", "qp_options", "qp_inf",
+            "qp_mu0_clear", "clear_margin"}
 
 #: HPIPM defaults. ``speed_abs`` exits on the average complementarity only; CasADi's
 #: interface boxes *every* QP variable (unbounded ones at ±``qp_inf``), and those fake
@@ -55,7 +57,7 @@ HPIPM_DEFAULTS = {"mode": "speed_abs", "res_m_max": 1e-11, "iter_max": 50}
 
 #: Version of the QP-data function's signature, part of the codegen cache tag (a library
 #: compiled for another signature is never loaded).
-_DATA_LAYOUT = "-z1"
+_DATA_LAYOUT = "-z1-cse"
 
 
 def _is_diagonal(W: np.ndarray) -> bool:
@@ -102,7 +104,12 @@ class CasadiRtiSolver(NmpcSolver):
         ``regularization`` (float, 0): added to the Hessian diagonal;
         ``codegen`` (bool, False): compile the QP-data function to C with ``gcc -O2`` into
         the cache (halves its cost; the first build of a problem takes seconds to tens of
-        seconds, later builds load the cached library).
+        seconds, later builds load the cached library);
+        ``qp_mu0_clear`` (float or None, default
+        :data:`hmas.control.nmpc.barrier.MU0_CLEAR` = 1e-3; HPIPM only) and
+        ``clear_margin`` (float, 0.01): the initial barrier of a QP whose warm start is
+        clear of every bound, with one re-solve from the default ``mu0`` when it fails
+        (see :class:`hmas.control.nmpc.barrier.ClearGuessRule`; None turns it off).
     """
 
     backend = "casadi"
@@ -123,6 +130,11 @@ class CasadiRtiSolver(NmpcSolver):
         self._hpipm_opts = dict(HPIPM_DEFAULTS)
         self._hpipm_opts.update(opts.get("hpipm", {}))
         self._qp_extra = dict(opts.get("qp_options", {}))
+        # the clear-guess barrier start exists for HPIPM only (the other QP solvers have no
+        # mu0); an explicit hpipm mu0 is the default start of the other QPs
+        self._rule = ClearGuessRule(
+            opts.get("qp_mu0_clear", MU0_CLEAR) if self._qp_solver == "hpipm" else None,
+            opts.get("clear_margin", CLEAR_MARGIN))
         self._cache_dir = Path(cache_dir) if cache_dir is not None else None
         super().__init__(desc, {"shift": opts.get("shift", True)})
         self._diag_weights = _is_diagonal(self.W) and _is_diagonal(self.W_terminal)
@@ -151,20 +163,23 @@ class CasadiRtiSolver(NmpcSolver):
         r = sym["y"] - yr
         J = ca.jacobian(sym["y"], ca.vertcat(x, u))
         Hk, gk = _gauss_newton(J, W, r, diag)
+        # cse: one evaluation per distinct subexpression (the RK4 Jacobians repeat many);
+        # the same values bit for bit, 16 % fewer VM instructions on the tilting OCP
         stage = ca.Function(
             "stage", [x, u, p, yr, W],
-            [ca.jacobian(xn, x), ca.jacobian(xn, u), xn, Hk, gk],
+            [ca.jacobian(xn, x), ca.jacobian(xn, u), xn, Hk, gk], {"cse": True},
         )
         yrN = ca.SX.sym("yrN", d.ny_terminal)
         WN = (ca.SX.sym("WN", d.ny_terminal) if diag
               else ca.SX.sym("WN", d.ny_terminal, d.ny_terminal))
         JN = ca.jacobian(sym["yN"], x)
         term = ca.Function("term", [x, p, yrN, WN],
-                           list(_gauss_newton(JN, WN, sym["yN"] - yrN, diag)))
+                           list(_gauss_newton(JN, WN, sym["yN"] - yrN, diag)), {"cse": True})
 
         # Whole-horizon QP data: an MX graph that calls the (SX) stage function N times
         # through a serial map, so the stage code exists once (small, quick to compile with
-        # codegen) instead of N inlined copies.
+        # codegen) instead of N inlined copies; without codegen it is expanded to SX
+        # (_maybe_compile).
         Xs = ca.MX.sym("X", nx, N + 1)
         Us = ca.MX.sym("U", nu, N)
         Ps = ca.MX.sym("P", npar, N + 1)
@@ -241,6 +256,10 @@ class CasadiRtiSolver(NmpcSolver):
                                      "polish": True}})
         qp_opts.update(self._qp_extra)
         self._qp = ca.conic("qp_" + d.name, self._qp_solver, qp_struct, qp_opts)
+        self._qp_clear = None
+        if self._rule.mu0_clear is not None:
+            clear_opts = dict(qp_opts, hpipm={**qp_opts["hpipm"], "mu0": self._rule.mu0_clear})
+            self._qp_clear = ca.conic("qpc_" + d.name, "hpipm", qp_struct, clear_opts)
         # index maps from the QP vector w into (U, X[1:])
         self._iu = np.array([[k * (nx + nu) + j for j in range(nu)] for k in range(N)])
         self._ix = np.array([[k * (nx + nu) - nx + j for j in range(nx)]
@@ -248,13 +267,20 @@ class CasadiRtiSolver(NmpcSolver):
         self._w0 = ca.DM.zeros(nw)
 
     def _maybe_compile(self, fn):
-        """Compile ``fn`` to a shared library in the cache when ``codegen`` is on."""
+        """Compile ``fn`` to a shared library in the cache when ``codegen`` is on; otherwise
+        (or without a C compiler) expand it into one SX function for CasADi's virtual machine.
+
+        The expanded function evaluates the same operations in the same order (the same
+        bits, tested) without the MX graph's per-stage calls and block copies: x0.84 on the
+        tilting OCP's QP data at N = 30 and 60, for 0.2-0.3 s more at build. The compiled
+        path keeps the MX graph, whose stage code exists once (small C, quick to compile).
+        """
         if not self._codegen:
-            return fn
+            return fn.expand()
         ca = import_casadi()
         cc = shutil.which("gcc") or shutil.which("cc")
         if cc is None:
-            return fn
+            return fn.expand()
         base = self._cache_dir or default_cache_dir() / "casadi"
         tag = description_hash(self.desc) + (f"-reg{self._reg:g}" if self._reg else "")
         tag += ("-diagW" if self._diag_weights else "") + _DATA_LAYOUT
@@ -303,11 +329,22 @@ class CasadiRtiSolver(NmpcSolver):
         z = np.concatenate([X.ravel(), U.ravel(), P.ravel(), yref.ravel(), yref_N, W, WN,
                             lb, ub])
         H, g, A, b, lbw, ubw = self._data(z)
-        sol = self._qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
-        st = self._qp.stats()
-        w = sol["x"].full().reshape(-1)
+        qp = self._qp
+        if self._qp_clear is not None and self._rule.mu0(self) is not None:
+            qp = self._qp_clear
+            self._count("clear_qps")
+        sol = qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
+        st = qp.stats()
         ok = bool(st.get("success", False))
         iters = int(st.get("iter_count", 0) or 0)
+        if not ok and qp is not self._qp:
+            # the small barrier start failed: the same QP again from the default one
+            self._count("clear_retries")
+            sol = self._qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
+            st = self._qp.stats()
+            ok = bool(st.get("success", False))
+            iters += int(st.get("iter_count", 0) or 0)
+        w = sol["x"].full().reshape(-1)
         msg = str(st.get("return_status", ""))
         if not ok:
             return SolveOutcome(X, U, 1, f"QP failed ({self._qp_solver}: {msg})", iters)

@@ -97,6 +97,9 @@ class SimConfig:
     codegen : bool
         CasADi NMPC (``backend="casadi"``, or ``"auto"`` without acados): QP data compiled to
         C (:class:`hmas.control.tilting.nmpc.TiltingNmpc` ``casadi_codegen``; same bits).
+    nmpc_options : dict, optional
+        Extra options of the NMPC backend (:func:`hmas.control.nmpc.build_solver`), e.g.
+        ``{"qp_mu0_clear": None}``; ``None``: the backend's defaults.
     """
 
     controller: str = "NMPC"
@@ -117,6 +120,7 @@ class SimConfig:
     fault_count: int = 1
     log_every: int = 1
     codegen: bool = False
+    nmpc_options: dict | None = None
 
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLERS:
@@ -125,6 +129,9 @@ class SimConfig:
             if w not in WEIGHT_SETS:
                 raise InvalidConfigError(
                     f"unknown NMPC weight set {w!r}; accepted: {', '.join(WEIGHT_SETS)}")
+        if self.nmpc_options is not None and not isinstance(self.nmpc_options, dict):
+            raise InvalidConfigError(f"nmpc_options must be a dict of backend options or "
+                                     f"None, got {type(self.nmpc_options).__name__}")
         if not 0 <= self.t_start < self.duration:
             raise InvalidConfigError(f"need 0 <= t_start < duration, got t_start = "
                                      f"{self.t_start}, duration = {self.duration}")
@@ -371,7 +378,7 @@ def build_loop(traj: InfinityTrajectory, ctrl_params: TiltingParams,
         ctrl = TiltingNmpc(ctrl_params, N=cfg.N, Ts=cfg.Ts, backend=cfg.backend,
                            rotor_feedback=cfg.rotor_feedback, weights=WEIGHT_SETS[cfg.weights],
                            terminal_weights=WEIGHT_SETS[cfg.terminal_weights or cfg.weights],
-                           casadi_codegen=cfg.codegen)
+                           casadi_codegen=cfg.codegen, options=cfg.nmpc_options)
         ctrl.reset(x0)
         ref = TrajectoryReference(traj, period, cfg.duration, horizon=cfg.N, order=1)
         command = NmpcCommand(ctrl, period, cfg.fault_at_step, cfg.fault_count)
