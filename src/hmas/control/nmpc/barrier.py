@@ -25,11 +25,13 @@ from hmas.errors import InvalidConfigError
 
 __all__ = ["MU0_CLEAR", "CLEAR_MARGIN", "clear_thresholds", "check_positive", "ClearGuessRule"]
 
-#: ``mu0`` of a QP whose guess is clear of every bound (``qp_mu0_clear`` option).
 MU0_CLEAR = 1e-3
-#: Distance from a bound, as a fraction of the bound's range, below which a guess is not
-#: clear (``clear_margin`` option).
+"""``mu0`` of a QP whose guess is clear of every bound (default of the ``qp_mu0_clear``
+option)."""
+
 CLEAR_MARGIN = 0.01
+"""Distance from a bound, as a fraction of the bound's range, below which a guess is not
+clear (default of the ``clear_margin`` option)."""
 
 
 def clear_thresholds(lb: np.ndarray, ub: np.ndarray,
