@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# numpy >= 2 imports numpy.random on first attribute access (~15 ms). Importing it here, in
+# the driver, means a worker forked from it inherits the module and its first derive_seed
+# does not pay that import on the campaign's critical path.
+from numpy.random import SeedSequence, default_rng
+
 from hmas.errors import InvalidConfigError
 
 __all__ = ["derive_seed", "run_rng"]
@@ -19,10 +24,10 @@ def derive_seed(campaign_seed: int, run_index: int, stream: int = 0) -> int:
                     ("stream", stream)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 0:
             raise InvalidConfigError(f"{name} must be an integer >= 0, got {v!r}")
-    ss = np.random.SeedSequence(int(campaign_seed), spawn_key=(int(stream), int(run_index)))
+    ss = SeedSequence(int(campaign_seed), spawn_key=(int(stream), int(run_index)))
     return int(ss.generate_state(1, dtype=np.uint64)[0])
 
 
 def run_rng(run_seed: int) -> np.random.Generator:
     """The generator a run uses: ``numpy.random.default_rng(run_seed)``."""
-    return np.random.default_rng(int(run_seed))
+    return default_rng(int(run_seed))
