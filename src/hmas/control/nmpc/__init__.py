@@ -8,7 +8,8 @@ Usage::
     solver.set_weights(W=None, W_terminal=None)          # run time, no rebuild
     solver.set_bounds(lbu=None, ubu=None, lbx=None, ubx=None)
     solver.reset(X_guess=None, U_guess=None)
-    solver.stats        # steps, fallbacks, solve_times_s, statuses, iterations
+    solver.stats        # steps, fallbacks, solve_times_s, statuses, iterations,
+                        # clear_qps, clear_retries (hmas.control.nmpc.barrier)
     solver.inject_fault(n=1)
 
 Backends
