@@ -104,14 +104,14 @@ def thesis_cells(backend: str = "acados") -> dict:
     from dataclasses import replace
 
     from hmas.scenarios.tilting.config import TiltingConfig
-    from hmas.scenarios.tilting.run import _sim_args, cells
+    from hmas.scenarios.tilting.run import cells, sim_args
     from hmas.sim.systems.tilting import simulate
 
     cfg = TiltingConfig(backend=backend)
     rows, differs, worst = [], [], 0.0
     totals = {"fallbacks": [0, 0], "diverged": [0, 0]}
     for cell in (c for c in cells(cfg) if c["controller"] == "NMPC"):
-        traj, ctrl_p, plant_p, sc = _sim_args(cfg, cell)
+        traj, ctrl_p, plant_p, sc = sim_args(cfg, cell)
         got = [simulate(traj, ctrl_p, plant_p, replace(sc, nmpc_options=o)).metrics
                for o in ({"qp_mu0_clear": None}, {})]
         label = f"{cell['column']} {cell['key']} {cell['variant']}"

@@ -329,21 +329,21 @@ class CasadiRtiSolver(NmpcSolver):
         z = np.concatenate([X.ravel(), U.ravel(), P.ravel(), yref.ravel(), yref_N, W, WN,
                             lb, ub])
         H, g, A, b, lbw, ubw = self._data(z)
-        qp = self._qp
-        if self._qp_clear is not None and self._rule.mu0(self) is not None:
-            qp = self._qp_clear
+
+        def solve(qp):
+            sol = qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
+            st = qp.stats()
+            return sol, st, bool(st.get("success", False)), int(st.get("iter_count", 0) or 0)
+
+        if self._rule.mu0(self) is not None:  # None whenever there is no _qp_clear
             self._count("clear_qps")
-        sol = qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
-        st = qp.stats()
-        ok = bool(st.get("success", False))
-        iters = int(st.get("iter_count", 0) or 0)
-        if not ok and qp is not self._qp:
-            # the small barrier start failed: the same QP again from the default one
-            self._count("clear_retries")
-            sol = self._qp(h=H, g=g, a=A, lba=b, uba=b, lbx=lbw, ubx=ubw, x0=self._w0)
-            st = self._qp.stats()
-            ok = bool(st.get("success", False))
-            iters += int(st.get("iter_count", 0) or 0)
+            sol, st, ok, iters = solve(self._qp_clear)
+            if not ok:  # the small barrier start failed: the same QP from the default one
+                self._count("clear_retries")
+                sol, st, ok, more = solve(self._qp)
+                iters += more
+        else:
+            sol, st, ok, iters = solve(self._qp)
         w = sol["x"].full().reshape(-1)
         msg = str(st.get("return_status", ""))
         if not ok:

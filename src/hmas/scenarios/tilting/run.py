@@ -26,8 +26,8 @@ from hmas.campaign.store import write_atomic
 from hmas.scenarios.config import from_mapping, to_dict
 from hmas.scenarios.tilting.config import TiltingConfig
 
-__all__ = ["cells", "campaign_order", "tasks", "run_one", "run_many", "run_cell", "aggregate",
-           "compute"]
+__all__ = ["cells", "campaign_order", "tasks", "sim_args", "run_one", "run_many", "run_cell",
+           "aggregate", "compute"]
 
 CAMPAIGN = "tilting/batched"
 """Campaign name in ``campaign.db`` (run ``j`` is ``tasks(cfg)[j]``: the allocation study,
@@ -64,8 +64,9 @@ def cells(cfg: TiltingConfig) -> list[dict]:
     return out
 
 
-def _sim_args(cfg: TiltingConfig, cell: dict) -> tuple:
-    """The :func:`hmas.sim.systems.tilting.simulate` arguments of a cell."""
+def sim_args(cfg: TiltingConfig, cell: dict) -> tuple:
+    """The :func:`hmas.sim.systems.tilting.simulate` arguments of a cell: ``(trajectory,
+    controller params, plant params, SimConfig)``."""
     from hmas.control.tilting.trajectory import trajectory
     from hmas.models.tilting.params import get_params, with_mismatch
     from hmas.sim.systems.tilting import SimConfig
@@ -94,7 +95,7 @@ def run_one(cfg: TiltingConfig, cell: dict, seed: int) -> dict:
     decimated to ``trace_period_s`` (deterministic; ``seed`` is only recorded)."""
     from hmas.sim.systems.tilting import simulate
 
-    args = _sim_args(cfg, cell)
+    args = sim_args(cfg, cell)
     return _cell_metrics(cfg, cell, seed, simulate(*args), args[3].Ts)
 
 
@@ -104,7 +105,7 @@ def run_many(cfg: TiltingConfig, cl: list[dict], seed: int) -> list[dict]:
     time shared)."""
     from hmas.sim.systems.tilting import simulate_many
 
-    args = [_sim_args(cfg, c) for c in cl]
+    args = [sim_args(cfg, c) for c in cl]
     results = simulate_many(args)
     return [_cell_metrics(cfg, c, seed, r, a[3].Ts) for c, a, r in zip(cl, args, results)]
 
