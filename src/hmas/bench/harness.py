@@ -372,8 +372,7 @@ def format_table(report: dict) -> str:
                                                     ("pass" if ok else "short")))
         py = "" if r.get("peak_mem_mb") is None else f"{r['peak_mem_mb']:7.1f}"
         rss = "" if r.get("rss_growth_mb") is None else f"{r['rss_growth_mb']:7.1f}"
-        extra = "".join(f" {k}={v:.4g}" if isinstance(v, float) else f" {k}={v}"
-                        for k, v in (r.get("extra") or {}).items())
+        extra = "".join(f" {k}={_fmt_extra(v)}" for k, v in (r.get("extra") or {}).items())
         lines.append(
             f"{r['name']:34s} {r['median']:10.4g} {r['p10']:10.4g} {r['p90']:10.4g} "
             f"{r['max']:10.4g} {r['unit']:>5s} {base:>10s} {ratio:>7s} {target:>8s} {py:>7s} "
@@ -381,6 +380,18 @@ def format_table(report: dict) -> str:
             f"{extra}"
         )
     return "\n".join(lines)
+
+
+def _fmt_extra(v) -> str:
+    """An ``extra`` value for the text table: floats to 4 significant digits, also inside
+    lists and dicts."""
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_fmt_extra(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_fmt_extra(x)}" for k, x in v.items()) + "}"
+    return str(v)
 
 
 def write_json(report: dict, path: Path) -> None:
