@@ -22,6 +22,15 @@ replaced by this test's own reruns (``_run_cell``); they moved by at most 8.4e-8
 (trajectory 3: ``e_p_cm`` 7.5479098 -> 7.5479105), 2e-9 or less elsewhere; every discrete
 outcome (``fallbacks``, ``diverged``, ``nmpc_steps``...) and every FL value is the original.
 
+The ``allocation`` section (the platform comparison of §4.2: ranks, hover thrust ratios, the
+14 SLSQP minimum-effort problems) is recomputed too (:func:`test_allocation_study_matches_golden`):
+ranks exactly, floats to 1e-9 relative, tilt angles to 1e-7 rad absolute. SLSQP's iterates
+depend on the BLAS thread count: with BLAS pinned to one thread (what a campaign worker does)
+against the unpinned process the golden was taken in, the tilts moved by up to 1.1e-8 rad (the
+hover tilts are SLSQP's noise around 0, about 1e-8) and the efforts and thrust ratios by at
+most 1.7e-11 relative; the tolerances are 10 and 60 times that, and an actual change of the
+study moves these numbers by orders of magnitude more.
+
 Wall times, solve times, real-time factors and the backend actually used are machine
 dependent and never compared. The deterministic simulation has no noise; the seed is only
 recorded.
@@ -96,3 +105,54 @@ def test_golden_covers_every_quick_cell():
     # mismatches of trajectory 2
     n = sum(len(v) for t in ("table_4_4", "table_4_5") for v in GOLDEN[t].values())
     assert n == 10
+
+
+ANGLES = ("hover_alpha", "tilted_hover_alpha")
+
+
+def _compare_study(got, want, path: str = "allocation") -> None:
+    """Walk the golden ``allocation`` section: ints, strings and None exactly, floats to 1e-9
+    relative (1e-12 absolute for the zeros of a rank-deficient matrix), the tilt angles
+    (``ANGLES``) to 1e-7 rad absolute."""
+    if isinstance(want, dict):
+        assert sorted(got) == sorted(want), path
+        for k in want:
+            _compare_study(got[k], want[k], f"{path}.{k}")
+    elif isinstance(want, list):
+        assert len(got) == len(want), path
+        angle = path.rsplit(".", 1)[-1] in ANGLES
+        for i, (g, w) in enumerate(zip(got, want)):
+            if angle:
+                assert abs(g - w) <= 1e-7, (f"{path}[{i}]", g, w)
+            else:
+                _compare_study(g, w, f"{path}[{i}]")
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12), (path, got, want)
+    else:
+        assert got == want, (path, got, want)
+
+
+def test_allocation_study_matches_golden():
+    from hmas.models.tilting.allocation import compare_platforms
+    from hmas.models.tilting.params import get_params
+
+    got = json.loads(json.dumps(compare_platforms(get_params(GOLDEN["params"]))))
+    _compare_study(got, GOLDEN["allocation"])
+    # the comparison is not empty: both platforms and all five hexarotor tilts are checked
+    assert sorted(GOLDEN["allocation"]["hexarotor"]) == ["0", "10", "20", "30", "40"]
+    assert GOLDEN["allocation"]["tilting_quad"]["rank"] == 4
+
+
+def test_allocation_comparison_fails_on_a_moved_value():
+    import copy
+
+    want = GOLDEN["allocation"]
+    moved = copy.deepcopy(want)
+    moved["tilting_quad"]["tilted_hover_alpha"][0] += 1e-6
+    with pytest.raises(AssertionError):
+        _compare_study(moved, want)
+    moved = copy.deepcopy(want)
+    moved["hexarotor"]["20"]["hover_thrust_ratio"] *= 1 + 1e-8
+    with pytest.raises(AssertionError):
+        _compare_study(moved, want)
+    _compare_study(copy.deepcopy(want), want)
