@@ -141,6 +141,19 @@ def test_motor_noise_needs_a_generator_and_is_seeded():
     assert np.array_equal(runs[0], runs[1]) and not np.array_equal(runs[0], runs[2])
 
 
+@pytest.mark.parametrize("integrator", ROTORPY_INTEGRATORS)
+def test_no_integrator_moves_numpys_global_rng(integrator):
+    # RotorPy's own step draws its (zero) motor noise from numpy's global RNG: the plant puts
+    # the global stream back, so a caller's np.random sequence is the same with or without it
+    qp = rotorpy_params("hummingbird")
+    qp["k_w"] = 25.0
+    np.random.seed(11)  # noqa: NPY002 - the caller's global stream under test
+    want = np.random.random(3)  # noqa: NPY002
+    np.random.seed(11)  # noqa: NPY002
+    _fly(RotorPyPlant(qp, integrator=integrator), float(qp["mass"]), 0.05)
+    assert np.array_equal(np.random.random(3), want)  # noqa: NPY002
+
+
 def test_same_seed_same_mission_on_rotorpy():
     """Two short RotorPy missions of one seed give the same metrics, bit for bit (RotorPy's
     vehicles have no motor noise; sensor noise comes from the seed)."""

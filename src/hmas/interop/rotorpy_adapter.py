@@ -236,7 +236,9 @@ class RotorPyPlant:
         A wind profile with ``update(t, position) -> (3,)`` [m/s] (RotorPy's
         ``rotorpy.wind`` profiles, or :class:`hmas.models.quadrotor.ConstantWind` /
         :class:`hmas.models.quadrotor.GustWind`); None: still air. RotorPy's aerodynamics
-        act on the airspeed ``v - wind`` (so ``aero=False`` ignores the wind).
+        act on the airspeed ``v - wind`` (so ``aero=False`` ignores the wind). Some of
+        RotorPy's profiles (its Dryden gusts) draw from numpy's global RNG: a seed of hmas
+        does not fix them, only ``np.random.seed`` does; hmas's own winds take a seed.
     integrator : str
         One of :data:`ROTORPY_INTEGRATORS` (default ``"rk45"``, RotorPy's own; the measured
         cost and accuracy of each are there: ``"rk4"`` about 40 % of the CPU of ``"rk45"`` a
@@ -249,7 +251,9 @@ class RotorPyPlant:
         from this generator instead, so a seed fixes the mission; a vehicle with
         ``motor_noise_std != 0`` and no generator raises
         :class:`~hmas.errors.InvalidConfigError`. The vehicles of :data:`ROTORPY_VEHICLES`
-        have no motor noise (nothing is drawn then).
+        have no motor noise (nothing is drawn then). RotorPy's own step (``"rk45"``,
+        ``"rk23"``) still draws its zero noise from the global RNG; the plant restores the
+        global RNG's state after it, so no integrator moves the caller's ``np.random`` stream.
 
     Attributes
     ----------
@@ -322,7 +326,15 @@ class RotorPyPlant:
         if self.integrator == "rk4":
             s = self._rk4(state, control)
         else:
-            s = self.quad.step(state, control, self.dt)
+            # RotorPy's step adds np.random.normal(scale=motor_noise) to the rotor speeds, from
+            # numpy's global RNG: zeros here (its motor_noise is 0 on this instance), but the
+            # draw still advances the caller's global stream; put the stream back (~10 us
+            # against the ~1 ms of the step's solve_ivp)
+            rng_state = np.random.get_state()  # noqa: NPY002 - saved to leave it untouched
+            try:
+                s = self.quad.step(state, control, self.dt)
+            finally:
+                np.random.set_state(rng_state)  # noqa: NPY002
         r = np.asarray(s["rotor_speeds"], dtype=float)
         if self.motor_noise_std > 0:
             r = np.clip(r + self.motor_noise_rng.normal(scale=self.motor_noise_std, size=r.shape),
