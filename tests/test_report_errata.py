@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
 
@@ -142,3 +143,50 @@ def test_the_numbers_errata_derives_are_what_the_arithmetic_gives():
     assert "gives `J` of order 1e-3 for S_a" in text and 1e-3 <= J < 1e-2
     # authors-code-parameters: motors at (±0.2, ±0.2, 0) m are 0.283 m from the centre
     assert f"({np.hypot(0.2, 0.2):.3f} m from the centre)" in text
+
+
+def test_errata_references_in_text_link_to_the_embedded_entries():
+    from hmas.report.build import link_errata
+
+    errata = {"bearing-noise-variance": ("t", "b")}
+    assert link_errata("σ ([errata](errata.md#bearing-noise-variance))", errata) == \
+        "σ ([errata](#errata-bearing-noise-variance))"
+    assert link_errata("see docs/errata.md#bearing-noise-variance.", errata) == \
+        "see [errata: bearing-noise-variance](#errata-bearing-noise-variance)."
+    # an entry the report cannot embed is named, not linked to a file the folder lacks
+    assert link_errata("(errata.md#no-such-entry)", errata) == "(`docs/errata.md#no-such-entry`)"
+    assert link_errata("[why](errata.md#no-such-entry)", errata) == \
+        "why (`docs/errata.md#no-such-entry`)"
+    # code spans are left as they are
+    assert link_errata("`errata.md#bearing-noise-variance`", errata) == \
+        "`errata.md#bearing-noise-variance`"
+
+
+def test_every_errata_anchor_in_a_report_text_exists(tmp_path):
+    """Section texts and row notes or reasons that say ``errata.md#slug`` name an entry of
+    docs/errata.md (the report embeds it and links there)."""
+    from hmas.report.build import _TEXT_ERRATA
+    from hmas.report.experiments import section as experiment_section
+    from hmas.report.verdicts import evaluate
+    from test_verdicts import EXPERIMENTS, _results_dir
+
+    anchors = set(errata_entries(ERRATA))
+    base = _results_dir()
+    seen, missing = 0, []
+    for name in EXPERIMENTS:
+        path = base / name / "results.json" if (base / name).is_dir() else base / f"{name}.json"
+        if not path.is_file():
+            continue
+        try:
+            sec = experiment_section(name, json.loads(path.read_text()), tmp_path / name)
+        except ImportError:
+            continue
+        texts = [sec.text or ""] + [f"{evaluate(r).reason or ''} {r.note or ''}"
+                                    for r in sec.rows]
+        for slug in _TEXT_ERRATA.findall(" ".join(texts)):
+            seen += 1
+            if slug not in anchors:
+                missing.append(f"{name}: errata.md#{slug}")
+    assert not missing, "report texts name anchors that docs/errata.md lacks:\n" + \
+        "\n".join(missing)
+    assert seen >= 2  # the localization and tilting section texts name one each

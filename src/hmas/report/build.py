@@ -401,13 +401,45 @@ def _cells(row: Comparison | Row, v: Verdict) -> dict[str, str]:
             "errata": row.errata_slug if isinstance(row, Comparison) else ""}
 
 
+_TEXT_ERRATA = re.compile(r"(?:docs/)?errata\.md#([a-z0-9][a-z0-9-]*)")
+_LINK_ERRATA = re.compile(r"\[([^\]\n]+)\]\((?:docs/)?errata\.md#([a-z0-9][a-z0-9-]*)\)")
+
+
+def link_errata(text: str, errata: Mapping) -> str:
+    """``text`` (Markdown) with its references to ``errata.md#slug`` pointing at the entry
+    embedded in the report (``#errata-slug``), or, for a slug that ``errata`` lacks, shown as
+    code ``docs/errata.md#slug`` (the results folder holds no ``errata.md`` to link to)."""
+    def linked(m: re.Match) -> str:
+        label, slug = m.group(1), m.group(2)
+        return f"[{label}](#errata-{slug})" if slug in errata else \
+            f"{label} (`docs/errata.md#{slug}`)"
+
+    def bare(m: re.Match) -> str:
+        slug = m.group(1)
+        return f"[errata: {slug}](#errata-{slug})" if slug in errata else \
+            f"`docs/errata.md#{slug}`"
+
+    parts = re.split(r"(`[^`\n]+`)", _LINK_ERRATA.sub(linked, str(text)))
+    return "".join(x if x.startswith("`") else _TEXT_ERRATA.sub(bare, x) for x in parts)
+
+
 def _errata_used(reps: list[ExperimentReport]) -> list[str]:
+    """The errata slugs the report refers to, in order: the rows' ``errata`` and every
+    ``errata.md#slug`` in a section's text or a row's note or verdict reason."""
     seen: list[str] = []
+
+    def add(slug: str) -> None:
+        if slug and slug not in seen:
+            seen.append(slug)
+
     for r in reps:
-        for row in r.rows:
-            slug = row.errata_slug if isinstance(row, Comparison) else ""
-            if slug and slug not in seen:
-                seen.append(slug)
+        if r.section is not None and r.section.text:
+            for slug in _TEXT_ERRATA.findall(str(r.section.text)):
+                add(slug)
+        for row, v in zip(r.rows, r.verdicts):
+            add(row.errata_slug if isinstance(row, Comparison) else "")
+            for slug in _TEXT_ERRATA.findall(f"{v.reason or ''} {row.note or ''}"):
+                add(slug)
     return seen
 
 
@@ -517,13 +549,13 @@ def render_markdown(reps: list[ExperimentReport], out: Path) -> str:
             md += [f"> **Problem:** {r.problem}", ""]
         s = r.section
         if s is not None and s.text:
-            md += [s.text, ""]
+            md += [link_errata(s.text, errata), ""]
         if s is not None and s.rows:
             md.append("| " + " | ".join(_ROW_COLS) + " |")
             md.append("|" + "---|" * len(_ROW_COLS))
             for row, v in zip(s.rows, r.verdicts):
                 c = _cells(row, v)
-                why = c["why"]
+                why = link_errata(c["why"], errata)
                 if c["errata"]:
                     ref = (f"[errata: {c['errata']}](#errata-{c['errata']})"
                            if c["errata"] in errata else f"errata: `docs/errata.md#{c['errata']}`")
@@ -622,7 +654,7 @@ def _rows_html(r: ExperimentReport, errata: Mapping) -> str:
          + "</tr>"]
     for row, v in zip(r.rows, r.verdicts):
         c = _cells(row, v)
-        why = render_inline_html(c["why"])
+        why = render_inline_html(link_errata(c["why"], errata))
         if c["errata"]:
             slug = html.escape(c["errata"])
             ref = (f"<a href='#errata-{slug}'>errata: {slug}</a>" if c["errata"] in errata
@@ -689,7 +721,7 @@ def render_html(reps: list[ExperimentReport], out: Path) -> str:
             h.append(f"<p class='problem'>Problem: {html.escape(r.problem)}</p>")
         s = r.section
         if s is not None and s.text:
-            h.append(_blocks_html(s.text))
+            h.append(_blocks_html(link_errata(s.text, errata)))
         if s is not None and s.rows:
             h.append(_rows_html(r, errata))
         if s is not None and s.figures:
