@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 import pytest
@@ -183,3 +184,37 @@ def test_blas_threads_option_pins_and_restores():
     # a BLAS first loaded inside the run (CasADi's, SciPy's) is left at OpenBLAS's default
     if "OPENBLAS_NUM_THREADS" not in os.environ:
         assert all(after[p] == (os.cpu_count() or 1) for p in set(after) - set(before))
+
+
+def test_rows_are_reported_as_they_finish_and_the_json_is_replaced_only_when_complete(
+        fake_benchmarks, tmp_path, monkeypatch, capsys):
+    from hmas.cli import main
+
+    seen = []
+    rep = run_benchmarks(only=["t_extra", "t_skip", "t_error"], quick=True,
+                         on_row=lambda r: seen.append(r))
+    assert [len(r["benchmarks"]) for r in seen] == [1, 2, 3]
+    assert not any(r["complete"] for r in seen) and rep["complete"] is True
+    assert seen[0]["benchmarks"][0]["median"] == 2.5
+
+    out = tmp_path / "b.json"
+    assert main(["bench", "--only", "t_extra", "--quick", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["complete"] is True
+    assert not (tmp_path / "b.json.partial").exists()
+
+    # a crash (here Ctrl-C) in a later row: the finished rows are in b.json.partial and the
+    # complete report of the previous run at b.json is untouched
+    before = out.read_text()
+    real = harness._measure
+
+    def measure(b, quick):
+        if b.name == "t_skip":
+            raise KeyboardInterrupt
+        return real(b, quick)
+
+    monkeypatch.setattr(harness, "_measure", measure)
+    assert main(["bench", "--only", "t_extra", "t_skip", "--quick", "--json", str(out)]) == 130
+    assert "interrupted" in capsys.readouterr().err
+    assert out.read_text() == before
+    part = json.loads((tmp_path / "b.json.partial").read_text())
+    assert part["complete"] is False and [r["name"] for r in part["benchmarks"]] == ["t_extra"]

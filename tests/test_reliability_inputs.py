@@ -99,6 +99,7 @@ FILES = {
     "cfg_unknown_key.toml": b"[toy]\nrunz = 3\n",
     "cfg_type.toml": b"[toy]\nruns = 'many'\n",
     "cfg_garbage.toml": b"\xff\xfe[[[",
+    "cfg_empty_teams.toml": b"[localization_distributed]\nn_seekers = []\n",
 }
 
 
@@ -167,6 +168,17 @@ def _loc(name: str):
 def _lazy(build: Callable[[], Callable]):
     """A case whose arguments are built when it runs (not at import)."""
     return lambda: build()()
+
+
+def _formation_simulate_with(start) -> Callable:
+    from hmas.sim.systems.formation import SimSettings, Team, sa_controller, simulate
+
+    team = Team.build(["ugv", "ugv", "ugv", "uav", "uav"],
+                      [[0, 0, 0], [4, 0, 0], [2, 3, 0], [1, 1, 2], [3, 1, 2.5]],
+                      [(0, 1), (1, 2), (2, 0), (3, 4), (3, 0), (3, 2), (4, 1), (4, 2)],
+                      undirected=True)
+    return lambda: simulate(team, sa_controller(team, k_c=2.0), start,
+                            np.random.default_rng(4), SimSettings(dt=0.05, horizon=1.0))
 
 
 def _reversed_bearings_are_not_converged() -> bool:
@@ -298,6 +310,19 @@ CASES: list[Case] = [
          ("reproduce", "toy", "--chunk-size", "0", *TOY), "chunk_size"),
     Case("rep-address", "cli", "`--address` with the process backend",
          ("reproduce", "toy", "--address", "tcp://h:1", "--no-progress"), "dask"),
+    Case("rep-address-format", "cli", "malformed Dask `--address` (no port)",
+         ("reproduce", "toy", "--backend", "dask", "--address", "notaurl", "--no-progress"),
+         "is not [scheme://]host:port"),
+    Case("rep-out-empty", "cli", "`--out \"\"` (would be the current folder)",
+         ("reproduce", "toy", "--out", "", *TOY), "--out is empty"),
+    Case("rep-runs-huge", "cli", "`--runs 10^20` (checked against the experiment's bound)",
+         ("reproduce", "localization", "--quick", "--runs", "100000000000000000000",
+          "--out", "{d}/o_runs", *TOY), "must be <= 1000000"),
+    Case("rep-cfg-device", "cli", "`--config /dev/null` (not a regular file)",
+         ("reproduce", "toy", "--config", "/dev/null", *TOY), "not a regular file"),
+    Case("rep-cfg-empty-list", "cli", "`n_seekers = []` in `--config`",
+         ("reproduce", "localization_distributed", "--quick", "--config",
+          "{d}/cfg_empty_teams.toml", "--out", "{d}/o_teams", *TOY), "n_seekers"),
     # --- report / media / bench / mavlink
     Case("report-empty", "cli", "`hmas report` on an empty folder", ("report", "{d}/empty"),
          "holds no results"),
@@ -311,6 +336,17 @@ CASES: list[Case] = [
          ("bench", "--only", "nosuchbench"), "nosuchbench"),
     Case("bench-json-dir", "cli", "`hmas bench --json` in a missing folder",
          ("bench", "--json", "{d}/missing/b.json"), "does not exist"),
+    Case("bench-json-empty", "cli", "`hmas bench --json \"\"`", ("bench", "--json", ""),
+         "--json is empty"),
+    Case("bench-json-under-file", "cli", "`hmas bench --json` under a file (before measuring)",
+         ("bench", "--only", "campaign_overhead_pool", "--quick", "--json", "{d}/afile/b.json"),
+         "is a file, not a folder"),
+    Case("bench-json-unwritable", "cli", "`hmas bench --json` in a folder it cannot write "
+         "(`/sys`; before measuring)",
+         ("bench", "--only", "campaign_overhead_pool", "--quick", "--json", "/sys/hmas-b.json"),
+         "cannot write there"),
+    Case("media-nothing", "cli", "`hmas media --no-mcap --no-animation`",
+         ("media", "{d}/media_list", "--no-mcap", "--no-animation"), "leave nothing"),
     Case("mav-summary", "cli", "`hmas mavlink land --summary` under a file (before flying)",
          ("mavlink", "land", "--connection", "udpin:127.0.0.1:14999", "--summary",
           "{d}/afile/s.json"), "--summary"),
@@ -420,6 +456,21 @@ CASES: list[Case] = [
     # --- campaign API
     Case("api-workers0", "api", "`CampaignOptions(workers=0)`",
          _call("hmas.campaign.CampaignOptions", workers=0), "workers", E.InvalidConfigError),
+    Case("api-address", "api", "`CampaignOptions(backend=\"dask\", address=\"tcp://h:port\")`",
+         _call("hmas.campaign.CampaignOptions", backend="dask", address="tcp://h:port"),
+         "host:port", E.InvalidConfigError),
+    Case("api-tilting-mismatch", "api", "tilting `mismatch_pct = [-200]` (a negative mass)",
+         _call("hmas.scenarios.config.from_mapping", __import__(
+             "hmas.scenarios.tilting.config", fromlist=["x"]).TiltingConfig,
+             {"mismatch_pct": [-200]}, "tilting"), "mismatch_pct", E.InvalidConfigError),
+    Case("api-mc-target", "api", "`SeekerTeam.monte_carlo` with a target of shape (2,)",
+         _lazy(lambda: lambda: __import__("hmas.sim.systems.active_sensing", fromlist=["x"])
+               .SeekerTeam(_seekers()[0], sigma=0.01).monte_carlo(
+                   np.zeros(2), np.random.default_rng(0), runs=3)),
+         "target must be a point", E.InvalidInputError),
+    Case("api-simulate-start", "api", "formation `simulate` with an array as the start",
+         _lazy(lambda: _formation_simulate_with(np.zeros(3))), "start must be a Start",
+         E.InvalidInputError),
     Case("api-backend", "api", "`CampaignOptions(backend=\"gpu\")`",
          _call("hmas.campaign.CampaignOptions", backend="gpu"), "accepted",
          E.InvalidConfigError),

@@ -282,7 +282,8 @@ def meets(value: float | None, target: float | None, higher_is_better: bool) -> 
 
 def run_benchmarks(only: list[str] | None = None, quick: bool = False,
                    log: Callable[[str], None] | None = None,
-                   blas_threads: int | None = None) -> dict:
+                   blas_threads: int | None = None,
+                   on_row: Callable[[dict], None] | None = None) -> dict:
     """Run the registered benchmarks (all, or those in ``only`` plus their baselines).
 
     ``blas_threads`` runs every row with that many BLAS threads (restored afterwards; None:
@@ -290,6 +291,11 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
     of one thread per core makes small dense operations tens of times slower (threads
     spin-waiting on each other), so measurements under load are more comparable with 1; the
     report records the setting.
+
+    ``on_row`` is called after every row with the report of the rows measured so far (its
+    ``"complete"`` False; a ratio whose baseline row has not run yet is None), so a caller
+    can save what finished before a later row crashes or is interrupted. The returned
+    report has ``"complete"`` True.
     """
     if blas_threads is not None and (isinstance(blas_threads, bool) or not isinstance(
             blas_threads, int) or blas_threads < 1):
@@ -298,8 +304,11 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
     if blas_threads is not None:
         from hmas.campaign.blas import blas_threads as _pinned
 
+        def row_done(rep: dict) -> None:
+            on_row(dict(rep, blas_threads=blas_threads))
+
         with _pinned(blas_threads):
-            rep = run_benchmarks(only, quick, log)
+            rep = run_benchmarks(only, quick, log, on_row=row_done if on_row else None)
         rep["blas_threads"] = blas_threads
         return rep
     _load_all()
@@ -322,6 +331,14 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
             res[n] = {"name": n, "unit": _BENCH[n].unit, "skipped": str(why)}
         except Exception as err:  # noqa: BLE001 - reported, then re-raised by the CLI
             res[n] = {"name": n, "unit": _BENCH[n].unit, "error": f"{type(err).__name__}: {err}"}
+        if on_row is not None:
+            on_row(_report([m for m in names if m in res], res, quick, complete=False))
+    return _report(names, res, quick, complete=True)
+
+
+def _report(names: list[str], res: dict[str, dict], quick: bool, complete: bool) -> dict:
+    """The report of the measured rows ``res`` (in the order ``names``): baselines' ratios
+    and the targets' verdicts added."""
     out = []
     for n in names:
         r = dict(res[n])
@@ -339,7 +356,7 @@ def run_benchmarks(only: list[str] | None = None, quick: bool = False,
         out.append(r)
     date = time.strftime("%Y-%m-%d %H:%M", time.gmtime())
     return {"machine": machine_facts(), "quick": quick, "date_utc": date, "blas_threads": None,
-            "benchmarks": out, "import_errors": dict(_ERRORS)}
+            "complete": complete, "benchmarks": out, "import_errors": dict(_ERRORS)}
 
 
 def format_table(report: dict) -> str:
@@ -395,5 +412,7 @@ def _fmt_extra(v) -> str:
 
 
 def write_json(report: dict, path: Path) -> None:
-    """Write the report as JSON."""
-    Path(path).write_text(json.dumps(report, indent=2))
+    """Write the report as JSON, atomically (a reader never sees a half-written file)."""
+    from hmas.campaign.store import write_atomic
+
+    write_atomic(Path(path), json.dumps(report, indent=2))

@@ -60,6 +60,7 @@ import hashlib
 import multiprocessing
 import os
 import pickle
+import re
 import socket
 import time
 import traceback
@@ -127,6 +128,27 @@ def max_local_workers() -> int:
     return 8 * default_workers()
 
 
+ADDRESS_SCHEMES = ("tcp", "tls", "ucx", "ws", "wss")
+"""Dask scheduler address schemes accepted in ``CampaignOptions.address``."""
+
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[a-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+)"
+                      r":(?P<port>[0-9]+)$")
+
+
+def check_scheduler_address(address: object) -> str:
+    """``address`` if it reads as a Dask scheduler address ``[scheme://]host:port``, else
+    :class:`~hmas.errors.InvalidConfigError` saying what is accepted (before any connection
+    is tried: Dask's own parser raises an untyped ``ValueError``)."""
+    m = _ADDRESS.match(address) if isinstance(address, str) else None
+    ok = (m is not None and (m["scheme"] is None or m["scheme"] in ADDRESS_SCHEMES)
+          and 1 <= int(m["port"]) <= 65535)
+    if not ok:
+        raise InvalidConfigError(
+            f"Dask scheduler address {address!r} is not [scheme://]host:port; accepted: "
+            f"e.g. tcp://10.0.0.5:8786 (schemes {', '.join(ADDRESS_SCHEMES)}; port 1-65535)")
+    return address
+
+
 @dataclass(frozen=True)
 class CampaignOptions:
     """How to execute a campaign.
@@ -188,6 +210,8 @@ class CampaignOptions:
         if self.address is not None and self.backend != "dask":
             raise InvalidConfigError(
                 f"--address is only used with the dask backend (backend is {self.backend!r})")
+        if self.address is not None:
+            check_scheduler_address(self.address)
 
 
 @dataclass(frozen=True)
@@ -427,7 +451,7 @@ def make_executor(options: CampaignOptions) -> tuple[Executor, Callable[[], None
     if options.address:
         try:
             client = Client(options.address, timeout=float(CONNECT_TIMEOUT_S))
-        except OSError as err:
+        except (OSError, ValueError, TypeError) as err:  # Dask's parser raises ValueError
             raise BackendUnavailableError(
                 f"cannot reach the Dask scheduler at {options.address}: {err}") from err
     else:

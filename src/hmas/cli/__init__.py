@@ -61,6 +61,9 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         print("hmas: error: --resume needs --out DIR (the folder of the interrupted run)",
               file=sys.stderr)
         return 2
+    if args.resume and args.out.strip() and not Path(args.out).exists():
+        print(f"hmas: --resume: {args.out} does not exist, so there is nothing to resume; "
+              "starting a new run there", file=sys.stderr)
     out, status = reproduce(
         args.experiments or ["all"], out=args.out, quick=args.quick, seed=args.seed,
         runs=args.runs, options=_campaign_options(args), config_file=args.config,
@@ -128,21 +131,40 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from hmas.bench.harness import format_table, run_benchmarks, write_json
     from hmas.errors import InvalidConfigError
 
-    if args.json:  # checked before measuring anything
+    partial = None
+    if args.json is not None:  # checked before measuring anything
+        from hmas.campaign.store import check_writable_folder
+
         target = Path(args.json)
+        if str(args.json).strip() == "":
+            raise InvalidConfigError("--json is empty; give a file path such as bench.json")
         if target.is_dir():
             raise InvalidConfigError(f"--json {target} is a directory; give a file path")
+        if target.parent.exists() and not target.parent.is_dir():
+            raise InvalidConfigError(
+                f"--json {target}: {target.parent} is a file, not a folder; give a file path "
+                "in a folder")
         if not target.parent.is_dir():
             raise InvalidConfigError(
                 f"--json {target}: folder {target.parent} does not exist; create it first")
-    rep = run_benchmarks(only=args.only, quick=args.quick, blas_threads=args.blas_threads,
-                         log=lambda s: print(s, file=sys.stderr, flush=True))
-    print(format_table(rep))
-    if args.json:
+        check_writable_folder(target.parent, f"--json {target}")
+        # the rows measured so far, after each row: a crash or Ctrl-C keeps what finished,
+        # and the file at --json is replaced only by a complete report
+        partial = target.with_name(target.name + ".partial")
+
+    def save(rep: dict, path: Path) -> None:
         try:
-            write_json(rep, Path(args.json))
+            write_json(rep, path)
         except OSError as err:
-            raise InvalidConfigError(f"cannot write --json {args.json}: {err}") from err
+            raise InvalidConfigError(f"cannot write --json {path}: {err}") from err
+
+    rep = run_benchmarks(only=args.only, quick=args.quick, blas_threads=args.blas_threads,
+                         log=lambda s: print(s, file=sys.stderr, flush=True),
+                         on_row=None if partial is None else lambda r: save(r, partial))
+    print(format_table(rep))
+    if partial is not None:
+        save(rep, Path(args.json))
+        partial.unlink(missing_ok=True)
         print(f"json: {Path(args.json).resolve()}")
     return 1 if any("error" in r for r in rep["benchmarks"]) or rep["import_errors"] else 0
 
@@ -193,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="continue an interrupted run in --out DIR without recomputing stored runs")
     rp.add_argument("--retry-failed", action="store_true",
                     help="with --resume, also recompute the runs that failed")
-    rp.add_argument("--out", type=Path, default=None, help="output folder (default: timestamped)")
+    rp.add_argument("--out", default=None, help="output folder (default: timestamped)")
     rp.add_argument("--config", type=Path, default=None,
                     help="TOML overrides, one table per experiment (unknown keys are errors)")
     rp.add_argument("--no-progress", action="store_true", help="no progress bar or lines")

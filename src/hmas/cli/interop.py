@@ -139,6 +139,9 @@ def _cmd_media(args: argparse.Namespace) -> int:
             "<experiment>/results.json); give the --out folder of hmas reproduce")
 
     formats = ("gif", "mp4") if not args.gif_only else ("gif",)
+    if args.no_mcap and args.no_animation:
+        raise InvalidConfigError("--no-mcap and --no-animation together leave nothing to "
+                                 "write; drop one of them")
     try:
         written = write_media(args.dir, mcap=not args.no_mcap, animation=not args.no_animation,
                               formats=formats)

@@ -210,7 +210,7 @@ def experiment_config(exp: Any, quick: bool, runs: int | None = None,
             raise InvalidConfigError(f"experiment {exp.name!r} has no 'runs' setting")
         if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
             raise InvalidConfigError(f"--runs must be an integer >= 1, got {runs!r}")
-        cfg["runs"] = int(runs)
+        cfg["runs"] = int(runs)  # its bounds (e.g. >= 2, <= MAX_RUNS): the check below
     if user:
         cfg = validate_config(cfg, user, where or f"[{exp.name}]")
     check = getattr(exp, "check", None)
@@ -323,7 +323,7 @@ def _say(msg: str) -> None:
 
 def reproduce(
     names: list[str],
-    out: Path | None = None,
+    out: str | Path | None = None,
     quick: bool = False,
     seed: int = 2024,
     runs: int | None = None,
@@ -385,6 +385,9 @@ def reproduce(
             r = None  # --runs with "all": only for the experiments that have runs
         cfg = experiment_config(exp, quick, r, user_cfg.get(n), f"[{n}]")
         plan.append((n, exp, cfg))
+    if isinstance(out, str) and not out.strip():  # Path("") would be the current folder
+        raise InvalidConfigError("--out is empty; give a folder (new or of a previous run), "
+                                 "or leave --out out for a timestamped one")
     out = (Path(out) if out is not None else default_out_dir()).resolve()
     if out.exists() and not out.is_dir():  # before connecting to anything
         raise InvalidConfigError(f"--out {out} is a file; give a folder (new or of a previous run)")

@@ -77,8 +77,10 @@ def read_structured_file(path: str | Path) -> dict:
     path = Path(path)
     if path.is_dir():
         raise InvalidConfigError(f"{path} is a directory; give a .json or .toml file")
-    if not path.is_file():
+    if not path.exists():
         raise InvalidConfigError(f"file not found: {path}")
+    if not path.is_file():  # a device, a FIFO, a socket
+        raise InvalidConfigError(f"{path} is not a regular file; give a .json or .toml file")
     suffix = path.suffix.lower()
     if suffix not in (".json", ".toml"):
         raise InvalidConfigError(

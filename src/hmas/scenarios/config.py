@@ -37,9 +37,14 @@ import numpy as np
 from hmas.campaign.stats import is_finite, is_real
 from hmas.errors import InvalidConfigError
 
-__all__ = ["setting", "from_mapping", "to_dict", "describe"]
+__all__ = ["setting", "from_mapping", "to_dict", "describe", "MAX_RUNS"]
 
 T = TypeVar("T")
+
+MAX_RUNS = 1_000_000
+"""Largest Monte Carlo ``runs`` of an experiment: a million runs are hours to days on a
+workstation; more is a typo (an experiment with 10^10 runs asks for tens of GiB before it
+starts)."""
 
 _META = "hmas_setting"
 
@@ -48,7 +53,8 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
             maximum: float | None = None, exclusive_minimum: bool = False,
             exclusive_maximum: bool = False, choices: Sequence[Any] | None = None,
             item_choices: Sequence[Any] | None = None, item_type: type | None = None,
-            length: int | None = None, nullable: bool = False) -> Any:
+            length: int | None = None, min_length: int | None = None,
+            nullable: bool = False) -> Any:
     """A dataclass field with its checks.
 
     Parameters
@@ -66,9 +72,12 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
     item_choices : sequence, optional
         The accepted values of each item of a list.
     item_type : type, optional
-        The accepted type of each item of a list (``int``: integers only, bools rejected).
+        The accepted type of each item of a list (``int``: integers only, ``float``: integers
+        and floats; bools rejected).
     length : int, optional
         Required length of a list.
+    min_length : int, optional
+        Least length of a list (1: not empty).
     nullable : bool
         ``None`` is accepted too.
     """
@@ -77,7 +86,7 @@ def setting(default: Any, *, doc: str = "", minimum: float | None = None,
                         choices=None if choices is None else tuple(choices),
                         item_choices=None if item_choices is None else tuple(item_choices),
                         item_type=item_type,
-                        length=length, nullable=nullable)}
+                        length=length, min_length=min_length, nullable=nullable)}
     if isinstance(default, (list, dict)):
         return dataclasses.field(default_factory=lambda d=default: _copy(d), metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
@@ -161,13 +170,18 @@ def _check_value(where: str, key: str, value: Any, meta: dict) -> None:
                                      f"{', '.join(map(repr, ic))}")
     it = meta.get("item_type")
     if it is not None and isinstance(value, list):
-        bad = [x for x in value if isinstance(x, bool) or not isinstance(x, it)]
+        ok_types = (int, float) if it is float else it
+        bad = [x for x in value if isinstance(x, bool) or not isinstance(x, ok_types)]
         if bad:
             raise InvalidConfigError(f"{name}: {bad!r} not accepted{doc}; each item "
                                      f"{_type_name(it())}")
     if meta.get("length") is not None and isinstance(value, list) \
             and len(value) != meta["length"]:
         raise InvalidConfigError(f"{name}: expected {meta['length']} values, got {len(value)}")
+    if meta.get("min_length") is not None and isinstance(value, list) \
+            and len(value) < meta["min_length"]:
+        raise InvalidConfigError(f"{name}: expected at least {meta['min_length']} value(s)"
+                                 f"{doc}, got {len(value)}")
     lo, hi = meta.get("minimum"), meta.get("maximum")
     for x in items:
         if not is_real(x):

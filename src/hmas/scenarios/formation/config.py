@@ -12,7 +12,7 @@ from hmas.control.formation.ma import UGV_LAWS
 from hmas.control.formation.sa import SCALINGS
 from hmas.errors import InvalidConfigError
 from hmas.geometry.noise import NOISE_MODELS
-from hmas.scenarios.config import setting
+from hmas.scenarios.config import MAX_RUNS, setting
 from hmas.sim.systems.formation import THESIS_GRAPHS
 from hmas.sim.systems.formation_runs import PairedRuns
 
@@ -29,7 +29,8 @@ _NONNEG = dict(minimum=0.0)
 class FormationConfig:
     """Settings of the ``formation`` experiment (units in each doc)."""
 
-    runs: int = setting(100, minimum=1, doc="Monte Carlo runs per batch")
+    runs: int = setting(100, minimum=1, maximum=MAX_RUNS,
+                        doc="Monte Carlo runs per batch")
     n_cal: int = setting(40, minimum=0, doc="calibration runs (first seeds); 0 = all runs")
     max_refine: int = setting(5, minimum=0, doc="extra tuning batches on all runs")
     horizon: float = setting(300.0, **_POS, doc="longest simulated time [s]")

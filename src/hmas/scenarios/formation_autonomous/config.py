@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from hmas.errors import InvalidConfigError
-from hmas.scenarios.config import setting
+from hmas.scenarios.config import MAX_RUNS, setting
 
 __all__ = ["AutonomousConfig", "QUICK"]
 
@@ -19,7 +19,8 @@ _POS = dict(minimum=0.0, exclusive_minimum=True)
 class AutonomousConfig:
     """Settings of ``formation_autonomous`` (units in each doc)."""
 
-    runs: int = setting(20, minimum=1, doc="paired Monte Carlo runs per noise level")
+    runs: int = setting(20, minimum=1, maximum=MAX_RUNS,
+                        doc="paired Monte Carlo runs per noise level")
     horizon: float = setting(150.0, **_POS, doc="longest simulated time [s]")
     dt: float = setting(0.05, **_POS, doc="control period [s], < horizon")
     sigma_deg: list = setting([0.5, 1.0, 2.0], doc="bearing noise levels [deg], each >= 0")

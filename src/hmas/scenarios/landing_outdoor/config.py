@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from hmas.control.landing import LandingControllerConfig
 from hmas.errors import InvalidConfigError
 from hmas.interop.rotorpy_adapter import ROTORPY_INTEGRATORS
-from hmas.scenarios.config import setting
+from hmas.scenarios.config import MAX_RUNS, setting
 
 __all__ = ["OutdoorConfig", "QUICK", "STREAM", "PLANTS", "VEHICLES", "ROTORPY_ONLY_PARAMS",
            "PHASES", "FAULT_KINDS", "PHASE_FAULTS", "IRIS_AERO", "MIN_RUNS_FOR_TARGETS"]
@@ -65,7 +65,8 @@ class OutdoorConfig:
     """``[landing_outdoor]``: the outdoor landing study (cells over plant x vehicle x wind x
     platform path and speed, and fault cells)."""
 
-    runs: int = setting(20, minimum=2, doc="seeds per cell (issue 14: >= 20)")
+    runs: int = setting(20, minimum=2, maximum=MAX_RUNS,
+                        doc="seeds per cell (issue 14: >= 20)")
     plants: list = setting(list(PLANTS), item_choices=PLANTS, doc="plants")
     vehicles: list = setting(list(VEHICLES), item_choices=VEHICLES,
                              doc="vehicles (iris: hmas plant only)")

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from hmas.control.active_sensing import REWARDS
 from hmas.errors import InvalidConfigError
 from hmas.geometry import NOISE_MODELS
-from hmas.scenarios.config import from_mapping, setting, to_dict
+from hmas.scenarios.config import MAX_RUNS, from_mapping, setting, to_dict
 
 __all__ = ["SCENARIOS", "TARGET", "STREAM", "ActiveSensingSettings", "LocalizationConfig",
            "QUICK"]
@@ -55,8 +55,9 @@ class ActiveSensingSettings:
 class LocalizationConfig:
     """``[localization]``: the §3.5.1-3.5.2 Monte Carlo validation and the active-sensing run."""
 
-    runs: int = setting(1000, minimum=2, doc="Monte Carlo trials per scenario, thesis N = 1000; "
-                                             "(3.27) needs N - 1 >= 1")
+    runs: int = setting(1000, minimum=2, maximum=MAX_RUNS,
+                        doc="Monte Carlo trials per scenario, thesis N = 1000; "
+                            "(3.27) needs N - 1 >= 1")
     sigma_deg: float = setting(1.0, **_POS, maximum=180.0,
                                doc="bearing noise standard deviation [deg]")
     eps: float = setting(1e-4, **_POS, doc="Algorithm 1 stopping threshold [m]")

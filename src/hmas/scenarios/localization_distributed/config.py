@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from hmas.estimation.distributed import GRAPH_KINDS
-from hmas.scenarios.config import setting
+from hmas.scenarios.config import MAX_RUNS, setting
 from hmas.scenarios.localization.config import SCENARIOS, TARGET
 
 __all__ = ["DistributedConfig", "QUICK", "STREAM", "ACTIVE_START", "SCENARIOS", "TARGET",
@@ -31,10 +31,11 @@ comparison."""
 class DistributedConfig:
     """``[localization_distributed]``: distributed vs centralized IWLS and active sensing."""
 
-    runs: int = setting(20, minimum=2, doc="Monte Carlo trials per case (graph x n)")
+    runs: int = setting(20, minimum=2, maximum=MAX_RUNS,
+                        doc="Monte Carlo trials per case (graph x n)")
     sigma_deg: float = setting(1.0, minimum=0.0, exclusive_minimum=True, maximum=180.0,
                                doc="bearing noise standard deviation [deg]")
-    n_seekers: list = setting([20, 50, 100], minimum=4,
+    n_seekers: list = setting([20, 50, 100], minimum=4, item_type=int, min_length=1,
                               doc="team sizes on the sphere shell (besides S_a, S_b, S_c)")
     graphs: list = setting(["ring", "knn", "random_geometric", "complete"],
                            item_choices=GRAPH_KINDS, doc="graphs of the larger teams")

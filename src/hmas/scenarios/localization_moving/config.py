@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from hmas.scenarios.config import setting
+from hmas.scenarios.config import MAX_RUNS, setting
 from hmas.scenarios.localization.config import SCENARIOS, TARGET
 
 __all__ = ["MovingConfig", "QUICK", "STREAM", "START", "TARGET", "CASES"]
@@ -27,8 +27,9 @@ CASES = (("constant_velocity", False), ("constant_velocity", True), ("maneuverin
 class MovingConfig:
     """``[localization_moving]``: EKF tracking of a moving target, with/without active sensing."""
 
-    runs: int = setting(20, minimum=2, doc="Monte Carlo runs (each runs the 4 cases on one "
-                                           "seed: paired)")
+    runs: int = setting(20, minimum=2, maximum=MAX_RUNS,
+                        doc="Monte Carlo runs (each runs the 4 cases on one "
+                            "seed: paired)")
     sigma_deg: float = setting(1.0, minimum=0.0, exclusive_minimum=True, maximum=180.0,
                                doc="bearing noise standard deviation [deg]")
     duration: float = setting(20.0, minimum=0.0, exclusive_minimum=True,

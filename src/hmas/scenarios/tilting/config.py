@@ -57,7 +57,9 @@ class TiltingConfig:
                                      doc="extra NMPC weights of the NMPCe cells, terminal_*: "
                                          "terminal cost only (fidelity question 1)")
     mismatch_traj: int = setting(2, choices=TRAJ_IDS, doc="Table 4.5 trajectory id")
-    mismatch_pct: list = setting([5, 10, 15, 20], doc="plant parameter errors [%]")
+    mismatch_pct: list = setting([5, 10, 15, 20], minimum=-100.0, exclusive_minimum=True,
+                                 item_type=float,
+                                 doc="plant parameter errors [%] (> -100: a positive mass)")
     mismatch_params: list = setting(["m_b", "k_m"], item_choices=("m_b", "k_m"),
                                     doc="mismatched plant parameters")
     N: int = setting(30, minimum=1, doc="NMPC horizon")

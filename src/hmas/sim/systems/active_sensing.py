@@ -712,8 +712,21 @@ class SeekerTeam:
         return int(self.seekers.shape[0])
 
     def bearings_to(self, target: Any) -> np.ndarray:
-        """Noise-free unit bearings (n, 3) from each seeker to ``target`` (3,) [m]."""
-        return bearing_function(np.asarray(target, dtype=float), self.seekers)
+        """Noise-free unit bearings (n, 3) from each seeker to ``target`` (3,) [m].
+
+        Raises
+        ------
+        InvalidInputError
+            ``target`` is not 3 finite numbers.
+        """
+        try:
+            pt = np.asarray(target, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise InvalidInputError(f"target must be a point (3,) [m], got {target!r}") from err
+        if pt.shape != (3,) or not np.isfinite(pt).all():
+            raise InvalidInputError(
+                f"target must be a point (3,) [m] of finite numbers, got shape {pt.shape}")
+        return bearing_function(pt, self.seekers)
 
     def measure(self, target: Any, rng: np.random.Generator, model: str = "exp") -> np.ndarray:
         """Noisy bearings (n, 3) of ``target`` drawn with ``rng`` (model of (3.3)-(3.7))."""

@@ -418,6 +418,10 @@ def check_start(team: Team, start: Start) -> tuple[np.ndarray, np.ndarray]:
         Two agents at the same point.
     """
     n = team.n
+    if not (hasattr(start, "positions") and hasattr(start, "quaternions")):
+        raise InvalidInputError(
+            f"start must be a Start (positions (n, 3) [m], quaternions (n, 4) [w, x, y, z]), "
+            f"e.g. from sample_start; got {type(start).__name__}")
     p = np.array(start.positions, dtype=float)
     q = np.array(start.quaternions, dtype=float)
     if p.shape != (n, 3) or q.shape != (n, 4):
