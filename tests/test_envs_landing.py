@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -139,22 +140,29 @@ def test_kf_estimate_follows_true_relative_position():
 
 
 def test_nmpc_reference_policy_lands_like_the_mission():
-    """The hmas NMPC through the env API lands as LandingMission does (§5.4.5 lab preset).
+    """The hmas NMPC through the env API lands as LandingMission does (§5.4.5 lab preset):
+    the snippet of docs/envs.md ("Reference policy"), tracking 4 s, seed 1.
 
     The env starts the platform at the time the mission's supervisor started it (the env has
     no supervisor) and sees the same sensor streams (same seed); the one remaining difference
     is the float32 rounding of the normalised actions (~1e-7 relative), so the two flights
-    should agree closely (measured: touchdown errors equal to 1e-10 m). Tolerance: touchdown
-    errors within 1 cm of each other and both below the 5 cm misalignment printed in §5.4.5;
-    touchdown times within 0.1 s (about 3 control periods).
+    agree closely (measured: touchdown errors 1.9e-10 m apart, contact speeds 1e-8 m/s, the
+    same touchdown step). Tolerances: the same touchdown time (one step grid), errors within
+    1e-8 m, contact speeds within 1e-6 m/s (50 x and 100 x the measured differences, far
+    below anything a change of the loop would give); both errors below the 5 cm printed in
+    §5.4.5. The numbers docs/envs.md prints for this run are compared at their printed
+    precision (0.5 ms, 0.005 mm, 0.005 m/s).
     """
+    import re
+
     pytest.importorskip("casadi")
     from hmas.envs.landing import NMPCLandingPolicy
 
-    mission = LandingMission.thesis_experiment(tracking_duration=2.0)
+    mission = LandingMission.thesis_experiment(tracking_duration=4.0)
     ref = mission.run(seed=1).metrics
     assert ref["landed"]
-    env = BearingLandingEnv(mission, platform_start_s=ref["t_track"] + mission.target_delay)
+    start = ref["t_track"] + mission.target_delay
+    env = BearingLandingEnv(mission, platform_start_s=start)
     pol = NMPCLandingPolicy(env)
     obs, info = env.reset(seed=1)
     pol.reset()
@@ -165,5 +173,26 @@ def test_nmpc_reference_policy_lands_like_the_mission():
     assert term and info["phase"] == "touchdown" and info["success"]
     td = info["touchdown"]
     assert td["xy_error"] < 0.05 and ref["touchdown_error_m"] < 0.05
-    assert abs(td["xy_error"] - ref["touchdown_error_m"]) < 0.01
-    assert abs(td["t"] - ref["t_touchdown"]) < 0.1
+    assert abs(td["xy_error"] - ref["touchdown_error_m"]) < 1e-8
+    assert abs(td["vz"] - ref["contact_vz_mps"]) < 1e-6
+    assert td["t"] == pytest.approx(ref["t_touchdown"], abs=1e-9)
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "envs.md").read_text()
+    m = re.search(r"supervisor starts it \(([0-9.]+) s\): the env run touches down at "
+                  r"([0-9.]+) s with ([0-9.]+) mm horizontal\s+error and (-?[0-9.]+) m/s", doc)
+    assert m, "docs/envs.md no longer states the reference run's numbers in this form"
+    assert float(m[1]) == pytest.approx(start, abs=0.05)
+    assert float(m[2]) == pytest.approx(td["t"], abs=5e-4)
+    assert float(m[3]) == pytest.approx(1e3 * td["xy_error"], abs=5e-3)
+    assert float(m[4]) == pytest.approx(td["vz"], abs=5e-3)
+
+
+def test_a_diverged_step_reports_the_documented_info_keys():
+    env = BearingLandingEnv()
+    env.reset(seed=0)
+    env._sim.x[3] = np.nan  # a state that is no longer finite
+    obs, r, term, trunc, info = env.step(np.zeros(env.action_space.shape, np.float32))
+    assert term and not trunc and r == -env.failure_penalty
+    assert info["phase"] == "diverged" and info["success"] is False
+    assert {"t", "phase", "p_rel", "success"} <= set(info) and info["p_rel"].shape == (3,)
+    assert env.observation_space.contains(obs.astype(env.observation_space.dtype))

@@ -429,8 +429,9 @@ class BearingLandingEnv(gym.Env):
         info: dict = {}
         if sim.stop_reason == "divergence" or not np.all(np.isfinite(sim.x)):
             self._done = True
+            # p_rel as in every other step's info (NaN where the state is no longer finite)
             return (np.zeros(self.observation_space.shape[0]), -self.failure_penalty, True,
-                    False, {"t": sim.t, "phase": "diverged", "success": False})
+                    False, {**self._info("diverged"), "success": False})
         obs = self._observe()
         rel = self._platform.position(sim.t) - sim.x[0:3]
         reward -= self.distance_weight * self.Ts * float(np.linalg.norm(rel[:2]))
