@@ -119,3 +119,64 @@ def test_sa_policy_settles_as_the_library_loop():
     x = env.state()
     assert np.allclose(x[:, :3], ref.final_positions, atol=1e-9)
     assert total < 0.0
+
+
+def _head_on(env, x1: float, seed: int = 0):
+    """Agents 0 and 1 (point2) driven at each other at 1 m/s from ``x1`` m apart; returns the
+    steps as (observations, rewards, terminations, infos) until the episode ends."""
+    from hmas.sim.systems.formation import Start
+
+    st = Start(np.array([[0.0, 0, 0], [x1, 0, 0], [1, 2, 0]]), np.tile([1.0, 0, 0, 0], (3, 1)))
+    obs, _ = env.reset(seed=seed, options={"start": st})
+    out = [(obs, None, None, None)]
+    go = {"agent0": np.array([1, 0], np.float32), "agent1": np.array([-1, 0], np.float32),
+          "agent2": np.zeros(2, np.float32)}
+    for _ in range(20):
+        obs, r, te, _, inf = env.step(go)
+        out.append((obs, r, te, inf))
+        if not env.agents:
+            break
+    return out
+
+
+def _point_team():
+    from hmas.sim.systems.formation import Team
+
+    return Team.build(["point2", "point2", "point2"], positions=[[0, 0, 0], [2, 0, 0], [1, 2, 0]])
+
+
+def test_collision_radius_ends_the_episode_before_agents_pass_through_each_other():
+    env = BearingFormationEnv(_point_team(), collision_radius=0.1)
+    steps = _head_on(env, 0.23)
+    obs, r, te, inf = steps[-1]
+    assert te["agent0"] and inf["agent0"]["phase"] == "collision"
+    assert r["agent0"] == -env.collision_penalty
+    # ended at the first sample closer than 0.1 m: the agents had not crossed yet
+    assert len(steps) - 1 <= 3
+    # the agents are still apart: the observation is the true one, unit bearings
+    for o in obs.values():
+        assert np.allclose(np.linalg.norm(o["bearings"], axis=1), 1.0, atol=1e-6)
+    # without the radius the same drive passes through (the thesis' point agents)
+    steps0 = _head_on(BearingFormationEnv(_point_team()), 0.23)
+    assert all(s[3]["agent0"]["phase"] != "collision" for s in steps0[1:])
+
+
+def test_agents_meeting_at_one_point_end_with_the_last_observation_deterministically():
+    env = BearingFormationEnv(_point_team())
+    a, b = _head_on(env, 0.2, seed=3), _head_on(env, 0.2, seed=3)
+    obs, r, te, inf = a[-1]
+    assert inf["agent0"]["phase"] == "collision" and inf["agent0"]["alpha"] is None
+    for agent, o in obs.items():
+        for key, v in o.items():
+            assert np.array_equal(v, a[-2][0][agent][key])  # the step before
+            assert np.array_equal(v, b[-1][0][agent][key])  # the same seed, the same
+        assert env.observation_space(agent).contains(o)
+
+
+def test_reset_infos_carry_every_documented_key_and_bad_radius_is_refused():
+    env = BearingFormationEnv()
+    _, infos = env.reset(seed=0)
+    assert set(next(iter(infos.values()))) == {"t", "alpha", "t_s", "t_s_groups", "phase"}
+    for bad in (-0.1, float("nan"), "0.3", True):
+        with pytest.raises(InvalidConfigError, match="collision_radius"):
+            BearingFormationEnv(collision_radius=bad)

@@ -27,12 +27,18 @@ law (and as the library's closed loop gives them); set ``observe_relative_state=
 bearings only.
 
 Reward (shared by all agents, cooperative): ``-α dt`` per step, with α (2.30) [rad] the mean
-angle between the true and desired bearings on the team's edges; ``-collision_penalty`` when
-two agents meet. Termination (all agents): *settled* — α and, for a team with planar and
-non-planar agents, the ``ground`` and ``aerial`` group α have each gone below
-``SimSettings.threshold`` (the library's ``settled`` event) — or a collision; truncation at
-``SimSettings.horizon``. ``infos[agent]`` carry ``t`` [s], ``alpha`` [rad] and ``t_s`` (first
-time α went below the threshold, or None).
+angle between the true and desired bearings on the team's edges; ``-collision_penalty`` on a
+collision: two agents (any pair, sensing each other or not) closer than ``collision_radius``
+[m], or meeting at one point (where a bearing is undefined; the only collision when
+``collision_radius`` is 0, the default, as in the thesis, whose agents are points).
+Termination (all agents): *settled* — α and, for a team with planar and non-planar agents,
+the ``ground`` and ``aerial`` group α have each gone below ``SimSettings.threshold`` (the
+library's ``settled`` event) — or a collision; truncation at ``SimSettings.horizon``.
+``infos[agent]`` carry ``t`` [s], ``alpha`` [rad] (None after a collision where the bearings
+are undefined), ``t_s`` (first time α went below the threshold, or None), ``t_s_groups`` (the
+same per group) and ``phase`` (``"running"``, ``"settled"`` or ``"collision"``). The
+observation returned with a collision is the true one when the agents are still apart
+(``collision_radius`` > 0), else the last observation before it (deterministic).
 
 Randomness: ``reset(seed=...)`` seeds the env's generator, which draws the start
 (:func:`~hmas.sim.systems.formation.sample_start` with ``start_kwargs``) and then the bearing
@@ -113,6 +119,11 @@ class BearingFormationEnv(ParallelEnv):
     observe_relative_state : bool
         Add distances and relative attitudes of the agent's edges to its observation.
     collision_penalty : float
+        Reward of the step that ends in a collision, negated (>= 0).
+    collision_radius : float
+        [m] two agents closer than this collide (>= 0; 0: only agents meeting at one point).
+        Give ``start_kwargs={"min_separation": ...}`` at least this, so that no episode
+        starts in a collision.
     start_kwargs : dict, optional
         Passed to :func:`~hmas.sim.systems.formation.sample_start` (``half_width``,
         ``yaw0_deg``, ``min_separation``, ``height``).
@@ -129,7 +140,8 @@ class BearingFormationEnv(ParallelEnv):
     def __init__(self, team: Team | None = None, settings: SimSettings | None = None, *,
                  max_speed: float = 1.0, max_rate: float = 1.0,
                  observe_relative_state: bool = True, collision_penalty: float = 10.0,
-                 start_kwargs: dict | None = None, render_mode: str | None = None) -> None:
+                 collision_radius: float = 0.0, start_kwargs: dict | None = None,
+                 render_mode: str | None = None) -> None:
         team = thesis_team() if team is None else team
         if not isinstance(team, Team):
             raise InvalidConfigError("BearingFormationEnv team must be a hmas Team "
@@ -138,11 +150,14 @@ class BearingFormationEnv(ParallelEnv):
         if not isinstance(st, SimSettings):
             raise InvalidConfigError("BearingFormationEnv settings must be a SimSettings")
         for name, v in (("max_speed", max_speed), ("max_rate", max_rate),
-                        ("collision_penalty", collision_penalty)):
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
-                    and (v > 0 or name == "collision_penalty")):
-                raise InvalidConfigError(f"BearingFormationEnv {name} = {v!r}; accepted: a "
-                                         "finite number > 0 (>= 0 for collision_penalty)")
+                        ("collision_penalty", collision_penalty),
+                        ("collision_radius", collision_radius)):
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool)
+                    and math.isfinite(v) and v >= 0
+                    and (v > 0 or name.startswith("collision"))):
+                raise InvalidConfigError(
+                    f"BearingFormationEnv {name} = {v!r}; accepted: a finite number > 0 "
+                    "(>= 0 for collision_penalty and collision_radius)")
         if render_mode is not None:
             raise InvalidConfigError(f"render_mode {render_mode!r}: this env has no rendering; "
                                      "accepted: None")
@@ -152,6 +167,8 @@ class BearingFormationEnv(ParallelEnv):
         self.max_speed, self.max_rate = float(max_speed), float(max_rate)
         self.observe_relative_state = bool(observe_relative_state)
         self.collision_penalty = float(collision_penalty)
+        self.collision_radius = float(collision_radius)
+        self._last_obs: dict | None = None
         self.start_kwargs = dict(start_kwargs or {})
         act = team.desired.actuation
         self.possible_agents = list(team.desired.names)
@@ -247,13 +264,21 @@ class BearingFormationEnv(ParallelEnv):
         d = np.sqrt(np.einsum("ki,ki->k", diff, diff))
         if np.min(d) <= 1e-9:
             k = int(np.argmin(d))
-            return {"collided": f"agents {self.src[k]} and {self.dst[k]} collided"}
+            return {"collided": f"agents {self.src[k]} and {self.dst[k]} met"}
         b = np.einsum("kji,kj->ki", R[self.src], diff) / d[:, None]
-        return {"R": R, "d": d, "b": b, "collided": None}
+        collided = None
+        if self.collision_radius > 0:
+            i, j = np.triu_indices(len(p), 1)
+            dd = np.linalg.norm(p[j] - p[i], axis=1)
+            k = int(np.argmin(dd))
+            if dd[k] < self.collision_radius:
+                collided = (f"agents {i[k]} and {j[k]} came within {dd[k]:.4g} m "
+                            f"(collision_radius {self.collision_radius:g} m)")
+        return {"R": R, "d": d, "b": b, "collided": collided}
 
     def _bearings(self, t: float, x: np.ndarray, signals: dict) -> np.ndarray | None:
         g = signals["geometry"]
-        if g["collided"]:
+        if "b" not in g:  # agents met: no bearing is defined
             return None
         return measure_bearings(g["b"], self.settings.sigma, self._np_random,
                                 self.settings.noise_model)
@@ -268,8 +293,9 @@ class BearingFormationEnv(ParallelEnv):
         for st in self._stages:
             s[st.name] = st.measure(t, x, s)
         g = s["geometry"]
-        if g["collided"]:
-            return {a: self._obs_spaces[a].sample() for a in self.agents}, None
+        if "b" not in g:  # agents met: no bearing is defined, keep the last observation
+            return {a: {k: v.copy() for k, v in self._last_obs[a].items()}
+                    for a in self.agents}, None
         b = s["bearings"]
         rel = np.einsum("kji,kjl->kil", g["R"][self.src], g["R"][self.dst]) \
             if self.observe_relative_state else None
@@ -281,6 +307,7 @@ class BearingFormationEnv(ParallelEnv):
                 o["distances"] = g["d"][k].copy()
                 o["relative_rotations"] = np.clip(rel[k], -1.0, 1.0)
             obs[a] = o
+        self._last_obs = obs
         alpha, ga = self._alpha(g)
         if self.t_s is None and alpha < self.settings.threshold:
             self.t_s = t
@@ -315,7 +342,10 @@ class BearingFormationEnv(ParallelEnv):
         self.t_s: float | None = None
         self._t_g: dict = {k: None for k in self._edge_groups}
         obs, alpha = self._observe()
-        info = {"t": 0.0, "alpha": alpha, "t_s": self.t_s}
+        if alpha is None:  # check_start refuses agents at one point: not expected
+            raise InvalidConfigError("the start has two agents at one point")
+        info = {"t": 0.0, "alpha": alpha, "t_s": self.t_s, "phase": "running",
+                "t_s_groups": dict(self._t_g)}
         return obs, {a: dict(info) for a in self.agents}
 
     def step(self, actions: dict) -> tuple[dict, dict, dict, dict, dict]:
@@ -331,7 +361,7 @@ class BearingFormationEnv(ParallelEnv):
         sim.tick()
         obs, alpha = self._observe()
         st = self.settings
-        collided = alpha is None
+        collided = bool(sim.signals["geometry"]["collided"])
         if collided:
             r, term, phase = -self.collision_penalty, True, "collision"
         else:
