@@ -114,6 +114,19 @@ def test_bad_input_is_typed(tmp_path):
         log.log_scalar("/s", 0.0, 1.0)
         with pytest.raises(InvalidInputError, match="schema"):
             log.log_vector("/s", 0.0, [1, 2, 3])
+        # NaN/inf and non-numbers in a pose, transform or vector (JSON has no NaN)
+        nan = float("nan")
+        with pytest.raises(InvalidInputError, match="p must be finite"):
+            log.log_pose("/p", 0.0, [nan, 0, 0])
+        with pytest.raises(InvalidInputError, match="q must be finite"):
+            log.log_pose("/p", 0.0, [0, 0, 0], [1, 0, float("inf"), 0])
+        with pytest.raises(InvalidInputError, match="non-zero quaternion"):
+            log.log_transform(0.0, "world", "uav", [0, 0, 0], [0, 0, 0, 0])
+        with pytest.raises(InvalidInputError, match="v must be finite"):
+            log.log_vector("/v", 0.0, [0, nan, 0])
+        with pytest.raises(InvalidInputError, match="3 numbers"):
+            log.log_vector("/v", 0.0, "abc")
+        log.log_vector("/v", 0.0, [0, 1, 0])  # the logger still works after refusing
 
 
 def test_hmas_media_writes_mcap_and_gif_from_stored_landing_results(tmp_path):

@@ -170,6 +170,15 @@ def _lazy(build: Callable[[], Callable]):
     return lambda: build()()
 
 
+def _mcap_pose_nan() -> None:
+    import tempfile
+
+    from hmas.interop.mcap_log import McapLogger
+
+    with tempfile.TemporaryDirectory() as d, McapLogger(Path(d) / "x.mcap") as log:
+        log.log_pose("/p", 0.0, [float("nan"), 0, 0])
+
+
 def _formation_simulate_with(start) -> Callable:
     from hmas.sim.systems.formation import SimSettings, Team, sa_controller, simulate
 
@@ -463,6 +472,30 @@ CASES: list[Case] = [
          _call("hmas.scenarios.config.from_mapping", __import__(
              "hmas.scenarios.tilting.config", fromlist=["x"]).TiltingConfig,
              {"mismatch_pct": [-200]}, "tilting"), "mismatch_pct", E.InvalidConfigError),
+    Case("api-quat-shape", "api", "`quat_multiply([1, 0, 0], q)`",
+         _call("hmas.geometry.quaternion.quat_multiply", [1, 0, 0], [1, 0, 0, 0]),
+         "trailing shape (4,)", E.InvalidInputError),
+    Case("api-skew-shape", "api", "`skew([1, 2])`", _call("hmas.geometry.so3.skew", [1, 2]),
+         "trailing shape (3,)", E.InvalidInputError),
+    Case("api-vee-shape", "api", "`vee(eye(2))`",
+         _lazy(lambda: _call("hmas.geometry.so3.vee", np.eye(2))), "trailing shape (3, 3)",
+         E.InvalidInputError),
+    Case("api-cov-point", "api", "`theoretical_covariance` at a point of shape (2,)",
+         _lazy(lambda: _call(_loc("theoretical_covariance"), np.zeros(2), _seekers()[0],
+                             0.01)), "shaped (..., 3)", E.InvalidInputError),
+    Case("api-reward-seekers", "api", "`reward_J` with seekers of shape (n, 2)",
+         _lazy(lambda: _call(_loc("reward_J"), np.zeros(3), _seekers()[0][:, :2], 0.01)),
+         "shaped (..., 3)", E.InvalidInputError),
+    Case("api-tangent-negdef", "api", "`tangent_covariance` of a negative-definite matrix",
+         _lazy(lambda: _call("hmas.geometry.noise.tangent_covariance", [1.0, 0, 0],
+                             -np.eye(3))), "positive semi-definite", E.InvalidInputError),
+    Case("api-sim-t0-nan", "api", "`Simulation(..., t0=nan)`",
+         _lazy(lambda: _call("hmas.sim.Simulation", __import__("hmas.sim", fromlist=["x"])
+                             .OdePlant(lambda x, u, p: -x, None, 0.01), np.ones(1),
+                             t0=float("nan"))), "t0 must be a finite time",
+         E.InvalidConfigError),
+    Case("api-mcap-nan", "api", "`McapLogger.log_pose` with a NaN position",
+         _lazy(lambda: _mcap_pose_nan), "p must be finite", E.InvalidInputError),
     Case("api-mc-target", "api", "`SeekerTeam.monte_carlo` with a target of shape (2,)",
          _lazy(lambda: lambda: __import__("hmas.sim.systems.active_sensing", fromlist=["x"])
                .SeekerTeam(_seekers()[0], sigma=0.01).monte_carlo(

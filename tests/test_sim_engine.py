@@ -171,3 +171,17 @@ def test_batched_state_runs_through_the_same_engine():
         r = simulate(OdePlant(_decay, float(p[i, 0]), 0.01), np.ones(1), 0.5,
                      controllers=[_Const("c", 0.01, 0.0)])
         assert np.array_equal(res_b.x[i], r.x)
+
+
+def test_times_are_any_finite_real_number_and_nothing_else():
+    plant = OdePlant(_decay, 0.5, 0.01)
+    for t_end in (1, 1.0, np.int64(1), np.float32(1.0)):  # NumPy scalars are times too
+        sim = Simulation(plant, np.array([1.0]), u0=np.zeros(1))
+        sim.run(t_end)
+        assert sim.t == pytest.approx(1.0)
+    for bad in (True, float("nan"), float("inf"), "1", None):
+        with pytest.raises(InvalidConfigError, match="t_end must be a finite time"):
+            Simulation(plant, np.array([1.0])).run(bad)
+        with pytest.raises(InvalidConfigError, match="t0 must be a finite time"):
+            Simulation(plant, np.array([1.0]), t0=bad)
+    assert Simulation(plant, np.array([1.0]), t0=np.float64(2.0)).t == 2.0

@@ -239,7 +239,15 @@ def isotropic_sigmas(C: np.ndarray) -> np.ndarray | None:
 
 
 def _bearings_and_distances(p, seekers) -> tuple[np.ndarray, np.ndarray]:
-    r = np.asarray(p, dtype=float)[..., None, :] - np.asarray(seekers, dtype=float)
+    try:
+        pa, sa = np.asarray(p, dtype=float), np.asarray(seekers, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"positions must be numbers [m] ({err})") from err
+    if pa.ndim < 1 or pa.shape[-1] != 3 or sa.ndim < 2 or sa.shape[-1] != 3:
+        raise InvalidInputError(
+            f"the point must be shaped (..., 3) and the seekers (n, 3) or (..., n, 3) [m], "
+            f"got {pa.shape} and {sa.shape}")
+    r = pa[..., None, :] - sa
     d = np.linalg.norm(r, axis=-1)
     return r / np.where(d > 0, d, 1.0)[..., None], d
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from hmas.errors import InvalidInputError
 
-__all__ = ["as_array"]
+__all__ = ["as_array", "trailing"]
 
 
 def as_array(x, last: int | tuple[int, ...], name: str) -> np.ndarray:
@@ -19,4 +19,18 @@ def as_array(x, last: int | tuple[int, ...], name: str) -> np.ndarray:
         )
     if not np.all(np.isfinite(a)):
         raise InvalidInputError(f"{name} contains NaN or inf; only finite values are accepted")
+    return a
+
+
+def trailing(x, last: int | tuple[int, ...], name: str) -> np.ndarray:
+    """Return ``x`` as a float array whose trailing shape is ``last`` (values not checked:
+    for the small algebraic helpers, where NaN propagates as in NumPy)."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"{name} must be numbers, got {x!r}") from err
+    tail = (last,) if isinstance(last, int) else tuple(last)
+    if a.ndim < len(tail) or a.shape[a.ndim - len(tail):] != tail:
+        raise InvalidInputError(
+            f"{name} must have trailing shape {tail}, got array of shape {a.shape}")
     return a

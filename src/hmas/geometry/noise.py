@@ -43,10 +43,32 @@ def tangent_covariance(b, cov_bar) -> np.ndarray:
     Returns
     -------
     ndarray, shape (..., 3, 3)
+
+    Raises
+    ------
+    InvalidInputError
+        ``cov_bar`` not finite, not shaped (..., 3, 3), not symmetric or not positive
+        semi-definite (the checks of :func:`noise_factor`, which draws with it).
     """
     P = projector(as_array(b, 3, "b"))
-    C = as_array(cov_bar, (3, 3), "cov_bar")
+    C = _checked_cov(cov_bar)
     return P @ C @ np.swapaxes(P, -1, -2)
+
+
+def _checked_cov(cov_bar, psd: bool = True) -> np.ndarray:
+    """``cov_bar`` (..., 3, 3) if finite, symmetric and (with ``psd``) positive
+    semi-definite (to 1e-12)."""
+    C = as_array(cov_bar, (3, 3), "cov_bar")
+    if not np.allclose(C, np.swapaxes(C, -1, -2), atol=1e-12):
+        raise InvalidInputError("noise covariance must be symmetric")
+    if psd:
+        _check_psd(np.linalg.eigvalsh(C))
+    return C
+
+
+def _check_psd(eigenvalues: np.ndarray) -> None:
+    if np.any(eigenvalues < -1e-12):
+        raise InvalidInputError("noise covariance must be positive semi-definite")
 
 
 def noise_factor(cov_bar) -> np.ndarray:
@@ -72,12 +94,8 @@ def noise_factor(cov_bar) -> np.ndarray:
         ``cov_bar`` not finite, not shaped (..., 3, 3), not symmetric or not positive
         semi-definite.
     """
-    C = as_array(cov_bar, (3, 3), "cov_bar")
-    if not np.allclose(C, np.swapaxes(C, -1, -2), atol=1e-12):
-        raise InvalidInputError("noise covariance must be symmetric")
-    w, V = np.linalg.eigh(C)
-    if np.any(w < -1e-12):
-        raise InvalidInputError("noise covariance must be positive semi-definite")
+    w, V = np.linalg.eigh(_checked_cov(cov_bar, psd=False))
+    _check_psd(w)
     return V * np.sqrt(np.clip(w, 0.0, None))[..., None, :]
 
 

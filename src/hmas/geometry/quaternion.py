@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmas.errors import InvalidInputError
-from hmas.geometry._checks import as_array
+from hmas.geometry._checks import as_array, trailing
 from hmas.geometry.so3 import skew
 
 __all__ = [
@@ -45,10 +45,11 @@ def quat_identity(shape: tuple[int, ...] = ()) -> np.ndarray:
 def quat_multiply(p, q) -> np.ndarray:
     """Hamilton product ``p ∘ q``, shapes ``(..., 4)`` broadcast together.
 
-    With the convention of this module ``R(p ∘ q) = R(p) R(q)``.
+    With the convention of this module ``R(p ∘ q) = R(p) R(q)``;
+    :class:`~hmas.errors.InvalidInputError` if ``p`` or ``q`` is not shaped (..., 4).
     """
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
+    p = trailing(p, 4, "quat_multiply: p")
+    q = trailing(q, 4, "quat_multiply: q")
     return np.stack(quat_product(np.moveaxis(p, -1, 0), np.moveaxis(q, -1, 0)), axis=-1)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hmas.errors import DegenerateGeometryError
-from hmas.geometry._checks import as_array
+from hmas.geometry._checks import as_array, trailing
 
 __all__ = ["skew", "vee", "projector", "rotation_angle"]
 
@@ -20,8 +20,13 @@ def skew(x) -> np.ndarray:
     Returns
     -------
     ndarray, shape (..., 3, 3)
+
+    Raises
+    ------
+    InvalidInputError
+        ``x`` is not shaped (..., 3).
     """
-    x = np.asarray(x, dtype=float)
+    x = trailing(x, 3, "skew: x")
     S = np.zeros(x.shape[:-1] + (3, 3))
     S[..., 0, 1] = -x[..., 2]
     S[..., 0, 2] = x[..., 1]
@@ -33,8 +38,9 @@ def skew(x) -> np.ndarray:
 
 
 def vee(S) -> np.ndarray:
-    """Inverse of :func:`skew`: the vector of a skew-symmetric matrix, shape ``(..., 3)``."""
-    S = np.asarray(S, dtype=float)
+    """Inverse of :func:`skew`: the vector of a skew-symmetric matrix (..., 3, 3), shape
+    ``(..., 3)``; :class:`~hmas.errors.InvalidInputError` if ``S`` is not (..., 3, 3)."""
+    S = trailing(S, (3, 3), "vee: S")
     return np.stack([S[..., 2, 1], S[..., 0, 2], S[..., 1, 0]], axis=-1)
 
 

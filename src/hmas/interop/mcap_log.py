@@ -105,9 +105,16 @@ SCHEMAS: dict[str, dict] = {
 # --------------------------------------------------------------------------- helpers
 
 def _finite_vec(v, n: int, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=float).reshape(-1)
+    """``v`` as a float array (n,); :class:`InvalidInputError` if it has another size, is not
+    numeric or holds NaN/inf (JSON, MCAP's encoding here, has no NaN)."""
+    try:
+        a = np.asarray(v, dtype=float).reshape(-1)
+    except (TypeError, ValueError) as err:
+        raise InvalidInputError(f"{name} must be {n} numbers, got {v!r}") from err
     if a.shape != (n,):
         raise InvalidInputError(f"{name} must have {n} components, got shape {np.shape(v)}")
+    if not np.isfinite(a).all():
+        raise InvalidInputError(f"{name} must be finite, got {a.tolist()}")
     return a
 
 
@@ -268,7 +275,10 @@ class McapLogger:
         """A ``foxglove.FrameTransform`` from ``parent`` to ``child`` (``p`` [m], ``q`` wxyz)."""
         p = _finite_vec(p, 3, "p")
         q = np.array([1.0, 0, 0, 0]) if q is None else _finite_vec(q, 4, "q")
-        q = q / np.linalg.norm(q)
+        nq = np.linalg.norm(q)
+        if nq == 0:
+            raise InvalidInputError("q must be a finite non-zero quaternion [w, x, y, z]")
+        q = q / nq
         ns = self._ns(t)
         self._write(topic, "foxglove.FrameTransform", ns,
                     {"timestamp": _stamp(ns), "parent_frame_id": parent,
@@ -354,7 +364,8 @@ class McapLogger:
 
     def log_points(self, topic: str, t: float, points, *, frame_id: str | None = None,
                    size: float = 0.1, color=(0.2, 0.5, 1.0, 1.0)) -> None:
-        """Points (``(3,)`` or ``(k, 3)`` [m]) as spheres in a ``foxglove.SceneUpdate``."""
+        """Points (``(3,)`` or ``(k, 3)`` [m]) as spheres in a ``foxglove.SceneUpdate``; rows
+        that are not finite are skipped (e.g. a lost estimate), as in :meth:`log_bearings`."""
         P = np.atleast_2d(np.asarray(points, dtype=float))
         if P.shape[-1] != 3:
             raise InvalidInputError(f"points must be (3,) or (k, 3), got {P.shape}")

@@ -276,6 +276,15 @@ class SimResult:
         return None
 
 
+def _time(what: str, t: Any) -> float:
+    """``t`` as a float time [s]: any real number (NumPy scalars too) but a bool, finite."""
+    if isinstance(t, (bool, np.bool_)) or not isinstance(t, (int, float, np.integer,
+                                                            np.floating)) \
+            or not math.isfinite(t):
+        raise InvalidConfigError(f"{what} must be a finite time [s] (a real number), got {t!r}")
+    return float(t)
+
+
 def _check_period(what: str, period: float) -> None:
     if isinstance(period, bool) or not isinstance(period, (int, float)) \
             or not math.isfinite(period) or period <= 0:
@@ -372,7 +381,7 @@ class Simulation:
         self.dt = float(plant.dt)
         _check_period("plant dt", self.dt)
         self.x = x0.copy() if isinstance(x0, np.ndarray) else x0
-        self.t0 = float(t0)
+        self.t0 = _time("t0", t0)
         self.k = 0
         self.signals: dict = dict(signals or {})
         self.recorder = Recorder()
@@ -465,9 +474,8 @@ class Simulation:
 
     def run(self, t_end: float, *, final_sample: bool = False) -> SimResult:
         """Tick until ``t_end`` [s] (``timeout``) or an earlier stop; see the module docstring."""
-        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end)):
-            raise InvalidConfigError(f"t_end must be a finite time [s], got {t_end!r}")
-        n_end = int(math.ceil((float(t_end) - self.t0) / self.dt - 1e-9))
+        t_end = _time("t_end", t_end)
+        n_end = int(math.ceil((t_end - self.t0) / self.dt - 1e-9))
         while self.k < n_end and self.tick():
             pass
         if not self.stopped:
@@ -742,9 +750,8 @@ class BatchSimulation:
 
     def run(self, t_end: float, *, final_sample: bool = False) -> BatchResult:
         """Tick until ``t_end`` [s] or until every world has stopped (see the class doc)."""
-        if not (isinstance(t_end, (int, float)) and math.isfinite(t_end)):
-            raise InvalidConfigError(f"t_end must be a finite time [s], got {t_end!r}")
-        n_end = int(math.ceil((float(t_end) - self.t0) / self.dt - 1e-9))
+        t_end = _time("t_end", t_end)
+        n_end = int(math.ceil((t_end - self.t0) / self.dt - 1e-9))
         while self.k < n_end and self.tick():
             pass
         if self._n_act:
