@@ -190,3 +190,15 @@ def test_every_errata_anchor_in_a_report_text_exists(tmp_path):
     assert not missing, "report texts name anchors that docs/errata.md lacks:\n" + \
         "\n".join(missing)
     assert seen >= 2  # the localization and tilting section texts name one each
+
+
+def test_an_installed_package_carries_the_errata():
+    """A report built by a pip-installed hmas (no docs/ beside it) still embeds the entries:
+    the package data ``hmas/data/errata.md`` is docs/errata.md (a link in the tree, its
+    content in a wheel)."""
+    import importlib.resources
+
+    data = importlib.resources.files("hmas") / "data" / "errata.md"
+    assert data.read_bytes() == ERRATA.read_bytes()
+    entries = errata_entries(Path(str(data)))
+    assert entries == errata_entries(ERRATA) and len(entries) > 10

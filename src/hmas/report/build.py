@@ -278,9 +278,14 @@ def _slug(title: str) -> str:
 
 def _errata_path() -> Path | None:
     # docs/errata.md of the source tree the package runs from (an editable install or a
-    # checkout); an installed wheel has no docs, and rows then name the anchor as text
-    p = Path(hmas.__file__).resolve().parents[2] / "docs" / "errata.md"
-    return p if p.is_file() else None
+    # checkout), else the copy an installed package carries (hmas/data/errata.md: a link to
+    # docs/errata.md in the tree, the file's content in a wheel); without either, rows name
+    # the anchor as text
+    root = Path(hmas.__file__).resolve().parent
+    for p in (root.parents[1] / "docs" / "errata.md", root / "data" / "errata.md"):
+        if p.is_file():
+            return p
+    return None
 
 
 def errata_entries(path: Path | None = None) -> dict[str, tuple[str, str]]:
