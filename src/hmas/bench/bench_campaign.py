@@ -247,6 +247,11 @@ def _with_cpu(call) -> tuple[float, float]:
     return out, _cpu_s() - c0
 
 
+_REPETITION_KEYS = ("value", "control_ratio", "runner_vs_pool", "busy_fraction_2w",
+                    "split_bound_2w")
+"""The figures of ``campaign_speedup_2w`` kept for every repetition (``extra["repetitions"]``)."""
+
+
 class _Speedup:
     def __init__(self, runs: int) -> None:
         self.runs = runs
@@ -276,21 +281,19 @@ class _Speedup:
         # machine the ratio cannot reach 2 whatever the runner does
         after = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
         split = _split_stats(res2, t2)
-        now = {"value": t1 / t2, "control_ratio": c1 / c2, "runner_vs_pool": t2 / p2,
-               "busy_fraction_2w": split["busy_fraction_2w"],
-               "split_bound_2w": split.get("split_bound_2w")}
-        for k, v in now.items():
-            self.history.setdefault(k, []).append(v)
-        return {"value": t1 / t2, "t_1worker_s": t1, "t_2workers_s": t2, "runs": self.runs,
+        out = {"value": t1 / t2, "t_1worker_s": t1, "t_2workers_s": t2, "runs": self.runs,
                 "control_1proc_s": c1, "control_2procs_s": c2, "control_ratio": c1 / c2,
                 "runner_efficiency": (t1 / t2) / (c1 / c2),
                 "cpu_1worker_s": cpu_t1, "cpu_2workers_s": cpu_t2,
                 "cpu_control_1proc_s": cpu_c1, "cpu_control_2procs_s": cpu_c2,
                 "runner_cpu_extra_s": cpu_t2 - cpu_c2,
                 "pool_2w_s": p2, "runner_vs_pool": t2 / p2, **split,
-                "repetitions": {k: list(v) for k, v in self.history.items()},
                 "cpus": default_workers(), "loadavg_1min_before": load,
                 "loadavg_1min_after": after}
+        for k in _REPETITION_KEYS:
+            self.history.setdefault(k, []).append(out.get(k))
+        out["repetitions"] = {k: list(v) for k, v in self.history.items()}
+        return out
 
     def close(self) -> None:
         shutil.rmtree(self.tmp, ignore_errors=True)

@@ -168,6 +168,7 @@ class BearingFormationEnv(ParallelEnv):
         self.observe_relative_state = bool(observe_relative_state)
         self.collision_penalty = float(collision_penalty)
         self.collision_radius = float(collision_radius)
+        self._pairs = np.triu_indices(team.n, 1)  # every pair (i < j) for the radius check
         self._last_obs: dict | None = None
         self.start_kwargs = dict(start_kwargs or {})
         act = team.desired.actuation
@@ -268,7 +269,7 @@ class BearingFormationEnv(ParallelEnv):
         b = np.einsum("kji,kj->ki", R[self.src], diff) / d[:, None]
         collided = None
         if self.collision_radius > 0:
-            i, j = np.triu_indices(len(p), 1)
+            i, j = self._pairs
             dd = np.linalg.norm(p[j] - p[i], axis=1)
             k = int(np.argmin(dd))
             if dd[k] < self.collision_radius:

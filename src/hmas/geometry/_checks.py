@@ -11,12 +11,7 @@ __all__ = ["as_array", "trailing"]
 
 def as_array(x, last: int | tuple[int, ...], name: str) -> np.ndarray:
     """Return ``x`` as a float array whose trailing shape is ``last``; finite values only."""
-    a = np.asarray(x, dtype=float)
-    tail = (last,) if isinstance(last, int) else tuple(last)
-    if a.ndim < len(tail) or a.shape[a.ndim - len(tail):] != tail:
-        raise InvalidInputError(
-            f"{name} must have trailing shape {tail}, got array of shape {a.shape}"
-        )
+    a = trailing(x, last, name)
     if not np.all(np.isfinite(a)):
         raise InvalidInputError(f"{name} contains NaN or inf; only finite values are accepted")
     return a

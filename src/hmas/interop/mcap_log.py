@@ -118,6 +118,15 @@ def _finite_vec(v, n: int, name: str) -> np.ndarray:
     return a
 
 
+def _unit_q(q) -> np.ndarray:
+    """The unit quaternion ``[w, x, y, z]`` of ``q`` (4,) (identity if None)."""
+    q = np.array([1.0, 0, 0, 0]) if q is None else _finite_vec(q, 4, "q")
+    nq = np.linalg.norm(q)
+    if not np.isfinite(nq) or nq == 0:
+        raise InvalidInputError("q must be a finite non-zero quaternion [w, x, y, z]")
+    return q / nq
+
+
 def _stamp(ns: int) -> dict:
     return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
 
@@ -256,12 +265,7 @@ class McapLogger:
         as a ``foxglove.FrameTransform`` (parent ``frame_id``) on ``/tf`` so the 3D panel shows
         the frame.
         """
-        p = _finite_vec(p, 3, "p")
-        q = np.array([1.0, 0, 0, 0]) if q is None else _finite_vec(q, 4, "q")
-        nq = np.linalg.norm(q)
-        if not np.isfinite(nq) or nq == 0:
-            raise InvalidInputError("q must be a finite non-zero quaternion [w, x, y, z]")
-        q = q / nq
+        p, q = _finite_vec(p, 3, "p"), _unit_q(q)
         ns = self._ns(t)
         frame = frame_id or self.world_frame
         self._write(topic, "foxglove.PoseInFrame", ns,
@@ -273,12 +277,7 @@ class McapLogger:
     def log_transform(self, t: float, parent: str, child: str, p, q=None,
                       topic: str = "/tf") -> None:
         """A ``foxglove.FrameTransform`` from ``parent`` to ``child`` (``p`` [m], ``q`` wxyz)."""
-        p = _finite_vec(p, 3, "p")
-        q = np.array([1.0, 0, 0, 0]) if q is None else _finite_vec(q, 4, "q")
-        nq = np.linalg.norm(q)
-        if nq == 0:
-            raise InvalidInputError("q must be a finite non-zero quaternion [w, x, y, z]")
-        q = q / nq
+        p, q = _finite_vec(p, 3, "p"), _unit_q(q)
         ns = self._ns(t)
         self._write(topic, "foxglove.FrameTransform", ns,
                     {"timestamp": _stamp(ns), "parent_frame_id": parent,

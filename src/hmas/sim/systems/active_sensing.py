@@ -717,15 +717,14 @@ class SeekerTeam:
         Raises
         ------
         InvalidInputError
-            ``target`` is not 3 finite numbers.
+            ``target`` is not 3 finite numbers (the finiteness: :func:`bearing_function`).
         """
         try:
             pt = np.asarray(target, dtype=float)
         except (TypeError, ValueError) as err:
             raise InvalidInputError(f"target must be a point (3,) [m], got {target!r}") from err
-        if pt.shape != (3,) or not np.isfinite(pt).all():
-            raise InvalidInputError(
-                f"target must be a point (3,) [m] of finite numbers, got shape {pt.shape}")
+        if pt.shape != (3,):
+            raise InvalidInputError(f"target must be a point (3,) [m], got shape {pt.shape}")
         return bearing_function(pt, self.seekers)
 
     def measure(self, target: Any, rng: np.random.Generator, model: str = "exp") -> np.ndarray:
